@@ -1,0 +1,150 @@
+"""Recursive least squares with constant forgetting, eq. 16-17.
+
+Minimises the exponentially weighted cost of eq. 15,
+``J_N = sum_k lambda^(N-k) (y(k) - theta^T phi(k-1))^2``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .arma import check_order
+
+__all__ = ["RLS"]
+
+
+class RLS:
+    """Recursive least-squares estimator of ``theta = [a1..an, b1..bn]`` (eq. 14, 16, 17).
+
+    Parameters
+    ----------
+    n : int
+        Model order; ``theta`` has ``2n`` entries.
+    forgetting : float, default 0.98
+        Constant forgetting factor ``lambda`` in ``(0, 1]``; the paper used 0.95 .. 0.99.
+    P0 : float, default 1e4
+        Initial covariance ``P(0) = P0 * I``, ``> 0``. With ``lambda < 1`` its influence decays
+        as ``lambda^k``; with ``lambda = 1`` it acts as a ridge prior ``|theta - theta0|^2 / P0``.
+    theta0 : array_like, optional
+        Initial estimate (default zeros).
+    dead_zone : float, default 0.0
+        Skip the update (theta and P unchanged) when the a-priori prediction error satisfies
+        ``|e| < dead_zone`` [counts]. Sizing it as ``k * q / sqrt(12)`` with ``q = 1`` count (the
+        standard deviation of truncation noise) and ``k`` of 2 .. 4 is the standard safeguard
+        against fitting quantisation noise and against covariance wind-up.
+    cov_max : float, optional
+        Bound on ``trace(P)``. Without excitation, forgetting makes ``P`` grow as ``lambda^-k``
+        (wind-up); when the trace exceeds ``cov_max``, ``P`` is rescaled to trace ``cov_max``.
+    reset_trace_min : float, optional
+        Covariance resetting: when ``trace(P)`` falls below this value, ``P`` is reset to
+        ``P0 * I`` so that the estimator stays alert (useful with ``lambda = 1``).
+
+    Notes
+    -----
+    ``P`` is symmetrised after every update to stop round-off from making it indefinite.
+    The update is written with preallocated buffers because it runs every 91 Hz sample.
+    """
+
+    def __init__(self, n: int, forgetting: float = 0.98, P0: float = 1e4, theta0=None,
+                 dead_zone: float = 0.0, cov_max: float | None = None,
+                 reset_trace_min: float | None = None):
+        self.n = check_order(n)
+        lam = float(forgetting)
+        if not (0.0 < lam <= 1.0):
+            raise ValueError(f"forgetting must be in (0, 1], got {forgetting!r}")
+        self.forgetting = lam
+        P0 = float(P0)
+        if not (math.isfinite(P0) and P0 > 0):
+            raise ValueError(f"P0 must be a finite number > 0, got {P0!r}")
+        self.P0 = P0
+        dz = float(dead_zone)
+        if not (math.isfinite(dz) and dz >= 0):
+            raise ValueError(f"dead_zone must be >= 0 [counts], got {dead_zone!r}")
+        self.dead_zone = dz
+        if cov_max is not None and not (float(cov_max) > 0):
+            raise ValueError(f"cov_max must be > 0 or None, got {cov_max!r}")
+        self.cov_max = None if cov_max is None else float(cov_max)
+        if reset_trace_min is not None and not (float(reset_trace_min) > 0):
+            raise ValueError(f"reset_trace_min must be > 0 or None, got {reset_trace_min!r}")
+        self.reset_trace_min = None if reset_trace_min is None else float(reset_trace_min)
+        m = 2 * self.n
+        if theta0 is None:
+            self._theta0 = np.zeros(m)
+        else:
+            t0 = np.asarray(theta0, dtype=float).ravel()
+            if t0.size != m or not np.all(np.isfinite(t0)):
+                raise ValueError(f"theta0 must have 2n = {m} finite entries, got {t0.size}")
+            self._theta0 = t0.copy()
+        self._Pphi = np.empty(m)
+        self._K = np.empty(m)
+        self._outer = np.empty((m, m))
+        self.reset()
+
+    def reset(self, theta=None) -> None:
+        """Restart: ``P = P0 I`` and ``theta = theta`` (default ``theta0``)."""
+        m = 2 * self.n
+        self._theta = (self._theta0 if theta is None else np.asarray(theta, float)).copy()
+        self._P = np.eye(m) * self.P0
+        self.prediction_error = 0.0
+        self.n_updates = 0
+        self.n_skipped = 0
+        self.n_resets = 0
+
+    def update(self, phi, y_next: float) -> np.ndarray:
+        """One step of eq. 16-17 with the regressor ``phi(k)`` and the new output ``y(k+1)``.
+
+        Parameters
+        ----------
+        phi : ndarray, shape (2n,)
+            Regressor of eq. 14 (``-y`` in counts, ``u`` in volts).
+        y_next : float
+            Measured ``y(k+1)`` [counts].
+
+        Returns
+        -------
+        theta : ndarray
+            Updated estimate (internal buffer; copy to keep).
+        """
+        theta, P = self._theta, self._P
+        e = float(y_next) - float(theta @ phi)
+        self.prediction_error = e
+        if abs(e) < self.dead_zone:
+            self.n_skipped += 1
+            return theta
+        lam = self.forgetting
+        Pphi = np.dot(P, phi, out=self._Pphi)
+        denom = lam + float(phi @ Pphi)
+        K = np.multiply(Pphi, 1.0 / denom, out=self._K)
+        theta += K * e
+        outer = np.multiply.outer(K, Pphi, out=self._outer)
+        P -= outer
+        # Symmetrise (P + P^T)/2 and divide by lambda in one pass.
+        outer[...] = P.T
+        P += outer
+        P *= 0.5 / lam
+        self.n_updates += 1
+        if self.cov_max is not None or self.reset_trace_min is not None:
+            tr = float(np.trace(P))
+            if self.cov_max is not None and tr > self.cov_max:
+                P *= self.cov_max / tr
+            elif self.reset_trace_min is not None and tr < self.reset_trace_min:
+                P[...] = 0.0
+                P.flat[:: 2 * self.n + 1] = self.P0
+                self.n_resets += 1
+        return theta
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Current estimate ``[a1..an, b1..bn]``."""
+        return self._theta
+
+    @property
+    def P(self) -> np.ndarray:
+        """Current covariance matrix ``P(k)``."""
+        return self._P
+
+    @property
+    def trace(self) -> float:
+        """``trace(P)``, the quantity the paper monitored in real time (section 4)."""
+        return float(np.trace(self._P))

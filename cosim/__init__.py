@@ -1,0 +1,1 @@
+"""Co-simulation master, scenarios, sweeps and the ``pneumo`` command line."""

@@ -1,0 +1,108 @@
+"""``pneumo identify``: offline ARMA identification of recorded data (paper section 5).
+
+    pneumo identify DATA.csv --input COL --output COL --order N [--forgetting L]
+                   [--lattice NMAX] [--json] [--plot FILE.png] [--history FILE.csv]
+
+``--plot FILE.png`` writes the parameter history (Fig. 4) to ``FILE.png`` and the performance index
+against order (Fig. 5) to ``FILE_lattice.png`` (lattice up to ``--lattice`` or ``order + 2``).
+The parameter history goes to ``--history FILE.csv``, else next to the plot as
+``FILE_theta_history.csv``; with neither, ``--json`` includes it inline as ``theta_history``.
+Bad input raises ``ValueError`` (exit code 2 through :func:`cosim.cli.main`).
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+
+import numpy as np
+
+from controller.identify import identify, load_columns, plot_lattice, plot_theta_history
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "identify",
+        help="identify an ARMA model (eq. 13-17) from a CSV of input/output data",
+        description=__doc__.split("\n\n")[0],
+    )
+    p.add_argument("data", metavar="DATA.csv", help="CSV file with a header row")
+    p.add_argument("--input", required=True, metavar="COL", help="input column (volts)")
+    p.add_argument("--output", required=True, metavar="COL", help="output column (counts)")
+    p.add_argument("--order", required=True, type=int, metavar="N", help="model order n")
+    p.add_argument("--forgetting", type=float, default=1.0, metavar="L",
+                   help="forgetting factor in (0, 1] (default 1.0)")
+    p.add_argument("--lattice", type=int, default=None, metavar="NMAX",
+                   help="also report J_N for orders 1..NMAX")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.add_argument("--plot", metavar="FILE.png", default=None,
+                   help="write Fig. 4-like plot to FILE.png and J_N plot to FILE_lattice.png")
+    p.add_argument("--history", metavar="FILE.csv", default=None,
+                   help="write the parameter history to this CSV")
+    p.set_defaults(func=run)
+
+
+def _write_history(path, hist, n) -> None:
+    d = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".tmp_", suffix=".csv", dir=d)
+    os.close(fd)
+    header = ",".join(["k"] + [f"a{i + 1}" for i in range(n)] + [f"b{i + 1}" for i in range(n)])
+    data = np.column_stack((np.arange(hist.shape[0]), hist))
+    try:
+        np.savetxt(tmp, data, delimiter=",", header=header, comments="",
+                   fmt=["%d"] + ["%.17g"] * (2 * n))
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def run(args) -> int:
+    if args.order is None or args.order < 1:
+        raise ValueError(f"--order must be a positive integer, got {args.order}")
+    if args.plot is not None and not args.plot.lower().endswith(".png"):
+        raise ValueError(f"--plot must name a .png file, got {args.plot!r}")
+    u, y = load_columns(args.data, args.input, args.output)
+    nmax = args.lattice
+    if nmax is None and args.plot:
+        nmax = args.order + 2
+    res = identify(u, y, args.order, forgetting=args.forgetting, lattice_nmax=nmax)
+    n = res.order
+    hist_file = args.history
+    if hist_file is None and args.plot:
+        hist_file = os.path.splitext(args.plot)[0] + "_theta_history.csv"
+    if hist_file:
+        _write_history(hist_file, res.theta_history, n)
+    if args.plot:
+        plot_theta_history(res, args.plot)
+        plot_lattice(res, os.path.splitext(args.plot)[0] + "_lattice.png")
+    lattice = {str(k): v for k, v in res.lattice_J.items()} if args.lattice else {}
+    if args.json:
+        doc = {
+            "theta": {"a": res.theta_a.tolist(), "b": res.theta_b.tolist()},
+            "order": n,
+            "forgetting": res.forgetting,
+            "n_samples": res.n_samples,
+            "lattice_J": lattice,
+        }
+        if hist_file:
+            doc["theta_history_file"] = os.path.abspath(hist_file)
+        else:
+            doc["theta_history_file"] = None
+            doc["theta_history"] = res.theta_history.tolist()
+        print(json.dumps(doc))
+        return 0
+    print(f"ARMA model order {n}, {res.n_samples} samples, forgetting {res.forgetting:g}")
+    print(f"  {'i':>3}  {'a_i':>15}  {'b_i [counts/V]':>15}")
+    for i in range(n):
+        print(f"  {i + 1:>3}  {res.theta_a[i]:>15.8g}  {res.theta_b[i]:>15.8g}")
+    if lattice:
+        print("  lattice J_N by order:")
+        for k, v in lattice.items():
+            print(f"  {k:>3}  {v:>15.8g}")
+    if hist_file:
+        print(f"  parameter history: {hist_file}")
+    if args.plot:
+        print(f"  plots: {args.plot}, {os.path.splitext(args.plot)[0]}_lattice.png")
+    return 0

@@ -1,0 +1,86 @@
+"""``pneumo linearize``: trim, linearisation and exact discretisation at an arm angle."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "linearize",
+        help="linearise the plant at an arm angle (trim, A/B/C/D, tau, ARMA of eq. 13 and 18)",
+        description="Trim, linearise and discretise (ZOH at the controller rate) the pneumatic arm.",
+    )
+    p.add_argument("--beta", type=float, help="arm angle in encoder counts (e.g. 600 = midstroke)")
+    p.add_argument("--params", metavar="FILE", help="TOML parameter file (see README)")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.add_argument("--sweep", metavar="FROM:TO:STEP", help="linearise at every angle of a range (counts)")
+    p.add_argument("--plot", metavar="FILE.png", help="with --sweep: plot tau and the poles against beta")
+    p.set_defaults(func=run)
+
+
+def _parse_range(text: str) -> np.ndarray:
+    try:
+        a, b, c = (float(x) for x in text.split(":"))
+    except ValueError:
+        raise ValueError(f"--sweep {text!r}: expected FROM:TO:STEP in counts, e.g. 100:1100:50") from None
+    if c <= 0 or b < a:
+        raise ValueError(f"--sweep {text!r}: need FROM <= TO and STEP > 0")
+    return np.arange(a, b + 0.5 * c, c)
+
+
+def run(args) -> int:
+    from models.parameters import ParameterSet
+    from models.study import operating_point_report, plot_sweep, sweep
+
+    params = ParameterSet.load(args.params) if args.params else ParameterSet.paper()
+    if args.sweep:
+        results = sweep(_parse_range(args.sweep), params)
+        rows = [
+            {"beta_counts": lin.trim.beta_counts, "tau_s": lin.tau, "tau_eq10_s": lin.tau_eq10,
+             "J_hat": dis.reduced.J_hat,
+             "max_pole_real": float(np.max(lin.poles_closed_pressure_loop.real))}
+            for lin, dis in results
+        ]
+        if args.plot:
+            plot_sweep(results, args.plot, params)
+        if args.json:
+            print(json.dumps(rows, indent=2))
+        else:
+            print(f"{'beta [counts]':>14} {'tau [ms]':>9} {'eq.10 [ms]':>11} {'J_hat [V s2/count]':>19}")
+            for r in rows:
+                print(f"{r['beta_counts']:14.0f} {r['tau_s']*1e3:9.3f} {r['tau_eq10_s']*1e3:11.3f} {r['J_hat']:19.4e}")
+            if args.plot:
+                print(f"plot written to {args.plot}")
+        return 0
+    if args.beta is None:
+        raise ValueError("give --beta COUNTS (e.g. --beta 600) or --sweep FROM:TO:STEP")
+    if args.plot:
+        raise ValueError("--plot needs --sweep FROM:TO:STEP")
+    rep = operating_point_report(args.beta, params)
+    if args.json:
+        print(json.dumps(rep, indent=2))
+        return 0
+    _print_table(rep)
+    return 0
+
+
+def _print_table(rep: dict) -> None:
+    print(f"Operating point at beta = {rep['beta_counts']:g} counts")
+    for k, v in rep["operating_point"].items():
+        print(f"  {k:8s} = {v: .6g}")
+    print(f"  u_trim   = {rep['u_trim_V']: .4g} V   (valve voltage holding the arm)")
+    print(f"  dp_trim  = {rep['dp_trim_Pa']: .6g} Pa")
+    print(f"Pressure loop: kp = {rep['kp_V_per_Pa']:.3g} V/Pa, tau = {rep['tau_pressure_loop_s']*1e3:.3f} ms "
+          f"(eq. 10: {rep['tau_eq10_s']*1e3:.3f} ms)")
+    print("Continuous poles, pressure loop closed [1/s]:")
+    for re_, im in rep["poles_continuous"]:
+        print(f"  {re_: .5g} {im:+.5g}j")
+    print(f"Discrete model at Ts = {rep['Ts']:.6g} s (D/A volts -> counts), order {len(rep['arma_full']['a'])}:")
+    print("  a = " + " ".join(f"{v: .6g}" for v in rep["arma_full"]["a"]))
+    print("  b = " + " ".join(f"{v: .6g}" for v in rep["arma_full"]["b"]))
+    red = rep["reduced"]
+    print(f"Reduced third-order model (section 5): J_hat = {red['J_hat']:.5g} V s^2/count, tau = {red['tau_s']*1e3:.3f} ms")
+    print("  a = " + " ".join(f"{v: .6g}" for v in red["arma"]["a"]))
+    print("  b = " + " ".join(f"{v: .6g}" for v in red["arma"]["b"]))

@@ -1,0 +1,58 @@
+"""Arm kinematics and dynamics, eq. 1: ``J*beta'' + g(beta) = F*r(beta)``.
+
+``y(beta)`` is the distance between the cylinder's attachment points; the moment arm of eq. 1 is
+``r = -dy/dbeta`` (checked symbolically in the tests). The piston position used by the chambers is
+``x_p = c - y(beta)``, so that ``dx_p/dbeta = r`` and a positive actuator force
+``F = A_a*p_a - A_b*p_b`` produces the positive torque ``F*r`` of eq. 1.
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+
+
+def cylinder_length(beta, P):
+    """``y(beta)`` of eq. 1 in m."""
+    l2, l3, l4, l5 = P["l2"], P["l3"], P["l4"], P["l5"]
+    return ca.sqrt(
+        l2**2 + l3**2 + l4**2 + l5**2
+        + 2.0 * ca.cos(beta) * (l3 * l4 - l2 * l5)
+        - 2.0 * ca.sin(beta) * (l3 * l5 + l2 * l4)
+    )
+
+
+def moment_arm(beta, P):
+    """``r(beta)`` of eq. 1 in m."""
+    l2, l3, l4, l5 = P["l2"], P["l3"], P["l4"], P["l5"]
+    return (ca.sin(beta) * (l3 * l4 - l2 * l5) + ca.cos(beta) * (l3 * l5 + l2 * l4)) / cylinder_length(beta, P)
+
+
+def gravity_torque(beta, P):
+    """``g(beta) = m g (l1 cos(beta) - l3 sin(beta))`` of eq. 1 in N m."""
+    return P["m_arm"] * P["g"] * (P["l1"] * ca.cos(beta) - P["l3"] * ca.sin(beta))
+
+
+def piston_offset(P):
+    """The constant ``c`` of ``x_p = c - y(beta)``: ``cyl_offset`` or, when 0, midstroke at beta_mid."""
+    beta_mid = P["beta_mid_counts"] * 2.0 * math.pi / P["counts_per_rev"]
+    c_mid = cylinder_length(beta_mid, P) + 0.5 * P["stroke"]
+    return ca.if_else(P["cyl_offset"] == 0.0, c_mid, P["cyl_offset"])
+
+
+def piston_position(beta, P):
+    """Piston position ``x_p`` in m, 0 at the chamber-A end, ``stroke`` at the B end."""
+    return piston_offset(P) - cylinder_length(beta, P)
+
+
+def friction_force(v, P):
+    """Viscous plus tanh-smoothed Coulomb friction at the piston, N (opposes ``v``)."""
+    return P["friction_viscous"] * v + P["friction_coulomb"] * ca.tanh(v / P["friction_v_s"])
+
+
+def end_stop_force(x, v, P):
+    """Stiff spring-damper contact at both stroke ends, N (positive pushes towards +x)."""
+    pen_lo = ca.fmax(-x, 0.0)
+    pen_hi = ca.fmax(x - P["stroke"], 0.0)
+    contact = ca.if_else(pen_lo + pen_hi > 0.0, 1.0, 0.0)
+    return P["stop_stiffness"] * (pen_lo - pen_hi) - contact * P["stop_damping"] * v

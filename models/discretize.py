@@ -1,0 +1,89 @@
+"""Exact zero-order-hold discretisation and ARMA models (eq. 13-14, 18).
+
+The controller's view of the plant: input the D/A voltage ``v`` (V) held over each sampling
+interval ``T = 1/91 s``, output the arm angle in encoder counts, the analog pressure loop closed.
+``A(q^-1) y = B(q^-1) u`` with ``a = [a1..an]`` and ``b = [b1..bn]`` as in eq. 13.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+from scipy.signal import ss2tf
+
+from .linearize import Linearization
+
+
+def zoh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH discretisation via the matrix exponential of ``[[A, B], [0, 0]] T``."""
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A
+    M[:n, n:] = B
+    E = expm(M * T)
+    return E[:n, :n], E[:n, n:]
+
+
+def arma_from_ss(Ad: np.ndarray, Bd: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """ARMA coefficients (eq. 13) of a strictly proper SISO discrete system."""
+    num, den = ss2tf(Ad, Bd, C, np.zeros((1, 1)))
+    num = np.asarray(num).ravel()
+    den = np.asarray(den).ravel()
+    return den[1:] / den[0], num[1:] / den[0]
+
+
+@dataclass
+class ReducedModel:
+    """Section 5's third-order model: ``counts'' = v / J_hat`` behind ``1/(tau s + 1)`` (eq. 11).
+
+    ``J_hat`` is in V*s^2/count: the D/A voltage that gives one count/s^2 of arm acceleration.
+    """
+
+    J_hat: float
+    tau: float
+    Ts: float
+
+    def state_space(self):
+        """States ``[beta_counts, rate, u_filtered]``; input v [V]."""
+        A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0 / self.J_hat], [0.0, 0.0, -1.0 / self.tau]])
+        B = np.array([[0.0], [0.0], [1.0 / self.tau]])
+        C = np.array([[1.0, 0.0, 0.0]])
+        return A, B, C
+
+    def arma(self) -> tuple[np.ndarray, np.ndarray]:
+        """Exact ZOH ARMA coefficients; equal to eq. 18 (checked in the tests)."""
+        A, B, C = self.state_space()
+        Ad, Bd = zoh(A, B, self.Ts)
+        return arma_from_ss(Ad, Bd, C)
+
+
+@dataclass
+class Discretization:
+    Ts: float
+    Ad: np.ndarray
+    Bd: np.ndarray
+    Cd: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    reduced: ReducedModel
+
+    @property
+    def poles(self) -> np.ndarray:
+        return np.roots(np.concatenate([[1.0], self.a]))
+
+    @property
+    def zeros(self) -> np.ndarray:
+        b = np.trim_zeros(self.b, "f")
+        return np.roots(b) if len(b) > 1 else np.array([])
+
+
+def discretize(lin: Linearization, Ts: float) -> Discretization:
+    """Discretise the controller's plant (pressure loop closed, D/A volts to counts) at ``Ts``."""
+    A, B, C = lin.controller_plant()
+    Ad, Bd = zoh(A, B, Ts)
+    a, b = arma_from_ss(Ad, Bd, C)
+    # F = J_hat * beta'' (section 5): acceleration in counts/s^2 per D/A volt at the trim.
+    accel_per_volt = lin.domega_ddp * lin.dp_command_gain * lin.counts_per_rad
+    reduced = ReducedModel(J_hat=1.0 / accel_per_volt, tau=lin.tau, Ts=Ts)
+    return Discretization(Ts, Ad, Bd, C, a, b, reduced)

@@ -1,0 +1,96 @@
+"""Linearisation of the plant at a trim by CasADi Jacobians, and the analog pressure loop.
+
+Open loop: input valve voltage ``u`` (V); outputs ``beta`` (rad) and ``dp = p_a - p_b`` (Pa);
+states in SI. With the analog pressure loop of eq. 8 closed, ``u = u0 + kp*(dp_d - dp)``, the input
+becomes the commanded pressure difference ``dp_d`` (Pa) and, through the D/A scale
+``dp_command_gain``, the controller voltage ``v`` (V) of the ARMA model (eq. 13).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .parameters import ParameterSet
+from .plant import PlantModel, build_plant
+from .trim import Trim, find_trim
+
+
+@dataclass
+class Linearization:
+    """Continuous linear model about a trim (SI states, deviations from the trim)."""
+
+    trim: Trim
+    state_names: list[str]
+    A: np.ndarray
+    B: np.ndarray      # input: valve voltage, V
+    C: np.ndarray      # rows: beta [rad], dp [Pa]
+    D: np.ndarray
+    A_cl: np.ndarray   # pressure loop closed (eq. 8)
+    B_cl: np.ndarray   # input: dp_d, Pa
+    kp: float
+    tau: float         # pressure-loop time constant (eq. 10) read off the linearised loop, s
+    tau_eq10: float    # eq. 10 evaluated with the model's volumes and valve gain, s
+    dp_command_gain: float
+    counts_per_rad: float
+    domega_ddp: float  # d(beta'')/d(dp) at the trim, rad/s^2/Pa (F = J_hat beta'' of section 5)
+
+    @property
+    def poles_open_loop(self) -> np.ndarray:
+        return np.linalg.eigvals(self.A)
+
+    @property
+    def poles_closed_pressure_loop(self) -> np.ndarray:
+        return np.linalg.eigvals(self.A_cl)
+
+    def controller_plant(self):
+        """``(A, B, C)`` from the D/A voltage ``v`` (V) to ``beta`` in counts, pressure loop closed."""
+        return self.A_cl, self.B_cl * self.dp_command_gain, self.C[:1] * self.counts_per_rad
+
+
+def linearize(beta_counts: float, params: ParameterSet | None = None, model: PlantModel | None = None) -> Linearization:
+    """Linearise at the trim for ``beta_counts`` (eq. 1 and 2 about the operating point)."""
+    params = params or ParameterSet.paper()
+    model = model or build_plant(params.options)
+    trim = find_trim(beta_counts, params, model)
+    z, u, p = model.expr["z"], model.expr["u"], model.expr["p"]
+    jac = ca.Function("plant_jacobians", [z, u, p], [ca.jacobian(model.expr["zdot"], z), ca.jacobian(model.expr["zdot"], u),
+                                         ca.jacobian(model.expr["y"], z), ca.jacobian(model.expr["y"], u)])
+    Az, Bz, Cz, Dz = (np.asarray(m) for m in jac(trim.z, trim.u, params.vector()))
+    S = model.scale
+    A = (S[:, None] * Az) / S[None, :]
+    B = S[:, None] * Bz
+    rows = [model.output_index("beta"), model.output_index("dp")]
+    C = Cz[rows] / S[None, :]
+    D = Dz[rows]
+
+    kp = params["kp"]
+    c_dp = C[1]
+    A_cl = A - kp * np.outer(B[:, 0], c_dp)
+    B_cl = kp * B
+    tau = _pressure_loop_tau(A_cl, model.state_names)
+
+    ia, ib = model.state_index("p_a"), model.state_index("p_b")
+    # eq. 9-10: d(dp')/dx with the arm locked, x the valve input; tau = 1/(kp * that gain).
+    gain = B[ia, 0] - B[ib, 0]
+    iw = model.state_index("omega")
+    domega_ddp = 0.5 * (A[iw, ia] - A[iw, ib])
+    return Linearization(trim, model.state_names, A, B, C, D, A_cl, B_cl, kp, tau, 1.0 / (kp * gain),
+                         params["dp_command_gain"], 1.0 / params.rad_per_count, domega_ddp)
+
+
+def _pressure_loop_tau(A_cl: np.ndarray, names: list[str]) -> float:
+    """Time constant of the differential-pressure mode with the arm locked (beta, omega frozen).
+
+    The locked-arm pressure subsystem has a fast mode in which ``p_a`` and ``p_b`` move in
+    opposition (the force loop of eq. 9) and slow common-mode/thermal modes; tau is -1/lambda of the
+    mode whose eigenvector has the largest differential content.
+    """
+    idx = [i for i, n in enumerate(names) if n not in ("beta", "omega")]
+    sub = A_cl[np.ix_(idx, idx)]
+    lam, vec = np.linalg.eig(sub)
+    ia, ib = idx.index(names.index("p_a")), idx.index(names.index("p_b"))
+    diff = np.abs(vec[ia] - vec[ib]) / (np.abs(vec[ia] + vec[ib]) + 1e-300)
+    k = int(np.argmax(diff))
+    return float(-1.0 / lam[k].real)

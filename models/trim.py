@@ -1,0 +1,131 @@
+"""Steady operating points (trim) of the plant.
+
+For a requested arm angle the trim is the state at rest (``omega = 0``) where the pressures hold the
+arm against gravity, eq. 1 with ``beta'' = 0``: ``F r(beta) = g(beta)``, and every other derivative
+vanishes. With an underlapped valve exactly at null both chambers settle to the same pressure, which
+cannot hold a load, so the trim also solves for the small valve voltage ``u0`` that keeps the spool
+just off null (the paper's "nominal operating point x = 0" up to this offset).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from . import arm
+from .errors import TrimError
+from .parameters import ParameterSet
+from .plant import PlantModel, build_plant, parameter_symbols
+
+
+@dataclass
+class Trim:
+    """A steady operating point."""
+
+    beta_counts: float
+    z: np.ndarray  # scaled state
+    u: float       # valve voltage, V
+    x_si: dict[str, float]
+    outputs: dict[str, float]
+    residual: float
+
+    @property
+    def dp(self) -> float:
+        return self.outputs["dp"]
+
+
+def beta_rad(beta_counts: float, params: ParameterSet) -> float:
+    return beta_counts * params.rad_per_count
+
+
+def stroke_range_counts(params: ParameterSet) -> tuple[float, float]:
+    """Arm angles (counts) at which the piston reaches 0 and ``stroke``."""
+    b = ca.SX.sym("b")
+    p, P = parameter_symbols()
+    xp = ca.Function("xp", [b, p], [arm.piston_position(b, P)])
+    pv = params.vector()
+    out = []
+    for target in (0.0, params["stroke"]):
+        g = ca.Function("g", [b, p], [xp(b, p) - target])
+        rf = ca.rootfinder("rf", "newton", g, {"abstol": 1e-14})
+        out.append(float(rf(beta_rad(params["beta_mid_counts"], params), pv)) / params.rad_per_count)
+    return tuple(sorted(out))
+
+
+def check_beta(beta_counts: float, params: ParameterSet, margin: float = 0.02) -> None:
+    """Refuse an angle outside the stroke (with a margin of ``margin`` x stroke at each end)."""
+    lo, hi = stroke_range_counts(params)
+    span = hi - lo
+    lo_ok, hi_ok = lo + margin * span, hi - margin * span
+    if not (lo_ok <= beta_counts <= hi_ok):
+        raise TrimError(
+            f"beta = {beta_counts:g} counts is outside the usable stroke [{lo_ok:.0f}, {hi_ok:.0f}] counts "
+            f"(the piston reaches its end stops at {lo:.0f} and {hi:.0f} counts)"
+        )
+
+
+def find_trim(beta_counts: float, params: ParameterSet | None = None, model: PlantModel | None = None,
+              tol: float = 1e-10) -> Trim:
+    """Solve for the steady state at ``beta_counts`` with a CasADi Newton rootfinder.
+
+    Raises
+    ------
+    TrimError
+        if ``beta_counts`` is outside the stroke or Newton does not converge to a physical point.
+    """
+    params = params or ParameterSet.paper()
+    model = model or build_plant(params.options)
+    check_beta(beta_counts, params)
+    nx = model.nx
+    beta = beta_rad(beta_counts, params)
+    pv = params.vector()
+
+    w = ca.SX.sym("w", nx - 1)  # [z[2:], u/u_max]
+    p = ca.SX.sym("p", len(pv))
+    umax = params["valve_u_max"]
+    z = ca.vertcat(beta, 0.0, w[: nx - 2])
+    u = w[nx - 2] * umax
+    res = model.f(z, u, p)[1:]
+    g = ca.Function("g", [w, p], [res])
+
+    # Guess: mean pressure halfway, difference from the static force balance.
+    xp = {n: i for i, n in enumerate(model.state_names)}
+    guess = np.zeros(nx - 1)
+    torque = float(ca.Function("t", [p], [arm.gravity_torque(beta, _named(p))])(pv))
+    r = float(ca.Function("r", [p], [arm.moment_arm(beta, _named(p))])(pv))
+    dp = torque / r / (0.5 * (params["A_a"] + params["A_b"]))
+    pm = 0.5 * (params["p_supply"] + params["p_atm"])
+    guess[xp["p_a"] - 2] = (pm + dp / 2) / model.scale[xp["p_a"]]
+    guess[xp["p_b"] - 2] = (pm - dp / 2) / model.scale[xp["p_b"]]
+    for name in ("T_a", "T_b"):
+        if name in xp:
+            guess[xp[name] - 2] = params["T_supply"] / model.scale[xp[name]]
+    try:
+        rf = ca.rootfinder("trim", "newton", g, {"abstol": tol, "max_iter": 100, "error_on_fail": True})
+        sol = np.asarray(rf(guess, pv)).ravel()
+    except RuntimeError as exc:
+        raise TrimError(
+            f"trim at beta = {beta_counts:g} counts did not converge (Newton: {str(exc).splitlines()[-1][:120]}); "
+            "check that p_supply can hold the arm against gravity (m_arm, l1) at this angle"
+        ) from None
+    zs = np.concatenate([[beta, 0.0], sol[: nx - 2]])
+    u0 = float(sol[nx - 2] * umax)
+    resid = float(np.max(np.abs(np.asarray(g(sol, pv)))))
+    outs = model.outputs(zs, u0, params)
+    if not (resid < 1e-6 and params["p_atm"] < outs["p_b"] < params["p_supply"]
+            and params["p_atm"] < outs["p_a"] < params["p_supply"] and abs(u0) < umax):
+        raise TrimError(
+            f"trim at beta = {beta_counts:g} counts gave no physical steady state "
+            f"(p_a = {outs['p_a']:.4g} Pa, p_b = {outs['p_b']:.4g} Pa, u0 = {u0:.3g} V): the supply "
+            "pressure cannot hold the arm against gravity here; raise p_supply or lower m_arm"
+        )
+    x_si = dict(zip(model.state_names, model.to_si(zs)))
+    return Trim(beta_counts, zs, u0, x_si, outs, resid)
+
+
+def _named(p):
+    from .parameters import PAPER_PARAMETERS
+
+    return {par.name: p[i] for i, par in enumerate(PAPER_PARAMETERS)}

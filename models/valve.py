@@ -1,0 +1,78 @@
+"""Four-way servovalve: spool opening, port areas and orifice mass flow.
+
+Orifice flow after Richer & Hurmuzlu (2000, eqs. 39-40), Sanville form, with upstream pressure
+``pu``, downstream ``pd`` and ratio ``r = pd/pu``:
+
+* choked (``r <= Pcr = 0.528``): ``mdot = Cf*A*C1*pu/sqrt(Tu)``;
+* subsonic: ``mdot = Cf*A*C2*pu/sqrt(Tu) * r**(1/k) * sqrt(1 - r**((k-1)/k))``.
+
+The paper's remark after eq. 6 ("supersonic flow occurs when the ratio ... is less than .528") is
+this switch. The subsonic formula is evaluated at ``max(r, Pcr)``, which is the choked value exactly
+(``C1 = C2*Pcr**(1/k)*sqrt(1-Pcr**((k-1)/k))``), so value and slope are continuous at ``Pcr``.
+
+Near ``r = 1`` the square root has an infinite slope; it is replaced by Modelica's ``regRoot``,
+``s/(s**2 + d**2)**(1/4)``, with ``d`` set from ``flow_reg_ratio``: the flow then goes to zero
+linearly (a laminar band) with a finite Jacobian, and the function is odd so reverse flow through
+an orifice is handled by swapping upstream and downstream.
+"""
+from __future__ import annotations
+
+import casadi as ca
+
+
+def critical_ratio(kappa):
+    """Critical pressure ratio ``(2/(k+1))**(k/(k-1))`` (0.528 for air)."""
+    return (2.0 / (kappa + 1.0)) ** (kappa / (kappa - 1.0))
+
+
+def flow_constants(R, kappa):
+    """``C1``, ``C2`` of Richer & Hurmuzlu eq. 40 in SI (0.0404, 0.1562 for air)."""
+    c1 = ca.sqrt(kappa / R * (2.0 / (kappa + 1.0)) ** ((kappa + 1.0) / (kappa - 1.0)))
+    c2 = ca.sqrt(2.0 * kappa / (R * (kappa - 1.0)))
+    return c1, c2
+
+
+def reg_root(s, delta):
+    """Smooth odd square root ``s/(s^2+delta^2)^(1/4)`` (Modelica ``regRoot``)."""
+    return s / (s * s + delta * delta) ** 0.25
+
+
+def flow_function(ratio, P):
+    """Dimensionless flow function ``psi(r)`` so that ``mdot = Cf*A*pu/sqrt(Tu)*psi(r)``.
+
+    ``psi`` is constant (choked) for ``r <= 0.528`` and falls to 0 at ``r = 1``.
+    """
+    k = P["kappa"]
+    _, c2 = flow_constants(P["R_gas"], k)
+    pcr = critical_ratio(k)
+    r = ca.fmax(ratio, pcr)
+    e = (k - 1.0) / k
+    # The regularisation width is the value of 1 - r**e where the laminar band starts.
+    delta = 1.0 - P["flow_reg_ratio"] ** e
+    return c2 * r ** (1.0 / k) * reg_root(1.0 - r ** e, delta)
+
+
+def orifice_flow(p1, p2, T1, T2, area, P):
+    """Mass flow from port 1 to port 2 through ``area`` (negative when it runs 2 -> 1), kg/s."""
+    fwd = P["Cf"] * area * p1 / ca.sqrt(T1) * flow_function(p2 / p1, P)
+    rev = P["Cf"] * area * p2 / ca.sqrt(T2) * flow_function(p1 / p2, P)
+    return ca.if_else(p1 >= p2, fwd, -rev)
+
+
+def spool_fraction(u, P):
+    """Spool opening as a fraction of full opening, saturated at +/-1 (``u`` in V)."""
+    return ca.fmin(ca.fmax(u / P["valve_u_max"], -1.0), 1.0)
+
+
+def port_areas(xi, P):
+    """Areas of the four metering edges S->A, A->E, S->B, B->E for spool fraction ``xi``.
+
+    Positive ``xi`` connects supply to A and B to exhaust. The underlap keeps all four edges open
+    by ``valve_underlap`` at null, which gives the null flow gains the linearisation needs.
+    """
+    amax, lap, leak = P["valve_area_max"], P["valve_underlap"], P["valve_leak_area"]
+    a_sa = amax * ca.fmax(xi + lap, 0.0) + leak
+    a_ae = amax * ca.fmax(-xi + lap, 0.0) + leak
+    a_sb = amax * ca.fmax(-xi + lap, 0.0) + leak
+    a_be = amax * ca.fmax(xi + lap, 0.0) + leak
+    return a_sa, a_ae, a_sb, a_be

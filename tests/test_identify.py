@@ -1,0 +1,97 @@
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controller import identify, load_columns
+from cosim.cli import main
+from _ctrl_helpers import closed_loop_lead
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture()
+def data_csv(tmp_path):
+    u, y, a, b = closed_loop_lead(1e-4, 0.02, 600, seed=1, truncate=False, dither=0.5)
+    p = tmp_path / "data.csv"
+    with open(p, "w") as fh:
+        fh.write("t,u_volts,y_counts\n")
+        for k in range(len(u)):
+            fh.write(f"{k / 91:.6f},{float(u[k])!r},{float(y[k])!r}\n")
+    return p, a, b
+
+
+def test_identify_api(data_csv):
+    p, a, b = data_csv
+    u, y = load_columns(p, "u_volts", "y_counts")
+    res = identify(u, y, 3, forgetting=0.98, lattice_nmax=4, P0=1e4)
+    np.testing.assert_allclose(np.r_[res.theta_a, res.theta_b], np.r_[a, b], rtol=1e-6)
+    assert res.theta_history.shape == (600, 6)
+    assert set(res.lattice_J) == {1, 2, 3, 4}
+    assert res.lattice_J[3] < 1e-10 * res.lattice_J[1]
+
+
+def test_cli_json_and_plot(data_csv, tmp_path, capsys):
+    p, a, b = data_csv
+    png = tmp_path / "fig.png"
+    rc = main(["identify", str(p), "--input", "u_volts", "--output", "y_counts", "--order", "3",
+               "--forgetting", "0.98", "--lattice", "4", "--json", "--plot", str(png)])
+    assert rc == 0
+    doc = json.loads(capsys.readouterr().out)
+    np.testing.assert_allclose(doc["theta"]["a"], a, rtol=1e-5)
+    assert set(doc["lattice_J"]) == {"1", "2", "3", "4"}
+    assert png.stat().st_size > 0 and (tmp_path / "fig_lattice.png").stat().st_size > 0
+    hist = np.loadtxt(doc["theta_history_file"], delimiter=",", skiprows=1)
+    assert hist.shape == (600, 7)
+    assert not [f for f in os.listdir(tmp_path) if f.startswith(".tmp_")]
+    rc = main(["identify", str(p), "--input", "u_volts", "--output", "y_counts", "--order", "2",
+               "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["theta_history_file"] is None and len(doc["theta_history"]) == 600
+    rc = main(["identify", str(p), "--input", "u_volts", "--output", "y_counts", "--order", "2"])
+    assert rc == 0 and "a_i" in capsys.readouterr().out
+
+
+def _bad(tmp_path, text):
+    p = tmp_path / "bad.csv"
+    p.write_text(text)
+    return str(p)
+
+
+@pytest.mark.parametrize("case,match", [
+    ("missing", "available columns: 'u', 'y'"),
+    ("nonnum", "row 3"),
+    ("few", "need at least 15"),
+    ("forget", "forgetting must be in"),
+    ("forget0", "forgetting must be in"),
+])
+def test_cli_bad_input(tmp_path, capsys, case, match):
+    good = "u,y\n" + "".join(f"{k % 3},{k}\n" for k in range(40))
+    args = ["--input", "u", "--output", "y", "--order", "2"]
+    if case == "missing":
+        path, args = _bad(tmp_path, good), ["--input", "volts", "--output", "y", "--order", "2"]
+    elif case == "nonnum":
+        path = _bad(tmp_path, "u,y\n1,2\n3,4\n5,abc\n")
+    elif case == "few":
+        path, args = _bad(tmp_path, "u,y\n" + "1,2\n" * 10), args[:-1] + ["3"]
+    elif case == "forget":
+        path, args = _bad(tmp_path, good), args + ["--forgetting", "1.5"]
+    else:
+        path, args = _bad(tmp_path, good), args + ["--forgetting", "0"]
+    rc = main(["identify", path] + args)
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert match in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_cli_subprocess_bad_input(tmp_path):
+    exe = ROOT / ".venv" / "bin" / "pneumo"
+    path = _bad(tmp_path, "u,y\n1,2\n")
+    proc = subprocess.run([str(exe), "identify", path, "--input", "u", "--output", "nope",
+                           "--order", "2"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr and "'nope' not found" in proc.stderr
