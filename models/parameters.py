@@ -92,10 +92,12 @@ def _p(name, value, unit, description, source, lo=-math.inf, hi=math.inf, lo_ope
 POS = dict(lo=0.0, lo_open=True)
 NONNEG = dict(lo=0.0)
 
-# Geometry (l2..l5, offset, stroke) was chosen by a small optimisation so that the cylinder spans
-# beta ~ -20..1180 counts with midstroke exactly at 600 counts and the moment arm r(beta) never falls
-# below 0.6 of its midstroke value; with the dead volumes below this gives tau(200)/tau(600) ~ 0.55
-# in the linearised full model, as the paper reports.
+# Geometry (l2..l5, stroke) was chosen by a small optimisation so that the cylinder spans
+# beta ~ -48..1160 counts with midstroke exactly at 600 counts and the moment arm r(beta) never falls
+# below 0.6 of its midstroke value; with the 1 mm dead lengths below, the linearised full model gives
+# tau(200)/tau(600) ~ 0.54, the paper's "about 55 percent". The arm is nearly balanced (l1, l3
+# small): with the lead's low DC gain an unbalanced arm would sag by hundreds of counts, whereas the
+# paper reports a modest "steady-state offset ... mainly due to gravity".
 PAPER_PARAMETERS: tuple[Parameter, ...] = (
     # --- gas and supply
     _p("R_gas", 287.05, "J/(kg.K)", "specific gas constant of air (the paper's 'R')", _RH2000, **POS),
@@ -141,15 +143,16 @@ PAPER_PARAMETERS: tuple[Parameter, ...] = (
     _p("stop_stiffness", 1.0e8, "N/m", "end-stop contact stiffness", "assumed: steel end cap", **POS),
     _p("stop_damping", 1.0e5, "N.s/m", "end-stop contact damping", "assumed: damping ratio ~0.4", **NONNEG),
     # --- arm (eq. 1)
-    _p("J", 0.15, "kg.m2", "arm inertia about the pivot O",
-       "assumed: 2 kg arm, centre of gravity at 0.25 m (m l1^2 = 0.125) plus its own inertia", **POS),
-    _p("m_arm", 2.0, "kg", "arm mass", "assumed", **NONNEG),
+    _p("J", 0.2, "kg.m2", "arm inertia about the pivot O",
+       "assumed: arm with payload, about 1.5 kg at 0.35 m", **POS),
+    _p("m_arm", 1.5, "kg", "arm mass", "assumed", **NONNEG),
     _p("g", 9.81, "m/s2", "gravitational acceleration", "standard", **NONNEG),
-    _p("l1", 0.25, "m", "pivot to centre of gravity (eq. 1)", "assumed", lo=-10, hi=10),
-    _p("l2", 0.0005, "m", "geometry offset l2 (eq. 1)", "chosen (see module)", lo=-10, hi=10),
-    _p("l3", 0.06174, "m", "geometry offset l3 (eq. 1)", "chosen (see module)", lo=-10, hi=10),
-    _p("l4", 0.10280, "m", "geometry offset l4 (eq. 1)", "chosen (see module)", lo=-10, hi=10),
-    _p("l5", 0.11780, "m", "geometry offset l5 (eq. 1)", "chosen (see module)", lo=-10, hi=10),
+    _p("l1", 0.02, "m", "pivot to centre of gravity along the arm (eq. 1)",
+       "assumed: arm counterbalanced so that gravity leaves the modest offset the paper reports", lo=-10, hi=10),
+    _p("l2", 0.06174, "m", "geometry offset l2 (eq. 1)", "chosen (see module)", lo=-10, hi=10),
+    _p("l3", 0.0005, "m", "geometry offset l3 (eq. 1; also the centre of gravity's offset across the arm)", "chosen (see module)", lo=-10, hi=10),
+    _p("l4", 0.11780, "m", "geometry offset l4 (eq. 1)", "chosen (see module)", lo=-10, hi=10),
+    _p("l5", -0.10280, "m", "geometry offset l5 (eq. 1)", "chosen (see module)", lo=-10, hi=10),
     _p("cyl_offset", 0.0, "m",
        "c in x_piston = c - y(beta); 0 means 'computed so that beta_mid is midstroke'",
        "derived", lo=-10, hi=10),

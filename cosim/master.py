@@ -1,0 +1,382 @@
+"""The co-simulation master: plant FMU at the fine rate, analog pressure loop at every fine step,
+digital controller at the controller rate (91 Hz).
+
+Timing (``T`` = controller period, ``h = T / fine_ratio``; controller instant ``j`` at ``t_j = j T``)
+-----------------------------------------------------------------------------------------------
+1. At ``t_j`` the master reads the plant outputs ``y(t_j)`` (returned by the FMU's last ``doStep``).
+   The encoder samples ``beta(t_j)`` and truncates it to whole counts (the paper's HCTL 2000).
+2. The controller computes ``u_j`` from ``beta_counts(t_j)`` and ``y_d(t_j)`` at once (the
+   paper's step (c) takes ~1 ms of the 11 ms period; it is idealised as instantaneous). With
+   ``sensor.delay = d`` the D/A outputs ``u_{j-d}`` instead (a computation delay of d samples).
+3. The D/A quantises to 12 bits and holds the voltage until ``t_{j+1}`` (zero-order hold); the
+   pressure command is ``dp_d = dp_gain * u``.
+4. Analog pressure loop (eq. 8), at every fine step ``k`` on ``[t_k, t_k + h)``: the valve voltage
+   ``v_k = sat(kp (dp_d - dp(t_k)))`` uses the pressure difference at the start of the step and is
+   held by the FMU over the step: a sample-and-hold of the analog loop, i.e. a delay of one fine
+   step (0.11 ms at 9.1 kHz, against a pressure-loop time constant of 3-15 ms).
+5. The RLS estimator inside the adaptive controller pairs ``y(t_j)`` with the regressor built
+   from ``y(t_{j-1}), ...`` and the controller's own outputs ``u_{j-1}, ...`` (eq. 14): the
+   one-sample delay of the ARMA model ``b_0 = 0`` (eq. 13) is the ZOH of step 3.
+
+Faults end the run with a message: an FMU call that fails or returns NaN, ``beta`` leaving the
+stroke, pressures outside ``[limits.p_min, limits.p_max]``. Everything recorded up to the fault is
+kept and written.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controller import (DAC, AdaptiveConfig, AdaptivePolePlacement, Delay, Encoder, LeadCompensator,
+                        MRACConfig, ModelReferenceAdaptive, design_lead)
+
+from .scenario import Scenario
+
+
+@dataclass
+class RunResult:
+    scenario: Scenario
+    recorder: object
+    status: str                 # "ok" or "fault"
+    message: str = ""
+    fault_time: float | None = None
+    wall_time: float = 0.0
+    sim_time: float = 0.0
+    profile: dict = field(default_factory=dict)
+    controller_status: dict = field(default_factory=dict)
+    design: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
+    offline: dict = field(default_factory=dict)
+
+
+class LeadOnly:
+    """The fixed lead compensator behind the controllers' ``step(t, y, y_ref)`` interface."""
+
+    def __init__(self, lead: LeadCompensator):
+        self.lead = lead
+        self.status = {}
+
+    def setup(self):
+        self.lead.reset()
+        return self
+
+    def step(self, t, y, y_ref):
+        return self.lead.step(y - y_ref)
+
+
+class Master:
+    """Configure with a :class:`~cosim.scenario.Scenario`, then :meth:`setup`, then :meth:`run`."""
+
+    def __init__(self, scenario: Scenario):
+        self.sc = scenario
+        self._ready = False
+
+    # ------------------------------------------------------------------ setup
+    def setup(self) -> "Master":
+        from models.parameters import ParameterSet
+
+        sc = self.sc
+        spec = sc.plant
+        self.design = {}
+        if spec.kind in ("builtin", "casadi"):
+            self.params = ParameterSet.paper().with_overrides(spec.parameters, **spec.options)
+        else:
+            self.params = None
+        self.plant, self.start_values = self._open_plant()
+        m = spec.mapping
+        self.valve_input = m.input_kind == "valve"
+        outs = [m.beta]
+        if self.valve_input:
+            if not m.dp:
+                raise ValueError("plant.mapping.dp: the analog pressure loop needs the pressure-difference output")
+            outs.append(m.dp)
+        self.i_pa = self.i_pb = None
+        for name in (m.p_a, m.p_b):
+            if name and name in self._available_outputs():
+                outs.append(name)
+        if m.p_a in outs:
+            self.i_pa = outs.index(m.p_a)
+        if m.p_b in outs:
+            self.i_pb = outs.index(m.p_b)
+        self.out_names = outs
+        self.controller = self._make_controller()
+        self._ready = True
+        return self
+
+    def _available_outputs(self) -> list[str]:
+        pl = self.plant
+        if hasattr(pl, "info"):
+            return list(pl.info["outputs"])
+        return list(pl.output_names)
+
+    def _open_plant(self):
+        spec = self.sc.plant
+        if spec.kind == "casadi":
+            from .plants import CasadiPlant
+
+            return CasadiPlant(self.params), self._trim_start()
+        from fmu.loader import FmuPlant
+
+        if spec.kind == "builtin":
+            from fmu.build import build_fmu
+            from models.parameters import ParameterSet
+
+            # Build with default values (cached per structure); set the overrides at run time.
+            path = build_fmu(spec.fmi_version, spec.fmu_kind, ParameterSet.paper().with_overrides(**spec.options))
+            plant = FmuPlant.open(path, instance_name="plant")
+            if spec.parameters:
+                plant.set_parameters(dict(spec.parameters))
+            return plant, self._trim_start()
+        plant = FmuPlant.open(spec.fmu, instance_name="plant")
+        if spec.parameters:
+            plant.set_parameters(dict(spec.parameters))
+        return plant, dict(spec.start)
+
+    def _trim_start(self) -> dict:
+        from models.trim import find_trim
+
+        tr = find_trim(self.sc.reference.nominal, self.params)
+        self.trim = tr
+        self.design["trim_u_V"] = tr.u
+        self.design["trim_dp_Pa"] = tr.dp
+        return dict(tr.x_si)
+
+    def _lead(self) -> LeadCompensator:
+        sc = self.sc
+        ld = sc.controller.lead
+        if ld.K is not None:
+            return LeadCompensator(ld.K, ld.z0, ld.p0, u_limit=sc.controller.u_limit)
+        J_hat, tau = ld.J_hat, ld.tau
+        if J_hat is None or tau is None:
+            if self.params is None:
+                raise ValueError(
+                    "controller.lead: for a third-party plant give K, z0, p0 or the design model "
+                    "J_hat [V s^2/count] and tau [s]")
+            from models.discretize import discretize
+            from models.linearize import linearize
+
+            p = self.params.with_overrides({"counts_per_rev": sc.sensor.counts_per_rev,
+                                            "control_rate": sc.rates.control_hz})
+            dis = discretize(linearize(sc.reference.nominal, p), sc.Ts)
+            J_hat = J_hat or dis.reduced.J_hat
+            tau = tau or dis.reduced.tau
+            self.design["reduced_arma"] = {"a": dis.reduced.arma()[0].tolist(), "b": dis.reduced.arma()[1].tolist()}
+        lead = design_lead(J_hat, tau, sc.Ts, crossover_hz=ld.crossover_hz,
+                           phase_margin_deg=ld.phase_margin_deg, u_limit=sc.controller.u_limit)
+        self.design.update({"J_hat": J_hat, "tau": tau, "lead": {"K": lead.K, "z0": lead.z0, "p0": lead.p0}})
+        return lead
+
+    def _make_controller(self):
+        c = self.sc.controller
+        lead = self._lead()
+        if c.kind == "lead":
+            return LeadOnly(lead).setup()
+        if c.kind == "adaptive":
+            cfg = AdaptiveConfig(n=c.order, forgetting=c.forgetting, P0=c.P0, dead_zone=c.dead_zone,
+                                 cov_max=c.cov_max, switch_time=c.switch_time, Ts=self.sc.Ts,
+                                 wn=c.poles.wn, zeta=c.poles.zeta, fast_pole=c.poles.fast,
+                                 u_limit=c.u_limit, lead=lead)
+            return AdaptivePolePlacement(cfg).setup()
+        cfg = MRACConfig(n=c.order, forgetting=c.forgetting, P0=c.P0, dead_zone=c.dead_zone,
+                         switch_time=c.switch_time, Ts=self.sc.Ts, wn=c.mrac_wn, zeta=c.mrac_zeta,
+                         u_limit=c.u_limit, lead=lead, zero_radius=c.zero_radius)
+        return ModelReferenceAdaptive(cfg).setup()
+
+    # ------------------------------------------------------------------ helpers
+    def reference(self, t: np.ndarray) -> np.ndarray:
+        """``y_d(t)`` in counts at the controller instants ``t``."""
+        ref = self.sc.reference
+        y = np.full_like(t, ref.nominal, dtype=float)
+        for c in ref.components:
+            on = t >= c.start if hasattr(c, "start") and c.kind != "ramp" else None
+            if c.kind == "sine":
+                y += np.where(on, c.amplitude * np.sin(2 * np.pi * c.frequency * (t - c.start) + c.phase), 0.0)
+            elif c.kind == "square":
+                y += np.where(on, c.amplitude * np.sign(np.sin(2 * np.pi * c.frequency * (t - c.start)) + 1e-300), 0.0)
+            elif c.kind == "step":
+                y += np.where(t >= c.time, c.amplitude, 0.0)
+            elif c.kind == "ramp":
+                y += c.slope * (np.clip(t, c.start, c.stop) - c.start)
+        return y
+
+    def _columns(self):
+        c = self.sc.controller
+        n = c.order if c.kind != "lead" else 0
+        cols = [("t_s", "s", "time"), ("ref_counts", "counts", "desired position y_d"),
+                ("beta_counts", "counts", "encoder reading (truncated)"), ("beta_rad", "rad", "arm angle"),
+                ("u_ctrl_V", "V", "controller output before the D/A"), ("u_dac_V", "V", "D/A output held (ZOH)"),
+                ("dp_cmd_Pa", "Pa", "pressure-difference command dp_d"), ("dp_Pa", "Pa", "pressure difference"),
+                ("p_a_Pa", "Pa", "pressure in chamber A"), ("p_b_Pa", "Pa", "pressure in chamber B"),
+                ("v_valve_V", "V", "valve voltage from the analog loop (last fine step)")]
+        cols += [(f"theta_a{i+1}", "1", f"estimate a{i+1}") for i in range(n)]
+        cols += [(f"theta_b{i+1}", "counts/V", f"estimate b{i+1}") for i in range(n)]
+        cols += [(f"l{i}", "1", f"compensator L coefficient {i}") for i in range(max(n, 2))]
+        cols += [(f"p{i}", "V/count", f"compensator P coefficient {i}") for i in range(max(n, 2))]
+        cols += [("P_trace", "1", "trace of the RLS covariance"), ("adapting", "1", "1 after the switch time")]
+        return cols, n
+
+    # ------------------------------------------------------------------ run
+    def run(self, progress: bool = False, profile: bool = False) -> RunResult:
+        if not self._ready:
+            self.setup()
+        from .recorder import Recorder
+
+        sc = self.sc
+        Ts = sc.Ts
+        N = sc.rates.fine_ratio
+        h = Ts / N
+        n_ctrl = int(round(sc.duration / Ts))
+        tj = np.arange(n_ctrl + 1) * Ts
+        yref = self.reference(tj)
+        cols, n = self._columns()
+        dec = sc.outputs.decimation
+        rec = Recorder(cols, n_ctrl // dec + 2)
+        ctrl = self.controller
+        adaptive = n > 0
+        ncoef = max(n, 2)
+
+        sensor = sc.sensor
+        enc = Encoder(sensor.counts_per_rev, sensor.encoder_mode)
+        q = enc.resolution_rad
+        dac = DAC(sensor.dac_bits, -sensor.dac_range, sensor.dac_range)
+        delay = Delay(sensor.delay) if sensor.delay else None
+        rng = np.random.default_rng(sc.seed)
+        noise = sc.noise_counts * q * rng.standard_normal(n_ctrl + 1) if sc.noise_counts else None
+
+        params = self.params
+        kp = sc.analog.kp or (params["kp"] if params else None)
+        G = sc.analog.dp_gain or (params["dp_command_gain"] if params else None)
+        if self.valve_input and (kp is None or G is None):
+            raise ValueError("analog.kp and analog.dp_gain: set both for a third-party valve-input plant")
+        vs = sc.analog.v_sat
+        beta_scale = 1.0 if sc.plant.mapping.beta_unit == "rad" else q
+        lo, hi = self._stroke_limits()
+        p_min = sc.limits.p_min
+        p_max = sc.limits.p_max or (1.2 * params["p_supply"] if params else math.inf)
+
+        plant = self.plant
+        status, message, fault_t = "ok", "", None
+        prof = {"plant_s": 0.0, "controller_s": 0.0}
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=n_ctrl, desc=sc.name, unit="T", leave=False, mininterval=0.5)
+        wall0 = time.perf_counter()
+        try:
+            plant.setup(start_time=0.0, start_values=self.start_values)
+            io = plant.bind([sc.plant.mapping.input], self.out_names)
+            y = np.array(io.read(), dtype=float)
+        except Exception as exc:  # noqa: BLE001 - any FMU failure ends the run with its message
+            plant.close()
+            raise ValueError(f"plant set-up failed: {exc}") from None
+        i_dp = 1 if self.valve_input else None
+        i_pa, i_pb = self.i_pa, self.i_pb
+        v = 0.0
+        perf = time.perf_counter
+        step = io.step
+        j = 0
+        try:
+            for j in range(n_ctrl + 1):
+                t = j * Ts
+                beta = y[0] * beta_scale
+                if not math.isfinite(beta):
+                    raise _Fault(f"plant output '{sc.plant.mapping.beta}' is not finite", t)
+                counts = math.floor((beta + (noise[j] if noise is not None else 0.0)) / q) \
+                    if sensor.encoder_mode == "truncate" else round((beta + (noise[j] if noise is not None else 0.0)) / q)
+                if profile:
+                    c0 = perf()
+                u = ctrl.step(t, counts, yref[j])
+                if profile:
+                    prof["controller_s"] += perf() - c0
+                u_out = delay.step(u) if delay else u
+                u_dac = dac.quantize(u_out)
+                dp_d = G * u_dac if self.valve_input else 0.0
+                if j % dec == 0:
+                    pa = y[i_pa] if i_pa is not None else math.nan
+                    pb = y[i_pb] if i_pb is not None else math.nan
+                    dp = y[i_dp] if i_dp is not None else pa - pb
+                    row = [t, yref[j], counts, beta, u, u_dac, dp_d, dp, pa, pb, v]
+                    if adaptive:
+                        row += list(ctrl.theta)
+                        lc = list(ctrl.l)[:ncoef]
+                        pc = list(ctrl.p)[:ncoef]
+                        row += lc + [math.nan] * (ncoef - len(lc)) + pc + [math.nan] * (ncoef - len(pc))
+                        row += [ctrl.P_trace, float(ctrl.status.get("adapting", False))]
+                    else:
+                        lc, pc = list(ctrl.lead.l), list(ctrl.lead.p)
+                        row += lc + [math.nan] * (ncoef - len(lc)) + pc + [math.nan] * (ncoef - len(pc))
+                        row += [math.nan, 0.0]
+                    rec.add(row)
+                self._check_limits(t, counts, lo, hi, y, i_pa, i_pb, p_min, p_max)
+                if j == n_ctrl:
+                    break
+                if profile:
+                    c0 = perf()
+                try:
+                    if self.valve_input:
+                        for _ in range(N):
+                            v = kp * (dp_d - y[1])
+                            if v > vs:
+                                v = vs
+                            elif v < -vs:
+                                v = -vs
+                            y = step(h, (v,))
+                    else:
+                        v = u_dac
+                        for _ in range(N):
+                            y = step(h, (v,))
+                except _Fault:
+                    raise
+                except Exception as exc:  # noqa: BLE001 - FMU error status: end the run, keep results
+                    raise _Fault(f"plant step failed: {exc}", t) from None
+                if profile:
+                    prof["plant_s"] += perf() - c0
+                if bar is not None and j % 91 == 0:
+                    bar.update(91)
+        except _Fault as f:
+            status, message, fault_t = "fault", f.message, f.t
+        except KeyboardInterrupt:
+            status, message, fault_t = "interrupted", "interrupted by the user", j * Ts
+        finally:
+            wall = time.perf_counter() - wall0
+            if bar is not None:
+                bar.close()
+            try:
+                plant.close()
+            except Exception:  # noqa: BLE001
+                pass
+        prof["total_s"] = wall
+        prof["other_s"] = wall - prof["plant_s"] - prof["controller_s"]
+        return RunResult(sc, rec, status, message, fault_t, wall, min(j, n_ctrl) * Ts, prof if profile else {},
+                         dict(getattr(ctrl, "status", {})), self.design, sc.nyquist_warnings())
+
+    def _stroke_limits(self):
+        sc = self.sc
+        if sc.plant.stroke_counts is not None:
+            return sc.plant.stroke_counts
+        if self.params is not None:
+            from models.trim import stroke_range_counts
+
+            return stroke_range_counts(self.params)
+        return (-math.inf, math.inf)
+
+    @staticmethod
+    def _check_limits(t, counts, lo, hi, y, i_pa, i_pb, p_min, p_max):
+        if not (lo <= counts <= hi):
+            raise _Fault(f"unstable: beta = {counts} counts left the stroke [{lo:.0f}, {hi:.0f}] counts", t)
+        for i, name in ((i_pa, "p_a"), (i_pb, "p_b")):
+            if i is not None:
+                p = y[i]
+                if not (p_min <= p <= p_max):
+                    raise _Fault(f"{name} = {p:.4g} Pa is outside the physical limits [{p_min:.3g}, {p_max:.3g}] Pa", t)
+
+
+class _Fault(Exception):
+    def __init__(self, message: str, t: float):
+        super().__init__(message)
+        self.message = message
+        self.t = t

@@ -1,0 +1,41 @@
+"""Decimated signal recorder with named, unit-bearing columns, written atomically as CSV."""
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+from models.atomic import atomic_write_text
+
+
+class Recorder:
+    """Preallocated columns; ``add(row)`` appends one sample, ``frame()`` trims to what was filled.
+
+    Column names carry their unit as a suffix (``beta_counts``, ``p_a_Pa``), and :attr:`units`
+    maps each name to its unit for ``summary.json``.
+    """
+
+    def __init__(self, columns: list[tuple[str, str, str]], capacity: int):
+        self.names = [c[0] for c in columns]
+        self.units = {c[0]: c[1] for c in columns}
+        self.descriptions = {c[0]: c[2] for c in columns}
+        self.data = np.full((max(capacity, 1), len(columns)), np.nan)
+        self.n = 0
+
+    def add(self, row) -> None:
+        if self.n == len(self.data):
+            self.data = np.vstack([self.data, np.full_like(self.data, np.nan)])
+        self.data[self.n] = row
+        self.n += 1
+
+    def column(self, name: str) -> np.ndarray:
+        return self.data[: self.n, self.names.index(name)]
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.names
+
+    def write_csv(self, path) -> None:
+        buf = io.StringIO()
+        buf.write(",".join(self.names) + "\n")
+        np.savetxt(buf, self.data[: self.n], delimiter=",", fmt="%.10g")
+        atomic_write_text(path, buf.getvalue())

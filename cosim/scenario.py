@@ -1,0 +1,279 @@
+"""Scenario files: what to simulate, with which plant, controller, rates and outputs.
+
+A scenario is a TOML document validated by the pydantic models below. Unknown keys and wrong
+types are refused with the key's path in the message (``controller.order: ...``). Built-in
+scenarios live in ``cosim/scenarios/*.toml`` and are run by name (``pneumo run paper-fig7``).
+
+Example::
+
+    name = "my-run"
+    duration = 20.0
+    seed = 1
+    [plant]
+    kind = "builtin"            # our CS FMU; or "fmu" with path and mapping; or "casadi"
+    [plant.parameters]
+    p_supply = 7.0e5
+    [reference]
+    nominal = 600               # counts
+    [[reference.components]]
+    kind = "sine"
+    amplitude = 50              # counts
+    frequency = 0.5             # Hz
+    [controller]
+    kind = "adaptive"           # "lead", "adaptive" (pole placement) or "mrac"
+    order = 2
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+import warnings
+from pathlib import Path
+from typing import Annotated, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+SCENARIO_DIR = Path(__file__).with_name("scenarios")
+
+
+class ScenarioError(ValueError):
+    """A scenario file or name is invalid; the message names the key and the fix."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+class Mapping(_Strict):
+    """Names of the plant FMU's variables the master uses.
+
+    ``input`` is driven by the master. With ``input_kind = "valve"`` it is the valve voltage and
+    the master closes the analog pressure loop on output ``dp``; with ``"command"`` it is the D/A
+    voltage itself (a plant that contains its own pressure loop, as the section-5 model does).
+    """
+
+    input: str = "u_valve"
+    input_kind: Literal["valve", "command"] = "valve"
+    beta: str = "beta"
+    beta_unit: Literal["rad", "counts"] = "rad"
+    dp: str | None = "dp"
+    p_a: str | None = "p_a"
+    p_b: str | None = "p_b"
+
+
+class PlantSpec(_Strict):
+    kind: Literal["builtin", "fmu", "casadi"] = "builtin"
+    fmu: str | None = Field(None, description="path to the FMU when kind = 'fmu'")
+    fmi_version: Literal[2, 3] = 2
+    fmu_kind: Literal["cs", "me"] = "cs"
+    parameters: dict[str, float] = Field(default_factory=dict)
+    options: dict[str, Union[str, int, float]] = Field(default_factory=dict)
+    start: dict[str, float] = Field(default_factory=dict,
+                                    description="start values by FMU variable name (third-party FMUs)")
+    mapping: Mapping = Field(default_factory=Mapping)
+    stroke_counts: tuple[float, float] | None = Field(
+        None, description="allowed beta range [counts]; default: the built-in plant's stroke")
+
+    @model_validator(mode="after")
+    def _fmu_needs_path(self):
+        if self.kind == "fmu" and not self.fmu:
+            raise ValueError("plant.fmu: give the path of the FMU when plant.kind = 'fmu'")
+        return self
+
+
+class Sine(_Strict):
+    kind: Literal["sine"]
+    amplitude: float
+    frequency: float = Field(gt=0)
+    phase: float = 0.0  # rad
+    start: float = 0.0
+
+
+class Step(_Strict):
+    kind: Literal["step"]
+    amplitude: float
+    time: float = 0.0
+
+
+class Ramp(_Strict):
+    kind: Literal["ramp"]
+    slope: float  # counts/s
+    start: float = 0.0
+    stop: float = math.inf
+
+
+class Square(_Strict):
+    kind: Literal["square"]
+    amplitude: float
+    frequency: float = Field(gt=0)
+    start: float = 0.0
+
+
+Component = Annotated[Union[Sine, Step, Ramp, Square], Field(discriminator="kind")]
+
+
+class Reference(_Strict):
+    """Desired position ``y_d(t)`` in counts: ``nominal`` plus a sum of components."""
+
+    nominal: float = 600.0
+    components: list[Component] = Field(default_factory=list)
+
+
+class Poles(_Strict):
+    wn: float = Field(2 * math.pi * 2.0, gt=0, description="dominant pair natural frequency [rad/s]")
+    zeta: float = Field(0.7, gt=0)
+    fast: list[float] | None = Field(None, description="remaining real z-plane poles")
+
+
+class Lead(_Strict):
+    crossover_hz: float = Field(2.0, gt=0)
+    phase_margin_deg: float = Field(45.0, gt=0, lt=90)
+    K: float | None = None
+    z0: float | None = None
+    p0: float | None = None
+    J_hat: float | None = Field(None, gt=0, description="design model for third-party plants [V s^2/count]")
+    tau: float | None = Field(None, gt=0, description="design model for third-party plants [s]")
+
+    @model_validator(mode="after")
+    def _all_or_none(self):
+        given = [v is not None for v in (self.K, self.z0, self.p0)]
+        if any(given) and not all(given):
+            raise ValueError("controller.lead: give all of K, z0, p0 or none of them")
+        return self
+
+
+class ControllerSpec(_Strict):
+    kind: Literal["lead", "adaptive", "mrac"] = "adaptive"
+    order: int = Field(2, ge=1, le=8)
+    forgetting: float = Field(0.98, gt=0, le=1)
+    P0: float = Field(1e4, gt=0)
+    dead_zone: float = Field(0.0, ge=0, description="RLS dead zone [counts]")
+    cov_max: float | None = Field(None, gt=0)
+    switch_time: float = Field(5.0, ge=0)
+    u_limit: float = Field(10.0, gt=0)
+    poles: Poles = Field(default_factory=Poles)
+    lead: Lead = Field(default_factory=Lead)
+    mrac_wn: float = Field(2 * math.pi * 1.0, gt=0)
+    mrac_zeta: float = Field(0.8, gt=0)
+    zero_radius: float = Field(0.95, gt=0, lt=1)
+    theta0_from_model: bool = Field(
+        False, description="start RLS from the built-in plant's reduced model of order 'order' (n=2: none)")
+
+
+class Rates(_Strict):
+    control_hz: float = Field(91.0, gt=0)
+    fine_ratio: int = Field(100, ge=1, description="fine (analog-loop) steps per controller period")
+
+
+class Sensor(_Strict):
+    counts_per_rev: int = Field(4000, gt=0)
+    encoder_mode: Literal["truncate", "round"] = "truncate"
+    dac_bits: int = Field(12, ge=1, le=24)
+    dac_range: float = Field(10.0, gt=0, description="D/A output range is +/- dac_range [V]")
+    delay: int = Field(0, ge=0, le=5, description="computation delay in controller samples")
+
+
+class Analog(_Strict):
+    kp: float | None = Field(None, gt=0, description="pressure-loop gain [V/Pa]; default: plant parameter kp")
+    dp_gain: float | None = Field(None, gt=0, description="Pa per D/A volt; default: dp_command_gain")
+    v_sat: float = Field(10.0, gt=0, description="valve voltage limit [V]")
+
+
+class Limits(_Strict):
+    p_min: float = Field(2.0e4, description="pressures below this [Pa] end the run")
+    p_max: float | None = Field(None, description="pressures above this [Pa] end the run; default 1.2 p_supply")
+
+
+class Outputs(_Strict):
+    decimation: int = Field(1, ge=1, description="record every n-th controller sample")
+    plots: bool = True
+    lattice_nmax: int = Field(0, ge=0, le=10, description="offline lattice J_N up to this order (0: off)")
+    lattice_step: int = Field(300, ge=1, description="time step at which J_N is reported (Fig. 5)")
+    identify_order: int = Field(0, ge=0, le=8, description="offline RLS over the run's data (Fig. 4); 0: off")
+    identify_start: float = Field(0.0, ge=0, description="time from which data enter the offline fits [s]")
+
+
+class Scenario(_Strict):
+    name: str = "scenario"
+    description: str = ""
+    duration: float = Field(10.0, gt=0)
+    seed: int = 0
+    noise_counts: float = Field(0.0, ge=0, description="extra white sensor noise std [counts] (seeded)")
+    figure: Literal["none", "fig3", "fig5", "fig6"] = "none"
+    plant: PlantSpec = Field(default_factory=PlantSpec)
+    reference: Reference = Field(default_factory=Reference)
+    controller: ControllerSpec = Field(default_factory=ControllerSpec)
+    rates: Rates = Field(default_factory=Rates)
+    sensor: Sensor = Field(default_factory=Sensor)
+    analog: Analog = Field(default_factory=Analog)
+    limits: Limits = Field(default_factory=Limits)
+    outputs: Outputs = Field(default_factory=Outputs)
+
+    @property
+    def Ts(self) -> float:
+        return 1.0 / self.rates.control_hz
+
+    def nyquist_warnings(self) -> list[str]:
+        """Reference components at or above the controller's Nyquist frequency.
+
+        The reference is sampled at the controller instants only, so such a component is seen as
+        its alias (the paper's 50 Hz at 91 Hz sampling is indistinguishable from -41 Hz).
+        """
+        fny = 0.5 * self.rates.control_hz
+        out = []
+        for c in self.reference.components:
+            f = getattr(c, "frequency", None)
+            if f is not None and f >= fny:
+                alias = abs(f - self.rates.control_hz * round(f / self.rates.control_hz))
+                out.append(
+                    f"reference component at {f:g} Hz is above the Nyquist limit {fny:g} Hz of "
+                    f"{self.rates.control_hz:g} Hz sampling: the controller sees it as {alias:g} Hz"
+                )
+        return out
+
+
+def _format_errors(exc: ValidationError, origin: str) -> str:
+    lines = []
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err["loc"] if not (isinstance(p, str) and p in ("sine", "step", "ramp", "square")))
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key (check the spelling; see cosim/scenario.py for the keys)"
+        lines.append(f"{loc or '(top level)'}: {msg}")
+    return f"{origin}: invalid scenario:\n  " + "\n  ".join(lines)
+
+
+def scenario_from_dict(doc: dict, origin: str = "scenario") -> Scenario:
+    try:
+        sc = Scenario.model_validate(doc)
+    except ValidationError as exc:
+        raise ScenarioError(_format_errors(exc, origin)) from None
+    return sc
+
+
+def builtin_names() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def load_scenario(name_or_path: str) -> Scenario:
+    """A built-in scenario by name, or a scenario TOML file."""
+    path = Path(name_or_path)
+    if not path.suffix and (SCENARIO_DIR / f"{name_or_path}.toml").exists():
+        path = SCENARIO_DIR / f"{name_or_path}.toml"
+    if not path.exists():
+        raise ScenarioError(
+            f"'{name_or_path}' is neither a scenario file nor a built-in scenario "
+            f"(built-ins: {', '.join(builtin_names())}; list them with 'pneumo scenarios')"
+        )
+    try:
+        with path.open("rb") as fh:
+            doc = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    sc = scenario_from_dict(doc, origin=str(path))
+    if sc.plant.kind == "fmu" and not Path(sc.plant.fmu).is_absolute():
+        # relative FMU paths are relative to the scenario file
+        sc.plant.fmu = str((path.parent / sc.plant.fmu).resolve())
+    for w in sc.nyquist_warnings():
+        warnings.warn(w, stacklevel=2)
+    return sc
