@@ -70,8 +70,11 @@ class LeadOnly:
 class Master:
     """Configure with a :class:`~cosim.scenario.Scenario`, then :meth:`setup`, then :meth:`run`."""
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario: Scenario, plant=None):
+        """``plant``: an already opened plant object (uniform interface) to use instead of the
+        scenario's ``[plant]`` (tests, embedding); its start values come from ``plant.start``."""
         self.sc = scenario
+        self._given_plant = plant
         self._ready = False
 
     # ------------------------------------------------------------------ setup
@@ -114,6 +117,8 @@ class Master:
 
     def _open_plant(self):
         spec = self.sc.plant
+        if self._given_plant is not None:
+            return self._given_plant, dict(spec.start)
         if spec.kind == "casadi":
             from .plants import CasadiPlant
 
@@ -302,14 +307,10 @@ class Master:
                     row = [t, yref[j], counts, beta, u, u_dac, dp_d, dp, pa, pb, v]
                     if adaptive:
                         row += list(ctrl.theta)
-                        lc = list(ctrl.l)[:ncoef]
-                        pc = list(ctrl.p)[:ncoef]
-                        row += lc + [math.nan] * (ncoef - len(lc)) + pc + [math.nan] * (ncoef - len(pc))
-                        row += [ctrl.P_trace, float(ctrl.status.get("adapting", False))]
-                    else:
-                        lc, pc = list(ctrl.lead.l), list(ctrl.lead.p)
-                        row += lc + [math.nan] * (ncoef - len(lc)) + pc + [math.nan] * (ncoef - len(pc))
-                        row += [math.nan, 0.0]
+                    lc = list(getattr(ctrl, "l", getattr(getattr(ctrl, "lead", None), "l", [])))[:ncoef]
+                    pc = list(getattr(ctrl, "p", getattr(getattr(ctrl, "lead", None), "p", [])))[:ncoef]
+                    row += lc + [math.nan] * (ncoef - len(lc)) + pc + [math.nan] * (ncoef - len(pc))
+                    row += [getattr(ctrl, "P_trace", math.nan), float(ctrl.status.get("adapting", False))]
                     rec.add(row)
                 self._check_limits(t, counts, lo, hi, y, i_pa, i_pb, p_min, p_max)
                 if j == n_ctrl:

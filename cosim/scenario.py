@@ -200,6 +200,8 @@ class Scenario(_Strict):
     seed: int = 0
     noise_counts: float = Field(0.0, ge=0, description="extra white sensor noise std [counts] (seeded)")
     figure: Literal["none", "fig3", "fig5", "fig6"] = "none"
+    compare_nominal: list[float] = Field(
+        default_factory=list, description="also run at these nominal angles [counts] (Fig. 5 compares two)")
     plant: PlantSpec = Field(default_factory=PlantSpec)
     reference: Reference = Field(default_factory=Reference)
     controller: ControllerSpec = Field(default_factory=ControllerSpec)

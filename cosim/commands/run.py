@@ -1,0 +1,52 @@
+"""``pneumo run NAME|FILE --out DIR``: run a scenario (built-in name or TOML file)."""
+from __future__ import annotations
+
+import sys
+import warnings
+from pathlib import Path
+
+PAPER_SCENARIOS = ["paper-fig3", "paper-fig4", "paper-fig5", "paper-fig6", "paper-fig7",
+                   "paper-order3", "paper-mrac"]
+
+
+def register(sub) -> None:
+    p = sub.add_parser("run", help="run a co-simulation scenario (built-in name or TOML file)",
+                       description="Run a scenario; write results.csv, summary.json and plots to --out.")
+    p.add_argument("scenario", help="built-in name (see 'pneumo scenarios') or a scenario TOML file")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from cosim.runner import run_scenario, summary_line
+    from cosim.scenario import load_scenario
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sc = load_scenario(args.scenario)
+    for w in caught:
+        print(f"warning: {w.message}", file=sys.stderr)
+    summary = run_scenario(sc, args.out, progress=not args.no_progress and sc.duration > 3.0)
+    print(summary_line(summary))
+    print(f"results in {Path(args.out).resolve()}")
+    return 0 if summary["status"] == "ok" else 1
+
+
+def run_builtin_scenarios(out: Path, quick: bool = False) -> int:
+    """The README's main job: every paper scenario into ``out/<name>``."""
+    from cosim.runner import run_scenario, summary_line
+    from cosim.scenario import load_scenario
+
+    worst = 0
+    for name in PAPER_SCENARIOS:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sc = load_scenario(name)
+        if quick:
+            sc.duration = min(sc.duration, 8.0)
+        summary = run_scenario(sc, out / name, progress=sys.stderr.isatty())
+        print(summary_line(summary))
+        worst = max(worst, 0 if summary["status"] == "ok" else 1)
+    print(f"plots and results under {out.resolve()}/<scenario>/ (tracking.png, summary.json, results.csv, ...)")
+    return worst

@@ -1,0 +1,100 @@
+"""Figures laid out like the paper's (Fig. 3-7), written atomically as PNG."""
+from __future__ import annotations
+
+import numpy as np
+
+from models.atomic import save_figure
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_tracking(rec, path, title: str, switch_time: float | None = None) -> None:
+    """Fig. 6/7 layout: desired position (bold) and output; below, controller output and pressures."""
+    plt = _plt()
+    t = rec.column("t_s")
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True, gridspec_kw={"height_ratios": [2, 1, 1]})
+    ax = axes[0]
+    ax.plot(t, rec.column("ref_counts"), "k", lw=2.2, label="desired")
+    ax.plot(t, rec.column("beta_counts"), "C0", lw=1.0, label="output")
+    ax.set_ylabel("beta [counts]")
+    ax.set_title(title)
+    ax.legend(loc="upper right")
+    axes[1].plot(t, rec.column("u_dac_V"), "C1", lw=0.8)
+    axes[1].set_ylabel("u [V]")
+    axes[2].plot(t, rec.column("dp_Pa") / 1e5, "C2", lw=0.8, label="p_a - p_b")
+    axes[2].plot(t, rec.column("dp_cmd_Pa") / 1e5, "C3", lw=0.6, alpha=0.7, label="command")
+    axes[2].set_ylabel("dp [bar]")
+    axes[2].set_xlabel("time [s]")
+    axes[2].legend(loc="upper right")
+    for a in axes:
+        a.grid(True, alpha=0.4)
+        if switch_time is not None and switch_time <= t[-1]:
+            a.axvline(switch_time, color="0.5", ls="--", lw=0.8)
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+def plot_io(rec, path, title: str, n_samples: int | None = None) -> None:
+    """Fig. 3 layout: input (compensator output, upper) and output (lower) against time step."""
+    plt = _plt()
+    u = rec.column("u_ctrl_V")
+    y = rec.column("beta_counts")
+    k = np.arange(len(u))
+    if n_samples:
+        u, y, k = u[:n_samples], y[:n_samples], k[:n_samples]
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    a1.plot(k, u, "k", lw=0.8)
+    a1.set_ylabel("input u [V]")
+    a1.set_title(title)
+    a2.plot(k, y, "k", lw=0.8)
+    a2.set_ylabel("output [counts]")
+    a2.set_xlabel("time step")
+    for a in (a1, a2):
+        a.grid(True, alpha=0.4)
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+def plot_estimates(rec, path, order: int, title: str) -> None:
+    """Online estimates a_i, b_i and the covariance trace against time."""
+    plt = _plt()
+    t = rec.column("t_s")
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    for i in range(order):
+        axes[0].plot(t, rec.column(f"theta_a{i+1}"), label=f"a{i+1}")
+        axes[1].plot(t, rec.column(f"theta_b{i+1}"), label=f"b{i+1}")
+    axes[2].semilogy(t, np.abs(rec.column("P_trace")) + 1e-300)
+    axes[0].set_title(title)
+    axes[0].set_ylabel("a_i")
+    axes[1].set_ylabel("b_i [counts/V]")
+    axes[2].set_ylabel("trace P")
+    axes[2].set_xlabel("time [s]")
+    for a in axes[:2]:
+        a.legend(loc="upper right", ncol=order)
+    for a in axes:
+        a.grid(True, alpha=0.4)
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+def plot_lattice_compare(curves: dict, path, title: str) -> None:
+    """Fig. 5 layout: J_N against model order, one panel per nominal position."""
+    plt = _plt()
+    fig, axes = plt.subplots(len(curves), 1, figsize=(5.5, 3.2 * len(curves)), squeeze=False)
+    for ax, (label, J) in zip(axes[:, 0], curves.items()):
+        orders = sorted(int(k) for k in J)
+        ax.plot(orders, [J[str(m)] if str(m) in J else J[m] for m in orders], "ko-")
+        ax.set_yscale("log")
+        ax.set_ylabel("J_N")
+        ax.set_title(f"{title}: {label}")
+        ax.grid(True, alpha=0.4)
+    axes[-1, 0].set_xlabel("model order")
+    save_figure(fig, path)
+    plt.close(fig)

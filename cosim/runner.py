@@ -1,0 +1,140 @@
+"""Run a scenario into a folder: ``results.csv``, ``summary.json`` and the figures.
+
+Everything is written atomically and in this order: results first (so a failing plot never loses
+them), then the summary, then the plots. A fault inside the run (FMU error, instability) still
+writes all three, with ``summary.json`` saying what happened and when.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from models.atomic import atomic_write_json
+
+from .master import Master
+from .scenario import Scenario
+from .summary import compute_summary
+
+
+def run_to_dir(sc: Scenario, out_dir, progress: bool = False, plots: bool | None = None,
+               profile: bool = False) -> dict:
+    """Run ``sc`` and write its outputs to ``out_dir``; returns the summary dict."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    result = Master(sc).setup().run(progress=progress, profile=profile)
+    result.recorder.write_csv(out / "results.csv")
+    result.offline = offline_analysis(result)
+    summary = compute_summary(result)
+    if profile:
+        summary["profile"] = result.profile
+    atomic_write_json(out / "summary.json", summary)
+    if plots if plots is not None else sc.outputs.plots:
+        summary["plots"] = write_plots(result, out)
+        atomic_write_json(out / "summary.json", summary)
+    return summary
+
+
+def offline_analysis(result) -> dict:
+    """Offline RLS (Fig. 4) and lattice J_N (Fig. 5) over the run's own (u, y) data."""
+    sc = result.scenario
+    o = sc.outputs
+    if not (o.identify_order or o.lattice_nmax):
+        return {}
+    from controller import identify
+
+    rec = result.recorder
+    t = rec.column("t_s")
+    keep = t >= o.identify_start
+    # Deviation variables about the window's mean: the ARMA model (eq. 13) has no constant term,
+    # and pre-windowing would otherwise charge the jump from 0 to ~600 counts to J_N.
+    u = rec.column("u_ctrl_V")[keep]
+    y = rec.column("beta_counts")[keep]
+    u = u - np.mean(u)
+    y = y - np.mean(y)
+    out = {}
+    try:
+        if o.identify_order:
+            res = identify(u, y, o.identify_order, forgetting=sc.controller.forgetting)
+            out["identify"] = {"order": o.identify_order, "theta_a": res.theta_a.tolist(),
+                               "theta_b": res.theta_b.tolist(), "_result": res}
+        if o.lattice_nmax:
+            k = min(o.lattice_step, len(u))
+            lat = identify(u[:k], y[:k], 1, lattice_nmax=o.lattice_nmax)
+            out["lattice_J"] = {str(m): float(v) for m, v in lat.lattice_J.items()}
+            out["lattice_step"] = k
+    except ValueError as exc:
+        out["error"] = str(exc)
+    return out
+
+
+def write_plots(result, out: Path) -> list[str]:
+    from . import plots
+
+    sc = result.scenario
+    rec = result.recorder
+    written = []
+    if rec.n < 2:
+        return written
+    sw = sc.controller.switch_time if sc.controller.kind != "lead" else None
+    title = f"{sc.name}: nominal beta = {sc.reference.nominal:g} counts"
+    p = out / "tracking.png"
+    plots.plot_tracking(rec, p, title, sw)
+    written.append(p.name)
+    if sc.figure == "fig3" or sc.controller.kind == "lead":
+        p = out / "input_output.png"
+        plots.plot_io(rec, p, f"{sc.name}: input (upper) and output (lower)")
+        written.append(p.name)
+    if sc.controller.kind != "lead":
+        p = out / "estimates.png"
+        plots.plot_estimates(rec, p, sc.controller.order, f"{sc.name}: online estimates (eq. 16-17)")
+        written.append(p.name)
+    ident = result.offline.get("identify")
+    if ident:
+        from controller import plot_theta_history
+
+        p = out / "theta_history.png"
+        plot_theta_history(ident["_result"], p, Ts=sc.Ts)
+        written.append(p.name)
+    return written
+
+
+def run_scenario(sc: Scenario, out_dir, progress: bool = False) -> dict:
+    """Run ``sc`` and its ``compare_nominal`` variants; Fig. 5 comparison when the lattice is on."""
+    out = Path(out_dir)
+    summary = run_to_dir(sc, out, progress=progress)
+    if sc.compare_nominal:
+        curves = {}
+        if "lattice_J" in summary.get("offline", {}):
+            curves[f"beta = {sc.reference.nominal:g}"] = summary["offline"]["lattice_J"]
+        variants = {}
+        for beta in sc.compare_nominal:
+            v = sc.model_copy(deep=True)
+            v.reference.nominal = float(beta)
+            v.compare_nominal = []
+            v.name = f"{sc.name}-beta{beta:g}"
+            sv = run_to_dir(v, out / f"beta_{beta:g}", progress=progress)
+            variants[f"{beta:g}"] = {k: sv[k] for k in ("status", "rms_error_before_counts", "stable")}
+            if "lattice_J" in sv.get("offline", {}):
+                curves[f"beta = {beta:g}"] = sv["offline"]["lattice_J"]
+                variants[f"{beta:g}"]["lattice_J"] = sv["offline"]["lattice_J"]
+        summary["variants"] = variants
+        if len(curves) > 1 and sc.outputs.plots:
+            from .plots import plot_lattice_compare
+
+            plot_lattice_compare(curves, out / "lattice_orders.png", "J_N against order")
+            summary.setdefault("plots", []).append("lattice_orders.png")
+        atomic_write_json(out / "summary.json", summary)
+    return summary
+
+
+def summary_line(summary: dict) -> str:
+    def f(x):
+        return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.1f}"
+
+    return (f"{summary['scenario']}: {summary['status']}"
+            f"{' (' + summary['message'] + ')' if summary['message'] else ''}; "
+            f"RMS error before/after switch {f(summary['rms_error_before_counts'])}/"
+            f"{f(summary['rms_error_after_counts'])} counts, offset {f(summary['steady_offset_counts'])} counts, "
+            f"stable={summary['stable']}, {summary['real_time_factor']:.1f}x real time")
