@@ -1,0 +1,37 @@
+"""``pneumo build-fmu``: build an FMU of the plant.
+
+    pneumo build-fmu --fmi {2,3} --kind {cs,me} [--params FILE.toml] --out PATH.fmu
+
+FMI 2.0 and 3.0 Co-Simulation FMUs carry their own stiff solver (RODAS4); the FMI 3.0 Model
+Exchange FMU comes from CasADi's exporter. Builds are cached (``$PNEUMO_CACHE``, default
+``~/.cache/pneumo-cosim``). Bad input raises ``ValueError`` (exit code 2 through
+:func:`cosim.cli.main`).
+"""
+from __future__ import annotations
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "build-fmu",
+        help="build an FMI 2.0/3.0 FMU of the plant (Co-Simulation or Model Exchange)",
+        description=__doc__.split("\n\n")[0],
+    )
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version (default 2)")
+    p.add_argument("--kind", choices=("cs", "me"), default="cs",
+                   help="cs = Co-Simulation (default), me = Model Exchange (FMI 3 only)")
+    p.add_argument("--params", metavar="FILE", default=None,
+                   help="TOML parameter file ([parameters], [options]) for the start values")
+    p.add_argument("--out", metavar="PATH.fmu", required=True, help="output file")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from fmu.build import build_fmu
+    from models.parameters import ParameterSet
+
+    if args.fmi == 2 and args.kind == "me":
+        raise ValueError("FMI 2.0 Model Exchange is not available; use --fmi 3 --kind me, or --kind cs")
+    params = ParameterSet.load(args.params) if args.params else None
+    path = build_fmu(args.fmi, args.kind, params, out=args.out)
+    print(path)
+    return 0

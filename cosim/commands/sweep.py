@@ -1,0 +1,46 @@
+"""``pneumo sweep SWEEP.toml --out DIR`` and ``pneumo sweep-plot TABLE --x KEY --metric NAME``."""
+from __future__ import annotations
+
+
+def register(sub) -> None:
+    p = sub.add_parser("sweep", help="run a scenario over a grid / random sample of settings (Dask)",
+                       description="Run a sweep; resumable; one row per case in sweep.csv / sweep.parquet.")
+    p.add_argument("sweep", help="sweep TOML file (see cosim/sweep.py)")
+    p.add_argument("--out", required=True, help="output folder (re-running into it resumes)")
+    p.add_argument("--workers", type=int, default=None, help="local worker processes (default: 1 per core)")
+    p.add_argument("--scheduler", default=None, help="address of a Dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=run)
+    q = sub.add_parser("sweep-plot", help="plot a metric of a sweep table against one or two parameters")
+    q.add_argument("table", help="sweep.parquet or sweep.csv")
+    q.add_argument("--x", required=True, help="swept parameter (dotted key) on the x axis")
+    q.add_argument("--y", default=None, help="second swept parameter (colour map)")
+    q.add_argument("--metric", required=True, help="column to plot, e.g. rms_error_after_counts")
+    q.add_argument("--out", required=True, help="PNG file")
+    q.set_defaults(func=run_plot)
+
+
+def run(args) -> int:
+    import os
+
+    from cosim.sweep import load_sweep, run_sweep
+
+    if args.workers is not None and args.workers < 1:
+        raise ValueError("--workers must be >= 1")
+    if args.workers and args.scheduler:
+        raise ValueError("give either --workers (local processes) or --scheduler (a Dask cluster), not both")
+    sweep = load_sweep(args.sweep)
+    res = run_sweep(sweep, args.out, workers=args.workers or os.cpu_count() or 1, scheduler=args.scheduler,
+                    progress=not args.no_progress)
+    print(f"{res['cases']} cases: ran {res['ran']}, skipped {res['skipped']} already done, "
+          f"{res['failed']} failed; {res['wall_s']:.1f} s")
+    print(f"table: {res['csv']} and {res['parquet']}")
+    return 0 if res["failed"] == 0 else 1
+
+
+def run_plot(args) -> int:
+    from cosim.sweep import plot_table
+
+    plot_table(args.table, args.x, args.metric, args.out, y=args.y)
+    print(f"plot written to {args.out}")
+    return 0

@@ -1,0 +1,204 @@
+"""Linearisation study along the stroke (``pneumo study linearise``).
+
+For every arm angle of a range:
+
+* the pressure-loop time constant ``tau`` of the linearised plant beside eq. 10 (with the model's
+  own volumes and valve gain, and in the paper's form ``tau_mid * 4 s (1 - s)``, ``s = y/st``);
+* poles and zeros of the ZOH-discretised controller plant (D/A volts -> counts, 91 Hz);
+* Bode plots at a few angles (full model and section 5's third-order model);
+* the model order the lattice filter picks on simulated identification data: the Fig. 3
+  experiment (lead compensator, 2 Hz + fast sine) co-simulated on the built-in plant FMU at that
+  angle, ``J_N`` at step ``lattice_step`` for orders 1..n_max, and the smallest order after which
+  one more order lowers ``J_N`` by less than ``threshold`` (10 %).
+
+Outputs: ``study.csv`` (one row per angle), ``tau.png``, ``poles_zeros.png``, ``bode.png``,
+``lattice_order.png`` and ``study.json``.
+"""
+from __future__ import annotations
+
+import io
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from models.atomic import atomic_write_bytes, atomic_write_json, save_figure
+
+
+def pick_order(J: dict, threshold: float = 0.1) -> int:
+    """Smallest order m whose successor improves ``J_N`` by less than ``threshold`` (relative)."""
+    orders = sorted(int(k) for k in J)
+    vals = {int(k): float(v) for k, v in J.items()}
+    for m in orders[:-1]:
+        if vals[m] <= 0 or (vals[m] - vals[m + 1]) / vals[m] < threshold:
+            return m
+    return orders[-1]
+
+
+def identification_lattice(beta: float, n_max: int = 6, duration: float = 4.0, plant: str = "builtin",
+                           lattice_step: int = 300) -> dict:
+    """J_N against order from the Fig. 3 experiment co-simulated at ``beta`` (counts)."""
+    from .master import Master
+    from .runner import offline_analysis
+    from .scenario import load_scenario
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sc = load_scenario("paper-fig3")
+    sc.reference.nominal = float(beta)
+    sc.duration = duration
+    sc.plant.kind = plant
+    sc.outputs.identify_order = 0
+    sc.outputs.lattice_nmax = n_max
+    sc.outputs.lattice_step = lattice_step
+    res = Master(sc).setup().run()
+    if res.status != "ok":
+        return {"error": res.message}
+    return offline_analysis(res).get("lattice_J", {})
+
+
+def run_study(betas, out_dir, params=None, bode_betas=(200, 600, 1000), n_max: int = 6,
+              threshold: float = 0.1, lattice: bool = True, plant: str = "builtin", progress: bool = False) -> dict:
+    import pandas as pd
+
+    from models.parameters import ParameterSet
+    from models.study import sweep
+
+    params = params or ParameterSet.paper()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    lins = sweep(betas, params)
+    stroke = params["stroke"]
+    mid = lins[int(np.argmin([abs(l.trim.beta_counts - params["beta_mid_counts"]) for l, _ in lins]))][0]
+    rows = []
+    it = lins
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(lins, desc="angles", unit="beta")
+    for lin, dis in it:
+        s = lin.trim.outputs["x_piston"] / stroke
+        row = {"beta_counts": lin.trim.beta_counts, "tau_s": lin.tau, "tau_eq10_model_s": lin.tau_eq10,
+               "tau_eq10_paper_s": mid.tau * 4 * s * (1 - s), "piston_fraction": s,
+               "J_hat": dis.reduced.J_hat,
+               "max_pole_abs": float(np.max(np.abs(dis.poles))),
+               "min_zero_abs": float(np.min(np.abs(dis.zeros))) if len(dis.zeros) else math.nan,
+               "max_zero_abs": float(np.max(np.abs(dis.zeros))) if len(dis.zeros) else math.nan}
+        if lattice:
+            J = identification_lattice(lin.trim.beta_counts, n_max=n_max, plant=plant)
+            if "error" in J:
+                row["lattice_error"] = J["error"]
+            else:
+                row.update({f"J{k}": v for k, v in J.items()})
+                row["lattice_order"] = pick_order(J, threshold)
+        rows.append(row)
+    df = pd.DataFrame(rows)
+    buf = io.StringIO()
+    df.to_csv(buf, index=False)
+    atomic_write_bytes(out / "study.csv", buf.getvalue().encode())
+    _plot_tau(df, out / "tau.png")
+    _plot_poles_zeros(lins, out / "poles_zeros.png")
+    _plot_bode([p for p in lins if p[0].trim.beta_counts in set(bode_betas)] or [lins[0], lins[-1]], out / "bode.png")
+    plots = ["tau.png", "poles_zeros.png", "bode.png"]
+    if lattice and "lattice_order" in df:
+        _plot_orders(df, out / "lattice_order.png", threshold)
+        plots.append("lattice_order.png")
+    summary = {"betas": [float(b) for b in betas], "threshold": threshold, "n_max": n_max,
+               "rows": df.replace({np.nan: None}).to_dict(orient="records"), "plots": plots}
+    atomic_write_json(out / "study.json", summary)
+    return summary
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _plot_tau(df, path):
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(df.beta_counts, df.tau_s * 1e3, "o-", label="linearised pressure loop")
+    ax.plot(df.beta_counts, df.tau_eq10_model_s * 1e3, "--", label="eq. 10, model volumes and valve gain")
+    ax.plot(df.beta_counts, df.tau_eq10_paper_s * 1e3, ":", label="eq. 10, tau_mid 4 s(1-s)")
+    ax.set_xlabel("beta [counts]")
+    ax.set_ylabel("tau [ms]")
+    ax.set_title("Pressure-loop time constant against position")
+    ax.grid(True, alpha=0.4)
+    ax.legend()
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+def _plot_poles_zeros(lins, path):
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.5))
+    th = np.linspace(0, 2 * np.pi, 200)
+    a1.plot(np.cos(th), np.sin(th), "0.6", lw=0.8)
+    cmap = plt.get_cmap("viridis")
+    betas = np.array([l.trim.beta_counts for l, _ in lins])
+    for (lin, dis), c in zip(lins, (betas - betas.min()) / max(np.ptp(betas), 1)):
+        a1.plot(dis.poles.real, dis.poles.imag, "x", color=cmap(c), ms=5)
+        if len(dis.zeros):
+            a1.plot(dis.zeros.real, dis.zeros.imag, "o", mfc="none", color=cmap(c), ms=5)
+        a2.plot(np.full(len(dis.poles), lin.trim.beta_counts), np.abs(dis.poles), "kx", ms=4)
+        if len(dis.zeros):
+            a2.plot(np.full(len(dis.zeros), lin.trim.beta_counts), np.abs(dis.zeros), "o", mfc="none", color="C3", ms=4)
+    a1.set_aspect("equal")
+    a1.set_xlim(-3.5, 1.5)
+    a1.set_title("z-plane: poles (x), zeros (o); colour = beta")
+    a1.grid(True, alpha=0.4)
+    a2.set_yscale("log")
+    a2.set_xlabel("beta [counts]")
+    a2.set_ylabel("|z|")
+    a2.set_title("pole (x) and zero (o) magnitudes")
+    a2.grid(True, alpha=0.4)
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+def _plot_bode(lins, path):
+    plt = _plt()
+    fig, (am, ap) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for i, (lin, dis) in enumerate(lins):
+        T = dis.Ts
+        f = np.logspace(-1, np.log10(0.5 / T), 300)
+        z = np.exp(1j * 2 * np.pi * f * T)
+        for (a, b), ls, lab in (((dis.a, dis.b), "-", "full"), (dis.reduced.arma(), "--", "reduced (eq. 18)")):
+            k = np.arange(1, len(a) + 1)
+            G = (b[None, :] * z[:, None] ** -k).sum(1) / (1 + (a[None, :] * z[:, None] ** -k).sum(1))
+            am.loglog(f, np.abs(G), ls, color=f"C{i}", label=f"beta {lin.trim.beta_counts:g}, {lab}")
+            ph = np.unwrap(np.angle(G)) * 180 / np.pi
+            ph -= 360.0 * np.ceil(ph[0] / 360.0)  # start in (-360, 0]: a lagging plant
+            ap.semilogx(f, ph, ls, color=f"C{i}")
+    am.set_ylabel("|G| [counts/V]")
+    am.set_title("Controller plant (D/A volts -> counts), 91 Hz ZOH")
+    am.legend(fontsize=7)
+    ap.set_ylabel("phase [deg]")
+    ap.set_xlabel("frequency [Hz]")
+    for a in (am, ap):
+        a.grid(True, which="both", alpha=0.3)
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+def _plot_orders(df, path, threshold):
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    a1.plot(df.beta_counts, df.lattice_order, "ko-")
+    a1.set_ylabel("order picked")
+    a1.set_title(f"Lattice order (next order improves J_N by < {threshold:.0%})")
+    jcols = sorted([c for c in df.columns if c.startswith("J") and c[1:].isdigit()], key=lambda c: int(c[1:]))
+    for c in jcols:
+        a2.semilogy(df.beta_counts, df[c], label=c.replace("J", "order "))
+    a2.set_ylabel("J_N at step 300")
+    a2.set_xlabel("beta [counts]")
+    a2.legend(fontsize=7, ncol=3)
+    for a in (a1, a2):
+        a.grid(True, alpha=0.4)
+    save_figure(fig, path)
+    plt.close(fig)
