@@ -1,6 +1,10 @@
-"""Microseconds per 91 Hz controller update (RLS eq. 16-17 + Diophantine eq. 20 + compensator
+"""Microseconds per 91 Hz controller update (RLS eq. 16-17 + Diophantine eq. 19-20 + compensator
 eq. 12) of :class:`controller.AdaptivePolePlacement`, for n = 2, 3, 4, with np.linalg.solve of the
-same 2n x 2n size in the same process as a baseline.
+same 2n x 2n size in the same process as a baseline (the ratio is robust to machine load).
+
+The last column checks the fast Diophantine path (LAPACK LU + condition estimate) against
+np.linalg.solve on the Sylvester matrix of eq. 20 for the final estimate: the largest coefficient
+difference relative to ``eps * cond``.
 
 Run: ``.venv/bin/python bench/bench_controller.py``
 """
@@ -9,15 +13,15 @@ import timeit
 
 import numpy as np
 
-from controller import AdaptiveConfig, AdaptivePolePlacement
+from controller import AdaptiveConfig, AdaptivePolePlacement, sylvester_matrix
 
 
-def bench(n, number=20000):
+def bench(n, number=20000, repeat=5):
     rng = np.random.default_rng(0)
     theta0 = np.r_[np.poly(rng.uniform(0.2, 0.9, n))[1:], rng.uniform(0.05, 0.2, n)]
     ctrl = AdaptivePolePlacement(AdaptiveConfig(n=n, switch_time=0.0, forgetting=0.99,
                                                 theta0=tuple(theta0))).setup()
-    ys = rng.standard_normal(number + 10)
+    ys = rng.standard_normal(number * repeat // 4 + 20)
     state = {"k": 0}
 
     def one():
@@ -27,16 +31,23 @@ def bench(n, number=20000):
 
     for _ in range(10):
         one()
-    t = min(timeit.repeat(one, number=number // 4, repeat=4)) / (number // 4) * 1e6
+    t = min(timeit.repeat(one, number=number // 4, repeat=repeat)) / (number // 4) * 1e6
     M = np.eye(2 * n) + 0.1 * rng.standard_normal((2 * n, 2 * n))
     v = rng.standard_normal(2 * n)
-    tb = min(timeit.repeat(lambda: np.linalg.solve(M, v), number=5000, repeat=4)) / 5000 * 1e6
-    return t, tb, ctrl.status
+    tb = min(timeit.repeat(lambda: np.linalg.solve(M, v), number=5000, repeat=repeat)) / 5000 * 1e6
+    # Agreement of the fast solve with np.linalg.solve (same equilibration-free system).
+    th = ctrl.rls.theta
+    l, p, cond = ctrl.solver.solve(th[:n], th[n:], ctrl.a_star)
+    ref = np.linalg.solve(sylvester_matrix(th[:n], th[n:]), ctrl.a_star)
+    err = float(np.abs(np.r_[l, p] - ref).max()) / (np.finfo(float).eps * cond
+                                                     * max(1.0, float(np.abs(ref).max())))
+    return t, tb, ctrl.status, err
 
 
 if __name__ == "__main__":
     print(f"{'n':>2}  {'update [us]':>12}  {'np.linalg.solve [us]':>21}  {'ratio':>6}  budget 20 us")
     for n in (2, 3, 4):
-        t, tb, st = bench(n)
+        t, tb, st, err = bench(n)
         print(f"{n:>2}  {t:>12.1f}  {tb:>21.2f}  {t / tb:>6.1f}  "
-              f"(updates {st['n_updates']}, fallbacks {st['n_fallbacks']})")
+              f"(updates {st['n_updates']}, fallbacks {st['n_fallbacks']}, "
+              f"cond {st['last_cond']:.3g}, |x - x_ref| / (eps cond |x|) {err:.2g})")
