@@ -116,7 +116,7 @@ class AdaptivePolePlacement:
         self.regressor = ArmaRegressor(n)
         self.comp = PolynomialCompensator(self.lead.l, self.lead.p, history=n,
                                           u_limit=c.u_limit)
-        self._good_theta = self.rls.theta.copy()
+        self._good_theta = self.rls.theta.tolist()   # last finite estimate
         self._l = self.lead.l
         self._p = self.lead.p
         self._k = 0
@@ -152,22 +152,22 @@ class AdaptivePolePlacement:
                              f"{y_ref_counts!r}")
         rls, st = self.rls, self.status
         if self._k > 0:
-            theta = rls.update(self.regressor.phi, y)
-            # sum() is non-finite iff some entry is: one reduction instead of isfinite + all.
-            if not math.isfinite(float(theta.sum())):
+            # eq. 16-17; a Python sum of the list is non-finite iff some entry is (and cheaper
+            # than numpy's isfinite + all, or even theta.sum(), on 2n <= 16 entries).
+            tl = rls.update(self.regressor.phi, y).tolist()
+            if not math.isfinite(sum(tl)):
                 rls.reset(self._good_theta)
                 st["n_nonfinite"] += 1
             else:
-                self._good_theta[:] = theta
+                self._good_theta = tl
         adapting = t >= self.config.switch_time
         st["adapting"] = adapting
         if adapting:
-            n = self.config.n
-            th = rls.theta
             try:
-                l, p, cond = self.solver.solve(th[:n], th[n:], self.a_star)
-                if math.isfinite(float(l.sum()) + float(p.sum())):
-                    self.comp.set_coefficients_unchecked(l.tolist(), p.tolist())
+                # eq. 19-20 for x = [l0..l_{n-1}, p0..p_{n-1}] of eq. 12.
+                l, p, _ = self.solver.solve_coefficients(self._good_theta, self.a_star)
+                if math.isfinite(sum(l) + sum(p)):
+                    self.comp.set_coefficients_unchecked(l, p)
                     self._l, self._p = l, p
                     st["n_updates"] += 1
                 else:

@@ -27,7 +27,8 @@ __all__ = [
     "DiophantineSolver",
 ]
 
-#: Default bound on the 1-norm condition number of the (column-equilibrated) Sylvester matrix.
+#: Default bound on the (estimated) 1-norm condition number of the column-equilibrated Sylvester
+#: matrix, see :class:`DiophantineSolver`.
 DEFAULT_COND_MAX = 1e8
 
 
@@ -79,13 +80,37 @@ def sylvester_matrix(a, b) -> np.ndarray:
     return M
 
 
+def _lapack():
+    """``(dgetrf, dgecon, dgetrs)``; scipy.linalg is imported on first use (it costs ~0.3 s)."""
+    global _LAPACK
+    if _LAPACK is None:
+        from scipy.linalg import lapack
+
+        _LAPACK = (lapack.dgetrf, lapack.dgecon, lapack.dgetrs)
+    return _LAPACK
+
+
+_LAPACK = None
+
+
 class DiophantineSolver:
     """Preallocated solver of eq. 20 for repeated use at every sample (order ``n``).
 
     The ``B`` columns of ``M`` are scaled to the 1-norm of the ``A`` columns before solving:
     with ``y`` in counts the ``b_i`` are ~1e-2 while the ``a_i`` are ~1, and without this
     equilibration the condition number would measure units rather than closeness to a common
-    factor. ``cond`` is the exact 1-norm condition number of the equilibrated matrix.
+    factor. Every column of the equilibrated matrix then has the 1-norm ``1 + sum |a_i|``.
+
+    ``cond`` is the LAPACK estimate of the 1-norm condition number of the equilibrated matrix,
+    ``||M||_1 * est(||M^-1||_1)``, from its LU factors with partial pivoting (``dgetrf``, then
+    ``dgecon``: Hager's method with Higham's refinement, as in LAPACK ``dlacn2``). The estimate
+    never exceeds the exact ``||M||_1 ||M^-1||_1`` (up to round-off), is nearly always equal to
+    it and in practice within a factor of 3, so ``cond_max`` keeps its meaning: a (near) common
+    factor of ``A`` and ``B`` at distance ``delta`` gives ``cond ~ 1/delta``. An exactly zero
+    pivot gives ``cond = inf``.
+
+    The per-sample cost is three LAPACK calls on a matrix filled by one matvec, instead of an
+    explicit inverse (``np.linalg.inv`` plus reductions).
 
     Parameters
     ----------
@@ -103,22 +128,78 @@ class DiophantineSolver:
         self.n = n = int(n)
         self.cond_max = float(cond_max)
         m = 2 * n
-        # Placement matrix T with M.ravel() = T @ [1, a1..an, s b1..s bn]: one matvec fills M.
+        # Placement matrix T with M.ravel(order="F") = T @ [1, a1..an, s b1..s bn]: one matvec
+        # fills M, directly in the column-major layout LAPACK wants (no copy in dgetrf).
         T = np.zeros((m * m, 2 * n + 1))
         for j in range(n):
             for i in range(n + 1):
-                T[(j + i) * m + j, i] = 1.0
+                T[j * m + j + i, i] = 1.0
             for i in range(1, n + 1):
-                T[(j + i) * m + n + j, n + i] = 1.0
+                T[(n + j) * m + j + i, n + i] = 1.0
         self._T = T
         self._v = np.empty(2 * n + 1)
         self._v[0] = 1.0
+        self._va = self._v[1:n + 1]
+        self._vb = self._v[n + 1:]
+        self._vab = self._v[1:]
         self._Mflat = np.empty(m * m)
-        self._M = self._Mflat.reshape(m, m)
+        self._M = self._Mflat.reshape((m, m), order="F")
+        self._getrf, self._gecon, self._getrs = _lapack()
         self.last_cond = math.nan
 
+    def solve_coefficients(self, theta: list, a_star):
+        """Hot-path form of :meth:`solve`: eq. 20 for ``theta = [a1..an, b1..bn]`` (a list).
+
+        Parameters
+        ----------
+        theta : list of float, length 2n
+            ``[a1..an, b1..bn]``, e.g. ``rls.theta.tolist()``.
+        a_star : ndarray, shape (2n,)
+            ``[1, a*1, .., a*_{2n-1}]`` (float64).
+
+        Returns
+        -------
+        l : list of float
+            ``[1, l1..l_{n-1}]`` (new list).
+        p : list of float
+            ``[p0..p_{n-1}]`` [V/count] (new list).
+        cond : float
+            Condition-number estimate of the equilibrated ``M`` (see the class notes).
+
+        Raises
+        ------
+        CommonFactorError
+            As :meth:`solve`.
+        """
+        n = self.n
+        ta, tb = theta[:n], theta[n:]
+        norm_a = 1.0 + sum(map(abs, ta))
+        norm_b = sum(map(abs, tb))
+        if not (norm_b > 0.0) or not math.isfinite(norm_a + norm_b):
+            self.last_cond = math.inf
+            raise CommonFactorError("B = 0 (or non-finite): the input has no effect on the model")
+        s = norm_a / norm_b
+        # v = [1, a1..an, s b1..s bn]; M (column-major) = T v.
+        self._vab[:] = ta + [s * x for x in tb]
+        np.dot(self._T, self._v, out=self._Mflat)
+        lu, piv, info = self._getrf(self._M, 1)
+        if info != 0:
+            self.last_cond = math.inf
+            raise CommonFactorError("A and B have a common factor: Sylvester matrix is singular")
+        rcond = self._gecon(lu, norm_a)[0]
+        cond = 1.0 / rcond if rcond > 0.0 else math.inf
+        self.last_cond = cond
+        if not cond <= self.cond_max:
+            raise CommonFactorError(
+                f"A and B (nearly) have a common factor: cond(M) = {cond:.3g} exceeds "
+                f"cond_max = {self.cond_max:.3g}; keep the previous compensator or lower the order",
+                cond,
+            )
+        x = self._getrs(lu, piv, a_star)[0].tolist()
+        return x[:n], [s * v for v in x[n:]], cond
+
     def solve(self, a, b, a_star):
-        """Solve ``L A + B P = A*``.
+        """Solve ``L A + B P = A*`` (eq. 20, ``M [l; p] = a*``).
 
         Parameters
         ----------
@@ -134,7 +215,7 @@ class DiophantineSolver:
         p : ndarray, shape (n,)
             ``[p0..p_{n-1}]`` [V/count].
         cond : float
-            1-norm condition number of the equilibrated ``M``.
+            Estimated 1-norm condition number of the equilibrated ``M`` (see the class notes).
 
         Raises
         ------
@@ -142,32 +223,13 @@ class DiophantineSolver:
             If ``cond > cond_max`` or ``M`` is singular (then ``last_cond`` is still set).
         """
         n = self.n
-        v = self._v
-        v[1:n + 1] = a
-        norm_a = 1.0 + float(np.abs(v[1:n + 1]).sum())
-        norm_b = float(np.abs(b).sum())
-        if not (norm_b > 0.0) or not math.isfinite(norm_a + norm_b):
-            self.last_cond = math.inf
-            raise CommonFactorError("B = 0 (or non-finite): the input has no effect on the model")
-        s = norm_a / norm_b
-        np.multiply(b, s, out=v[n + 1:])
-        np.dot(self._T, v, out=self._Mflat)
-        try:
-            Minv = np.linalg.inv(self._M)
-        except np.linalg.LinAlgError:
-            self.last_cond = math.inf
-            raise CommonFactorError("A and B have a common factor: Sylvester matrix is singular")
-        cond = norm_a * float(np.abs(Minv).sum(axis=0).max())
-        self.last_cond = cond
-        if not cond <= self.cond_max:
-            raise CommonFactorError(
-                f"A and B (nearly) have a common factor: cond(M) = {cond:.3g} exceeds "
-                f"cond_max = {self.cond_max:.3g}; keep the previous compensator or lower the order",
-                cond,
-            )
-        x = Minv @ a_star
-        x[n:] *= s
-        return x[:n], x[n:], cond
+        a = np.asarray(a, dtype=float).ravel()
+        b = np.asarray(b, dtype=float).ravel()
+        if a.size != n or b.size != n:
+            raise ValueError(f"a and b must have n = {n} entries, got {a.size} and {b.size}")
+        a_star = np.ascontiguousarray(a_star, dtype=float)
+        l, p, cond = self.solve_coefficients(a.tolist() + b.tolist(), a_star)
+        return np.array(l), np.array(p), cond
 
 
 def solve_diophantine(a, b, a_star, cond_max: float = DEFAULT_COND_MAX):
@@ -188,7 +250,8 @@ def solve_diophantine(a, b, a_star, cond_max: float = DEFAULT_COND_MAX):
     Returns
     -------
     l, p, cond
-        ``L = [1, l1..l_{n-1}]``, ``P = [p0..p_{n-1}]`` and the condition number.
+        ``L = [1, l1..l_{n-1}]``, ``P = [p0..p_{n-1}]`` and the estimated 1-norm condition
+        number of the equilibrated Sylvester matrix (see :class:`DiophantineSolver`).
 
     Raises
     ------
@@ -209,7 +272,7 @@ def solve_diophantine(a, b, a_star, cond_max: float = DEFAULT_COND_MAX):
     rhs = np.zeros(2 * n)
     rhs[:a_star.size] = a_star
     l, p, cond = DiophantineSolver(n, cond_max).solve(a, b, rhs)
-    return l.copy(), p.copy(), cond
+    return l, p, cond
 
 
 def desired_polynomial(n: int, Ts: float, wn: float, zeta: float, fast_poles=None) -> np.ndarray:

@@ -42,8 +42,9 @@ class RLS:
 
     Notes
     -----
-    ``P`` is symmetrised after every update to stop round-off from making it indefinite.
-    The update is written with preallocated buffers because it runs every 91 Hz sample.
+    ``P`` is kept exactly symmetric (the rank-one term is formed symmetrically), which stops
+    round-off from making it indefinite. The update is written with preallocated buffers and
+    six numpy calls because it runs every 91 Hz sample (per-call overhead dominates at 2n <= 8).
     """
 
     def __init__(self, n: int, forgetting: float = 0.98, P0: float = 1e4, theta0=None,
@@ -76,16 +77,21 @@ class RLS:
             if t0.size != m or not np.all(np.isfinite(t0)):
                 raise ValueError(f"theta0 must have 2n = {m} finite entries, got {t0.size}")
             self._theta0 = t0.copy()
-        self._Pphi = np.empty(m)
-        self._K = np.empty(m)
-        self._outer = np.empty((m, m))
+        # Z = [P; theta^T] (2n+1 x 2n): one matvec Z @ phi gives P phi and theta^T phi, and one
+        # rank-one update of Z gives eq. 17 and eq. 16 together (see update()).
+        self._Z = np.empty((m + 1, m))
+        self._P = self._Z[:m]
+        self._theta = self._Z[m]
+        self._g = np.empty(m + 1)           # [P phi; theta^T phi], then [P phi; -e]
+        self._Pphi = self._g[:m]
+        self._outer = np.empty((m + 1, m))
         self.reset()
 
     def reset(self, theta=None) -> None:
         """Restart: ``P = P0 I`` and ``theta = theta`` (default ``theta0``)."""
-        m = 2 * self.n
-        self._theta = (self._theta0 if theta is None else np.asarray(theta, float)).copy()
-        self._P = np.eye(m) * self.P0
+        self._theta[:] = self._theta0 if theta is None else np.asarray(theta, float).ravel()
+        self._P[...] = 0.0
+        self._P.flat[:: 2 * self.n + 1] = self.P0
         self.prediction_error = 0.0
         self.n_updates = 0
         self.n_skipped = 0
@@ -93,6 +99,16 @@ class RLS:
 
     def update(self, phi, y_next: float) -> np.ndarray:
         """One step of eq. 16-17 with the regressor ``phi(k)`` and the new output ``y(k+1)``.
+
+        With ``e = y(k+1) - theta^T phi`` and ``d = lambda + phi^T P phi``:
+
+        * eq. 16: ``theta <- theta + P phi e / d``
+        * eq. 17: ``P <- (P - (P phi)(P phi)^T / d) / lambda``
+
+        Both are one rank-one update of ``Z = [P; theta^T]``,
+        ``Z <- D (Z - [P phi; -e] (P phi)^T / d)`` with ``D = diag(1/lambda, .., 1/lambda, 1)``.
+        The outer product ``(P phi)_i (P phi)_j`` is computed before the scaling by ``1/d``, so
+        it is exactly symmetric and ``P`` stays exactly symmetric without a symmetrisation pass.
 
         Parameters
         ----------
@@ -106,25 +122,26 @@ class RLS:
         theta : ndarray
             Updated estimate (internal buffer; copy to keep).
         """
-        theta, P = self._theta, self._P
-        e = float(y_next) - float(theta @ phi)
+        Z, g = self._Z, self._g
+        np.dot(Z, phi, out=g)
+        m = 2 * self.n
+        e = float(y_next) - float(g[m])
         self.prediction_error = e
         if abs(e) < self.dead_zone:
             self.n_skipped += 1
-            return theta
+            return self._theta
         lam = self.forgetting
-        Pphi = np.dot(P, phi, out=self._Pphi)
+        Pphi = self._Pphi
         denom = lam + float(phi @ Pphi)
-        K = np.multiply(Pphi, 1.0 / denom, out=self._K)
-        theta += K * e
-        outer = np.multiply.outer(K, Pphi, out=self._outer)
-        P -= outer
-        # Symmetrise (P + P^T)/2 and divide by lambda in one pass.
-        outer[...] = P.T
-        P += outer
-        P *= 0.5 / lam
+        g[m] = -e
+        outer = np.multiply.outer(g, Pphi, out=self._outer)
+        outer *= 1.0 / denom
+        Z -= outer
+        if lam != 1.0:
+            self._P *= 1.0 / lam
         self.n_updates += 1
         if self.cov_max is not None or self.reset_trace_min is not None:
+            P = self._P
             tr = float(np.trace(P))
             if self.cov_max is not None and tr > self.cov_max:
                 P *= self.cov_max / tr
@@ -132,7 +149,7 @@ class RLS:
                 P[...] = 0.0
                 P.flat[:: 2 * self.n + 1] = self.P0
                 self.n_resets += 1
-        return theta
+        return self._theta
 
     @property
     def theta(self) -> np.ndarray:

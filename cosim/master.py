@@ -70,11 +70,12 @@ class LeadOnly:
 class Master:
     """Configure with a :class:`~cosim.scenario.Scenario`, then :meth:`setup`, then :meth:`run`."""
 
-    def __init__(self, scenario: Scenario, plant=None):
+    def __init__(self, scenario: Scenario, plant=None, native: bool = True):
         """``plant``: an already opened plant object (uniform interface) to use instead of the
         scenario's ``[plant]`` (tests, embedding); its start values come from ``plant.start``."""
         self.sc = scenario
         self._given_plant = plant
+        self.native = native  # compiled fine loop for CS FMUs (bit-identical to the Python loop)
         self._ready = False
 
     # ------------------------------------------------------------------ setup
@@ -134,7 +135,7 @@ class Master:
             plant = FmuPlant.open(path, instance_name="plant")
             if spec.parameters:
                 plant.set_parameters(dict(spec.parameters))
-            return plant, self._trim_start()
+            return plant, {f"{k}_start": v for k, v in self._trim_start().items()}
         plant = FmuPlant.open(spec.fmu, instance_name="plant")
         if spec.parameters:
             plant.set_parameters(dict(spec.parameters))
@@ -275,6 +276,9 @@ class Master:
             plant.setup(start_time=0.0, start_values=self.start_values)
             io = plant.bind([sc.plant.mapping.input], self.out_names)
             y = np.array(io.read(), dtype=float)
+            from .fine_loop import native_block
+
+            blk = native_block(io) if self.native else None
         except Exception as exc:  # noqa: BLE001 - any FMU failure ends the run with its message
             plant.close()
             raise ValueError(f"plant set-up failed: {exc}") from None
@@ -318,7 +322,11 @@ class Master:
                 if profile:
                     c0 = perf()
                 try:
-                    if self.valve_input:
+                    if blk is not None:
+                        y = blk.run(N, h, self.valve_input, dp_d if self.valve_input else u_dac,
+                                    kp or 0.0, vs, 1)
+                        v = blk.last_v
+                    elif self.valve_input:
                         for _ in range(N):
                             v = kp * (dp_d - y[1])
                             if v > vs:

@@ -34,7 +34,7 @@ def flow_constants(R, kappa):
 
 def reg_root(s, delta):
     """Smooth odd square root ``s/(s^2+delta^2)^(1/4)`` (Modelica ``regRoot``)."""
-    return s / (s * s + delta * delta) ** 0.25
+    return s / ca.sqrt(ca.sqrt(s * s + delta * delta))
 
 
 def flow_function(ratio, P):
@@ -49,14 +49,23 @@ def flow_function(ratio, P):
     e = (k - 1.0) / k
     # The regularisation width is the value of 1 - r**e where the laminar band starts.
     delta = 1.0 - P["flow_reg_ratio"] ** e
-    return c2 * r ** (1.0 / k) * reg_root(1.0 - r ** e, delta)
+    # r**(1/k) and r**e share one logarithm: this runs inside the FMU's solver at every stage.
+    lr = ca.log(r)
+    return c2 * ca.exp(lr / k) * reg_root(1.0 - ca.exp(lr * e), delta)
 
 
 def orifice_flow(p1, p2, T1, T2, area, P):
-    """Mass flow from port 1 to port 2 through ``area`` (negative when it runs 2 -> 1), kg/s."""
-    fwd = P["Cf"] * area * p1 / ca.sqrt(T1) * flow_function(p2 / p1, P)
-    rev = P["Cf"] * area * p2 / ca.sqrt(T2) * flow_function(p1 / p2, P)
-    return ca.if_else(p1 >= p2, fwd, -rev)
+    """Mass flow from port 1 to port 2 through ``area`` (negative when it runs 2 -> 1), kg/s.
+
+    The upstream side is the higher pressure; the flow function is evaluated once, on the
+    ratio of the lower to the higher pressure, and signed.
+    """
+    fwd = p1 >= p2
+    pu = ca.fmax(p1, p2)
+    pd = ca.fmin(p1, p2)
+    Tu = ca.if_else(fwd, T1, T2)
+    sign = ca.if_else(fwd, 1.0, -1.0)
+    return sign * P["Cf"] * area * pu / ca.sqrt(Tu) * flow_function(pd / pu, P)
 
 
 def spool_fraction(u, P):

@@ -1,0 +1,104 @@
+"""The master's fine loop compiled (``cosim/c/fine_loop.c``), for Co-Simulation FMUs.
+
+A controller period is 100 FMU steps with the analog loop between them; in Python each costs
+~4 us of interpreter and ctypes overhead on top of the FMU's own ~4 us. The C loop calls the
+FMU's exported FMI functions directly and does the same arithmetic in the same order, so its
+results are bit-identical to the Python loop (tested). It is built with gcc on first use and
+cached; without a compiler, or for ME FMUs and in-process plants, the master uses the Python loop.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import subprocess
+import tempfile
+from ctypes import POINTER, byref, c_double, c_int, c_size_t, c_uint, c_void_p
+from pathlib import Path
+
+SOURCE = Path(__file__).with_name("c") / "fine_loop.c"
+_LIB = None
+
+
+def _cache_dir() -> Path:
+    env = os.environ.get("PNEUMO_CACHE")
+    base = Path(env).expanduser() if env else Path.home() / ".cache" / "pneumo-cosim"
+    return base / "kernel"
+
+
+def load_library():
+    """Compile (once, cached by source hash) and load the kernel; ``None`` if no compiler."""
+    global _LIB
+    if _LIB is not None:
+        return _LIB
+    src = SOURCE.read_bytes()
+    flags = ["-O2", "-fPIC", "-shared", "-ffp-contract=off"]
+    key = hashlib.sha256(src + " ".join(flags).encode()).hexdigest()[:16]
+    so = _cache_dir() / f"fine_loop_{key}.so"
+    if not so.exists():
+        so.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=so.parent, suffix=".so")
+        os.close(fd)
+        try:
+            subprocess.run([os.environ.get("CC", "gcc"), *flags, "-o", tmp, str(SOURCE), "-lm"],
+                           check=True, capture_output=True)
+            os.replace(tmp, so)
+        except (OSError, subprocess.CalledProcessError):
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            return None
+    lib = ctypes.CDLL(str(so))
+    f = lib.pneumo_fine_loop
+    f.argtypes = [c_int, c_void_p, c_void_p, c_void_p, c_void_p, POINTER(c_uint), POINTER(c_uint), c_size_t,
+                  POINTER(c_double), POINTER(c_double), c_double, c_int, c_int, c_double, c_double, c_double,
+                  c_int, POINTER(c_double), POINTER(c_int), POINTER(c_int)]
+    f.restype = c_int
+    _LIB = lib
+    return lib
+
+
+class NativeBlock:
+    """``run(n, h, analog, cmd, kp, vsat, i_dp) -> y`` advancing a bound CS FMU by ``n`` steps."""
+
+    WHERE = {1: "set input", 2: "doStep", 3: "get output", 4: "non-finite output"}
+
+    def __init__(self, io, lib):
+        (self.major, setf, stepf, getf, inst, self.u_vr, self.y_vr, self.y_buf) = io.native()
+        self.io = io
+        self.ny = len(io.output_names)
+        addr = lambda fn: ctypes.cast(fn, c_void_p).value  # noqa: E731
+        self.set, self.step, self.get = addr(setf), addr(stepf), addr(getf)
+        self.inst = inst.value
+        self.fn = lib.pneumo_fine_loop
+        self.t = c_double(io.plant.time)
+        self.v = c_double(0.0)
+        self.k = c_int(0)
+        self.where = c_int(0)
+        import numpy as np
+
+        self.y = np.ctypeslib.as_array(self.y_buf)[: self.ny]
+
+    def run(self, n, h, analog, cmd, kp, vsat, i_dp):
+        st = self.fn(self.major, self.set, self.step, self.get, self.inst, self.u_vr, self.y_vr, self.ny,
+                     self.y_buf, byref(self.t), h, n, analog, cmd, kp, vsat, i_dp, byref(self.v),
+                     byref(self.k), byref(self.where))
+        self.io.advance_time(self.t.value)
+        if st != 0:
+            what = self.WHERE.get(self.where.value, "call")
+            raise RuntimeError(f"FMU {what} failed at t = {self.t.value:.6g} s (status {st}) "
+                               f"after {self.k.value} of {n} fine steps")
+        return self.y
+
+    @property
+    def last_v(self) -> float:
+        return self.v.value
+
+
+def native_block(io):
+    """A :class:`NativeBlock` for ``io`` when possible, else ``None`` (use the Python loop)."""
+    if os.environ.get("PNEUMO_PY_LOOP") or not hasattr(io, "native") or io.native() is None:
+        return None
+    if len(io.input_names) != 1:
+        return None
+    lib = load_library()
+    return NativeBlock(io, lib) if lib is not None else None
