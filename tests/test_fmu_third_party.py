@@ -13,6 +13,7 @@ from fmpy.validation import validate_fmu
 
 from fmu.errors import FmuCallError, FmuUsageError, UnknownVariableError
 from fmu.loader import FmuPlant
+from pythonfmu_build import build_pythonfmu
 
 RES = Path(__file__).resolve().parent / "resources" / "third_party" / "linear_plant.py"
 
@@ -25,15 +26,8 @@ def _exact(t, u, tau, J, gain=1.0):
 
 @pytest.fixture(scope="module")
 def linear_fmu(tmp_path_factory):
-    pytest.importorskip("pythonfmu")
-    d = tmp_path_factory.mktemp("pythonfmu")
-    exe = Path(sys.executable).parent / "pythonfmu"
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "pythonfmu"]
-    src = d / "linear_plant.py"
-    shutil.copy(RES, src)
-    subprocess.run(cmd + ["build", "-f", str(src), "-d", str(d)], check=True, capture_output=True, cwd=d)
-    fmu = d / "LinearPlant.fmu"
-    assert fmu.exists()
+    fmu = build_pythonfmu(RES, tmp_path_factory.mktemp("pythonfmu"))
+    assert fmu.name == "LinearPlant.fmu"
     return fmu
 
 
