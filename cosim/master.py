@@ -70,12 +70,16 @@ class LeadOnly:
 class Master:
     """Configure with a :class:`~cosim.scenario.Scenario`, then :meth:`setup`, then :meth:`run`."""
 
-    def __init__(self, scenario: Scenario, plant=None, native: bool = True):
+    def __init__(self, scenario: Scenario, plant=None, native: bool = True, plant_cache: dict | None = None):
         """``plant``: an already opened plant object (uniform interface) to use instead of the
         scenario's ``[plant]`` (tests, embedding); its start values come from ``plant.start``."""
         self.sc = scenario
         self._given_plant = plant
         self.native = native  # compiled fine loop for CS FMUs (bit-identical to the Python loop)
+        # FMU path -> [opened FmuPlant, names of parameters set by earlier runs]: a sweep worker
+        # extracts and instantiates each FMU once and resets it between cases.
+        self.plant_cache = plant_cache
+        self._reused = False
         self._ready = False
 
     # ------------------------------------------------------------------ setup
@@ -132,14 +136,24 @@ class Master:
 
             # Build with default values (cached per structure); set the overrides at run time.
             path = build_fmu(spec.fmi_version, spec.fmu_kind, ParameterSet.paper().with_overrides(**spec.options))
-            plant = FmuPlant.open(path, instance_name="plant")
-            if spec.parameters:
-                plant.set_parameters(dict(spec.parameters))
-            return plant, {f"{k}_start": v for k, v in self._trim_start().items()}
-        plant = FmuPlant.open(spec.fmu, instance_name="plant")
+            start = {f"{k}_start": v for k, v in self._trim_start().items()}
+        else:
+            path, start = spec.fmu, dict(spec.start)
+        if self.plant_cache is not None and str(path) in self.plant_cache:
+            plant, touched = self.plant_cache[str(path)]
+            info = plant.info["parameters"]
+            # parameters an earlier case changed go back to their start values first
+            self._reset_values = {n: info[n]["start"] for n in touched if n in info}
+            self._reset_values.update(spec.parameters)
+            touched.update(spec.parameters)
+            self._reused = True
+            return plant, start
+        plant = FmuPlant.open(path, instance_name="plant")
         if spec.parameters:
             plant.set_parameters(dict(spec.parameters))
-        return plant, dict(spec.start)
+        if self.plant_cache is not None:
+            self.plant_cache[str(path)] = (plant, set(spec.parameters))
+        return plant, start
 
     def _trim_start(self) -> dict:
         from models.trim import find_trim
@@ -273,14 +287,17 @@ class Master:
             bar = tqdm(total=n_ctrl, desc=sc.name, unit="T", leave=False, mininterval=0.5)
         wall0 = time.perf_counter()
         try:
-            plant.setup(start_time=0.0, start_values=self.start_values)
+            if self._reused:
+                plant.reset(start_values={**self._reset_values, **self.start_values})
+            else:
+                plant.setup(start_time=0.0, start_values=self.start_values)
             io = plant.bind([sc.plant.mapping.input], self.out_names)
             y = np.array(io.read(), dtype=float)
             from .fine_loop import native_block
 
             blk = native_block(io) if self.native else None
         except Exception as exc:  # noqa: BLE001 - any FMU failure ends the run with its message
-            plant.close()
+            self._release(plant, failed=True)
             raise ValueError(f"plant set-up failed: {exc}") from None
         i_dp = 1 if self.valve_input else None
         i_pa, i_pb = self.i_pa, self.i_pb
@@ -354,14 +371,24 @@ class Master:
             wall = time.perf_counter() - wall0
             if bar is not None:
                 bar.close()
-            try:
-                plant.close()
-            except Exception:  # noqa: BLE001
-                pass
+            self._release(plant, failed=status != "ok")
         prof["total_s"] = wall
         prof["other_s"] = wall - prof["plant_s"] - prof["controller_s"]
         return RunResult(sc, rec, status, message, fault_t, wall, min(j, n_ctrl) * Ts, prof if profile else {},
                          dict(getattr(ctrl, "status", {})), self.design, sc.nyquist_warnings())
+
+    def _release(self, plant, failed: bool) -> None:
+        """Close the plant, unless a plant cache keeps it for the next run (dropped after a failure)."""
+        cached = self.plant_cache is not None and any(p is plant for p, _ in self.plant_cache.values())
+        if cached and not failed:
+            return
+        if cached:
+            for k in [k for k, (p, _) in self.plant_cache.items() if p is plant]:
+                del self.plant_cache[k]
+        try:
+            plant.close()
+        except Exception:  # noqa: BLE001 - closing a broken FMU must not hide the run's result
+            pass
 
     def _stroke_limits(self):
         sc = self.sc

@@ -201,7 +201,7 @@ def run_case(scenario_doc: dict, overrides: dict, cid: str, out_dir: str, case_r
         doc = apply_overrides(scenario_doc, overrides)
         sc = scenario_from_dict(doc, origin=f"case {cid}")
         sc.name = f"{sc.name}-{cid}"
-        result = Master(sc).setup().run()
+        result = Master(sc, plant_cache=_PLANTS).setup().run()
         result.offline = offline_analysis(result)
         summary = compute_summary(result)
         if case_results:

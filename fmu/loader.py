@@ -397,38 +397,43 @@ class FmuPlant:
         for n, x in sv.items():
             self._pending[n] = float(x)
         self._time = start_time
+        self._call(f"fmi{self.major}Instantiate", fmu.instantiate)
+        self._instantiated = True
+        self._initialise(start_time, stop_time)
+        self._bind_raw()
+
+    def _initialise(self, start_time, stop_time):
+        """Initialisation mode with the pending start values, then ready to step."""
+        fmu = self._fmu
         tol = self.tolerance if self.kind == "cs" else None
         if self.major == 2:
-            self._call("fmi2Instantiate", fmu.instantiate)
-            self._instantiated = True
             self._call("fmi2SetupExperiment", fmu.setupExperiment, tol, start_time, stop_time)
             self._push_pending()
             self._call("fmi2EnterInitializationMode", fmu.enterInitializationMode)
-            self._push_pending()
-            self._call("fmi2ExitInitializationMode", fmu.exitInitializationMode)
         else:
-            self._call("fmi3Instantiate", fmu.instantiate)
-            self._instantiated = True
             self._push_pending()
             self._call("fmi3EnterInitializationMode", fmu.enterInitializationMode, tol, start_time, stop_time)
-            self._push_pending()
-            self._call("fmi3ExitInitializationMode", fmu.exitInitializationMode)
+        self._push_pending()
+        self._call(f"fmi{self.major}ExitInitializationMode", fmu.exitInitializationMode)
         self._initialized = True
         if self.kind == "me":
             self._me_start()
-        self._bind_raw()
 
     def _push_pending(self):
         if self._pending:
             names = list(self._pending)
             self._set_raw([self._vars[n].valueReference for n in names], [self._pending[n] for n in names])
 
-    def reset(self) -> None:
+    def reset(self, start_values: dict | None = None) -> None:
         """Reset the FMU and initialise it again as in the last :meth:`setup` (same start values,
-        parameters set so far kept)."""
+        parameters set so far kept), with ``start_values`` (parameters, ``<state>_start``, inputs)
+        replacing earlier ones: one extracted, instantiated FMU serves many runs."""
         self._check_open()
         if not self._instantiated:
             raise FmuUsageError("call setup() before reset()")
+        for n, x in (start_values or {}).items():
+            self._var(n, ("parameter", "input"), "parameter or input")
+            self._pending[n] = float(x)
         for s in self._states:
             self._free_state(s)
         self._states.clear()
@@ -437,21 +442,7 @@ class FmuPlant:
         start_time, sv, stop_time = self._setup_args
         self._initialized = False
         self._time = start_time
-        tol = self.tolerance if self.kind == "cs" else None
-        if self.major == 2:
-            self._call("fmi2SetupExperiment", fmu.setupExperiment, tol, start_time, stop_time)
-            self._push_pending()
-            self._call("fmi2EnterInitializationMode", fmu.enterInitializationMode)
-            self._push_pending()
-            self._call("fmi2ExitInitializationMode", fmu.exitInitializationMode)
-        else:
-            self._push_pending()
-            self._call("fmi3EnterInitializationMode", fmu.enterInitializationMode, tol, start_time, stop_time)
-            self._push_pending()
-            self._call("fmi3ExitInitializationMode", fmu.exitInitializationMode)
-        self._initialized = True
-        if self.kind == "me":
-            self._me_start()
+        self._initialise(start_time, stop_time)
 
     # -- Model Exchange integration ------------------------------------------------------------
     def _me_start(self):

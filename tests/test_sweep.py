@@ -4,6 +4,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -103,3 +104,30 @@ def test_cli_bad_sweep_exit_code_2(tmp_path):
     exe = Path(sys.executable).with_name("pneumo")
     proc = subprocess.run([str(exe), "sweep", str(f), "--out", str(tmp_path / "o")], capture_output=True, text=True)
     assert proc.returncode == 2 and "controller.order" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_reused_fmu_instance_gives_the_same_numbers_and_forgets_parameters():
+    """One extracted FMU serves several cases (reset between them) exactly like fresh ones."""
+    import warnings
+
+    from cosim.master import Master
+    from cosim.scenario import load_scenario
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sc = load_scenario("paper-fig7")
+    sc.duration = 1.5
+    heavy = sc.model_copy(deep=True)
+    heavy.plant.parameters = {"p_supply": 7.0e5}
+    heavy.reference.nominal = 400.0
+    fresh = Master(sc).setup().run().recorder
+    cache = {}
+    r1 = Master(sc, plant_cache=cache).setup().run().recorder
+    plant = next(iter(cache.values()))[0]
+    r2 = Master(heavy, plant_cache=cache).setup().run().recorder
+    assert next(iter(cache.values()))[0] is plant  # the same instance
+    r3 = Master(sc, plant_cache=cache).setup().run().recorder
+    for r in (r1, r3):
+        assert np.array_equal(r.data[: r.n], fresh.data[: fresh.n], equal_nan=True)
+    assert not np.array_equal(r2.data[: r2.n], fresh.data[: fresh.n], equal_nan=True)
+    plant.close()
