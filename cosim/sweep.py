@@ -196,7 +196,7 @@ def run_case(scenario_doc: dict, overrides: dict, cid: str, out_dir: str, case_r
     from .summary import compute_summary
 
     t0 = time.perf_counter()
-    row = {"case": cid, **{f"param:{k}": v for k, v in overrides.items()}}
+    row = {"case": cid, **{f"param:{k}": v for k, v in overrides.items()}, "started_at": time.time()}
     try:
         doc = apply_overrides(scenario_doc, overrides)
         sc = scenario_from_dict(doc, origin=f"case {cid}")
@@ -221,6 +221,7 @@ def run_case(scenario_doc: dict, overrides: dict, cid: str, out_dir: str, case_r
         row.update({"status": "error", "stable": False, "message": f"{type(exc).__name__}: {exc}",
                     "traceback": traceback.format_exc(limit=5)})
     row["case_wall_s"] = time.perf_counter() - t0
+    row["finished_at"] = time.time()
     atomic_write_json(Path(out_dir) / "cases" / f"{cid}.json", row)
     return row
 

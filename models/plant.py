@@ -12,6 +12,7 @@ with ``u`` the valve voltage in V and ``p`` the parameter vector in the order of
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -190,8 +191,16 @@ def plant_equations(x: dict, u, P: dict, options: ModelOptions):
 
 
 def build_plant(options: ModelOptions | None = None, sym=ca.SX) -> PlantModel:
-    """Assemble the plant for ``options`` (default: full thermodynamics, no spool dynamics)."""
-    options = options or ModelOptions()
+    """Assemble the plant for ``options`` (default: full thermodynamics, no spool dynamics).
+
+    Built once per (options, symbol type) and shared: the CasADi graph does not depend on the
+    parameter values, which enter as the symbolic vector ``p``.
+    """
+    return _build_plant(options or ModelOptions(), sym)
+
+
+@functools.lru_cache(maxsize=16)
+def _build_plant(options: ModelOptions, sym) -> PlantModel:
     states = state_list(options)
     z = sym.sym("z", len(states))
     u = sym.sym("u")
