@@ -95,3 +95,27 @@ def test_cli_subprocess_bad_input(tmp_path):
                            "--order", "2"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and "'nope' not found" in proc.stderr
+
+
+def test_detrend_mean_removes_the_operating_point(tmp_path, capsys):
+    """Data recorded around 600 counts: without detrending the pre-windowed start dominates J_N."""
+    import json
+
+    import numpy as np
+
+    from cosim.cli import main
+
+    rng = np.random.default_rng(0)
+    a, b = [-1.5, 0.7], [0.5, 0.3]
+    u = rng.standard_normal(400)
+    y = np.zeros(400)
+    for k in range(2, 400):
+        y[k] = -a[0] * y[k - 1] - a[1] * y[k - 2] + b[0] * u[k - 1] + b[1] * u[k - 2]
+    f = tmp_path / "d.csv"
+    np.savetxt(f, np.column_stack([u + 1.0, y + 600.0]), delimiter=",", header="u,y", comments="")
+    out = {}
+    for mode in ("none", "mean"):
+        assert main(["identify", str(f), "--input", "u", "--output", "y", "--order", "2",
+                     "--lattice", "2", "--json", "--detrend", mode]) == 0
+        out[mode] = json.loads(capsys.readouterr().out)
+    assert out["mean"]["lattice_J"]["2"] < 1e-3 * out["none"]["lattice_J"]["2"]

@@ -34,6 +34,9 @@ def register(subparsers) -> None:
                    help="forgetting factor in (0, 1] (default 1.0)")
     p.add_argument("--lattice", type=int, default=None, metavar="NMAX",
                    help="also report J_N for orders 1..NMAX")
+    p.add_argument("--detrend", choices=["none", "mean"], default="none",
+                   help="'mean': identify deviations from the mean of each column (the ARMA model "
+                        "of eq. 13 has no constant term; recorded angles sit at ~600 counts)")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.add_argument("--plot", metavar="FILE.png", default=None,
                    help="write Fig. 4-like plot to FILE.png and J_N plot to FILE_lattice.png")
@@ -64,6 +67,8 @@ def run(args) -> int:
     if args.plot is not None and not args.plot.lower().endswith(".png"):
         raise ValueError(f"--plot must name a .png file, got {args.plot!r}")
     u, y = load_columns(args.data, args.input, args.output)
+    if args.detrend == "mean":
+        u, y = u - u.mean(), y - y.mean()
     nmax = args.lattice
     if nmax is None and args.plot:
         nmax = args.order + 2
