@@ -188,17 +188,26 @@ def _plot_bode(lins, path):
 
 def _plot_orders(df, path, threshold):
     plt = _plt()
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    from matplotlib.ticker import MaxNLocator
+
+    fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
     a1.plot(df.beta_counts, df.lattice_order, "ko-")
+    a1.yaxis.set_major_locator(MaxNLocator(integer=True))
     a1.set_ylabel("order picked")
     a1.set_title(f"Lattice order (next order improves J_N by < {threshold:.0%})")
     jcols = sorted([c for c in df.columns if c.startswith("J") and c[1:].isdigit()], key=lambda c: int(c[1:]))
     for c in jcols:
         a2.semilogy(df.beta_counts, df[c], label=c.replace("J", "order "))
     a2.set_ylabel("J_N at step 300")
-    a2.set_xlabel("beta [counts]")
     a2.legend(fontsize=7, ncol=3)
-    for a in (a1, a2):
+    for lo, hi in ((1, 2), (2, 3), (3, 4)):
+        if f"J{lo}" in df and f"J{hi}" in df:
+            a3.plot(df.beta_counts, 1 - df[f"J{hi}"] / df[f"J{lo}"], "o-", ms=3, label=f"order {lo} -> {hi}")
+    a3.axhline(threshold, color="0.5", ls="--", lw=0.8)
+    a3.set_ylabel("relative drop of J_N")
+    a3.set_xlabel("beta [counts]")
+    a3.legend(fontsize=7)
+    for a in (a1, a2, a3):
         a.grid(True, alpha=0.4)
     save_figure(fig, path)
     plt.close(fig)

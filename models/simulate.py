@@ -34,12 +34,9 @@ def make_stepper(model: PlantModel, h: float, method: str = "cvodes", rtol: floa
     """
     z, u, p = model.expr["z"], model.expr["u"], model.expr["p"]
     opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 100000}
-    if method == "idas":
-        dae = {"x": z, "p": ca.vertcat(u, p), "ode": model.expr["zdot"]}
-    elif method == "cvodes":
-        dae = {"x": z, "p": ca.vertcat(u, p), "ode": model.expr["zdot"]}
-    else:
-        raise ValueError(f"method = {method!r}: use 'cvodes' or 'idas'")
+    if method not in ("cvodes", "idas"):
+        raise ValueError(f"method = {method!r}: use 'cvodes' (BDF) or 'idas'")
+    dae = {"x": z, "p": ca.vertcat(u, p), "ode": model.expr["zdot"]}
     F = ca.integrator("plant_step", method, dae, 0.0, h, opts)
     zz = ca.MX.sym("z", model.nx)
     uu = ca.MX.sym("u")

@@ -69,3 +69,16 @@ def test_simple_modes_have_four_states_and_run(mode):
     tr = find_trim(600, ps, model)
     d = model.rhs_si(model.to_si(tr.z), tr.u, ps)
     assert np.max(np.abs(d)) < 1e-3
+
+
+def test_idas_and_cvodes_agree():
+    from models.trim import find_trim
+
+    ps = ParameterSet.paper()
+    tr = find_trim(600, ps)
+    t = np.linspace(0.0, 0.3, 31)
+    u = tr.u + 0.3 * np.sin(2 * np.pi * 3 * t[:-1])
+    a = simulate(t, u, tr.z, ps, method="cvodes")
+    b = simulate(t, u, tr.z, ps, method="idas")
+    assert np.max(np.abs(a["p_a"] - b["p_a"])) / np.max(a["p_a"]) < 1e-7
+    assert np.max(np.abs(a["beta"] - b["beta"])) < 1e-8
