@@ -13,7 +13,8 @@ import timeit
 
 import numpy as np
 
-from controller import AdaptiveConfig, AdaptivePolePlacement, sylvester_matrix
+from controller import AdaptiveConfig, AdaptivePolePlacement, LatticeFilter, sylvester_matrix
+from controller.lattice import _GivensQR
 
 
 def bench(n, number=20000, repeat=5):
@@ -44,6 +45,26 @@ def bench(n, number=20000, repeat=5):
     return t, tb, ctrl.status, err
 
 
+def bench_lattice(n_max, number=2000, repeat=5):
+    """Microseconds per sample: two-channel LSL (LatticeFilter) and the QR reference (_GivensQR)."""
+    rng = np.random.default_rng(0)
+    u, y = rng.standard_normal(4096), rng.standard_normal(4096)
+    out = []
+    for cls in (LatticeFilter, _GivensQR):
+        f = cls(n_max, 0.99)
+        state = {"k": 0}
+
+        def one():
+            k = state["k"] & 4095
+            f.update(u[k], y[k])
+            state["k"] += 1
+
+        for _ in range(50):
+            one()
+        out.append(min(timeit.repeat(one, number=number, repeat=repeat)) / number * 1e6)
+    return out
+
+
 if __name__ == "__main__":
     print(f"{'n':>2}  {'update [us]':>12}  {'np.linalg.solve [us]':>21}  {'ratio':>6}  budget 20 us")
     for n in (2, 3, 4):
@@ -51,3 +72,6 @@ if __name__ == "__main__":
         print(f"{n:>2}  {t:>12.1f}  {tb:>21.2f}  {t / tb:>6.1f}  "
               f"(updates {st['n_updates']}, fallbacks {st['n_fallbacks']}, "
               f"cond {st['last_cond']:.3g}, |x - x_ref| / (eps cond |x|) {err:.2g})")
+    for nm in (4, 10):
+        tl, tq = bench_lattice(nm)
+        print(f"lattice n_max={nm}: LSL {tl:.1f} us/sample, QR reference {tq:.1f} us/sample")

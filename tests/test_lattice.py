@@ -43,3 +43,88 @@ def test_lattice_errors():
         LatticeFilter(3, 0.0)
     with pytest.raises(ValueError, match="finite"):
         LatticeFilter(3).update(float("nan"), 0.0)
+
+
+def _arx_data(N=120, seed=7, su=1.0, sy=1.0):
+    rng = np.random.default_rng(seed)
+    u = rng.standard_normal(N)
+    y = np.zeros(N)
+    for k in range(3, N):
+        y[k] = 1.6 * y[k - 1] - 0.8 * y[k - 2] + 0.1 * y[k - 3] + u[k - 1] + 0.4 * u[k - 2] \
+            + 0.05 * rng.standard_normal()
+    return su * u, sy * y
+
+
+def _batch_theta(u, y, m, lam):
+    N = len(y)
+    w = np.sqrt(lam ** (N - 1 - np.arange(N)))
+    X = np.zeros((N, 2 * m))
+    for i in range(1, m + 1):
+        X[i:, i - 1] = -y[:-i]
+        X[i:, m + i - 1] = u[:-i]
+    Xw = X * w[:, None]
+    cn = np.linalg.norm(Xw, axis=0)
+    th, *_ = np.linalg.lstsq(Xw / cn, y * w, rcond=None)
+    return th / cn
+
+
+@pytest.mark.parametrize("lam", [1.0, 0.97])
+def test_theta_from_reflection_coefficients_equals_batch(lam):
+    u, y = _arx_data()
+    nmax = 5
+    lf = LatticeFilter(nmax, lam)
+    for k in range(len(y)):
+        lf.update(u[k], y[k])
+        if k in (20, 57, len(y) - 1):
+            for m in range(1, nmax + 1):
+                ref = _batch_theta(u[:k + 1], y[:k + 1], m, lam)
+                np.testing.assert_allclose(lf.theta(m), ref, rtol=0, atol=1e-7 * np.abs(ref).max())
+    th3 = lf.theta(3)     # true system (order 3) recovered
+    np.testing.assert_allclose(th3, [-1.6, 0.8, -0.1, 1.0, 0.4, 0.0], atol=0.05)
+
+
+def test_units_do_not_matter():
+    """Counts and volts: rescaling a channel rescales J (y only) and b, to round-off."""
+    u, y = _arx_data()
+    a, b = LatticeFilter(4, 0.98), LatticeFilter(4, 0.98)
+    for k in range(len(y)):
+        Ja = a.update(u[k], y[k])
+        Jb = b.update(1e-3 * u[k], 1e3 * y[k])
+    np.testing.assert_allclose(Jb, 1e6 * Ja, rtol=1e-9)
+    ta, tb = a.theta(2), b.theta(2)
+    np.testing.assert_allclose(tb, np.r_[ta[:2], 1e6 * ta[2:]], rtol=1e-9)
+
+
+def test_lattice_structure_is_per_stage_2x2():
+    """O(n_max) per sample: n_max stages of 2 x 2 reflection coefficients and energies."""
+    u, y = _arx_data(N=60)
+    lf = LatticeFilter(4, 0.99)
+    for k in range(len(y)):
+        lf.update(u[k], y[k])
+    assert lf.forward_reflection.shape == lf.backward_reflection.shape == (4, 2, 2)
+    assert lf.forward_energy.shape == (5, 2, 2) and lf.backward_energy.shape == (4, 2, 2)
+    g = lf.conversion_factor
+    assert g.shape == (5,) and np.all((g > 0) & (g <= 1)) and np.all(np.diff(g) <= 0)
+    # J_m is the (1, 1) element of the forward error energy of stage m (y channel), in y units
+    np.testing.assert_allclose(lf.J, lf.forward_energy[:, 0, 0] * lf._scale[0] ** 2)
+    assert not hasattr(lf, "_R")          # no (2 n_max + 1)^2 triangular factor any more
+
+
+def test_prewindowing_leading_zeros_and_reset():
+    u, y = _arx_data()
+    u0, y0 = np.r_[np.zeros(30), u], np.r_[np.zeros(30), y]
+    a, b = LatticeFilter(3), LatticeFilter(3)
+    for k in range(len(y0)):
+        Jb = b.update(u0[k], y0[k])
+        if k < 30:
+            assert np.all(Jb == 0.0)
+    for k in range(len(y)):
+        Ja = a.update(u[k], y[k])
+    np.testing.assert_allclose(Jb, Ja, rtol=1e-12)
+    b.reset()
+    assert np.all(b.J == 0.0) and b.n_samples == 0
+    for k in range(len(y)):
+        Jb = b.update(u[k], y[k])
+    np.testing.assert_allclose(Jb, Ja, rtol=1e-12)
+    with pytest.raises(ValueError, match="exciting"):
+        LatticeFilter(2).theta(1)
