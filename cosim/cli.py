@@ -15,6 +15,7 @@ COMMAND_MODULES = [
     "demo",
     "run",
     "scenarios",
+    "params",
     "linearize",
     "identify",
     "build_fmu",

@@ -4,6 +4,8 @@
   the controller's switch time (lead vs. adaptive), skipping the first second of start-up;
 * ``steady_offset_counts``: mean of ``beta - y_d`` over the last quarter of the run (for a sine
   reference this is the gravity offset of the paper's Fig. 6-7);
+* ``tracking_ratio_after_before``: the ratio of the two; above ~2 the adaptive loop is worse than
+  the lead (the paper's order-3 and MRAC experiences) even when it stays bounded;
 * ``peak_dp_Pa``: largest ``|p_a - p_b|``;
 * ``stable``: the run ended without a fault and the error envelope of the last quarter is not
   growing: ``max|e|`` over the last quarter <= 1.5 x that of the third quarter + 5 counts.
@@ -49,6 +51,7 @@ def compute_summary(result) -> dict:
         "samples": int(n),
         "rms_error_before_counts": _rms(e[before]),
         "rms_error_after_counts": _rms(e[after]),
+        "tracking_ratio_after_before": (_rms(e[after]) / _rms(e[before])) if before.any() and after.any() else math.nan,
         "steady_offset_counts": float(np.mean(e[q4])) if n else math.nan,
         "peak_dp_Pa": float(np.nanmax(np.abs(dp))) if n and np.isfinite(dp).any() else math.nan,
         "final_theta": theta,

@@ -52,3 +52,16 @@ def test_bad_params_file_from_the_shell(tmp_path):
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert "'A_a'" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_params_command_lists_and_writes_an_editable_file(tmp_path, capsys):
+    assert main(["params"]) == 0
+    out = capsys.readouterr().out
+    assert "p_supply" in out and "Pa" in out and "Bobrow" in out
+    f = tmp_path / "p.toml"
+    assert main(["params", "--out", str(f)]) == 0
+    text = f.read_text().replace("kp = 1.5e-05", "kp = 2.5e-05")
+    f.write_text(text)
+    assert main(["linearize", "--beta", "600", "--params", str(f), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out.split("\n", 1)[1])
+    assert doc["kp_V_per_Pa"] == pytest.approx(2.5e-5)

@@ -1,0 +1,23 @@
+"""``pneumo params [--out FILE.toml]``: the parameter table (unit, value, source), or a TOML file to edit."""
+from __future__ import annotations
+
+
+def register(sub) -> None:
+    p = sub.add_parser("params", help="list the plant parameters, or write them as a TOML file to edit")
+    p.add_argument("--params", metavar="FILE", help="start from this TOML file instead of the defaults")
+    p.add_argument("--out", metavar="FILE.toml", help="write all values (and options) to this file")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from models.parameters import PAPER_PARAMETERS, ParameterSet
+
+    ps = ParameterSet.load(args.params) if args.params else ParameterSet.paper()
+    if args.out:
+        ps.save(args.out)
+        print(f"wrote {args.out}: edit it and pass it with --params (or [plant.parameters] in a scenario)")
+        return 0
+    for p in PAPER_PARAMETERS:
+        print(f"{p.name:18s} {ps[p.name]:>12.6g} {p.unit:10s} {p.description} [{p.source}]")
+    print(f"options: {ps.options}")
+    return 0
