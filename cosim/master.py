@@ -257,6 +257,9 @@ class Master:
         ctrl = self.controller
         adaptive = n > 0
         ncoef = max(n, 2)
+        # what the controller exposes for recording is resolved once, not at every sample
+        coef = ctrl if hasattr(ctrl, "l") else getattr(ctrl, "lead", None)
+        has_trace = hasattr(ctrl, "P_trace")
 
         sensor = sc.sensor
         enc = Encoder(sensor.counts_per_rev, sensor.encoder_mode)
@@ -328,10 +331,10 @@ class Master:
                     row = [t, yref[j], counts, beta, u, u_dac, dp_d, dp, pa, pb, v]
                     if adaptive:
                         row += list(ctrl.theta)
-                    lc = list(getattr(ctrl, "l", getattr(getattr(ctrl, "lead", None), "l", [])))[:ncoef]
-                    pc = list(getattr(ctrl, "p", getattr(getattr(ctrl, "lead", None), "p", [])))[:ncoef]
+                    lc = list(coef.l)[:ncoef] if coef is not None else []
+                    pc = list(coef.p)[:ncoef] if coef is not None else []
                     row += lc + [math.nan] * (ncoef - len(lc)) + pc + [math.nan] * (ncoef - len(pc))
-                    row += [getattr(ctrl, "P_trace", math.nan), float(ctrl.status.get("adapting", False))]
+                    row += [ctrl.P_trace if has_trace else math.nan, float(ctrl.status.get("adapting", False))]
                     rec.add(row)
                 self._check_limits(t, counts, lo, hi, y, i_pa, i_pb, p_min, p_max)
                 if j == n_ctrl:

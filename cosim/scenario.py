@@ -26,12 +26,13 @@ Example::
 from __future__ import annotations
 
 import math
-import tomllib
 import warnings
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from models.tomlfile import read_toml
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
 
@@ -267,11 +268,7 @@ def load_scenario(name_or_path: str) -> Scenario:
             f"'{name_or_path}' is neither a scenario file nor a built-in scenario "
             f"(built-ins: {', '.join(builtin_names())}; list them with 'pneumo scenarios')"
         )
-    try:
-        with path.open("rb") as fh:
-            doc = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    doc = read_toml(path, ScenarioError, "scenario file")
     sc = scenario_from_dict(doc, origin=str(path))
     if sc.plant.kind == "fmu" and not Path(sc.plant.fmu).is_absolute():
         # relative FMU paths are relative to the scenario file

@@ -36,13 +36,13 @@ import itertools
 import json
 import math
 import time
-import tomllib
 import traceback
 from pathlib import Path
 
 import numpy as np
 
 from models.atomic import atomic_write_bytes, atomic_write_json
+from models.tomlfile import read_toml
 
 METRICS = ["status", "stable", "rms_error_before_counts", "rms_error_after_counts", "steady_offset_counts",
            "peak_dp_Pa", "wall_time_s", "real_time_factor", "fault_time_s", "message"]
@@ -55,13 +55,7 @@ class SweepError(ValueError):
 # ---------------------------------------------------------------------------------- sweep file
 def load_sweep(path) -> dict:
     path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            doc = tomllib.load(fh)
-    except FileNotFoundError:
-        raise SweepError(f"sweep file '{path}' does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"{path}: not valid TOML: {exc}") from None
+    doc = read_toml(path, SweepError, "sweep file")
     return parse_sweep(doc, origin=str(path), base_dir=path.parent)
 
 
@@ -86,8 +80,7 @@ def parse_sweep(doc: dict, origin: str = "sweep", base_dir: Path | None = None) 
             p = base_dir / p
         if not p.exists():
             raise SweepError(f"{origin}: scenario: '{ref}' is neither a built-in scenario nor a file")
-        with p.open("rb") as fh:
-            base_doc = tomllib.load(fh)
+        base_doc = read_toml(p, SweepError, f"{origin}: scenario file")
         fmu = base_doc.get("plant", {}).get("fmu")
         if fmu and not Path(fmu).is_absolute():
             base_doc["plant"]["fmu"] = str((p.parent / fmu).resolve())

@@ -23,7 +23,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping
@@ -32,6 +31,7 @@ import tomli_w
 
 from .atomic import atomic_write_bytes
 from .errors import ParameterError
+from .tomlfile import read_toml
 
 THERMO_MODES = ("full", "adiabatic", "isothermal", "polytropic")
 
@@ -233,14 +233,7 @@ class ParameterSet:
     @classmethod
     def load(cls, path: str | os.PathLike) -> "ParameterSet":
         """Read a TOML file with optional ``[parameters]`` and ``[options]`` tables over the defaults."""
-        path = Path(path)
-        try:
-            with path.open("rb") as fh:
-                doc = tomllib.load(fh)
-        except FileNotFoundError:
-            raise ParameterError(f"parameter file '{path}' does not exist") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ParameterError(f"parameter file '{path}' is not valid TOML: {exc}") from None
+        doc = read_toml(path, ParameterError, "parameter file")
         return cls.from_dict(doc, origin=str(path))
 
     @classmethod
