@@ -50,6 +50,7 @@ class RunResult:
     design: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
     offline: dict = field(default_factory=dict)
+    plant_info: dict = field(default_factory=dict)
 
 
 class LeadOnly:
@@ -70,10 +71,13 @@ class LeadOnly:
 class Master:
     """Configure with a :class:`~cosim.scenario.Scenario`, then :meth:`setup`, then :meth:`run`."""
 
-    def __init__(self, scenario: Scenario, plant=None, native: bool = True, plant_cache: dict | None = None):
+    def __init__(self, scenario: Scenario, plant=None, native: bool = True, plant_cache: dict | None = None,
+                 fmu_log=None):
         """``plant``: an already opened plant object (uniform interface) to use instead of the
-        scenario's ``[plant]`` (tests, embedding); its start values come from ``plant.start``."""
+        scenario's ``[plant]`` (tests, embedding); its start values come from ``plant.start``.
+        ``fmu_log``: a file that receives the plant FMU's log messages (kept in memory anyway)."""
         self.sc = scenario
+        self.fmu_log = fmu_log
         self._given_plant = plant
         self.native = native  # compiled fine loop for CS FMUs (bit-identical to the Python loop)
         # FMU path -> [opened FmuPlant, names of parameters set by earlier runs]: a sweep worker
@@ -94,6 +98,8 @@ class Master:
         else:
             self.params = None
         self.plant, self.start_values = self._open_plant()
+        self.plant_info = self._plant_info()
+        self.tables = self._further_inputs()
         m = spec.mapping
         self.valve_input = m.input_kind == "valve"
         outs = [m.beta]
@@ -113,6 +119,39 @@ class Master:
         self.controller = self._make_controller()
         self._ready = True
         return self
+
+    def _plant_info(self) -> dict:
+        """What actually runs: FMI version, interface and model identifier (summary.json)."""
+        pl = self.plant
+        if hasattr(pl, "model_identifier"):
+            return {"kind": self.sc.plant.kind, "fmi_version": pl.md.fmiVersion, "interface": pl.kind,
+                    "model_identifier": pl.model_identifier, "model_name": pl.md.modelName, "path": str(pl.path)}
+        return {"kind": self.sc.plant.kind, "interface": type(pl).__name__}
+
+    def _further_inputs(self) -> list:
+        """Check ``plant.inputs``; held values join the start values, time tables are returned as
+        ``[(input name, TimeTable)]`` to be set at every fine step."""
+        spec = self.sc.plant
+        if not spec.inputs:
+            return []
+        from .scenario import InputTable
+        from .timetable import TimeTable
+
+        info = self.plant.info["inputs"] if hasattr(self.plant, "info") else {}
+        tables = []
+        for name, val in spec.inputs.items():
+            if name == spec.mapping.input:
+                raise ValueError(f"plant.inputs.{name}: '{name}' is the input the controller drives "
+                                 "(plant.mapping.input); remove it from plant.inputs")
+            if name not in info:
+                raise ValueError(f"plant.inputs.{name}: the FMU has no input '{name}' "
+                                 f"(its inputs: {', '.join(info) or 'none'})")
+            if isinstance(val, InputTable):
+                col = val.column or name
+                tables.append((name, TimeTable.from_csv(val.table, val.interpolation, columns=[col])))
+            else:
+                self.start_values[name] = val
+        return tables
 
     def _available_outputs(self) -> list[str]:
         pl = self.plant
@@ -135,12 +174,16 @@ class Master:
             from models.parameters import ParameterSet
 
             # Build with default values (cached per structure); set the overrides at run time.
-            path = build_fmu(spec.fmi_version, spec.fmu_kind, ParameterSet.paper().with_overrides(**spec.options))
+            v, kind = spec.builtin_interface
+            path = build_fmu(v, kind, ParameterSet.paper().with_overrides(**spec.options))
             start = {f"{k}_start": v for k, v in self._trim_start().items()}
+            kind, version = kind, v
         else:
             path, start = spec.fmu, dict(spec.start)
-        if self.plant_cache is not None and str(path) in self.plant_cache:
-            plant, touched = self.plant_cache[str(path)]
+            kind, version = spec.fmu_kind, spec.fmi_version
+        key = f"{path}|{kind}|{version}"
+        if self.plant_cache is not None and key in self.plant_cache:
+            plant, touched = self.plant_cache[key]
             info = plant.info["parameters"]
             # parameters an earlier case changed go back to their start values first
             self._reset_values = {n: info[n]["start"] for n in touched if n in info}
@@ -148,11 +191,16 @@ class Master:
             touched.update(spec.parameters)
             self._reused = True
             return plant, start
-        plant = FmuPlant.open(path, instance_name="plant")
+        plant = FmuPlant.open(path, instance_name="plant", kind=kind, fmi_version=version,
+                              log=self.fmu_log if self.plant_cache is None else None)
         if spec.parameters:
-            plant.set_parameters(dict(spec.parameters))
+            try:
+                plant.set_parameters(dict(spec.parameters))
+            except ValueError as exc:
+                plant.close()
+                raise ValueError(f"plant.parameters: {exc}") from None
         if self.plant_cache is not None:
-            self.plant_cache[str(path)] = (plant, set(spec.parameters))
+            self.plant_cache[key] = (plant, set(spec.parameters))
         return plant, start
 
     def _trim_start(self) -> dict:
@@ -240,6 +288,13 @@ class Master:
 
     # ------------------------------------------------------------------ run
     def run(self, progress: bool = False, profile: bool = False) -> RunResult:
+        """Run the scenario; faults end it with everything recorded so far kept."""
+        # A diverging third-party plant is ended by plant.output_limit; overflow on the way there
+        # must not print numpy warnings over the progress bar.
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
+            return self._run(progress, profile)
+
+    def _run(self, progress: bool, profile: bool) -> RunResult:
         if not self._ready:
             self.setup()
         from .recorder import Recorder
@@ -299,9 +354,19 @@ class Master:
             from .fine_loop import native_block
 
             blk = native_block(io) if self.native else None
+            xio = plant.bind([n for n, _ in self.tables], []) if self.tables else None
+            if xio is not None and blk is not None:
+                if xio.native() is None:
+                    blk = None  # a Float32 or array table input: the Python loop sets it
+                else:
+                    blk.bind_extra([g_vr for g in xio._in for g_vr in g.vr[:g.n_vr]])
         except Exception as exc:  # noqa: BLE001 - any FMU failure ends the run with its message
             self._release(plant, failed=True)
             raise ValueError(f"plant set-up failed: {exc}") from None
+        tables = [tab for _, tab in self.tables]
+        fine_t = np.arange(N) * h
+        extra = None
+        limit = sc.plant.output_limit
         i_dp = 1 if self.valve_input else None
         i_pa, i_pb = self.i_pa, self.i_pb
         v = 0.0
@@ -319,6 +384,8 @@ class Master:
                 if profile:
                     c0 = perf()
                 u = ctrl.step(t, counts, yref[j])
+                if not math.isfinite(u):
+                    raise _Fault(f"the controller output is not finite (u = {u})", t)
                 if profile:
                     prof["controller_s"] += perf() - c0
                 u_out = delay.step(u) if delay else u
@@ -337,26 +404,36 @@ class Master:
                     row += [ctrl.P_trace if has_trace else math.nan, float(ctrl.status.get("adapting", False))]
                     rec.add(row)
                 self._check_limits(t, counts, lo, hi, y, i_pa, i_pb, p_min, p_max)
+                if not (np.max(np.abs(y)) <= limit):
+                    k = int(np.argmax(np.abs(y)))
+                    raise _Fault(f"plant output '{self.out_names[k]}' = {y[k]:.4g} exceeds plant.output_limit = "
+                                 f"{limit:.4g} (the plant diverges; raise the limit if such values are physical)", t)
                 if j == n_ctrl:
                     break
+                if tables:
+                    extra = np.ascontiguousarray(np.hstack([tab(t + fine_t) for tab in tables]))
                 if profile:
                     c0 = perf()
                 try:
                     if blk is not None:
                         y = blk.run(N, h, self.valve_input, dp_d if self.valve_input else u_dac,
-                                    kp or 0.0, vs, 1)
+                                    kp or 0.0, vs, 1, extra)
                         v = blk.last_v
                     elif self.valve_input:
-                        for _ in range(N):
+                        for k in range(N):
                             v = kp * (dp_d - y[1])
                             if v > vs:
                                 v = vs
                             elif v < -vs:
                                 v = -vs
+                            if extra is not None:
+                                xio.set_inputs(extra[k])
                             y = step(h, (v,))
                     else:
                         v = u_dac
-                        for _ in range(N):
+                        for k in range(N):
+                            if extra is not None:
+                                xio.set_inputs(extra[k])
                             y = step(h, (v,))
                 except _Fault:
                     raise
@@ -374,11 +451,16 @@ class Master:
             wall = time.perf_counter() - wall0
             if bar is not None:
                 bar.close()
+            me_stats = plant.me_stats if hasattr(plant, "me_stats") else {}
             self._release(plant, failed=status != "ok")
         prof["total_s"] = wall
         prof["other_s"] = wall - prof["plant_s"] - prof["controller_s"]
-        return RunResult(sc, rec, status, message, fault_t, wall, min(j, n_ctrl) * Ts, prof if profile else {},
-                         dict(getattr(ctrl, "status", {})), self.design, sc.nyquist_warnings())
+        res = RunResult(sc, rec, status, message, fault_t, wall, min(j, n_ctrl) * Ts, prof if profile else {},
+                        dict(getattr(ctrl, "status", {})), self.design, sc.nyquist_warnings())
+        res.plant_info = dict(self.plant_info)
+        if me_stats:
+            res.plant_info["me_stats"] = me_stats
+        return res
 
     def _release(self, plant, failed: bool) -> None:
         """Close the plant, unless a plant cache keeps it for the next run (dropped after a failure)."""

@@ -23,7 +23,11 @@ def run_to_dir(sc: Scenario, out_dir, progress: bool = False, plots: bool | None
     """Run ``sc`` and write its outputs to ``out_dir``; returns the summary dict."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    result = Master(sc).setup().run(progress=progress, profile=profile)
+    log = None
+    if sc.plant.kind in ("builtin", "fmu"):
+        log = out / "fmu.log"  # the plant FMU's own messages, appended as they arrive
+        log.write_text("")
+    result = Master(sc, fmu_log=log).setup().run(progress=progress, profile=profile)
     result.recorder.write_csv(out / "results.csv")
     result.offline = offline_analysis(result)
     summary = compute_summary(result)
@@ -131,7 +135,9 @@ def run_scenario(sc: Scenario, out_dir, progress: bool = False) -> dict:
 
 def summary_line(summary: dict) -> str:
     def f(x):
-        return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.1f}"
+        if x is None or (isinstance(x, float) and not math.isfinite(x)):
+            return "n/a"
+        return f"{x:.1f}" if abs(x) < 1e5 else f"{x:.3g}"
 
     return (f"{summary['scenario']}: {summary['status']}"
             f"{' (' + summary['message'] + ')' if summary['message'] else ''}; "

@@ -62,24 +62,66 @@ class Mapping(_Strict):
     p_b: str | None = "p_b"
 
 
+Number = Union[float, list[float]]
+
+
+class InputTable(_Strict):
+    """A further plant input driven by a time table (CSV with a ``time`` column)."""
+
+    table: str = Field(description="CSV file; relative paths are relative to the scenario file")
+    column: str | None = Field(None, description="the table's column (default: the input's name)")
+    interpolation: Literal["linear", "hold"] = "linear"
+
+
 class PlantSpec(_Strict):
+    """The plant.
+
+    ``fmi_version`` and ``fmu_kind`` are honoured as given (an FMU without that version or
+    interface is an error naming what it has); left out they mean FMI 2.0 Co-Simulation for the
+    built-in plant and whatever the FMU offers (Co-Simulation first) for ``kind = "fmu"``.
+    ``parameters`` and ``start`` take numbers, or flat row-major lists for FMI 3 arrays; FMI 3
+    structural parameters go in ``start`` or ``parameters`` like any other.
+    ``inputs``: every further input of the FMU (besides ``mapping.input``) keeps its start value
+    unless set here to a number (held) or to ``{ table = "file.csv", column = ..., interpolation =
+    "linear" | "hold" }`` (set at every fine step). ``output_limit``: a run whose mapped outputs
+    exceed this magnitude (in the outputs' own units) ends as a fault, results kept.
+    """
+
     kind: Literal["builtin", "fmu", "casadi"] = "builtin"
     fmu: str | None = Field(None, description="path to the FMU when kind = 'fmu'")
-    fmi_version: Literal[2, 3] = 2
-    fmu_kind: Literal["cs", "me"] = "cs"
-    parameters: dict[str, float] = Field(default_factory=dict)
+    fmi_version: Literal[2, 3] | None = None
+    fmu_kind: Literal["cs", "me"] | None = None
+    parameters: dict[str, Number] = Field(default_factory=dict)
     options: dict[str, Union[str, int, float]] = Field(default_factory=dict)
-    start: dict[str, float] = Field(default_factory=dict,
-                                    description="start values by FMU variable name (third-party FMUs)")
+    start: dict[str, Number] = Field(default_factory=dict,
+                                     description="start values by FMU variable name (third-party FMUs)")
+    inputs: dict[str, Union[float, list[float], InputTable]] = Field(
+        default_factory=dict, description="further FMU inputs: a value held, or a time table")
     mapping: Mapping = Field(default_factory=Mapping)
     stroke_counts: tuple[float, float] | None = Field(
         None, description="allowed beta range [counts]; default: the built-in plant's stroke")
+    output_limit: float = Field(1e9, gt=0, description="largest magnitude of a mapped output [its unit]")
 
     @model_validator(mode="after")
     def _fmu_needs_path(self):
         if self.kind == "fmu" and not self.fmu:
             raise ValueError("plant.fmu: give the path of the FMU when plant.kind = 'fmu'")
+        if self.kind != "fmu":
+            arrays = [k for k, v in {**self.parameters, **self.start}.items() if isinstance(v, list)]
+            if arrays:
+                raise ValueError(f"plant.parameters: {', '.join(arrays)}: lists are for FMI 3 array variables "
+                                 "of a third-party FMU (kind = 'fmu'); the built-in plant's parameters are numbers")
+            if self.inputs:
+                raise ValueError("plant.inputs: the built-in plant has one input (the valve voltage); "
+                                 "plant.inputs is for further inputs of a third-party FMU (kind = 'fmu')")
+        if self.kind == "casadi" and (self.fmi_version is not None or self.fmu_kind is not None):
+            raise ValueError("plant.fmu_kind / plant.fmi_version: the CasADi plant is no FMU; remove them")
         return self
+
+    @property
+    def builtin_interface(self) -> tuple[int, str]:
+        """(FMI version, kind) of the built-in plant FMU: the given values, else FMI 2 CS."""
+        return (self.fmi_version or 2, self.fmu_kind or "cs")
 
 
 class Sine(_Strict):
@@ -258,6 +300,15 @@ def builtin_names() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
 
 
+def resolve_paths(spec: PlantSpec, base: Path) -> None:
+    """Make the FMU and time-table paths of ``spec`` absolute, relative to ``base``."""
+    if spec.kind == "fmu" and not Path(spec.fmu).is_absolute():
+        spec.fmu = str((base / spec.fmu).resolve())
+    for v in spec.inputs.values():
+        if isinstance(v, InputTable) and not Path(v.table).is_absolute():
+            v.table = str((base / v.table).resolve())
+
+
 def load_scenario(name_or_path: str) -> Scenario:
     """A built-in scenario by name, or a scenario TOML file."""
     path = Path(name_or_path)
@@ -270,9 +321,7 @@ def load_scenario(name_or_path: str) -> Scenario:
         )
     doc = read_toml(path, ScenarioError, "scenario file")
     sc = scenario_from_dict(doc, origin=str(path))
-    if sc.plant.kind == "fmu" and not Path(sc.plant.fmu).is_absolute():
-        # relative FMU paths are relative to the scenario file
-        sc.plant.fmu = str((path.parent / sc.plant.fmu).resolve())
+    resolve_paths(sc.plant, path.parent)
     for w in sc.nyquist_warnings():
         warnings.warn(w, stacklevel=2)
     return sc

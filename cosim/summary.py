@@ -60,6 +60,7 @@ def compute_summary(result) -> dict:
         "controller_status": {k: (float(v) if isinstance(v, (int, float)) else v)
                               for k, v in result.controller_status.items()},
         "design": _plain(result.design),
+        "plant": _plain(getattr(result, "plant_info", {}) or {}),
         "wall_time_s": result.wall_time,
         "real_time_factor": (result.sim_time / result.wall_time) if result.wall_time > 0 else math.nan,
         "warnings": list(result.warnings),

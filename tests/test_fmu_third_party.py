@@ -62,8 +62,12 @@ def test_step_response_matches_exact_solution(linear_fmu):
 
 def test_nan_output_is_reported(linear_fmu):
     with FmuPlant.open(linear_fmu) as plant:
-        plant.set_parameters({"gain": math.nan})
+        with pytest.raises(ValueError, match="'gain' is NaN"):
+            plant.set_parameters({"gain": math.nan})
+        plant.set_parameters({"gain": 1e308})
         plant.setup()
         io = plant.bind(inputs=["u"], outputs=["beta"])
         with pytest.raises(FmuCallError, match="non-finite values of beta"):
-            io.step(0.01, 1.0)
+            io.step(0.01, 1e308)
+        with pytest.raises(ValueError, match="inputs must be finite"):
+            io.step(0.01, math.nan)

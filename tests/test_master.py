@@ -109,7 +109,7 @@ def test_fault_summary_and_results_written(tmp_path, monkeypatch):
     sc = _scenario(duration=1.0)
     import cosim.runner as runner
 
-    monkeypatch.setattr(runner, "Master", lambda s: Master(s, plant=FakePlant(fail_at=0.4)))
+    monkeypatch.setattr(runner, "Master", lambda s, **kw: Master(s, plant=FakePlant(fail_at=0.4), **kw))
     summary = runner.run_to_dir(sc, tmp_path)
     assert summary["status"] == "fault"
     doc = json.loads((tmp_path / "summary.json").read_text())
