@@ -22,6 +22,7 @@ COMMAND_MODULES = [
     "export_modelica",
     "sweep",
     "study",
+    "fmu",
 ]
 
 EXIT_USAGE = 2

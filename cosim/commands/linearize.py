@@ -17,6 +17,16 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.add_argument("--sweep", metavar="FROM:TO:STEP", help="linearise at every angle of a range (counts)")
     p.add_argument("--plot", metavar="FILE.png", help="with --sweep: plot tau and the poles against beta")
+    g = p.add_argument_group("plant FMU (any Model Exchange FMU, see cosim/fmu_study.py)")
+    g.add_argument("--plant", metavar="FILE.toml",
+                   help="TOML file with a [plant] table as in a scenario: linearise that FMU instead")
+    g.add_argument("--trim", action="store_true",
+                   help="with --plant: linearise at a steady state (beta held at its initial value)")
+    g.add_argument("--rate", type=float, metavar="HZ", help="with --plant: controller rate (default 91 Hz)")
+    g.add_argument("--kp", type=float, help="with --plant: analog pressure-loop gain [V/Pa]")
+    g.add_argument("--dp-gain", type=float, help="with --plant: pressure command per D/A volt [Pa/V]")
+    g.add_argument("--method", choices=["auto", "dd", "fd"], default="auto",
+                   help="with --plant: directional derivatives (dd), central differences (fd) or auto")
     p.set_defaults(func=run)
 
 
@@ -30,8 +40,33 @@ def _parse_range(text: str) -> np.ndarray:
     return np.arange(a, b + 0.5 * c, c)
 
 
+def _run_plant(args) -> int:
+    from cosim.fmu_study import linearise_plant, load_plant_file, print_report
+
+    for flag, val in (("--beta", args.beta), ("--sweep", args.sweep), ("--plot", args.plot), ("--params", args.params)):
+        if val is not None:
+            raise ValueError(f"{flag} does not apply with --plant (the plant file gives parameters and start values)")
+    for flag, val in (("--rate", args.rate), ("--kp", args.kp), ("--dp-gain", args.dp_gain)):
+        if val is not None and not (val > 0):
+            raise ValueError(f"{flag} must be > 0")
+    pf = load_plant_file(args.plant)
+    rep = linearise_plant(pf, trim=args.trim, kp=args.kp, dp_gain=args.dp_gain,
+                          Ts=1.0 / args.rate if args.rate else None, method=args.method)
+    if args.json:
+        print(json.dumps(rep, indent=2))
+        return 0
+    print_report(rep)
+    return 0
+
+
 def run(args) -> int:
     from models.parameters import ParameterSet
+
+    if getattr(args, "plant", None):
+        return _run_plant(args)
+    for flag in ("trim", "rate", "kp", "dp_gain"):
+        if getattr(args, flag, None):
+            raise ValueError(f"--{flag.replace('_', '-')} needs --plant FILE.toml")
     from models.study import operating_point_report, plot_sweep, sweep
 
     params = ParameterSet.load(args.params) if args.params else ParameterSet.paper()

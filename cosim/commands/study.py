@@ -13,14 +13,55 @@ def register(sub) -> None:
     q.add_argument("--params", metavar="FILE", help="TOML parameter file")
     q.add_argument("--no-lattice", action="store_true", help="skip the co-simulated identification runs")
     q.add_argument("--threshold", type=float, default=0.1, help="order rule: relative J_N improvement (0.1)")
-    q.add_argument("--plant", choices=["builtin", "casadi"], default="builtin", help="plant for identification")
-    q.add_argument("--out", required=True)
+    q.add_argument("--plant", default="builtin", metavar="builtin|casadi|FILE.toml",
+                   help="plant for identification (builtin, casadi), or a TOML file with a [plant] table: "
+                        "linearise that FMU over --vary instead")
+    q.add_argument("--vary", nargs=2, metavar=("NAME", "FROM:TO:STEP"),
+                   help="with --plant FILE.toml: the start value or parameter to vary")
+    q.add_argument("--trim", action="store_true", help="with --plant FILE.toml: linearise at a steady state")
+    q.add_argument("--rate", type=float, metavar="HZ", help="with --plant FILE.toml: controller rate (91 Hz)")
+    q.add_argument("--kp", type=float, help="with --plant FILE.toml: analog pressure-loop gain [V/Pa]")
+    q.add_argument("--dp-gain", type=float, help="with --plant FILE.toml: pressure command per D/A volt [Pa/V]")
+    q.add_argument("--out", help="output folder (required; with --plant FILE.toml default study-NAME)")
     q.set_defaults(func=run)
     p.set_defaults(func=lambda a: (_ for _ in ()).throw(ValueError("give a study: 'pneumo study linearise ...'")))
 
 
+def _run_fmu(args) -> int:
+    from cosim.fmu_study import load_plant_file, parse_values, run_fmu_study
+
+    if not args.vary:
+        raise ValueError("--plant FILE.toml needs --vary NAME FROM:TO:STEP (a start value or parameter of the FMU)")
+    for flag, val in (("--rate", args.rate), ("--kp", args.kp), ("--dp-gain", args.dp_gain)):
+        if val is not None and not (val > 0):
+            raise ValueError(f"{flag} must be > 0")
+    name, rng = args.vary
+    values = parse_values(rng)
+    pf = load_plant_file(args.plant)
+    out = args.out or f"study-{name}"
+    s = run_fmu_study(pf, name, values, out, trim=args.trim, kp=args.kp, dp_gain=args.dp_gain,
+                      Ts=1.0 / args.rate if args.rate else None, progress=True)
+    print(f"{name:>14} {'max Re(pole)':>13} {'DC gain':>12} {'|z| max':>9}")
+    for r in s["rows"]:
+        dc = r["dc_gain_beta"]
+        print(f"{r[name]:14.6g} {r['max_pole_real']:13.5g} {('inf' if dc is None else f'{dc:.5g}'):>12} "
+              f"{r['max_pole_abs_discrete']:9.5f}")
+    print(f"loop: {s['loop']}")
+    print(f"study written to {out} (poles.png, study.csv, study.json)")
+    return 0
+
+
 def run(args) -> int:
     import numpy as np
+
+    if args.plant not in ("builtin", "casadi"):
+        return _run_fmu(args)
+    for flag, val in (("--vary", args.vary), ("--trim", args.trim or None), ("--rate", args.rate),
+                      ("--kp", args.kp), ("--dp-gain", args.dp_gain)):
+        if val is not None:
+            raise ValueError(f"{flag} needs --plant FILE.toml")
+    if not args.out:
+        raise ValueError("the following argument is required: --out")
 
     from cosim.study import run_study
     from models.parameters import ParameterSet

@@ -1,0 +1,250 @@
+"""``pneumo fmu info PATH`` and ``pneumo fmu simulate PATH --out RESULTS.csv``.
+
+``info`` prints what an FMU declares (interfaces, capabilities, states, default experiment, every
+variable) and a suggested ``[plant]`` / ``[plant.mapping]`` ready to paste into a scenario.
+
+``simulate`` runs the FMU open loop through :class:`fmu.loader.FmuPlant` (``bind``/``step``: the
+same stepping and, for Model Exchange, the same integrator as the co-simulation master) and writes
+a CSV with a ``time`` column and one column per output (array outputs as ``y[1]``, ``y[2]``...).
+The first row is the state after initialisation at the start time; row k holds the outputs at
+``t_k = t0 + k h`` after the step from ``t_{k-1}`` with the inputs of ``t_{k-1}`` (zero-order hold
+over each step, as the master does).
+"""
+from __future__ import annotations
+
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+
+REAL_TYPES = ("Real", "Float64", "Float32")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("fmu", help="inspect or simulate any FMU (info, simulate)",
+                       description="Inspect an FMU's model description or run it open loop.")
+    ss = p.add_subparsers(dest="fmu_command", metavar="ACTION")
+    q = ss.add_parser("info", help="interfaces, capabilities, variables and a suggested [plant.mapping]")
+    q.add_argument("path", metavar="PATH", help="the .fmu file")
+    q.add_argument("--json", action="store_true", help="print one JSON document")
+    q.set_defaults(func=run_info)
+    s = ss.add_parser("simulate", help="open-loop run through the plant loader, results to CSV")
+    s.add_argument("path", metavar="PATH", help="the .fmu file")
+    s.add_argument("--kind", choices=["me", "cs"], help="interface to use (default: CS if offered, else ME)")
+    s.add_argument("--fmi", type=int, choices=[2, 3], help="FMI version the FMU must have")
+    s.add_argument("--stop-time", type=float, help="stop time [s] (default: DefaultExperiment, else 1 s)")
+    s.add_argument("--step", type=float, help="communication step [s] (default: DefaultExperiment, else 1e-3 s)")
+    s.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="parameter, start value or constant input (repeatable; arrays: A=0,1,-4,-0.8)")
+    s.add_argument("--input", metavar="TABLE.csv",
+                   help="CSV with a 'time' column and one column per FMU input (linear interpolation)")
+    s.add_argument("--hold", action="store_true", help="with --input: zero-order hold instead of linear")
+    s.add_argument("--outputs", metavar="NAME,...", help="outputs to record (default: every real output)")
+    s.add_argument("--out", required=True, metavar="RESULTS.csv", help="the CSV to write")
+    s.set_defaults(func=run_simulate)
+    p.set_defaults(func=lambda a: (_ for _ in ()).throw(
+        ValueError("give an action: 'pneumo fmu info PATH' or 'pneumo fmu simulate PATH --out FILE.csv'")))
+
+
+# ---------------------------------------------------------------------------------------------
+# info
+
+
+def run_info(args) -> int:
+    import json
+
+    from fmu.describe import describe, format_text, mapping_toml, suggest_mapping
+
+    desc = describe(args.path)
+    if args.json:
+        m = suggest_mapping(desc)
+        doc = dict(desc)
+        doc["suggested_mapping"] = {k: v for k, v in m.items() if k != "reasons"}
+        doc["suggested_mapping_reasons"] = m["reasons"]
+        doc["suggested_toml"] = mapping_toml(desc, m)
+        print(json.dumps(doc, indent=2, default=_json_default))
+        return 0
+    print(format_text(desc), end="")
+    return 0
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    return str(o)
+
+
+# ---------------------------------------------------------------------------------------------
+# simulate
+
+
+def _parse_set(items, variables: dict) -> dict:
+    """``NAME=VALUE`` strings -> {name: float or list of floats}; names checked against the FMU."""
+    import difflib
+
+    out = {}
+    settable = {n for n, v in variables.items()
+                if v["causality"] in ("parameter", "structuralParameter", "input")}
+    for item in items:
+        if "=" not in item:
+            raise ValueError(f"--set {item!r}: expected NAME=VALUE (e.g. --set tau=0.02 or --set A=0,1,-4,-0.8)")
+        name, text = (s.strip() for s in item.split("=", 1))
+        if name not in variables or name not in settable:
+            close = difflib.get_close_matches(name, sorted(settable), n=3)
+            hint = f"; did you mean {', '.join(close)}?" if close else ""
+            what = ("is not a parameter or input (it is "
+                    f"{variables[name]['causality']})" if name in variables else "is not a variable of the FMU")
+            raise ValueError(f"--set {name}: '{name}' {what}{hint}")
+        v = variables[name]
+        parts = [p.strip() for p in text.split(",")]
+        try:
+            vals = [float(p) for p in parts]
+        except ValueError:
+            raise ValueError(f"--set {name}={text}: not a number (give a float, or a comma list for arrays)") from None
+        if not all(math.isfinite(x) for x in vals):
+            raise ValueError(f"--set {name}={text}: values must be finite")
+        size = v["size"]
+        if v["shape"]:
+            fixed = all(isinstance(s, int) for s in v["shape"])
+            if fixed and len(vals) == 1 and size > 1:
+                vals = vals * size  # one value for every element
+            if fixed and len(vals) != size:
+                raise ValueError(f"--set {name}: {len(vals)} values given, the array has {size} "
+                                 f"(shape {'x'.join(map(str, v['shape']))})")
+            out[name] = vals
+        else:
+            if len(vals) != 1:
+                raise ValueError(f"--set {name}: '{name}' is a scalar; give one value")
+            out[name] = vals[0]
+        if v["causality"] == "structuralParameter" or v["type"] not in REAL_TYPES:
+            if any(x != int(x) for x in vals):
+                raise ValueError(f"--set {name}={text}: '{name}' is {v['type']}; give a whole number")
+    return out
+
+
+def _input_table(path, hold: bool):
+    from cosim.timetable import TimeTable
+
+    return TimeTable.from_csv(path, interpolation="hold" if hold else "linear")
+
+
+def _open_kwargs(args) -> dict:
+    import inspect
+
+    from fmu.loader import FmuPlant
+
+    kw = {"kind": args.kind}
+    if args.fmi is not None and "fmi_version" in inspect.signature(FmuPlant.open).parameters:
+        kw["fmi_version"] = args.fmi
+    return kw
+
+
+def _element_names(v) -> list[str]:
+    if not v["shape"]:
+        return [v["name"]]
+    return [f"{v['name']}[{i + 1}]" for i in range(v["size"])]
+
+
+def run_simulate(args) -> int:
+    from fmu.describe import describe
+    from fmu.loader import FmuPlant
+    from models.atomic import atomic_write_text
+
+    desc = describe(args.path)
+    out = Path(args.out)
+    if out.exists() and out.is_dir():
+        raise ValueError(f"--out {args.out}: is a directory; give the CSV file to write")
+    if args.fmi is not None and desc["fmi_major"] != args.fmi:
+        raise ValueError(f"--fmi {args.fmi}: the FMU is FMI {desc['fmi_version']}")
+    if args.kind is not None and args.kind not in desc["interfaces"]:
+        offered = [k for k in desc["interfaces"] if k in ("cs", "me")]
+        raise ValueError(f"--kind {args.kind}: the FMU has no "
+                         f"{'Co-Simulation' if args.kind == 'cs' else 'Model Exchange'} interface "
+                         f"(it offers: {', '.join(offered) or 'none'})")
+    variables = {v["name"]: v for v in desc["variables"]}
+    values = _parse_set(args.set, variables)
+
+    de = desc.get("default_experiment") or {}
+    t0 = float(de.get("start_time") or 0.0)
+    stop = args.stop_time if args.stop_time is not None else (de.get("stop_time") if de.get("stop_time") is not None else t0 + 1.0)
+    h = args.step if args.step is not None else (de.get("step_size") or 1e-3)
+    if not (math.isfinite(stop) and stop > t0):
+        raise ValueError(f"--stop-time {stop:g}: must be after the start time {t0:g} s")
+    if not (math.isfinite(h) and h > 0):
+        raise ValueError(f"--step {h:g}: must be > 0")
+    n = int(round((stop - t0) / h))
+    if n < 1 or abs(n * h - (stop - t0)) > 1e-9 * max(1.0, stop - t0):
+        n = max(1, int(math.ceil((stop - t0) / h - 1e-9)))
+    if n > 10_000_000:
+        raise ValueError(f"{n} steps of {h:g} s: too many; use a larger --step")
+
+    table = None
+    in_names: list[str] = []
+    if args.input:
+        table = _input_table(args.input, args.hold)
+        in_names = list(table.names)
+        for name in in_names:
+            v = variables.get(name)
+            if v is None or v["causality"] != "input":
+                import difflib
+
+                pool = sorted(k for k, x in variables.items() if x["causality"] == "input")
+                close = difflib.get_close_matches(name, pool, n=3)
+                raise ValueError(f"--input {args.input}: column '{name}' is not an input of the FMU"
+                                 + (f"; did you mean {', '.join(close)}?" if close else "")
+                                 + f" (inputs: {', '.join(pool) or 'none'})")
+            if name in values:
+                raise ValueError(f"input '{name}' is given both by --set and by --input")
+
+    if args.outputs:
+        out_vars = []
+        for name in [s.strip() for s in args.outputs.split(",") if s.strip()]:
+            base = name.split("[", 1)[0]
+            if base not in variables:
+                import difflib
+
+                close = difflib.get_close_matches(base, sorted(variables), n=3)
+                raise ValueError(f"--outputs: '{name}' is not a variable of the FMU"
+                                 + (f"; did you mean {', '.join(close)}?" if close else ""))
+            if variables[base]["type"] not in REAL_TYPES:
+                raise ValueError(f"--outputs: '{name}' is {variables[base]['type']}; only real variables are recorded")
+            out_vars += [name] if "[" in name else _element_names(variables[base])
+    else:
+        out_vars = [e for v in desc["variables"] if v["causality"] == "output" and v["type"] in REAL_TYPES
+                    for e in _element_names(v)]
+    if not out_vars:
+        raise ValueError("the FMU has no real outputs; name variables to record with --outputs")
+
+    plant = FmuPlant.open(args.path, instance_name="simulate", **_open_kwargs(args))
+    try:
+        start = dict(values)
+        if table is not None:
+            u0 = table(t0)
+            start.update({nm: float(x) for nm, x in zip(in_names, u0)})
+        try:
+            plant.setup(start_time=t0, start_values=start)
+        except TypeError as exc:  # a loader without array start values
+            raise ValueError(f"--set: {exc}") from None
+        io_ = plant.bind(inputs=in_names, outputs=out_vars)
+        Y = np.empty((n + 1, len(out_vars)))
+        T = t0 + h * np.arange(n + 1)
+        Y[0] = io_.read()
+        for k in range(n):
+            # a hold table switches at its row times: look up just after the step start so that a row
+            # at t_k is not missed by the rounding of t0 + k h
+            u = (table(T[k] + 1e-9 * h) if args.hold else table(T[k])) if table is not None else None
+            Y[k + 1] = io_.step(h, u)
+    finally:
+        plant.close()
+    buf = io.StringIO()
+    buf.write(",".join(["time"] + [_csv_name(c) for c in out_vars]) + "\n")
+    for k in range(n + 1):
+        buf.write(repr(float(T[k])) + "," + ",".join(repr(float(y)) for y in Y[k]) + "\n")
+    atomic_write_text(out, buf.getvalue())
+    print(f"{n} steps of {h:g} s from {t0:g} to {T[-1]:g} s, {len(out_vars)} outputs -> {out}")
+    return 0
+
+
+def _csv_name(name: str) -> str:
+    return f'"{name}"' if ("," in name or '"' in name) else name
