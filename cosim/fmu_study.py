@@ -84,8 +84,9 @@ def load_plant_file(path) -> PlantFile:
                 out.control_hz = val.control_hz
             else:
                 out.counts_per_rev = val.counts_per_rev
-    if spec.kind == "fmu" and not Path(spec.fmu).is_absolute():
-        spec.fmu = str((path.parent / spec.fmu).resolve())
+    from .scenario import resolve_paths
+
+    resolve_paths(spec, path.parent)
     if spec.kind == "casadi":
         raise PlantFileError(f"{path}: plant.kind = 'casadi' is the CasADi model itself; "
                              "linearise it with 'pneumo linearize --beta COUNTS'")
@@ -110,8 +111,6 @@ def _plant_path_and_defaults(pf: PlantFile):
 
 def open_plant(pf: PlantFile, overrides: dict | None = None):
     """Open the plant's Model Exchange interface and initialise it; returns (plant, description)."""
-    import inspect
-
     from fmu.describe import describe
     from fmu.errors import FmuUsageError
     from fmu.loader import FmuPlant
@@ -122,16 +121,22 @@ def open_plant(pf: PlantFile, overrides: dict | None = None):
         raise FmuUsageError("linearisation needs a Model Exchange interface; the FMU offers only Co-Simulation "
                             f"('{path}')")
     spec = pf.spec
-    kw = {"kind": "me"}
-    fv = getattr(spec, "fmi_version", None)
-    if (spec.kind == "fmu" and fv is not None and "fmi_version" in spec.model_fields_set
-            and "fmi_version" in inspect.signature(FmuPlant.open).parameters):
-        if fv != desc["fmi_major"]:
-            raise FmuUsageError(f"plant.fmi_version = {fv}: the FMU '{path}' is FMI {desc['fmi_version']}")
-        kw["fmi_version"] = fv
+    if spec.kind == "fmu" and spec.fmu_kind == "cs":
+        raise FmuUsageError("plant.fmu_kind = 'cs': linearisation needs the Model Exchange interface; "
+                            "set plant.fmu_kind = 'me' or leave it out")
+    kw = {"kind": "me", "fmi_version": spec.fmi_version if spec.kind == "fmu" else None}
     variables = {v["name"]: v for v in desc["variables"]}
     start = dict(spec.start)
     params = dict(spec.parameters)
+    # further inputs: held values as given, time tables at their value at t = 0
+    from .scenario import InputTable
+    from .timetable import TimeTable
+
+    for name, val in getattr(spec, "inputs", {}).items():
+        if isinstance(val, InputTable):
+            start[name] = float(TimeTable.from_csv(val.table, val.interpolation, columns=[val.column or name])(0.0)[0])
+        else:
+            start[name] = val
     for name, value in (overrides or {}).items():
         v = variables.get(name)
         if v is None:

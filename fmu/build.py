@@ -11,7 +11,8 @@ Three kinds are produced from the CasADi model in :mod:`models.plant`:
   ``fmpy.validation`` accepts them under the structured naming convention, UnitDefinitions and the
   FMU-state capability are added, ``fmi3GetEventIndicators`` no longer returns fatal for a model
   without event indicators, the ``<state>_start`` parameters are applied in
-  ``fmi3ExitInitializationMode`` and get/set FMU state is implemented.
+  ``fmi3ExitInitializationMode``, ``fmi3GetNominalsOfContinuousStates`` returns the declared
+  nominals (not 1.0) and get/set FMU state is implemented.
 
 Builds are cached under ``~/.cache/pneumo-cosim/fmu`` (or ``$PNEUMO_CACHE``) by a hash of every
 input: the C sources, this file, the model sources, the parameter values and options, the compiler
@@ -475,7 +476,8 @@ def _build_me3(ident: str, guid: str, params: ParameterSet, tmp: Path) -> bytes:
     state_vrs = [vr_of[s.name] for s in model.states]
     start_vrs = [vr_of[f"{s.name}_start"] for s in model.states]
     wrap = root / "sources" / f"{ident}_wrap.c"
-    wrap.write_text(_patch_casadi_wrapper(wrap.read_text(), state_vrs, start_vrs))
+    wrap.write_text(_patch_casadi_wrapper(wrap.read_text(), state_vrs, start_vrs,
+                                          [float(s.scale) for s in model.states]))
     exact = {n: v for n, _, _, v in pars + starts}
     exact["u_valve"] = trim.u
     exact.update({s.name: trim.x_si[s.name] for s in model.states})
@@ -495,8 +497,21 @@ def _replace_once(text: str, old: str, new: str, what: str) -> str:
     return text.replace(old, new)
 
 
-def _patch_casadi_wrapper(c: str, state_vrs, start_vrs) -> str:
+def _patch_casadi_wrapper(c: str, state_vrs, start_vrs, nominals=None) -> str:
     """Fix the defects of CasADi 3.8's generated FMI 3.0 ME wrapper (see module docstring)."""
+    # 0. fmi3GetNominalsOfContinuousStates returns 1.0 for every state; return the nominals that
+    #    the XML declares (integrators weight their errors with them).
+    if nominals is not None:
+        vals = ", ".join(repr(float(v)) for v in nominals)
+        c = _replace_once(
+            c, "  // Not implemented: Assume 1 for now\n  size_t i;\n"
+               "  for (i = 0; i < nContinuousStates; ++i) nominals[i] = 1;\n",
+            "  /* patched by pneumo-cosim: the nominals declared in modelDescription.xml */\n"
+            f"  static const fmi3Float64 nom[{len(nominals)}] = {{{vals}}};\n  size_t i;\n"
+            "  (void)instance;\n"
+            f"  if (nContinuousStates != {len(nominals)}) return fmi3Error;\n"
+            "  for (i = 0; i < nContinuousStates; ++i) nominals[i] = nom[i];\n",
+            "nominals")
     # 1. fmi3GetEventIndicators must succeed (and do nothing) when there are no indicators.
     c = _replace_once(c, "  // No zero crossings\n  return fmi3Fatal;",
                       "  // No zero crossings (patched by pneumo-cosim: fmi3OK, not fatal)\n"

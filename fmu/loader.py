@@ -17,8 +17,8 @@ parameters, types), :mod:`fmu.fmi2` / :mod:`fmu.fmi3` (the calls of each version
 (the hot path) and :mod:`fmu.fmulog` (the FMU's log messages).
 
 ``kind`` and ``fmi_version`` are honoured as given; asking for what the FMU lacks is an error that
-names what it has. Model Exchange FMUs are integrated by :class:`fmu.me.MeIntegrator` (RODAS4 in C
-calling the FMU's functions directly, with state, time and step events).
+names what it has. Model Exchange FMUs are integrated by :class:`fmu.me.MeIntegrator` (a
+Rosenbrock W-method in C calling the FMU's functions directly, with state, time and step events).
 """
 from __future__ import annotations
 
@@ -36,6 +36,12 @@ __all__ = ["FmuPlant", "BoundIO", "FmuState", "check_archive"]
 
 #: relative tolerance of the Model Exchange integrator on the nominal-scaled states
 ME_RTOL = 1e-8
+#: the Model Exchange method: ROS34PW2, a W-method (order 3 with any Jacobian approximation), so
+#: the finite-difference Jacobian can be kept over several steps: 4.3 derivative evaluations per
+#: 1/9100 s step against 12 for RODAS4 with a fresh Jacobian, at the same accuracy (bench_me.py)
+ME_METHOD = "ros34pw2"
+#: steps a Jacobian is kept (recomputed earlier after a rejected step or an event)
+ME_JACOBIAN_REUSE = 20
 
 
 class FmuState:
@@ -390,8 +396,14 @@ class FmuPlant:
             except Exception:  # noqa: BLE001
                 pass
         if self._me is None:
+            from .me import is_autonomous
+
+            # FMI 2 cannot declare a dependency on time, so only FMI 3 derivatives that declare
+            # their dependencies without the independent variable skip the f_t term
+            autonomous = self.major == 3 and is_autonomous(self._dir)
             self._me = MeIntegrator(fmu, self.major, nx, nz, rtol=self.tolerance or ME_RTOL,
-                                    atol=self.tolerance or ME_RTOL)
+                                    atol=self.tolerance or ME_RTOL, autonomous=autonomous,
+                                    method=ME_METHOD, jacobian_reuse=ME_JACOBIAN_REUSE)
         try:
             self._me.start(t0)
         except FmuCallError as exc:

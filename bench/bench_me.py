@@ -1,0 +1,175 @@
+"""Cost per fine step (h = 1/9100 s) of the plant as a Model Exchange FMU with the compiled
+integrator of fmu/me.py, against the old CVODE path and the Co-Simulation FMU.
+
+Each figure includes setting the input and reading two outputs (dp, beta) per step:
+* me/C loop: fmu.me.MeIntegrator.run (SetFloat64 + pneumo_me_step + GetFloat64 in C), the way the
+  master's compiled fine loop would call it; RODAS4 and ROS34PW2 (W-method) with Jacobian reuse;
+* me/Python: the same with one MeIntegrator.step call per fine step from Python (raw ctypes set/get);
+* loader ME path: FmuPlant.open(p, kind="me").bind().step -- the old CVODE path (restarted every
+  step, Python callbacks) while fmu/loader.py still has _MeIntegrator, else the current loader
+  (which now drives fmu.me.MeIntegrator from Python);
+* CS FMU (FMI 2): the master's compiled fine loop (cosim/c/fine_loop.c) and FmuPlant.bind().step.
+Prints microseconds per step and ratios to the CS fine loop, plus the real-time factor.
+
+Run: .venv/bin/python bench/bench_me.py [seconds]
+"""
+from __future__ import annotations
+
+import ctypes
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from fmpy import extract, read_model_description  # noqa: E402
+from fmpy.fmi3 import FMU3Model  # noqa: E402
+
+from fmu.build import build_fmu  # noqa: E402
+from fmu.loader import FmuPlant  # noqa: E402
+from fmu.me import MeIntegrator, is_autonomous  # noqa: E402
+from models.parameters import ParameterSet  # noqa: E402
+from models.plant import build_plant  # noqa: E402
+from models.trim import find_trim  # noqa: E402
+
+H = 1.0 / 9100.0
+OUTS = ["dp", "beta"]
+
+
+def inputs(u0, n):
+    t = np.arange(n) * H
+    return u0 + 0.5 * np.sin(2 * np.pi * 2.0 * t) + np.where(t > 0.01, 0.2, 0.0)
+
+
+def _me_instance(path, md, d, start):
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU3Model(guid=md.instantiationToken, unzipDirectory=d, modelIdentifier=md.modelExchange.modelIdentifier,
+                    instanceName="bench")
+    fmu.instantiate()
+    fmu.enterInitializationMode(startTime=0.0)
+    fmu.setFloat64([vr[n] for n in start], list(start.values()))
+    fmu.exitInitializationMode()
+    return fmu, vr
+
+
+def bench_me_c(path, start, u, **kw):
+    md = read_model_description(str(path))
+    d = extract(str(path))
+    fmu, vr = _me_instance(path, md, d, start)
+    me = MeIntegrator(fmu, 3, len(md.derivatives), md.numberOfEventIndicators or 0,
+                      autonomous=is_autonomous(path), **kw)
+    me.start(0.0)
+    t0 = time.perf_counter()
+    me.run(0.0, H, u, [vr["u_valve"]], [vr[n] for n in OUTS])
+    el = (time.perf_counter() - t0) / len(u)
+    st = me.stats
+    me.close()
+    fmu.terminate()
+    fmu.freeInstance()
+    return el, st
+
+
+def bench_me_py(path, start, u, **kw):
+    md = read_model_description(str(path))
+    d = extract(str(path))
+    fmu, vr = _me_instance(path, md, d, start)
+    me = MeIntegrator(fmu, 3, len(md.derivatives), md.numberOfEventIndicators or 0,
+                      autonomous=is_autonomous(path), **kw)
+    me.start(0.0)
+    setf, getf = fmu.dll.fmi3SetFloat64, fmu.dll.fmi3GetFloat64
+    inst = ctypes.c_void_p(fmu.component)
+    uvr = (ctypes.c_uint * 1)(vr["u_valve"])
+    yvr = (ctypes.c_uint * 2)(*[vr[n] for n in OUTS])
+    ub, yb = (ctypes.c_double * 1)(), (ctypes.c_double * 2)()
+    step = me.step
+    t = 0.0
+    t0 = time.perf_counter()
+    for x in u:
+        ub[0] = x
+        setf(inst, uvr, 1, ub, 1)
+        step(t, H)
+        t += H
+        getf(inst, yvr, 2, yb, 2)
+    el = (time.perf_counter() - t0) / len(u)
+    me.close()
+    fmu.terminate()
+    fmu.freeInstance()
+    return el
+
+
+def bench_old_me(path, start, u):
+    with FmuPlant.open(path, kind="me") as plant:
+        plant.setup(start_values=start)
+        io = plant.bind(inputs=["u_valve"], outputs=OUTS)
+        t0 = time.perf_counter()
+        for x in u:
+            io.step(H, x)
+        return (time.perf_counter() - t0) / len(u)
+
+
+def bench_cs(path, start, u):
+    from cosim.fine_loop import native_block
+
+    res = {}
+    with FmuPlant.open(path) as plant:
+        plant.setup(start_values=start)
+        io = plant.bind(inputs=["u_valve"], outputs=OUTS)
+        t0 = time.perf_counter()
+        for x in u:
+            io.step(H, x)
+        res["py"] = (time.perf_counter() - t0) / len(u)
+        blk = native_block(io)
+        if blk is not None:
+            n = len(u)
+            t0 = time.perf_counter()
+            blk.run(n, H, 0, float(u[0]), 0.0, 10.0, 0)   # constant input, as cheap as it gets
+            res["c"] = (time.perf_counter() - t0) / n
+    return res
+
+
+def main(seconds: float = 2.0):
+    params = ParameterSet.paper()
+    model = build_plant(params.options)
+    beta = params["beta_mid_counts"]
+    tr = find_trim(beta, params, model)
+    start = {f"{s}_start": tr.x_si[s] for s in model.state_names}
+    n = int(round(seconds / H))
+    u = inputs(tr.u, n)
+    me3, cs2 = build_fmu(3, "me"), build_fmu(2, "cs")
+
+    rows = []
+    us = lambda x: x * 1e6  # noqa: E731
+    el, st = bench_me_c(me3, start, u)
+    rows.append(("ME3 + me_driver RODAS4, C loop", us(el), st))
+    el, st = bench_me_c(me3, start, u, method="ros34pw2", jacobian_reuse=20)
+    rows.append(("ME3 + me_driver ROS34PW2 (J reuse 20), C loop", us(el), st))
+    rows.append(("ME3 + me_driver RODAS4, Python loop", us(bench_me_py(me3, start, u[: n // 4])), None))
+    rows.append(("ME3 + me_driver ROS34PW2, Python loop",
+                 us(bench_me_py(me3, start, u[: n // 4], method="ros34pw2", jacobian_reuse=20)), None))
+    import fmu.loader as loader
+
+    label = ("ME3 old path (CVODE, FmuPlant.bind().step)" if hasattr(loader, "_MeIntegrator")
+             else "ME3 FmuPlant(kind='me').bind().step (loader)")
+    rows.append((label, us(bench_old_me(me3, start, u[:2000])), None))
+    cs = bench_cs(cs2, start, u)
+    if "c" in cs:
+        rows.append(("CS2 FMU, compiled fine loop", us(cs["c"]), None))
+    rows.append(("CS2 FMU, FmuPlant.bind().step", us(cs["py"]), None))
+    ref = us(cs.get("c", cs["py"]))
+    print(f"plant cost per fine step h = 1/9100 s ({n} steps, set input + get {len(OUTS)} outputs included)")
+    print(f"{'path':50s} {'us/step':>9s} {'x CS(C)':>8s} {'real time':>10s}")
+    for name, t, st in rows:
+        print(f"{name:50s} {t:9.2f} {t / ref:8.2f} {1e6 * H / t:9.1f}x")
+        if st:
+            print(f"{'':50s} steps/fine step {st['steps'] / n:.2f}, f evals/fine step "
+                  f"{st['derivatives'] / n:.1f}, Jacobians/fine step {st['jacobians'] / n:.2f}, "
+                  f"rejected {st['rejected']}")
+    old = rows[4][1]
+    best = min(t for name, t, _ in rows if "C loop" in name)
+    print(f"speed-up of the best compiled ME path over '{rows[4][0]}': {old / best:.1f}x")
+
+
+if __name__ == "__main__":
+    main(float(sys.argv[1]) if len(sys.argv) > 1 else 2.0)
