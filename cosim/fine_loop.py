@@ -66,7 +66,7 @@ class NativeBlock:
     with :meth:`bind_extra` at the start of each step (time tables).
     """
 
-    WHERE = {1: "set input", 2: "step", 3: "get output", 4: "non-finite output"}
+    WHERE = {1: "set input", 2: "step", 3: "get output", 4: "non-finite output", 5: "terminate request"}
 
     def __init__(self, io, lib):
         (self.major, setf, stepf, getf, inst, ctx, style, self.u_vr, self.y_vr, self.y_buf) = io.native()
@@ -104,6 +104,8 @@ class NativeBlock:
             p = self.io.plant
             what = self.WHERE.get(self.where.value, "call") if not (self.where.value == 2 and not self.me) \
                 else "doStep"
+            if self.where.value == 5:
+                raise RuntimeError(p._call_error("fmi3DoStep", "the FMU requested termination (terminateSimulation)"))
             if self.me and self.where.value == 2 and getattr(p, "_me", None) is not None:
                 raise RuntimeError(p._call_error("Model Exchange integration", p._me.message or f"status {st}"))
             detail = f"FMU {what} failed at t = {self.t.value:.6g} s (status {st}) after {self.k.value} of {n} fine steps"

@@ -192,7 +192,7 @@ class Master:
             self._reused = True
             return plant, start
         plant = FmuPlant.open(path, instance_name="plant", kind=kind, fmi_version=version,
-                              log=self.fmu_log if self.plant_cache is None else None)
+                              log=self.fmu_log if self.plant_cache is None else None, logging_on=spec.fmu_logging)
         if spec.parameters:
             try:
                 plant.set_parameters(dict(spec.parameters))

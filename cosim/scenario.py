@@ -101,6 +101,7 @@ class PlantSpec(_Strict):
     stroke_counts: tuple[float, float] | None = Field(
         None, description="allowed beta range [counts]; default: the built-in plant's stroke")
     output_limit: float = Field(1e9, gt=0, description="largest magnitude of a mapped output [its unit]")
+    fmu_logging: bool = Field(False, description="the FMU's debug logging (loggingOn); messages go to fmu.log")
 
     @model_validator(mode="after")
     def _fmu_needs_path(self):

@@ -79,6 +79,7 @@ class BoundIO:
         else:
             self._y_np = np.zeros(self._ny)
         self._dostep = plant._raw_dostep
+        self._term_flag = getattr(plant._calls, "terminate_flag", None) if plant.kind == "cs" else None
         self._step_name = plant._step_name
 
     def _fail(self, fname, st):
@@ -132,11 +133,11 @@ class BoundIO:
             else:
                 self.set_inputs(u)
         st = self._dostep(p._time, h)
-        if st > 1:
+        if st > 1 or ((st or self._term_flag is not None) and p._terminated()):
+            if p._terminated():
+                raise p._call_error(self._step_name, p._termination_text())
             self._fail(self._step_name, st)
         p._time += h
-        if st == 1 and p._terminated():
-            raise p._call_error(self._step_name, "the FMU requested termination (terminateSimulation)")
         return self.read()
 
     def native(self):

@@ -30,8 +30,8 @@ class Fmi2:
         return "fmi2" + what
 
     # -- life cycle ----------------------------------------------------------------------------
-    def instantiate(self) -> None:
-        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=False)
+    def instantiate(self, logging_on: bool = False) -> None:
+        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
         self.inst = c_void_p(self.fmu.component)
 
     def configure(self, structural) -> None:

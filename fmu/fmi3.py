@@ -33,8 +33,8 @@ class Fmi3:
         return "fmi3" + what
 
     # -- life cycle ----------------------------------------------------------------------------
-    def instantiate(self) -> None:
-        self.fmu.instantiate(loggingOn=False, logMessage=fmi3_logger(self.log, self.instance_name))
+    def instantiate(self, logging_on: bool = False) -> None:
+        self.fmu.instantiate(loggingOn=logging_on, logMessage=fmi3_logger(self.log, self.instance_name))
         self.inst = c_void_p(self.fmu.component)
 
     def configure(self, structural) -> None:

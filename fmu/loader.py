@@ -71,7 +71,7 @@ class FmuPlant:
     @classmethod
     def open(cls, path: str | os.PathLike, instance_name: str = "plant", kind: str | None = None,
              fmi_version: int | None = None, validate: bool = True, tolerance: float | None = None,
-             log: FmuLog | str | os.PathLike | None = None) -> "FmuPlant":
+             log: FmuLog | str | os.PathLike | None = None, logging_on: bool = False) -> "FmuPlant":
         """Check and extract the FMU at ``path`` and load its binary.
 
         Parameters
@@ -87,6 +87,9 @@ class FmuPlant:
             Co-Simulation FMUs it is passed to the FMU at initialisation when given.
         log : FmuLog, path or None
             Where the FMU's log messages go (kept in memory in any case, never printed).
+        logging_on : bool
+            The FMU's debug logging (``loggingOn`` at instantiation); errors are logged anyway by
+            most FMUs.
         """
         self = cls()
         path = Path(path)
@@ -102,6 +105,7 @@ class FmuPlant:
         self.model_identifier = ident
         self.instance_name = instance_name
         self.tolerance = tolerance
+        self.logging_on = bool(logging_on)
         self.log = log if isinstance(log, FmuLog) else FmuLog(log)
         self.vars = Variables(md, major)
         self._closed = False
@@ -244,6 +248,10 @@ class FmuPlant:
         except Exception as exc:
             raise self._call_error(fname, f"{type(exc).__name__}: {exc}") from None
 
+    def _termination_text(self) -> str:
+        msg = self._me.message if self._me is not None else ""
+        return msg or "the FMU requested termination (terminateSimulation)"
+
     def _terminated(self) -> bool:
         if self._me is not None:
             return bool(self._me.terminated)
@@ -335,7 +343,7 @@ class FmuPlant:
         self.set(sv)
         self._setup_args = (float(start_time), stop_time)
         self._time = float(start_time)
-        self._call(self._calls.name("Instantiate"), self._calls.instantiate)
+        self._call(self._calls.name("Instantiate"), self._calls.instantiate, self.logging_on)
         self._instantiated = True
         self._initialise()
         return self
@@ -356,7 +364,7 @@ class FmuPlant:
         tol = self.tolerance if self.kind == "cs" else None
         if self._structural:
             structural = [(self.vars.by_name[n], x) for n, x in self._structural.items()]
-            self._call("fmi3EnterConfigurationMode", calls.configure, structural)
+            self._call("fmi3 configuration mode", calls.configure, structural)
         refs = self._pending_refs()
 
         def push():
@@ -440,8 +448,9 @@ class FmuPlant:
         if not self._initialized:
             raise FmuUsageError("call setup() before step()")
         st = self._raw_dostep(self._time, h)
-        if st > 1:
-            raise self._call_error(self._step_name, f"status {status_text(st)}")
+        if st > 1 or (st and self._terminated()):
+            raise self._call_error(self._step_name, self._termination_text() if self._terminated()
+                                   else f"status {status_text(st)}")
         self._time += h
 
     # -- FMU state ------------------------------------------------------------------------------

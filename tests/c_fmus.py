@@ -92,6 +92,7 @@ BALL = [
     _param("v0", 11, 0.0, "m/s", "initial velocity", variability="fixed"),
     _param("t_kick", 12, 1.5, "s", "time of the kick (time event)"),
     _param("dv_kick", 13, 3.0, "m/s", "velocity added by the kick"),
+    _param("max_bounces", 14, 0.0, None, "ME: request terminateSimulation at this impact (0: never)"),
 ]
 
 ARM3 = [

@@ -182,3 +182,24 @@ def test_fmu_log_reaches_the_message_and_fmu_log(arm3_3_me, tmp_path):
     with pytest.raises(ValueError, match=r"FMU log: tau must be > 0 but was 0"):
         run_to_dir(scenario_from_dict(doc), tmp_path)
     assert "tau must be > 0 but was 0" in (tmp_path / "fmu.log").read_text()
+
+
+@pytest.mark.parametrize("fixture", ["ball2", "ball3"])
+def test_terminate_simulation_ends_the_run_with_results_kept(fixture, request, tmp_path):
+    """The ball asks for termination at its second impact (t = 0.4515 + 2 * 0.7 * 0.4515 s)."""
+    fmu = request.getfixturevalue(fixture)
+    doc = {"name": "ball", "duration": 3.0,
+           "plant": {"kind": "fmu", "fmu": str(fmu), "fmu_kind": "me", "parameters": {"max_bounces": 2},
+                     "fmu_logging": True,
+                     "mapping": {"input": "a_in", "input_kind": "command", "beta": "h", "dp": None,
+                                 "p_a": None, "p_b": None}},
+           "reference": {"nominal": 0.0},
+           "controller": {"kind": "lead", "lead": {"K": 1e-12, "z0": 0.9, "p0": 0.5}},
+           "sensor": {"dac_bits": 24}, "outputs": {"plots": False}}
+    s = run_to_dir(scenario_from_dict(doc), tmp_path)
+    t2 = math.sqrt(2 / 9.81) * (1 + 2 * 0.7)
+    assert s["status"] == "fault"
+    assert "requested termination" in s["message"]
+    assert s["fault_time_s"] == pytest.approx(t2, abs=1 / 91 + 1e-9)
+    assert len(_column(tmp_path, "t_s")) > 90
+    assert "terminating" in (tmp_path / "fmu.log").read_text()

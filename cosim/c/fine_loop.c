@@ -28,7 +28,8 @@ static int set_values(int major, void *set, void *inst, const unsigned *vr, size
 }
 
 /* Returns 0 on success; otherwise the failing status (or -1 for a non-finite output), with
- * *where = 1 (set), 2 (step), 3 (get), 4 (non-finite) and *k_done the completed steps. */
+ * *where = 1 (set), 2 (step), 3 (get), 4 (non-finite), 5 (an FMI 3 CS FMU asked to terminate,
+ * return -2) and *k_done the completed steps. */
 int pneumo_fine_loop(int major, void *set, void *step, void *get, void *inst, void *me_ctx, int me,
                      const unsigned *u_vr, const unsigned *y_vr, size_t ny, double *y,
                      double *t, double h, int n, int analog, double cmd, double kp, double vsat,
@@ -36,7 +37,7 @@ int pneumo_fine_loop(int major, void *set, void *step, void *get, void *inst, vo
                      double *v_out, int *k_done, int *where)
 {
     double v = *v_out;
-    bool ev, term, early;
+    bool ev, term = false, early;
     double last;
     int st;
     for (int k = 0; k < n; ++k) {
@@ -57,6 +58,7 @@ int pneumo_fine_loop(int major, void *set, void *step, void *get, void *inst, vo
         else if (major == 2) st = ((step2_t)step)(inst, *t, h, 1);
         else st = ((step3_t)step)(inst, *t, h, true, &ev, &term, &early, &last);
         if (st > 1 || (me && st != 0)) { *where = 2; *k_done = k; *v_out = v; return st; }
+        if (!me && major == 3 && term) { *where = 5; *k_done = k; *v_out = v; return -2; }
         if (major == 2) st = ((get2_t)get)(inst, y_vr, ny, y);
         else st = ((get3_t)get)(inst, y_vr, ny, y, ny);
         if (st > 1) { *where = 3; *k_done = k; *v_out = v; return st; }

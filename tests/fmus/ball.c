@@ -19,7 +19,7 @@
 
 typedef struct {
     double h, v, bounces;
-    double a_in, g, e, h0, v0, t_kick, dv_kick;
+    double a_in, g, e, h0, v0, t_kick, dv_kick, max_bounces;
     int resting, kicked;
 } Data;
 
@@ -35,6 +35,7 @@ void model_reset(Instance *c) {
     d->v0 = START_v0;
     d->t_kick = START_t_kick;
     d->dv_kick = START_dv_kick;
+    d->max_bounces = START_max_bounces;
     d->h = d->h0;
     d->v = d->v0;
     d->bounces = 0;
@@ -99,6 +100,7 @@ Status model_get(Instance *c, const VarEntry *e, void *dst) {
     case VR_v0: *x = d->v0; break;
     case VR_t_kick: *x = d->t_kick; break;
     case VR_dv_kick: *x = d->dv_kick; break;
+    case VR_max_bounces: *x = d->max_bounces; break;
     default: return Error;
     }
     return OK;
@@ -115,6 +117,7 @@ Status model_set(Instance *c, const VarEntry *e, const void *src) {
     case VR_v0: d->v0 = x; d->v = x; break;
     case VR_t_kick: d->t_kick = x; break;
     case VR_dv_kick: d->dv_kick = x; break;
+    case VR_max_bounces: d->max_bounces = x; break;
     default: return Error;
     }
     return OK;
@@ -159,6 +162,10 @@ void model_event_update(Instance *c) {
         c->d.valuesChanged = true;
     }
     if (d->resting && accel(d) > 0) d->resting = 0;   /* lift-off */
+    if (d->max_bounces > 0 && d->bounces >= d->max_bounces) {
+        fmu_log(c, OK, "impact %g of max_bounces = %g: terminating", d->bounces, d->max_bounces);
+        c->d.terminateSimulation = true;
+    }
     c->d.newDiscreteStatesNeeded = false;
     c->d.nextEventTimeDefined = !d->kicked;
     c->d.nextEventTime = d->t_kick;
