@@ -10,7 +10,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm
-from scipy.signal import ss2tf
 
 from .linearize import Linearization
 
@@ -26,10 +25,17 @@ def zoh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]
 
 
 def arma_from_ss(Ad: np.ndarray, Bd: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """ARMA coefficients (eq. 13) of a strictly proper SISO discrete system."""
-    num, den = ss2tf(Ad, Bd, C, np.zeros((1, 1)))
-    num = np.asarray(num).ravel()
-    den = np.asarray(den).ravel()
+    """ARMA coefficients (eq. 13) of a strictly proper SISO discrete system.
+
+    ``den = det(zI - Ad)``, ``num = det(zI - Ad + Bd C) - den`` (the determinant identity
+    ``C adj(zI - A) B = det(zI - A + B C) - det(zI - A)``), which is what ``scipy.signal.ss2tf``
+    computes for D = 0; written out here because importing scipy.signal costs ~1.2 s.
+    """
+    Ad = np.atleast_2d(np.asarray(Ad, dtype=float))
+    Bd = np.asarray(Bd, dtype=float).reshape(Ad.shape[0], -1)[:, :1]
+    C = np.asarray(C, dtype=float).reshape(1, -1)
+    den = np.poly(Ad)
+    num = np.poly(Ad - np.dot(Bd, C)) + (0.0 - 1) * den
     return den[1:] / den[0], num[1:] / den[0]
 
 
