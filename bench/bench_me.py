@@ -5,9 +5,9 @@ Each figure includes setting the input and reading two outputs (dp, beta) per st
 * me/C loop: fmu.me.MeIntegrator.run (SetFloat64 + pneumo_me_step + GetFloat64 in C), the way the
   master's compiled fine loop would call it; RODAS4 and ROS34PW2 (W-method) with Jacobian reuse;
 * me/Python: the same with one MeIntegrator.step call per fine step from Python (raw ctypes set/get);
-* loader ME path: FmuPlant.open(p, kind="me").bind().step -- the old CVODE path (restarted every
-  step, Python callbacks) while fmu/loader.py still has _MeIntegrator, else the current loader
-  (which now drives fmu.me.MeIntegrator from Python);
+* the loader's ME path: FmuPlant.open(p, kind="me").bind().step (fmu.me.MeIntegrator from Python);
+* the baseline: the integration as it was before the compiled integrator, FMPy's CVODE restarted
+  at every fine step with Python callbacks (bench_cvode_restart, the old loader's _MeIntegrator);
 * CS FMU (FMI 2): the master's compiled fine loop (cosim/c/fine_loop.c) and FmuPlant.bind().step.
 Prints microseconds per step and ratios to the CS fine loop, plus the real-time factor.
 
@@ -109,6 +109,57 @@ def bench_old_me(path, start, u):
         return (time.perf_counter() - t0) / len(u)
 
 
+def bench_cvode_restart(path, start, u):
+    """The old loader's ME path: fmpy.sundials.CVodeSolver re-initialised at every fine step."""
+    from ctypes import POINTER, c_double, c_size_t, c_void_p
+
+    from fmpy.sundials import CVodeSolver
+
+    md = read_model_description(str(path))
+    d = extract(str(path))
+    fmu, vr = _me_instance(path, md, d, start)
+    fmu.updateDiscreteStates()
+    fmu.enterContinuousTimeMode()
+    dll, inst = fmu.dll, c_void_p(fmu.component)
+    fns = {}
+    for n in ("fmi3GetContinuousStates", "fmi3SetContinuousStates", "fmi3GetContinuousStateDerivatives",
+              "fmi3GetNominalsOfContinuousStates", "fmi3GetEventIndicators"):
+        f = dll[n]
+        f.argtypes = [c_void_p, POINTER(c_double), c_size_t]
+        fns[n] = f
+    st = dll["fmi3SetTime"]
+    st.argtypes = [c_void_p, c_double]
+    nx = len(md.derivatives)
+
+    class _NoInput:
+        @staticmethod
+        def apply(t):
+            pass
+
+    solver = CVodeSolver(nx=nx, nz=0, get_x=lambda p, n: fns["fmi3GetContinuousStates"](inst, p, n),
+                         set_x=lambda p, n: fns["fmi3SetContinuousStates"](inst, p, n),
+                         get_dx=lambda p, n: fns["fmi3GetContinuousStateDerivatives"](inst, p, n),
+                         get_z=lambda p, n: None,
+                         get_nominals=lambda p, n: fns["fmi3GetNominalsOfContinuousStates"](inst, p, n),
+                         set_time=lambda t: st(inst, t), input=_NoInput(), startTime=0.0,
+                         relativeTolerance=1e-12, maxNumSteps=1000000)
+    uvr = [vr["u_valve"]]
+    yvr = [vr[n] for n in OUTS]
+    t = 0.0
+    t0 = time.perf_counter()
+    for x in u:
+        fmu.setFloat64(uvr, [float(x)])
+        solver.reset(t)
+        solver.step(t, t + H)
+        st(inst, t + H)
+        fmu.getFloat64(yvr)
+        t += H
+    el = (time.perf_counter() - t0) / len(u)
+    fmu.terminate()
+    fmu.freeInstance()
+    return el
+
+
 def bench_cs(path, start, u):
     from cosim.fine_loop import native_block
 
@@ -148,11 +199,9 @@ def main(seconds: float = 2.0):
     rows.append(("ME3 + me_driver RODAS4, Python loop", us(bench_me_py(me3, start, u[: n // 4])), None))
     rows.append(("ME3 + me_driver ROS34PW2, Python loop",
                  us(bench_me_py(me3, start, u[: n // 4], method="ros34pw2", jacobian_reuse=20)), None))
-    import fmu.loader as loader
-
-    label = ("ME3 old path (CVODE, FmuPlant.bind().step)" if hasattr(loader, "_MeIntegrator")
-             else "ME3 FmuPlant(kind='me').bind().step (loader)")
-    rows.append((label, us(bench_old_me(me3, start, u[:2000])), None))
+    rows.append(("ME3 FmuPlant(kind='me').bind().step (loader)", us(bench_old_me(me3, start, u[:2000])), None))
+    rows.append(("baseline: ME3 CVODE restarted per step (old loader)",
+                 us(bench_cvode_restart(me3, start, u[:400])), None))
     cs = bench_cs(cs2, start, u)
     if "c" in cs:
         rows.append(("CS2 FMU, compiled fine loop", us(cs["c"]), None))
@@ -166,9 +215,9 @@ def main(seconds: float = 2.0):
             print(f"{'':50s} steps/fine step {st['steps'] / n:.2f}, f evals/fine step "
                   f"{st['derivatives'] / n:.1f}, Jacobians/fine step {st['jacobians'] / n:.2f}, "
                   f"rejected {st['rejected']}")
-    old = rows[4][1]
+    old = rows[5][1]
     best = min(t for name, t, _ in rows if "C loop" in name)
-    print(f"speed-up of the best compiled ME path over '{rows[4][0]}': {old / best:.1f}x")
+    print(f"speed-up of the best compiled ME path over '{rows[5][0]}': {old / best:.1f}x")
 
 
 if __name__ == "__main__":
