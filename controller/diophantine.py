@@ -15,6 +15,7 @@ returns ``l0 = 1``, so L comes out monic without being imposed.
 """
 from __future__ import annotations
 
+import ctypes
 import math
 
 import numpy as np
@@ -146,6 +147,33 @@ class DiophantineSolver:
         self._M = self._Mflat.reshape((m, m), order="F")
         self._getrf, self._gecon, self._getrs = _lapack()
         self.last_cond = math.nan
+        self._kernel_setup()
+
+    def _kernel_setup(self) -> None:
+        """Bind the compiled solve (controller/c/kernels.c), which calls the same LAPACK routines."""
+        from . import kernels
+
+        self._kfn = None
+        lib = kernels.load()
+        if lib is None:
+            return
+        n, m = self.n, 2 * self.n
+        self._kM = np.zeros(m * m)
+        self._kpiv = np.zeros(m, dtype=np.intc)
+        self._kwork = np.zeros(4 * m)
+        self._kiwork = np.zeros(m, dtype=np.intc)
+        self._kx = np.zeros(m)
+        self._ktheta = (ctypes.c_double * m)()
+        getrf, gecon, getrs = kernels.lapack_pointers()
+        ctx = kernels.DiophCtx(n=n, M=self._kM.ctypes.data, ipiv=self._kpiv.ctypes.data, work=self._kwork.ctypes.data,
+                               iwork=self._kiwork.ctypes.data, x=self._kx.ctypes.data, getrf=getrf, gecon=gecon,
+                               getrs=getrs)
+        self._kctx = ctx
+        self._kctx_addr = ctypes.addressof(ctx)
+        self._ktheta_addr = ctypes.addressof(self._ktheta)
+        self._kfn = lib.pneumo_dioph_solve
+        self._kastar = None
+        self._kastar_addr = 0
 
     def solve_coefficients(self, theta: list, a_star):
         """Hot-path form of :meth:`solve`: eq. 20 for ``theta = [a1..an, b1..bn]`` (a list).
@@ -171,6 +199,34 @@ class DiophantineSolver:
         CommonFactorError
             As :meth:`solve`.
         """
+        kfn = self._kfn
+        if kfn is not None:
+            if a_star is not self._kastar:
+                self._kastar = a_star = np.ascontiguousarray(a_star, dtype=float)
+                self._kastar_addr = a_star.ctypes.data
+            self._ktheta[:] = theta
+            r = kfn(self._kctx_addr, self._ktheta_addr, self._kastar_addr, self.cond_max)
+            ctx = self._kctx
+            cond = ctx.cond
+            self.last_cond = cond
+            if r:
+                raise self._common_factor(r, cond)
+            n, s = self.n, ctx.s
+            x = self._kx.tolist()
+            return x[:n], [s * v for v in x[n:]], cond
+        return self._solve_coefficients_py(theta, a_star)
+
+    def _common_factor(self, r: int, cond: float) -> CommonFactorError:
+        if r == 1:
+            return CommonFactorError("B = 0 (or non-finite): the input has no effect on the model")
+        if r == 2:
+            return CommonFactorError("A and B have a common factor: Sylvester matrix is singular")
+        return CommonFactorError(
+            f"A and B (nearly) have a common factor: cond(M) = {cond:.3g} exceeds "
+            f"cond_max = {self.cond_max:.3g}; keep the previous compensator or lower the order", cond)
+
+    def _solve_coefficients_py(self, theta: list, a_star):
+        """The solve through scipy's LAPACK wrappers: the reference of the compiled kernel."""
         n = self.n
         ta, tb = theta[:n], theta[n:]
         norm_a = 1.0 + sum(map(abs, ta))

@@ -5,6 +5,7 @@ Minimises the exponentially weighted cost of eq. 15,
 """
 from __future__ import annotations
 
+import ctypes
 import math
 
 import numpy as np
@@ -54,7 +55,7 @@ class RLS:
         lam = float(forgetting)
         if not (0.0 < lam <= 1.0):
             raise ValueError(f"forgetting must be in (0, 1], got {forgetting!r}")
-        self.forgetting = lam
+        self._lam = lam
         P0 = float(P0)
         if not (math.isfinite(P0) and P0 > 0):
             raise ValueError(f"P0 must be a finite number > 0, got {P0!r}")
@@ -62,7 +63,7 @@ class RLS:
         dz = float(dead_zone)
         if not (math.isfinite(dz) and dz >= 0):
             raise ValueError(f"dead_zone must be >= 0 [counts], got {dead_zone!r}")
-        self.dead_zone = dz
+        self._dz = dz
         if cov_max is not None and not (float(cov_max) > 0):
             raise ValueError(f"cov_max must be > 0 or None, got {cov_max!r}")
         self.cov_max = None if cov_max is None else float(cov_max)
@@ -85,7 +86,25 @@ class RLS:
         self._g = np.empty(m + 1)           # [P phi; theta^T phi], then [P phi; -e]
         self._Pphi = self._g[:m]
         self._outer = np.empty((m + 1, m))
+        self._kernel_setup()
         self.reset()
+
+    def _kernel_setup(self) -> None:
+        """Bind the compiled update (controller/c/kernels.c) to this estimator's buffers."""
+        from . import kernels
+
+        lib = kernels.load()
+        self._kfn = None
+        if lib is None:
+            return
+        ctx = kernels.RlsCtx(m=2 * self.n, Z=self._Z.ctypes.data, g=self._g.ctypes.data, lam=self.forgetting,
+                             dead_zone=self.dead_zone, cov_max=self.cov_max or 0.0,
+                             reset_min=self.reset_trace_min or 0.0, P0=self.P0)
+        self._ctx = ctx
+        self._ctx_addr = ctypes.addressof(ctx)
+        self._kfn = lib.pneumo_rls_update
+        self._phi_obj = None
+        self._phi_addr = 0
 
     def reset(self, theta=None) -> None:
         """Restart: ``P = P0 I`` and ``theta = theta`` (default ``theta0``)."""
@@ -122,6 +141,28 @@ class RLS:
         theta : ndarray
             Updated estimate (internal buffer; copy to keep).
         """
+        kfn = self._kfn
+        if kfn is not None:
+            if phi is not self._phi_obj:
+                if not (isinstance(phi, np.ndarray) and phi.dtype == np.float64 and phi.flags.c_contiguous
+                        and phi.size == 2 * self.n):
+                    phi = np.ascontiguousarray(phi, dtype=float).reshape(2 * self.n)
+                self._phi_obj = phi
+                self._phi_addr = phi.ctypes.data
+            ctx = self._ctx
+            r0 = ctx.n_resets
+            if kfn(self._ctx_addr, self._phi_addr, y_next):
+                self.n_skipped += 1
+            else:
+                self.n_updates += 1
+                if ctx.n_resets != r0:
+                    self.n_resets += 1
+            self.prediction_error = ctx.e
+            return self._theta
+        return self._update_py(phi, y_next)
+
+    def _update_py(self, phi, y_next: float) -> np.ndarray:
+        """The update in numpy: the reference of the compiled kernel (same operations)."""
         Z, g = self._Z, self._g
         np.dot(Z, phi, out=g)
         m = 2 * self.n
@@ -150,6 +191,34 @@ class RLS:
                 P.flat[:: 2 * self.n + 1] = self.P0
                 self.n_resets += 1
         return self._theta
+
+    @property
+    def forgetting(self) -> float:
+        """Forgetting factor ``lambda`` (may be changed between updates)."""
+        return self._lam
+
+    @forgetting.setter
+    def forgetting(self, lam: float) -> None:
+        lam = float(lam)
+        if not (0.0 < lam <= 1.0):
+            raise ValueError(f"forgetting must be in (0, 1], got {lam!r}")
+        self._lam = lam
+        if self._kfn is not None:
+            self._ctx.lam = lam
+
+    @property
+    def dead_zone(self) -> float:
+        """RLS dead zone [counts] (may be changed between updates)."""
+        return self._dz
+
+    @dead_zone.setter
+    def dead_zone(self, dz: float) -> None:
+        dz = float(dz)
+        if not (math.isfinite(dz) and dz >= 0):
+            raise ValueError(f"dead_zone must be >= 0 [counts], got {dz!r}")
+        self._dz = dz
+        if self._kfn is not None:
+            self._ctx.dead_zone = dz
 
     @property
     def theta(self) -> np.ndarray:

@@ -1,0 +1,69 @@
+"""The compiled per-sample kernels of ``controller/c/kernels.c`` (RLS update, Diophantine solve).
+
+:func:`load` compiles them on first use (cached, :mod:`models.ccache`) and returns ``None`` when
+no C compiler is available or ``PNEUMO_PY_CONTROLLER=1`` is set; the callers then use their
+Python implementations, which stay the reference the kernels are tested against.
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+from ctypes import Structure, c_char_p, c_double, c_int, c_long, c_void_p
+from pathlib import Path
+
+SOURCE = Path(__file__).resolve().parent / "c" / "kernels.c"
+_LIB = None
+_TRIED = False
+
+
+class RlsCtx(Structure):
+    _fields_ = [("m", c_int), ("Z", c_void_p), ("g", c_void_p), ("lam", c_double), ("dead_zone", c_double),
+                ("cov_max", c_double), ("reset_min", c_double), ("P0", c_double), ("e", c_double),
+                ("n_updates", c_long), ("n_skipped", c_long), ("n_resets", c_long)]
+
+
+class DiophCtx(Structure):
+    _fields_ = [("n", c_int), ("M", c_void_p), ("ipiv", c_void_p), ("work", c_void_p), ("iwork", c_void_p),
+                ("x", c_void_p), ("getrf", c_void_p), ("gecon", c_void_p), ("getrs", c_void_p),
+                ("s", c_double), ("cond", c_double)]
+
+
+def _capsule_pointer(capsule) -> int:
+    get_name = ctypes.pythonapi.PyCapsule_GetName
+    get_name.restype = c_char_p
+    get_name.argtypes = [ctypes.py_object]
+    get_ptr = ctypes.pythonapi.PyCapsule_GetPointer
+    get_ptr.restype = c_void_p
+    get_ptr.argtypes = [ctypes.py_object, c_char_p]
+    return get_ptr(capsule, get_name(capsule))
+
+
+def lapack_pointers() -> tuple[int, int, int]:
+    """Addresses of dgetrf, dgecon, dgetrs: the LAPACK that scipy.linalg.lapack calls."""
+    from scipy.linalg import cython_lapack
+
+    cap = cython_lapack.__pyx_capi__
+    return tuple(_capsule_pointer(cap[n]) for n in ("dgetrf", "dgecon", "dgetrs"))
+
+
+def load():
+    """The loaded kernel library, or ``None`` (Python fallback)."""
+    global _LIB, _TRIED
+    if os.environ.get("PNEUMO_PY_CONTROLLER"):
+        return None
+    if _TRIED:
+        return _LIB
+    _TRIED = True
+    from models.ccache import CBuildError, build_library
+
+    try:
+        so = build_library("controller_kernels", [SOURCE], what="the controller kernels")
+    except CBuildError:
+        return None
+    lib = ctypes.CDLL(str(so))
+    lib.pneumo_rls_update.argtypes = [c_void_p, c_void_p, c_double]
+    lib.pneumo_rls_update.restype = c_int
+    lib.pneumo_dioph_solve.argtypes = [c_void_p, c_void_p, c_void_p, c_double]
+    lib.pneumo_dioph_solve.restype = c_int
+    _LIB = lib
+    return lib

@@ -1,0 +1,78 @@
+"""The compiled controller kernels (controller/c/kernels.c) against their Python references."""
+import numpy as np
+import pytest
+
+from controller import kernels
+from controller.diophantine import CommonFactorError, DiophantineSolver, desired_polynomial
+from controller.rls import RLS
+
+pytestmark = pytest.mark.skipif(kernels.load() is None, reason="no C compiler: the Python path is used")
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 8])
+@pytest.mark.parametrize("opts", [{}, {"dead_zone": 0.3}, {"cov_max": 50.0}, {"forgetting": 1.0,
+                                                                               "reset_trace_min": 1e-3}])
+def test_rls_kernel_matches_numpy(n, opts):
+    """One update from the same state agrees to 1e-12 (only the two dot products' summation
+    order differs from numpy's BLAS); over 2000 updates the two drift apart by round-off only."""
+    rng = np.random.default_rng(n)
+    fast, ref, free = RLS(n, **opts), RLS(n, **opts), RLS(n, **opts)
+    assert fast._kfn is not None
+    phi = np.zeros(2 * n)
+    worst = 0.0
+    for k in range(2000):
+        phi[:] = rng.standard_normal(2 * n)
+        y = float(rng.standard_normal())
+        fast._Z[...] = ref._Z
+        a = fast.update(phi, y).copy()
+        b = ref._update_py(phi, y)
+        free.update(phi, y)
+        scale = max(1.0, float(np.max(np.abs(ref._Z))))
+        worst = max(worst, float(np.max(np.abs(fast._Z - ref._Z))) / scale)
+        assert fast.prediction_error == pytest.approx(ref.prediction_error, rel=1e-12, abs=1e-12)
+    assert worst < 1e-12
+    assert (free.n_updates, free.n_skipped, free.n_resets) == (ref.n_updates, ref.n_skipped, ref.n_resets)
+    np.testing.assert_allclose(free.theta, ref.theta, rtol=1e-6, atol=1e-9)
+
+
+def test_rls_settings_changed_between_updates_reach_the_kernel():
+    rng = np.random.default_rng(0)
+    fast, ref = RLS(2), RLS(2)
+    for r in (fast, ref):
+        r.forgetting = 0.9
+        r.dead_zone = 0.5
+    for _ in range(200):
+        phi, y = rng.standard_normal(4), float(rng.standard_normal())
+        fast.update(phi, y)
+        ref._update_py(phi, y)
+    np.testing.assert_allclose(fast.theta, ref.theta, rtol=1e-12, atol=1e-14)
+    assert fast.n_skipped == ref.n_skipped > 0
+
+
+@pytest.mark.parametrize("n", [2, 3, 4])
+def test_diophantine_kernel_is_bit_identical(n):
+    rng = np.random.default_rng(10 + n)
+    s = DiophantineSolver(n)
+    assert s._kfn is not None
+    a_star = np.zeros(2 * n)
+    ast = desired_polynomial(n, 1 / 91, 12.0, 0.7)
+    a_star[:ast.size] = ast
+    for k in range(500):
+        theta = list(np.r_[np.poly(rng.uniform(-0.95, 0.99, n))[1:], rng.uniform(-0.2, 0.2, n) * 10.0 ** rng.integers(-3, 1)])
+        try:
+            got = s.solve_coefficients(theta, a_star)
+        except CommonFactorError as exc:
+            with pytest.raises(CommonFactorError):
+                s._solve_coefficients_py(theta, a_star)
+            continue
+        ref = s._solve_coefficients_py(theta, a_star)
+        assert got[0] == ref[0] and got[1] == ref[1] and got[2] == ref[2]
+
+
+def test_diophantine_kernel_refuses_common_factors():
+    s = DiophantineSolver(2)
+    with pytest.raises(CommonFactorError, match="B = 0"):
+        s.solve_coefficients([0.5, 0.1, 0.0, 0.0], np.array([1.0, -1.0, 0.3, 0.0]))
+    # A = (1 - 0.5 q^-1)(1 - 0.2 q^-1), B = q^-1 (1 - 0.5 q^-1): a common root at 0.5
+    with pytest.raises(CommonFactorError, match="common factor"):
+        s.solve_coefficients([-0.7, 0.1, 1.0, -0.5], np.array([1.0, -1.0, 0.3, 0.0]))
