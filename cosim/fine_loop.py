@@ -10,10 +10,7 @@ in-process plants and bindings other than one scalar Float64 input, the master u
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import os
-import subprocess
-import tempfile
 from ctypes import POINTER, byref, c_double, c_int, c_size_t, c_uint, c_void_p
 from pathlib import Path
 
@@ -21,33 +18,18 @@ SOURCE = Path(__file__).with_name("c") / "fine_loop.c"
 _LIB = None
 
 
-def _cache_dir() -> Path:
-    env = os.environ.get("PNEUMO_CACHE")
-    base = Path(env).expanduser() if env else Path.home() / ".cache" / "pneumo-cosim"
-    return base / "kernel"
-
-
 def load_library():
     """Compile (once, cached by source hash) and load the kernel; ``None`` if no compiler."""
     global _LIB
     if _LIB is not None:
         return _LIB
-    src = SOURCE.read_bytes()
-    flags = ["-O2", "-fPIC", "-shared", "-ffp-contract=off"]
-    key = hashlib.sha256(src + " ".join(flags).encode()).hexdigest()[:16]
-    so = _cache_dir() / f"fine_loop_{key}.so"
-    if not so.exists():
-        so.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=so.parent, suffix=".so")
-        os.close(fd)
-        try:
-            subprocess.run([os.environ.get("CC", "gcc"), *flags, "-o", tmp, str(SOURCE), "-lm"],
-                           check=True, capture_output=True)
-            os.replace(tmp, so)
-        except (OSError, subprocess.CalledProcessError):
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            return None
+    from models.ccache import CBuildError, build_library
+
+    try:
+        so = build_library("fine_loop", [SOURCE], ("-O2", "-fPIC", "-shared", "-ffp-contract=off"),
+                           what="the master's fine loop")
+    except CBuildError:
+        return None
     lib = ctypes.CDLL(str(so))
     f = lib.pneumo_fine_loop
     f.argtypes = [c_int, c_void_p, c_void_p, c_void_p, c_void_p, c_void_p, c_int, POINTER(c_uint),

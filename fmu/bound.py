@@ -12,7 +12,7 @@ from ctypes import c_double, c_float, c_uint
 
 import numpy as np
 
-from .errors import FmuCallError, FmuUsageError
+from .errors import FmuUsageError
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 

@@ -21,10 +21,7 @@ sources and flags under ``$PNEUMO_CACHE/kernel`` (or ``~/.cache/pneumo-cosim/ker
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import os
-import subprocess
-import tempfile
 from ctypes import POINTER, c_char_p, c_double, c_int, c_long, c_longlong, c_size_t, c_uint, c_void_p
 from pathlib import Path
 
@@ -46,12 +43,6 @@ STAT_NAMES = ("steps", "rejected", "derivatives", "jacobians", "state_events", "
 _LIB = None
 
 
-def _cache_dir() -> Path:
-    env = os.environ.get("PNEUMO_CACHE")
-    base = Path(env).expanduser() if env else Path.home() / ".cache" / "pneumo-cosim"
-    return base / "kernel"
-
-
 def _headers_dir() -> Path:
     import fmpy
 
@@ -61,39 +52,18 @@ def _headers_dir() -> Path:
     return d
 
 
-def _compile(so: Path) -> None:
-    cc = os.environ.get("CC", "gcc")
-    so.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=so.parent, suffix=".so")
-    os.close(fd)
-    cmd = [cc, *CFLAGS, f"-I{_headers_dir()}", f"-I{C_DIR}", "-o", tmp, str(SOURCES[0]), "-lm", "-ldl"]
-    try:
-        try:
-            res = subprocess.run(cmd, capture_output=True, text=True)
-        except OSError as exc:
-            raise FmuBuildError(f"cannot run the C compiler '{cc}' to build the Model Exchange integrator "
-                                f"({exc}); install gcc or set CC to a C compiler") from None
-        if res.returncode != 0:
-            raise FmuBuildError(f"compiling the Model Exchange integrator {SOURCES[0].name} failed "
-                                f"({' '.join(cmd[:3])} ...):\n{res.stderr[-3000:]}")
-        os.replace(tmp, so)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
 def load_library() -> ctypes.CDLL:
     """Compile (once, cached by source hash) and load the integrator; FmuBuildError without gcc."""
     global _LIB
     if _LIB is not None:
         return _LIB
-    h = hashlib.sha256(" ".join(CFLAGS).encode())
-    for f in SOURCES:
-        h.update(f.name.encode())
-        h.update(f.read_bytes())
-    so = _cache_dir() / f"me_driver_{h.hexdigest()[:16]}.so"
-    if not so.exists():
-        _compile(so)
+    from models.ccache import CBuildError, build_library
+
+    try:
+        so = build_library("me_driver", SOURCES, CFLAGS, include_dirs=(_headers_dir(), C_DIR), libs=("-lm", "-ldl"),
+                           what="the Model Exchange integrator")
+    except CBuildError as exc:
+        raise FmuBuildError(str(exc)) from None
     lib = ctypes.CDLL(str(so))
     vp, dp = c_void_p, POINTER(c_double)
     sig = {

@@ -161,7 +161,7 @@ class Variables:
                                 f"got {value!r}") from None
         if len(vals) != n:
             shape = self.shape(v)
-            what = (f"is a scalar" if not shape else
+            what = ("is a scalar" if not shape else
                     f"has {n} element(s) (shape {_shape_text(shape)}, row-major as FMI 3 serialises arrays)")
             raise FmuUsageError(f"{origin}: variable '{v.name}' {what}; got {len(vals)} value(s)")
         for x in vals:
