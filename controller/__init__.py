@@ -12,7 +12,7 @@ from .diophantine import (CommonFactorError, DiophantineSolver, desired_polynomi
                           solve_diophantine, sylvester_matrix)
 from .identify import (IdentificationResult, identify, load_columns, plot_lattice,
                        plot_theta_history)
-from .lattice import LatticeFilter
+from .lattice import CovarianceLattice, LatticeFilter
 from .lead import LeadCompensator, design_lead
 from .mrac import MRACConfig, ModelReferenceAdaptive
 from .quantizers import DAC, Delay, Encoder
@@ -23,6 +23,6 @@ __all__ = [
     "ArmaRegressor", "arma_simulate", "reduced_arma", "PolynomialCompensator",
     "CommonFactorError", "DiophantineSolver", "desired_polynomial", "solve_diophantine",
     "sylvester_matrix", "IdentificationResult", "identify", "load_columns", "plot_lattice",
-    "plot_theta_history", "LatticeFilter", "LeadCompensator", "design_lead", "MRACConfig",
+    "plot_theta_history", "LatticeFilter", "CovarianceLattice", "LeadCompensator", "design_lead", "MRACConfig",
     "ModelReferenceAdaptive", "DAC", "Delay", "Encoder", "RLS",
 ]

@@ -2,6 +2,13 @@
 
 RLS with constant forgetting (eq. 16-17) gives the parameter history of Fig. 4; the exact
 order-recursive least squares of :mod:`controller.lattice` gives ``J_N`` against order (Fig. 5).
+
+``J_N`` (eq. 15) is by default the weighted least-squares cost over the *covariance window*
+``k = n_max .. N-1``, the same window for every order ``N <= n_max``, nothing assumed before the
+first sample (:class:`~controller.lattice.CovarianceLattice`). ``window="prewindowed"`` gives the
+pre-windowed sums of :class:`~controller.lattice.LatticeFilter` (zeros assumed before ``k = 0``,
+window ``k = 0 .. N-1``), where the first samples' jump from the assumed zeros dominates ``J_N``
+of the higher orders.
 ``u`` is the compensator output [V] and ``y`` the encoder reading [counts], as in the paper
 ("the input to the system was actually taken as the output of the fixed gain compensator").
 """
@@ -16,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .arma import ArmaRegressor, check_order
-from .lattice import LatticeFilter
+from .lattice import WINDOWS, CovarianceLattice, LatticeFilter
 from .rls import RLS
 
 __all__ = ["IdentificationResult", "identify", "load_columns", "min_samples",
@@ -44,6 +51,8 @@ class IdentificationResult:
         ``trace(P)`` after each sample.
     lattice_J : dict
         ``{order: J_N}`` at the last sample for orders ``1..lattice_nmax`` (empty if not asked).
+    lattice_window : str
+        ``"covariance"`` (sum over ``k = lattice_nmax .. N-1``) or ``"prewindowed"``.
     order, forgetting, n_samples
         Settings and data size.
     """
@@ -54,6 +63,7 @@ class IdentificationResult:
     prediction_error: np.ndarray
     P_trace: np.ndarray
     lattice_J: dict = field(default_factory=dict)
+    lattice_window: str = "covariance"
     order: int = 2
     forgetting: float = 1.0
     n_samples: int = 0
@@ -70,7 +80,7 @@ def _check_forgetting(forgetting) -> float:
 
 
 def identify(u, y, order: int, forgetting: float = 1.0, lattice_nmax: int | None = None,
-             P0: float = 1e6, theta0=None) -> IdentificationResult:
+             P0: float = 1e6, theta0=None, window: str = "covariance") -> IdentificationResult:
     """Identify ``A(q^-1) y = B(q^-1) u`` (eq. 13) from input ``u`` [V] and output ``y`` [counts].
 
     Parameters
@@ -83,6 +93,10 @@ def identify(u, y, order: int, forgetting: float = 1.0, lattice_nmax: int | None
         RLS forgetting factor in ``(0, 1]``.
     lattice_nmax : int, optional
         Also compute ``J_N`` (eq. 15) for orders ``1..lattice_nmax`` with the lattice.
+    window : {"covariance", "prewindowed"}, default "covariance"
+        Window of ``J_N``: ``k = lattice_nmax .. N-1`` for every order, nothing assumed before
+        the first sample (:class:`~controller.lattice.CovarianceLattice`), or ``k = 0 .. N-1``
+        with zeros before ``k = 0`` (:class:`~controller.lattice.LatticeFilter`).
     P0 : float, default 1e6
         Initial covariance ``P0 * I``.
     theta0 : array_like, optional
@@ -95,6 +109,8 @@ def identify(u, y, order: int, forgetting: float = 1.0, lattice_nmax: int | None
         :func:`min_samples` samples.
     """
     n = check_order(order, "order", 16)
+    if window not in WINDOWS:
+        raise ValueError(f"window must be one of {', '.join(WINDOWS)}, got {window!r}")
     lam = _check_forgetting(forgetting)
     u = np.asarray(u, dtype=float).ravel()
     y = np.asarray(y, dtype=float).ravel()
@@ -128,13 +144,13 @@ def identify(u, y, order: int, forgetting: float = 1.0, lattice_nmax: int | None
         reg.push(y[k], u[k])
     lat = {}
     if lattice_nmax:
-        lf = LatticeFilter(lattice_nmax, lam)
+        lf = (CovarianceLattice if window == "covariance" else LatticeFilter)(lattice_nmax, lam)
         for k in range(N):
             lf.update(u[k], y[k])
         J = lf.J
         lat = {m: float(J[m]) for m in range(1, lattice_nmax + 1)}
     th = rls.theta
-    return IdentificationResult(th[:n].copy(), th[n:].copy(), hist, pe, tr, lat, n, lam, N)
+    return IdentificationResult(th[:n].copy(), th[n:].copy(), hist, pe, tr, lat, window, n, lam, N)
 
 
 def load_columns(csv_path, input_col: str, output_col: str):
@@ -247,7 +263,7 @@ def plot_lattice(result: IdentificationResult, path) -> None:
     ax.set_xlabel("model order")
     ax.set_ylabel("J_N")
     ax.set_xticks(orders)
-    ax.set_title(f"Performance index at step {result.n_samples}")
+    ax.set_title(f"Performance index at step {result.n_samples} ({result.lattice_window} window)")
     ax.grid(True, alpha=0.3)
     try:
         _atomic_savefig(fig, path)

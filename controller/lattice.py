@@ -1,5 +1,12 @@
 """Two-channel least-squares lattice for the ARX model (section 5, Fig. 5).
 
+Two windows of the performance index (eq. 15) are provided. :class:`CovarianceLattice` (used for
+Fig. 5 and ``pneumo identify --lattice``) sums the equation errors over ``k = n_max .. N-1``, the
+same window for every order, with measured regressors only (covariance / exact-initialised window,
+Lee, Morf & Friedlander 1981); it is the order-recursive square-root (QR) form, O(n_max^2) per
+sample, exact. :class:`LatticeFilter` below is the O(n_max) recursive lattice of the pre-windowed
+problem (zeros assumed before the first sample, window ``k = 0 .. N-1``).
+
 The paper used a variable-order least-squares lattice (Jabbari & Gibson, 1988) to obtain, at every
 sample ``k``, the minimum of the performance index of eq. 15,
 
@@ -95,7 +102,11 @@ import numpy as np
 
 from .arma import check_order
 
-__all__ = ["LatticeFilter"]
+__all__ = ["LatticeFilter", "CovarianceLattice", "WINDOWS"]
+
+#: Data windows of the least-squares J_N: ``"covariance"`` (:class:`CovarianceLattice`, the
+#: default of :func:`controller.identify.identify`) and ``"prewindowed"`` (:class:`LatticeFilter`).
+WINDOWS = ("covariance", "prewindowed")
 
 #: Initial energy ``delta`` of every stage, relative to the squared first non-zero sample of each
 #: channel (see module docstring); ``sqrt(delta)`` also floors the Cholesky diagonals.
@@ -352,6 +363,111 @@ class _GivensQR:
         k = 2 * m
         Rm = self._R[:k, :k]
         if np.any(np.abs(np.diag(Rm)) <= 1e-300):
+            raise ValueError(f"not enough exciting data yet for order {m}")
+        x = np.linalg.solve(np.triu(Rm), self._R[:k, -1])
+        return np.concatenate((-x[0::2], x[1::2]))
+
+
+class CovarianceLattice:
+    """Order-recursive least squares over the covariance window: ``J_m`` of eq. 15 for every order.
+
+    For data ``x(0) .. x(k)`` (``x = [y, u]``) the performance index of order ``m`` is
+
+        J_m(k) = min_theta  sum_{i = n_max}^{k} lambda^(k-i) (y(i) - theta^T phi_m(i-1))^2,
+
+    the *same* window ``i = n_max .. k`` for every order ``m = 0 .. n_max``: the first equation is
+    the first one whose regressor of the highest order is made of measured samples, so nothing is
+    assumed about the data before ``x(0)`` (the covariance, or exact-initialised, window of Lee,
+    Morf & Friedlander, IEEE TASSP 29, 1981; the pre-windowed window of :class:`LatticeFilter`
+    instead charges the jump from the assumed zeros to the first samples to every order).
+
+    Method: the square-root information (QR) form of the two-channel lattice. The joint regressor
+    of sample ``i``, ordered by lag, ``z(i) = [y(i-1), u(i-1), y(i-2), u(i-2), .., y(i-n_max),
+    u(i-n_max) | y(i)]``, is rotated into an upper-triangular ``R`` (``R^T R`` = weighted Gram
+    matrix of the window) by Givens rotations, after scaling ``R`` by ``sqrt(lambda)``. Because
+    the first ``2m`` columns of ``z`` are exactly the order-``m`` regressor ``phi_m`` of eq. 14, the
+    triangular factor is order-recursive: ``J_m = sum_{j >= 2m} R[j, 2 n_max]^2`` for every ``m`` at
+    once (each pair of rows of ``R`` is one lattice stage; the tail sums are the stage-by-stage
+    forward error energies of the lattice), and ``theta_m`` solves ``R[:2m, :2m] x = R[:2m, -1]``.
+    No prior ``delta``, no pre-windowing, no cancellation: the result equals batch least squares
+    on the same window to round-off (tests: ~1e-12 relative), and is independent of the units of
+    either channel. O(n_max^2) per sample; the O(n_max) recursions of :class:`LatticeFilter`
+    hold for the pre-windowed window only (the covariance form of the recursive lattice needs
+    the additional initial-condition recursions of Lee, Morf & Friedlander, not implemented here).
+
+    Parameters
+    ----------
+    n_max : int
+        Highest model order; also the length of the start-up (samples ``0 .. n_max - 1`` enter only
+        as regressors).
+    forgetting : float, default 1.0
+        Exponential weight ``lambda`` in ``(0, 1]``.
+    """
+
+    window = "covariance"
+
+    def __init__(self, n_max: int, forgetting: float = 1.0):
+        self.n_max = check_order(n_max, "n_max")
+        lam = float(forgetting)
+        if not (0.0 < lam <= 1.0):
+            raise ValueError(f"forgetting must be in (0, 1], got {forgetting!r}")
+        self.forgetting = lam
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget all data."""
+        N = self.n_max
+        self._R = np.zeros((2 * N + 1, 2 * N + 1))
+        self._past = np.zeros(2 * N)          # [y(k-1), u(k-1), .., y(k-N), u(k-N)]
+        self.n_samples = 0
+
+    @property
+    def n_equations(self) -> int:
+        """Equations in the window so far (``max(0, n_samples - n_max)``)."""
+        return max(0, self.n_samples - self.n_max)
+
+    def update(self, u: float, y: float) -> np.ndarray:
+        """Add the sample ``(u(k) [V], y(k) [counts])`` and return :attr:`J`."""
+        u, y = float(u), float(y)
+        if not (math.isfinite(u) and math.isfinite(y)):
+            raise ValueError(f"u and y must be finite, got u={u!r}, y={y!r}")
+        if self.n_samples >= self.n_max:       # equation k: y(k) against the measured past
+            R = self._R
+            if self.forgetting != 1.0:
+                R *= math.sqrt(self.forgetting)
+            z = np.concatenate((self._past, (y,)))
+            for i in range(z.size):
+                zi = z[i]
+                if zi == 0.0:
+                    continue
+                rii = R[i, i]
+                r = math.hypot(rii, zi)
+                c, s = rii / r, zi / r
+                Ri = R[i, i:].copy()
+                zt = z[i:].copy()
+                R[i, i:] = c * Ri + s * zt
+                z[i:] = c * zt - s * Ri
+        p = self._past
+        if p.size:
+            p[2:] = p[:-2].copy()
+            p[0], p[1] = y, u
+        self.n_samples += 1
+        return self.J
+
+    @property
+    def J(self) -> np.ndarray:
+        """``[J_0, J_1, .., J_nmax]`` over the window ``n_max .. k`` (0 before the first equation)."""
+        col2 = self._R[:, -1] ** 2
+        tail = np.cumsum(col2[::-1])[::-1]
+        return tail[0::2].copy()
+
+    def theta(self, order: int) -> np.ndarray:
+        """Least-squares ``[a1..am, b1..bm]`` (eq. 14) of order ``m = order`` over the window."""
+        m = check_order(order, "order", self.n_max)
+        k = 2 * m
+        Rm = self._R[:k, :k]
+        d = np.abs(np.diag(Rm))
+        if self.n_equations < k or d.size == 0 or d.min() <= 1e-13 * max(d.max(), 1e-300):
             raise ValueError(f"not enough exciting data yet for order {m}")
         x = np.linalg.solve(np.triu(Rm), self._R[:k, -1])
         return np.concatenate((-x[0::2], x[1::2]))

@@ -3,10 +3,19 @@
 Everything is written atomically and in this order: results first (so a failing plot never loses
 them), then the summary, then the plots. A fault inside the run (FMU error, instability) still
 writes all three, with ``summary.json`` saying what happened and when.
+
+The run is written into a hidden folder beside ``out_dir`` that replaces ``out_dir`` as a whole
+when the run ends: a rerun never leaves the previous run's plots beside the new results, and a run
+that fails before it has results (bad scenario, plant set-up error) leaves the previous folder as
+it was. An existing ``out_dir`` is replaced only when it is empty or holds run outputs alone.
+An interrupted run (Ctrl-C) keeps its partial results and raises :class:`RunInterrupted`.
 """
 from __future__ import annotations
 
 import math
+import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -18,25 +27,97 @@ from .scenario import Scenario
 from .summary import compute_summary
 
 
+class RunInterrupted(KeyboardInterrupt):
+    """The run was interrupted (Ctrl-C, SIGTERM); its partial results are in :attr:`out`."""
+
+    def __init__(self, out):
+        super().__init__(f"interrupted; partial results in {out}")
+        self.out = str(out)
+
+
+RUN_FILE_SUFFIXES = {".csv", ".json", ".log", ".png", ".svg", ".pdf"}
+
+
+def _is_run_folder(p: Path) -> bool:
+    """Empty, or holding only what runs write (results, summaries, logs, plots, variant folders)."""
+    for e in p.iterdir():
+        if e.is_dir() and not e.is_symlink():
+            if not (e.name.startswith("beta_") or e.name.startswith(".")) or not _is_run_folder(e):
+                return False
+        elif e.suffix.lower() not in RUN_FILE_SUFFIXES and not e.name.startswith("."):
+            return False
+    return True
+
+
+def check_run_dir(out_dir) -> Path:
+    """The absolute output folder of a run, refused when it is a file or a folder of other data."""
+    if not str(out_dir).strip():
+        raise ValueError("--out '': give the name of the output folder")
+    out = Path(out_dir).expanduser().resolve()
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out '{out_dir}' is a file; give a folder for the run's results")
+    if out.is_dir() and not _is_run_folder(out):
+        raise ValueError(f"--out '{out_dir}' exists and holds files that are not run results; a run replaces its "
+                         "folder as a whole: give a new or empty folder (or an earlier run's folder)")
+    if out == Path.cwd() or out in Path.cwd().parents:
+        raise ValueError(f"--out '{out_dir}' is the current folder or one above it; give a new folder for the run")
+    return out
+
+
+def _replace_dir(work: Path, out: Path) -> None:
+    """Move the finished ``work`` folder to ``out``, replacing an earlier run there as a whole."""
+    old = None
+    if out.exists():
+        old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.old-"))
+        os.rename(out, old / "run")
+    os.rename(work, out)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _new_work_dir(out: Path) -> Path:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.partial-"))
+    mask = os.umask(0o022)
+    os.umask(mask)
+    os.chmod(work, 0o777 & ~mask)
+    return work
+
+
 def run_to_dir(sc: Scenario, out_dir, progress: bool = False, plots: bool | None = None,
                profile: bool = False) -> dict:
-    """Run ``sc`` and write its outputs to ``out_dir``; returns the summary dict."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    log = None
-    if sc.plant.kind in ("builtin", "fmu"):
-        log = out / "fmu.log"  # the plant FMU's own messages, appended as they arrive
-        log.write_text("")
-    result = Master(sc, fmu_log=log).setup().run(progress=progress, profile=profile)
-    result.recorder.write_csv(out / "results.csv")
-    result.offline = offline_analysis(result)
-    summary = compute_summary(result)
-    if profile:
-        summary["profile"] = result.profile
-    atomic_write_json(out / "summary.json", summary)
-    if plots if plots is not None else sc.outputs.plots:
-        summary["plots"] = write_plots(result, out)
-        atomic_write_json(out / "summary.json", summary)
+    """Run ``sc`` and write its outputs to ``out_dir``; returns the summary dict.
+
+    Raises :class:`RunInterrupted` (a KeyboardInterrupt) after writing the partial results of an
+    interrupted run."""
+    out = check_run_dir(out_dir)
+    work = _new_work_dir(out)
+    keep = False
+    try:
+        log = None
+        if sc.plant.kind in ("builtin", "fmu"):
+            log = work / "fmu.log"  # the plant FMU's own messages, appended as they arrive
+            log.write_text("")
+        result = Master(sc, fmu_log=log).setup().run(progress=progress, profile=profile)
+        result.recorder.write_csv(work / "results.csv")
+        keep = True
+        result.offline = offline_analysis(result)
+        summary = compute_summary(result)
+        if profile:
+            summary["profile"] = result.profile
+        atomic_write_json(work / "summary.json", summary)
+        if result.status != "interrupted" and (plots if plots is not None else sc.outputs.plots):
+            summary["plots"] = write_plots(result, work)
+            atomic_write_json(work / "summary.json", summary)
+    except BaseException:
+        if keep:
+            _replace_dir(work, out)  # results written so far are kept
+        else:
+            shutil.rmtree(work, ignore_errors=True)
+        raise
+    _replace_dir(work, out)
+    if result.status == "interrupted":
+        raise RunInterrupted(out)
     return summary
 
 
@@ -51,8 +132,8 @@ def offline_analysis(result) -> dict:
     rec = result.recorder
     t = rec.column("t_s")
     keep = t >= o.identify_start
-    # Deviation variables about the window's mean: the ARMA model (eq. 13) has no constant term,
-    # and pre-windowing would otherwise charge the jump from 0 to ~600 counts to J_N.
+    # Deviation variables about the window's mean: the ARMA model (eq. 13) has no constant term.
+    # J_N is over the covariance window k = lattice_nmax .. lattice_step - 1 (controller.identify).
     u = rec.column("u_ctrl_V")[keep]
     y = rec.column("beta_counts")[keep]
     u = u - np.mean(u)
@@ -68,6 +149,7 @@ def offline_analysis(result) -> dict:
             lat = identify(u[:k], y[:k], 1, lattice_nmax=o.lattice_nmax)
             out["lattice_J"] = {str(m): float(v) for m, v in lat.lattice_J.items()}
             out["lattice_step"] = k
+            out["lattice_window"] = lat.lattice_window
     except ValueError as exc:
         out["error"] = str(exc)
     return out
@@ -119,7 +201,7 @@ def run_scenario(sc: Scenario, out_dir, progress: bool = False) -> dict:
             v.compare_nominal = []
             v.name = f"{sc.name}-beta{beta:g}"
             sv = run_to_dir(v, out / f"beta_{beta:g}", progress=progress)
-            variants[f"{beta:g}"] = {k: sv[k] for k in ("status", "rms_error_before_counts", "stable")}
+            variants[f"{beta:g}"] = {k: sv[k] for k in ("status", "rms_error_before_counts", "verdict", "stable")}
             if "lattice_J" in sv.get("offline", {}):
                 curves[f"beta = {beta:g}"] = sv["offline"]["lattice_J"]
                 variants[f"{beta:g}"]["lattice_J"] = sv["offline"]["lattice_J"]
@@ -143,4 +225,6 @@ def summary_line(summary: dict) -> str:
             f"{' (' + summary['message'] + ')' if summary['message'] else ''}; "
             f"RMS error before/after switch {f(summary['rms_error_before_counts'])}/"
             f"{f(summary['rms_error_after_counts'])} counts, offset {f(summary['steady_offset_counts'])} counts, "
-            f"stable={summary['stable']}, {summary['real_time_factor']:.1f}x real time")
+            f"verdict {summary['verdict']}"
+            f"{' (' + '; '.join(summary['criteria']['reasons']) + ')' if summary['criteria']['reasons'] else ''}, "
+            f"{summary['real_time_factor']:.1f}x real time")

@@ -7,8 +7,29 @@
 * ``tracking_ratio_after_before``: the ratio of the two; above ~2 the adaptive loop is worse than
   the lead (the paper's order-3 and MRAC experiences) even when it stays bounded;
 * ``peak_dp_Pa``: largest ``|p_a - p_b|``;
-* ``stable``: the run ended without a fault and the error envelope of the last quarter is not
-  growing: ``max|e|`` over the last quarter <= 1.5 x that of the third quarter + 5 counts.
+* ``verdict``: ``tracks``, ``degraded``, ``unstable`` or ``fault``, from the criteria below, all in
+  ``criteria`` with the thresholds they were compared with (:data:`VERDICT_THRESHOLDS`);
+* ``stable``: kept for sweep tables: true iff the verdict is ``tracks`` or ``degraded``.
+
+Verdict criteria (``e = beta - y_d`` in counts; "before" = from ``min(1 s, switch/2)`` to the
+switch, where the fixed lead compensator runs; "after" = from the switch on; a lead-only run is
+judged on its whole run after start-up against no reference controller):
+
+* ``envelope_growth`` = ``max|e|`` over the last quarter of the run / that of the third quarter.
+  A loop whose error grows is unstable: growth beyond ``1.5 x + 5 counts`` -> ``unstable``.
+* ``saturation_fraction``: fraction of the samples after the switch at which the controller output
+  sits at its limit (``|u| >= 0.99 u_limit``). A loop held at the actuator limits for more than a
+  quarter of the time is a saturated limit cycle, not a working linear loop -> ``unstable``; more
+  than 2 % -> ``degraded``.
+* ``tracking_ratio`` = RMS error after / RMS error before the switch, i.e. against the lead's in
+  the same run: above 1.25 (the adaptive loop tracks more than 25 % worse than the lead it
+  replaces) -> ``degraded``.
+* ``excursion_ratio`` = ``max|e|`` after / ``max|e|`` before the switch: above 2 (excursions twice
+  the lead's worst, e.g. the +-280 counts of an order-3 model against +-51) -> ``degraded``.
+
+``fault`` (the run ended early: FMU error, pressure or stroke limits) overrides everything;
+``unstable`` is checked before ``degraded``; otherwise ``tracks``. The thresholds are not tuned to
+any one scenario: measured values of the paper scenarios sit well away from them (README).
 """
 from __future__ import annotations
 
@@ -20,6 +41,71 @@ import numpy as np
 def _rms(x):
     x = x[np.isfinite(x)]
     return float(np.sqrt(np.mean(x**2))) if x.size else math.nan
+
+
+#: Thresholds of the verdict (module docstring).
+VERDICT_THRESHOLDS = {
+    "envelope_growth_factor": 1.5,      # unstable if env4 > factor * env3 + margin
+    "envelope_growth_margin_counts": 5.0,
+    "saturation_unstable": 0.25,        # fraction of samples after the switch at |u| = u_limit
+    "saturation_degraded": 0.02,
+    "tracking_ratio_degraded": 1.25,
+    "excursion_ratio_degraded": 2.0,
+}
+
+
+def verdict(status: str, t, e, u, switch_time: float, u_limit: float) -> tuple[str, dict]:
+    """``(verdict, criteria)`` of a run (module docstring); ``e`` [counts], ``u`` [V] per sample."""
+    th = VERDICT_THRESHOLDS
+    t, e, u = (np.asarray(x, float) for x in (t, e, u))
+    n = t.size
+    lead_only = not math.isfinite(switch_time)
+    start = min(1.0, 0.5 * switch_time)
+    before = (t >= start) & (t < switch_time)
+    after = (t >= switch_time) if not lead_only else (t >= start)
+
+    def amax(x):
+        x = np.abs(x[np.isfinite(x)])
+        return float(x.max()) if x.size else math.nan
+
+    env3 = amax(e[n // 2: 3 * n // 4]) if n >= 8 else math.nan
+    env4 = amax(e[3 * n // 4:]) if n >= 8 else math.nan
+    growth = env4 / env3 if env3 > 0 else math.nan
+    grows = math.isfinite(env3) and env4 > th["envelope_growth_factor"] * env3 \
+        + th["envelope_growth_margin_counts"]
+    sat = float(np.mean(np.abs(u[after]) >= 0.99 * u_limit)) if after.any() else math.nan
+    track = _rms(e[after]) / _rms(e[before]) if (before.any() and after.any() and not lead_only) \
+        else math.nan
+    exc = amax(e[after]) / amax(e[before]) if (before.any() and after.any() and not lead_only) \
+        else math.nan
+    crit = {
+        "envelope_growth": growth,
+        "envelope_counts": {"third_quarter": env3, "last_quarter": env4},
+        "saturation_fraction": sat,
+        "tracking_ratio": track,
+        "excursion_ratio": exc,
+        "max_abs_error_before_counts": amax(e[before]) if not lead_only else math.nan,
+        "max_abs_error_after_counts": amax(e[after]),
+        "thresholds": dict(th),
+        "reasons": [],
+    }
+    why = crit["reasons"]
+    if status != "ok":
+        why.append(f"run ended early ({status})")
+        return "fault", crit
+    if grows:
+        why.append(f"error envelope grows {growth:.2f}x (last vs third quarter)")
+    if sat > th["saturation_unstable"]:
+        why.append(f"controller output at its limit {100 * sat:.0f} % of the time")
+    if why:
+        return "unstable", crit
+    if track > th["tracking_ratio_degraded"]:
+        why.append(f"RMS error {track:.2f}x the lead's")
+    if exc > th["excursion_ratio_degraded"]:
+        why.append(f"excursions {exc:.2f}x the lead's")
+    if sat > th["saturation_degraded"]:
+        why.append(f"controller output at its limit {100 * sat:.1f} % of the time")
+    return ("degraded" if why else "tracks"), crit
 
 
 def compute_summary(result) -> dict:
@@ -34,7 +120,7 @@ def compute_summary(result) -> dict:
     q3, q4 = slice(n // 2, 3 * n // 4), slice(3 * n // 4, n)
     env3 = float(np.max(np.abs(e[q3]))) if n >= 8 else math.nan
     env4 = float(np.max(np.abs(e[q4]))) if n >= 8 else math.nan
-    stable = result.status == "ok" and (not math.isfinite(env3) or env4 <= 1.5 * env3 + 5.0)
+    verd, crit = verdict(result.status, t, e, rec.column("u_ctrl_V"), sw, sc.controller.u_limit)
     dp = rec.column("dp_Pa")
     theta = {}
     if "theta_a1" in rec:
@@ -55,7 +141,9 @@ def compute_summary(result) -> dict:
         "steady_offset_counts": float(np.mean(e[q4])) if n else math.nan,
         "peak_dp_Pa": float(np.nanmax(np.abs(dp))) if n and np.isfinite(dp).any() else math.nan,
         "final_theta": theta,
-        "stable": bool(stable),
+        "verdict": verd,
+        "criteria": crit,
+        "stable": verd in ("tracks", "degraded"),
         "error_envelope_counts": {"third_quarter": env3, "last_quarter": env4},
         "controller_status": {k: (float(v) if isinstance(v, (int, float)) else v)
                               for k, v in result.controller_status.items()},

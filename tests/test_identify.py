@@ -119,3 +119,38 @@ def test_detrend_mean_removes_the_operating_point(tmp_path, capsys):
                      "--lattice", "2", "--json", "--detrend", mode]) == 0
         out[mode] = json.loads(capsys.readouterr().out)
     assert out["mean"]["lattice_J"]["2"] < 1e-3 * out["none"]["lattice_J"]["2"]
+
+
+def test_cli_lattice_window_is_documented_and_exact(data_csv, capsys):
+    p, a, b = data_csv
+    from test_lattice import batch_J_cov
+    u, y = load_columns(p, "u_volts", "y_counts")
+    for window in ("covariance", "prewindowed"):
+        rc = main(["identify", str(p), "--input", "u_volts", "--output", "y_counts", "--order", "2",
+                   "--lattice", "4", "--window", window, "--json"])
+        assert rc == 0
+        doc = json.loads(capsys.readouterr().out)
+        assert doc["lattice_window"] == window
+        if window == "covariance":
+            for m in range(1, 5):
+                assert doc["lattice_J"][str(m)] == pytest.approx(batch_J_cov(u, y, m, 4, 1.0)[0], rel=1e-9)
+    with pytest.raises(SystemExit):
+        main(["identify", "--help"])
+    out = capsys.readouterr().out
+    assert "--window" in out and "k = NMAX" in out and "covariance" in out
+
+
+def test_cli_history_refuses_to_overwrite_its_input(data_csv, tmp_path, capsys):
+    p, _, _ = data_csv
+    before = p.read_bytes()
+    rc = main(["identify", str(p), "--input", "u_volts", "--output", "y_counts", "--order", "2",
+               "--history", str(p)])
+    assert rc == 2
+    assert "input data file" in capsys.readouterr().err
+    # a plot whose implied history file is the input is refused too
+    q = tmp_path / "x_theta_history.csv"
+    q.write_bytes(before)
+    rc = main(["identify", str(q), "--input", "u_volts", "--output", "y_counts", "--order", "2",
+               "--plot", str(tmp_path / "x.png")])
+    assert rc == 2
+    assert p.read_bytes() == before and q.read_bytes() == before

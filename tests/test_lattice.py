@@ -128,3 +128,89 @@ def test_prewindowing_leading_zeros_and_reset():
     np.testing.assert_allclose(Jb, Ja, rtol=1e-12)
     with pytest.raises(ValueError, match="exciting"):
         LatticeFilter(2).theta(1)
+
+
+# ---- covariance window (issue 11): J_N over k = n_max .. N-1 for every order --------------------
+from controller import CovarianceLattice, identify  # noqa: E402
+
+
+def batch_J_cov(u, y, m, nmax, lam):
+    """Weighted LS cost over k = nmax .. N-1 (same window for every order m), measured lags only."""
+    N = len(y)
+    ks = np.arange(nmax, N)
+    w = np.sqrt(lam ** (N - 1 - ks))
+    yy = y[ks]
+    if m == 0:
+        return np.sum((w * yy) ** 2), np.zeros(0)
+    X = np.column_stack([-y[ks - i] for i in range(1, m + 1)] + [u[ks - i] for i in range(1, m + 1)])
+    th, *_ = np.linalg.lstsq(X * w[:, None], yy * w, rcond=None)
+    return np.sum((w * (yy - X @ th)) ** 2), th
+
+
+@pytest.mark.parametrize("lam", [1.0, 0.97])
+@pytest.mark.parametrize("offset", [0.0, 600.0])
+def test_covariance_lattice_equals_batch_on_the_same_window(lam, offset):
+    u, y = _arx_data(N=150, seed=3)
+    y = y + offset            # an offset the model has no constant for: still exact LS
+    nmax = 6
+    lf = CovarianceLattice(nmax, lam)
+    for k in range(len(y)):
+        J = lf.update(u[k], y[k])
+        if k < nmax:
+            assert np.all(J == 0.0) and lf.n_equations == 0
+        if k >= 4 * nmax and (k % 11 == 0 or k == len(y) - 1):
+            for m in range(nmax + 1):
+                ref, th = batch_J_cov(u[:k + 1], y[:k + 1], m, nmax, lam)
+                assert abs(J[m] - ref) <= 1e-9 * ref, (k, m, J[m], ref)
+                if m:
+                    np.testing.assert_allclose(lf.theta(m), th, rtol=0, atol=1e-8 * np.abs(th).max())
+    assert np.all(np.diff(J) <= 1e-12 * J[0])
+
+
+def test_covariance_window_differs_from_prewindowed_and_ignores_the_start():
+    """The pre-windowed J_N charges the jump from the assumed zeros; the covariance J_N does not."""
+    u, y = _arx_data(N=150, seed=4)
+    y = y + 600.0
+    cov, pre = CovarianceLattice(4), LatticeFilter(4)
+    for k in range(len(y)):
+        Jc = cov.update(u[k], y[k])
+        Jp = pre.update(u[k], y[k])
+    assert Jp[3] > 10 * Jc[3]          # pre-windowed order 3 is dominated by the first samples
+    # changing the first n_max samples changes the regressors only: J_0 is unaffected
+    y2 = y.copy()
+    y2[:4] += 1e3
+    c2 = CovarianceLattice(4)
+    for k in range(len(y)):
+        J2 = c2.update(u[k], y2[k])
+    assert J2[0] == pytest.approx(Jc[0], rel=1e-12)
+
+
+def test_covariance_lattice_units_and_errors():
+    u, y = _arx_data()
+    a, b = CovarianceLattice(4, 0.98), CovarianceLattice(4, 0.98)
+    for k in range(len(y)):
+        Ja = a.update(u[k], y[k])
+        Jb = b.update(1e-3 * u[k], 1e3 * y[k])
+    np.testing.assert_allclose(Jb, 1e6 * Ja, rtol=1e-9)
+    with pytest.raises(ValueError, match="exciting"):
+        CovarianceLattice(2).theta(1)
+    with pytest.raises(ValueError, match="forgetting"):
+        CovarianceLattice(2, 1.5)
+    with pytest.raises(ValueError, match="finite"):
+        CovarianceLattice(2).update(0.0, float("inf"))
+    a.reset()
+    assert a.n_samples == 0 and np.all(a.J == 0.0)
+
+
+def test_identify_lattice_window_default_is_covariance():
+    u, y = _arx_data(N=200, seed=5)
+    res = identify(u, y, 2, lattice_nmax=5)
+    assert res.lattice_window == "covariance"
+    for m in range(1, 6):
+        ref, _ = batch_J_cov(u, y, m, 5, 1.0)
+        assert res.lattice_J[m] == pytest.approx(ref, rel=1e-9)
+    pre = identify(u, y, 2, lattice_nmax=5, window="prewindowed")
+    assert pre.lattice_window == "prewindowed"
+    assert pre.lattice_J[2] == pytest.approx(batch_J(u, y, 2, 1.0), rel=1e-8)
+    with pytest.raises(ValueError, match="window"):
+        identify(u, y, 2, lattice_nmax=5, window="sliding")

@@ -41,7 +41,8 @@ def runs(tmp_path_factory):
 @pytest.mark.parametrize("key", ["fig6", "fig7"])
 def test_order2_adaptive_is_stable_at_300_and_600(runs, key):
     s, _ = runs[key]
-    assert s["status"] == "ok" and s["stable"]
+    assert s["status"] == "ok" and s["verdict"] == "tracks", s["criteria"]["reasons"]
+    assert s["stable"]
     assert s["controller_status"]["n_fallbacks"] == 0
     # tracking after adaptation no worse than with the lead (measured ~18-24 vs ~30 counts)
     assert s["rms_error_after_counts"] < 1.1 * s["rms_error_before_counts"]
@@ -70,20 +71,47 @@ def test_adaptation_starts_at_switch_time(runs):
 def test_order3_is_at_best_marginal(runs):
     o2, o3 = runs["fig7"][0], runs["order3"][0]
     assert o3["rms_error_after_counts"] > 2.0 * o2["rms_error_after_counts"]
+    # measured: RMS 3.4x the lead's, excursions +-280 counts (5.5x the lead's)
+    assert o3["verdict"] != "tracks"
+    assert o3["criteria"]["excursion_ratio"] > 2.0
 
 
 def test_mrac_is_worse_than_pole_placement(runs):
     pp, mrac = runs["fig7"][0], runs["mrac"][0]
     assert mrac["rms_error_after_counts"] > 1.5 * pp["rms_error_after_counts"]
+    # the textbook design (B = B+ B-) always has a controller: the lead is never needed after 5 s
+    assert mrac["controller_status"]["n_fallbacks"] == 0
+    assert mrac["verdict"] in ("degraded", "unstable")
 
 
 def test_fig5_lattice_orders(runs):
+    """Fig. 5 over the covariance window k = 6..299 (measured, issue 11): J_N = 7978 / 118.5 /
+    50.0 / 43.8 at beta = 600 and 12735 / 111.6 / 69.1 / 59.0 at 200 (orders 1-4)."""
+    from controller import identify
+    from test_lattice import batch_J_cov
+
     s, d = runs["fig5"]
-    for J in (s["offline"]["lattice_J"], s["variants"]["200"]["lattice_J"]):
+    ratio32 = {}
+    for key, J, sub in (("600", s["offline"]["lattice_J"], d),
+                        ("200", s["variants"]["200"]["lattice_J"], d / "beta_200")):
         J = {int(k): v for k, v in J.items()}
-        assert J[2] < 0.5 * J[1]          # order 2 fits much better than order 1
-        assert J[4] > 0.95 * J[3]         # little is gained from 3 to 4
+        assert J[2] < 0.05 * J[1]                     # order 2 fits far better than order 1
+        assert J[3] - J[4] < 0.01 * (J[1] - J[2])     # little is gained from 3 to 4
         assert all(J[m + 1] <= J[m] * (1 + 1e-9) for m in range(1, 6))  # nested least squares
+        ratio32[key] = J[3] / J[2]
+        # the lattice is batch least squares on the documented window (mean-removed data from 1 s)
+        df = pd.read_csv(sub / "results.csv")
+        df = df[df.t_s >= 1.0]
+        u = (df.u_ctrl_V - df.u_ctrl_V.mean()).to_numpy()[:300]
+        y = (df.beta_counts - df.beta_counts.mean()).to_numpy()[:300]
+        # (results.csv holds rounded values: the summary's J_N agree with them to the rounding)
+        Jc = identify(u, y, 1, lattice_nmax=6).lattice_J
+        for m in range(1, 7):
+            assert Jc[m] == pytest.approx(batch_J_cov(u, y, m, 6, 1.0)[0], rel=1e-9)
+            assert J[m] == pytest.approx(Jc[m], rel=1e-6)
+    # the paper: order 3 gains less at beta = 200 than at midstroke
+    assert ratio32["200"] > ratio32["600"] + 0.1
+    assert s["offline"]["lattice_window"] == "covariance"
     assert (d / "beta_200" / "summary.json").exists()
 
 

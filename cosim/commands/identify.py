@@ -1,7 +1,14 @@
 """``pneumo identify``: offline ARMA identification of recorded data (paper section 5).
 
     pneumo identify DATA.csv --input COL --output COL --order N [--forgetting L]
-                   [--lattice NMAX] [--json] [--plot FILE.png] [--history FILE.csv]
+                   [--lattice NMAX] [--window covariance|prewindowed] [--json]
+                   [--plot FILE.png] [--history FILE.csv]
+
+``--lattice NMAX`` reports the performance index J_N (eq. 15) of orders 1..NMAX: the
+least-squares cost over the window k = NMAX .. N-1, the same window for every order, nothing
+assumed before the first sample (``--window covariance``, the default; exact, equal to batch
+least squares on that window). ``--window prewindowed`` sums over k = 0 .. N-1 with zeros assumed
+before the first sample (then the first samples' jump from zero dominates J_N of higher orders).
 
 ``--plot FILE.png`` writes the parameter history (Fig. 4) to ``FILE.png`` and the performance index
 against order (Fig. 5) to ``FILE_lattice.png`` (lattice up to ``--lattice`` or ``order + 2``).
@@ -11,6 +18,7 @@ Bad input raises ``ValueError`` (exit code 2 through :func:`cosim.cli.main`).
 """
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import tempfile
@@ -24,7 +32,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "identify",
         help="identify an ARMA model (eq. 13-17) from a CSV of input/output data",
-        description=__doc__.split("\n\n")[0],
+        description="\n\n".join(__doc__.split("\n\n")[i] for i in (0, 2)),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("data", metavar="DATA.csv", help="CSV file with a header row")
     p.add_argument("--input", required=True, metavar="COL", help="input column (volts)")
@@ -33,7 +42,13 @@ def register(subparsers) -> None:
     p.add_argument("--forgetting", type=float, default=1.0, metavar="L",
                    help="forgetting factor in (0, 1] (default 1.0)")
     p.add_argument("--lattice", type=int, default=None, metavar="NMAX",
-                   help="also report J_N for orders 1..NMAX")
+                   help="also report J_N (eq. 15) for orders 1..NMAX: the least-squares cost over "
+                        "k = NMAX..N-1, the same window for every order, nothing assumed before the "
+                        "first sample (see --window)")
+    p.add_argument("--window", choices=["covariance", "prewindowed"], default="covariance",
+                   help="J_N window: 'covariance' (default) sums k = NMAX..N-1 over measured "
+                        "regressors only; 'prewindowed' sums k = 0..N-1 with zeros assumed before "
+                        "the first sample")
     p.add_argument("--detrend", choices=["none", "mean"], default="none",
                    help="'mean': identify deviations from the mean of each column (the ARMA model "
                         "of eq. 13 has no constant term; recorded angles sit at ~600 counts)")
@@ -61,18 +76,37 @@ def _write_history(path, hist, n) -> None:
         raise
 
 
+def _same_file(a, b) -> bool:
+    """``a`` and ``b`` name the same file (``a`` need not exist)."""
+    try:
+        if os.path.exists(a) and os.path.exists(b):
+            return os.path.samefile(a, b)
+    except OSError:
+        pass
+    return os.path.realpath(a) == os.path.realpath(b)
+
+
 def run(args) -> int:
     if args.order is None or args.order < 1:
         raise ValueError(f"--order must be a positive integer, got {args.order}")
     if args.plot is not None and not args.plot.lower().endswith(".png"):
         raise ValueError(f"--plot must name a .png file, got {args.plot!r}")
+    if args.history is not None and _same_file(args.history, args.data):
+        raise ValueError(f"--history {args.history!r} is the input data file; it would be overwritten: "
+                         "give another file name")
+    if args.plot is not None:
+        implied = os.path.splitext(args.plot)[0] + "_theta_history.csv"
+        if args.history is None and _same_file(implied, args.data):
+            raise ValueError(f"--plot {args.plot!r} would write the parameter history to {implied!r}, "
+                             "the input data file: give --history or another plot name")
     u, y = load_columns(args.data, args.input, args.output)
     if args.detrend == "mean":
         u, y = u - u.mean(), y - y.mean()
     nmax = args.lattice
     if nmax is None and args.plot:
         nmax = args.order + 2
-    res = identify(u, y, args.order, forgetting=args.forgetting, lattice_nmax=nmax)
+    res = identify(u, y, args.order, forgetting=args.forgetting, lattice_nmax=nmax,
+                   window=args.window)
     n = res.order
     hist_file = args.history
     if hist_file is None and args.plot:
@@ -90,6 +124,7 @@ def run(args) -> int:
             "forgetting": res.forgetting,
             "n_samples": res.n_samples,
             "lattice_J": lattice,
+            "lattice_window": res.lattice_window if lattice else None,
         }
         if hist_file:
             doc["theta_history_file"] = os.path.abspath(hist_file)
@@ -103,7 +138,8 @@ def run(args) -> int:
     for i in range(n):
         print(f"  {i + 1:>3}  {res.theta_a[i]:>15.8g}  {res.theta_b[i]:>15.8g}")
     if lattice:
-        print("  lattice J_N by order:")
+        print(f"  lattice J_N by order ({res.lattice_window} window, k = "
+              f"{nmax if res.lattice_window == 'covariance' else 0}..{res.n_samples - 1}):")
         for k, v in lattice.items():
             print(f"  {k:>3}  {v:>15.8g}")
     if hist_file:

@@ -14,6 +14,8 @@ def register(sub) -> None:
                        description="Run a scenario; write results.csv, summary.json and plots to --out.")
     p.add_argument("scenario", help="built-in name (see 'pneumo scenarios') or a scenario TOML file")
     p.add_argument("--out", required=True, help="output folder")
+    p.epilog = ("Exit code 0 when the run ends with verdict tracks or degraded, 1 for unstable or a "
+                "fault (see summary.json 'verdict' and 'criteria').")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -30,7 +32,12 @@ def run(args) -> int:
     summary = run_scenario(sc, args.out, progress=not args.no_progress and sc.duration > 3.0)
     print(summary_line(summary))
     print(f"results in {Path(args.out).resolve()}")
-    return 0 if summary["status"] == "ok" else 1
+    return exit_code(summary)
+
+
+def exit_code(summary: dict) -> int:
+    """0 for a run that ended normally with a verdict other than ``unstable``, else 1."""
+    return 0 if summary["status"] == "ok" and summary.get("verdict") != "unstable" else 1
 
 
 def run_builtin_scenarios(out: Path, quick: bool = False) -> int:

@@ -1,0 +1,114 @@
+"""MRAC against the reference model's bandwidth (paper section 6, issue 11).
+
+The paper: MRAC "unsuccessful in obtaining a stable system unless the reference model was very
+slow", possibly "due to unstable zeros". :func:`mrac_sweep` runs ``paper-mrac`` (the textbook
+``B = B+ B-`` design of :mod:`controller.mrac`) for a list of ``controller.mrac_wn`` and records,
+per case, the verdict (:mod:`cosim.summary`) with its criteria, the zeros of the estimated ``B``
+after the switch (from the recorded ``theta_b``: magnitude range, time outside the unit circle,
+the final zero), the saturation time and the model-following error.
+
+The model-following error is ``y - y_m`` with ``y_m = beta B-(q) / Am(q) y_d`` evaluated with the
+*final* estimate's factorisation (the design changes every sample; the final ``B-`` is an
+approximation of the model the loop was asked to follow, good when the zeros have settled).
+"""
+from __future__ import annotations
+
+import csv
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_WNS = (0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 30.0)
+
+
+def _zeros_after(rec, n, after):
+    b = np.column_stack([rec.column(f"theta_b{i + 1}") for i in range(n)])[after]
+    mags = []
+    for row in b:
+        if n == 1 or not np.all(np.isfinite(row)) or row[0] == 0.0:
+            mags.append(math.nan if n > 1 else 0.0)
+            continue
+        mags.append(float(np.abs(np.roots(row)).max()))
+    return np.array(mags)
+
+
+def mrac_case(wn: float, base: str = "paper-mrac", **overrides) -> dict:
+    """Run ``base`` with ``controller.mrac_wn = wn``; returns the row described in the module doc."""
+    from controller.mrac import MRACConfig, factor_b
+    from scipy.signal import lfilter
+
+    from .master import Master
+    from .scenario import load_scenario
+    from .summary import compute_summary
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sc = load_scenario(base)
+    sc.controller.mrac_wn = float(wn)
+    for k, v in overrides.items():
+        setattr(sc.controller, k, v)
+    sc.name = f"{base}-wn{wn:g}"
+    sc.outputs.plots = False
+    res = Master(sc).setup().run()
+    res.offline = {}
+    s = compute_summary(res)
+    rec = res.recorder
+    n = sc.controller.order
+    t = rec.column("t_s")
+    after = t >= sc.controller.switch_time
+    mags = _zeros_after(rec, n, after)
+    e = rec.column("beta_counts") - rec.column("ref_counts")
+    # model-following error with the final factorisation
+    cfg = MRACConfig(n=n, Ts=sc.Ts, wn=wn, zeta=sc.controller.mrac_zeta,
+                     zero_radius=sc.controller.zero_radius)
+    from controller.mrac import ModelReferenceAdaptive
+
+    am = ModelReferenceAdaptive(cfg).setup().am
+    b_fin = np.array(s["final_theta"]["b"]) if s.get("final_theta") else np.ones(n)
+    _, bminus, zeros = factor_b(b_fin, cfg.zero_radius, cfg.zeta_min)
+    beta = float(np.sum(am) / np.sum(bminus))
+    num = np.r_[np.zeros(am.size - bminus.size), beta * bminus]
+    yd = rec.column("ref_counts")
+    y0 = yd[0]
+    ym = lfilter(num, am, yd - y0) + y0
+    em = rec.column("beta_counts") - ym
+    cst = s["controller_status"]
+    crit = s["criteria"]
+    fin = [complex(z) for z in zeros]
+    return {
+        "mrac_wn": float(wn),
+        "model_bandwidth_hz": float(wn) / (2 * math.pi),
+        "verdict": s["verdict"],
+        "status": s["status"],
+        "rms_error_before_counts": s["rms_error_before_counts"],
+        "rms_error_after_counts": s["rms_error_after_counts"],
+        "rms_model_error_after_counts": float(np.sqrt(np.mean(em[after & (t >= sc.controller.switch_time + 1.0)] ** 2))),
+        "tracking_ratio": crit["tracking_ratio"],
+        "excursion_ratio": crit["excursion_ratio"],
+        "envelope_growth": crit["envelope_growth"],
+        "saturation_fraction": crit["saturation_fraction"],
+        "zero_abs_min": float(np.nanmin(mags)) if np.isfinite(mags).any() else math.nan,
+        "zero_abs_median": float(np.nanmedian(mags)) if np.isfinite(mags).any() else math.nan,
+        "zero_abs_max": float(np.nanmax(mags)) if np.isfinite(mags).any() else math.nan,
+        "time_zero_outside_unit_circle": float(np.mean(mags > 1.0)) if mags.size else math.nan,
+        "final_zeros": ";".join(f"{z.real:.4f}{z.imag:+.4f}j" for z in fin),
+        "final_zero_margin": 1.0 - max((abs(z) for z in fin), default=0.0),
+        "n_cancelling": cst.get("n_cancelling"),
+        "n_fallbacks": cst.get("n_fallbacks"),
+        "reasons": "; ".join(crit["reasons"]),
+    }
+
+
+def mrac_sweep(wns=DEFAULT_WNS, out_dir=None, **overrides) -> list[dict]:
+    """:func:`mrac_case` for every ``wn``; with ``out_dir`` also writes ``mrac_sweep.csv``."""
+    rows = [mrac_case(w, **overrides) for w in wns]
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        with open(out / "mrac_sweep.csv", "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+    return rows

@@ -1,0 +1,69 @@
+"""The run verdict (cosim.summary.verdict) on synthetic records, and the run command's exit code."""
+import math
+
+import numpy as np
+
+from cosim.commands.run import exit_code
+from cosim.summary import VERDICT_THRESHOLDS, verdict
+
+T = 1 / 91
+t = np.arange(int(20 / T)) * T
+ref_e = 30 * np.sin(2 * np.pi * 1.0 * t)          # a lead-like error, +-30 counts
+
+
+def _u(level=1.0):
+    return level * np.sin(2 * np.pi * 1.0 * t)
+
+
+def test_tracks_when_no_worse_than_the_lead():
+    e = np.where(t < 5, ref_e, 0.8 * ref_e)
+    v, c = verdict("ok", t, e, _u(), 5.0, 10.0)
+    assert v == "tracks" and c["reasons"] == []
+    assert math.isclose(c["tracking_ratio"], 0.8, rel_tol=1e-3)
+    assert math.isclose(c["excursion_ratio"], 0.8, rel_tol=1e-3)
+
+
+def test_degraded_by_tracking_or_excursions():
+    v, c = verdict("ok", t, np.where(t < 5, ref_e, 2.0 * ref_e), _u(), 5.0, 10.0)
+    assert v == "degraded" and c["tracking_ratio"] > VERDICT_THRESHOLDS["tracking_ratio_degraded"]
+    # RMS no worse but rare excursions 3x the lead's worst
+    e = np.where(t < 5, ref_e, 0.7 * ref_e)
+    e[(t > 12) & (t < 12.05)] = 90.0
+    v, c = verdict("ok", t, e, _u(), 5.0, 10.0)
+    assert v == "degraded" and c["excursion_ratio"] > 2.0 and c["tracking_ratio"] < 1.25
+
+
+def test_unstable_when_growing_or_saturated():
+    grow = ref_e * np.exp(np.maximum(t - 5, 0) / 4.0) / 20
+    grow[t < 5] = ref_e[t < 5]
+    v, c = verdict("ok", t, grow, _u(), 5.0, 10.0)
+    assert v == "unstable" and c["envelope_growth"] > 1.5
+    # bounded, but bang-bang at the limits half of the time after the switch
+    u = np.where(t >= 5, 10.0 * np.sign(np.sin(2 * np.pi * 3 * t)), _u())
+    v, c = verdict("ok", t, np.where(t < 5, ref_e, 1.1 * ref_e), u, 5.0, 10.0)
+    assert v == "unstable" and c["saturation_fraction"] > 0.9
+    u = np.where((t >= 5) & (t < 5.5), 10.0, _u())   # 3 % of the time: degraded only
+    v, c = verdict("ok", t, np.where(t < 5, ref_e, ref_e), u, 5.0, 10.0)
+    assert v == "degraded" and 0.02 < c["saturation_fraction"] < 0.25
+
+
+def test_fault_overrides_and_lead_only_runs():
+    assert verdict("fault", t, ref_e, _u(), 5.0, 10.0)[0] == "fault"
+    v, c = verdict("ok", t, ref_e, _u(), math.inf, 10.0)
+    assert v == "tracks" and c["tracking_ratio"] != c["tracking_ratio"]   # nan: no reference
+
+
+def test_exit_code_follows_the_verdict():
+    assert exit_code({"status": "ok", "verdict": "tracks"}) == 0
+    assert exit_code({"status": "ok", "verdict": "degraded"}) == 0
+    assert exit_code({"status": "ok", "verdict": "unstable"}) == 1
+    assert exit_code({"status": "fault", "verdict": "fault"}) == 1
+
+
+def test_error_spectrum_share_measures_power_above_the_cut():
+    from cosim.report import error_spectrum_share
+
+    e = 30 * np.sin(2 * np.pi * 1.0 * t) + 3 * np.sin(2 * np.pi * 20.0 * t)
+    share = error_spectrum_share(t, e, t_from=6.0, f_cut=5.0, Ts=T)
+    assert abs(share - 9 / 909) < 2e-3          # power ratio 3^2 / (30^2 + 3^2)
+    assert error_spectrum_share(t, 30 * np.sin(2 * np.pi * 1.0 * t), Ts=T) < 1e-3
