@@ -15,6 +15,7 @@ from .arma import ArmaRegressor, check_order
 from .compensator import PolynomialCompensator
 from .diophantine import DEFAULT_COND_MAX, CommonFactorError, DiophantineSolver, desired_polynomial
 from .lead import LeadCompensator
+from .estimators import make_estimator
 from .rls import RLS
 
 __all__ = ["AdaptiveConfig", "AdaptivePolePlacement"]
@@ -47,6 +48,13 @@ class AdaptiveConfig:
     cond_max : float
         Condition-number bound of the Sylvester matrix; above it the last good compensator is
         kept (a fallback).
+    estimator : str
+        Parameter estimator, see :data:`controller.estimators.ESTIMATORS`: ``"rls"`` (the
+        paper's eq. 16-17, the default), ``"robust"`` (the recommended quantisation-robust one),
+        ``"bcls"``, ``"iv"``, ``"structured"``, ``"structured-ls"``, ``"structured-iv"``.
+        Estimators that use instruments get the reference ``y_d`` as well.
+    estimator_options : dict, optional
+        Extra keyword arguments for the estimator's constructor (e.g. ``noise_var``).
     """
 
     n: int = 2
@@ -63,6 +71,8 @@ class AdaptiveConfig:
     u_limit: float = 10.0
     lead: object = (0.05, 0.96, 0.6)
     cond_max: float = DEFAULT_COND_MAX
+    estimator: str = "rls"
+    estimator_options: dict | None = None
 
 
 class AdaptivePolePlacement:
@@ -99,7 +109,14 @@ class AdaptivePolePlacement:
             raise ValueError(f"config.u_limit must be > 0 [V], got {c.u_limit!r}")
         if not (c.switch_time >= 0):
             raise ValueError(f"config.switch_time must be >= 0 [s], got {c.switch_time!r}")
-        self.rls = RLS(n, c.forgetting, c.P0, c.theta0, c.dead_zone, c.cov_max)
+        if c.estimator == "rls":
+            self.rls = RLS(n, c.forgetting, c.P0, c.theta0, c.dead_zone, c.cov_max)
+        else:
+            self.rls = make_estimator(c.estimator, n, c.Ts, forgetting=c.forgetting, P0=c.P0,
+                                      theta0=c.theta0, **(c.estimator_options or {}))
+        m = getattr(self.rls, "reference_lags", 0)
+        # reference samples [y_d(k-1), y_d(k-2), ..] aligned with the regressor phi(k-1)
+        self._zref = [0.0] * m if m else None
         self.solver = DiophantineSolver(n, c.cond_max)
         self.a_star = desired_polynomial(n, c.Ts, c.wn, c.zeta, c.fast_pole)
         lead = c.lead
@@ -154,7 +171,10 @@ class AdaptivePolePlacement:
         if self._k > 0:
             # eq. 16-17; a Python sum of the list is non-finite iff some entry is (and cheaper
             # than numpy's isfinite + all, or even theta.sum(), on 2n <= 16 entries).
-            tl = rls.update(self.regressor.phi, y).tolist()
+            if self._zref is None:
+                tl = rls.update(self.regressor.phi, y).tolist()
+            else:
+                tl = rls.update(self.regressor.phi, y, self._zref).tolist()
             if not math.isfinite(sum(tl)):
                 rls.reset(self._good_theta)
                 st["n_nonfinite"] += 1
@@ -184,6 +204,9 @@ class AdaptivePolePlacement:
             u = 0.0
         self.comp.commit(e, u)
         self.regressor.push(y, u)
+        if self._zref is not None:
+            self._zref.insert(0, float(y_ref_counts))
+            self._zref.pop()
         self._k += 1
         return u
 

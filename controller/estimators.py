@@ -1,0 +1,50 @@
+"""The parameter estimators the adaptive controller can use, by name.
+
+All share :class:`~controller.rls.RLS`'s interface: ``update(phi, y_next[, z]) -> theta``,
+``theta``, ``P``, ``trace``, ``prediction_error``, ``reset()``; those with
+``reference_lags > 0`` take ``z = [y_d(k), y_d(k-1), ..]`` aligned with ``phi(k)``.
+
+=================  ====================================================================
+``rls``            the paper's RLS, eq. 16-17 (:class:`~controller.rls.RLS`)
+``bcls``           bias-compensated LS, known noise variance 1/12 (:mod:`controller.bcls`)
+``iv``             recursive closed-loop IV, reference instruments (:mod:`controller.ivls`)
+``structured``     section 5's model (J_hat, tau), bias-compensated LS
+``structured-ls``  section 5's model, plain LS
+``structured-iv``  section 5's model, reference instruments (:mod:`controller.structured`)
+``robust``         the recommended one: ``structured`` (bias-compensated, section 5 model)
+=================  ====================================================================
+"""
+from __future__ import annotations
+
+from .bcls import BCLS
+from .ivls import RecursiveIV
+from .rls import RLS
+from .structured import StructuredEstimator
+
+__all__ = ["ESTIMATORS", "ROBUST", "make_estimator"]
+
+#: The estimator ``"robust"`` stands for (see the closing note of issue 12 for the study).
+ROBUST = "structured"
+
+ESTIMATORS = ("rls", "robust", "bcls", "iv", "structured", "structured-ls", "structured-iv")
+
+
+def make_estimator(name: str, n: int, Ts: float, forgetting: float = 0.98, P0: float = 1e4,
+                   theta0=None, **options):
+    """Build the estimator ``name`` for order ``n`` at the sampling interval ``Ts`` [s].
+
+    ``options`` go to the estimator's constructor (e.g. ``noise_var``, ``noise_mean``,
+    ``instruments``, ``tau0``, ``J0``).
+    """
+    if name == "robust":
+        name = ROBUST
+    if name == "rls":
+        return RLS(n, forgetting, P0, theta0, **options)
+    if name == "bcls":
+        return BCLS(n, forgetting, P0, theta0, **options)
+    if name == "iv":
+        return RecursiveIV(n, forgetting, P0, theta0, **options)
+    if name in ("structured", "structured-ls", "structured-iv"):
+        method = {"structured": "bcls", "structured-ls": "ls", "structured-iv": "iv"}[name]
+        return StructuredEstimator(n, Ts, forgetting, P0, method=method, **options)
+    raise ValueError(f"unknown estimator {name!r}; choose one of {', '.join(ESTIMATORS)}")

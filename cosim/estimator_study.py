@@ -1,0 +1,357 @@
+"""Study: identification through a quantising encoder, estimator by estimator (issue 12).
+
+The estimators of :mod:`controller.estimators` run passively in the paper's identification set-up
+(section 5, Fig. 3): the plant in closed loop with the fixed lead compensator, the estimator fed
+with the encoder reading and the controller output (eq. 14), so that bias and wandering of the
+estimates are measured with the loop unchanged. Plants, simulated exactly in discrete time
+(zero-order hold, the project's :class:`~controller.quantizers.Encoder` and 12-bit
+:class:`~controller.quantizers.DAC`):
+
+* ``section5``: the third-order model of section 5 (``ReducedModel(J_hat, tau, Ts)``, eq. 18)
+  with ``J_hat`` and ``tau`` of the built-in plant linearised at ``beta = 600`` (midstroke);
+* ``builtin``: the built-in plant linearised at ``beta = 600`` (``discretize(linearize(600))``,
+  order 6, pressure loop closed).
+
+Metrics over the second half of each run (the estimator has settled): with ``G`` the exact ZOH
+model and ``G_hat(t)`` the estimate at time ``t``, at the frequencies ``FREQS_HZ``,
+
+* ``fr_bias``: RMS over the frequencies of ``|mean_t G_hat - G| / |G|``;
+* ``fr_wander``: RMS over the frequencies of ``std_t |G_hat - G| / |G|``;
+* ``coef_bias``, ``coef_wander`` (order 3 on ``section5`` only, where the true coefficients exist):
+  ``max_i |mean_t theta_i - theta_i|`` and ``max_i std_t theta_i`` over the ``a_i``.
+
+``closed_loop()`` runs a scenario (default ``paper-order3``) with each estimator in the adaptive
+controller through :class:`cosim.master.Master` on the built-in plant FMU.
+
+Run: ``python -m cosim.estimator_study --out DIR [--duration 40] [--closed-loop 60]``; writes
+``estimator_study.csv``, ``estimator_study.png`` and, with ``--closed-loop``, ``closed_loop.csv``.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from controller.arma import ArmaRegressor
+from controller.estimators import make_estimator
+from controller.lead import design_lead, loop_frequency_response
+from controller.quantizers import DAC, Encoder
+
+__all__ = ["StudyCase", "truth", "run_case", "study", "closed_loop", "main"]
+
+TS = 1.0 / 91.0
+FREQS_HZ = (0.5, 1.0, 2.0, 4.0, 8.0)
+NOMINAL = 600.0
+
+#: excitation name -> list of (amplitude [counts], frequency [Hz]) around the nominal 600
+EXCITATIONS = {
+    "sine": [(70.0, 1.0)],                                      # paper-order3 / Fig. 6-7
+    "multisine": [(40.0, 1.0), (15.0, 3.1), (5.0, 7.3), (2.0, 13.7)],
+}
+
+UNSTRUCTURED = ("rls", "bcls", "iv")
+STRUCTURED = ("structured", "structured-ls", "structured-iv")
+
+
+@dataclass(frozen=True)
+class StudyCase:
+    plant: str = "section5"        # "section5" | "builtin"
+    estimator: str = "rls"
+    order: int = 3
+    resolution: int = 1            # encoder 4000 * resolution counts/rev
+    excitation: str = "sine"
+    duration: float = 40.0
+    seed: int = 0
+    encoder_mode: str = "truncate"
+    loop: str = "lead"             # "lead": passive estimation; "adaptive": the estimator in
+                                   # the adaptive pole placement (switch at 5 s, paper poles)
+
+
+_TRUTH = {}
+
+
+def truth(plant: str):
+    """``(Ad, Bd, Cd, a, b, J_hat, tau)`` of the plant (counts per D/A volt, deviation states)."""
+    if plant in _TRUTH:
+        return _TRUTH[plant]
+    from models.discretize import ReducedModel, discretize, zoh
+    from models.linearize import linearize
+
+    d = discretize(linearize(NOMINAL), TS)
+    J_hat, tau = float(d.reduced.J_hat), float(d.reduced.tau)
+    if plant == "section5":
+        rm = ReducedModel(J_hat, tau, TS)
+        A, B, C = rm.state_space()
+        Ad, Bd = zoh(A, B, TS)
+        a, b = rm.arma()
+        out = (Ad, Bd, C, np.asarray(a), np.asarray(b), J_hat, tau)
+    elif plant == "builtin":
+        out = (np.asarray(d.Ad), np.asarray(d.Bd)[:, :1], np.asarray(d.Cd).reshape(1, -1),
+               np.asarray(d.a), np.asarray(d.b), J_hat, tau)
+    else:
+        raise ValueError(f"plant must be 'section5' or 'builtin', got {plant!r}")
+    _TRUTH[plant] = out
+    return out
+
+
+def _options(name: str, case: StudyCase) -> dict:
+    """Noise statistics of the encoder (in counts of the 4000-count scale) for the estimators
+    that use them."""
+    q = 1.0 / case.resolution
+    var, mean = q * q / 12.0, (0.5 * q if case.encoder_mode == "truncate" else 0.0)
+    if name == "bcls":
+        return dict(noise_var=var, noise_mean=mean)
+    if name == "structured":
+        return dict(noise_var=var)
+    return {}
+
+
+def run_case(case: StudyCase, record_every: int = 5):
+    """Simulate one case; returns ``(t, thetas)`` (recorded every ``record_every`` samples)."""
+    Ad, Bd, Cd, _, _, J_hat, tau = truth(case.plant)
+    lead = design_lead(J_hat, tau, TS)          # the scenario's default lead (2 Hz, 45 deg)
+    comp = lead._comp
+    comp.reset()
+    enc = Encoder(4000 * case.resolution, case.encoder_mode)
+    dac = DAC(12, -10.0, 10.0)
+    rng = np.random.default_rng(case.seed)
+    est = make_estimator(case.estimator, case.order, TS, **_options(case.estimator, case))
+    ctrl = None
+    if case.loop == "adaptive":
+        from controller.adaptive import AdaptiveConfig, AdaptivePolePlacement
+        ctrl = AdaptivePolePlacement(AdaptiveConfig(
+            n=case.order, Ts=TS, wn=12.566, zeta=0.7, lead=lead, estimator=case.estimator,
+            estimator_options=_options(case.estimator, case))).setup()
+        est = ctrl.rls
+    elif case.loop != "lead":
+        raise ValueError(f"loop must be 'lead' or 'adaptive', got {case.loop!r}")
+    errors = []
+    reg = ArmaRegressor(case.order)
+    m = getattr(est, "reference_lags", 0)
+    zref = [0.0] * m
+    comps = EXCITATIONS[case.excitation]
+    phases = rng.uniform(0.0, 2 * math.pi, len(comps)) if len(comps) > 1 else [0.0]
+    offset = rng.uniform(0.0, 1.0)               # sub-count start position: seeds the pattern
+    x = np.zeros(Ad.shape[0])
+    q_rad = 2 * math.pi / 4000.0
+    N = int(round(case.duration / TS))
+    ts, thetas = [], []
+    Adl, Bdl, Cdl = Ad, Bd[:, 0], Cd[0]
+    for k in range(N + 1):
+        t = k * TS
+        yd = NOMINAL + sum(A * math.sin(2 * math.pi * f * t + ph) for (A, f), ph in zip(comps, phases))
+        y_true = NOMINAL + offset + float(Cdl @ x)
+        ym = enc.counts(y_true * q_rad) / case.resolution
+        if ctrl is not None:
+            u = ctrl.step(t, ym, yd)
+            errors.append((t, ym - yd))
+            if k > 0 and k % record_every == 0:
+                ts.append(t)
+                thetas.append(ctrl.theta)
+            v = dac.quantize(u)
+            x = Adl @ x + Bdl * v
+            continue
+        if k > 0:
+            if m:
+                th = est.update(reg.phi, ym, zref)
+            else:
+                th = est.update(reg.phi, ym)
+            if k % record_every == 0:
+                ts.append(t)
+                thetas.append(np.array(th, dtype=float))
+        u = comp.step(ym - yd)
+        v = dac.quantize(u)
+        reg.push(ym, u)
+        if m:
+            zref.insert(0, yd)
+            zref.pop()
+        x = Adl @ x + Bdl * v
+    run_case.errors = np.asarray(errors).reshape(-1, 2)
+    return np.asarray(ts), np.asarray(thetas)
+
+
+def metrics(case: StudyCase, t, thetas) -> dict:
+    """Bias and wandering of the estimates over the second half of the run (module notes)."""
+    _, _, _, a0, b0, _, _ = truth(case.plant)
+    n = case.order
+    w = 2 * math.pi * np.asarray(FREQS_HZ)
+    G = loop_frequency_response(a0, b0, w, TS)
+    sel = t >= 0.5 * case.duration
+    th = thetas[sel]
+    ok = np.all(np.isfinite(th), axis=1)
+    th = th[ok]
+    out = dict(fr_bias=math.nan, fr_wander=math.nan, coef_bias=math.nan, coef_wander=math.nan,
+               rms_before=math.nan, rms_after=math.nan, a_final="", b_final="")
+    if th.size == 0:
+        return out
+    Gh = np.array([loop_frequency_response(r[:n], r[n:], w, TS) for r in th])
+    rel = (Gh - G) / np.abs(G)
+    out["fr_bias"] = float(np.sqrt(np.mean(np.abs(rel.mean(axis=0)) ** 2)))
+    out["fr_wander"] = float(np.sqrt(np.mean(np.abs(rel).std(axis=0) ** 2)))
+    if n == a0.size:
+        out["coef_bias"] = float(np.max(np.abs(th[:, :n].mean(axis=0) - a0)))
+        out["coef_wander"] = float(np.max(th[:, :n].std(axis=0)))
+    err = getattr(run_case, "errors", None)
+    if case.loop == "adaptive" and err is not None and err.size:
+        after = err[:, 0] >= 5.0
+        before = (err[:, 0] >= 1.0) & ~after
+        out["rms_before"] = float(np.sqrt(np.mean(err[before, 1] ** 2)))
+        out["rms_after"] = float(np.sqrt(np.mean(err[after, 1] ** 2)))
+    out["a_final"] = " ".join(f"{v:.4g}" for v in th[-1, :n])
+    out["b_final"] = " ".join(f"{v:.4g}" for v in th[-1, n:])
+    return out
+
+
+def default_cases(duration: float = 40.0, seed: int = 0, plants=("section5", "builtin"),
+                  resolutions=(1, 1000), excitations=("sine", "multisine")):
+    """The study grid: unstructured estimators at orders 2, 3, 4; structured ones at order 3."""
+    cases = []
+    for plant in plants:
+        for exc in excitations:
+            for res in resolutions:
+                for order in (2, 3, 4):
+                    names = UNSTRUCTURED + (STRUCTURED if order == 3 else ())
+                    for name in names:
+                        cases.append(StudyCase(plant, name, order, res, exc, duration, seed))
+    # the estimators inside the adaptive loop on the exact section-5 plant (paper-order3 set-up)
+    for res in resolutions:
+        for name in UNSTRUCTURED + STRUCTURED:
+            cases.append(StudyCase("section5", name, 3, res, "sine", duration, seed,
+                                   loop="adaptive"))
+    return cases
+
+
+FIELDS = ["plant", "loop", "estimator", "order", "resolution", "excitation", "duration", "seed",
+          "fr_bias", "fr_wander", "coef_bias", "coef_wander", "rms_before", "rms_after",
+          "a_final", "b_final", "wall_s"]
+
+
+def study(out_dir, cases=None, plot: bool = True) -> list[dict]:
+    """Run ``cases`` (default :func:`default_cases`), write ``estimator_study.csv`` (and
+    ``estimator_study.png``) into ``out_dir``; returns the rows."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for case in cases if cases is not None else default_cases():
+        t0 = time.perf_counter()
+        with np.errstate(all="ignore"):
+            t, th = run_case(case)
+            mt = metrics(case, t, th)
+        row = dict(plant=case.plant, loop=case.loop, estimator=case.estimator, order=case.order,
+                   resolution=case.resolution, excitation=case.excitation,
+                   duration=case.duration, seed=case.seed, **mt,
+                   wall_s=round(time.perf_counter() - t0, 2))
+        rows.append(row)
+    with open(out / "estimator_study.csv", "w", newline="") as fh:
+        wr = csv.DictWriter(fh, fieldnames=FIELDS)
+        wr.writeheader()
+        wr.writerows(rows)
+    if plot:
+        _plot(rows, out / "estimator_study.png")
+    return rows
+
+
+def _plot(rows, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plants = sorted({r["plant"] for r in rows})
+    excs = sorted({r["excitation"] for r in rows})
+    fig, axes = plt.subplots(len(plants), len(excs), figsize=(6 * len(excs), 3.6 * len(plants)),
+                             squeeze=False)
+    names = list(dict.fromkeys(r["estimator"] for r in rows))
+    marks = {1: "o", 1000: "s"}
+    for i, pl in enumerate(plants):
+        for j, ex in enumerate(excs):
+            ax = axes[i][j]
+            for r in rows:
+                if (r["plant"] != pl or r["excitation"] != ex or r["loop"] != "lead"
+                        or not math.isfinite(r["fr_bias"])):
+                    continue
+                x = names.index(r["estimator"]) + 0.15 * (r["order"] - 3)
+                ax.semilogy(x, max(r["fr_bias"], 1e-6), marks.get(r["resolution"], "^"),
+                            color=f"C{r['order']}", ms=6, alpha=0.8)
+            ax.set_xticks(range(len(names)), names, rotation=30, fontsize=8)
+            ax.set_title(f"{pl}, {ex}", fontsize=9)
+            ax.set_ylabel("frequency-response bias [-]")
+            ax.grid(True, which="both", alpha=0.3)
+    from matplotlib.lines import Line2D
+    handles = [Line2D([], [], ls="", marker="o", color=f"C{o}", label=f"order {o}") for o in (2, 3, 4)]
+    handles += [Line2D([], [], ls="", marker=m, color="k", label=f"{4000 * r} counts/rev")
+                for r, m in marks.items()]
+    axes[0][0].legend(handles=handles, fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def closed_loop(estimators=("rls", "robust"), duration: float = 60.0, scenario: str = "paper-order3",
+                out_dir=None, **config) -> list[dict]:
+    """Run ``scenario`` (built-in plant FMU) with each estimator in the adaptive controller.
+
+    Returns rows with the RMS tracking error before / after the switch (``cosim.summary``), the
+    stability flag and the final estimate; ``config`` overrides further ``AdaptiveConfig`` fields.
+    """
+    from controller.adaptive import AdaptivePolePlacement
+
+    from .master import Master
+    from .scenario import load_scenario
+    from .summary import compute_summary
+
+    sc = load_scenario(scenario).model_copy(update={"duration": float(duration)})
+    rows = []
+    for name in estimators:
+        m = Master(sc).setup()
+        cfg = replace(m.controller.config, estimator=name, **config)
+        m.controller = AdaptivePolePlacement(cfg).setup()
+        res = m.run()
+        s = compute_summary(res)
+        est = m.controller.rls
+        rows.append(dict(scenario=scenario, estimator=name, duration=duration, seed=sc.seed,
+                         status=res.status,
+                         rms_before=s["rms_error_before_counts"],
+                         rms_after=s["rms_error_after_counts"], stable=s["stable"],
+                         theta=" ".join(f"{v:.4g}" for v in m.controller.theta),
+                         tau_ms=getattr(est, "tau", math.nan) * 1e3,
+                         J_hat=getattr(est, "J_hat", math.nan),
+                         **{k: v for k, v in config.items()}))
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        with open(out / "closed_loop.csv", "w", newline="") as fh:
+            wr = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            wr.writeheader()
+            wr.writerows(rows)
+    return rows
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m cosim.estimator_study", description=__doc__.split("\n")[0])
+    ap.add_argument("--out", required=True, help="output directory")
+    ap.add_argument("--duration", type=float, default=40.0, help="seconds per study case")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--closed-loop", type=float, default=0.0, metavar="SECONDS",
+                    help="also run paper-order3 with every estimator for this long (built-in FMU)")
+    args = ap.parse_args(argv)
+    rows = study(args.out, default_cases(args.duration, args.seed))
+    for r in rows:
+        print(f"{r['plant']:9s} {r['loop']:8s} {r['excitation']:9s} res={r['resolution']:<5d} "
+              f"n={r['order']} {r['estimator']:14s} fr_bias={r['fr_bias']:.3g} "
+              f"fr_wander={r['fr_wander']:.3g} coef_bias={r['coef_bias']:.3g} "
+              f"coef_wander={r['coef_wander']:.3g} rms={r['rms_before']:.3g}->{r['rms_after']:.3g}")
+    if args.closed_loop > 0:
+        names = ("rls", "bcls", "iv", "structured", "structured-ls", "structured-iv")
+        for r in closed_loop(names, args.closed_loop, out_dir=args.out):
+            print(f"closed loop {r['estimator']:14s} rms before {r['rms_before']:.2f} after "
+                  f"{r['rms_after']:.2f} stable {r['stable']} ({r['status']})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
