@@ -35,14 +35,18 @@ from xml.sax.saxutils import escape, quoteattr
 import casadi as ca
 import numpy as np
 
-from models.parameters import PAPER_PARAMETERS, ParameterSet, atomic_write_bytes
+from models.parameters import PAPER_PARAMETERS, PLANT_PARAMETERS, Parameter, ParameterSet
 
 from .errors import FmuBuildError
 
 C_DIR = Path(__file__).resolve().parent / "c"
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
-CFLAGS = ["-O2", "-fPIC", "-shared"]
-BUILD_FORMAT = 3  # bump to invalidate caches when the layout of the archive changes
+# -std=c99: the shipped sources are strict C99 (tests/test_fmu_hygiene.py compiles them with
+# -pedantic-errors); -fvisibility=hidden: only the fmi2*/fmi3* functions, which the FMI headers mark
+# visibility("default"), are exported, so two FMUs in one process cannot bind each other's
+# internals (plant_*, core_*, CasADi's evaluate/start).
+CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden"]
+BUILD_FORMAT = 4  # bump to invalidate caches when the layout of the archive changes
 
 MODEL_NAME = "pneumo_plant"
 IDENTIFIERS = {(2, "cs"): "pneumo_plant_cs2", (3, "cs"): "pneumo_plant_cs3", (3, "me"): "pneumo_plant_me3"}
@@ -58,9 +62,16 @@ DEFAULT_MAX_STEPS = 100000
 #: Number of real (non-cached) builds done by this process, for tests and diagnostics.
 BUILD_COUNT = 0
 
-_CS_SOURCES = {2: ["fmi2_cs.c", "plant_core.c", "plant_solver.c", "plant_model.c"],
-               3: ["fmi3_cs.c", "plant_core.c", "plant_solver.c", "plant_model.c"]}
-_CS_HEADERS = ["plant_core.h", "plant_solver.h", "plant_model.h", "plant_config.h"]
+_CS_COMMON = ["cs_instance.c", "plant_core.c", "plant_solver.c", "plant_model.c"]
+_CS_SOURCES = {2: ["fmi2_cs.c", *_CS_COMMON], 3: ["fmi3_cs.c", *_CS_COMMON]}
+_CS_HEADERS = ["cs_instance.h", "plant_core.h", "plant_solver.h", "plant_model.h", "plant_config.h",
+               "glibc_compat.h"]
+GLIBC_COMPAT = "glibc_compat.h"
+
+#: Relative tolerance written to the DefaultExperiment: the CS solver's default (so a master that
+#: passes it changes nothing) and, for Model Exchange, what keeps an importing tool's variable-step
+#: integrator within about 1e-6 of the reference (FMPy's default 1e-5 gives 1e-4 relative error).
+EXPERIMENT_TOLERANCE = 1e-8
 
 
 def fmi_headers_dir() -> Path:
@@ -158,14 +169,35 @@ def build_fmu(fmi_version: int = 2, kind: str = "cs", params: ParameterSet | Non
                 data = _build_cs(v, ident, guid, params, Path(tmp))
             else:
                 data = _build_me3(ident, guid, params, Path(tmp))
-        atomic_write_bytes(cached, data)
+        _write_output(cached, data)
         BUILD_COUNT += 1
     if out is None:
         return cached
     out = Path(out)
     if out.resolve() != cached.resolve():
-        atomic_write_bytes(out, cached.read_bytes())
+        _write_output(out, cached.read_bytes())
     return out
+
+
+def _write_output(path: Path, data: bytes) -> Path:
+    """Write ``path`` atomically with the mode an ordinary ``open()`` would give (0666 less the
+    umask): ``tempfile.mkstemp`` creates 0600 files, which other users and tools could not read."""
+    import tempfile as _tf
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = _tf.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
 
 
 def default_fmu_path() -> Path:
@@ -181,17 +213,34 @@ def _num(x: float) -> str:
     return repr(float(x))
 
 
+#: Lower bounds of the start values by state name: absolute pressures and temperatures are > 0
+#: (the model divides by them and takes their logarithms).
+_STATE_MIN = {"p_a": 0.0, "p_b": 0.0, "T_a": 0.0, "T_b": 0.0}
+
+
+def _state_bounds(name: str) -> tuple[float | None, float | None]:
+    lo = _STATE_MIN.get(name)
+    return (None if lo is None else float(np.nextafter(lo, np.inf))), None
+
+
 def _variables(params: ParameterSet):
-    """Model, trim and the variable lists used by all FMU kinds."""
+    """Model, trim and the variable lists used by all FMU kinds.
+
+    ``pars`` rows: ``(name, unit, description, value, min, max, fixed)`` for the plant parameters
+    (:data:`models.parameters.PLANT_PARAMETERS`; the controller settings are not FMU variables);
+    ``starts`` rows: ``(name, unit, description, value, min, max)``.
+    """
     from models.plant import OUTPUTS, build_plant
     from models.trim import find_trim
 
     model = build_plant(params.options)
     trim = find_trim(params["beta_mid_counts"], params, model)
     outputs = [(name, unit, desc) for name, unit, desc in OUTPUTS]
-    pars = [(p.name, p.unit, f"{p.description} [{p.source}]", params[p.name]) for p in PAPER_PARAMETERS]
+    pars = [(p.name, p.unit, f"{p.description} [{p.source}]", params[p.name], *p.fmi_bounds(), p.fixed)
+            for p in PLANT_PARAMETERS]
     starts = [(f"{s.name}_start", s.unit, f"start value of the state {s.name} ({s.description}); "
-               f"default: trim at beta = {params['beta_mid_counts']:g} counts", trim.x_si[s.name])
+               f"default: trim at beta = {params['beta_mid_counts']:g} counts", trim.x_si[s.name],
+               *_state_bounds(s.name))
               for s in model.states]
     return model, trim, outputs, pars, starts
 
@@ -205,9 +254,72 @@ def _units(*lists) -> list[str]:
     return seen
 
 
-def _unit_definitions(units) -> str:
-    return "  <UnitDefinitions>\n" + "".join(f"    <Unit name={quoteattr(u)}/>\n" for u in units) + \
-        "  </UnitDefinitions>\n"
+# SI base-unit exponents (kg, m, s, A, K, mol, cd, rad) of the unit symbols the model uses.
+_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+_SYMBOLS = {
+    "kg": {"kg": 1}, "m": {"m": 1}, "s": {"s": 1}, "A": {"A": 1}, "K": {"K": 1}, "mol": {"mol": 1},
+    "cd": {"cd": 1}, "rad": {"rad": 1}, "1": {},
+    "N": {"kg": 1, "m": 1, "s": -2}, "Pa": {"kg": 1, "m": -1, "s": -2}, "J": {"kg": 1, "m": 2, "s": -2},
+    "W": {"kg": 1, "m": 2, "s": -3}, "V": {"kg": 1, "m": 2, "s": -3, "A": -1}, "Hz": {"s": -1},
+}
+
+
+def base_unit(unit: str) -> dict[str, int]:
+    """SI exponents of a Modelica-syntax unit string (``"J/(kg.K)"``, ``"W/(m2.K)"``, ``"1/s"``).
+
+    Raises FmuBuildError for a symbol it does not know, so that a new unit in the model cannot
+    silently get no BaseUnit."""
+    tokens = re.findall(r"[A-Za-z]+-?\d*|1|[./()]", unit.replace(" ", ""))
+    if "".join(tokens) != unit.replace(" ", ""):
+        raise FmuBuildError(f"unit '{unit}': cannot parse it for the BaseUnit; use Modelica unit syntax")
+    pos = 0
+
+    def factor():
+        nonlocal pos
+        tok = tokens[pos]
+        pos += 1
+        if tok == "(":
+            e = product()
+            pos += 1  # ")"
+            return e
+        m = re.fullmatch(r"([A-Za-z]+)(-?\d*)", tok)
+        if tok == "1":
+            return {}
+        if not m or m.group(1) not in _SYMBOLS:
+            raise FmuBuildError(f"unit '{unit}': unknown symbol '{tok}'; add it to fmu.build._SYMBOLS")
+        k = int(m.group(2) or 1)
+        return {b: e * k for b, e in _SYMBOLS[m.group(1)].items()}
+
+    def product():
+        nonlocal pos
+        acc = dict(factor())
+        while pos < len(tokens) and tokens[pos] in "./":
+            op = tokens[pos]
+            pos += 1
+            f = factor()
+            for b, e in f.items():
+                acc[b] = acc.get(b, 0) + (e if op == "." else -e)
+        return {b: e for b, e in acc.items() if e}
+
+    return product()
+
+
+def _unit_definitions(units, indent: str = "  ") -> str:
+    rows = []
+    for u in units:
+        exps = base_unit(u)
+        attrs = "".join(f' {b}="{exps[b]}"' for b in _BASE if b in exps)
+        rows.append(f"{indent}  <Unit name={quoteattr(u)}>\n{indent}    <BaseUnit{attrs}/>\n{indent}  </Unit>\n")
+    return f"{indent}<UnitDefinitions>\n" + "".join(rows) + f"{indent}</UnitDefinitions>\n"
+
+
+def _der_unit(unit: str) -> str:
+    """Unit of the time derivative of a quantity in ``unit``."""
+    if unit in ("1", ""):
+        return "1/s"
+    if unit.endswith("/s"):
+        return unit + "2"
+    return f"{unit}/s"
 
 
 def _now() -> str:
@@ -233,14 +345,64 @@ def _zip(root: Path) -> bytes:
     return tmp.read_bytes()
 
 
+def _with_glibc_compat(c_text: str) -> str:
+    """Generated C with the glibc symbol-version bindings (fmu/c/glibc_compat.h) after <math.h>."""
+    return "#include <math.h>\n#include \"" + GLIBC_COMPAT + "\"\n" + c_text
+
+
+def output_dependencies(model) -> dict:
+    """Structural dependencies of the outputs ``y = h(z, u, p)`` from CasADi's Jacobian sparsity.
+
+    Returns ``{"u": [bool per output], "z": [[state indices] per output], "p": [[parameter
+    indices] per output]}``: ``u`` says which outputs have direct feedthrough from the valve input.
+    """
+    z, u, p, y = model.expr["z"], model.expr["u"], model.expr["p"], model.expr["y"]
+
+    def rows(wrt):
+        sp = ca.jacobian(y, wrt).sparsity()
+        out = [[] for _ in range(y.numel())]
+        for r, c in zip(*sp.get_triplet()):
+            out[r].append(c)
+        return [sorted(set(x)) for x in out]
+
+    return {"u": [bool(r) for r in rows(u)], "z": rows(z), "p": rows(p)}
+
+
+def _plant_p_index() -> list[int]:
+    """Positions of the PLANT_PARAMETERS in the model's full parameter vector."""
+    full = [q.name for q in PAPER_PARAMETERS]
+    return [full.index(q.name) for q in PLANT_PARAMETERS]
+
+
 # --------------------------------------------------------------------------------------------
 # Co-Simulation (FMI 2.0 and 3.0)
 
 
+def _plant_only(model, exprs):
+    """``exprs`` with the full parameter vector replaced by the plant parameters only.
+
+    The controller settings (kp, dp_command_gain, control_rate) are not FMU variables; if an
+    equation ever used one, the FMU would silently freeze it, so that is refused."""
+    p = model.expr["p"]
+    idx = _plant_p_index()
+    pp = ca.SX.sym("p", len(idx))
+    full = [ca.SX(0)] * p.numel()
+    for j, i in enumerate(idx):
+        full[i] = pp[j]
+    others = [i for i in range(p.numel()) if i not in idx]
+    for e in exprs:
+        for i in others:
+            if ca.depends_on(e, p[i]):
+                raise FmuBuildError(f"the plant equations use the controller setting "
+                                    f"'{PAPER_PARAMETERS[i].name}'; give it role='plant' in "
+                                    "models/parameters.py to export it")
+    return pp, ca.substitute(list(exprs), [p], [ca.vertcat(*full)])
+
+
 def _generate_model_code(model, src: Path) -> dict:
-    z, u, p = model.expr["z"], model.expr["u"], model.expr["p"]
-    zdot, y = model.expr["zdot"], model.expr["y"]
-    jac = ca.densify(ca.jacobian(zdot, z))
+    z, u = model.expr["z"], model.expr["u"]
+    jac = ca.densify(ca.jacobian(model.expr["zdot"], z))
+    p, (zdot, jac, y) = _plant_only(model, [model.expr["zdot"], jac, model.expr["y"]])
     # Everything that depends only on (u, p) -- constant over a communication step -- is computed
     # once per step by plant_pre; plant_f / plant_fj then evaluate only the state-dependent part.
     (ef, ej), syms, pars = ca.extract_parametric([zdot, jac], ca.vertcat(u, p))
@@ -261,21 +423,33 @@ def _generate_model_code(model, src: Path) -> dict:
         cg.generate()
     finally:
         os.chdir(cwd)
+    (src / "plant_model.c").write_text(_with_glibc_compat((src / "plant_model.c").read_text()))
     return {"nc": int(c.numel()),
             "sz_w": max(f.sz_w() for f in funcs), "sz_iw": max(f.sz_iw() for f in funcs),
             "sz_arg": max(f.sz_arg() for f in funcs), "sz_res": max(f.sz_res() for f in funcs)}
 
 
-def _config_header(model, trim, params, guid, sizes) -> str:
+_BIG = 1.7976931348623157e308  # DBL_MAX: "no bound" in the C range tables
+
+
+def _config_header(model, trim, params, guid, sizes, pars, starts) -> str:
     def arr(vals):
         return "{" + ", ".join(_num(v) for v in vals) + "}"
 
+    def strs(vals):
+        return "{" + ", ".join(f'"{v}"' for v in vals) + "}"
+
+    names = [r[0] for r in pars]
     x0 = [trim.x_si[s.name] for s in model.states]
+    lo = [(-_BIG if r[4] is None else r[4]) for r in pars]
+    hi = [(_BIG if r[5] is None else r[5]) for r in pars]
+    xlo = [(-_BIG if r[4] is None else r[4]) for r in starts]
+    xhi = [(_BIG if r[5] is None else r[5]) for r in starts]
     return f"""/* plant_config.h -- generated by fmu/build.py; do not edit. */
 #ifndef PNEUMO_PLANT_CONFIG_H
 #define PNEUMO_PLANT_CONFIG_H
 #define PLANT_NX {model.nx}
-#define PLANT_NP {len(PAPER_PARAMETERS)}
+#define PLANT_NP {len(pars)}
 #define PLANT_NY {len(model.output_names)}
 #define PLANT_NC {sizes['nc']}
 #define PLANT_SZ_W {sizes['sz_w']}
@@ -286,20 +460,40 @@ def _config_header(model, trim, params, guid, sizes) -> str:
 #define PLANT_U_DEFAULT {_num(trim.u)}
 #define PLANT_RTOL_DEFAULT {_num(DEFAULT_RTOL)}
 #define PLANT_ATOL_DEFAULT {_num(DEFAULT_ATOL)}
+#define PLANT_TOL_MIN {_num(SOLVER_TOL_MIN)}
+#define PLANT_TOL_MAX {_num(SOLVER_TOL_MAX)}
 #define PLANT_MAX_STEPS_DEFAULT {DEFAULT_MAX_STEPS}
-/* parameters in the order of models.parameters.PAPER_PARAMETERS */
-static const double PLANT_P_DEFAULT[PLANT_NP] = {arr(params.vector())};
+#define PLANT_I_P_SUPPLY {names.index('p_supply')}
+#define PLANT_I_P_ATM {names.index('p_atm')}
+/* plant parameters in the order of models.parameters.PLANT_PARAMETERS, with their declared
+   [min, max] (modelDescription.xml) and whether they are fixed */
+static const double PLANT_P_DEFAULT[PLANT_NP] = {arr(r[3] for r in pars)};
+static const double PLANT_P_MIN[PLANT_NP] = {arr(lo)};
+static const double PLANT_P_MAX[PLANT_NP] = {arr(hi)};
+static const int PLANT_P_FIXED[PLANT_NP] = {{{', '.join('1' if r[6] else '0' for r in pars)}}};
+static const char *const PLANT_P_NAME[PLANT_NP] = {strs(names)};
+static const char *const PLANT_P_UNIT[PLANT_NP] = {strs(r[1] for r in pars)};
 /* start state in SI ({', '.join(model.state_names)}): trim at beta = {params['beta_mid_counts']:g} counts */
 static const double PLANT_X0_DEFAULT[PLANT_NX] = {arr(x0)};
+static const double PLANT_X0_MIN[PLANT_NX] = {arr(xlo)};
+static const double PLANT_X0_MAX[PLANT_NX] = {arr(xhi)};
+static const char *const PLANT_X_NAME[PLANT_NX] = {strs(model.state_names)};
 /* state scaling z = x_SI / scale */
 static const double PLANT_SCALE[PLANT_NX] = {arr(model.scale)};
 #endif
 """
 
 
+SOLVER_TOL_MIN, SOLVER_TOL_MAX = 1e-15, 0.1
+
+
+def _minmax(lo, hi) -> str:
+    return (f' min="{_num(lo)}"' if lo is not None else "") + (f' max="{_num(hi)}"' if hi is not None else "")
+
+
 def _cs_model_description(v: int, ident: str, guid: str, model, trim, outputs, pars, starts) -> str:
     """modelDescription.xml of the Co-Simulation FMUs (layout of fmu/c/plant_core.h)."""
-    units = _units([("u", "V")], outputs, pars, starts, [("tol", "1")])
+    units = _units([("u", "V")], outputs, pars, starts, [("tol", "1")], [("t", "s")])
     solver = [("solver_rtol", "1", "relative tolerance of the RODAS4 solver on the scaled states",
                DEFAULT_RTOL, 3000),
               ("solver_atol", "1", "absolute tolerance of the RODAS4 solver on the scaled states "
@@ -308,33 +502,50 @@ def _cs_model_description(v: int, ident: str, guid: str, model, trim, outputs, p
     step = 1.0 / 9100.0
     desc = ("Pneumatic servo-actuator arm after Bobrow & Jabbari: CasADi-generated model, "
             "RODAS4 integration with error control in each communication step")
+    deps = output_dependencies(model)
+    nx = model.nx
+    experiment = (f'  <DefaultExperiment startTime="0" stopTime="2" tolerance="{_num(EXPERIMENT_TOLERANCE)}" '
+                  f'stepSize="{_num(step)}"/>\n')
     if v == 2:
-        rows = []  # (xml, is_output)
+        rows = []  # (xml, kind) with kind in input/output/param/start/solver
         rows.append(("    <ScalarVariable name=\"u_valve\" valueReference=\"1\" causality=\"input\" "
                      f"variability=\"continuous\" description={quoteattr(u_desc)}>\n"
-                     f"      <Real unit=\"V\" start=\"{_num(trim.u)}\"/>\n    </ScalarVariable>\n", False))
+                     f"      <Real unit=\"V\" start=\"{_num(trim.u)}\"/>\n    </ScalarVariable>\n", "input"))
         for i, (name, unit, d) in enumerate(outputs):
             rows.append((f"    <ScalarVariable name={quoteattr(name)} valueReference=\"{100 + i}\" "
                          f"causality=\"output\" variability=\"continuous\" initial=\"calculated\" "
                          f"description={quoteattr(d)}>\n      <Real unit={quoteattr(unit)}/>\n"
-                         "    </ScalarVariable>\n", True))
-        for i, (name, unit, d, val) in enumerate(pars):
+                         "    </ScalarVariable>\n", "output"))
+        for i, (name, unit, d, val, lo, hi, fixed) in enumerate(pars):
             rows.append((f"    <ScalarVariable name={quoteattr(name)} valueReference=\"{1000 + i}\" "
-                         f"causality=\"parameter\" variability=\"tunable\" initial=\"exact\" "
-                         f"description={quoteattr(d)}>\n      <Real unit={quoteattr(unit)} start=\"{_num(val)}\"/>\n"
-                         "    </ScalarVariable>\n", False))
-        for i, (name, unit, d, val) in enumerate(starts):
+                         f"causality=\"parameter\" variability=\"{'fixed' if fixed else 'tunable'}\" "
+                         f"initial=\"exact\" description={quoteattr(d)}>\n"
+                         f"      <Real unit={quoteattr(unit)} start=\"{_num(val)}\"{_minmax(lo, hi)}/>\n"
+                         "    </ScalarVariable>\n", "param"))
+        for i, (name, unit, d, val, lo, hi) in enumerate(starts):
             rows.append((f"    <ScalarVariable name={quoteattr(name)} valueReference=\"{2000 + i}\" "
                          f"causality=\"parameter\" variability=\"fixed\" initial=\"exact\" "
-                         f"description={quoteattr(d)}>\n      <Real unit={quoteattr(unit)} start=\"{_num(val)}\"/>\n"
-                         "    </ScalarVariable>\n", False))
+                         f"description={quoteattr(d)}>\n"
+                         f"      <Real unit={quoteattr(unit)} start=\"{_num(val)}\"{_minmax(lo, hi)}/>\n"
+                         "    </ScalarVariable>\n", "start"))
         for name, unit, d, val, vr in solver:
             rows.append((f"    <ScalarVariable name=\"{name}\" valueReference=\"{vr}\" causality=\"parameter\" "
                          f"variability=\"tunable\" initial=\"exact\" description={quoteattr(d)}>\n"
-                         f"      <Real unit=\"{unit}\" start=\"{_num(val)}\" min=\"1e-15\" max=\"0.1\"/>\n"
-                         "    </ScalarVariable>\n", False))
-        out_idx = [k + 1 for k, (_, is_out) in enumerate(rows) if is_out]
-        unknowns = "".join(f"      <Unknown index=\"{k}\"/>\n" for k in out_idx)
+                         f"      <Real unit=\"{unit}\" start=\"{_num(val)}\"{_minmax(SOLVER_TOL_MIN, SOLVER_TOL_MAX)}/>\n"
+                         "    </ScalarVariable>\n", "solver"))
+        index = {}
+        for k, (_, kind) in enumerate(rows):
+            index.setdefault(kind, []).append(k + 1)
+        u_idx, p_idx, x_idx = index["input"][0], index["param"], index["start"]
+        # Outputs: the knowns of a CS FMU in step mode are its inputs; "" = no direct feedthrough.
+        unknowns = "".join(f"      <Unknown index=\"{k}\" dependencies=\"{u_idx if deps['u'][i] else ''}\"/>\n"
+                           for i, k in enumerate(index["output"]))
+        # InitialUnknowns: the knowns are the input and the parameters with initial="exact"
+        # (the state start values and the plant parameters the outputs depend on).
+        init = []
+        for i, k in enumerate(index["output"]):
+            d = ([u_idx] if deps["u"][i] else []) + [p_idx[j] for j in deps["p"][i]] + [x_idx[j] for j in deps["z"][i]]
+            init.append(f"      <Unknown index=\"{k}\" dependencies=\"{' '.join(map(str, sorted(d)))}\"/>\n")
         srcs = "".join(f"      <File name=\"{f}\"/>\n" for f in _CS_SOURCES[2])
         return (
             '<?xml version="1.0" encoding="UTF-8"?>\n'
@@ -345,36 +556,41 @@ def _cs_model_description(v: int, ident: str, guid: str, model, trim, outputs, p
             'canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" '
             'canInterpolateInputs="false" maxOutputDerivativeOrder="0">\n'
             f'    <SourceFiles>\n{srcs}    </SourceFiles>\n  </CoSimulation>\n'
-            + _unit_definitions(units)
+            + _unit_definitions([u for u in units if u != "s"] + ["s"])
             + '  <LogCategories>\n    <Category name="logStatusError"/>\n  </LogCategories>\n'
-            f'  <DefaultExperiment startTime="0" stopTime="2" stepSize="{_num(step)}"/>\n'
+            + experiment +
             '  <ModelVariables>\n' + "".join(r for r, _ in rows) + '  </ModelVariables>\n'
             '  <ModelStructure>\n'
-            f'    <Outputs>\n{unknowns}    </Outputs>\n'
-            f'    <InitialUnknowns>\n{unknowns}    </InitialUnknowns>\n'
+            f'    <Outputs>\n{"".join(unknowns)}    </Outputs>\n'
+            f'    <InitialUnknowns>\n{"".join(init)}    </InitialUnknowns>\n'
             '  </ModelStructure>\n</fmiModelDescription>\n')
     # FMI 3.0
     rows = ['    <Float64 name="time" valueReference="0" causality="independent" variability="continuous" '
-            'description="simulation time"/>\n',
+            'unit="s" description="simulation time"/>\n',
             f'    <Float64 name="u_valve" valueReference="1" causality="input" variability="continuous" '
             f'description={quoteattr(u_desc)} unit="V" start="{_num(trim.u)}"/>\n']
     for i, (name, unit, d) in enumerate(outputs):
         rows.append(f'    <Float64 name={quoteattr(name)} valueReference="{100 + i}" causality="output" '
                     f'variability="continuous" initial="calculated" description={quoteattr(d)} unit={quoteattr(unit)}/>\n')
-    for i, (name, unit, d, val) in enumerate(pars):
+    for i, (name, unit, d, val, lo, hi, fixed) in enumerate(pars):
         rows.append(f'    <Float64 name={quoteattr(name)} valueReference="{1000 + i}" causality="parameter" '
-                    f'variability="tunable" initial="exact" description={quoteattr(d)} unit={quoteattr(unit)} '
-                    f'start="{_num(val)}"/>\n')
-    for i, (name, unit, d, val) in enumerate(starts):
+                    f'variability="{"fixed" if fixed else "tunable"}" initial="exact" description={quoteattr(d)} '
+                    f'unit={quoteattr(unit)} start="{_num(val)}"{_minmax(lo, hi)}/>\n')
+    for i, (name, unit, d, val, lo, hi) in enumerate(starts):
         rows.append(f'    <Float64 name={quoteattr(name)} valueReference="{2000 + i}" causality="parameter" '
                     f'variability="fixed" initial="exact" description={quoteattr(d)} unit={quoteattr(unit)} '
-                    f'start="{_num(val)}"/>\n')
+                    f'start="{_num(val)}"{_minmax(lo, hi)}/>\n')
     for name, unit, d, val, vr in solver:
         rows.append(f'    <Float64 name="{name}" valueReference="{vr}" causality="parameter" variability="tunable" '
-                    f'initial="exact" description={quoteattr(d)} unit="{unit}" start="{_num(val)}" '
-                    'min="1e-15" max="0.1"/>\n')
-    outs = "".join(f'    <Output valueReference="{100 + i}"/>\n' for i in range(len(outputs)))
-    inits = "".join(f'    <InitialUnknown valueReference="{100 + i}"/>\n' for i in range(len(outputs)))
+                    f'initial="exact" description={quoteattr(d)} unit="{unit}" start="{_num(val)}"'
+                    f'{_minmax(SOLVER_TOL_MIN, SOLVER_TOL_MAX)}/>\n')
+    outs = "".join(f'    <Output valueReference="{100 + i}" dependencies="{"1" if deps["u"][i] else ""}"/>\n'
+                   for i in range(len(outputs)))
+    inits = []
+    for i in range(len(outputs)):
+        d = ([1] if deps["u"][i] else []) + [1000 + j for j in deps["p"][i]] + [2000 + j for j in deps["z"][i]]
+        inits.append(f'    <InitialUnknown valueReference="{100 + i}" dependencies="{" ".join(map(str, sorted(d)))}"/>\n')
+    del nx
     return (
         '<?xml version="1.0" encoding="UTF-8"?>\n'
         f'<fmiModelDescription fmiVersion="3.0" modelName="{MODEL_NAME}" instantiationToken="{guid}" '
@@ -386,9 +602,9 @@ def _cs_model_description(v: int, ident: str, guid: str, model, trim, outputs, p
         'fixedInternalStep="false"/>\n'
         + _unit_definitions(units)
         + '  <LogCategories>\n    <Category name="logStatusError"/>\n  </LogCategories>\n'
-        f'  <DefaultExperiment startTime="0" stopTime="2" stepSize="{_num(step)}"/>\n'
+        + experiment +
         '  <ModelVariables>\n' + "".join(rows) + '  </ModelVariables>\n'
-        f'  <ModelStructure>\n{outs}{inits}  </ModelStructure>\n</fmiModelDescription>\n')
+        f'  <ModelStructure>\n{outs}{"".join(inits)}  </ModelStructure>\n</fmiModelDescription>\n')
 
 
 def _build_description(ident: str, sources: list[str]) -> str:
@@ -407,7 +623,7 @@ def _build_cs(v: int, ident: str, guid: str, params: ParameterSet, tmp: Path) ->
     src.mkdir(parents=True)
     binp.mkdir(parents=True)
     sizes = _generate_model_code(model, src)
-    (src / "plant_config.h").write_text(_config_header(model, trim, params, guid, sizes))
+    (src / "plant_config.h").write_text(_config_header(model, trim, params, guid, sizes, pars, starts))
     for name in _CS_SOURCES[v] + _CS_HEADERS:
         if not (src / name).exists():
             shutil.copy2(C_DIR / name, src / name)
@@ -429,12 +645,18 @@ def _build_me3(ident: str, guid: str, params: ParameterSet, tmp: Path) -> bytes:
     model, trim, outputs, pars, starts = _variables(params)
     dae = ca.DaeBuilder(ident)
     P = {}
-    for name, unit, d, val in pars:
-        P[name] = dae.add(name, "parameter", "tunable", {"start": float(val), "unit": unit, "description": d})
-    start_syms = {}
-    for (name, unit, d, val), s in zip(starts, model.states):
-        start_syms[s.name] = dae.add(name, "parameter", "fixed", {"start": float(val), "unit": unit,
-                                                                   "description": d})
+    for name, unit, d, val, lo, hi, fixed in pars:
+        attrs = {"start": float(val), "unit": unit, "description": d}
+        if lo is not None:
+            attrs["min"] = float(lo)
+        if hi is not None:
+            attrs["max"] = float(hi)
+        P[name] = dae.add(name, "parameter", "fixed" if fixed else "tunable", attrs)
+    for (name, unit, d, val, lo, hi), s in zip(starts, model.states):
+        attrs = {"start": float(val), "unit": unit, "description": d}
+        if lo is not None:
+            attrs["min"] = float(lo)
+        dae.add(name, "parameter", "fixed", attrs)
     u = dae.add("u_valve", "input", {"start": float(trim.u), "unit": "V", "description": "servovalve voltage"})
     out_desc = {n: (un, d) for n, un, d in outputs}
     x = {}
@@ -442,6 +664,7 @@ def _build_me3(ident: str, guid: str, params: ParameterSet, tmp: Path) -> bytes:
         un, d = out_desc.get(s.name, (s.unit, s.description))
         x[s.name] = dae.add(s.name, "output", {"start": float(trim.x_si[s.name]), "unit": un,
                                                "nominal": float(s.scale), "description": d})
+    # only the plant parameters exist here: an equation using a controller setting fails (KeyError)
     xdot, outs = plant_equations(x, u, P, model.options)
     for s in model.states:
         dae.eq(dae.der(x[s.name]), xdot[s.name])
@@ -471,23 +694,62 @@ def _build_me3(ident: str, guid: str, params: ParameterSet, tmp: Path) -> bytes:
     xml = md_path.read_text()
     import xml.etree.ElementTree as ET
 
-    vr_of = {e.get("name"): int(e.get("valueReference"))
-             for e in ET.fromstring(xml.encode()).find("ModelVariables")}
+    md = ET.fromstring(xml.encode())
+    token = md.get("instantiationToken")
+    variables = list(md.find("ModelVariables"))
+    vr_of = {e.get("name"): int(e.get("valueReference")) for e in variables}
     state_vrs = [vr_of[s.name] for s in model.states]
     start_vrs = [vr_of[f"{s.name}_start"] for s in model.states]
+    bounds = {r[0]: (r[4], r[5]) for r in pars}
+    bounds.update({r[0]: (r[4], r[5]) for r in starts})
     wrap = root / "sources" / f"{ident}_wrap.c"
     wrap.write_text(_patch_casadi_wrapper(wrap.read_text(), state_vrs, start_vrs,
-                                          [float(s.scale) for s in model.states]))
-    exact = {n: v for n, _, _, v in pars + starts}
+                                          [float(s.scale) for s in model.states],
+                                          guard=(token, variables, bounds)))
+    gen = root / "sources" / f"{ident}.c"
+    gen.write_text(_with_glibc_compat(gen.read_text()))
+    shutil.copy2(C_DIR / GLIBC_COMPAT, root / "sources" / GLIBC_COMPAT)
+    exact = {r[0]: r[3] for r in pars + starts}
     exact["u_valve"] = trim.u
     exact.update({s.name: trim.x_si[s.name] for s in model.states})
-    md_path.write_text(_patch_casadi_xml(xml, guid, _units([("u", "V")], outputs, pars, starts),
-                                         dict(zip(state_vrs, start_vrs)), exact))
+    der_units = {f"der({s.name})": _der_unit(s.unit) for s in model.states}
+    units = _units([("u", "V")], outputs, pars, starts, [(n, un) for n, un in der_units.items()], [("t", "s")])
+    md_path.write_text(_patch_casadi_xml(xml, units, dict(zip(state_vrs, start_vrs)), exact, der_units,
+                                         _me_initial_dependencies(model, vr_of)))
     csrc = sorted((root / "sources").glob("*.c"))
     binp = root / "binaries" / PLATFORM_DIR[3]
     binp.mkdir(parents=True, exist_ok=True)
     _gcc(csrc, [root / "sources", fmi_headers_dir()], binp / f"{ident}.so")
     return _zip(root)
+
+
+def _me_initial_dependencies(model, vr_of: dict) -> dict[int, list[int]]:
+    """InitialUnknown value reference -> the knowns it depends on in initialisation mode: the
+    input, the plant parameters and the ``<state>_start`` parameters (the states themselves are
+    unknowns there, computed from their start values), from the model's Jacobian sparsity."""
+    z, u, p = model.expr["z"], model.expr["u"], model.expr["p"]
+    pnames = [q.name for q in PAPER_PARAMETERS]
+    start_vr = [vr_of[f"{s.name}_start"] for s in model.states]
+
+    def rows(expr):
+        out = []
+        for r in range(expr.numel()):
+            e = expr[r]
+            d = [vr_of["u_valve"]] if ca.depends_on(e, u) else []
+            d += [vr_of[pnames[i]] for i in range(p.numel()) if ca.depends_on(e, p[i])]
+            d += [start_vr[i] for i in range(z.numel()) if ca.depends_on(e, z[i])]
+            out.append(sorted(d))
+        return out
+
+    deps = {}
+    for s, sv in zip(model.states, start_vr):
+        deps[vr_of[s.name]] = [sv]
+    for name, d in zip(model.output_names, rows(model.expr["y"])):
+        if name not in deps:
+            deps[vr_of[name]] = d
+    for s, d in zip(model.states, rows(model.expr["zdot"])):
+        deps[vr_of[f"der({s.name})"]] = d
+    return deps
 
 
 def _replace_once(text: str, old: str, new: str, what: str) -> str:
@@ -497,8 +759,96 @@ def _replace_once(text: str, old: str, new: str, what: str) -> str:
     return text.replace(old, new)
 
 
-def _patch_casadi_wrapper(c: str, state_vrs, start_vrs, nominals=None) -> str:
+# Kinds of variable in the ME guard table (pn_kind[vr]) and what fmi3SetFloat64 allows for them.
+_K_OTHER, _K_TUNABLE, _K_FIXED, _K_INPUT = 0, 1, 2, 3
+
+
+def _me_guard_code(token: str, variables, bounds: dict) -> str:
+    """C tables and checks that make CasADi's ME wrapper refuse misuse like the CS FMUs do."""
+    n = max(int(e.get("valueReference")) for e in variables if e.get("causality") != "independent") + 1
+    kind, lo, hi, names = [_K_OTHER] * n, [-_BIG] * n, [_BIG] * n, ["?"] * n
+    for e in variables:
+        vr = int(e.get("valueReference"))
+        if vr >= n:
+            continue
+        name, caus, var = e.get("name"), e.get("causality"), e.get("variability")
+        names[vr] = name
+        if caus == "parameter":
+            kind[vr] = _K_FIXED if var == "fixed" else _K_TUNABLE
+            b = bounds.get(name, (None, None))
+            lo[vr] = -_BIG if b[0] is None else b[0]
+            hi[vr] = _BIG if b[1] is None else b[1]
+        elif caus == "input":
+            kind[vr] = _K_INPUT
+    arr = lambda v: ", ".join(_num(x) for x in v)  # noqa: E731
+    return f"""
+/* ---- patched by pneumo-cosim: refuse misuse with fmi3Error and a logged message ---------- */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#define PN_NVR {n}
+#define PN_TOKEN "{token}"
+#define PN_VR_P_SUPPLY {[int(e.get("valueReference")) for e in variables if e.get("name") == "p_supply"][0]}
+#define PN_VR_P_ATM {[int(e.get("valueReference")) for e in variables if e.get("name") == "p_atm"][0]}
+/* 0 other (calculated: never settable), 1 tunable parameter, 2 fixed parameter, 3 input */
+static const unsigned char pn_kind[PN_NVR] = {{{", ".join(map(str, kind))}}};
+static const double pn_min[PN_NVR] = {{{arr(lo)}}};
+static const double pn_max[PN_NVR] = {{{arr(hi)}}};
+static const char *const pn_name[PN_NVR] = {{{", ".join(f'"{x}"' for x in names)}}};
+
+static fmi3Status pn_fail(casadi_fmi_memory *m, const char *func, const char *fmt, ...) {{
+  char buf[400], msg[560];
+  va_list ap;
+  va_start(ap, fmt);
+  vsnprintf(buf, sizeof buf, fmt, ap);
+  va_end(ap);
+  if (m && m->pn_log) {{
+    snprintf(msg, sizeof msg, "[%s] %s: %s (t = %.17g)", m->pn_name, func, buf, m->t);
+    m->pn_log(m->pn_env, fmi3Error, "logStatusError", msg);
+  }}
+  return fmi3Error;
+}}
+
+/* Checks a whole fmi3SetFloat64 call before anything is written, so a refused call changes nothing. */
+static fmi3Status pn_check_set(casadi_fmi_memory *m, const fmi3ValueReference vr[], size_t nvr,
+                               const fmi3Float64 values[], size_t nv) {{
+  size_t i;
+  if (nv != nvr) return pn_fail(m, "fmi3SetFloat64", "nValues (%lu) != nValueReferences (%lu): this FMU has no arrays",
+                                (unsigned long)nv, (unsigned long)nvr);
+  for (i = 0; i < nvr; ++i) {{
+    fmi3ValueReference r = vr[i];
+    double v = values[i];
+    if (r >= PN_NVR) return pn_fail(m, "fmi3SetFloat64", "value reference %u cannot be set (unknown or not a parameter/input)", r);
+    switch (pn_kind[r]) {{
+    case 1: case 2:
+      if (pn_kind[r] == 2 && m->pn_initialized)
+        return pn_fail(m, "fmi3SetFloat64", "parameter %s is fixed: set it before fmi3ExitInitializationMode or Reset the FMU", pn_name[r]);
+      if (!(isfinite(v) && v >= pn_min[r] && v <= pn_max[r]))
+        return pn_fail(m, "fmi3SetFloat64", "parameter %s = %g is outside its declared range [%.17g, %.17g]",
+                       pn_name[r], v, pn_min[r], pn_max[r]);
+      break;
+    case 3:
+      if (!isfinite(v)) return pn_fail(m, "fmi3SetFloat64", "input %s = %g: must be a finite number", pn_name[r], v);
+      break;
+    default:
+      if (m->pn_initialized)
+        return pn_fail(m, "fmi3SetFloat64", "%s is calculated by the FMU and cannot be set after initialisation "
+                       "(states: fmi3SetContinuousStates)", pn_name[r]);
+      if (!isfinite(v)) return pn_fail(m, "fmi3SetFloat64", "%s = %g: must be a finite number", pn_name[r], v);
+    }}
+  }}
+  return fmi3OK;
+}}
+"""
+
+
+def _patch_casadi_wrapper(c: str, state_vrs, start_vrs, nominals=None, guard=None) -> str:
     """Fix the defects of CasADi 3.8's generated FMI 3.0 ME wrapper (see module docstring)."""
+    # strict C99: CasADi declares zero-size arrays ("x[N_Z] = {}") for a model without algebraic
+    # variables or zero crossings (and work arrays of size 0); one spare element changes nothing
+    # (the loops run to N_Z etc.)
+    c = re.sub(r"\[(N_Z|N_ZERO|SZ_IW|SZ_W|SZ_ARG|SZ_RES)\]", r"[\1 + 1]", c)
+    c = c.replace("= {};", "= {0};")
     # 0. fmi3GetNominalsOfContinuousStates returns 1.0 for every state; return the nominals that
     #    the XML declares (integrators weight their errors with them).
     if nominals is not None:
@@ -552,10 +902,65 @@ def _patch_casadi_wrapper(c: str, state_vrs, start_vrs, nominals=None) -> str:
         c = _replace_once(c, old, f"FMI3_Export fmi3Status {fn}{sig}\n{body}", fn)
     if "#include <string.h>" not in c:
         c = c.replace("#include <fmi3Functions.h>", "#include <fmi3Functions.h>\n#include <stdlib.h>\n#include <string.h>", 1)
+    if guard is not None:
+        c = _patch_casadi_guard(c, *guard)
     return c
 
 
-def _patch_casadi_xml(xml: str, guid: str, units, state_start: dict, exact_starts: dict) -> str:
+def _patch_casadi_guard(c: str, token: str, variables, bounds: dict) -> str:
+    """4. Refuse misuse like the CS FMUs: a wrong instantiation token, non-finite inputs,
+    parameters outside [min, max], fixed parameters and calculated variables set after
+    initialisation, p_supply <= p_atm, each with fmi3Error and a logged message; log evaluation
+    failures as such."""
+    c = _replace_once(c, "} casadi_fmi_memory;\n",
+                      "  // patched by pneumo-cosim: initialisation done, logger\n"
+                      "  int pn_initialized;\n  fmi3LogMessageCallback pn_log;\n"
+                      "  fmi3InstanceEnvironment pn_env;\n  char pn_name[128];\n"
+                      "} casadi_fmi_memory;\n" + _me_guard_code(token, variables, bounds), "memory struct")
+    c = _replace_once(c, "  // Allocate memory structure\n  m = (casadi_fmi_memory*)malloc(sizeof(casadi_fmi_memory));\n",
+                      "  /* patched by pneumo-cosim: the token ties the binary to its modelDescription.xml */\n"
+                      "  if (!instantiationToken || strcmp(instantiationToken, PN_TOKEN) != 0) {\n"
+                      "    if (logMessage) logMessage(instanceEnvironment, fmi3Error, \"logStatusError\",\n"
+                      "        \"fmi3InstantiateModelExchange: instantiation token does not match this FMU's \" PN_TOKEN\n"
+                      "        \": use the modelDescription.xml of the same archive\");\n"
+                      "    return 0;\n  }\n"
+                      "  // Allocate memory structure\n  m = (casadi_fmi_memory*)malloc(sizeof(casadi_fmi_memory));\n",
+                      "instantiation token")
+    c = _replace_once(c, "    m->instance_name = instanceName;\n",
+                      "    m->instance_name = instanceName;\n"
+                      "    m->pn_log = logMessage;\n    m->pn_env = instanceEnvironment;\n"
+                      "    snprintf(m->pn_name, sizeof m->pn_name, \"%s\", instanceName ? instanceName : \"plant\");\n",
+                      "instance name")
+    c = _replace_once(c, "  m->zeroind = -1;\n  m->continuous_states_changed = 0;\n",
+                      "  m->zeroind = -1;\n  m->continuous_states_changed = 0;\n  m->pn_initialized = 0;\n", "reset")
+    c = _replace_once(c, "  // Cast to memory struct\n  m = (casadi_fmi_memory*)instance;\n  // Not evaluated\n  m->up_to_date = 0;\n",
+                      "  // Cast to memory struct\n  m = (casadi_fmi_memory*)instance;\n"
+                      "  if (pn_check_set(m, valueReferences, nValueReferences, values, nValues) != fmi3OK) return fmi3Error;\n"
+                      "  // Not evaluated\n  m->up_to_date = 0;\n", "set checks")
+    # the integrator's states do not go through the parameter/input checks
+    c = _replace_once(c, "  return fmi3SetFloat64(instance, x_vr, N_X, continuousStates, nContinuousStates);\n",
+                      "  casadi_fmi_memory* m = (casadi_fmi_memory*)instance;\n  size_t i;\n"
+                      "  if (nContinuousStates != N_X) return pn_fail(m, \"fmi3SetContinuousStates\", "
+                      "\"%lu states given, the FMU has %d\", (unsigned long)nContinuousStates, N_X);\n"
+                      "  for (i = 0; i < N_X; ++i) m->v[var_offset[x_vr[i]]] = continuousStates[i];\n"
+                      "  m->up_to_date = 0;\n  return fmi3OK;\n", "set states")
+    c = _replace_once(c, "m->v[var_offset[pv[i]]];\n  m->up_to_date = 0;\n  return fmi3OK;\n}\n",
+                      "m->v[var_offset[pv[i]]];\n"
+                      "  if (!(m->v[var_offset[PN_VR_P_SUPPLY]] > m->v[var_offset[PN_VR_P_ATM]]))\n"
+                      "    return pn_fail(m, \"fmi3ExitInitializationMode\", \"p_supply = %g Pa must be above p_atm = %g Pa\",\n"
+                      "                   m->v[var_offset[PN_VR_P_SUPPLY]], m->v[var_offset[PN_VR_P_ATM]]);\n"
+                      "  m->pn_initialized = 1;\n  m->up_to_date = 0;\n  return fmi3OK;\n}\n", "exit initialisation")
+    c = c.replace("    if (evaluate(m)) return fmi3Error;\n",
+                  "    if (evaluate(m)) return pn_fail(m, \"evaluate\", \"model evaluation failed at the current "
+                  "states, inputs and parameters\");\n")
+    c = _replace_once(c, "  // Initialize time\n  m->t = time;\n",
+                      "  if (!isfinite(time)) return pn_fail(m, \"fmi3SetTime\", \"time %g is not finite\", time);\n"
+                      "  // Initialize time\n  m->t = time;\n", "set time")
+    return c
+
+
+def _patch_casadi_xml(xml: str, units, state_start: dict, exact_starts: dict, der_units: dict,
+                      initial_deps: dict) -> str:
     # CasADi prints start values with 6 significant digits (the C code has them exactly)
     lines = xml.splitlines(keepends=True)
     for i, line in enumerate(lines):
@@ -566,12 +971,26 @@ def _patch_casadi_xml(xml: str, guid: str, units, state_start: dict, exact_start
     # names such as __assign__der(x)__ are not legal structured names: drop the parentheses
     xml = re.sub(r'name="__assign__der\(([^)"]+)\)__"', r'name="__assign__der_\1__"', xml)
     xml = xml.replace('<ModelExchange ', '<ModelExchange canGetAndSetFMUState="true" ', 1)
-    unit_xml = "    <UnitDefinitions>\n" + "".join(f"        <Unit name={quoteattr(u)}/>\n" for u in units) + \
-        "    </UnitDefinitions>\n"
-    exp = f'    <DefaultExperiment startTime="0" stopTime="2" stepSize="{_num(1.0 / 9100.0)}"/>\n'
+    unit_xml = _unit_definitions(units, indent="    ")
+    exp = (f'    <DefaultExperiment startTime="0" stopTime="2" tolerance="{_num(EXPERIMENT_TOLERANCE)}" '
+           f'stepSize="{_num(1.0 / 9100.0)}"/>\n')
+    # CasADi writes an empty <UnitDefinitions> block of its own: replace it
+    xml = re.sub(r"    <UnitDefinitions>.*?</UnitDefinitions>\n", "", xml, count=1, flags=re.S)
+    xml = re.sub(r"    <DefaultExperiment[^>]*/>\n", "", xml, count=1)
     xml = xml.replace("    <ModelVariables>", unit_xml + exp + "    <ModelVariables>", 1)
-    # states are initialised from the <state>_start parameters
-    for svr, pvr in state_start.items():
-        xml = xml.replace(f'<InitialUnknown dependencies="{svr}" valueReference="{svr}"/>',
-                          f'<InitialUnknown dependencies="{pvr}" valueReference="{svr}"/>')
+    # units of time and of the state derivatives
+    xml = xml.replace('<Float64 causality="independent" name="time"',
+                      '<Float64 causality="independent" unit="s" name="time"', 1)
+    for name, unit in der_units.items():
+        xml = re.sub(rf'(<Float64 derivative="\d+" name="{re.escape(name)}")', rf'\1 unit="{unit}"', xml, count=1)
+    # InitialUnknowns: the states come from the <state>_start parameters, and the outputs and
+    # derivatives depend on the input, the parameters and those start values (not on the states,
+    # which are unknowns in initialisation mode)
+    def initial(m):
+        vr = int(m.group(1))
+        deps = initial_deps.get(vr)
+        if deps is None:
+            raise FmuBuildError(f"InitialUnknown {vr}: no dependencies computed; CasADi's XML changed")
+        return f'<InitialUnknown dependencies="{" ".join(map(str, deps))}" valueReference="{vr}"/>'
+    xml = re.sub(r'<InitialUnknown dependencies="[^"]*" valueReference="(\d+)"/>', initial, xml)
     return xml

@@ -1,28 +1,30 @@
 """Export of the plant as a readable, self-contained Modelica model.
 
 :func:`write_modelica` writes the equations of :func:`models.plant.plant_equations` -- the same valve,
-orifice, chamber and arm equations, term by term -- as a Modelica model ``PneumaticArm`` with
+orifice, chamber and arm equations, term by term -- as ONE top-level class, the model
+``PneumaticArm`` (so that two variants in one folder or workspace cannot clash), with
 
-* every entry of :data:`models.parameters.PAPER_PARAMETERS` as a ``parameter Real`` with unit,
-  value, description and source;
+* its helper functions as local classes (``PneumaticArm.orificeFlow`` ...);
+* every plant parameter (:data:`models.parameters.PLANT_PARAMETERS`) as a ``parameter Real`` with
+  unit, ``min``/``max``, value, description and source; the controller settings (``kp``,
+  ``dp_command_gain``, ``control_rate``) and, at spool order 0 or 1, the unused spool parameters
+  are left out;
 * the valve voltage as ``input Real u_valve(unit="V")``;
 * the states of the selected :class:`~models.parameters.ModelOptions` (thermodynamic mode, spool
-  order) with ``start`` values from the trim at ``beta_mid_counts`` and ``nominal`` values equal to
-  the scaling of :func:`models.plant.build_plant`;
+  order) with ``start`` values from the trim at ``beta_mid_counts``, ``nominal`` values equal to
+  the scaling of :func:`models.plant.build_plant` and ``min = 0`` on pressures and temperatures;
 * the outputs of :data:`models.plant.OUTPUTS` (``beta``, ``omega``, ``p_a`` ... are both states and
-  outputs).
+  outputs);
+* an ``experiment`` annotation (0..2 s, Tolerance 1e-8, Interval 1/9100 s, as the FMUs'
+  DefaultExperiment) and ``Documentation``.
 
 The model is event-free: every switch (the 0.528 choked/subsonic switch written as
 ``max(r, Pcr)``, reverse flow through an orifice, spool saturation, the metering-edge areas, the
 enthalpy flow direction, the end-stop contact) sits inside a small Modelica function, and
 relations in functions do not generate events (Modelica 3.2r2+, ``GenerateEvents = false`` by
-default). ``noEvent(...)`` in the equation section would do the same for a Modelica tool, but the
-CasADi backend of pymoca (used by the tests to compile this file) has no ``noEvent``; the functions
-are equivalent and are read by every tool. Two more concessions to pymoca 0.12, neither touching
-the physics: the functions are top-level classes of the file named ``<model>_<function>`` (pymoca
-names a nested ``PneumaticArm.f`` as a CasADi function ``"PneumaticArm.f"``, which CasADi rejects),
-and no function calls another one (pymoca walks a callee discovered inside a function body too
-late), so ``regRoot`` and the flow function are written out inside ``orificeFlow``.
+default). No function calls another one, so ``regRoot`` and the flow function are written out
+inside ``orificeFlow``. tests/test_modelica.py compiles and simulates the file with rumoca and
+compares it with the CasADi reference.
 """
 from __future__ import annotations
 
@@ -31,7 +33,8 @@ import os
 import re
 from pathlib import Path
 
-from .parameters import PAPER_PARAMETERS, ModelOptions, ParameterSet, atomic_write_bytes
+from .atomic import atomic_write_bytes
+from .parameters import PLANT_PARAMETERS, ModelOptions, ParameterSet
 from .plant import OUTPUTS, build_plant, state_list
 from .trim import find_trim
 
@@ -159,6 +162,12 @@ end {m}_endStopForce;
 
 _PI = _num(math.pi)
 
+#: Spool parameters and the lowest spool order whose equations use them.
+_SPOOL_PARAMETERS = {"spool_bandwidth": 1, "spool_damping": 2}
+
+#: ``min`` of the state variables: absolute pressures and temperatures are positive.
+_STATE_MIN = {"p_a": "0", "p_b": "0", "T_a": "0", "T_b": "0"}
+
 _THERMO_TEXT = {
     "full": "energy balance with wall heat transfer (eq. 2 generalised)",
     "adiabatic": "energy balance without heat transfer",
@@ -189,16 +198,20 @@ def modelica_text(params: ParameterSet, options: ModelOptions | None = None,
     add("//   pneumo export-modelica --thermo MODE --out FILE.mo")
     add(f"// Options: thermo = {options.thermo} ({_THERMO_TEXT[options.thermo]}), "
         f"spool_order = {options.spool_order}.")
-    add("")
-    add(_functions(m))
     add(f'model {m} "Pneumatic servo-actuator arm (Bobrow & Jabbari), thermo = {options.thermo}, '
         f'spool order {options.spool_order}"')
+    add("  // ---------------------------------------------------------------- functions (local classes)")
+    add("".join(("  " + line if line else line) + "\n" for line in _functions(m).splitlines()))
 
     # ---------------------------------------------------------------- parameters
     add("  // ---------------------------------------------------------------- parameters (SI)")
-    for p in PAPER_PARAMETERS:
+    for p in PLANT_PARAMETERS:
+        if p.name in _SPOOL_PARAMETERS and options.spool_order < _SPOOL_PARAMETERS[p.name]:
+            continue   # the equations of this spool order do not use it
         text = f"{p.description} ({p.source})"
-        add(f"  parameter Real {p.name}(unit={_str(p.unit)}) = {_num(params[p.name])} {_str(text)};")
+        lo, hi = p.fmi_bounds()
+        rng = (f", min={_num(lo)}" if lo is not None else "") + (f", max={_num(hi)}" if hi is not None else "")
+        add(f"  parameter Real {p.name}(unit={_str(p.unit)}{rng}) = {_num(params[p.name])} {_str(text)};")
     if options.thermo == "polytropic":
         add("  // polytropic exponents (structural options, ModelOptions)")
         add(f'  parameter Real alpha_in(unit="1") = {_num(options.alpha_in)} '
@@ -246,7 +259,8 @@ def modelica_text(params: ParameterSet, options: ModelOptions | None = None,
         state_names.add(s.name)
         prefix = "output " if s.name in out_desc else ""
         desc = out_desc[s.name][1] if s.name in out_desc else s.description
-        add(f"  {prefix}Real {s.name}(unit={_str(s.unit)}, start={_num(trim.x_si[s.name])}, "
+        mn = f", min={_STATE_MIN[s.name]}" if s.name in _STATE_MIN else ""
+        add(f"  {prefix}Real {s.name}(unit={_str(s.unit)}{mn}, start={_num(trim.x_si[s.name])}, "
             f"nominal={_num(s.scale)}, fixed=true) {_str(desc)};")
     add("")
     add("  // ---------------------------------------------------------------- outputs")
@@ -373,9 +387,33 @@ def modelica_text(params: ParameterSet, options: ModelOptions | None = None,
     add("  tau_gravity = m_arm*g*(l1*cos(beta) - l3*sin(beta));")
     add("  der(beta) = omega;")
     add("  der(omega) = (F_piston*r_arm - tau_gravity)/J;")
+    add(_annotation(m, options))
     add(f"end {m};")
     add("")
-    return "\n".join(L)
+    text = "\n".join(L)
+    # the functions are local classes of the model: call them by their short names
+    for fn in _FUNCTIONS:
+        text = text.replace(f"{m}_{fn}", fn)
+    return text
+
+
+_FUNCTIONS = ("orificeFlow", "positivePart", "limit", "cylinderLength", "pistonOffset", "endStopForce")
+
+
+def _annotation(m: str, options: ModelOptions) -> str:
+    """``experiment`` (what a tool runs by default: 2 s, rtol 1e-8, output at the plant step
+    1/9100 s like the FMUs' DefaultExperiment) and ``Documentation``."""
+    info = ("<html><p>Pneumatic servo-actuator arm after Bobrow &amp; Jabbari, <i>Adaptive Pneumatic "
+            "Force Actuation and Position Control</i>: a one-degree-of-freedom arm (eq. 1) driven by a "
+            "double-acting cylinder through a four-way servovalve with underlap; orifice flows after "
+            "Richer &amp; Hurmuzlu (2000), chambers: " + _THERMO_TEXT[options.thermo] +
+            f", spool order {options.spool_order}.</p><p>Input: <code>u_valve</code> [V]. Outputs: "
+            "arm angle and rate, chamber pressures and temperatures, piston position and velocity, "
+            "force, pressure difference, mass flows, spool opening. Every parameter states its unit "
+            "and source. Written by pneumo-cosim (models/modelica.py) from models/plant.py; "
+            "regenerate with <code>pneumo export-modelica</code>.</p></html>")
+    return (f"  annotation(experiment(StartTime=0, StopTime=2, Tolerance=1e-08, Interval={_num(1.0 / 9100.0)}),\n"
+            f"    Documentation(info={_str(info)}));")
 
 
 def write_modelica(params: ParameterSet, path: str | os.PathLike, options: ModelOptions | None = None,

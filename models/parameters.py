@@ -57,6 +57,13 @@ class Parameter:
         Where the value comes from: the paper, a cited reference, or "assumed because ...".
     lo, hi : float
         Allowed range; ``lo_open``/``hi_open`` make the bound strict.
+    role : {"plant", "controller"}
+        ``"controller"``: a setting of the controller or the analog loop that the plant equations
+        never use; it stays in :class:`ParameterSet` for the master but is not a variable of the
+        plant FMUs or the Modelica model.
+    fixed : bool
+        True when changing the value mid-run would move the geometry under the running simulation
+        (the FMUs declare it ``variability="fixed"``: settable only before initialisation).
     """
 
     name: str
@@ -68,6 +75,15 @@ class Parameter:
     hi: float = math.inf
     lo_open: bool = False
     hi_open: bool = False
+    role: str = "plant"
+    fixed: bool = False
+
+    def fmi_bounds(self) -> tuple[float | None, float | None]:
+        """``(min, max)`` for an FMU or Modelica declaration, which are inclusive: a strict bound
+        becomes the next representable double inside the range; an infinite bound is ``None``."""
+        lo = None if math.isinf(self.lo) else (math.nextafter(self.lo, math.inf) if self.lo_open else self.lo)
+        hi = None if math.isinf(self.hi) else (math.nextafter(self.hi, -math.inf) if self.hi_open else self.hi)
+        return lo, hi
 
     def check(self, value: float) -> None:
         """Raise :class:`ParameterError` when ``value`` is outside the allowed range."""
@@ -85,8 +101,9 @@ class Parameter:
         return f"{left}{self.lo:g}, {self.hi:g}{right}"
 
 
-def _p(name, value, unit, description, source, lo=-math.inf, hi=math.inf, lo_open=False, hi_open=False):
-    return Parameter(name, float(value), unit, description, source, lo, hi, lo_open, hi_open)
+def _p(name, value, unit, description, source, lo=-math.inf, hi=math.inf, lo_open=False, hi_open=False,
+       role="plant", fixed=False):
+    return Parameter(name, float(value), unit, description, source, lo, hi, lo_open, hi_open, role, fixed)
 
 
 POS = dict(lo=0.0, lo_open=True)
@@ -157,14 +174,22 @@ PAPER_PARAMETERS: tuple[Parameter, ...] = (
        "c in x_piston = c - y(beta); 0 means 'computed so that beta_mid is midstroke'",
        "derived", lo=-10, hi=10),
     # --- sensor, actuator and control boundary
-    _p("counts_per_rev", 4000, "1", "encoder counts per revolution", _PAPER + ": 1000 lines, x4 decoding", **POS),
-    _p("beta_mid_counts", 600, "1", "arm angle at cylinder midstroke, in encoder counts", _PAPER, lo=0, hi=4000),
-    _p("control_rate", 91.0, "Hz", "digital controller sampling rate", _PAPER, **POS),
+    # counts_per_rev and beta_mid_counts place the cylinder (cyl_offset = 0 puts midstroke at
+    # beta_mid_counts): fixed, because tuning them mid-run would teleport the piston.
+    _p("counts_per_rev", 4000, "1", "encoder counts per revolution", _PAPER + ": 1000 lines, x4 decoding",
+       **POS, fixed=True),
+    _p("beta_mid_counts", 600, "1", "arm angle at cylinder midstroke, in encoder counts", _PAPER, lo=0, hi=4000,
+       fixed=True),
+    _p("control_rate", 91.0, "Hz", "digital controller sampling rate", _PAPER, **POS, role="controller"),
     _p("kp", 1.5e-5, "V/Pa", "analog pressure-loop gain (eq. 8)",
-       "chosen so that tau(600) ~ 15 ms, slow enough against the 30 Hz valve", **POS),
+       "chosen so that tau(600) ~ 15 ms, slow enough against the 30 Hz valve", **POS, role="controller"),
     _p("dp_command_gain", 4.0e4, "Pa/V", "pressure-difference command per D/A volt",
-       "assumed: +/-10 V maps to +/-4 bar", **POS),
+       "assumed: +/-10 V maps to +/-4 bar", **POS, role="controller"),
 )
+
+#: The parameters of the plant equations, in model order: the parameter variables of the FMUs and
+#: of the Modelica model (the controller settings are left out).
+PLANT_PARAMETERS: tuple[Parameter, ...] = tuple(p for p in PAPER_PARAMETERS if p.role == "plant")
 
 _BY_NAME = {p.name: p for p in PAPER_PARAMETERS}
 

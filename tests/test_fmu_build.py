@@ -13,7 +13,7 @@ from fmpy.validation import validate_fmu
 
 from fmu import build
 from fmu.build import build_fmu, fmi_headers_dir
-from models.parameters import PAPER_PARAMETERS, ParameterSet
+from models.parameters import PAPER_PARAMETERS, PLANT_PARAMETERS, ParameterSet
 from tests.fmu_fixtures import all_fmus, fmu_cache, fmu_cs2, fmu_cs3, fmu_me3, model, params, trim  # noqa: F401
 
 KINDS = ["cs2", "cs3", "me3"]
@@ -62,11 +62,23 @@ def test_model_description_contents(all_fmus, kind):
         v, t = vars_[name]
         assert v.get("causality") == "output" and t.get("unit") == unit
     P = params()
-    for p in PAPER_PARAMETERS:
+    for p in PLANT_PARAMETERS:
         v, t = vars_[p.name]
-        assert v.get("causality") == "parameter" and v.get("variability") == "tunable", p.name
+        want = "fixed" if p.name in ("beta_mid_counts", "counts_per_rev") else "tunable"
+        assert v.get("causality") == "parameter" and v.get("variability") == want, p.name
         assert t.get("unit") == p.unit and v.get("description")
         assert float(t.get("start")) == pytest.approx(P[p.name], rel=1e-15, abs=0)
+        lo, hi = p.fmi_bounds()
+        assert (t.get("min") and float(t.get("min"))) == (lo if lo is not None else None), p.name
+        assert (t.get("max") and float(t.get("max"))) == (hi if hi is not None else None), p.name
+    # controller settings are the master's, not the plant's
+    for p in PAPER_PARAMETERS:
+        if p.role == "controller":
+            assert p.name not in vars_, p.name
+    # a tool's integrator gets a tolerance; every unit has its SI base units
+    assert float(root.find("DefaultExperiment").get("tolerance")) == build.EXPERIMENT_TOLERANCE
+    for u in root.iter("Unit"):
+        assert u.find("BaseUnit") is not None or u.get("name") == "1", u.get("name")
     tr = trim(P["beta_mid_counts"])
     for s in model().states:
         v, t = vars_[f"{s.name}_start"]
@@ -103,7 +115,7 @@ def test_rebuild_from_sources(all_fmus, kind, tmp_path):
     assert files
     src = tmp_path / "sources"
     out = tmp_path / "rebuilt.so"
-    cmd = ["gcc", "-O2", "-fPIC", "-shared", f"-I{src}", f"-I{fmi_headers_dir()}",
+    cmd = ["gcc", "-std=c99", "-O2", "-fPIC", "-shared", f"-I{src}", f"-I{fmi_headers_dir()}",
            *[str(src / f) for f in files], "-o", str(out), "-lm"]
     subprocess.run(cmd, check=True, capture_output=True)
     assert out.stat().st_size > 0
@@ -119,6 +131,9 @@ def test_cache_hit_does_not_recompile(tmp_path):
     # an explicit output is copied from the cache, atomically, without compiling
     out = build_fmu(2, "cs", cache_dir=tmp_path, out=tmp_path / "out" / "plant.fmu")
     assert out.read_bytes() == p1.read_bytes() and build.BUILD_COUNT == count + 1
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (out.stat().st_mode & 0o777) == 0o666 & ~umask, "the .fmu must be written with the umask"
     assert not [f for f in (tmp_path / "out").iterdir() if f.name.endswith(".tmp")]
     # other parameters: another entry
     p3 = build_fmu(2, "cs", ParameterSet.paper().with_overrides({"p_supply": 7e5}), cache_dir=tmp_path)

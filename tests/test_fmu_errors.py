@@ -12,7 +12,7 @@ from cosim.cli import main
 from fmu.errors import (CorruptFmuError, FmuCallError, MissingModelDescriptionError, NoBinaryError,
                         NotAnFmuError, UnknownVariableError, UnsafeArchiveError)
 from fmu.loader import FmuPlant
-from tests.fmu_fixtures import H, fmu_cache, fmu_cs2, fmu_cs3  # noqa: F401
+from tests.fmu_fixtures import H, all_fmus, fmu_cache, fmu_cs2, fmu_cs3, fmu_me3  # noqa: F401
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -102,11 +102,33 @@ def test_nan_in_the_model_becomes_fmu_call_error(fmu_cs2, fmu_cs3, kind):
         plant.setup()
         io = plant.bind(["u_valve"], ["beta"])
         io.step(H, 0.0)
-        plant.set_parameters({"R_gas": -287.0})  # sqrt of a negative number -> NaN in f
+        # in range, but the flows overflow: inf - inf -> NaN in f at every step size
+        plant.set_parameters({"valve_area_max": 1e300})
         with pytest.raises(FmuCallError) as exc:
             io.step(H, 1.0)
         assert exc.value.function.endswith("DoStep") and exc.value.time == pytest.approx(H)
         assert "t = " in str(exc.value)
+        # reported as what it is, not as the step-size underflow the retries end in
+        assert "model evaluation failed" in str(exc.value) and "underflow" not in str(exc.value)
+        # and the FMU stays in an error state that says what failed
+        with pytest.raises(FmuCallError, match="error state after.*model evaluation failed"):
+            io.step(H, 1.0)
+
+
+@pytest.mark.parametrize("kind", ["cs2", "cs3", "me3"])
+@pytest.mark.parametrize("name, value, fragment", [
+    ("R_gas", -287.0, "R_gas = -287 .*outside its declared range"),
+    ("kappa", 0.0, "kappa = 0 .*outside its declared range"),
+    ("p_supply", -1.0, "p_supply = -1 .*outside its declared range"),
+    ("T_supply", 0.0, "T_supply = 0 .*outside its declared range"),
+])
+def test_out_of_range_parameters_are_refused(all_fmus, kind, name, value, fragment):
+    with FmuPlant.open(all_fmus[kind]) as plant:
+        plant.setup()
+        io = plant.bind(["u_valve"], ["beta"])
+        with pytest.raises(FmuCallError, match=fragment):
+            plant.set_parameters({name: value})
+            io.step(H, 0.0)
 
 
 def test_cli_bad_params_file_exit_code_2(tmp_path, capsys):

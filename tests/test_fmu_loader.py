@@ -8,7 +8,7 @@ import pytest
 
 from fmu.errors import FmuUsageError, UnknownVariableError
 from fmu.loader import FmuPlant
-from models.parameters import PAPER_PARAMETERS
+from models.parameters import PLANT_PARAMETERS
 from tests.fmu_fixtures import H, all_fmus, fmu_cache, fmu_cs2, fmu_cs3, fmu_me3, model, params, trim  # noqa: F401
 
 KINDS = ["cs2", "cs3", "me3"]
@@ -22,7 +22,7 @@ def test_info(all_fmus, kind):
         assert info["kind"] == ("me" if kind == "me3" else "cs")
         assert info["inputs"]["u_valve"]["unit"] == "V"
         assert set(model().output_names) <= set(info["outputs"])
-        for p in PAPER_PARAMETERS:
+        for p in PLANT_PARAMETERS:  # the controller settings are not FMU variables (issue 10)
             e = info["parameters"][p.name]
             assert e["unit"] == p.unit and e["start"] == params()[p.name] and e["description"]
         assert info["parameters"]["p_a_start"]["start"] == pytest.approx(trim(600).x_si["p_a"])

@@ -14,6 +14,7 @@
 #include <math.h>
 #include <stdbool.h>
 #include <stddef.h>
+#include <string.h>
 
 typedef int (*set2_t)(void *, const unsigned *, size_t, const double *);
 typedef int (*step2_t)(void *, double, double, int);
@@ -22,9 +23,20 @@ typedef int (*set3_t)(void *, const unsigned *, size_t, const double *, size_t);
 typedef int (*step3_t)(void *, double, double, bool, bool *, bool *, bool *, double *);
 typedef int (*get3_t)(void *, const unsigned *, size_t, double *, size_t);
 
+/* The function addresses arrive from Python as object pointers; ISO C forbids casting those to
+ * function pointers, so they are copied bytewise (POSIX: same representation), which strict C99
+ * compilers accept. */
+typedef void (*any_fn)(void);
+
+static any_fn as_fn(void *p) {
+    any_fn f;
+    memcpy(&f, &p, sizeof f);
+    return f;
+}
+
 static int set_values(int major, void *set, void *inst, const unsigned *vr, size_t n, const double *v) {
-    if (major == 2) return ((set2_t)set)(inst, vr, n, v);
-    return ((set3_t)set)(inst, vr, n, v, n);
+    if (major == 2) return ((set2_t)as_fn(set))(inst, vr, n, v);
+    return ((set3_t)as_fn(set))(inst, vr, n, v, n);
 }
 
 /* Returns 0 on success; otherwise the failing status (or -1 for a non-finite output), with
@@ -54,13 +66,13 @@ int pneumo_fine_loop(int major, void *set, void *step, void *get, void *inst, vo
         }
         st = set_values(major, set, inst, u_vr, 1, &v);
         if (st > 1) { *where = 1; *k_done = k; *v_out = v; return st; }
-        if (me) st = ((step2_t)step)(me_ctx, *t, h, 0);
-        else if (major == 2) st = ((step2_t)step)(inst, *t, h, 1);
-        else st = ((step3_t)step)(inst, *t, h, true, &ev, &term, &early, &last);
+        if (me) st = ((step2_t)as_fn(step))(me_ctx, *t, h, 0);
+        else if (major == 2) st = ((step2_t)as_fn(step))(inst, *t, h, 1);
+        else st = ((step3_t)as_fn(step))(inst, *t, h, true, &ev, &term, &early, &last);
         if (st > 1 || (me && st != 0)) { *where = 2; *k_done = k; *v_out = v; return st; }
         if (!me && major == 3 && term) { *where = 5; *k_done = k; *v_out = v; return -2; }
-        if (major == 2) st = ((get2_t)get)(inst, y_vr, ny, y);
-        else st = ((get3_t)get)(inst, y_vr, ny, y, ny);
+        if (major == 2) st = ((get2_t)as_fn(get))(inst, y_vr, ny, y);
+        else st = ((get3_t)as_fn(get))(inst, y_vr, ny, y, ny);
         if (st > 1) { *where = 3; *k_done = k; *v_out = v; return st; }
         *t += h;
         for (size_t i = 0; i < ny; ++i) {

@@ -1,40 +1,27 @@
 /*
- * fmi3_cs.c -- FMI 3.0 Co-Simulation wrapper of the pneumatic plant (same core as fmi2_cs.c).
- * Build (see sources/buildDescription.xml):
- *   gcc -O2 -fPIC -shared -I<fmi3 headers> fmi3_cs.c plant_core.c plant_solver.c plant_model.c -lm
+ * fmi3_cs.c -- FMI 3.0 Co-Simulation shim of the pneumatic plant: translates the FMI 3.0 calls
+ * to cs_instance.c (state machine, checks, FMU state) and plant_core.c (the model), like
+ * fmi2_cs.c. Build (see sources/buildDescription.xml):
+ *   gcc -std=c99 -O2 -fPIC -shared -fvisibility=hidden -I<fmi3 headers> fmi3_cs.c cs_instance.c \
+ *       plant_core.c plant_solver.c plant_model.c -lm
  */
-#include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
-#include <stdlib.h>
 #include <string.h>
 
 #include "fmi3Functions.h"
-#include "plant_core.h"
+#include "cs_instance.h"
 
-typedef enum { M_INSTANTIATED, M_INIT, M_STEP, M_TERMINATED, M_ERROR } Mode;
+typedef CsInstance Instance;
+#define IN(c) ((CsInstance *)(c))
+#define fail(c, func, ...) ((fmi3Status)cs_fail((c), (func), __VA_ARGS__))
 
-typedef struct {
-    PlantCore core;              /* the FMU state */
-    PlantSolverWork work;        /* scratch */
-    fmi3InstanceEnvironment env;
-    fmi3LogMessageCallback log;
-    char name[128];
-    int logging;
-    Mode mode;
-} Instance;
-
-static fmi3Status fail(Instance *c, const char *func, const char *fmt, ...) {
-    char buf[400], msg[600];
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(buf, sizeof buf, fmt, ap);
-    va_end(ap);
-    if (c && c->log) {
-        snprintf(msg, sizeof msg, "[%s] %s: %s (t = %.17g)", c->name, func, buf, c->core.t);
-        c->log(c->env, fmi3Error, "logStatusError", msg);
-    }
-    return fmi3Error;
+static void forward_log(const CsInstance *in, CsStatus st, const char *cat, const char *msg) {
+    fmi3LogMessageCallback logger = (fmi3LogMessageCallback)in->logger;
+    char buf[720];
+    if (!logger) return;
+    /* FMI 3 loggers get no instance name: prefix it so that messages of several FMUs can be told apart */
+    snprintf(buf, sizeof buf, "[%s] %s", in->name, msg);
+    logger(in->env, (fmi3Status)st, cat, buf);
 }
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
@@ -42,7 +29,7 @@ const char *fmi3GetVersion(void) { return fmi3Version; }
 fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean on, size_t n, const fmi3String cats[]) {
     (void)n; (void)cats;
     if (!c) return fmi3Error;
-    ((Instance *)c)->logging = on ? 1 : 0;
+    IN(c)->logging = on ? 1 : 0;
     return fmi3OK;
 }
 
@@ -50,7 +37,8 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String name, fmi3String token, fmi
                                           fmi3Boolean visible, fmi3Boolean loggingOn,
                                           fmi3InstanceEnvironment env, fmi3LogMessageCallback log) {
     (void)name; (void)token; (void)res; (void)visible; (void)loggingOn;
-    if (log) log(env, fmi3Error, "logStatusError", "this FMU supports Co-Simulation only");
+    if (log) log(env, fmi3Error, "logStatusError",
+                 "fmi3InstantiateModelExchange: this FMU supports Co-Simulation only");
     return NULL;
 }
 
@@ -60,22 +48,10 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
                                          const fmi3ValueReference req[], size_t nreq,
                                          fmi3InstanceEnvironment env, fmi3LogMessageCallback log,
                                          fmi3IntermediateUpdateCallback upd) {
-    Instance *c;
     (void)res; (void)visible; (void)eventModeUsed; (void)earlyReturnAllowed; (void)req; (void)nreq;
     (void)upd;
-    if (!token || strcmp(token, PLANT_GUID) != 0) {
-        if (log) log(env, fmi3Error, "logStatusError", "fmi3InstantiateCoSimulation: instantiation token mismatch");
-        return NULL;
-    }
-    c = (Instance *)calloc(1, sizeof(Instance));
-    if (!c) return NULL;
-    c->env = env;
-    c->log = log;
-    snprintf(c->name, sizeof c->name, "%s", name ? name : "plant");
-    c->logging = loggingOn ? 1 : 0;
-    core_defaults(&c->core);
-    c->mode = M_INSTANTIATED;
-    return c;
+    return cs_instantiate("fmi3InstantiateCoSimulation", name, token, loggingOn, forward_log,
+                          (cs_any_fn)log, env);
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String name, fmi3String token, fmi3String res,
@@ -84,91 +60,54 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String name, fmi3String token
                                                fmi3ClockUpdateCallback cu, fmi3LockPreemptionCallback lp,
                                                fmi3UnlockPreemptionCallback up) {
     (void)name; (void)token; (void)res; (void)visible; (void)loggingOn; (void)cu; (void)lp; (void)up;
-    if (log) log(env, fmi3Error, "logStatusError", "this FMU supports Co-Simulation only");
+    if (log) log(env, fmi3Error, "logStatusError",
+                 "fmi3InstantiateScheduledExecution: this FMU supports Co-Simulation only");
     return NULL;
 }
 
-void fmi3FreeInstance(fmi3Instance c) { free(c); }
+void fmi3FreeInstance(fmi3Instance c) { cs_free(IN(c)); }
 
 fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean tolDef, fmi3Float64 tol,
                                        fmi3Float64 t0, fmi3Boolean stopDef, fmi3Float64 tStop) {
-    Instance *in = (Instance *)c;
+    fmi3Status st;
     (void)stopDef; (void)tStop;
-    if (!in) return fmi3Error;
-    if (in->mode != M_INSTANTIATED) return fail(in, "fmi3EnterInitializationMode", "wrong state");
-    in->core.t = t0;
-    if (tolDef && tol > 0.0 && tol < 1.0) in->core.sol.rtol = tol;
-    in->mode = M_INIT;
-    return fmi3OK;
+    st = (fmi3Status)cs_setup(IN(c), "fmi3EnterInitializationMode", tolDef, tol, t0);
+    return st != fmi3OK ? st : (fmi3Status)cs_enter_init(IN(c), "fmi3EnterInitializationMode");
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
-    Instance *in = (Instance *)c;
-    double y;
-    if (!in) return fmi3Error;
-    if (in->mode != M_INIT) return fail(in, "fmi3ExitInitializationMode", "not in initialization mode");
-    core_start(&in->core);
-    in->core.initialized = 1;
-    if (core_get(&in->core, &in->work, VR_Y0, &y) != CORE_OK)
-        return fail(in, "fmi3ExitInitializationMode", "outputs are not finite at the start state");
-    in->mode = M_STEP;
-    return fmi3OK;
+    return (fmi3Status)cs_exit_init(IN(c), "fmi3ExitInitializationMode");
 }
 
-fmi3Status fmi3EnterEventMode(fmi3Instance c) { (void)c; return fmi3OK; }
-
-fmi3Status fmi3Terminate(fmi3Instance c) {
-    if (!c) return fmi3Error;
-    ((Instance *)c)->mode = M_TERMINATED;
-    return fmi3OK;
+fmi3Status fmi3EnterEventMode(fmi3Instance c) {
+    return fail(IN(c), "fmi3EnterEventMode", "no event mode (hasEventMode=false)");
 }
-
-fmi3Status fmi3Reset(fmi3Instance c) {
-    Instance *in = (Instance *)c;
-    if (!in) return fmi3Error;
-    core_defaults(&in->core);
-    in->mode = M_INSTANTIATED;
-    return fmi3OK;
-}
+fmi3Status fmi3Terminate(fmi3Instance c) { return (fmi3Status)cs_terminate(IN(c), "fmi3Terminate"); }
+fmi3Status fmi3Reset(fmi3Instance c) { return (fmi3Status)cs_reset(IN(c), "fmi3Reset"); }
 
 fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                           fmi3Float64 values[], size_t nv) {
-    Instance *in = (Instance *)c;
-    size_t i;
-    if (!in) return fmi3Error;
-    if (nv != nvr) return fail(in, "fmi3GetFloat64", "nValues (%zu) != nValueReferences (%zu)", nv, nvr);
-    for (i = 0; i < nvr; ++i) {
-        int rc = core_get(&in->core, &in->work, vr[i], &values[i]);
-        if (rc == CORE_UNKNOWN_VR) return fail(in, "fmi3GetFloat64", "unknown value reference %u", vr[i]);
-        if (rc != CORE_OK) return fail(in, "fmi3GetFloat64", "output evaluation failed (non-finite)");
-    }
-    return fmi3OK;
+    if (!c) return fmi3Error;
+    if (nv != nvr)
+        return fail(IN(c), "fmi3GetFloat64", "nValues (%lu) != nValueReferences (%lu): this FMU has no arrays",
+                    (unsigned long)nv, (unsigned long)nvr);
+    return (fmi3Status)cs_get(IN(c), "fmi3GetFloat64", vr, nvr, values);
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                           const fmi3Float64 values[], size_t nv) {
-    Instance *in = (Instance *)c;
-    size_t i;
-    if (!in) return fmi3Error;
-    if (nv != nvr) return fail(in, "fmi3SetFloat64", "nValues (%zu) != nValueReferences (%zu)", nv, nvr);
-    if (in->mode == M_ERROR || in->mode == M_TERMINATED) return fail(in, "fmi3SetFloat64", "wrong state");
-    for (i = 0; i < nvr; ++i) {
-        int rc = core_set(&in->core, vr[i], values[i]);
-        if (rc == CORE_UNKNOWN_VR) return fail(in, "fmi3SetFloat64", "unknown value reference %u", vr[i]);
-        if (rc == CORE_NOT_SETTABLE)
-            return fail(in, "fmi3SetFloat64", "value reference %u cannot be set now", vr[i]);
-        if (rc == CORE_BAD_VALUE)
-            return fail(in, "fmi3SetFloat64", "invalid value %g for value reference %u", values[i], vr[i]);
-    }
-    return fmi3OK;
+    if (!c) return fmi3Error;
+    if (nv != nvr)
+        return fail(IN(c), "fmi3SetFloat64", "nValues (%lu) != nValueReferences (%lu): this FMU has no arrays",
+                    (unsigned long)nv, (unsigned long)nvr);
+    return (fmi3Status)cs_set(IN(c), "fmi3SetFloat64", vr, nvr, values);
 }
 
 /* ---- types this FMU does not have ---------------------------------------------------------- */
 #define NO_GET(fn, T)                                                                              \
     fmi3Status fn(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, T values[], size_t nv) { \
         (void)vr; (void)values; (void)nv;                                                          \
-        if (nvr == 0) return fmi3OK;                                                               \
-        return fail((Instance *)c, #fn, "this FMU has no variables of this type");                 \
+        return (fmi3Status)cs_no_type(IN(c), #fn, nvr);                                            \
     }
 #define NO_SET(fn, T) NO_GET(fn, const T)
 NO_GET(fmi3GetFloat32, fmi3Float32)
@@ -226,60 +165,37 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance c, fmi3ValueReference dep, s
 
 /* ---- FMU state ---------------------------------------------------------------------------- */
 fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *state) {
-    Instance *in = (Instance *)c;
-    PlantCore *s;
-    if (!in || !state) return fmi3Error;
-    s = (PlantCore *)(*state ? *state : malloc(sizeof(PlantCore)));
-    if (!s) return fail(in, "fmi3GetFMUState", "out of memory");
-    *s = in->core;
-    *state = s;
-    return fmi3OK;
+    return (fmi3Status)cs_get_state(IN(c), "fmi3GetFMUState", state);
 }
 fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState state) {
-    Instance *in = (Instance *)c;
-    if (!in || !state) return fmi3Error;
-    if (!core_valid((PlantCore *)state)) return fail(in, "fmi3SetFMUState", "not a state of this FMU");
-    in->core = *(PlantCore *)state;
-    if (in->core.initialized) in->mode = M_STEP;
-    return fmi3OK;
+    return (fmi3Status)cs_set_state(IN(c), "fmi3SetFMUState", state);
 }
 fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *state) {
     (void)c;
-    if (state && *state) { free(*state); *state = NULL; }
-    return fmi3OK;
+    return (fmi3Status)cs_free_state(state);
 }
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState state, size_t *size) {
     (void)c; (void)state;
-    *size = sizeof(PlantCore);
-    return fmi3OK;
+    return (fmi3Status)cs_state_size(size);
 }
 fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState state, fmi3Byte bytes[], size_t size) {
-    if (size < sizeof(PlantCore)) return fail((Instance *)c, "fmi3SerializeFMUState", "buffer too small");
-    memcpy(bytes, state, sizeof(PlantCore));
-    return fmi3OK;
+    return (fmi3Status)cs_serialize(IN(c), "fmi3SerializeFMUState", state, bytes, size);
 }
 fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte bytes[], size_t size, fmi3FMUState *state) {
-    PlantCore *s;
-    if (size != sizeof(PlantCore)) return fail((Instance *)c, "fmi3DeserializeFMUState", "wrong size");
-    s = (PlantCore *)malloc(sizeof(PlantCore));
-    if (!s) return fmi3Error;
-    memcpy(s, bytes, sizeof(PlantCore));
-    if (!core_valid(s)) { free(s); return fail((Instance *)c, "fmi3DeserializeFMUState", "not a state of this FMU"); }
-    *state = s;
-    return fmi3OK;
+    return (fmi3Status)cs_deserialize(IN(c), "fmi3DeserializeFMUState", bytes, size, state);
 }
 
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance c, const fmi3ValueReference u[], size_t nu,
                                         const fmi3ValueReference k[], size_t nk, const fmi3Float64 s[],
                                         size_t ns, fmi3Float64 r[], size_t nr) {
     (void)u; (void)nu; (void)k; (void)nk; (void)s; (void)ns; (void)r; (void)nr;
-    return fail((Instance *)c, "fmi3GetDirectionalDerivative", "not provided");
+    return fail(IN(c), "fmi3GetDirectionalDerivative", "not provided (providesDirectionalDerivatives=false)");
 }
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance c, const fmi3ValueReference u[], size_t nu,
                                     const fmi3ValueReference k[], size_t nk, const fmi3Float64 s[],
                                     size_t ns, fmi3Float64 r[], size_t nr) {
     (void)u; (void)nu; (void)k; (void)nk; (void)s; (void)ns; (void)r; (void)nr;
-    return fail((Instance *)c, "fmi3GetAdjointDerivative", "not provided");
+    return fail(IN(c), "fmi3GetAdjointDerivative", "not provided (providesAdjointDerivatives=false)");
 }
 
 /* ---- clocks / configuration / discrete states: not used by this FMU ---------------------- */
@@ -354,43 +270,32 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t *n) { (void)c;
 
 /* ---- Co-Simulation ------------------------------------------------------------------------- */
 fmi3Status fmi3EnterStepMode(fmi3Instance c) {
-    Instance *in = (Instance *)c;
-    if (!in) return fmi3Error;
-    return in->mode == M_STEP ? fmi3OK : fail(in, "fmi3EnterStepMode", "wrong state");
+    if (!c) return fmi3Error;
+    return IN(c)->mode == CS_STEP ? fmi3OK
+        : fail(IN(c), "fmi3EnterStepMode", "only after fmi3ExitInitializationMode (no event mode)");
 }
 
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                                     const fmi3Int32 orders[], fmi3Float64 values[], size_t nv) {
     (void)vr; (void)nvr; (void)orders; (void)values; (void)nv;
-    return fail((Instance *)c, "fmi3GetOutputDerivatives", "not provided (maxOutputDerivativeOrder=0)");
+    return fail(IN(c), "fmi3GetOutputDerivatives", "not provided (maxOutputDerivativeOrder=0)");
 }
 
 fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean noSetPrior,
                       fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
-    Instance *in = (Instance *)c;
-    int rc;
+    fmi3Status st;
     (void)noSetPrior;
-    if (!in) return fmi3Error;
+    if (!c) return fmi3Error;
     if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
     if (terminateSimulation) *terminateSimulation = fmi3False;
     if (earlyReturn) *earlyReturn = fmi3False;
-    if (lastSuccessfulTime) *lastSuccessfulTime = in->core.t;
-    if (in->mode != M_STEP) return fail(in, "fmi3DoStep", "not initialised (call fmi3ExitInitializationMode)");
-    if (!(h >= 0.0)) return fail(in, "fmi3DoStep", "negative communication step %g", h);
-    if (fabs(t - in->core.t) > 1e-9 * (1.0 + fabs(t)))
-        return fail(in, "fmi3DoStep", "communication point %.17g does not match the FMU time", t);
-    in->core.t = t;
-    rc = core_step(&in->core, &in->work, h);
-    if (rc != PLANT_OK) {
-        in->mode = M_ERROR;
-        return fail(in, "fmi3DoStep", "integration failed: %s", plant_error_text(rc));
-    }
-    if (lastSuccessfulTime) *lastSuccessfulTime = in->core.t;
-    return fmi3OK;
+    st = (fmi3Status)cs_do_step(IN(c), "fmi3DoStep", t, h);
+    if (lastSuccessfulTime) *lastSuccessfulTime = IN(c)->core.t;
+    return st;
 }
 
 fmi3Status fmi3ActivateModelPartition(fmi3Instance c, fmi3ValueReference clk, fmi3Float64 t) {
     (void)clk; (void)t;
-    return fail((Instance *)c, "fmi3ActivateModelPartition", "Scheduled Execution not supported");
+    return fail(IN(c), "fmi3ActivateModelPartition", "Scheduled Execution not supported");
 }

@@ -216,13 +216,20 @@ static const char *nm_get_dx(const MeDriver *d) {
 /* ------------------------------------------------------------------------------------------ */
 /* creation */
 
-static void *sym(void *h, const char *name, int required, char *err, size_t errlen, int *ok) {
+/* A function pointer of no particular type: ISO C allows casts between function pointer types
+ * but not from dlsym's object pointer, so the address is copied bytewise (POSIX guarantees that
+ * both have the same representation) and strict C99 compilers accept the file. */
+typedef void (*me_any_fn)(void);
+
+static me_any_fn sym(void *h, const char *name, int required, char *err, size_t errlen, int *ok) {
     void *p = dlsym(h, name);
+    me_any_fn f = NULL;
     if (!p && required) {
         if (*ok) snprintf(err, errlen, "the FMU's library does not export %s", name);
         *ok = 0;
     }
-    return p;
+    if (p) memcpy(&f, &p, sizeof f);
+    return f;
 }
 
 MeDriver *pneumo_me_create(int major, void *dl_handle, void *instance, int nx, int nz, char *err,
@@ -1060,8 +1067,10 @@ int pneumo_me_run(MeDriver *d, void *dl_handle, const unsigned *u_vr, size_t nu,
                   const unsigned *y_vr, size_t ny, double *y, double t0, double h, long n, long *k_done) {
     long k;
     int s;
-    void *setf = dlsym(dl_handle, d->major == 2 ? "fmi2SetReal" : "fmi3SetFloat64");
-    void *getf = dlsym(dl_handle, d->major == 2 ? "fmi2GetReal" : "fmi3GetFloat64");
+    int ok = 1;
+    char err[8];
+    me_any_fn setf = sym(dl_handle, d->major == 2 ? "fmi2SetReal" : "fmi3SetFloat64", 0, err, sizeof err, &ok);
+    me_any_fn getf = sym(dl_handle, d->major == 2 ? "fmi2GetReal" : "fmi3GetFloat64", 0, err, sizeof err, &ok);
     *k_done = 0;
     if (!setf || !getf)
         return fail(d, PNEUMO_ME_E_USAGE, PNEUMO_ME_ERROR, "the FMU's library does not export %s",

@@ -1,5 +1,6 @@
 /* plant_core.c -- see plant_core.h */
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "plant_core.h"
@@ -47,28 +48,76 @@ int core_get(PlantCore *c, PlantSolverWork *w, unsigned vr, double *value) {
     return CORE_UNKNOWN_VR;
 }
 
-int core_set(PlantCore *c, unsigned vr, double value) {
+/* The declared [min, max] of modelDescription.xml (strict bounds already moved inside). */
+static int in_range(double v, double lo, double hi) { return isfinite(v) && v >= lo && v <= hi; }
+
+int core_check(const PlantCore *c, char *msg, size_t n) {
+    if (!(c->p[PLANT_I_P_SUPPLY] > c->p[PLANT_I_P_ATM])) {
+        snprintf(msg, n, "p_supply = %g Pa must be above p_atm = %g Pa", c->p[PLANT_I_P_SUPPLY],
+                 c->p[PLANT_I_P_ATM]);
+        return 1;
+    }
+    return 0;
+}
+
+int core_set(PlantCore *c, unsigned vr, double value, char *msg, size_t n) {
     if (vr == VR_U) {
-        if (!isfinite(value)) return CORE_BAD_VALUE;
+        if (!isfinite(value)) {
+            snprintf(msg, n, "input u_valve = %g V: must be a finite number", value);
+            return CORE_BAD_VALUE;
+        }
         c->u = value; c->y_valid = 0; return CORE_OK;
     }
     if (vr >= VR_P0 && vr < VR_P0 + PLANT_NP) {
-        if (!isfinite(value)) return CORE_BAD_VALUE;
-        c->p[vr - VR_P0] = value; c->y_valid = 0; return CORE_OK;
+        unsigned i = vr - VR_P0;
+        if (PLANT_P_FIXED[i] && c->initialized) {
+            snprintf(msg, n, "parameter %s is fixed (it places the cylinder); set it before "
+                     "ExitInitializationMode or Reset the FMU", PLANT_P_NAME[i]);
+            return CORE_NOT_SETTABLE;
+        }
+        if (!in_range(value, PLANT_P_MIN[i], PLANT_P_MAX[i])) {
+            snprintf(msg, n, "parameter %s = %g %s is outside its declared range [%.17g, %.17g]",
+                     PLANT_P_NAME[i], value, PLANT_P_UNIT[i], PLANT_P_MIN[i], PLANT_P_MAX[i]);
+            return CORE_BAD_VALUE;
+        }
+        if (c->initialized) {   /* after initialisation every change must leave a valid set */
+            double old = c->p[i];
+            c->p[i] = value;
+            if (core_check(c, msg, n)) { c->p[i] = old; return CORE_BAD_VALUE; }
+        }
+        c->p[i] = value; c->y_valid = 0; return CORE_OK;
     }
     if (vr >= VR_X0 && vr < VR_X0 + PLANT_NX) {
-        if (c->initialized) return CORE_NOT_SETTABLE;
-        if (!isfinite(value)) return CORE_BAD_VALUE;
-        c->x0[vr - VR_X0] = value;
+        unsigned i = vr - VR_X0;
+        if (c->initialized) {
+            snprintf(msg, n, "start value %s_start is fixed: set it before ExitInitializationMode "
+                     "or Reset the FMU", PLANT_X_NAME[i]);
+            return CORE_NOT_SETTABLE;
+        }
+        if (!in_range(value, PLANT_X0_MIN[i], PLANT_X0_MAX[i])) {
+            snprintf(msg, n, "start value %s_start = %g is outside its declared range [%.17g, %.17g]",
+                     PLANT_X_NAME[i], value, PLANT_X0_MIN[i], PLANT_X0_MAX[i]);
+            return CORE_BAD_VALUE;
+        }
+        c->x0[i] = value;
         core_start(c);
         return CORE_OK;
     }
     if (vr == VR_RTOL || vr == VR_ATOL) {
-        if (!(value > 0.0 && value < 1.0)) return CORE_BAD_VALUE;
+        if (!(value >= PLANT_TOL_MIN && value <= PLANT_TOL_MAX)) {
+            snprintf(msg, n, "%s = %g is outside its declared range [%g, %g]",
+                     vr == VR_RTOL ? "solver_rtol" : "solver_atol", value, PLANT_TOL_MIN, PLANT_TOL_MAX);
+            return CORE_BAD_VALUE;
+        }
         if (vr == VR_RTOL) c->sol.rtol = value; else c->sol.atol = value;
         return CORE_OK;
     }
-    if (vr == VR_TIME || (vr >= VR_Y0 && vr < VR_Y0 + PLANT_NY)) return CORE_NOT_SETTABLE;
+    if (vr == VR_TIME || (vr >= VR_Y0 && vr < VR_Y0 + PLANT_NY)) {
+        snprintf(msg, n, "value reference %u is %s and cannot be set", vr,
+                 vr == VR_TIME ? "the time" : "an output");
+        return CORE_NOT_SETTABLE;
+    }
+    snprintf(msg, n, "unknown value reference %u", vr);
     return CORE_UNKNOWN_VR;
 }
 

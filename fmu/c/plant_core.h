@@ -1,17 +1,22 @@
 /*
- * plant_core.h -- FMI-version independent part of the Co-Simulation FMUs: the variable layout
- * (value references), the instance data that makes up the FMU state, get/set and the step.
+ * plant_core.h -- the model of the Co-Simulation FMUs, independent of the FMI version: the
+ * variable layout (value references), the data that makes up the FMU state, checked get/set and
+ * the step. cs_instance.c drives it through the FMI state machine; fmi2_cs.c and fmi3_cs.c are
+ * thin shims over cs_instance.c.
  *
  * Value references
  *   0              time (FMI 3.0 independent variable)
  *   1              u_valve  input, V
  *   100 + i        output i of h(z, u, p) (SI), i < PLANT_NY
- *   1000 + i       physical parameter i (order of models.parameters.PAPER_PARAMETERS), tunable
+ *   1000 + i       plant parameter i (order of models.parameters.PLANT_PARAMETERS); tunable except
+ *                  where PLANT_P_FIXED[i] (settable only before initialisation)
  *   2000 + i       start value of state i in SI (<state>_start), fixed
  *   3000, 3001     solver_rtol, solver_atol (tolerances on the scaled states), tunable
  */
 #ifndef PNEUMO_PLANT_CORE_H
 #define PNEUMO_PLANT_CORE_H
+
+#include <stddef.h>
 
 #include "plant_solver.h"
 
@@ -29,7 +34,7 @@
 #define CORE_NOT_SETTABLE 3
 #define CORE_BAD_VALUE 4
 
-#define CORE_MAGIC 0x504e4d31u /* "PNM1" */
+#define CORE_MAGIC 0x504e4d32u /* "PNM2": bump when the layout changes */
 
 typedef struct {
     unsigned magic;
@@ -47,7 +52,10 @@ typedef struct {
 void core_defaults(PlantCore *c);
 void core_start(PlantCore *c);                 /* z <- x0 / scale, reset the solver */
 int core_get(PlantCore *c, PlantSolverWork *w, unsigned vr, double *value);
-int core_set(PlantCore *c, unsigned vr, double value);
+/* On failure msg (size n) says what is wrong and what is allowed. */
+int core_set(PlantCore *c, unsigned vr, double value, char *msg, size_t n);
+/* Cross-parameter constraints (p_supply > p_atm); 0 when they hold, else a message in msg. */
+int core_check(const PlantCore *c, char *msg, size_t n);
 int core_step(PlantCore *c, PlantSolverWork *w, double h);
 int core_valid(const PlantCore *c);           /* checks magic and size (for deserialisation) */
 

@@ -9,6 +9,8 @@
 #include <math.h>
 #include <string.h>
 
+#include "glibc_compat.h"
+
 #include "plant_model.h"
 #include "plant_solver.h"
 
@@ -41,9 +43,14 @@ void plant_solver_init(PlantSolverState *s, const double *z0) {
 const char *plant_error_text(int code) {
     switch (code) {
     case PLANT_OK: return "ok";
-    case PLANT_ERR_EVAL: return "model evaluation failed or gave NaN/Inf";
-    case PLANT_ERR_MAXSTEPS: return "too many internal steps in one communication step";
-    case PLANT_ERR_STEPSIZE: return "internal step size underflow";
+    case PLANT_ERR_EVAL: return "model evaluation failed or gave NaN/Inf (the state or a parameter "
+                                "left the model's domain) even with the smallest internal step";
+    case PLANT_ERR_MAXSTEPS: return "too many internal steps in one communication step (raise "
+                                    "solver_rtol/solver_atol or shorten the communication step)";
+    case PLANT_ERR_STEPSIZE: return "internal step size underflow: the error control could not "
+                                    "meet solver_rtol/solver_atol";
+    case PLANT_ERR_SINGULAR: return "the Newton matrix I/(h gamma) - df/dz is singular even with "
+                                    "the smallest internal step";
     default: return "unknown error";
     }
 }
@@ -137,8 +144,11 @@ static void lu_solve(const double *M, const int *piv, double *b) {
 }
 
 /* One RODAS4 step of size h from s->z; on success w->znew holds the solution and *err the
- * scaled RMS error estimate. Returns nonzero when the model cannot be evaluated or the matrix is
- * singular (the caller then reduces h). */
+ * scaled RMS error estimate. Returns STEP_EVAL when the model cannot be evaluated (or the new
+ * state is not finite) and STEP_SINGULAR when the matrix is singular; the caller then reduces h
+ * and, if that does not help, reports which of the two it was. */
+#define STEP_EVAL 1
+#define STEP_SINGULAR 2
 static int rodas_step(PlantSolverState *s, PlantSolverWork *w, double u, const double *p, double h,
                       double *err) {
     const double *z0 = s->z;
@@ -147,37 +157,37 @@ static int rodas_step(PlantSolverState *s, PlantSolverWork *w, double u, const d
     double ih = 1.0 / h, d = 1.0 / (h * GAMMA), e2 = 0.0;
     int i;
 
-    if (eval_fj(w, z0, u, p, k1, w->J)) return 1;   /* k1 <- f(z0) */
+    if (eval_fj(w, z0, u, p, k1, w->J)) return STEP_EVAL;   /* k1 <- f(z0) */
     s->n_f++; s->n_jac++;
     for (i = 0; i < NX * NX; ++i) w->M[i] = -w->J[i];
     for (i = 0; i < NX; ++i) w->M[i + i * NX] += d;
-    if (lu_factor(w->M, w->piv)) return 1;
+    if (lu_factor(w->M, w->piv)) return STEP_SINGULAR;
 
     /* stage 1 */
     lu_solve(w->M, w->piv, k1);
     /* stage 2 */
     for (i = 0; i < NX; ++i) y[i] = z0[i] + A21 * k1[i];
-    if (eval_f(w, y, u, p, f)) return 1;
+    if (eval_f(w, y, u, p, f)) return STEP_EVAL;
     for (i = 0; i < NX; ++i) k2[i] = f[i] + ih * (C21 * k1[i]);
     lu_solve(w->M, w->piv, k2);
     /* stage 3 */
     for (i = 0; i < NX; ++i) y[i] = z0[i] + A31 * k1[i] + A32 * k2[i];
-    if (eval_f(w, y, u, p, f)) return 1;
+    if (eval_f(w, y, u, p, f)) return STEP_EVAL;
     for (i = 0; i < NX; ++i) k3[i] = f[i] + ih * (C31 * k1[i] + C32 * k2[i]);
     lu_solve(w->M, w->piv, k3);
     /* stage 4 */
     for (i = 0; i < NX; ++i) y[i] = z0[i] + A41 * k1[i] + A42 * k2[i] + A43 * k3[i];
-    if (eval_f(w, y, u, p, f)) return 1;
+    if (eval_f(w, y, u, p, f)) return STEP_EVAL;
     for (i = 0; i < NX; ++i) k4[i] = f[i] + ih * (C41 * k1[i] + C42 * k2[i] + C43 * k3[i]);
     lu_solve(w->M, w->piv, k4);
     /* stage 5 */
     for (i = 0; i < NX; ++i) y[i] = z0[i] + A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i];
-    if (eval_f(w, y, u, p, f)) return 1;
+    if (eval_f(w, y, u, p, f)) return STEP_EVAL;
     for (i = 0; i < NX; ++i) k5[i] = f[i] + ih * (C51 * k1[i] + C52 * k2[i] + C53 * k3[i] + C54 * k4[i]);
     lu_solve(w->M, w->piv, k5);
     /* stage 6: y6 = y5 + k5 (= embedded order-3 solution) */
     for (i = 0; i < NX; ++i) y[i] += k5[i];
-    if (eval_f(w, y, u, p, f)) return 1;
+    if (eval_f(w, y, u, p, f)) return STEP_EVAL;
     for (i = 0; i < NX; ++i)
         k6[i] = f[i] + ih * (C61 * k1[i] + C62 * k2[i] + C63 * k3[i] + C64 * k4[i] + C65 * k5[i]);
     lu_solve(w->M, w->piv, k6);
@@ -191,16 +201,17 @@ static int rodas_step(PlantSolverState *s, PlantSolverWork *w, double u, const d
         e2 += r * r;
     }
     *err = sqrt(e2 / NX);
-    if (!isfinite(*err) || !finite_vec(w->znew, NX)) return 1;
+    if (!isfinite(*err) || !finite_vec(w->znew, NX)) return STEP_EVAL;
     return 0;
 }
 
 int plant_integrate(PlantSolverState *s, PlantSolverWork *w, double u, const double *p, double H) {
     double t = 0.0, h, err;
     long steps = 0;
-    int last_failed = 0;
+    int last_failed = 0, last_bad = 0;   /* last_bad: why the last attempt failed (STEP_*) */
 
     if (!(H > 0.0)) return PLANT_OK;
+    w->fail_dt = 0.0;
     if (eval_pre(w, u, p)) return PLANT_ERR_EVAL;
     h = s->h_next > 0.0 ? s->h_next : H;
     while (t < H) {
@@ -209,20 +220,30 @@ int plant_integrate(PlantSolverState *s, PlantSolverWork *w, double u, const dou
         if (h >= rest * (1.0 - 1e-12)) { hs = rest; clipped = 1; } else hs = h;
         /* avoid a tiny last step: split the rest evenly instead */
         if (!clipped && hs > 0.5 * rest) hs = 0.5 * rest;
-        if (hs < 1e-14 * (H > 1.0 ? H : 1.0) || hs < 1e-15) return PLANT_ERR_STEPSIZE;
-        if (++steps > s->max_steps) return PLANT_ERR_MAXSTEPS;
+        if (hs < 1e-14 * (H > 1.0 ? H : 1.0) || hs < 1e-15) {
+            w->fail_dt = t;
+            /* report what made the steps shrink, not the underflow it led to */
+            return last_bad == STEP_EVAL ? PLANT_ERR_EVAL
+                 : last_bad == STEP_SINGULAR ? PLANT_ERR_SINGULAR : PLANT_ERR_STEPSIZE;
+        }
+        if (++steps > s->max_steps) { w->fail_dt = t; return PLANT_ERR_MAXSTEPS; }
 
         bad = rodas_step(s, w, u, p, hs, &err);
         if (bad) {             /* evaluation failed or singular: shrink hard and retry */
             s->n_rejected++;
             h = 0.1 * hs;
             last_failed = 1;
-            if (h < 1e-15) return PLANT_ERR_EVAL;
+            last_bad = bad;
+            if (h < 1e-15) {
+                w->fail_dt = t;
+                return bad == STEP_EVAL ? PLANT_ERR_EVAL : PLANT_ERR_SINGULAR;
+            }
             continue;
         }
         fac = err > 0.0 ? SAFETY * pow(err, -0.25) : FAC_MAX;
         if (fac > FAC_MAX) fac = FAC_MAX;
         if (fac < FAC_MIN) fac = FAC_MIN;
+        last_bad = 0;
         if (err <= 1.0) {
             memcpy(s->z, w->znew, sizeof(s->z));
             t = (clipped ? H : t + hs);

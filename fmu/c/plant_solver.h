@@ -50,13 +50,15 @@ typedef struct {
     long long iw[PLANT_SZ_IW + 1];
     const double *arg[PLANT_SZ_ARG + 1];
     double *res[PLANT_SZ_RES + 1];
+    double fail_dt;              /* after a failed plant_integrate: time into the step, s */
 } PlantSolverWork;
 
 /* Return codes of plant_integrate. */
 #define PLANT_OK 0
 #define PLANT_ERR_EVAL 1        /* the generated code failed or gave non-finite values */
 #define PLANT_ERR_MAXSTEPS 2    /* more than max_steps internal steps */
-#define PLANT_ERR_STEPSIZE 3    /* step size underflow */
+#define PLANT_ERR_STEPSIZE 3    /* step size underflow from the error control */
+#define PLANT_ERR_SINGULAR 4    /* singular iteration matrix at every step size tried */
 
 void plant_solver_init(PlantSolverState *s, const double *z0);
 
