@@ -17,11 +17,14 @@ from controller import AdaptiveConfig, AdaptivePolePlacement, LatticeFilter, syl
 from controller.lattice import _GivensQR
 
 
-def bench(n, number=20000, repeat=5):
+def bench(n, number=20000, repeat=5, python=False):
     rng = np.random.default_rng(0)
     theta0 = np.r_[np.poly(rng.uniform(0.2, 0.9, n))[1:], rng.uniform(0.05, 0.2, n)]
     ctrl = AdaptivePolePlacement(AdaptiveConfig(n=n, switch_time=0.0, forgetting=0.99,
                                                 theta0=tuple(theta0))).setup()
+    if python:  # the numpy/scipy reference path of the compiled kernels
+        ctrl.rls._kfn = None
+        ctrl.solver._kfn = None
     ys = rng.standard_normal(number * repeat // 4 + 20)
     state = {"k": 0}
 
@@ -66,10 +69,11 @@ def bench_lattice(n_max, number=2000, repeat=5):
 
 
 if __name__ == "__main__":
-    print(f"{'n':>2}  {'update [us]':>12}  {'np.linalg.solve [us]':>21}  {'ratio':>6}  budget 20 us")
+    print(f"{'n':>2}  {'update [us]':>12}  {'numpy path [us]':>16}  {'np.linalg.solve [us]':>21}  {'ratio':>6}")
     for n in (2, 3, 4):
         t, tb, st, err = bench(n)
-        print(f"{n:>2}  {t:>12.1f}  {tb:>21.2f}  {t / tb:>6.1f}  "
+        tp = bench(n, python=True)[0]
+        print(f"{n:>2}  {t:>12.1f}  {tp:>16.1f}  {tb:>21.2f}  {t / tb:>6.1f}  "
               f"(updates {st['n_updates']}, fallbacks {st['n_fallbacks']}, "
               f"cond {st['last_cond']:.3g}, |x - x_ref| / (eps cond |x|) {err:.2g})")
     for nm in (4, 10):
