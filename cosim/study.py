@@ -70,7 +70,9 @@ def run_study(betas, out_dir, params=None, bode_betas=(200, 600, 1000), n_max: i
     out.mkdir(parents=True, exist_ok=True)
     lins = sweep(betas, params)
     stroke = params["stroke"]
-    mid = lins[int(np.argmin([abs(l.trim.beta_counts - params["beta_mid_counts"]) for l, _ in lins]))][0]
+    mid_i = int(np.argmin([abs(l.trim.beta_counts - params["beta_mid_counts"]) for l, _ in lins]))
+    mid = lins[mid_i][0]
+    lead = _lead_tf(lins[mid_i][1])
     rows = []
     it = lins
     if progress:
@@ -84,7 +86,8 @@ def run_study(betas, out_dir, params=None, bode_betas=(200, 600, 1000), n_max: i
                "J_hat": dis.reduced.J_hat,
                "max_pole_abs": float(np.max(np.abs(dis.poles))),
                "min_zero_abs": float(np.min(np.abs(dis.zeros))) if len(dis.zeros) else math.nan,
-               "max_zero_abs": float(np.max(np.abs(dis.zeros))) if len(dis.zeros) else math.nan}
+               "max_zero_abs": float(np.max(np.abs(dis.zeros))) if len(dis.zeros) else math.nan,
+               **_lead_margins(lead, dis)}
         if lattice:
             J = identification_lattice(lin.trim.beta_counts, n_max=n_max, plant=plant)
             if "error" in J:
@@ -110,18 +113,40 @@ def run_study(betas, out_dir, params=None, bode_betas=(200, 600, 1000), n_max: i
     return summary
 
 
-def _plt():
-    import matplotlib
+def _lead_tf(dis_mid):
+    """The fixed lead the scenarios run before adaptation (designed at midstroke, 2 Hz, 45 deg) as
+    a python-control TF: ``u = -C(z) e`` with ``C = P(z^-1) / L(z^-1)`` (eq. 12)."""
+    import control
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from controller import design_lead
 
-    return plt
+    r = dis_mid.reduced
+    lead = design_lead(r.J_hat, r.tau, dis_mid.Ts)
+    return control.tf(lead.p, lead.l, dis_mid.Ts)
+
+
+def _lead_margins(C, dis) -> dict:
+    """Gain and phase margins of the midstroke lead on the plant at this angle (python-control)."""
+    import control
+
+    # the frequency-response method: the polynomial one is ill-conditioned for a 6th-order
+    # discrete plant with poles near z = 1 (python-control falls back to it with a warning)
+    gm, pm, _, _, wcp, _ = control.stability_margins(C * dis.to_control(), method="frd")
+    db = 20 * math.log10(gm) if gm and math.isfinite(gm) else math.inf
+    return {"lead_gain_margin_dB": float(db), "lead_phase_margin_deg": float(pm),
+            "lead_crossover_hz": float(wcp / (2 * math.pi)) if math.isfinite(wcp) else math.nan}
+
+
+def _subplots(*args, figsize=None, **kw):
+    """``(fig, axes)`` on a bare Figure: no pyplot, no backend forced."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(*args, **kw)
 
 
 def _plot_tau(df, path):
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = _subplots(figsize=(7, 4))
     ax.plot(df.beta_counts, df.tau_s * 1e3, "o-", label="linearised pressure loop")
     ax.plot(df.beta_counts, df.tau_eq10_model_s * 1e3, "--", label="eq. 10, model volumes and valve gain")
     ax.plot(df.beta_counts, df.tau_eq10_paper_s * 1e3, ":", label="eq. 10, tau_mid 4 s(1-s)")
@@ -131,15 +156,15 @@ def _plot_tau(df, path):
     ax.grid(True, alpha=0.4)
     ax.legend()
     save_figure(fig, path)
-    plt.close(fig)
 
 
 def _plot_poles_zeros(lins, path):
-    plt = _plt()
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.5))
+    fig, (a1, a2) = _subplots(1, 2, figsize=(11, 4.5))
     th = np.linspace(0, 2 * np.pi, 200)
     a1.plot(np.cos(th), np.sin(th), "0.6", lw=0.8)
-    cmap = plt.get_cmap("viridis")
+    import matplotlib
+
+    cmap = matplotlib.colormaps["viridis"]
     betas = np.array([l.trim.beta_counts for l, _ in lins])
     for (lin, dis), c in zip(lins, (betas - betas.min()) / max(np.ptp(betas), 1)):
         a1.plot(dis.poles.real, dis.poles.imag, "x", color=cmap(c), ms=5)
@@ -158,21 +183,21 @@ def _plot_poles_zeros(lins, path):
     a2.set_title("pole (x) and zero (o) magnitudes")
     a2.grid(True, alpha=0.4)
     save_figure(fig, path)
-    plt.close(fig)
 
 
 def _plot_bode(lins, path):
-    plt = _plt()
-    fig, (am, ap) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    """Bode plots of the controller plant and of eq. 18's reduced model (python-control)."""
+    import control
+
+    fig, (am, ap) = _subplots(2, 1, figsize=(7, 6), sharex=True)
     for i, (lin, dis) in enumerate(lins):
         T = dis.Ts
         f = np.logspace(-1, np.log10(0.5 / T), 300)
-        z = np.exp(1j * 2 * np.pi * f * T)
-        for (a, b), ls, lab in (((dis.a, dis.b), "-", "full"), (dis.reduced.arma(), "--", "reduced (eq. 18)")):
-            k = np.arange(1, len(a) + 1)
-            G = (b[None, :] * z[:, None] ** -k).sum(1) / (1 + (a[None, :] * z[:, None] ** -k).sum(1))
-            am.loglog(f, np.abs(G), ls, color=f"C{i}", label=f"beta {lin.trim.beta_counts:g}, {lab}")
-            ph = np.unwrap(np.angle(G)) * 180 / np.pi
+        for sys_, ls, lab in ((dis.to_control(), "-", "full"), (dis.reduced.to_control(), "--", "reduced (eq. 18)")):
+            resp = control.frequency_response(sys_, 2 * np.pi * f)
+            mag, ph = np.asarray(resp.magnitude).ravel(), np.asarray(resp.phase).ravel()
+            am.loglog(f, mag, ls, color=f"C{i}", label=f"beta {lin.trim.beta_counts:g}, {lab}")
+            ph = np.unwrap(ph) * 180 / np.pi
             ph -= 360.0 * np.ceil(ph[0] / 360.0)  # start in (-360, 0]: a lagging plant
             ap.semilogx(f, ph, ls, color=f"C{i}")
     am.set_ylabel("|G| [counts/V]")
@@ -183,14 +208,12 @@ def _plot_bode(lins, path):
     for a in (am, ap):
         a.grid(True, which="both", alpha=0.3)
     save_figure(fig, path)
-    plt.close(fig)
 
 
 def _plot_orders(df, path, threshold):
-    plt = _plt()
     from matplotlib.ticker import MaxNLocator
 
-    fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
+    fig, (a1, a2, a3) = _subplots(3, 1, figsize=(7, 8), sharex=True)
     a1.plot(df.beta_counts, df.lattice_order, "ko-")
     a1.yaxis.set_major_locator(MaxNLocator(integer=True))
     a1.set_ylabel("order picked")
@@ -210,4 +233,3 @@ def _plot_orders(df, path, threshold):
     for a in (a1, a2, a3):
         a.grid(True, alpha=0.4)
     save_figure(fig, path)
-    plt.close(fig)

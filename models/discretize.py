@@ -63,6 +63,13 @@ class ReducedModel:
         Ad, Bd = zoh(A, B, self.Ts)
         return arma_from_ss(Ad, Bd, C)
 
+    def to_control(self):
+        """The discrete transfer function of eq. 18 (D/A volts -> counts) as python-control TF."""
+        import control
+
+        a, b = self.arma()
+        return control.tf(np.r_[0.0, b], np.r_[1.0, a], self.Ts, inputs=["v"], outputs=["beta_counts"])
+
 
 @dataclass
 class Discretization:
@@ -77,6 +84,14 @@ class Discretization:
     @property
     def poles(self) -> np.ndarray:
         return np.roots(np.concatenate([[1.0], self.a]))
+
+    def to_control(self):
+        """A python-control discrete ``StateSpace`` (dt = Ts): D/A volts -> beta [counts], the
+        analog pressure loop closed, zero-order hold."""
+        import control
+
+        return control.ss(self.Ad, self.Bd, self.Cd, np.zeros((1, 1)), self.Ts, inputs=["v"],
+                          outputs=["beta_counts"])
 
     @property
     def zeros(self) -> np.ndarray:

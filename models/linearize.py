@@ -35,6 +35,32 @@ class Linearization:
     dp_command_gain: float
     counts_per_rad: float
     domega_ddp: float  # d(beta'')/d(dp) at the trim, rad/s^2/Pa (F = J_hat beta'' of section 5)
+    params: ParameterSet | None = None
+
+    def discrete(self, Ts: float | None = None):
+        """The controller's plant discretised (ZOH) at ``Ts`` (default: 1/control_rate), a
+        :class:`~models.discretize.Discretization`."""
+        from .discretize import discretize
+
+        if Ts is None:
+            Ts = self.params.Ts if self.params is not None else 1.0 / 91.0
+        return discretize(self, Ts)
+
+    def to_control(self, closed_loop: bool = False):
+        """A python-control ``StateSpace``: open loop, input u_valve [V], outputs beta [rad] and
+        dp [Pa], SI states; ``closed_loop=True``: the pressure loop closed (eq. 8), input dp_d [Pa]."""
+        import control
+
+        A, B = (self.A_cl, self.B_cl) if closed_loop else (self.A, self.B)
+        return control.ss(A, B, self.C, self.D, states=list(self.state_names),
+                          inputs=["dp_d" if closed_loop else "u_valve"], outputs=["beta", "dp"],
+                          name=f"plant at beta = {self.trim.beta_counts:g} counts")
+
+    def as_dict(self) -> dict:
+        """What ``pneumo linearize --json`` prints (plain Python types)."""
+        from .study import report_dict
+
+        return report_dict(self, self.discrete(), self.params)
 
     @property
     def poles_open_loop(self) -> np.ndarray:
@@ -77,7 +103,7 @@ def linearize(beta_counts: float, params: ParameterSet | None = None, model: Pla
     iw = model.state_index("omega")
     domega_ddp = 0.5 * (A[iw, ia] - A[iw, ib])
     return Linearization(trim, model.state_names, A, B, C, D, A_cl, B_cl, kp, tau, 1.0 / (kp * gain),
-                         params["dp_command_gain"], 1.0 / params.rad_per_count, domega_ddp)
+                         params["dp_command_gain"], 1.0 / params.rad_per_count, domega_ddp, params)
 
 
 def _pressure_loop_tau(A_cl: np.ndarray, names: list[str]) -> float:
