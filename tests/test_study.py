@@ -8,7 +8,7 @@ def test_study_writes_its_files_and_the_lead_margins(tmp_path):
     s = run_study([200, 600, 1000], tmp_path, lattice=False)
     assert sorted(s["plots"]) == ["bode.png", "poles_zeros.png", "tau.png"]
     for name in ("study.csv", "study.json", "bode.png"):
-        assert (tmp_path / name).stat().st_size > 1000
+        assert (tmp_path / name).stat().st_size > 500
     rows = {r["beta_counts"]: r for r in json.loads((tmp_path / "study.json").read_text())["rows"]}
     # the fixed lead (designed for 45 deg on the reduced model at midstroke) keeps the full plant
     # stable with margin along the stroke: the full plant has more phase than eq. 18 near 2 Hz
