@@ -1,14 +1,24 @@
 """The ``pneumo`` command line.
 
-Every sub-command lives in :mod:`cosim.commands`; this module only dispatches and maps user errors
-(``ValueError``, ``OSError``) to a one-line message and exit code 2, so that no raw traceback reaches
-the user for bad input.
+Every sub-command lives in :mod:`cosim.commands`; this module only dispatches and maps errors to
+exit codes, so that no raw traceback reaches the user:
+
+* bad input (``ValueError``, ``OSError``, usage errors): one line naming the problem, exit code 2;
+* Ctrl-C (SIGINT) or SIGTERM: ``interrupted`` (with where the partial results are), exit code 130
+  (143 for SIGTERM); clean-up code (``finally``, context managers) runs as for Ctrl-C;
+* anything else (a bug): one line with the error and the path of a log file holding the
+  traceback, exit code 1.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import signal
 import sys
+import time
+import traceback
+from pathlib import Path
 
 # Order is the order shown by ``pneumo --help``.
 COMMAND_MODULES = [
@@ -23,17 +33,32 @@ COMMAND_MODULES = [
     "sweep",
     "study",
     "fmu",
+    "report",
 ]
 
 EXIT_USAGE = 2
+EXIT_BUG = 1
+EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so that runs keep their partial results and clean up."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors on one line (``pneumo run: error: ... (see 'pneumo run --help')``), exit 2."""
+
+    def error(self, message):  # noqa: D401 - argparse API
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="pneumo",
         description="Pneumatic servo-actuator co-simulation and adaptive control (Bobrow & Jabbari).",
     )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
         try:
             module = importlib.import_module(f"cosim.commands.{name}")
@@ -45,20 +70,132 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def one_line(exc: BaseException) -> str:
+    """The message of ``exc`` on one line (pydantic and other multi-line messages joined by '; ')."""
+    text = str(exc).strip() or type(exc).__name__
+    parts = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    out = parts[0] if parts else text
+    for p in parts[1:]:
+        out += (" " if out.endswith(":") else "; ") + p
+    return out
+
+
+def os_error_text(exc: OSError) -> str:
+    """``'PATH': reason`` for an OSError that carries a file name (no ``[Errno N]`` noise)."""
+    if exc.filename is None or not exc.strerror:
+        return one_line(exc)
+    name = exc.filename
+    if isinstance(exc, FileNotFoundError):
+        return f"'{name}' does not exist; check the path"
+    if isinstance(exc, FileExistsError):
+        return f"'{name}' exists and is not a folder; give another path"
+    if isinstance(exc, PermissionError):
+        return f"'{name}': permission denied"
+    if isinstance(exc, IsADirectoryError):
+        return f"'{name}' is a folder; give a file"
+    if isinstance(exc, NotADirectoryError):
+        return f"'{name}': a part of the path is a file, not a folder"
+    return f"'{name}': {exc.strerror}"
+
+
+def _undecodable_file(args) -> str | None:
+    """The first file named on the command line that is not UTF-8 text (for a bare codec error)."""
+    for v in vars(args).values():
+        for s in (v if isinstance(v, list) else [v]):
+            if isinstance(s, str) and s and os.path.isfile(s):
+                try:
+                    with open(s, "rb") as fh:
+                        fh.read(10_000_000).decode("utf-8")
+                except UnicodeDecodeError:
+                    return s
+                except OSError:
+                    pass
+    return None
+
+
+def _log_dir() -> Path:
+    env = os.environ.get("PNEUMO_CACHE")
+    base = Path(env).expanduser() if env else Path.home() / ".cache" / "pneumo-cosim"
+    return base / "logs"
+
+
+def write_crash_log(command: str, argv, exc: BaseException) -> str:
+    """Write the traceback of an unexpected error to a log file; returns its path (or a note)."""
+    text = (f"pneumo {command}: unexpected error at {time.strftime('%Y-%m-%d %H:%M:%S')}\n"
+            f"argv: {list(argv) if argv is not None else sys.argv[1:]}\n"
+            + "".join(traceback.format_exception(type(exc), exc, exc.__traceback__)))
+    for d in (_log_dir(), Path(os.environ.get("TMPDIR", "/tmp"))):
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+            p = d / f"pneumo-{command or 'main'}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.log"
+            p.write_text(text)
+            return str(p)
+        except OSError:
+            continue
+    return "(no log file could be written)"
+
+
+def _check_out(args) -> None:
+    out = getattr(args, "out", None)
+    if isinstance(out, str) and not out.strip():
+        raise ValueError("--out '': give the name of the output file or folder")
+
+
+_SIGNALS: list[int] = []
+
+
+def _on_sigterm(signum, frame):
+    _SIGNALS.append(signum)
+    raise Terminated()
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return EXIT_USAGE
+    name = getattr(args, "command", None) or "main"
+    _SIGNALS.clear()
+    old_term = None
     try:
+        old_term = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread (tests calling main in a thread)
+        pass
+    try:
+        _check_out(args)
         return int(args.func(args) or 0)
-    except (ValueError, OSError) as exc:
-        print(f"pneumo {args.command}: error: {exc}", file=sys.stderr)
+    except UnicodeDecodeError as exc:
+        bad = _undecodable_file(args)
+        where = f"'{bad}' is not UTF-8 text" if bad else f"an input file is not UTF-8 text ({exc})"
+        print(f"pneumo {name}: error: {where}; save it as UTF-8", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print(f"pneumo {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except OSError as exc:
+        print(f"pneumo {name}: error: {os_error_text(exc)}", file=sys.stderr)
+        return EXIT_USAGE
+    except ValueError as exc:
+        print(f"pneumo {name}: error: {one_line(exc)}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt as exc:
+        where = getattr(exc, "out", None)
+        print(f"pneumo {name}: interrupted" + (f"; partial results in {where}" if where else ""),
+              file=sys.stderr)
+        return EXIT_TERMINATED if isinstance(exc, Terminated) or _SIGNALS else EXIT_INTERRUPTED
+    except MemoryError:
+        print(f"pneumo {name}: error: out of memory; make the run smaller (duration, sweep size)",
+              file=sys.stderr)
+        return EXIT_USAGE
+    except Exception as exc:  # noqa: BLE001 - last resort: never a raw traceback
+        log = write_crash_log(name, argv, exc)
+        print(f"pneumo {name}: internal error: {type(exc).__name__}: {one_line(exc)} "
+              f"(traceback in {log}; please report it)", file=sys.stderr)
+        return EXIT_BUG
+    finally:
+        if old_term is not None:
+            try:
+                signal.signal(signal.SIGTERM, old_term)
+            except ValueError:
+                pass
 
 
 if __name__ == "__main__":  # pragma: no cover

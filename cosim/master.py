@@ -35,6 +35,10 @@ from controller import (DAC, AdaptiveConfig, AdaptivePolePlacement, Delay, Encod
 
 from .scenario import Scenario
 
+#: the compiled fine loop runs at most this many plant steps per call, so that Ctrl-C (handled
+#: between calls) ends a run within well under a second even with a huge ``rates.fine_ratio``
+FINE_CHUNK = 2000
+
 
 @dataclass
 class RunResult:
@@ -98,27 +102,37 @@ class Master:
         else:
             self.params = None
         self.plant, self.start_values = self._open_plant()
+        try:
+            self._setup_rest()
+        except BaseException:
+            if self._given_plant is None:
+                self._release(self.plant, failed=True)  # no extracted FMU left behind
+            raise
+        self._ready = True
+        return self
+
+    def _setup_rest(self) -> None:
+        sc = self.sc
+        spec = sc.plant
         self.plant_info = self._plant_info()
         self.tables = self._further_inputs()
         m = spec.mapping
         self.valve_input = m.input_kind == "valve"
+        self._check_mapping()
         outs = [m.beta]
         if self.valve_input:
-            if not m.dp:
-                raise ValueError("plant.mapping.dp: the analog pressure loop needs the pressure-difference output")
             outs.append(m.dp)
         self.i_pa = self.i_pb = None
-        for name in (m.p_a, m.p_b):
-            if name and name in self._available_outputs():
-                outs.append(name)
+        for key in ("p_a", "p_b"):
+            name = getattr(m, key)
+            if name and (name in self._available_outputs() or key in m.model_fields_set):
+                outs.append(name)  # explicit names were checked by _check_mapping
         if m.p_a in outs:
             self.i_pa = outs.index(m.p_a)
         if m.p_b in outs:
             self.i_pb = outs.index(m.p_b)
         self.out_names = outs
         self.controller = self._make_controller()
-        self._ready = True
-        return self
 
     def _plant_info(self) -> dict:
         """What actually runs: FMI version, interface and model identifier (summary.json)."""
@@ -152,6 +166,47 @@ class Master:
             else:
                 self.start_values[name] = val
         return tables
+
+    def _variable_error(self, name: str) -> str | None:
+        """Why ``name`` is no variable of the plant (None: it is one)."""
+        pl = self.plant
+        if hasattr(pl, "vars"):
+            # the variable's name only: array elements are resolved at bind time, when FMI 3
+            # structural parameters (set with the start values) have given the shapes
+            base = name.split("[", 1)[0].strip()
+            return None if base in pl.vars.by_name else "the plant has no variable of that name"
+        return None if name in self._available_outputs() else "no such output"
+
+    def _has_variable(self, name: str) -> bool:
+        return self._variable_error(name) is None
+
+    def _check_mapping(self) -> None:
+        """Every name in ``plant.mapping`` must exist in the plant: a typo is an error, never a
+        silently missing signal (a missing p_a/p_b would switch the pressure limits off). Only
+        p_a/p_b left at their defaults may be absent (a plant without chamber pressures)."""
+        m = self.sc.plant.mapping
+        outs = self._available_outputs()
+        hint = f"(the plant's outputs: {', '.join(outs[:20]) or 'none'}{' ...' if len(outs) > 20 else ''})"
+        if self.valve_input and not m.dp:
+            raise ValueError("plant.mapping.dp: the analog pressure loop needs the pressure-difference output "
+                             "(or set plant.mapping.input_kind = \"command\")")
+        pl = self.plant
+        if hasattr(pl, "vars"):
+            ins = list(pl.info["inputs"])
+            if m.input not in ins:
+                raise ValueError(f"plant.mapping.input = '{m.input}': the FMU has no input of that name "
+                                 f"(its inputs: {', '.join(ins) or 'none'})")
+        for key in ("beta", "dp", "p_a", "p_b"):
+            name = getattr(m, key)
+            if not name or (key == "dp" and not self.valve_input):
+                continue
+            if key in ("p_a", "p_b") and key not in m.model_fields_set:
+                continue
+            why = self._variable_error(name)
+            if why is not None:
+                raise ValueError(f"plant.mapping.{key} = '{name}': {why} {hint}; "
+                                 "fix the spelling" + (f", or leave plant.mapping.{key} out if the plant has no "
+                                                       "such output" if key in ("p_a", "p_b") else ""))
 
     def _available_outputs(self) -> list[str]:
         pl = self.plant
@@ -415,9 +470,15 @@ class Master:
                 if profile:
                     c0 = perf()
                 try:
-                    if blk is not None:
+                    if blk is not None and N <= FINE_CHUNK:
                         y = blk.run(N, h, self.valve_input, dp_d if self.valve_input else u_dac,
                                     kp or 0.0, vs, 1, extra)
+                        v = blk.last_v
+                    elif blk is not None:
+                        for k0 in range(0, N, FINE_CHUNK):
+                            nk = min(FINE_CHUNK, N - k0)
+                            y = blk.run(nk, h, self.valve_input, dp_d if self.valve_input else u_dac,
+                                        kp or 0.0, vs, 1, extra[k0:k0 + nk] if extra is not None else None)
                         v = blk.last_v
                     elif self.valve_input:
                         for k in range(N):

@@ -110,8 +110,12 @@ def run_to_dir(sc: Scenario, out_dir, progress: bool = False, plots: bool | None
             summary["plots"] = write_plots(result, work)
             atomic_write_json(work / "summary.json", summary)
     except BaseException:
-        if keep:
-            _replace_dir(work, out)  # results written so far are kept
+        log = work / "fmu.log"
+        fresh = not out.exists() or not any(out.iterdir())
+        if keep or (fresh and log.exists() and log.stat().st_size):
+            # results written so far are kept; a failed set-up into a new folder keeps the FMU's log
+            # (an earlier run's results in the folder are never replaced by a failed set-up)
+            _replace_dir(work, out)
         else:
             shutil.rmtree(work, ignore_errors=True)
         raise

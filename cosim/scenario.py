@@ -30,11 +30,22 @@ import warnings
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from models.tomlfile import read_toml
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
+
+#: bounds on the size of a run, checked before anything starts (the messages give them)
+MAX_DURATION_S = 100_000.0
+MAX_CONTROL_HZ = 10_000.0
+MAX_FINE_RATIO = 10_000
+#: controller samples of one run (duration * control_hz): memory of the reference and the recorder
+MAX_CONTROLLER_SAMPLES = 5_000_000
+#: recorded rows (controller samples / outputs.decimation): ~250 bytes each in memory and in results.csv
+MAX_RECORDED_ROWS = 2_000_000
+#: plant steps of one run (controller samples * fine_ratio): about 1 hour at 2 us per step
+MAX_FINE_STEPS = 2_000_000_000
 
 
 class ScenarioError(ValueError):
@@ -42,7 +53,7 @@ class ScenarioError(ValueError):
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, allow_inf_nan=False)
 
 
 class Mapping(_Strict):
@@ -53,13 +64,18 @@ class Mapping(_Strict):
     voltage itself (a plant that contains its own pressure loop, as the section-5 model does).
     """
 
-    input: str = "u_valve"
+    input: str = Field("u_valve", min_length=1)
     input_kind: Literal["valve", "command"] = "valve"
-    beta: str = "beta"
+    beta: str = Field("beta", min_length=1)
     beta_unit: Literal["rad", "counts"] = "rad"
     dp: str | None = "dp"
     p_a: str | None = "p_a"
     p_b: str | None = "p_b"
+
+    @field_validator("dp", "p_a", "p_b", mode="before")
+    @classmethod
+    def _empty_is_none(cls, v):
+        return None if isinstance(v, str) and not v.strip() else v  # "" in TOML: the plant has none
 
 
 Number = Union[float, list[float]]
@@ -117,6 +133,9 @@ class PlantSpec(_Strict):
                                  "plant.inputs is for further inputs of a third-party FMU (kind = 'fmu')")
         if self.kind == "casadi" and (self.fmi_version is not None or self.fmu_kind is not None):
             raise ValueError("plant.fmu_kind / plant.fmi_version: the CasADi plant is no FMU; remove them")
+        if self.stroke_counts is not None and not (self.stroke_counts[0] < self.stroke_counts[1]):
+            raise ValueError(f"plant.stroke_counts = {list(self.stroke_counts)}: give [lowest, highest] "
+                             "with lowest < highest (counts)")
         return self
 
     @property
@@ -145,6 +164,12 @@ class Ramp(_Strict):
     start: float = 0.0
     stop: float = math.inf
 
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.stop < self.start:
+            raise ValueError(f"ramp: stop = {self.stop:g} s is before start = {self.start:g} s; give stop >= start")
+        return self
+
 
 class Square(_Strict):
     kind: Literal["square"]
@@ -160,7 +185,7 @@ class Reference(_Strict):
     """Desired position ``y_d(t)`` in counts: ``nominal`` plus a sum of components."""
 
     nominal: float = 600.0
-    components: list[Component] = Field(default_factory=list)
+    components: list[Component] = Field(default_factory=list, max_length=100)
 
 
 class Poles(_Strict):
@@ -205,12 +230,12 @@ class ControllerSpec(_Strict):
 
 
 class Rates(_Strict):
-    control_hz: float = Field(91.0, gt=0)
-    fine_ratio: int = Field(100, ge=1, description="fine (analog-loop) steps per controller period")
+    control_hz: float = Field(91.0, gt=0, le=MAX_CONTROL_HZ)
+    fine_ratio: int = Field(100, ge=1, le=MAX_FINE_RATIO, description="fine (analog-loop) steps per controller period")
 
 
 class Sensor(_Strict):
-    counts_per_rev: int = Field(4000, gt=0)
+    counts_per_rev: int = Field(4000, gt=0, le=2**40)
     encoder_mode: Literal["truncate", "round"] = "truncate"
     dac_bits: int = Field(12, ge=1, le=24)
     dac_range: float = Field(10.0, gt=0, description="D/A output range is +/- dac_range [V]")
@@ -224,15 +249,21 @@ class Analog(_Strict):
 
 
 class Limits(_Strict):
-    p_min: float = Field(2.0e4, description="pressures below this [Pa] end the run")
-    p_max: float | None = Field(None, description="pressures above this [Pa] end the run; default 1.2 p_supply")
+    p_min: float = Field(2.0e4, ge=0, description="pressures below this [Pa] end the run")
+    p_max: float | None = Field(None, gt=0, description="pressures above this [Pa] end the run; default 1.2 p_supply")
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.p_max is not None and not (self.p_max > self.p_min):
+            raise ValueError(f"limits: p_max = {self.p_max:g} Pa must be above p_min = {self.p_min:g} Pa")
+        return self
 
 
 class Outputs(_Strict):
-    decimation: int = Field(1, ge=1, description="record every n-th controller sample")
+    decimation: int = Field(1, ge=1, le=1_000_000, description="record every n-th controller sample")
     plots: bool = True
     lattice_nmax: int = Field(0, ge=0, le=10, description="offline lattice J_N up to this order (0: off)")
-    lattice_step: int = Field(300, ge=1, description="time step at which J_N is reported (Fig. 5)")
+    lattice_step: int = Field(300, ge=1, le=MAX_CONTROLLER_SAMPLES, description="time step at which J_N is reported (Fig. 5)")
     identify_order: int = Field(0, ge=0, le=8, description="offline RLS over the run's data (Fig. 4); 0: off")
     identify_start: float = Field(0.0, ge=0, description="time from which data enter the offline fits [s]")
 
@@ -240,12 +271,13 @@ class Outputs(_Strict):
 class Scenario(_Strict):
     name: str = "scenario"
     description: str = ""
-    duration: float = Field(10.0, gt=0)
-    seed: int = 0
+    duration: float = Field(10.0, gt=0, le=MAX_DURATION_S)
+    seed: int = Field(0, ge=0, lt=2**63)
     noise_counts: float = Field(0.0, ge=0, description="extra white sensor noise std [counts] (seeded)")
     figure: Literal["none", "fig3", "fig5", "fig6"] = "none"
     compare_nominal: list[float] = Field(
-        default_factory=list, description="also run at these nominal angles [counts] (Fig. 5 compares two)")
+        default_factory=list, max_length=20,
+        description="also run at these nominal angles [counts] (Fig. 5 compares two)")
     plant: PlantSpec = Field(default_factory=PlantSpec)
     reference: Reference = Field(default_factory=Reference)
     controller: ControllerSpec = Field(default_factory=ControllerSpec)
@@ -254,6 +286,28 @@ class Scenario(_Strict):
     analog: Analog = Field(default_factory=Analog)
     limits: Limits = Field(default_factory=Limits)
     outputs: Outputs = Field(default_factory=Outputs)
+
+    @model_validator(mode="after")
+    def _size(self):
+        """The work and memory of the run, estimated before it starts."""
+        n = self.duration * self.rates.control_hz
+        if n > MAX_CONTROLLER_SAMPLES:
+            raise ValueError(
+                f"duration: {self.duration:g} s at rates.control_hz = {self.rates.control_hz:g} Hz is "
+                f"{n:.3g} controller samples; the limit is {MAX_CONTROLLER_SAMPLES:.0f} "
+                f"(duration <= {MAX_CONTROLLER_SAMPLES / self.rates.control_hz:.6g} s)")
+        rows = n / self.outputs.decimation
+        if rows > MAX_RECORDED_ROWS:
+            raise ValueError(
+                f"outputs.decimation: {n:.3g} controller samples with decimation = {self.outputs.decimation} "
+                f"record {rows:.3g} rows; the limit is {MAX_RECORDED_ROWS:.0f} "
+                f"(set decimation >= {math.ceil(n / MAX_RECORDED_ROWS)} or shorten the run)")
+        steps = n * self.rates.fine_ratio
+        if steps > MAX_FINE_STEPS:
+            raise ValueError(
+                f"rates.fine_ratio: {n:.3g} controller samples x fine_ratio = {self.rates.fine_ratio} is "
+                f"{steps:.3g} plant steps; the limit is {MAX_FINE_STEPS:.2g} (lower fine_ratio or the duration)")
+        return self
 
     @property
     def Ts(self) -> float:
@@ -279,14 +333,22 @@ class Scenario(_Strict):
 
 
 def _format_errors(exc: ValidationError, origin: str) -> str:
+    """All errors on one line: ``FILE: invalid scenario: key: problem; key: problem``."""
     lines = []
     for err in exc.errors():
         loc = ".".join(str(p) for p in err["loc"] if not (isinstance(p, str) and p in ("sine", "step", "ramp", "square")))
         msg = err["msg"]
         if err["type"] == "extra_forbidden":
             msg = "unknown key (check the spelling; see cosim/scenario.py for the keys)"
+        elif err["type"] == "finite_number":
+            msg = "must be a finite number (not inf or nan)"
+        elif msg.startswith("Value error, "):
+            msg = msg[len("Value error, "):]
+        msg = " ".join(msg.split())
         lines.append(f"{loc or '(top level)'}: {msg}")
-    return f"{origin}: invalid scenario:\n  " + "\n  ".join(lines)
+    if len(lines) > 6:
+        lines = lines[:6] + [f"and {len(lines) - 6} more"]
+    return f"{origin}: invalid scenario: " + "; ".join(lines)
 
 
 def scenario_from_dict(doc: dict, origin: str = "scenario") -> Scenario:
@@ -321,6 +383,9 @@ def load_scenario(name_or_path: str) -> Scenario:
             f"(built-ins: {', '.join(builtin_names())}; list them with 'pneumo scenarios')"
         )
     doc = read_toml(path, ScenarioError, "scenario file")
+    if not doc:
+        raise ScenarioError(f"scenario file '{path}' is empty; give at least a name and a duration "
+                            "(copy one of cosim/scenarios/*.toml)")
     sc = scenario_from_dict(doc, origin=str(path))
     resolve_paths(sc.plant, path.parent)
     for w in sc.nyquist_warnings():

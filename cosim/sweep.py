@@ -25,8 +25,18 @@ unchanged. Cases are independent tasks; only scenario dicts and paths cross the 
 are not picklable): each worker process builds/extracts the FMU once and reuses the instance.
 
 Every finished case writes ``cases/<id>.json`` atomically; a re-run into the same folder skips the
-cases whose file exists (resume). A case that raises is recorded with its error and does not stop
-the others. The table of all cases is written as ``sweep.csv`` and ``sweep.parquet``.
+cases whose file exists (resume). A case's identity is its full resolved configuration: the
+scenario with the case's overrides applied, the content hash of the plant FMU (for the built-in
+plant: of the sources it is built from) and of its time tables, and the project version; the id
+``<index>-<hash>`` carries it, so a changed scenario, ``[base]``, FMU or version reruns the case,
+and the files of cases that no longer belong to the sweep are moved to ``cases/stale/`` (kept,
+never mixed into the table). ``retry_failed`` reruns the cases recorded with ``status = "error"``.
+A case that raises is recorded with its error and does not stop the others. The table of all
+cases is written as ``sweep.csv`` and ``sweep.parquet``.
+
+Sizes are bounded before anything runs: at most :data:`MAX_CASES` cases (grid product times
+``random.n``). Ctrl-C stops the sweep, keeps the finished cases (the table is written) and
+raises :class:`SweepInterrupted`.
 """
 from __future__ import annotations
 
@@ -34,9 +44,14 @@ import copy
 import hashlib
 import itertools
 import json
+import logging
 import math
+import os
+import shutil
+import signal
 import time
 import traceback
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -48,14 +63,30 @@ METRICS = ["status", "stable", "rms_error_before_counts", "rms_error_after_count
            "peak_dp_Pa", "wall_time_s", "real_time_factor", "fault_time_s", "message"]
 
 
+#: most cases of one sweep (grid product times random.n)
+MAX_CASES = 10_000
+#: most local worker processes
+MAX_WORKERS = 256
+
+
 class SweepError(ValueError):
     """A sweep file is invalid; the message names the key."""
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped the sweep; the finished cases are in :attr:`out` (resume by running again)."""
+
+    def __init__(self, out, done: int, total: int):
+        super().__init__(f"{done} of {total} cases done")
+        self.out = f"{out} ({done} of {total} cases done; run the same command again to resume)"
 
 
 # ---------------------------------------------------------------------------------- sweep file
 def load_sweep(path) -> dict:
     path = Path(path)
     doc = read_toml(path, SweepError, "sweep file")
+    if not doc:
+        raise SweepError(f"sweep file '{path}' is empty; give at least scenario = NAME or FILE (see cosim/sweep.py)")
     return parse_sweep(doc, origin=str(path), base_dir=path.parent)
 
 
@@ -81,12 +112,16 @@ def parse_sweep(doc: dict, origin: str = "sweep", base_dir: Path | None = None) 
         if not p.exists():
             raise SweepError(f"{origin}: scenario: '{ref}' is neither a built-in scenario nor a file")
         base_doc = read_toml(p, SweepError, f"{origin}: scenario file")
-        fmu = base_doc.get("plant", {}).get("fmu")
-        if fmu and not Path(fmu).is_absolute():
+        plant = base_doc.get("plant", {})
+        fmu = plant.get("fmu") if isinstance(plant, dict) else None
+        if isinstance(fmu, str) and fmu and not Path(fmu).is_absolute():
             base_doc["plant"]["fmu"] = str((p.parent / fmu).resolve())
     else:
         raise SweepError(f"{origin}: scenario: must be a name, a path or a table")
-    for key, value in (doc.get("base") or {}).items():
+    base = doc.get("base") or {}
+    if not isinstance(base, dict):
+        raise SweepError(f"{origin}: base: must be a table of dotted key = value")
+    for key, value in base.items():
         _set_path(base_doc, key, value, f"{origin}: base.{key}")
 
     cases = []
@@ -96,20 +131,34 @@ def parse_sweep(doc: dict, origin: str = "sweep", base_dir: Path | None = None) 
     for key, values in grid.items():
         if not isinstance(values, list) or not values:
             raise SweepError(f"{origin}: grid.{key}: must be a non-empty list of values")
+    n_grid = math.prod(len(v) for v in grid.values()) if grid else 1
+    if n_grid > MAX_CASES:
+        raise SweepError(f"{origin}: grid: {' x '.join(str(len(v)) for v in grid.values())} = {n_grid} cases; "
+                         f"the limit is {MAX_CASES} cases per sweep (split it into several sweeps)")
     if grid:
         keys = list(grid)
         for combo in itertools.product(*(grid[k] for k in keys)):
             cases.append(dict(zip(keys, combo)))
     rnd = doc.get("random")
+    if rnd is not None and not isinstance(rnd, dict):
+        raise SweepError(f"{origin}: random: must be a table with n, seed and [random.params]")
     if rnd:
         bad = set(rnd) - {"n", "seed", "params"}
         if bad:
             raise SweepError(f"{origin}: random: unknown key(s) {sorted(bad)}; allowed: n, seed, params")
         n = rnd.get("n")
-        if not isinstance(n, int) or n < 1:
+        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
             raise SweepError(f"{origin}: random.n: must be a positive integer")
-        rng = np.random.default_rng(rnd.get("seed", 0))
+        if n * n_grid > MAX_CASES:
+            raise SweepError(f"{origin}: random.n = {n}" + (f" times {n_grid} grid cases" if grid else "")
+                             + f" is {n * n_grid} cases; the limit is {MAX_CASES} cases per sweep")
+        seed = rnd.get("seed", 0)
+        if not isinstance(seed, int) or isinstance(seed, bool) or not (0 <= seed < 2**63):
+            raise SweepError(f"{origin}: random.seed: must be an integer in [0, 2^63), got {seed!r}")
+        rng = np.random.default_rng(seed)
         spec = rnd.get("params") or {}
+        if not isinstance(spec, dict):
+            raise SweepError(f"{origin}: random.params: must be a table of dotted key = {{low, high}} or {{choices}}")
         if not spec:
             raise SweepError(f"{origin}: random.params: give at least one parameter to sample")
         samples = []
@@ -122,6 +171,8 @@ def parse_sweep(doc: dict, origin: str = "sweep", base_dir: Path | None = None) 
     if not cases:
         cases = [{}]
     out = doc.get("outputs") or {}
+    if not isinstance(out, dict):
+        raise SweepError(f"{origin}: outputs: must be a table (case_results = true/false)")
     bad = set(out) - {"case_results"}
     if bad:
         raise SweepError(f"{origin}: outputs: unknown key(s) {sorted(bad)}; allowed: case_results")
@@ -146,9 +197,13 @@ def _draw(rng, dist, where):
         return ch[int(rng.integers(len(ch)))]
     if {"low", "high"} <= set(dist):
         lo, hi = dist["low"], dist["high"]
-        if not (isinstance(lo, (int, float)) and isinstance(hi, (int, float)) and lo <= hi):
-            raise SweepError(f"{where}: need numbers low <= high")
+        num = lambda x: isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)  # noqa: E731
+        if not (num(lo) and num(hi) and lo <= hi and abs(lo) <= 1e300 and abs(hi) <= 1e300):
+            raise SweepError(f"{where}: need finite numbers low <= high (|value| <= 1e300), got low = {lo!r}, "
+                             f"high = {hi!r}")
         if dist.get("log"):
+            if not lo > 0:
+                raise SweepError(f"{where}: log = true needs low > 0, got low = {lo!r}")
             return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
         return float(rng.uniform(lo, hi))
     raise SweepError(f"{where}: give low and high (uniform, optional log = true) or choices")
@@ -156,6 +211,8 @@ def _draw(rng, dist, where):
 
 def _set_path(doc: dict, key: str, value, where: str) -> None:
     parts = key.split(".")
+    if not all(parts):
+        raise SweepError(f"{where}: '{key}' is not a dotted key (e.g. \"controller.order\")")
     d = doc
     for p in parts[:-1]:
         nxt = d.setdefault(p, {})
@@ -172,9 +229,75 @@ def apply_overrides(base: dict, overrides: dict, origin: str = "sweep") -> dict:
     return d
 
 
-def case_id(index: int, overrides: dict) -> str:
-    h = hashlib.sha1(json.dumps(overrides, sort_keys=True, default=str).encode()).hexdigest()[:8]
+@lru_cache(maxsize=None)
+def project_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("pneumo-cosim")
+    except Exception:  # noqa: BLE001 - running from a source tree without installation
+        import re
+
+        text = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text()
+        m = re.search(r'^version\s*=\s*"([^"]+)"', text, re.M)
+        return m.group(1) if m else "unknown"
+
+
+def _file_digest(path) -> str:
+    p = Path(path)
+    try:
+        st = p.stat()
+    except OSError:
+        return "missing"
+    return _digest_cached(str(p.resolve()), st.st_size, st.st_mtime_ns)
+
+
+@lru_cache(maxsize=256)
+def _digest_cached(path: str, size: int, mtime_ns: int) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+@lru_cache(maxsize=1)
+def _builtin_plant_digest() -> str:
+    """The built-in plant FMU is built from these sources: their content is its identity."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    files = sorted((root / "fmu" / "c").glob("*.[ch]")) + [root / "fmu" / "build.py", root / "models" / "parameters.py"]
+    for f in files:
+        if f.exists():
+            h.update(f.name.encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
+
+
+def case_identity(scenario_doc: dict, overrides: dict) -> dict:
+    """The full resolved configuration of a case: what its result depends on."""
+    doc = apply_overrides(scenario_doc, overrides)
+    plant = doc.get("plant") if isinstance(doc.get("plant"), dict) else {}
+    files = {}
+    if plant.get("kind") == "fmu" and isinstance(plant.get("fmu"), str):
+        files["plant.fmu"] = _file_digest(plant["fmu"])
+    elif plant.get("kind", "builtin") == "builtin":
+        files["builtin plant sources"] = _builtin_plant_digest()
+    for name, v in (plant.get("inputs") or {}).items() if isinstance(plant.get("inputs"), dict) else ():
+        if isinstance(v, dict) and isinstance(v.get("table"), str):
+            files[f"plant.inputs.{name}.table"] = _file_digest(v["table"])
+    return {"scenario": doc, "files": files, "version": project_version()}
+
+
+def case_id(index: int, overrides: dict, scenario_doc: dict | None = None) -> str:
+    """``<index>-<hash>``: the hash covers the case's full identity (:func:`case_identity`) when the
+    scenario is given, else the overrides only."""
+    ident = case_identity(scenario_doc, overrides) if scenario_doc is not None else overrides
+    h = hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:12]
     return f"{index:05d}-{h}"
+
+
+def case_ids(sweep: dict) -> list[str]:
+    return [case_id(i, ov, sweep["scenario"]) for i, ov in enumerate(sweep["cases"])]
 
 
 # ---------------------------------------------------------------------------------- one case
@@ -220,53 +343,153 @@ def run_case(scenario_doc: dict, overrides: dict, cid: str, out_dir: str, case_r
 
 
 # ---------------------------------------------------------------------------------- the sweep
+def _close_plants() -> int:
+    """Close the plants cached in this worker process (removes their extracted FMU folders)."""
+    n = 0
+    while _PLANTS:
+        _, (plant, _touched) = _PLANTS.popitem()
+        try:
+            plant.close()
+        except Exception:  # noqa: BLE001
+            pass
+        n += 1
+    return n
+
+
+def _read_case(f: Path) -> dict | None:
+    try:
+        return json.loads(f.read_text())
+    except (OSError, ValueError):
+        return None  # a damaged case file: the case runs again
+
+
+def _plan(out: Path, sweep: dict, retry_failed: bool) -> tuple[list, int, int]:
+    """Cases to run ``[(id, overrides)]``, cases already done, and stale case files moved aside."""
+    cdir = out / "cases"
+    ids = case_ids(sweep)
+    current = set(ids)
+    stale = 0
+    for f in sorted(cdir.glob("*.json")):
+        if f.stem not in current:
+            (cdir / "stale").mkdir(exist_ok=True)
+            os.replace(f, cdir / "stale" / f.name)  # another configuration's result: kept, not used
+            d = cdir / f.stem
+            if d.is_dir():
+                os.replace(d, cdir / "stale" / f.stem)
+            stale += 1
+    todo = []
+    for cid, ov in zip(ids, sweep["cases"]):
+        f = cdir / f"{cid}.json"
+        row = _read_case(f) if f.exists() else None
+        if row is None or (retry_failed and row.get("status") == "error"):
+            todo.append((cid, ov))
+    return todo, len(ids) - len(todo), stale
+
+
+def _start_local_cluster(workers: int, dashboard: str | None):
+    """A LocalCluster whose worker processes ignore SIGINT: Ctrl-C reaches this process only, which
+    stops the sweep cleanly instead of every worker printing a traceback."""
+    from dask.distributed import LocalCluster
+
+    try:
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread
+        old = None
+    import dask
+
+    try:
+        if dashboard is not None:
+            return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                dashboard_address=dashboard, silence_logs=logging.ERROR)
+        # dashboard_address=None still starts the scheduler's HTTP server on port 8787 (all
+        # interfaces); off means off: no dashboard, no HTTP routes, a loopback port of the OS's choice
+        with dask.config.set({"distributed.scheduler.http.routes": []}):
+            return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                dashboard_address=None, silence_logs=logging.ERROR,
+                                scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGINT, old)
+
+
 def run_sweep(sweep: dict, out_dir, workers: int | None = None, scheduler: str | None = None,
-              progress: bool = True) -> dict:
-    """Run every case not already finished in ``out_dir``; returns counts and the table paths."""
-    from dask.distributed import Client, LocalCluster, as_completed
+              progress: bool = True, retry_failed: bool = False, dashboard: str | None = None) -> dict:
+    """Run every case not already finished in ``out_dir``; returns counts and the table paths.
+
+    ``retry_failed``: also rerun the cases recorded with ``status = "error"``. ``dashboard``: the
+    address of the local cluster's Dask dashboard (``None``: no dashboard)."""
+    from dask.distributed import Client, as_completed
 
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise SweepError(f"--out '{out}' is a file; give a folder for the sweep")
+    if workers is not None and not (1 <= workers <= MAX_WORKERS):
+        raise SweepError(f"workers = {workers}: give 1 to {MAX_WORKERS} local worker processes")
     (out / "cases").mkdir(parents=True, exist_ok=True)
-    atomic_write_json(out / "sweep.json", {"scenario": sweep["scenario"], "cases": sweep["cases"]})
-    todo = []
-    for i, ov in enumerate(sweep["cases"]):
-        cid = case_id(i, ov)
-        if not (out / "cases" / f"{cid}.json").exists():
-            todo.append((cid, ov))
-    n_done_before = len(sweep["cases"]) - len(todo)
+    ids = case_ids(sweep)
+    atomic_write_json(out / "sweep.json", {"scenario": sweep["scenario"], "cases": sweep["cases"],
+                                           "case_ids": ids, "version": project_version()})
+    todo, n_done_before, stale = _plan(out, sweep, retry_failed)
     t0 = time.perf_counter()
     failed = 0
+    finished = 0
     if todo:
         cluster = None
         if scheduler:
             client = Client(scheduler)
         else:
-            cluster = LocalCluster(n_workers=workers or 1, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=40)
+            cluster = _start_local_cluster(min(workers or 1, len(todo)), dashboard)
             client = Client(cluster)
         bar = None
         if progress:
             from tqdm import tqdm
 
             bar = tqdm(total=len(todo), desc="cases", unit="case")
+        futs = []
+        interrupted = False
         try:
             futs = [client.submit(run_case, sweep["scenario"], ov, cid, str(out), sweep["case_results"],
                                   key=f"case-{cid}", pure=False) for cid, ov in todo]
             for fut in as_completed(futs):
                 row = fut.result()
+                finished += 1
                 failed += row.get("status") != "ok"
                 if bar is not None:
                     bar.set_postfix(failed=failed)
                     bar.update(1)
+        except KeyboardInterrupt:
+            interrupted = True
+            raise
         finally:
             if bar is not None:
                 bar.close()
-            client.close()
+            if interrupted:
+                # no pages of tracebacks from tasks and workers cut off on the way down
+                for name in ("distributed", "tornado", "asyncio"):
+                    logging.getLogger(name).setLevel(logging.CRITICAL)
+                try:
+                    client.cancel(futs)
+                except Exception:  # noqa: BLE001
+                    pass
+            try:
+                client.run(_close_plants)  # extracted FMU folders of the workers' cached plants
+            except Exception:  # noqa: BLE001 - a worker already gone has nothing left to close
+                pass
+            try:
+                client.close()
+            except Exception:  # noqa: BLE001
+                pass
             if cluster is not None:
-                cluster.close()
+                try:
+                    cluster.close()
+                except Exception:  # noqa: BLE001
+                    pass
+            if interrupted:
+                table = write_table(out, sweep)
+                raise SweepInterrupted(out, len(table), len(ids)) from None
     wall = time.perf_counter() - t0
     table = write_table(out, sweep)
-    return {"cases": len(sweep["cases"]), "ran": len(todo), "skipped": n_done_before,
+    return {"cases": len(sweep["cases"]), "ran": len(todo), "skipped": n_done_before, "stale": stale,
             "failed": int(table["status"].ne("ok").sum()) if len(table) else 0,
             "wall_s": wall, "csv": str(out / "sweep.csv"), "parquet": str(out / "sweep.parquet")}
 
@@ -278,10 +501,10 @@ def write_table(out: Path, sweep: dict):
     import pandas as pd
 
     rows = []
-    for i, ov in enumerate(sweep["cases"]):
-        f = out / "cases" / f"{case_id(i, ov)}.json"
-        if f.exists():
-            r = json.loads(f.read_text())
+    for cid in case_ids(sweep):
+        f = out / "cases" / f"{cid}.json"
+        r = _read_case(f) if f.exists() else None
+        if r is not None:
             r.pop("traceback", None)
             rows.append(r)
     df = pd.DataFrame(rows)
@@ -307,8 +530,18 @@ def plot_table(table_path, x: str, metric: str, out, y: str | None = None) -> No
     p = Path(table_path)
     if not p.exists():
         raise SweepError(f"sweep table '{p}' does not exist (run 'pneumo sweep' first)")
-    df = pd.read_parquet(p) if p.suffix == ".parquet" else pd.read_csv(p)
+    if not p.is_file():
+        raise SweepError(f"sweep table '{p}' is a folder; give its sweep.parquet or sweep.csv")
+    try:
+        df = pd.read_parquet(p) if p.suffix == ".parquet" else pd.read_csv(p)
+    except Exception as exc:  # noqa: BLE001 - pyarrow/pandas raise many types for a bad file
+        detail = ("not UTF-8 text" if isinstance(exc, UnicodeDecodeError)
+                  else " ".join(str(exc).split())[:200] or type(exc).__name__)
+        raise SweepError(f"sweep table '{p}' cannot be read ({detail}); give the sweep.parquet or sweep.csv "
+                         "written by 'pneumo sweep'") from None
     cols = list(df.columns)
+    if not cols or not len(df):
+        raise SweepError(f"sweep table '{p}' has no rows")
 
     def col(name):
         for c in (name, f"param:{name}"):
@@ -316,9 +549,23 @@ def plot_table(table_path, x: str, metric: str, out, y: str | None = None) -> No
                 return c
         raise SweepError(f"column '{name}' is not in {p.name}; available: {', '.join(cols)}")
 
+    def numeric(c, what):
+        v = pd.to_numeric(df[c], errors="coerce")
+        if v.notna().sum() == 0 or (df[c].notna() & v.isna()).any():
+            num = [k for k in cols if pd.api.types.is_numeric_dtype(df[k]) and not pd.api.types.is_bool_dtype(df[k])]
+            raise SweepError(f"{what} '{c}' is not a numeric column of {p.name}; numeric columns: "
+                             f"{', '.join(num) or 'none'}")
+        df[c] = v
+
     cx, cm = col(x), col(metric)
+    numeric(cm, "--metric")
+    if y is not None:
+        numeric(cx, "--x")
+        numeric(col(y), "--y")
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     ok = df[df["status"] == "ok"] if "status" in cols else df
+    if not len(ok):
+        raise SweepError(f"sweep table '{p}' has no case with status ok to plot")
     if y is None:
         d = ok.groupby(cx)[cm].mean().sort_index()
         ax.plot(d.index, d.values, "o-")

@@ -4,9 +4,11 @@ Everything here looks at files only; nothing loads a binary.
 """
 from __future__ import annotations
 
+import atexit
 import os
 import shutil
 import tempfile
+import threading
 import zipfile
 from pathlib import Path, PurePosixPath
 
@@ -137,13 +139,39 @@ def check_binary(path, names: list[str], major: int, ident: str) -> str:
     return lib
 
 
+_EXTRACTED: set[str] = set()
+_EXTRACTED_LOCK = threading.Lock()
+
+
 def extract(path) -> str:
-    """Extract the (checked) archive into a new temporary directory and return it."""
+    """Extract the (checked) archive into a new temporary directory and return it.
+
+    The directory is removed by :func:`remove_extracted` (``FmuPlant.close``) and, for whatever is
+    left (an exception, Ctrl-C, SIGTERM through the CLI), when the interpreter exits."""
     d = tempfile.mkdtemp(prefix="pneumo_fmu_")
+    with _EXTRACTED_LOCK:
+        _EXTRACTED.add(d)
     try:
         with zipfile.ZipFile(path) as zf:
             zf.extractall(d)
-    except (OSError, zipfile.BadZipFile) as exc:
-        shutil.rmtree(d, ignore_errors=True)
-        raise CorruptFmuError(f"cannot extract FMU '{path}': {exc}") from None
+    except BaseException as exc:
+        remove_extracted(d)
+        if isinstance(exc, (OSError, zipfile.BadZipFile)):
+            raise CorruptFmuError(f"cannot extract FMU '{path}': {exc}") from None
+        raise
     return d
+
+
+def remove_extracted(d) -> None:
+    """Delete an extracted FMU directory (idempotent)."""
+    if not d:
+        return
+    shutil.rmtree(d, ignore_errors=True)
+    with _EXTRACTED_LOCK:
+        _EXTRACTED.discard(str(d))
+
+
+@atexit.register
+def _remove_all_extracted() -> None:
+    for d in list(_EXTRACTED):
+        remove_extracted(d)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from ctypes import POINTER, c_double, c_int, c_size_t, c_uint, c_void_p
 
-from .fmulog import fmi2_callbacks
+from .fmulog import fmi2_callbacks, release_fmi2_callbacks
 
 MAJOR = 2
 
@@ -23,8 +23,9 @@ class Fmi2:
         self.log = log
         self.fmu = cls(guid=md.guid, unzipDirectory=unzip_dir, modelIdentifier=ident, instanceName=instance_name)
         self.dll = self.fmu.dll
-        self._callbacks = fmi2_callbacks(log)
+        self._callbacks, self._log_key = fmi2_callbacks(log)
         self.inst = None
+        self._loaded = True
 
     def name(self, what: str) -> str:
         return "fmi2" + what
@@ -54,10 +55,21 @@ class Fmi2:
         self.fmu.terminate()
 
     def free(self):
-        self.fmu.freeInstance()
+        # fmi2FreeInstance only: FMPy's freeInstance() also unloads the library, and unload() would
+        # then dlclose it a second time (undefined behaviour: it can close another library)
+        try:
+            self.fmu.fmi2FreeInstance(self.fmu.component)
+        finally:
+            self.inst = None
+            self.fmu.component = None
+            release_fmi2_callbacks(self._log_key)
 
     def unload(self):
-        self.fmu.freeLibrary()
+        """Unload the binary, once (after :meth:`free`; the callbacks structure is kept until now)."""
+        if self._loaded:
+            self._loaded = False
+            release_fmi2_callbacks(self._log_key)
+            self.fmu.freeLibrary()
 
     def event_iteration(self):
         """Event mode after initialisation of an ME FMU -> continuous-time mode (no integrator)."""

@@ -28,13 +28,17 @@ class Fmi3:
                        instanceName=instance_name)
         self.dll = self.fmu.dll
         self.inst = None
+        self._loaded = True
 
     def name(self, what: str) -> str:
         return "fmi3" + what
 
     # -- life cycle ----------------------------------------------------------------------------
     def instantiate(self, logging_on: bool = False) -> None:
-        self.fmu.instantiate(loggingOn=logging_on, logMessage=fmi3_logger(self.log, self.instance_name))
+        # FMPy keeps the ctypes callback on the FMU object (self.fmu.logMessage), which this object
+        # keeps until after unload(); the Python function is kept here as well
+        self._logger = fmi3_logger(self.log, self.instance_name)
+        self.fmu.instantiate(loggingOn=logging_on, logMessage=self._logger)
         self.inst = c_void_p(self.fmu.component)
 
     def configure(self, structural) -> None:
@@ -60,10 +64,18 @@ class Fmi3:
         self.fmu.terminate()
 
     def free(self):
-        self.fmu.freeInstance()
+        # fmi3FreeInstance only: FMPy's freeInstance() also unloads the library (see Fmi2.free)
+        try:
+            self.fmu.fmi3FreeInstance(self.fmu.component)
+        finally:
+            self.inst = None
+            self.fmu.component = None
 
     def unload(self):
-        self.fmu.freeLibrary()
+        """Unload the binary, once."""
+        if self._loaded:
+            self._loaded = False
+            self.fmu.freeLibrary()
 
     def event_iteration(self):
         while True:

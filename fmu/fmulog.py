@@ -68,27 +68,68 @@ def _text(b) -> str:
     return str(b)
 
 
+# FMI 2 logger lifetime
+# ---------------------
+# FMPy's variadic proxy (fmpy/logging) keeps the Python logger in ONE static C variable, replaced by
+# every addLoggerProxy call: with a logger per instance, the static pointed at the logger of the last
+# instance created, and once that instance's callbacks were garbage-collected every FMU that logged
+# (another instance, or this one failing mid-run) called freed memory: SIGSEGV, typically during a
+# later garbage collection. So there is one logger thunk for the whole process, never freed, and it
+# dispatches on the componentEnvironment pointer, a key of :data:`_LOGS`.
+_LOGS: dict[int, FmuLog] = {}
+_NEXT_KEY = [1]
+_THUNKS: dict = {}  # the process-wide ctypes callbacks (kept for the life of the process)
+
+
+def _dispatch(component, instance, status, category, message):
+    try:
+        log = _LOGS.get(int(component or 0))
+        if log is not None:
+            log.add(_text(instance), int(status), _text(category), _text(message))
+    except Exception:  # noqa: BLE001 - an exception must never cross into the FMU's C code
+        pass
+
+
+def _thunks():
+    if not _THUNKS:
+        from fmpy.fmi2 import (calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackLoggerTYPE, free)
+
+        _THUNKS["logger"] = fmi2CallbackLoggerTYPE(_dispatch)
+        _THUNKS["allocate"] = fmi2CallbackAllocateMemoryTYPE(calloc)
+        _THUNKS["free"] = fmi2CallbackFreeMemoryTYPE(free)
+    return _THUNKS
+
+
 def fmi2_callbacks(log: FmuLog):
-    """fmi2CallbackFunctions whose logger feeds ``log`` (variadic arguments formatted by FMPy's proxy)."""
-    from ctypes import byref
+    """``(fmi2CallbackFunctions, key)``: callbacks whose logger feeds ``log`` (variadic arguments
+    formatted by FMPy's proxy). Keep the structure until after fmi2FreeInstance (FMUs keep a
+    pointer to it) and call :func:`release_fmi2_callbacks` with ``key`` then."""
+    from ctypes import byref, c_void_p
 
-    from fmpy.fmi2 import (calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+    from fmpy.fmi2 import fmi2CallbackFunctions
 
-    def logger(component, instance, status, category, message):
-        log.add(_text(instance), int(status), _text(category), _text(message))
-
+    t = _thunks()
+    key = _NEXT_KEY[0]
+    _NEXT_KEY[0] += 1
+    _LOGS[key] = log
     cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(logger)
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    cb.logger = t["logger"]
+    cb.allocateMemory = t["allocate"]
+    cb.freeMemory = t["free"]
+    cb.componentEnvironment = c_void_p(key)
     try:
         from fmpy.logging import addLoggerProxy
 
-        addLoggerProxy(byref(cb))
+        addLoggerProxy(byref(cb))  # the proxy's static now holds the process-wide thunk
     except Exception:  # noqa: BLE001 - without the proxy the format string itself is logged
         pass
-    return cb
+    return cb, key
+
+
+def release_fmi2_callbacks(key: int) -> None:
+    """The instance of ``key`` is freed: its later messages (none should come) are dropped."""
+    _LOGS.pop(key, None)
 
 
 def fmi3_logger(log: FmuLog, instance: str):

@@ -26,7 +26,7 @@ import os
 import shutil
 from pathlib import Path
 
-from .archive import check_archive, check_binary, extract, offered, read_description, select_interface
+from .archive import check_archive, check_binary, extract, offered, read_description, remove_extracted, select_interface
 from .bound import BoundIO, status_text
 from .errors import FmuCallError, FmuUsageError, NoBinaryError
 from .fmulog import FmuLog
@@ -154,11 +154,15 @@ class FmuPlant:
         """Free the instance and the saved states, unload the binary and delete the extracted files."""
         if getattr(self, "_closed", True):
             if getattr(self, "_dir", None):
-                shutil.rmtree(self._dir, ignore_errors=True)
+                remove_extracted(self._dir)
                 self._dir = None
             return
         self._closed = True
         calls = self._calls
+        # Order: saved states, terminate, free the instance, the ME integrator (it holds the
+        # instance and the library), then unload the library exactly once, and only after the
+        # instance is freed (a failed free keeps it loaded: an instance may still call into it).
+        freed = not self._instantiated
         try:
             if calls is not None and self._instantiated:
                 for s in self._states:
@@ -169,20 +173,26 @@ class FmuPlant:
                 except Exception:
                     pass
                 calls.free()
+                freed = True
+        except Exception:
+            pass
+        try:
             if self._me is not None:
                 self._me.close()
-            if calls is not None:
+            if calls is not None and freed:
                 calls.unload()
         except Exception:
             pass
         finally:
-            self._calls = None
             self._me = None
             self._native_step = None
+            self._raw_dostep = None
             self._instantiated = False
             self.log.close()
+            if freed:
+                self._calls = None
             if self._dir:
-                shutil.rmtree(self._dir, ignore_errors=True)
+                remove_extracted(self._dir)  # the mapped library stays usable after unlinking
                 self._dir = None
 
     # -- metadata -----------------------------------------------------------------------------

@@ -1,6 +1,8 @@
 """Atomic file output: write to a temporary file in the target folder, then ``os.replace``.
 
 A reader never sees a half-written file, and an interrupted run leaves the previous version intact.
+Files get the permissions of a file opened normally (``0666`` less the user's umask), not the
+``0600`` of :func:`tempfile.mkstemp`. Errors name the real target, never the hidden temporary file.
 """
 from __future__ import annotations
 
@@ -8,20 +10,55 @@ import io
 import json
 import os
 import tempfile
+import threading
 from pathlib import Path
+
+_UMASK_LOCK = threading.Lock()
+
+
+def _umask() -> int:
+    """The process umask (read without changing it for longer than one call)."""
+    with _UMASK_LOCK:
+        mask = os.umask(0o022)
+        os.umask(mask)
+    return mask
+
+
+def _describe(path: Path, exc: OSError) -> str:
+    if path.is_dir():
+        return f"cannot write '{path}': it is a folder; give a file name"
+    reason = exc.strerror or type(exc).__name__
+    return f"cannot write '{path}': {reason}"
 
 
 def atomic_write_bytes(path, data: bytes) -> Path:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    if not str(path) or path.name in ("", ".", ".."):
+        raise OSError(f"cannot write '{path}': give a file name")
+    if path.is_dir():
+        raise IsADirectoryError(f"cannot write '{path}': it is a folder; give a file name")
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise type(exc)(f"cannot create the folder '{path.parent}' for '{path.name}': "
+                        f"{exc.strerror or exc}") from None
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise type(exc)(_describe(path, exc)) from None
+    try:
+        try:
+            os.fchmod(fd, 0o666 & ~_umask())
+        except OSError:
+            pass
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise type(exc)(_describe(path, exc)) from None
         raise
     return path
 
@@ -32,6 +69,18 @@ def atomic_write_text(path, text: str) -> Path:
 
 def atomic_write_json(path, obj) -> Path:
     return atomic_write_text(path, json.dumps(obj, indent=2, allow_nan=True) + "\n")
+
+
+def check_new_file(path, force: bool, flag: str = "--out") -> Path:
+    """Refuse to overwrite an existing file without ``--force`` (and to write onto a folder)."""
+    p = Path(path)
+    if not str(path).strip():
+        raise ValueError(f"{flag} '': give a file name")
+    if p.is_dir():
+        raise ValueError(f"{flag} '{p}' is a folder; give a file name")
+    if p.exists() and not force:
+        raise ValueError(f"{flag} '{p}' exists; pass --force to overwrite it or choose another name")
+    return p
 
 
 def save_figure(fig, path, dpi: int = 120) -> Path:

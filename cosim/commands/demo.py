@@ -24,6 +24,8 @@ def run(args) -> int:
     from models.parameters import ParameterSet
 
     out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out '{out}' is a file; give a folder for the results")
     out.mkdir(parents=True, exist_ok=True)
     rc = run_builtin_scenarios(out, quick=args.quick)
     step = 250 if args.quick else 50

@@ -30,10 +30,18 @@ def register(subparsers) -> None:
     p.add_argument("--model-name", default="PneumaticArm", metavar="NAME",
                    help="name of the Modelica model (default PneumaticArm)")
     p.add_argument("--out", required=True, metavar="FILE.mo", help="output file")
+    p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    import os
+
+    from models.atomic import check_new_file
+
+    check_new_file(args.out, args.force)
+    if args.params and os.path.exists(args.out) and os.path.samefile(args.params, args.out):
+        raise ValueError(f"--out '{args.out}' is the --params input file; write to another file")
     params = ParameterSet.load(args.params) if args.params else ParameterSet.paper()
     options = {}
     if args.thermo is not None:

@@ -30,14 +30,31 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+#: most angles of one --sweep (each is a trim and a linearisation)
+MAX_POINTS = 2000
+
+
+def angle_range(a: float, b: float, c: float, what: str, limit: int = MAX_POINTS) -> np.ndarray:
+    """``a, a + c, ... <= b`` (counts), refused unless finite, ordered and at most ``limit`` points."""
+    import math
+
+    if not all(math.isfinite(x) for x in (a, b, c)):
+        raise ValueError(f"{what}: FROM, TO and STEP must be finite numbers (counts)")
+    if c <= 0 or b < a:
+        raise ValueError(f"{what}: need FROM <= TO and STEP > 0 (counts)")
+    n = math.floor((b - a) / c + 0.5) + 1
+    if n > limit:
+        raise ValueError(f"{what}: {n:.3g} angles; the limit is {limit}: use a larger STEP "
+                         f"(>= {(b - a) / (limit - 1):.3g} counts) or a shorter range")
+    return np.arange(a, b + 0.5 * c, c)
+
+
 def _parse_range(text: str) -> np.ndarray:
     try:
         a, b, c = (float(x) for x in text.split(":"))
     except ValueError:
         raise ValueError(f"--sweep {text!r}: expected FROM:TO:STEP in counts, e.g. 100:1100:50") from None
-    if c <= 0 or b < a:
-        raise ValueError(f"--sweep {text!r}: need FROM <= TO and STEP > 0")
-    return np.arange(a, b + 0.5 * c, c)
+    return angle_range(a, b, c, f"--sweep {text!r}")
 
 
 def _run_plant(args) -> int:
@@ -47,8 +64,8 @@ def _run_plant(args) -> int:
         if val is not None:
             raise ValueError(f"{flag} does not apply with --plant (the plant file gives parameters and start values)")
     for flag, val in (("--rate", args.rate), ("--kp", args.kp), ("--dp-gain", args.dp_gain)):
-        if val is not None and not (val > 0):
-            raise ValueError(f"{flag} must be > 0")
+        if val is not None and not (0 < val < float("inf")):
+            raise ValueError(f"{flag} must be a finite number > 0")
     pf = load_plant_file(args.plant)
     rep = linearise_plant(pf, trim=args.trim, kp=args.kp, dp_gain=args.dp_gain,
                           Ts=1.0 / args.rate if args.rate else None, method=args.method)
@@ -91,6 +108,8 @@ def run(args) -> int:
         return 0
     if args.beta is None:
         raise ValueError("give --beta COUNTS (e.g. --beta 600) or --sweep FROM:TO:STEP")
+    if not np.isfinite(args.beta):
+        raise ValueError(f"--beta {args.beta}: give a finite angle in counts (e.g. --beta 600)")
     if args.plot:
         raise ValueError("--plot needs --sweep FROM:TO:STEP")
     rep = operating_point_report(args.beta, params)

@@ -6,12 +6,18 @@ def register(sub) -> None:
     p = sub.add_parser("params", help="list the plant parameters, or write them as a TOML file to edit")
     p.add_argument("--params", metavar="FILE", help="start from this TOML file instead of the defaults")
     p.add_argument("--out", metavar="FILE.toml", help="write all values (and options) to this file")
+    p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    from models.atomic import check_new_file
     from models.parameters import PAPER_PARAMETERS, ParameterSet
 
+    if args.out is not None:
+        check_new_file(args.out, args.force)
+        if args.params and _same_file(args.params, args.out):
+            raise ValueError(f"--out '{args.out}' is the --params input file; write to another file")
     ps = ParameterSet.load(args.params) if args.params else ParameterSet.paper()
     if args.out:
         ps.save(args.out)
@@ -21,3 +27,12 @@ def run(args) -> int:
         print(f"{p.name:18s} {ps[p.name]:>12.6g} {p.unit:10s} {p.description} [{p.source}]")
     print(f"options: {ps.options}")
     return 0
+
+
+def _same_file(a, b) -> bool:
+    import os
+
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False

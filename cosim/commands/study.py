@@ -2,6 +2,10 @@
 from __future__ import annotations
 
 
+#: most angles of one study
+MAX_ANGLES = 500
+
+
 def register(sub) -> None:
     p = sub.add_parser("study", help="studies along the stroke (linearise)")
     ss = p.add_subparsers(dest="study", metavar="STUDY")
@@ -33,8 +37,8 @@ def _run_fmu(args) -> int:
     if not args.vary:
         raise ValueError("--plant FILE.toml needs --vary NAME FROM:TO:STEP (a start value or parameter of the FMU)")
     for flag, val in (("--rate", args.rate), ("--kp", args.kp), ("--dp-gain", args.dp_gain)):
-        if val is not None and not (val > 0):
-            raise ValueError(f"{flag} must be > 0")
+        if val is not None and not (0 < val < float("inf")):
+            raise ValueError(f"{flag} must be a finite number > 0")
     name, rng = args.vary
     values = parse_values(rng)
     pf = load_plant_file(args.plant)
@@ -66,12 +70,13 @@ def run(args) -> int:
     from cosim.study import run_study
     from models.parameters import ParameterSet
 
-    if args.step <= 0 or args.stop < args.start:
-        raise ValueError("need --from <= --to and --step > 0 (counts)")
+    from cosim.commands.linearize import angle_range
+
     if not (0 < args.threshold < 1):
         raise ValueError("--threshold must lie in (0, 1)")
+    # every angle is a trim, a linearisation and (unless --no-lattice) a co-simulated run
+    betas = angle_range(args.start, args.stop, args.step, "--from/--to/--step", limit=MAX_ANGLES)
     params = ParameterSet.load(args.params) if args.params else ParameterSet.paper()
-    betas = np.arange(args.start, args.stop + 0.5 * args.step, args.step)
     s = run_study(betas, args.out, params, threshold=args.threshold, lattice=not args.no_lattice,
                   plant=args.plant, progress=True)
     print(f"{'beta':>6} {'tau [ms]':>9} {'eq.10 [ms]':>10} {'order':>6}")

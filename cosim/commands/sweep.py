@@ -10,6 +10,10 @@ def register(sub) -> None:
     p.add_argument("--workers", type=int, default=None, help="local worker processes (default: 1 per core)")
     p.add_argument("--scheduler", default=None, help="address of a Dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--retry-failed", action="store_true",
+                   help="also rerun the cases recorded as failed (status error) in --out")
+    p.add_argument("--dashboard", metavar="ADDR", default=None,
+                   help="serve the local cluster's Dask dashboard at ADDR, e.g. :8787 (default: off)")
     p.set_defaults(func=run)
     q = sub.add_parser("sweep-plot", help="plot a metric of a sweep table against one or two parameters")
     q.add_argument("table", help="sweep.parquet or sweep.csv")
@@ -23,17 +27,21 @@ def register(sub) -> None:
 def run(args) -> int:
     import os
 
-    from cosim.sweep import load_sweep, run_sweep
+    from cosim.sweep import MAX_WORKERS, load_sweep, run_sweep
 
-    if args.workers is not None and args.workers < 1:
-        raise ValueError("--workers must be >= 1")
+    if args.workers is not None and not (1 <= args.workers <= MAX_WORKERS):
+        raise ValueError(f"--workers {args.workers}: give 1 to {MAX_WORKERS} local worker processes")
     if args.workers and args.scheduler:
         raise ValueError("give either --workers (local processes) or --scheduler (a Dask cluster), not both")
+    if args.dashboard is not None and args.scheduler:
+        raise ValueError("--dashboard is for the local cluster; a --scheduler serves its own dashboard")
     sweep = load_sweep(args.sweep)
-    res = run_sweep(sweep, args.out, workers=args.workers or os.cpu_count() or 1, scheduler=args.scheduler,
-                    progress=not args.no_progress)
+    res = run_sweep(sweep, args.out, workers=args.workers or min(os.cpu_count() or 1, MAX_WORKERS),
+                    scheduler=args.scheduler, progress=not args.no_progress, retry_failed=args.retry_failed,
+                    dashboard=args.dashboard)
+    stale = f"; {res['stale']} case files of an earlier configuration moved to cases/stale" if res["stale"] else ""
     print(f"{res['cases']} cases: ran {res['ran']}, skipped {res['skipped']} already done, "
-          f"{res['failed']} failed; {res['wall_s']:.1f} s")
+          f"{res['failed']} failed; {res['wall_s']:.1f} s{stale}")
     print(f"table: {res['csv']} and {res['parquet']}")
     return 0 if res["failed"] == 0 else 1
 

@@ -1,0 +1,450 @@
+"""Reliability under careless and hostile use (issue 14): one test per class of failure.
+
+Mislabelled sweep results on resume, unbounded inputs, tracebacks, silent acceptance, data loss,
+messages, crashes (FMU lifetime, temporary folders) and exit codes.
+"""
+import json
+import os
+import signal
+import stat
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from cosim.cli import main
+from cosim.scenario import ScenarioError, scenario_from_dict
+from cosim.sweep import SweepError, parse_sweep, run_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+PNEUMO = Path(sys.executable).with_name("pneumo")
+QUICK = {"duration": 0.2, "controller": {"kind": "lead"}, "outputs": {"plots": False}}
+
+
+def _toml(path: Path, text: str) -> Path:
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def _one_line_error(err: str) -> str:
+    lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("warning:")]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+# ------------------------------------------------------------------ mislabelled results on resume
+def test_sweep_case_identity_is_the_full_configuration(tmp_path):
+    base = {"duration": 0.3, "outputs.plots": False, "controller.kind": "lead"}
+    sw = parse_sweep({"scenario": "paper-fig7", "base": dict(base), "grid": {"reference.nominal": [500.0]}})
+    out = tmp_path / "sw"
+    r1 = run_sweep(sw, out, workers=1, progress=False)
+    assert r1["ran"] == 1
+    assert run_sweep(sw, out, workers=1, progress=False)["skipped"] == 1  # same configuration: resumed
+    # the same grid with another [base]: the old row must not be reported for the new settings
+    sw2 = parse_sweep({"scenario": "paper-fig7", "base": dict(base, duration=0.4),
+                       "grid": {"reference.nominal": [500.0]}})
+    r2 = run_sweep(sw2, out, workers=1, progress=False)
+    assert r2["ran"] == 1 and r2["skipped"] == 0 and r2["stale"] == 1
+    df = pd.read_parquet(out / "sweep.parquet")
+    assert len(df) == 1
+    row = json.loads(next((out / "cases").glob("*.json")).read_text())
+    assert row["case"] == df["case"][0]
+    assert list((out / "cases" / "stale").glob("*.json"))  # the earlier result is kept aside
+    doc = json.loads((out / "sweep.json").read_text())
+    assert doc["scenario"]["duration"] == 0.4 and doc["case_ids"] == list(df["case"])
+
+
+def test_retry_failed_reruns_only_failed_cases(tmp_path):
+    sw = parse_sweep({"scenario": "paper-fig7", "base": {"duration": 0.2, "outputs.plots": False,
+                                                         "controller.kind": "lead"},
+                      "grid": {"reference.nominal": [500.0]}})
+    out = tmp_path / "sw"
+    run_sweep(sw, out, workers=1, progress=False)
+    f = next((out / "cases").glob("*.json"))
+    row = json.loads(f.read_text())
+    row.update(status="error", message="RuntimeError: simulated failure")
+    f.write_text(json.dumps(row))
+    assert run_sweep(sw, out, workers=1, progress=False)["ran"] == 0
+    res = run_sweep(sw, out, workers=1, progress=False, retry_failed=True)
+    assert res["ran"] == 1 and res["failed"] == 0
+    assert json.loads(f.read_text())["status"] == "ok"
+
+
+# ------------------------------------------------------------------ unbounded inputs
+@pytest.mark.parametrize("doc, fragment", [
+    ({"duration": float("inf")}, "duration: must be a finite number"),
+    ({"duration": 1e9}, "less than or equal to 100000"),
+    ({"duration": 1e5, "rates": {"control_hz": 1000}}, "the limit is 5000000"),
+    ({"rates": {"fine_ratio": 10**9}}, "rates.fine_ratio"),
+    ({"duration": 2e4, "rates": {"fine_ratio": 10000}}, "plant steps; the limit"),
+    ({"plant": {"parameters": {"kp": float("nan")}}}, "finite"),
+])
+def test_sizes_are_bounded_with_the_limit_in_the_message(doc, fragment):
+    with pytest.raises(ScenarioError) as exc:
+        scenario_from_dict(doc)
+    assert fragment in str(exc.value) and "\n" not in str(exc.value)
+
+
+@pytest.mark.parametrize("doc, fragment", [
+    ({"scenario": "paper-fig7", "random": {"n": 10**6, "params": {"seed": {"choices": [1, 2]}}}},
+     "the limit is 10000"),
+    ({"scenario": "paper-fig7", "grid": {"seed": list(range(200)), "reference.nominal": list(range(100))}},
+     "20000 cases"),
+    ({"scenario": "paper-fig7", "random": {"n": 2, "params": {"duration": {"low": 1.0, "high": float("inf")}}}},
+     "finite numbers"),
+    ({"scenario": "paper-fig7", "random": {"n": 2, "seed": -1, "params": {"seed": {"choices": [1]}}}},
+     "random.seed"),
+    ({"scenario": "paper-fig7", "base": {"duration": float("inf")}}, "duration"),
+])
+def test_sweep_sizes_are_bounded(doc, fragment):
+    t0 = time.perf_counter()
+    with pytest.raises(SweepError) as exc:
+        parse_sweep(doc)
+    assert fragment in str(exc.value)
+    assert time.perf_counter() - t0 < 5
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["linearize", "--sweep", "0:1e15:1"], "the limit is"),
+    (["linearize", "--sweep", "nan:1:1"], "finite"),
+    (["linearize", "--beta", "nan"], "finite"),
+    (["study", "linearise", "--to", "1e15", "--out", "{tmp}/st"], "the limit is"),
+    (["study", "linearise", "--step", "inf", "--out", "{tmp}/st"], "finite"),
+    (["sweep", "{tmp}/none.toml", "--out", "{tmp}/o", "--workers", "100000"], "--workers"),
+])
+def test_cli_ranges_are_bounded(argv, fragment, tmp_path, capsys):
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    assert main(argv) == 2
+    assert fragment in _one_line_error(capsys.readouterr().err)
+
+
+def _wait_for(path: Path, timeout: float) -> None:
+    t0 = time.time()
+    while not path.exists() and time.time() - t0 < timeout:
+        time.sleep(0.1)
+
+
+def test_ctrl_c_ends_a_huge_fine_ratio_run_within_a_second_with_partial_results(tmp_path):
+    sc = _toml(tmp_path / "long.toml", """
+        name = "long"
+        duration = 2000.0
+        [rates]
+        fine_ratio = 10000
+        [controller]
+        kind = "lead"
+        [outputs]
+        plots = false
+    """)
+    out = tmp_path / "out"
+    p = subprocess.Popen([str(PNEUMO), "run", str(sc), "--out", str(out), "--no-progress"], cwd=tmp_path,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # the run has started once its hidden work folder holds the FMU log
+    t0 = time.time()
+    while time.time() - t0 < 60 and not list(tmp_path.glob(".out.partial-*/fmu.log")):
+        time.sleep(0.1)
+    time.sleep(1.5)
+    t_sig = time.time()
+    p.send_signal(signal.SIGINT)
+    try:
+        _, err = p.communicate(timeout=30)
+    finally:
+        p.kill()
+    assert p.returncode == 130, err
+    assert time.time() - t_sig < 5  # the fine loop returned to Python (writing the results included)
+    assert "interrupted" in _one_line_error(err)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    assert len((out / "results.csv").read_text().splitlines()) > 2
+
+
+# ------------------------------------------------------------------ tracebacks
+def test_unexpected_error_gives_one_line_and_a_log_file(tmp_path, monkeypatch, capsys):
+    import cosim.commands.scenarios as cmd
+
+    monkeypatch.setenv("PNEUMO_CACHE", str(tmp_path / "cache"))
+
+    def boom(args):
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(cmd, "run", boom)
+    import cosim.cli
+
+    parser_build = cosim.cli.build_parser
+
+    def patched():
+        p = parser_build()
+        p._subparsers._group_actions[0].choices["scenarios"].set_defaults(func=boom)
+        return p
+
+    monkeypatch.setattr(cosim.cli, "build_parser", patched)
+    assert main(["scenarios"]) == 1
+    line = _one_line_error(capsys.readouterr().err)
+    assert "RuntimeError: a bug" in line
+    log = Path(line.split("traceback in ")[1].split(";")[0])
+    assert "Traceback" in log.read_text() and "a bug" in log.read_text()
+
+
+@pytest.mark.parametrize("argv_metric", ["message", "status"])
+def test_sweep_plot_of_a_non_numeric_metric_is_an_error(tmp_path, capsys, argv_metric):
+    pd.DataFrame({"case": ["a", "b"], "param:x": [1.0, 2.0], "status": ["ok", "ok"],
+                  "message": ["", "x"]}).to_csv(tmp_path / "t.csv", index=False)
+    rc = main(["sweep-plot", str(tmp_path / "t.csv"), "--x", "x", "--metric", argv_metric,
+               "--out", str(tmp_path / "p.png")])
+    assert rc == 2
+    assert "not a numeric column" in _one_line_error(capsys.readouterr().err)
+
+
+# ------------------------------------------------------------------ silent acceptance
+@pytest.mark.parametrize("text, fragment", [
+    ("", "is empty"),
+    ('duration = 0.2\n[plant.mapping]\np_a = "pa_typo"\n', "plant.mapping.p_a = 'pa_typo'"),
+    ("duration = 0.2\n[plant]\nstroke_counts = [1000, 100]\n", "stroke_counts"),
+    ("duration = 0.2\n[limits]\np_max = -5\n", "limits.p_max"),
+    ("duration = 0.2\n[limits]\np_min = 5e5\np_max = 4e5\n", "p_max = 400000 Pa must be above"),
+])
+def test_contradictions_and_typos_are_errors(tmp_path, capsys, text, fragment):
+    f = tmp_path / "s.toml"
+    f.write_text(text)
+    assert main(["run", str(f), "--out", str(tmp_path / "o"), "--no-progress"]) == 2
+    assert fragment in _one_line_error(capsys.readouterr().err)
+    assert not (tmp_path / "o").exists()
+
+
+def test_empty_out_is_refused(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    for argv in (["run", "paper-fig7", "--out", ""], ["params", "--out", ""], ["export-modelica", "--out", ""]):
+        assert main(argv) == 2
+        assert "--out ''" in _one_line_error(capsys.readouterr().err)
+    assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------------------------ data loss
+@pytest.mark.parametrize("argv", [["params"], ["export-modelica"]])
+def test_existing_files_are_overwritten_only_with_force(tmp_path, capsys, argv):
+    f = tmp_path / ("p.toml" if argv == ["params"] else "m.mo")
+    f.write_text("keep me\n")
+    assert main(argv + ["--out", str(f)]) == 2
+    assert "--force" in _one_line_error(capsys.readouterr().err)
+    assert f.read_text() == "keep me\n"
+    assert main(argv + ["--out", str(f), "--force"]) == 0
+    assert f.read_text() != "keep me\n"
+
+
+def test_files_get_the_users_umask(tmp_path):
+    from models.atomic import atomic_write_text
+
+    old = os.umask(0o022)
+    try:
+        p = atomic_write_text(tmp_path / "a.txt", "x")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(p.stat().st_mode) == 0o644
+
+
+def test_run_folder_is_replaced_as_a_whole_and_kept_on_a_failed_setup(tmp_path, capsys):
+    out = tmp_path / "o"
+    doc = dict(QUICK, name="a")
+    from cosim.runner import run_to_dir
+
+    run_to_dir(scenario_from_dict(dict(doc, outputs={"plots": True})), out)
+    assert (out / "tracking.png").exists()
+    run_to_dir(scenario_from_dict(doc), out)  # no plots this time: none of the old ones may remain
+    assert not list(out.glob("*.png")) and (out / "results.csv").exists()
+    before = (out / "results.csv").read_bytes()
+    bad = dict(doc, plant={"mapping": {"beta": "nope"}})
+    with pytest.raises(ValueError, match="plant.mapping.beta"):
+        run_to_dir(scenario_from_dict(bad), out)
+    assert (out / "results.csv").read_bytes() == before
+    assert not list(tmp_path.glob(".o.*"))  # no hidden work folders left
+    # a folder of other data is never replaced
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="not run results"):
+        run_to_dir(scenario_from_dict(doc), tmp_path / "data")
+    assert (tmp_path / "data" / "notes.txt").read_text() == "mine"
+
+
+# ------------------------------------------------------------------ messages
+def test_non_utf8_and_folder_targets_name_the_real_file(tmp_path, capsys):
+    f = tmp_path / "latin.toml"
+    f.write_bytes(b"name = \"\xe9t\xe9\"\n")
+    assert main(["run", str(f), "--out", str(tmp_path / "o")]) == 2
+    line = _one_line_error(capsys.readouterr().err)
+    assert str(f) in line and "UTF-8" in line
+    assert main(["params", "--params", str(f)]) == 2
+    assert str(f) in _one_line_error(capsys.readouterr().err)
+    assert main(["params", "--out", str(tmp_path), "--force"]) == 2
+    line = _one_line_error(capsys.readouterr().err)
+    assert ".tmp" not in line and str(tmp_path) in line
+
+
+def test_pydantic_errors_are_one_line(tmp_path, capsys):
+    f = _toml(tmp_path / "s.toml", 'durtion = 1\nduration = "a"\n[outputs]\ndecimation = 0\n')
+    assert main(["run", str(f), "--out", str(tmp_path / "o")]) == 2
+    line = _one_line_error(capsys.readouterr().err)
+    assert "durtion" in line and "duration" in line and "outputs.decimation" in line
+
+
+# ------------------------------------------------------------------ crashes
+CRASH_SCRIPT = r"""
+import gc, json, os, sys, tempfile
+from pathlib import Path
+from cosim.runner import run_to_dir
+from cosim.scenario import scenario_from_dict
+from fmu.loader import FmuPlant
+
+fmu, out, n = sys.argv[1], Path(sys.argv[2]), int(sys.argv[3])
+doc = {"name": "failing", "duration": 1.0,
+       "plant": {"kind": "fmu", "fmu": fmu, "parameters": {"J": 1.0, "fail_time": 0.05},
+                 "mapping": {"input": "u", "input_kind": "command", "dp": "", "p_a": "", "p_b": ""}},
+       "reference": {"nominal": 0.0},
+       "controller": {"kind": "lead", "lead": {"K": 0.01, "z0": 0.9, "p0": 0.5}},
+       "rates": {"fine_ratio": 2}, "outputs": {"plots": False}}
+other = FmuPlant.open(fmu)   # an instance that stays alive while others come and go
+other.setup()
+for i in range(n):
+    s = run_to_dir(scenario_from_dict(doc), out / f"r{i}")
+    assert s["status"] == "fault", s
+    gc.collect()
+    if i == n // 2:
+        import matplotlib.pyplot  # noqa: F401 - the import that used to crash during collection
+io = other.bind(["u"], ["beta"])
+for k in range(200):
+    try:
+        io.step(0.01, 0.0)   # fails at fail_time: the FMU logs through the process-wide logger
+    except Exception:
+        break
+other.close()
+gc.collect()
+print("done", len(list(Path(tempfile.gettempdir()).glob("pneumo_fmu_*"))))
+"""
+
+
+@pytest.fixture(scope="module")
+def failing_fmu(tmp_path_factory):
+    from pythonfmu_build import RESOURCES, build_pythonfmu
+
+    return build_pythonfmu(RESOURCES / "failing_plant.py", tmp_path_factory.mktemp("failing"))
+
+
+def test_fmi2_log_messages_reach_their_instance_after_another_is_freed(fmu_cs2):
+    """FMPy's logger proxy has one static logger: with a logger per instance it pointed at the freed
+    logger of the last instance created, and a live FMU that logged called freed memory."""
+    import ctypes
+    import gc
+
+    from fmu.errors import FmuCallError
+    from fmu.loader import FmuPlant
+
+    a = FmuPlant.open(fmu_cs2)
+    try:
+        a.setup()
+        b = FmuPlant.open(fmu_cs2)
+        b.setup()
+        b.close()
+        del b
+        gc.collect()
+        churn = [ctypes.CFUNCTYPE(None)(lambda: None) for _ in range(1000)]  # reuse freed thunks
+        with pytest.raises(FmuCallError) as exc:
+            a.set({"solver_rtol": -1.0})
+        del churn
+        assert "solver_rtol" in (a.log.last_error or "")
+        assert "FMU log: " in str(exc.value)
+    finally:
+        a.close()
+
+
+def test_failing_fmu_many_times_never_crashes_and_leaves_no_folders(failing_fmu, tmp_path):
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    script = tmp_path / "crash.py"
+    script.write_text(CRASH_SCRIPT)
+    env = dict(os.environ, PYTHONFAULTHANDLER="1", TMPDIR=str(tmp), PYTHONPATH=str(ROOT))
+    for _ in range(2):
+        r = subprocess.run([sys.executable, str(script), str(failing_fmu), str(tmp_path / "runs"), "12"],
+                           capture_output=True, text=True, env=env, cwd=ROOT, timeout=300)
+        assert r.returncode == 0, r.stderr[-3000:]
+        assert "Fatal Python error" not in r.stderr
+        assert r.stdout.strip().endswith("done 0"), r.stdout
+    assert not list(tmp.glob("pneumo_fmu_*"))
+
+
+def test_sigterm_removes_extracted_fmu_folders_and_keeps_partial_results(tmp_path):
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    sc = _toml(tmp_path / "long.toml", """
+        name = "long"
+        duration = 600.0
+        [controller]
+        kind = "lead"
+        [outputs]
+        plots = false
+    """)
+    env = dict(os.environ, TMPDIR=str(tmp))
+    p = subprocess.Popen([str(PNEUMO), "run", str(sc), "--out", str(tmp_path / "o"), "--no-progress"],
+                         cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t0 = time.time()
+    while time.time() - t0 < 60 and not list(tmp.glob("pneumo_fmu_*")):
+        time.sleep(0.1)
+    assert list(tmp.glob("pneumo_fmu_*"))
+    time.sleep(1.0)
+    p.send_signal(signal.SIGTERM)
+    try:
+        _, err = p.communicate(timeout=30)
+    finally:
+        p.kill()
+    assert p.returncode == 143, err
+    assert "Traceback" not in err
+    assert not list(tmp.glob("pneumo_fmu_*"))
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["status"] == "interrupted"
+
+
+# ------------------------------------------------------------------ exit codes
+def test_interrupted_sweep_stops_quietly(tmp_path):
+    sw = _toml(tmp_path / "sw.toml", """
+        scenario = "paper-fig7"
+        [base]
+        duration = 1200.0
+        "outputs.plots" = false
+        [grid]
+        "reference.nominal" = [400, 500, 600, 700]
+    """)
+    out = tmp_path / "o"
+    p = subprocess.Popen([str(PNEUMO), "sweep", str(sw), "--out", str(out), "--workers", "2", "--no-progress"],
+                         cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for(out / "sweep.json", 60)
+    time.sleep(6)
+    p.send_signal(signal.SIGINT)
+    try:
+        _, err = p.communicate(timeout=60)
+    finally:
+        p.kill()
+    assert p.returncode == 130, err
+    assert "Traceback" not in err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) <= 3, err
+    assert "interrupted" in lines[-1] and "resume" in lines[-1]
+
+
+from fmu_fixtures import fmu_cache, fmu_cs2  # noqa: E402,F401
+
+
+def test_dask_dashboard_is_off_unless_asked():
+    from cosim.sweep import _start_local_cluster
+
+    cluster = _start_local_cluster(1, None)
+    try:
+        sched = cluster.scheduler
+        addrs = [s.getsockname() for s in sched.http_server._sockets.values()]
+        assert all(a[0] == "127.0.0.1" and a[1] != 8787 for a in addrs), addrs
+        import urllib.request
+
+        with pytest.raises(Exception):
+            urllib.request.urlopen(f"http://127.0.0.1:{addrs[0][1]}/status", timeout=5)
+    finally:
+        cluster.close()
