@@ -237,26 +237,38 @@ class Master:
             path, start = spec.fmu, dict(spec.start)
             kind, version = spec.fmu_kind, spec.fmi_version
         key = f"{path}|{kind}|{version}"
+        fmu_params = self._fmu_parameters()
         if self.plant_cache is not None and key in self.plant_cache:
             plant, touched = self.plant_cache[key]
             info = plant.info["parameters"]
             # parameters an earlier case changed go back to their start values first
             self._reset_values = {n: info[n]["start"] for n in touched if n in info}
-            self._reset_values.update(spec.parameters)
-            touched.update(spec.parameters)
+            self._reset_values.update(fmu_params)
+            touched.update(fmu_params)
             self._reused = True
             return plant, start
         plant = FmuPlant.open(path, instance_name="plant", kind=kind, fmi_version=version,
                               log=self.fmu_log if self.plant_cache is None else None, logging_on=spec.fmu_logging)
-        if spec.parameters:
+        if fmu_params:
             try:
-                plant.set_parameters(dict(spec.parameters))
+                plant.set_parameters(fmu_params)
             except ValueError as exc:
                 plant.close()
                 raise ValueError(f"plant.parameters: {exc}") from None
         if self.plant_cache is not None:
-            self.plant_cache[key] = (plant, set(spec.parameters))
+            self.plant_cache[key] = (plant, set(fmu_params))
         return plant, start
+
+    def _fmu_parameters(self) -> dict:
+        """``plant.parameters`` that go to the FMU: for the built-in plant only the plant's own;
+        the controller settings among them (kp, dp_command_gain, control_rate) stay with the master."""
+        spec = self.sc.plant
+        if spec.kind != "builtin":
+            return dict(spec.parameters)
+        from models.parameters import PLANT_PARAMETERS
+
+        plant_names = {p.name for p in PLANT_PARAMETERS}
+        return {k: v for k, v in spec.parameters.items() if k in plant_names}
 
     def _trim_start(self) -> dict:
         from models.trim import find_trim

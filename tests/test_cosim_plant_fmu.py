@@ -138,3 +138,17 @@ def test_summary_names_the_interface_that_ran(version, tmp_path):
 
 
 from fmu_fixtures import all_fmus, fmu_cache, fmu_cs2, fmu_cs3, fmu_me3  # noqa: E402,F401
+
+
+def test_builtin_controller_parameters_stay_with_the_master(tmp_path):
+    """kp is a controller setting: the built-in FMU no longer has it, the analog loop uses it."""
+    base = {"name": "kp", "duration": 1.0, "controller": {"kind": "lead"}, "outputs": {"plots": False},
+            "reference": {"nominal": 600, "components": [{"kind": "step", "amplitude": 50, "time": 0.2}]}}
+    runs = {}
+    for kp in (1.5e-5, 3.0e-5):
+        doc = json.loads(json.dumps(base))
+        doc["plant"] = {"kind": "builtin", "parameters": {"kp": kp, "p_supply": 6.2e5}}
+        s = run_to_dir(scenario_from_dict(doc), tmp_path / f"{kp:g}")
+        assert s["status"] == "ok", s["message"]
+        runs[kp] = np.genfromtxt(tmp_path / f"{kp:g}" / "results.csv", delimiter=",", names=True)["v_valve_V"]
+    assert not np.array_equal(runs[1.5e-5], runs[3.0e-5])
