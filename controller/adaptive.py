@@ -139,8 +139,18 @@ class AdaptivePolePlacement:
         self._k = 0
         self.status = dict(n_updates=0, n_fallbacks=0, n_nonfinite=0, last_cond=math.nan,
                            adapting=False)
+        self.estimating = True
         self._ready = True
         return self
+
+    def set_design(self, wn: float | None = None, zeta: float | None = None) -> None:
+        """Change the dominant closed-loop pair (a timed event); the next sample solves eq. 20 for it."""
+        c = self.config
+        if wn is not None:
+            c.wn = float(wn)
+        if zeta is not None:
+            c.zeta = float(zeta)
+        self.a_star = desired_polynomial(c.n, c.Ts, c.wn, c.zeta, c.fast_pole)
 
     # ------------------------------------------------------------------ per-sample work
     def step(self, t: float, y_counts: float, y_ref_counts: float) -> float:
@@ -168,7 +178,7 @@ class AdaptivePolePlacement:
             raise ValueError(f"y_counts and y_ref_counts must be finite, got {y_counts!r}, "
                              f"{y_ref_counts!r}")
         rls, st = self.rls, self.status
-        if self._k > 0:
+        if self._k > 0 and self.estimating:
             # eq. 16-17; a Python sum of the list is non-finite iff some entry is (and cheaper
             # than numpy's isfinite + all, or even theta.sum(), on 2n <= 16 entries).
             if self._zref is None:

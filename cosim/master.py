@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controller import (DAC, AdaptiveConfig, AdaptivePolePlacement, Delay, Encoder, LeadCompensator,
+from controller import (DAC, AdaptiveConfig, AdaptivePolePlacement, Delay, Encoder, LeadCompensator, PressureLoop,
                         MRACConfig, ModelReferenceAdaptive, design_lead)
 
 from .scenario import Scenario
@@ -55,6 +55,7 @@ class RunResult:
     warnings: list = field(default_factory=list)
     offline: dict = field(default_factory=dict)
     plant_info: dict = field(default_factory=dict)
+    events: list = field(default_factory=list)
 
 
 class LeadOnly:
@@ -133,6 +134,10 @@ class Master:
             self.i_pb = outs.index(m.p_b)
         self.out_names = outs
         self.controller = self._make_controller()
+        from .events import EventSchedule
+
+        self.schedule = EventSchedule(sc)
+        self.schedule.check(self.plant, self.controller, self.params)
 
     def _plant_info(self) -> dict:
         """What actually runs: FMI version, interface and model identifier (summary.json)."""
@@ -313,11 +318,12 @@ class Master:
             cfg = AdaptiveConfig(n=c.order, forgetting=c.forgetting, P0=c.P0, dead_zone=c.dead_zone,
                                  cov_max=c.cov_max, switch_time=c.switch_time, Ts=self.sc.Ts,
                                  wn=c.poles.wn, zeta=c.poles.zeta, fast_pole=c.poles.fast,
-                                 u_limit=c.u_limit, lead=lead)
+                                 u_limit=c.u_limit, lead=lead, estimator=c.estimator)
             return AdaptivePolePlacement(cfg).setup()
         cfg = MRACConfig(n=c.order, forgetting=c.forgetting, P0=c.P0, dead_zone=c.dead_zone,
                          switch_time=c.switch_time, Ts=self.sc.Ts, wn=c.mrac_wn, zeta=c.mrac_zeta,
-                         u_limit=c.u_limit, lead=lead, zero_radius=c.zero_radius)
+                         u_limit=c.u_limit, lead=lead, zero_radius=c.zero_radius, zeta_min=c.mrac_zeta_min,
+                         observer_pole=c.mrac_observer_pole)
         return ModelReferenceAdaptive(cfg).setup()
 
     # ------------------------------------------------------------------ helpers
@@ -350,7 +356,8 @@ class Master:
         cols += [(f"theta_b{i+1}", "counts/V", f"estimate b{i+1}") for i in range(n)]
         cols += [(f"l{i}", "1", f"compensator L coefficient {i}") for i in range(max(n, 2))]
         cols += [(f"p{i}", "V/count", f"compensator P coefficient {i}") for i in range(max(n, 2))]
-        cols += [("P_trace", "1", "trace of the RLS covariance"), ("adapting", "1", "1 after the switch time")]
+        cols += [("P_trace", "1", "trace of the RLS covariance"), ("adapting", "1", "1 after the switch time"),
+                 ("events", "1", "timed events applied so far")]
         return cols, n
 
     # ------------------------------------------------------------------ run
@@ -439,6 +446,11 @@ class Master:
         v = 0.0
         perf = time.perf_counter
         step = io.step
+        ploop = PressureLoop(kp, vs) if self.valve_input else None
+        schedule = self.schedule
+        sched_j = schedule.index[0] if len(schedule) else None
+        mv = {"kp": kp, "G": G}
+        n_events = 0
         j = 0
         try:
             for j in range(n_ctrl + 1):
@@ -446,8 +458,13 @@ class Master:
                 beta = y[0] * beta_scale
                 if not math.isfinite(beta):
                     raise _Fault(f"plant output '{sc.plant.mapping.beta}' is not finite", t)
-                counts = math.floor((beta + (noise[j] if noise is not None else 0.0)) / q) \
-                    if sensor.encoder_mode == "truncate" else round((beta + (noise[j] if noise is not None else 0.0)) / q)
+                counts = enc.counts(beta + noise[j] if noise is not None else beta)
+                if sched_j is not None and sched_j <= j:
+                    for ev in schedule.due(j):
+                        schedule.apply(ev, t, plant, ctrl, mv, yref, j)
+                        n_events += 1
+                    kp, G = mv["kp"], mv["G"]
+                    sched_j = schedule.index[schedule._next] if schedule._next < len(schedule) else None
                 if profile:
                     c0 = perf()
                 u = ctrl.step(t, counts, yref[j])
@@ -468,7 +485,8 @@ class Master:
                     lc = list(coef.l)[:ncoef] if coef is not None else []
                     pc = list(coef.p)[:ncoef] if coef is not None else []
                     row += lc + [math.nan] * (ncoef - len(lc)) + pc + [math.nan] * (ncoef - len(pc))
-                    row += [ctrl.P_trace if has_trace else math.nan, float(ctrl.status.get("adapting", False))]
+                    row += [ctrl.P_trace if has_trace else math.nan, float(ctrl.status.get("adapting", False)),
+                            float(n_events)]
                     rec.add(row)
                 self._check_limits(t, counts, lo, hi, y, i_pa, i_pb, p_min, p_max)
                 if not (np.max(np.abs(y)) <= limit):
@@ -493,12 +511,10 @@ class Master:
                                         kp or 0.0, vs, 1, extra[k0:k0 + nk] if extra is not None else None)
                         v = blk.last_v
                     elif self.valve_input:
+                        if ploop.kp != kp:
+                            ploop = PressureLoop(kp, vs)
                         for k in range(N):
-                            v = kp * (dp_d - y[1])
-                            if v > vs:
-                                v = vs
-                            elif v < -vs:
-                                v = -vs
+                            v = ploop.voltage(dp_d, y[1])   # eq. 8
                             if extra is not None:
                                 xio.set_inputs(extra[k])
                             y = step(h, (v,))
@@ -531,6 +547,7 @@ class Master:
         res = RunResult(sc, rec, status, message, fault_t, wall, min(j, n_ctrl) * Ts, prof if profile else {},
                         dict(getattr(ctrl, "status", {})), self.design, sc.nyquist_warnings())
         res.plant_info = dict(self.plant_info)
+        res.events = list(schedule.applied)
         if me_stats:
             res.plant_info["me_stats"] = me_stats
         return res

@@ -117,3 +117,35 @@ def fig_lattice_compare(curves: dict, title: str):
 def plot_lattice_compare(curves: dict, path, title: str) -> None:
     """:func:`fig_lattice_compare` written to ``path``."""
     save_figure(fig_lattice_compare(curves, title), path)
+
+
+def fig_recovery(results: dict, event_times, title: str, window_s: float = 2.0):
+    """Tracking error of each run (``{label: results.csv}``) through the events: |e| and its
+    moving RMS over ``window_s``; the events as vertical lines."""
+    import pandas as pd
+
+    fig = _figure(figsize=(8, 5))
+    a1, a2 = fig.subplots(2, 1, sharex=True)
+    for i, (label, path) in enumerate(results.items()):
+        df = pd.read_csv(path)
+        t = df["t_s"].to_numpy()
+        e = df["beta_counts"].to_numpy() - df["ref_counts"].to_numpy()
+        a1.plot(t, e, color=f"C{i}", lw=0.7, label=label)
+        n = max(1, int(round(window_s / max(t[1] - t[0], 1e-12)))) if len(t) > 1 else 1
+        rms = np.sqrt(np.convolve(e * e, np.ones(n) / n, mode="same"))
+        a2.plot(t, rms, color=f"C{i}", lw=1.2, label=label)
+    for a in (a1, a2):
+        for te in event_times:
+            a.axvline(te, color="k", ls="--", lw=0.9)
+        a.grid(True, alpha=0.4)
+    a1.set_ylabel("y - y_d [counts]")
+    a1.set_title(title)
+    a1.legend(loc="upper right")
+    a2.set_ylabel(f"RMS over {window_s:g} s [counts]")
+    a2.set_xlabel("time [s]")
+    return fig
+
+
+def plot_recovery(results: dict, event_times, path, title: str) -> None:
+    """:func:`fig_recovery` written to ``path``."""
+    save_figure(fig_recovery(results, event_times, title), path)

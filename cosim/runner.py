@@ -42,7 +42,7 @@ def _is_run_folder(p: Path) -> bool:
     """Empty, or holding only what runs write (results, summaries, logs, plots, variant folders)."""
     for e in p.iterdir():
         if e.is_dir() and not e.is_symlink():
-            if not (e.name.startswith("beta_") or e.name.startswith(".")) or not _is_run_folder(e):
+            if not (e.name.startswith("beta_") or e.name == "lead" or e.name.startswith(".")) or not _is_run_folder(e):
                 return False
         elif e.suffix.lower() not in RUN_FILE_SUFFIXES and not e.name.startswith("."):
             return False
@@ -215,6 +215,23 @@ def run_scenario(sc: Scenario, out_dir, progress: bool = False) -> dict:
 
             plot_lattice_compare(curves, out / "lattice_orders.png", "J_N against order")
             summary.setdefault("plots", []).append("lattice_orders.png")
+        atomic_write_json(out / "summary.json", summary)
+    if sc.compare_lead and sc.controller.kind != "lead":
+        v = sc.model_copy(deep=True)
+        v.controller.kind = "lead"
+        v.compare_lead = False
+        v.events = [e for e in v.events if not any(k.startswith("controller.") for k in e.set)]
+        v.name = f"{sc.name}-lead"
+        sv = run_to_dir(v, out / "lead", progress=progress)
+        summary["lead_variant"] = {k: sv.get(k) for k in ("status", "verdict", "rms_error_before_counts",
+                                                           "event_recovery")}
+        if sc.outputs.plots:
+            from .plots import plot_recovery
+
+            plot_recovery({sc.controller.kind: out / "results.csv", "lead": out / "lead" / "results.csv"},
+                          [e["applied_at_s"] for e in summary.get("events", [])], out / "recovery.png",
+                          f"{sc.name}: tracking error through the events")
+            summary.setdefault("plots", []).append("recovery.png")
         atomic_write_json(out / "summary.json", summary)
     return summary
 

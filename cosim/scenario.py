@@ -225,8 +225,11 @@ class ControllerSpec(_Strict):
     mrac_wn: float = Field(2 * math.pi * 1.0, gt=0)
     mrac_zeta: float = Field(0.8, gt=0)
     zero_radius: float = Field(0.95, gt=0, lt=1)
-    theta0_from_model: bool = Field(
-        False, description="start RLS from the built-in plant's reduced model of order 'order' (n=2: none)")
+    mrac_zeta_min: float = Field(0.5, ge=0, lt=1, description="MRAC: least damping of a zero it may cancel")
+    mrac_observer_pole: float = Field(0.7, ge=0, lt=1, description="MRAC: root of the observer polynomial Ao")
+    estimator: Literal["rls", "robust", "bcls", "iv", "structured", "structured-ls", "structured-iv"] = Field(
+        "rls", description="parameter estimator: 'rls' the paper's (eq. 16-17); 'robust' the recommended "
+                           "quantisation-robust one (controller/estimators.py)")
 
 
 class Rates(_Strict):
@@ -268,6 +271,35 @@ class Outputs(_Strict):
     identify_start: float = Field(0.0, ge=0, description="time from which data enter the offline fits [s]")
 
 
+#: keys a timed event may set (``plant.parameters.NAME`` for any tunable plant parameter)
+EVENT_KEYS = ("controller.forgetting", "controller.poles.wn", "controller.poles.zeta", "controller.estimation",
+              "reference.nominal")
+
+
+class Event(_Strict):
+    """A change at a controller instant (the first at or after ``time``).
+
+    ``set`` maps dotted keys to values: ``plant.parameters.NAME`` (a tunable parameter of the
+    plant FMU, or of the built-in plant incl. ``kp`` / ``dp_command_gain``), ``controller.forgetting``,
+    ``controller.poles.wn`` / ``controller.poles.zeta`` (the pole-placement design),
+    ``controller.estimation`` (``false`` freezes the estimates, ``true`` resumes) and
+    ``reference.nominal`` [counts].
+    """
+
+    time: float = Field(ge=0)
+    set: dict[str, Union[float, bool]] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _keys(self):
+        for k, v in self.set.items():
+            if not (k in EVENT_KEYS or (k.startswith("plant.parameters.") and len(k) > len("plant.parameters."))):
+                raise ValueError(f"set.{k}: an event can set plant.parameters.NAME or one of "
+                                 f"{', '.join(EVENT_KEYS)}")
+            if (k == "controller.estimation") != isinstance(v, bool):
+                raise ValueError(f"set.{k}: " + ("true or false" if k == "controller.estimation" else "a number"))
+        return self
+
+
 class Scenario(_Strict):
     name: str = "scenario"
     description: str = ""
@@ -286,6 +318,20 @@ class Scenario(_Strict):
     analog: Analog = Field(default_factory=Analog)
     limits: Limits = Field(default_factory=Limits)
     outputs: Outputs = Field(default_factory=Outputs)
+    events: list[Event] = Field(default_factory=list, max_length=1000,
+                                description="timed changes of the plant, controller or reference")
+    compare_lead: bool = Field(False, description="also run with the fixed lead only and plot how each "
+                                                  "recovers from the events (recovery.png)")
+
+    @model_validator(mode="after")
+    def _events_in_run(self):
+        for i, ev in enumerate(self.events):
+            if ev.time > self.duration:
+                raise ValueError(f"events.{i}.time: {ev.time:g} s is after the end of the run "
+                                 f"(duration = {self.duration:g} s)")
+        if any(k.startswith("controller.") for ev in self.events for k in ev.set) and self.controller.kind != "adaptive":
+            raise ValueError("events: controller.* changes need controller.kind = 'adaptive'")
+        return self
 
     @model_validator(mode="after")
     def _size(self):

@@ -108,6 +108,30 @@ def verdict(status: str, t, e, u, switch_time: float, u_limit: float) -> tuple[s
     return ("degraded" if why else "tracks"), crit
 
 
+RECOVERY_WINDOW_S = 8.0
+
+
+def event_recovery(t, e, sc, events) -> dict:
+    """How the loop recovers from the first timed event: RMS error over the last 8 s of the run
+    against the RMS error over the 8 s before the event (from the switch on, for an adaptive
+    controller; from 1 s for the lead).
+
+    ``ratio <= 1.15`` is the goal of an adaptive controller (within 15 % of its error before the
+    change); empty without events or when the windows do not fit.
+    """
+    if not events or len(t) == 0:
+        return {}
+    t_ev = events[0]["applied_at_s"]
+    start = max(sc.controller.switch_time if sc.controller.kind != "lead" else 1.0, t_ev - RECOVERY_WINDOW_S)
+    before = (t >= start) & (t < t_ev)
+    after = t >= t[-1] - RECOVERY_WINDOW_S
+    if not before.any() or not (t[-1] - RECOVERY_WINDOW_S >= t_ev):
+        return {}
+    rb, ra = _rms(e[before]), _rms(e[after])
+    return {"event_time_s": float(t_ev), "rms_before_event_counts": rb, "rms_last_8s_counts": ra,
+            "ratio": ra / rb if rb > 0 else math.nan, "window_before_s": [float(start), float(t_ev)]}
+
+
 def compute_summary(result) -> dict:
     rec = result.recorder
     sc = result.scenario
@@ -149,6 +173,8 @@ def compute_summary(result) -> dict:
                               for k, v in result.controller_status.items()},
         "design": _plain(result.design),
         "plant": _plain(getattr(result, "plant_info", {}) or {}),
+        "events": _plain(getattr(result, "events", []) or []),
+        "event_recovery": event_recovery(t, e, sc, getattr(result, "events", []) or []),
         "wall_time_s": result.wall_time,
         "real_time_factor": (result.sim_time / result.wall_time) if result.wall_time > 0 else math.nan,
         "warnings": list(result.warnings),

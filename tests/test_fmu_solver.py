@@ -1,0 +1,59 @@
+"""The CS FMU's integration methods (fmu.build.SOLVERS): accuracy and step statistics.
+
+The integrator runs on the FMU's own sources through bench/solver_harness.py (the FMI interface
+has no variables for the statistics). The accuracy cases are those of tests/test_fmu_accuracy.py
+(the 1100-count step reaches the end stop, where the methods differ most).
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+from fmu.build import DEFAULT_SOLVER, SOLVERS, build_fmu
+from tests.fmu_fixtures import TOL, H, fmu_cache, model, params, reference, relative_errors, trim  # noqa: F401
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
+from solver_harness import SolverHarness, plant_parameter_vector  # noqa: E402
+
+CASE = (1100, "step", 0.5)
+
+
+def _run(path, case=CASE):
+    t, u, Yref = reference(*case)
+    tr = trim(case[0])
+    hz = SolverHarness(path)
+    r = hz.run(u, [tr.x_si[s] for s in model().state_names], plant_parameter_vector(params()), H)
+    assert r.rc == 0
+    err = relative_errors(r.Y, Yref, model().output_names)
+    return hz, r, err, len(u)
+
+
+@pytest.mark.parametrize("solver", [DEFAULT_SOLVER, "rodas4"])
+def test_methods_within_tolerance_with_statistics(fmu_cache, solver):  # noqa: F811
+    hz, r, err, n = _run(build_fmu(2, "cs", solver=solver, cache_dir=fmu_cache))
+    assert hz.method == solver
+    worst = max(err, key=err.get)
+    assert err[worst] <= TOL, f"{solver}: {worst} {err[worst]:.2e}"
+    st = r.per_step(n)
+    # about one internal step per fine step, few rejections (at the impact)
+    assert 1.0 <= st["accepted"] < 1.2 and st["rejected"] < 0.05, st
+    attempts = r.steps + r.rejected
+    assert r.factorisations == attempts   # one LU per attempt (each has its own h)
+    if solver == "rodas4":                # df/dz and six f at every attempt
+        assert r.jacobians == attempts and r.f_evals == 6 * attempts
+    else:                                 # df/dz and f(z0) once per start point, two f per attempt
+        assert r.jacobians == r.steps and r.f_evals == r.steps + 2 * attempts
+
+def test_w_method_keeps_its_jacobian(fmu_cache):  # noqa: F811
+    """ROS3PW evaluates df/dz only every JAC_MAX_AGE (20) steps or after a rejection."""
+    hz, r, err, n = _run(build_fmu(2, "cs", solver="ra3pw", cache_dir=fmu_cache), (600, "sine", 0.5))
+    assert r.jacobians < 0.1 * (r.steps + r.rejected)
+    assert max(err.values()) <= TOL
+
+
+def test_unknown_solver_refused(tmp_path):
+    with pytest.raises(ValueError, match="solver"):
+        build_fmu(2, "cs", solver="euler", cache_dir=tmp_path)
+    assert set(SOLVERS) >= {"ros4l", "rodas4", "ra3pw", "ra34pw2"}
