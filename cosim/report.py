@@ -56,9 +56,18 @@ def _ripple(out: Path, progress=False) -> list[dict]:
     return rows
 
 
-def write_report(out_dir, progress: bool = False) -> Path:
-    """Run what the claims need into ``out_dir`` and write ``report.md``; returns its path."""
+REPORT_SCENARIOS = ("paper-fig5", "paper-fig6", "paper-fig7", "paper-order3", "paper-mrac",
+                    "paper-order3-robust", "payload-change", "supply-drop")
+
+
+def write_report(out_dir, progress: bool = False, runs_dir=None) -> Path:
+    """Run what the claims need into ``out_dir`` and write ``report.md``; returns its path.
+
+    ``runs_dir``: a folder holding runs of the built-in scenarios (``<name>/summary.json``, as
+    ``pneumo demo`` writes them); those are read instead of run again.
+    """
     import csv
+    import json
 
     from .mrac_study import mrac_sweep
     from .runner import run_scenario
@@ -66,8 +75,12 @@ def write_report(out_dir, progress: bool = False) -> Path:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     S = {}
-    for name in ("paper-fig5", "paper-fig6", "paper-fig7", "paper-order3", "paper-mrac"):
-        S[name] = run_scenario(_load(name), out / name, progress=progress)
+    for name in REPORT_SCENARIOS:
+        done = Path(runs_dir) / name / "summary.json" if runs_dir is not None else None
+        if done is not None and done.exists():
+            S[name] = json.loads(done.read_text())
+        else:
+            S[name] = run_scenario(_load(name), out / name, progress=progress)
     sc = _load("paper-fig7")
     sc.plant.parameters["m_arm"] = 0.0
     sc.name = "paper-fig7-no-gravity"
@@ -85,7 +98,7 @@ def write_report(out_dir, progress: bool = False) -> Path:
 
     J6, J2 = J(S["paper-fig5"]), {int(k): v for k, v in S["paper-fig5"]["variants"]["200"]["lattice_J"].items()}
     r6, r2 = J6[3] / J6[2], J2[3] / J2[2]
-    f6, f7, o3, mc = S["paper-fig6"], S["paper-fig7"], S["paper-order3"], S["paper-mrac"]
+    f6, f7, o3 = S["paper-fig6"], S["paper-fig7"], S["paper-order3"]
 
     def cr(s):
         c = s["criteria"]
@@ -97,7 +110,7 @@ def write_report(out_dir, progress: bool = False) -> Path:
     fig5_ok = J6[2] < 0.05 * J6[1] and J6[3] - J6[4] < 0.01 * (J6[1] - J6[2]) and r2 > r6
     rows.append(("Fig. 5: J_N against order",
                  "order 2 far better than 1, little from 3 to 4; less gained by order 3 at beta = 200",
-                 f"covariance window k = 6..299: 600: " + " / ".join(f"{J6[m]:.1f}" for m in range(1, 5))
+                 "covariance window k = 6..299: 600: " + " / ".join(f"{J6[m]:.1f}" for m in range(1, 5))
                  + "; 200: " + " / ".join(f"{J2[m]:.1f}" for m in range(1, 5))
                  + f"; J3/J2 = {r6:.2f} (600), {r2:.2f} (200)",
                  "reproduced" if fig5_ok else "partly",
@@ -140,6 +153,27 @@ def write_report(out_dir, progress: bool = False) -> Path:
                  "not" if all(r.get("share_above_5Hz", 1) < 0.01 for r in rip) else "partly",
                  "neither the paper plant nor the 30 Hz spool produces it; tubing and valve dead "
                  "zone are not modelled and were not tried", "ripple.csv"))
+    rb = S["paper-order3-robust"]
+    rows.append(("Beyond the paper: identification through the quantising encoder (the paper's open problem)",
+                 "the order-3 model from RLS is not adequate for control; the finite encoder resolution is "
+                 "suspected",
+                 f"order 3 with the structured section-5 estimator (controller.estimator = 'robust'): {cr(rb)}; "
+                 f"the paper's RLS on the same set-up: RMS {o3['rms_error_after_counts']:.1f}",
+                 "solved" if rb["verdict"] == "tracks" and rb["rms_error_after_counts"] <= f7["rms_error_after_counts"]
+                 else "not",
+                 "2 parameters with the physics imposed (A = (1 - q^-1)^2 (1 - p q^-1), B linear in 1/J_hat) "
+                 "instead of 6 free ones whose order-3 part is below the quantisation noise",
+                 "paper-order3-robust/tracking.png"))
+    for name, what in (("payload-change", "J and m_arm doubled"), ("supply-drop", "supply 6 -> 4.5 bar")):
+        ev = S[name]
+        r, lv = ev.get("event_recovery", {}), (ev.get("lead_variant") or {}).get("event_recovery", {})
+        if r:
+            rows.append((f"Beyond the paper: adaptation when the plant changes ({what} at "
+                         f"{r['event_time_s']:g} s)", "(not shown in the paper)",
+                         f"adaptive: RMS {r['rms_before_event_counts']:.1f} before, {r['rms_last_8s_counts']:.1f} "
+                         f"over the last 8 s (ratio {r['ratio']:.2f}); fixed lead: ratio {lv.get('ratio', float('nan')):.2f}",
+                         "goal met" if r["ratio"] <= 1.15 else "goal missed",
+                         "goal: within 15 % of the error before the change", f"{name}/recovery.png"))
     lines = ["# Reproduction report: Bobrow & Jabbari, Adaptive Pneumatic Force Actuation and Position Control",
              "", "Generated by `cosim.report.write_report`; every number below was measured by this run.", "",
              "| claim | paper | measured | status | why | figure |", "|---|---|---|---|---|---|"]

@@ -59,7 +59,7 @@ import numpy as np
 from models.atomic import atomic_write_bytes, atomic_write_json
 from models.tomlfile import read_toml
 
-METRICS = ["status", "stable", "rms_error_before_counts", "rms_error_after_counts", "steady_offset_counts",
+METRICS = ["status", "verdict", "stable", "rms_error_before_counts", "rms_error_after_counts", "steady_offset_counts",
            "peak_dp_Pa", "wall_time_s", "real_time_factor", "fault_time_s", "message"]
 
 

@@ -102,7 +102,10 @@ def linearize(beta_counts: float, params: ParameterSet | None = None, model: Pla
     gain = B[ia, 0] - B[ib, 0]
     iw = model.state_index("omega")
     domega_ddp = 0.5 * (A[iw, ia] - A[iw, ib])
-    return Linearization(trim, model.state_names, A, B, C, D, A_cl, B_cl, kp, tau, 1.0 / (kp * gain),
+    # with spool dynamics (spool_order >= 1) the voltage drives the spool, not the pressures:
+    # eq. 10's direct valve gain is then zero and its tau undefined
+    tau_eq10 = 1.0 / (kp * gain) if gain != 0.0 else float("nan")
+    return Linearization(trim, model.state_names, A, B, C, D, A_cl, B_cl, kp, tau, tau_eq10,
                          params["dp_command_gain"], 1.0 / params.rad_per_count, domega_ddp, params)
 
 

@@ -1,7 +1,8 @@
 """``pneumo demo``: the README's main job.
 
-Runs every paper scenario on the built-in plant FMU (``--out/<scenario>/``) and the linearisation
-study along the stroke (``--out/study/``), writing results and plots.
+Runs every paper scenario and the scenarios beyond it on the built-in plant FMU
+(``--out/<scenario>/``), the linearisation study along the stroke (``--out/study/``) and the
+reproduction report (``--out/report/report.md``), writing results and plots.
 """
 from __future__ import annotations
 
@@ -33,5 +34,10 @@ def run(args) -> int:
                       progress=not args.quick)
     orders = ", ".join(f"{r['beta_counts']:.0f}:{r.get('lattice_order', '-')}" for r in study["rows"])
     print(f"linearisation study ({len(study['rows'])} angles; lattice order by beta {orders}) -> {out / 'study'}")
+    if not args.quick:
+        from cosim.report import write_report
+
+        rep = write_report(out / "report", runs_dir=out)
+        print(f"reproduction report (one row per claim of the paper) -> {rep}")
     print(f"main job done: see {out.resolve()}/<scenario>/tracking.png and {out.resolve()}/study/*.png")
     return rc

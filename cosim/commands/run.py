@@ -7,6 +7,8 @@ from pathlib import Path
 
 PAPER_SCENARIOS = ["paper-fig3", "paper-fig4", "paper-fig5", "paper-fig6", "paper-fig7",
                    "paper-order3", "paper-mrac"]
+#: beyond the paper: its open problem solved, and adaptation when the plant changes
+BEYOND_SCENARIOS = ["paper-order3-robust", "payload-change", "supply-drop"]
 
 
 def register(sub) -> None:
@@ -46,7 +48,7 @@ def run_builtin_scenarios(out: Path, quick: bool = False) -> int:
     from cosim.scenario import load_scenario
 
     worst = 0
-    for name in PAPER_SCENARIOS:
+    for name in PAPER_SCENARIOS + BEYOND_SCENARIOS:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             sc = load_scenario(name)
