@@ -2,7 +2,9 @@
 the time splits between plant calls (FMU doStep + analog loop), controller updates and the rest.
 
 Baseline in the same process: the bare FMU stepping loop over the same number of fine steps (no
-controller, no analog loop arithmetic), so the master's overhead is a ratio, not a raw time.
+controller, no analog loop arithmetic), so the master's overhead is a ratio, not a raw time; and
+the same run with the plant FMU built with today's RODAS4 (``solver="rodas4"``, the method before
+issue 15) against the default method (fmu.build.DEFAULT_SOLVER).
 Prints figures; asserts nothing.
 """
 import time
@@ -12,6 +14,22 @@ import numpy as np
 
 
 def main():
+    import fmu.build as fb
+
+    default = fb.DEFAULT_SOLVER
+    walls = {}
+    for solver in ("rodas4", default):
+        fb.DEFAULT_SOLVER = solver   # the master's built-in plant is build_fmu(2, "cs")
+        try:
+            print(f"== plant FMU integrator: {solver}")
+            walls[solver] = run_once()
+        finally:
+            fb.DEFAULT_SOLVER = default
+    print(f"paper-fig7 unprofiled wall time {default} / rodas4 = {walls[default] / walls['rodas4']:.2f} "
+          f"(real-time factor {20.0 / walls[default]:.1f}x against {20.0 / walls['rodas4']:.1f}x)")
+
+
+def run_once():
     from cosim.master import Master
     from cosim.scenario import load_scenario
 
@@ -51,6 +69,7 @@ def main():
     plant.close()
     print(f"  baseline bare FMU loop: {bare:.3f} s ({1e6 * bare / n_fine:.2f} us/step); "
           f"master total / bare = {p['total_s'] / bare:.2f}")
+    return wall
 
 
 if __name__ == "__main__":

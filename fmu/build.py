@@ -5,7 +5,11 @@ Three kinds are produced from the CasADi model in :mod:`models.plant`:
 * FMI 2.0 Co-Simulation and FMI 3.0 Co-Simulation: CasADi generates C code of the right-hand
   side ``f``, its Jacobian ``df/dz`` and the outputs ``h``; a hand-written FMI wrapper
   (``fmu/c/fmi2_cs.c`` or ``fmu/c/fmi3_cs.c``) integrates it over each communication step with the
-  RODAS4 Rosenbrock solver of ``fmu/c/plant_solver.c``.
+  Rosenbrock solver of ``fmu/c/plant_solver.c``: by default the L-stable order-4 method of
+  Hairer's ros4.f (``solver="ros4l"``: three evaluations of f per step), or RODAS4 (``"rodas4"``,
+  the method before issue 15: six), or the Rosenbrock-W methods ROS3PW / ROS34PW2 with the
+  Jacobian kept over steps (``"ra3pw"``, ``"ra34pw2"``: cheaper, order 3, about 1e-6 relative error
+  at the end-stop impacts); see fmu/c/plant_solver.h.
 * FMI 3.0 Model Exchange: CasADi's own exporter (``DaeBuilder.export_fmu``). Its output is
   post-processed before compiling: variable names like ``__assign__der(x)__`` are renamed so that
   ``fmpy.validation`` accepts them under the structured naming convention, UnitDefinitions and the
@@ -58,6 +62,12 @@ PLATFORM_DIR = {2: "linux64", 3: "x86_64-linux"}
 DEFAULT_RTOL = 1e-8
 DEFAULT_ATOL = 1e-8
 DEFAULT_MAX_STEPS = 100000
+
+#: Integration methods of the CS FMUs (``build_fmu(solver=...)``; see fmu/c/plant_solver.h), with
+#: their PLANT_SOLVER numbers and the names the modelDescription.xml uses.
+SOLVERS = {"ros4l": (4, "ROS4 L-stable Rosenbrock"), "rodas4": (0, "RODAS4 Rosenbrock"),
+           "ra3pw": (1, "ROS3PW Rosenbrock-W"), "ra34pw2": (2, "ROS34PW2 Rosenbrock-W")}
+DEFAULT_SOLVER = "ros4l"
 
 #: Number of real (non-cached) builds done by this process, for tests and diagnostics.
 BUILD_COUNT = 0
@@ -119,9 +129,11 @@ def _check_args(fmi_version, kind) -> tuple[int, str]:
     return v, kind
 
 
-def _hash_inputs(v: int, kind: str, params: ParameterSet) -> str:
+def _hash_inputs(v: int, kind: str, params: ParameterSet, solver: str = DEFAULT_SOLVER) -> str:
     h = hashlib.sha256()
     h.update(f"format={BUILD_FORMAT};v={v};kind={kind};flags={' '.join(CFLAGS)};".encode())
+    if kind == "cs":
+        h.update(f"solver={solver};".encode())
     h.update(f"cc={compiler_version()};casadi={ca.__version__};".encode())
     h.update(f"rtol={DEFAULT_RTOL};atol={DEFAULT_ATOL};".encode())
     for name in sorted(params.values):
@@ -135,7 +147,8 @@ def _hash_inputs(v: int, kind: str, params: ParameterSet) -> str:
 
 
 def build_fmu(fmi_version: int = 2, kind: str = "cs", params: ParameterSet | None = None,
-              out: str | os.PathLike | None = None, cache_dir: str | os.PathLike | None = None) -> Path:
+              out: str | os.PathLike | None = None, cache_dir: str | os.PathLike | None = None,
+              solver: str | None = None) -> Path:
     """Build (or fetch from the cache) an FMU of the plant and return its path.
 
     Parameters
@@ -150,6 +163,9 @@ def build_fmu(fmi_version: int = 2, kind: str = "cs", params: ParameterSet | Non
         Where to write the ``.fmu`` (atomically). Default: the cache entry itself.
     cache_dir : path, optional
         Cache directory (default ``$PNEUMO_CACHE/fmu`` or ``~/.cache/pneumo-cosim/fmu``).
+    solver : str, optional
+        Integration method of the Co-Simulation FMUs, one of :data:`SOLVERS` (default
+        :data:`DEFAULT_SOLVER`); ignored for Model Exchange.
     """
     global BUILD_COUNT
     v, kind = _check_args(fmi_version, kind)
@@ -158,15 +174,18 @@ def build_fmu(fmi_version: int = 2, kind: str = "cs", params: ParameterSet | Non
         raise ValueError(f"params must be a ParameterSet, got {type(params).__name__}")
     if out is not None and Path(out).suffix != ".fmu":
         raise ValueError(f"output file '{out}' must end in .fmu")
+    solver = DEFAULT_SOLVER if solver is None else solver
+    if solver not in SOLVERS:
+        raise ValueError(f"solver = {solver!r}: use one of {', '.join(map(repr, SOLVERS))}")
     ident = IDENTIFIERS[(v, kind)]
-    key = _hash_inputs(v, kind, params)
+    key = _hash_inputs(v, kind, params, solver)
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     cached = cache / key[:20] / f"{ident}.fmu"
     if not cached.exists():
         guid = "{" + str(uuid.UUID(key[:32])) + "}"
         with tempfile.TemporaryDirectory(prefix="pneumo_fmu_") as tmp:
             if kind == "cs":
-                data = _build_cs(v, ident, guid, params, Path(tmp))
+                data = _build_cs(v, ident, guid, params, Path(tmp), solver)
             else:
                 data = _build_me3(ident, guid, params, Path(tmp))
         _write_output(cached, data)
@@ -405,14 +424,24 @@ def _generate_model_code(model, src: Path) -> dict:
     p, (zdot, jac, y) = _plant_only(model, [model.expr["zdot"], jac, model.expr["y"]])
     # Everything that depends only on (u, p) -- constant over a communication step -- is computed
     # once per step by plant_pre; plant_f / plant_fj then evaluate only the state-dependent part.
+    # Of those (u, p) terms, the ones that depend on p only are computed by plant_ppre, once per
+    # parameter change (the solver keeps them with the parameters they belong to).
     (ef, ej), syms, pars = ca.extract_parametric([zdot, jac], ca.vertcat(u, p))
     c = ca.vertcat(*syms) if syms else ca.SX.sym("c0", 0)
     cexpr = ca.vertcat(*pars) if pars else ca.SX(0, 1)
+    (cexpr,), dsyms, dpars = ca.extract_parametric([cexpr], p)
+    d = ca.vertcat(*dsyms) if dsyms else ca.SX.sym("d0", 0)
+    dexpr = ca.vertcat(*dpars) if dpars else ca.SX(0, 1)
     opts = {"cse": True}
-    funcs = [ca.Function("plant_pre", [u, p], [cexpr], opts),
+    # the outputs one by one as well (plant_y<i>), so that reading a few outputs costs only those
+    # few; plant_h gives them all at once
+    ny = int(y.numel())
+    funcs = [ca.Function("plant_ppre", [p], [dexpr], opts),
+             ca.Function("plant_pre", [u, d, p], [cexpr], opts),
              ca.Function("plant_f", [z, c, u, p], [ef], opts),
              ca.Function("plant_fj", [z, c, u, p], [ef, ej], opts),
              ca.Function("plant_h", [z, u, p], [y], opts)]
+    funcs += [ca.Function(f"plant_y{i}", [z, u, p], [y[i]], opts) for i in range(ny)]
     cwd = os.getcwd()
     os.chdir(src)
     try:
@@ -423,8 +452,15 @@ def _generate_model_code(model, src: Path) -> dict:
         cg.generate()
     finally:
         os.chdir(cwd)
-    (src / "plant_model.c").write_text(_with_glibc_compat((src / "plant_model.c").read_text()))
-    return {"nc": int(c.numel()),
+    text = (src / "plant_model.c").read_text()
+    table = ("\n/* pneumo-cosim: the single-output functions by output index (plant_core.c) */\n"
+             "typedef int (*plant_y_fn)(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int);\n"
+             f"const plant_y_fn plant_y_table[{ny}] = {{{', '.join(f'plant_y{i}' for i in range(ny))}}};\n")
+    text = text.replace("#ifdef __cplusplus\n} /* extern \"C\" */", table + "#ifdef __cplusplus\n} /* extern \"C\" */", 1)
+    if "plant_y_table" not in text:
+        raise FmuBuildError("cannot add the output table to CasADi's generated code (its layout changed)")
+    (src / "plant_model.c").write_text(_with_glibc_compat(text))
+    return {"nc": int(c.numel()), "nd": int(d.numel()),
             "sz_w": max(f.sz_w() for f in funcs), "sz_iw": max(f.sz_iw() for f in funcs),
             "sz_arg": max(f.sz_arg() for f in funcs), "sz_res": max(f.sz_res() for f in funcs)}
 
@@ -432,7 +468,7 @@ def _generate_model_code(model, src: Path) -> dict:
 _BIG = 1.7976931348623157e308  # DBL_MAX: "no bound" in the C range tables
 
 
-def _config_header(model, trim, params, guid, sizes, pars, starts) -> str:
+def _config_header(model, trim, params, guid, sizes, pars, starts, solver: str = DEFAULT_SOLVER) -> str:
     def arr(vals):
         return "{" + ", ".join(_num(v) for v in vals) + "}"
 
@@ -452,11 +488,13 @@ def _config_header(model, trim, params, guid, sizes, pars, starts) -> str:
 #define PLANT_NP {len(pars)}
 #define PLANT_NY {len(model.output_names)}
 #define PLANT_NC {sizes['nc']}
+#define PLANT_ND {sizes['nd']}
 #define PLANT_SZ_W {sizes['sz_w']}
 #define PLANT_SZ_IW {sizes['sz_iw']}
 #define PLANT_SZ_ARG {sizes['sz_arg']}
 #define PLANT_SZ_RES {sizes['sz_res']}
 #define PLANT_GUID "{guid}"
+#define PLANT_SOLVER {SOLVERS[solver][0]} /* {solver}: see plant_solver.h */
 #define PLANT_U_DEFAULT {_num(trim.u)}
 #define PLANT_RTOL_DEFAULT {_num(DEFAULT_RTOL)}
 #define PLANT_ATOL_DEFAULT {_num(DEFAULT_ATOL)}
@@ -491,17 +529,19 @@ def _minmax(lo, hi) -> str:
     return (f' min="{_num(lo)}"' if lo is not None else "") + (f' max="{_num(hi)}"' if hi is not None else "")
 
 
-def _cs_model_description(v: int, ident: str, guid: str, model, trim, outputs, pars, starts) -> str:
+def _cs_model_description(v: int, ident: str, guid: str, model, trim, outputs, pars, starts,
+                          solver: str = DEFAULT_SOLVER) -> str:
     """modelDescription.xml of the Co-Simulation FMUs (layout of fmu/c/plant_core.h)."""
     units = _units([("u", "V")], outputs, pars, starts, [("tol", "1")], [("t", "s")])
-    solver = [("solver_rtol", "1", "relative tolerance of the RODAS4 solver on the scaled states",
+    method = SOLVERS[solver][1]
+    solver = [("solver_rtol", "1", f"relative tolerance of the {method} solver on the scaled states",
                DEFAULT_RTOL, 3000),
-              ("solver_atol", "1", "absolute tolerance of the RODAS4 solver on the scaled states "
+              ("solver_atol", "1", f"absolute tolerance of the {method} solver on the scaled states "
                "(pressures in 1e5 Pa, temperatures in 300 K)", DEFAULT_ATOL, 3001)]
     u_desc = "servovalve voltage (held constant over each communication step)"
     step = 1.0 / 9100.0
     desc = ("Pneumatic servo-actuator arm after Bobrow & Jabbari: CasADi-generated model, "
-            "RODAS4 integration with error control in each communication step")
+            f"{method} integration with error control in each communication step")
     deps = output_dependencies(model)
     nx = model.nx
     experiment = (f'  <DefaultExperiment startTime="0" stopTime="2" tolerance="{_num(EXPERIMENT_TOLERANCE)}" '
@@ -615,7 +655,8 @@ def _build_description(ident: str, sources: list[str]) -> str:
             '  </BuildConfiguration>\n</fmiBuildDescription>\n')
 
 
-def _build_cs(v: int, ident: str, guid: str, params: ParameterSet, tmp: Path) -> bytes:
+def _build_cs(v: int, ident: str, guid: str, params: ParameterSet, tmp: Path,
+              solver: str = DEFAULT_SOLVER) -> bytes:
     model, trim, outputs, pars, starts = _variables(params)
     root = tmp / "fmu"
     src = root / "sources"
@@ -623,13 +664,13 @@ def _build_cs(v: int, ident: str, guid: str, params: ParameterSet, tmp: Path) ->
     src.mkdir(parents=True)
     binp.mkdir(parents=True)
     sizes = _generate_model_code(model, src)
-    (src / "plant_config.h").write_text(_config_header(model, trim, params, guid, sizes, pars, starts))
+    (src / "plant_config.h").write_text(_config_header(model, trim, params, guid, sizes, pars, starts, solver))
     for name in _CS_SOURCES[v] + _CS_HEADERS:
         if not (src / name).exists():
             shutil.copy2(C_DIR / name, src / name)
     _gcc([src / f for f in _CS_SOURCES[v]], [src, fmi_headers_dir()], binp / f"{ident}.so")
     (root / "modelDescription.xml").write_text(
-        _cs_model_description(v, ident, guid, model, trim, outputs, pars, starts))
+        _cs_model_description(v, ident, guid, model, trim, outputs, pars, starts, solver))
     if v == 3:
         (src / "buildDescription.xml").write_text(_build_description(ident, _CS_SOURCES[3]))
     return _zip(root)

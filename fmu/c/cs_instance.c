@@ -90,13 +90,12 @@ CsStatus cs_enter_init(CsInstance *in, const char *func) {
 
 CsStatus cs_exit_init(CsInstance *in, const char *func) {
     char msg[300];
-    double y;
     if (!in) return CS_ERROR;
     if (in->mode != CS_INIT) return wrong_mode(in, func, "initialization mode");
     if (core_check(&in->core, msg, sizeof msg)) return cs_fail(in, func, "%s", msg);
     core_start(&in->core);
     in->core.initialized = 1;
-    if (core_get(&in->core, &in->work, VR_Y0, &y) != CORE_OK) {
+    if (core_outputs(&in->core, &in->work) != CORE_OK) {
         in->core.initialized = 0;
         return cs_fail(in, func, "the outputs are not finite at the start state: check the "
                        "<state>_start values and the parameters");

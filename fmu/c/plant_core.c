@@ -4,6 +4,13 @@
 #include <string.h>
 
 #include "plant_core.h"
+#include "plant_model.h"
+
+/* plant_model.c (fmu/build.py): plant_y<i> computes output i alone */
+typedef int (*plant_y_fn)(const double **, double **, long long *, double *, int);
+extern const plant_y_fn plant_y_table[PLANT_NY];
+
+#define Y_ALL ((1u << PLANT_NY) - 1u)
 
 void core_defaults(PlantCore *c) {
     memset(c, 0, sizeof(*c));
@@ -26,6 +33,12 @@ void core_start(PlantCore *c) {
     c->y_valid = 0;
 }
 
+int core_outputs(PlantCore *c, PlantSolverWork *w) {
+    if (plant_outputs(w, c->sol.z, c->u, c->p, c->y)) { c->y_valid = 0; return CORE_EVAL_ERROR; }
+    c->y_valid = Y_ALL;
+    return CORE_OK;
+}
+
 int core_valid(const PlantCore *c) {
     return c->magic == CORE_MAGIC && c->size == (unsigned)sizeof(PlantCore);
 }
@@ -34,11 +47,16 @@ int core_get(PlantCore *c, PlantSolverWork *w, unsigned vr, double *value) {
     if (vr == VR_TIME) { *value = c->t; return CORE_OK; }
     if (vr == VR_U) { *value = c->u; return CORE_OK; }
     if (vr >= VR_Y0 && vr < VR_Y0 + PLANT_NY) {
-        if (!c->y_valid) {
-            if (plant_outputs(w, c->sol.z, c->u, c->p, c->y)) return CORE_EVAL_ERROR;
-            c->y_valid = 1;
+        /* outputs are evaluated one by one, when read, and kept until the state, the input or a
+         * parameter changes: a master that reads two outputs pays for those two */
+        unsigned i = vr - VR_Y0;
+        if (!(c->y_valid & (1u << i))) {
+            w->arg[0] = c->sol.z; w->arg[1] = &c->u; w->arg[2] = c->p;
+            w->res[0] = &c->y[i];
+            if (plant_y_table[i](w->arg, w->res, w->iw, w->w, 0) || !isfinite(c->y[i])) return CORE_EVAL_ERROR;
+            c->y_valid |= 1u << i;
         }
-        *value = c->y[vr - VR_Y0];
+        *value = c->y[i];
         return CORE_OK;
     }
     if (vr >= VR_P0 && vr < VR_P0 + PLANT_NP) { *value = c->p[vr - VR_P0]; return CORE_OK; }
@@ -85,6 +103,7 @@ int core_set(PlantCore *c, unsigned vr, double value, char *msg, size_t n) {
             c->p[i] = value;
             if (core_check(c, msg, n)) { c->p[i] = old; return CORE_BAD_VALUE; }
         }
+        if (c->p[i] != value) plant_solver_invalidate(&c->sol);   /* the kept df/dz is stale */
         c->p[i] = value; c->y_valid = 0; return CORE_OK;
     }
     if (vr >= VR_X0 && vr < VR_X0 + PLANT_NX) {

@@ -34,7 +34,7 @@
 #define CORE_NOT_SETTABLE 3
 #define CORE_BAD_VALUE 4
 
-#define CORE_MAGIC 0x504e4d32u /* "PNM2": bump when the layout changes */
+#define CORE_MAGIC 0x504e4d33u /* "PNM3": bump when the layout changes */
 
 typedef struct {
     unsigned magic;
@@ -45,13 +45,15 @@ typedef struct {
     double x0[PLANT_NX];        /* SI start values */
     PlantSolverState sol;
     double y[PLANT_NY];
-    int y_valid;
+    unsigned y_valid;           /* bit i: y[i] is up to date */
     int initialized;            /* 0 before ExitInitializationMode */
 } PlantCore;
 
 void core_defaults(PlantCore *c);
 void core_start(PlantCore *c);                 /* z <- x0 / scale, reset the solver */
 int core_get(PlantCore *c, PlantSolverWork *w, unsigned vr, double *value);
+/* All outputs at once (CORE_EVAL_ERROR if one is not finite). */
+int core_outputs(PlantCore *c, PlantSolverWork *w);
 /* On failure msg (size n) says what is wrong and what is allowed. */
 int core_set(PlantCore *c, unsigned vr, double value, char *msg, size_t n);
 /* Cross-parameter constraints (p_supply > p_atm); 0 when they hold, else a message in msg. */

@@ -1,10 +1,13 @@
 /*
- * plant_solver.c -- RODAS4 Rosenbrock integrator with step-size control (see plant_solver.h).
+ * plant_solver.c -- Rosenbrock integrators with step-size control (see plant_solver.h).
  *
- * Coefficients: Hairer & Wanner (1996), sec. IV.7, method RODAS in the formulation
- *   (I/(h*gamma) - J) k_i = f(z0 + sum_{j<i} a_ij k_j) + sum_{j<i} (c_ij / h) k_j,
- *   z1 = z0 + sum_j m_j k_j,   err = k_6,
- * as used in Hairer's rodas.f and in KPP's Rosenbrock integrator (Sandu et al.).
+ * All methods are written in the form of Hairer's rodas.f (and of fmu/c/me_driver.c):
+ *   (I/(h*gamma) - W) k_i = f(z0 + sum_{j<i} a_ij k_j) + sum_{j<i} (c_ij / h) k_j,
+ *   z1 = z0 + sum_j m_j k_j,   err = sum_j e_j k_j,
+ * with W = df/dz(z0) for RODAS4 and W = a kept df/dz for the W-methods. The W-methods'
+ * coefficients were converted from the (alpha, Gamma, b, b_hat) form of Rang & Angermann / PETSc:
+ * a = alpha Gamma^-1, c = diag(1/gamma) - Gamma^-1, m = b Gamma^-1, e = (b - b_hat) Gamma^-1
+ * (tests/test_fmu_solver.py repeats the conversion).
  */
 #include <math.h>
 #include <string.h>
@@ -16,6 +19,10 @@
 
 #define NX PLANT_NX
 
+static const double FAC_MIN = 0.2, FAC_MAX = 6.0, SAFETY = 0.9;
+
+#if PLANT_SOLVER == PLANT_SOLVER_RODAS4
+/* ---- RODAS4: Hairer & Wanner (1996), sec. IV.7, as in rodas.f and KPP (Sandu et al.) ---- */
 static const double GAMMA = 0.25;
 /* a_ij, i = 2..6 (row-wise, strictly lower triangle) */
 static const double A21 = 1.544;
@@ -31,13 +38,91 @@ static const double C51 = 7.496443313967647, C52 = -10.24680431464352, C53 = -33
                     C54 = 11.70890893206160;
 static const double C61 = 8.083246795921522, C62 = -7.981132988064893, C63 = -31.52159432874371,
                     C64 = 16.31930543123136, C65 = -6.058818238834054;
+#define ERR_ORDER 4
+#define METHOD_NAME "rodas4"
+#else
+#if PLANT_SOLVER == PLANT_SOLVER_RA3PW
+/* ---- ROS3PW (Rang & Angermann 2005; PETSc TSROSWRA3PW): 3 stages, order 3(2) ------------ */
+#define W_S 3
+static const double W_G = 7.8867513459481287e-01;          /* (3 + sqrt(3)) / 6 */
+static const double W_A[W_S][W_S] = {{0, 0, 0},
+                                     {2.0, 0, 0},
+                                     {6.3397459621556140e-01, 0, 0}};
+static const double W_C[W_S][W_S] = {{0, 0, 0},
+                                     {-2.5358983848622456e+00, 0, 0},
+                                     {-1.6274047358083552e+00, -2.7451905283832906e-01, 0}};
+static const double W_M[W_S] = {1.6339745962155614e+00, 2.9422863405994787e-01, 1.0717967697244908e+00};
+static const double W_E[W_S] = {-3.6047190431930370e-01, -3.6047190431930370e-01, 0.0};
+#define METHOD_NAME "ra3pw"
+#elif PLANT_SOLVER == PLANT_SOLVER_LSTAB
+/* ---- ROS4 L-stable (Hairer & Wanner 1996, sec. IV.7, Table 7.2, "L-stable method";
+ * coefficients of Hairer's ros4.f, METH = 5): a Rosenbrock method (exact df/dz at every step) of
+ * order 4 with an embedded order-3 solution, L-stable, 4 stages of which the last two share their
+ * argument (a_4j = a_3j): three evaluations of f per step, four solves ---------------------- */
+#define W_S 4
+#define W_EXACT 1
+static const double W_G = 0.57282;
+static const double W_A[W_S][W_S] = {{0, 0, 0, 0},
+                                     {2.0, 0, 0, 0},
+                                     {1.867943637803922, 0.2344449711399156, 0, 0},
+                                     {1.867943637803922, 0.2344449711399156, 0, 0}};
+static const double W_C[W_S][W_S] = {{0, 0, 0, 0},
+                                     {-7.137615036412310, 0, 0, 0},
+                                     {2.580708087951457, 0.6515950076447975, 0, 0},
+                                     {-2.137148994382534, -0.3214669691237626, -0.6949742501781779, 0}};
+static const double W_M[W_S] = {2.255570073418735, 0.2870493262186792, 0.4353179431840180, 1.093502252409163};
+static const double W_E[W_S] = {-0.2815431932141155, -0.07276199124938920, -0.1082196201495311, -1.093502252409163};
+static const int W_SAME[W_S] = {0, 0, 0, 1};
+#define METHOD_NAME "ros4l"
+#else
+/* ---- ROS34PW2 (Rang & Angermann 2005; PETSc TSROSWRA34PW2): 4 stages, order 3(2) -------- */
+#define W_S 4
+static const double W_G = 4.3586652150845900e-01;
+static const double W_A[W_S][W_S] = {{0, 0, 0, 0},
+                                     {2.0000000000000004e+00, 0, 0, 0},
+                                     {1.4192173174557652e+00, -2.5923221167296980e-01, 0, 0},
+                                     {4.1847604823191610e+00, -2.8519201735549600e-01, 2.2942803602790423e+00, 0}};
+static const double W_C[W_S][W_S] = {{0, 0, 0, 0},
+                                     {-4.5885607205580840e+00, 0, 0, 0},
+                                     {-4.1847604823191610e+00, 2.8519201735549600e-01, 0, 0},
+                                     {-6.3681792001283600e+00, -6.7956209444668370e+00, 2.8700986043310550e+00, 0}};
+static const double W_M[W_S] = {4.1847604823191630e+00, -2.8519201735549543e-01, 2.2942803602790423e+00, 1.0};
+static const double W_E[W_S] = {2.7774994764796860e-01, -1.4032398951759992e+00, 1.7726301276675510e+00, 0.5};
+#define METHOD_NAME "ra34pw2"
+#endif
+#ifndef W_EXACT
+#define W_EXACT 0
+static const int W_SAME[W_S] = {0};
+#endif
+#if W_EXACT
+/* order 4 with an order-3 estimate: err ~ h^4; a new df/dz at every step */
+#define ERR_ORDER 4
+#ifndef JAC_MAX_AGE
+#define JAC_MAX_AGE 1
+#endif
+#else
+/* order 3 with an order-2 estimate: err ~ h^3 */
+#define ERR_ORDER 3
+/* Steps with one Jacobian before a new one is evaluated (a rejected step with an older Jacobian
+ * also gets a new one). */
+#ifndef JAC_MAX_AGE
+#define JAC_MAX_AGE 20
+#endif
+#endif
+#endif
 
-static const double FAC_MIN = 0.2, FAC_MAX = 6.0, SAFETY = 0.9;
+const char *plant_solver_name(void) { return METHOD_NAME; }
 
 void plant_solver_init(PlantSolverState *s, const double *z0) {
     memcpy(s->z, z0, sizeof(s->z));
     s->h_next = 0.0;
-    s->n_steps = s->n_rejected = s->n_f = s->n_jac = 0;
+    s->n_steps = s->n_rejected = s->n_f = s->n_jac = s->n_fact = 0;
+    plant_solver_invalidate(s);
+}
+
+void plant_solver_invalidate(PlantSolverState *s) {
+    s->jac_age = -1;
+    s->h_w = 0.0;
 }
 
 const char *plant_error_text(int code) {
@@ -61,8 +146,18 @@ static int finite_vec(const double *v, int n) {
     return 1;
 }
 
+/* (u, p)-only terms; the p-only ones are recomputed only when p differs from the last call's. */
 static int eval_pre(PlantSolverWork *w, double u, const double *p) {
-    w->arg[0] = &u; w->arg[1] = p;
+    if (!w->d_valid || memcmp(w->d_p, p, sizeof w->d_p) != 0) {
+        w->d_valid = 0;
+        w->arg[0] = p;
+        w->res[0] = w->d;
+        if (plant_ppre(w->arg, w->res, w->iw, w->w, 0)) return 1;
+        if (!finite_vec(w->d, PLANT_ND)) return 1;
+        memcpy(w->d_p, p, sizeof w->d_p);
+        w->d_valid = 1;
+    }
+    w->arg[0] = &u; w->arg[1] = w->d; w->arg[2] = p;
     w->res[0] = w->c;
     if (plant_pre(w->arg, w->res, w->iw, w->w, 0)) return 1;
     return !finite_vec(w->c, PLANT_NC);
@@ -143,22 +238,36 @@ static void lu_solve(const double *M, const int *piv, double *b) {
     }
 }
 
+#define STEP_EVAL 1
+#define STEP_SINGULAR 2
+
+/* scaled RMS norm of the error estimate e against z0 and the new solution zn */
+static double err_norm(const PlantSolverState *s, const double *z0, const double *zn, const double *e) {
+    double e2 = 0.0;
+    int i;
+    for (i = 0; i < NX; ++i) {
+        double sc = s->atol + s->rtol * fmax(fabs(z0[i]), fabs(zn[i]));
+        double r = e[i] / sc;
+        e2 += r * r;
+    }
+    return sqrt(e2 / NX);
+}
+
+#if PLANT_SOLVER == PLANT_SOLVER_RODAS4
 /* One RODAS4 step of size h from s->z; on success w->znew holds the solution and *err the
  * scaled RMS error estimate. Returns STEP_EVAL when the model cannot be evaluated (or the new
  * state is not finite) and STEP_SINGULAR when the matrix is singular; the caller then reduces h
  * and, if that does not help, reports which of the two it was. */
-#define STEP_EVAL 1
-#define STEP_SINGULAR 2
-static int rodas_step(PlantSolverState *s, PlantSolverWork *w, double u, const double *p, double h,
-                      double *err) {
+static int method_step(PlantSolverState *s, PlantSolverWork *w, double u, const double *p, double h,
+                       double *err) {
     const double *z0 = s->z;
     double *k1 = w->k[0], *k2 = w->k[1], *k3 = w->k[2], *k4 = w->k[3], *k5 = w->k[4], *k6 = w->k[5];
     double *y = w->y, *f = w->f;
-    double ih = 1.0 / h, d = 1.0 / (h * GAMMA), e2 = 0.0;
+    double ih = 1.0 / h, d = 1.0 / (h * GAMMA);
     int i;
 
     if (eval_fj(w, z0, u, p, k1, w->J)) return STEP_EVAL;   /* k1 <- f(z0) */
-    s->n_f++; s->n_jac++;
+    s->n_f++; s->n_jac++; s->n_fact++;
     for (i = 0; i < NX * NX; ++i) w->M[i] = -w->J[i];
     for (i = 0; i < NX; ++i) w->M[i + i * NX] += d;
     if (lu_factor(w->M, w->piv)) return STEP_SINGULAR;
@@ -193,22 +302,121 @@ static int rodas_step(PlantSolverState *s, PlantSolverWork *w, double u, const d
     lu_solve(w->M, w->piv, k6);
     s->n_f += 5;
 
-    for (i = 0; i < NX; ++i) {
-        double zn = y[i] + k6[i];
-        double sc = s->atol + s->rtol * fmax(fabs(z0[i]), fabs(zn));
-        double r = k6[i] / sc;
-        w->znew[i] = zn;
-        e2 += r * r;
-    }
-    *err = sqrt(e2 / NX);
+    for (i = 0; i < NX; ++i) w->znew[i] = y[i] + k6[i];
+    *err = err_norm(s, z0, w->znew, k6);
     if (!isfinite(*err) || !finite_vec(w->znew, NX)) return STEP_EVAL;
     return 0;
 }
+
+static int begin_step(PlantSolverState *s, PlantSolverWork *w, double u, const double *p) {
+    (void)s; (void)w; (void)u; (void)p;
+    return 0;
+}
+
+static int refresh_after_reject(PlantSolverState *s) { (void)s; return 0; }
+#else
+/* s->Winv <- (I/(h gamma) - s->J)^-1 (through the LU factorisation of w->M); for a method with
+ * a new Jacobian at every step only the LU factorisation (w->M, w->piv). */
+static int factor_w(PlantSolverState *s, PlantSolverWork *w, double h) {
+    double d = 1.0 / (h * W_G);
+    int i, j;
+    for (i = 0; i < NX * NX; ++i) w->M[i] = -s->J[i];
+    for (i = 0; i < NX; ++i) w->M[i + i * NX] += d;
+    s->h_w = 0.0;
+    if (lu_factor(w->M, w->piv)) return 1;
+    if (JAC_MAX_AGE == 1) { s->n_fact++; return 0; }   /* h_w stays 0: not kept */
+    for (j = 0; j < NX; ++j) {
+        double *col = s->Winv + j * NX;
+        for (i = 0; i < NX; ++i) col[i] = i == j ? 1.0 : 0.0;
+        lu_solve(w->M, w->piv, col);
+    }
+    if (!finite_vec(s->Winv, NX * NX)) return 1;
+    s->h_w = h;
+    s->n_fact++;
+    return 0;
+}
+
+/* b <- Winv b (column-major) */
+static void w_solve(const double *Winv, double *b) {
+    double x[NX];
+    int i, j;
+    for (i = 0; i < NX; ++i) x[i] = 0.0;
+    for (j = 0; j < NX; ++j) {
+        const double *col = Winv + j * NX;
+        double bj = b[j];
+        for (i = 0; i < NX; ++i) x[i] += col[i] * bj;
+    }
+    for (i = 0; i < NX; ++i) b[i] = x[i];
+}
+
+/* f(z0) into w->f0 (= w->k[5]), with a new Jacobian when the kept one is too old or missing. */
+static int begin_step(PlantSolverState *s, PlantSolverWork *w, double u, const double *p) {
+    double *f0 = w->k[5];
+    if (s->jac_age < 0 || s->jac_age >= JAC_MAX_AGE) {
+        s->h_w = 0.0;
+        s->jac_age = -1;
+        if (eval_fj(w, s->z, u, p, f0, s->J)) return STEP_EVAL;
+        s->n_f++; s->n_jac++;
+        s->jac_age = 0;
+    } else {
+        if (eval_f(w, s->z, u, p, f0)) return STEP_EVAL;
+        s->n_f++;
+    }
+    return 0;
+}
+
+/* After a rejected step: a new Jacobian at the same z0 if the kept one is an old one (1), else 0. */
+static int refresh_after_reject(PlantSolverState *s) {
+    if (s->jac_age > 0) { s->jac_age = JAC_MAX_AGE; return 1; }
+    return 0;
+}
+
+/* One W-method step of size h from s->z with f(z0) in w->k[5] (same contract as RODAS4's). */
+static int method_step(PlantSolverState *s, PlantSolverWork *w, double u, const double *p, double h,
+                       double *err) {
+    const double *z0 = s->z, *f0 = w->k[5];
+    double ih = 1.0 / h, e[NX];
+    int i, j, st;
+
+    if (h != s->h_w && factor_w(s, w, h)) return STEP_SINGULAR;
+    for (st = 0; st < W_S; ++st) {
+        double *ks = w->k[st];
+        const double *fs = f0;
+        if (st > 0 && W_SAME[st]) fs = w->f;
+        else if (st > 0) {
+            for (i = 0; i < NX; ++i) {
+                double y = z0[i];
+                for (j = 0; j < st; ++j) y += W_A[st][j] * w->k[j][i];
+                w->y[i] = y;
+            }
+            if (eval_f(w, w->y, u, p, w->f)) return STEP_EVAL;
+            s->n_f++;
+            fs = w->f;
+        }
+        for (i = 0; i < NX; ++i) {
+            double c = 0.0;
+            for (j = 0; j < st; ++j) c += W_C[st][j] * w->k[j][i];
+            ks[i] = fs[i] + ih * c;
+        }
+        if (JAC_MAX_AGE == 1) lu_solve(w->M, w->piv, ks); else w_solve(s->Winv, ks);
+    }
+    for (i = 0; i < NX; ++i) {
+        double z1 = z0[i], ei = 0.0;
+        for (j = 0; j < W_S; ++j) { z1 += W_M[j] * w->k[j][i]; ei += W_E[j] * w->k[j][i]; }
+        w->znew[i] = z1;
+        e[i] = ei;
+    }
+    *err = err_norm(s, z0, w->znew, e);
+    if (!isfinite(*err) || !finite_vec(w->znew, NX)) return STEP_EVAL;
+    return 0;
+}
+#endif
 
 int plant_integrate(PlantSolverState *s, PlantSolverWork *w, double u, const double *p, double H) {
     double t = 0.0, h, err;
     long steps = 0;
     int last_failed = 0, last_bad = 0;   /* last_bad: why the last attempt failed (STEP_*) */
+    int need_begin = 1;                  /* f(z0) (and J) still to be evaluated at this z0 */
 
     if (!(H > 0.0)) return PLANT_OK;
     w->fail_dt = 0.0;
@@ -228,19 +436,28 @@ int plant_integrate(PlantSolverState *s, PlantSolverWork *w, double u, const dou
         }
         if (++steps > s->max_steps) { w->fail_dt = t; return PLANT_ERR_MAXSTEPS; }
 
-        bad = rodas_step(s, w, u, p, hs, &err);
+        bad = need_begin ? begin_step(s, w, u, p) : 0;
+        if (!bad) {
+            need_begin = 0;
+            bad = method_step(s, w, u, p, hs, &err);
+        }
         if (bad) {             /* evaluation failed or singular: shrink hard and retry */
             s->n_rejected++;
             h = 0.1 * hs;
             last_failed = 1;
             last_bad = bad;
+            if (refresh_after_reject(s)) need_begin = 1;
             if (h < 1e-15) {
                 w->fail_dt = t;
                 return bad == STEP_EVAL ? PLANT_ERR_EVAL : PLANT_ERR_SINGULAR;
             }
             continue;
         }
-        fac = err > 0.0 ? SAFETY * pow(err, -0.25) : FAC_MAX;
+#if ERR_ORDER == 4
+        fac = err > 0.0 ? SAFETY / sqrt(sqrt(err)) : FAC_MAX;
+#else
+        fac = err > 0.0 ? SAFETY / cbrt(err) : FAC_MAX;
+#endif
         if (fac > FAC_MAX) fac = FAC_MAX;
         if (fac < FAC_MIN) fac = FAC_MIN;
         last_bad = 0;
@@ -248,12 +465,17 @@ int plant_integrate(PlantSolverState *s, PlantSolverWork *w, double u, const dou
             memcpy(s->z, w->znew, sizeof(s->z));
             t = (clipped ? H : t + hs);
             s->n_steps++;
+#if PLANT_SOLVER != PLANT_SOLVER_RODAS4
+            s->jac_age++;
+#endif
+            need_begin = 1;
             if (last_failed && fac > 1.0) fac = 1.0;   /* no growth right after a rejection */
             last_failed = 0;
             h = hs * fac;
         } else {
             s->n_rejected++;
             last_failed = 1;
+            if (refresh_after_reject(s)) { need_begin = 1; h = hs; continue; }  /* same h, new J */
             h = hs * fac;
         }
     }
