@@ -10,8 +10,7 @@ from .arma import ArmaRegressor, arma_simulate, reduced_arma
 from .compensator import PolynomialCompensator
 from .diophantine import (CommonFactorError, DiophantineSolver, desired_polynomial,
                           solve_diophantine, sylvester_matrix)
-from .identify import (IdentificationResult, identify, load_columns, plot_lattice,
-                       plot_theta_history)
+from .identify import IdentificationResult, identify
 from .lattice import CovarianceLattice, LatticeFilter
 from .lead import LeadCompensator, design_lead
 from .mrac import MRACConfig, ModelReferenceAdaptive
@@ -22,7 +21,7 @@ __all__ = [
     "AdaptiveConfig", "AdaptivePolePlacement", "PressureCommand", "PressureLoop",
     "ArmaRegressor", "arma_simulate", "reduced_arma", "PolynomialCompensator",
     "CommonFactorError", "DiophantineSolver", "desired_polynomial", "solve_diophantine",
-    "sylvester_matrix", "IdentificationResult", "identify", "load_columns", "plot_lattice",
-    "plot_theta_history", "LatticeFilter", "CovarianceLattice", "LeadCompensator", "design_lead", "MRACConfig",
+    "sylvester_matrix", "IdentificationResult", "identify", "LatticeFilter", "CovarianceLattice",
+    "LeadCompensator", "design_lead", "MRACConfig",
     "ModelReferenceAdaptive", "DAC", "Delay", "Encoder", "RLS",
 ]

@@ -11,13 +11,10 @@ window ``k = 0 .. N-1``), where the first samples' jump from the assumed zeros d
 of the higher orders.
 ``u`` is the compensator output [V] and ``y`` the encoder reading [counts], as in the paper
 ("the input to the system was actually taken as the output of the fixed gain compensator").
+Numbers only: reading data files and drawing Fig. 4-5 are in :mod:`cosim.identify_io`.
 """
 from __future__ import annotations
 
-import csv
-import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,8 +23,7 @@ from .arma import ArmaRegressor, check_order
 from .lattice import WINDOWS, CovarianceLattice, LatticeFilter
 from .rls import RLS
 
-__all__ = ["IdentificationResult", "identify", "load_columns", "min_samples",
-           "plot_theta_history", "plot_lattice"]
+__all__ = ["IdentificationResult", "identify", "min_samples"]
 
 
 def min_samples(order: int) -> int:
@@ -151,121 +147,3 @@ def identify(u, y, order: int, forgetting: float = 1.0, lattice_nmax: int | None
         lat = {m: float(J[m]) for m in range(1, lattice_nmax + 1)}
     th = rls.theta
     return IdentificationResult(th[:n].copy(), th[n:].copy(), hist, pe, tr, lat, window, n, lam, N)
-
-
-def load_columns(csv_path, input_col: str, output_col: str):
-    """Read the input and output columns of a CSV file with a header row.
-
-    Returns
-    -------
-    u, y : ndarray
-        As floats.
-
-    Raises
-    ------
-    OSError
-        File cannot be read.
-    ValueError
-        Empty file, missing column (the available ones are listed) or non-numeric value (row
-        number given, counting data rows from 1; the file line is row + 1).
-    """
-    with open(csv_path, newline="") as fh:
-        reader = csv.reader(fh)
-        try:
-            header = [h.strip() for h in next(reader)]
-        except StopIteration:
-            raise ValueError(f"{csv_path}: file is empty (expected a header row)") from None
-        idx = {}
-        for role, col in (("input", input_col), ("output", output_col)):
-            if col not in header:
-                raise ValueError(
-                    f"{csv_path}: {role} column {col!r} not found; available columns: "
-                    + ", ".join(repr(h) for h in header)
-                )
-            idx[role] = header.index(col)
-        u, y = [], []
-        for row_no, row in enumerate(reader, start=1):
-            if not row or all(not c.strip() for c in row):
-                continue
-            vals = []
-            for role in ("input", "output"):
-                j = idx[role]
-                cell = row[j].strip() if j < len(row) else ""
-                try:
-                    v = float(cell)
-                except ValueError:
-                    v = math.nan
-                if not math.isfinite(v):
-                    col = input_col if role == "input" else output_col
-                    raise ValueError(
-                        f"{csv_path}: row {row_no} (line {row_no + 1}): column {col!r} value "
-                        f"{cell!r} is not a finite number"
-                    )
-                vals.append(v)
-            u.append(vals[0])
-            y.append(vals[1])
-    return np.array(u), np.array(y)
-
-
-def _atomic_savefig(fig, path) -> None:
-    path = os.fspath(path)
-    d = os.path.dirname(os.path.abspath(path))
-    ext = os.path.splitext(path)[1].lstrip(".") or "png"
-    fd, tmp = tempfile.mkstemp(prefix=".tmp_", suffix="." + ext, dir=d)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, format=ext, dpi=110)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def plot_theta_history(result: IdentificationResult, path, Ts: float | None = None) -> None:
-    """Plot the estimates against sample (Fig. 4) to ``path`` (written atomically)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    n = result.order
-    h = result.theta_history
-    x = np.arange(h.shape[0]) * (Ts or 1.0)
-    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
-    for i in range(n):
-        axes[0].plot(x, h[:, i], label=f"a{i + 1}")
-        axes[1].plot(x, h[:, n + i], label=f"b{i + 1}")
-    axes[0].set_ylabel("a_i")
-    axes[1].set_ylabel("b_i [counts/V]")
-    axes[1].set_xlabel("time [s]" if Ts else "time step")
-    for ax in axes:
-        ax.legend(loc="best", fontsize="small")
-        ax.grid(True, alpha=0.3)
-    fig.suptitle(f"Parameter estimates, order {n}, lambda = {result.forgetting:g}")
-    try:
-        _atomic_savefig(fig, path)
-    finally:
-        plt.close(fig)
-
-
-def plot_lattice(result: IdentificationResult, path) -> None:
-    """Plot ``J_N`` against model order (Fig. 5) to ``path`` (written atomically)."""
-    if not result.lattice_J:
-        raise ValueError("result has no lattice_J: call identify(..., lattice_nmax=N)")
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    orders = sorted(result.lattice_J)
-    fig, ax = plt.subplots(figsize=(5, 3.5))
-    ax.plot(orders, [result.lattice_J[m] for m in orders], "o-")
-    ax.set_yscale("log")
-    ax.set_xlabel("model order")
-    ax.set_ylabel("J_N")
-    ax.set_xticks(orders)
-    ax.set_title(f"Performance index at step {result.n_samples} ({result.lattice_window} window)")
-    ax.grid(True, alpha=0.3)
-    try:
-        _atomic_savefig(fig, path)
-    finally:
-        plt.close(fig)

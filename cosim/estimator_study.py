@@ -258,13 +258,12 @@ def study(out_dir, cases=None, plot: bool = True) -> list[dict]:
 
 def _plot(rows, path):
     import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     plants = sorted({r["plant"] for r in rows})
     excs = sorted({r["excitation"] for r in rows})
-    fig, axes = plt.subplots(len(plants), len(excs), figsize=(6 * len(excs), 3.6 * len(plants)),
-                             squeeze=False)
+    fig = Figure(figsize=(6 * len(excs), 3.6 * len(plants)))
+    axes = fig.subplots(len(plants), len(excs), squeeze=False)
     names = list(dict.fromkeys(r["estimator"] for r in rows))
     marks = {1: "o", 1000: "s"}
     for i, pl in enumerate(plants):
@@ -288,7 +287,6 @@ def _plot(rows, path):
     axes[0][0].legend(handles=handles, fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def closed_loop(estimators=("rls", "robust"), duration: float = 60.0, scenario: str = "paper-order3",

@@ -386,16 +386,16 @@ def _finite(o):
 
 
 def _plot_poles(reps, name, path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     from models.atomic import save_figure
 
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.5))
+    fig = Figure(figsize=(11, 4.5))
+    a1, a2 = fig.subplots(1, 2)
     vals = np.array([v for v, _ in reps])
-    cmap = plt.get_cmap("viridis")
+    import matplotlib
+
+    cmap = matplotlib.colormaps["viridis"]
     span = max(np.ptp(vals), 1e-300) if len(vals) else 1.0
     for v, rep in reps:
         c = cmap((v - vals.min()) / span)
@@ -414,7 +414,6 @@ def _plot_poles(reps, name, path):
     for a in (a1, a2):
         a.grid(True, alpha=0.4)
     if len(vals):
-        sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(vals.min(), vals.max()))
+        sm = matplotlib.cm.ScalarMappable(cmap=cmap, norm=matplotlib.colors.Normalize(vals.min(), vals.max()))
         fig.colorbar(sm, ax=[a1, a2], label=name)
     save_figure(fig, path)
-    plt.close(fig)

@@ -56,6 +56,7 @@ class RunResult:
     offline: dict = field(default_factory=dict)
     plant_info: dict = field(default_factory=dict)
     events: list = field(default_factory=list)
+    fmu_log: list | None = None   # the plant FMU's newest log lines (all of them go to fmu.log)
 
 
 class LeadOnly:
@@ -541,6 +542,7 @@ class Master:
             if bar is not None:
                 bar.close()
             me_stats = plant.me_stats if hasattr(plant, "me_stats") else {}
+            fmu_log = list(plant.log.lines) if getattr(plant, "log", None) is not None else None
             self._release(plant, failed=status != "ok")
         prof["total_s"] = wall
         prof["other_s"] = wall - prof["plant_s"] - prof["controller_s"]
@@ -548,6 +550,7 @@ class Master:
                         dict(getattr(ctrl, "status", {})), self.design, sc.nyquist_warnings())
         res.plant_info = dict(self.plant_info)
         res.events = list(schedule.applied)
+        res.fmu_log = fmu_log
         if me_stats:
             res.plant_info["me_stats"] = me_stats
         return res

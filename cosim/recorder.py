@@ -9,10 +9,11 @@ from models.atomic import atomic_write_text
 
 
 class Recorder:
-    """Preallocated columns; ``add(row)`` appends one sample, ``frame()`` trims to what was filled.
+    """Preallocated columns; ``add(row)`` appends one sample, ``to_dataframe()`` returns what was
+    filled.
 
-    Column names carry their unit as a suffix (``beta_counts``, ``p_a_Pa``), and :attr:`units`
-    maps each name to its unit for ``summary.json``.
+    Column names carry their unit as a suffix (``beta_counts``, ``p_a_Pa``); :attr:`units` maps
+    each name to its unit (``summary.json``), :attr:`descriptions` to what it is.
     """
 
     def __init__(self, columns: list[tuple[str, str, str]], capacity: int):
@@ -33,6 +34,16 @@ class Recorder:
 
     def __contains__(self, name: str) -> bool:
         return name in self.names
+
+    def to_dataframe(self):
+        """The recorded samples as a pandas DataFrame (the columns of ``results.csv``), with
+        ``df.attrs["units"]`` and ``df.attrs["descriptions"]``."""
+        import pandas as pd
+
+        df = pd.DataFrame(self.data[: self.n].copy(), columns=self.names)
+        df.attrs["units"] = dict(self.units)
+        df.attrs["descriptions"] = dict(self.descriptions)
+        return df
 
     def write_csv(self, path) -> None:
         buf = io.StringIO()

@@ -23,8 +23,8 @@ import numpy as np
 from models.atomic import atomic_write_json
 
 from .master import Master
+from .result import Result
 from .scenario import Scenario
-from .summary import compute_summary
 
 
 class RunInterrupted(KeyboardInterrupt):
@@ -98,17 +98,12 @@ def run_to_dir(sc: Scenario, out_dir, progress: bool = False, plots: bool | None
         if sc.plant.kind in ("builtin", "fmu"):
             log = work / "fmu.log"  # the plant FMU's own messages, appended as they arrive
             log.write_text("")
-        result = Master(sc, fmu_log=log).setup().run(progress=progress, profile=profile)
+        run = Master(sc, fmu_log=log).setup().run(progress=progress, profile=profile)
+        result = Result(run, profile=profile)
         result.recorder.write_csv(work / "results.csv")
         keep = True
-        result.offline = offline_analysis(result)
-        summary = compute_summary(result)
-        if profile:
-            summary["profile"] = result.profile
-        atomic_write_json(work / "summary.json", summary)
-        if result.status != "interrupted" and (plots if plots is not None else sc.outputs.plots):
-            summary["plots"] = write_plots(result, work)
-            atomic_write_json(work / "summary.json", summary)
+        run.offline = offline_analysis(run)
+        summary = result.write_into(work, plots, fmu_log=log is None)
     except BaseException:
         log = work / "fmu.log"
         fresh = not out.exists() or not any(out.iterdir())
@@ -182,7 +177,7 @@ def write_plots(result, out: Path) -> list[str]:
         written.append(p.name)
     ident = result.offline.get("identify")
     if ident:
-        from controller import plot_theta_history
+        from .identify_io import plot_theta_history
 
         p = out / "theta_history.png"
         plot_theta_history(ident["_result"], p, Ts=sc.Ts)

@@ -519,10 +519,7 @@ def write_table(out: Path, sweep: dict):
 
 def plot_table(table_path, x: str, metric: str, out, y: str | None = None) -> None:
     """A metric against one swept parameter (lines) or two (a colour map)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
     import pandas as pd
 
     from models.atomic import save_figure
@@ -562,7 +559,8 @@ def plot_table(table_path, x: str, metric: str, out, y: str | None = None) -> No
     if y is not None:
         numeric(cx, "--x")
         numeric(col(y), "--y")
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    fig = Figure(figsize=(6.5, 4.5))
+    ax = fig.subplots()
     ok = df[df["status"] == "ok"] if "status" in cols else df
     if not len(ok):
         raise SweepError(f"sweep table '{p}' has no case with status ok to plot")
@@ -580,4 +578,3 @@ def plot_table(table_path, x: str, metric: str, out, y: str | None = None) -> No
     ax.grid(True, alpha=0.4)
     ax.set_title(f"{metric} ({len(ok)} cases)")
     save_figure(fig, out)
-    plt.close(fig)

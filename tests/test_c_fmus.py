@@ -15,8 +15,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.simulation import instantiate_fmu
 from fmpy.validation import validate_fmu
 
-from c_fmus import (arm3_2, arm3_2_me, arm3_3, arm3_3_me, ball2, ball2_me, ball3, ball3_me,  # noqa: F401
-                    build_test_fmu, linear3, linear3_me, simulate_linear_n)
+from c_fmus import build_test_fmu, simulate_linear_n
 
 ALL = ["ball2", "ball3", "ball2_me", "ball3_me", "arm3_2", "arm3_3", "arm3_2_me", "arm3_3_me", "linear3",
        "linear3_me"]

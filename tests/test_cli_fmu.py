@@ -10,8 +10,6 @@ import pandas as pd
 import pytest
 
 from cosim.cli import main
-from fmu_fixtures import fmu_cache, fmu_cs2, fmu_me3  # noqa: F401
-from c_fmus import arm3_2, arm3_3, arm3_3_me, linear3_me  # noqa: F401
 
 
 def _exact(t, u, tau, J, gain=1.0):

@@ -14,7 +14,6 @@ from cosim.runner import run_to_dir
 from cosim.scenario import scenario_from_dict
 from fmu.loader import FmuPlant
 
-from c_fmus import arm3_2_me, arm3_3, arm3_3_me, ball2, ball3, linear3_me  # noqa: F401
 
 TAU, J, GAIN = 0.015, 0.15, 1.0
 CPR = 4_000_000

@@ -137,9 +137,6 @@ def test_summary_names_the_interface_that_ran(version, tmp_path):
     assert (tmp_path / "fmu.log").exists()
 
 
-from fmu_fixtures import all_fmus, fmu_cache, fmu_cs2, fmu_cs3, fmu_me3  # noqa: E402,F401
-
-
 def test_builtin_controller_parameters_stay_with_the_master(tmp_path):
     """kp is a controller setting: the built-in FMU no longer has it, the analog loop uses it."""
     base = {"name": "kp", "duration": 1.0, "controller": {"kind": "lead"}, "outputs": {"plots": False},

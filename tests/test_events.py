@@ -10,8 +10,6 @@ from cosim.runner import run_scenario, run_to_dir
 from cosim.scenario import ScenarioError, load_scenario, scenario_from_dict
 from pythonfmu_build import RESOURCES, build_pythonfmu
 
-from c_fmus import arm3_3  # noqa: F401
-
 
 @pytest.fixture(scope="module")
 def loaded_fmu(tmp_path_factory):

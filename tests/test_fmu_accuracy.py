@@ -4,8 +4,7 @@ from __future__ import annotations
 import pytest
 
 from fmu.loader import FmuPlant
-from tests.fmu_fixtures import (CASES, TOL, all_fmus, fmu_cache, fmu_cs2, fmu_cs3, fmu_me3,  # noqa: F401
-                                model, reference, relative_errors, run_plant)
+from fmu_fixtures import CASES, TOL, model, reference, relative_errors, run_plant
 
 # Model Exchange goes through CVODE with Python callbacks (~0.3 ms per step): one full 2 s case and
 # short versions of the others.

@@ -14,7 +14,7 @@ from fmpy.validation import validate_fmu
 from fmu import build
 from fmu.build import build_fmu, fmi_headers_dir
 from models.parameters import PAPER_PARAMETERS, PLANT_PARAMETERS, ParameterSet
-from tests.fmu_fixtures import all_fmus, fmu_cache, fmu_cs2, fmu_cs3, fmu_me3, model, params, trim  # noqa: F401
+from fmu_fixtures import model, params, trim
 
 KINDS = ["cs2", "cs3", "me3"]
 

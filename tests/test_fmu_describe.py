@@ -7,14 +7,6 @@ import tomllib
 import pytest
 
 from fmu.describe import describe, format_text, mapping_toml, suggest_mapping
-from fmu_fixtures import fmu_cache, fmu_cs2, fmu_cs3, fmu_me3  # noqa: F401  (fixtures)
-
-try:  # the C test FMUs (another engineer's tests/c_fmus.py); skipped until they exist
-    from c_fmus import *  # noqa: F401,F403
-    HAVE_C_FMUS = True
-except ImportError:
-    HAVE_C_FMUS = False
-needs_c = pytest.mark.skipif(not HAVE_C_FMUS, reason="tests/c_fmus.py (C test FMUs) not available")
 
 
 def _vars(d):
@@ -145,7 +137,6 @@ def test_errors(tmp_path):
         describe(bad)
 
 
-@needs_c
 def test_c_test_fmus(request):
     for name, version, events in (("ball2", "2.0", True), ("ball3", "3.0", True),
                                   ("arm3_2", "2.0", False), ("arm3_3", "3.0", False)):

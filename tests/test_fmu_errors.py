@@ -12,7 +12,7 @@ from cosim.cli import main
 from fmu.errors import (CorruptFmuError, FmuCallError, MissingModelDescriptionError, NoBinaryError,
                         NotAnFmuError, UnknownVariableError, UnsafeArchiveError)
 from fmu.loader import FmuPlant
-from tests.fmu_fixtures import H, all_fmus, fmu_cache, fmu_cs2, fmu_cs3, fmu_me3  # noqa: F401
+from fmu_fixtures import H
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -18,7 +18,7 @@ from fmu.build import build_fmu, fmi_headers_dir, output_dependencies
 from fmu.errors import FmuCallError, FmuUsageError
 from fmu.loader import FmuPlant
 from models.parameters import ParameterSet
-from tests.fmu_fixtures import all_fmus, fmu_cache, fmu_cs2, fmu_cs3, fmu_me3, model, trim  # noqa: F401
+from fmu_fixtures import model, trim
 
 ROOT = Path(__file__).resolve().parent.parent
 KINDS = ["cs2", "cs3", "me3"]

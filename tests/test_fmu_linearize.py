@@ -13,14 +13,8 @@ import pytest
 from fmu.errors import FmuUsageError
 from fmu.linearize import TrimError, linearize_fmu, trim_fmu
 from fmu.loader import FmuPlant
-from fmu_fixtures import fmu_cache, fmu_cs2, fmu_me3, model, params, trim  # noqa: F401
+from fmu_fixtures import model, params, trim
 
-try:
-    from c_fmus import *  # noqa: F401,F403
-    HAVE_C_FMUS = True
-except ImportError:
-    HAVE_C_FMUS = False
-needs_c = pytest.mark.skipif(not HAVE_C_FMUS, reason="tests/c_fmus.py (C test FMUs) not available")
 
 F = np.logspace(-1, 2, 121)  # Hz
 
@@ -118,7 +112,6 @@ def test_unknown_names(me3_at_600):
         linearize_fmu(me3_at_600, ["u_valve"], ["beta"], method="exact")
 
 
-@needs_c
 @pytest.mark.parametrize("fixture", ["arm3_2_me", "arm3_3_me"])
 def test_arm3_exact_matrices(request, fixture):
     tau, J, gain = 0.02, 0.3, 1.5
@@ -145,7 +138,6 @@ def test_arm3_exact_matrices(request, fixture):
         assert abs(tr.u) < 1e-12 and tr.max_rate_residual < 1e-9
 
 
-@needs_c
 def test_linear3_array_states(request):
     """FMI 3 array state x (structural size n): element-wise names and the exact A, B, C."""
     with FmuPlant.open(request.getfixturevalue("linear3_me"), instance_name="lin3", kind="me") as plant:

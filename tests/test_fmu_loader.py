@@ -9,7 +9,7 @@ import pytest
 from fmu.errors import FmuUsageError, UnknownVariableError
 from fmu.loader import FmuPlant
 from models.parameters import PLANT_PARAMETERS
-from tests.fmu_fixtures import H, all_fmus, fmu_cache, fmu_cs2, fmu_cs3, fmu_me3, model, params, trim  # noqa: F401
+from fmu_fixtures import H, model, params, trim
 
 KINDS = ["cs2", "cs3", "me3"]
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from fmu.build import DEFAULT_SOLVER, SOLVERS, build_fmu
-from tests.fmu_fixtures import TOL, H, fmu_cache, model, params, reference, relative_errors, trim  # noqa: F401
+from fmu_fixtures import TOL, H, model, params, reference, relative_errors, trim
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
 from solver_harness import SolverHarness, plant_parameter_vector  # noqa: E402

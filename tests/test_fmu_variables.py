@@ -6,8 +6,6 @@ from fmu.errors import FmuCallError, FmuUsageError, UnknownVariableError
 from fmu.loader import FmuPlant
 from fmu.variables import parse_name
 
-from c_fmus import linear3, linear3_me  # noqa: F401
-
 
 def test_parse_name():
     assert parse_name("y") == ("y", None)

@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller import identify, load_columns
+from controller import identify
+from cosim.identify_io import load_columns
 from cosim.cli import main
 from _ctrl_helpers import closed_loop_lead
 

@@ -21,8 +21,7 @@ from fmpy.fmi3 import FMU3Model
 
 from fmu.errors import FmuCallError, FmuUsageError
 from fmu.me import TERMINATE, MeIntegrator, is_autonomous
-from tests.c_fmus import ball2, ball3  # noqa: F401
-from tests.fmu_fixtures import H, TOL, fmu_cache, fmu_me3, model, reference, relative_errors, trim  # noqa: F401
+from fmu_fixtures import H, TOL, model, reference, relative_errors, trim
 
 FAST = {"method": "ros34pw2", "jacobian_reuse": 20}
 

@@ -431,9 +431,6 @@ def test_interrupted_sweep_stops_quietly(tmp_path):
     assert "interrupted" in lines[-1] and "resume" in lines[-1]
 
 
-from fmu_fixtures import fmu_cache, fmu_cs2  # noqa: E402,F401
-
-
 def test_dask_dashboard_is_off_unless_asked():
     from cosim.sweep import _start_local_cluster
 

@@ -25,7 +25,8 @@ import tempfile
 
 import numpy as np
 
-from controller.identify import identify, load_columns, plot_lattice, plot_theta_history
+from controller.identify import identify
+from cosim.identify_io import load_columns, plot_lattice, plot_theta_history
 
 
 def register(subparsers) -> None:
