@@ -16,6 +16,7 @@ demo: $(STAMP)
 	$(BIN)/pneumo demo --out results
 
 test: $(STAMP)
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)

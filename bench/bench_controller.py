@@ -8,7 +8,6 @@ difference relative to ``eps * cond``.
 
 Run: ``.venv/bin/python bench/bench_controller.py``
 """
-import math
 import timeit
 
 import numpy as np

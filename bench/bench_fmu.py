@@ -12,7 +12,6 @@ Run: .venv/bin/python bench/bench_fmu.py
 """
 from __future__ import annotations
 
-import ctypes
 import sys
 import time
 from pathlib import Path

@@ -10,7 +10,6 @@ Prints figures; asserts nothing.
 import time
 import warnings
 
-import numpy as np
 
 
 def main():

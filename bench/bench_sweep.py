@@ -69,7 +69,8 @@ def main(n_cases=40, duration=20.0):
           f"(case phase: {100 * phase[1] / (2 * phase[2]):.0f} %)")
     hw = hardware_efficiency()
     print(f"baseline: two plain processes running the same cases without Dask reach {100 * hw:.0f} % "
-          f"on this machine; the sweep's case phase reaches {phase[1] / (2 * phase[2]) / hw:.2f} x that (timings on a shared VM vary from run to run)")
+          f"on this machine; the sweep's case phase reaches {phase[1] / (2 * phase[2]) / hw:.2f} x that "
+          "(timings on a shared VM vary from run to run)")
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ estimator already learns from the closed-loop data, as in the paper's experiment
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 

@@ -257,7 +257,6 @@ def study(out_dir, cases=None, plot: bool = True) -> list[dict]:
 
 
 def _plot(rows, path):
-    import matplotlib
     from matplotlib.figure import Figure
 
     plants = sorted({r["plant"] for r in rows})

@@ -59,7 +59,6 @@ def mrac_case(wn: float, base: str = "paper-mrac", **overrides) -> dict:
     t = rec.column("t_s")
     after = t >= sc.controller.switch_time
     mags = _zeros_after(rec, n, after)
-    e = rec.column("beta_counts") - rec.column("ref_counts")
     # model-following error with the final factorisation
     cfg = MRACConfig(n=n, Ts=sc.Ts, wn=wn, zeta=sc.controller.mrac_zeta,
                      zero_radius=sc.controller.zero_radius)

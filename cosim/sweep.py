@@ -47,7 +47,6 @@ import json
 import logging
 import math
 import os
-import shutil
 import signal
 import time
 import traceback

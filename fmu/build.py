@@ -34,12 +34,12 @@ import tempfile
 import uuid
 import zipfile
 from pathlib import Path
-from xml.sax.saxutils import escape, quoteattr
+from xml.sax.saxutils import quoteattr
 
 import casadi as ca
 import numpy as np
 
-from models.parameters import PAPER_PARAMETERS, PLANT_PARAMETERS, Parameter, ParameterSet
+from models.parameters import PAPER_PARAMETERS, PLANT_PARAMETERS, ParameterSet
 
 from .errors import FmuBuildError
 
@@ -859,11 +859,13 @@ static fmi3Status pn_check_set(casadi_fmi_memory *m, const fmi3ValueReference vr
   for (i = 0; i < nvr; ++i) {{
     fmi3ValueReference r = vr[i];
     double v = values[i];
-    if (r >= PN_NVR) return pn_fail(m, "fmi3SetFloat64", "value reference %u cannot be set (unknown or not a parameter/input)", r);
+    if (r >= PN_NVR)
+        return pn_fail(m, "fmi3SetFloat64", "value reference %u cannot be set (unknown or not a parameter/input)", r);
     switch (pn_kind[r]) {{
     case 1: case 2:
       if (pn_kind[r] == 2 && m->pn_initialized)
-        return pn_fail(m, "fmi3SetFloat64", "parameter %s is fixed: set it before fmi3ExitInitializationMode or Reset the FMU", pn_name[r]);
+        return pn_fail(m, "fmi3SetFloat64",
+                       "parameter %s is fixed: set it before fmi3ExitInitializationMode or Reset the FMU", pn_name[r]);
       if (!(isfinite(v) && v >= pn_min[r] && v <= pn_max[r]))
         return pn_fail(m, "fmi3SetFloat64", "parameter %s = %g is outside its declared range [%.17g, %.17g]",
                        pn_name[r], v, pn_min[r], pn_max[r]);
@@ -974,7 +976,8 @@ def _patch_casadi_guard(c: str, token: str, variables, bounds: dict) -> str:
                       "instance name")
     c = _replace_once(c, "  m->zeroind = -1;\n  m->continuous_states_changed = 0;\n",
                       "  m->zeroind = -1;\n  m->continuous_states_changed = 0;\n  m->pn_initialized = 0;\n", "reset")
-    c = _replace_once(c, "  // Cast to memory struct\n  m = (casadi_fmi_memory*)instance;\n  // Not evaluated\n  m->up_to_date = 0;\n",
+    c = _replace_once(c, "  // Cast to memory struct\n  m = (casadi_fmi_memory*)instance;\n"
+                         "  // Not evaluated\n  m->up_to_date = 0;\n",
                       "  // Cast to memory struct\n  m = (casadi_fmi_memory*)instance;\n"
                       "  if (pn_check_set(m, valueReferences, nValueReferences, values, nValues) != fmi3OK) return fmi3Error;\n"
                       "  // Not evaluated\n  m->up_to_date = 0;\n", "set checks")

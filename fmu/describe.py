@@ -469,7 +469,8 @@ def format_text(desc: dict, mapping: bool = True) -> str:
         out.append(f"{caus} ({len(vs)})")
         w = max(len(v["name"]) for v in vs)
         w = min(max(w, 4), 32)
-        out.append(f"  {'name':{w}s} {'vr':>6s} {'type':8s} {'variab.':10s} {'shape':10s} {'unit':9s} {'start':>14s}  min/max  description")
+        out.append(f"  {'name':{w}s} {'vr':>6s} {'type':8s} {'variab.':10s} {'shape':10s} {'unit':9s} "
+                   f"{'start':>14s}  min/max  description")
         for v in vs:
             shape = "x".join(str(s) for s in v["shape"]) if v["shape"] else ""
             mm = ""

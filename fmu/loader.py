@@ -23,7 +23,6 @@ Rosenbrock W-method in C calling the FMU's functions directly, with state, time 
 from __future__ import annotations
 
 import os
-import shutil
 from pathlib import Path
 
 from .archive import check_archive, check_binary, extract, offered, read_description, remove_extracted, select_interface

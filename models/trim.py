@@ -8,7 +8,6 @@ just off null (the paper's "nominal operating point x = 0" up to this offset).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import casadi as ca

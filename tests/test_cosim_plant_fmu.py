@@ -1,7 +1,6 @@
 """Third-party plant FMUs in the master: interface choice, further inputs, divergence, log, summary."""
 import json
 import math
-import os
 import warnings
 
 import numpy as np

@@ -24,8 +24,8 @@ def test_rls_kernel_matches_numpy(n, opts):
         phi[:] = rng.standard_normal(2 * n)
         y = float(rng.standard_normal())
         fast._Z[...] = ref._Z
-        a = fast.update(phi, y).copy()
-        b = ref._update_py(phi, y)
+        fast.update(phi, y)
+        ref._update_py(phi, y)
         free.update(phi, y)
         scale = max(1.0, float(np.max(np.abs(ref._Z))))
         worst = max(worst, float(np.max(np.abs(fast._Z - ref._Z))) / scale)
@@ -61,7 +61,7 @@ def test_diophantine_kernel_is_bit_identical(n):
         theta = list(np.r_[np.poly(rng.uniform(-0.95, 0.99, n))[1:], rng.uniform(-0.2, 0.2, n) * 10.0 ** rng.integers(-3, 1)])
         try:
             got = s.solve_coefficients(theta, a_star)
-        except CommonFactorError as exc:
+        except CommonFactorError:
             with pytest.raises(CommonFactorError):
                 s._solve_coefficients_py(theta, a_star)
             continue

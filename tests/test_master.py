@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from cosim.master import Master
-from cosim.runner import run_to_dir
 from cosim.scenario import scenario_from_dict
 from cosim_fakes import FakePlant
 

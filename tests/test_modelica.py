@@ -21,7 +21,7 @@ import rumoca
 
 from cosim.cli import main
 from models.modelica import modelica_text, write_modelica
-from models.parameters import PAPER_PARAMETERS, PLANT_PARAMETERS, ModelOptions, ParameterSet
+from models.parameters import PAPER_PARAMETERS, PLANT_PARAMETERS, ParameterSet
 from models.plant import OUTPUTS, build_plant
 from models.simulate import simulate
 from models.trim import find_trim
@@ -65,7 +65,6 @@ def test_rumoca_reads_structure_and_parameter_values():
             continue
         assert values[p.name].value == params[p.name], p.name
         assert values[p.name].unit == p.unit, p.name
-    trim = find_trim(params["beta_mid_counts"], params, model=plant)
     for info in plant.states:
         v = m.states[info.name]
         assert v.nominal == info.scale and v.fixed, info.name

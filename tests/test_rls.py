@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from controller import RLS, ArmaRegressor, identify, reduced_arma
+from controller import RLS, ArmaRegressor, identify
 from _ctrl_helpers import closed_loop_lead
 
 J, TAU = 1e-4, 0.02

@@ -167,7 +167,9 @@ def run_simulate(args) -> int:
 
     de = desc.get("default_experiment") or {}
     t0 = float(de.get("start_time") or 0.0)
-    stop = args.stop_time if args.stop_time is not None else (de.get("stop_time") if de.get("stop_time") is not None else t0 + 1.0)
+    stop = args.stop_time if args.stop_time is not None else de.get("stop_time")
+    if stop is None:
+        stop = t0 + 1.0
     h = args.step if args.step is not None else (de.get("step_size") or 1e-3)
     if not (math.isfinite(stop) and stop > t0):
         raise ValueError(f"--stop-time {stop:g}: must be after the start time {t0:g} s")

@@ -56,7 +56,6 @@ def _run_fmu(args) -> int:
 
 
 def run(args) -> int:
-    import numpy as np
 
     if args.plant not in ("builtin", "casadi"):
         return _run_fmu(args)
