@@ -13,7 +13,7 @@ import timeit
 import numpy as np
 
 from controller import AdaptiveConfig, AdaptivePolePlacement, LatticeFilter, sylvester_matrix
-from controller.lattice import _GivensQR
+from controller.lattice import CovarianceLattice
 
 
 def bench(n, number=20000, repeat=5, python=False):
@@ -48,11 +48,12 @@ def bench(n, number=20000, repeat=5, python=False):
 
 
 def bench_lattice(n_max, number=2000, repeat=5):
-    """Microseconds per sample: two-channel LSL (LatticeFilter) and the QR reference (_GivensQR)."""
+    """Microseconds per sample: the pre-windowed two-channel LSL (LatticeFilter) and the exact
+    covariance-window QR lattice (CovarianceLattice) that J_N of Fig. 5 uses."""
     rng = np.random.default_rng(0)
     u, y = rng.standard_normal(4096), rng.standard_normal(4096)
     out = []
-    for cls in (LatticeFilter, _GivensQR):
+    for cls in (LatticeFilter, CovarianceLattice):
         f = cls(n_max, 0.99)
         state = {"k": 0}
 
@@ -77,4 +78,4 @@ if __name__ == "__main__":
               f"cond {st['last_cond']:.3g}, |x - x_ref| / (eps cond |x|) {err:.2g})")
     for nm in (4, 10):
         tl, tq = bench_lattice(nm)
-        print(f"lattice n_max={nm}: LSL {tl:.1f} us/sample, QR reference {tq:.1f} us/sample")
+        print(f"lattice n_max={nm}: LSL (pre-windowed) {tl:.1f} us/sample, covariance QR {tq:.1f} us/sample")

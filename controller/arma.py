@@ -61,8 +61,8 @@ class ArmaRegressor:
         return self._phi
 
 
-def arma_simulate(a, b, u, y_init=None) -> np.ndarray:
-    """Simulate ``A(q^-1) y = B(q^-1) u`` (eq. 13) from rest.
+def arma_simulate(a, b, u) -> np.ndarray:
+    """Simulate ``A(q^-1) y = B(q^-1) u`` (eq. 13) from rest (zero past inputs and outputs).
 
     Parameters
     ----------
@@ -72,33 +72,20 @@ def arma_simulate(a, b, u, y_init=None) -> np.ndarray:
         ``[b1..bn]`` (B has no ``q^0`` term).
     u : array_like, shape (N,)
         Input [V].
-    y_init : float, optional
-        Unused past; reserved. Outputs before sample 0 and inputs before sample 0 are zero.
 
     Returns
     -------
     y : ndarray, shape (N,)
         Output [counts]; ``y[0] = 0`` because B has no direct feed-through.
     """
+    from scipy.signal import lfilter  # imported here: scipy.signal costs ~1 s to import
+
     a = np.asarray(a, dtype=float).ravel()
     b = np.asarray(b, dtype=float).ravel()
     u = np.asarray(u, dtype=float).ravel()
     if a.size != b.size or a.size == 0:
         raise ValueError(f"a and b must have the same nonzero length n, got {a.size} and {b.size}")
-    n = a.size
-    N = u.size
-    y = np.zeros(N)
-    al, bl = a.tolist(), b.tolist()
-    ul = u.tolist()
-    yl = [0.0] * N
-    for k in range(1, N):
-        acc = 0.0
-        for i in range(1, n + 1):
-            if k - i >= 0:
-                acc += bl[i - 1] * ul[k - i] - al[i - 1] * yl[k - i]
-        yl[k] = acc
-    y[:] = yl
-    return y
+    return lfilter(np.r_[0.0, b], np.r_[1.0, a], u)
 
 
 def reduced_arma(J_hat: float, tau: float, Ts: float):

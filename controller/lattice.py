@@ -89,9 +89,8 @@ coefficients of the last ``n_max`` samples (a ring buffer, O(n_max) per sample t
 forward predictor of any order on request (O(order^3)); the ``y`` row of ``F_m`` is
 ``[1, a_1 .. a_m]`` and ``[0, -b_1 .. -b_m]``.
 
-:class:`_GivensQR` is the previous implementation (exact order-recursive QR of the interleaved
-regressor, O(n_max^2) per sample); it is kept as an independent reference for tests and the
-benchmark only and is not used by :class:`LatticeFilter`.
+For the covariance window (nothing assumed before the first sample), see
+:class:`CovarianceLattice` (an exact order-recursive QR update, O(n_max^2) per sample).
 """
 from __future__ import annotations
 
@@ -309,63 +308,6 @@ class LatticeFilter:
     def conversion_factor(self) -> np.ndarray:
         """``gamma_m(k)`` for ``m = 0 .. n_max`` (in ``(0, 1]``)."""
         return np.array(self._gam)
-
-
-class _GivensQR:
-    """Previous implementation, kept as an independent reference (tests, benchmark).
-
-    Square-root information (QR) update by Givens rotations of the joint regressor
-    ``z(k) = [y(k-1), u(k-1), .., y(k-N), u(k-N) | y(k)]``; ``J_m = sum_{i >= 2m} R[i, 2N]^2``.
-    Exact for pre-windowed data, O(N^2) per sample. Same ``update``/``J``/``theta`` interface.
-    """
-
-    def __init__(self, n_max: int, forgetting: float = 1.0):
-        self.n_max = check_order(n_max, "n_max")
-        self.forgetting = float(forgetting)
-        self._sqrt_lam = math.sqrt(self.forgetting)
-        N = self.n_max
-        self._m = 2 * N + 1
-        self._R = np.zeros((self._m, self._m))
-        self._past = np.zeros(2 * N)
-        self._z = np.zeros(self._m)
-
-    def update(self, u: float, y: float) -> np.ndarray:
-        u, y = float(u), float(y)
-        R, z, m = self._R, self._z, self._m
-        z[:-1] = self._past
-        z[-1] = y
-        if self._sqrt_lam != 1.0:
-            R *= self._sqrt_lam
-        for i in range(m):
-            zi = z[i]
-            if zi == 0.0:
-                continue
-            rii = R[i, i]
-            r = math.hypot(rii, zi)
-            c, s = rii / r, zi / r
-            Ri = R[i, i:].copy()
-            zt = z[i:]
-            R[i, i:] = c * Ri + s * zt
-            z[i:] = c * zt - s * Ri
-        p = self._past
-        p[2:] = p[:-2]
-        p[0], p[1] = y, u
-        return self.J
-
-    @property
-    def J(self) -> np.ndarray:
-        col2 = self._R[:, -1] ** 2
-        tail = np.cumsum(col2[::-1])[::-1]
-        return tail[0::2].copy()
-
-    def theta(self, order: int) -> np.ndarray:
-        m = check_order(order, "order", self.n_max)
-        k = 2 * m
-        Rm = self._R[:k, :k]
-        if np.any(np.abs(np.diag(Rm)) <= 1e-300):
-            raise ValueError(f"not enough exciting data yet for order {m}")
-        x = np.linalg.solve(np.triu(Rm), self._R[:k, -1])
-        return np.concatenate((-x[0::2], x[1::2]))
 
 
 class CovarianceLattice:

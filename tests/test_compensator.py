@@ -19,14 +19,16 @@ def test_difference_equation_eq12():
 
 def test_bumpless_switch_keeps_past():
     c = PolynomialCompensator([1.0, -0.5], [2.0, -1.0], history=3)
-    for x in (1.0, -1.0, 0.5):
-        c.step(x)
+    us = [c.step(x) for x in (1.0, -1.0, 0.5)]
+    # eq. 12, L u = -P e: u(k) = 0.5 u(k-1) - 2 e(k) + e(k-1)
+    assert us == [-2.0, 0.5 * -2.0 + 2.0 + 1.0, 0.5 * 2.0 - 1.0 - 1.0]
     u_before = c.output(0.0)
     c.set_coefficients([1.0, -0.5], [2.0, -1.0])
     assert c.output(0.0) == u_before
     c.set_coefficients([1.0, -0.2, 0.1], [1.0, 0.3, 0.2])
-    # uses stored e(k-1)=0.5, e(k-2)=-1, u(k-1), u(k-2)
-    assert np.isfinite(c.output(0.0))
+    # the new coefficients act on the stored past: e(k-1) = 0.5, e(k-2) = -1, u(k-1), u(k-2)
+    expected = -(0.3 * 0.5 + 0.2 * -1.0) - (-0.2 * us[-1] + 0.1 * us[-2])
+    assert c.output(0.0) == pytest.approx(expected, rel=1e-15)
 
 
 def test_limits_and_errors():

@@ -107,7 +107,6 @@ def test_lattice_structure_is_per_stage_2x2():
     assert g.shape == (5,) and np.all((g > 0) & (g <= 1)) and np.all(np.diff(g) <= 0)
     # J_m is the (1, 1) element of the forward error energy of stage m (y channel), in y units
     np.testing.assert_allclose(lf.J, lf.forward_energy[:, 0, 0] * lf._scale[0] ** 2)
-    assert not hasattr(lf, "_R")          # no (2 n_max + 1)^2 triangular factor any more
 
 
 def test_prewindowing_leading_zeros_and_reset():
