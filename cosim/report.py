@@ -33,6 +33,80 @@ def error_spectrum_share(t, e, t_from=6.0, f_cut=5.0, Ts=1 / 91) -> float:
     return float(P[f > f_cut].sum() / P.sum()) if P.sum() > 0 else math.nan
 
 
+FIG4_RICH = [{"kind": "sine", "amplitude": 90.0, "frequency": 2.0}, {"kind": "sine", "amplitude": 15.0, "frequency": 50.0},
+             {"kind": "sine", "amplitude": 25.0, "frequency": 5.3}, {"kind": "sine", "amplitude": 15.0, "frequency": 11.7},
+             {"kind": "sine", "amplitude": 10.0, "frequency": 17.9}]
+
+
+def fig4_wander(overrides: dict, order: int) -> tuple[float, float]:
+    """Wander of the offline RLS estimates (Fig. 4) of one identification run: the largest
+    std / |mean| of the b_i over the second half, from the truncated encoder reading and from the
+    true angle in counts (no quantisation) of the same run."""
+    from controller import identify
+
+    from .api import load_scenario, simulate
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the 50 Hz component's Nyquist warning: known, documented
+        sc = load_scenario("paper-fig4", overrides)
+    df = simulate(sc).to_dataframe()
+    df = df[df.t_s >= sc.outputs.identify_start]
+    u = df.u_ctrl_V.to_numpy()
+    out = []
+    for y in (df.beta_counts.to_numpy(), df.beta_rad.to_numpy() * sc.sensor.counts_per_rev / (2 * math.pi)):
+        h = identify(u - u.mean(), y - y.mean(), order, forgetting=sc.controller.forgetting).theta_history
+        last = h[len(h) // 2:]
+        out.append(max(float(np.std(last[:, order + i]) / abs(np.mean(last[:, order + i]))) for i in range(order)))
+    return out[0], out[1]
+
+
+def _model_rows() -> list[tuple]:
+    """eq. 10 (tau against position), eq. 18 (the reduced model against the full linearisation)
+    and Fig. 4 (estimates with and without quantisation)."""
+    import control
+
+    from models import linearize
+
+    l6, l2 = linearize(600), linearize(200)
+    ratio = l2.tau / l6.tau
+    rows = [("eq. 10: pressure-loop time constant against position",
+             "tau at beta = 200 is about 55 % of tau at midstroke",
+             f"tau(600) = {l6.tau * 1e3:.2f} ms, tau(200) = {l2.tau * 1e3:.2f} ms, ratio {ratio:.3f}; eq. 10 with the "
+             f"model's volumes and valve gain {l6.tau_eq10 * 1e3:.2f} ms vs linearised {l6.tau * 1e3:.2f} ms",
+             "reproduced" if 0.5 <= ratio <= 0.6 else "not",
+             "a calibration: the cylinder geometry (l2..l5, models/parameters.py) was chosen to give this ratio; "
+             "eq. 10 against the linearisation is a prediction", "study/tau.png")]
+    parts = []
+    for lin in (l6, l2):
+        d = lin.discrete()
+        G, R = d.to_control(), d.reduced.to_control()
+        for f in (0.5, 2.0, 8.0):
+            w = [2 * math.pi * f]
+            g = complex(np.asarray(control.frequency_response(G, w).complex).ravel()[0])
+            r = complex(np.asarray(control.frequency_response(R, w).complex).ravel()[0])
+            q = g / r
+            parts.append(f"{lin.trim.beta_counts:g} at {f:g} Hz: gain ratio {abs(q):.2f}, "
+                         f"{math.degrees(math.atan2(q.imag, q.real)):+.0f} deg")
+    rows.append(("eq. 18: third-order model (double integrator behind the pressure-loop lag)",
+                 "the arm behaves as eq. 18 for control design",
+                 "full linearised plant over eq. 18 (beta at frequency): " + "; ".join(parts), "partly",
+                 "eq. 18 holds above the 2 Hz crossover (within ~10 %, 7 deg at 8 Hz); below it the full plant "
+                 "is not a double integrator (viscous friction, chamber compliance): its gain is 2-3x lower at 0.5 Hz",
+                 "study/bode.png"))
+    wq, wc = fig4_wander({}, 2)
+    rq, rc = fig4_wander({"reference.components": FIG4_RICH}, 2)
+    r4q, r4c = fig4_wander({"reference.components": FIG4_RICH}, 4)
+    rows.append(("Fig. 4: order-2 estimates converge in the identification experiment",
+                 "the a_i converge, the b_i wander somewhat",
+                 f"largest std over mean of the b_i over the second half: truncated {wq:.2f}, unquantised {wc:.2f} "
+                 f"(the paper's 2 + 50 Hz); with a richer reference (+5.3, 11.7, 17.9 Hz) order 2: {rq:.2f} vs "
+                 f"{rc:.2f}, order 4: {r4q:.2f} vs {r4c:.2f}", "partly",
+                 "with the paper's excitation (about four parameters' worth) the wander is excitation and model "
+                 "mismatch at lambda = 0.98, not the encoder; with a richer reference the encoder's effect shows "
+                 "at order 2 (truncated vs unquantised)", "paper-fig4/theta_history.png"))
+    return rows
+
+
 def _ripple(out: Path, progress=False) -> list[dict]:
     from .master import Master
 
@@ -153,6 +227,7 @@ def write_report(out_dir, progress: bool = False, runs_dir=None) -> Path:
                  "not" if all(r.get("share_above_5Hz", 1) < 0.01 for r in rip) else "partly",
                  "neither the paper plant nor the 30 Hz spool produces it; tubing and valve dead "
                  "zone are not modelled and were not tried", "ripple.csv"))
+    rows = _model_rows() + rows
     rb = S["paper-order3-robust"]
     rows.append(("Beyond the paper: identification through the quantising encoder (the paper's open problem)",
                  "the order-3 model from RLS is not adequate for control; the finite encoder resolution is "
@@ -179,9 +254,7 @@ def write_report(out_dir, progress: bool = False, runs_dir=None) -> Path:
              "| claim | paper | measured | status | why | figure |", "|---|---|---|---|---|---|"]
     for r in rows:
         lines.append("| " + " | ".join(x.replace("|", "/") for x in r) + " |")
-    lines += ["", "Not yet measured in this report: eq. 10 (tau ratio; the cylinder geometry was "
-              "chosen to match it, a calibration), eq. 18 (reduced model, see `pneumo linearize`), "
-              "Fig. 4 with/without truncation and with richer excitation.", ""]
+    lines += [""]
     p = out / "report.md"
     p.write_text("\n".join(lines))
     return p

@@ -28,7 +28,19 @@ def register(sub) -> None:
     q.add_argument("--dp-gain", type=float, help="with --plant FILE.toml: pressure command per D/A volt [Pa/V]")
     q.add_argument("--out", help="output folder (required; with --plant FILE.toml default study-NAME)")
     q.set_defaults(func=run)
-    p.set_defaults(func=lambda a: (_ for _ in ()).throw(ValueError("give a study: 'pneumo study linearise ...'")))
+    r = ss.add_parser("paper", help="the reproduction report: one row per claim of the paper (DIR/report.md)",
+                      description="Run what the paper's claims need and write DIR/report.md (cosim/report.py); "
+                                  "the same as 'pneumo report'.")
+    r.add_argument("--out", required=True, help="output folder")
+    r.set_defaults(func=_run_paper)
+    p.set_defaults(func=lambda a: (_ for _ in ()).throw(
+        ValueError("give a study: 'pneumo study linearise ...' or 'pneumo study paper --out DIR'")))
+
+
+def _run_paper(args) -> int:
+    from cosim.commands.report import run as report
+
+    return report(args)
 
 
 def _run_fmu(args) -> int:
