@@ -25,12 +25,16 @@ relations in functions do not generate events (Modelica 3.2r2+, ``GenerateEvents
 default). No function calls another one, so ``regRoot`` and the flow function are written out
 inside ``orificeFlow``. tests/test_modelica.py compiles and simulates the file with rumoca and
 compares it with the CasADi reference.
+
+The text is the template ``models/templates/PneumaticArm.mo.in`` (:data:`TEMPLATE`), filled with
+the parameters, states, outputs and the equations of the selected options.
 """
 from __future__ import annotations
 
 import math
 import os
 import re
+import string
 from pathlib import Path
 
 from .atomic import atomic_write_bytes
@@ -54,112 +58,6 @@ def _str(s: str) -> str:
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-def _functions(m: str) -> str:
-    """The helper functions, prefixed with the model name ``m``."""
-    return f'''\
-function {m}_orificeFlow "Mass flow from port 1 to port 2 (negative when it runs 2 -> 1), Richer & Hurmuzlu eqs. 39-40"
-  input Real p1(unit="Pa");
-  input Real p2(unit="Pa");
-  input Real T1(unit="K") "temperature of air leaving port 1";
-  input Real T2(unit="K") "temperature of air leaving port 2";
-  input Real A(unit="m2") "orifice area";
-  input Real Cf(unit="1") "discharge coefficient";
-  input Real kappa(unit="1") "ratio of specific heats";
-  input Real C2 "subsonic flow constant of Richer & Hurmuzlu eq. 40";
-  input Real Pcr(unit="1") "critical pressure ratio (0.528 for air)";
-  input Real delta(unit="1") "regRoot width in 1 - r^((kappa-1)/kappa)";
-  output Real m_flow(unit="kg/s");
-protected
-  Real pu(unit="Pa") "upstream pressure";
-  Real pd(unit="Pa") "downstream pressure";
-  Real Tu(unit="K") "upstream temperature";
-  Real direction(unit="1") "+1 for flow 1 -> 2, -1 for 2 -> 1";
-  Real r(unit="1") "pressure ratio pd/pu, held at Pcr in choked flow";
-  Real s(unit="1") "1 - r^((kappa-1)/kappa)";
-algorithm
-  // Reverse flow: swap upstream and downstream.
-  if p1 >= p2 then
-    pu := p1;
-    pd := p2;
-    Tu := T1;
-    direction := 1;
-  else
-    pu := p2;
-    pd := p1;
-    Tu := T2;
-    direction := -1;
-  end if;
-  // Choked below Pcr: the subsonic formula at r = Pcr is the choked value exactly (C1 of eq. 40).
-  r := max(pd/pu, Pcr);
-  s := 1 - r^((kappa - 1)/kappa);
-  // Subsonic flow function with sqrt(s) replaced by regRoot(s, delta) = s/(s^2 + delta^2)^(1/4)
-  // (Modelica.Fluid.Utilities.regRoot): a laminar band with finite slope as r -> 1.
-  m_flow := direction*(Cf*A*pu/sqrt(Tu))*(C2*r^(1/kappa)*(s/(s*s + delta*delta)^0.25));
-end {m}_orificeFlow;
-
-function {m}_positivePart "max(x, 0) without events"
-  input Real x;
-  output Real y;
-algorithm
-  y := max(x, 0);
-end {m}_positivePart;
-
-function {m}_limit "x limited to [lo, hi] without events"
-  input Real x;
-  input Real lo;
-  input Real hi;
-  output Real y;
-algorithm
-  y := min(max(x, lo), hi);
-end {m}_limit;
-
-function {m}_cylinderLength "Distance y(beta) between the cylinder attachment points (eq. 1)"
-  input Real beta(unit="rad");
-  input Real l2(unit="m");
-  input Real l3(unit="m");
-  input Real l4(unit="m");
-  input Real l5(unit="m");
-  output Real y(unit="m");
-algorithm
-  y := sqrt(l2^2 + l3^2 + l4^2 + l5^2 + 2*cos(beta)*(l3*l4 - l2*l5) - 2*sin(beta)*(l3*l5 + l2*l4));
-end {m}_cylinderLength;
-
-function {m}_pistonOffset "c of x_piston = c - y(beta): cyl_offset, or the midstroke value c_mid when cyl_offset = 0"
-  input Real cyl_offset(unit="m");
-  input Real c_mid(unit="m") "y(beta_mid) + stroke/2";
-  output Real c(unit="m");
-algorithm
-  if cyl_offset == 0 then
-    c := c_mid;
-  else
-    c := cyl_offset;
-  end if;
-end {m}_pistonOffset;
-
-function {m}_endStopForce "Stiff spring-damper contact at both stroke ends (positive pushes towards +x)"
-  input Real x(unit="m");
-  input Real v(unit="m/s");
-  input Real stroke(unit="m");
-  input Real k(unit="N/m");
-  input Real d(unit="N.s/m");
-  output Real F(unit="N");
-protected
-  Real pen_lo(unit="m");
-  Real pen_hi(unit="m");
-  Real contact(unit="1");
-algorithm
-  pen_lo := max(-x, 0);
-  pen_hi := max(x - stroke, 0);
-  if pen_lo + pen_hi > 0 then
-    contact := 1;
-  else
-    contact := 0;
-  end if;
-  F := k*(pen_lo - pen_hi) - contact*d*v;
-end {m}_endStopForce;
-'''
-
-
 _PI = _num(math.pi)
 
 #: Spool parameters and the lowest spool order whose equations use them.
@@ -176,9 +74,90 @@ _THERMO_TEXT = {
 }
 
 
+#: The model text with ``${...}`` placeholders (string.Template); a placeholder alone on a line
+#: is a block of lines (see :func:`_fill`).
+TEMPLATE = Path(__file__).resolve().parent / "templates" / "PneumaticArm.mo.in"
+
+_SPOOL_EQUATIONS = {
+    0: ["  spool = spool_cmd;"],
+    1: ['  der(spool) = w_spool*(spool_cmd - spool) "first-order spool at spool_bandwidth";'],
+    2: ["  der(spool) = spool_rate;",
+        '  der(spool_rate) = w_spool^2*(spool_cmd - spool) - 2*spool_damping*w_spool*spool_rate "second-order spool";'],
+}
+
+#: Chamber equations by thermodynamic mode (pp = positivePart).
+_ENERGY = ["  H_a = cp*(pp(q_sa)*T_supply - pp(-q_sa)*T_a + pp(-q_ae)*T_atm - pp(q_ae)*T_a);",
+           "  H_b = cp*(pp(q_sb)*T_supply - pp(-q_sb)*T_b + pp(-q_be)*T_atm - pp(q_be)*T_b);"]
+_ENERGY_END = ["  der(p_a) = (kappa - 1)/V_a*({qa}) - kappa*p_a*Vdot_a/V_a;",
+               "  der(p_b) = (kappa - 1)/V_b*({qb}) - kappa*p_b*Vdot_b/V_b;",
+               "  der(T_a) = T_a*(der(p_a)/p_a + Vdot_a/V_a - R_gas*T_a*mdot_a/(p_a*V_a));",
+               "  der(T_b) = T_b*(der(p_b)/p_b + Vdot_b/V_b - R_gas*T_b*mdot_b/(p_b*V_b));"]
+_CHAMBER_EQUATIONS = {
+    "full": _ENERGY + ["  Q_a = h_wall*(2*A_a + pi*bore_a*V_a/A_a)*(T_wall - T_a);",
+                       "  Q_b = h_wall*(2*A_b + pi*bore_b*V_b/A_b)*(T_wall - T_b);"]
+    + [x.format(qa="H_a + Q_a", qb="H_b + Q_b") for x in _ENERGY_END],
+    "adiabatic": _ENERGY + [x.format(qa="H_a", qb="H_b") for x in _ENERGY_END],
+    "isothermal": ["  T_a = T_supply;", "  T_b = T_supply;",
+                   "  der(p_a) = R_gas*T_supply*mdot_a/V_a - p_a*Vdot_a/V_a;",
+                   "  der(p_b) = R_gas*T_supply*mdot_b/V_b - p_b*Vdot_b/V_b;"],
+    "polytropic": ["  T_a = T_supply;", "  T_b = T_supply;",
+                   "  min_a = pp(q_sa) + pp(-q_ae);", "  mout_a = pp(-q_sa) + pp(q_ae);",
+                   "  min_b = pp(q_sb) + pp(-q_be);", "  mout_b = pp(-q_sb) + pp(q_be);",
+                   "  der(p_a) = R_gas*T_supply/V_a*(alpha_in*min_a - alpha_out*mout_a) - alpha*p_a*Vdot_a/V_a;",
+                   "  der(p_b) = R_gas*T_supply/V_b*(alpha_in*min_b - alpha_out*mout_b) - alpha*p_b*Vdot_b/V_b;"],
+}
+
+#: Internal variables: (name, unit, description, thermodynamic modes that have it or None for all).
+_INTERNAL = [
+    ("spool_cmd", "1", "commanded spool opening (saturated valve voltage)", None),
+    ("A_sa", "m2", "metering area supply -> A", None),
+    ("A_ae", "m2", "metering area A -> exhaust", None),
+    ("A_sb", "m2", "metering area supply -> B", None),
+    ("A_be", "m2", "metering area B -> exhaust", None),
+    ("q_sa", "kg/s", "mass flow supply -> A", None),
+    ("q_ae", "kg/s", "mass flow A -> exhaust", None),
+    ("q_sb", "kg/s", "mass flow supply -> B", None),
+    ("q_be", "kg/s", "mass flow B -> exhaust", None),
+    ("y_cyl", "m", "distance between the cylinder attachment points, y(beta)", None),
+    ("r_arm", "m", "moment arm r(beta) = -dy/dbeta", None),
+    ("V_a", "m3", "volume of chamber A", None),
+    ("V_b", "m3", "volume of chamber B", None),
+    ("Vdot_a", "m3/s", "rate of change of V_a", None),
+    ("Vdot_b", "m3/s", "rate of change of V_b", None),
+    ("H_a", "W", "enthalpy flow into chamber A", ("full", "adiabatic")),
+    ("H_b", "W", "enthalpy flow into chamber B", ("full", "adiabatic")),
+    ("Q_a", "W", "wall heat flow into chamber A", ("full",)),
+    ("Q_b", "W", "wall heat flow into chamber B", ("full",)),
+    ("min_a", "kg/s", "mass inflow of chamber A", ("polytropic",)),
+    ("mout_a", "kg/s", "mass outflow of chamber A", ("polytropic",)),
+    ("min_b", "kg/s", "mass inflow of chamber B", ("polytropic",)),
+    ("mout_b", "kg/s", "mass outflow of chamber B", ("polytropic",)),
+    ("F_friction", "N", "viscous plus tanh-smoothed Coulomb friction", None),
+    ("F_stop", "N", "end-stop contact force", None),
+    ("F_piston", "N", "net force on the piston", None),
+    ("tau_gravity", "N.m", "gravity torque g(beta) of eq. 1", None),
+]
+
+_POLYTROPIC = (("alpha_in", "inflow"), ("alpha_out", "outflow"), ("alpha", "the volume change"))
+
+
+def _fill(template: str, blocks: dict[str, list[str]], values: dict[str, str]) -> str:
+    """``template`` with each line that is only ``${name}`` of ``blocks`` replaced by those lines
+    (none for an empty block) and the ``${name}`` of ``values`` substituted in the others."""
+    out = []
+    for line in template.splitlines(keepends=True):
+        key = line.strip()
+        if key.startswith("${") and key.endswith("}") and key[2:-1] in blocks:
+            out.extend(x + "\n" for x in blocks[key[2:-1]])
+        else:
+            out.append(string.Template(line).substitute(values))
+    return "".join(out)
+
+
 def modelica_text(params: ParameterSet, options: ModelOptions | None = None,
                   model_name: str = "PneumaticArm") -> str:
-    """The Modelica source of the plant for ``params`` and ``options`` (default ``params.options``)."""
+    """The Modelica source of the plant for ``params`` and ``options`` (default ``params.options``),
+    from the template :data:`TEMPLATE`."""
     options = options or params.options
     if not isinstance(model_name, str) or not _IDENT.match(model_name):
         raise ValueError(
@@ -188,232 +167,52 @@ def modelica_text(params: ParameterSet, options: ModelOptions | None = None,
     params.validate()
     model = build_plant(options)
     trim = find_trim(params["beta_mid_counts"], params, model=model)
-    thermal = options.thermo in ("full", "adiabatic")
-    m = model_name
-    L: list[str] = []
-    add = L.append
+    thermo, order = options.thermo, options.spool_order
 
-    add(f"// {m}: pneumatic servo-actuator arm after Bobrow & Jabbari, written by pneumo-cosim")
-    add("// (models/modelica.py) from the equations of models/plant.py. Do not edit; regenerate with")
-    add("//   pneumo export-modelica --thermo MODE --out FILE.mo")
-    add(f"// Options: thermo = {options.thermo} ({_THERMO_TEXT[options.thermo]}), "
-        f"spool_order = {options.spool_order}.")
-    add(f'model {m} "Pneumatic servo-actuator arm (Bobrow & Jabbari), thermo = {options.thermo}, '
-        f'spool order {options.spool_order}"')
-    add("  // ---------------------------------------------------------------- functions (local classes)")
-    add("".join(("  " + line if line else line) + "\n" for line in _functions(m).splitlines()))
-
-    # ---------------------------------------------------------------- parameters
-    add("  // ---------------------------------------------------------------- parameters (SI)")
+    pars = []
     for p in PLANT_PARAMETERS:
-        if p.name in _SPOOL_PARAMETERS and options.spool_order < _SPOOL_PARAMETERS[p.name]:
+        if p.name in _SPOOL_PARAMETERS and order < _SPOOL_PARAMETERS[p.name]:
             continue   # the equations of this spool order do not use it
-        text = f"{p.description} ({p.source})"
         lo, hi = p.fmi_bounds()
         rng = (f", min={_num(lo)}" if lo is not None else "") + (f", max={_num(hi)}" if hi is not None else "")
-        add(f"  parameter Real {p.name}(unit={_str(p.unit)}{rng}) = {_num(params[p.name])} {_str(text)};")
-    if options.thermo == "polytropic":
-        add("  // polytropic exponents (structural options, ModelOptions)")
-        add(f'  parameter Real alpha_in(unit="1") = {_num(options.alpha_in)} '
-            '"polytropic exponent of inflow (Richer & Hurmuzlu 2000, eq. 22)";')
-        add(f'  parameter Real alpha_out(unit="1") = {_num(options.alpha_out)} '
-            '"polytropic exponent of outflow (Richer & Hurmuzlu 2000, eq. 22)";')
-        add(f'  parameter Real alpha(unit="1") = {_num(options.alpha)} '
-            '"polytropic exponent of the volume change (Richer & Hurmuzlu 2000, eq. 22)";')
-    add("")
-    add("  // ---------------------------------------------------------------- derived constants")
-    add(f'  constant Real pi = {_PI};')
-    add('  final parameter Real Pcr(unit="1") = (2/(kappa + 1))^(kappa/(kappa - 1)) '
-        '"critical pressure ratio (0.528 for air)";')
-    add('  final parameter Real C2 = sqrt(2*kappa/(R_gas*(kappa - 1))) '
-        '"subsonic flow constant C2 of Richer & Hurmuzlu eq. 40 (0.1562 for air), unit s.K^(1/2)/m";')
-    add('  final parameter Real flow_delta(unit="1") = 1 - flow_reg_ratio^((kappa - 1)/kappa) '
-        '"regRoot width: 1 - r^((kappa-1)/kappa) where the laminar band starts";')
-    add('  final parameter Real beta_mid(unit="rad") = beta_mid_counts*2*pi/counts_per_rev '
-        '"arm angle at midstroke";')
-    add(f'  final parameter Real c_mid(unit="m") = {m}_cylinderLength(beta_mid, l2, l3, l4, l5) + 0.5*stroke '
-        '"x_piston offset that puts beta_mid at midstroke";')
-    add(f'  final parameter Real x_offset(unit="m") = {m}_pistonOffset(cyl_offset, c_mid) '
-        '"c in x_piston = c - y(beta)";')
-    if thermal:
-        add('  final parameter Real cp(unit="J/(kg.K)") = kappa*R_gas/(kappa - 1) '
-            '"specific heat at constant pressure";')
-    if options.thermo == "full":
-        add('  final parameter Real bore_a(unit="m") = sqrt(4*A_a/pi) "bore on the A side";')
-        add('  final parameter Real bore_b(unit="m") = sqrt(4*A_b/pi) "bore on the B side";')
-    if options.spool_order >= 1:
-        add('  final parameter Real w_spool(unit="rad/s") = 2*pi*spool_bandwidth '
-            '"spool natural frequency";')
-    add("")
+        pars.append(f"  parameter Real {p.name}(unit={_str(p.unit)}{rng}) = {_num(params[p.name])} "
+                    f"{_str(f'{p.description} ({p.source})')};")
+    if thermo == "polytropic":
+        pars.append("  // polytropic exponents (structural options, ModelOptions)")
+        pars += [f'  parameter Real {name}(unit="1") = {_num(getattr(options, name))} '
+                 f'"polytropic exponent of {what} (Richer & Hurmuzlu 2000, eq. 22)";' for name, what in _POLYTROPIC]
+    derived = []
+    if thermo in ("full", "adiabatic"):
+        derived.append('  final parameter Real cp(unit="J/(kg.K)") = kappa*R_gas/(kappa - 1) '
+                       '"specific heat at constant pressure";')
+    if thermo == "full":
+        derived += ['  final parameter Real bore_a(unit="m") = sqrt(4*A_a/pi) "bore on the A side";',
+                    '  final parameter Real bore_b(unit="m") = sqrt(4*A_b/pi) "bore on the B side";']
+    if order >= 1:
+        derived.append('  final parameter Real w_spool(unit="rad/s") = 2*pi*spool_bandwidth "spool natural frequency";')
 
-    # ---------------------------------------------------------------- input, states, outputs
-    add("  // ---------------------------------------------------------------- input")
-    add(f'  input Real u_valve(unit="V", start={_num(trim.u)}) '
-        '"servovalve voltage (start: trim voltage at beta_mid_counts)";')
-    add("")
-    add(f"  // ---------------------------------------------------------------- states (start: trim at "
-        f"beta = {_num(params['beta_mid_counts'])} counts)")
     out_desc = {name: (unit, desc) for name, unit, desc in OUTPUTS}
-    state_names = set()
+    states = []
     for s in state_list(options):
-        state_names.add(s.name)
         prefix = "output " if s.name in out_desc else ""
         desc = out_desc[s.name][1] if s.name in out_desc else s.description
         mn = f", min={_STATE_MIN[s.name]}" if s.name in _STATE_MIN else ""
-        add(f"  {prefix}Real {s.name}(unit={_str(s.unit)}{mn}, start={_num(trim.x_si[s.name])}, "
-            f"nominal={_num(s.scale)}, fixed=true) {_str(desc)};")
-    add("")
-    add("  // ---------------------------------------------------------------- outputs")
-    for name, unit, desc in OUTPUTS:
-        if name not in state_names:
-            add(f"  output Real {name}(unit={_str(unit)}) {_str(desc)};")
-    add("")
-    add("  // ---------------------------------------------------------------- internal variables")
-    internal = [
-        ("spool_cmd", "1", "commanded spool opening (saturated valve voltage)"),
-        ("A_sa", "m2", "metering area supply -> A"),
-        ("A_ae", "m2", "metering area A -> exhaust"),
-        ("A_sb", "m2", "metering area supply -> B"),
-        ("A_be", "m2", "metering area B -> exhaust"),
-        ("q_sa", "kg/s", "mass flow supply -> A"),
-        ("q_ae", "kg/s", "mass flow A -> exhaust"),
-        ("q_sb", "kg/s", "mass flow supply -> B"),
-        ("q_be", "kg/s", "mass flow B -> exhaust"),
-        ("y_cyl", "m", "distance between the cylinder attachment points, y(beta)"),
-        ("r_arm", "m", "moment arm r(beta) = -dy/dbeta"),
-        ("V_a", "m3", "volume of chamber A"),
-        ("V_b", "m3", "volume of chamber B"),
-        ("Vdot_a", "m3/s", "rate of change of V_a"),
-        ("Vdot_b", "m3/s", "rate of change of V_b"),
-    ]
-    if thermal:
-        internal += [
-            ("H_a", "W", "enthalpy flow into chamber A"),
-            ("H_b", "W", "enthalpy flow into chamber B"),
-        ]
-    if options.thermo == "full":
-        internal += [
-            ("Q_a", "W", "wall heat flow into chamber A"),
-            ("Q_b", "W", "wall heat flow into chamber B"),
-        ]
-    if options.thermo == "polytropic":
-        internal += [
-            ("min_a", "kg/s", "mass inflow of chamber A"),
-            ("mout_a", "kg/s", "mass outflow of chamber A"),
-            ("min_b", "kg/s", "mass inflow of chamber B"),
-            ("mout_b", "kg/s", "mass outflow of chamber B"),
-        ]
-    internal += [
-        ("F_friction", "N", "viscous plus tanh-smoothed Coulomb friction"),
-        ("F_stop", "N", "end-stop contact force"),
-        ("F_piston", "N", "net force on the piston"),
-        ("tau_gravity", "N.m", "gravity torque g(beta) of eq. 1"),
-    ]
-    for name, unit, desc in internal:
-        add(f"  Real {name}(unit={_str(unit)}) {_str(desc)};")
-    add("")
-
-    # ---------------------------------------------------------------- equations
-    add("equation")
-    add("  // --- servovalve: spool opening and the four metering edges with underlap")
-    add(f"  spool_cmd = {m}_limit(u_valve/valve_u_max, -1, 1);")
-    if options.spool_order == 0:
-        add("  spool = spool_cmd;")
-    elif options.spool_order == 1:
-        add("  der(spool) = w_spool*(spool_cmd - spool) \"first-order spool at spool_bandwidth\";")
-    else:
-        add("  der(spool) = spool_rate;")
-        add("  der(spool_rate) = w_spool^2*(spool_cmd - spool) - 2*spool_damping*w_spool*spool_rate "
-            "\"second-order spool\";")
-    add(f"  A_sa = valve_area_max*{m}_positivePart(spool + valve_underlap) + valve_leak_area;")
-    add(f"  A_ae = valve_area_max*{m}_positivePart(-spool + valve_underlap) + valve_leak_area;")
-    add(f"  A_sb = valve_area_max*{m}_positivePart(-spool + valve_underlap) + valve_leak_area;")
-    add(f"  A_be = valve_area_max*{m}_positivePart(spool + valve_underlap) + valve_leak_area;")
-    add("")
-    add("  // --- orifice mass flows (choked below Pcr = 0.528, regRoot near r = 1, reverse flow)")
-    add(f"  q_sa = {m}_orificeFlow(p_supply, p_a, T_supply, T_a, A_sa, Cf, kappa, C2, Pcr, flow_delta);")
-    add(f"  q_ae = {m}_orificeFlow(p_a, p_atm, T_a, T_atm, A_ae, Cf, kappa, C2, Pcr, flow_delta);")
-    add(f"  q_sb = {m}_orificeFlow(p_supply, p_b, T_supply, T_b, A_sb, Cf, kappa, C2, Pcr, flow_delta);")
-    add(f"  q_be = {m}_orificeFlow(p_b, p_atm, T_b, T_atm, A_be, Cf, kappa, C2, Pcr, flow_delta);")
-    add("  mdot_a = q_sa - q_ae;")
-    add("  mdot_b = q_sb - q_be;")
-    add("")
-    add("  // --- kinematics: x_piston = c - y(beta), v_piston = r(beta)*omega")
-    add(f"  y_cyl = {m}_cylinderLength(beta, l2, l3, l4, l5);")
-    add("  r_arm = (sin(beta)*(l3*l4 - l2*l5) + cos(beta)*(l3*l5 + l2*l4))/y_cyl;")
-    add("  x_piston = x_offset - y_cyl;")
-    add("  v_piston = r_arm*omega;")
-    add("  V_a = A_a*(x_piston + x_dead_a);")
-    add("  V_b = A_b*(stroke - x_piston + x_dead_b);")
-    add("  Vdot_a = A_a*v_piston;")
-    add("  Vdot_b = -A_b*v_piston;")
-    add("")
-    add(f"  // --- chambers: {_THERMO_TEXT[options.thermo]}")
-    pos = f"{m}_positivePart"
-    if thermal:
-        add(f"  H_a = cp*({pos}(q_sa)*T_supply - {pos}(-q_sa)*T_a + {pos}(-q_ae)*T_atm - {pos}(q_ae)*T_a);")
-        add(f"  H_b = cp*({pos}(q_sb)*T_supply - {pos}(-q_sb)*T_b + {pos}(-q_be)*T_atm - {pos}(q_be)*T_b);")
-        if options.thermo == "full":
-            add("  Q_a = h_wall*(2*A_a + pi*bore_a*V_a/A_a)*(T_wall - T_a);")
-            add("  Q_b = h_wall*(2*A_b + pi*bore_b*V_b/A_b)*(T_wall - T_b);")
-            qa, qb = "H_a + Q_a", "H_b + Q_b"
-        else:
-            qa, qb = "H_a", "H_b"
-        add(f"  der(p_a) = (kappa - 1)/V_a*({qa}) - kappa*p_a*Vdot_a/V_a;")
-        add(f"  der(p_b) = (kappa - 1)/V_b*({qb}) - kappa*p_b*Vdot_b/V_b;")
-        add("  der(T_a) = T_a*(der(p_a)/p_a + Vdot_a/V_a - R_gas*T_a*mdot_a/(p_a*V_a));")
-        add("  der(T_b) = T_b*(der(p_b)/p_b + Vdot_b/V_b - R_gas*T_b*mdot_b/(p_b*V_b));")
-    elif options.thermo == "isothermal":
-        add("  T_a = T_supply;")
-        add("  T_b = T_supply;")
-        add("  der(p_a) = R_gas*T_supply*mdot_a/V_a - p_a*Vdot_a/V_a;")
-        add("  der(p_b) = R_gas*T_supply*mdot_b/V_b - p_b*Vdot_b/V_b;")
-    else:
-        add("  T_a = T_supply;")
-        add("  T_b = T_supply;")
-        add(f"  min_a = {pos}(q_sa) + {pos}(-q_ae);")
-        add(f"  mout_a = {pos}(-q_sa) + {pos}(q_ae);")
-        add(f"  min_b = {pos}(q_sb) + {pos}(-q_be);")
-        add(f"  mout_b = {pos}(-q_sb) + {pos}(q_be);")
-        add("  der(p_a) = R_gas*T_supply/V_a*(alpha_in*min_a - alpha_out*mout_a) - alpha*p_a*Vdot_a/V_a;")
-        add("  der(p_b) = R_gas*T_supply/V_b*(alpha_in*min_b - alpha_out*mout_b) - alpha*p_b*Vdot_b/V_b;")
-    add("")
-    add("  // --- arm, eq. 1: J*beta'' + g(beta) = F*r(beta)")
-    add("  force = A_a*p_a - A_b*p_b - (A_a - A_b)*p_atm;")
-    add("  dp = p_a - p_b;")
-    add("  F_friction = friction_viscous*v_piston + friction_coulomb*tanh(v_piston/friction_v_s);")
-    add(f"  F_stop = {m}_endStopForce(x_piston, v_piston, stroke, stop_stiffness, stop_damping);")
-    add("  F_piston = force - F_friction + F_stop;")
-    add("  tau_gravity = m_arm*g*(l1*cos(beta) - l3*sin(beta));")
-    add("  der(beta) = omega;")
-    add("  der(omega) = (F_piston*r_arm - tau_gravity)/J;")
-    add(_annotation(m, options))
-    add(f"end {m};")
-    add("")
-    text = "\n".join(L)
-    # the functions are local classes of the model: call them by their short names
-    for fn in _FUNCTIONS:
-        text = text.replace(f"{m}_{fn}", fn)
-    return text
-
-
-_FUNCTIONS = ("orificeFlow", "positivePart", "limit", "cylinderLength", "pistonOffset", "endStopForce")
-
-
-def _annotation(m: str, options: ModelOptions) -> str:
-    """``experiment`` (what a tool runs by default: 2 s, rtol 1e-8, output at the plant step
-    1/9100 s like the FMUs' DefaultExperiment) and ``Documentation``."""
-    info = ("<html><p>Pneumatic servo-actuator arm after Bobrow &amp; Jabbari, <i>Adaptive Pneumatic "
-            "Force Actuation and Position Control</i>: a one-degree-of-freedom arm (eq. 1) driven by a "
-            "double-acting cylinder through a four-way servovalve with underlap; orifice flows after "
-            "Richer &amp; Hurmuzlu (2000), chambers: " + _THERMO_TEXT[options.thermo] +
-            f", spool order {options.spool_order}.</p><p>Input: <code>u_valve</code> [V]. Outputs: "
-            "arm angle and rate, chamber pressures and temperatures, piston position and velocity, "
-            "force, pressure difference, mass flows, spool opening. Every parameter states its unit "
-            "and source. Written by pneumo-cosim (models/modelica.py) from models/plant.py; "
-            "regenerate with <code>pneumo export-modelica</code>.</p></html>")
-    return (f"  annotation(experiment(StartTime=0, StopTime=2, Tolerance=1e-08, Interval={_num(1.0 / 9100.0)}),\n"
-            f"    Documentation(info={_str(info)}));")
+        states.append(f"  {prefix}Real {s.name}(unit={_str(s.unit)}{mn}, start={_num(trim.x_si[s.name])}, "
+                      f"nominal={_num(s.scale)}, fixed=true) {_str(desc)};")
+    state_names = {s.name for s in state_list(options)}
+    blocks = {
+        "parameters": pars, "derived": derived, "states": states,
+        "outputs": [f"  output Real {name}(unit={_str(unit)}) {_str(desc)};"
+                    for name, unit, desc in OUTPUTS if name not in state_names],
+        "internal": [f"  Real {name}(unit={_str(unit)}) {_str(desc)};"
+                     for name, unit, desc, modes in _INTERNAL if modes is None or thermo in modes],
+        "spool_equations": _SPOOL_EQUATIONS[order],
+        "chamber_equations": [x.replace("pp(", "positivePart(") for x in _CHAMBER_EQUATIONS[thermo]],
+    }
+    values = {"m": model_name, "thermo": thermo, "thermo_text": _THERMO_TEXT[thermo], "spool_order": str(order),
+              "u_start": _num(trim.u), "beta_mid_counts": _num(params["beta_mid_counts"]),
+              "interval": _num(1.0 / 9100.0)}
+    return _fill(TEMPLATE.read_text(encoding="utf-8"), blocks, values)
 
 
 def write_modelica(params: ParameterSet, path: str | os.PathLike, options: ModelOptions | None = None,

@@ -7,6 +7,7 @@ import xml.etree.ElementTree as ET
 import zipfile
 
 import fmpy
+import fmpy.util
 import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
@@ -98,7 +99,7 @@ def test_model_description_contents(all_fmus, kind):
 
 def _sources(path, tmp_path, fmi3):
     with zipfile.ZipFile(path) as zf:
-        zf.extractall(tmp_path)
+        zf.extractall(tmp_path / "pkg")
         if fmi3:
             bd = ET.fromstring(zf.read("sources/buildDescription.xml"))
             files = [f.get("name") for f in bd.iter("SourceFile")]
@@ -113,12 +114,30 @@ def test_rebuild_from_sources(all_fmus, kind, tmp_path):
     fmi3 = kind != "cs2"
     files = _sources(all_fmus[kind], tmp_path, fmi3)
     assert files
-    src = tmp_path / "sources"
+    src = tmp_path / "pkg" / "sources"
     out = tmp_path / "rebuilt.so"
     cmd = ["gcc", "-std=c99", "-O2", "-fPIC", "-shared", f"-I{src}", f"-I{fmi_headers_dir()}",
            *[str(src / f) for f in files], "-o", str(out), "-lm"]
     subprocess.run(cmd, check=True, capture_output=True)
-    assert out.stat().st_size > 0
+    # every source the description lists is in the archive, next to the headers it includes
+    root, names = _md(all_fmus[kind])
+    assert {f"sources/{f}" for f in files} <= set(names)
+    assert "modelDescription.xml" in names
+    # the rebuilt binary, in place of the shipped one, loads and runs like it
+    iface = root.find("ModelExchange" if kind == "me3" else "CoSimulation")
+    plat = "x86_64-linux" if fmi3 else "linux64"
+    shipped = tmp_path / "pkg" / "binaries" / plat / f"{iface.get('modelIdentifier')}.so"
+    assert f"binaries/{plat}/{shipped.name}" in names
+    shipped.write_bytes(out.read_bytes())
+    rebuilt = tmp_path / "rebuilt.fmu"
+    fmpy.util.create_zip_archive(rebuilt, tmp_path / "pkg")
+    opts = dict(stop_time=0.02, output_interval=1e-3, output=["beta", "p_a"], start_values={"u_valve": 0.5})
+    ref = fmpy.simulate_fmu(str(all_fmus[kind]), **opts)
+    res = fmpy.simulate_fmu(str(rebuilt), **opts)
+    assert len(res) == len(ref) > 10
+    assert abs(res["beta"][-1] - ref["beta"][0]) > 1e-6, "the input must move the arm"
+    for name in ("beta", "p_a"):
+        np.testing.assert_allclose(res[name], ref[name], rtol=1e-9, atol=0)
 
 
 def test_cache_hit_does_not_recompile(tmp_path):

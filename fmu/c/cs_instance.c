@@ -17,9 +17,10 @@ static const char *mode_name(CsMode m) {
     }
 }
 
+/* Errors are always logged (FMI 2.0 sec. 2.1.5, FMI 3.0 sec. 2.3.1); the FMU writes no debug
+ * messages, so loggingOn / SetDebugLogging have nothing to switch. */
 static void emit(const CsInstance *in, CsStatus st, const char *cat, const char *msg) {
     if (!in || !in->log) return;
-    if (st == CS_OK && !in->logging) return;
     in->log(in, st, cat, msg);
 }
 
@@ -46,8 +47,8 @@ static CsStatus wrong_mode(CsInstance *in, const char *func, const char *allowed
     return cs_fail(in, func, "not allowed in %s (allowed: %s)", mode_name(in->mode), allowed);
 }
 
-CsInstance *cs_instantiate(const char *func, const char *name, const char *token, int logging,
-                           CsLogFn log, cs_any_fn logger, void *env) {
+CsInstance *cs_instantiate(const char *func, const char *name, const char *token, CsLogFn log,
+                           cs_any_fn logger, void *env) {
     CsInstance tmp, *in;
     memset(&tmp, 0, sizeof tmp);
     tmp.log = log; tmp.logger = logger; tmp.env = env;
@@ -60,7 +61,6 @@ CsInstance *cs_instantiate(const char *func, const char *name, const char *token
     in = (CsInstance *)calloc(1, sizeof *in);
     if (!in) { cs_fail(&tmp, func, "out of memory"); return NULL; }
     *in = tmp;
-    in->logging = logging ? 1 : 0;
     core_defaults(&in->core);
     in->mode = CS_INSTANTIATED;
     return in;

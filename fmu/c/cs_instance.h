@@ -32,14 +32,14 @@ typedef struct CsInstance {
     cs_any_fn logger;            /* the FMI callback, for the shim's CsLogFn */
     void *env;                   /* componentEnvironment / instanceEnvironment */
     char name[128];
-    int logging;
     CsMode mode;
     char error[480];             /* in CS_ERROR_STATE: what failed */
 } CsInstance;
 
-/* Checks the instantiation token (GUID); NULL (with a logged message) on a mismatch. */
-CsInstance *cs_instantiate(const char *func, const char *name, const char *token, int logging,
-                           CsLogFn log, cs_any_fn logger, void *env);
+/* Checks the instantiation token (GUID); NULL (with a logged message) on a mismatch. Only errors
+ * are logged, always: there are no debug messages, hence no loggingOn flag. */
+CsInstance *cs_instantiate(const char *func, const char *name, const char *token, CsLogFn log,
+                           cs_any_fn logger, void *env);
 void cs_free(CsInstance *in);
 CsStatus cs_fail(CsInstance *in, const char *func, const char *fmt, ...);
 CsStatus cs_setup(CsInstance *in, const char *func, int tol_defined, double tol, double t0);

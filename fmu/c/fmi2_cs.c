@@ -24,10 +24,9 @@ const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[]) {
-    (void)n; (void)cats;
-    if (!c) return fmi2Error;
-    IN(c)->logging = on ? 1 : 0;
-    return fmi2OK;
+    /* only errors are logged, and always: there is no debug output to switch on or off */
+    (void)on; (void)n; (void)cats;
+    return c ? fmi2OK : fmi2Error;
 }
 
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String resources,
@@ -35,14 +34,14 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
                               fmi2Boolean loggingOn) {
     cs_any_fn logger = functions ? (cs_any_fn)functions->logger : NULL;
     void *env = functions ? functions->componentEnvironment : NULL;
-    (void)resources; (void)visible;
+    (void)resources; (void)visible; (void)loggingOn;  /* errors only, always logged */
     if (type != fmi2CoSimulation) {
         if (functions && functions->logger)
             functions->logger(env, name, fmi2Error, "logStatusError",
                               "fmi2Instantiate: this FMU supports Co-Simulation only (fmi2CoSimulation)");
         return NULL;
     }
-    return cs_instantiate("fmi2Instantiate", name, guid, loggingOn, forward_log, logger, env);
+    return cs_instantiate("fmi2Instantiate", name, guid, forward_log, logger, env);
 }
 
 void fmi2FreeInstance(fmi2Component c) { cs_free(IN(c)); }

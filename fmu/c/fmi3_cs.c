@@ -27,10 +27,9 @@ static void forward_log(const CsInstance *in, CsStatus st, const char *cat, cons
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean on, size_t n, const fmi3String cats[]) {
-    (void)n; (void)cats;
-    if (!c) return fmi3Error;
-    IN(c)->logging = on ? 1 : 0;
-    return fmi3OK;
+    /* only errors are logged, and always: there is no debug output to switch on or off */
+    (void)on; (void)n; (void)cats;
+    return c ? fmi3OK : fmi3Error;
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String name, fmi3String token, fmi3String res,
@@ -48,10 +47,10 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
                                          const fmi3ValueReference req[], size_t nreq,
                                          fmi3InstanceEnvironment env, fmi3LogMessageCallback log,
                                          fmi3IntermediateUpdateCallback upd) {
-    (void)res; (void)visible; (void)eventModeUsed; (void)earlyReturnAllowed; (void)req; (void)nreq;
-    (void)upd;
-    return cs_instantiate("fmi3InstantiateCoSimulation", name, token, loggingOn, forward_log,
-                          (cs_any_fn)log, env);
+    /* loggingOn: errors only, always logged */
+    (void)res; (void)visible; (void)loggingOn; (void)eventModeUsed; (void)earlyReturnAllowed; (void)req;
+    (void)nreq; (void)upd;
+    return cs_instantiate("fmi3InstantiateCoSimulation", name, token, forward_log, (cs_any_fn)log, env);
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String name, fmi3String token, fmi3String res,

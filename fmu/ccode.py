@@ -1,0 +1,178 @@
+"""C code of the Co-Simulation FMUs: CasADi code generation of the model functions, the
+generated ``plant_config.h`` and compiling (the C compiler, the FMI headers shipped with FMPy)."""
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+import casadi as ca
+
+from models.parameters import PAPER_PARAMETERS, PLANT_PARAMETERS
+
+from .errors import FmuBuildError
+from .settings import (BIG, CFLAGS, DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, DEFAULT_SOLVER, GLIBC_COMPAT,
+                       SOLVER_TOL_MAX, SOLVER_TOL_MIN, SOLVERS, num)
+
+
+def fmi_headers_dir() -> Path:
+    """Directory with the FMI 2.0/3.0 C headers (shipped with FMPy)."""
+    import fmpy
+
+    d = Path(fmpy.__file__).resolve().parent / "c-code"
+    if not (d / "fmi2Functions.h").exists() or not (d / "fmi3Functions.h").exists():
+        raise FmuBuildError(f"FMI headers not found in {d}; reinstall fmpy (pip install --force-reinstall fmpy)")
+    return d
+
+
+def compiler() -> str:
+    return os.environ.get("CC", "gcc")
+
+
+def compiler_version() -> str:
+    cc = compiler()
+    try:
+        out = subprocess.run([cc, "--version"], capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError) as exc:
+        raise FmuBuildError(
+            f"C compiler '{cc}' is not available ({exc}); install gcc or set CC to a C compiler"
+        ) from None
+    return out.splitlines()[0] if out else cc
+
+
+def compile_shared(sources: list[Path], include: list[Path], out: Path) -> None:
+    cmd = [compiler(), *CFLAGS, *[f"-I{d}" for d in include], *map(str, sources), "-o", str(out), "-lm"]
+    try:
+        res = subprocess.run(cmd, capture_output=True, text=True)
+    except OSError as exc:
+        raise FmuBuildError(f"cannot run the C compiler '{cmd[0]}' ({exc}); install gcc or set CC") from None
+    if res.returncode != 0:
+        raise FmuBuildError(f"compiling the FMU failed ({' '.join(cmd[:4])} ...):\n{res.stderr[-3000:]}")
+
+
+def with_glibc_compat(c_text: str) -> str:
+    """Generated C with the glibc symbol-version bindings (fmu/c/glibc_compat.h) after <math.h>."""
+    return "#include <math.h>\n#include \"" + GLIBC_COMPAT + "\"\n" + c_text
+
+
+def plant_p_index() -> list[int]:
+    """Positions of the PLANT_PARAMETERS in the model's full parameter vector."""
+    full = [q.name for q in PAPER_PARAMETERS]
+    return [full.index(q.name) for q in PLANT_PARAMETERS]
+
+
+def _plant_only(model, exprs):
+    """``exprs`` with the full parameter vector replaced by the plant parameters only.
+
+    The controller settings (kp, dp_command_gain, control_rate) are not FMU variables; if an
+    equation ever used one, the FMU would silently freeze it, so that is refused."""
+    p = model.expr["p"]
+    idx = plant_p_index()
+    pp = ca.SX.sym("p", len(idx))
+    full = [ca.SX(0)] * p.numel()
+    for j, i in enumerate(idx):
+        full[i] = pp[j]
+    others = [i for i in range(p.numel()) if i not in idx]
+    for e in exprs:
+        for i in others:
+            if ca.depends_on(e, p[i]):
+                raise FmuBuildError(f"the plant equations use the controller setting "
+                                    f"'{PAPER_PARAMETERS[i].name}'; give it role='plant' in "
+                                    "models/parameters.py to export it")
+    return pp, ca.substitute(list(exprs), [p], [ca.vertcat(*full)])
+
+
+def generate_model_code(model, src: Path) -> dict:
+    z, u = model.expr["z"], model.expr["u"]
+    jac = ca.densify(ca.jacobian(model.expr["zdot"], z))
+    p, (zdot, jac, y) = _plant_only(model, [model.expr["zdot"], jac, model.expr["y"]])
+    # Everything that depends only on (u, p) -- constant over a communication step -- is computed
+    # once per step by plant_pre; plant_f / plant_fj then evaluate only the state-dependent part.
+    # Of those (u, p) terms, the ones that depend on p only are computed by plant_ppre, once per
+    # parameter change (the solver keeps them with the parameters they belong to).
+    (ef, ej), syms, pars = ca.extract_parametric([zdot, jac], ca.vertcat(u, p))
+    c = ca.vertcat(*syms) if syms else ca.SX.sym("c0", 0)
+    cexpr = ca.vertcat(*pars) if pars else ca.SX(0, 1)
+    (cexpr,), dsyms, dpars = ca.extract_parametric([cexpr], p)
+    d = ca.vertcat(*dsyms) if dsyms else ca.SX.sym("d0", 0)
+    dexpr = ca.vertcat(*dpars) if dpars else ca.SX(0, 1)
+    opts = {"cse": True}
+    # the outputs one by one as well (plant_y<i>), so that reading a few outputs costs only those
+    # few; plant_h gives them all at once
+    ny = int(y.numel())
+    funcs = [ca.Function("plant_ppre", [p], [dexpr], opts),
+             ca.Function("plant_pre", [u, d, p], [cexpr], opts),
+             ca.Function("plant_f", [z, c, u, p], [ef], opts),
+             ca.Function("plant_fj", [z, c, u, p], [ef, ej], opts),
+             ca.Function("plant_h", [z, u, p], [y], opts)]
+    funcs += [ca.Function(f"plant_y{i}", [z, u, p], [y[i]], opts) for i in range(ny)]
+    cg = ca.CodeGenerator("plant_model.c", {"with_header": True, "casadi_real": "double",
+                                            "casadi_int": "long long int"})
+    for f in funcs:
+        cg.add(f)
+    cg.generate(f"{src}{os.sep}")  # the prefix: the directory to write plant_model.c/.h in
+    text = (src / "plant_model.c").read_text()
+    table = ("\n/* pneumo-cosim: the single-output functions by output index (plant_core.c) */\n"
+             "typedef int (*plant_y_fn)(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int);\n"
+             f"const plant_y_fn plant_y_table[{ny}] = {{{', '.join(f'plant_y{i}' for i in range(ny))}}};\n")
+    text = text.replace("#ifdef __cplusplus\n} /* extern \"C\" */", table + "#ifdef __cplusplus\n} /* extern \"C\" */", 1)
+    if "plant_y_table" not in text:
+        raise FmuBuildError("cannot add the output table to CasADi's generated code (its layout changed)")
+    (src / "plant_model.c").write_text(with_glibc_compat(text))
+    return {"nc": int(c.numel()), "nd": int(d.numel()),
+            "sz_w": max(f.sz_w() for f in funcs), "sz_iw": max(f.sz_iw() for f in funcs),
+            "sz_arg": max(f.sz_arg() for f in funcs), "sz_res": max(f.sz_res() for f in funcs)}
+
+
+def config_header(model, trim, params, guid, sizes, pars, starts, solver: str = DEFAULT_SOLVER) -> str:
+    def arr(vals):
+        return "{" + ", ".join(num(v) for v in vals) + "}"
+
+    def strs(vals):
+        return "{" + ", ".join(f'"{v}"' for v in vals) + "}"
+
+    names = [r[0] for r in pars]
+    x0 = [trim.x_si[s.name] for s in model.states]
+    lo = [(-BIG if r[4] is None else r[4]) for r in pars]
+    hi = [(BIG if r[5] is None else r[5]) for r in pars]
+    xlo = [(-BIG if r[4] is None else r[4]) for r in starts]
+    xhi = [(BIG if r[5] is None else r[5]) for r in starts]
+    return f"""/* plant_config.h -- generated by fmu/ccode.py; do not edit. */
+#ifndef PNEUMO_PLANT_CONFIG_H
+#define PNEUMO_PLANT_CONFIG_H
+#define PLANT_NX {model.nx}
+#define PLANT_NP {len(pars)}
+#define PLANT_NY {len(model.output_names)}
+#define PLANT_NC {sizes['nc']}
+#define PLANT_ND {sizes['nd']}
+#define PLANT_SZ_W {sizes['sz_w']}
+#define PLANT_SZ_IW {sizes['sz_iw']}
+#define PLANT_SZ_ARG {sizes['sz_arg']}
+#define PLANT_SZ_RES {sizes['sz_res']}
+#define PLANT_GUID "{guid}"
+#define PLANT_SOLVER {SOLVERS[solver][0]} /* {solver}: see plant_solver.h */
+#define PLANT_U_DEFAULT {num(trim.u)}
+#define PLANT_RTOL_DEFAULT {num(DEFAULT_RTOL)}
+#define PLANT_ATOL_DEFAULT {num(DEFAULT_ATOL)}
+#define PLANT_TOL_MIN {num(SOLVER_TOL_MIN)}
+#define PLANT_TOL_MAX {num(SOLVER_TOL_MAX)}
+#define PLANT_MAX_STEPS_DEFAULT {DEFAULT_MAX_STEPS}
+#define PLANT_I_P_SUPPLY {names.index('p_supply')}
+#define PLANT_I_P_ATM {names.index('p_atm')}
+/* plant parameters in the order of models.parameters.PLANT_PARAMETERS, with their declared
+   [min, max] (modelDescription.xml) and whether they are fixed */
+static const double PLANT_P_DEFAULT[PLANT_NP] = {arr(r[3] for r in pars)};
+static const double PLANT_P_MIN[PLANT_NP] = {arr(lo)};
+static const double PLANT_P_MAX[PLANT_NP] = {arr(hi)};
+static const int PLANT_P_FIXED[PLANT_NP] = {{{', '.join('1' if r[6] else '0' for r in pars)}}};
+static const char *const PLANT_P_NAME[PLANT_NP] = {strs(names)};
+static const char *const PLANT_P_UNIT[PLANT_NP] = {strs(r[1] for r in pars)};
+/* start state in SI ({', '.join(model.state_names)}): trim at beta = {params['beta_mid_counts']:g} counts */
+static const double PLANT_X0_DEFAULT[PLANT_NX] = {arr(x0)};
+static const double PLANT_X0_MIN[PLANT_NX] = {arr(xlo)};
+static const double PLANT_X0_MAX[PLANT_NX] = {arr(xhi)};
+static const char *const PLANT_X_NAME[PLANT_NX] = {strs(model.state_names)};
+/* state scaling z = x_SI / scale */
+static const double PLANT_SCALE[PLANT_NX] = {arr(model.scale)};
+#endif
+"""

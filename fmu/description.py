@@ -1,0 +1,291 @@
+"""The variables of the plant FMUs and the ``modelDescription.xml`` of the Co-Simulation FMUs.
+
+Both FMI versions' descriptions are written from one variable table (:func:`cs_variables`) with
+:mod:`xml.etree.ElementTree`; the unit definitions (with their SI base units) and the output
+dependencies are shared with the Model Exchange FMU (:mod:`fmu.casadi_me`).
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from models.parameters import PLANT_PARAMETERS, ParameterSet
+
+from .errors import FmuBuildError
+from .settings import (CS_SOURCES, DEFAULT_ATOL, DEFAULT_RTOL, DEFAULT_SOLVER, EXPERIMENT_STEP, EXPERIMENT_TOLERANCE,
+                       MODEL_NAME, SOLVER_TOL_MAX, SOLVER_TOL_MIN, SOLVERS, num)
+
+
+#: Lower bounds of the start values by state name: absolute pressures and temperatures are > 0
+#: (the model divides by them and takes their logarithms).
+_STATE_MIN = {"p_a": 0.0, "p_b": 0.0, "T_a": 0.0, "T_b": 0.0}
+
+
+def _state_bounds(name: str) -> tuple[float | None, float | None]:
+    lo = _STATE_MIN.get(name)
+    return (None if lo is None else float(np.nextafter(lo, np.inf))), None
+
+
+def plant_variables(params: ParameterSet):
+    """Model, trim and the variable lists used by all FMU kinds.
+
+    ``pars`` rows: ``(name, unit, description, value, min, max, fixed)`` for the plant parameters
+    (:data:`models.parameters.PLANT_PARAMETERS`; the controller settings are not FMU variables);
+    ``starts`` rows: ``(name, unit, description, value, min, max)``.
+    """
+    from models.plant import OUTPUTS, build_plant
+    from models.trim import find_trim
+
+    model = build_plant(params.options)
+    trim = find_trim(params["beta_mid_counts"], params, model)
+    outputs = [(name, unit, desc) for name, unit, desc in OUTPUTS]
+    pars = [(p.name, p.unit, f"{p.description} [{p.source}]", params[p.name], *p.fmi_bounds(), p.fixed)
+            for p in PLANT_PARAMETERS]
+    starts = [(f"{s.name}_start", s.unit, f"start value of the state {s.name} ({s.description}); "
+               f"default: trim at beta = {params['beta_mid_counts']:g} counts", trim.x_si[s.name],
+               *_state_bounds(s.name))
+              for s in model.states]
+    return model, trim, outputs, pars, starts
+
+
+def units_of(*lists) -> list[str]:
+    seen = []
+    for lst in lists:
+        for item in lst:
+            if item[1] and item[1] not in seen:
+                seen.append(item[1])
+    return seen
+
+
+
+# SI base-unit exponents (kg, m, s, A, K, mol, cd, rad) of the unit symbols the model uses.
+_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+_SYMBOLS = {
+    "kg": {"kg": 1}, "m": {"m": 1}, "s": {"s": 1}, "A": {"A": 1}, "K": {"K": 1}, "mol": {"mol": 1},
+    "cd": {"cd": 1}, "rad": {"rad": 1}, "1": {},
+    "N": {"kg": 1, "m": 1, "s": -2}, "Pa": {"kg": 1, "m": -1, "s": -2}, "J": {"kg": 1, "m": 2, "s": -2},
+    "W": {"kg": 1, "m": 2, "s": -3}, "V": {"kg": 1, "m": 2, "s": -3, "A": -1}, "Hz": {"s": -1},
+}
+
+
+def base_unit(unit: str) -> dict[str, int]:
+    """SI exponents of a Modelica-syntax unit string (``"J/(kg.K)"``, ``"W/(m2.K)"``, ``"1/s"``).
+
+    Raises FmuBuildError for a symbol it does not know, so that a new unit in the model cannot
+    silently get no BaseUnit."""
+    tokens = re.findall(r"[A-Za-z]+-?\d*|1|[./()]", unit.replace(" ", ""))
+    if "".join(tokens) != unit.replace(" ", ""):
+        raise FmuBuildError(f"unit '{unit}': cannot parse it for the BaseUnit; use Modelica unit syntax")
+    pos = 0
+
+    def factor():
+        nonlocal pos
+        tok = tokens[pos]
+        pos += 1
+        if tok == "(":
+            e = product()
+            pos += 1  # ")"
+            return e
+        m = re.fullmatch(r"([A-Za-z]+)(-?\d*)", tok)
+        if tok == "1":
+            return {}
+        if not m or m.group(1) not in _SYMBOLS:
+            raise FmuBuildError(f"unit '{unit}': unknown symbol '{tok}'; add it to fmu.description._SYMBOLS")
+        k = int(m.group(2) or 1)
+        return {b: e * k for b, e in _SYMBOLS[m.group(1)].items()}
+
+    def product():
+        nonlocal pos
+        acc = dict(factor())
+        while pos < len(tokens) and tokens[pos] in "./":
+            op = tokens[pos]
+            pos += 1
+            f = factor()
+            for b, e in f.items():
+                acc[b] = acc.get(b, 0) + (e if op == "." else -e)
+        return {b: e for b, e in acc.items() if e}
+
+    return product()
+
+
+def der_unit(unit: str) -> str:
+    """Unit of the time derivative of a quantity in ``unit``."""
+    if unit in ("1", ""):
+        return "1/s"
+    if unit.endswith("/s"):
+        return unit + "2"
+    return f"{unit}/s"
+
+
+def output_dependencies(model) -> dict:
+    """Structural dependencies of the outputs ``y = h(z, u, p)`` from CasADi's Jacobian sparsity.
+
+    Returns ``{"u": [bool per output], "z": [[state indices] per output], "p": [[parameter
+    indices] per output]}``: ``u`` says which outputs have direct feedthrough from the valve input.
+    """
+    z, u, p, y = model.expr["z"], model.expr["u"], model.expr["p"], model.expr["y"]
+
+    def rows(wrt):
+        sp = ca.jacobian(y, wrt).sparsity()
+        out = [[] for _ in range(y.numel())]
+        for r, c in zip(*sp.get_triplet()):
+            out[r].append(c)
+        return [sorted(set(x)) for x in out]
+
+    return {"u": [bool(r) for r in rows(u)], "z": rows(z), "p": rows(p)}
+
+
+
+def unit_definitions(units) -> ET.Element:
+    """``<UnitDefinitions>`` with the SI base-unit exponents of each unit."""
+    ud = ET.Element("UnitDefinitions")
+    for u in units:
+        exps = base_unit(u)
+        ET.SubElement(ET.SubElement(ud, "Unit", name=u), "BaseUnit", {b: str(exps[b]) for b in _BASE if b in exps})
+    return ud
+
+
+def to_xml(root: ET.Element) -> str:
+    """An indented XML document with its declaration."""
+    ET.indent(root, "  ")
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+def default_experiment() -> ET.Element:
+    return ET.Element("DefaultExperiment", startTime="0", stopTime="2", tolerance=num(EXPERIMENT_TOLERANCE),
+                      stepSize=num(EXPERIMENT_STEP))
+
+
+@dataclass(frozen=True)
+class Var:
+    """One row of the CS FMUs' variable table (value references: fmu/c/plant_core.h)."""
+
+    name: str
+    vr: int
+    causality: str
+    variability: str
+    description: str
+    unit: str
+    initial: str | None = None
+    start: float | None = None
+    min: float | None = None
+    max: float | None = None
+    role: str = ""  # time, input, output, param, start, solver
+
+
+def cs_variables(model, trim, outputs, pars, starts, solver: str = DEFAULT_SOLVER) -> list[Var]:
+    """The variables of the Co-Simulation FMUs, in modelDescription order (``time`` is FMI 3 only)."""
+    method = SOLVERS[solver][1]
+    rows = [Var("time", 0, "independent", "continuous", "simulation time", "s", role="time"),
+            Var("u_valve", 1, "input", "continuous", "servovalve voltage (held constant over each communication step)",
+                "V", start=trim.u, role="input")]
+    rows += [Var(name, 100 + i, "output", "continuous", d, unit, "calculated", role="output")
+             for i, (name, unit, d) in enumerate(outputs)]
+    rows += [Var(name, 1000 + i, "parameter", "fixed" if fixed else "tunable", d, unit, "exact", val, lo, hi, "param")
+             for i, (name, unit, d, val, lo, hi, fixed) in enumerate(pars)]
+    rows += [Var(name, 2000 + i, "parameter", "fixed", d, unit, "exact", val, lo, hi, "start")
+             for i, (name, unit, d, val, lo, hi) in enumerate(starts)]
+    rows += [Var("solver_rtol", 3000, "parameter", "tunable",
+                 f"relative tolerance of the {method} solver on the scaled states", "1", "exact", DEFAULT_RTOL,
+                 SOLVER_TOL_MIN, SOLVER_TOL_MAX, "solver"),
+             Var("solver_atol", 3001, "parameter", "tunable",
+                 f"absolute tolerance of the {method} solver on the scaled states "
+                 "(pressures in 1e5 Pa, temperatures in 300 K)", "1", "exact", DEFAULT_ATOL,
+                 SOLVER_TOL_MIN, SOLVER_TOL_MAX, "solver")]
+    return rows
+
+
+def _type_attrs(var: Var) -> dict[str, str]:
+    a = {"unit": var.unit}
+    for key in ("start", "min", "max"):
+        if getattr(var, key) is not None:
+            a[key] = num(getattr(var, key))
+    return a
+
+
+def _var_attrs(var: Var) -> dict[str, str]:
+    a = {"name": var.name, "valueReference": str(var.vr), "causality": var.causality, "variability": var.variability}
+    if var.initial:
+        a["initial"] = var.initial
+    a["description"] = var.description
+    return a
+
+
+def cs_model_description(v: int, ident: str, guid: str, model, trim, outputs, pars, starts,
+                         solver: str = DEFAULT_SOLVER) -> str:
+    """modelDescription.xml of the FMI 2.0 (``v = 2``) or 3.0 Co-Simulation FMU."""
+    table = cs_variables(model, trim, outputs, pars, starts, solver)
+    if v == 2:
+        table = [r for r in table if r.role != "time"]  # FMI 2 has no independent variable in the list
+    units = units_of([("u", "V")], outputs, pars, starts, [("tol", "1")], [("t", "s")])
+    if v == 2:
+        units = [u for u in units if u != "s"] + ["s"]
+    desc = ("Pneumatic servo-actuator arm after Bobrow & Jabbari: CasADi-generated model, "
+            f"{SOLVERS[solver][1]} integration with error control in each communication step")
+    deps = output_dependencies(model)
+    head = {"fmiVersion": "2.0" if v == 2 else "3.0", "modelName": MODEL_NAME,
+            "guid" if v == 2 else "instantiationToken": guid, "description": desc,
+            "generationTool": "pneumo-cosim fmu.build",
+            "generationDateAndTime": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "variableNamingConvention": "structured"}
+    if v == 2:
+        head["numberOfEventIndicators"] = "0"
+    root = ET.Element("fmiModelDescription", head)
+    common = {"modelIdentifier": ident, "canHandleVariableCommunicationStepSize": "true"}
+    if v == 2:
+        cs = ET.SubElement(root, "CoSimulation", {
+            **common, "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
+            "canNotUseMemoryManagementFunctions": "true", "canInterpolateInputs": "false",
+            "maxOutputDerivativeOrder": "0"})
+        files = ET.SubElement(cs, "SourceFiles")
+        for f in CS_SOURCES[2]:
+            ET.SubElement(files, "File", name=f)
+    else:
+        ET.SubElement(root, "CoSimulation", {
+            **common, "canGetAndSetFMUState": "true", "canSerializeFMUState": "true",
+            "canReturnEarlyAfterIntermediateUpdate": "false", "providesIntermediateUpdate": "false",
+            "hasEventMode": "false", "maxOutputDerivativeOrder": "0", "fixedInternalStep": "false"})
+    root.append(unit_definitions(units))
+    ET.SubElement(ET.SubElement(root, "LogCategories"), "Category", name="logStatusError")
+    root.append(default_experiment())
+    mv = ET.SubElement(root, "ModelVariables")
+    for var in table:
+        if v == 2:
+            ET.SubElement(ET.SubElement(mv, "ScalarVariable", _var_attrs(var)), "Real", _type_attrs(var))
+        else:
+            ET.SubElement(mv, "Float64", {**_var_attrs(var), **_type_attrs(var)})
+    # FMI 2 refers to variables by their 1-based index in ModelVariables, FMI 3 by value reference
+    ref = {r.vr: str(k + 1 if v == 2 else r.vr) for k, r in enumerate(table)}
+    by_role = {}
+    for r in table:
+        by_role.setdefault(r.role, []).append(r.vr)
+    u_vr, p_vr, x_vr = by_role["input"][0], by_role["param"], by_role["start"]
+    ms = ET.SubElement(root, "ModelStructure")
+    outs = ET.SubElement(ms, "Outputs") if v == 2 else ms
+    inits = ET.SubElement(ms, "InitialUnknowns") if v == 2 else ms
+    key = "index" if v == 2 else "valueReference"
+    # Outputs: the knowns of a CS FMU in step mode are its inputs; "" = no direct feedthrough.
+    for i, o in enumerate(by_role["output"]):
+        ET.SubElement(outs, "Unknown" if v == 2 else "Output", {key: ref[o], "dependencies": ref[u_vr] if deps["u"][i] else ""})
+    # InitialUnknowns: the knowns are the input and the parameters with initial="exact"
+    # (the state start values and the plant parameters the outputs depend on).
+    for i, o in enumerate(by_role["output"]):
+        d = ([u_vr] if deps["u"][i] else []) + [p_vr[j] for j in deps["p"][i]] + [x_vr[j] for j in deps["z"][i]]
+        ET.SubElement(inits, "Unknown" if v == 2 else "InitialUnknown",
+                      {key: ref[o], "dependencies": " ".join(sorted((ref[x] for x in d), key=int))})
+    return to_xml(root)
+
+
+def build_description(ident: str, sources: list[str]) -> str:
+    """sources/buildDescription.xml of an FMI 3.0 FMU."""
+    root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
+    files = ET.SubElement(ET.SubElement(root, "BuildConfiguration", modelIdentifier=ident), "SourceFileSet",
+                          language="C99")
+    for f in sources:
+        ET.SubElement(files, "SourceFile", name=f)
+    return to_xml(root)
