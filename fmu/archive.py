@@ -12,14 +12,16 @@ import threading
 import zipfile
 from pathlib import Path, PurePosixPath
 
+import fmpy
+
 from .errors import CorruptFmuError, FmuUsageError, MissingModelDescriptionError, NoBinaryError, NotAnFmuError, \
     UnsafeArchiveError
 
 __all__ = ["check_archive", "read_description", "select_interface", "check_binary", "extract", "PLATFORM", "SO"]
 
-#: binaries/<platform> folder names of this machine (x86_64 Linux) in FMI 2 and FMI 3
-PLATFORM = {2: "linux64", 3: "x86_64-linux"}
-SO = ".so"
+#: binaries/<platform> folder names of this machine in FMI 2 and FMI 3 (FMPy's names)
+PLATFORM = {2: fmpy.platform, 3: fmpy.platform_tuple}
+SO = fmpy.sharedLibraryExtension
 KIND_NAME = {"cs": "Co-Simulation", "me": "Model Exchange"}
 
 
