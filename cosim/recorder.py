@@ -5,7 +5,7 @@ import io
 
 import numpy as np
 
-from models.atomic import atomic_write_text
+from common.atomic import atomic_write_text
 
 
 class Recorder:

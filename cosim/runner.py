@@ -13,14 +13,12 @@ An interrupted run (Ctrl-C) keeps its partial results and raises :class:`RunInte
 from __future__ import annotations
 
 import math
-import os
 import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from models.atomic import atomic_write_json
+from common.atomic import atomic_write_json, new_work_dir, replace_dir
 
 from .master import Master
 from .result import Result
@@ -64,24 +62,8 @@ def check_run_dir(out_dir) -> Path:
     return out
 
 
-def _replace_dir(work: Path, out: Path) -> None:
-    """Move the finished ``work`` folder to ``out``, replacing an earlier run there as a whole."""
-    old = None
-    if out.exists():
-        old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.old-"))
-        os.rename(out, old / "run")
-    os.rename(work, out)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-
-
-def _new_work_dir(out: Path) -> Path:
-    out.parent.mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.partial-"))
-    mask = os.umask(0o022)
-    os.umask(mask)
-    os.chmod(work, 0o777 & ~mask)
-    return work
+# the former private names (cosim/result.py imports them); the implementations are common.atomic's
+_new_work_dir, _replace_dir = new_work_dir, replace_dir
 
 
 def run_to_dir(sc: Scenario, out_dir, progress: bool = False, plots: bool | None = None,
@@ -91,7 +73,7 @@ def run_to_dir(sc: Scenario, out_dir, progress: bool = False, plots: bool | None
     Raises :class:`RunInterrupted` (a KeyboardInterrupt) after writing the partial results of an
     interrupted run."""
     out = check_run_dir(out_dir)
-    work = _new_work_dir(out)
+    work = new_work_dir(out)
     keep = False
     try:
         log = None
@@ -110,11 +92,11 @@ def run_to_dir(sc: Scenario, out_dir, progress: bool = False, plots: bool | None
         if keep or (fresh and log.exists() and log.stat().st_size):
             # results written so far are kept; a failed set-up into a new folder keeps the FMU's log
             # (an earlier run's results in the folder are never replaced by a failed set-up)
-            _replace_dir(work, out)
+            replace_dir(work, out)
         else:
             shutil.rmtree(work, ignore_errors=True)
         raise
-    _replace_dir(work, out)
+    replace_dir(work, out)
     if result.status == "interrupted":
         raise RunInterrupted(out)
     return summary

@@ -1,23 +1,8 @@
 """Sweeps: one scenario run over a grid or a seeded random sample of its settings.
 
-A sweep file (TOML)::
-
-    scenario = "paper-fig7"          # built-in name or scenario file (relative to this file)
-    [base]                           # optional overrides applied to every case (dotted keys)
-    duration = 8.0
-    [grid]                           # Cartesian product
-    "reference.nominal" = [300, 600, 900]
-    "controller.forgetting" = [0.95, 0.98]
-    [random]                         # and/or a seeded random sample
-    n = 20
-    seed = 1
-    [random.params]
-    "plant.parameters.kp" = { low = 1.0e-5, high = 2.0e-5 }
-    "controller.order" = { choices = [2, 3] }
-    [outputs]
-    case_results = false             # also keep each case's results.csv and summary.json
-
-Keys are dotted paths into the scenario (``plant.parameters.<name>`` for plant parameters).
+The sweep file (its schema, the cases it expands to, each case's identity) is
+:mod:`cosim.sweep_file`; its names are re-exported here (``load_sweep``, ``parse_sweep``,
+``SweepError``, ``case_id`` ...). This module runs the cases.
 
 Execution goes through ``dask.distributed`` in both cases: a ``LocalCluster`` of worker processes
 by default, or the cluster at ``--scheduler ADDRESS``, so a laptop study moves to a cluster
@@ -35,41 +20,30 @@ A case that raises is recorded with its error and does not stop the others. The 
 cases is written as ``sweep.csv`` and ``sweep.parquet``.
 
 Sizes are bounded before anything runs: at most :data:`MAX_CASES` cases (grid product times
-``random.n``). Ctrl-C stops the sweep, keeps the finished cases (the table is written) and
-raises :class:`SweepInterrupted`.
+``random.n``), at most :data:`MAX_WORKERS` local workers. Ctrl-C stops the sweep, keeps the
+finished cases (the table is written) and raises :class:`SweepInterrupted`.
 """
 from __future__ import annotations
 
-import copy
-import hashlib
-import itertools
 import json
 import logging
-import math
 import os
 import signal
 import time
 import traceback
-from functools import lru_cache
 from pathlib import Path
 
-import numpy as np
+from common.atomic import atomic_write_bytes, atomic_write_json, save_figure
 
-from models.atomic import atomic_write_bytes, atomic_write_json
-from models.tomlfile import read_toml
+from .sweep_file import (MAX_CASES, Distribution, RandomSample, SweepError, SweepFile, SweepOutputs,  # noqa: F401
+                         apply_overrides, case_id, case_identity, case_ids, load_sweep, parse_sweep,
+                         project_version)
 
 METRICS = ["status", "verdict", "stable", "rms_error_before_counts", "rms_error_after_counts", "steady_offset_counts",
            "peak_dp_Pa", "wall_time_s", "real_time_factor", "fault_time_s", "message"]
 
-
-#: most cases of one sweep (grid product times random.n)
-MAX_CASES = 10_000
 #: most local worker processes
 MAX_WORKERS = 256
-
-
-class SweepError(ValueError):
-    """A sweep file is invalid; the message names the key."""
 
 
 class SweepInterrupted(KeyboardInterrupt):
@@ -78,225 +52,6 @@ class SweepInterrupted(KeyboardInterrupt):
     def __init__(self, out, done: int, total: int):
         super().__init__(f"{done} of {total} cases done")
         self.out = f"{out} ({done} of {total} cases done; run the same command again to resume)"
-
-
-# ---------------------------------------------------------------------------------- sweep file
-def load_sweep(path) -> dict:
-    path = Path(path)
-    doc = read_toml(path, SweepError, "sweep file")
-    if not doc:
-        raise SweepError(f"sweep file '{path}' is empty; give at least scenario = NAME or FILE (see cosim/sweep.py)")
-    return parse_sweep(doc, origin=str(path), base_dir=path.parent)
-
-
-def parse_sweep(doc: dict, origin: str = "sweep", base_dir: Path | None = None) -> dict:
-    """Validate a sweep document; returns ``{"scenario": dict, "cases": [overrides...], ...}``."""
-    from .scenario import SCENARIO_DIR, ScenarioError, scenario_from_dict
-
-    allowed = {"scenario", "base", "grid", "random", "outputs"}
-    bad = set(doc) - allowed
-    if bad:
-        raise SweepError(f"{origin}: unknown key(s) {sorted(bad)}; allowed: {sorted(allowed)}")
-    if "scenario" not in doc:
-        raise SweepError(f"{origin}: scenario: give a built-in name or a scenario file")
-    ref = doc["scenario"]
-    if isinstance(ref, dict):
-        base_doc = copy.deepcopy(ref)
-    elif isinstance(ref, str):
-        p = Path(ref)
-        if not p.suffix and (SCENARIO_DIR / f"{ref}.toml").exists():
-            p = SCENARIO_DIR / f"{ref}.toml"
-        elif base_dir is not None and not p.is_absolute():
-            p = base_dir / p
-        if not p.exists():
-            raise SweepError(f"{origin}: scenario: '{ref}' is neither a built-in scenario nor a file")
-        base_doc = read_toml(p, SweepError, f"{origin}: scenario file")
-        plant = base_doc.get("plant", {})
-        fmu = plant.get("fmu") if isinstance(plant, dict) else None
-        if isinstance(fmu, str) and fmu and not Path(fmu).is_absolute():
-            base_doc["plant"]["fmu"] = str((p.parent / fmu).resolve())
-    else:
-        raise SweepError(f"{origin}: scenario: must be a name, a path or a table")
-    base = doc.get("base") or {}
-    if not isinstance(base, dict):
-        raise SweepError(f"{origin}: base: must be a table of dotted key = value")
-    for key, value in base.items():
-        _set_path(base_doc, key, value, f"{origin}: base.{key}")
-
-    cases = []
-    grid = doc.get("grid") or {}
-    if not isinstance(grid, dict):
-        raise SweepError(f"{origin}: grid: must be a table of dotted key = [values]")
-    for key, values in grid.items():
-        if not isinstance(values, list) or not values:
-            raise SweepError(f"{origin}: grid.{key}: must be a non-empty list of values")
-    n_grid = math.prod(len(v) for v in grid.values()) if grid else 1
-    if n_grid > MAX_CASES:
-        raise SweepError(f"{origin}: grid: {' x '.join(str(len(v)) for v in grid.values())} = {n_grid} cases; "
-                         f"the limit is {MAX_CASES} cases per sweep (split it into several sweeps)")
-    if grid:
-        keys = list(grid)
-        for combo in itertools.product(*(grid[k] for k in keys)):
-            cases.append(dict(zip(keys, combo)))
-    rnd = doc.get("random")
-    if rnd is not None and not isinstance(rnd, dict):
-        raise SweepError(f"{origin}: random: must be a table with n, seed and [random.params]")
-    if rnd:
-        bad = set(rnd) - {"n", "seed", "params"}
-        if bad:
-            raise SweepError(f"{origin}: random: unknown key(s) {sorted(bad)}; allowed: n, seed, params")
-        n = rnd.get("n")
-        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-            raise SweepError(f"{origin}: random.n: must be a positive integer")
-        if n * n_grid > MAX_CASES:
-            raise SweepError(f"{origin}: random.n = {n}" + (f" times {n_grid} grid cases" if grid else "")
-                             + f" is {n * n_grid} cases; the limit is {MAX_CASES} cases per sweep")
-        seed = rnd.get("seed", 0)
-        if not isinstance(seed, int) or isinstance(seed, bool) or not (0 <= seed < 2**63):
-            raise SweepError(f"{origin}: random.seed: must be an integer in [0, 2^63), got {seed!r}")
-        rng = np.random.default_rng(seed)
-        spec = rnd.get("params") or {}
-        if not isinstance(spec, dict):
-            raise SweepError(f"{origin}: random.params: must be a table of dotted key = {{low, high}} or {{choices}}")
-        if not spec:
-            raise SweepError(f"{origin}: random.params: give at least one parameter to sample")
-        samples = []
-        for i in range(n):
-            s = {}
-            for key, dist in spec.items():
-                s[key] = _draw(rng, dist, f"{origin}: random.params.{key}")
-            samples.append(s)
-        cases = [dict(c, **s) for c in (cases or [{}]) for s in samples]
-    if not cases:
-        cases = [{}]
-    out = doc.get("outputs") or {}
-    if not isinstance(out, dict):
-        raise SweepError(f"{origin}: outputs: must be a table (case_results = true/false)")
-    bad = set(out) - {"case_results"}
-    if bad:
-        raise SweepError(f"{origin}: outputs: unknown key(s) {sorted(bad)}; allowed: case_results")
-
-    # validate every case now: errors name the key before anything runs
-    for c in cases:
-        d = apply_overrides(base_doc, c, origin)
-        try:
-            scenario_from_dict(d, origin=f"{origin} (case {c})")
-        except ScenarioError as exc:
-            raise SweepError(str(exc)) from None
-    return {"scenario": base_doc, "cases": cases, "case_results": bool(out.get("case_results", False))}
-
-
-def _draw(rng, dist, where):
-    if not isinstance(dist, dict):
-        raise SweepError(f"{where}: must be a table {{low, high}} or {{choices}}")
-    if "choices" in dist:
-        ch = dist["choices"]
-        if not isinstance(ch, list) or not ch:
-            raise SweepError(f"{where}.choices: must be a non-empty list")
-        return ch[int(rng.integers(len(ch)))]
-    if {"low", "high"} <= set(dist):
-        lo, hi = dist["low"], dist["high"]
-        num = lambda x: isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)  # noqa: E731
-        if not (num(lo) and num(hi) and lo <= hi and abs(lo) <= 1e300 and abs(hi) <= 1e300):
-            raise SweepError(f"{where}: need finite numbers low <= high (|value| <= 1e300), got low = {lo!r}, "
-                             f"high = {hi!r}")
-        if dist.get("log"):
-            if not lo > 0:
-                raise SweepError(f"{where}: log = true needs low > 0, got low = {lo!r}")
-            return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
-        return float(rng.uniform(lo, hi))
-    raise SweepError(f"{where}: give low and high (uniform, optional log = true) or choices")
-
-
-def _set_path(doc: dict, key: str, value, where: str) -> None:
-    parts = key.split(".")
-    if not all(parts):
-        raise SweepError(f"{where}: '{key}' is not a dotted key (e.g. \"controller.order\")")
-    d = doc
-    for p in parts[:-1]:
-        nxt = d.setdefault(p, {})
-        if not isinstance(nxt, dict):
-            raise SweepError(f"{where}: '{p}' is not a table")
-        d = nxt
-    d[parts[-1]] = value
-
-
-def apply_overrides(base: dict, overrides: dict, origin: str = "sweep") -> dict:
-    d = copy.deepcopy(base)
-    for key, value in overrides.items():
-        _set_path(d, key, value, f"{origin}: {key}")
-    return d
-
-
-@lru_cache(maxsize=None)
-def project_version() -> str:
-    try:
-        from importlib.metadata import version
-
-        return version("pneumo-cosim")
-    except Exception:  # noqa: BLE001 - running from a source tree without installation
-        import re
-
-        text = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text()
-        m = re.search(r'^version\s*=\s*"([^"]+)"', text, re.M)
-        return m.group(1) if m else "unknown"
-
-
-def _file_digest(path) -> str:
-    p = Path(path)
-    try:
-        st = p.stat()
-    except OSError:
-        return "missing"
-    return _digest_cached(str(p.resolve()), st.st_size, st.st_mtime_ns)
-
-
-@lru_cache(maxsize=256)
-def _digest_cached(path: str, size: int, mtime_ns: int) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-@lru_cache(maxsize=1)
-def _builtin_plant_digest() -> str:
-    """The built-in plant FMU is built from these sources: their content is its identity."""
-    root = Path(__file__).resolve().parents[1]
-    h = hashlib.sha256()
-    files = sorted((root / "fmu" / "c").glob("*.[ch]")) + [root / "fmu" / "build.py", root / "models" / "parameters.py"]
-    for f in files:
-        if f.exists():
-            h.update(f.name.encode() + b"\0" + f.read_bytes())
-    return h.hexdigest()
-
-
-def case_identity(scenario_doc: dict, overrides: dict) -> dict:
-    """The full resolved configuration of a case: what its result depends on."""
-    doc = apply_overrides(scenario_doc, overrides)
-    plant = doc.get("plant") if isinstance(doc.get("plant"), dict) else {}
-    files = {}
-    if plant.get("kind") == "fmu" and isinstance(plant.get("fmu"), str):
-        files["plant.fmu"] = _file_digest(plant["fmu"])
-    elif plant.get("kind", "builtin") == "builtin":
-        files["builtin plant sources"] = _builtin_plant_digest()
-    for name, v in (plant.get("inputs") or {}).items() if isinstance(plant.get("inputs"), dict) else ():
-        if isinstance(v, dict) and isinstance(v.get("table"), str):
-            files[f"plant.inputs.{name}.table"] = _file_digest(v["table"])
-    return {"scenario": doc, "files": files, "version": project_version()}
-
-
-def case_id(index: int, overrides: dict, scenario_doc: dict | None = None) -> str:
-    """``<index>-<hash>``: the hash covers the case's full identity (:func:`case_identity`) when the
-    scenario is given, else the overrides only."""
-    ident = case_identity(scenario_doc, overrides) if scenario_doc is not None else overrides
-    h = hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:12]
-    return f"{index:05d}-{h}"
-
-
-def case_ids(sweep: dict) -> list[str]:
-    return [case_id(i, ov, sweep["scenario"]) for i, ov in enumerate(sweep["cases"])]
 
 
 # ---------------------------------------------------------------------------------- one case
@@ -520,8 +275,6 @@ def plot_table(table_path, x: str, metric: str, out, y: str | None = None) -> No
     """A metric against one swept parameter (lines) or two (a colour map)."""
     from matplotlib.figure import Figure
     import pandas as pd
-
-    from models.atomic import save_figure
 
     p = Path(table_path)
     if not p.exists():

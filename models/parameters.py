@@ -25,11 +25,11 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Mapping
+from typing import Mapping
 
 import tomli_w
 
-from .atomic import atomic_write_bytes
+from common.atomic import atomic_write_bytes
 from .errors import ParameterError
 from .tomlfile import read_toml
 
@@ -342,8 +342,3 @@ def _as_float(name: str, value: object) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ParameterError(f"parameter '{name}' must be a number, got {value!r}")
     return float(value)
-
-
-def parameter_table(names: Iterable[str] | None = None) -> list[Parameter]:
-    """Metadata for ``names`` (all by default), in model order."""
-    return [describe(n) for n in names] if names is not None else list(PAPER_PARAMETERS)

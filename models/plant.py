@@ -64,8 +64,7 @@ class PlantModel:
     h: ca.Function
     expr: dict = field(repr=False)
 
-    input_name: str = "u_valve"
-    input_unit: str = "V"
+    input_name: str = "u_valve"   # [V]
 
     @property
     def nx(self) -> int:

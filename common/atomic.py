@@ -1,0 +1,146 @@
+"""Atomic file output: the one place of the project that writes files and folders atomically.
+
+A file is written to a temporary file in the target folder, then renamed onto the target with
+``os.replace``: a reader never sees a half-written file, and an interrupted run leaves the
+previous version intact. Files get the permissions of a file opened normally (``0666`` less the
+user's umask, or the mode given), not the ``0600`` of :func:`tempfile.mkstemp`. Errors name the
+real target, never the hidden temporary file.
+
+- :func:`atomic_write_bytes` / :func:`atomic_write_text` / :func:`atomic_write_json` /
+  :func:`save_figure`: content in memory written to a file;
+- :func:`atomic_output`: a temporary path beside the target for a tool that writes the file
+  itself (a compiler, ``numpy.savetxt``), renamed onto the target when the block succeeds;
+- :func:`new_work_dir` / :func:`replace_dir`: a folder built beside its target and moved onto it
+  as a whole (a run's output folder).
+"""
+from __future__ import annotations
+
+import io
+import json
+import os
+import shutil
+import tempfile
+import threading
+from contextlib import contextmanager
+from pathlib import Path
+
+_UMASK_LOCK = threading.Lock()
+
+
+def umask() -> int:
+    """The process umask (read without changing it for longer than one call)."""
+    with _UMASK_LOCK:
+        mask = os.umask(0o022)
+        os.umask(mask)
+    return mask
+
+
+_umask = umask  # the former private name
+
+
+def _describe(path: Path, exc: OSError) -> str:
+    if path.is_dir():
+        return f"cannot write '{path}': it is a folder; give a file name"
+    reason = exc.strerror or type(exc).__name__
+    return f"cannot write '{path}': {reason}"
+
+
+def atomic_write_bytes(path, data: bytes) -> Path:
+    path = Path(path)
+    if not str(path) or path.name in ("", ".", ".."):
+        raise OSError(f"cannot write '{path}': give a file name")
+    if path.is_dir():
+        raise IsADirectoryError(f"cannot write '{path}': it is a folder; give a file name")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise type(exc)(f"cannot create the folder '{path.parent}' for '{path.name}': "
+                        f"{exc.strerror or exc}") from None
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise type(exc)(_describe(path, exc)) from None
+    try:
+        try:
+            os.fchmod(fd, 0o666 & ~umask())
+        except OSError:
+            pass
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException as exc:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise type(exc)(_describe(path, exc)) from None
+        raise
+    return path
+
+
+def atomic_write_text(path, text: str) -> Path:
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_json(path, obj) -> Path:
+    return atomic_write_text(path, json.dumps(obj, indent=2, allow_nan=True) + "\n")
+
+
+@contextmanager
+def atomic_output(path, mode: int = 0o666, prefix: str | None = None, suffix: str = ".tmp"):
+    """``with atomic_output(path) as tmp:`` -- ``tmp`` is an empty file beside ``path`` for a tool
+    that writes it; when the block ends without an error it gets ``mode`` (less the umask) and
+    replaces ``path``; on any error (or Ctrl-C) it is removed and ``path`` is left as it was."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=prefix or f".{path.name}.", suffix=suffix)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.chmod(tmp, mode & ~umask())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def new_work_dir(out) -> Path:
+    """An empty hidden folder beside ``out`` (normal permissions) to build ``out``'s content in;
+    :func:`replace_dir` moves it onto ``out``."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.partial-"))
+    os.chmod(work, 0o777 & ~umask())
+    return work
+
+
+def replace_dir(work, out) -> None:
+    """Move the finished ``work`` folder to ``out``, replacing an earlier ``out`` as a whole."""
+    work, out = Path(work), Path(out)
+    old = None
+    if out.exists():
+        old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.old-"))
+        os.rename(out, old / "run")
+    os.rename(work, out)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def check_new_file(path, force: bool, flag: str = "--out") -> Path:
+    """Refuse to overwrite an existing file without ``--force`` (and to write onto a folder)."""
+    p = Path(path)
+    if not str(path).strip():
+        raise ValueError(f"{flag} '': give a file name")
+    if p.is_dir():
+        raise ValueError(f"{flag} '{p}' is a folder; give a file name")
+    if p.exists() and not force:
+        raise ValueError(f"{flag} '{p}' exists; pass --force to overwrite it or choose another name")
+    return p
+
+
+def save_figure(fig, path, dpi: int = 120) -> Path:
+    """Render a matplotlib figure to PNG (format from the suffix) and write it atomically."""
+    path = Path(path)
+    buf = io.BytesIO()
+    fmt = path.suffix.lstrip(".").lower() or "png"
+    fig.savefig(buf, format=fmt, dpi=dpi, bbox_inches="tight")
+    return atomic_write_bytes(path, buf.getvalue())

@@ -1,0 +1,67 @@
+"""The digital controller a scenario asks for, built from its ``[controller]`` table."""
+from __future__ import annotations
+
+from controller import (AdaptiveConfig, AdaptivePolePlacement, LeadCompensator, MRACConfig, ModelReferenceAdaptive,
+                        design_lead)
+
+from .scenario import Scenario
+
+
+class LeadOnly:
+    """The fixed lead compensator behind the controllers' ``step(t, y, y_ref)`` interface."""
+
+    def __init__(self, lead: LeadCompensator):
+        self.lead = lead
+        self.status = {}
+
+    def setup(self):
+        self.lead.reset()
+        return self
+
+    def step(self, t, y, y_ref):
+        return self.lead.step(y - y_ref)
+
+
+def make_lead(sc: Scenario, params, design: dict) -> LeadCompensator:
+    """The scenario's lead compensator: given (K, z0, p0) or designed from (J_hat, tau), these
+    from the linearised built-in plant when not given; the design goes into ``design``."""
+    ld = sc.controller.lead
+    if ld.K is not None:
+        return LeadCompensator(ld.K, ld.z0, ld.p0, u_limit=sc.controller.u_limit)
+    J_hat, tau = ld.J_hat, ld.tau
+    if J_hat is None or tau is None:
+        if params is None:
+            raise ValueError(
+                "controller.lead: for a third-party plant give K, z0, p0 or the design model "
+                "J_hat [V s^2/count] and tau [s]")
+        from models.discretize import discretize
+        from models.linearize import linearize
+
+        p = params.with_overrides({"counts_per_rev": sc.sensor.counts_per_rev, "control_rate": sc.rates.control_hz})
+        dis = discretize(linearize(sc.reference.nominal, p), sc.Ts)
+        J_hat = J_hat or dis.reduced.J_hat
+        tau = tau or dis.reduced.tau
+        design["reduced_arma"] = {"a": dis.reduced.arma()[0].tolist(), "b": dis.reduced.arma()[1].tolist()}
+    lead = design_lead(J_hat, tau, sc.Ts, crossover_hz=ld.crossover_hz,
+                       phase_margin_deg=ld.phase_margin_deg, u_limit=sc.controller.u_limit)
+    design.update({"J_hat": J_hat, "tau": tau, "lead": {"K": lead.K, "z0": lead.z0, "p0": lead.p0}})
+    return lead
+
+
+def make_controller(sc: Scenario, params, design: dict):
+    """The digital controller of ``[controller]`` (lead, adaptive pole placement or MRAC), set up."""
+    c = sc.controller
+    lead = make_lead(sc, params, design)
+    if c.kind == "lead":
+        return LeadOnly(lead).setup()
+    if c.kind == "adaptive":
+        cfg = AdaptiveConfig(n=c.order, forgetting=c.forgetting, P0=c.P0, dead_zone=c.dead_zone,
+                             cov_max=c.cov_max, switch_time=c.switch_time, Ts=sc.Ts,
+                             wn=c.poles.wn, zeta=c.poles.zeta, fast_pole=c.poles.fast,
+                             u_limit=c.u_limit, lead=lead, estimator=c.estimator)
+        return AdaptivePolePlacement(cfg).setup()
+    cfg = MRACConfig(n=c.order, forgetting=c.forgetting, P0=c.P0, dead_zone=c.dead_zone,
+                     switch_time=c.switch_time, Ts=sc.Ts, wn=c.mrac_wn, zeta=c.mrac_zeta,
+                     u_limit=c.u_limit, lead=lead, zero_radius=c.zero_radius, zeta_min=c.mrac_zeta_min,
+                     observer_pole=c.mrac_observer_pole)
+    return ModelReferenceAdaptive(cfg).setup()
