@@ -1,6 +1,6 @@
 """The compiled per-sample kernels of ``controller/c/kernels.c`` (RLS update, Diophantine solve).
 
-:func:`load` compiles them on first use (cached, :mod:`models.ccache`) and returns ``None`` when
+:func:`load` compiles them on first use (cached, :mod:`common.ccache`) and returns ``None`` when
 no C compiler is available or ``PNEUMO_PY_CONTROLLER=1`` is set; the callers then use their
 Python implementations, which stay the reference the kernels are tested against.
 """
@@ -54,7 +54,7 @@ def load():
     if _TRIED:
         return _LIB
     _TRIED = True
-    from models.ccache import CBuildError, build_library
+    from common.ccache import CBuildError, build_library
 
     try:
         so = build_library("controller_kernels", [SOURCE], what="the controller kernels")

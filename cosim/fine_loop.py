@@ -23,7 +23,7 @@ def load_library():
     global _LIB
     if _LIB is not None:
         return _LIB
-    from models.ccache import CBuildError, build_library
+    from common.ccache import CBuildError, build_library
 
     try:
         so = build_library("fine_loop", [SOURCE], ("-O2", "-fPIC", "-shared", "-ffp-contract=off"),

@@ -330,7 +330,7 @@ def run_fmu_study(pf: PlantFile, name: str, values, out_dir, trim: bool = False,
     """Linearise at every value of ``name``; writes study.csv, poles.png and study.json to ``out_dir``."""
     import pandas as pd
 
-    from models.atomic import atomic_write_bytes, atomic_write_json
+    from common.atomic import atomic_write_bytes, atomic_write_json
 
     from fmu.describe import describe
 
@@ -388,7 +388,7 @@ def _finite(o):
 def _plot_poles(reps, name, path):
     from matplotlib.figure import Figure
 
-    from models.atomic import save_figure
+    from common.atomic import save_figure
 
     fig = Figure(figsize=(11, 4.5))
     a1, a2 = fig.subplots(1, 2)

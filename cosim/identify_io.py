@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from models.atomic import save_figure
+from common.atomic import save_figure
 
 
 def load_columns(csv_path, input_col: str, output_col: str):

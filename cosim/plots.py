@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from models.atomic import save_figure
+from common.atomic import save_figure
 
 
 def _figure(**kw):

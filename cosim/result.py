@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from models.atomic import atomic_write_json, atomic_write_text
+from common.atomic import atomic_write_json, atomic_write_text
 
 
 class Result:
@@ -113,10 +113,12 @@ class Result:
     def save(self, out_dir, plots: bool | None = None) -> Path:
         """Write what ``pneumo run`` writes into ``out_dir`` (replacing an earlier run there as a
         whole); returns the folder."""
-        from .runner import _new_work_dir, _replace_dir, check_run_dir
+        from common.atomic import new_work_dir, replace_dir
+
+        from .runner import check_run_dir
 
         out = check_run_dir(out_dir)
-        work = _new_work_dir(out)
+        work = new_work_dir(out)
         try:
             self.write_into(work, plots)
         except BaseException:
@@ -124,5 +126,5 @@ class Result:
 
             shutil.rmtree(work, ignore_errors=True)
             raise
-        _replace_dir(work, out)
+        replace_dir(work, out)
         return out

@@ -63,7 +63,6 @@ def check_run_dir(out_dir) -> Path:
 
 
 # the former private names (cosim/result.py imports them); the implementations are common.atomic's
-_new_work_dir, _replace_dir = new_work_dir, replace_dir
 
 
 def run_to_dir(sc: Scenario, out_dir, progress: bool = False, plots: bool | None = None,

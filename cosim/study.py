@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from models.atomic import atomic_write_bytes, atomic_write_json, save_figure
+from common.atomic import atomic_write_bytes, atomic_write_json, save_figure
 
 
 def pick_order(J: dict, threshold: float = 0.1) -> int:

@@ -156,22 +156,10 @@ def build_fmu(fmi_version: int = 2, kind: str = "cs", params: ParameterSet | Non
 
 
 def _write_output(path: Path, data: bytes) -> Path:
-    """Write ``path`` atomically with the mode an ordinary ``open()`` would give (0666 less the
-    umask): ``tempfile.mkstemp`` creates 0600 files, which other users and tools could not read."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    """Write ``path`` atomically with the user's umask (common.atomic)."""
+    from common.atomic import atomic_write_bytes
+
+    return atomic_write_bytes(path, data)
 
 
 def _build_cs(v: int, ident: str, guid: str, params: ParameterSet, tmp: Path,

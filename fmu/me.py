@@ -57,7 +57,7 @@ def load_library() -> ctypes.CDLL:
     global _LIB
     if _LIB is not None:
         return _LIB
-    from models.ccache import CBuildError, build_library
+    from common.ccache import CBuildError, build_library
 
     try:
         so = build_library("me_driver", SOURCES, CFLAGS, include_dirs=(_headers_dir(), C_DIR), libs=("-lm", "-ldl"),

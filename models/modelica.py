@@ -37,7 +37,7 @@ import re
 import string
 from pathlib import Path
 
-from .atomic import atomic_write_bytes
+from common.atomic import atomic_write_bytes
 from .parameters import PLANT_PARAMETERS, ModelOptions, ParameterSet
 from .plant import OUTPUTS, build_plant, state_list
 from .trim import find_trim

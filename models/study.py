@@ -75,7 +75,7 @@ def plot_sweep(results, path, params: ParameterSet) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .atomic import save_figure
+    from common.atomic import save_figure
 
     betas = np.array([lin.trim.beta_counts for lin, _ in results])
     taus = np.array([lin.tau for lin, _ in results])

@@ -17,7 +17,7 @@ def test_reduced_arma_matches_zoh(J, tau):
     # num = [~0, b1, b2, b3] (no direct feed-through)
     assert abs(num[0]) < 1e-12 * np.abs(num).max()
     np.testing.assert_allclose(b, num[1:], rtol=1e-10)
-    # b2 with the derived '+' before the last term (the OCR lost it)
+    # b2 with the derived '+' before its last term (lost in the paper's OCR text)
     E = np.exp(-Ts / tau)
     b2 = (2 * tau ** 2 * (E - 1) + Ts * tau * (1 + E) + Ts ** 2 * (1 - E) / 2) / J
     assert b[1] == pytest.approx(b2, rel=1e-12)

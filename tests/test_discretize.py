@@ -8,7 +8,8 @@ from models.parameters import ParameterSet
 
 
 def eq18(J, tau, T):
-    """Eq. 18 as derived here: ZOH of 1/(J s^2 (tau s + 1)); the OCR lost a '-' ... no: a '+' in b2."""
+    """Eq. 18 as derived here: ZOH of 1/(J s^2 (tau s + 1)); the OCR lost the '+' before the last
+    term of b2."""
     e = np.exp(-T / tau)
     a = [-2 - e, 1 + 2 * e, -e]
     b = [

@@ -236,7 +236,7 @@ def test_existing_files_are_overwritten_only_with_force(tmp_path, capsys, argv):
 
 
 def test_files_get_the_users_umask(tmp_path):
-    from models.atomic import atomic_write_text
+    from common.atomic import atomic_write_text
 
     old = os.umask(0o022)
     try:

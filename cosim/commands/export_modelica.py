@@ -37,7 +37,7 @@ def register(subparsers) -> None:
 def run(args) -> int:
     import os
 
-    from models.atomic import check_new_file
+    from common.atomic import check_new_file
 
     check_new_file(args.out, args.force)
     if args.params and os.path.exists(args.out) and os.path.samefile(args.params, args.out):

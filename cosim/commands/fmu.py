@@ -149,7 +149,7 @@ def _element_names(v) -> list[str]:
 def run_simulate(args) -> int:
     from fmu.describe import describe
     from fmu.loader import FmuPlant
-    from models.atomic import atomic_write_text
+    from common.atomic import atomic_write_text
 
     desc = describe(args.path)
     out = Path(args.out)

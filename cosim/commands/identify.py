@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import tempfile
 
 import numpy as np
 
@@ -62,19 +61,12 @@ def register(subparsers) -> None:
 
 
 def _write_history(path, hist, n) -> None:
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp_", suffix=".csv", dir=d)
-    os.close(fd)
+    from common.atomic import atomic_output
+
     header = ",".join(["k"] + [f"a{i + 1}" for i in range(n)] + [f"b{i + 1}" for i in range(n)])
     data = np.column_stack((np.arange(hist.shape[0]), hist))
-    try:
-        np.savetxt(tmp, data, delimiter=",", header=header, comments="",
-                   fmt=["%d"] + ["%.17g"] * (2 * n))
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_output(path, suffix=".csv") as tmp:
+        np.savetxt(tmp, data, delimiter=",", header=header, comments="", fmt=["%d"] + ["%.17g"] * (2 * n))
 
 
 def _same_file(a, b) -> bool:

@@ -11,7 +11,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from models.atomic import check_new_file
+    from common.atomic import check_new_file
     from models.parameters import PAPER_PARAMETERS, ParameterSet
 
     if args.out is not None:
