@@ -74,15 +74,19 @@ class Encoder:
 
 
 class DAC:
-    """Digital-to-analog converter: saturation followed by uniform quantisation.
+    """Bipolar digital-to-analog converter in offset binary: saturation, then uniform quantisation.
+
+    The paper's 12-bit Metrabyte board (section 4) spans +/-10 V as a bipolar converter of the
+    usual kind: ``2**bits`` codes, step ``(v_max - v_min) / 2**bits`` (4.883 mV), code
+    ``2**(bits-1)`` (2048) is exactly 0 V, so a zero command gives zero output; the highest level
+    is one step below ``v_max`` (+9.9951 V) and ``v_min`` is code 0.
 
     Parameters
     ----------
     bits : int, default 12
-        Resolution; the output takes one of ``2**bits`` equally spaced levels from ``v_min`` to
-        ``v_max`` inclusive (the 12-bit Metrabyte board of section 4).
+        Resolution.
     v_min, v_max : float, default -10.0, 10.0
-        Output range [V].
+        Output range [V] (``v_max`` itself is not reached, as on a real offset-binary converter).
     """
 
     def __init__(self, bits: int = 12, v_min: float = -10.0, v_max: float = 10.0):
@@ -96,15 +100,16 @@ class DAC:
         self.v_min = float(v_min)
         self.v_max = float(v_max)
         self.n_levels = 2 ** self.bits
-        self.step = (self.v_max - self.v_min) / (self.n_levels - 1)
+        self.step = (self.v_max - self.v_min) / self.n_levels
 
     def code(self, v: float) -> int:
-        """Integer code 0 .. 2**bits - 1 written to the converter for the request ``v`` [V]."""
+        """Integer code 0 .. 2**bits - 1 written to the converter for the request ``v`` [V]
+        (nearest level; requests beyond the range take the end codes)."""
         x = float(v)
         if math.isnan(x):
             raise ValueError("DAC input v is NaN; the controller must never emit NaN")
-        x = min(max(x, self.v_min), self.v_max)
-        return int(round((x - self.v_min) / self.step))
+        c = math.floor((x - self.v_min) / self.step + 0.5)
+        return min(max(c, 0), self.n_levels - 1)
 
     def quantize(self, v: float) -> float:
         """Voltage [V] actually produced for the request ``v`` [V] (saturate, then quantise)."""

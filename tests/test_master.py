@@ -51,9 +51,12 @@ def test_encoder_truncates_and_dac_quantises():
     beta = rec.column("beta_rad")
     counts = rec.column("beta_counts")
     assert np.array_equal(counts, np.floor(beta / (2 * math.pi / 4000)))
-    lsb = 20.0 / 4095
+    lsb = 20.0 / 4096                          # 12-bit offset binary: code 2048 = 0 V
     codes = (rec.column("u_dac_V") + 10.0) / lsb
     assert np.allclose(codes, np.round(codes), atol=1e-6)
+    u = rec.column("u_ctrl_V")
+    inside = np.abs(u) < 10.0 - lsb
+    assert np.all(np.abs(rec.column("u_dac_V")[inside] - u[inside]) <= lsb / 2 + 1e-12)
 
 
 def test_computation_delay_shifts_the_output_by_one_sample():

@@ -40,8 +40,11 @@ def test_encoder_bad_args():
 
 def test_dac_saturates_and_quantises():
     d = DAC()
-    assert d.n_levels == 4096
-    assert d.quantize(100.0) == 10.0 and d.quantize(-100.0) == -10.0
+    assert d.n_levels == 4096 and d.step == 20.0 / 4096
+    # offset binary: code 2048 is exactly 0 V; the top level is one step below +10 V
+    assert d.code(0.0) == 2048 and d.quantize(0.0) == 0.0
+    assert d.quantize(100.0) == 10.0 - 20.0 / 4096 and d.quantize(-100.0) == -10.0
+    assert d.code(1e-3) == 2048 and d.code(3e-3) == 2049      # half a step rounds to the next code
     assert abs(d.quantize(1.2345) - 1.2345) <= d.step / 2 + 1e-12
     vals = {d.quantize(v) for v in np.linspace(-10, 10, 20000)}
     assert len(vals) == 4096
