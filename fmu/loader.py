@@ -134,8 +134,6 @@ class FmuPlant:
         """The FMPy object (FMU2Model/FMU2Slave/FMU3Model/FMU3Slave) for calls this class lacks."""
         return self._calls.fmu if self._calls is not None else None
 
-    _fmu = fmpy  # older name
-
     # -- context manager / cleanup -----------------------------------------------------------
     def __enter__(self):
         return self
