@@ -76,7 +76,8 @@ def _check_forgetting(forgetting) -> float:
 
 
 def identify(u, y, order: int, forgetting: float = 1.0, lattice_nmax: int | None = None,
-             P0: float = 1e6, theta0=None, window: str = "covariance") -> IdentificationResult:
+             P0: float = 1e6, theta0=None, window: str = "covariance", estimator: str = "rls",
+             Ts: float = 1.0 / 91.0, reference=None) -> IdentificationResult:
     """Identify ``A(q^-1) y = B(q^-1) u`` (eq. 13) from input ``u`` [V] and output ``y`` [counts].
 
     Parameters
@@ -97,6 +98,14 @@ def identify(u, y, order: int, forgetting: float = 1.0, lattice_nmax: int | None
         Initial covariance ``P0 * I``.
     theta0 : array_like, optional
         Initial estimate.
+    estimator : str, default "rls"
+        The paper's RLS (eq. 16-17) or a quantisation-robust one of
+        :data:`controller.estimators.ESTIMATORS` (``"robust"`` is the recommended).
+    Ts : float, default 1/91
+        Sampling interval [s] (the structured estimators need it).
+    reference : array_like, optional
+        The desired position ``y_d(k)`` [counts], same length: the instruments of the
+        instrumental-variable estimators (``"iv"``, ``"structured-iv"``).
 
     Raises
     ------
@@ -125,7 +134,21 @@ def identify(u, y, order: int, forgetting: float = 1.0, lattice_nmax: int | None
     if not (np.all(np.isfinite(u)) and np.all(np.isfinite(y))):
         bad = int(np.flatnonzero(~(np.isfinite(u) & np.isfinite(y)))[0])
         raise ValueError(f"u and y must be finite; sample {bad} is not")
-    rls = RLS(n, lam, P0, theta0)
+    if estimator == "rls":
+        rls = RLS(n, lam, P0, theta0)
+    else:
+        from .estimators import make_estimator
+
+        rls = make_estimator(estimator, n, Ts, forgetting=lam, P0=P0, theta0=theta0)
+    m_ref = getattr(rls, "reference_lags", 0)
+    if m_ref:
+        if reference is None:
+            raise ValueError(f"estimator {estimator!r} uses the reference y_d as instruments: give the reference "
+                             "column (pneumo identify --reference COL)")
+        reference = np.asarray(reference, dtype=float).ravel()
+        if reference.size != u.size or not np.all(np.isfinite(reference)):
+            raise ValueError("the reference must be finite and as long as u and y")
+    zref = [0.0] * m_ref
     reg = ArmaRegressor(n)
     N = u.size
     hist = np.empty((N, 2 * n))
@@ -133,11 +156,17 @@ def identify(u, y, order: int, forgetting: float = 1.0, lattice_nmax: int | None
     tr = np.empty(N)
     for k in range(N):
         if k > 0:
-            rls.update(reg.phi, y[k])
+            if m_ref:
+                rls.update(reg.phi, y[k], zref)
+            else:
+                rls.update(reg.phi, y[k])
             pe[k] = rls.prediction_error
         hist[k] = rls.theta
         tr[k] = rls.trace
         reg.push(y[k], u[k])
+        if m_ref:
+            zref.insert(0, float(reference[k]))
+            zref.pop()
     lat = {}
     if lattice_nmax:
         lf = (CovarianceLattice if window == "covariance" else LatticeFilter)(lattice_nmax, lam)

@@ -154,3 +154,51 @@ def test_cli_history_refuses_to_overwrite_its_input(data_csv, tmp_path, capsys):
                "--plot", str(tmp_path / "x.png")])
     assert rc == 2
     assert p.read_bytes() == before and q.read_bytes() == before
+
+
+def _section5_closed_loop(N=3640, Ts=1 / 91, J_hat=1.6e-4, tau=0.0143):
+    """Closed loop with the fixed lead on the exact section-5 model behind a truncating
+    encoder and the 12-bit D/A (the paper-order3 set-up before the switch)."""
+    from controller import DAC, design_lead, reduced_arma
+
+    a, b = reduced_arma(J_hat, tau, Ts)
+    lead, dac = design_lead(J_hat, tau, Ts, u_limit=10.0), DAC()
+    n = len(a)
+    y, u = np.zeros(N), np.zeros(N)
+    yq, ref = np.zeros(N), 600.0 + 70.0 * np.sin(2 * np.pi * 1.0 * np.arange(N) * Ts)
+    y[:] = 600.0
+    for k in range(N):
+        if k >= n:
+            y[k] = -sum(a[i] * y[k - 1 - i] for i in range(n)) + sum(b[i] * u[k - 1 - i] for i in range(n)) \
+                + 600.0 * (1 + sum(a))
+        yq[k] = np.floor(y[k])
+        u[k] = dac.quantize(lead.step(yq[k] - ref[k]))
+    return u, yq, ref, a
+
+
+@pytest.mark.parametrize("est", ["robust", "bcls", "structured-iv"])
+def test_identify_drives_the_estimators_like_the_adaptive_loop(est):
+    """identify(estimator=...) feeds the estimator the regressor, the new output and (for IV)
+    the reference lags exactly as the adaptive controller does; the result is the estimator's."""
+    from controller import ArmaRegressor
+    from controller.estimators import make_estimator
+
+    u, y, ref, a_true = _section5_closed_loop(N=900)
+    res = identify(u, y, 3, forgetting=0.98, estimator=est, reference=ref, P0=1e4)
+    e = make_estimator(est, 3, 1 / 91, forgetting=0.98, P0=1e4)
+    reg, z = ArmaRegressor(3), [0.0] * getattr(e, "reference_lags", 0)
+    for k in range(len(u)):
+        if k > 0:
+            e.update(reg.phi, y[k], z) if z else e.update(reg.phi, y[k])
+        reg.push(y[k], u[k])
+        if z:
+            z.insert(0, ref[k])
+            z.pop()
+    np.testing.assert_array_equal(np.r_[res.theta_a, res.theta_b], e.theta)
+    assert np.all(np.isfinite(res.theta_history))
+
+
+def test_iv_estimators_need_the_reference():
+    u, y, ref, _ = _section5_closed_loop(N=200)
+    with pytest.raises(ValueError, match="--reference COL"):
+        identify(u, y, 3, estimator="iv")

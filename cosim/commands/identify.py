@@ -52,6 +52,13 @@ def register(subparsers) -> None:
     p.add_argument("--detrend", choices=["none", "mean"], default="none",
                    help="'mean': identify deviations from the mean of each column (the ARMA model "
                         "of eq. 13 has no constant term; recorded angles sit at ~600 counts)")
+    p.add_argument("--estimator", default="rls",
+                   choices=["rls", "robust", "bcls", "iv", "structured", "structured-ls", "structured-iv"],
+                   help="parameter estimator: rls (the paper's eq. 16-17, default) or a quantisation-robust one "
+                        "(robust = the recommended, the structured section-5 model; see controller/estimators.py)")
+    p.add_argument("--reference", metavar="COL", default=None,
+                   help="desired-position column [counts]: the instruments of the iv estimators")
+    p.add_argument("--rate", type=float, default=91.0, metavar="HZ", help="sampling rate of the data (91 Hz)")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.add_argument("--plot", metavar="FILE.png", default=None,
                    help="write Fig. 4-like plot to FILE.png and J_N plot to FILE_lattice.png")
@@ -98,8 +105,13 @@ def run(args) -> int:
     nmax = args.lattice
     if nmax is None and args.plot:
         nmax = args.order + 2
+    if not (0 < args.rate < float("inf")):
+        raise ValueError(f"--rate {args.rate}: give the sampling rate in Hz (> 0)")
+    ref = load_columns(args.data, args.input, args.reference)[1] if args.reference else None
+    if ref is not None and args.detrend == "mean":
+        ref = ref - ref.mean()
     res = identify(u, y, args.order, forgetting=args.forgetting, lattice_nmax=nmax,
-                   window=args.window)
+                   window=args.window, estimator=args.estimator, Ts=1.0 / args.rate, reference=ref)
     n = res.order
     hist_file = args.history
     if hist_file is None and args.plot:
