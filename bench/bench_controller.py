@@ -1,6 +1,8 @@
 """Microseconds per 91 Hz controller update (RLS eq. 16-17 + Diophantine eq. 19-20 + compensator
-eq. 12) of :class:`controller.AdaptivePolePlacement`, for n = 2, 3, 4, with np.linalg.solve of the
-same 2n x 2n size in the same process as a baseline (the ratio is robust to machine load).
+eq. 12) of :class:`controller.AdaptivePolePlacement`, for n = 2, 3, 4: the fused compiled step
+(default), the Python step body with the compiled RLS and Diophantine kernels, and the numpy/scipy
+path; with np.linalg.solve of the same 2n x 2n size in the same process as a baseline (the ratios
+are robust to machine load).
 
 The last column checks the fast Diophantine path (LAPACK LU + condition estimate) against
 np.linalg.solve on the Sylvester matrix of eq. 20 for the final estimate: the largest coefficient
@@ -16,11 +18,13 @@ from controller import AdaptiveConfig, AdaptivePolePlacement, LatticeFilter, syl
 from controller.lattice import CovarianceLattice
 
 
-def bench(n, number=20000, repeat=5, python=False):
+def bench(n, number=20000, repeat=5, python=False, unfused=False):
     rng = np.random.default_rng(0)
     theta0 = np.r_[np.poly(rng.uniform(0.2, 0.9, n))[1:], rng.uniform(0.05, 0.2, n)]
     ctrl = AdaptivePolePlacement(AdaptiveConfig(n=n, switch_time=0.0, forgetting=0.99,
                                                 theta0=tuple(theta0))).setup()
+    if python or unfused:  # the Python step body (with or without the compiled RLS/Diophantine)
+        ctrl._fused = None
     if python:  # the numpy/scipy reference path of the compiled kernels
         ctrl.rls._kfn = None
         ctrl.solver._kfn = None
@@ -69,11 +73,13 @@ def bench_lattice(n_max, number=2000, repeat=5):
 
 
 if __name__ == "__main__":
-    print(f"{'n':>2}  {'update [us]':>12}  {'numpy path [us]':>16}  {'np.linalg.solve [us]':>21}  {'ratio':>6}")
+    print(f"{'n':>2}  {'update [us]':>12}  {'kernels, Python step':>21}  {'numpy path [us]':>16}  "
+          f"{'np.linalg.solve [us]':>21}  {'ratio':>6}  {'x numpy':>8}")
     for n in (2, 3, 4):
         t, tb, st, err = bench(n)
+        tk = bench(n, unfused=True)[0]
         tp = bench(n, python=True)[0]
-        print(f"{n:>2}  {t:>12.1f}  {tp:>16.1f}  {tb:>21.2f}  {t / tb:>6.1f}  "
+        print(f"{n:>2}  {t:>12.1f}  {tk:>21.1f}  {tp:>16.1f}  {tb:>21.2f}  {t / tb:>6.1f}  {t / tp:>8.2f}  "
               f"(updates {st['n_updates']}, fallbacks {st['n_fallbacks']}, "
               f"cond {st['last_cond']:.3g}, |x - x_ref| / (eps cond |x|) {err:.2g})")
     for nm in (4, 10):

@@ -140,8 +140,66 @@ class AdaptivePolePlacement:
         self.status = dict(n_updates=0, n_fallbacks=0, n_nonfinite=0, last_cond=math.nan,
                            adapting=False)
         self.estimating = True
+        self._fused = self._fused_setup()
         self._ready = True
         return self
+
+    def _fused_setup(self):
+        """The compiled step (controller/c/kernels.c ``pneumo_adaptive_step``) for the paper's RLS:
+        one call per sample, the same operations in the same order as :meth:`step`'s Python body
+        (bit-identical, tested); ``None`` (the Python body) for other estimators or without a C
+        compiler."""
+        import ctypes
+
+        from . import kernels
+
+        lib = kernels.load()
+        rls, solver = self.rls, self.solver
+        n = self.config.n
+        if (lib is None or not isinstance(rls, RLS) or rls._kfn is None or solver._kfn is None
+                or n > kernels.PN_MAXN or self.comp._hist > kernels.PN_MAXN):
+            return None
+        ctx = kernels.AdaptCtx()
+        ctx.rls = ctypes.addressof(rls._ctx)
+        ctx.dio = ctypes.addressof(solver._kctx)
+        ctx.n = n
+        ctx.phi = self.regressor._phi.ctypes.data
+        self._k_astar = np.ascontiguousarray(self.a_star, dtype=float)
+        ctx.a_star = self._k_astar.ctypes.data
+        ctx.cond_max = solver.cond_max
+        ctx.u_limit = self.comp.u_limit
+        for i, v in enumerate(self._good_theta):
+            ctx.good[i] = v
+        ll, pp = list(self.lead.l), list(self.lead.p)
+        for i, v in enumerate(ll):
+            ctx.l[i] = ctx.lead_l[i] = v
+        for i, v in enumerate(pp):
+            ctx.p[i] = ctx.lead_p[i] = v
+        ctx.nl = ctx.nl0 = len(ll)
+        ctx.np = ctx.np0 = len(pp)
+        ctx.H = self.comp._hist
+        ctx.last_cond = math.nan
+        self._kctx = ctx
+        self._kaddr = ctypes.addressof(ctx)
+        self._ku = ctypes.c_double()
+        self._kuaddr = ctypes.addressof(self._ku)
+        self._kstep = lib.pneumo_adaptive_step
+        return ctx
+
+    @property
+    def status(self) -> dict:
+        """Counters: ``n_updates`` (compensator redesigns), ``n_fallbacks``, ``n_nonfinite``,
+        ``last_cond``, ``adapting``."""
+        st = self._status
+        f = getattr(self, "_fused", None)
+        if f is not None:
+            st["n_updates"], st["n_fallbacks"], st["n_nonfinite"] = f.n_updates, f.n_fallbacks, f.n_nonfinite
+            st["last_cond"] = f.last_cond
+        return st
+
+    @status.setter
+    def status(self, value: dict) -> None:
+        self._status = value
 
     def set_design(self, wn: float | None = None, zeta: float | None = None) -> None:
         """Change the dominant closed-loop pair (a timed event); the next sample solves eq. 20 for it."""
@@ -151,6 +209,9 @@ class AdaptivePolePlacement:
         if zeta is not None:
             c.zeta = float(zeta)
         self.a_star = desired_polynomial(c.n, c.Ts, c.wn, c.zeta, c.fast_pole)
+        if getattr(self, "_fused", None) is not None:
+            self._k_astar = np.ascontiguousarray(self.a_star, dtype=float)
+            self._fused.a_star = self._k_astar.ctypes.data
 
     # ------------------------------------------------------------------ per-sample work
     def step(self, t: float, y_counts: float, y_ref_counts: float) -> float:
@@ -177,6 +238,12 @@ class AdaptivePolePlacement:
         if not math.isfinite(e):
             raise ValueError(f"y_counts and y_ref_counts must be finite, got {y_counts!r}, "
                              f"{y_ref_counts!r}")
+        if self._fused is not None:
+            adapting = t >= self.config.switch_time
+            self._status["adapting"] = adapting
+            self._kstep(self._kaddr, y, e, self._k > 0 and self.estimating, adapting, self._kuaddr)
+            self._k += 1
+            return self._ku.value
         rls, st = self.rls, self.status
         if self._k > 0 and self.estimating:
             # eq. 16-17; a Python sum of the list is non-finite iff some entry is (and cheaper
@@ -229,12 +296,14 @@ class AdaptivePolePlacement:
     @property
     def l(self) -> np.ndarray:
         """Coefficients of ``L(q^-1)`` in use."""
-        return np.array(self._l)
+        f = self._fused
+        return np.array(f.l[:f.nl]) if f is not None else np.array(self._l)
 
     @property
     def p(self) -> np.ndarray:
         """Coefficients of ``P(q^-1)`` in use [V/count]."""
-        return np.array(self._p)
+        f = self._fused
+        return np.array(f.p[:f.np]) if f is not None else np.array(self._p)
 
     @property
     def P_trace(self) -> float:

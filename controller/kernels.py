@@ -28,6 +28,18 @@ class DiophCtx(Structure):
                 ("s", c_double), ("cond", c_double)]
 
 
+PN_MAXN = 8
+
+
+class AdaptCtx(Structure):
+    _fields_ = [("rls", c_void_p), ("dio", c_void_p), ("n", c_int), ("phi", c_void_p), ("a_star", c_void_p),
+                ("cond_max", c_double), ("u_limit", c_double), ("good", c_double * (2 * PN_MAXN)),
+                ("l", c_double * PN_MAXN), ("p", c_double * PN_MAXN), ("nl", c_int), ("np", c_int),
+                ("lead_l", c_double * PN_MAXN), ("lead_p", c_double * PN_MAXN), ("nl0", c_int), ("np0", c_int),
+                ("eh", c_double * PN_MAXN), ("uh", c_double * PN_MAXN), ("H", c_int),
+                ("n_updates", c_long), ("n_fallbacks", c_long), ("n_nonfinite", c_long), ("last_cond", c_double)]
+
+
 def _capsule_pointer(capsule) -> int:
     get_name = ctypes.pythonapi.PyCapsule_GetName
     get_name.restype = c_char_p
@@ -57,7 +69,8 @@ def load():
     from common.ccache import CBuildError, build_library
 
     try:
-        so = build_library("controller_kernels", [SOURCE], what="the controller kernels")
+        so = build_library("controller_kernels", [SOURCE], ("-O2", "-fPIC", "-shared", "-ffp-contract=off"),
+                           what="the controller kernels")
     except CBuildError:
         return None
     lib = ctypes.CDLL(str(so))
@@ -65,5 +78,7 @@ def load():
     lib.pneumo_rls_update.restype = c_int
     lib.pneumo_dioph_solve.argtypes = [c_void_p, c_void_p, c_void_p, c_double]
     lib.pneumo_dioph_solve.restype = c_int
+    lib.pneumo_adaptive_step.argtypes = [c_void_p, c_double, c_double, c_int, c_int, c_void_p]
+    lib.pneumo_adaptive_step.restype = c_int
     _LIB = lib
     return lib

@@ -115,6 +115,8 @@ class RLS:
         self.n_updates = 0
         self.n_skipped = 0
         self.n_resets = 0
+        if self._kfn is not None:
+            self._ctx.e = 0.0
 
     def update(self, phi, y_next: float) -> np.ndarray:
         """One step of eq. 16-17 with the regressor ``phi(k)`` and the new output ``y(k+1)``.
@@ -149,15 +151,7 @@ class RLS:
                     phi = np.ascontiguousarray(phi, dtype=float).reshape(2 * self.n)
                 self._phi_obj = phi
                 self._phi_addr = phi.ctypes.data
-            ctx = self._ctx
-            r0 = ctx.n_resets
-            if kfn(self._ctx_addr, self._phi_addr, y_next):
-                self.n_skipped += 1
-            else:
-                self.n_updates += 1
-                if ctx.n_resets != r0:
-                    self.n_resets += 1
-            self.prediction_error = ctx.e
+            kfn(self._ctx_addr, self._phi_addr, y_next)
             return self._theta
         return self._update_py(phi, y_next)
 
@@ -191,6 +185,28 @@ class RLS:
                 P.flat[:: 2 * self.n + 1] = self.P0
                 self.n_resets += 1
         return self._theta
+
+    # with the compiled kernel the counters and the last prediction error live in its context
+    # (also when the adaptive controller's fused step updates the estimator)
+    def _get(name):
+        def get(self):
+            ctx = self.__dict__.get("_ctx")
+            return getattr(ctx, name) if ctx is not None else self.__dict__.get(f"_{name}", 0)
+
+        def set_(self, v):
+            ctx = self.__dict__.get("_ctx")
+            if ctx is not None:
+                setattr(ctx, name, v)
+            else:
+                self.__dict__[f"_{name}"] = v
+
+        return property(get, set_)
+
+    n_updates = _get("n_updates")
+    n_skipped = _get("n_skipped")
+    n_resets = _get("n_resets")
+    prediction_error = _get("e")
+    del _get
 
     @property
     def forgetting(self) -> float:

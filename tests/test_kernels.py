@@ -76,3 +76,38 @@ def test_diophantine_kernel_refuses_common_factors():
     # A = (1 - 0.5 q^-1)(1 - 0.2 q^-1), B = q^-1 (1 - 0.5 q^-1): a common root at 0.5
     with pytest.raises(CommonFactorError, match="common factor"):
         s.solve_coefficients([-0.7, 0.1, 1.0, -0.5], np.array([1.0, -1.0, 0.3, 0.0]))
+
+
+def _closed_loop(ctrl, n_steps=1500, seed=0):
+    """The controller on an exact order-2 ARMA plant with a truncating encoder: (u, theta, l, p)."""
+    from controller import reduced_arma
+
+    a, b = reduced_arma(1.6e-4, 0.0143, 1 / 91)
+    rng = np.random.default_rng(seed)
+    ref = 600 + 70 * np.sin(2 * np.pi * np.arange(n_steps) / 91) + rng.standard_normal(n_steps)
+    y = np.full(n_steps, 600.0)
+    u = np.zeros(n_steps)
+    out = []
+    for k in range(n_steps):
+        if k >= 3:
+            y[k] = -sum(a[i] * y[k - 1 - i] for i in range(3)) + sum(b[i] * u[k - 1 - i] for i in range(3))
+        u[k] = ctrl.step(k / 91, np.floor(y[k]), ref[k])
+        out.append((u[k], ctrl.theta.tolist(), ctrl.l.tolist(), ctrl.p.tolist()))
+    return out, dict(ctrl.status)
+
+
+@pytest.mark.parametrize("n, opts", [(2, {}), (3, {}), (2, {"dead_zone": 0.5, "cov_max": 1e3}), (4, {"forgetting": 0.95})])
+def test_fused_adaptive_step_is_bit_identical_to_the_python_step(n, opts):
+    from controller import AdaptiveConfig, AdaptivePolePlacement, design_lead
+
+    def make():
+        cfg = AdaptiveConfig(n=n, switch_time=3.0, lead=design_lead(1.6e-4, 0.0143, 1 / 91), **opts)
+        return AdaptivePolePlacement(cfg).setup()
+
+    fused, plain = make(), make()
+    assert fused._fused is not None
+    plain._fused = None
+    a, sa = _closed_loop(fused)
+    b, sb = _closed_loop(plain)
+    assert a == b
+    assert sa == sb and sa["n_updates"] > 0

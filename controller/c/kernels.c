@@ -122,3 +122,98 @@ int pneumo_dioph_solve(DiophCtx *c, const double *theta, const double *a_star, d
     c->getrs(&trans, &m, &one, c->M, &m, c->ipiv, c->x, &m, &info);
     return 0;
 }
+
+/* ------------------------------------------------------------------------------- adaptive step */
+
+#define PN_MAXN 8
+
+typedef struct {
+    RlsCtx *rls;
+    DiophCtx *dio;
+    int n;
+    double *phi;           /* 2n: the regressor buffer of the controller's ArmaRegressor */
+    double *a_star;        /* 2n */
+    double cond_max, u_limit;
+    double good[2 * PN_MAXN];          /* last finite estimate */
+    double l[PN_MAXN], p[PN_MAXN];     /* compensator in use (eq. 12) */
+    int nl, np;
+    double lead_l[PN_MAXN], lead_p[PN_MAXN];
+    int nl0, np0;
+    double eh[PN_MAXN], uh[PN_MAXN];   /* e(k-1).., u(k-1).. */
+    int H;
+    long n_updates, n_fallbacks, n_nonfinite;
+    double last_cond;
+} AdaptCtx;
+
+/* Python's max(a, b) and min(a, b): NaN in the first argument passes through (unlike fmax). */
+static double py_max(double a, double b) { return (b > a) ? b : a; }
+static double py_min(double a, double b) { return (b < a) ? b : a; }
+
+/* One sample of AdaptivePolePlacement.step with the paper's RLS, in the same order and arithmetic
+ * as the Python method: RLS update (eq. 16-17) unless do_rls = 0; eq. 20 when adapting; the
+ * compensator output (eq. 12), clipped; the lead again and 0 V for a non-finite output; commit;
+ * the regressor push. Returns u through *u_out; the result code has bit 0 set when the estimate
+ * was not finite (RLS restarted from the last finite one, as RLS.reset does). */
+int pneumo_adaptive_step(AdaptCtx *c, double y, double e, int do_rls, int adapting, double *u_out) {
+    int n = c->n, m = 2 * n, i, j, flags = 0;
+    double u, acc;
+    if (do_rls) {
+        RlsCtx *r = c->rls;
+        double *th = r->Z + (size_t)m * m, s = 0.0;
+        pneumo_rls_update(r, c->phi, y);
+        for (i = 0; i < m; ++i) s += th[i];
+        if (!isfinite(s)) {
+            for (i = 0; i < m * m; ++i) r->Z[i] = 0.0;
+            for (i = 0; i < m; ++i) r->Z[(size_t)i * m + i] = r->P0;
+            for (i = 0; i < m; ++i) th[i] = c->good[i];
+            r->e = 0.0;
+            r->n_updates = r->n_skipped = r->n_resets = 0;
+            c->n_nonfinite++;
+            flags |= 1;
+        } else {
+            for (i = 0; i < m; ++i) c->good[i] = th[i];
+        }
+    }
+    if (adapting) {
+        int res = pneumo_dioph_solve(c->dio, c->good, c->a_star, c->cond_max);
+        if (res == 0) {
+            double sl = 0.0, sp = 0.0, nl[PN_MAXN], np_[PN_MAXN], s = c->dio->s;
+            for (i = 0; i < n; ++i) { nl[i] = c->dio->x[i]; np_[i] = s * c->dio->x[n + i]; }
+            for (i = 0; i < n; ++i) sl += nl[i];
+            for (i = 0; i < n; ++i) sp += np_[i];
+            if (isfinite(sl + sp)) {
+                for (i = 0; i < n; ++i) { c->l[i] = nl[i]; c->p[i] = np_[i]; }
+                c->nl = c->np = n;
+                c->n_updates++;
+            } else {
+                c->n_fallbacks++;
+            }
+        } else {
+            c->n_fallbacks++;
+        }
+        c->last_cond = c->dio->cond;
+    }
+    acc = -c->p[0] * e;
+    for (j = 1; j < c->np; ++j) acc -= c->p[j] * c->eh[j - 1];
+    for (i = 1; i < c->nl; ++i) acc -= c->l[i] * c->uh[i - 1];
+    u = acc / c->l[0];
+    u = py_min(py_max(u, -c->u_limit), c->u_limit);
+    if (!isfinite(u)) {
+        for (i = 0; i < c->H; ++i) c->eh[i] = c->uh[i] = 0.0;
+        for (i = 0; i < c->nl0; ++i) c->l[i] = c->lead_l[i];
+        for (i = 0; i < c->np0; ++i) c->p[i] = c->lead_p[i];
+        c->nl = c->nl0;
+        c->np = c->np0;
+        c->n_nonfinite++;
+        u = 0.0;
+    }
+    for (i = c->H - 1; i > 0; --i) { c->eh[i] = c->eh[i - 1]; c->uh[i] = c->uh[i - 1]; }
+    c->eh[0] = e;
+    c->uh[0] = u;
+    for (i = n - 1; i > 0; --i) c->phi[i] = c->phi[i - 1];
+    c->phi[0] = -y;
+    for (i = 2 * n - 1; i > n; --i) c->phi[i] = c->phi[i - 1];
+    c->phi[n] = u;
+    *u_out = u;
+    return flags;
+}
