@@ -55,6 +55,29 @@ def with_glibc_compat(c_text: str) -> str:
     return "#include <math.h>\n#include \"" + GLIBC_COMPAT + "\"\n" + c_text
 
 
+_CASADI_MINMAX = """casadi_real casadi_{f}(casadi_real x, casadi_real y) {{
+/* Pre-c99 compatibility */
+#if __STDC_VERSION__ < 199901L
+  return x{op}y ? x : y;
+#else
+  return {f}(x, y);
+#endif
+}}"""
+
+
+def inline_minmax(c_text: str) -> str:
+    """CasADi's casadi_fmax/casadi_fmin as static functions with the same values as C99's fmax/fmin
+    (a NaN argument gives the other one), which the compiler inlines; the generated code calls
+    them some 20 times per f evaluation, as calls into libm otherwise (issue 15). Left alone if
+    CasADi's template changes."""
+    for f, op in (("fmax", ">"), ("fmin", "<")):
+        old = _CASADI_MINMAX.format(f=f, op=op)
+        new = (f"static casadi_real casadi_{f}(casadi_real x, casadi_real y) {{\n"
+               f"  return (x {op}= y || y != y) ? x : y;\n}}")
+        c_text = c_text.replace(old, new, 1)
+    return c_text
+
+
 def plant_p_index() -> list[int]:
     """Positions of the PLANT_PARAMETERS in the model's full parameter vector."""
     full = [q.name for q in PAPER_PARAMETERS]
@@ -118,7 +141,7 @@ def generate_model_code(model, src: Path) -> dict:
     text = text.replace("#ifdef __cplusplus\n} /* extern \"C\" */", table + "#ifdef __cplusplus\n} /* extern \"C\" */", 1)
     if "plant_y_table" not in text:
         raise FmuBuildError("cannot add the output table to CasADi's generated code (its layout changed)")
-    (src / "plant_model.c").write_text(with_glibc_compat(text))
+    (src / "plant_model.c").write_text(with_glibc_compat(inline_minmax(text)))
     return {"nc": int(c.numel()), "nd": int(d.numel()),
             "sz_w": max(f.sz_w() for f in funcs), "sz_iw": max(f.sz_iw() for f in funcs),
             "sz_arg": max(f.sz_arg() for f in funcs), "sz_res": max(f.sz_res() for f in funcs)}

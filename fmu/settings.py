@@ -12,7 +12,9 @@ MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 # -pedantic-errors); -fvisibility=hidden: only the fmi2*/fmi3* functions, which the FMI headers mark
 # visibility("default"), are exported, so two FMUs in one process cannot bind each other's
 # internals (plant_*, core_*, CasADi's evaluate/start).
-CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden"]
+# -fno-math-errno: sqrt becomes the bare instruction (the code never reads errno; the values are
+# the same), measured in issue 15.
+CFLAGS = ["-std=c99", "-O2", "-fno-math-errno", "-fPIC", "-shared", "-fvisibility=hidden"]
 BUILD_FORMAT = 4  # bump to invalidate caches when the layout of the archive changes
 
 MODEL_NAME = "pneumo_plant"

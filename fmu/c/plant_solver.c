@@ -19,6 +19,15 @@
 
 #define NX PLANT_NX
 
+/* PLANT_NX and the stage count are compile-time constants: have GCC unroll the small loops of
+ * the linear algebra and the stages completely (-O2 does not; measured in issue 15). Other
+ * compilers ignore the pragma. */
+#if defined(__GNUC__) && !defined(__clang__) && (__GNUC__ >= 8)
+#define UNROLL _Pragma("GCC unroll 8")
+#else
+#define UNROLL
+#endif
+
 static const double FAC_MIN = 0.2, FAC_MAX = 6.0, SAFETY = 0.9;
 
 #if PLANT_SOLVER == PLANT_SOLVER_RODAS4
@@ -140,10 +149,13 @@ const char *plant_error_text(int code) {
     }
 }
 
+/* 1 if every v[i] is finite: v * 0 is 0 for a finite v and NaN for an infinite or NaN one, so
+ * the sum is 0 exactly when all are finite (branch-free, vectorisable). */
 static int finite_vec(const double *v, int n) {
+    double acc = 0.0;
     int i;
-    for (i = 0; i < n; ++i) if (!isfinite(v[i])) return 0;
-    return 1;
+    for (i = 0; i < n; ++i) acc += v[i] * 0.0;
+    return acc == 0.0;
 }
 
 /* (u, p)-only terms; the p-only ones are recomputed only when p differs from the last call's. */
@@ -189,53 +201,55 @@ int plant_outputs(PlantSolverWork *w, const double *z, double u, const double *p
     return finite_vec(y, PLANT_NY) ? PLANT_OK : PLANT_ERR_EVAL;
 }
 
-/* LU factorisation with partial pivoting of the column-major NX x NX matrix M, in place. */
-static int lu_factor(double *M, int *piv) {
+/* LU factorisation with partial pivoting of the column-major NX x NX matrix M, in place, with the
+ * reciprocals of the pivots on the diagonal; perm[i] is the row of the original matrix that ends
+ * up in row i (the row swaps applied in order). */
+static int lu_factor(double *M, int *perm) {
     int i, j, k, p;
-    for (k = 0; k < NX; ++k) {
+    UNROLL for (i = 0; i < NX; ++i) perm[i] = i;
+    UNROLL for (k = 0; k < NX; ++k) {
         double amax = fabs(M[k + k * NX]);
         p = k;
-        for (i = k + 1; i < NX; ++i) {
+        UNROLL for (i = k + 1; i < NX; ++i) {
             double a = fabs(M[i + k * NX]);
             if (a > amax) { amax = a; p = i; }
         }
-        piv[k] = p;
         if (amax == 0.0 || !isfinite(amax)) return 1;
         if (p != k) {
-            for (j = 0; j < NX; ++j) {
+            int q = perm[k]; perm[k] = perm[p]; perm[p] = q;
+            UNROLL for (j = 0; j < NX; ++j) {
                 double t = M[k + j * NX]; M[k + j * NX] = M[p + j * NX]; M[p + j * NX] = t;
             }
         }
         {
             double inv = 1.0 / M[k + k * NX];
-            for (i = k + 1; i < NX; ++i) M[i + k * NX] *= inv;
+            UNROLL for (i = k + 1; i < NX; ++i) M[i + k * NX] *= inv;
+            M[k + k * NX] = inv;   /* lu_solve multiplies by the reciprocal */
         }
-        for (j = k + 1; j < NX; ++j) {
+        UNROLL for (j = k + 1; j < NX; ++j) {
             double mkj = M[k + j * NX];
-            if (mkj != 0.0)
-                for (i = k + 1; i < NX; ++i) M[i + j * NX] -= M[i + k * NX] * mkj;
+            UNROLL for (i = k + 1; i < NX; ++i) M[i + j * NX] -= M[i + k * NX] * mkj;
         }
     }
     return 0;
 }
 
-static void lu_solve(const double *M, const int *piv, double *b) {
+/* b <- M^-1 b with the factorisation of lu_factor; the right-hand side is worked on in a local
+ * copy, which the compiler keeps in registers. */
+static void lu_solve(const double *M, const int *perm, double *b) {
+    double x[NX];
     int i, k;
-    for (k = 0; k < NX; ++k) {
-        int p = piv[k];
-        if (p != k) { double t = b[k]; b[k] = b[p]; b[p] = t; }
+    UNROLL for (i = 0; i < NX; ++i) x[i] = b[perm[i]];
+    UNROLL for (k = 0; k < NX; ++k) {            /* L y = P b (unit diagonal) */
+        double bk = x[k];
+        UNROLL for (i = k + 1; i < NX; ++i) x[i] -= M[i + k * NX] * bk;
     }
-    for (k = 0; k < NX; ++k) {            /* L y = b (unit diagonal) */
-        double bk = b[k];
-        for (i = k + 1; i < NX; ++i) b[i] -= M[i + k * NX] * bk;
+    UNROLL for (k = NX - 1; k >= 0; --k) {       /* U x = y */
+        double bk = x[k] * M[k + k * NX];
+        x[k] = bk;
+        UNROLL for (i = 0; i < k; ++i) x[i] -= M[i + k * NX] * bk;
     }
-    for (k = NX - 1; k >= 0; --k) {       /* U x = y */
-        b[k] /= M[k + k * NX];
-        {
-            double bk = b[k];
-            for (i = 0; i < k; ++i) b[i] -= M[i + k * NX] * bk;
-        }
-    }
+    UNROLL for (i = 0; i < NX; ++i) b[i] = x[i];
 }
 
 #define STEP_EVAL 1
@@ -245,7 +259,7 @@ static void lu_solve(const double *M, const int *piv, double *b) {
 static double err_norm(const PlantSolverState *s, const double *z0, const double *zn, const double *e) {
     double e2 = 0.0;
     int i;
-    for (i = 0; i < NX; ++i) {
+    UNROLL for (i = 0; i < NX; ++i) {
         double sc = s->atol + s->rtol * fmax(fabs(z0[i]), fabs(zn[i]));
         double r = e[i] / sc;
         e2 += r * r;
@@ -268,41 +282,41 @@ static int method_step(PlantSolverState *s, PlantSolverWork *w, double u, const 
 
     if (eval_fj(w, z0, u, p, k1, w->J)) return STEP_EVAL;   /* k1 <- f(z0) */
     s->n_f++; s->n_jac++; s->n_fact++;
-    for (i = 0; i < NX * NX; ++i) w->M[i] = -w->J[i];
-    for (i = 0; i < NX; ++i) w->M[i + i * NX] += d;
+    UNROLL for (i = 0; i < NX * NX; ++i) w->M[i] = -w->J[i];
+    UNROLL for (i = 0; i < NX; ++i) w->M[i + i * NX] += d;
     if (lu_factor(w->M, w->piv)) return STEP_SINGULAR;
 
     /* stage 1 */
     lu_solve(w->M, w->piv, k1);
     /* stage 2 */
-    for (i = 0; i < NX; ++i) y[i] = z0[i] + A21 * k1[i];
+    UNROLL for (i = 0; i < NX; ++i) y[i] = z0[i] + A21 * k1[i];
     if (eval_f(w, y, u, p, f)) return STEP_EVAL;
-    for (i = 0; i < NX; ++i) k2[i] = f[i] + ih * (C21 * k1[i]);
+    UNROLL for (i = 0; i < NX; ++i) k2[i] = f[i] + ih * (C21 * k1[i]);
     lu_solve(w->M, w->piv, k2);
     /* stage 3 */
-    for (i = 0; i < NX; ++i) y[i] = z0[i] + A31 * k1[i] + A32 * k2[i];
+    UNROLL for (i = 0; i < NX; ++i) y[i] = z0[i] + A31 * k1[i] + A32 * k2[i];
     if (eval_f(w, y, u, p, f)) return STEP_EVAL;
-    for (i = 0; i < NX; ++i) k3[i] = f[i] + ih * (C31 * k1[i] + C32 * k2[i]);
+    UNROLL for (i = 0; i < NX; ++i) k3[i] = f[i] + ih * (C31 * k1[i] + C32 * k2[i]);
     lu_solve(w->M, w->piv, k3);
     /* stage 4 */
-    for (i = 0; i < NX; ++i) y[i] = z0[i] + A41 * k1[i] + A42 * k2[i] + A43 * k3[i];
+    UNROLL for (i = 0; i < NX; ++i) y[i] = z0[i] + A41 * k1[i] + A42 * k2[i] + A43 * k3[i];
     if (eval_f(w, y, u, p, f)) return STEP_EVAL;
-    for (i = 0; i < NX; ++i) k4[i] = f[i] + ih * (C41 * k1[i] + C42 * k2[i] + C43 * k3[i]);
+    UNROLL for (i = 0; i < NX; ++i) k4[i] = f[i] + ih * (C41 * k1[i] + C42 * k2[i] + C43 * k3[i]);
     lu_solve(w->M, w->piv, k4);
     /* stage 5 */
-    for (i = 0; i < NX; ++i) y[i] = z0[i] + A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i];
+    UNROLL for (i = 0; i < NX; ++i) y[i] = z0[i] + A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i];
     if (eval_f(w, y, u, p, f)) return STEP_EVAL;
-    for (i = 0; i < NX; ++i) k5[i] = f[i] + ih * (C51 * k1[i] + C52 * k2[i] + C53 * k3[i] + C54 * k4[i]);
+    UNROLL for (i = 0; i < NX; ++i) k5[i] = f[i] + ih * (C51 * k1[i] + C52 * k2[i] + C53 * k3[i] + C54 * k4[i]);
     lu_solve(w->M, w->piv, k5);
     /* stage 6: y6 = y5 + k5 (= embedded order-3 solution) */
-    for (i = 0; i < NX; ++i) y[i] += k5[i];
+    UNROLL for (i = 0; i < NX; ++i) y[i] += k5[i];
     if (eval_f(w, y, u, p, f)) return STEP_EVAL;
-    for (i = 0; i < NX; ++i)
+    UNROLL for (i = 0; i < NX; ++i)
         k6[i] = f[i] + ih * (C61 * k1[i] + C62 * k2[i] + C63 * k3[i] + C64 * k4[i] + C65 * k5[i]);
     lu_solve(w->M, w->piv, k6);
     s->n_f += 5;
 
-    for (i = 0; i < NX; ++i) w->znew[i] = y[i] + k6[i];
+    UNROLL for (i = 0; i < NX; ++i) w->znew[i] = y[i] + k6[i];
     *err = err_norm(s, z0, w->znew, k6);
     if (!isfinite(*err) || !finite_vec(w->znew, NX)) return STEP_EVAL;
     return 0;
@@ -320,14 +334,14 @@ static int refresh_after_reject(PlantSolverState *s) { (void)s; return 0; }
 static int factor_w(PlantSolverState *s, PlantSolverWork *w, double h) {
     double d = 1.0 / (h * W_G);
     int i, j;
-    for (i = 0; i < NX * NX; ++i) w->M[i] = -s->J[i];
-    for (i = 0; i < NX; ++i) w->M[i + i * NX] += d;
+    UNROLL for (i = 0; i < NX * NX; ++i) w->M[i] = -s->J[i];
+    UNROLL for (i = 0; i < NX; ++i) w->M[i + i * NX] += d;
     s->h_w = 0.0;
     if (lu_factor(w->M, w->piv)) return 1;
     if (JAC_MAX_AGE == 1) { s->n_fact++; return 0; }   /* h_w stays 0: not kept */
     for (j = 0; j < NX; ++j) {
         double *col = s->Winv + j * NX;
-        for (i = 0; i < NX; ++i) col[i] = i == j ? 1.0 : 0.0;
+        UNROLL for (i = 0; i < NX; ++i) col[i] = i == j ? 1.0 : 0.0;
         lu_solve(w->M, w->piv, col);
     }
     if (!finite_vec(s->Winv, NX * NX)) return 1;
@@ -340,13 +354,13 @@ static int factor_w(PlantSolverState *s, PlantSolverWork *w, double h) {
 static void w_solve(const double *Winv, double *b) {
     double x[NX];
     int i, j;
-    for (i = 0; i < NX; ++i) x[i] = 0.0;
-    for (j = 0; j < NX; ++j) {
+    UNROLL for (i = 0; i < NX; ++i) x[i] = 0.0;
+    UNROLL for (j = 0; j < NX; ++j) {
         const double *col = Winv + j * NX;
         double bj = b[j];
-        for (i = 0; i < NX; ++i) x[i] += col[i] * bj;
+        UNROLL for (i = 0; i < NX; ++i) x[i] += col[i] * bj;
     }
-    for (i = 0; i < NX; ++i) b[i] = x[i];
+    UNROLL for (i = 0; i < NX; ++i) b[i] = x[i];
 }
 
 /* f(z0) into w->f0 (= w->k[5]), with a new Jacobian when the kept one is too old or missing. */
@@ -379,30 +393,30 @@ static int method_step(PlantSolverState *s, PlantSolverWork *w, double u, const 
     int i, j, st;
 
     if (h != s->h_w && factor_w(s, w, h)) return STEP_SINGULAR;
-    for (st = 0; st < W_S; ++st) {
+    UNROLL for (st = 0; st < W_S; ++st) {
         double *ks = w->k[st];
         const double *fs = f0;
         if (st > 0 && W_SAME[st]) fs = w->f;
         else if (st > 0) {
-            for (i = 0; i < NX; ++i) {
+            UNROLL for (i = 0; i < NX; ++i) {
                 double y = z0[i];
-                for (j = 0; j < st; ++j) y += W_A[st][j] * w->k[j][i];
+                UNROLL for (j = 0; j < st; ++j) y += W_A[st][j] * w->k[j][i];
                 w->y[i] = y;
             }
             if (eval_f(w, w->y, u, p, w->f)) return STEP_EVAL;
             s->n_f++;
             fs = w->f;
         }
-        for (i = 0; i < NX; ++i) {
+        UNROLL for (i = 0; i < NX; ++i) {
             double c = 0.0;
-            for (j = 0; j < st; ++j) c += W_C[st][j] * w->k[j][i];
+            UNROLL for (j = 0; j < st; ++j) c += W_C[st][j] * w->k[j][i];
             ks[i] = fs[i] + ih * c;
         }
         if (JAC_MAX_AGE == 1) lu_solve(w->M, w->piv, ks); else w_solve(s->Winv, ks);
     }
-    for (i = 0; i < NX; ++i) {
+    UNROLL for (i = 0; i < NX; ++i) {
         double z1 = z0[i], ei = 0.0;
-        for (j = 0; j < W_S; ++j) { z1 += W_M[j] * w->k[j][i]; ei += W_E[j] * w->k[j][i]; }
+        UNROLL for (j = 0; j < W_S; ++j) { z1 += W_M[j] * w->k[j][i]; ei += W_E[j] * w->k[j][i]; }
         w->znew[i] = z1;
         e[i] = ei;
     }
