@@ -34,11 +34,12 @@ import math
 import numpy as np
 
 from .arma import check_order
+from .estimate import EstimateViews
 
 __all__ = ["BCLS"]
 
 
-class BCLS:
+class BCLS(EstimateViews):
     """Recursive bias-compensated least squares of ``theta = [a1..an, b1..bn]``.
 
     Parameters
@@ -120,18 +121,3 @@ class BCLS:
         self._theta = self._P @ self._r
         self.n_updates += 1
         return self._theta
-
-    @property
-    def theta(self) -> np.ndarray:
-        """Current estimate ``[a1..an, b1..bn]``."""
-        return self._theta
-
-    @property
-    def P(self) -> np.ndarray:
-        """``(R - s sigma^2 D)^-1`` at the last successful update."""
-        return self._P
-
-    @property
-    def trace(self) -> float:
-        """``trace(P)``."""
-        return float(np.trace(self._P))

@@ -33,11 +33,12 @@ import math
 import numpy as np
 
 from .arma import check_order
+from .estimate import EstimateViews
 
 __all__ = ["RecursiveIV"]
 
 
-class RecursiveIV:
+class RecursiveIV(EstimateViews):
     """Recursive IV estimate of ``theta = [a1..an, b1..bn]`` with reference instruments.
 
     Parameters
@@ -106,18 +107,3 @@ class RecursiveIV:
         self._P = P
         self.n_updates += 1
         return self._theta
-
-    @property
-    def theta(self) -> np.ndarray:
-        """Current estimate ``[a1..an, b1..bn]``."""
-        return self._theta
-
-    @property
-    def P(self) -> np.ndarray:
-        """``P(k)`` (not symmetric in general for IV)."""
-        return self._P
-
-    @property
-    def trace(self) -> float:
-        """``trace(P)``."""
-        return float(np.trace(self._P))

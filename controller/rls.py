@@ -11,11 +11,12 @@ import math
 import numpy as np
 
 from .arma import check_order
+from .estimate import EstimateViews
 
 __all__ = ["RLS"]
 
 
-class RLS:
+class RLS(EstimateViews):
     """Recursive least-squares estimator of ``theta = [a1..an, b1..bn]`` (eq. 14, 16, 17).
 
     Parameters
@@ -235,18 +236,3 @@ class RLS:
         self._dz = dz
         if self._kfn is not None:
             self._ctx.dead_zone = dz
-
-    @property
-    def theta(self) -> np.ndarray:
-        """Current estimate ``[a1..an, b1..bn]``."""
-        return self._theta
-
-    @property
-    def P(self) -> np.ndarray:
-        """Current covariance matrix ``P(k)``."""
-        return self._P
-
-    @property
-    def trace(self) -> float:
-        """``trace(P)``, the quantity the paper monitored in real time (section 4)."""
-        return float(np.trace(self._P))

@@ -7,13 +7,16 @@ from __future__ import annotations
 
 from ctypes import POINTER, c_double, c_int, c_size_t, c_uint, c_void_p
 
+from .fmicalls import FmiCalls
 from .fmulog import fmi2_callbacks, release_fmi2_callbacks
 
 MAJOR = 2
 
 
-class Fmi2:
+class Fmi2(FmiCalls):
     major = 2
+    _update_discrete = "newDiscreteStates"
+    _state_calls = ("getFMUstate", "setFMUstate", "freeFMUstate")
 
     def __init__(self, md, unzip_dir: str, ident: str, kind: str, instance_name: str, log):
         from fmpy.fmi2 import FMU2Model, FMU2Slave
@@ -26,9 +29,6 @@ class Fmi2:
         self._callbacks, self._log_key = fmi2_callbacks(log)
         self.inst = None
         self._loaded = True
-
-    def name(self, what: str) -> str:
-        return "fmi2" + what
 
     # -- life cycle ----------------------------------------------------------------------------
     def instantiate(self, logging_on: bool = False) -> None:
@@ -48,37 +48,8 @@ class Fmi2:
         push()
         f.exitInitializationMode()
 
-    def reset(self):
-        self.fmu.reset()
-
-    def terminate(self):
-        self.fmu.terminate()
-
-    def free(self):
-        # fmi2FreeInstance only: FMPy's freeInstance() also unloads the library, and unload() would
-        # then dlclose it a second time (undefined behaviour: it can close another library)
-        try:
-            self.fmu.fmi2FreeInstance(self.fmu.component)
-        finally:
-            self.inst = None
-            self.fmu.component = None
-            release_fmi2_callbacks(self._log_key)
-
-    def unload(self):
-        """Unload the binary, once (after :meth:`free`; the callbacks structure is kept until now)."""
-        if self._loaded:
-            self._loaded = False
-            release_fmi2_callbacks(self._log_key)
-            self.fmu.freeLibrary()
-
-    def event_iteration(self):
-        """Event mode after initialisation of an ME FMU -> continuous-time mode (no integrator)."""
-        while True:
-            res = self.fmu.newDiscreteStates()
-            needed, terminate = res[0], res[1]
-            if terminate or not needed:
-                break
-        self.fmu.enterContinuousTimeMode()
+    def _released(self):
+        release_fmi2_callbacks(self._log_key)
 
     # -- values (slow path) -------------------------------------------------------------------
     def set_values(self, items) -> None:
@@ -111,13 +82,3 @@ class Fmi2:
         ds.restype = c_int
         inst = self.inst
         return (lambda t, h: ds(inst, t, h, 1)), ds
-
-    # -- FMU state ----------------------------------------------------------------------------
-    def get_state(self):
-        return self.fmu.getFMUstate()
-
-    def set_state(self, s):
-        self.fmu.setFMUstate(s)
-
-    def free_state(self, s):
-        self.fmu.freeFMUstate(s)

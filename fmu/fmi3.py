@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from ctypes import POINTER, c_bool, c_double, c_float, c_int, c_size_t, c_uint, c_void_p, byref
 
+from .fmicalls import FmiCalls
 from .fmulog import fmi3_logger
 
 MAJOR = 3
@@ -14,8 +15,10 @@ _INT_SETTERS = {"Int8": "setInt8", "UInt8": "setUInt8", "Int16": "setInt16", "UI
                 "Int32": "setInt32", "UInt32": "setUInt32", "Int64": "setInt64", "UInt64": "setUInt64"}
 
 
-class Fmi3:
+class Fmi3(FmiCalls):
     major = 3
+    _update_discrete = "updateDiscreteStates"
+    _state_calls = ("getFMUState", "setFMUState", "freeFMUState")
 
     def __init__(self, md, unzip_dir: str, ident: str, kind: str, instance_name: str, log):
         from fmpy.fmi3 import FMU3Model, FMU3Slave
@@ -29,9 +32,6 @@ class Fmi3:
         self.dll = self.fmu.dll
         self.inst = None
         self._loaded = True
-
-    def name(self, what: str) -> str:
-        return "fmi3" + what
 
     # -- life cycle ----------------------------------------------------------------------------
     def instantiate(self, logging_on: bool = False) -> None:
@@ -56,34 +56,6 @@ class Fmi3:
         f.enterInitializationMode(tolerance=tolerance, startTime=start_time, stopTime=stop_time)
         push()
         f.exitInitializationMode()
-
-    def reset(self):
-        self.fmu.reset()
-
-    def terminate(self):
-        self.fmu.terminate()
-
-    def free(self):
-        # fmi3FreeInstance only: FMPy's freeInstance() also unloads the library (see Fmi2.free)
-        try:
-            self.fmu.fmi3FreeInstance(self.fmu.component)
-        finally:
-            self.inst = None
-            self.fmu.component = None
-
-    def unload(self):
-        """Unload the binary, once."""
-        if self._loaded:
-            self._loaded = False
-            self.fmu.freeLibrary()
-
-    def event_iteration(self):
-        while True:
-            res = self.fmu.updateDiscreteStates()
-            needed, terminate = res[0], res[1]
-            if terminate or not needed:
-                break
-        self.fmu.enterContinuousTimeMode()
 
     # -- values (slow path) -------------------------------------------------------------------
     def set_values(self, items) -> None:
@@ -127,13 +99,3 @@ class Fmi3:
         inst = self.inst
         self.terminate_flag = term
         return (lambda t, h: ds(inst, t, h, True, rev, rterm, rearly, rlast)), ds
-
-    # -- FMU state ----------------------------------------------------------------------------
-    def get_state(self):
-        return self.fmu.getFMUState()
-
-    def set_state(self, s):
-        self.fmu.setFMUState(s)
-
-    def free_state(self, s):
-        self.fmu.freeFMUState(s)

@@ -31,7 +31,7 @@ __all__ = ["MeIntegrator", "load_library", "is_autonomous", "OK", "TERMINATE", "
            "STAT_NAMES"]
 
 C_DIR = Path(__file__).resolve().parent / "c"
-SOURCES = [C_DIR / "me_driver.c", C_DIR / "me_driver.h"]
+SOURCES = [C_DIR / "me_driver.c", C_DIR / "me_driver.h", C_DIR / "rodas4.h"]
 CFLAGS = ["-O2", "-fPIC", "-shared"]
 
 OK, TERMINATE, ERROR, FATAL = 0, 2, 3, 4

@@ -40,7 +40,7 @@ DEFAULT_SOLVER = "ros4l"
 CS_COMMON = ["cs_instance.c", "plant_core.c", "plant_solver.c", "plant_model.c"]
 CS_SOURCES = {2: ["fmi2_cs.c", *CS_COMMON], 3: ["fmi3_cs.c", *CS_COMMON]}
 CS_HEADERS = ["cs_instance.h", "plant_core.h", "plant_solver.h", "plant_model.h", "plant_config.h",
-              "glibc_compat.h"]
+              "glibc_compat.h", "rodas4.h"]
 GLIBC_COMPAT = "glibc_compat.h"
 
 #: Relative tolerance written to the DefaultExperiment: the CS solver's default (so a master that

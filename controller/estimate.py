@@ -1,0 +1,24 @@
+"""The read-only views every recursive estimator offers (RLS, BCLS, IV): ``theta``, ``P``, ``trace``."""
+from __future__ import annotations
+
+import numpy as np
+
+
+class EstimateViews:
+    """``theta`` = ``[a1..an, b1..bn]`` and the covariance-like ``P`` from ``_theta`` and ``_P``."""
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Current estimate ``[a1..an, b1..bn]`` (internal buffer; copy to keep)."""
+        return self._theta
+
+    @property
+    def P(self) -> np.ndarray:
+        """Current ``P(k)`` (covariance for RLS; for BCLS ``(R - s sigma^2 D)^-1``; not symmetric
+        in general for IV)."""
+        return self._P
+
+    @property
+    def trace(self) -> float:
+        """``trace(P)``, the quantity the paper monitored in real time (section 4)."""
+        return float(np.trace(self._P))
