@@ -41,7 +41,7 @@ class FineStepper:
             if self.xio.native() is None:
                 self.blk = None  # a Float32 or array table input: the Python loop sets it
             else:
-                self.blk.bind_extra([g_vr for g in self.xio._in for g_vr in g.vr[:g.n_vr]])
+                self.blk.bind_extra(self.xio.input_value_references())
         self.ploop = None
         self.v = 0.0
 

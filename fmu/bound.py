@@ -133,12 +133,18 @@ class BoundIO:
             else:
                 self.set_inputs(u)
         st = self._dostep(p._time, h)
-        if st > 1 or ((st or self._term_flag is not None) and p._terminated()):
+        tf = self._term_flag
+        if st > 1 or (st and p._terminated()) or (tf is not None and tf.value):
             if p._terminated():
                 raise p._call_error(self._step_name, p._termination_text())
             self._fail(self._step_name, st)
         p._time += h
         return self.read()
+
+    def input_value_references(self) -> list[int]:
+        """The value references of the bound inputs, in the order bound (for a compiled caller
+        that sets them itself, see :meth:`native`)."""
+        return [vr for g in self._in for vr in g.vr[:g.n_vr]]
 
     def native(self):
         """Raw handles for a compiled caller (the master's fine loop), or ``None`` when the binding
