@@ -137,10 +137,13 @@ def check_new_file(path, force: bool, flag: str = "--out") -> Path:
     return p
 
 
-def save_figure(fig, path, dpi: int = 120) -> Path:
-    """Render a matplotlib figure to PNG (format from the suffix) and write it atomically."""
+def save_figure(fig, path, dpi: int = 120, tight: bool = True) -> Path:
+    """Render a matplotlib figure to PNG (format from the suffix) and write it atomically.
+
+    ``tight``: crop to the drawn content (``bbox_inches="tight"``), which draws the figure twice;
+    figures laid out with fixed margins pass ``False`` and are drawn once."""
     path = Path(path)
     buf = io.BytesIO()
     fmt = path.suffix.lstrip(".").lower() or "png"
-    fig.savefig(buf, format=fmt, dpi=dpi, bbox_inches="tight")
+    fig.savefig(buf, format=fmt, dpi=dpi, bbox_inches="tight" if tight else None)
     return atomic_write_bytes(path, buf.getvalue())

@@ -12,16 +12,25 @@ import numpy as np
 from common.atomic import save_figure
 
 
-def _figure(**kw):
+def _figure(margins: dict | None = None, **kw):
+    """A bare Figure; with ``margins`` (subplot parameters in figure fractions) it is laid out once,
+    here, and saved without the second draw that ``bbox_inches="tight"`` costs (issue 15)."""
     from matplotlib.figure import Figure
 
-    return Figure(**kw)
+    fig = Figure(**kw)
+    if margins is not None:
+        fig.subplots_adjust(**margins)  # Figure(subplotpars=...) is reset by the rc defaults
+    return fig
+
+
+# fixed margins of the per-run figures (8 in wide): room for the tick labels and axis labels
+_RUN_MARGINS = {"left": 0.1, "right": 0.97, "bottom": 0.07, "top": 0.95, "hspace": 0.12}
 
 
 def fig_tracking(rec, title: str, switch_time: float | None = None):
     """Fig. 6/7 layout: desired position (bold) and output; below, controller output and pressures."""
     t = rec.column("t_s")
-    fig = _figure(figsize=(8, 8))
+    fig = _figure(_RUN_MARGINS, figsize=(8, 8))
     axes = fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1, 1]})
     ax = axes[0]
     ax.plot(t, rec.column("ref_counts"), "k", lw=2.2, label="desired")
@@ -45,7 +54,7 @@ def fig_tracking(rec, title: str, switch_time: float | None = None):
 
 def plot_tracking(rec, path, title: str, switch_time: float | None = None) -> None:
     """:func:`fig_tracking` written to ``path``."""
-    save_figure(fig_tracking(rec, title, switch_time), path)
+    save_figure(fig_tracking(rec, title, switch_time), path, tight=False)
 
 
 def fig_io(rec, title: str, n_samples: int | None = None):
@@ -55,7 +64,7 @@ def fig_io(rec, title: str, n_samples: int | None = None):
     k = np.arange(len(u))
     if n_samples:
         u, y, k = u[:n_samples], y[:n_samples], k[:n_samples]
-    fig = _figure(figsize=(8, 5))
+    fig = _figure(dict(_RUN_MARGINS, bottom=0.1, top=0.93), figsize=(8, 5))
     a1, a2 = fig.subplots(2, 1, sharex=True)
     a1.plot(k, u, "k", lw=0.8)
     a1.set_ylabel("input u [V]")
@@ -70,13 +79,13 @@ def fig_io(rec, title: str, n_samples: int | None = None):
 
 def plot_io(rec, path, title: str, n_samples: int | None = None) -> None:
     """:func:`fig_io` written to ``path``."""
-    save_figure(fig_io(rec, title, n_samples), path)
+    save_figure(fig_io(rec, title, n_samples), path, tight=False)
 
 
 def fig_estimates(rec, order: int, title: str):
     """Online estimates a_i, b_i and the covariance trace against time."""
     t = rec.column("t_s")
-    fig = _figure(figsize=(8, 7))
+    fig = _figure(dict(_RUN_MARGINS, left=0.11, bottom=0.08), figsize=(8, 7))
     axes = fig.subplots(3, 1, sharex=True)
     for i in range(order):
         axes[0].plot(t, rec.column(f"theta_a{i+1}"), label=f"a{i+1}")
@@ -96,7 +105,7 @@ def fig_estimates(rec, order: int, title: str):
 
 def plot_estimates(rec, path, order: int, title: str) -> None:
     """:func:`fig_estimates` written to ``path``."""
-    save_figure(fig_estimates(rec, order, title), path)
+    save_figure(fig_estimates(rec, order, title), path, tight=False)
 
 
 def fig_lattice_compare(curves: dict, title: str):

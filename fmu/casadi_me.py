@@ -27,7 +27,7 @@ from models.parameters import PAPER_PARAMETERS, ParameterSet
 from .ccode import compile_shared, fmi_headers_dir, with_glibc_compat
 from .description import der_unit, plant_variables, unit_definitions, units_of
 from .errors import FmuBuildError
-from .settings import BIG, C_DIR, EXPERIMENT_STEP, EXPERIMENT_TOLERANCE, GLIBC_COMPAT, PLATFORM_DIR, num
+from .settings import BIG, C_DIR, EXPERIMENT_STEP, EXPERIMENT_TOLERANCE, GLIBC_COMPAT, NUMERIC_CFLAGS, PLATFORM_DIR, num
 
 _ROOT = Path(__file__).resolve().parent.parent
 
@@ -117,11 +117,26 @@ def build_me3(ident: str, guid: str, params: ParameterSet, tmp: Path) -> Path:
     units = units_of([("u", "V")], outputs, pars, starts, [(n, un) for n, un in der_units.items()], [("t", "s")])
     md_path.write_text(patch_casadi_xml(xml, units, dict(zip(state_vrs, start_vrs)), exact, der_units,
                                          me_initial_dependencies(model, vr_of)))
+    _record_compiler_options(root / "sources" / "buildDescription.xml")
     csrc = sorted((root / "sources").glob("*.c"))
     binp = root / "binaries" / PLATFORM_DIR[3]
     binp.mkdir(parents=True, exist_ok=True)
     compile_shared(csrc, [root / "sources", fmi_headers_dir()], binp / f"{ident}.so")
     return root
+
+
+def _record_compiler_options(path: Path) -> None:
+    """Add the flags that change the numbers to CasADi's buildDescription.xml (compilerOptions of
+    each SourceFileSet, as fmu/description.py writes them for the CS FMUs)."""
+    if not path.exists():
+        raise FmuBuildError(f"CasADi's FMU export wrote no {path.name} (its layout changed)")
+    tree = ET.parse(path)
+    sets = list(tree.getroot().iter("SourceFileSet"))
+    if not sets:
+        raise FmuBuildError(f"{path.name} from CasADi has no SourceFileSet (its layout changed)")
+    for s in sets:
+        s.set("compilerOptions", " ".join(NUMERIC_CFLAGS))
+    path.write_bytes(ET.tostring(tree.getroot(), encoding="UTF-8", xml_declaration=True))
 
 
 def me_initial_dependencies(model, vr_of: dict) -> dict[int, list[int]]:

@@ -18,7 +18,7 @@ from models.parameters import PLANT_PARAMETERS, ParameterSet
 
 from .errors import FmuBuildError
 from .settings import (CS_SOURCES, DEFAULT_ATOL, DEFAULT_RTOL, DEFAULT_SOLVER, EXPERIMENT_STEP, EXPERIMENT_TOLERANCE,
-                       MODEL_NAME, SOLVER_TOL_MAX, SOLVER_TOL_MIN, SOLVERS, num)
+                       MODEL_NAME, NUMERIC_CFLAGS, SOLVER_TOL_MAX, SOLVER_TOL_MIN, SOLVERS, num)
 
 
 #: Lower bounds of the start values by state name: absolute pressures and temperatures are > 0
@@ -285,7 +285,7 @@ def build_description(ident: str, sources: list[str]) -> str:
     """sources/buildDescription.xml of an FMI 3.0 FMU."""
     root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
     files = ET.SubElement(ET.SubElement(root, "BuildConfiguration", modelIdentifier=ident), "SourceFileSet",
-                          language="C99")
+                          language="C99", compilerOptions=" ".join(NUMERIC_CFLAGS))
     for f in sources:
         ET.SubElement(files, "SourceFile", name=f)
     return to_xml(root)

@@ -14,8 +14,14 @@ MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 # internals (plant_*, core_*, CasADi's evaluate/start).
 # -fno-math-errno: sqrt becomes the bare instruction (the code never reads errno; the values are
 # the same), measured in issue 15.
-CFLAGS = ["-std=c99", "-O2", "-fno-math-errno", "-fPIC", "-shared", "-fvisibility=hidden"]
-BUILD_FORMAT = 4  # bump to invalidate caches when the layout of the archive changes
+# -freciprocal-math: a division by a value used several times becomes one reciprocal and products;
+# CasADi's derivative code divides by the same volumes, pressures and lengths dozens of times per
+# Jacobian (-10 % of the step, issue 15). Values change in the last bit only (accuracy tests).
+#: the flags that change the numbers (recorded as compilerOptions in the FMI 3 buildDescription.xml:
+#: a rebuild from the sources with other flags differs in the last bits)
+NUMERIC_CFLAGS = ["-O2", "-fno-math-errno", "-freciprocal-math"]
+CFLAGS = ["-std=c99", *NUMERIC_CFLAGS, "-fPIC", "-shared", "-fvisibility=hidden"]
+BUILD_FORMAT = 5  # bump to invalidate caches when the layout of the archive changes
 
 MODEL_NAME = "pneumo_plant"
 IDENTIFIERS = {(2, "cs"): "pneumo_plant_cs2", (3, "cs"): "pneumo_plant_cs3", (3, "me"): "pneumo_plant_me3"}

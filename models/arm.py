@@ -47,7 +47,11 @@ def piston_position(beta, P):
 
 def friction_force(v, P):
     """Viscous plus tanh-smoothed Coulomb friction at the piston, N (opposes ``v``)."""
-    return P["friction_viscous"] * v + P["friction_coulomb"] * ca.tanh(v / P["friction_v_s"])
+    # tanh(x) = 1 - 2/(exp(2x) + 1): one exp instead of libm's tanh (expm1 plus a branch), which
+    # was 11 % of the CS FMU's step (issue 15); absolute error ~1e-16. 2x is clipped at +-80, where
+    # tanh is +-1 to double precision, so that neither the value nor the Jacobian overflows.
+    x2 = ca.fmin(ca.fmax(2.0 * v / P["friction_v_s"], -80.0), 80.0)
+    return P["friction_viscous"] * v + P["friction_coulomb"] * (1.0 - 2.0 / (ca.exp(x2) + 1.0))
 
 
 def end_stop_force(x, v, P):

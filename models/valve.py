@@ -49,9 +49,10 @@ def flow_function(ratio, P):
     e = (k - 1.0) / k
     # The regularisation width is the value of 1 - r**e where the laminar band starts.
     delta = 1.0 - P["flow_reg_ratio"] ** e
-    # r**(1/k) and r**e share one logarithm: this runs inside the FMU's solver at every stage.
-    lr = ca.log(r)
-    return c2 * ca.exp(lr / k) * reg_root(1.0 - ca.exp(lr * e), delta)
+    # r**e = r / r**(1/k) since e = 1 - 1/k: one log and one exp per orifice instead of a log and
+    # two exps (this runs inside the FMU's solver at every stage; measured in issue 15).
+    s = ca.exp(ca.log(r) / k)
+    return c2 * s * reg_root(1.0 - r / s, delta)
 
 
 def orifice_flow(p1, p2, T1, T2, area, P):

@@ -14,6 +14,7 @@ from fmpy.validation import validate_fmu
 
 from fmu import build
 from fmu.build import build_fmu, fmi_headers_dir
+from fmu.settings import NUMERIC_CFLAGS
 from models.parameters import PAPER_PARAMETERS, PLANT_PARAMETERS, ParameterSet
 from fmu_fixtures import model, params, trim
 
@@ -116,7 +117,13 @@ def test_rebuild_from_sources(all_fmus, kind, tmp_path):
     assert files
     src = tmp_path / "pkg" / "sources"
     out = tmp_path / "rebuilt.so"
-    cmd = ["gcc", "-std=c99", "-O2", "-fPIC", "-shared", f"-I{src}", f"-I{fmi_headers_dir()}",
+    # the flags that change the numbers as the FMU records them (buildDescription.xml for FMI 3)
+    numeric = NUMERIC_CFLAGS
+    if fmi3:
+        sfs = ET.parse(src / "buildDescription.xml").getroot().find("BuildConfiguration/SourceFileSet")
+        numeric = sfs.get("compilerOptions").split()
+        assert numeric == NUMERIC_CFLAGS
+    cmd = ["gcc", "-std=c99", *numeric, "-fPIC", "-shared", f"-I{src}", f"-I{fmi_headers_dir()}",
            *[str(src / f) for f in files], "-o", str(out), "-lm"]
     subprocess.run(cmd, check=True, capture_output=True)
     # every source the description lists is in the archive, next to the headers it includes
