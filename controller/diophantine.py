@@ -145,7 +145,6 @@ class DiophantineSolver:
         self._vab = self._v[1:]
         self._Mflat = np.empty(m * m)
         self._M = self._Mflat.reshape((m, m), order="F")
-        self._getrf, self._gecon, self._getrs = _lapack()
         self.last_cond = math.nan
         self._kernel_setup()
 
@@ -238,11 +237,12 @@ class DiophantineSolver:
         # v = [1, a1..an, s b1..s bn]; M (column-major) = T v.
         self._vab[:] = ta + [s * x for x in tb]
         np.dot(self._T, self._v, out=self._Mflat)
-        lu, piv, info = self._getrf(self._M, 1)
+        getrf, gecon, getrs = _lapack()  # scipy.linalg only when this path runs
+        lu, piv, info = getrf(self._M, 1)
         if info != 0:
             self.last_cond = math.inf
             raise CommonFactorError("A and B have a common factor: Sylvester matrix is singular")
-        rcond = self._gecon(lu, norm_a)[0]
+        rcond = gecon(lu, norm_a)[0]
         cond = 1.0 / rcond if rcond > 0.0 else math.inf
         self.last_cond = cond
         if not cond <= self.cond_max:
@@ -251,7 +251,7 @@ class DiophantineSolver:
                 f"cond_max = {self.cond_max:.3g}; keep the previous compensator or lower the order",
                 cond,
             )
-        x = self._getrs(lu, piv, a_star)[0].tolist()
+        x = getrs(lu, piv, a_star)[0].tolist()
         return x[:n], [s * v for v in x[n:]], cond
 
     def solve(self, a, b, a_star):

@@ -50,11 +50,46 @@ def _capsule_pointer(capsule) -> int:
     return get_ptr(capsule, get_name(capsule))
 
 
-def lapack_pointers() -> tuple[int, int, int]:
-    """Addresses of dgetrf, dgecon, dgetrs: the LAPACK that scipy.linalg.lapack calls."""
+_CYTHON_LAPACK = "scipy.linalg.cython_lapack"
+
+
+def _cython_lapack():
+    """scipy's ``cython_lapack`` module (the LAPACK scipy.linalg.lapack calls).
+
+    Importing it the usual way imports the whole ``scipy.linalg`` package first (~0.2 s of every
+    ``pneumo run``, issue 15), which the kernels do not need: while ``scipy.linalg`` is not imported
+    yet the extension is loaded from its file and registered under its own name, so a later
+    ``import scipy.linalg`` uses the same module. Any problem falls back to the usual import."""
+    import sys
+
+    mod = sys.modules.get(_CYTHON_LAPACK)
+    if mod is not None:
+        return mod
+    if "scipy.linalg" not in sys.modules:
+        try:
+            import importlib.machinery
+            import importlib.util
+
+            spec = importlib.util.find_spec("scipy")
+            folder = Path(spec.origin).parent / "linalg"
+            for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+                f = folder / f"cython_lapack{suffix}"
+                if f.is_file():
+                    loader = importlib.machinery.ExtensionFileLoader(_CYTHON_LAPACK, str(f))
+                    mod = importlib.util.module_from_spec(importlib.util.spec_from_loader(_CYTHON_LAPACK, loader))
+                    loader.exec_module(mod)
+                    sys.modules[_CYTHON_LAPACK] = mod
+                    return mod
+        except Exception:  # noqa: BLE001 - any layout surprise: the usual import below
+            sys.modules.pop(_CYTHON_LAPACK, None)
     from scipy.linalg import cython_lapack
 
-    cap = cython_lapack.__pyx_capi__
+    return cython_lapack
+
+
+def lapack_pointers() -> tuple[int, int, int]:
+    """Addresses of dgetrf, dgecon, dgetrs: the LAPACK that scipy.linalg.lapack calls."""
+    cap = _cython_lapack().__pyx_capi__
     return tuple(_capsule_pointer(cap[n]) for n in ("dgetrf", "dgecon", "dgetrs"))
 
 

@@ -34,14 +34,17 @@ def make_lead(sc: Scenario, params, design: dict) -> LeadCompensator:
             raise ValueError(
                 "controller.lead: for a third-party plant give K, z0, p0 or the design model "
                 "J_hat [V s^2/count] and tau [s]")
-        from models.discretize import discretize
+        from controller.arma import reduced_arma
+        from models.discretize import reduced_model
         from models.linearize import linearize
 
         p = params.with_overrides({"counts_per_rev": sc.sensor.counts_per_rev, "control_rate": sc.rates.control_hz})
-        dis = discretize(linearize(sc.reference.nominal, p), sc.Ts)
-        J_hat = J_hat or dis.reduced.J_hat
-        tau = tau or dis.reduced.tau
-        design["reduced_arma"] = {"a": dis.reduced.arma()[0].tolist(), "b": dis.reduced.arma()[1].tolist()}
+        red = reduced_model(linearize(sc.reference.nominal, p), sc.Ts)
+        J_hat = J_hat or red.J_hat
+        tau = tau or red.tau
+        # eq. 18 in closed form (equal to the ZOH of the reduced model, tests/test_discretize.py)
+        a, b = reduced_arma(red.J_hat, red.tau, sc.Ts)
+        design["reduced_arma"] = {"a": a.tolist(), "b": b.tolist()}
     lead = design_lead(J_hat, tau, sc.Ts, crossover_hz=ld.crossover_hz,
                        phase_margin_deg=ld.phase_margin_deg, u_limit=sc.controller.u_limit)
     design.update({"J_hat": J_hat, "tau": tau, "lead": {"K": lead.K, "z0": lead.z0, "p0": lead.p0}})

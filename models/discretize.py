@@ -9,13 +9,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 
 from .linearize import Linearization
 
 
 def zoh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact ZOH discretisation via the matrix exponential of ``[[A, B], [0, 0]] T``."""
+    # imported here: scipy.linalg costs ~0.2 s, and a scenario run needs only reduced_model()
+    from scipy.linalg import expm
+
     n, m = B.shape
     M = np.zeros((n + m, n + m))
     M[:n, :n] = A
@@ -99,12 +101,16 @@ class Discretization:
         return np.roots(b) if len(b) > 1 else np.array([])
 
 
+def reduced_model(lin: Linearization, Ts: float) -> ReducedModel:
+    """Section 5's reduced model at the trim of ``lin``: ``J_hat`` from the acceleration per D/A
+    volt (``F = J_hat beta''``) and ``tau`` of the pressure loop (eq. 10)."""
+    accel_per_volt = lin.domega_ddp * lin.dp_command_gain * lin.counts_per_rad
+    return ReducedModel(J_hat=1.0 / accel_per_volt, tau=lin.tau, Ts=Ts)
+
+
 def discretize(lin: Linearization, Ts: float) -> Discretization:
     """Discretise the controller's plant (pressure loop closed, D/A volts to counts) at ``Ts``."""
     A, B, C = lin.controller_plant()
     Ad, Bd = zoh(A, B, Ts)
     a, b = arma_from_ss(Ad, Bd, C)
-    # F = J_hat * beta'' (section 5): acceleration in counts/s^2 per D/A volt at the trim.
-    accel_per_volt = lin.domega_ddp * lin.dp_command_gain * lin.counts_per_rad
-    reduced = ReducedModel(J_hat=1.0 / accel_per_volt, tau=lin.tau, Ts=Ts)
-    return Discretization(Ts, Ad, Bd, C, a, b, reduced)
+    return Discretization(Ts, Ad, Bd, C, a, b, reduced_model(lin, Ts))

@@ -111,3 +111,39 @@ def test_fused_adaptive_step_is_bit_identical_to_the_python_step(n, opts):
     b, sb = _closed_loop(plain)
     assert a == b
     assert sa == sb and sa["n_updates"] > 0
+
+
+def test_lapack_pointers_without_scipy_linalg_are_scipys():
+    """The kernels' LAPACK comes from scipy's cython_lapack loaded without the scipy.linalg package
+    (0.2 s of every run); a later ``import scipy.linalg`` reuses that module, and the addresses are
+    those of the usual import."""
+    import subprocess
+    import sys
+
+    code = ("import sys\n"
+            "from controller import kernels\n"
+            "p = kernels.lapack_pointers()\n"
+            "assert 'scipy.linalg' not in sys.modules, 'scipy.linalg was imported'\n"
+            "from scipy.linalg import cython_lapack, lapack\n"
+            "assert cython_lapack is sys.modules['scipy.linalg.cython_lapack']\n"
+            "cap = cython_lapack.__pyx_capi__\n"
+            "assert p == tuple(kernels._capsule_pointer(cap[n]) for n in ('dgetrf', 'dgecon', 'dgetrs'))\n"
+            "print('ok')\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr
+
+
+def test_scenario_run_imports_no_scipy_linalg_or_signal(tmp_path):
+    """A scenario run needs neither scipy.linalg nor scipy.signal (issue 15: 0.2 s and 1.2 s of
+    import); the studies and the Python reference paths import them on use."""
+    import subprocess
+    import sys
+
+    code = ("import sys\n"
+            "from cosim.api import load_scenario, simulate\n"
+            "r = simulate(load_scenario('paper-fig7', {'duration': 0.5}))\n"
+            "bad = [m for m in ('scipy.linalg', 'scipy.signal') if m in sys.modules]\n"
+            "assert not bad, bad\n"
+            "print(r.summary['status'])\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert r.returncode == 0 and r.stdout.strip().endswith("ok"), r.stderr

@@ -1,0 +1,89 @@
+"""`pneumo run paper-fig7` as a whole process (issue 15's goal: at most 2.0 s with its plots).
+
+Prints, from the same session:
+* the wall time of the whole command (a fresh interpreter each time, `.pyc` caches warm), best and
+  median of REPS runs, against the baseline of a bare interpreter that imports numpy;
+* where the time of one run goes, measured inside one process: imports, scenario and plant setup,
+  the simulation, results.csv and the offline analysis, the matplotlib import, the two figures.
+
+Run: .venv/bin/python bench/bench_process.py     (prints figures; asserts nothing)
+"""
+from __future__ import annotations
+
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+REPS = 7
+PNEUMO = [sys.executable, "-m", "cosim.cli"]
+
+_PHASES = r"""
+import time
+t0 = time.perf_counter()
+from pathlib import Path
+import cosim
+from cosim.api import load_scenario
+from cosim.master import Master
+from cosim.result import Result
+from cosim.runner import offline_analysis, write_plots
+t1 = time.perf_counter()
+run = Master(load_scenario("paper-fig7")).setup()
+t2 = time.perf_counter()
+run = run.run()
+t3 = time.perf_counter()
+out = Path(OUT)
+Result(run).recorder.write_csv(out / "results.csv")
+run.offline = offline_analysis(run)
+t4 = time.perf_counter()
+import matplotlib.figure  # noqa: F401
+t5 = time.perf_counter()
+write_plots(run, out)
+t6 = time.perf_counter()
+print(t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5)
+"""
+
+
+def _wall(cmd, env) -> float:
+    t = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT, env=env)
+    return time.perf_counter() - t
+
+
+def main():
+    env = dict(os.environ)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # a user's interpreter keeps its .pyc caches
+    with tempfile.TemporaryDirectory(prefix="pneumo_bench_") as tmp:
+        out = Path(tmp) / "run"
+        cmd = PNEUMO + ["run", "paper-fig7", "--out", str(out), "--no-progress"]
+        _wall(cmd, env)  # warm: compiled kernels, FMU cache, .pyc files
+        base = [_wall([sys.executable, "-c", "import numpy"], env) for _ in range(REPS)]
+        runs = [_wall(cmd, env) for _ in range(REPS)]
+        (Path(tmp) / "ph").mkdir()
+        code = _PHASES.replace("OUT", repr(str(Path(tmp) / "ph")))
+        phases = []
+        for _ in range(3):
+            r = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, cwd=ROOT,
+                               env=env)
+            phases.append([float(x) for x in r.stdout.split()[-6:]])
+    b, w = min(base), min(runs)
+    print(f"pneumo run paper-fig7 (whole process, {REPS} runs): best {w:.2f} s, median "
+          f"{statistics.median(runs):.2f} s (goal <= 2.0 s: {'met' if w <= 2.0 else 'not met'} at best, "
+          f"{'met' if statistics.median(runs) <= 2.0 else 'not met'} at median)")
+    print(f"  baseline: interpreter + numpy import {b:.2f} s -> the command costs {w / b:.1f}x the baseline, "
+          f"{w - b:.2f} s above it")
+    best = [min(p[i] for p in phases) for i in range(6)]
+    names = ["imports", "setup (scenario, FMU, controller)", "simulation (20 s simulated)",
+             "results.csv + offline analysis", "matplotlib import", "two figures"]
+    print("  one run inside a process (best of 3):")
+    for n, v in zip(names, best):
+        print(f"    {n:36s} {v:6.3f} s")
+    print(f"    {'sum':36s} {sum(best):6.3f} s; simulation {20.0 / best[2]:.0f}x real time")
+
+
+if __name__ == "__main__":
+    main()
