@@ -3,6 +3,7 @@ generated ``plant_config.h`` and compiling (the C compiler, the FMI headers ship
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 from pathlib import Path
 
@@ -78,6 +79,24 @@ def inline_minmax(c_text: str) -> str:
     return c_text
 
 
+_ARG_READ = re.compile(r"arg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0")
+_RES_GUARD = re.compile(r"if \(res\[(\d+)\]!=0\) ")
+
+
+def without_null_checks(c_text: str) -> str:
+    """CasADi's generated functions test every argument and result pointer for NULL at each read
+    and write (``arg[3]? arg[3][16] : 0``): a branch per parameter read, which also keeps GCC from
+    sharing divisions across them. plant_core.c and plant_solver.c always pass every pointer, so
+    the tests are removed: f and df/dz then take 5-10 % less time, with 60 % fewer divisions in the
+    object code (issue 15)."""
+    out, n_arg = _ARG_READ.subn(r"arg[\1][\2]", c_text)
+    out, n_res = _RES_GUARD.subn("", out)
+    if not (n_arg and n_res):
+        raise FmuBuildError("CasADi's generated code no longer has the argument checks fmu/ccode.py "
+                            "removes (its layout changed)")
+    return out
+
+
 def plant_p_index() -> list[int]:
     """Positions of the PLANT_PARAMETERS in the model's full parameter vector."""
     full = [q.name for q in PAPER_PARAMETERS]
@@ -141,7 +160,7 @@ def generate_model_code(model, src: Path) -> dict:
     text = text.replace("#ifdef __cplusplus\n} /* extern \"C\" */", table + "#ifdef __cplusplus\n} /* extern \"C\" */", 1)
     if "plant_y_table" not in text:
         raise FmuBuildError("cannot add the output table to CasADi's generated code (its layout changed)")
-    (src / "plant_model.c").write_text(with_glibc_compat(inline_minmax(text)))
+    (src / "plant_model.c").write_text(with_glibc_compat(inline_minmax(without_null_checks(text))))
     return {"nc": int(c.numel()), "nd": int(d.numel()),
             "sz_w": max(f.sz_w() for f in funcs), "sz_iw": max(f.sz_iw() for f in funcs),
             "sz_arg": max(f.sz_arg() for f in funcs), "sz_res": max(f.sz_res() for f in funcs)}
