@@ -21,4 +21,4 @@ class EstimateViews:
     @property
     def trace(self) -> float:
         """``trace(P)``, the quantity the paper monitored in real time (section 4)."""
-        return float(np.trace(self._P))
+        return float(self._P.trace())

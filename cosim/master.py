@@ -352,7 +352,7 @@ class Master:
             dp = y[lp.i_dp] if lp.i_dp is not None else pa - pb
             rec.record(t, lp.yref[j], counts, beta, u, u_dac, dp_d, dp, pa, pb, v, lp.n_events)
         self._check_limits(t, counts, lp.lo, lp.hi, y, i_pa, i_pb, lp.p_min, lp.p_max)
-        if not (np.max(np.abs(y)) <= lp.limit):
+        if not (abs(y).max() <= lp.limit):  # the method: np.max's dispatch costs ~3 us per sample
             k = int(np.argmax(np.abs(y)))
             raise _Fault(f"plant output '{self.out_names[k]}' = {y[k]:.4g} exceeds plant.output_limit = "
                          f"{lp.limit:.4g} (the plant diverges; raise the limit if such values are physical)", t)
