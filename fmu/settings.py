@@ -17,13 +17,11 @@ MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 # -freciprocal-math: a division by a value used several times becomes one reciprocal and products;
 # CasADi's derivative code divides by the same volumes, pressures and lengths dozens of times per
 # Jacobian (-10 % of the step, issue 15). Values change in the last bit only (accuracy tests).
-# -fno-signed-zeros: x + 0.0 -> x and the like, which the generated derivative code is full of
-# (-7 % of the step); the model never depends on the sign of a zero (no atan2, copysign or 1/x at
-# a zero). NaN and Inf keep their IEEE semantics (the finiteness checks rely on them), and
-# -fno-trapping-math is not used, so a tool that traps FP exceptions sees no speculative ones.
+# Not -fno-signed-zeros: it let GCC fold v * 0.0 to 0.0 and so remove the solver's old finiteness
+# check, which was all of its apparent 7 % gain (issue 15; tests/test_fmu_errors.py caught it).
 #: the flags that change the numbers (recorded as compilerOptions in the FMI 3 buildDescription.xml:
 #: a rebuild from the sources with other flags differs in the last bits)
-NUMERIC_CFLAGS = ["-O2", "-fno-math-errno", "-freciprocal-math", "-fno-signed-zeros"]
+NUMERIC_CFLAGS = ["-O2", "-fno-math-errno", "-freciprocal-math"]
 CFLAGS = ["-std=c99", *NUMERIC_CFLAGS, "-fPIC", "-shared", "-fvisibility=hidden"]
 BUILD_FORMAT = 5  # bump to invalidate caches when the layout of the archive changes
 

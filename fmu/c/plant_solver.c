@@ -9,6 +9,7 @@
  * a = alpha Gamma^-1, c = diag(1/gamma) - Gamma^-1, m = b Gamma^-1, e = (b - b_hat) Gamma^-1
  * (tests/test_fmu_solver.py repeats the conversion).
  */
+#include <float.h>
 #include <math.h>
 #include <string.h>
 
@@ -135,13 +136,13 @@ const char *plant_error_text(int code) {
     }
 }
 
-/* 1 if every v[i] is finite: v * 0 is 0 for a finite v and NaN for an infinite or NaN one, so
- * the sum is 0 exactly when all are finite (branch-free, vectorisable). */
+/* 1 if every v[i] is finite: |v| <= DBL_MAX is false for an infinite v and for NaN (branch-free).
+ * Not the sum of v * 0.0, which a compiler may fold away under relaxed FP flags (it did with
+ * -fno-signed-zeros, issue 15): this one holds under any flags short of -ffinite-math-only. */
 static int finite_vec(const double *v, int n) {
-    double acc = 0.0;
-    int i;
-    for (i = 0; i < n; ++i) acc += v[i] * 0.0;
-    return acc == 0.0;
+    int ok = 1, i;
+    for (i = 0; i < n; ++i) ok &= fabs(v[i]) <= DBL_MAX;
+    return ok;
 }
 
 /* (u, p)-only terms; the p-only ones are recomputed only when p differs from the last call's. */
