@@ -108,26 +108,67 @@ def _model_rows() -> list[tuple]:
 
 
 def _ripple(out: Path, progress=False) -> list[dict]:
-    from .master import Master
+    """The ripple study (:mod:`cosim.ripple_study`) on its report candidates; writes
+    ``ripple_spectra.png`` into ``out`` and returns the rows (``ripple.csv``)."""
+    from .ripple_study import REPORT_CANDIDATES, ripple_study, spectra_figure, telling
 
-    rows = []
-    for name in ("paper-fig6", "paper-fig7"):
-        for label, opts in (("paper plant (spool_order 0)", {}),
-                            ("30 Hz spool (spool_order 1)", {"spool_order": 1})):
-            sc = _load(name, **opts)
-            try:
-                res = Master(sc).setup().run()
-            except Exception as exc:  # noqa: BLE001 - a variant that cannot be built is reported
-                rows.append({"scenario": name, "plant": label, "error": str(exc)[:200]})
-                continue
-            rec = res.recorder
-            t = rec.column("t_s")
-            e = rec.column("beta_counts") - rec.column("ref_counts")
-            rows.append({"scenario": name, "nominal": sc.reference.nominal, "plant": label,
-                         "status": res.status,
-                         "share_above_5Hz": error_spectrum_share(t, e, Ts=sc.Ts),
-                         "rms_error_after_counts": float(np.sqrt(np.mean(e[t >= 6.0] ** 2)))})
+    rows, series = ripple_study(REPORT_CANDIDATES, keep_series=True, progress=progress)
+    spectra_figure(series, telling(rows), Path(out) / "ripple_spectra.png")
     return rows
+
+
+def _ripple_row(rip: list[dict]) -> tuple:
+    """The Fig. 7 ripple row from the study's rows: measured text, status and reason, all computed."""
+    by = {(r["scenario"], r["candidate"]): r for r in rip}
+    labels = list(dict.fromkeys(r["candidate"] for r in rip))
+    ran = [c for c in labels if all("share_above_5Hz" in by.get((s, c), {}) for s in ("paper-fig6", "paper-fig7"))]
+    failed = [c for c in labels if c not in ran]
+
+    def pct(c, s):
+        return 100 * by[(s, c)]["share_above_5Hz"]
+
+    parts = [f"{c}: {pct(c, 'paper-fig6'):.2f} / {pct(c, 'paper-fig7'):.2f} % "
+             f"({by[('paper-fig6', c)]['dominant_hz']:.1f} / {by[('paper-fig7', c)]['dominant_hz']:.1f} Hz)"
+             for c in ran] + [f"{c}: not run ({(by.get(('paper-fig7', c)) or by.get(('paper-fig6', c)))['error'][:60]})"
+                              for c in failed]
+    measured = ("share of error power above 5 Hz after 6 s at beta 300 / 600 (dominant frequency above 5 Hz): "
+                + "; ".join(parts))
+    if not ran:
+        return ("Fig. 7: high-frequency ripple at midstroke",
+                "a higher-frequency component at midstroke suggests a higher-order model", measured, "not",
+                "no candidate plant could be run", "ripple.csv")
+    s7 = {c: pct(c, "paper-fig7") for c in ran}
+    s6 = {c: pct(c, "paper-fig6") for c in ran}
+    mid = [c for c in ran if s7[c] >= 1.0 and s7[c] >= 2.0 * s6[c]]
+    both = [c for c in ran if s7[c] >= 1.0]
+    top = max(s7, key=s7.get)
+    heavier = [c for c in ran if s7[c] > s6[c]]
+    # the largest bin above the cut sitting at the cut: a falling tail, no resonance of its own
+    edge = [c for c in ran if max(by[(s, c)]["dominant_hz"] for s in ("paper-fig6", "paper-fig7")) < 6.0]
+    # the encoder's truncation noise alone (variance 1/12 count^2, white up to Nyquist) over the
+    # paper plant's error power at 600: the floor of the share above 5 Hz
+    base = by[("paper-fig7", ran[0])]
+    Ts = _load("paper-fig7").Ts
+    floor = 100 * (1 / 12) * (1 - 2 * 5.0 * Ts) / base["rms_after_counts"] ** 2
+    if mid:
+        status = "reproduced"
+        why = (f"{', '.join(mid)} gives a ripple at midstroke ({', '.join(f'{s7[c]:.1f} %' for c in mid)} above 5 Hz "
+               f"at 600 against {', '.join(f'{s6[c]:.1f} %' for c in mid)} at 300)")
+    elif both:
+        status = "partly"
+        why = (f"{', '.join(both)} lifts the share above 1 % at 600 but as much at 300: a ripple, not a "
+               "midstroke-specific one")
+    else:
+        status = "not"
+        why = (f"none of the {len(ran)} plants (the paper's, spool dynamics, valve overlap, Stribeck friction, tube "
+               f"volume) lifts the share at 600 above {s7[top]:.2f} % ({top}; the encoder's truncation noise alone "
+               f"is about {floor:.2f} %), {len(heavier)} of {len(ran)} put more of it at 600 than at 300, and the "
+               f"largest bin above 5 Hz lies within 1 Hz of the cut at both angles in {len(edge)} of {len(ran)}: the "
+               "tail of the 1 Hz tracking error and its odd harmonics, down to the encoder's noise floor, no "
+               "resonance of its own")
+    return ("Fig. 7: high-frequency ripple at midstroke",
+            "a higher-frequency component at midstroke suggests a higher-order model", measured, status, why,
+            "ripple_spectra.png")
 
 
 REPORT_SCENARIOS = ("paper-fig5", "paper-fig6", "paper-fig7", "paper-order3", "paper-mrac",
@@ -219,14 +260,7 @@ def write_report(out_dir, progress: bool = False, runs_dir=None) -> Path:
                  "excites the estimator little, the order-2 zero estimate drifts outside the unit "
                  "circle (at times b1 ~ 0) and the design degrades; fast models keep a stable estimated zero",
                  "mrac_sweep.csv"))
-    rip_txt = "; ".join(f"{r['scenario']} {r['plant']}: " + (f"{100 * r['share_above_5Hz']:.2f} %"
-                        if "share_above_5Hz" in r else f"not run ({r['error'][:60]})") for r in rip)
-    rows.append(("Fig. 7: high-frequency ripple at midstroke",
-                 "a higher-frequency component at midstroke suggests a higher-order model",
-                 "share of error power above 5 Hz after 6 s: " + rip_txt,
-                 "not" if all(r.get("share_above_5Hz", 1) < 0.01 for r in rip) else "partly",
-                 "neither the paper plant nor the 30 Hz spool produces it; tubing and valve dead "
-                 "zone are not modelled and were not tried", "ripple.csv"))
+    rows.append(_ripple_row(rip))
     rows = _model_rows() + rows
     rb = S["paper-order3-robust"]
     rows.append(("Beyond the paper: identification through the quantising encoder (the paper's open problem)",

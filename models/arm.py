@@ -46,12 +46,19 @@ def piston_position(beta, P):
 
 
 def friction_force(v, P):
-    """Viscous plus tanh-smoothed Coulomb friction at the piston, N (opposes ``v``)."""
+    """Viscous plus tanh-smoothed Coulomb friction at the piston, N (opposes ``v``), optionally with
+    a Stribeck peak at low speed (``friction_static_ratio`` > 1)."""
     # tanh(x) = 1 - 2/(exp(2x) + 1): one exp instead of libm's tanh (expm1 plus a branch), which
     # was 11 % of the CS FMU's step (issue 15); absolute error ~1e-16. 2x is clipped at +-80, where
     # tanh is +-1 to double precision, so that neither the value nor the Jacobian overflows.
     x2 = ca.fmin(ca.fmax(2.0 * v / P["friction_v_s"], -80.0), 80.0)
-    return P["friction_viscous"] * v + P["friction_coulomb"] * (1.0 - 2.0 / (ca.exp(x2) + 1.0))
+    coulomb = P["friction_coulomb"] * (1.0 - 2.0 / (ca.exp(x2) + 1.0))
+    # Optional Stribeck peak (Armstrong-Helouvry et al. 1994; Olsson et al. 1998): the Coulomb level
+    # becomes F_c*(1 + (s - 1)*exp(-(v/v_str)^2)), s = friction_static_ratio; at the default s = 1
+    # the factor is exactly 1.0 and the force is the viscous-plus-Coulomb one bit for bit.
+    vr = v / P["friction_stribeck_velocity"]
+    stribeck = 1.0 + (P["friction_static_ratio"] - 1.0) * ca.exp(-vr * vr)
+    return P["friction_viscous"] * v + coulomb * stribeck
 
 
 def end_stop_force(x, v, P):

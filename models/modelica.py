@@ -132,7 +132,7 @@ _INTERNAL = [
     ("mout_a", "kg/s", "mass outflow of chamber A", ("polytropic",)),
     ("min_b", "kg/s", "mass inflow of chamber B", ("polytropic",)),
     ("mout_b", "kg/s", "mass outflow of chamber B", ("polytropic",)),
-    ("F_friction", "N", "viscous plus tanh-smoothed Coulomb friction", None),
+    ("F_friction", "N", "viscous plus tanh-smoothed Coulomb friction with the optional Stribeck peak", None),
     ("F_stop", "N", "end-stop contact force", None),
     ("F_piston", "N", "net force on the piston", None),
     ("tau_gravity", "N.m", "gravity torque g(beta) of eq. 1", None),

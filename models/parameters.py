@@ -132,10 +132,15 @@ PAPER_PARAMETERS: tuple[Parameter, ...] = (
     _p("Cf", 0.7, "1", "orifice discharge coefficient", "assumed: sharp-edged orifice", lo=0.0, lo_open=True, hi=1.0),
     _p("valve_area_max", 5.0e-6, "m2", "port area at full spool opening",
        "assumed: 5 mm2, a small proportional servovalve (e.g. FESTO MPYE-5-M5 class)", **POS),
-    _p("valve_underlap", 0.01, "1", "spool underlap as a fraction of full opening (null flow)",
-       "assumed: 1 % underlap so that the model linearises meaningfully at null", lo=0.0, hi=0.5),
+    _p("valve_underlap", 0.01, "1",
+       "spool underlap as a fraction of full opening (null flow); negative: an overlap, i.e. a dead band "
+       "|valve_underlap| wide on each side of null in which all four metering edges are closed",
+       "assumed: 1 % underlap so that the model linearises meaningfully at null; an overlap (dead band) "
+       "of 1-3 % of opening is the order of spool-sleeve valves without null-cut matching, cf. the "
+       "critical/over/underlapped edges of " + _RH2000, lo=-0.2, hi=0.5),
     _p("valve_leak_area", 0.0, "m2", "constant leakage area per port in parallel with the spool",
-       "assumed zero: underlap models the null flow", **NONNEG),
+       "assumed zero: underlap models the null flow; with an overlap it is the radial-clearance "
+       "leakage of " + _RH2000, **NONNEG),
     _p("valve_u_max", 10.0, "V", "valve voltage at full opening (input saturates here)",
        "assumed +/-10 V servo-amplifier range", **POS),
     _p("spool_bandwidth", 30.0, "Hz", "spool bandwidth when spool dynamics are enabled",
@@ -157,6 +162,15 @@ PAPER_PARAMETERS: tuple[Parameter, ...] = (
     _p("friction_coulomb", 2.0, "N", "Coulomb friction force at the piston", "assumed", **NONNEG),
     _p("friction_v_s", 0.02, "m/s", "velocity scale of the tanh-smoothed Coulomb friction",
        "assumed: smoothing so that the Jacobian exists at rest", **POS),
+    _p("friction_static_ratio", 1.0, "1",
+       "static (breakaway) friction over Coulomb friction: the Stribeck peak "
+       "F_c*(1 + (ratio - 1)*exp(-(v/v_str)^2)) at low speed; 1 switches the Stribeck term off",
+       "default 1: no Stribeck effect (the paper's model); the exponential Stribeck curve of "
+       "Armstrong-Helouvry, Dupont & Canudas de Wit, Automatica 30(7):1083-1138, 1994 and Olsson et al., "
+       "Eur. J. Control 4(3):176-195, 1998; 1.5-2 assumed for a lip-sealed pneumatic cylinder", lo=1.0, hi=10.0),
+    _p("friction_stribeck_velocity", 0.01, "m/s", "Stribeck velocity v_str at which the static excess decays",
+       "assumed: 10 mm/s, the mm/s-to-cm/s range of Armstrong-Helouvry et al. 1994 for lubricated seals; "
+       "acts only when friction_static_ratio > 1", **POS),
     _p("stop_stiffness", 1.0e8, "N/m", "end-stop contact stiffness", "assumed: steel end cap", **POS),
     _p("stop_damping", 1.0e5, "N.s/m", "end-stop contact damping", "assumed: damping ratio ~0.4", **NONNEG),
     # --- arm (eq. 1)

@@ -78,7 +78,9 @@ def port_areas(xi, P):
     """Areas of the four metering edges S->A, A->E, S->B, B->E for spool fraction ``xi``.
 
     Positive ``xi`` connects supply to A and B to exhaust. The underlap keeps all four edges open
-    by ``valve_underlap`` at null, which gives the null flow gains the linearisation needs.
+    by ``valve_underlap`` at null, which gives the null flow gains the linearisation needs. A
+    negative ``valve_underlap`` is an overlap: every edge stays closed (up to ``valve_leak_area``)
+    while ``|xi| <= -valve_underlap``, the valve's dead band, and opens linearly beyond it.
     """
     amax, lap, leak = P["valve_area_max"], P["valve_underlap"], P["valve_leak_area"]
     a_sa = amax * ca.fmax(xi + lap, 0.0) + leak
