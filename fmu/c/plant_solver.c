@@ -139,10 +139,22 @@ const char *plant_error_text(int code) {
 /* 1 if every v[i] is finite: |v| <= DBL_MAX is false for an infinite v and for NaN (branch-free).
  * Not the sum of v * 0.0, which a compiler may fold away under relaxed FP flags (it did with
  * -fno-signed-zeros, issue 15): this one holds under any flags short of -ffinite-math-only. */
-static int finite_vec(const double *v, int n) {
+static int finite_vec_exact(const double *v, int n) {
     int ok = 1, i;
     for (i = 0; i < n; ++i) ok &= fabs(v[i]) <= DBL_MAX;
     return ok;
+}
+
+/* The fast test first: a sum with an Inf or NaN term is not finite, so a finite sum (four
+ * independent partial sums, no long dependency chain) proves every term finite; only a sum that
+ * overflowed is checked term by term. */
+static int finite_vec(const double *v, int n) {
+    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+    int i;
+    for (i = 0; i + 3 < n; i += 4) { s0 += v[i]; s1 += v[i + 1]; s2 += v[i + 2]; s3 += v[i + 3]; }
+    for (; i < n; ++i) s0 += v[i];
+    if (fabs((s0 + s1) + (s2 + s3)) <= DBL_MAX) return 1;
+    return finite_vec_exact(v, n);
 }
 
 /* (u, p)-only terms; the p-only ones are recomputed only when p differs from the last call's. */
