@@ -161,8 +161,9 @@ def _ripple_row(rip: list[dict]) -> tuple:
     else:
         status = "not"
         why = (f"none of the {len(ran)} plants (the paper's, spool dynamics, valve overlap, Stribeck friction, tube "
-               f"volume) lifts the share at 600 above {s7[top]:.2f} % ({top}; the encoder's truncation noise alone "
-               f"is about {floor:.2f} %), {len(heavier)} of {len(ran)} put more of it at 600 than at 300, and the "
+               f"volume, a slower pressure loop) lifts the share at 600 above {s7[top]:.2f} % ({top}; the "
+               f"encoder's truncation noise alone is about {floor:.2f} %), {len(heavier)} of {len(ran)} put more "
+               "of it at 600 than at 300, and the "
                f"largest bin above 5 Hz lies within 1 Hz of the cut at both angles in {len(edge)} of {len(ran)}: the "
                "tail of the 1 Hz tracking error and its odd harmonics, down to the encoder's noise floor, no "
                "resonance of its own")

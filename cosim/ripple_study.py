@@ -10,6 +10,9 @@ by default (models/parameters.py):
 * static (Stribeck) friction: ``friction_static_ratio`` > 1 at ``friction_stribeck_velocity``;
 * connecting tubes: the line volume as extra dead volume (``x_dead_a``, ``x_dead_b``);
 * spool dynamics of first and second order at the 30 Hz the paper quotes (``spool_order``);
+* a slower analog pressure loop (``analog.kp`` / 2 and / 4, so ``tau`` x 2 and x 4): ``tau`` is
+  largest at midstroke (eq. 10), and the order-2 model leaves the pressure loop's lag out, so a
+  lag large enough to matter would matter first at 600;
 
 runs paper-fig6 (beta = 300) and paper-fig7 (beta = 600) with each, at the scenarios' full duration
 and the project's default rates and tolerances, and measures the error spectrum after 6 s: the share
@@ -46,12 +49,22 @@ class Candidate:
     value: float
     parameters: dict = field(default_factory=dict)
     options: dict = field(default_factory=dict)
+    #: scenario overrides (dotted keys), e.g. the analog loop's gain
+    scenario: dict = field(default_factory=dict)
 
 
 #: The candidate settings. Magnitudes for a small-bore rig of the paper's kind (see the sources of
 #: the parameters): overlap 1-2 % of opening (0.1-0.2 V of the 10 V input); static friction 1.5-2x
 #: Coulomb; tubes of 4 mm bore, 0.3 and 0.6 m long per chamber (about 3.8 and 7.5 cm3, i.e. 5 and
 #: 10 mm of the 32 mm piston's stroke as dead length) against 1 mm for a valve on the cylinder.
+def _default_kp() -> float:
+    from models.parameters import describe
+
+    return float(describe("kp").value)
+
+
+_KP = _default_kp()
+
 CANDIDATES: tuple[Candidate, ...] = (
     Candidate("paper plant", "none", 0.0),
     Candidate("spool 1st order 30 Hz", "spool_order", 1, options={"spool_order": 1}),
@@ -67,11 +80,14 @@ CANDIDATES: tuple[Candidate, ...] = (
               {"friction_static_ratio": 2.0, "friction_coulomb": 10.0, "friction_v_s": 0.002}),
     Candidate("tube dead volume 5 mm", "x_dead", 0.005, {"x_dead_a": 0.005, "x_dead_b": 0.005}),
     Candidate("tube dead volume 10 mm", "x_dead", 0.010, {"x_dead_a": 0.010, "x_dead_b": 0.010}),
+    Candidate("pressure loop kp / 2", "kp_factor", 0.5, scenario={"analog.kp": 0.5 * _KP}),
+    Candidate("pressure loop kp / 4", "kp_factor", 0.25, scenario={"analog.kp": 0.25 * _KP}),
 )
 
 #: The candidates the reproduction report runs (every kind once, at its largest value).
 REPORT_CANDIDATES = ("paper plant", "spool 1st order 30 Hz", "valve overlap 1 %", "valve overlap 2 %",
-                     "Stribeck static 2 x Coulomb", "Stribeck 2 x, 10 N Coulomb, sharp", "tube dead volume 10 mm")
+                     "Stribeck static 2 x Coulomb", "Stribeck 2 x, 10 N Coulomb, sharp", "tube dead volume 10 mm",
+                     "pressure loop kp / 4")
 
 
 def spectrum(t, e, Ts, t_from=T_FROM):
@@ -123,6 +139,7 @@ def run_candidate(name: str, cand: Candidate, lead: dict | None = None, override
     from .summary import verdict
 
     ov = dict(overrides or {})
+    ov.update(cand.scenario)
     if lead is not None:
         ov.update({f"controller.lead.{k}": float(lead[k]) for k in ("K", "z0", "p0")})
     sc = _scenario(name, ov)
