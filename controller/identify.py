@@ -49,6 +49,11 @@ class IdentificationResult:
         ``{order: J_N}`` at the last sample for orders ``1..lattice_nmax`` (empty if not asked).
     lattice_window : str
         ``"covariance"`` (sum over ``k = lattice_nmax .. N-1``) or ``"prewindowed"``.
+    lattice_theta : dict
+        ``{order: [a1..am, b1..bm]}``, the least-squares estimate of each order over the same
+        window (empty if not asked, or for an order the data cannot determine).
+    lattice_equations : int
+        Equations in the window: ``N - lattice_nmax`` (covariance) or ``N`` (pre-windowed).
     order, forgetting, n_samples
         Settings and data size.
     """
@@ -60,6 +65,8 @@ class IdentificationResult:
     P_trace: np.ndarray
     lattice_J: dict = field(default_factory=dict)
     lattice_window: str = "covariance"
+    lattice_theta: dict = field(default_factory=dict)
+    lattice_equations: int = 0
     order: int = 2
     forgetting: float = 1.0
     n_samples: int = 0
@@ -167,12 +174,20 @@ def identify(u, y, order: int, forgetting: float = 1.0, lattice_nmax: int | None
         if m_ref:
             zref.insert(0, float(reference[k]))
             zref.pop()
-    lat = {}
+    lat, lat_theta, n_eq = {}, {}, 0
     if lattice_nmax:
-        lf = (CovarianceLattice if window == "covariance" else LatticeFilter)(lattice_nmax, lam)
+        cov = window == "covariance"
+        lf = (CovarianceLattice if cov else LatticeFilter)(lattice_nmax, lam)
         for k in range(N):
             lf.update(u[k], y[k])
         J = lf.J
         lat = {m: float(J[m]) for m in range(1, lattice_nmax + 1)}
+        for m in range(1, lattice_nmax + 1):
+            try:
+                lat_theta[m] = np.asarray(lf.theta(m), dtype=float)
+            except ValueError:   # not enough exciting data for this order
+                pass
+        n_eq = lf.n_equations if cov else N
     th = rls.theta
-    return IdentificationResult(th[:n].copy(), th[n:].copy(), hist, pe, tr, lat, window, n, lam, N)
+    return IdentificationResult(th[:n].copy(), th[n:].copy(), hist, pe, tr, lat, window, lat_theta, n_eq,
+                                n, lam, N)

@@ -224,11 +224,21 @@ def write_report(out_dir, progress: bool = False, runs_dir=None) -> Path:
 
     rows = []
     fig5_ok = J6[2] < 0.05 * J6[1] and J6[3] - J6[4] < 0.01 * (J6[1] - J6[2]) and r2 > r6
+    from .study import floor_order, floor_ratios
+
+    def floor_txt(d):
+        if "lattice_theta" not in d:
+            return "n/a"
+        J, th, n_eq = d["lattice_J"], d["lattice_theta"], d["lattice_equations"]
+        R = floor_ratios(J, th, n_eq)
+        return (f"order {floor_order(J, th, n_eq)} (J_N over the encoder-noise floor: "
+                + " / ".join(f"{R[m]:.2f}" for m in sorted(R) if m <= 4) + ")")
     rows.append(("Fig. 5: J_N against order",
                  "order 2 far better than 1, little from 3 to 4; less gained by order 3 at beta = 200",
                  "covariance window k = 6..299: 600: " + " / ".join(f"{J6[m]:.1f}" for m in range(1, 5))
                  + "; 200: " + " / ".join(f"{J2[m]:.1f}" for m in range(1, 5))
-                 + f"; J3/J2 = {r6:.2f} (600), {r2:.2f} (200)",
+                 + f"; J3/J2 = {r6:.2f} (600), {r2:.2f} (200); noise-floor rule (cosim/study.py): 600 "
+                 + floor_txt(S["paper-fig5"]["offline"]) + ", 200 " + floor_txt(S["paper-fig5"]["variants"]["200"]),
                  "reproduced" if fig5_ok else "partly",
                  "the pattern is in the plant model once J_N is summed over measured regressors only",
                  "paper-fig5/lattice_orders.png"))

@@ -128,6 +128,8 @@ def offline_analysis(result) -> dict:
             k = min(o.lattice_step, len(u))
             lat = identify(u[:k], y[:k], 1, lattice_nmax=o.lattice_nmax)
             out["lattice_J"] = {str(m): float(v) for m, v in lat.lattice_J.items()}
+            out["lattice_theta"] = {str(m): v.tolist() for m, v in lat.lattice_theta.items()}
+            out["lattice_equations"] = lat.lattice_equations
             out["lattice_step"] = k
             out["lattice_window"] = lat.lattice_window
     except ValueError as exc:
@@ -184,7 +186,9 @@ def run_scenario(sc: Scenario, out_dir, progress: bool = False) -> dict:
             variants[f"{beta:g}"] = {k: sv[k] for k in ("status", "rms_error_before_counts", "verdict", "stable")}
             if "lattice_J" in sv.get("offline", {}):
                 curves[f"beta = {beta:g}"] = sv["offline"]["lattice_J"]
-                variants[f"{beta:g}"]["lattice_J"] = sv["offline"]["lattice_J"]
+                for key in ("lattice_J", "lattice_theta", "lattice_equations"):
+                    if key in sv["offline"]:
+                        variants[f"{beta:g}"][key] = sv["offline"][key]
         summary["variants"] = variants
         if len(curves) > 1 and sc.outputs.plots:
             from .plots import plot_lattice_compare

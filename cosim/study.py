@@ -8,8 +8,19 @@ For every arm angle of a range:
 * Bode plots at a few angles (full model and section 5's third-order model);
 * the model order the lattice filter picks on simulated identification data: the Fig. 3
   experiment (lead compensator, 2 Hz + fast sine) co-simulated on the built-in plant FMU at that
-  angle, ``J_N`` at step ``lattice_step`` for orders 1..n_max, and the smallest order after which
-  one more order lowers ``J_N`` by less than ``threshold`` (10 %).
+  angle, ``J_N`` at step ``lattice_step`` for orders 1..n_max, and the order it supports, by two
+  rules:
+
+  - ``lattice_order`` (the noise-floor rule, :func:`floor_order`): the smallest order whose
+    residual is down to the encoder's quantisation noise. With the reading ``y_m = y + v``, ``v``
+    the truncation error (variance 1/12 count^2), the equation error of an exact model of order
+    ``m`` is ``A(q^-1) v``, so ``J_m`` cannot fall much below ``n_eq / 12 * sum_{i=0..m} a_i^2``
+    (``a_0 = 1``) without fitting noise; the ratio ``R_m = J_m`` over that floor is ~1 once the
+    model explains everything but the sensor (``R_m <= floor_ratio``, 1.2);
+  - ``lattice_order_10pct`` (the relative rule, :func:`pick_order`): the smallest order after which
+    one more order lowers ``J_N`` by less than ``threshold`` (10 %). With the covariance window
+    every further order keeps fitting the coloured quantisation noise, so this rule drifts to the
+    largest orders (5 of 6 along the whole stroke).
 
 Outputs: ``study.csv`` (one row per angle), ``tau.png``, ``poles_zeros.png``, ``bode.png``,
 ``lattice_order.png`` and ``study.json``.
@@ -36,9 +47,41 @@ def pick_order(J: dict, threshold: float = 0.1) -> int:
     return orders[-1]
 
 
+#: variance of the encoder's quantisation error, count^2 (uniform over one count: truncation or
+#: rounding alike)
+Q_VAR = 1.0 / 12.0
+
+
+def floor_ratios(J: dict, theta: dict, n_eq: int, q_var: float = Q_VAR) -> dict:
+    """``{m: R_m}``: ``J_m`` over the quantisation-noise floor ``n_eq * q_var * sum a_i^2`` of the
+    order-``m`` model itself (``a_0 = 1``; ``theta[m] = [a1..am, b1..bm]``)."""
+    out = {}
+    for k, v in J.items():
+        m = int(k)
+        th = theta.get(m, theta.get(str(m)))
+        if th is None or n_eq <= 0:
+            continue
+        a = np.asarray(th, dtype=float)[:m]
+        floor = n_eq * q_var * (1.0 + float(np.sum(a * a)))
+        out[m] = float(v) / floor
+    return out
+
+
+def floor_order(J: dict, theta: dict, n_eq: int, q_var: float = Q_VAR, floor_ratio: float = 1.2):
+    """Smallest order whose ``J_N`` is within ``floor_ratio`` of its quantisation-noise floor
+    (:func:`floor_ratios`); ``None`` when no order gets there (the model misses more than the
+    sensor's noise at every order tried)."""
+    R = floor_ratios(J, theta, n_eq, q_var)
+    for m in sorted(R):
+        if R[m] <= floor_ratio:
+            return m
+    return None
+
+
 def identification_lattice(beta: float, n_max: int = 6, duration: float = 4.0, plant: str = "builtin",
                            lattice_step: int = 300) -> dict:
-    """J_N against order from the Fig. 3 experiment co-simulated at ``beta`` (counts)."""
+    """``{"J": {order: J_N}, "theta": {order: [a.., b..]}, "n_eq": equations}`` from the Fig. 3
+    experiment co-simulated at ``beta`` (counts); ``{"error": message}`` if the run failed."""
     from .master import Master
     from .runner import offline_analysis
     from .scenario import load_scenario
@@ -55,11 +98,16 @@ def identification_lattice(beta: float, n_max: int = 6, duration: float = 4.0, p
     res = Master(sc).setup().run()
     if res.status != "ok":
         return {"error": res.message}
-    return offline_analysis(res).get("lattice_J", {})
+    off = offline_analysis(res)
+    if "error" in off:
+        return {"error": off["error"]}
+    return {"J": off.get("lattice_J", {}), "theta": off.get("lattice_theta", {}),
+            "n_eq": int(off.get("lattice_equations", 0))}
 
 
 def run_study(betas, out_dir, params=None, bode_betas=(200, 600, 1000), n_max: int = 6,
-              threshold: float = 0.1, lattice: bool = True, plant: str = "builtin", progress: bool = False) -> dict:
+              threshold: float = 0.1, lattice: bool = True, plant: str = "builtin", progress: bool = False,
+              floor_ratio: float = 1.2) -> dict:
     import pandas as pd
 
     from models.parameters import ParameterSet
@@ -89,12 +137,16 @@ def run_study(betas, out_dir, params=None, bode_betas=(200, 600, 1000), n_max: i
                "max_zero_abs": float(np.max(np.abs(dis.zeros))) if len(dis.zeros) else math.nan,
                **_lead_margins(lead, dis)}
         if lattice:
-            J = identification_lattice(lin.trim.beta_counts, n_max=n_max, plant=plant)
-            if "error" in J:
-                row["lattice_error"] = J["error"]
+            ident = identification_lattice(lin.trim.beta_counts, n_max=n_max, plant=plant)
+            if "error" in ident:
+                row["lattice_error"] = ident["error"]
             else:
+                J = ident["J"]
                 row.update({f"J{k}": v for k, v in J.items()})
-                row["lattice_order"] = pick_order(J, threshold)
+                R = floor_ratios(J, ident["theta"], ident["n_eq"])
+                row.update({f"R{m}": v for m, v in R.items()})
+                row["lattice_order"] = floor_order(J, ident["theta"], ident["n_eq"], floor_ratio=floor_ratio)
+                row["lattice_order_10pct"] = pick_order(J, threshold)
         rows.append(row)
     df = pd.DataFrame(rows)
     buf = io.StringIO()
@@ -105,9 +157,10 @@ def run_study(betas, out_dir, params=None, bode_betas=(200, 600, 1000), n_max: i
     _plot_bode([p for p in lins if p[0].trim.beta_counts in set(bode_betas)] or [lins[0], lins[-1]], out / "bode.png")
     plots = ["tau.png", "poles_zeros.png", "bode.png"]
     if lattice and "lattice_order" in df:
-        _plot_orders(df, out / "lattice_order.png", threshold)
+        _plot_orders(df, out / "lattice_order.png", threshold, floor_ratio)
         plots.append("lattice_order.png")
-    summary = {"betas": [float(b) for b in betas], "threshold": threshold, "n_max": n_max,
+    summary = {"betas": [float(b) for b in betas], "threshold": threshold, "floor_ratio": floor_ratio,
+               "q_var_counts2": Q_VAR, "n_max": n_max,
                "rows": df.replace({np.nan: None}).to_dict(orient="records"), "plots": plots}
     atomic_write_json(out / "study.json", summary)
     return summary
@@ -210,14 +263,25 @@ def _plot_bode(lins, path):
     save_figure(fig, path)
 
 
-def _plot_orders(df, path, threshold):
+def _plot_orders(df, path, threshold, floor_ratio=1.2):
     from matplotlib.ticker import MaxNLocator
 
-    fig, (a1, a2, a3) = _subplots(3, 1, figsize=(7, 8), sharex=True)
-    a1.plot(df.beta_counts, df.lattice_order, "ko-")
+    fig, (a1, a4, a2, a3) = _subplots(4, 1, figsize=(7, 10), sharex=True)
+    a1.plot(df.beta_counts, df.lattice_order, "ko-", label=f"noise floor: J_N <= {floor_ratio:g} x floor")
+    if "lattice_order_10pct" in df:
+        a1.plot(df.beta_counts, df.lattice_order_10pct, "s--", color="0.5", ms=4,
+                label=f"next order improves J_N by < {threshold:.0%}")
     a1.yaxis.set_major_locator(MaxNLocator(integer=True))
     a1.set_ylabel("order picked")
-    a1.set_title(f"Lattice order (next order improves J_N by < {threshold:.0%})")
+    a1.set_title("Lattice order against beta")
+    a1.legend(fontsize=7)
+    rcols = sorted([c for c in df.columns if c.startswith("R") and c[1:].isdigit()], key=lambda c: int(c[1:]))
+    for c in rcols:
+        a4.semilogy(df.beta_counts, df[c], label=c.replace("R", "order "))
+    a4.axhline(floor_ratio, color="0.5", ls="--", lw=0.8)
+    a4.set_ylabel("J_N / noise floor")
+    if rcols:
+        a4.legend(fontsize=7, ncol=3)
     jcols = sorted([c for c in df.columns if c.startswith("J") and c[1:].isdigit()], key=lambda c: int(c[1:]))
     for c in jcols:
         a2.semilogy(df.beta_counts, df[c], label=c.replace("J", "order "))
@@ -230,6 +294,6 @@ def _plot_orders(df, path, threshold):
     a3.set_ylabel("relative drop of J_N")
     a3.set_xlabel("beta [counts]")
     a3.legend(fontsize=7)
-    for a in (a1, a2, a3):
+    for a in (a1, a4, a2, a3):
         a.grid(True, alpha=0.4)
     save_figure(fig, path)

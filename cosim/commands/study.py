@@ -1,6 +1,8 @@
 """``pneumo study linearise --from 100 --to 1100 --step 50 --out DIR``."""
 from __future__ import annotations
 
+import math
+
 
 #: most angles of one study
 MAX_ANGLES = 500
@@ -16,7 +18,11 @@ def register(sub) -> None:
     q.add_argument("--step", type=float, default=50.0, help="angle step [counts]")
     q.add_argument("--params", metavar="FILE", help="TOML parameter file")
     q.add_argument("--no-lattice", action="store_true", help="skip the co-simulated identification runs")
-    q.add_argument("--threshold", type=float, default=0.1, help="order rule: relative J_N improvement (0.1)")
+    q.add_argument("--threshold", type=float, default=0.1,
+                   help="relative order rule (lattice_order_10pct): J_N improvement of one more order (0.1)")
+    q.add_argument("--floor-ratio", type=float, default=1.2,
+                   help="noise-floor order rule (lattice_order): J_N at most this times the encoder's "
+                        "quantisation floor n_eq/12*sum(a_i^2) (1.2)")
     q.add_argument("--plant", default="builtin", metavar="builtin|casadi|FILE.toml",
                    help="plant for identification (builtin, casadi), or a TOML file with a [plant] table: "
                         "linearise that FMU over --vary instead")
@@ -85,15 +91,17 @@ def run(args) -> int:
 
     if not (0 < args.threshold < 1):
         raise ValueError("--threshold must lie in (0, 1)")
+    if not (math.isfinite(args.floor_ratio) and args.floor_ratio > 0):
+        raise ValueError(f"--floor-ratio {args.floor_ratio}: give a number > 0 (1.2: within 20 % of the floor)")
     # every angle is a trim, a linearisation and (unless --no-lattice) a co-simulated run
     betas = angle_range(args.start, args.stop, args.step, "--from/--to/--step", limit=MAX_ANGLES)
     params = ParameterSet.load(args.params) if args.params else ParameterSet.paper()
     s = run_study(betas, args.out, params, threshold=args.threshold, lattice=not args.no_lattice,
-                  plant=args.plant, progress=True)
-    print(f"{'beta':>6} {'tau [ms]':>9} {'eq.10 [ms]':>10} {'order':>6}")
+                  plant=args.plant, progress=True, floor_ratio=args.floor_ratio)
+    print(f"{'beta':>6} {'tau [ms]':>9} {'eq.10 [ms]':>10} {'order':>6} {'10% rule':>9}")
     for r in s["rows"]:
-        order = r.get("lattice_order")
+        order, o10 = r.get("lattice_order"), r.get("lattice_order_10pct")
         print(f"{r['beta_counts']:6.0f} {r['tau_s']*1e3:9.3f} {r['tau_eq10_model_s']*1e3:10.3f} "
-              f"{order if order is not None else '-':>6}")
+              f"{order if order is not None else '-':>6} {o10 if o10 is not None else '-':>9}")
     print(f"study written to {args.out} ({', '.join(s['plots'])}, study.csv)")
     return 0
