@@ -202,3 +202,23 @@ def test_iv_estimators_need_the_reference():
     u, y, ref, _ = _section5_closed_loop(N=200)
     with pytest.raises(ValueError, match="--reference COL"):
         identify(u, y, 3, estimator="iv")
+
+
+def test_cli_lattice_reports_the_order_against_the_encoder_noise_floor(tmp_path, capsys):
+    """Order-3 data (eq. 18) read through the truncating encoder, with motion large enough in
+    counts for the third pole to stand out of the noise: J_N reaches its quantisation floor at
+    order 3, which the CLI reports (text and JSON). (With J_hat = 1e-4 the motion is ten times
+    smaller and order 2 is already at its floor: the data support no more.)"""
+    u, y, a, b = closed_loop_lead(1e-5, 0.02, 600, seed=1, truncate=True, dither=0.5)
+    p = tmp_path / "q.csv"
+    with open(p, "w") as fh:
+        fh.write("u_volts,y_counts\n")
+        for k in range(len(u)):
+            fh.write(f"{float(u[k])!r},{float(y[k])!r}\n")
+    args = ["identify", str(p), "--input", "u_volts", "--output", "y_counts", "--order", "3", "--lattice", "5"]
+    assert main(args + ["--json"]) == 0
+    floor = json.loads(capsys.readouterr().out)["lattice_noise_floor"]
+    assert floor["ratio"]["1"] > 10 and floor["ratio"]["2"] > 1.2
+    assert floor["order"] == 3 and floor["ratio"]["3"] <= 1.2
+    assert main(args) == 0
+    assert "order supported by the data (J_N within 1.2 x its noise floor): 3" in capsys.readouterr().out

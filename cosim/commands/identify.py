@@ -122,6 +122,13 @@ def run(args) -> int:
         plot_theta_history(res, args.plot)
         plot_lattice(res, os.path.splitext(args.plot)[0] + "_lattice.png")
     lattice = {str(k): v for k, v in res.lattice_J.items()} if args.lattice else {}
+    floor = {}
+    if lattice:
+        from cosim.study import floor_order, floor_ratios
+
+        R = floor_ratios(res.lattice_J, res.lattice_theta, res.lattice_equations)
+        floor = {"ratio": {str(m): v for m, v in R.items()},
+                 "order": floor_order(res.lattice_J, res.lattice_theta, res.lattice_equations)}
     if args.json:
         doc = {
             "theta": {"a": res.theta_a.tolist(), "b": res.theta_b.tolist()},
@@ -130,6 +137,8 @@ def run(args) -> int:
             "n_samples": res.n_samples,
             "lattice_J": lattice,
             "lattice_window": res.lattice_window if lattice else None,
+            # J_N over the encoder's quantisation floor n_eq/12*sum(a_i^2) and the order it supports
+            "lattice_noise_floor": floor or None,
         }
         if hist_file:
             doc["theta_history_file"] = os.path.abspath(hist_file)
@@ -145,8 +154,13 @@ def run(args) -> int:
     if lattice:
         print(f"  lattice J_N by order ({res.lattice_window} window, k = "
               f"{nmax if res.lattice_window == 'covariance' else 0}..{res.n_samples - 1}):")
+        R = floor["ratio"]
+        print(f"  {'m':>3}  {'J_N':>15}  {'J_N / floor':>12}   (floor: n_eq/12 * sum a_i^2, the 1-count encoder's noise)")
         for k, v in lattice.items():
-            print(f"  {k:>3}  {v:>15.8g}")
+            r = f"{R[k]:12.3g}" if k in R else f"{'-':>12}"
+            print(f"  {k:>3}  {v:>15.8g}  {r}")
+        o = floor["order"]
+        print(f"  order supported by the data (J_N within 1.2 x its noise floor): {o if o is not None else 'none'}")
     if hist_file:
         print(f"  parameter history: {hist_file}")
     if args.plot:
