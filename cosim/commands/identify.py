@@ -9,6 +9,9 @@ least-squares cost over the window k = NMAX .. N-1, the same window for every or
 assumed before the first sample (``--window covariance``, the default; exact, equal to batch
 least squares on that window). ``--window prewindowed`` sums over k = 0 .. N-1 with zeros assumed
 before the first sample (then the first samples' jump from zero dominates J_N of higher orders).
+With it each order's J_N is also given over its encoder-noise floor ``n_eq/12 * sum a_i^2`` (the
+1-count quantisation error filtered by the order's own A(q^-1)), with the smallest order within
+1.2 times its floor: the order the data support (:func:`cosim.study.floor_order`).
 
 ``--plot FILE.png`` writes the parameter history (Fig. 4) to ``FILE.png`` and the performance index
 against order (Fig. 5) to ``FILE_lattice.png`` (lattice up to ``--lattice`` or ``order + 2``).
@@ -44,7 +47,8 @@ def register(subparsers) -> None:
     p.add_argument("--lattice", type=int, default=None, metavar="NMAX",
                    help="also report J_N (eq. 15) for orders 1..NMAX: the least-squares cost over "
                         "k = NMAX..N-1, the same window for every order, nothing assumed before the "
-                        "first sample (see --window)")
+                        "first sample (see --window), each over its encoder-noise floor n_eq/12*sum(a_i^2), "
+                        "and the smallest order within 1.2 x its floor")
     p.add_argument("--window", choices=["covariance", "prewindowed"], default="covariance",
                    help="J_N window: 'covariance' (default) sums k = NMAX..N-1 over measured "
                         "regressors only; 'prewindowed' sums k = 0..N-1 with zeros assumed before "
