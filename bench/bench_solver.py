@@ -8,7 +8,9 @@ For every method of fmu.build.SOLVERS (the default first, today's RODAS4 as the 
   and the worst relative output error against the tight CasADi reference;
 * the FMI 2.0 CS FMU through FmuPlant.bind().step (doStep + reading beta and dp), as the master
   uses it;
-* the bare CasADi f evaluation (plant_f through the harness: one f per step) as a floor.
+* the bare CasADi f evaluation (plant_f through the harness: one f per step) as a floor;
+* the default method with the pivoted 6x6 LU instead of the block factorisation of the Newton
+  matrix (PLANT_BLOCK_LU, fmu/c/plant_solver.c) as the baseline of that change.
 
 Run: .venv/bin/python bench/bench_solver.py     (prints figures; asserts nothing)
 """
@@ -73,6 +75,20 @@ def main():
             stats += [r.steps, r.rejected, r.f_evals, r.jacobians, r.factorisations]
         t600, u600, _ = refs[CASES[0]]
         rows[solver] = (tot_t / tot_n, worst, stats / tot_n, bind_cost(path, u600, CASES[0][0]))
+    # the default method with the general pivoted 6x6 LU in place of the block factorisation
+    # (the two interleaved, so that a shared machine's drift hits both alike)
+    path = build_fmu(2, "cs", solver=DEFAULT_SOLVER)
+    hz_blk, hz_lu = SolverHarness(path), SolverHarness(path, defines=["PLANT_BLOCK_LU=0"])
+    blk_t, lu_t, lu_n = 0.0, 0.0, 0
+    for c in CASES:
+        t, u, _ = refs[c]
+        tr = F.trim(c[0])
+        x0 = [tr.x_si[s] for s in F.model().state_names]
+        tb, tl = [], []
+        for _ in range(2 * REPS):
+            tb.append(hz_blk.run(u, x0, p, F.H, outputs=False).seconds)
+            tl.append(hz_lu.run(u, x0, p, F.H, outputs=False).seconds)
+        blk_t, lu_t, lu_n = blk_t + min(tb), lu_t + min(tl), lu_n + len(u)
     base = rows["rodas4"]
     for solver in order:
         per, worst, st, bind = rows[solver]
@@ -81,6 +97,8 @@ def main():
               f" | accepted {st[0]:.3f} rejected {st[1]:.4f} f {st[2]:.2f} df/dz {st[3]:.3f}"
               f" LU {st[4]:.3f} per fine step | worst rel. error {worst:.2e}"
               f"{'  (> 1e-6: fails the accuracy test)' if worst > F.TOL else ''}")
+    print(f"  {DEFAULT_SOLVER}, block factorisation of the Newton matrix {blk_t / lu_n * 1e6:.3f} us/fine step "
+          f"against the pivoted 6x6 LU (-DPLANT_BLOCK_LU=0) {lu_t / lu_n * 1e6:.3f} us: {blk_t / lu_t:.2f} x")
     print(f"  default: {DEFAULT_SOLVER}; real-time factor of the FMU step alone "
           f"{F.H / rows[DEFAULT_SOLVER][3]:.0f}x (rodas4 {F.H / base[3]:.0f}x)")
 

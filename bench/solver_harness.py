@@ -73,7 +73,7 @@ class Run:
 class SolverHarness:
     """The integrator of the CS FMU at ``fmu_path``, compiled with the FMU's own flags."""
 
-    def __init__(self, fmu_path, workdir=None):
+    def __init__(self, fmu_path, workdir=None, defines=()):
         from fmu.build import CFLAGS
 
         self._tmp = None
@@ -87,7 +87,8 @@ class SolverHarness:
                     (d / Path(name).name).write_bytes(zf.read(name))
         (d / "solver_driver.c").write_text(_DRIVER)
         so = d / "solver_driver.so"
-        cmd = ["gcc", *CFLAGS, "-I", str(d), str(d / "solver_driver.c"), str(d / "plant_solver.c"),
+        cmd = ["gcc", *CFLAGS, *[f"-D{x}" for x in defines], "-I", str(d), str(d / "solver_driver.c"),
+               str(d / "plant_solver.c"),
                str(d / "plant_model.c"), "-o", str(so), "-lm"]
         subprocess.run(cmd, check=True, capture_output=True, text=True)
         self.lib = ctypes.CDLL(str(so))

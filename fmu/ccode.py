@@ -124,9 +124,26 @@ def _plant_only(model, exprs):
     return pp, ca.substitute(list(exprs), [p], [ca.vertcat(*full)])
 
 
+#: states of the plant whose Newton matrix plant_solver.c factorises block-wise (PLANT_BLOCK_LU)
+BLOCK_LU_STATES = ("beta", "omega", "p_a", "p_b", "T_a", "T_b")
+
+
+def block_lu_applies(model, jac_sparsity) -> bool:
+    """True when the states are :data:`BLOCK_LU_STATES` and chamber A (p_a, T_a) and chamber B
+    (p_b, T_b) do not depend on each other (structurally), so that the chamber part of the Newton
+    matrix is block diagonal (fmu/c/plant_solver.c, block_factor)."""
+    if tuple(model.state_names) != BLOCK_LU_STATES:
+        return False
+    rows, cols = jac_sparsity.get_triplet()
+    a, b = {2, 4}, {3, 5}
+    return not any((r in a and c in b) or (r in b and c in a) for r, c in zip(rows, cols))
+
+
 def generate_model_code(model, src: Path) -> dict:
     z, u = model.expr["z"], model.expr["u"]
-    jac = ca.densify(ca.jacobian(model.expr["zdot"], z))
+    jac_structural = ca.jacobian(model.expr["zdot"], z)
+    block_lu = block_lu_applies(model, jac_structural.sparsity())
+    jac = ca.densify(jac_structural)
     p, (zdot, jac, y) = _plant_only(model, [model.expr["zdot"], jac, model.expr["y"]])
     # Everything that depends only on (u, p) -- constant over a communication step -- is computed
     # once per step by plant_pre; plant_f / plant_fj then evaluate only the state-dependent part.
@@ -161,7 +178,7 @@ def generate_model_code(model, src: Path) -> dict:
     if "plant_y_table" not in text:
         raise FmuBuildError("cannot add the output table to CasADi's generated code (its layout changed)")
     (src / "plant_model.c").write_text(with_glibc_compat(inline_minmax(without_null_checks(text))))
-    return {"nc": int(c.numel()), "nd": int(d.numel()),
+    return {"nc": int(c.numel()), "nd": int(d.numel()), "block_lu": int(block_lu),
             "sz_w": max(f.sz_w() for f in funcs), "sz_iw": max(f.sz_iw() for f in funcs),
             "sz_arg": max(f.sz_arg() for f in funcs), "sz_res": max(f.sz_res() for f in funcs)}
 
@@ -193,6 +210,9 @@ def config_header(model, trim, params, guid, sizes, pars, starts, solver: str = 
 #define PLANT_SZ_RES {sizes['sz_res']}
 #define PLANT_GUID "{guid}"
 #define PLANT_SOLVER {SOLVERS[solver][0]} /* {solver}: see plant_solver.h */
+#ifndef PLANT_BLOCK_LU /* chamber blocks decoupled: plant_solver.c block_factor (-DPLANT_BLOCK_LU=0: pivoted LU) */
+#define PLANT_BLOCK_LU {sizes.get('block_lu', 0)}
+#endif
 #define PLANT_U_DEFAULT {num(trim.u)}
 #define PLANT_RTOL_DEFAULT {num(DEFAULT_RTOL)}
 #define PLANT_ATOL_DEFAULT {num(DEFAULT_ATOL)}

@@ -57,3 +57,28 @@ def test_unknown_solver_refused(tmp_path):
     with pytest.raises(ValueError, match="solver"):
         build_fmu(2, "cs", solver="euler", cache_dir=tmp_path)
     assert set(SOLVERS) >= {"ros4l", "rodas4", "ra3pw", "ra34pw2"}
+
+
+@pytest.mark.parametrize("solver", [DEFAULT_SOLVER, "rodas4"])
+def test_block_factorisation_matches_the_pivoted_lu(fmu_cache, solver):  # noqa: F811
+    """The built-in plant's Newton matrix is factorised block-wise (chambers A and B decoupled,
+    PLANT_BLOCK_LU, fmu/ccode.py): the trajectory through the end-stop impact is that of the
+    pivoted 6x6 LU (-DPLANT_BLOCK_LU=0) to round-off, with the same step statistics."""
+    import numpy as np
+
+    from fmu.ccode import block_lu_applies
+
+    path = build_fmu(2, "cs", solver=solver, cache_dir=fmu_cache)
+    import casadi as ca
+
+    m = model()
+    assert block_lu_applies(m, ca.jacobian(m.expr["zdot"], m.expr["z"]).sparsity())
+    t, u, Yref = reference(*CASE)
+    tr = trim(CASE[0])
+    x0, p = [tr.x_si[s] for s in m.state_names], plant_parameter_vector(params())
+    blk = SolverHarness(path).run(u, x0, p, H)
+    lu = SolverHarness(path, defines=["PLANT_BLOCK_LU=0"]).run(u, x0, p, H)
+    assert blk.rc == lu.rc == 0
+    scale = np.max(np.abs(lu.Y), axis=0) + 1e-300
+    assert np.max(np.abs(blk.Y - lu.Y) / scale) < 1e-9
+    assert abs(blk.steps - lu.steps) <= 2 and abs(blk.rejected - lu.rejected) <= 2

@@ -251,6 +251,85 @@ static void lu_solve(const double *M, const int *perm, double *b) {
     UNROLL for (i = 0; i < NX; ++i) b[i] = x[i];
 }
 
+/* ---- Block factorisation of M = I/(h gamma) - J for the arm and two chambers ---------------
+ * PLANT_BLOCK_LU (set by fmu/ccode.py when the Jacobian's structure allows it): states
+ * 0 beta, 1 omega, 2 p_a, 3 p_b, 4 T_a, 5 T_b, where chamber A (2, 4) and chamber B (3, 5) do not
+ * depend on each other, so the chamber part of M is block diagonal. M is eliminated block-wise:
+ * the two 2x2 chamber blocks, then the 2x2 Schur complement on (beta, omega); 60 % of the
+ * operations of the pivoted 6x6 LU (issue 15). A 2x2 block whose determinant cancels (more than 8
+ * digits) sends the factorisation to lu_factor, so nothing is lost in accuracy or robustness. */
+#if PLANT_BLOCK_LU
+#define MM(i, j) M[(i) + (j) * NX]
+
+/* [[a, b], [c, d]]^-1 into o (row-major); 1 if the determinant cancels or is not finite */
+static int inv2(double a, double b, double c, double d, double *o) {
+    double ad = a * d, bc = b * c, det = ad - bc, r;
+    if (!(fabs(det) > 1e-8 * (fabs(ad) + fabs(bc))) || !(fabs(det) <= DBL_MAX)) return 1;
+    r = 1.0 / det;
+    o[0] = d * r; o[1] = -b * r; o[2] = -c * r; o[3] = a * r;
+    return 0;
+}
+
+/* o = P [[q00, q01], [q10, q11]] (P, o row-major 2x2) */
+static void mul2(const double *P, double q00, double q01, double q10, double q11, double *o) {
+    o[0] = P[0] * q00 + P[1] * q10; o[1] = P[0] * q01 + P[1] * q11;
+    o[2] = P[2] * q00 + P[3] * q10; o[3] = P[2] * q01 + P[3] * q11;
+}
+
+static int block_factor(PlantSolverWork *w) {
+    const double *M = w->M;
+    double s00, s01, s10, s11;
+    if (inv2(MM(2, 2), MM(2, 4), MM(4, 2), MM(4, 4), w->bia)) return 1;
+    if (inv2(MM(3, 3), MM(3, 5), MM(5, 3), MM(5, 5), w->bib)) return 1;
+    /* G = (chamber block)^-1 (its coupling to beta, omega) */
+    mul2(w->bia, MM(2, 0), MM(2, 1), MM(4, 0), MM(4, 1), w->bga);
+    mul2(w->bib, MM(3, 0), MM(3, 1), MM(5, 0), MM(5, 1), w->bgb);
+    /* the (beta, omega) rows' coupling to each chamber */
+    w->bma[0] = MM(0, 2); w->bma[1] = MM(0, 4); w->bma[2] = MM(1, 2); w->bma[3] = MM(1, 4);
+    w->bmb[0] = MM(0, 3); w->bmb[1] = MM(0, 5); w->bmb[2] = MM(1, 3); w->bmb[3] = MM(1, 5);
+    /* Schur complement S = M_ss - M_sa G_a - M_sb G_b */
+    s00 = MM(0, 0) - (w->bma[0] * w->bga[0] + w->bma[1] * w->bga[2]) - (w->bmb[0] * w->bgb[0] + w->bmb[1] * w->bgb[2]);
+    s01 = MM(0, 1) - (w->bma[0] * w->bga[1] + w->bma[1] * w->bga[3]) - (w->bmb[0] * w->bgb[1] + w->bmb[1] * w->bgb[3]);
+    s10 = MM(1, 0) - (w->bma[2] * w->bga[0] + w->bma[3] * w->bga[2]) - (w->bmb[2] * w->bgb[0] + w->bmb[3] * w->bgb[2]);
+    s11 = MM(1, 1) - (w->bma[2] * w->bga[1] + w->bma[3] * w->bga[3]) - (w->bmb[2] * w->bgb[1] + w->bmb[3] * w->bgb[3]);
+    return inv2(s00, s01, s10, s11, w->bsi);
+}
+
+static void block_solve(const PlantSolverWork *w, double *b) {
+    const double *ia = w->bia, *ib = w->bib, *ga = w->bga, *gb = w->bgb, *ma = w->bma, *mb = w->bmb,
+                 *si = w->bsi;
+    double ya0 = ia[0] * b[2] + ia[1] * b[4], ya1 = ia[2] * b[2] + ia[3] * b[4];
+    double yb0 = ib[0] * b[3] + ib[1] * b[5], yb1 = ib[2] * b[3] + ib[3] * b[5];
+    double r0 = b[0] - (ma[0] * ya0 + ma[1] * ya1) - (mb[0] * yb0 + mb[1] * yb1);
+    double r1 = b[1] - (ma[2] * ya0 + ma[3] * ya1) - (mb[2] * yb0 + mb[3] * yb1);
+    double x0 = si[0] * r0 + si[1] * r1, x1 = si[2] * r0 + si[3] * r1;
+    b[0] = x0;
+    b[1] = x1;
+    b[2] = ya0 - (ga[0] * x0 + ga[1] * x1);
+    b[4] = ya1 - (ga[2] * x0 + ga[3] * x1);
+    b[3] = yb0 - (gb[0] * x0 + gb[1] * x1);
+    b[5] = yb1 - (gb[2] * x0 + gb[3] * x1);
+}
+#endif
+
+/* Factorise w->M (block-wise when the structure allows and the blocks are sound, else the
+ * pivoted LU in place); 1 if singular. */
+static int mat_factor(PlantSolverWork *w) {
+#if PLANT_BLOCK_LU
+    w->blk_ok = !block_factor(w);
+    if (w->blk_ok) return 0;
+#endif
+    return lu_factor(w->M, w->piv);
+}
+
+/* b <- M^-1 b with the factorisation of mat_factor */
+static void mat_solve(const PlantSolverWork *w, double *b) {
+#if PLANT_BLOCK_LU
+    if (w->blk_ok) { block_solve(w, b); return; }
+#endif
+    lu_solve(w->M, w->piv, b);
+}
+
 #define STEP_EVAL 1
 #define STEP_SINGULAR 2
 
@@ -283,36 +362,36 @@ static int method_step(PlantSolverState *s, PlantSolverWork *w, double u, const 
     s->n_f++; s->n_jac++; s->n_fact++;
     UNROLL for (i = 0; i < NX * NX; ++i) w->M[i] = -w->J[i];
     UNROLL for (i = 0; i < NX; ++i) w->M[i + i * NX] += d;
-    if (lu_factor(w->M, w->piv)) return STEP_SINGULAR;
+    if (mat_factor(w)) return STEP_SINGULAR;
 
     /* stage 1 */
-    lu_solve(w->M, w->piv, k1);
+    mat_solve(w, k1);
     /* stage 2 */
     UNROLL for (i = 0; i < NX; ++i) y[i] = z0[i] + A21 * k1[i];
     if (eval_f(w, y, u, p, f)) return STEP_EVAL;
     UNROLL for (i = 0; i < NX; ++i) k2[i] = f[i] + ih * (C21 * k1[i]);
-    lu_solve(w->M, w->piv, k2);
+    mat_solve(w, k2);
     /* stage 3 */
     UNROLL for (i = 0; i < NX; ++i) y[i] = z0[i] + A31 * k1[i] + A32 * k2[i];
     if (eval_f(w, y, u, p, f)) return STEP_EVAL;
     UNROLL for (i = 0; i < NX; ++i) k3[i] = f[i] + ih * (C31 * k1[i] + C32 * k2[i]);
-    lu_solve(w->M, w->piv, k3);
+    mat_solve(w, k3);
     /* stage 4 */
     UNROLL for (i = 0; i < NX; ++i) y[i] = z0[i] + A41 * k1[i] + A42 * k2[i] + A43 * k3[i];
     if (eval_f(w, y, u, p, f)) return STEP_EVAL;
     UNROLL for (i = 0; i < NX; ++i) k4[i] = f[i] + ih * (C41 * k1[i] + C42 * k2[i] + C43 * k3[i]);
-    lu_solve(w->M, w->piv, k4);
+    mat_solve(w, k4);
     /* stage 5 */
     UNROLL for (i = 0; i < NX; ++i) y[i] = z0[i] + A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i];
     if (eval_f(w, y, u, p, f)) return STEP_EVAL;
     UNROLL for (i = 0; i < NX; ++i) k5[i] = f[i] + ih * (C51 * k1[i] + C52 * k2[i] + C53 * k3[i] + C54 * k4[i]);
-    lu_solve(w->M, w->piv, k5);
+    mat_solve(w, k5);
     /* stage 6: y6 = y5 + k5 (= embedded order-3 solution) */
     UNROLL for (i = 0; i < NX; ++i) y[i] += k5[i];
     if (eval_f(w, y, u, p, f)) return STEP_EVAL;
     UNROLL for (i = 0; i < NX; ++i)
         k6[i] = f[i] + ih * (C61 * k1[i] + C62 * k2[i] + C63 * k3[i] + C64 * k4[i] + C65 * k5[i]);
-    lu_solve(w->M, w->piv, k6);
+    mat_solve(w, k6);
     s->n_f += 5;
 
     UNROLL for (i = 0; i < NX; ++i) w->znew[i] = y[i] + k6[i];
@@ -336,12 +415,12 @@ static int factor_w(PlantSolverState *s, PlantSolverWork *w, double h) {
     UNROLL for (i = 0; i < NX * NX; ++i) w->M[i] = -s->J[i];
     UNROLL for (i = 0; i < NX; ++i) w->M[i + i * NX] += d;
     s->h_w = 0.0;
-    if (lu_factor(w->M, w->piv)) return 1;
+    if (mat_factor(w)) return 1;
     if (JAC_MAX_AGE == 1) { s->n_fact++; return 0; }   /* h_w stays 0: not kept */
     for (j = 0; j < NX; ++j) {
         double *col = s->Winv + j * NX;
         UNROLL for (i = 0; i < NX; ++i) col[i] = i == j ? 1.0 : 0.0;
-        lu_solve(w->M, w->piv, col);
+        mat_solve(w, col);
     }
     if (!finite_vec(s->Winv, NX * NX)) return 1;
     s->h_w = h;
@@ -411,7 +490,7 @@ static int method_step(PlantSolverState *s, PlantSolverWork *w, double u, const 
             UNROLL for (j = 0; j < st; ++j) c += W_C[st][j] * w->k[j][i];
             ks[i] = fs[i] + ih * c;
         }
-        if (JAC_MAX_AGE == 1) lu_solve(w->M, w->piv, ks); else w_solve(s->Winv, ks);
+        if (JAC_MAX_AGE == 1) mat_solve(w, ks); else w_solve(s->Winv, ks);
     }
     UNROLL for (i = 0; i < NX; ++i) {
         double z1 = z0[i], ei = 0.0;

@@ -29,6 +29,11 @@
  *   impacts is about 1e-6 relative (ra3pw 1.6e-6, ra34pw2 0.9e-6; the order-4 methods 3e-7), which
  *   is why they are not the default.
  *
+ * The Newton matrix I/(h*gamma) - J is factorised block-wise when fmu/ccode.py finds the built-in
+ * plant's structure (PLANT_BLOCK_LU: chambers A and B decoupled; the two 2x2 chamber blocks, then
+ * the 2x2 Schur complement on beta, omega), else, and whenever a block is unsound, by the pivoted
+ * 6x6 LU (8 % of the step, issue 15; tests/test_fmu_solver.py compares the two).
+ *
  * The parts of f and df/dz that depend only on the parameters are evaluated once per parameter
  * change (plant_ppre), those that depend on the input and the parameters once per communication
  * step (plant_pre), the state-dependent rest at each stage (plant_f, plant_fj). The input is held
@@ -47,6 +52,9 @@
 #define PLANT_SOLVER_RA3PW 1
 #define PLANT_SOLVER_RA34PW2 2
 #define PLANT_SOLVER_LSTAB 4
+#ifndef PLANT_BLOCK_LU
+#define PLANT_BLOCK_LU 0
+#endif
 #ifndef PLANT_SOLVER
 #define PLANT_SOLVER PLANT_SOLVER_LSTAB
 #endif
@@ -91,6 +99,10 @@ typedef struct {
     const double *arg[PLANT_SZ_ARG + 1];
     double *res[PLANT_SZ_RES + 1];
     double fail_dt;              /* after a failed plant_integrate: time into the step, s */
+    /* PLANT_BLOCK_LU: the block factorisation of M (plant_solver.c block_factor), 2x2 blocks
+     * row-major; blk_ok = 0 when the last factorisation fell back to the pivoted LU */
+    double bia[4], bib[4], bga[4], bgb[4], bma[4], bmb[4], bsi[4];
+    int blk_ok;
 } PlantSolverWork;
 
 /* Return codes of plant_integrate. */
