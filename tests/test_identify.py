@@ -14,15 +14,18 @@ from _ctrl_helpers import closed_loop_lead
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture()
-def data_csv(tmp_path):
-    u, y, a, b = closed_loop_lead(1e-4, 0.02, 600, seed=1, truncate=False, dither=0.5)
-    p = tmp_path / "data.csv"
+def _write_csv(p, u, y):
     with open(p, "w") as fh:
         fh.write("t,u_volts,y_counts\n")
         for k in range(len(u)):
             fh.write(f"{k / 91:.6f},{float(u[k])!r},{float(y[k])!r}\n")
-    return p, a, b
+    return p
+
+
+@pytest.fixture()
+def data_csv(tmp_path):
+    u, y, a, b = closed_loop_lead(1e-4, 0.02, 600, seed=1, truncate=False, dither=0.5)
+    return _write_csv(tmp_path / "data.csv", u, y), a, b
 
 
 def test_identify_api(data_csv):
@@ -210,11 +213,7 @@ def test_cli_lattice_reports_the_order_against_the_encoder_noise_floor(tmp_path,
     order 3, which the CLI reports (text and JSON). (With J_hat = 1e-4 the motion is ten times
     smaller and order 2 is already at its floor: the data support no more.)"""
     u, y, a, b = closed_loop_lead(1e-5, 0.02, 600, seed=1, truncate=True, dither=0.5)
-    p = tmp_path / "q.csv"
-    with open(p, "w") as fh:
-        fh.write("u_volts,y_counts\n")
-        for k in range(len(u)):
-            fh.write(f"{float(u[k])!r},{float(y[k])!r}\n")
+    p = _write_csv(tmp_path / "q.csv", u, y)
     args = ["identify", str(p), "--input", "u_volts", "--output", "y_counts", "--order", "3", "--lattice", "5"]
     assert main(args + ["--json"]) == 0
     floor = json.loads(capsys.readouterr().out)["lattice_noise_floor"]
