@@ -25,12 +25,11 @@ def _load(name, **plant_options):
 
 
 def error_spectrum_share(t, e, t_from=6.0, f_cut=5.0, Ts=1 / 91) -> float:
-    """Share of the error power (mean removed) above ``f_cut`` Hz after ``t_from`` s (periodogram)."""
-    x = np.asarray(e, float)[np.asarray(t) >= t_from]
-    x = x - x.mean()
-    P = np.abs(np.fft.rfft(x)) ** 2
-    f = np.fft.rfftfreq(x.size, Ts)
-    return float(P[f > f_cut].sum() / P.sum()) if P.sum() > 0 else math.nan
+    """Share of the error power (mean removed) above ``f_cut`` Hz after ``t_from`` s (periodogram;
+    :func:`cosim.ripple_study.spectrum_measures`)."""
+    from .ripple_study import spectrum_measures
+
+    return spectrum_measures(t, e, Ts, t_from=t_from, f_cut=f_cut)["share_above_5Hz"]
 
 
 FIG4_RICH = [{"kind": "sine", "amplitude": 90.0, "frequency": 2.0}, {"kind": "sine", "amplitude": 15.0, "frequency": 50.0},

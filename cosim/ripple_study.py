@@ -123,13 +123,15 @@ def _scenario(name, overrides=None):
 
 def _nominal_lead(name, overrides) -> dict:
     """The initial lead of scenario ``name`` designed on the paper plant (K, z0, p0)."""
-    from .master import Master
+    from models.parameters import ParameterSet
 
-    m = Master(_scenario(name, overrides)).setup()
-    try:
-        return dict(m.design["lead"])
-    finally:
-        m._release(m.plant, failed=False)
+    from .controllers import make_lead
+
+    sc = _scenario(name, overrides)
+    params = ParameterSet.paper().with_overrides(sc.plant.parameters, **sc.plant.options)
+    design: dict = {}
+    make_lead(sc, params, design)  # as Master.setup designs it, without opening the plant
+    return dict(design["lead"])
 
 
 def run_candidate(name: str, cand: Candidate, lead: dict | None = None, overrides: dict | None = None):
