@@ -14,7 +14,9 @@ pytestmark = pytest.mark.skipif(kernels.load() is None, reason="no C compiler: t
                                                                                "reset_trace_min": 1e-3}])
 def test_rls_kernel_matches_numpy(n, opts):
     """One update from the same state agrees to 1e-12 (only the two dot products' summation
-    order differs from numpy's BLAS); over 2000 updates the two drift apart by round-off only."""
+    order differs from numpy's BLAS); over 2000 updates the two drift apart by round-off only.
+    The per-update bound is a few ulps times P's conditioning: 1.1e-12 was measured on one CPU whose
+    BLAS kernel sums in another order, so the bound is 1e-11."""
     rng = np.random.default_rng(n)
     fast, ref, free = RLS(n, **opts), RLS(n, **opts), RLS(n, **opts)
     assert fast._kfn is not None
@@ -30,7 +32,7 @@ def test_rls_kernel_matches_numpy(n, opts):
         scale = max(1.0, float(np.max(np.abs(ref._Z))))
         worst = max(worst, float(np.max(np.abs(fast._Z - ref._Z))) / scale)
         assert fast.prediction_error == pytest.approx(ref.prediction_error, rel=1e-12, abs=1e-12)
-    assert worst < 1e-12
+    assert worst < 1e-11
     assert (free.n_updates, free.n_skipped, free.n_resets) == (ref.n_updates, ref.n_skipped, ref.n_resets)
     np.testing.assert_allclose(free.theta, ref.theta, rtol=1e-6, atol=1e-9)
 
