@@ -172,30 +172,29 @@ def linearise_plant(pf: PlantFile, trim: bool = False, overrides: dict | None = 
     _, defaults = _plant_path_and_defaults(pf)
     plant, desc = open_plant(pf, overrides)
     try:
-        outputs = {v["name"] for v in desc["variables"] if v["causality"] == "output"}
-        for key in ("input", "beta"):
-            name = getattr(m, key)
-            pool = ({v["name"] for v in desc["variables"] if v["causality"] == "input"} if key == "input" else outputs)
-            if name not in pool:
-                import difflib
+        from .plant_mapping import check_signal
 
-                close = difflib.get_close_matches(name, sorted(pool), n=3)
-                raise FmuUsageError(f"plant.mapping.{key} = '{name}': the FMU has no such "
-                                    f"{'input' if key == 'input' else 'output'}"
-                                    + (f"; did you mean {', '.join(close)}?" if close else "")
-                                    + f" ({', '.join(sorted(pool)) or 'none'})")
-        use_dp = bool(m.dp) and m.dp in outputs
+        ins = [m.input] if m.input else []
+        if m.input:
+            check_signal(plant, "input", m.input)
+        check_signal(plant, "beta", m.beta)
+        use_dp = bool(m.dp) and m.dp.split("[", 1)[0].strip() in plant.vars.by_name
         if m.input_kind == "valve" and m.dp and not use_dp:
             raise FmuUsageError(f"plant.mapping.dp = '{m.dp}': the FMU has no such output (the analog pressure "
                                 "loop of a valve-input plant needs it; set input_kind = \"command\" or map dp)")
+        if use_dp:
+            check_signal(plant, "dp", m.dp)
         outs = [m.beta] + ([m.dp] if use_dp else [])
         trim_info = None
         if trim:
+            if not m.input:
+                raise FmuUsageError("--trim needs an input to adjust (plant.mapping.input is empty); "
+                                    "linearise at the initial state instead")
             tr = trim_fmu(plant, m.input, m.beta, method=method)
-            lin = linearize_fmu(plant, [m.input], outs, x=tr.x, u=[tr.u], method=method)
+            lin = linearize_fmu(plant, ins, outs, x=tr.x, u=[tr.u], method=method)
             trim_info = tr.as_dict()
         else:
-            lin = linearize_fmu(plant, [m.input], outs, method=method)
+            lin = linearize_fmu(plant, ins, outs, method=method)
     finally:
         plant.close()
 
@@ -205,7 +204,7 @@ def linearise_plant(pf: PlantFile, trim: bool = False, overrides: dict | None = 
     q = pf.counts_per_rev / (2 * math.pi) if m.beta_unit == "rad" else 1.0
     A, B, C, D = lin.A, lin.B, lin.C, lin.D
     Cb, Db = C[:1] * q, D[:1] * q
-    closed = m.input_kind == "valve" and use_dp and kp is not None and G is not None
+    closed = bool(ins) and m.input_kind == "valve" and use_dp and kp is not None and G is not None
     if closed:
         # u = kp (G v - dp), dp = C_dp x + D_dp u  =>  u = g (G v - C_dp x), g = kp / (1 + kp D_dp)
         g = kp / (1.0 + kp * D[1, 0])
@@ -217,29 +216,32 @@ def linearise_plant(pf: PlantFile, trim: bool = False, overrides: dict | None = 
                 "input v = D/A voltage [V], output beta [counts]")
     else:
         Acl, Bcl, Cd, Dd = A, B, Cb, Db
-        if m.input_kind == "valve" and use_dp:
+        if not ins:
+            why = "the plant has no input"
+        elif m.input_kind == "valve" and use_dp:
             why = "give --kp and --dp-gain (or [analog] kp and dp_gain) to close the analog pressure loop"
         elif m.input_kind == "valve":
             why = "no dp output is mapped"
         else:
             why = "input_kind = 'command': the input is the D/A voltage"
-        loop = f"open loop ({why}); input {m.input}, output beta [counts]"
-    Ad, Bd = zoh(Acl, Bcl, Ts)
-    a, b, b0 = _arma(Ad, Bd, Cd, Dd)
+        loop = f"open loop ({why}); input {m.input or 'none'}, output beta [counts]"
+    Ad, Bd = zoh(Acl, Bcl, Ts) if Acl.size else (Acl, Bcl)
+    a, b, b0 = _arma(Ad, Bd, Cd, Dd) if ins and Acl.size else (np.zeros(0), np.zeros(0), float(Dd[0, 0]) if ins else 0.0)
     poles_d = np.roots(np.concatenate([[1.0], a])) if len(a) else np.array([])
-    # DC gain of the continuous input -> beta path (inf for an integrating plant)
-    dc = _dc_gain(A, B, C[:1], D[:1])
+    # DC gain of the continuous input -> beta path (inf for an integrating plant, D for a static one)
+    dc = _dc_gain(A, B, C[:1], D[:1]) if ins else None
     rep = {
         "plant": pf.origin,
         "fmu": str(pf.spec.fmu) if pf.spec.kind == "fmu" else "builtin (FMI 3.0 ME)",
         "operating_point": {n: float(v) for n, v in zip(lin.state_names, lin.x0)},
         "at": "trim (der x = 0, beta at its initial value)" if trim else "initial state",
-        "u_op": float(lin.u0[0]),
+        "u_op": float(lin.u0[0]) if ins else None,
         "y_op": {n: float(v) for n, v in zip(lin.output_names, lin.y0)},
         "der_x_op": lin.dx0.tolist(),
-        "method": "directional derivatives" if lin.method == "dd" else "central differences",
+        "method": lin.method_text,
+        "method_check": lin.check,
         "state_names": list(lin.state_names),
-        "input": f"{m.input} (A, B, C, D: open loop, FMU units)",
+        "input": f"{m.input} (A, B, C, D: open loop, FMU units)" if ins else "none (the plant has no input)",
         "outputs": [f"{o}" for o in lin.output_names],
         "A": A.tolist(), "B": B.tolist(), "C": C.tolist(), "D": D.tolist(),
         "poles_open_loop": _complex_list(lin.poles),
@@ -274,6 +276,9 @@ def _arma(Ad, Bd, C, D):
 
 
 def _dc_gain(A, B, C, D) -> float | None:
+    """``D - C A^-1 B``: the static gain (``D`` without states; inf for an integrating plant)."""
+    if A.size == 0:
+        return float(D[0, 0])
     try:
         if np.linalg.cond(A) > 1e14:
             return math.inf
@@ -291,7 +296,10 @@ def print_report(rep: dict) -> None:
     print(f"Plant {rep['fmu']} at the {rep['at']} ({rep['method']})")
     for k, v in rep["operating_point"].items():
         print(f"  {k:8s} = {v: .6g}")
-    print(f"  input    = {rep['u_op']: .6g}   ({rep['input'].split(' ')[0]})")
+    if rep["u_op"] is not None:
+        print(f"  input    = {rep['u_op']: .6g}   ({rep['input'].split(' ')[0]})")
+    else:
+        print("  input    = none (the plant has no input)")
     for k, v in rep["y_op"].items():
         print(f"  {k:8s} = {v: .6g}   (output)")
     if "trim" in rep:
@@ -301,7 +309,12 @@ def print_report(rep: dict) -> None:
     for re_, im in rep["poles_open_loop"]:
         print(f"  {re_: .5g} {im:+.5g}j")
     dc = rep["dc_gain_beta"]
-    print(f"DC gain input -> beta: {'infinite (integrating)' if dc is None or not math.isfinite(dc) else f'{dc:.6g}'}")
+    if rep["u_op"] is None:
+        print("DC gain input -> beta: none (no input)")
+    else:
+        print(f"DC gain input -> beta: {'infinite (integrating)' if dc is None or not math.isfinite(dc) else f'{dc:.6g}'}")
+    if not rep["state_names"]:
+        print("  (static plant: no states; D = " + ", ".join(f"{v:.6g}" for v in np.ravel(rep["D"])) + ")")
     print(f"Loop: {rep['loop']}")
     print(f"Discrete model at Ts = {rep['Ts']:.6g} s, order {len(rep['arma_full']['a'])}:")
     print("  a = " + " ".join(f"{v: .6g}" for v in rep["arma_full"]["a"]))

@@ -127,7 +127,7 @@ class Master:
         self.plant_info = pm.plant_info(self.plant, sc.plant.kind)
         self.tables = pm.further_inputs(self.plant, sc.plant, self.start_values)
         self.valve_input = sc.plant.mapping.input_kind == "valve"
-        pm.check_mapping(self.plant, sc.plant.mapping, self.valve_input)
+        pm.check_mapping(self.plant, sc.plant.mapping, self.valve_input, self.start_values)
         self.out_names, self.i_pa, self.i_pb = pm.mapped_outputs(self.plant, sc.plant.mapping, self.valve_input)
         self.controller = self._make_controller()
         self.schedule = EventSchedule(sc)

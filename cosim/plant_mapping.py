@@ -18,6 +18,57 @@ def available_outputs(plant) -> list[str]:
     return list(plant.output_names)
 
 
+#: what each mapping key must be (FMI causalities)
+_SIGNAL_CAUSALITIES = {"input": ("input",), "beta": ("output", "local"), "dp": ("output", "local"),
+                       "p_a": ("output", "local"), "p_b": ("output", "local")}
+
+
+def preview_structural(plant, start_values: dict | None) -> None:
+    """Let the plant's variable model give the shapes the structural parameters among
+    ``start_values`` will give at setup (mapping checks run before setup)."""
+    vars_ = getattr(plant, "vars", None)
+    if vars_ is None:
+        return
+    st = dict(getattr(plant, "_structural", {}) or {})
+    for n, x in (start_values or {}).items():
+        v = vars_.by_name.get(n)
+        if v is not None and v.causality == "structuralParameter":
+            try:
+                st[n] = int(float(x))
+            except (TypeError, ValueError):
+                pass  # refused with its message at setup
+    vars_.structural = {**vars_.structural, **st}
+
+
+def check_signal(plant, key: str, name: str):
+    """``plant.mapping.<key> = name`` checked against the FMU's variable model: the input must be a
+    Float input, beta/dp/p_a/p_b Float outputs (or locals); one element of an FMI 3 array
+    (``y[1]``) is a signal, a whole array of more than one element is refused naming its shape.
+    Returns the :class:`fmu.variables.Ref`; raises ValueError with the key in the message."""
+    from fmu.variables import what_it_is
+
+    vars_ = plant.vars
+    allowed = _SIGNAL_CAUSALITIES[key]
+    what = "input" if key == "input" else "output"
+    try:
+        base = vars_.by_name.get(name) or vars_.by_name.get(name.split("[", 1)[0].strip())
+        if base is not None and base.causality not in allowed:
+            pool = sorted(n for n, v in vars_.by_name.items() if v.causality in allowed)
+            must = ("an input" if key == "input" else "an output (or local) variable")
+            raise ValueError(f"'{base.name}' is {what_it_is(base.causality, base.variability, base.initial)}; "
+                             f"{key} must be {must} of Float type (the FMU's {what}s: "
+                             f"{', '.join(pool[:20]) or 'none'}{' ...' if len(pool) > 20 else ''})")
+        r = vars_.resolve(name, allowed, what)
+    except ValueError as exc:
+        raise ValueError(f"plant.mapping.{key} = '{name}': {exc}") from None
+    if r.offset is None and r.size != 1:
+        shape = vars_.shape(r.var)
+        raise ValueError(f"plant.mapping.{key} = '{name}': '{name}' is an array of shape "
+                         f"{'x'.join(map(str, shape))}; name one element, e.g. '{name}[{', '.join('1' for _ in shape)}]' "
+                         "(1-based, row-major)")
+    return r
+
+
 def variable_error(plant, name: str) -> str | None:
     """Why ``name`` is no variable of the plant (None: it is one)."""
     if hasattr(plant, "vars"):
@@ -54,25 +105,30 @@ def further_inputs(plant, spec, start_values: dict) -> list:
     return tables
 
 
-def check_mapping(plant, m, valve_input: bool) -> None:
+def check_mapping(plant, m, valve_input: bool, start_values: dict | None = None) -> None:
     """Every name in ``plant.mapping`` (``m``) must exist in the plant (a missing p_a/p_b would
     switch the pressure limits off). Only p_a/p_b left at their defaults may be absent (a plant
     without chamber pressures)."""
+    preview_structural(plant, start_values)
     outs = available_outputs(plant)
     hint = f"(the plant's outputs: {', '.join(outs[:20]) or 'none'}{' ...' if len(outs) > 20 else ''})"
     if valve_input and not m.dp:
         raise ValueError("plant.mapping.dp: the analog pressure loop needs the pressure-difference output "
                          "(or set plant.mapping.input_kind = \"command\")")
+    if not m.input:
+        raise ValueError("plant.mapping.input = '': a closed loop needs an input for the controller to drive "
+                         "(a plant without inputs can be linearised or simulated open loop: "
+                         "'pneumo linearize --plant', 'pneumo fmu simulate')")
     if hasattr(plant, "vars"):
-        ins = list(plant.info["inputs"])
-        if m.input not in ins:
-            raise ValueError(f"plant.mapping.input = '{m.input}': the FMU has no input of that name "
-                             f"(its inputs: {', '.join(ins) or 'none'})")
+        check_signal(plant, "input", m.input)
     for key in ("beta", "dp", "p_a", "p_b"):
         name = getattr(m, key)
         if not name or (key == "dp" and not valve_input):
             continue
         if key in ("p_a", "p_b") and key not in m.model_fields_set:
+            continue
+        if hasattr(plant, "vars") and name.split("[", 1)[0].strip() in plant.vars.by_name:
+            check_signal(plant, key, name)
             continue
         why = variable_error(plant, name)
         if why is not None:

@@ -64,7 +64,8 @@ class Mapping(_Strict):
     voltage itself (a plant that contains its own pressure loop, as the section-5 model does).
     """
 
-    input: str = Field("u_valve", min_length=1)
+    input: str = Field("u_valve", description='the driven input; "" for a plant without inputs '
+                       "(linearisation only: a run needs an input)")
     input_kind: Literal["valve", "command"] = "valve"
     beta: str = Field("beta", min_length=1)
     beta_unit: Literal["rad", "counts"] = "rad"

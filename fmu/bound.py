@@ -55,16 +55,23 @@ class BoundIO:
         self.output_names = [r.name for r in outs]
         calls = plant._calls
         for r in ins:
-            if r.offset is not None or r.size != 1:
-                raise FmuUsageError(f"input '{r.name}': an input driven by the master must be a scalar or a "
-                                    f"one-element array (variable '{r.var.name}' has {r.size} elements)")
+            if r.offset is None and r.size != 1:
+                raise FmuUsageError(f"input '{r.name}': variable '{r.var.name}' has {r.size} elements; "
+                                    f"name one element, e.g. '{r.var.name}[1]'")
         self._nu, self._ny = len(ins), len(outs)
         self._in = [_Group(calls, t, [r for r in ins if r.type == t]) for t in ("Float64", "Float32")
                     if any(r.type == t for r in ins)]
+        for g in self._in:
+            # an element of an input array is set by setting the whole array: start from its values
+            if g.n_values > g.n_vr or len({r.vr for r in ins}) < len(ins):
+                st = g.get(g.vr, g.n_vr, g.buf, g.n_values)
+                if st > 1:
+                    raise plant._call_error(g.get_name, f"status {status_text(st)}")
         self._out = [_Group(calls, t, [r for r in outs if r.type == t]) for t in ("Float64", "Float32")
                      if any(r.type == t for r in outs)]
         # where each input comes from in u, and where each output goes
-        self._u_map = [(g, [i for i, r in enumerate(ins) if r.type == g.type]) for g in self._in]
+        self._u_map = [(g, [(i, g.start[r.vr] + (r.offset or 0)) for i, r in enumerate(ins) if r.type == g.type])
+                       for g in self._in]
         self._y_map = []
         for g in self._out:
             idx = [i for i, r in enumerate(outs) if r.type == g.type]
@@ -73,7 +80,7 @@ class BoundIO:
         self.simple = (len(self._in) <= 1 and len(self._out) <= 1
                        and all(g.type == "Float64" for g in self._in + self._out)
                        and (not self._out or (self._out[0].n_values == self._ny and self._out[0].n_vr == self._ny))
-                       and (not self._in or self._in[0].n_vr == self._nu))
+                       and (not self._in or (self._in[0].n_vr == self._nu and self._in[0].n_values == self._nu)))
         if self.simple:
             self._y_np = self._out[0].np if self._out else np.zeros(0)
         else:
@@ -93,7 +100,7 @@ class BoundIO:
         if self._nu == 1 and not hasattr(u, "__len__"):
             u = (u,)
         for g, idx in self._u_map:
-            for k, i in enumerate(idx):
+            for i, k in idx:
                 x = u[i]
                 if x != x or x in (math.inf, -math.inf):
                     raise FmuUsageError(f"input '{self.input_names[i]}' = {x}: inputs must be finite")

@@ -64,6 +64,14 @@ class LinearFmu:
     dx0: np.ndarray
     method: str                      # "dd" (directional derivatives) or "fd" (central differences)
     steps: dict = field(default_factory=dict)  # the FD steps used: {"x": [...], "u": [...]}
+    check: dict = field(default_factory=dict)  # directional derivatives against differences
+
+    @property
+    def method_text(self) -> str:
+        """Which method gave the matrices, and why (for reports)."""
+        what = "directional derivatives" if self.method == "dd" else "central differences"
+        note = self.check.get("directional_derivatives")
+        return f"{what} ({note})" if note else what
 
     @property
     def poles(self) -> np.ndarray:
@@ -103,7 +111,11 @@ class TrimResult:
 
 
 class _Access:
-    """Raw continuous-time access to an ME FMU set up by FmuPlant."""
+    """Raw continuous-time access to an ME FMU set up by FmuPlant.
+
+    Inputs and outputs are :class:`fmu.variables.Ref` signals resolved by the plant's variable
+    model (shapes after the structural parameters set at setup): whole scalars, one element of an
+    FMI 3 array (``y[1]``, ``u[2]``) or a whole array (every element)."""
 
     def __init__(self, plant):
         if getattr(plant, "kind", None) != "me":
@@ -124,6 +136,7 @@ class _Access:
         if not getattr(plant, "_initialized", True):
             raise FmuUsageError("call setup() before linearising")
         self.f = f
+        self.vars = plant.vars
         # states in fmiGetContinuousStates order
         self.state_vars = []     # (state variable, derivative variable)
         names = []
@@ -131,29 +144,25 @@ class _Access:
             dv = d.variable
             sv = getattr(dv, "derivative", None)
             self.state_vars.append((sv, dv))
-            size = _size(dv)
+            size = self.vars.size(dv)
             base = sv.name if sv is not None else dv.name
             names += [base] if size == 1 and not dv.dimensions else [f"{base}[{i + 1}]" for i in range(size)]
         self.names = names
         self.nx = len(names)
         self._xbuf = (ctypes.c_double * max(self.nx, 1))()
         self._dxbuf = (ctypes.c_double * max(self.nx, 1))()
-        self._vars = {v.name: v for v in self.md.modelVariables}
 
     def var(self, name, allowed=None, what="variable"):
-        v = self._vars.get(name)
-        if v is None or (allowed and v.causality not in allowed):
-            import difflib
+        """A Ref for ``name`` (``u``, ``y[1]``, ``A[1,2]``): real types only."""
+        from .variables import REAL_TYPES as _REAL
 
-            pool = sorted(n for n, x in self._vars.items() if not allowed or x.causality in allowed)
-            close = difflib.get_close_matches(name, pool, n=3)
-            hint = f"; did you mean {', '.join(close)}?" if close else ""
-            from .errors import UnknownVariableError
+        base = self.vars.by_name.get(name)
+        if base is not None and base.type not in _REAL:
+            raise FmuUsageError(f"variable '{name}' has type {base.type}; only real variables can be linearised")
+        return self.vars.resolve(name, allowed, what)
 
-            raise UnknownVariableError(f"FMU '{self.md.modelName}' has no {what} '{name}'{hint}")
-        if v.type not in REAL_TYPES:
-            raise FmuUsageError(f"variable '{name}' has type {v.type}; only real variables can be linearised")
-        return v
+    def size(self, r) -> int:
+        return 1 if r.offset is not None else r.size
 
     def get_x(self) -> np.ndarray:
         if self.nx:
@@ -184,46 +193,64 @@ class _Access:
         except Exception:
             k = 0
             for sv, dv in self.state_vars:
-                n = _size(dv)
+                n = self.vars.size(dv)
                 val = _float(getattr(sv, "nominal", None)) if sv is not None else None
                 nom[k:k + n] = val if val else 1.0
                 k += n
         nom = np.where(np.isfinite(nom) & (np.abs(nom) > 0), np.abs(nom), 1.0)
         return nom
 
-    def get_values(self, vs) -> np.ndarray:
-        if not vs:
-            return np.zeros(0)
-        vrs = [v.valueReference for v in vs]
+    def _whole(self, r) -> list[float]:
         if self.major == 2:
-            return np.asarray(self.f.getReal(vrs), dtype=float)
-        return np.asarray(self.f.getFloat64(vrs, nValues=sum(_size(v) for v in vs)), dtype=float)
+            return [float(self.f.getReal([r.vr])[0])]
+        fn = self.f.getFloat32 if r.type == "Float32" else self.f.getFloat64
+        return [float(x) for x in fn([r.vr], nValues=r.size)]
 
-    def set_values(self, vs, values) -> None:
-        if not vs:
-            return
+    def get_values(self, refs) -> np.ndarray:
+        out = []
+        for r in refs:
+            vals = self._whole(r)
+            out += [vals[r.offset]] if r.offset is not None else vals
+        return np.asarray(out, dtype=float)
+
+    def set_values(self, refs, values) -> None:
         vals = [float(x) for x in np.ravel(values)]
-        vrs = [v.valueReference for v in vs]
-        if self.major == 2:
-            self.f.setReal(vrs, vals)
-        else:
-            self.f.setFloat64(vrs, vals)
+        k = 0
+        for r in refs:
+            if r.offset is not None:
+                whole = self._whole(r)
+                whole[r.offset] = vals[k]
+                k += 1
+            else:
+                whole = vals[k:k + r.size]
+                k += r.size
+            if self.major == 2:
+                self.f.setReal([r.vr], whole)
+            elif r.type == "Float32":
+                self.f.setFloat32([r.vr], whole)
+            else:
+                self.f.setFloat64([r.vr], whole)
 
-    def directional(self, unknowns, known, index: int, seed_size: int) -> np.ndarray:
-        seed = [0.0] * seed_size
+    def directional(self, unknowns, known, index: int) -> np.ndarray:
+        """d(unknowns)/d(element ``index`` of the variable of ``known``); ``unknowns``: the state
+        derivative variables, then output Refs (elements picked from their whole arrays)."""
+        ders, outs = unknowns
+        uvars = list(ders) + [r.var for r in outs]
+        seed = [0.0] * known.size
         seed[index] = 1.0
-        vrs = [v.valueReference for v in unknowns]
+        vrs = [v.valueReference for v in uvars]
         if self.major == 2:
-            return np.asarray(self.f.getDirectionalDerivative(vrs, [known.valueReference], seed), dtype=float)
-        n = sum(_size(v) for v in unknowns)
-        return np.asarray(self.f.getDirectionalDerivative(vrs, [known.valueReference], seed, n), dtype=float)
-
-
-def _size(v) -> int:
-    n = 1
-    for s in (getattr(v, "shape", None) or ()):
-        n *= int(s)
-    return n
+            col = np.asarray(self.f.getDirectionalDerivative(vrs, [known.vr], seed), dtype=float)
+        else:
+            n = sum(self.vars.size(v) for v in uvars)
+            col = np.asarray(self.f.getDirectionalDerivative(vrs, [known.vr], seed, n), dtype=float)
+        out = [col[:self.nx]]
+        k = self.nx
+        for r in outs:
+            whole = col[k:k + r.size]
+            k += r.size
+            out.append(whole[[r.offset]] if r.offset is not None else whole)
+        return np.concatenate(out) if out else np.zeros(0)
 
 
 def _float(x):
@@ -233,12 +260,20 @@ def _float(x):
         return None
 
 
-def _labels(vs) -> list[str]:
+def _labels(refs) -> list[str]:
     out = []
-    for v in vs:
-        n = _size(v)
-        out += [v.name] if n == 1 and not v.dimensions else [f"{v.name}[{i + 1}]" for i in range(n)]
+    for r in refs:
+        if r.offset is not None or (r.size == 1 and not r.var.dimensions):
+            out.append(r.name)
+        else:
+            out += [f"{r.name}[{i + 1}]" for i in range(r.size)]
     return out
+
+
+def _nominal(r) -> float:
+    v = r.var
+    val = _float(v.nominal) or (_float(v.declaredType.nominal) if v.declaredType is not None else None)
+    return abs(val) if val else 1.0
 
 
 def state_names(plant) -> list[str]:
@@ -258,15 +293,94 @@ def _wrap(fn, what):
 # ---------------------------------------------------------------------------------------------
 # linearisation
 
+#: directional derivatives and central differences must agree to this, relative to the largest
+#: entry of each matrix (central differences are good to ~1e-9 relative, see the module docstring)
+DD_CHECK_RTOL = 1e-5
+
+
+def _jacobians_dd(acc, ins, outs, nu, ny):
+    nx = acc.nx
+    A, B, C, D = np.zeros((nx, nx)), np.zeros((nx, nu)), np.zeros((ny, nx)), np.zeros((ny, nu))
+    ders = [dv for _, dv in acc.state_vars]
+    j = 0
+    for sv, dv in acc.state_vars:
+        known = acc.vars.resolve(sv.name, element=False)
+        for i in range(acc.vars.size(dv)):
+            col = _wrap(lambda: acc.directional((ders, outs), known, i), "fmiGetDirectionalDerivative")
+            A[:, j], C[:, j] = col[:nx], col[nx:]
+            j += 1
+    j = 0
+    for r in ins:
+        idx = [r.offset] if r.offset is not None else range(r.size)
+        for i in idx:
+            col = _wrap(lambda: acc.directional((ders, outs), r, i), "fmiGetDirectionalDerivative")
+            B[:, j], D[:, j] = col[:nx], col[nx:]
+            j += 1
+    return A, B, C, D
+
+
+def _jacobians_fd(acc, ins, outs, x0, u0, rel_step):
+    nx, nu, ny = acc.nx, len(u0), len(acc.get_values(outs))
+    A, B, C, D = np.zeros((nx, nx)), np.zeros((nx, nu)), np.zeros((ny, nx)), np.zeros((ny, nu))
+    nom = acc.nominals()
+    hx = rel_step * np.maximum(nom, np.abs(x0))
+    for j in range(nx):
+        xp = x0.copy()
+        xp[j] += hx[j]
+        acc.set_x(xp)
+        fp, yp = acc.get_dx(), acc.get_values(outs)
+        xp[j] = x0[j] - hx[j]
+        acc.set_x(xp)
+        fm, ym = acc.get_dx(), acc.get_values(outs)
+        A[:, j] = (fp - fm) / (2 * hx[j])
+        C[:, j] = (yp - ym) / (2 * hx[j])
+    acc.set_x(x0)
+    unom = []
+    for r in ins:
+        unom += [_nominal(r)] * acc.size(r)
+    hu = rel_step * np.maximum(np.asarray(unom, dtype=float), np.abs(u0)) if nu else np.zeros(0)
+    for j in range(nu):
+        up = u0.copy()
+        up[j] += hu[j]
+        acc.set_values(ins, up)
+        fp, yp = acc.get_dx(), acc.get_values(outs)
+        up[j] = u0[j] - hu[j]
+        acc.set_values(ins, up)
+        fm, ym = acc.get_dx(), acc.get_values(outs)
+        B[:, j] = (fp - fm) / (2 * hu[j])
+        D[:, j] = (yp - ym) / (2 * hu[j])
+    if nu:
+        acc.set_values(ins, u0)
+    return (A, B, C, D), {"x": hx.tolist(), "u": hu.tolist(), "rel_step": rel_step}
+
+
+def _disagreement(dd, fd) -> dict:
+    """Largest difference of each matrix relative to its largest entry (and to 1 for tiny ones)."""
+    out = {}
+    for name, a, b in zip("ABCD", dd, fd):
+        if a.size == 0:
+            continue
+        scale = max(float(np.max(np.abs(b))), float(np.max(np.abs(a))), 1e-300)
+        out[name] = float(np.max(np.abs(a - b))) / max(scale, 1e-12)
+    return out
+
 
 def linearize_fmu(plant, inputs, outputs, x=None, u=None, method: str = "auto",
-                  rel_step: float = DEFAULT_REL_STEP) -> LinearFmu:
-    """Linearise an ME FMU (see the module docstring). ``inputs``/``outputs`` are variable names."""
+                  rel_step: float = DEFAULT_REL_STEP, check: bool = True) -> LinearFmu:
+    """Linearise an ME FMU (see the module docstring). ``inputs``/``outputs`` are variable names
+    (array elements as ``y[1]``; a whole array stands for all its elements); ``inputs`` may be
+    empty (a plant without inputs: ``B`` and ``D`` have no columns).
+
+    With ``method="auto"`` and directional derivatives declared, they are compared once with
+    central differences (``check``): when a matrix differs by more than :data:`DD_CHECK_RTOL` of
+    its largest entry, the differences are used and ``LinearFmu.check`` says so.
+    """
     if method not in ("auto", "dd", "fd"):
         raise FmuUsageError(f"method = {method!r}: use 'auto', 'dd' (directional derivatives) or 'fd'")
     acc = _Access(plant)
     ins = [acc.var(n, ("input", "parameter"), "input") for n in inputs]
     outs = [acc.var(n, None, "output") for n in outputs]
+    has_dd = False
     if method in ("auto", "dd"):
         from .describe import provides_directional_derivatives
 
@@ -274,88 +388,55 @@ def linearize_fmu(plant, inputs, outputs, x=None, u=None, method: str = "auto",
         if method == "dd" and not has_dd:
             raise FmuUsageError("the FMU does not declare directional derivatives (providesDirectionalDerivative"
                                 "(s)); use method='fd'")
-        method = "dd" if has_dd else "fd"
-
     x_orig = acc.get_x()
     u_orig = acc.get_values(ins)
+    chk: dict = {}
     try:
         if x is not None:
             x = np.asarray(x, dtype=float).ravel()
             if x.shape != (acc.nx,):
                 raise FmuUsageError(f"x has {x.size} values; the FMU has {acc.nx} states ({', '.join(acc.names)})")
             acc.set_x(x)
-        if u is not None:
+        if u is not None and ins:
             acc.set_values(ins, np.asarray(u, dtype=float).ravel())
         x0 = acc.get_x()
         u0 = acc.get_values(ins)
         dx0 = acc.get_dx()
         y0 = acc.get_values(outs)
-        nx, nu, ny = acc.nx, len(u0), len(y0)
-        A = np.zeros((nx, nx))
-        B = np.zeros((nx, nu))
-        C = np.zeros((ny, nx))
-        D = np.zeros((ny, nu))
+        nu, ny = len(u0), len(y0)
         steps = {}
-        if method == "dd":
-            ders = [dv for _, dv in acc.state_vars]
-            unknowns = ders + outs
-            j = 0
-            for sv, dv in acc.state_vars:
-                n = _size(dv)
-                for i in range(n):
-                    col = _wrap(lambda: acc.directional(unknowns, sv, i, n), "fmiGetDirectionalDerivative")
-                    A[:, j] = col[:nx]
-                    C[:, j] = col[nx:]
-                    j += 1
-            j = 0
-            for v in ins:
-                n = _size(v)
-                for i in range(n):
-                    col = _wrap(lambda: acc.directional(unknowns, v, i, n), "fmiGetDirectionalDerivative")
-                    B[:, j] = col[:nx]
-                    D[:, j] = col[nx:]
-                    j += 1
+        used = "fd"
+        if method == "fd" or not has_dd:
+            mats, steps = _jacobians_fd(acc, ins, outs, x0, u0, rel_step)
+            chk = {"directional_derivatives": "not declared by the FMU" if method == "auto" else "not used"}
         else:
-            nom = acc.nominals()
-            hx = rel_step * np.maximum(nom, np.abs(x0))
-            for j in range(nx):
-                xp = x0.copy()
-                xp[j] += hx[j]
-                acc.set_x(xp)
-                fp, yp = acc.get_dx(), acc.get_values(outs)
-                xp[j] = x0[j] - hx[j]
-                acc.set_x(xp)
-                fm, ym = acc.get_dx(), acc.get_values(outs)
-                A[:, j] = (fp - fm) / (2 * hx[j])
-                C[:, j] = (yp - ym) / (2 * hx[j])
-            acc.set_x(x0)
-            unom = []
-            for v in ins:
-                val = _float(v.nominal) or (_float(v.declaredType.nominal) if v.declaredType is not None else None)
-                unom += [abs(val) if val else 1.0] * _size(v)
-            hu = rel_step * np.maximum(np.asarray(unom, dtype=float), np.abs(u0)) if nu else np.zeros(0)
-            for j in range(nu):
-                up = u0.copy()
-                up[j] += hu[j]
-                acc.set_values(ins, up)
-                fp, yp = acc.get_dx(), acc.get_values(outs)
-                up[j] = u0[j] - hu[j]
-                acc.set_values(ins, up)
-                fm, ym = acc.get_dx(), acc.get_values(outs)
-                B[:, j] = (fp - fm) / (2 * hu[j])
-                D[:, j] = (yp - ym) / (2 * hu[j])
-            acc.set_values(ins, u0)
-            steps = {"x": hx.tolist(), "u": hu.tolist(), "rel_step": rel_step}
+            dd = _jacobians_dd(acc, ins, outs, nu, ny)
+            mats, used = dd, "dd"
+            if method == "auto" and check:
+                fd, steps = _jacobians_fd(acc, ins, outs, x0, u0, rel_step)
+                diff = _disagreement(dd, fd)
+                worst = max(diff.values(), default=0.0)
+                ok = bool(np.all([np.all(np.isfinite(m)) for m in dd])) and worst <= DD_CHECK_RTOL
+                chk = {"directional_derivatives": "agree with central differences" if ok else
+                       "DISAGREE with central differences: the differences are used",
+                       "max_relative_difference": diff, "tolerance": DD_CHECK_RTOL}
+                if not ok:
+                    mats, used = fd, "fd"
+            else:
+                chk = {"directional_derivatives": "used unchecked (method='dd')"}
+        A, B, C, D = mats
     finally:
         try:
             acc.set_x(x_orig)
-            acc.set_values(ins, u_orig)
+            if ins:
+                acc.set_values(ins, u_orig)
         except Exception:
             pass
     for name, M in (("A", A), ("B", B), ("C", C), ("D", D)):
         if not np.all(np.isfinite(M)):
             raise FmuUsageError(f"linearisation gave non-finite entries in {name}; check the operating point")
-    return LinearFmu(acc.names, _labels(ins), _labels(outs), A, B, C, D, x0, u0, y0, dx0, method, steps)
+    return LinearFmu(acc.names, _labels(ins), _labels(outs), A, B, C, D, x0, u0, y0, dx0, used,
+                     steps if used == "fd" else {}, chk)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -376,8 +457,10 @@ def trim_fmu(plant, input: str, beta_output: str, x0=None, u0=None, beta_target:
     acc = _Access(plant)
     vin = acc.var(input, ("input",), "input")
     vbeta = acc.var(beta_output, None, "output")
-    if _size(vin) != 1 or _size(vbeta) != 1:
-        raise FmuUsageError("trim needs a scalar input and a scalar beta output")
+    for r, what in ((vin, "input"), (vbeta, "beta output")):
+        if acc.size(r) != 1:
+            raise FmuUsageError(f"trim needs a scalar {what}: '{r.name}' is an array of {r.size} elements; "
+                                f"name one element, e.g. '{r.name}[1]'")
     x_orig = acc.get_x()
     u_orig = float(acc.get_values([vin])[0])
     xs = x_orig if x0 is None else np.asarray(x0, dtype=float).ravel()
@@ -388,7 +471,7 @@ def trim_fmu(plant, input: str, beta_output: str, x0=None, u0=None, beta_target:
         beta_target = float(acc.get_values([vbeta])[0])
     nom = acc.nominals()
     nom = np.maximum(nom, np.abs(xs) * 1e-3 + 1e-300)
-    unom = _float(vin.nominal) or 1.0
+    unom = _nominal(vin)
     bscale = max(abs(beta_target), 1.0)
     nx = acc.nx
     nfev = [0]

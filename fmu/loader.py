@@ -29,7 +29,7 @@ from .archive import check_archive, check_binary, extract, offered, read_descrip
 from .bound import BoundIO, status_text
 from .errors import FmuCallError, FmuUsageError, NoBinaryError
 from .fmulog import FmuLog
-from .variables import Variables, start_values
+from .variables import Variables, start_values, what_it_is
 
 __all__ = ["FmuPlant", "BoundIO", "FmuState", "check_archive"]
 
@@ -41,6 +41,10 @@ ME_RTOL = 1e-8
 ME_METHOD = "ros34pw2"
 #: steps a Jacobian is kept (recomputed earlier after a rejected step or an event)
 ME_JACOBIAN_REUSE = 20
+
+
+def _what(v) -> str:
+    return what_it_is(v.causality, v.variability, v.initial)
 
 
 class FmuState:
@@ -274,19 +278,28 @@ class FmuPlant:
         self._apply(values, ("parameter", "structuralParameter"), "parameter")
 
     def set(self, values: dict) -> None:
-        """Set inputs or parameters by name."""
-        self._apply(values, ("parameter", "structuralParameter", "input"), "input or parameter")
+        """Set variables by name: before :meth:`setup` every variable FMI lets one set before
+        initialisation (parameters, inputs, states and outputs with ``initial="exact"/"approx"``,
+        see :func:`fmu.variables.settable_before_init`); after it inputs and tunable parameters."""
+        self._apply(values, "settable", "variable")
 
     def _apply(self, values, allowed, what):
         self._check_open()
         items = []
         for name, x in dict(values).items():
-            v = self.vars.variable(name, allowed, what)
+            if allowed == "settable":
+                v = self.vars.start_variable(name, "set")
+                if self._initialized and v.causality not in ("input", "parameter", "structuralParameter"):
+                    raise FmuUsageError(f"'{name}' is {_what(v)}: a start value, which can only be set "
+                                        "before setup() (pass it in start_values, or to reset())")
+            else:
+                v = self.vars.variable(name, allowed, what)
             if v.causality == "structuralParameter":
                 if self._initialized:
                     raise FmuUsageError(f"structural parameter '{name}' can only be set before setup() "
                                         "(it changes the sizes of the FMU's arrays)")
                 self._structural[name] = self.vars.structural_value(v, x, "set")
+                self.vars.structural[name] = self._structural[name]  # shapes follow at once
                 continue
             self.vars.check_real(v)
             if not getattr(v, "dimensions", None):
@@ -373,10 +386,14 @@ class FmuPlant:
             structural = [(self.vars.by_name[n], x) for n, x in self._structural.items()]
             self._call("fmi3 configuration mode", calls.configure, structural)
         refs = self._pending_refs()
+        # initial="approx" values only before EnterInitializationMode (FMI: iteration start values)
+        in_init = [(r, vs) for r, vs in refs if r.var.initial != "approx"]
+        pushes = [refs, in_init]
 
         def push():
-            if refs:
-                calls.set_values(refs)
+            batch = pushes.pop(0) if pushes else in_init
+            if batch:
+                calls.set_values(batch)
 
         self._call(calls.name("EnterInitializationMode"), calls.initialise, start_time, stop_time, tol, push)
         self._initialized = True
@@ -447,6 +464,11 @@ class FmuPlant:
             raise FmuUsageError("call setup() before bind()")
         ins = [self.vars.resolve(n, ("input",), "input") for n in inputs]
         outs = [self.vars.resolve(n, None, "variable") for n in outputs]
+        for r in ins + outs:
+            if r.offset is None and r.size != 1:
+                shape = self.vars.shape(r.var)
+                raise FmuUsageError(f"'{r.name}' is an array of shape {'x'.join(map(str, shape))}; name one element, "
+                                    f"e.g. '{r.name}[{', '.join('1' for _ in shape)}]' (1-based, row-major)")
         return BoundIO(self, ins, outs)
 
     def step(self, h: float) -> None:

@@ -6,6 +6,15 @@ A scenario names a variable as the FMU declares it (``beta``, ``der(x)``), or on
 FMI 3 array with 1-based indices as in Modelica: ``y[1]``, ``A[2,1]`` (row-major, as FMI 3
 serialises arrays). A one-element array may be named without an index.
 
+Settable before initialisation
+------------------------------
+FMI lets an importer set, before initialisation, every non-constant parameter, structural
+parameter and input, and every other variable (state, output, local) declared with
+``initial="exact"`` or ``initial="approx"`` (a start value: the Reference FMUs' BouncingBall ``h``).
+``initial="approx"`` variables only before ``EnterInitializationMode`` (an iteration start value),
+the others also in initialisation mode. :func:`settable_before_init` is that rule;
+:func:`what_it_is` words a variable's kind for messages.
+
 Types
 -----
 Float64 (FMI 2 ``Real``) and Float32 variables can be set, read and mapped; integer and Boolean
@@ -45,6 +54,34 @@ class Ref:
     @property
     def scalar(self) -> bool:
         return self.offset is None and self.size == 1
+
+
+#: causalities whose (non-constant) variables can always be set before initialisation
+SETTABLE_CAUSALITIES = ("parameter", "structuralParameter", "input")
+#: the rule in words, for messages
+SETTABLE_TEXT = ('parameters, inputs and variables with initial="exact" or "approx" (states and outputs '
+                 'with a start value)')
+
+
+def settable_before_init(causality: str | None, variability: str | None, initial: str | None) -> bool:
+    """May a variable be set before initialisation (FMI 2.0 section 2.2.7, FMI 3.0 section 2.4.7)?"""
+    if variability == "constant":
+        return False
+    if causality in SETTABLE_CAUSALITIES:
+        return True
+    return (causality or "local") in ("output", "local") and initial in ("exact", "approx")
+
+
+def what_it_is(causality: str | None, variability: str | None, initial: str | None) -> str:
+    """``'an output (continuous, initial="calculated": computed by the FMU)'`` and the like."""
+    c = causality or "local"
+    art = "an" if c[0] in "aeiou" else "a"
+    extra = f'initial="{initial}"' if initial else ""
+    if initial == "calculated":
+        extra += ": computed by the FMU at initialisation"
+    if variability == "constant":
+        extra = "constant"
+    return f"{art} {c} ({variability}{', ' + extra if extra else ''})"
 
 
 def parse_name(name: str) -> tuple[str, tuple[int, ...] | None]:
@@ -97,9 +134,46 @@ class Variables:
     def size(self, v) -> int:
         return int(math.prod(self.shape(v)))
 
+    def element_names(self, v) -> list[str]:
+        """``["y[1]", "y[2]"]`` for an array (``A[1,1]``, ``A[1,2]``... row-major), ``["beta"]`` for a scalar."""
+        shape = self.shape(v)
+        if not shape:
+            return [v.name]
+        import itertools
+
+        return [f"{v.name}[{','.join(str(i + 1) for i in idx)}]" for idx in itertools.product(*(range(n) for n in shape))]
+
     # -- lookup ------------------------------------------------------------------------------
+    def settable(self, v) -> bool:
+        """Whether ``v`` can be set before initialisation (:func:`settable_before_init`)."""
+        return settable_before_init(v.causality, v.variability, v.initial)
+
+    def settable_names(self) -> list[str]:
+        return sorted(n for n, v in self.by_name.items() if self.settable(v))
+
+    def start_variable(self, name: str, origin: str = "start value"):
+        """The variable ``name`` that a start value (set before initialisation) is for; an unknown
+        or unsettable name is an error that says what the variable is and what can be set."""
+        v = self.by_name.get(name)
+        if v is None:
+            base, idx = parse_name(name)
+            if idx is not None and base in self.by_name:
+                raise FmuUsageError(f"{origin} '{name}': give the whole array '{base}' "
+                                    f"(shape {_shape_text(self.shape(self.by_name[base]))}) as a row-major list")
+            raise self._unknown(name, "settable", "settable variable")
+        if not self.settable(v):
+            close = difflib.get_close_matches(name, self.settable_names(), n=3)
+            hint = f"; did you mean {', '.join(close)}?" if close else ""
+            raise FmuUsageError(f"{origin} '{name}': '{name}' is {what_it_is(v.causality, v.variability, v.initial)} "
+                                f"and cannot be set; FMI lets you set {SETTABLE_TEXT}{hint} "
+                                "('pneumo fmu info FILE' shows causality and initial)")
+        return v
+
     def _unknown(self, name, allowed, what):
-        pool = sorted(n for n, x in self.by_name.items() if allowed is None or x.causality in allowed)
+        if allowed == "settable":
+            pool = self.settable_names()
+        else:
+            pool = sorted(n for n, x in self.by_name.items() if allowed is None or x.causality in allowed)
         close = difflib.get_close_matches(name, pool, n=3)
         hint = f"; did you mean {', '.join(close)}?" if close else ""
         listing = ", ".join(pool[:40]) + (f", ... ({len(pool)} in all)" if len(pool) > 40 else "")

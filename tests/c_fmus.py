@@ -12,6 +12,12 @@ Models (value references are identical in FMI 2 and FMI 3; ``vr 0`` is ``time``)
   ``t_kick``) and an input ``a_in``; CS steps are exact (analytic impact times).
 * ``arm3`` (FMI 2, 3): third-order linear plant of tests/resources/third_party/linear_plant.py;
   CS steps are exact for an input held over the step.
+* ``ss`` (FMI 3): x' = A x + B u, y = C x + D u with u, y, x sized by the structural parameters
+  m, n, r (the Reference FMUs' StateSpace); x is a local state with initial="exact"; doStep returns
+  fmi3Fatal after ``t_fatal`` (and the FMU aborts on any later call, which FMI forbids).
+* ``static`` (FMI 2, 3): no states, y = k u + c (feedthrough) and a discrete input ud -> yd.
+* ``osc`` (FMI 2, 3): damped oscillator without inputs; outputs pos (initial="exact") and vel
+  (initial="approx") are its states.
 * ``linear`` (FMI 3): x' = A x + B k32 u, y = C x + D k32 u with arrays sized by the structural
   parameter ``n``; CS steps use RK4 with 20 substeps.
 
@@ -136,7 +142,57 @@ LINEAR = [
     _param("flag", 14, False, None, "unused Boolean parameter", type="Boolean", variability="fixed"),
 ]
 
+SS = [
+    TIME,
+    Var("m", 1, type="UInt64", causality="structuralParameter", variability="tunable", start=2, min=1, max=8,
+        description="number of inputs"),
+    Var("n", 2, type="UInt64", causality="structuralParameter", variability="tunable", start=2, min=1, max=8,
+        description="number of states"),
+    Var("r", 3, type="UInt64", causality="structuralParameter", variability="tunable", start=2, min=1, max=8,
+        description="number of outputs"),
+    _param("A", 4, [0.0, 1.0, -4.0, -0.8], None, "system matrix (n x n)", dims=("n", "n")),
+    _param("B", 5, [0.0, 0.0, 1.0, 0.5], None, "input matrix (n x m)", dims=("n", "m")),
+    _param("C", 6, [1.0, 0.0, 0.0, 1.0], None, "output matrix (r x n)", dims=("r", "n")),
+    _param("D", 7, [0.0, 0.0, 0.0, 0.0], None, "feedthrough matrix (r x m)", dims=("r", "m")),
+    Var("u", 8, causality="input", start=[0.0, 0.0], description="inputs", dims=("m",)),
+    Var("y", 9, causality="output", initial="calculated", description="outputs C x + D u", dims=("r",),
+        deps=("x", "u"), init_deps=("C", "D", "x", "u")),
+    Var("x", 10, initial="exact", start=[0.0, 0.0], description="state vector", dims=("n",)),
+    Var("der(x)", 11, initial="calculated", derivative="x", dims=("n",), description="der(state vector)",
+        deps=("x", "u"), init_deps=("A", "B", "x", "u")),
+    _param("t_fatal", 12, 1e300, "s", "doStep returns fmi3Fatal for a step ending after this time"),
+]
+
+STATIC = [
+    TIME,
+    Var("u", 1, causality="input", start=0.0, description="continuous input"),
+    Var("ud", 2, causality="input", variability="discrete", start=0.0, description="discrete input"),
+    _param("k", 3, 2.5, None, "gain"),
+    _param("c", 4, 0.5, None, "offset"),
+    _out("y", 5, None, "k u + c", ("u",), ("u", "k", "c")),
+    _out("yd", 6, None, "the discrete input", ("ud",), ("ud",), variability="discrete"),
+]
+
+OSC = [
+    TIME,
+    Var("pos", 1, causality="output", initial="exact", start=1.0, unit="m", description="position",
+        deps=("pos",)),
+    Var("vel", 2, causality="output", initial="approx", start=0.0, unit="m/s", description="velocity",
+        deps=("vel",), init_deps=()),
+    Var("der(pos)", 3, initial="calculated", unit="m/s", derivative="pos", deps=("vel",), init_deps=("vel",)),
+    Var("der(vel)", 4, initial="calculated", unit="m/s2", derivative="vel", deps=("pos", "vel"),
+        init_deps=("pos", "vel", "w", "zeta")),
+    _param("w", 5, 2.0, None, "natural angular frequency [rad/s]"),
+    _param("zeta", 6, 0.1, None, "damping ratio"),
+]
+
 MODELS = {
+    "ss": dict(variables=SS, versions=(3,), event_indicators=(), stop_time=2.0, step=0.01, tolerance=1e-6,
+               description="state space with arrays sized by the structural parameters m, n, r"),
+    "static": dict(variables=STATIC, versions=(2, 3), event_indicators=(), stop_time=1.0, step=0.01,
+                   tolerance=1e-6, description="static plant (no states) with a discrete input"),
+    "osc": dict(variables=OSC, versions=(2, 3), event_indicators=(), stop_time=5.0, step=0.01, tolerance=1e-6,
+                description="damped oscillator without inputs, settable initial states"),
     "ball": dict(variables=BALL, versions=(2, 3), event_indicators=("z",), stop_time=3.0, step=0.01,
                  tolerance=1e-6, description="bouncing ball with a state event, a time event and an input"),
     "arm3": dict(variables=ARM3, versions=(2, 3), event_indicators=(), stop_time=1.0, step=0.001,
@@ -186,9 +242,13 @@ def _kind(v: Var) -> str:
     if v.causality == "independent":
         return "K_INDEPENDENT"
     if v.causality == "input":
-        return "K_INPUT"
+        return "K_DINPUT" if v.variability == "discrete" else "K_INPUT"
     if v.causality == "structuralParameter":
         return "K_STRUCTURAL"
+    if v.causality in ("output", "local") and v.initial == "exact":
+        return "K_START"
+    if v.causality in ("output", "local") and v.initial == "approx":
+        return "K_GUESS"
     if v.causality == "parameter":
         return "K_FIXED" if v.variability == "fixed" else "K_TUNABLE"
     return "K_CALCULATED"
@@ -465,3 +525,8 @@ arm3_2_me = _fixture("arm3", 2, ("me",))
 arm3_3_me = _fixture("arm3", 3, ("me",))
 linear3 = _fixture("linear", 3, ("me", "cs"))
 linear3_me = _fixture("linear", 3, ("me",))
+ss3 = _fixture("ss", 3, ("me", "cs"))
+static2 = _fixture("static", 2, ("me", "cs"))
+static3 = _fixture("static", 3, ("me", "cs"))
+osc2 = _fixture("osc", 2, ("me", "cs"))
+osc3 = _fixture("osc", 3, ("me", "cs"))

@@ -112,7 +112,7 @@ def test_simulate_array_outputs_and_array_set(linear3_me, tmp_path):
 @pytest.mark.parametrize("extra, fragment", [
     (["--set", "tau"], "expected NAME=VALUE"),
     (["--set", "tua=1"], "did you mean tau"),
-    (["--set", "beta=1"], "is not a parameter or input"),
+    (["--set", "beta=1"], "and cannot be set; FMI lets you set"),
     (["--set", "tau=fast"], "not a number"),
     (["--set", "tau=1,2"], "is a scalar"),
     (["--outputs", "bta"], "did you mean beta"),

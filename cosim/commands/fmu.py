@@ -36,7 +36,8 @@ def register(sub) -> None:
     s.add_argument("--stop-time", type=float, help="stop time [s] (default: DefaultExperiment, else 1 s)")
     s.add_argument("--step", type=float, help="communication step [s] (default: DefaultExperiment, else 1e-3 s)")
     s.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="parameter, start value or constant input (repeatable; arrays: A=0,1,-4,-0.8)")
+                   help="parameter, constant input or start value of a state/output with initial=\"exact\"/\"approx\" "
+                        "(repeatable; arrays: A=0,1,-4,-0.8)")
     s.add_argument("--input", metavar="TABLE.csv",
                    help="CSV with a 'time' column and one column per FMU input (linear interpolation)")
     s.add_argument("--hold", action="store_true", help="with --input: zero-order hold instead of linear")
@@ -83,9 +84,11 @@ def _parse_set(items, variables: dict) -> dict:
     """``NAME=VALUE`` strings -> {name: float or list of floats}; names checked against the FMU."""
     import difflib
 
+    from fmu.variables import SETTABLE_TEXT, settable_before_init, what_it_is
+
     out = {}
     settable = {n for n, v in variables.items()
-                if v["causality"] in ("parameter", "structuralParameter", "input")}
+                if settable_before_init(v["causality"], v["variability"], v["initial"])}
     for item in items:
         if "=" not in item:
             raise ValueError(f"--set {item!r}: expected NAME=VALUE (e.g. --set tau=0.02 or --set A=0,1,-4,-0.8)")
@@ -93,8 +96,12 @@ def _parse_set(items, variables: dict) -> dict:
         if name not in variables or name not in settable:
             close = difflib.get_close_matches(name, sorted(settable), n=3)
             hint = f"; did you mean {', '.join(close)}?" if close else ""
-            what = ("is not a parameter or input (it is "
-                    f"{variables[name]['causality']})" if name in variables else "is not a variable of the FMU")
+            if name in variables:
+                v = variables[name]
+                what = (f"is {what_it_is(v['causality'], v['variability'], v['initial'])} and cannot be set; "
+                        f"FMI lets you set {SETTABLE_TEXT}")
+            else:
+                what = f"is not a variable of the FMU (settable: {SETTABLE_TEXT})"
             raise ValueError(f"--set {name}: '{name}' {what}{hint}")
         v = variables[name]
         parts = [p.strip() for p in text.split(",")]
@@ -138,12 +145,6 @@ def _open_kwargs(args) -> dict:
     if args.fmi is not None and "fmi_version" in inspect.signature(FmuPlant.open).parameters:
         kw["fmi_version"] = args.fmi
     return kw
-
-
-def _element_names(v) -> list[str]:
-    if not v["shape"]:
-        return [v["name"]]
-    return [f"{v['name']}[{i + 1}]" for i in range(v["size"])]
 
 
 def run_simulate(args) -> int:
@@ -211,10 +212,9 @@ def run_simulate(args) -> int:
                                  + (f"; did you mean {', '.join(close)}?" if close else ""))
             if variables[base]["type"] not in REAL_TYPES:
                 raise ValueError(f"--outputs: '{name}' is {variables[base]['type']}; only real variables are recorded")
-            out_vars += [name] if "[" in name else _element_names(variables[base])
+            out_vars.append(name)
     else:
-        out_vars = [e for v in desc["variables"] if v["causality"] == "output" and v["type"] in REAL_TYPES
-                    for e in _element_names(v)]
+        out_vars = [v["name"] for v in desc["variables"] if v["causality"] == "output" and v["type"] in REAL_TYPES]
     if not out_vars:
         raise ValueError("the FMU has no real outputs; name variables to record with --outputs")
 
@@ -228,6 +228,9 @@ def run_simulate(args) -> int:
             plant.setup(start_time=t0, start_values=start)
         except TypeError as exc:  # a loader without array start values
             raise ValueError(f"--set: {exc}") from None
+        # array outputs element by element, with the shapes the structural parameters now give
+        out_vars = [e for name in out_vars for e in
+                    ([name] if "[" in name else plant.vars.element_names(plant.vars.by_name[name]))]
         io_ = plant.bind(inputs=in_names, outputs=out_vars)
         Y = np.empty((n + 1, len(out_vars)))
         T = t0 + h * np.arange(n + 1)

@@ -328,6 +328,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
         return fmi2Error;
     }
     Status s = model_do_step(C, currentCommunicationPoint, communicationStepSize);
+    if (s == Fatal) C->fatal = true;
     if (s > Warning) return (fmi2Status)s;
     C->d.time = currentCommunicationPoint + communicationStepSize;
     return (fmi2Status)s;

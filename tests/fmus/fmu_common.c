@@ -19,6 +19,13 @@ void fmu_log(Instance *c, Status s, const char *fmt, ...) {
     c->logger(c, s, s >= Error ? "logStatusError" : (s == Warning ? "logStatusWarning" : "logEvents"), buf);
 }
 
+void fmu_check_fatal(Instance *c) {
+    if (c && c->fatal) {
+        fprintf(stderr, "test FMU %s: a function was called after fmiFatal; aborting\n", c->name);
+        abort();
+    }
+}
+
 const char *fmu_state_name(ModelState s) {
     switch (s) {
     case StartAndEnd: return "StartAndEnd";
@@ -36,6 +43,7 @@ const char *fmu_state_name(ModelState s) {
 
 Status fmu_check_state(Instance *c, int allowed, const char *function) {
     if (!c) return Error;
+    fmu_check_fatal(c);
     if (!(c->d.state & allowed)) {
         log_error(c, "%s must not be called in state %s.", function, fmu_state_name(c->d.state));
         return Error;
@@ -130,6 +138,12 @@ static int settable_states(const VarEntry *e) {
         return Instantiated | InitializationMode | EventMode | StepMode | ReconfigurationMode;
     case K_STRUCTURAL:
         return ConfigurationMode | ReconfigurationMode;
+    case K_START:
+        return Instantiated | InitializationMode;
+    case K_GUESS:
+        return Instantiated;
+    case K_DINPUT:
+        return Instantiated | InitializationMode | EventMode | StepMode;
     default:
         return 0;
     }
@@ -151,7 +165,9 @@ Status fmu_set(Instance *c, VarType t, const unsigned vr[], size_t nvr, const vo
                 log_error(c, "%s: variable %s (value reference %u, %s) cannot be set in state %s.", function,
                           e->name, e->vr,
                           e->kind == K_INPUT ? "input" : e->kind == K_FIXED ? "fixed parameter"
-                          : e->kind == K_TUNABLE ? "tunable parameter" : "structural parameter",
+                          : e->kind == K_TUNABLE ? "tunable parameter" : e->kind == K_START ? "initial=exact"
+                          : e->kind == K_GUESS ? "initial=approx" : e->kind == K_DINPUT ? "discrete input"
+                          : "structural parameter",
                           fmu_state_name(c->d.state));
             return Error;
         }
@@ -196,6 +212,7 @@ Instance *fmu_new(const char *name, int fmiVersion, bool isCS, bool loggingOn) {
 
 void fmu_free(Instance *c) {
     if (!c) return;
+    fmu_check_fatal(c);
     free(c->data);
     free(c->name);
     free(c);

@@ -27,7 +27,11 @@ typedef enum {
 typedef enum { T_FLOAT64, T_FLOAT32, T_INT32, T_UINT64, T_BOOLEAN } VarType;
 
 /* how a variable may be set */
-typedef enum { K_INDEPENDENT, K_INPUT, K_FIXED, K_TUNABLE, K_STRUCTURAL, K_CALCULATED } VarKind;
+/* K_START: initial="exact" state or output (settable before and in initialization mode);
+ * K_GUESS: initial="approx" (settable only before initialization mode);
+ * K_DINPUT: discrete input (not settable in continuous-time mode) */
+typedef enum { K_INDEPENDENT, K_INPUT, K_FIXED, K_TUNABLE, K_STRUCTURAL, K_CALCULATED, K_START, K_GUESS,
+               K_DINPUT } VarKind;
 
 typedef struct {
     unsigned vr;
@@ -58,6 +62,8 @@ struct Instance {
     void (*cbLogger)(void); /* framework: importer's logger callback (cast to its real type) */
     void (*logger)(Instance *c, Status s, const char *category, const char *msg);
     Dyn d;
+    bool fatal;         /* a call returned Fatal: FMI forbids every further call, and this FMU aborts the
+                         * process on one (as a corrupted instance may crash) */
     void *data;         /* MODEL_DATA_SIZE bytes */
 };
 
@@ -65,6 +71,7 @@ struct Instance {
 void fmu_log(Instance *c, Status s, const char *fmt, ...);
 #define log_error(c, ...) fmu_log((c), Error, __VA_ARGS__)
 const char *fmu_state_name(ModelState s);
+void fmu_check_fatal(Instance *c);  /* aborts after a Fatal status */
 Status fmu_check_state(Instance *c, int allowed, const char *function);
 const VarEntry *fmu_find_var(VarType t, unsigned vr);
 Status fmu_get(Instance *c, VarType t, const unsigned vr[], size_t nvr, void *values, size_t nValues, const char *function);
