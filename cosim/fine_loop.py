@@ -84,6 +84,8 @@ class NativeBlock:
         self.io.advance_time(self.t.value)
         if st != 0:
             p = self.io.plant
+            if hasattr(p, "note_status") and not self.me:
+                p.note_status(st)  # error/fatal: close() then makes only the calls FMI allows
             what = self.WHERE.get(self.where.value, "call") if not (self.where.value == 2 and not self.me) \
                 else "doStep"
             if self.where.value == 5:

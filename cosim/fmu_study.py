@@ -139,13 +139,8 @@ def open_plant(pf: PlantFile, overrides: dict | None = None):
             start[name] = val
     for name, value in (overrides or {}).items():
         v = variables.get(name)
-        if v is None:
-            import difflib
-
-            pool = sorted(n for n, x in variables.items() if x["causality"] in ("parameter", "input"))
-            close = difflib.get_close_matches(name, pool, n=3)
-            raise FmuUsageError(f"--vary {name}: the FMU has no parameter, start value or input '{name}'"
-                                + (f"; did you mean {', '.join(close)}?" if close else ""))
+        if v is None or not _settable(v):
+            raise FmuUsageError(_vary_error(name, variables))
         if v["causality"] == "parameter" and name in params:
             params[name] = value
         else:
@@ -227,7 +222,7 @@ def linearise_plant(pf: PlantFile, trim: bool = False, overrides: dict | None = 
         loop = f"open loop ({why}); input {m.input or 'none'}, output beta [counts]"
     Ad, Bd = zoh(Acl, Bcl, Ts) if Acl.size else (Acl, Bcl)
     a, b, b0 = _arma(Ad, Bd, Cd, Dd) if ins and Acl.size else (np.zeros(0), np.zeros(0), float(Dd[0, 0]) if ins else 0.0)
-    poles_d = np.roots(np.concatenate([[1.0], a])) if len(a) else np.array([])
+    poles_d = (np.roots(np.concatenate([[1.0], a])) if len(a) else np.linalg.eigvals(Ad) if Ad.size else np.array([]))
     # DC gain of the continuous input -> beta path (inf for an integrating plant, D for a static one)
     dc = _dc_gain(A, B, C[:1], D[:1]) if ins else None
     rep = {
@@ -264,6 +259,28 @@ def linearise_plant(pf: PlantFile, trim: bool = False, overrides: dict | None = 
     if trim_info:
         rep["trim"] = trim_info
     return rep
+
+
+def _settable(v: dict) -> bool:
+    from fmu.variables import settable_before_init
+
+    return v["causality"] != "structuralParameter" and settable_before_init(v["causality"], v["variability"],
+                                                                            v["initial"])
+
+
+def _vary_error(name: str, variables: dict) -> str:
+    import difflib
+
+    from fmu.variables import SETTABLE_TEXT, what_it_is
+
+    pool = sorted(n for n, x in variables.items() if _settable(x))
+    close = difflib.get_close_matches(name, pool, n=3)
+    hint = f"; did you mean {', '.join(close)}?" if close else ""
+    if name in variables:
+        v = variables[name]
+        return (f"--vary {name}: '{name}' is {what_it_is(v['causality'], v['variability'], v['initial'])} and "
+                f"cannot be varied; vary one of the {SETTABLE_TEXT}{hint}")
+    return f"--vary {name}: the FMU has no parameter, start value or input '{name}'{hint}"
 
 
 def _arma(Ad, Bd, C, D):
@@ -348,13 +365,8 @@ def run_fmu_study(pf: PlantFile, name: str, values, out_dir, trim: bool = False,
     from fmu.describe import describe
 
     variables = {v["name"]: v for v in describe(_plant_path_and_defaults(pf)[0])["variables"]}
-    if name not in variables or variables[name]["causality"] not in ("parameter", "input"):
-        import difflib
-
-        pool = sorted(n for n, x in variables.items() if x["causality"] in ("parameter", "input"))
-        close = difflib.get_close_matches(name, pool, n=3)
-        raise ValueError(f"--vary {name}: the FMU has no parameter, start value or input '{name}'"
-                         + (f"; did you mean {', '.join(close)}?" if close else ""))
+    if name not in variables or not _settable(variables[name]):
+        raise ValueError(_vary_error(name, variables))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     reps, rows = [], []
@@ -382,6 +394,7 @@ def run_fmu_study(pf: PlantFile, name: str, values, out_dir, trim: bool = False,
     atomic_write_bytes(out / "study.csv", buf.getvalue().encode())
     _plot_poles(reps, name, out / "poles.png")
     summary = {"plant": pf.origin, "vary": name, "values": [v for v, _ in reps], "trim": trim,
+               "has_input": bool(pf.spec.mapping.input),
                "loop": reps[0][1]["loop"] if reps else "", "Ts": reps[0][1]["Ts"] if reps else None,
                "rows": df.replace({np.nan: None}).to_dict(orient="records"), "plots": ["poles.png"]}
     atomic_write_json(out / "study.json", _finite(summary))

@@ -274,6 +274,9 @@ class Master:
         prof["other_s"] = wall - prof["plant_s"] - prof["controller_s"]
         res = RunResult(sc, rec.recorder, status, message, fault_t, wall, min(j, n_ctrl) * Ts, prof if profile else {},
                         dict(getattr(self.controller, "status", {})), self.design, sc.nyquist_warnings())
+        from .plant_mapping import constant_output_warnings
+
+        res.warnings += constant_output_warnings(rec.recorder, sc.plant.mapping, self.valve_input, self.i_pa, self.i_pb)
         res.plant_info = dict(self.plant_info)
         res.events = list(self.schedule.applied)
         res.fmu_log = fmu_log

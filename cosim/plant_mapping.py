@@ -3,6 +3,8 @@ what the plant has: a typo is an error naming the key and the plant's variables,
 missing signal."""
 from __future__ import annotations
 
+import numpy as np
+
 
 def plant_info(plant, kind: str) -> dict:
     """What actually runs: FMI version, interface and model identifier (summary.json)."""
@@ -150,3 +152,29 @@ def mapped_outputs(plant, m, valve_input: bool) -> tuple[list[str], int | None, 
     i_pa = outs.index(m.p_a) if m.p_a in outs else None
     i_pb = outs.index(m.p_b) if m.p_b in outs else None
     return outs, i_pa, i_pb
+
+
+def constant_output_warnings(recorder, m, valve_input: bool, i_pa, i_pb) -> list[str]:
+    """Warnings for mapped outputs that never changed over a run (every recorded controller
+    instant equal): a plausible sign of a wrong mapping (an output not connected to the input, a
+    variable the FMU never updates), which would otherwise pass silently."""
+    n = getattr(recorder, "n", 0)
+    if n < 3:
+        return []
+    cols = [("beta", m.beta, "beta_rad")]
+    if valve_input:
+        cols.append(("dp", m.dp, "dp_Pa"))
+    if i_pa is not None:
+        cols.append(("p_a", m.p_a, "p_a_Pa"))
+    if i_pb is not None:
+        cols.append(("p_b", m.p_b, "p_b_Pa"))
+    out = []
+    for key, name, col in cols:
+        if col not in recorder:
+            continue
+        x = recorder.column(col)
+        if len(x) and np.all(x == x[0]):
+            out.append(f"plant output '{name}' (plant.mapping.{key}) stayed at {x[0]:.6g} over the whole run "
+                       f"({n} recorded instants): check that it is the variable meant (an output the input "
+                       "does not reach, or one the FMU never updates, reads as a constant)")
+    return out

@@ -66,7 +66,7 @@ class BoundIO:
             if g.n_values > g.n_vr or len({r.vr for r in ins}) < len(ins):
                 st = g.get(g.vr, g.n_vr, g.buf, g.n_values)
                 if st > 1:
-                    raise plant._call_error(g.get_name, f"status {status_text(st)}")
+                    raise plant._call_error(g.get_name, f"status {status_text(st)}", st)
         self._out = [_Group(calls, t, [r for r in outs if r.type == t]) for t in ("Float64", "Float32")
                      if any(r.type == t for r in outs)]
         # where each input comes from in u, and where each output goes
@@ -91,7 +91,7 @@ class BoundIO:
 
     def _fail(self, fname, st):
         p = self.plant
-        raise p._call_error(fname, f"status {status_text(st)}")
+        raise p._call_error(fname, f"status {status_text(st)}", st)
 
     def set_inputs(self, u) -> None:
         """Set the bound inputs (scalar or sequence, in the order bound) without stepping."""

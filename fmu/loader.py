@@ -43,6 +43,10 @@ ME_METHOD = "ros34pw2"
 ME_JACOBIAN_REUSE = 20
 
 
+#: FMU instances left alone after fmiFatal, with their callbacks (never freed: FMI forbids the call)
+_LEAKED: list = []
+
+
 def _what(v) -> str:
     return what_it_is(v.causality, v.variability, v.initial)
 
@@ -66,6 +70,7 @@ class FmuPlant:
     """A plant simulated by an FMU; create with :meth:`open`."""
 
     def __init__(self):  # use FmuPlant.open
+        self._worst_status = 0
         self._calls = None
         self._dir = None
         self._closed = True
@@ -160,19 +165,43 @@ class FmuPlant:
             return
         self._closed = True
         calls = self._calls
+        self.note_status(getattr(self._me, "fmi_status", 0))
+        if self._worst_status >= 4:
+            # fmiFatal: FMI forbids every further call to the FMU (not even terminate or freeInstance,
+            # which crash some FMUs, as FMPy's default teardown shows); the instance and the library
+            # stay in memory until the process ends
+            self.log.add("pneumo", 1, "", "the FMU returned fmiFatal; no further FMI calls are made "
+                         "(the instance is not freed and the binary stays loaded)")
+            _LEAKED.append((calls, self._me, list(self._states)))  # ctypes callbacks must outlive the instance
+            self._states.clear()
+            self._me = None
+            self._native_step = None
+            self._raw_dostep = None
+            self._instantiated = False
+            self._calls = None
+            self.log.close()
+            if self._dir:
+                remove_extracted(self._dir)
+                self._dir = None
+            return
+        error = self._worst_status == 3
         # Order: saved states, terminate, free the instance, the ME integrator (it holds the
         # instance and the library), then unload the library exactly once, and only after the
         # instance is freed (a failed free keeps it loaded: an instance may still call into it).
         freed = not self._instantiated
         try:
             if calls is not None and self._instantiated:
-                for s in self._states:
-                    self._free_state(s)
+                # after fmiError only fmiFreeInstance (and reset/get) are allowed: no terminate,
+                # and the saved states go with the instance
+                if not error:
+                    for s in self._states:
+                        self._free_state(s)
                 self._states.clear()
-                try:
-                    calls.terminate()
-                except Exception:
-                    pass
+                if not error:
+                    try:
+                        calls.terminate()
+                    except Exception:
+                        pass
                 calls.free()
                 freed = True
         except Exception:
@@ -241,7 +270,24 @@ class FmuPlant:
             raise FmuUsageError("this FmuPlant is closed; open the FMU again")
 
     # -- calls with error mapping -------------------------------------------------------------
-    def _call_error(self, fname: str, detail: str) -> FmuCallError:
+    def note_status(self, st) -> None:
+        """Record an FMI status a call returned: after ``error`` (3) the instance may only be freed,
+        after ``fatal`` (4) no further call is allowed at all (:meth:`close` honours both)."""
+        try:
+            st = int(st)
+        except (TypeError, ValueError):
+            return
+        if 3 <= st <= 4 and st > self._worst_status:
+            self._worst_status = st
+
+    @property
+    def failed_status(self) -> int:
+        """The worst error status seen: 0 (none), 3 (error) or 4 (fatal)."""
+        return self._worst_status
+
+    def _call_error(self, fname: str, detail: str, status: int | None = None) -> FmuCallError:
+        if status is not None:
+            self.note_status(status)
         err = self.log.last_error
         if err and err not in detail:
             detail = f"{detail}; FMU log: {err}"
@@ -253,7 +299,7 @@ class FmuPlant:
         try:
             return fn(*args, **kw)
         except FMICallException as exc:
-            raise self._call_error(fname, str(exc)) from None
+            raise self._call_error(fname, str(exc), getattr(exc, "status", None)) from None
         except (FmuUsageError, FmuCallError):
             raise
         except Exception as exc:

@@ -272,7 +272,11 @@ class MeIntegrator:
     # -- stepping ----------------------------------------------------------------------------
     def _raise(self, what: str, t: float, code: int):
         kind = ERROR_KINDS.get(self._lib.pneumo_me_error_kind(self._d), "?")
-        raise FmuCallError(what, t, f"{self.message} [{kind}, code {code}]")
+        msg = self.message
+        # the driver words an FMI call's failure "fmiN<call> returned <status> at t = ..."
+        self.fmi_status = max(getattr(self, "fmi_status", 0), 4 if " returned fatal" in msg else
+                              3 if " returned error" in msg else 0)
+        raise FmuCallError(what, t, f"{msg} [{kind}, code {code}]")
 
     def start(self, t0: float) -> None:
         """After fmiExitInitializationMode (or a re-initialisation): event iteration, continuous-time

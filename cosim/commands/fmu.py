@@ -149,6 +149,7 @@ def _open_kwargs(args) -> dict:
 
 def run_simulate(args) -> int:
     from fmu.describe import describe
+    from fmu.errors import FmuCallError
     from fmu.loader import FmuPlant
     from common.atomic import atomic_write_text
 
@@ -235,18 +236,29 @@ def run_simulate(args) -> int:
         Y = np.empty((n + 1, len(out_vars)))
         T = t0 + h * np.arange(n + 1)
         Y[0] = io_.read()
+        done, fault = n, None
         for k in range(n):
             # a hold table switches at its row times: look up just after the step start so that a row
             # at t_k is not missed by the rounding of t0 + k h
             u = (table(T[k] + 1e-9 * h) if args.hold else table(T[k])) if table is not None else None
-            Y[k + 1] = io_.step(h, u)
+            try:
+                Y[k + 1] = io_.step(h, u)
+            except FmuCallError as exc:  # an FMU error status: keep the rows so far
+                done, fault = k, exc
+                break
     finally:
         plant.close()
     buf = io.StringIO()
     buf.write(",".join(["time"] + [_csv_name(c) for c in out_vars]) + "\n")
-    for k in range(n + 1):
+    for k in range(done + 1):
         buf.write(repr(float(T[k])) + "," + ",".join(repr(float(y)) for y in Y[k]) + "\n")
     atomic_write_text(out, buf.getvalue())
+    if fault is not None:
+        import sys
+
+        # a fault of the FMU, not of the command line: exit 1, as a run that ends in a fault
+        print(f"pneumo fmu: fault: {fault}; the {done + 1} rows up to t = {T[done]:g} s are in {out}", file=sys.stderr)
+        return 1
     print(f"{n} steps of {h:g} s from {t0:g} to {T[-1]:g} s, {len(out_vars)} outputs -> {out}")
     return 0
 

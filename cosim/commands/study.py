@@ -66,8 +66,11 @@ def _run_fmu(args) -> int:
     print(f"{name:>14} {'max Re(pole)':>13} {'DC gain':>12} {'|z| max':>9}")
     for r in s["rows"]:
         dc = r["dc_gain_beta"]
-        print(f"{r[name]:14.6g} {r['max_pole_real']:13.5g} {('inf' if dc is None else f'{dc:.5g}'):>12} "
-              f"{r['max_pole_abs_discrete']:9.5f}")
+        # None: no poles (a static plant), no input, or an integrating plant (inf)
+        pr, pz = r["max_pole_real"], r["max_pole_abs_discrete"]
+        dct = "n/a" if dc is None and not s.get("has_input", True) else ("inf" if dc is None else f"{dc:.5g}")
+        print(f"{r[name]:14.6g} {'n/a' if pr is None else f'{pr:.5g}':>13} {dct:>12} "
+              f"{'n/a' if pz is None else f'{pz:.5f}':>9}")
     print(f"loop: {s['loop']}")
     print(f"study written to {out} (poles.png, study.csv, study.json)")
     return 0
