@@ -11,7 +11,11 @@ Method
 ------
 ``method="auto"`` uses the FMU's directional derivatives when the interface declares
 ``providesDirectionalDerivative`` (FMI 2.0) / ``providesDirectionalDerivatives`` (FMI 3.0), else
-central differences. ``"dd"`` and ``"fd"`` force one of them.
+central differences. ``"dd"`` and ``"fd"`` force one of them. The directional derivatives are
+checked once per plant (and set of inputs and outputs) against central differences: an FMU's
+directional derivatives can be wrong (the Reference FMUs' VanDerPol gave C = 0 where C = I), and
+when a matrix differs by more than :data:`DD_CHECK_RTOL` of its largest entry the differences are
+used from then on. ``LinearFmu.method`` and ``LinearFmu.check`` say what was used and why.
 
 Central differences perturb state ``j`` by ``h_j = rel_step * max(nominal_j, |x_j|)`` with
 ``rel_step = 1e-6`` by default, the nominal from ``fmiGetNominalsOfContinuousStates`` (falling
@@ -71,6 +75,8 @@ class LinearFmu:
         """Which method gave the matrices, and why (for reports)."""
         what = "directional derivatives" if self.method == "dd" else "central differences"
         note = self.check.get("directional_derivatives")
+        if note and "DISAGREE" in note:
+            return f"central differences ({note.split(': the differences')[0]})"
         return f"{what} ({note})" if note else what
 
     @property
@@ -410,20 +416,33 @@ def linearize_fmu(plant, inputs, outputs, x=None, u=None, method: str = "auto",
             mats, steps = _jacobians_fd(acc, ins, outs, x0, u0, rel_step)
             chk = {"directional_derivatives": "not declared by the FMU" if method == "auto" else "not used"}
         else:
-            dd = _jacobians_dd(acc, ins, outs, nu, ny)
-            mats, used = dd, "dd"
-            if method == "auto" and check:
-                fd, steps = _jacobians_fd(acc, ins, outs, x0, u0, rel_step)
-                diff = _disagreement(dd, fd)
-                worst = max(diff.values(), default=0.0)
-                ok = bool(np.all([np.all(np.isfinite(m)) for m in dd])) and worst <= DD_CHECK_RTOL
-                chk = {"directional_derivatives": "agree with central differences" if ok else
-                       "DISAGREE with central differences: the differences are used",
-                       "max_relative_difference": diff, "tolerance": DD_CHECK_RTOL}
-                if not ok:
-                    mats, used = fd, "fd"
+            # compared once per plant and signal set (trim linearises at every iteration)
+            cache = plant.__dict__.setdefault("_dd_check", {})
+            key = (tuple(inputs), tuple(outputs))
+            earlier = cache.get(key) if method == "auto" and check else None
+            if earlier is not None and not earlier["ok"]:
+                mats, steps = _jacobians_fd(acc, ins, outs, x0, u0, rel_step)
+                chk = earlier["report"]
             else:
-                chk = {"directional_derivatives": "used unchecked (method='dd')"}
+                dd = _jacobians_dd(acc, ins, outs, nu, ny)
+                mats, used = dd, "dd"
+                if earlier is not None:
+                    chk = earlier["report"]
+                elif method == "auto" and check:
+                    fd, steps = _jacobians_fd(acc, ins, outs, x0, u0, rel_step)
+                    diff = _disagreement(dd, fd)
+                    worst = max(diff.values(), default=0.0)
+                    ok = bool(np.all([np.all(np.isfinite(m)) for m in dd])) and worst <= DD_CHECK_RTOL
+                    where = max(diff, key=diff.get) if diff else ""
+                    chk = {"directional_derivatives": "checked: they agree with central differences" if ok else
+                           f"the FMU's directional derivatives DISAGREE with central differences (relative "
+                           f"difference {worst:.3g} in {where}): the differences are used",
+                           "max_relative_difference": diff, "tolerance": DD_CHECK_RTOL, "agree": ok}
+                    cache[key] = {"ok": ok, "report": chk}
+                    if not ok:
+                        mats, used = fd, "fd"
+                else:
+                    chk = {"directional_derivatives": "used unchecked (method='dd')"}
         A, B, C, D = mats
     finally:
         try:

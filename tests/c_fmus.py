@@ -17,7 +17,8 @@ Models (value references are identical in FMI 2 and FMI 3; ``vr 0`` is ``time``)
   fmi3Fatal after ``t_fatal`` (and the FMU aborts on any later call, which FMI forbids).
 * ``static`` (FMI 2, 3): no states, y = k u + c (feedthrough) and a discrete input ud -> yd.
 * ``osc`` (FMI 2, 3): damped oscillator without inputs; outputs pos (initial="exact") and vel
-  (initial="approx") are its states.
+  (initial="approx") are its states; ME directional derivatives, wrong for the outputs with
+  ``dd_bug = 1``.
 * ``linear`` (FMI 3): x' = A x + B k32 u, y = C x + D k32 u with arrays sized by the structural
   parameter ``n``; CS steps use RK4 with 20 substeps.
 
@@ -184,6 +185,7 @@ OSC = [
         init_deps=("pos", "vel", "w", "zeta")),
     _param("w", 5, 2.0, None, "natural angular frequency [rad/s]"),
     _param("zeta", 6, 0.1, None, "damping ratio"),
+    _param("dd_bug", 7, 0.0, None, "1: the directional derivatives of the outputs are wrongly 0"),
 ]
 
 MODELS = {
@@ -192,6 +194,7 @@ MODELS = {
     "static": dict(variables=STATIC, versions=(2, 3), event_indicators=(), stop_time=1.0, step=0.01,
                    tolerance=1e-6, description="static plant (no states) with a discrete input"),
     "osc": dict(variables=OSC, versions=(2, 3), event_indicators=(), stop_time=5.0, step=0.01, tolerance=1e-6,
+                directional=True,
                 description="damped oscillator without inputs, settable initial states"),
     "ball": dict(variables=BALL, versions=(2, 3), event_indicators=("z",), stop_time=3.0, step=0.01,
                  tolerance=1e-6, description="bouncing ball with a state event, a time event and an input"),
@@ -319,8 +322,9 @@ def _model_description(model: str, version: int, guid: str, interfaces) -> str:
         lines.append(f"<fmiModelDescription{head}>")
         common = _attrs(modelIdentifier=model, canGetAndSetFMUstate="true",
                         canNotUseMemoryManagementFunctions="true")
+        dd = ' providesDirectionalDerivative="true"' if spec.get("directional") else ""
         if "me" in interfaces:
-            lines.append(f'  <ModelExchange{common} completedIntegratorStepNotNeeded="true"/>')
+            lines.append(f'  <ModelExchange{common} completedIntegratorStepNotNeeded="true"{dd}/>')
         if "cs" in interfaces:
             lines.append(f'  <CoSimulation{common} canHandleVariableCommunicationStepSize="true"/>')
         lines += _units_xml(variables)
@@ -357,8 +361,9 @@ def _model_description(model: str, version: int, guid: str, interfaces) -> str:
                       generationTool=GENERATION_TOOL, variableNamingConvention="structured")
         lines.append(f"<fmiModelDescription{head}>")
         common = _attrs(modelIdentifier=model, canGetAndSetFMUState="true")
+        dd = ' providesDirectionalDerivatives="true"' if spec.get("directional") else ""
         if "me" in interfaces:
-            lines.append(f'  <ModelExchange{common} needsCompletedIntegratorStep="false"/>')
+            lines.append(f'  <ModelExchange{common} needsCompletedIntegratorStep="false"{dd}/>')
         if "cs" in interfaces:
             lines.append(f'  <CoSimulation{common} canHandleVariableCommunicationStepSize="true"'
                          f' hasEventMode="false"/>')

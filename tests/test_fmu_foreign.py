@@ -268,3 +268,31 @@ def test_study_vary_on_stateless_and_input_free_plants(static3, osc3, tmp_path, 
     assert main(["study", "linearise", "--plant", str(toml2), "--vary", "pos", "1:2:1", "--out",
                  str(tmp_path / "s2")]) == 0
     assert "n/a" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("fixture", ["osc2", "osc3"])
+def test_directional_derivatives_are_checked_against_differences(request, fixture):
+    """osc's directional derivatives are exact, or (dd_bug = 1) wrongly 0 for the outputs: the
+    check reports the disagreement and the differences are used (C = [1, 0], not 0)."""
+    from fmu.linearize import linearize_fmu
+
+    fmu = request.getfixturevalue(fixture)
+    with FmuPlant.open(fmu, kind="me") as p:
+        p.setup()
+        lin = linearize_fmu(p, [], ["pos"])
+        assert lin.method == "dd" and lin.check["agree"] is True
+        np.testing.assert_array_equal(lin.C, [[1.0, 0.0]])
+    with FmuPlant.open(fmu, kind="me") as p:
+        p.setup(start_values={"dd_bug": 1.0})
+        lin = linearize_fmu(p, [], ["pos"])
+        assert lin.method == "fd" and lin.check["agree"] is False
+        assert lin.check["max_relative_difference"]["C"] == pytest.approx(1.0, rel=1e-6)
+        assert "DISAGREE" in lin.method_text and "in C" in lin.method_text
+        np.testing.assert_allclose(lin.C, [[1.0, 0.0]], atol=1e-8)
+        np.testing.assert_allclose(lin.A, [[0, 1], [-W * W, -2 * ZETA * W]], atol=1e-8)
+        # compared once: the next linearisation of the plant uses the differences straight away
+        assert linearize_fmu(p, [], ["pos"]).method == "fd"
+        # forced: the FMU's (wrong) numbers, said to be unchecked
+        forced = linearize_fmu(p, [], ["pos"], method="dd")
+        assert forced.method == "dd" and "unchecked" in forced.method_text
+        np.testing.assert_array_equal(forced.C, [[0.0, 0.0]])

@@ -193,8 +193,9 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
                                         const fmi2ValueReference vKnown_ref[], size_t nKnown,
                                         const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
-    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
-    return unsupported(c, "fmi2GetDirectionalDerivative");
+    if (!model_directional) return unsupported(c, "fmi2GetDirectionalDerivative");
+    CHECK(InitializationMode | EventMode | ContinuousTimeMode | StepMode | Terminated, "fmi2GetDirectionalDerivative");
+    return (fmi2Status)model_directional(C, vUnknown_ref, nUnknown, vKnown_ref, nKnown, dvKnown, dvUnknown);
 }
 
 /* ---- Model Exchange ---- */

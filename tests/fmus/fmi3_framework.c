@@ -274,9 +274,14 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
                                         const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
                                         size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity;
-    (void)nSensitivity;
-    return unsupported(instance, "fmi3GetDirectionalDerivative");
+    if (!model_directional) return unsupported(instance, "fmi3GetDirectionalDerivative");
+    CHECK(InitializationMode | EventMode | ContinuousTimeMode | StepMode | Terminated, "fmi3GetDirectionalDerivative");
+    if (nSeed != nKnowns || nSensitivity != nUnknowns) {
+        log_error(C, "fmi3GetDirectionalDerivative: nSeed and nSensitivity must equal nKnowns and nUnknowns "
+                  "(this FMU has scalar variables only).");
+        return fmi3Error;
+    }
+    return (fmi3Status)model_directional(C, unknowns, nUnknowns, knowns, nKnowns, seed, sensitivity);
 }
 
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,

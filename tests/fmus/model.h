@@ -101,5 +101,8 @@ void   model_get_derivatives(Instance *c, double dx[]);
 void   model_get_event_indicators(Instance *c, double z[]);
 void   model_event_update(Instance *c);               /* sets c->d.valuesChanged / nextEventTime* */
 Status model_do_step(Instance *c, double t, double h); /* CS: advance the model data from t to t + h */
+/* optional (weak): directional derivatives of scalar unknowns w.r.t. scalar knowns (sens = J seed) */
+Status model_directional(Instance *c, const unsigned unknowns[], size_t nU, const unsigned knowns[], size_t nK,
+                         const double seed[], double sens[]) __attribute__((weak));
 
 #endif

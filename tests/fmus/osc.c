@@ -1,4 +1,6 @@
 /* Damped oscillator without inputs (FMI 2 and 3):  pos' = vel,  vel' = -w^2 pos - 2 zeta w vel.
+ * Directional derivatives (ME): exact, unless dd_bug = 1, which returns 0 for the outputs pos and vel
+ * (d pos/d pos = 0: the kind of wrong answer the Reference FMUs' VanDerPol gave an importer).
  * pos and vel are outputs and states; pos has initial="exact" (start 1), vel initial="approx"
  * (start 0): both are set before initialisation, as the Reference FMUs' BouncingBall h.
  * CS: classical RK4, 20 substeps per communication step. */
@@ -9,7 +11,7 @@
 
 #define SUBSTEPS 20
 
-typedef struct { double x[2], w, zeta; } Data;
+typedef struct { double x[2], w, zeta, dd_bug; } Data;
 
 const size_t MODEL_DATA_SIZE = sizeof(Data);
 #define DD ((Data *)c->data)
@@ -19,6 +21,7 @@ void model_reset(Instance *c) {
     DD->x[1] = START_vel;
     DD->w = START_w;
     DD->zeta = START_zeta;
+    DD->dd_bug = START_dd_bug;
 }
 
 Status model_exit_config(Instance *c) { (void)c; return OK; }
@@ -41,6 +44,7 @@ Status model_get(Instance *c, const VarEntry *e, void *dst) {
     case VR_der_vel: *x = dx[1]; break;
     case VR_w: *x = d->w; break;
     case VR_zeta: *x = d->zeta; break;
+    case VR_dd_bug: *x = d->dd_bug; break;
     default: return Error;
     }
     return OK;
@@ -54,6 +58,7 @@ Status model_set(Instance *c, const VarEntry *e, const void *src) {
     case VR_vel: d->x[1] = x; break;
     case VR_w: d->w = x; break;
     case VR_zeta: d->zeta = x; break;
+    case VR_dd_bug: d->dd_bug = x; break;
     default: return Error;
     }
     return OK;
@@ -84,6 +89,27 @@ Status model_do_step(Instance *c, double t, double H) {
         for (int i = 0; i < 2; i++) xt[i] = d->x[i] + h * k3[i];
         derivatives(d, xt, k4);
         for (int i = 0; i < 2; i++) d->x[i] += h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
+    }
+    return OK;
+}
+
+/* d(unknown)/d(known) of the scalar variables */
+static double partial(const Data *d, unsigned u, unsigned k) {
+    int kp = k == VR_pos, kv = k == VR_vel;
+    switch (u) {
+    case VR_pos: return d->dd_bug != 0 ? 0.0 : kp;
+    case VR_vel: return d->dd_bug != 0 ? 0.0 : kv;
+    case VR_der_pos: return kv;
+    case VR_der_vel: return kp ? -d->w * d->w : kv ? -2 * d->zeta * d->w : 0.0;
+    default: return 0.0;
+    }
+}
+
+Status model_directional(Instance *c, const unsigned unknowns[], size_t nU, const unsigned knowns[], size_t nK,
+                         const double seed[], double sens[]) {
+    for (size_t i = 0; i < nU; i++) {
+        sens[i] = 0;
+        for (size_t j = 0; j < nK; j++) sens[i] += partial(DD, unknowns[i], knowns[j]) * seed[j];
     }
     return OK;
 }
