@@ -125,7 +125,8 @@ class Master:
 
         sc = self.sc
         self.plant_info = pm.plant_info(self.plant, sc.plant.kind)
-        self.tables = pm.further_inputs(self.plant, sc.plant, self.start_values)
+        self.input_warnings = []
+        self.tables = pm.further_inputs(self.plant, sc.plant, self.start_values, sc.duration, self.input_warnings)
         self.valve_input = sc.plant.mapping.input_kind == "valve"
         pm.check_mapping(self.plant, sc.plant.mapping, self.valve_input, self.start_values)
         self.out_names, self.i_pa, self.i_pb = pm.mapped_outputs(self.plant, sc.plant.mapping, self.valve_input)
@@ -276,6 +277,7 @@ class Master:
                         dict(getattr(self.controller, "status", {})), self.design, sc.nyquist_warnings())
         from .plant_mapping import constant_output_warnings
 
+        res.warnings += getattr(self, "input_warnings", [])
         res.warnings += constant_output_warnings(rec.recorder, sc.plant.mapping, self.valve_input, self.i_pa, self.i_pb)
         res.plant_info = dict(self.plant_info)
         res.events = list(self.schedule.applied)

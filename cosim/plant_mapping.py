@@ -81,10 +81,26 @@ def variable_error(plant, name: str) -> str | None:
     return None if name in available_outputs(plant) else "no such output"
 
 
-def further_inputs(plant, spec, start_values: dict) -> list:
+def check_table_end(table, stop: float, what: str, short: str, warnings: list | None,
+                    fix: str = 'set short = "warn"') -> None:
+    """A time table that ends before ``stop``: refused (``short = "error"``) or a warning (its last
+    row is held)."""
+    end = float(table.t[-1])
+    if end >= stop - 1e-12 * max(1.0, abs(stop)):
+        return
+    msg = (f"{what}: the table ends at t = {end:g} s, before the end of the run at {stop:g} s; its last row "
+           "is held from then on")
+    if short == "error":
+        raise ValueError(f"{msg}: refused; extend the table, or {fix}")
+    if warnings is not None:
+        warnings.append(msg)
+
+
+def further_inputs(plant, spec, start_values: dict, stop: float | None = None, warnings: list | None = None) -> list:
     """Check ``plant.inputs`` (``spec``: the ``[plant]`` table); held values join
     ``start_values``, time tables are returned as ``[(input name, TimeTable)]`` to be set at every
-    fine step."""
+    fine step. A discrete input's table is held between its rows (FMI: a discrete input changes
+    only at events); a table ending before ``stop`` is refused or warned (``short``)."""
     if not spec.inputs:
         return []
     from .scenario import InputTable
@@ -101,7 +117,17 @@ def further_inputs(plant, spec, start_values: dict) -> list:
                              f"(its inputs: {', '.join(info) or 'none'})")
         if isinstance(val, InputTable):
             col = val.column or name
-            tables.append((name, TimeTable.from_csv(val.table, val.interpolation, columns=[col])))
+            v = plant.vars.by_name.get(name) if hasattr(plant, "vars") else None
+            interp = val.interpolation
+            if v is not None and v.variability == "discrete":
+                if "interpolation" in val.model_fields_set and interp == "linear":
+                    raise ValueError(f"plant.inputs.{name}: '{name}' is a discrete input, which changes only at "
+                                     "events; it cannot be interpolated linearly (use interpolation = \"hold\")")
+                interp = "hold"
+            tab = TimeTable.from_csv(val.table, interp, columns=[col])
+            if stop is not None:
+                check_table_end(tab, stop, f"plant.inputs.{name}", val.short, warnings)
+            tables.append((name, tab))
         else:
             start_values[name] = val
     return tables

@@ -88,6 +88,9 @@ class InputTable(_Strict):
     table: str = Field(description="CSV file; relative paths are relative to the scenario file")
     column: str | None = Field(None, description="the table's column (default: the input's name)")
     interpolation: Literal["linear", "hold"] = "linear"
+    short: Literal["warn", "error"] = Field(
+        "warn", description="a table that ends before the run: its last row is held and the summary warns "
+                            "(\"warn\"), or the run is refused (\"error\")")
 
 
 class PlantSpec(_Strict):

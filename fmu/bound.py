@@ -59,8 +59,19 @@ class BoundIO:
                 raise FmuUsageError(f"input '{r.name}': variable '{r.var.name}' has {r.size} elements; "
                                     f"name one element, e.g. '{r.var.name}[1]'")
         self._nu, self._ny = len(ins), len(outs)
-        self._in = [_Group(calls, t, [r for r in ins if r.type == t]) for t in ("Float64", "Float32")
-                    if any(r.type == t for r in ins)]
+
+        def key(r):
+            return (r.type, r.var.variability == "discrete")
+
+        keys = list(dict.fromkeys(key(r) for r in ins))
+        self._in = [_Group(calls, t, [r for r in ins if key(r) == (t, d)]) for t, d in keys]
+        for g, (_, d) in zip(self._in, keys):
+            g.discrete = d
+            g.last = None
+        # Model Exchange: a discrete input may change only in event mode (FMI 2.0 section 3.2.3,
+        # FMI 3.0 section 3.2.3): a change is set between fmiEnterEventMode and the restart of
+        # the integrator (plant.set_in_event_mode)
+        self._me_discrete = plant.kind == "me" and any(d for _, d in keys)
         for g in self._in:
             # an element of an input array is set by setting the whole array: start from its values
             if g.n_values > g.n_vr or len({r.vr for r in ins}) < len(ins):
@@ -70,14 +81,14 @@ class BoundIO:
         self._out = [_Group(calls, t, [r for r in outs if r.type == t]) for t in ("Float64", "Float32")
                      if any(r.type == t for r in outs)]
         # where each input comes from in u, and where each output goes
-        self._u_map = [(g, [(i, g.start[r.vr] + (r.offset or 0)) for i, r in enumerate(ins) if r.type == g.type])
-                       for g in self._in]
+        self._u_map = [(g, [(i, g.start[r.vr] + (r.offset or 0)) for i, r in enumerate(ins) if key(r) == kk])
+                       for g, kk in zip(self._in, keys)]
         self._y_map = []
         for g in self._out:
             idx = [i for i, r in enumerate(outs) if r.type == g.type]
             src = [g.start[outs[i].vr] + (outs[i].offset or 0) for i in idx]
             self._y_map.append((g, np.array(idx), np.array(src)))
-        self.simple = (len(self._in) <= 1 and len(self._out) <= 1
+        self.simple = (not self._me_discrete and len(self._in) <= 1 and len(self._out) <= 1
                        and all(g.type == "Float64" for g in self._in + self._out)
                        and (not self._out or (self._out[0].n_values == self._ny and self._out[0].n_vr == self._ny))
                        and (not self._in or (self._in[0].n_vr == self._nu and self._in[0].n_values == self._nu)))
@@ -99,15 +110,30 @@ class BoundIO:
             return
         if self._nu == 1 and not hasattr(u, "__len__"):
             u = (u,)
+        changed = []
         for g, idx in self._u_map:
             for i, k in idx:
                 x = u[i]
                 if x != x or x in (math.inf, -math.inf):
                     raise FmuUsageError(f"input '{self.input_names[i]}' = {x}: inputs must be finite")
                 g.buf[k] = x
+            if self._me_discrete and g.discrete:
+                vals = tuple(g.np)
+                if vals != g.last:
+                    changed.append(g)
+                    g.last = vals
+                continue
             st = g.set(g.vr, g.n_vr, g.buf, g.n_values)
             if st > 1:
                 self._fail(g.set_name, st)
+        if changed:
+            def set_discrete():
+                for g in changed:
+                    st = g.set(g.vr, g.n_vr, g.buf, g.n_values)
+                    if st > 1:
+                        self._fail(g.set_name, st)
+
+            self.plant.set_in_event_mode(set_discrete)
 
     def read(self) -> np.ndarray:
         """Current values of the bound outputs (a preallocated array, overwritten by the next call)."""

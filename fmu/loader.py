@@ -456,6 +456,14 @@ class FmuPlant:
             self._raw_dostep = fn
             self._step_name = calls.name("DoStep")
 
+    def set_in_event_mode(self, setter) -> None:
+        """Model Exchange: run ``setter`` (which sets discrete inputs) in event mode, then restart
+        the integrator from the event (event iteration, continuous-time mode, states re-read)."""
+        calls = self._calls
+        self._call(calls.name("EnterEventMode"), calls.fmu.enterEventMode)
+        setter()
+        self._me_start(self._time)
+
     def _me_start(self, t0):
         from .me import MeIntegrator
 

@@ -296,3 +296,66 @@ def test_directional_derivatives_are_checked_against_differences(request, fixtur
         forced = linearize_fmu(p, [], ["pos"], method="dd")
         assert forced.method == "dd" and "unchecked" in forced.method_text
         np.testing.assert_array_equal(forced.C, [[0.0, 0.0]])
+
+
+# ------------------------------------------------------------------------------- discrete inputs
+
+TABLE = "time,u,ud\n0,0,0\n0.5,1,1\n0.8,1,3\n"
+
+
+@pytest.mark.parametrize("fixture", ["static2", "static3"])
+@pytest.mark.parametrize("kind", ["cs", "me"])
+def test_discrete_input_is_held_between_rows(request, fixture, kind, tmp_path, capsys):
+    """ud (discrete) is held between the rows, u (continuous) interpolated; on ME the change is
+    set in event mode (this FMU refuses a discrete input in continuous-time mode, as FMI says).
+    Row k: the outputs after the step from t_(k-1) with the inputs of t_(k-1)."""
+    tab = tmp_path / "tab.csv"
+    tab.write_text(TABLE)
+    out = tmp_path / "r.csv"
+    fmu = request.getfixturevalue(fixture)
+    assert main(["fmu", "simulate", str(fmu), "--kind", kind, "--input", str(tab), "--step", "0.1",
+                 "--out", str(out), "--plot", str(tmp_path / "r.png")]) == 0
+    df = pd.read_csv(out)
+    np.testing.assert_array_equal(df.yd, [0, 0, 0, 0, 0, 0, 1, 1, 1, 3, 3])
+    np.testing.assert_allclose(df.y[1:6], 2.5 * np.array([0, 0.2, 0.4, 0.6, 0.8]) + 0.5, rtol=1e-12)
+    assert (tmp_path / "r.png").stat().st_size > 1000
+    assert "the table ends at t = 0.8 s" in capsys.readouterr().err  # a warning by default
+    assert main(["fmu", "simulate", str(fmu), "--kind", kind, "--input", str(tab), "--step", "0.1",
+                 "--out", str(out), "--short-table", "error"]) == 2
+    assert "refused; extend the table, or give --short-table warn" in capsys.readouterr().err
+
+
+def _discrete_run(tmp_path, fmu, kind, short="warn", interp=""):
+    tab = tmp_path / "ud.csv"
+    tab.write_text("time,ud\n0,0\n0.3,2\n0.6,-1\n")
+    sc = tmp_path / f"sc_{kind}_{short}.toml"
+    sc.write_text(f'name = "disc"\nduration = 1.0\n[plant]\nkind = "fmu"\nfmu = "{fmu}"\nfmu_kind = "{kind}"\n'
+                  f'[plant.inputs.ud]\ntable = "{tab}"\nshort = "{short}"\n{interp}\n'
+                  '[plant.mapping]\ninput = "u"\ninput_kind = "command"\nbeta = "yd"\ndp = ""\np_a = ""\np_b = ""\n'
+                  '[reference]\nnominal = 0.0\n[controller]\nkind = "lead"\n[controller.lead]\nK = 0.0\n'
+                  'z0 = 0.9\np0 = 0.5\n[sensor]\ncounts_per_rev = 4000000\n'
+                  '[outputs]\nplots = false\n')
+    return sc
+
+
+@pytest.mark.parametrize("kind", ["cs", "me"])
+def test_discrete_input_table_in_a_run(static3, tmp_path, kind, capsys):
+    """[plant.inputs] time table of a discrete input: held (not interpolated) on CS and ME; the
+    table ends at 0.6 s of a 1 s run: a warning in the summary, or refused with short = "error"."""
+    out = tmp_path / f"o_{kind}"
+    assert main(["run", str(_discrete_run(tmp_path, static3, kind)), "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "ok"
+    assert any("plant.inputs.ud: the table ends at t = 0.6 s" in w for w in s["warnings"])
+    rec = pd.read_csv(out / "results.csv", comment="#")
+    t, beta = rec["t_s"].to_numpy(), rec["beta_rad"].to_numpy()
+    # beta = yd = ud of the last fine step's start (held): 0 before 0.3 s, 2 up to 0.6 s, then -1
+    expect = np.where(t <= 0.3 + 1e-9, 0.0, np.where(t <= 0.6 + 1e-9, 2.0, -1.0))
+    inner = (np.abs(t - 0.3) > 0.02) & (np.abs(t - 0.6) > 0.02)
+    np.testing.assert_array_equal(beta[inner], expect[inner])
+    capsys.readouterr()
+    assert main(["run", str(_discrete_run(tmp_path, static3, kind, "error")), "--out", str(tmp_path / "e")]) == 2
+    assert "the table ends at t = 0.6 s" in capsys.readouterr().err
+    sc = _discrete_run(tmp_path, static3, kind, interp='interpolation = "linear"')
+    assert main(["run", str(sc), "--out", str(tmp_path / "e2")]) == 2
+    assert "discrete input" in capsys.readouterr().err

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import io
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +41,12 @@ def register(sub) -> None:
                         "(repeatable; arrays: A=0,1,-4,-0.8)")
     s.add_argument("--input", metavar="TABLE.csv",
                    help="CSV with a 'time' column and one column per FMU input (linear interpolation)")
-    s.add_argument("--hold", action="store_true", help="with --input: zero-order hold instead of linear")
+    s.add_argument("--hold", action="store_true", help="with --input: zero-order hold instead of linear "
+                   "(discrete inputs are always held)")
+    s.add_argument("--short-table", choices=["warn", "error"], default="warn",
+                   help="with --input: a table that ends before --stop-time holds its last row and warns "
+                        "(default), or is refused")
+    s.add_argument("--plot", metavar="FILE.png", help="also plot the recorded outputs against time")
     s.add_argument("--outputs", metavar="NAME,...", help="outputs to record (default: every real output)")
     s.add_argument("--out", required=True, metavar="RESULTS.csv", help="the CSV to write")
     s.set_defaults(func=run_simulate)
@@ -219,11 +225,25 @@ def run_simulate(args) -> int:
     if not out_vars:
         raise ValueError("the FMU has no real outputs; name variables to record with --outputs")
 
+    disc = [j for j, nm in enumerate(in_names) if variables[nm]["variability"] == "discrete"]
+    held = None
+    if table is not None:
+        from cosim.plant_mapping import check_table_end
+        from cosim.timetable import TimeTable
+
+        warned: list = []
+        check_table_end(table, stop, f"--input {args.input}", args.short_table, warned, "give --short-table warn")
+        for w in warned:
+            print(f"pneumo fmu: warning: {w} (--short-table error refuses it)", file=sys.stderr)
+        # a discrete input changes only at events: held between the table's rows
+        held = TimeTable(table.t, table.values, table.names, "hold", table.origin) if disc else None
     plant = FmuPlant.open(args.path, instance_name="simulate", **_open_kwargs(args))
     try:
         start = dict(values)
         if table is not None:
             u0 = table(t0)
+            if held is not None:
+                u0[disc] = held(t0 + 1e-9 * h)[disc]
             start.update({nm: float(x) for nm, x in zip(in_names, u0)})
         try:
             plant.setup(start_time=t0, start_values=start)
@@ -241,6 +261,8 @@ def run_simulate(args) -> int:
             # a hold table switches at its row times: look up just after the step start so that a row
             # at t_k is not missed by the rounding of t0 + k h
             u = (table(T[k] + 1e-9 * h) if args.hold else table(T[k])) if table is not None else None
+            if held is not None:
+                u[disc] = held(T[k] + 1e-9 * h)[disc]
             try:
                 Y[k + 1] = io_.step(h, u)
             except FmuCallError as exc:  # an FMU error status: keep the rows so far
@@ -253,14 +275,32 @@ def run_simulate(args) -> int:
     for k in range(done + 1):
         buf.write(repr(float(T[k])) + "," + ",".join(repr(float(y)) for y in Y[k]) + "\n")
     atomic_write_text(out, buf.getvalue())
+    if args.plot:
+        _plot(T[:done + 1], Y[:done + 1], out_vars, args.plot, f"{Path(args.path).name}: open loop")
     if fault is not None:
-        import sys
-
         # a fault of the FMU, not of the command line: exit 1, as a run that ends in a fault
         print(f"pneumo fmu: fault: {fault}; the {done + 1} rows up to t = {T[done]:g} s are in {out}", file=sys.stderr)
         return 1
     print(f"{n} steps of {h:g} s from {t0:g} to {T[-1]:g} s, {len(out_vars)} outputs -> {out}")
     return 0
+
+
+def _plot(T, Y, names, path, title) -> None:
+    """The outputs against time, one panel per output (at most 12; the CSV has them all)."""
+    from matplotlib.figure import Figure
+
+    from common.atomic import save_figure
+
+    k = min(len(names), 12)
+    fig = Figure(figsize=(9, 1.6 + 1.6 * k))
+    axes = fig.subplots(k, 1, sharex=True, squeeze=False)[:, 0]
+    for j, ax in enumerate(axes):
+        ax.plot(T, Y[:, j], lw=1.0)
+        ax.set_ylabel(names[j])
+        ax.grid(True, alpha=0.4)
+    axes[0].set_title(title + ("" if len(names) <= k else f" (first {k} of {len(names)} outputs)"))
+    axes[-1].set_xlabel("time [s]")
+    save_figure(fig, path)
 
 
 def _csv_name(name: str) -> str:
