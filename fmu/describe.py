@@ -380,10 +380,19 @@ def suggest_mapping(desc: dict) -> dict:
     p_b = find([r"p_?b", r"p_?2", r"pressure_?b"])
     unit = (beta or {}).get("unit", "")
     beta_unit = "counts" if unit.lower() in ("counts", "count", "1/counts") else "rad"
+    def signal(v, key):
+        # an array maps element by element (the master drives and reads scalars)
+        if v is None:
+            return None
+        if v["shape"]:
+            reasons[key] = reasons.get(key, "") + f"; its first element (shape {'x'.join(map(str, v['shape']))})"
+            return f"{v['name']}[{','.join('1' for _ in v['shape'])}]"
+        return v["name"]
+
     return {
-        "input": inp["name"] if inp else None,
+        "input": signal(inp, "input"),
         "input_kind": "valve" if dp is not None else "command",
-        "beta": beta["name"] if beta else None,
+        "beta": signal(beta, "beta"),
         "beta_unit": beta_unit,
         "dp": dp["name"] if dp else None,
         "p_a": p_a,

@@ -359,3 +359,20 @@ def test_discrete_input_table_in_a_run(static3, tmp_path, kind, capsys):
     sc = _discrete_run(tmp_path, static3, kind, interp='interpolation = "linear"')
     assert main(["run", str(sc), "--out", str(tmp_path / "e2")]) == 2
     assert "discrete input" in capsys.readouterr().err
+
+
+def test_vary_with_a_negative_start(osc3, tmp_path):
+    toml = _plant_toml(tmp_path, osc3, 'input = ""\nbeta = "pos"')
+    for i, vary in enumerate((["pos", "-1:0:0.5"], ["pos=-1:0:0.5"])):
+        out = tmp_path / f"s{i}"
+        assert main(["study", "linearise", "--plant", str(toml), "--vary", *vary, "--out", str(out)]) == 0
+        assert list(pd.read_csv(out / "study.csv").pos) == [-1.0, -0.5, 0.0]
+
+
+def test_info_suggests_array_elements_and_an_empty_input(ss3, osc2, capsys):
+    assert main(["fmu", "info", str(ss3), "--json"]) == 0
+    m = json.loads(capsys.readouterr().out)["suggested_mapping"]
+    assert (m["input"], m["beta"]) == ("u[1]", "y[1]")
+    assert main(["fmu", "info", str(osc2), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["suggested_mapping"]["input"] is None and 'input = ""' in doc["suggested_toml"]

@@ -26,8 +26,14 @@ def register(sub) -> None:
     q.add_argument("--plant", default="builtin", metavar="builtin|casadi|FILE.toml",
                    help="plant for identification (builtin, casadi), or a TOML file with a [plant] table: "
                         "linearise that FMU over --vary instead")
-    q.add_argument("--vary", nargs=2, metavar=("NAME", "FROM:TO:STEP"),
-                   help="with --plant FILE.toml: the start value or parameter to vary")
+    q.add_argument("--vary", nargs="+", metavar="NAME FROM:TO:STEP",
+                   help="with --plant FILE.toml: the start value or parameter to vary, as NAME FROM:TO:STEP "
+                        "or NAME=FROM:TO:STEP (a negative FROM is fine in both)")
+    # argparse takes "-1:0:0.5" for an option; a range with a negative start is a value here
+    import re
+
+    if hasattr(q, "_negative_number_matcher"):
+        q._negative_number_matcher = re.compile(r"^-\d+$|^-\d*\.\d+$|^-[0-9.eE+-]*:[0-9.eE:+-]*$")
     q.add_argument("--trim", action="store_true", help="with --plant FILE.toml: linearise at a steady state")
     q.add_argument("--rate", type=float, metavar="HZ", help="with --plant FILE.toml: controller rate (91 Hz)")
     q.add_argument("--kp", type=float, help="with --plant FILE.toml: analog pressure-loop gain [V/Pa]")
@@ -49,6 +55,17 @@ def _run_paper(args) -> int:
     return report(args)
 
 
+def _vary_args(vary) -> tuple[str, str]:
+    """``["tau", "0.01:0.03:0.01"]`` or ``["tau=0.01:0.03:0.01"]`` -> ``("tau", "0.01:0.03:0.01")``."""
+    if len(vary) == 1 and "=" in vary[0]:
+        name, rng = vary[0].split("=", 1)
+        return name.strip(), rng.strip()
+    if len(vary) != 2:
+        raise ValueError(f"--vary {' '.join(vary)}: give NAME FROM:TO:STEP or NAME=FROM:TO:STEP "
+                         "(e.g. --vary tau 0.01:0.03:0.01 or --vary x0=-1:0:0.5)")
+    return vary[0], vary[1]
+
+
 def _run_fmu(args) -> int:
     from cosim.fmu_study import load_plant_file, parse_values, run_fmu_study
 
@@ -57,7 +74,7 @@ def _run_fmu(args) -> int:
     for flag, val in (("--rate", args.rate), ("--kp", args.kp), ("--dp-gain", args.dp_gain)):
         if val is not None and not (0 < val < float("inf")):
             raise ValueError(f"{flag} must be a finite number > 0")
-    name, rng = args.vary
+    name, rng = _vary_args(args.vary)
     values = parse_values(rng)
     pf = load_plant_file(args.plant)
     out = args.out or f"study-{name}"
