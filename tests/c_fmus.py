@@ -162,6 +162,7 @@ SS = [
     Var("der(x)", 11, initial="calculated", derivative="x", dims=("n",), description="der(state vector)",
         deps=("x", "u"), init_deps=("A", "B", "x", "u")),
     _param("t_fatal", 12, 1e300, "s", "doStep returns fmi3Fatal for a step ending after this time"),
+    _param("t_error", 13, 1e300, "s", "doStep returns fmi3Error for a step ending after this time"),
 ]
 
 STATIC = [

@@ -203,6 +203,18 @@ def test_fatal_status_ends_the_run_as_a_fault_with_results(ss3, tmp_path):
     assert any("plant output 'y[1]' (plant.mapping.beta) stayed at 0" in w for w in s["warnings"])
 
 
+def test_error_status_frees_without_terminate(ss3, tmp_path):
+    """After fmi3Error only freeInstance: this FMU logs an error if fmi3Terminate comes."""
+    out = tmp_path / "out"
+    r = _cli("run", str(_scenario(tmp_path, ss3, start="t_error = 0.5")), "--out", str(out))
+    assert r.returncode == 1, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "fault" and "status error" in s["message"]
+    assert s["fault_time_s"] == pytest.approx(0.5, abs=0.02)
+    log = (out / "fmu.log").read_text()
+    assert "t_error = 0.5 s" in log and "Terminate called after" not in log
+
+
 def test_fatal_status_in_fmu_simulate_keeps_the_rows(ss3, tmp_path):
     out = tmp_path / "r.csv"
     r = _cli("fmu", "simulate", str(ss3), "--set", "t_fatal=0.5", "--step", "0.01", "--out", str(out))

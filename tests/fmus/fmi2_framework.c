@@ -81,6 +81,10 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 
 fmi2Status fmi2Terminate(fmi2Component c) {
     CHECK(EventMode | ContinuousTimeMode | StepMode, "fmi2Terminate");
+    if (C->errored) {
+        log_error(C, "fmi2Terminate called after an error status of doStep (FMI allows only free, reset and get).");
+        return fmi2Error;
+    }
     C->d.state = Terminated;
     return fmi2OK;
 }
@@ -330,6 +334,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     }
     Status s = model_do_step(C, currentCommunicationPoint, communicationStepSize);
     if (s == Fatal) C->fatal = true;
+    if (s == Error) C->errored = true;
     if (s > Warning) return (fmi2Status)s;
     C->d.time = currentCommunicationPoint + communicationStepSize;
     return (fmi2Status)s;

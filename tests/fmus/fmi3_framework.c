@@ -135,6 +135,10 @@ fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
 
 fmi3Status fmi3Terminate(fmi3Instance instance) {
     CHECK(EventMode | ContinuousTimeMode | StepMode, "fmi3Terminate");
+    if (C->errored) {
+        log_error(C, "fmi3Terminate called after an error status of doStep (FMI allows only free, reset and get).");
+        return fmi3Error;
+    }
     C->d.state = Terminated;
     return fmi3OK;
 }
@@ -499,6 +503,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     }
     Status s = model_do_step(C, currentCommunicationPoint, communicationStepSize);
     if (s == Fatal) C->fatal = true;
+    if (s == Error) C->errored = true;
     if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
     if (terminateSimulation) *terminateSimulation = fmi3False;
     if (earlyReturn) *earlyReturn = fmi3False;

@@ -64,6 +64,8 @@ struct Instance {
     Dyn d;
     bool fatal;         /* a call returned Fatal: FMI forbids every further call, and this FMU aborts the
                          * process on one (as a corrupted instance may crash) */
+    bool errored;       /* doStep returned Error: FMI allows only free, reset and get afterwards (this
+                         * FMU logs an error on terminate) */
     void *data;         /* MODEL_DATA_SIZE bytes */
 };
 

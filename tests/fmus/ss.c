@@ -7,7 +7,8 @@
  * are those of the default sizes (n = m = r = 2); a change of a size resets A, B, C, D, x and u to
  * zero, and the importer sets them with the new sizes.
  * t_fatal: doStep returns fmi3Fatal for a step that would end after t_fatal (the framework then
- * aborts the process on any further call, as FMI forbids them).
+ * aborts the process on any further call, as FMI forbids them); t_error: fmi3Error likewise (the
+ * framework then logs an error if fmi3Terminate is called, which FMI does not allow after it).
  * CS: classical RK4, 20 substeps per communication step, u held over the step. */
 #include <math.h>
 #include <string.h>
@@ -21,7 +22,7 @@
 typedef struct {
     uint64_t n, m, r;
     double A[NMAX * NMAX], B[NMAX * NMAX], C[NMAX * NMAX], D[NMAX * NMAX], x[NMAX], u[NMAX];
-    double t_fatal;
+    double t_fatal, t_error;
 } Data;
 
 const size_t MODEL_DATA_SIZE = sizeof(Data);
@@ -54,6 +55,7 @@ void model_reset(Instance *c) {
     d->r = START_r;
     set_array_defaults(d);
     d->t_fatal = START_t_fatal;
+    d->t_error = START_t_error;
 }
 
 Status model_exit_config(Instance *c) { (void)c; return OK; }
@@ -122,6 +124,7 @@ Status model_get(Instance *c, const VarEntry *e, void *dst) {
     case VR_der_x: derivatives(d, d->x, x); break;
     case VR_y: outputs(d, x); break;
     case VR_t_fatal: *x = d->t_fatal; break;
+    case VR_t_error: *x = d->t_error; break;
     default: return Error;
     }
     return OK;
@@ -142,6 +145,7 @@ Status model_set(Instance *c, const VarEntry *e, const void *src) {
     case VR_x: memcpy(d->x, x, sz); break;
     case VR_u: memcpy(d->u, x, sz); break;
     case VR_t_fatal: d->t_fatal = *x; break;
+    case VR_t_error: d->t_error = *x; break;
     default: return Error;
     }
     return OK;
@@ -164,6 +168,10 @@ Status model_do_step(Instance *c, double t, double H) {
     if (t + H > d->t_fatal * (1 + 1e-12)) {
         log_error(c, "doStep from t = %g s: the model fails irrecoverably after t_fatal = %g s.", t, d->t_fatal);
         return Fatal;
+    }
+    if (t + H > d->t_error * (1 + 1e-12)) {
+        log_error(c, "doStep from t = %g s: the model fails after t_error = %g s.", t, d->t_error);
+        return Error;
     }
     size_t n = d->n;
     double h = H / SUBSTEPS, k1[NMAX], k2[NMAX], k3[NMAX], k4[NMAX], xt[NMAX];
