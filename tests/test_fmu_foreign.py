@@ -388,3 +388,28 @@ def test_info_suggests_array_elements_and_an_empty_input(ss3, osc2, capsys):
     assert main(["fmu", "info", str(osc2), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["suggested_mapping"]["input"] is None and 'input = ""' in doc["suggested_toml"]
+
+
+def test_closed_loop_on_resized_arrays_cs_and_me(ss3, tmp_path):
+    """A run on StateSpace at n = 3, m = r = 1 (input u[1], beta y[1]) through both interfaces:
+    CS (RK4, 20 substeps) and ME (the compiled integrator, rtol 1e-8) give the same arm angle."""
+    from cosim.runner import run_to_dir
+    from cosim.scenario import scenario_from_dict
+
+    start = {"n": 3, "m": 1, "r": 1, "A": [0, 1, 0, 0, 0, 1, -1, -2, -2], "B": [0, 0, 1], "C": [1, 0, 0],
+             "D": [0]}
+    beta = {}
+    for kind in ("cs", "me"):
+        sc = scenario_from_dict({
+            "name": f"ss3-{kind}", "duration": 3.0,
+            "plant": {"kind": "fmu", "fmu": str(ss3), "fmu_kind": kind, "start": start,
+                      "mapping": {"input": "u[1]", "input_kind": "command", "beta": "y[1]", "dp": None,
+                                  "p_a": None, "p_b": None}},
+            "reference": {"nominal": 100.0},
+            "controller": {"kind": "lead", "lead": {"K": 0.001, "z0": 0.9, "p0": 0.5}},
+            "outputs": {"plots": False}})
+        s = run_to_dir(sc, tmp_path / kind)
+        assert s["status"] == "ok" and not any("stayed at" in w for w in s["warnings"])
+        beta[kind] = pd.read_csv(tmp_path / kind / "results.csv", comment="#")["beta_rad"].to_numpy()
+    assert np.max(np.abs(beta["cs"])) > 0.01
+    np.testing.assert_allclose(beta["me"], beta["cs"], atol=1e-8)
