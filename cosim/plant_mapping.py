@@ -42,6 +42,19 @@ def preview_structural(plant, start_values: dict | None) -> None:
     vars_.structural = {**vars_.structural, **st}
 
 
+def check_start(plant, start_values: dict) -> None:
+    """Every ``[plant.start]`` name must be a variable FMI lets one set before initialisation;
+    the message says what a refused variable is and what can be set."""
+    vars_ = getattr(plant, "vars", None)
+    if vars_ is None:
+        return
+    for name in start_values:
+        try:
+            vars_.start_variable(name, "plant.start")
+        except ValueError as exc:
+            raise ValueError(str(exc)) from None
+
+
 def check_signal(plant, key: str, name: str):
     """``plant.mapping.<key> = name`` checked against the FMU's variable model: the input must be a
     Float input, beta/dp/p_a/p_b Float outputs (or locals); one element of an FMI 3 array
@@ -137,6 +150,7 @@ def check_mapping(plant, m, valve_input: bool, start_values: dict | None = None)
     """Every name in ``plant.mapping`` (``m``) must exist in the plant (a missing p_a/p_b would
     switch the pressure limits off). Only p_a/p_b left at their defaults may be absent (a plant
     without chamber pressures)."""
+    check_start(plant, start_values or {})
     preview_structural(plant, start_values)
     outs = available_outputs(plant)
     hint = f"(the plant's outputs: {', '.join(outs[:20]) or 'none'}{' ...' if len(outs) > 20 else ''})"

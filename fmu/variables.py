@@ -160,7 +160,8 @@ class Variables:
             if idx is not None and base in self.by_name:
                 raise FmuUsageError(f"{origin} '{name}': give the whole array '{base}' "
                                     f"(shape {_shape_text(self.shape(self.by_name[base]))}) as a row-major list")
-            raise self._unknown(name, "settable", "settable variable")
+            err = self._unknown(name, "settable", "settable variable")
+            raise type(err)(f"{origin} '{name}': {err}")
         if not self.settable(v):
             close = difflib.get_close_matches(name, self.settable_names(), n=3)
             hint = f"; did you mean {', '.join(close)}?" if close else ""

@@ -166,6 +166,16 @@ def test_run_refuses_beta_mapped_to_a_parameter(ss3, tmp_path, capsys):
     assert "beta must be an output (or local) variable of Float type" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("start, fragment", [
+    ('"der(x)" = [1, 2]', "plant.start 'der(x)': 'der(x)' is a local (continuous, initial=\"calculated\""),
+    ("xx = 1", "plant.start 'xx': FMU 'ss' has no settable variable 'xx'; did you mean x?"),
+])
+def test_plant_start_refusals_say_what_can_be_set(ss3, tmp_path, start, fragment, capsys):
+    assert main(["run", str(_scenario(tmp_path, ss3, start=start)), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert fragment in err and err.count("\n") == 1
+
+
 # ------------------------------------------------------------------------------- fatal status
 
 
