@@ -501,12 +501,20 @@ class FmuPlant:
         self._check_open()
         if not self._instantiated:
             raise FmuUsageError("call setup() before reset()")
-        for s in self._states:
-            self._free_state(s)
+        self.note_status(getattr(self._me, "fmi_status", 0))
+        if self._worst_status >= 4:
+            raise FmuUsageError("the FMU returned fmiFatal, after which FMI allows no call (not even reset); "
+                                "close this plant and open the FMU again")
+        if self._worst_status < 3:  # after fmiError the saved states go with the reset instance
+            for s in self._states:
+                self._free_state(s)
         self._states.clear()
         self._initialized = False
         self.set(dict(start_values or {}))
         self._call(self._calls.name("Reset"), self._calls.reset)
+        self._worst_status = 0  # fmiReset after fmiError is allowed and starts afresh
+        if self._me is not None:
+            self._me.fmi_status = 0
         self._time = self._setup_args[0]
         self._initialise()
 

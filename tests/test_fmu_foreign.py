@@ -423,3 +423,44 @@ def test_closed_loop_on_resized_arrays_cs_and_me(ss3, tmp_path):
         beta[kind] = pd.read_csv(tmp_path / kind / "results.csv", comment="#")["beta_rad"].to_numpy()
     assert np.max(np.abs(beta["cs"])) > 0.01
     np.testing.assert_allclose(beta["me"], beta["cs"], atol=1e-8)
+
+
+def test_reset_after_error_and_refused_after_fatal(ss3):
+    """fmiReset after fmiError starts afresh (the run can be repeated); after fmiFatal FMI allows
+    no call, so reset() is refused (no FMU call made: this FMU would abort)."""
+    from fmu.errors import FmuCallError
+
+    with FmuPlant.open(ss3, kind="cs") as p:
+        p.setup(start_values={"t_error": 0.05})
+        io = p.bind(["u[1]"], ["y[1]"])
+        with pytest.raises(FmuCallError, match="status error"):
+            for _ in range(10):
+                io.step(0.01, [0.0])
+        assert p.failed_status == 3
+        p.reset(start_values={"t_error": 1e300})
+        assert p.failed_status == 0
+        io = p.bind(["u[1]"], ["y[1]"])
+        for _ in range(10):
+            io.step(0.01, [0.0])
+        assert p.time == pytest.approx(0.1)
+    code = f"""
+from fmu.loader import FmuPlant
+from fmu.errors import FmuCallError, FmuUsageError
+p = FmuPlant.open({str(ss3)!r}, kind="cs")
+p.setup(start_values={{"t_fatal": 0.05}})
+io = p.bind(["u[1]"], ["y[1]"])
+try:
+    for _ in range(10):
+        io.step(0.01, [0.0])
+except FmuCallError:
+    pass
+try:
+    p.reset()
+except FmuUsageError as exc:
+    print("refused:", exc)
+p.close()
+print("closed")
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "refused: the FMU returned fmiFatal" in r.stdout and "closed" in r.stdout

@@ -91,6 +91,8 @@ fmi2Status fmi2Terminate(fmi2Component c) {
 
 fmi2Status fmi2Reset(fmi2Component c) {
     if (!c) return fmi2Error;
+    fmu_check_fatal(C);
+    C->errored = false;
     memset(&C->d, 0, sizeof C->d);
     C->d.state = Instantiated;
     model_reset(C);

@@ -145,6 +145,8 @@ fmi3Status fmi3Terminate(fmi3Instance instance) {
 
 fmi3Status fmi3Reset(fmi3Instance instance) {
     if (!instance) return fmi3Error;
+    fmu_check_fatal(C);
+    C->errored = false;
     memset(&C->d, 0, sizeof C->d);
     C->d.state = Instantiated;
     model_reset(C);
