@@ -2,8 +2,9 @@
 
 The figures are built on :class:`matplotlib.figure.Figure` directly, without pyplot: no backend is
 selected (a notebook keeps its inline backend), nothing global is touched, and pyplot's import
-(~0.3 s of every run) is saved. ``fig_*`` return the Figure (drawn into ``ax`` when given);
-``plot_*`` write it to a file.
+(~0.3 s of every run) is saved. ``fig_*`` return the Figure (drawn into ``axes`` when given; with
+``pyplot=True`` a pyplot-managed figure that ``pyplot.show()`` puts on screen); ``plot_*`` write
+it to a file.
 """
 from __future__ import annotations
 
@@ -12,32 +13,65 @@ import numpy as np
 from common.atomic import save_figure
 
 
-def _figure(margins: dict | None = None, **kw):
-    """A bare Figure; with ``margins`` (subplot parameters in figure fractions) it is laid out once,
-    here, and saved without the second draw that ``bbox_inches="tight"`` costs (issue 15)."""
-    from matplotlib.figure import Figure
+def _figure(margins: dict | None = None, pyplot: bool = False, **kw):
+    """A bare Figure (or, with ``pyplot``, one managed by pyplot so that it can be shown on screen);
+    with ``margins`` (subplot parameters in figure fractions) it is laid out once, here, and saved
+    without the second draw that ``bbox_inches="tight"`` costs."""
+    if pyplot:
+        import matplotlib.pyplot as plt
 
-    fig = Figure(**kw)
+        fig = plt.figure(**kw)
+    else:
+        from matplotlib.figure import Figure
+
+        fig = Figure(**kw)
     if margins is not None:
         fig.subplots_adjust(**margins)  # Figure(subplotpars=...) is reset by the rc defaults
     return fig
+
+
+def _axes_list(axes, n: int, what: str) -> list:
+    """``axes`` (one Axes or a sequence of them) as a list of 1 or ``n`` Axes."""
+    seq = list(np.ravel(np.asarray(axes, dtype=object))) if not hasattr(axes, "plot") else [axes]
+    if len(seq) not in (1, n) or not all(hasattr(a, "plot") for a in seq):
+        raise ValueError(f"ax: give one Axes (the {what} panel) or a sequence of {n} Axes (every panel), "
+                         f"not {len(seq)} objects")
+    return seq
+
+
+def mark_switch(ax, switch_time: float | None, t_end: float, label: bool = True) -> None:
+    """The switch to adaptive control as a dashed vertical line (labelled in the legend)."""
+    if switch_time is not None and switch_time <= t_end:
+        ax.axvline(switch_time, color="0.35", ls="--", lw=0.9,
+                   label=f"adaptation on ({switch_time:g} s)" if label else None)
 
 
 # fixed margins of the per-run figures (8 in wide): room for the tick labels and axis labels
 _RUN_MARGINS = {"left": 0.1, "right": 0.97, "bottom": 0.07, "top": 0.95, "hspace": 0.12}
 
 
-def fig_tracking(rec, title: str, switch_time: float | None = None):
-    """Fig. 6/7 layout: desired position (bold) and output; below, controller output and pressures."""
+def fig_tracking(rec, title: str, switch_time: float | None = None, axes=None, pyplot: bool = False):
+    """Fig. 6/7 layout: desired position (bold) and output; below, controller output and pressures.
+
+    ``axes``: one Axes (the position panel only) or a sequence of three (position, controller
+    output, pressures) to draw into; default: a new Figure. Returns the Figure."""
     t = rec.column("t_s")
-    fig = _figure(_RUN_MARGINS, figsize=(8, 8))
-    axes = fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1, 1]})
+    if axes is None:
+        fig = _figure(_RUN_MARGINS, pyplot=pyplot, figsize=(8, 8))
+        axes = list(fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1, 1]}))
+    else:
+        axes = _axes_list(axes, 3, "position")
     ax = axes[0]
     ax.plot(t, rec.column("ref_counts"), "k", lw=2.2, label="desired")
     ax.plot(t, rec.column("beta_counts"), "C0", lw=1.0, label="output")
+    mark_switch(ax, switch_time, t[-1])
     ax.set_ylabel("beta [counts]")
     ax.set_title(title)
     ax.legend(loc="upper right")
+    ax.grid(True, alpha=0.4)
+    if len(axes) == 1:
+        ax.set_xlabel("time [s]")
+        return ax.figure
     axes[1].plot(t, rec.column("u_dac_V"), "C1", lw=0.8)
     axes[1].set_ylabel("u [V]")
     axes[2].plot(t, rec.column("dp_Pa") / 1e5, "C2", lw=0.8, label="p_a - p_b")
@@ -45,11 +79,10 @@ def fig_tracking(rec, title: str, switch_time: float | None = None):
     axes[2].set_ylabel("dp [bar]")
     axes[2].set_xlabel("time [s]")
     axes[2].legend(loc="upper right")
-    for a in axes:
+    for a in axes[1:]:
         a.grid(True, alpha=0.4)
-        if switch_time is not None and switch_time <= t[-1]:
-            a.axvline(switch_time, color="0.5", ls="--", lw=0.8)
-    return fig
+        mark_switch(a, switch_time, t[-1], label=False)
+    return axes[0].figure
 
 
 def plot_tracking(rec, path, title: str, switch_time: float | None = None) -> None:
@@ -82,42 +115,55 @@ def plot_io(rec, path, title: str, n_samples: int | None = None) -> None:
     save_figure(fig_io(rec, title, n_samples), path, tight=False)
 
 
-def fig_estimates(rec, order: int, title: str):
-    """Online estimates a_i, b_i and the covariance trace against time."""
+def fig_estimates(rec, order: int, title: str, switch_time: float | None = None, axes=None,
+                  pyplot: bool = False):
+    """Online estimates a_i, b_i and the covariance trace (eq. 16-17) against time, the switch to
+    adaptive control marked. ``axes``: a sequence of three Axes to draw into; default: a new Figure."""
     t = rec.column("t_s")
-    fig = _figure(dict(_RUN_MARGINS, left=0.11, bottom=0.08), figsize=(8, 7))
-    axes = fig.subplots(3, 1, sharex=True)
+    if axes is None:
+        fig = _figure(dict(_RUN_MARGINS, left=0.11, bottom=0.08), pyplot=pyplot, figsize=(8, 7))
+        axes = list(fig.subplots(3, 1, sharex=True))
+    else:
+        axes = _axes_list(axes, 3, "")
+        if len(axes) != 3:
+            raise ValueError("ax: give a sequence of 3 Axes (a_i, b_i, trace P)")
     for i in range(order):
         axes[0].plot(t, rec.column(f"theta_a{i+1}"), label=f"a{i+1}")
         axes[1].plot(t, rec.column(f"theta_b{i+1}"), label=f"b{i+1}")
     axes[2].semilogy(t, np.abs(rec.column("P_trace")) + 1e-300)
+    for k, a in enumerate(axes):
+        mark_switch(a, switch_time, t[-1], label=k == 0)
     axes[0].set_title(title)
     axes[0].set_ylabel("a_i")
     axes[1].set_ylabel("b_i [counts/V]")
     axes[2].set_ylabel("trace P")
     axes[2].set_xlabel("time [s]")
-    for a in axes[:2]:
-        a.legend(loc="upper right", ncol=order)
+    axes[0].legend(loc="upper right", ncol=order + 1)
+    axes[1].legend(loc="upper right", ncol=order)
     for a in axes:
         a.grid(True, alpha=0.4)
-    return fig
+    return axes[0].figure
 
 
-def plot_estimates(rec, path, order: int, title: str) -> None:
+def plot_estimates(rec, path, order: int, title: str, switch_time: float | None = None) -> None:
     """:func:`fig_estimates` written to ``path``."""
-    save_figure(fig_estimates(rec, order, title), path, tight=False)
+    save_figure(fig_estimates(rec, order, title, switch_time), path, tight=False)
 
 
 def fig_lattice_compare(curves: dict, title: str):
-    """Fig. 5 layout: J_N against model order, one panel per nominal position."""
-    fig = _figure(figsize=(5.5, 3.2 * len(curves)))
-    axes = fig.subplots(len(curves), 1, squeeze=False)
+    """Fig. 5 layout: J_N (eq. 15, counts^2) against model order, one panel per nominal position;
+    ``title`` is the figure's title, each panel is labelled with its position."""
+    n = len(curves)
+    fig = _figure(figsize=(5.5, 0.6 + 3.0 * n), layout="constrained")
+    axes = fig.subplots(n, 1, squeeze=False, sharex=True)
+    fig.suptitle(title)
     for ax, (label, J) in zip(axes[:, 0], curves.items()):
         orders = sorted(int(k) for k in J)
         ax.plot(orders, [J[str(m)] if str(m) in J else J[m] for m in orders], "ko-")
         ax.set_yscale("log")
-        ax.set_ylabel("J_N")
-        ax.set_title(f"{title}: {label}")
+        ax.set_ylabel("J_N [counts^2]")
+        ax.set_title(label, fontsize="medium")
+        ax.set_xticks(orders)
         ax.grid(True, alpha=0.4)
     axes[-1, 0].set_xlabel("model order")
     return fig

@@ -63,35 +63,53 @@ class Result:
         sc = self.scenario
         return f"{sc.name}: nominal beta = {sc.reference.nominal:g} counts"
 
-    def plot(self, ax=None):
-        """Desired and measured position (Fig. 6-7). Without ``ax``: the full Fig. 6-7 layout
-        (position, controller output, pressures) as a new Figure; with ``ax``: the position into
-        that Axes. Returns the Figure."""
+    def _switch_time(self):
+        sc = self.scenario
+        return sc.controller.switch_time if sc.controller.kind != "lead" else None
+
+    def plot(self, ax=None, show: bool = False):
+        """Desired and measured position, controller output and pressures (the Fig. 6-7 layout),
+        the switch to adaptive control marked.
+
+        Parameters
+        ----------
+        ax : matplotlib Axes or sequence of 3 Axes, optional
+            Draw into these instead of a new Figure: one Axes gets the position panel, three Axes
+            (e.g. ``fig.subplots(3, 1, sharex=True)``) get position, controller output [V] and
+            pressure difference [bar].
+        show : bool
+            Put the figure on screen (``matplotlib.pyplot.show()``, blocks until it is closed);
+            for a script. In Jupyter the returned Figure is shown inline when it is the cell's
+            value (or through ``display(fig)``), no ``%matplotlib`` needed.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
         from .plots import fig_tracking
 
-        sc, rec = self.scenario, self.recorder
-        sw = sc.controller.switch_time if sc.controller.kind != "lead" else None
-        if ax is None:
-            return fig_tracking(rec, self._title(), sw)
-        t = rec.column("t_s")
-        ax.plot(t, rec.column("ref_counts"), "k", lw=2.2, label="desired")
-        ax.plot(t, rec.column("beta_counts"), "C0", lw=1.0, label="output")
-        if sw is not None and sw <= t[-1]:
-            ax.axvline(sw, color="0.5", ls="--", lw=0.8)
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel("beta [counts]")
-        ax.set_title(self._title())
-        ax.legend(loc="upper right")
-        return ax.figure
+        _enable_inline_display()
+        fig = fig_tracking(self.recorder, self._title(), self._switch_time(), axes=ax, pyplot=show and ax is None)
+        if show:
+            _show()
+        return fig
 
-    def plot_estimates(self):
-        """The online estimates a_i, b_i and trace(P) (eq. 16-17) as a new Figure."""
+    def plot_estimates(self, ax=None, show: bool = False):
+        """The online estimates a_i, b_i [counts/V] and trace(P) (eq. 16-17), the switch marked.
+
+        ``ax``: a sequence of three Axes to draw into; ``show``: as in :meth:`plot`. Returns the
+        Figure. A lead-only run has no estimates (``ValueError``)."""
         from .plots import fig_estimates
 
         sc = self.scenario
         if sc.controller.kind == "lead":
             raise ValueError("a lead-only run has no estimates; plot() shows its tracking")
-        return fig_estimates(self.recorder, sc.controller.order, f"{sc.name}: online estimates (eq. 16-17)")
+        _enable_inline_display()
+        fig = fig_estimates(self.recorder, sc.controller.order, f"{sc.name}: online estimates (eq. 16-17)",
+                            self._switch_time(), axes=ax, pyplot=show and ax is None)
+        if show:
+            _show()
+        return fig
 
     # -- writing ---------------------------------------------------------------------------------
     def write_into(self, folder: Path, plots: bool | None = None, fmu_log: bool = True) -> dict:
@@ -128,3 +146,41 @@ class Result:
             raise
         replace_dir(work, out)
         return out
+
+
+def _show() -> None:
+    import matplotlib.pyplot as plt
+
+    plt.show()
+
+
+def _figure_png(fig) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    return buf.getvalue()
+
+
+def _enable_inline_display() -> None:
+    """In IPython/Jupyter, let a bare :class:`matplotlib.figure.Figure` display as PNG.
+
+    Our figures are not made through pyplot (no backend is chosen, nothing global kept), so the
+    inline backend, which registers a PNG formatter for Figures only once pyplot is set up for it,
+    would show ``<Figure size ...>``; registering the formatter here needs no ``%matplotlib``.
+    A formatter already registered (matplotlib-inline's) is kept."""
+    import sys
+
+    ipython = sys.modules.get("IPython")
+    shell = ipython.get_ipython() if ipython is not None else None
+    if shell is None or not hasattr(shell, "display_formatter"):
+        return
+    from matplotlib.figure import Figure
+
+    png = shell.display_formatter.formatters.get("image/png")
+    if png is None:
+        return
+    try:
+        png.lookup_by_type(Figure)
+    except KeyError:
+        png.for_type(Figure, _figure_png)

@@ -156,7 +156,7 @@ def write_plots(result, out: Path) -> list[str]:
         written.append(p.name)
     if sc.controller.kind != "lead":
         p = out / "estimates.png"
-        plots.plot_estimates(rec, p, sc.controller.order, f"{sc.name}: online estimates (eq. 16-17)")
+        plots.plot_estimates(rec, p, sc.controller.order, f"{sc.name}: online estimates (eq. 16-17)", sw)
         written.append(p.name)
     ident = result.offline.get("identify")
     if ident:
@@ -193,7 +193,7 @@ def run_scenario(sc: Scenario, out_dir, progress: bool = False) -> dict:
         if len(curves) > 1 and sc.outputs.plots:
             from .plots import plot_lattice_compare
 
-            plot_lattice_compare(curves, out / "lattice_orders.png", "J_N against order")
+            plot_lattice_compare(curves, out / "lattice_orders.png", f"{sc.name}: J_N against model order (eq. 15)")
             summary.setdefault("plots", []).append("lattice_orders.png")
         atomic_write_json(out / "summary.json", summary)
     if sc.compare_lead and sc.controller.kind != "lead":

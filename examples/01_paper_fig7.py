@@ -16,9 +16,22 @@ df = res.to_dataframe()             # the columns of results.csv; units in df.at
 print(df[["t_s", "ref_counts", "beta_counts", "u_ctrl_V"]].tail())
 
 # %%
-fig = res.plot()                    # the Fig. 6-7 layout; shown inline in Jupyter
+# The Fig. 6-7 layout, the switch at 5 s marked. In Jupyter a cell's last value is shown inline
+# (no %matplotlib needed); from a script, res.plot(show=True) opens a window.
+fig = res.plot()
 fig.savefig("fig7_tracking.png")
+fig
+
+# %%
 res.plot_estimates().savefig("fig7_estimates.png")
+
+# %%
+# every panel into axes of your own figure, e.g. beside another plot
+from matplotlib.figure import Figure  # noqa: E402
+
+own = Figure(figsize=(8, 6), layout="constrained")
+res.plot(ax=own.subplots(3, 1, sharex=True))
+own.savefig("fig7_own_axes.png")
 
 # %%
 out = res.save("fig7_run")          # exactly what 'pneumo run paper-fig7' writes

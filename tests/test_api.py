@@ -45,7 +45,34 @@ def test_figures_are_returned_not_written(tmp_path, monkeypatch):
     ax = own.subplots()
     assert res.plot(ax=ax) is own and len(ax.lines) == 3   # desired, output, the switch
     assert isinstance(res.plot_estimates(), Figure)
+    # every panel into the user's axes (a sequence), the switch at 5 s marked and labelled
+    mine = Figure()
+    axes = mine.subplots(3, 1, sharex=True)
+    assert res.plot(ax=axes) is mine
+    assert [len(a.lines) for a in axes] == [3, 2, 3]
+    assert "adaptation on (5 s)" in [t.get_text() for t in axes[0].get_legend().get_texts()]
+    est = Figure().subplots(3, 1)
+    res.plot_estimates(ax=est)
+    assert [ln.get_xdata()[0] for ln in est[2].lines if ln.get_linestyle() == "--"] == [5.0]
+    with pytest.raises(ValueError, match="sequence of 3 Axes"):
+        res.plot(ax=Figure().subplots(2, 1))
     assert list(tmp_path.iterdir()) == []
+
+
+def test_plot_show_puts_a_pyplot_figure_on_screen(monkeypatch):
+    """``plot(show=True)`` makes a pyplot-managed figure and calls ``pyplot.show`` (a script's
+    window); without ``show`` pyplot keeps nothing."""
+    import matplotlib.pyplot as plt
+
+    res = cosim.simulate(cosim.load_scenario("paper-fig7", {"duration": 6.0}))
+    plt.close("all")
+    shown = []
+    monkeypatch.setattr(plt, "show", lambda *a, **k: shown.append(plt.get_fignums()))
+    res.plot()
+    assert plt.get_fignums() == [] and shown == []
+    fig = res.plot(show=True)
+    assert shown == [[fig.number]]
+    plt.close("all")
 
 
 def test_sweep_returns_the_table(tmp_path):
@@ -56,3 +83,23 @@ def test_sweep_returns_the_table(tmp_path):
     assert len(table) == 2 and set(table["status"]) == {"ok"}
     assert sorted(table["param:controller.forgetting"]) == [0.95, 0.99]
     assert (tmp_path / "out" / "sweep.parquet").exists()
+
+
+def test_pneumo_run_show_opens_the_figures(tmp_path, monkeypatch, capsys):
+    """``pneumo run FILE --out DIR --show`` writes the run, then shows tracking and estimates
+    through pyplot."""
+    import matplotlib.pyplot as plt
+
+    from cosim.cli import main
+    from cosim.scenario import SCENARIO_DIR
+
+    text = (SCENARIO_DIR / "paper-fig7.toml").read_text().replace("duration = 20.0", "duration = 6.0")
+    (tmp_path / "short.toml").write_text(text)
+    plt.close("all")
+    shown = []
+    monkeypatch.setattr(plt, "show", lambda *a, **k: shown.append(
+        [plt.figure(n).axes[0].get_title() for n in plt.get_fignums()]))
+    assert main(["run", str(tmp_path / "short.toml"), "--out", str(tmp_path / "o"), "--show", "--no-progress"]) == 0
+    assert (tmp_path / "o" / "tracking.png").exists()
+    assert shown == [["paper-fig7: nominal beta = 600 counts", "paper-fig7: online estimates (eq. 16-17)"]]
+    plt.close("all")

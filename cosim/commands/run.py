@@ -19,6 +19,8 @@ def register(sub) -> None:
     p.epilog = ("Exit code 0 when the run ends with verdict tracks or degraded, 1 for unstable or a "
                 "fault (see summary.json 'verdict' and 'criteria').")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--show", action="store_true",
+                   help="also open the tracking figure (and the estimates) in a window when the run is done")
     p.set_defaults(func=run)
 
 
@@ -34,7 +36,35 @@ def run(args) -> int:
     summary = run_scenario(sc, args.out, progress=not args.no_progress and sc.duration > 3.0)
     print(summary_line(summary))
     print(f"results in {Path(args.out).resolve()}")
+    if args.show:
+        show_run(sc, Path(args.out))
     return exit_code(summary)
+
+
+class _Columns:
+    """``results.csv`` read back, with the ``column(name)`` the figure functions use."""
+
+    def __init__(self, path: Path):
+        import pandas as pd
+
+        self._df = pd.read_csv(path)
+
+    def column(self, name: str):
+        return self._df[name].to_numpy()
+
+
+def show_run(sc, out: Path) -> None:
+    """The run's tracking figure (and estimates) on screen through pyplot; blocks until closed."""
+    import matplotlib.pyplot as plt
+
+    from cosim.plots import fig_estimates, fig_tracking
+
+    rec = _Columns(out / "results.csv")
+    sw = sc.controller.switch_time if sc.controller.kind != "lead" else None
+    fig_tracking(rec, f"{sc.name}: nominal beta = {sc.reference.nominal:g} counts", sw, pyplot=True)
+    if sc.controller.kind != "lead":
+        fig_estimates(rec, sc.controller.order, f"{sc.name}: online estimates (eq. 16-17)", sw, pyplot=True)
+    plt.show()
 
 
 def exit_code(summary: dict) -> int:
