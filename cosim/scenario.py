@@ -30,7 +30,7 @@ import warnings
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator, model_validator
 
 from models.tomlfile import read_toml
 
@@ -52,6 +52,13 @@ class ScenarioError(ValueError):
     """A scenario file or name is invalid; the message names the key and the fix."""
 
 
+#: strict scalars, field by field: a TOML string ("600") is no number and 1 is no boolean; an
+#: integer is a number (600 for 600.0). Lists and tables stay lax (a TOML array is a tuple's value).
+Float = Annotated[float, Strict()]
+Int = Annotated[int, Strict()]
+Bool = Annotated[bool, Strict()]
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", validate_assignment=True, allow_inf_nan=False)
 
@@ -64,13 +71,15 @@ class Mapping(_Strict):
     voltage itself (a plant that contains its own pressure loop, as the section-5 model does).
     """
 
-    input: str = Field("u_valve", min_length=1)
-    input_kind: Literal["valve", "command"] = "valve"
-    beta: str = Field("beta", min_length=1)
-    beta_unit: Literal["rad", "counts"] = "rad"
-    dp: str | None = "dp"
-    p_a: str | None = "p_a"
-    p_b: str | None = "p_b"
+    input: str = Field("u_valve", min_length=1, description="the FMU input the master drives")
+    input_kind: Literal["valve", "command"] = Field(
+        "valve", description="'valve': valve voltage, the master closes the pressure loop on dp; "
+                             "'command': the D/A voltage itself")
+    beta: str = Field("beta", min_length=1, description="the FMU output that is the arm angle")
+    beta_unit: Literal["rad", "counts"] = Field("rad", description="unit of the beta output")
+    dp: str | None = Field("dp", description="the FMU output that is p_a - p_b [Pa]; \"\": none")
+    p_a: str | None = Field("p_a", description="the FMU output that is chamber A's pressure [Pa]; \"\": none")
+    p_b: str | None = Field("p_b", description="the FMU output that is chamber B's pressure [Pa]; \"\": none")
 
     @field_validator("dp", "p_a", "p_b", mode="before")
     @classmethod
@@ -78,7 +87,7 @@ class Mapping(_Strict):
         return None if isinstance(v, str) and not v.strip() else v  # "" in TOML: the plant has none
 
 
-Number = Union[float, list[float]]
+Number = Union[Float, list[Float]]
 
 
 class InputTable(_Strict):
@@ -86,7 +95,8 @@ class InputTable(_Strict):
 
     table: str = Field(description="CSV file; relative paths are relative to the scenario file")
     column: str | None = Field(None, description="the table's column (default: the input's name)")
-    interpolation: Literal["linear", "hold"] = "linear"
+    interpolation: Literal["linear", "hold"] = Field("linear", description="between rows: 'linear' or 'hold' "
+                                                                            "(the last row's value)")
 
 
 class PlantSpec(_Strict):
@@ -103,21 +113,27 @@ class PlantSpec(_Strict):
     exceed this magnitude (in the outputs' own units) ends as a fault, results kept.
     """
 
-    kind: Literal["builtin", "fmu", "casadi"] = "builtin"
-    fmu: str | None = Field(None, description="path to the FMU when kind = 'fmu'")
-    fmi_version: Literal[2, 3] | None = None
-    fmu_kind: Literal["cs", "me"] | None = None
-    parameters: dict[str, Number] = Field(default_factory=dict)
-    options: dict[str, Union[str, int, float]] = Field(default_factory=dict)
+    kind: Literal["builtin", "fmu", "casadi"] = Field(
+        "builtin", description="'builtin': the plant FMU built from models/; 'fmu': a third-party FMU; "
+                               "'casadi': the CasADi model integrated directly")
+    fmu: str | None = Field(None, description="path to the FMU when kind = 'fmu' (relative to the scenario file)")
+    fmi_version: Literal[2, 3] | None = Field(None, description="FMI version to use; default: the built-in "
+                                                                "plant's 2, or what the FMU offers")
+    fmu_kind: Literal["cs", "me"] | None = Field(None, description="interface: 'cs' Co-Simulation, 'me' Model "
+                                                                   "Exchange; default: CS when offered")
+    parameters: dict[str, Number] = Field(default_factory=dict, description="parameter values by name "
+                                          "(models/parameters.py units for the built-in plant; 'pneumo params')")
+    options: dict[str, Union[str, int, float]] = Field(default_factory=dict, description="model options of the "
+                                                       "built-in plant: thermo, spool_order ('pneumo params')")
     start: dict[str, Number] = Field(default_factory=dict,
                                      description="start values by FMU variable name (third-party FMUs)")
     inputs: dict[str, Union[float, list[float], InputTable]] = Field(
         default_factory=dict, description="further FMU inputs: a value held, or a time table")
     mapping: Mapping = Field(default_factory=Mapping)
-    stroke_counts: tuple[float, float] | None = Field(
+    stroke_counts: tuple[Float, Float] | None = Field(
         None, description="allowed beta range [counts]; default: the built-in plant's stroke")
-    output_limit: float = Field(1e9, gt=0, description="largest magnitude of a mapped output [its unit]")
-    fmu_logging: bool = Field(False, description="the FMU's debug logging (loggingOn); messages go to fmu.log")
+    output_limit: Float = Field(1e9, gt=0, description="largest magnitude of a mapped output [its unit]")
+    fmu_logging: Bool = Field(False, description="the FMU's debug logging (loggingOn); messages go to fmu.log")
 
     @model_validator(mode="after")
     def _fmu_needs_path(self):
@@ -145,24 +161,30 @@ class PlantSpec(_Strict):
 
 
 class Sine(_Strict):
-    kind: Literal["sine"]
-    amplitude: float
-    frequency: float = Field(gt=0)
-    phase: float = 0.0  # rad
-    start: float = 0.0
+    """``amplitude * sin(2 pi frequency (t - start) + phase)`` from ``start`` on."""
+
+    kind: Literal["sine"] = Field(description="component type")
+    amplitude: Float = Field(description="amplitude [counts]")
+    frequency: Float = Field(gt=0, description="frequency [Hz]")
+    phase: Float = Field(0.0, description="phase at start [rad]")
+    start: Float = Field(0.0, description="time it starts [s]")
 
 
 class Step(_Strict):
-    kind: Literal["step"]
-    amplitude: float
-    time: float = 0.0
+    """``amplitude`` from ``time`` on."""
+
+    kind: Literal["step"] = Field(description="component type")
+    amplitude: Float = Field(description="height [counts]")
+    time: Float = Field(0.0, description="time of the step [s]")
 
 
 class Ramp(_Strict):
-    kind: Literal["ramp"]
-    slope: float  # counts/s
-    start: float = 0.0
-    stop: float = math.inf
+    """``slope * (t - start)`` between ``start`` and ``stop``, held after ``stop``."""
+
+    kind: Literal["ramp"] = Field(description="component type")
+    slope: Float = Field(description="slope [counts/s]")
+    start: Float = Field(0.0, description="time it starts [s]")
+    stop: Float = Field(math.inf, description="time it stops rising [s]")
 
     @model_validator(mode="after")
     def _ordered(self):
@@ -172,10 +194,12 @@ class Ramp(_Strict):
 
 
 class Square(_Strict):
-    kind: Literal["square"]
-    amplitude: float
-    frequency: float = Field(gt=0)
-    start: float = 0.0
+    """A square wave of +/- ``amplitude`` from ``start`` on."""
+
+    kind: Literal["square"] = Field(description="component type")
+    amplitude: Float = Field(description="amplitude [counts]")
+    frequency: Float = Field(gt=0, description="frequency [Hz]")
+    start: Float = Field(0.0, description="time it starts [s]")
 
 
 Component = Annotated[Union[Sine, Step, Ramp, Square], Field(discriminator="kind")]
@@ -184,24 +208,30 @@ Component = Annotated[Union[Sine, Step, Ramp, Square], Field(discriminator="kind
 class Reference(_Strict):
     """Desired position ``y_d(t)`` in counts: ``nominal`` plus a sum of components."""
 
-    nominal: float = 600.0
-    components: list[Component] = Field(default_factory=list, max_length=100)
+    nominal: Float = Field(600.0, description="nominal angle beta [counts] (midstroke: 600)")
+    components: list[Component] = Field(default_factory=list, max_length=100,
+                                        description="added to nominal: sine, step, ramp, square (below)")
 
 
 class Poles(_Strict):
-    wn: float = Field(2 * math.pi * 2.0, gt=0, description="dominant pair natural frequency [rad/s]")
-    zeta: float = Field(0.7, gt=0)
-    fast: list[float] | None = Field(None, description="remaining real z-plane poles")
+    """Desired closed-loop poles of the pole-placement design."""
+
+    wn: Float = Field(2 * math.pi * 2.0, gt=0, description="dominant pair natural frequency [rad/s]")
+    zeta: Float = Field(0.7, gt=0, description="dominant pair damping ratio")
+    fast: list[Float] | None = Field(None, description="remaining real z-plane poles; default: at the origin")
 
 
 class Lead(_Strict):
-    crossover_hz: float = Field(2.0, gt=0)
-    phase_margin_deg: float = Field(45.0, gt=0, lt=90)
-    K: float | None = None
-    z0: float | None = None
-    p0: float | None = None
-    J_hat: float | None = Field(None, gt=0, description="design model for third-party plants [V s^2/count]")
-    tau: float | None = Field(None, gt=0, description="design model for third-party plants [s]")
+    """The lead compensator used before the switch (and by lead-only runs): designed for
+    ``crossover_hz`` and ``phase_margin_deg``, or given as ``K (1 - z0 q^-1) / (1 - p0 q^-1)``."""
+
+    crossover_hz: Float = Field(2.0, gt=0, description="design crossover frequency [Hz]")
+    phase_margin_deg: Float = Field(45.0, gt=0, lt=90, description="design phase margin [deg]")
+    K: Float | None = Field(None, description="gain [V/count] (with z0, p0: no design)")
+    z0: Float | None = Field(None, description="zero (z-plane)")
+    p0: Float | None = Field(None, description="pole (z-plane)")
+    J_hat: Float | None = Field(None, gt=0, description="design model for third-party plants [V s^2/count]")
+    tau: Float | None = Field(None, gt=0, description="design model for third-party plants [s]")
 
     @model_validator(mode="after")
     def _all_or_none(self):
@@ -212,48 +242,53 @@ class Lead(_Strict):
 
 
 class ControllerSpec(_Strict):
-    kind: Literal["lead", "adaptive", "mrac"] = "adaptive"
-    order: int = Field(2, ge=1, le=8)
-    forgetting: float = Field(0.98, gt=0, le=1)
-    P0: float = Field(1e4, gt=0)
-    dead_zone: float = Field(0.0, ge=0, description="RLS dead zone [counts]")
-    cov_max: float | None = Field(None, gt=0)
-    switch_time: float = Field(5.0, ge=0)
-    u_limit: float = Field(10.0, gt=0)
-    poles: Poles = Field(default_factory=Poles)
-    lead: Lead = Field(default_factory=Lead)
-    mrac_wn: float = Field(2 * math.pi * 1.0, gt=0)
-    mrac_zeta: float = Field(0.8, gt=0)
-    zero_radius: float = Field(0.95, gt=0, lt=1)
-    mrac_zeta_min: float = Field(0.5, ge=0, lt=1, description="MRAC: least damping of a zero it may cancel")
-    mrac_observer_pole: float = Field(0.7, ge=0, lt=1, description="MRAC: root of the observer polynomial Ao")
+    """The digital controller: the lead until ``switch_time``, then the adaptive design."""
+
+    kind: Literal["lead", "adaptive", "mrac"] = Field(
+        "adaptive", description="'lead' only, 'adaptive' pole placement (eq. 12-17) or 'mrac'")
+    order: Int = Field(2, ge=1, le=8, description="order n of the ARMA model (eq. 13)")
+    forgetting: Float = Field(0.98, gt=0, le=1, description="RLS forgetting factor lambda (eq. 16-17)")
+    P0: Float = Field(1e4, gt=0, description="initial RLS covariance P(0) = P0 I")
+    dead_zone: Float = Field(0.0, ge=0, description="RLS dead zone [counts]")
+    cov_max: Float | None = Field(None, gt=0, description="bound on trace(P); default: none")
+    switch_time: Float = Field(5.0, ge=0, description="time the adaptive controller takes over from the lead [s]")
+    u_limit: Float = Field(10.0, gt=0, description="limit of the controller output [V]")
+    poles: Poles = Field(default_factory=Poles, description="desired closed-loop poles (below)")
+    lead: Lead = Field(default_factory=Lead, description="the lead used before the switch (below)")
+    mrac_wn: Float = Field(2 * math.pi * 1.0, gt=0, description="MRAC: reference model natural frequency [rad/s]")
+    mrac_zeta: Float = Field(0.8, gt=0, description="MRAC: reference model damping ratio")
+    zero_radius: Float = Field(0.95, gt=0, lt=1, description="MRAC: largest |z| of a zero it may cancel")
+    mrac_zeta_min: Float = Field(0.5, ge=0, lt=1, description="MRAC: least damping of a zero it may cancel")
+    mrac_observer_pole: Float = Field(0.7, ge=0, lt=1, description="MRAC: root of the observer polynomial Ao")
     estimator: Literal["rls", "robust", "bcls", "iv", "structured", "structured-ls", "structured-iv"] = Field(
         "rls", description="parameter estimator: 'rls' the paper's (eq. 16-17); 'robust' the recommended "
                            "quantisation-robust one (controller/estimators.py)")
 
 
 class Rates(_Strict):
-    control_hz: float = Field(91.0, gt=0, le=MAX_CONTROL_HZ)
-    fine_ratio: int = Field(100, ge=1, le=MAX_FINE_RATIO, description="fine (analog-loop) steps per controller period")
+    control_hz: Float = Field(91.0, gt=0, le=MAX_CONTROL_HZ, description="controller sampling rate [Hz]")
+    fine_ratio: Int = Field(100, ge=1, le=MAX_FINE_RATIO, description="fine (analog-loop) steps per controller period")
 
 
 class Sensor(_Strict):
-    counts_per_rev: int = Field(4000, gt=0, le=2**40)
-    encoder_mode: Literal["truncate", "round"] = "truncate"
-    dac_bits: int = Field(12, ge=1, le=24)
-    dac_range: float = Field(10.0, gt=0, description="D/A output range is +/- dac_range [V]")
-    delay: int = Field(0, ge=0, le=5, description="computation delay in controller samples")
+    counts_per_rev: Int = Field(4000, gt=0, le=2**40, description="encoder resolution [counts/rev]")
+    encoder_mode: Literal["truncate", "round"] = Field("truncate", description="angle to counts: 'truncate' "
+                                                                               "(the paper's encoder) or 'round'")
+    dac_bits: Int = Field(12, ge=1, le=24, description="D/A converter resolution [bits]")
+    dac_range: Float = Field(10.0, gt=0, description="D/A output range is +/- dac_range [V]")
+    delay: Int = Field(0, ge=0, le=5, description="computation delay [controller samples]")
 
 
 class Analog(_Strict):
-    kp: float | None = Field(None, gt=0, description="pressure-loop gain [V/Pa]; default: plant parameter kp")
-    dp_gain: float | None = Field(None, gt=0, description="Pa per D/A volt; default: dp_command_gain")
-    v_sat: float = Field(10.0, gt=0, description="valve voltage limit [V]")
+    kp: Float | None = Field(None, gt=0, description="pressure-loop gain [V/Pa]; default: plant parameter kp")
+    dp_gain: Float | None = Field(None, gt=0, description="pressure command per D/A volt [Pa/V]; default: "
+                                                          "plant parameter dp_command_gain")
+    v_sat: Float = Field(10.0, gt=0, description="valve voltage limit [V]")
 
 
 class Limits(_Strict):
-    p_min: float = Field(2.0e4, ge=0, description="pressures below this [Pa] end the run")
-    p_max: float | None = Field(None, gt=0, description="pressures above this [Pa] end the run; default 1.2 p_supply")
+    p_min: Float = Field(2.0e4, ge=0, description="pressures below this [Pa] end the run")
+    p_max: Float | None = Field(None, gt=0, description="pressures above this [Pa] end the run; default 1.2 p_supply")
 
     @model_validator(mode="after")
     def _ordered(self):
@@ -263,12 +298,13 @@ class Limits(_Strict):
 
 
 class Outputs(_Strict):
-    decimation: int = Field(1, ge=1, le=1_000_000, description="record every n-th controller sample")
-    plots: bool = True
-    lattice_nmax: int = Field(0, ge=0, le=10, description="offline lattice J_N up to this order (0: off)")
-    lattice_step: int = Field(300, ge=1, le=MAX_CONTROLLER_SAMPLES, description="time step at which J_N is reported (Fig. 5)")
-    identify_order: int = Field(0, ge=0, le=8, description="offline RLS over the run's data (Fig. 4); 0: off")
-    identify_start: float = Field(0.0, ge=0, description="time from which data enter the offline fits [s]")
+    decimation: Int = Field(1, ge=1, le=1_000_000, description="record every n-th controller sample")
+    plots: Bool = Field(True, description="write the PNG figures")
+    lattice_nmax: Int = Field(0, ge=0, le=10, description="offline lattice J_N up to this order (0: off)")
+    lattice_step: Int = Field(300, ge=1, le=MAX_CONTROLLER_SAMPLES,
+                              description="time step at which J_N is reported (Fig. 5) [controller samples]")
+    identify_order: Int = Field(0, ge=0, le=8, description="offline RLS over the run's data (Fig. 4); 0: off")
+    identify_start: Float = Field(0.0, ge=0, description="time from which data enter the offline fits [s]")
 
 
 #: keys a timed event may set (``plant.parameters.NAME`` for any tunable plant parameter)
@@ -286,8 +322,8 @@ class Event(_Strict):
     ``reference.nominal`` [counts].
     """
 
-    time: float = Field(ge=0)
-    set: dict[str, Union[float, bool]] = Field(min_length=1)
+    time: Float = Field(ge=0, description="when it applies [s]")
+    set: dict[str, Union[Float, Bool]] = Field(min_length=1, description="dotted key = value (the keys above)")
 
     @model_validator(mode="after")
     def _keys(self):
@@ -301,26 +337,27 @@ class Event(_Strict):
 
 
 class Scenario(_Strict):
-    name: str = "scenario"
-    description: str = ""
-    duration: float = Field(10.0, gt=0, le=MAX_DURATION_S)
-    seed: int = Field(0, ge=0, lt=2**63)
-    noise_counts: float = Field(0.0, ge=0, description="extra white sensor noise std [counts] (seeded)")
-    figure: Literal["none", "fig3", "fig5", "fig6"] = "none"
-    compare_nominal: list[float] = Field(
+    name: str = Field("scenario", description="name in titles and summaries")
+    description: str = Field("", description="one line for 'pneumo scenarios'")
+    duration: Float = Field(10.0, gt=0, le=MAX_DURATION_S, description="simulated time [s]")
+    seed: Int = Field(0, ge=0, lt=2**63, description="random seed (sensor noise, random components)")
+    noise_counts: Float = Field(0.0, ge=0, description="extra white sensor noise std [counts] (seeded)")
+    figure: Literal["none", "fig3", "fig5", "fig6"] = Field("none", description="the paper figure whose layout "
+                                                                               "the plots follow")
+    compare_nominal: list[Float] = Field(
         default_factory=list, max_length=20,
         description="also run at these nominal angles [counts] (Fig. 5 compares two)")
-    plant: PlantSpec = Field(default_factory=PlantSpec)
-    reference: Reference = Field(default_factory=Reference)
-    controller: ControllerSpec = Field(default_factory=ControllerSpec)
-    rates: Rates = Field(default_factory=Rates)
-    sensor: Sensor = Field(default_factory=Sensor)
-    analog: Analog = Field(default_factory=Analog)
-    limits: Limits = Field(default_factory=Limits)
-    outputs: Outputs = Field(default_factory=Outputs)
+    plant: PlantSpec = Field(default_factory=PlantSpec, description="the plant")
+    reference: Reference = Field(default_factory=Reference, description="the desired position")
+    controller: ControllerSpec = Field(default_factory=ControllerSpec, description="the digital controller")
+    rates: Rates = Field(default_factory=Rates, description="sampling rates")
+    sensor: Sensor = Field(default_factory=Sensor, description="encoder and D/A converter")
+    analog: Analog = Field(default_factory=Analog, description="the analog pressure loop (eq. 8)")
+    limits: Limits = Field(default_factory=Limits, description="pressures that end a run as a fault")
+    outputs: Outputs = Field(default_factory=Outputs, description="what is recorded and written")
     events: list[Event] = Field(default_factory=list, max_length=1000,
                                 description="timed changes of the plant, controller or reference")
-    compare_lead: bool = Field(False, description="also run with the fixed lead only and plot how each "
+    compare_lead: Bool = Field(False, description="also run with the fixed lead only and plot how each "
                                                   "recovers from the events (recovery.png)")
 
     @model_validator(mode="after")
@@ -385,7 +422,7 @@ def _format_errors(exc: ValidationError, origin: str) -> str:
         loc = ".".join(str(p) for p in err["loc"] if not (isinstance(p, str) and p in ("sine", "step", "ramp", "square")))
         msg = err["msg"]
         if err["type"] == "extra_forbidden":
-            msg = "unknown key (check the spelling; see cosim/scenario.py for the keys)"
+            msg = "unknown key (check the spelling; docs/reference.md lists the keys)"
         elif err["type"] == "finite_number":
             msg = "must be a finite number (not inf or nan)"
         elif msg.startswith("Value error, "):
