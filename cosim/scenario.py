@@ -129,7 +129,7 @@ class PlantSpec(_Strict):
                                      description="start values by FMU variable name (third-party FMUs)")
     inputs: dict[str, Union[float, list[float], InputTable]] = Field(
         default_factory=dict, description="further FMU inputs: a value held, or a time table")
-    mapping: Mapping = Field(default_factory=Mapping)
+    mapping: Mapping = Field(default_factory=Mapping, description="the FMU's variables the master uses (below)")
     stroke_counts: tuple[Float, Float] | None = Field(
         None, description="allowed beta range [counts]; default: the built-in plant's stroke")
     output_limit: Float = Field(1e9, gt=0, description="largest magnitude of a mapped output [its unit]")

@@ -81,10 +81,10 @@ class Distribution(_Table):
     ``{choices}``; ``choices`` wins when both are given."""
 
     not_a_table: ClassVar[str] = "must be a table {low, high} or {choices}"
-    low: Any = None
-    high: Any = None
-    log: Any = False
-    choices: Any = None
+    low: Any = Field(None, description="lowest value (uniform between low and high)")
+    high: Any = Field(None, description="highest value")
+    log: Any = Field(False, description="true: log-uniform (needs low > 0)")
+    choices: Any = Field(None, description="a list to draw from with equal probability (wins over low/high)")
 
     @model_validator(mode="after")
     def _valid(self):
@@ -113,9 +113,11 @@ class RandomSample(_Table):
     """``[random]``: ``n`` cases drawn with ``seed`` from ``[random.params]``."""
 
     not_a_table: ClassVar[str] = "must be a table with n, seed and [random.params]"
-    n: Any = Field(None, validate_default=True)
-    seed: Any = 0
-    params: dict[str, Distribution] = Field(None, validate_default=True)
+    n: Any = Field(None, validate_default=True, description="number of samples (required; each is combined "
+                                                            "with every grid case)")
+    seed: Any = Field(0, description="seed of the random generator: the same seed draws the same cases")
+    params: dict[str, Distribution] = Field(None, validate_default=True, description="dotted key = "
+                                            "{ low, high, log } or { choices = list } (required)")
 
     @field_validator("n", mode="before")
     @classmethod
@@ -144,7 +146,8 @@ class RandomSample(_Table):
 
 class SweepOutputs(_Table):
     not_a_table: ClassVar[str] = "must be a table (case_results = true/false)"
-    case_results: Any = False
+    case_results: Any = Field(False, description="also keep each case's results.csv and summary.json "
+                                                 "(cases/<id>/)")
 
 
 def _table_or_empty(v):
@@ -154,12 +157,16 @@ def _table_or_empty(v):
 class SweepFile(_Table):
     """The document of a sweep file (see the module docstring)."""
 
-    scenario: Any
-    base: Annotated[dict[str, Any], BeforeValidator(_table_or_empty)] = Field(default_factory=dict)
+    scenario: Any = Field(description="built-in scenario name, a scenario file (relative to the sweep file) "
+                                      "or an inline table (required)")
+    base: Annotated[dict[str, Any], BeforeValidator(_table_or_empty)] = Field(
+        default_factory=dict, description="dotted key = value applied to every case")
     grid: Annotated[dict[str, Annotated[list[Any], BeforeValidator(_grid_values)]],
-                    BeforeValidator(_table_or_empty)] = Field(default_factory=dict)
-    random: RandomSample | None = None
-    outputs: Annotated[SweepOutputs, BeforeValidator(_table_or_empty)] = Field(default_factory=SweepOutputs)
+                    BeforeValidator(_table_or_empty)] = Field(
+        default_factory=dict, description="dotted key = list of values: the Cartesian product of all lists")
+    random: RandomSample | None = Field(None, description="a seeded random sample (below)")
+    outputs: Annotated[SweepOutputs, BeforeValidator(_table_or_empty)] = Field(
+        default_factory=SweepOutputs, description="what is kept of each case (below)")
 
     @field_validator("scenario", mode="before")
     @classmethod

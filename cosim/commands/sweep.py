@@ -5,7 +5,7 @@ from __future__ import annotations
 def register(sub) -> None:
     p = sub.add_parser("sweep", help="run a scenario over a grid / random sample of settings (Dask)",
                        description="Run a sweep; resumable; one row per case in sweep.csv / sweep.parquet.")
-    p.add_argument("sweep", help="sweep TOML file (see cosim/sweep_file.py)")
+    p.add_argument("sweep", help="sweep TOML file (format: docs/reference.md)")
     p.add_argument("--out", required=True, help="output folder (re-running into it resumes)")
     p.add_argument("--workers", type=int, default=None, help="local worker processes (default: 1 per core)")
     p.add_argument("--scheduler", default=None, help="address of a Dask scheduler, e.g. tcp://host:8786")
