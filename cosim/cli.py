@@ -47,7 +47,14 @@ class Terminated(KeyboardInterrupt):
 
 
 class _Parser(argparse.ArgumentParser):
-    """Usage errors on one line (``pneumo run: error: ... (see 'pneumo run --help')``), exit 2."""
+    """Usage errors on one line (``pneumo run: error: ... (see 'pneumo run --help')``), exit 2;
+    help in plain words with the defaults (:class:`cosim.helpformat.HelpFormatter`)."""
+
+    def __init__(self, *args, **kwargs):
+        from .helpformat import HelpFormatter
+
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message):  # noqa: D401 - argparse API
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
@@ -56,8 +63,10 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="pneumo",
-        description="Pneumatic servo-actuator co-simulation and adaptive control (Bobrow & Jabbari).",
+        description="Pneumatic servo-actuator co-simulation and adaptive control (Bobrow & Jabbari). "
+                    "'pneumo COMMAND --help' explains a command.",
     )
+    parser.add_argument("--version", action="version", version=f"pneumo {version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
         try:
@@ -68,6 +77,21 @@ def build_parser() -> argparse.ArgumentParser:
             raise
         module.register(sub)
     return parser
+
+
+def version() -> str:
+    """The installed package's version (pyproject.toml's in a source tree)."""
+    try:
+        from importlib.metadata import PackageNotFoundError
+        from importlib.metadata import version as _v
+
+        return _v("pneumo-cosim")
+    except PackageNotFoundError:
+        import re
+
+        text = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text()
+        m = re.search(r'^version\s*=\s*"([^"]+)"', text, re.M)
+        return m.group(1) if m else "unknown"
 
 
 def one_line(exc: BaseException) -> str:

@@ -1,4 +1,4 @@
-"""Study: identification through a quantising encoder, estimator by estimator (issue 12).
+"""Study: identification through a quantising encoder, estimator by estimator.
 
 The estimators of :mod:`controller.estimators` run passively in the paper's identification set-up
 (section 5, Fig. 3): the plant in closed loop with the fixed lead compensator, the estimator fed
@@ -329,10 +329,14 @@ def closed_loop(estimators=("rls", "robust"), duration: float = 60.0, scenario: 
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m cosim.estimator_study", description=__doc__.split("\n")[0])
-    ap.add_argument("--out", required=True, help="output directory")
-    ap.add_argument("--duration", type=float, default=40.0, help="seconds per study case")
-    ap.add_argument("--seed", type=int, default=0)
+    from .helpformat import HelpFormatter
+
+    ap = argparse.ArgumentParser(prog="python -m cosim.estimator_study", formatter_class=HelpFormatter,
+                                 description=__doc__.split("\n\n")[0] + " Compares the estimators by order, "
+                                 "encoder resolution and excitation; writes estimator_study.csv and .png.")
+    ap.add_argument("--out", required=True, help="output folder")
+    ap.add_argument("--duration", type=float, default=40.0, help="simulated time of each study case [s]")
+    ap.add_argument("--seed", type=int, default=0, help="random seed of the study cases (sub-count start offset, noise)")
     ap.add_argument("--closed-loop", type=float, default=0.0, metavar="SECONDS",
                     help="also run paper-order3 with every estimator for this long (built-in FMU)")
     args = ap.parse_args(argv)

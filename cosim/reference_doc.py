@@ -230,7 +230,9 @@ def generate() -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m cosim.reference_doc",
+    from .helpformat import HelpFormatter
+
+    ap = argparse.ArgumentParser(prog="python -m cosim.reference_doc", formatter_class=HelpFormatter,
                                  description="Write docs/reference.md from the scenario and sweep models.")
     ap.add_argument("--check", action="store_true", help="only check that the file is up to date (exit 1 if not)")
     ap.add_argument("--out", default=str(DOC_PATH), help="the file to write")

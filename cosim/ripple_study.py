@@ -268,9 +268,12 @@ def format_table(rows) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m cosim.ripple_study", description=__doc__.split("\n\n")[0])
+    from .helpformat import HelpFormatter
+
+    ap = argparse.ArgumentParser(prog="python -m cosim.ripple_study", formatter_class=HelpFormatter,
+                                 description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", required=True, help="output folder (ripple.csv, ripple_spectra.png)")
-    ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--quiet", action="store_true", help="no progress bar")
     a = ap.parse_args(argv)
     rows = write_study(a.out, progress=not a.quiet)
     print(format_table(rows))

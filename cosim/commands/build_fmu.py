@@ -14,11 +14,13 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "build-fmu",
         help="build an FMI 2.0/3.0 FMU of the plant (Co-Simulation or Model Exchange)",
-        description=__doc__.split("\n\n")[0],
+        description="Build an FMU of the built-in plant: FMI 2.0 or 3.0 Co-Simulation with its own stiff "
+                    "solver, or FMI 3.0 Model Exchange (CasADi's exporter). Builds are cached "
+                    "(~/.cache/pneumo-cosim, or $PNEUMO_CACHE): the first build compiles C code.",
     )
-    p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version (default 2)")
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version")
     p.add_argument("--kind", choices=("cs", "me"), default="cs",
-                   help="cs = Co-Simulation (default), me = Model Exchange (FMI 3 only)")
+                   help="cs = Co-Simulation, me = Model Exchange (FMI 3 only)")
     p.add_argument("--params", metavar="FILE", default=None,
                    help="TOML parameter file ([parameters], [options]) for the start values")
     p.add_argument("--out", metavar="PATH.fmu", required=True, help="output file")

@@ -11,9 +11,11 @@ from pathlib import Path
 
 def register(sub) -> None:
     p = sub.add_parser("demo", help="the main job: paper scenarios and the linearisation study",
-                       description="Run the paper's scenarios and the linearisation study; write plots.")
-    p.add_argument("--out", default="results", help="output folder (default: results)")
-    p.add_argument("--quick", action="store_true", help="shorter runs and a coarser study (smoke test)")
+                       description="Run every paper scenario and those beyond it, the linearisation study "
+                                   "and the reproduction report; write results and plots to --out (minutes; "
+                                   "one line per step).")
+    p.add_argument("--out", default="results", help="output folder")
+    p.add_argument("--quick", action="store_true", help="shorter runs, a coarser study and no report (smoke test)")
     p.set_defaults(func=run)
 
 

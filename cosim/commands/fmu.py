@@ -25,16 +25,23 @@ def register(sub) -> None:
     p = sub.add_parser("fmu", help="inspect or simulate any FMU (info, simulate)",
                        description="Inspect an FMU's model description or run it open loop.")
     ss = p.add_subparsers(dest="fmu_command", metavar="ACTION")
-    q = ss.add_parser("info", help="interfaces, capabilities, variables and a suggested [plant.mapping]")
+    q = ss.add_parser("info", help="interfaces, capabilities, variables and a suggested [plant.mapping]",
+                      description="Print what an FMU declares: FMI version, interfaces and model identifiers, "
+                                  "capabilities, default experiment, every variable (causality, type, unit, "
+                                  "start, range), and a [plant] table with a [plant.mapping] ready to paste "
+                                  "into a scenario.")
     q.add_argument("path", metavar="PATH", help="the .fmu file")
     q.add_argument("--json", action="store_true", help="print one JSON document")
     q.set_defaults(func=run_info)
-    s = ss.add_parser("simulate", help="open-loop run through the plant loader, results to CSV")
+    s = ss.add_parser("simulate", help="open-loop run through the plant loader, results to CSV",
+                      description="Run an FMU open loop through the same stepping (and, for Model Exchange, the "
+                                  "same integrator) as the co-simulation master, and write a CSV with a time "
+                                  "column [s] and one column per output. Inputs are held over each step.")
     s.add_argument("path", metavar="PATH", help="the .fmu file")
     s.add_argument("--kind", choices=["me", "cs"], help="interface to use (default: CS if offered, else ME)")
     s.add_argument("--fmi", type=int, choices=[2, 3], help="FMI version the FMU must have")
-    s.add_argument("--stop-time", type=float, help="stop time [s] (default: DefaultExperiment, else 1 s)")
-    s.add_argument("--step", type=float, help="communication step [s] (default: DefaultExperiment, else 1e-3 s)")
+    s.add_argument("--stop-time", type=float, metavar="S", help="stop time [s] (default: DefaultExperiment, else 1 s)")
+    s.add_argument("--step", type=float, metavar="S", help="communication step [s] (default: DefaultExperiment, else 1e-3 s)")
     s.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="parameter, start value or constant input (repeatable; arrays: A=0,1,-4,-0.8)")
     s.add_argument("--input", metavar="TABLE.csv",

@@ -21,7 +21,6 @@ Bad input raises ``ValueError`` (exit code 2 through :func:`cosim.cli.main`).
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 
@@ -31,16 +30,26 @@ from controller.identify import identify
 from cosim.identify_io import load_columns, plot_lattice, plot_theta_history
 
 
+_DESCRIPTION = """\
+Identify an ARMA model (eq. 13) of order --order from recorded input/output data (paper section 5):
+RLS (eq. 16-17) or a quantisation-robust estimator over every row of a CSV file (format:
+docs/reference.md; a results.csv of 'pneumo run' is one). The model has no constant term: data
+around an operating point (angles near 600 counts) need --detrend mean.
+
+--lattice NMAX also reports the performance index J_N (eq. 15) of orders 1..NMAX over the same
+window for every order, each over its encoder-noise floor n_eq/12 * sum a_i^2, and the smallest
+order within 1.2 times its floor: the order the data support."""
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "identify",
         help="identify an ARMA model (eq. 13-17) from a CSV of input/output data",
-        description="\n\n".join(__doc__.split("\n\n")[i] for i in (0, 2)),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=_DESCRIPTION,
     )
     p.add_argument("data", metavar="DATA.csv", help="CSV file with a header row")
-    p.add_argument("--input", required=True, metavar="COL", help="input column (volts)")
-    p.add_argument("--output", required=True, metavar="COL", help="output column (counts)")
+    p.add_argument("--input", required=True, metavar="COL", help="input column [V]")
+    p.add_argument("--output", required=True, metavar="COL", help="output column [counts]")
     p.add_argument("--order", required=True, type=int, metavar="N", help="model order n")
     p.add_argument("--forgetting", type=float, default=1.0, metavar="L",
                    help="forgetting factor in (0, 1] (default 1.0)")
@@ -62,7 +71,7 @@ def register(subparsers) -> None:
                         "(robust = the recommended, the structured section-5 model; see controller/estimators.py)")
     p.add_argument("--reference", metavar="COL", default=None,
                    help="desired-position column [counts]: the instruments of the iv estimators")
-    p.add_argument("--rate", type=float, default=91.0, metavar="HZ", help="sampling rate of the data (91 Hz)")
+    p.add_argument("--rate", type=float, default=91.0, metavar="HZ", help="sampling rate of the data [Hz]")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.add_argument("--plot", metavar="FILE.png", default=None,
                    help="write Fig. 4-like plot to FILE.png and J_N plot to FILE_lattice.png")

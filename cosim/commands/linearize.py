@@ -10,19 +10,24 @@ def register(sub) -> None:
     p = sub.add_parser(
         "linearize",
         help="linearise the plant at an arm angle (trim, A/B/C/D, tau, ARMA of eq. 13 and 18)",
-        description="Trim, linearise and discretise (ZOH at the controller rate) the pneumatic arm.",
+        description="Trim the plant at an arm angle, linearise it (A, B, C, D in SI units, states with "
+                    "units) and discretise it at the controller rate (zero-order hold, pressure loop closed): "
+                    "tau, the ARMA model of eq. 13 and section 5's reduced model (eq. 18). With --plant: "
+                    "any Model Exchange FMU.",
     )
-    p.add_argument("--beta", type=float, help="arm angle in encoder counts (e.g. 600 = midstroke)")
-    p.add_argument("--params", metavar="FILE", help="TOML parameter file (see README)")
+    p.add_argument("--beta", type=float, help="arm angle [counts] (600 = midstroke)")
+    p.add_argument("--params", metavar="FILE",
+                   help="TOML parameter file ([parameters], [options]; 'pneumo params --out' writes one); "
+                        "default: the paper's set")
     p.add_argument("--json", action="store_true", help="print one JSON document")
-    p.add_argument("--sweep", metavar="FROM:TO:STEP", help="linearise at every angle of a range (counts)")
+    p.add_argument("--sweep", metavar="FROM:TO:STEP", help="linearise at every angle of a range [counts], e.g. 100:1100:50")
     p.add_argument("--plot", metavar="FILE.png", help="with --sweep: plot tau and the poles against beta")
     g = p.add_argument_group("plant FMU (any Model Exchange FMU, see cosim/fmu_study.py)")
     g.add_argument("--plant", metavar="FILE.toml",
                    help="TOML file with a [plant] table as in a scenario: linearise that FMU instead")
     g.add_argument("--trim", action="store_true",
                    help="with --plant: linearise at a steady state (beta held at its initial value)")
-    g.add_argument("--rate", type=float, metavar="HZ", help="with --plant: controller rate (default 91 Hz)")
+    g.add_argument("--rate", type=float, metavar="HZ", help="with --plant: controller rate [Hz] (default 91)")
     g.add_argument("--kp", type=float, help="with --plant: analog pressure-loop gain [V/Pa]")
     g.add_argument("--dp-gain", type=float, help="with --plant: pressure command per D/A volt [Pa/V]")
     g.add_argument("--method", choices=["auto", "dd", "fd"], default="auto",

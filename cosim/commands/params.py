@@ -3,7 +3,10 @@ from __future__ import annotations
 
 
 def register(sub) -> None:
-    p = sub.add_parser("params", help="list the plant parameters, or write them as a TOML file to edit")
+    p = sub.add_parser("params", help="list the plant parameters, or write them as a TOML file to edit",
+                       description="Print every plant parameter with its value, unit, description and source, "
+                                   "or write them all to a TOML file (--out) to edit and pass to --params or to "
+                                   "a scenario's [plant.parameters].")
     p.add_argument("--params", metavar="FILE", help="start from this TOML file instead of the defaults")
     p.add_argument("--out", metavar="FILE.toml", help="write all values (and options) to this file")
     p.add_argument("--force", action="store_true", help="overwrite --out if it exists")

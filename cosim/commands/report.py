@@ -1,12 +1,14 @@
-"""``pneumo report --out DIR``: the reproduction report (``DIR/report.md``, issue 11)."""
+"""``pneumo report --out DIR``: the reproduction report (``DIR/report.md``)."""
 from __future__ import annotations
 
 
 def register(sub) -> None:
     p = sub.add_parser("report", help="run what the paper's claims need and write DIR/report.md",
-                       description="One row per claim of the paper: statement, measured number, "
-                                   "reproduced / partly / not, and why (cosim/report.py).")
-    p.add_argument("--out", required=True, help="output folder")
+                       description="Run the scenarios and studies the paper's claims need and write the "
+                                   "reproduction report DIR/report.md: one row per claim (statement, measured "
+                                   "number, reproduced / partly / not, why, figure). Takes minutes; each step is "
+                                   "announced on stderr.")
+    p.add_argument("--out", required=True, help="output folder (report.md, the runs and figures)")
     p.set_defaults(func=run)
 
 

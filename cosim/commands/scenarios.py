@@ -3,7 +3,10 @@ from __future__ import annotations
 
 
 def register(sub) -> None:
-    p = sub.add_parser("scenarios", help="list the built-in scenarios")
+    p = sub.add_parser("scenarios", help="list the built-in scenarios",
+                       description="List the built-in scenarios with one line each. Run one with 'pneumo run NAME "
+                                   "--out DIR'; their TOML files (cosim/scenarios/) are examples to copy, and "
+                                   "docs/reference.md lists every key.")
     p.set_defaults(func=run)
 
 

@@ -9,27 +9,35 @@ MAX_ANGLES = 500
 
 
 def register(sub) -> None:
-    p = sub.add_parser("study", help="studies along the stroke (linearise)")
+    p = sub.add_parser("study", help="studies along the stroke (linearise) and the reproduction report (paper)",
+                       description="Studies: 'linearise' repeats the linearisation (and the identification "
+                                   "experiment) along the stroke; 'paper' writes the reproduction report.")
     ss = p.add_subparsers(dest="study", metavar="STUDY")
     q = ss.add_parser("linearise", aliases=["linearize"],
-                      help="tau, poles/zeros, Bode and lattice-chosen order against beta")
+                      help="tau, poles/zeros, Bode and lattice-chosen order against beta",
+                      description="Linearise the built-in plant at every angle from --from to --to: the pressure "
+                                  "loop's time constant tau against eq. 10, poles and zeros, Bode plots, the "
+                                  "margins of the midstroke lead, and (unless --no-lattice) the model order the "
+                                  "co-simulated identification data support. With --plant FILE.toml: linearise "
+                                  "that FMU over --vary. Writes study.csv and PNGs to --out; about 1-2 s per "
+                                  "angle with the lattice runs.")
     q.add_argument("--from", dest="start", type=float, default=100.0, help="first angle [counts]")
     q.add_argument("--to", dest="stop", type=float, default=1100.0, help="last angle [counts]")
     q.add_argument("--step", type=float, default=50.0, help="angle step [counts]")
-    q.add_argument("--params", metavar="FILE", help="TOML parameter file")
+    q.add_argument("--params", metavar="FILE", help="TOML parameter file ([parameters], [options]); default: the paper's set")
     q.add_argument("--no-lattice", action="store_true", help="skip the co-simulated identification runs")
-    q.add_argument("--threshold", type=float, default=0.1,
-                   help="relative order rule (lattice_order_10pct): J_N improvement of one more order (0.1)")
-    q.add_argument("--floor-ratio", type=float, default=1.2,
+    q.add_argument("--threshold", type=float, default=0.1, metavar="R",
+                   help="relative order rule (lattice_order_10pct): least relative J_N improvement of one more order")
+    q.add_argument("--floor-ratio", type=float, default=1.2, metavar="R",
                    help="noise-floor order rule (lattice_order): J_N at most this times the encoder's "
-                        "quantisation floor n_eq/12*sum(a_i^2) (1.2)")
+                        "quantisation floor n_eq/12*sum(a_i^2)")
     q.add_argument("--plant", default="builtin", metavar="builtin|casadi|FILE.toml",
                    help="plant for identification (builtin, casadi), or a TOML file with a [plant] table: "
                         "linearise that FMU over --vary instead")
     q.add_argument("--vary", nargs=2, metavar=("NAME", "FROM:TO:STEP"),
                    help="with --plant FILE.toml: the start value or parameter to vary")
     q.add_argument("--trim", action="store_true", help="with --plant FILE.toml: linearise at a steady state")
-    q.add_argument("--rate", type=float, metavar="HZ", help="with --plant FILE.toml: controller rate (91 Hz)")
+    q.add_argument("--rate", type=float, metavar="HZ", help="with --plant FILE.toml: controller rate [Hz] (default 91)")
     q.add_argument("--kp", type=float, help="with --plant FILE.toml: analog pressure-loop gain [V/Pa]")
     q.add_argument("--dp-gain", type=float, help="with --plant FILE.toml: pressure command per D/A volt [Pa/V]")
     q.add_argument("--out", help="output folder (required; with --plant FILE.toml default study-NAME)")

@@ -4,18 +4,23 @@ from __future__ import annotations
 
 def register(sub) -> None:
     p = sub.add_parser("sweep", help="run a scenario over a grid / random sample of settings (Dask)",
-                       description="Run a sweep; resumable; one row per case in sweep.csv / sweep.parquet.")
+                       description="Run a scenario over the cases of a sweep file (a grid and/or a seeded random "
+                                   "sample of dotted keys; format: docs/reference.md) on local Dask worker "
+                                   "processes or a cluster. Each finished case is kept in --out/cases, so a "
+                                   "rerun resumes; the table is sweep.csv and sweep.parquet, one row per case.")
     p.add_argument("sweep", help="sweep TOML file (format: docs/reference.md)")
     p.add_argument("--out", required=True, help="output folder (re-running into it resumes)")
-    p.add_argument("--workers", type=int, default=None, help="local worker processes (default: 1 per core)")
+    p.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
     p.add_argument("--scheduler", default=None, help="address of a Dask scheduler, e.g. tcp://host:8786")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--retry-failed", action="store_true",
                    help="also rerun the cases recorded as failed (status error) in --out")
     p.add_argument("--dashboard", metavar="ADDR", default=None,
                    help="serve the local cluster's Dask dashboard at ADDR, e.g. :8787 (default: off)")
     p.set_defaults(func=run)
-    q = sub.add_parser("sweep-plot", help="plot a metric of a sweep table against one or two parameters")
+    q = sub.add_parser("sweep-plot", help="plot a metric of a sweep table against one or two parameters",
+                       description="Plot one column of a sweep table (sweep.parquet or sweep.csv written by "
+                                   "'pneumo sweep') against a swept parameter, or as a colour map over two.")
     q.add_argument("table", help="sweep.parquet or sweep.csv")
     q.add_argument("--x", required=True, help="swept parameter (dotted key) on the x axis")
     q.add_argument("--y", default=None, help="second swept parameter (colour map)")

@@ -1,0 +1,80 @@
+"""Every ``--help`` of the command line reads like help: a description, plain words (no
+reStructuredText markup, no issue numbers), the default of every option that has one."""
+import argparse
+import re
+
+import pytest
+
+from cosim.cli import build_parser, main
+
+_MARKUP = re.compile(r"``|:(func|mod|class|meth|attr|data)`|\bissue \d+", re.I)
+
+
+def _walk(parser, path=()):
+    yield path, parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            seen = set()
+            for name, sub in action.choices.items():
+                if id(sub) not in seen:  # aliases share a parser
+                    seen.add(id(sub))
+                    yield from _walk(sub, path + (name,))
+
+
+def _python_m_parsers():
+    """The argparse parsers of the ``python -m cosim.<study>`` entry points."""
+    from cosim import estimator_study, reference_doc, ripple_study
+
+    out = {}
+    for mod in (estimator_study, ripple_study, reference_doc):
+        captured = {}
+
+        def grab(self, *a, **k):
+            captured["p"] = self
+            raise SystemExit(0)
+
+        mp = pytest.MonkeyPatch()
+        mp.setattr(argparse.ArgumentParser, "parse_args", grab)
+        try:
+            with pytest.raises(SystemExit):
+                mod.main([])
+        finally:
+            mp.undo()
+        out[mod.__name__] = captured["p"]
+    return out
+
+
+PARSERS = {" ".join(("pneumo",) + path): p for path, p in _walk(build_parser())}
+PARSERS.update(_python_m_parsers())
+
+
+def test_every_subcommand_is_walked():
+    for name in ("pneumo scenarios", "pneumo params", "pneumo fmu info", "pneumo fmu simulate",
+                 "pneumo study linearise", "pneumo study paper", "cosim.estimator_study"):
+        assert name in PARSERS
+
+
+@pytest.mark.parametrize("name", sorted(PARSERS))
+def test_help_has_a_description_plain_words_and_defaults(name):
+    parser = PARSERS[name]
+    text = parser.format_help()
+    assert parser.description and len(parser.description.split()) >= 3, f"{name}: no description"
+    bad = _MARKUP.search(text)
+    assert bad is None, f"{name} --help: {bad.group(0)!r} in\n{text}"
+    for action in parser._actions:
+        if action.option_strings and action.default not in (None, False, [], argparse.SUPPRESS) \
+                and action.help is not argparse.SUPPRESS:
+            assert "default" in parser._get_formatter()._expand_help(action).lower(), \
+                f"{name} {action.option_strings[0]}: default {action.default!r} not shown"
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert re.fullmatch(r"pneumo \d+\.\d+\.\d+\S*\n", capsys.readouterr().out)
+
+
+def test_study_defaults_are_shown(capsys):
+    text = PARSERS["pneumo study linearise"].format_help()
+    assert "first angle [counts] (default: 100.0)" in " ".join(text.split())
