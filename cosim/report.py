@@ -175,32 +175,42 @@ REPORT_SCENARIOS = ("paper-fig5", "paper-fig6", "paper-fig7", "paper-order3", "p
                     "paper-order3-robust", "payload-change", "supply-drop")
 
 
-def write_report(out_dir, progress: bool = False, runs_dir=None) -> Path:
+def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = False) -> Path:
     """Run what the claims need into ``out_dir`` and write ``report.md``; returns its path.
 
     ``runs_dir``: a folder holding runs of the built-in scenarios (``<name>/summary.json``, as
-    ``pneumo demo`` writes them); those are read instead of run again.
+    ``pneumo demo`` writes them); those are read instead of run again. ``progress``: progress bars
+    of the runs; ``steps``: one line per step on stderr (:class:`cosim.steps.Steps`).
     """
     import csv
     import json
 
     from .mrac_study import mrac_sweep
     from .runner import run_scenario
+    from .steps import Steps
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    step = Steps("report", len(REPORT_SCENARIOS) + 4, enabled=steps)
     S = {}
     for name in REPORT_SCENARIOS:
         done = Path(runs_dir) / name / "summary.json" if runs_dir is not None else None
         if done is not None and done.exists():
+            step(f"{name}: read from {done.parent}")
             S[name] = json.loads(done.read_text())
         else:
+            step(f"running {name}")
             S[name] = run_scenario(_load(name), out / name, progress=progress)
     sc = _load("paper-fig7")
     sc.plant.parameters["m_arm"] = 0.0
     sc.name = "paper-fig7-no-gravity"
+    step("running paper-fig7 without gravity (m_arm = 0)")
     S["nog"] = run_scenario(sc, out / "paper-fig7-no-gravity", progress=progress)
+    step("MRAC sweep over the reference model's wn")
     mr = mrac_sweep(out_dir=out)
+    from .ripple_study import REPORT_CANDIDATES
+
+    step(f"ripple study: {len(REPORT_CANDIDATES)} rig dynamics x paper-fig6 and paper-fig7")
     rip = _ripple(out)
     with open(out / "ripple.csv", "w", newline="") as fh:
         keys = sorted({k for r in rip for k in r})
@@ -271,6 +281,7 @@ def write_report(out_dir, progress: bool = False, runs_dir=None) -> Path:
                  "circle (at times b1 ~ 0) and the design degrades; fast models keep a stable estimated zero",
                  "mrac_sweep.csv"))
     rows.append(_ripple_row(rip))
+    step("linearisation and the Fig. 4 estimates with and without quantisation")
     rows = _model_rows() + rows
     rb = S["paper-order3-robust"]
     rows.append(("Beyond the paper: identification through the quantising encoder (the paper's open problem)",
@@ -301,4 +312,5 @@ def write_report(out_dir, progress: bool = False, runs_dir=None) -> Path:
     lines += [""]
     p = out / "report.md"
     p.write_text("\n".join(lines))
+    step.done(f"{p} written")
     return p

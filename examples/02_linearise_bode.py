@@ -18,8 +18,10 @@ for beta, lin in lins.items():
 # %%
 plants = [lin.discrete().to_control() for lin in lins.values()]
 reduced = lins[600].discrete().reduced.to_control()
+# each system is named for its angle (legend) and its states carry their units:
+print(plants[1].name, plants[1].state_labels)
 resp = control.bode_plot(plants + [reduced], omega=2 * np.pi * np.logspace(-1, np.log10(45), 200),
-                         Hz=True, dB=True)
+                         Hz=True, dB=True, title="D/A volts to counts, pressure loop closed, ZOH at 91 Hz")
 resp.figure.savefig("bode.png")
 
 # %%

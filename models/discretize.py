@@ -6,11 +6,11 @@ interval ``T = 1/91 s``, output the arm angle in encoder counts, the analog pres
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from .linearize import Linearization
+from .linearize import Linearization, system_name
 
 
 def zoh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
@@ -51,6 +51,7 @@ class ReducedModel:
     J_hat: float
     tau: float
     Ts: float
+    name: str = "reduced model"    # python-control system name
 
     def state_space(self):
         """States ``[beta_counts, rate, u_filtered]``; input v [V]."""
@@ -70,7 +71,8 @@ class ReducedModel:
         import control
 
         a, b = self.arma()
-        return control.tf(np.r_[0.0, b], np.r_[1.0, a], self.Ts, inputs=["v"], outputs=["beta_counts"])
+        return control.tf(np.r_[0.0, b], np.r_[1.0, a], self.Ts, inputs=["v_V"], outputs=["beta_counts"],
+                          name=self.name)
 
 
 @dataclass
@@ -82,6 +84,8 @@ class Discretization:
     a: np.ndarray
     b: np.ndarray
     reduced: ReducedModel
+    name: str = "plant"                                       # python-control system name
+    state_labels: list[str] = field(default_factory=list)     # states with units (SI, as the continuous model)
 
     @property
     def poles(self) -> np.ndarray:
@@ -92,8 +96,8 @@ class Discretization:
         analog pressure loop closed, zero-order hold."""
         import control
 
-        return control.ss(self.Ad, self.Bd, self.Cd, np.zeros((1, 1)), self.Ts, inputs=["v"],
-                          outputs=["beta_counts"])
+        return control.ss(self.Ad, self.Bd, self.Cd, np.zeros((1, 1)), self.Ts, inputs=["v_V"],
+                          outputs=["beta_counts"], states=self.state_labels or None, name=self.name)
 
     @property
     def zeros(self) -> np.ndarray:
@@ -105,7 +109,8 @@ def reduced_model(lin: Linearization, Ts: float) -> ReducedModel:
     """Section 5's reduced model at the trim of ``lin``: ``J_hat`` from the acceleration per D/A
     volt (``F = J_hat beta''``) and ``tau`` of the pressure loop (eq. 10)."""
     accel_per_volt = lin.domega_ddp * lin.dp_command_gain * lin.counts_per_rad
-    return ReducedModel(J_hat=1.0 / accel_per_volt, tau=lin.tau, Ts=Ts)
+    return ReducedModel(J_hat=1.0 / accel_per_volt, tau=lin.tau, Ts=Ts,
+                        name=lin.name.replace("plant", "reduced model eq 18", 1))
 
 
 def discretize(lin: Linearization, Ts: float) -> Discretization:
@@ -113,4 +118,5 @@ def discretize(lin: Linearization, Ts: float) -> Discretization:
     A, B, C = lin.controller_plant()
     Ad, Bd = zoh(A, B, Ts)
     a, b = arma_from_ss(Ad, Bd, C)
-    return Discretization(Ts, Ad, Bd, C, a, b, reduced_model(lin, Ts))
+    return Discretization(Ts, Ad, Bd, C, a, b, reduced_model(lin, Ts),
+                          name=system_name(f"{lin.name}, {1.0 / Ts:.4g} Hz ZOH"), state_labels=lin.state_labels)

@@ -7,7 +7,7 @@ becomes the commanded pressure difference ``dp_d`` (Pa) and, through the D/A sca
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -36,6 +36,18 @@ class Linearization:
     counts_per_rad: float
     domega_ddp: float  # d(beta'')/d(dp) at the trim, rad/s^2/Pa (F = J_hat beta'' of section 5)
     params: ParameterSet | None = None
+    state_units: list[str] = field(default_factory=list)   # SI unit of each state, as state_names
+
+    @property
+    def name(self) -> str:
+        """``plant at beta = 600 counts``: the python-control systems' name (legends, printing)."""
+        return system_name(f"plant at beta = {self.trim.beta_counts:g} counts")
+
+    @property
+    def state_labels(self) -> list[str]:
+        """The states with their units as python-control signal names (``p_a_Pa``, ``omega_rad_per_s``)."""
+        units = self.state_units or [""] * len(self.state_names)
+        return [signal_name(n, u) for n, u in zip(self.state_names, units)]
 
     def discrete(self, Ts: float | None = None):
         """The controller's plant discretised (ZOH) at ``Ts`` (default: 1/control_rate), a
@@ -47,14 +59,16 @@ class Linearization:
         return discretize(self, Ts)
 
     def to_control(self, closed_loop: bool = False):
-        """A python-control ``StateSpace``: open loop, input u_valve [V], outputs beta [rad] and
-        dp [Pa], SI states; ``closed_loop=True``: the pressure loop closed (eq. 8), input dp_d [Pa]."""
+        """A python-control ``StateSpace`` named for its trim, signals named with their units:
+        open loop, input ``u_valve_V``, outputs ``beta_rad`` and ``dp_Pa``, SI states
+        (``beta_rad``, ``omega_rad_per_s``, ``p_a_Pa`` ...); ``closed_loop=True``: the pressure
+        loop closed (eq. 8), input ``dp_d_Pa``."""
         import control
 
         A, B = (self.A_cl, self.B_cl) if closed_loop else (self.A, self.B)
-        return control.ss(A, B, self.C, self.D, states=list(self.state_names),
-                          inputs=["dp_d" if closed_loop else "u_valve"], outputs=["beta", "dp"],
-                          name=f"plant at beta = {self.trim.beta_counts:g} counts")
+        return control.ss(A, B, self.C, self.D, states=self.state_labels,
+                          inputs=["dp_d_Pa" if closed_loop else "u_valve_V"], outputs=["beta_rad", "dp_Pa"],
+                          name=self.name + (", pressure loop closed" if closed_loop else ""))
 
     def as_dict(self) -> dict:
         """What ``pneumo linearize --json`` prints (plain Python types)."""
@@ -73,6 +87,21 @@ class Linearization:
     def controller_plant(self):
         """``(A, B, C)`` from the D/A voltage ``v`` (V) to ``beta`` in counts, pressure loop closed."""
         return self.A_cl, self.B_cl * self.dp_command_gain, self.C[:1] * self.counts_per_rad
+
+
+def signal_name(name: str, unit: str) -> str:
+    """``name`` with its unit as a suffix, as the columns of results.csv (``p_a_Pa``; ``rad/s`` ->
+    ``rad_per_s``; dimensionless: the bare name): an identifier python-control can address."""
+    if unit in ("", "1"):
+        return name
+    u = unit.replace("^", "").replace(" ", "_")
+    u = "per_" + u[2:] if u.startswith("1/") else u.replace("/", "_per_")
+    return f"{name}_{u}"
+
+
+def system_name(text: str) -> str:
+    """``text`` as a python-control system name (which may not hold a '.')."""
+    return text.replace(".", ",")
 
 
 def linearize(beta_counts: float, params: ParameterSet | None = None, model: PlantModel | None = None) -> Linearization:
@@ -106,7 +135,8 @@ def linearize(beta_counts: float, params: ParameterSet | None = None, model: Pla
     # eq. 10's direct valve gain is then zero and its tau undefined
     tau_eq10 = 1.0 / (kp * gain) if gain != 0.0 else float("nan")
     return Linearization(trim, model.state_names, A, B, C, D, A_cl, B_cl, kp, tau, tau_eq10,
-                         params["dp_command_gain"], 1.0 / params.rad_per_count, domega_ddp, params)
+                         params["dp_command_gain"], 1.0 / params.rad_per_count, domega_ddp, params,
+                         state_units=[s.unit for s in model.states])
 
 
 def _pressure_loop_tau(A_cl: np.ndarray, names: list[str]) -> float:

@@ -27,6 +27,7 @@ def report_dict(lin: Linearization, dis: Discretization, params: ParameterSet) -
         "u_trim_V": float(lin.trim.u),
         "dp_trim_Pa": float(lin.trim.dp),
         "state_names": list(lin.state_names),
+        "state_units": list(lin.state_units),
         "input": "valve voltage u_valve [V] (A, B, C, D: open loop, SI states)",
         "outputs": ["beta [rad]", "dp [Pa]"],
         "A": lin.A.tolist(),

@@ -39,7 +39,7 @@ def run(args) -> int:
     if not args.quick:
         from cosim.report import write_report
 
-        rep = write_report(out / "report", runs_dir=out)
+        rep = write_report(out / "report", runs_dir=out, steps=True)
         print(f"reproduction report (one row per claim of the paper) -> {rep}")
     print(f"main job done: see {out.resolve()}/<scenario>/tracking.png and {out.resolve()}/study/*.png")
     return rc

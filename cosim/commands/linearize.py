@@ -127,8 +127,9 @@ def run(args) -> int:
 
 def _print_table(rep: dict) -> None:
     print(f"Operating point at beta = {rep['beta_counts']:g} counts")
+    units = dict(zip(rep["state_names"], rep.get("state_units") or []))
     for k, v in rep["operating_point"].items():
-        print(f"  {k:8s} = {v: .6g}")
+        print(f"  {k:8s} = {v: .6g} {units.get(k, '')}".rstrip())
     print(f"  u_trim   = {rep['u_trim_V']: .4g} V   (valve voltage holding the arm)")
     print(f"  dp_trim  = {rep['dp_trim_Pa']: .6g} Pa")
     print(f"Pressure loop: kp = {rep['kp_V_per_Pa']:.3g} V/Pa, tau = {rep['tau_pressure_loop_s']*1e3:.3f} ms "

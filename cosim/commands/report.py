@@ -15,6 +15,6 @@ def register(sub) -> None:
 def run(args) -> int:
     from cosim.report import write_report
 
-    p = write_report(args.out)
+    p = write_report(args.out, steps=True)
     print(f"report: {p.resolve()}")
     return 0
