@@ -6,7 +6,7 @@
     sc = cosim.load_scenario("paper-fig7", {"controller.forgetting": 0.99})
     res = cosim.simulate(sc)            # nothing is written
     res.summary["verdict"], res.to_dataframe().head()
-    res.plot()                          # a matplotlib Figure (shown inline in Jupyter)
+    res.plot()                          # a matplotlib Figure (shown inline in Jupyter; show=True: a window)
     res.save("out/fig7")                # what 'pneumo run' writes
     table = cosim.sweep("sweep.toml", workers=2)   # a DataFrame, one row per case
 
@@ -21,7 +21,7 @@ from . import sweep as _sweep_module  # loaded first: ``cosim.sweep`` is the fun
 from .result import Result
 from .scenario import Scenario, ScenarioError
 
-__all__ = ["load_scenario", "simulate", "sweep", "Result", "ScenarioError"]
+__all__ = ["load_scenario", "simulate", "sweep", "Result", "Scenario", "ScenarioError"]
 
 
 def load_scenario(name_or_path, overrides: dict | None = None) -> Scenario:
@@ -30,10 +30,21 @@ def load_scenario(name_or_path, overrides: dict | None = None) -> Scenario:
     Parameters
     ----------
     name_or_path : str or path
-        ``"paper-fig7"`` (``pneumo scenarios`` lists them) or a TOML file.
+        ``"paper-fig7"`` (``pneumo scenarios`` lists them) or a TOML file (every key with its
+        default and unit: docs/reference.md).
     overrides : dict, optional
         Dotted keys as in sweeps: ``{"controller.forgetting": 0.99, "plant.parameters.J": 0.3}``.
         Unknown keys and bad values are refused with the key's path.
+
+    Returns
+    -------
+    Scenario
+        The validated scenario (a pydantic model: ``sc.duration``, ``sc.controller.order`` ...).
+
+    Raises
+    ------
+    ScenarioError
+        A ``ValueError`` naming the key and what is wrong with it.
     """
     from .scenario import load_scenario as _load
     from .scenario import resolve_paths, scenario_from_dict
@@ -51,11 +62,35 @@ def load_scenario(name_or_path, overrides: dict | None = None) -> Scenario:
 
 
 def simulate(scenario: Scenario | str, plant=None, progress: bool = False, profile: bool = False) -> Result:
-    """Run ``scenario`` (a :class:`Scenario` or a name/path) and return its :class:`Result`.
+    """Run ``scenario`` and return its :class:`Result`; nothing is written to disk.
 
-    Nothing is written to disk: the FMU's log stays in memory (``result.run.fmu_log``). A faulted
-    run is a result too (``result.status == "fault"``, ``result.message``); bad input raises
-    ``ValueError``. ``plant``: an already opened plant object to use instead of ``[plant]``.
+    Parameters
+    ----------
+    scenario : Scenario or str or path
+        A scenario from :func:`load_scenario`, or a built-in name / TOML file loaded with it.
+    plant : object, optional
+        An already opened plant (an object with the plant interface of ``cosim.plants``) to use
+        instead of building the one ``[plant]`` describes; default: ``[plant]``'s.
+    progress : bool, default False
+        Show a progress bar (tqdm, on stderr) over the simulated time.
+    profile : bool, default False
+        Measure where the run's wall time goes: ``result.summary["profile"]`` then holds
+        ``plant_s`` (plant FMU steps), ``controller_s`` (controller updates), ``other_s`` and
+        ``total_s``, in seconds.
+
+    Returns
+    -------
+    Result
+        ``.summary`` (what ``summary.json`` holds: RMS errors, verdict, ...), ``.to_dataframe()``,
+        ``.plot()``, ``.plot_estimates()``, ``.save(dir)``. A faulted run is a result too
+        (``result.status == "fault"``, ``result.message``); the FMU's log stays in memory
+        (``result.run.fmu_log``).
+
+    Raises
+    ------
+    ValueError
+        Bad input (an unknown scenario, a scenario that does not validate, a plant that does not
+        fit), with a message naming what is wrong.
     """
     from .master import Master
     from .runner import offline_analysis
@@ -69,11 +104,33 @@ def simulate(scenario: Scenario | str, plant=None, progress: bool = False, profi
 
 def sweep(sweep_or_path, workers: int | None = None, scheduler: str | None = None, out_dir=None,
           progress: bool = False):
-    """Run a sweep (a TOML file or the dict :func:`cosim.sweep.load_sweep` returns) on Dask and
-    return its table as a pandas DataFrame (the rows of ``sweep.csv``).
+    """Run a sweep on local Dask worker processes (or a cluster) and return its table.
 
-    ``out_dir``: where the case files go (a rerun into it resumes); default: a temporary folder
-    removed afterwards.
+    Parameters
+    ----------
+    sweep_or_path : str or path or dict
+        A sweep TOML file (format: docs/reference.md) or the dict ``cosim.sweep_file.load_sweep``
+        returns.
+    workers : int, optional
+        Local worker processes; default 1.
+    scheduler : str, optional
+        Address of a running Dask scheduler (``"tcp://host:8786"``) instead of local workers.
+    out_dir : str or path, optional
+        Where the case files go (a rerun into it resumes); default: a temporary folder removed
+        afterwards.
+    progress : bool, default False
+        Show a progress bar over the cases.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per case (the rows of ``sweep.csv``): ``param:<key>`` columns, ``status``,
+        ``verdict`` and the summary numbers.
+
+    Notes
+    -----
+    Worker processes import the calling script: in a script, call this under
+    ``if __name__ == "__main__":``.
     """
     sw = sweep_or_path
     if not isinstance(sw, dict):

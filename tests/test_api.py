@@ -1,5 +1,6 @@
 """The Python API (cosim.load_scenario / simulate / sweep, Result): the same numbers as the CLI."""
 import json
+import re
 
 import numpy as np
 import pytest
@@ -103,3 +104,15 @@ def test_pneumo_run_show_opens_the_figures(tmp_path, monkeypatch, capsys):
     assert (tmp_path / "o" / "tracking.png").exists()
     assert shown == [["paper-fig7: nominal beta = 600 counts", "paper-fig7: online estimates (eq. 16-17)"]]
     plt.close("all")
+
+
+def test_the_namespace_shows_the_api_and_its_docstrings_explain_every_argument():
+    import inspect
+
+    assert [n for n in dir(cosim) if not n.startswith("_")] == sorted(cosim.__all__)
+    for fn in (cosim.simulate, cosim.load_scenario, cosim.sweep, cosim.Result.plot):
+        doc = inspect.getdoc(fn)
+        for name in inspect.signature(fn).parameters:
+            if name != "self":
+                assert re.search(rf"^{name} :", doc, re.M), f"{fn.__qualname__}: argument {name} not explained"
+    assert "plant_s" in inspect.getdoc(cosim.simulate)      # what profile=True gives
