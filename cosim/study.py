@@ -213,6 +213,7 @@ def _plot_tau(df, path):
 
 def _plot_poles_zeros(lins, path):
     fig, (a1, a2) = _subplots(1, 2, figsize=(11, 4.5))
+    fig.set_layout_engine("constrained")  # room for the colour bar between the panels
     th = np.linspace(0, 2 * np.pi, 200)
     a1.plot(np.cos(th), np.sin(th), "0.6", lw=0.8)
     import matplotlib
@@ -228,7 +229,13 @@ def _plot_poles_zeros(lins, path):
             a2.plot(np.full(len(dis.zeros), lin.trim.beta_counts), np.abs(dis.zeros), "o", mfc="none", color="C3", ms=4)
     a1.set_aspect("equal")
     a1.set_xlim(-3.5, 1.5)
-    a1.set_title("z-plane: poles (x), zeros (o); colour = beta")
+    a1.set_title("z-plane: poles (x), zeros (o)")
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+
+    cb = fig.colorbar(ScalarMappable(Normalize(betas.min(), betas.min() + max(np.ptp(betas), 1)), cmap),
+                      ax=a1, fraction=0.046, pad=0.04)
+    cb.set_label("beta [counts]")
     a1.grid(True, alpha=0.4)
     a2.set_yscale("log")
     a2.set_xlabel("beta [counts]")

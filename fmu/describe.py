@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 import re
+import sys
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
@@ -423,6 +424,24 @@ def mapping_toml(desc: dict, mapping: dict | None = None, fmu_path: str | None =
 # text
 
 
+_TINY = 5e-324                  # the smallest positive double: a "> 0" bound written as a number
+_HUGE = sys.float_info.max
+
+
+def _fmt_range(lo, hi) -> str:
+    """A variable's min/max as a reader wants it: FMI's defaults (none, +-DBL_MAX, +-inf) left out,
+    the smallest positive double as '> 0'."""
+    lo = None if lo is None or (isinstance(lo, (int, float)) and lo <= -_HUGE) else lo
+    hi = None if hi is None or (isinstance(hi, (int, float)) and hi >= _HUGE) else hi
+    if lo is not None and hi is not None:
+        return f"[{_fmt_val(lo)}, {_fmt_val(hi)}]"
+    if lo is not None:
+        return "> 0" if lo == _TINY else f">= {_fmt_val(lo)}"
+    if hi is not None:
+        return f"<= {_fmt_val(hi)}"
+    return ""
+
+
 def _fmt_val(x) -> str:
     if x is None:
         return ""
@@ -473,9 +492,7 @@ def format_text(desc: dict, mapping: bool = True) -> str:
                    f"{'start':>14s}  min/max  description")
         for v in vs:
             shape = "x".join(str(s) for s in v["shape"]) if v["shape"] else ""
-            mm = ""
-            if v["min"] is not None or v["max"] is not None:
-                mm = f"[{_fmt_val(v['min'])}, {_fmt_val(v['max'])}]"
+            mm = _fmt_range(v["min"], v["max"])
             desc_text = v["description"]
             if v["derivative_of"]:
                 desc_text = (f"d/dt {v['derivative_of']}" + (f"; {desc_text}" if desc_text else ""))
