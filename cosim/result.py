@@ -97,8 +97,22 @@ class Result:
     def plot_estimates(self, ax=None, show: bool = False):
         """The online estimates a_i, b_i [counts/V] and trace(P) (eq. 16-17), the switch marked.
 
-        ``ax``: a sequence of three Axes to draw into; ``show``: as in :meth:`plot`. Returns the
-        Figure. A lead-only run has no estimates (``ValueError``)."""
+        Parameters
+        ----------
+        ax : sequence of 3 matplotlib Axes, optional
+            Draw a_i, b_i and trace(P) into these instead of a new Figure.
+        show : bool
+            Put the figure on screen, as in :meth:`plot`.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+
+        Raises
+        ------
+        ValueError
+            For a lead-only run, which has no estimates.
+        """
         from .plots import fig_estimates
 
         sc = self.scenario

@@ -78,3 +78,25 @@ def test_version(capsys):
 def test_study_defaults_are_shown(capsys):
     text = PARSERS["pneumo study linearise"].format_help()
     assert "first angle [counts] (default: 100.0)" in " ".join(text.split())
+
+
+def test_long_commands_announce_their_steps(tmp_path, monkeypatch, capsys):
+    """'pneumo report' and 'pneumo study paper' ask the report for one line per step on stderr."""
+    import cosim.report
+    from cosim.steps import Steps
+
+    calls = []
+
+    def fake(out, **kw):
+        calls.append(kw)
+        step = Steps("report", 2, enabled=kw.get("steps", False))
+        step("running paper-fig5")
+        step.done()
+        return tmp_path / "report.md"
+
+    monkeypatch.setattr(cosim.report, "write_report", fake)
+    for argv in (["report", "--out", str(tmp_path)], ["study", "paper", "--out", str(tmp_path)]):
+        assert main(argv) == 0
+    assert [c.get("steps") for c in calls] == [True, True]
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("report [1/2] running paper-fig5 (") and err[1].startswith("report: done in ")
