@@ -43,9 +43,10 @@ def register(sub) -> None:
     q.add_argument("--out", help="output folder (required; with --plant FILE.toml default study-NAME)")
     q.set_defaults(func=run)
     r = ss.add_parser("paper", help="the reproduction report: one row per claim of the paper (DIR/report.md)",
-                      description="Run what the paper's claims need and write DIR/report.md (cosim/report.py); "
-                                  "the same as 'pneumo report'.")
-    r.add_argument("--out", required=True, help="output folder")
+                      description="Run what the paper's claims need and write DIR/report.md, one row per "
+                                  "claim (cosim/report.py); the same as 'pneumo report'. Takes minutes; each "
+                                  "step is announced on stderr.")
+    r.add_argument("--out", required=True, help="output folder (report.md, the runs and figures)")
     r.set_defaults(func=_run_paper)
     p.set_defaults(func=lambda a: (_ for _ in ()).throw(
         ValueError("give a study: 'pneumo study linearise ...' or 'pneumo study paper --out DIR'")))

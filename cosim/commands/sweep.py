@@ -10,8 +10,8 @@ def register(sub) -> None:
                                    "rerun resumes; the table is sweep.csv and sweep.parquet, one row per case.")
     p.add_argument("sweep", help="sweep TOML file (format: docs/reference.md)")
     p.add_argument("--out", required=True, help="output folder (re-running into it resumes)")
-    p.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
-    p.add_argument("--scheduler", default=None, help="address of a Dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--workers", type=int, default=None, metavar="N", help="local worker processes (default: one per core)")
+    p.add_argument("--scheduler", default=None, metavar="ADDR", help="address of a Dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--retry-failed", action="store_true",
                    help="also rerun the cases recorded as failed (status error) in --out")
@@ -22,10 +22,10 @@ def register(sub) -> None:
                        description="Plot one column of a sweep table (sweep.parquet or sweep.csv written by "
                                    "'pneumo sweep') against a swept parameter, or as a colour map over two.")
     q.add_argument("table", help="sweep.parquet or sweep.csv")
-    q.add_argument("--x", required=True, help="swept parameter (dotted key) on the x axis")
-    q.add_argument("--y", default=None, help="second swept parameter (colour map)")
-    q.add_argument("--metric", required=True, help="column to plot, e.g. rms_error_after_counts")
-    q.add_argument("--out", required=True, help="PNG file")
+    q.add_argument("--x", required=True, metavar="KEY", help="swept parameter (dotted key) on the x axis")
+    q.add_argument("--y", default=None, metavar="KEY", help="second swept parameter (colour map)")
+    q.add_argument("--metric", required=True, metavar="COLUMN", help="column to plot, e.g. rms_error_after_counts")
+    q.add_argument("--out", required=True, metavar="FILE.png", help="PNG file")
     q.set_defaults(func=run_plot)
 
 
