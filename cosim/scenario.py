@@ -325,6 +325,15 @@ class Event(_Strict):
     time: Float = Field(ge=0, description="when it applies [s]")
     set: dict[str, Union[Float, Bool]] = Field(min_length=1, description="dotted key = value (the keys above)")
 
+    @field_validator("set", mode="before")
+    @classmethod
+    def _typed_values(cls, v):
+        """One plain message for a quoted value (instead of one per member of the union)."""
+        for k, x in (v.items() if isinstance(v, dict) else ()):
+            if not isinstance(x, (bool, int, float)):
+                raise ValueError(f"{k} = {x!r}: give a number or true/false, without quotes")
+        return v
+
     @model_validator(mode="after")
     def _keys(self):
         for k, v in self.set.items():

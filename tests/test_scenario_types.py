@@ -18,11 +18,18 @@ from cosim.scenario import ScenarioError, scenario_from_dict
     ({"plant": {"parameters": {"J": "0.3"}}}, "plant.parameters.J"),
     ({"reference": {"components": [{"kind": "sine", "amplitude": "70", "frequency": 1.0}]}},
      "reference.components.0.amplitude"),
-    ({"events": [{"time": 1.0, "set": {"controller.forgetting": "0.99"}}]}, "events.0.set.controller.forgetting"),
+    ({"events": [{"time": 1.0, "set": {"controller.forgetting": "0.99"}}]}, "events.0.set"),
 ])
 def test_wrong_types_are_refused_with_the_key(doc, key):
     with pytest.raises(ScenarioError, match=rf"{key}[.a-z]*: "):
         scenario_from_dict(doc)
+
+
+def test_a_quoted_event_value_gets_one_plain_message():
+    with pytest.raises(ScenarioError) as exc:
+        scenario_from_dict({"events": [{"time": 1.0, "set": {"controller.forgetting": "0.99"}}]})
+    assert str(exc.value).endswith("events.0.set: controller.forgetting = '0.99': give a number or true/false, "
+                                   "without quotes")
 
 
 def test_integers_are_numbers_and_lists_are_pairs():
