@@ -7,9 +7,22 @@ per case, the verdict (:mod:`cosim.summary`) with its criteria, the zeros of the
 after the switch (from the recorded ``theta_b``: magnitude range, time outside the unit circle,
 the final zero), the saturation time and the model-following error.
 
-The model-following error is ``y - y_m`` with ``y_m = beta B-(q) / Am(q) y_d`` evaluated with the
-*final* estimate's factorisation (the design changes every sample; the final ``B-`` is an
-approximation of the model the loop was asked to follow, good when the zeros have settled).
+MRAC is asked to follow its reference model, not the reference: with a slow model (``wn`` of a
+few rad/s against the 1 Hz = 6.3 rad/s reference) the model's own output lags the reference by
+design. Each case is therefore judged twice (issue 19):
+
+* against the reference ``y_d``: the verdict and its ``tracking_ratio`` (:mod:`cosim.summary`);
+* against the reference model's output ``y_m``: ``rms_model_error_after_counts``, the RMS of
+  ``y - y_m`` from 1 s after the switch, and ``model_following_ratio``, that over the lead's RMS
+  error before the switch (the yardstick of the verdict's ``tracking_ratio``);
+  ``follows_model`` is true when it is at most :data:`MODEL_RATIO_MAX` (the verdict's 1.25).
+  ``rms_designed_lag_counts`` is the RMS of ``y_m - y_d``: the error a perfect model follower
+  would have against the reference.
+
+``y_m = beta B-(q) / Am(q) y_d`` is evaluated with the factorisation of the estimate at each sample
+(the recorded ``theta_b``: the model the design was asked to follow at that instant, a
+time-varying numerator over the fixed ``Am``); ``rms_model_error_final_counts`` uses the final
+estimate's factorisation for the whole run (good when the zeros have settled).
 """
 from __future__ import annotations
 
@@ -21,6 +34,30 @@ from pathlib import Path
 import numpy as np
 
 DEFAULT_WNS = (0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 30.0)
+#: largest model-following RMS error over the lead's RMS error before the switch of a case that
+#: follows its model (the verdict's ``tracking_ratio_degraded``)
+MODEL_RATIO_MAX = 1.25
+
+
+def model_output(theta_b, am, yd, cfg, factor_b):
+    """``y_m(k)`` of ``Am(q) y_m = beta_k B-_k(q) y_d`` with ``B-_k`` (and ``beta_k = Am(1) / B-_k(1)``,
+    unit DC gain) from the estimate ``theta_b[k]`` of each sample (A&W Algorithm 3.1's model);
+    an estimate that cannot be factored keeps the previous sample's numerator."""
+    n_a = am.size
+    num = np.r_[np.zeros(n_a - 1), 1.0] * am.sum()
+    x = np.asarray(yd, dtype=float) - yd[0]
+    ym = np.zeros(x.size)
+    for k in range(x.size):
+        row = theta_b[k]
+        if np.all(np.isfinite(row)) and row[0] != 0.0:
+            _, bminus, _ = factor_b(row, cfg.zero_radius, cfg.zeta_min)
+            s = float(np.sum(bminus))
+            if s != 0.0 and np.all(np.isfinite(bminus)):
+                num = np.r_[np.zeros(n_a - bminus.size), (am.sum() / s) * bminus]
+        acc = sum(num[j] * x[k - j] for j in range(num.size) if k - j >= 0)
+        acc -= sum(am[i] * ym[k - i] for i in range(1, n_a) if k - i >= 0)
+        ym[k] = acc
+    return ym + yd[0]
 
 
 def _zeros_after(rec, n, after):
@@ -72,7 +109,12 @@ def mrac_case(wn: float, base: str = "paper-mrac", **overrides) -> dict:
     yd = rec.column("ref_counts")
     y0 = yd[0]
     ym = lfilter(num, am, yd - y0) + y0
-    em = rec.column("beta_counts") - ym
+    em_final = rec.column("beta_counts") - ym
+    thb = np.column_stack([rec.column(f"theta_b{i + 1}") for i in range(n)])
+    ym_k = model_output(thb, am, yd, cfg, factor_b)
+    em = rec.column("beta_counts") - ym_k
+    judged = after & (t >= sc.controller.switch_time + 1.0)
+    rms_m = float(np.sqrt(np.mean(em[judged] ** 2)))
     cst = s["controller_status"]
     crit = s["criteria"]
     fin = [complex(z) for z in zeros]
@@ -83,7 +125,11 @@ def mrac_case(wn: float, base: str = "paper-mrac", **overrides) -> dict:
         "status": s["status"],
         "rms_error_before_counts": s["rms_error_before_counts"],
         "rms_error_after_counts": s["rms_error_after_counts"],
-        "rms_model_error_after_counts": float(np.sqrt(np.mean(em[after & (t >= sc.controller.switch_time + 1.0)] ** 2))),
+        "rms_model_error_after_counts": rms_m,
+        "model_following_ratio": rms_m / s["rms_error_before_counts"],
+        "follows_model": bool(rms_m <= MODEL_RATIO_MAX * s["rms_error_before_counts"]),
+        "rms_designed_lag_counts": float(np.sqrt(np.mean((ym_k - yd)[judged] ** 2))),
+        "rms_model_error_final_counts": float(np.sqrt(np.mean(em_final[judged] ** 2))),
         "tracking_ratio": crit["tracking_ratio"],
         "excursion_ratio": crit["excursion_ratio"],
         "envelope_growth": crit["envelope_growth"],

@@ -130,8 +130,11 @@ def plot_lattice_compare(curves: dict, path, title: str) -> None:
 
 def fig_recovery(results: dict, event_times, title: str, window_s: float = 2.0):
     """Tracking error of each run (``{label: results.csv}``) through the events: |e| and its
-    moving RMS over ``window_s``; the events as vertical lines."""
+    moving RMS over the trailing ``window_s`` (:func:`cosim.recovery.trailing_rms`: the value at t
+    from the samples up to t only); the events as vertical lines."""
     import pandas as pd
+
+    from .recovery import trailing_rms
 
     fig = _figure(figsize=(8, 5))
     a1, a2 = fig.subplots(2, 1, sharex=True)
@@ -141,7 +144,7 @@ def fig_recovery(results: dict, event_times, title: str, window_s: float = 2.0):
         e = df["beta_counts"].to_numpy() - df["ref_counts"].to_numpy()
         a1.plot(t, e, color=f"C{i}", lw=0.7, label=label)
         n = max(1, int(round(window_s / max(t[1] - t[0], 1e-12)))) if len(t) > 1 else 1
-        rms = np.sqrt(np.convolve(e * e, np.ones(n) / n, mode="same"))
+        rms = trailing_rms(e, n)   # causal: no look-ahead before an event, no zero padding at the end
         a2.plot(t, rms, color=f"C{i}", lw=1.2, label=label)
     for a in (a1, a2):
         for te in event_times:
@@ -150,7 +153,7 @@ def fig_recovery(results: dict, event_times, title: str, window_s: float = 2.0):
     a1.set_ylabel("y - y_d [counts]")
     a1.set_title(title)
     a1.legend(loc="upper right")
-    a2.set_ylabel(f"RMS over {window_s:g} s [counts]")
+    a2.set_ylabel(f"RMS over the last {window_s:g} s [counts]")
     a2.set_xlabel("time [s]")
     return fig
 

@@ -37,12 +37,43 @@ FIG4_RICH = [{"kind": "sine", "amplitude": 90.0, "frequency": 2.0}, {"kind": "si
              {"kind": "sine", "amplitude": 10.0, "frequency": 17.9}]
 
 
-def fig4_wander(overrides: dict, order: int) -> tuple[float, float]:
-    """Wander of the offline RLS estimates (Fig. 4) of one identification run: the largest
-    std / |mean| of the b_i over the second half, from the truncated encoder reading and from the
-    true angle in counts (no quantisation) of the same run."""
-    from controller import identify
+#: start-up conventions of the offline RLS (Fig. 4): regressors zero-filled before the first
+#: sample (the pre-windowed start of :func:`controller.identify`) or the first update at sample n,
+#: with measured regressors only
+STARTUPS = ("zero-filled", "measured")
+#: truncated over unquantised wander above which the encoder is named the cause, and below which it
+#: is not (the unquantised run of the same experiment wanders about as much)
+ENCODER_RATIO_YES, ENCODER_RATIO_NO = 2.0, 1.25
 
+
+def rls_history(u, y, order: int, forgetting: float, startup: str = "zero-filled", P0: float = 1e6):
+    """RLS parameter history (eq. 16-17) of ``(u, y)`` under a start-up convention (:data:`STARTUPS`):
+    ``"zero-filled"`` updates from sample 1 with the regressors before the first sample taken as 0
+    (:func:`controller.identify`); ``"measured"`` updates from sample ``order`` on, when the regressor
+    holds measured values only (rows before it hold the initial estimate)."""
+    from controller import identify
+    from controller.arma import ArmaRegressor
+    from controller.rls import RLS
+
+    if startup == "zero-filled":
+        return identify(u, y, order, forgetting=forgetting, P0=P0).theta_history
+    if startup != "measured":
+        raise ValueError(f"startup must be one of {', '.join(STARTUPS)}, got {startup!r}")
+    reg, rls = ArmaRegressor(order), RLS(order, forgetting, P0)
+    h = np.empty((len(u), 2 * order))
+    for k in range(len(u)):
+        if k >= order:
+            rls.update(reg.phi, y[k])
+        h[k] = rls.theta
+        reg.push(y[k], u[k])
+    return h
+
+
+def fig4_wanders(overrides: dict, orders=(2,)) -> dict:
+    """Wander of the offline RLS estimates (Fig. 4) of one identification run: ``{(order, startup):
+    (truncated, unquantised)}``, the largest std / |mean| of the b_i over the second half, from the
+    truncated encoder reading and from the true angle in counts (no quantisation) of the same run,
+    under both start-up conventions (:data:`STARTUPS`)."""
     from .api import load_scenario, simulate
 
     with warnings.catch_warnings():
@@ -51,19 +82,103 @@ def fig4_wander(overrides: dict, order: int) -> tuple[float, float]:
     df = simulate(sc).to_dataframe()
     df = df[df.t_s >= sc.outputs.identify_start]
     u = df.u_ctrl_V.to_numpy()
-    out = []
-    for y in (df.beta_counts.to_numpy(), df.beta_rad.to_numpy() * sc.sensor.counts_per_rev / (2 * math.pi)):
-        h = identify(u - u.mean(), y - y.mean(), order, forgetting=sc.controller.forgetting).theta_history
-        last = h[len(h) // 2:]
-        out.append(max(float(np.std(last[:, order + i]) / abs(np.mean(last[:, order + i]))) for i in range(order)))
-    return out[0], out[1]
+    ys = (df.beta_counts.to_numpy(), df.beta_rad.to_numpy() * sc.sensor.counts_per_rev / (2 * math.pi))
+    out = {}
+    for order in orders:
+        for st in STARTUPS:
+            w = []
+            for y in ys:
+                h = rls_history(u - u.mean(), y - y.mean(), order, sc.controller.forgetting, st)
+                last = h[len(h) // 2:]
+                w.append(max(float(np.std(last[:, order + i]) / abs(np.mean(last[:, order + i])))
+                             for i in range(order)))
+            out[(order, st)] = (w[0], w[1])
+    return out
+
+
+def fig4_wander(overrides: dict, order: int, startup: str = "zero-filled") -> tuple[float, float]:
+    """``(truncated, unquantised)`` wander of :func:`fig4_wanders` for one order and start-up."""
+    return fig4_wanders(overrides, (order,))[(order, startup)]
+
+
+def encoder_label(trunc: float, unq: float) -> str:
+    """What one (truncated, unquantised) pair of wanders says about the encoder."""
+    r = trunc / unq if unq > 0 else math.inf
+    if r > ENCODER_RATIO_YES:
+        return "the encoder"
+    if r < ENCODER_RATIO_NO:
+        return "not the encoder"
+    return "unclear"
+
+
+def _fig4_row() -> tuple:
+    """Fig. 4 under both start-up conventions; a conclusion only where both give the same one."""
+    cases = (("the paper's 2 + 50 Hz", {}, 2),
+             ("a richer reference (+5.3, 11.7, 17.9 Hz)", {"reference.components": FIG4_RICH}, 2),
+             ("a richer reference", {"reference.components": FIG4_RICH}, 4))
+    paper = fig4_wanders({}, (2,))
+    rich = fig4_wanders({"reference.components": FIG4_RICH}, (2, 4))
+    parts, concl = [], []
+    for label, ov, order in cases:
+        W = paper if not ov else rich
+        txt = "; ".join(f"{st} start: truncated {W[(order, st)][0]:.2f} vs unquantised {W[(order, st)][1]:.2f}"
+                        for st in STARTUPS)
+        parts.append(f"{label}, order {order}: {txt}")
+        labels = {st: encoder_label(*W[(order, st)]) for st in STARTUPS}
+        if len(set(labels.values())) == 1:
+            concl.append(f"{label}, order {order}: {labels[STARTUPS[0]]} (both start-ups)")
+        else:
+            concl.append(f"{label}, order {order}: depends on the start-up convention ("
+                         + ", ".join(f"{labels[st]} with the {st} start" for st in STARTUPS) + ")")
+    agree = sum("both start-ups" in c for c in concl)
+    return ("Fig. 4: order-2 estimates converge in the identification experiment",
+            "the a_i converge, the b_i wander somewhat",
+            "largest std over mean of the b_i over the second half: " + " / ".join(parts),
+            "partly",
+            f"cause of the wander (the encoder when truncated > {ENCODER_RATIO_YES:g} x unquantised, not the "
+            f"encoder below {ENCODER_RATIO_NO:g} x): " + "; ".join(concl)
+            + f"; {agree} of {len(concl)} conclusions hold under both conventions",
+            "paper-fig4/theta_history.png")
+
+
+def _eq18_row(l6, l2) -> tuple:
+    """eq. 18 against the full linearisation at 0.5, 2 and 8 Hz, judged from the numbers."""
+    import control
+
+    parts, fit = [], {}
+    for lin in (l6, l2):
+        d = lin.discrete()
+        G, R = d.to_control(), d.reduced.to_control()
+        for f in EQ18_FREQS:
+            w = [2 * math.pi * f]
+            g = complex(np.asarray(control.frequency_response(G, w).complex).ravel()[0])
+            r = complex(np.asarray(control.frequency_response(R, w).complex).ravel()[0])
+            q = g / r
+            ph = math.degrees(math.atan2(q.imag, q.real))
+            fit[(lin.trim.beta_counts, f)] = (abs(q), ph)
+            parts.append(f"{lin.trim.beta_counts:g} at {f:g} Hz: gain ratio {abs(q):.2f}, {ph:+.0f} deg")
+    ok = {f: all(abs(g - 1) <= EQ18_GAIN_TOL and abs(p) <= EQ18_PHASE_TOL
+                 for (b, ff), (g, p) in fit.items() if ff == f) for f in EQ18_FREQS}
+    good = [f for f in EQ18_FREQS if ok[f]]
+    low = [g for (b, f), (g, p) in fit.items() if f == min(EQ18_FREQS)]
+    status = "reproduced" if all(ok.values()) else ("partly" if good else "not")
+    why = (f"eq. 18 within {100 * EQ18_GAIN_TOL:.0f} % in gain and {EQ18_PHASE_TOL:g} deg in phase at both angles "
+           f"at: {', '.join(f'{f:g} Hz' for f in good) or 'none of the frequencies'}; at {min(EQ18_FREQS):g} Hz "
+           f"the full plant's gain is {min(low):.2f}-{max(low):.2f} of eq. 18's (viscous friction and chamber "
+           "compliance: not a double integrator at low frequency)")
+    return ("eq. 18: third-order model (double integrator behind the pressure-loop lag)",
+            "the arm behaves as eq. 18 for control design",
+            "full linearised plant over eq. 18 (beta at frequency): " + "; ".join(parts), status, why,
+            "study/bode.png")
+
+
+EQ18_FREQS = (0.5, 2.0, 8.0)
+EQ18_GAIN_TOL, EQ18_PHASE_TOL = 0.15, 10.0
 
 
 def _model_rows() -> list[tuple]:
     """eq. 10 (tau against position), eq. 18 (the reduced model against the full linearisation)
-    and Fig. 4 (estimates with and without quantisation)."""
-    import control
-
+    and Fig. 4 (estimates with and without quantisation, under both start-up conventions)."""
     from models import linearize
 
     l6, l2 = linearize(600), linearize(200)
@@ -71,38 +186,12 @@ def _model_rows() -> list[tuple]:
     rows = [("eq. 10: pressure-loop time constant against position",
              "tau at beta = 200 is about 55 % of tau at midstroke",
              f"tau(600) = {l6.tau * 1e3:.2f} ms, tau(200) = {l2.tau * 1e3:.2f} ms, ratio {ratio:.3f}; eq. 10 with the "
-             f"model's volumes and valve gain {l6.tau_eq10 * 1e3:.2f} ms vs linearised {l6.tau * 1e3:.2f} ms",
-             "reproduced" if 0.5 <= ratio <= 0.6 else "not",
-             "a calibration: the cylinder geometry (l2..l5, models/parameters.py) was chosen to give this ratio; "
-             "eq. 10 against the linearisation is a prediction", "study/tau.png")]
-    parts = []
-    for lin in (l6, l2):
-        d = lin.discrete()
-        G, R = d.to_control(), d.reduced.to_control()
-        for f in (0.5, 2.0, 8.0):
-            w = [2 * math.pi * f]
-            g = complex(np.asarray(control.frequency_response(G, w).complex).ravel()[0])
-            r = complex(np.asarray(control.frequency_response(R, w).complex).ravel()[0])
-            q = g / r
-            parts.append(f"{lin.trim.beta_counts:g} at {f:g} Hz: gain ratio {abs(q):.2f}, "
-                         f"{math.degrees(math.atan2(q.imag, q.real)):+.0f} deg")
-    rows.append(("eq. 18: third-order model (double integrator behind the pressure-loop lag)",
-                 "the arm behaves as eq. 18 for control design",
-                 "full linearised plant over eq. 18 (beta at frequency): " + "; ".join(parts), "partly",
-                 "eq. 18 holds above the 2 Hz crossover (within ~10 %, 7 deg at 8 Hz); below it the full plant "
-                 "is not a double integrator (viscous friction, chamber compliance): its gain is 2-3x lower at 0.5 Hz",
-                 "study/bode.png"))
-    wq, wc = fig4_wander({}, 2)
-    rq, rc = fig4_wander({"reference.components": FIG4_RICH}, 2)
-    r4q, r4c = fig4_wander({"reference.components": FIG4_RICH}, 4)
-    rows.append(("Fig. 4: order-2 estimates converge in the identification experiment",
-                 "the a_i converge, the b_i wander somewhat",
-                 f"largest std over mean of the b_i over the second half: truncated {wq:.2f}, unquantised {wc:.2f} "
-                 f"(the paper's 2 + 50 Hz); with a richer reference (+5.3, 11.7, 17.9 Hz) order 2: {rq:.2f} vs "
-                 f"{rc:.2f}, order 4: {r4q:.2f} vs {r4c:.2f}", "partly",
-                 "with the paper's excitation (about four parameters' worth) the wander is excitation and model "
-                 "mismatch at lambda = 0.98, not the encoder; with a richer reference the encoder's effect shows "
-                 "at order 2 (truncated vs unquantised)", "paper-fig4/theta_history.png"))
+             f"model's volumes and valve gain {l6.tau_eq10 * 1e3:.2f} ms vs linearised {l6.tau * 1e3:.2f} ms "
+             f"({100 * (l6.tau_eq10 / l6.tau - 1):+.1f} %)",
+             "calibrated" if 0.5 <= ratio <= 0.6 else "not",
+             "the ratio is a calibration: the cylinder geometry (l2..l5, models/parameters.py) was chosen to give "
+             "it; eq. 10 against the linearisation is a prediction", "study/tau.png"),
+            _eq18_row(l6, l2), _fig4_row()]
     return rows
 
 
@@ -171,35 +260,343 @@ def _ripple_row(rip: list[dict]) -> tuple:
             "ripple_spectra.png")
 
 
-REPORT_SCENARIOS = ("paper-fig5", "paper-fig6", "paper-fig7", "paper-order3", "paper-mrac",
+REPORT_SCENARIOS = ("paper-fig3", "paper-fig5", "paper-fig6", "paper-fig7", "paper-order3", "paper-mrac",
                     "paper-order3-robust", "payload-change", "supply-drop")
+#: relative perturbations of m_arm of the gravity ensemble (tests/test_paper_scenarios.py uses the same)
+ENSEMBLE_REL = (0.0, 1e-9, 1e-6, 1e-4)
+#: MRAC reference models at most this fast [rad/s] are "very slow" (6x below the 1 Hz reference)
+SLOW_WN = 1.0
+#: goal of an adaptive controller after an event: RMS over the last 8 s within 15 % of its own
+#: no-event run's over the same seconds
+EVENT_GOAL = 1.15
+
+
+def _series(folder) -> dict:
+    """``t``, ``e = beta - y_d`` [counts], ``u`` [V] of a run folder's ``results.csv``."""
+    import pandas as pd
+
+    df = pd.read_csv(Path(folder) / "results.csv", usecols=["t_s", "beta_counts", "ref_counts", "u_ctrl_V"])
+    t = df.t_s.to_numpy()
+    return {"t": t, "e": df.beta_counts.to_numpy() - df.ref_counts.to_numpy(), "u": df.u_ctrl_V.to_numpy(),
+            "y": df.beta_counts.to_numpy(), "r": df.ref_counts.to_numpy()}
+
+
+def rms_over(t, e, t0: float, t1: float) -> float:
+    """RMS of ``e`` over ``t0 <= t < t1``."""
+    m = (t >= t0) & (t < t1)
+    return float(np.sqrt(np.mean(e[m] ** 2))) if m.any() else math.nan
+
+
+def _ident(s: dict) -> str:
+    """The identification verdict of a summary when it has one (issue 19, parts 1-2), as text."""
+    ident = s.get("identification") or {}
+    v = ident.get("verdict")
+    if not v:
+        return ""
+    why = "; ".join(ident.get("reasons") or [])
+    return f"; identification {v}" + (f" ({why})" if why else "")
+
+
+def _cr(s):
+    c = s["criteria"]
+    return (f"verdict {s['verdict']}, RMS {s['rms_error_after_counts']:.1f} vs lead "
+            f"{s['rms_error_before_counts']:.1f} counts (ratio {c['tracking_ratio']:.2f}), "
+            f"excursion ratio {c['excursion_ratio']:.2f}, saturation {100 * c['saturation_fraction']:.1f} %"
+            + _ident(s))
+
+
+def gravity_ensemble(rels=ENSEMBLE_REL, first: dict | None = None) -> dict:
+    """Steady offset of paper-fig7 (mean of the error over the last quarter) on a small ensemble:
+    ``m_arm`` perturbed by ``rels`` (relative) with gravity, and ``m_arm = 0`` (+ 1e-12 i kg) without.
+    One trajectory's offset moves by ~2 counts with 1e-9 perturbations (the closed loop through
+    the 1-count encoder is chaotic at the ulp level), so the claim is judged on the ensembles.
+    ``first``: offsets already measured for the unperturbed member, ``{"gravity": x, "none": y}``."""
+    from models.parameters import describe
+
+    from .api import simulate
+
+    m0 = describe("m_arm").value
+    out = {}
+    for key, base in (("gravity", m0), ("none", 0.0)):
+        offs = []
+        for i, rel in enumerate(rels):
+            if i == 0 and first and key in first:
+                offs.append(float(first[key]))
+                continue
+            sc = _load("paper-fig7")
+            sc.plant.parameters["m_arm"] = base * (1 + rel) + (1e-12 * i if base == 0 else 0.0)
+            sc.outputs.plots = False
+            offs.append(float(simulate(sc).summary["steady_offset_counts"]))
+        out[key] = offs
+    return out
+
+
+def _gravity_row(ens: dict) -> tuple:
+    g, n = np.array(ens["gravity"]), np.array(ens["none"])
+    separated = g.max() < n.min()
+    measured = (f"offset over the last quarter, {len(g)} runs each (m_arm perturbed by "
+                + ", ".join(f"{r:g}" for r in ENSEMBLE_REL) + " relative): with gravity mean "
+                f"{g.mean():.1f} counts (range {g.min():.1f} .. {g.max():.1f}); m_arm = 0: mean {n.mean():.1f} "
+                f"(range {n.min():.1f} .. {n.max():.1f})")
+    cause = ("every run with gravity sags further than every run without: the offset is from gravity"
+             if separated and g.mean() < 0 else
+             "the ranges overlap: one run's offset cannot be told from the no-gravity runs' (the closed loop "
+             "moves it by counts with 1e-9 perturbations)")
+    return ("Figs. 6-7: steady offset from gravity", "a steady offset remains (gravity)", measured,
+            "calibrated" if separated else "partly",
+            f"{cause}; its size is a calibration: the arm's balance (l1, l3 small, models/parameters.py) was "
+            "chosen so that the offset stays modest", "paper-fig7/tracking.png")
+
+
+def _harmonic(t, x, f):
+    """Amplitude and phase [deg] of the ``f`` Hz component of ``x`` (least squares, mean removed)."""
+    A = np.column_stack([np.sin(2 * np.pi * f * t), np.cos(2 * np.pi * f * t), np.ones_like(t)])
+    c = np.linalg.lstsq(A, x, rcond=None)[0]
+    return float(math.hypot(c[0], c[1])), float(math.degrees(math.atan2(c[1], c[0])))
+
+
+def fig3_measures(s: dict, ser: dict, t_from: float = 1.0) -> dict:
+    """Fig. 3's closed loop as a filter: output over reference at each reference frequency."""
+    m = ser["t"] >= t_from
+    t, y, r = ser["t"][m], ser["y"][m], ser["r"][m]
+    comps = [c for c in s["settings"]["reference"]["components"] if c.get("kind") == "sine"]
+    out = {"components": []}
+    for c in comps:
+        ay, py = _harmonic(t, y, c["frequency"])
+        ar, pr = _harmonic(t, r, c["frequency"])
+        out["components"].append({"frequency_hz": c["frequency"], "reference_counts": ar, "output_counts": ay,
+                                  "gain": ay / ar if ar > 0 else math.nan,
+                                  "lag_deg": float((pr - py + 180.0) % 360.0 - 180.0)})
+    return out
+
+
+def _fig3_row(s: dict, ser: dict) -> tuple:
+    m = fig3_measures(s, ser)
+    c = m["components"]
+    slow, fast = c[0], c[-1]
+    crit = s["criteria"]
+    judged = crit.get("judged_against") or s.get("judged_against")
+    if not judged:
+        judged = ("a lead-only run has no controller to compare with: it is judged on its error envelope "
+                  f"(growth {crit['envelope_growth']:.2f}) and saturation ({100 * crit['saturation_fraction']:.1f} %) "
+                  "only, i.e. bounded, not accurate")
+    lowpass = fast["gain"] < 0.2 <= slow["gain"]
+    near70 = abs(slow["output_counts"] - 70.0) <= 0.15 * 70.0
+    measured = (f"{slow['frequency_hz']:g} Hz: output {slow['output_counts']:.1f} counts for a {slow['reference_counts']:.1f} "
+                f"count reference (gain {slow['gain']:.2f}, lag {slow['lag_deg']:.0f} deg); {fast['frequency_hz']:g} Hz "
+                f"(seen as {abs(91 - fast['frequency_hz']) if fast['frequency_hz'] > 45.5 else fast['frequency_hz']:g} Hz "
+                f"at 91 Hz sampling): gain {fast['gain']:.3f}; RMS error {s['rms_error_before_counts']:.1f} counts; "
+                f"verdict {s['verdict']}: {judged}")
+    return ("Fig. 3: identification experiment with the fixed lead",
+            "the loop behaves much like a low-pass filter; output sine about 70 counts",
+            measured, "reproduced" if (lowpass and near70) else ("partly" if lowpass else "not"),
+            ("low-pass" if lowpass else "not low-pass") + f" (fast gain {fast['gain']:.3f}); the 2 Hz output is "
+            f"{slow['output_counts']:.0f} counts against the paper's about 70"
+            + ("" if near70 else " (more than 15 % off)"), "paper-fig3/input_output.png")
+
+
+def _figs67_row(f6, f7, s6, s7) -> tuple:
+    def eq(s, ser):
+        sw = s["settings"]["controller"]["switch_time"]
+        start = min(1.0, 0.5 * sw)
+        w = sw - start
+        t_end = ser["t"][-1] + (ser["t"][1] - ser["t"][0])
+        return rms_over(ser["t"], ser["e"], t_end - w, t_end) / rms_over(ser["t"], ser["e"], start, sw), w
+
+    q6, w = eq(f6, s6)
+    q7, _ = eq(f7, s7)
+    ok = f6["verdict"] == f7["verdict"] == "tracks"
+    e6, e7 = f6["criteria"]["excursion_ratio"], f7["criteria"]["excursion_ratio"]
+    r6, r7 = f6["criteria"]["tracking_ratio"], f7["criteria"]["tracking_ratio"]
+    return ("Figs. 6-7: order-2 adaptive pole placement stable at 300 and 600",
+            "stable at both, tracking improved over the lead",
+            f"fig6: {_cr(f6)}; fig7: {_cr(f7)}; over equal {w:g} s windows (the lead's last {w:g} s before the "
+            f"switch vs the run's last {w:g} s): ratio {q6:.2f} (fig6), {q7:.2f} (fig7)",
+            "reproduced" if ok else "not",
+            f"{'both track' if ok else 'not both track'}: RMS {r6:.2f} / {r7:.2f} x the lead's, excursions "
+            f"{e6:.2f} / {e7:.2f} x the lead's worst (fig6 / fig7)", "paper-fig7/tracking.png")
+
+
+def _order3_row(o3) -> tuple:
+    c = o3["criteria"]
+    bounded = o3["verdict"] in ("degraded", "tracks")
+    return ("Order-3 model", "at best marginally stable", _cr(o3),
+            "reproduced" if o3["verdict"] in ("degraded", "unstable") else "not",
+            f"excursions {c['excursion_ratio']:.1f} x the lead's worst, envelope growth {c['envelope_growth']:.2f} "
+            "(last vs third quarter): "
+            + ("bounded but far worse than the lead: marginal, not divergent" if bounded else o3["verdict"]),
+            "paper-order3/tracking.png")
+
+
+def _mrac_row(mr: list[dict]) -> tuple:
+    txt = "; ".join(
+        f"wn {r['mrac_wn']:g}: against y_d {r['verdict']} (ratio {r['tracking_ratio']:.2f}), against y_m "
+        f"{r['rms_model_error_after_counts']:.1f} counts ({r['model_following_ratio']:.2f} x the lead's error), "
+        f"designed lag y_m - y_d {r['rms_designed_lag_counts']:.1f}, median |zero| {r['zero_abs_median']:.2f} "
+        f"({100 * r['time_zero_outside_unit_circle']:.0f} % outside)" + _ident(r) for r in mr)
+    slow = [r for r in mr if r["mrac_wn"] <= SLOW_WN]
+    fast = [r for r in mr if r["mrac_wn"] > SLOW_WN]
+    fail = [r for r in mr if not r["follows_model"]]
+    follow = [r for r in mr if r["follows_model"]]
+    lagged = [r for r in follow if r["verdict"] != "tracks"]
+    unstable = [r for r in mr if r["verdict"] == "unstable"]
+    if slow and all(r["follows_model"] for r in slow) and fast and not any(r["follows_model"] for r in fast):
+        status = "reproduced"
+    elif slow and not any(r["follows_model"] for r in slow) and any(r["follows_model"] for r in fast):
+        status = "not"
+    else:
+        status = "partly"
+
+    def wns(rs):
+        return ", ".join(f"{r['mrac_wn']:g}" for r in rs) or "none"
+
+    why = (f"against its own model's output MRAC fails (y - y_m above {1.25:g} x the lead's error) at wn {wns(fail)}"
+           + (f" ({min(r['model_following_ratio'] for r in fail):.1f}-{max(r['model_following_ratio'] for r in fail):.1f} x)"
+              if fail else "")
+           + f" and follows it at wn {wns(follow)}"
+           + (f" (at most {max(r['model_following_ratio'] for r in follow):.2f} x)" if follow else "")
+           + f"; 'very slow' taken as wn <= {SLOW_WN:g} rad/s. "
+           + (f"Against the reference, wn {wns(lagged)} are '{lagged[0]['verdict']}' while following their model: "
+              f"the model's designed lag ({min(r['rms_designed_lag_counts'] for r in lagged):.0f}-"
+              f"{max(r['rms_designed_lag_counts'] for r in lagged):.0f} counts RMS), not a failure. " if lagged else "")
+           + f"{len(unstable)} of {len(mr)} runs unstable; with B- kept no zero is inverted")
+    return ("MRAC", "unstable unless the reference model is very slow (unstable zeros suspected)", txt, status, why,
+            "mrac_sweep.csv")
+
+
+def _robust_row(rb, o3, f7, ser) -> tuple:
+    sw = rb["settings"]["controller"]["switch_time"]
+    t1 = min(s["settings"]["duration"] for s in (rb, o3, f7))
+    q = {k: rms_over(ser[k]["t"], ser[k]["e"], sw, t1) for k in ser}
+    ident = (rb.get("identification") or {}).get("verdict")
+    tracks = rb["verdict"] == "tracks" and q["paper-order3-robust"] <= q["paper-fig7"]
+    if tracks and ident == "consistent":
+        status, why_id = "solved", "and the identification is consistent"
+    elif tracks:
+        status = "partly"
+        why_id = (f"but the identification is '{ident}'" if ident else
+                  "but whether the estimates identify the plant was not judged in this run (no identification verdict)")
+    else:
+        status, why_id = "not", ""
+    est = rb["settings"]["controller"].get("estimator", "rls")
+    return ("Beyond the paper: identification through the quantising encoder (the paper's open problem)",
+            "the order-3 model from RLS is not adequate for control; the finite encoder resolution is suspected",
+            f"order 3 with controller.estimator = '{est}' ({rb['settings']['duration']:g} s): {_cr(rb)}; over the "
+            f"same {sw:g}-{t1:g} s window: RMS {q['paper-order3-robust']:.1f} counts against "
+            f"{q['paper-order3']:.1f} for the paper's RLS (paper-order3) and {q['paper-fig7']:.1f} for paper-fig7's "
+            "order-2 design", status,
+            ("tracks at least as well as paper-fig7 over the equal window " if tracks else
+             "does not track better than paper-fig7 over the equal window ") + why_id
+            + "; tracking alone does not show identification: pole placement on a double integrator is insensitive "
+            "to a wrong lag estimate", "paper-order3-robust/tracking.png")
+
+
+def _no_event_error(name: str, kind: str) -> dict:
+    """The event scenario ``name`` without its events, controller ``kind``: ``t``, ``e``."""
+    from .api import simulate
+
+    sc = _load(name)
+    sc.events = []
+    sc.compare_lead = False
+    sc.controller.kind = kind
+    sc.outputs.plots = False
+    rec = simulate(sc).recorder
+    return {"t": rec.column("t_s"), "e": rec.column("beta_counts") - rec.column("ref_counts")}
+
+
+def _event_what(s: dict) -> str:
+    from models.parameters import describe
+
+    ev = (s.get("events") or [{}])[0]
+    parts = []
+    for k, v in (ev.get("set") or {}).items():
+        name = k.split(".")[-1]
+        try:
+            d = describe(name)
+            parts.append(f"{name} {d.value:g} -> {v:g} {d.unit}")
+        except Exception:   # not a plant parameter: name and value only
+            parts.append(f"{name} -> {v:g}")
+    return ", ".join(parts)
+
+
+def event_measures(name: str, s: dict, folder) -> dict:
+    """Recovery (:func:`cosim.recovery.recovery`) of both controllers of an event scenario, each
+    against its own no-event run, and the summary's old ratio beside its no-event value."""
+    from .recovery import recovery
+
+    t_ev = s["events"][0]["applied_at_s"]
+    out = {"event_time_s": t_ev, "what": _event_what(s)}
+    for label, sub, kind in (("adaptive", Path(folder), s["settings"]["controller"]["kind"]),
+                             ("lead", Path(folder) / "lead", "lead")):
+        ser = _series(sub)
+        base = _no_event_error(name, kind)
+        rc = recovery(ser["t"], ser["e"], base["t"], base["e"], t_ev)
+        # the summary's ratio (last 8 s over the 8 s before the event) with and without the event
+        start = max(s["settings"]["controller"]["switch_time"] if kind != "lead" else 1.0, t_ev - 8.0)
+        tb = base["t"]
+        t_end = tb[-1] + (tb[1] - tb[0])
+        rc["summary_ratio"] = rms_over(ser["t"], ser["e"], t_end - 8.0, t_end) / rms_over(ser["t"], ser["e"], start, t_ev)
+        rc["summary_ratio_no_event"] = rms_over(tb, base["e"], t_end - 8.0, t_end) / rms_over(tb, base["e"], start, t_ev)
+        out[label] = rc
+    return out
+
+
+def _event_row(name: str, m: dict) -> tuple:
+    from .recovery import BAND_TOL
+
+    def txt(r):
+        back = "not back by the end" if r["time_back_s"] is None else f"back within it {r['time_back_s']:.2f} s after the event"
+        return (f"peak |e| after the event {r['peak_after_counts']:.1f} counts "
+                f"(no-event run {r['peak_after_no_event_counts']:.1f}); "
+                f"trailing {r['window_s']:g} s RMS up to {r['max_trailing_rms_after_counts']:.1f} against the no-event "
+                f"band {r['band_counts']:.1f} (+{100 * BAND_TOL:.0f} %: {r['band_limit_counts']:.1f}), {back}; "
+                f"last {r['tail_s']:g} s RMS "
+                f"{r['rms_end_counts']:.1f} vs {r['rms_end_no_event_counts']:.1f} without the event (ratio "
+                f"{r['rms_ratio_end']:.2f}); summary ratio (last 8 s / 8 s before) {r['summary_ratio']:.2f}, "
+                f"without the event {r['summary_ratio_no_event']:.2f}")
+    a, ld = m["adaptive"], m["lead"]
+    lead_hit = ld["peak_ratio"] > 1.2 or ld["time_back_s"] != 0.0
+    goal = a["time_back_s"] is not None and a["rms_ratio_end"] <= EVENT_GOAL
+    if not lead_hit:
+        status, why = "not tested", "the event does not disturb the fixed lead: it asks for no adaptation"
+    else:
+        status = "goal met" if goal else "goal missed"
+        why = (f"the event disturbs the lead (peak {ld['peak_ratio']:.2f} x its no-event run's); goal: the adaptive "
+               f"loop back within its no-event band and within {100 * (EVENT_GOAL - 1):.0f} % of its no-event run "
+               "over the last 8 s")
+        better = ((a["time_back_s"] is not None) and (ld["time_back_s"] is None or a["time_back_s"] <= ld["time_back_s"]))
+        why += "; it recovers faster than the lead" if better else "; it does not recover faster than the lead"
+    return (f"Beyond the paper: adaptation when the plant changes ({m['what']} at {m['event_time_s']:g} s)",
+            "(not shown in the paper)", f"adaptive: {txt(a)}. fixed lead: {txt(ld)}", status, why,
+            f"{name}/recovery.png")
 
 
 def write_report(out_dir, progress: bool = False, runs_dir=None) -> Path:
-    """Run what the claims need into ``out_dir`` and write ``report.md``; returns its path.
+    """Run what the claims need into ``out_dir`` and write ``report.md`` (and ``report.json``, the
+    numbers behind it: :mod:`cosim.readme_numbers` reads them); returns the path of ``report.md``.
 
-    ``runs_dir``: a folder holding runs of the built-in scenarios (``<name>/summary.json``, as
-    ``pneumo demo`` writes them); those are read instead of run again.
+    ``runs_dir``: a folder holding runs of the built-in scenarios (``<name>/summary.json`` and
+    ``results.csv``, as ``pneumo demo`` writes them); those are read instead of run again.
     """
     import csv
     import json
+
+    from common.atomic import atomic_write_bytes, atomic_write_json
 
     from .mrac_study import mrac_sweep
     from .runner import run_scenario
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    S = {}
+    S, D = {}, {}
     for name in REPORT_SCENARIOS:
-        done = Path(runs_dir) / name / "summary.json" if runs_dir is not None else None
-        if done is not None and done.exists():
-            S[name] = json.loads(done.read_text())
+        done = Path(runs_dir) / name if runs_dir is not None else None
+        if done is not None and (done / "summary.json").exists() and (done / "results.csv").exists():
+            S[name], D[name] = json.loads((done / "summary.json").read_text()), done
         else:
-            S[name] = run_scenario(_load(name), out / name, progress=progress)
-    sc = _load("paper-fig7")
-    sc.plant.parameters["m_arm"] = 0.0
-    sc.name = "paper-fig7-no-gravity"
-    S["nog"] = run_scenario(sc, out / "paper-fig7-no-gravity", progress=progress)
+            S[name], D[name] = run_scenario(_load(name), out / name, progress=progress), out / name
+    ser = {k: _series(D[k]) for k in ("paper-fig3", "paper-fig6", "paper-fig7", "paper-order3", "paper-order3-robust")}
+    ens = gravity_ensemble(first={"gravity": S["paper-fig7"]["steady_offset_counts"]})
     mr = mrac_sweep(out_dir=out)
     rip = _ripple(out)
     with open(out / "ripple.csv", "w", newline="") as fh:
@@ -209,19 +606,11 @@ def write_report(out_dir, progress: bool = False, runs_dir=None) -> Path:
         w.writerows(rip)
 
     def J(s):
-        return {int(k): v for k, v in s["offline"]["lattice_J"].items()}
+        return {int(k): v for k, v in s["lattice_J"].items()}
 
-    J6, J2 = J(S["paper-fig5"]), {int(k): v for k, v in S["paper-fig5"]["variants"]["200"]["lattice_J"].items()}
+    J6, J2 = J(S["paper-fig5"]["offline"]), J(S["paper-fig5"]["variants"]["200"])
     r6, r2 = J6[3] / J6[2], J2[3] / J2[2]
     f6, f7, o3 = S["paper-fig6"], S["paper-fig7"], S["paper-order3"]
-
-    def cr(s):
-        c = s["criteria"]
-        return (f"verdict {s['verdict']}, RMS {s['rms_error_after_counts']:.1f} vs lead "
-                f"{s['rms_error_before_counts']:.1f} counts (ratio {c['tracking_ratio']:.2f}), "
-                f"excursion ratio {c['excursion_ratio']:.2f}, saturation {100 * c['saturation_fraction']:.1f} %")
-
-    rows = []
     fig5_ok = J6[2] < 0.05 * J6[1] and J6[3] - J6[4] < 0.01 * (J6[1] - J6[2]) and r2 > r6
     from .study import floor_order, floor_ratios
 
@@ -230,8 +619,12 @@ def write_report(out_dir, progress: bool = False, runs_dir=None) -> Path:
             return "n/a"
         J, th, n_eq = d["lattice_J"], d["lattice_theta"], d["lattice_equations"]
         R = floor_ratios(J, th, n_eq)
-        return (f"order {floor_order(J, th, n_eq)} (J_N over the encoder-noise floor: "
-                + " / ".join(f"{R[m]:.2f}" for m in sorted(R) if m <= 4) + ")")
+        ratio = 1.2
+        passing = [m for m in sorted(R) if R[m] <= ratio]
+        return (f"order {floor_order(J, th, n_eq)} (J_N over the encoder-noise floor, orders 1-4: "
+                + " / ".join(f"{R[m]:.2f}" for m in sorted(R) if m <= 4)
+                + f"; orders within {ratio:g} x: {', '.join(map(str, passing)) or 'none'})")
+    rows = [_fig3_row(S["paper-fig3"], ser["paper-fig3"])]
     rows.append(("Fig. 5: J_N against order",
                  "order 2 far better than 1, little from 3 to 4; less gained by order 3 at beta = 200",
                  "covariance window k = 6..299: 600: " + " / ".join(f"{J6[m]:.1f}" for m in range(1, 5))
@@ -239,66 +632,38 @@ def write_report(out_dir, progress: bool = False, runs_dir=None) -> Path:
                  + f"; J3/J2 = {r6:.2f} (600), {r2:.2f} (200); noise-floor rule (cosim/study.py): 600 "
                  + floor_txt(S["paper-fig5"]["offline"]) + ", 200 " + floor_txt(S["paper-fig5"]["variants"]["200"]),
                  "reproduced" if fig5_ok else "partly",
-                 "the pattern is in the plant model once J_N is summed over measured regressors only",
-                 "paper-fig5/lattice_orders.png"))
-    ok67 = f6["verdict"] == f7["verdict"] == "tracks"
-    rows.append(("Figs. 6-7: order-2 adaptive pole placement stable at 300 and 600",
-                 "stable at both, tracking improved over the lead",
-                 f"fig6: {cr(f6)}; fig7: {cr(f7)}", "reproduced" if ok67 else "not",
-                 "both track; excursions grow ~1.3x but RMS falls", "paper-fig7/tracking.png"))
-    off, off0 = f7["steady_offset_counts"], S["nog"]["steady_offset_counts"]
-    rows.append(("Figs. 6-7: steady offset from gravity",
-                 "a steady offset remains (gravity)",
-                 f"offset {off:.1f} counts with gravity, {off0:.1f} with m_arm = 0",
-                 "reproduced" if off < -3 and abs(off) > 3 * abs(off0) else "partly",
-                 "sign and cause are predictions; the size is a calibration: the arm's balance (l1, l3 "
-                 "small, models/parameters.py) was chosen so that the offset stays modest",
-                 "paper-fig7/tracking.png"))
-    rows.append(("Order-3 model", "at best marginally stable",
-                 cr(o3), "reproduced" if o3["verdict"] in ("degraded", "unstable") else "not",
-                 "bounded but with excursions far beyond the lead's: marginal, not divergent",
-                 "paper-order3/tracking.png"))
-    slow = [r for r in mr if r["mrac_wn"] <= 2.0]
-    fast = [r for r in mr if r["mrac_wn"] >= 16.0]
-    mrac_txt = "; ".join(f"wn {r['mrac_wn']:g}: {r['verdict']}, ratio {r['tracking_ratio']:.2f}, "
-                         f"median |zero| {r['zero_abs_median']:.2f} ({100 * r['time_zero_outside_unit_circle']:.0f} % "
-                         f"outside), sat {100 * r['saturation_fraction']:.1f} %" for r in mr)
-    slow_bad = all(r["verdict"] != "tracks" for r in slow) and any(r["verdict"] == "tracks" for r in fast)
-    rows.append(("MRAC", "unstable unless the reference model is very slow (unstable zeros suspected)",
-                 mrac_txt, "not" if slow_bad else "partly",
-                 "with B- kept no zero is inverted; slow models are the *worst* here: the loop then "
-                 "excites the estimator little, the order-2 zero estimate drifts outside the unit "
-                 "circle (at times b1 ~ 0) and the design degrades; fast models keep a stable estimated zero",
-                 "mrac_sweep.csv"))
+                 f"J2 = {J6[2] / J6[1]:.3f} x J1 at 600, J3 - J4 = {(J6[3] - J6[4]) / (J6[1] - J6[2]):.4f} x (J1 - J2), "
+                 f"J3/J2 {'larger' if r2 > r6 else 'not larger'} at 200: the pattern is in the plant model once J_N is "
+                 "summed over measured regressors only; the floor rule picks the smallest order within 1.2 x its "
+                 "floor, and the orders listed pass too", "paper-fig5/lattice_orders.png"))
+    rows.append(_figs67_row(f6, f7, ser["paper-fig6"], ser["paper-fig7"]))
+    rows.append(_gravity_row(ens))
+    rows.append(_order3_row(o3))
+    rows.append(_mrac_row(mr))
     rows.append(_ripple_row(rip))
     rows = _model_rows() + rows
-    rb = S["paper-order3-robust"]
-    rows.append(("Beyond the paper: identification through the quantising encoder (the paper's open problem)",
-                 "the order-3 model from RLS is not adequate for control; the finite encoder resolution is "
-                 "suspected",
-                 f"order 3 with the structured section-5 estimator (controller.estimator = 'robust'): {cr(rb)}; "
-                 f"the paper's RLS on the same set-up: RMS {o3['rms_error_after_counts']:.1f}",
-                 "solved" if rb["verdict"] == "tracks" and rb["rms_error_after_counts"] <= f7["rms_error_after_counts"]
-                 else "not",
-                 "2 parameters with the physics imposed (A = (1 - q^-1)^2 (1 - p q^-1), B linear in 1/J_hat) "
-                 "instead of 6 free ones whose order-3 part is below the quantisation noise",
-                 "paper-order3-robust/tracking.png"))
-    for name, what in (("payload-change", "J and m_arm doubled"), ("supply-drop", "supply 6 -> 4.5 bar")):
-        ev = S[name]
-        r, lv = ev.get("event_recovery", {}), (ev.get("lead_variant") or {}).get("event_recovery", {})
-        if r:
-            rows.append((f"Beyond the paper: adaptation when the plant changes ({what} at "
-                         f"{r['event_time_s']:g} s)", "(not shown in the paper)",
-                         f"adaptive: RMS {r['rms_before_event_counts']:.1f} before, {r['rms_last_8s_counts']:.1f} "
-                         f"over the last 8 s (ratio {r['ratio']:.2f}); fixed lead: ratio {lv.get('ratio', float('nan')):.2f}",
-                         "goal met" if r["ratio"] <= 1.15 else "goal missed",
-                         "goal: within 15 % of the error before the change", f"{name}/recovery.png"))
+    rows.append(_robust_row(S["paper-order3-robust"], o3, f7,
+                            {k: ser[k] for k in ("paper-order3-robust", "paper-order3", "paper-fig7")}))
+    events = {}
+    for name in ("payload-change", "supply-drop"):
+        if S[name].get("events"):
+            events[name] = event_measures(name, S[name], D[name])
+            rows.append(_event_row(name, events[name]))
     lines = ["# Reproduction report: Bobrow & Jabbari, Adaptive Pneumatic Force Actuation and Position Control",
-             "", "Generated by `cosim.report.write_report`; every number below was measured by this run.", "",
+             "", "Generated by `cosim.report.write_report`; every number below was measured by this run. "
+             "Status `calibrated`: a model parameter was chosen to give the number, so agreement is by "
+             "construction. Where one closed-loop trajectory decides (it moves by a few % with 1e-9 "
+             f"perturbations), a {len(ENSEMBLE_REL)}-run ensemble is used and its mean and range are given.", "",
              "| claim | paper | measured | status | why | figure |", "|---|---|---|---|---|---|"]
     for r in rows:
         lines.append("| " + " | ".join(x.replace("|", "/") for x in r) + " |")
     lines += [""]
+    fig3 = fig3_measures(S["paper-fig3"], ser["paper-fig3"])
+    atomic_write_json(out / "report.json", {
+        "rows": [dict(zip(("claim", "paper", "measured", "status", "why", "figure"), r)) for r in rows],
+        "gravity_ensemble": ens, "mrac": mr, "events": events, "fig3": fig3,
+        "equal_window_rms": {k: rms_over(ser[k]["t"], ser[k]["e"], 5.0, 20.0) for k in
+                             ("paper-order3-robust", "paper-order3", "paper-fig7")}})
     p = out / "report.md"
-    p.write_text("\n".join(lines))
+    atomic_write_bytes(p, "\n".join(lines).encode())
     return p

@@ -42,7 +42,8 @@ def test_cli_json_and_plot(data_csv, tmp_path, capsys):
     p, a, b = data_csv
     png = tmp_path / "fig.png"
     rc = main(["identify", str(p), "--input", "u_volts", "--output", "y_counts", "--order", "3",
-               "--forgetting", "0.98", "--lattice", "4", "--json", "--plot", str(png)])
+               "--forgetting", "0.98", "--lattice", "4", "--json", "--plot", str(png),
+               "--detrend", "none"])   # exact ARX data about 600 counts: the exact fit needs them as they are
     assert rc == 0
     doc = json.loads(capsys.readouterr().out)
     np.testing.assert_allclose(doc["theta"]["a"], a, rtol=1e-5)
@@ -130,7 +131,7 @@ def test_cli_lattice_window_is_documented_and_exact(data_csv, capsys):
     u, y = load_columns(p, "u_volts", "y_counts")
     for window in ("covariance", "prewindowed"):
         rc = main(["identify", str(p), "--input", "u_volts", "--output", "y_counts", "--order", "2",
-                   "--lattice", "4", "--window", window, "--json"])
+                   "--lattice", "4", "--window", window, "--json", "--detrend", "none"])
         assert rc == 0
         doc = json.loads(capsys.readouterr().out)
         assert doc["lattice_window"] == window
@@ -214,10 +215,40 @@ def test_cli_lattice_reports_the_order_against_the_encoder_noise_floor(tmp_path,
     smaller and order 2 is already at its floor: the data support no more.)"""
     u, y, a, b = closed_loop_lead(1e-5, 0.02, 600, seed=1, truncate=True, dither=0.5)
     p = _write_csv(tmp_path / "q.csv", u, y)
-    args = ["identify", str(p), "--input", "u_volts", "--output", "y_counts", "--order", "3", "--lattice", "5"]
+    args = ["identify", str(p), "--input", "u_volts", "--output", "y_counts", "--order", "3", "--lattice", "5",
+            "--detrend", "none"]
     assert main(args + ["--json"]) == 0
     floor = json.loads(capsys.readouterr().out)["lattice_noise_floor"]
     assert floor["ratio"]["1"] > 10 and floor["ratio"]["2"] > 1.2
     assert floor["order"] == 3 and floor["ratio"]["3"] <= 1.2
     assert main(args) == 0
     assert "order supported by the data (J_N within 1.2 x its noise floor): 3" in capsys.readouterr().out
+
+
+def test_identify_detrends_by_default_and_says_so_on_paper_fig3(tmp_path, capsys):
+    """paper-fig3's data sit at ~587 counts: identified as they are, the offset is absorbed into
+    the estimates (a2 = 0.04 measured); detrended (the default) a2 = 0.88, close to the double
+    integrator's 1 minus its lag. Each run says what it did with the offset."""
+    import warnings
+
+    from cosim.runner import run_to_dir
+    from cosim.scenario import load_scenario
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # the 50 Hz component's Nyquist warning
+        sc = load_scenario("paper-fig3")
+    run_to_dir(sc, tmp_path / "fig3", plots=False)
+    data = str(tmp_path / "fig3" / "results.csv")
+    args = ["identify", data, "--input", "u_ctrl_V", "--output", "beta_counts", "--order", "2", "--json"]
+    docs = {}
+    for mode in (None, "mean", "none"):
+        assert main(args + ([] if mode is None else ["--detrend", mode])) == 0
+        docs[mode] = json.loads(capsys.readouterr().out)
+    assert docs[None] == docs["mean"] and docs[None]["detrend"]["mode"] == "mean"
+    assert docs["mean"]["theta"]["a"][1] > 0.8
+    assert docs["none"]["theta"]["a"][1] < 0.2
+    assert docs["mean"]["detrend"]["mean"]["beta_counts"] > 500
+    assert any("removed its mean" in n and "'beta_counts'" in n for n in docs["mean"]["detrend"]["notes"])
+    assert any("left in" in n for n in docs["none"]["detrend"]["notes"])
+    assert main(args[:-1] + ["--detrend", "none"]) == 0
+    assert "note: column 'beta_counts' has a mean of" in capsys.readouterr().out

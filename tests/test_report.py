@@ -1,22 +1,85 @@
 """The reproduction report: its model rows are measured, and the whole report reads earlier runs."""
 import json
 
-from cosim.report import _model_rows, fig4_wander
+from cosim.report import _model_rows, fig4_wander, fig4_wanders
 
 
 def test_model_rows_carry_measured_numbers():
     rows = {r[0].split(":")[0]: r for r in _model_rows()}
     assert set(rows) == {"eq. 10", "eq. 18", "Fig. 4"}
     tau = rows["eq. 10"]
-    assert tau[3] == "reproduced" and "ratio 0.54" in tau[2] and "calibration" in tau[4]
+    # the ratio was made by the choice of the cylinder geometry: calibrated, not reproduced
+    assert tau[3] == "calibrated" and "ratio 0.54" in tau[2] and "calibration" in tau[4]
     assert "gain ratio" in rows["eq. 18"][2] and rows["eq. 18"][3] == "partly"
+    # Fig. 4 under both start-up conventions, and a conclusion only where they agree
+    f4 = rows["Fig. 4"]
+    assert "zero-filled start" in f4[2] and "measured start" in f4[2]
+    assert "depends on the start-up convention" in f4[4]
 
 
 def test_fig4_wander_is_deterministic_and_shows_the_encoder_with_rich_excitation():
-    from cosim.report import FIG4_RICH
+    from cosim.report import FIG4_RICH, STARTUPS, encoder_label
 
     a = fig4_wander({"duration": 4.0}, 2)
     assert a == fig4_wander({"duration": 4.0}, 2)
-    q, c = fig4_wander({"duration": 6.0, "reference.components": FIG4_RICH}, 2)
-    assert q > 2 * c      # truncation dominates the wander once the excitation is rich
-    json.dumps([a, q, c])
+    W = fig4_wanders({"duration": 6.0, "reference.components": FIG4_RICH}, (2,))
+    for st in STARTUPS:   # truncation dominates the wander once the excitation is rich, either start
+        q, c = W[(2, st)]
+        assert q > 2 * c and encoder_label(q, c) == "the encoder"
+    json.dumps([a, list(W.values())])
+
+
+def test_fig4_start_up_conventions_disagree_on_the_paper_excitation():
+    """With the paper's 2 + 50 Hz the cause of the wander flips with the start-up convention
+    (measured: zero-filled 0.80 vs 1.17 unquantised, measured-regressor start 1.35 vs 0.19), which
+    is why the report states no cause there."""
+    from cosim.report import encoder_label
+
+    W = fig4_wanders({}, (2,))
+    assert encoder_label(*W[(2, "zero-filled")]) != encoder_label(*W[(2, "measured")])
+
+
+def test_rls_history_measured_start_skips_the_zero_filled_regressors():
+    import numpy as np
+
+    from cosim.report import rls_history
+
+    rng = np.random.default_rng(1)
+    u = rng.standard_normal(200)
+    y = np.zeros(200)
+    y[:2] = 5.0, 4.0
+    for k in range(2, 200):
+        y[k] = 1.5 * y[k - 1] - 0.7 * y[k - 2] + 0.5 * u[k - 1] + 0.3 * u[k - 2]
+    hz, hm = rls_history(u, y, 2, 1.0, "zero-filled"), rls_history(u, y, 2, 1.0, "measured")
+    assert np.all(hm[:2] == 0.0) and not np.all(hz[1] == 0.0)   # no update before sample 2
+    np.testing.assert_allclose(hm[-1], [-1.5, 0.7, 0.5, 0.3], atol=1e-6)
+
+
+def test_trailing_rms_is_causal_and_not_zero_padded():
+    """recovery.png's moving RMS: centred and zero-padded windows rose before an event and fell
+    in the last second; the trailing window does neither."""
+    import numpy as np
+
+    from cosim.recovery import trailing_rms
+
+    e = np.r_[np.zeros(100), np.full(100, 3.0)]
+    r = trailing_rms(e, 20)
+    assert np.all(r[:100] == 0.0)                  # nothing before the step
+    assert np.allclose(r[119:], 3.0)               # full level to the very end
+    assert np.allclose(r[100:119], 3.0 * np.sqrt(np.arange(1, 20) / 20))
+
+
+def test_recovery_against_the_no_event_run():
+    import numpy as np
+
+    from cosim.recovery import recovery
+
+    t = np.arange(0, 40, 0.01)
+    e0 = 10 * np.sin(2 * np.pi * t)
+    burst = np.where((t >= 20) & (t < 23), 30 * np.exp(-(t - 20)), 0.0)
+    r = recovery(t, e0 + burst, t, e0, 20.0)
+    assert r["peak_after_counts"] > 30 and r["peak_after_no_event_counts"] == np.max(np.abs(e0[t >= 20]))
+    assert 0.5 < r["time_back_s"] < 5.0            # back within the no-event band after the burst
+    assert abs(r["rms_ratio_end"] - 1.0) < 1e-9    # same error over the last 8 s
+    assert recovery(t, e0, t, e0, 20.0)["time_back_s"] == 0.0
+    assert recovery(t, 1.5 * e0, t, e0, 20.0)["time_back_s"] is None   # never back

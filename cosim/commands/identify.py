@@ -17,6 +17,12 @@ With it each order's J_N is also given over its encoder-noise floor ``n_eq/12 * 
 against order (Fig. 5) to ``FILE_lattice.png`` (lattice up to ``--lattice`` or ``order + 2``).
 The parameter history goes to ``--history FILE.csv``, else next to the plot as
 ``FILE_theta_history.csv``; with neither, ``--json`` includes it inline as ``theta_history``.
+``--detrend mean`` (the default) identifies deviations from each column's mean: the ARMA model
+of eq. 13 has no constant term, and a recorded angle sits at its operating point (~600 counts),
+which an undetrended fit absorbs into the estimates (paper-fig3's data: a2 = 0.04 undetrended,
+0.88 detrended). The output says what was removed, and notes when the mean was large against
+the signal's spread; ``--detrend none`` keeps the data as they are and notes an offset it left
+in (:func:`cosim.identify_detrend.detrend`).
 Bad input raises ``ValueError`` (exit code 2 through :func:`cosim.cli.main`).
 """
 from __future__ import annotations
@@ -28,6 +34,7 @@ import os
 import numpy as np
 
 from controller.identify import identify
+from cosim.identify_detrend import detrend
 from cosim.identify_io import load_columns, plot_lattice, plot_theta_history
 
 
@@ -53,9 +60,10 @@ def register(subparsers) -> None:
                    help="J_N window: 'covariance' (default) sums k = NMAX..N-1 over measured "
                         "regressors only; 'prewindowed' sums k = 0..N-1 with zeros assumed before "
                         "the first sample")
-    p.add_argument("--detrend", choices=["none", "mean"], default="none",
-                   help="'mean': identify deviations from the mean of each column (the ARMA model "
-                        "of eq. 13 has no constant term; recorded angles sit at ~600 counts)")
+    p.add_argument("--detrend", choices=["mean", "none"], default="mean",
+                   help="'mean' (default): identify deviations from the mean of each column (the ARMA "
+                        "model of eq. 13 has no constant term; recorded angles sit at ~600 counts); "
+                        "'none': the data as they are (a note says when they hold a large offset)")
     p.add_argument("--estimator", default="rls",
                    choices=["rls", "robust", "bcls", "iv", "structured", "structured-ls", "structured-iv"],
                    help="parameter estimator: rls (the paper's eq. 16-17, default) or a quantisation-robust one "
@@ -104,8 +112,7 @@ def run(args) -> int:
             raise ValueError(f"--plot {args.plot!r} would write the parameter history to {implied!r}, "
                              "the input data file: give --history or another plot name")
     u, y = load_columns(args.data, args.input, args.output)
-    if args.detrend == "mean":
-        u, y = u - u.mean(), y - y.mean()
+    (u, y), trend = detrend((u, y), (args.input, args.output), args.detrend)
     nmax = args.lattice
     if nmax is None and args.plot:
         nmax = args.order + 2
@@ -143,6 +150,7 @@ def run(args) -> int:
             "lattice_window": res.lattice_window if lattice else None,
             # J_N over the encoder's quantisation floor n_eq/12*sum(a_i^2) and the order it supports
             "lattice_noise_floor": floor or None,
+            "detrend": trend,
         }
         if hist_file:
             doc["theta_history_file"] = os.path.abspath(hist_file)
@@ -152,6 +160,8 @@ def run(args) -> int:
         print(json.dumps(doc))
         return 0
     print(f"ARMA model order {n}, {res.n_samples} samples, forgetting {res.forgetting:g}")
+    for note in trend["notes"]:
+        print(f"  note: {note}")
     print(f"  {'i':>3}  {'a_i':>15}  {'b_i [counts/V]':>15}")
     for i in range(n):
         print(f"  {i + 1:>3}  {res.theta_a[i]:>15.8g}  {res.theta_b[i]:>15.8g}")
