@@ -143,6 +143,8 @@ def mrac_case(wn: float, base: str = "paper-mrac", **overrides) -> dict:
         "n_cancelling": cst.get("n_cancelling"),
         "n_fallbacks": cst.get("n_fallbacks"),
         "reasons": "; ".join(crit["reasons"]),
+        # the estimator's own health, when the summary judges it (issue 19)
+        "identification": (s.get("identification") or {}).get("verdict"),
     }
 
 

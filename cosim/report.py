@@ -288,8 +288,11 @@ def rms_over(t, e, t0: float, t1: float) -> float:
 
 
 def _ident(s: dict) -> str:
-    """The identification verdict of a summary when it has one (issue 19, parts 1-2), as text."""
+    """The identification verdict of a summary (or an MRAC sweep row) when it has one (issue 19,
+    parts 1-2), as text."""
     ident = s.get("identification") or {}
+    if isinstance(ident, str):
+        ident = {"verdict": ident}
     v = ident.get("verdict")
     if not v:
         return ""
@@ -391,8 +394,8 @@ def _fig3_row(s: dict, ser: dict) -> tuple:
             "the loop behaves much like a low-pass filter; output sine about 70 counts",
             measured, "reproduced" if (lowpass and near70) else ("partly" if lowpass else "not"),
             ("low-pass" if lowpass else "not low-pass") + f" (fast gain {fast['gain']:.3f}); the 2 Hz output is "
-            f"{slow['output_counts']:.0f} counts against the paper's about 70"
-            + ("" if near70 else " (more than 15 % off)"), "paper-fig3/input_output.png")
+            f"{slow['output_counts']:.0f} counts against the paper's about 70 ({100 * (slow['output_counts'] / 70 - 1):+.0f} %"
+            + (", within 15 %)" if near70 else ", more than 15 % off)"), "paper-fig3/input_output.png")
 
 
 def _figs67_row(f6, f7, s6, s7) -> tuple:
@@ -513,7 +516,10 @@ def _event_what(s: dict) -> str:
         name = k.split(".")[-1]
         try:
             d = describe(name)
-            parts.append(f"{name} {d.value:g} -> {v:g} {d.unit}")
+            if d.unit == "Pa":
+                parts.append(f"{name} {d.value / 1e5:g} -> {v / 1e5:g} bar")
+            else:
+                parts.append(f"{name} {d.value:g} -> {v:g} {d.unit}")
         except Exception:   # not a plant parameter: name and value only
             parts.append(f"{name} -> {v:g}")
     return ", ".join(parts)
@@ -571,6 +577,19 @@ def _event_row(name: str, m: dict) -> tuple:
             f"{name}/recovery.png")
 
 
+def _strict(obj):
+    """``obj`` with NaN and infinities as ``None`` (strict JSON) and numpy scalars as Python's."""
+    if isinstance(obj, dict):
+        return {str(k): _strict(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_strict(v) for v in obj]
+    if isinstance(obj, (np.floating, np.integer, np.bool_)):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
 def write_report(out_dir, progress: bool = False, runs_dir=None) -> Path:
     """Run what the claims need into ``out_dir`` and write ``report.md`` (and ``report.json``, the
     numbers behind it: :mod:`cosim.readme_numbers` reads them); returns the path of ``report.md``.
@@ -620,7 +639,7 @@ def write_report(out_dir, progress: bool = False, runs_dir=None) -> Path:
         J, th, n_eq = d["lattice_J"], d["lattice_theta"], d["lattice_equations"]
         R = floor_ratios(J, th, n_eq)
         ratio = 1.2
-        passing = [m for m in sorted(R) if R[m] <= ratio]
+        passing = [m for m in sorted(R) if R[m] <= ratio and m <= 4]
         return (f"order {floor_order(J, th, n_eq)} (J_N over the encoder-noise floor, orders 1-4: "
                 + " / ".join(f"{R[m]:.2f}" for m in sorted(R) if m <= 4)
                 + f"; orders within {ratio:g} x: {', '.join(map(str, passing)) or 'none'})")
@@ -659,11 +678,11 @@ def write_report(out_dir, progress: bool = False, runs_dir=None) -> Path:
         lines.append("| " + " | ".join(x.replace("|", "/") for x in r) + " |")
     lines += [""]
     fig3 = fig3_measures(S["paper-fig3"], ser["paper-fig3"])
-    atomic_write_json(out / "report.json", {
+    atomic_write_json(out / "report.json", _strict({
         "rows": [dict(zip(("claim", "paper", "measured", "status", "why", "figure"), r)) for r in rows],
         "gravity_ensemble": ens, "mrac": mr, "events": events, "fig3": fig3,
         "equal_window_rms": {k: rms_over(ser[k]["t"], ser[k]["e"], 5.0, 20.0) for k in
-                             ("paper-order3-robust", "paper-order3", "paper-fig7")}})
+                             ("paper-order3-robust", "paper-order3", "paper-fig7")}}))
     p = out / "report.md"
     atomic_write_bytes(p, "\n".join(lines).encode())
     return p

@@ -105,6 +105,23 @@ def identification_lattice(beta: float, n_max: int = 6, duration: float = 4.0, p
             "n_eq": int(off.get("lattice_equations", 0))}
 
 
+def lattice_row(beta: float, n_max: int = 6, plant: str = "builtin", threshold: float = 0.1,
+                floor_ratio: float = 1.2) -> dict:
+    """The lattice columns of one angle of the study: ``J1..``, ``R1..`` (J_N over its noise floor,
+    :func:`floor_ratios`), ``lattice_order`` (:func:`floor_order`) and ``lattice_order_10pct``
+    (:func:`pick_order`); ``{"lattice_error": message}`` if the run failed."""
+    ident = identification_lattice(beta, n_max=n_max, plant=plant)
+    if "error" in ident:
+        return {"lattice_error": ident["error"]}
+    J = ident["J"]
+    row = {f"J{k}": v for k, v in J.items()}
+    R = floor_ratios(J, ident["theta"], ident["n_eq"])
+    row.update({f"R{m}": v for m, v in R.items()})
+    row["lattice_order"] = floor_order(J, ident["theta"], ident["n_eq"], floor_ratio=floor_ratio)
+    row["lattice_order_10pct"] = pick_order(J, threshold)
+    return row
+
+
 def run_study(betas, out_dir, params=None, bode_betas=(200, 600, 1000), n_max: int = 6,
               threshold: float = 0.1, lattice: bool = True, plant: str = "builtin", progress: bool = False,
               floor_ratio: float = 1.2) -> dict:
@@ -137,16 +154,7 @@ def run_study(betas, out_dir, params=None, bode_betas=(200, 600, 1000), n_max: i
                "max_zero_abs": float(np.max(np.abs(dis.zeros))) if len(dis.zeros) else math.nan,
                **_lead_margins(lead, dis)}
         if lattice:
-            ident = identification_lattice(lin.trim.beta_counts, n_max=n_max, plant=plant)
-            if "error" in ident:
-                row["lattice_error"] = ident["error"]
-            else:
-                J = ident["J"]
-                row.update({f"J{k}": v for k, v in J.items()})
-                R = floor_ratios(J, ident["theta"], ident["n_eq"])
-                row.update({f"R{m}": v for m, v in R.items()})
-                row["lattice_order"] = floor_order(J, ident["theta"], ident["n_eq"], floor_ratio=floor_ratio)
-                row["lattice_order_10pct"] = pick_order(J, threshold)
+            row.update(lattice_row(lin.trim.beta_counts, n_max, plant, threshold, floor_ratio))
         rows.append(row)
     df = pd.DataFrame(rows)
     buf = io.StringIO()

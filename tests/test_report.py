@@ -1,6 +1,8 @@
 """The reproduction report: its model rows are measured, and the whole report reads earlier runs."""
 import json
 
+import pytest
+
 from cosim.report import _model_rows, fig4_wander, fig4_wanders
 
 
@@ -83,3 +85,35 @@ def test_recovery_against_the_no_event_run():
     assert abs(r["rms_ratio_end"] - 1.0) < 1e-9    # same error over the last 8 s
     assert recovery(t, e0, t, e0, 20.0)["time_back_s"] == 0.0
     assert recovery(t, 1.5 * e0, t, e0, 20.0)["time_back_s"] is None   # never back
+
+
+def test_readme_comparison_catches_wrong_numbers_and_text():
+    from cosim.readme_numbers import KEYS, compare
+
+    fresh = {k: "RMS ratio 0.53 at 21 angles, order 2 at 100-900" for k in KEYS}
+    assert compare(dict(fresh), fresh) == []
+    near = dict(fresh, verdict="RMS ratio 0.56 at 21 angles, order 2 at 100-900")   # within the tolerance
+    assert compare(near, fresh) == []
+    for wrong in ("RMS ratio 0.87 at 21 angles, order 2 at 100-900",     # a decimal far off
+                  "RMS ratio 0.53 at 20 angles, order 2 at 100-900",     # a whole number differs
+                  "RMS ratio 0.53 at 21 angles, order 2 at 100-1000",
+                  "RMS ratio 0.53 at 21 angles, order 3 at 100-900",
+                  "RMS ratio 0.53 at 21 angles, order 2 from 100 to 900"):   # the words differ
+        assert compare(dict(fresh, verdict=wrong), fresh), wrong
+    assert compare({}, fresh)                                              # a block missing
+
+
+@pytest.mark.slow
+def test_readme_numbers_are_what_a_run_gives(tmp_path):
+    """Every generated paragraph of the README (Fig. 5, the order rule, the verdicts, the events,
+    MRAC) against a fresh run: the same words, whole numbers equal and decimals within 20 % (one
+    closed-loop trajectory through the 1-count encoder moves by a few % with 1e-9 perturbations or
+    another CPU's libm; README.md is regenerated with `python -m cosim.readme_numbers RESULTS
+    --write README.md`)."""
+    from pathlib import Path
+
+    from cosim.readme_numbers import compare, measure, readme_paragraphs, render
+
+    readme = readme_paragraphs((Path(__file__).resolve().parents[1] / "README.md").read_text())
+    bad = compare(readme, render(measure(tmp_path)))
+    assert not bad, "\n".join(bad)

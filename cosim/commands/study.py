@@ -98,10 +98,16 @@ def run(args) -> int:
     params = ParameterSet.load(args.params) if args.params else ParameterSet.paper()
     s = run_study(betas, args.out, params, threshold=args.threshold, lattice=not args.no_lattice,
                   plant=args.plant, progress=True, floor_ratio=args.floor_ratio)
-    print(f"{'beta':>6} {'tau [ms]':>9} {'eq.10 [ms]':>10} {'order':>6} {'10% rule':>9}")
+    # the order rule's margin: J_N over its encoder-noise floor for each order (R_m <= floor ratio passes)
+    rcols = sorted({int(k[1:]) for r in s["rows"] for k in r if k[:1] == "R" and k[1:].isdigit()})
+    print(f"{'beta':>6} {'tau [ms]':>9} {'eq.10 [ms]':>10} {'order':>6} {'10% rule':>9}"
+          + "".join(f" {'R' + str(m):>7}" for m in rcols)
+          + ("   (R_m: J_N over its noise floor; the order is the smallest with R_m <= "
+             f"{args.floor_ratio:g})" if rcols else ""))
     for r in s["rows"]:
         order, o10 = r.get("lattice_order"), r.get("lattice_order_10pct")
         print(f"{r['beta_counts']:6.0f} {r['tau_s']*1e3:9.3f} {r['tau_eq10_model_s']*1e3:10.3f} "
-              f"{order if order is not None else '-':>6} {o10 if o10 is not None else '-':>9}")
+              f"{order if order is not None else '-':>6} {o10 if o10 is not None else '-':>9}"
+              + "".join(f" {r[f'R{m}']:7.3g}" if r.get(f"R{m}") is not None else f" {'-':>7}" for m in rcols))
     print(f"study written to {args.out} ({', '.join(s['plots'])}, study.csv)")
     return 0
