@@ -117,3 +117,24 @@ def test_readme_numbers_are_what_a_run_gives(tmp_path):
     readme = readme_paragraphs((Path(__file__).resolve().parents[1] / "README.md").read_text())
     bad = compare(readme, render(measure(tmp_path)))
     assert not bad, "\n".join(bad)
+
+
+def test_mrac_model_output_with_a_fixed_estimate_is_the_reference_model():
+    """With the same estimate at every sample the time-varying model output is the fixed filter
+    beta B- / Am of Astrom & Wittenmark's Algorithm 3.1 (unit DC gain)."""
+    import numpy as np
+    from scipy.signal import lfilter
+
+    from controller.mrac import MRACConfig, ModelReferenceAdaptive, factor_b
+    from cosim.mrac_study import model_output
+
+    cfg = MRACConfig(n=2, Ts=1 / 91, wn=6.0, zeta=0.8)
+    am = ModelReferenceAdaptive(cfg).setup().am
+    b = np.array([0.4, 1.3])                  # zero at -3.25: kept in B-
+    _, bminus, _ = factor_b(b, cfg.zero_radius, cfg.zeta_min)
+    yd = 600 + 70 * np.sin(2 * np.pi * np.arange(400) / 91)
+    ym = model_output(np.tile(b, (400, 1)), am, yd, cfg, factor_b)
+    num = np.r_[np.zeros(am.size - bminus.size), am.sum() / bminus.sum() * bminus]
+    np.testing.assert_allclose(ym, lfilter(num, am, yd - yd[0]) + yd[0], atol=1e-9)
+    step = model_output(np.tile(b, (2000, 1)), am, np.r_[0.0, np.ones(1999)], cfg, factor_b)
+    assert abs(step[-1] - 1.0) < 1e-6         # unit DC gain
