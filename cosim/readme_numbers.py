@@ -1,7 +1,8 @@
 """The README's measured numbers, regenerated from a run (issue 19).
 
 The README paragraphs that state what a run measures (Fig. 5's J_N, the lattice order rule along
-the stroke, the verdicts of the paper scenarios, the event scenarios' recovery, the MRAC sweep) are
+the stroke, the verdicts of the paper scenarios, the event scenarios' recovery, the MRAC sweep, the
+ripple study's share of the error above 5 Hz) are
 generated here and sit in the README between ``<!-- measured:KEY -->`` and ``<!-- /measured:KEY -->``.
 
 ::
@@ -27,7 +28,7 @@ import sys
 import textwrap
 from pathlib import Path
 
-KEYS = ("fig5-lattice", "order-rule", "verdict", "events", "mrac")
+KEYS = ("fig5-lattice", "order-rule", "verdict", "events", "mrac", "ripple")
 #: relative tolerance of a decimal number against a fresh run (ulp-chaotic closed loops)
 RTOL = 0.2
 #: absolute tolerance of a decimal number (two-decimal ratios near 0)
@@ -65,7 +66,7 @@ def collect(results_dir) -> dict:
     return {"scenarios": {n: _summary_numbers(json.loads((r / n / "summary.json").read_text()))
                           for n in VERDICT_SCENARIOS},
             "study": json.loads((r / "study" / "study.json").read_text()),
-            "events": rep["events"], "mrac": rep["mrac"]}
+            "events": rep["events"], "mrac": rep["mrac"], "ripple": rep.get("ripple", [])}
 
 
 def measure(out_dir, progress: bool = False) -> dict:
@@ -87,7 +88,10 @@ def measure(out_dir, progress: bool = False) -> dict:
             scen[name] = _summary_numbers(s)
     # the study's lattice columns alone (cosim.study.run_study computes them with the same function)
     study = {"floor_ratio": 1.2, "rows": [{"beta_counts": float(b), **lattice_row(float(b))} for b in STUDY_BETAS]}
-    return {"scenarios": scen, "study": study, "events": events, "mrac": mrac_sweep()}
+    from .ripple_study import REPORT_CANDIDATES, ripple_study
+
+    return {"scenarios": scen, "study": study, "events": events, "mrac": mrac_sweep(),
+            "ripple": ripple_study(REPORT_CANDIDATES)}
 
 
 # -- text --------------------------------------------------------------------------------------
@@ -239,7 +243,38 @@ def _mrac(n) -> str:
     return txt
 
 
-RENDER = {"fig5-lattice": _fig5, "order-rule": _order_rule, "verdict": _verdict, "events": _events, "mrac": _mrac}
+def _ripple(n) -> str:
+    from .ripple_study import CANDIDATES
+
+    rip = [r for r in n.get("ripple", []) if "share_above_5Hz" in r]
+    by = {(r["scenario"], r["candidate"]): r for r in rip}
+    labels = [c for c in dict.fromkeys(r["candidate"] for r in rip)
+              if ("paper-fig6", c) in by and ("paper-fig7", c) in by]
+    if not labels:
+        return "Measured: no ripple study in this run."
+    s6 = {c: 100 * by[("paper-fig6", c)]["share_above_5Hz"] for c in labels}
+    s7 = {c: 100 * by[("paper-fig7", c)]["share_above_5Hz"] for c in labels}
+    parts = "; ".join(f"{c} {s6[c]:.2f} / {s7[c]:.2f} % ({by[('paper-fig7', c)]['rms_after_counts']:.1f})" for c in labels)
+    top = max(s7, key=s7.get)
+    twice = [c for c in labels if s7[c] >= 2 * s6[c]]
+    edge = [c for c in labels if max(by[(s, c)]["dominant_hz"] for s in ("paper-fig6", "paper-fig7")) < 6.0]
+    doms = [by[(s, c)]["dominant_hz"] for c in labels for s in ("paper-fig6", "paper-fig7")]
+    psd = [r.get("psd_10_45Hz_counts2_per_Hz") for r in rip if r.get("psd_10_45Hz_counts2_per_Hz") is not None]
+    Ts = 1.0 / 91.0
+    txt = (f"Measured (the report's {len(labels)} plants; `python -m cosim.ripple_study` runs all {len(CANDIDATES)}): "
+           "share of the error power above 5 Hz after 6 s at beta 300 / 600 (RMS error at 600 in counts): "
+           f"{parts}. None lifts the share at 600 above {s7[top]:.2f} % ({top}); {len(twice)} of {len(labels)} put "
+           f"twice as much at 600 as at 300{' (' + ', '.join(twice) + ')' if twice else ''}; the largest bin above "
+           f"5 Hz lies at {min(doms):.1f}-{max(doms):.1f} Hz, within 1 Hz of the cut at both angles in {len(edge)} of "
+           f"{len(labels)}: the tail and odd harmonics of the 1 Hz tracking error")
+    if psd:
+        txt += (f"; from 10 to 45 Hz the spectra sit at {min(psd):.2e}-{max(psd):.2e} counts^2/Hz, against the "
+                f"encoder's truncation noise alone {2 * Ts / 12:.2e} (1/12 count^2 spread to Nyquist)")
+    return txt + "."
+
+
+RENDER = {"fig5-lattice": _fig5, "order-rule": _order_rule, "verdict": _verdict, "events": _events, "mrac": _mrac,
+          "ripple": _ripple}
 
 
 def render(numbers: dict) -> dict:

@@ -109,8 +109,13 @@ def spectrum_measures(t, e, Ts, t_from=T_FROM, f_cut=F_CUT) -> dict:
                 "rms_after_counts": float(np.sqrt(np.mean(x ** 2))) if x.size else math.nan}
     k = int(hi[np.argmax(P[hi])])
     peak = P[max(k - 1, hi[0]):k + 2].sum()
+    # one-sided power spectral density over 10..45 Hz [counts^2/Hz], against the truncation noise's
+    # 1/12 count^2 spread evenly up to Nyquist (2 Ts / 12)
+    band = (f > 10.0) & (f < 45.0)
+    psd = float(np.mean(2.0 * Ts * P[band] / x.size)) if band.any() else math.nan
     return {"share_above_5Hz": float(P[hi].sum() / tot), "dominant_hz": float(f[k]),
-            "dominant_share": float(peak / tot), "rms_after_counts": float(np.sqrt(np.mean(x ** 2)))}
+            "dominant_share": float(peak / tot), "rms_after_counts": float(np.sqrt(np.mean(x ** 2))),
+            "psd_10_45Hz_counts2_per_Hz": psd}
 
 
 def _scenario(name, overrides=None):
@@ -234,7 +239,7 @@ def spectra_figure(series, labels, path) -> Path | None:
 
 def write_csv(rows, path) -> Path:
     keys = ["scenario", "nominal", "candidate", "kind", "value", "status", "verdict", "share_above_5Hz",
-            "dominant_hz", "dominant_share", "rms_after_counts", "error"]
+            "dominant_hz", "dominant_share", "rms_after_counts", "psd_10_45Hz_counts2_per_Hz", "error"]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as fh:
