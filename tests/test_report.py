@@ -138,3 +138,47 @@ def test_mrac_model_output_with_a_fixed_estimate_is_the_reference_model():
     np.testing.assert_allclose(ym, lfilter(num, am, yd - yd[0]) + yd[0], atol=1e-9)
     step = model_output(np.tile(b, (2000, 1)), am, np.r_[0.0, np.ones(1999)], cfg, factor_b)
     assert abs(step[-1] - 1.0) < 1e-6         # unit DC gain
+
+
+def _summary(verdict="tracks", tr=0.5, exc=1.2, sat=0.0, **extra):
+    return {"verdict": verdict, "rms_error_after_counts": 20.0, "rms_error_before_counts": 30.0,
+            "criteria": {"tracking_ratio": tr, "excursion_ratio": exc, "saturation_fraction": sat,
+                         "envelope_growth": 0.9, "reasons": []},
+            "settings": {"controller": {"switch_time": 5.0}, "duration": 20.0}, **extra}
+
+
+def test_rows_say_what_their_numbers_say():
+    """The rows are built from the run's numbers, not fixed strings: different numbers, different
+    words (the old Figs. 6-7 row said "excursions grow ~1.3x" whatever was measured)."""
+    import numpy as np
+
+    from cosim.report import _event_row, _figs67_row, _gravity_row, _mrac_row
+
+    t = np.arange(0, 20, 1 / 91)
+    ser = {"t": t, "e": np.where(t < 5, 30.0, 20.0)}
+    row = _figs67_row(_summary(exc=1.11), _summary(exc=2.22, identification={"verdict": "at-bound"}), ser, ser)
+    assert "1.11" in row[4] and "2.22" in row[4] and "1.3x" not in row[4]
+    assert "ratio 0.67 (fig6)" in row[2]                       # equal 4 s windows: 20 / 30
+    assert "identification at-bound" in row[2]
+    assert _gravity_row({"gravity": [-5, -4, -6, -5], "none": [-1, 0, -2, -1]})[3] == "calibrated"
+    assert _gravity_row({"gravity": [-5, -1, -6, -5], "none": [-1, 0, -2, -1]})[3] == "partly"
+
+    def ev(peak_ratio, back):
+        return {"peak_after_counts": 50.0 * peak_ratio, "peak_after_no_event_counts": 50.0, "peak_ratio": peak_ratio,
+                "window_s": 2.0, "tail_s": 8.0, "band_counts": 30.0, "band_limit_counts": 33.0,
+                "max_trailing_rms_after_counts": 31.0, "time_back_s": back, "rms_end_counts": 20.0,
+                "rms_end_no_event_counts": 20.0, "rms_ratio_end": 1.0, "summary_ratio": 0.9,
+                "summary_ratio_no_event": 0.9}
+    m = {"what": "p_supply 6 -> 4.5 bar", "event_time_s": 20.0, "adaptive": ev(1.0, 0.0), "lead": ev(1.05, 0.0)}
+    assert _event_row("supply-drop", m)[3] == "not tested"     # the lead is not disturbed
+    m["lead"] = ev(2.0, None)
+    assert _event_row("supply-drop", m)[3] == "goal met"
+    m["adaptive"] = ev(1.5, None)
+    assert _event_row("supply-drop", m)[3] == "goal missed"
+
+    def mr(wn, follows, verdict):
+        return {"mrac_wn": wn, "verdict": verdict, "tracking_ratio": 2.0, "rms_model_error_after_counts": 10.0,
+                "model_following_ratio": 0.5 if follows else 5.0, "follows_model": follows,
+                "rms_designed_lag_counts": 50.0, "zero_abs_median": 1.1, "time_zero_outside_unit_circle": 0.9}
+    assert _mrac_row([mr(0.5, False, "degraded"), mr(8, True, "degraded")])[3] == "not"
+    assert _mrac_row([mr(0.5, True, "tracks"), mr(8, False, "unstable")])[3] == "reproduced"
