@@ -1,9 +1,23 @@
-"""Reproduction report: the paper's claims against measured numbers (issue 11).
+"""Reproduction report: the paper's claims against measured numbers (issues 11, 19).
 
 :func:`write_report` runs the scenarios a claim needs and writes ``DIR/report.md`` with one row per
-claim: the paper's statement, the measured number, ``reproduced`` / ``partly`` / ``not`` and why,
-plus ``mrac_sweep.csv``, ``ripple.csv`` and the figures of the runs (``DIR/<scenario>/``).
-Claims not yet measured here are listed as such, never given a status.
+claim: the paper's statement, the measured number, the status and why, plus ``report.json`` (the
+numbers behind the rows, read by :mod:`cosim.readme_numbers`), ``mrac_sweep.csv``, ``ripple.csv``
+and the figures of the runs (``DIR/<scenario>/``). Every sentence with a number is built from this
+run's numbers. Statuses: ``reproduced`` / ``partly`` / ``not``; ``calibrated`` where a model
+parameter was chosen to give the number (eq. 10's tau ratio, the size of the gravity offset);
+``goal met`` / ``goal missed`` / ``not tested`` for the event scenarios; ``solved`` / ``partly``
+for the open problem (tracking *and* a consistent identification verdict when the summary has one).
+
+How the rows judge:
+
+* Fig. 4 under both start-up conventions of the offline RLS (:func:`rls_history`); the cause of
+  the wander is stated only where both give the same one;
+* the gravity offset on a small ensemble (:func:`gravity_ensemble`): one closed-loop trajectory
+  through the 1-count encoder moves by counts with 1e-9 perturbations;
+* MRAC against its reference model's output as well as the reference (:mod:`cosim.mrac_study`);
+* the events by recovery, each controller against its own no-event run (:mod:`cosim.recovery`);
+* comparisons of runs of different lengths over equal windows.
 """
 from __future__ import annotations
 
