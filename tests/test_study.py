@@ -77,3 +77,21 @@ def test_floor_order_is_none_when_no_order_reaches_the_floor():
     J = {1: 1000.0, 2: 500.0}
     theta = {1: [-0.9, 1.0], 2: [-1.9, 0.9, 1.0, 1.0]}
     assert floor_order(J, theta, n_eq=100) is None
+
+
+def test_study_cli_prints_each_orders_margin_to_its_noise_floor(tmp_path, capsys):
+    """The order rule's margin per order (J_N over its floor) is printed beside the order picked,
+    and the order is the smallest whose margin is within the floor ratio."""
+    from cosim.cli import main
+
+    assert main(["study", "linearise", "--from", "600", "--to", "650", "--step", "50", "--out", str(tmp_path)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    head = next(x for x in lines if x.split()[:1] == ["beta"])
+    cols = head.split("(")[0].split()
+    assert cols[3] == "order" and cols[5:11] == ["R1", "R2", "R3", "R4", "R5", "R6"]
+    rows = [x.split() for x in lines if x.split()[:1] in (["600"], ["650"])]
+    assert len(rows) == 2
+    for r in rows:
+        R = [float(v) for v in r[5:11]]
+        order = int(r[3])
+        assert R[order - 1] <= 1.2 and all(x > 1.2 for x in R[:order - 1])
