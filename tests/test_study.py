@@ -88,7 +88,7 @@ def test_study_cli_prints_each_orders_margin_to_its_noise_floor(tmp_path, capsys
     lines = capsys.readouterr().out.splitlines()
     head = next(x for x in lines if x.split()[:1] == ["beta"])
     cols = head.split("(")[0].split()
-    assert cols[3] == "order" and cols[5:11] == ["R1", "R2", "R3", "R4", "R5", "R6"]
+    assert "order" in cols and cols[cols.index("rule") + 1:] == ["R1", "R2", "R3", "R4", "R5", "R6"]
     rows = [x.split() for x in lines if x.split()[:1] in (["600"], ["650"])]
     assert len(rows) == 2
     for r in rows:
