@@ -674,7 +674,8 @@ def write_report(out_dir, progress: bool = False, runs_dir=None) -> Path:
     rows.append(_order3_row(o3))
     rows.append(_mrac_row(mr))
     rows.append(_ripple_row(rip))
-    rows = _model_rows() + rows
+    model = _model_rows()      # eq. 10, eq. 18, Fig. 4: in the paper's order, Fig. 3 before Fig. 4
+    rows = model[:2] + rows[:1] + model[2:] + rows[1:]
     rows.append(_robust_row(S["paper-order3-robust"], o3, f7,
                             {k: ser[k] for k in ("paper-order3-robust", "paper-order3", "paper-fig7")}))
     events = {}
