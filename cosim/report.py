@@ -324,7 +324,9 @@ def _cr(s):
 
 def gravity_ensemble(rels=ENSEMBLE_REL, first: dict | None = None) -> dict:
     """Steady offset of paper-fig7 (mean of the error over the last quarter) on a small ensemble:
-    ``m_arm`` perturbed by ``rels`` (relative) with gravity, and ``m_arm = 0`` (+ 1e-12 i kg) without.
+    ``m_arm`` perturbed by ``rels`` (relative) with gravity, and with ``m_arm = 0`` the inertia ``J``
+    perturbed by the same ``rels`` (a relative change of 0 is none: 1e-12 kg added to m_arm = 0 moved
+    the trajectory only twice in four runs).
     One trajectory's offset moves by ~2 counts with 1e-9 perturbations (the closed loop through
     the 1-count encoder is chaotic at the ulp level), so the claim is judged on the ensembles.
     ``first``: offsets already measured for the unperturbed member, ``{"gravity": x, "none": y}``."""
@@ -332,16 +334,19 @@ def gravity_ensemble(rels=ENSEMBLE_REL, first: dict | None = None) -> dict:
 
     from .api import simulate
 
-    m0 = describe("m_arm").value
+    m0, J0 = describe("m_arm").value, describe("J").value
     out = {}
-    for key, base in (("gravity", m0), ("none", 0.0)):
+    for key in ("gravity", "none"):
         offs = []
         for i, rel in enumerate(rels):
             if i == 0 and first and key in first:
                 offs.append(float(first[key]))
                 continue
             sc = _load("paper-fig7")
-            sc.plant.parameters["m_arm"] = base * (1 + rel) + (1e-12 * i if base == 0 else 0.0)
+            if key == "gravity":
+                sc.plant.parameters["m_arm"] = m0 * (1 + rel)
+            else:
+                sc.plant.parameters.update({"m_arm": 0.0, "J": J0 * (1 + rel)})
             sc.outputs.plots = False
             offs.append(float(simulate(sc).summary["steady_offset_counts"]))
         out[key] = offs
@@ -351,8 +356,9 @@ def gravity_ensemble(rels=ENSEMBLE_REL, first: dict | None = None) -> dict:
 def _gravity_row(ens: dict) -> tuple:
     g, n = np.array(ens["gravity"]), np.array(ens["none"])
     separated = g.max() < n.min()
-    measured = (f"offset over the last quarter, {len(g)} runs each (m_arm perturbed by "
-                + ", ".join(f"{r:g}" for r in ENSEMBLE_REL) + " relative): with gravity mean "
+    measured = (f"offset over the last quarter, {len(g)} runs each (perturbed by "
+                + ", ".join(f"{r:g}" for r in ENSEMBLE_REL) + " relative: m_arm with gravity, J with m_arm = 0): "
+                "with gravity mean "
                 f"{g.mean():.1f} counts (range {g.min():.1f} .. {g.max():.1f}); m_arm = 0: mean {n.mean():.1f} "
                 f"(range {n.min():.1f} .. {n.max():.1f})")
     cause = ("every run with gravity sags further than every run without: the offset is from gravity"
