@@ -14,7 +14,7 @@ import pytest
 from cosim.master import Master
 from cosim.runner import run_scenario
 from cosim.scenario import load_scenario
-from models.parameters import describe
+from cosim.report import gravity_ensemble
 
 
 def _load(name, **params):
@@ -49,19 +49,13 @@ def test_order2_adaptive_is_stable_at_300_and_600(runs, key):
     assert s["rms_error_after_counts"] < 40.0
 
 
-def test_steady_offset_is_from_gravity(tmp_path):
+def test_steady_offset_is_from_gravity():
     """The closed loop through the 1-count encoder is sensitive to round-off: one run's offset moves by
     about 2 counts when m_arm changes by 1e-9 relative or the CPU's libm/BLAS differ (measured -2.3 to
-    -5.7 with gravity, -1.9 to +0.6 without). So the claim is checked on the mean of a small ensemble
-    of such perturbations, not on one trajectory."""
-    def mean_offset(m_arm):
-        offs = []
-        for i, rel in enumerate((0.0, 1e-9, 1e-6, 1e-4)):
-            s = run_scenario(_load("paper-fig7", m_arm=m_arm * (1 + rel) + (1e-12 * i if m_arm == 0 else 0.0)),
-                             tmp_path / f"{m_arm}-{i}")
-            offs.append(s["steady_offset_counts"])
-        return float(np.mean(offs))
-    with_g, without = mean_offset(describe("m_arm").value), mean_offset(0.0)
+    -5.7 with gravity, -1.9 to +0.9 without). So the claim is checked on the means of the report's
+    small ensembles (cosim.report.gravity_ensemble), not on one trajectory."""
+    ens = gravity_ensemble()
+    with_g, without = np.mean(ens["gravity"]), np.mean(ens["none"])
     assert with_g < -3.0             # the arm sags below the reference (gravity pulls beta down)
     assert with_g < without - 2.0    # and by more than the no-gravity runs' offset
 
