@@ -20,6 +20,8 @@ import time
 import traceback
 from pathlib import Path
 
+from common import signals
+
 # Order is the order shown by ``pneumo --help``.
 COMMAND_MODULES = [
     "demo",
@@ -42,8 +44,7 @@ EXIT_INTERRUPTED = 130
 EXIT_TERMINATED = 143
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised like Ctrl-C so that runs keep their partial results and clean up."""
+from common.signals import Terminated  # noqa: E402,F401 - its former home
 
 
 class _Parser(argparse.ArgumentParser):
@@ -141,30 +142,50 @@ def _check_out(args) -> None:
         raise ValueError("--out '': give the name of the output file or folder")
 
 
-_SIGNALS: list[int] = []
-
-
-def _on_sigterm(signum, frame):
-    _SIGNALS.append(signum)
-    raise Terminated()
-
-
 def main(argv: list[str] | None = None) -> int:
+    """Signals: the first SIGINT / SIGTERM interrupts, later ones never interrupt the clean-up
+    (:mod:`common.signals`); a signal at any moment, even while the parser imports the commands,
+    gives one line and exit 130 / 143."""
+    with signals.handling():
+        try:
+            return _main(argv)
+        except KeyboardInterrupt:
+            _interrupted_line("main", None)
+            return _interrupt_code(None)
+        except BrokenPipeError:
+            return _broken_pipe()
+
+
+def _interrupt_code(exc) -> int:
+    return EXIT_TERMINATED if isinstance(exc, Terminated) or signals.first() == signal.SIGTERM else EXIT_INTERRUPTED
+
+
+def _interrupted_line(name: str, where) -> None:
+    signals.stderr_line(f"pneumo {name}: interrupted" + (f"; partial results in {where}" if where else ""))
+
+
+def _broken_pipe() -> int:
+    """The reader of stdout went away (``pneumo scenarios | head -1``): not an error of ours."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes stdout at exit
+    except (OSError, ValueError):
+        pass
+    return 0
+
+
+def _main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return EXIT_USAGE
     name = getattr(args, "command", None) or "main"
-    _SIGNALS.clear()
-    old_term = None
-    try:
-        old_term = signal.signal(signal.SIGTERM, _on_sigterm)
-    except ValueError:  # not the main thread (tests calling main in a thread)
-        pass
     try:
         _check_out(args)
         return int(args.func(args) or 0)
+    except BrokenPipeError:
+        return _broken_pipe()
     except UnicodeDecodeError as exc:
         bad = _undecodable_file(args)
         where = f"'{bad}' is not UTF-8 text" if bad else f"an input file is not UTF-8 text ({exc})"
@@ -177,10 +198,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"pneumo {name}: error: {one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt as exc:
-        where = getattr(exc, "out", None)
-        print(f"pneumo {name}: interrupted" + (f"; partial results in {where}" if where else ""),
-              file=sys.stderr)
-        return EXIT_TERMINATED if isinstance(exc, Terminated) or _SIGNALS else EXIT_INTERRUPTED
+        _interrupted_line(name, getattr(exc, "out", None))
+        return _interrupt_code(exc)
     except MemoryError:
         print(f"pneumo {name}: error: out of memory; make the run smaller (duration, sweep size)",
               file=sys.stderr)
@@ -190,12 +209,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"pneumo {name}: internal error: {type(exc).__name__}: {one_line(exc)} "
               f"(traceback in {log}; please report it)", file=sys.stderr)
         return EXIT_BUG
-    finally:
-        if old_term is not None:
-            try:
-                signal.signal(signal.SIGTERM, old_term)
-            except ValueError:
-                pass
 
 
 if __name__ == "__main__":  # pragma: no cover

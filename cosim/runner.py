@@ -20,7 +20,7 @@ import numpy as np
 
 from common.atomic import atomic_write_json, new_work_dir, replace_dir
 
-from .master import Master
+from .isolation import run_master
 from .result import Result
 from .scenario import Scenario
 
@@ -66,8 +66,11 @@ def check_run_dir(out_dir) -> Path:
 
 
 def run_to_dir(sc: Scenario, out_dir, progress: bool = False, plots: bool | None = None,
-               profile: bool = False) -> dict:
+               profile: bool = False, isolate: str = "auto", timeout: float | None = None) -> dict:
     """Run ``sc`` and write its outputs to ``out_dir``; returns the summary dict.
+
+    ``isolate``, ``timeout``: where the plant runs and the wall-clock limit
+    (:func:`cosim.isolation.run_master`; ``timeout`` None: the scenario's ``timeout``).
 
     Raises :class:`RunInterrupted` (a KeyboardInterrupt) after writing the partial results of an
     interrupted run."""
@@ -79,7 +82,7 @@ def run_to_dir(sc: Scenario, out_dir, progress: bool = False, plots: bool | None
         if sc.plant.kind in ("builtin", "fmu"):
             log = work / "fmu.log"  # the plant FMU's own messages, appended as they arrive
             log.write_text("")
-        run = Master(sc, fmu_log=log).setup().run(progress=progress, profile=profile)
+        run = run_master(sc, fmu_log=log, progress=progress, profile=profile, isolate=isolate, timeout=timeout)
         result = Result(run, profile=profile)
         result.recorder.write_csv(work / "results.csv")
         keep = True
@@ -168,10 +171,13 @@ def write_plots(result, out: Path) -> list[str]:
     return written
 
 
-def run_scenario(sc: Scenario, out_dir, progress: bool = False) -> dict:
-    """Run ``sc`` and its ``compare_nominal`` variants; Fig. 5 comparison when the lattice is on."""
+def run_scenario(sc: Scenario, out_dir, progress: bool = False, isolate: str = "auto",
+                 timeout: float | None = None) -> dict:
+    """Run ``sc`` and its ``compare_nominal`` variants; Fig. 5 comparison when the lattice is on.
+    ``isolate``, ``timeout``: per run, see :func:`run_to_dir`."""
     out = Path(out_dir)
-    summary = run_to_dir(sc, out, progress=progress)
+    iso = {"isolate": isolate, "timeout": timeout}
+    summary = run_to_dir(sc, out, progress=progress, **iso)
     if sc.compare_nominal:
         curves = {}
         if "lattice_J" in summary.get("offline", {}):
@@ -182,7 +188,7 @@ def run_scenario(sc: Scenario, out_dir, progress: bool = False) -> dict:
             v.reference.nominal = float(beta)
             v.compare_nominal = []
             v.name = f"{sc.name}-beta{beta:g}"
-            sv = run_to_dir(v, out / f"beta_{beta:g}", progress=progress)
+            sv = run_to_dir(v, out / f"beta_{beta:g}", progress=progress, **iso)
             variants[f"{beta:g}"] = {k: sv[k] for k in ("status", "rms_error_before_counts", "verdict", "stable")}
             if "lattice_J" in sv.get("offline", {}):
                 curves[f"beta = {beta:g}"] = sv["offline"]["lattice_J"]
@@ -202,7 +208,7 @@ def run_scenario(sc: Scenario, out_dir, progress: bool = False) -> dict:
         v.compare_lead = False
         v.events = [e for e in v.events if not any(k.startswith("controller.") for k in e.set)]
         v.name = f"{sc.name}-lead"
-        sv = run_to_dir(v, out / "lead", progress=progress)
+        sv = run_to_dir(v, out / "lead", progress=progress, **iso)
         summary["lead_variant"] = {k: sv.get(k) for k in ("status", "verdict", "rms_error_before_counts",
                                                            "event_recovery")}
         if sc.outputs.plots:

@@ -322,6 +322,8 @@ class Scenario(_Strict):
                                 description="timed changes of the plant, controller or reference")
     compare_lead: bool = Field(False, description="also run with the fixed lead only and plot how each "
                                                   "recovers from the events (recovery.png)")
+    timeout: float | None = Field(None, gt=0, description="wall-clock limit of one run [s] (the plant then runs in "
+                                                        "a child process that is stopped at the limit); none: no limit")
 
     @model_validator(mode="after")
     def _events_in_run(self):

@@ -58,9 +58,14 @@ class SweepInterrupted(KeyboardInterrupt):
 _PLANTS: dict = {}  # per worker process: FMU path -> opened plant, reused across cases
 
 
-def run_case(scenario_doc: dict, overrides: dict, cid: str, out_dir: str, case_results: bool) -> dict:
-    """Run one case in a worker; never raises: errors become a row with ``status = "error"``."""
-    from .master import Master
+def run_case(scenario_doc: dict, overrides: dict, cid: str, out_dir: str, case_results: bool,
+             timeout: float | None = None) -> dict:
+    """Run one case in a worker; never raises: errors become a row with ``status = "error"``.
+
+    A third-party plant FMU, or a time limit (``timeout``, else the scenario's ``timeout``), runs the
+    case in a child process (:mod:`cosim.isolation`): a plant that kills its process or hangs is this
+    case's ``fault``, recorded once; the worker and the other cases go on."""
+    from .isolation import run_master
     from .runner import offline_analysis
     from .scenario import scenario_from_dict
     from .summary import compute_summary
@@ -71,7 +76,7 @@ def run_case(scenario_doc: dict, overrides: dict, cid: str, out_dir: str, case_r
         doc = apply_overrides(scenario_doc, overrides)
         sc = scenario_from_dict(doc, origin=f"case {cid}")
         sc.name = f"{sc.name}-{cid}"
-        result = Master(sc, plant_cache=_PLANTS).setup().run()
+        result = run_master(sc, timeout=timeout, plant_cache=_PLANTS)
         result.offline = offline_analysis(result)
         summary = compute_summary(result)
         if case_results:
@@ -93,6 +98,15 @@ def run_case(scenario_doc: dict, overrides: dict, cid: str, out_dir: str, case_r
     row["case_wall_s"] = time.perf_counter() - t0
     row["finished_at"] = time.time()
     atomic_write_json(Path(out_dir) / "cases" / f"{cid}.json", row)
+    return row
+
+
+def _lost_case(out: Path, cid: str, overrides: dict, exc: BaseException) -> dict:
+    """The row of a case whose worker process died under it: recorded once, as an error."""
+    row = {"case": cid, **{f"param:{k}": v for k, v in overrides.items()}, "status": "error", "stable": False,
+           "message": f"the worker process running this case died ({type(exc).__name__}: {exc})",
+           "finished_at": time.time()}
+    atomic_write_json(out / "cases" / f"{cid}.json", row)
     return row
 
 
@@ -167,11 +181,13 @@ def _start_local_cluster(workers: int, dashboard: str | None):
 
 
 def run_sweep(sweep: dict, out_dir, workers: int | None = None, scheduler: str | None = None,
-              progress: bool = True, retry_failed: bool = False, dashboard: str | None = None) -> dict:
+              progress: bool = True, retry_failed: bool = False, dashboard: str | None = None,
+              timeout: float | None = None) -> dict:
     """Run every case not already finished in ``out_dir``; returns counts and the table paths.
 
     ``retry_failed``: also rerun the cases recorded with ``status = "error"``. ``dashboard``: the
-    address of the local cluster's Dask dashboard (``None``: no dashboard)."""
+    address of the local cluster's Dask dashboard (``None``: no dashboard). ``timeout``: the
+    wall-clock limit of each case [s] (default: the scenario's ``timeout``)."""
     from dask.distributed import Client, as_completed
 
     out = Path(out_dir)
@@ -202,10 +218,14 @@ def run_sweep(sweep: dict, out_dir, workers: int | None = None, scheduler: str |
         futs = []
         interrupted = False
         try:
-            futs = [client.submit(run_case, sweep["scenario"], ov, cid, str(out), sweep["case_results"],
+            futs = [client.submit(run_case, sweep["scenario"], ov, cid, str(out), sweep["case_results"], timeout,
                                   key=f"case-{cid}", pure=False) for cid, ov in todo]
+            overrides = {f"case-{cid}": (cid, ov) for cid, ov in todo}
             for fut in as_completed(futs):
-                row = fut.result()
+                try:
+                    row = fut.result()
+                except Exception as exc:  # noqa: BLE001 - its worker died (KilledWorker) or is gone
+                    row = _lost_case(out, *overrides[fut.key], exc)
                 finished += 1
                 failed += row.get("status") != "ok"
                 if bar is not None:

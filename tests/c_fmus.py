@@ -12,6 +12,8 @@ Models (value references are identical in FMI 2 and FMI 3; ``vr 0`` is ``time``)
   ``t_kick``) and an input ``a_in``; CS steps are exact (analytic impact times).
 * ``arm3`` (FMI 2, 3): third-order linear plant of tests/resources/third_party/linear_plant.py;
   CS steps are exact for an input held over the step.
+* ``crashy`` (FMI 2, 3): ``arm3`` whose doStep segfaults, aborts, blocks in C or calls ``_exit``
+  at ``crash_time`` (parameter ``crash_mode``): the plant crashes of the isolation tests.
 * ``linear`` (FMI 3): x' = A x + B k32 u, y = C x + D k32 u with arrays sized by the structural
   parameter ``n``; CS steps use RK4 with 20 substeps.
 
@@ -115,6 +117,11 @@ ARM3 = [
         init_deps=("u", "tau", "gain", "P0")),
 ]
 
+CRASHY = ARM3 + [
+    _param("crash_mode", 14, 0.0, None, "0 healthy; at crash_time 1 SIGSEGV, 2 abort(), 3 block in C, 4 _exit(3)"),
+    _param("crash_time", 15, 0.5, "s", "simulation time of the crash"),
+]
+
 LINEAR = [
     TIME,
     Var("n", 1, type="UInt64", causality="structuralParameter", variability="tunable", start=2, min=1, max=8,
@@ -141,6 +148,8 @@ MODELS = {
                  tolerance=1e-6, description="bouncing ball with a state event, a time event and an input"),
     "arm3": dict(variables=ARM3, versions=(2, 3), event_indicators=(), stop_time=1.0, step=0.001,
                  tolerance=1e-6, description="third-order linear plant (pressure-loop lag, double integrator)"),
+    "crashy": dict(variables=CRASHY, versions=(2, 3), event_indicators=(), stop_time=1.0, step=0.001,
+                   tolerance=1e-6, description="arm3 that segfaults, aborts, blocks or exits in doStep"),
     "linear": dict(variables=LINEAR, versions=(3,), event_indicators=(), stop_time=10.0, step=0.01,
                    tolerance=1e-6, description="linear state space x' = A x + B k32 u with structural size n"),
 }
@@ -463,5 +472,6 @@ arm3_2 = _fixture("arm3", 2, ("me", "cs"))
 arm3_3 = _fixture("arm3", 3, ("me", "cs"))
 arm3_2_me = _fixture("arm3", 2, ("me",))
 arm3_3_me = _fixture("arm3", 3, ("me",))
+crashy2 = _fixture("crashy", 2, ("cs",))
 linear3 = _fixture("linear", 3, ("me", "cs"))
 linear3_me = _fixture("linear", 3, ("me",))

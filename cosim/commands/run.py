@@ -19,7 +19,18 @@ def register(sub) -> None:
     p.epilog = ("Exit code 0 when the run ends with verdict tracks or degraded, 1 for unstable or a "
                 "fault (see summary.json 'verdict' and 'criteria').")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_isolation_options(p)
     p.set_defaults(func=run)
+
+
+def add_isolation_options(p) -> None:
+    """``--isolate`` and ``--timeout`` (see cosim/isolation.py)."""
+    p.add_argument("--isolate", choices=["auto", "always", "never"], default="auto",
+                   help="run the plant in a child process, so that an FMU that crashes or hangs ends the run as "
+                        "a fault with its results kept; auto (default): for a third-party FMU or with a timeout")
+    p.add_argument("--timeout", type=float, default=None, metavar="SECONDS",
+                   help="wall-clock limit of the run (also the scenario key 'timeout'); past it the run ends as "
+                        "a fault with its results kept, even when the FMU is blocked in its C code")
 
 
 def run(args) -> int:
@@ -31,7 +42,8 @@ def run(args) -> int:
         sc = load_scenario(args.scenario)
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
-    summary = run_scenario(sc, args.out, progress=not args.no_progress and sc.duration > 3.0)
+    summary = run_scenario(sc, args.out, progress=not args.no_progress and sc.duration > 3.0,
+                           isolate=args.isolate, timeout=args.timeout)
     print(summary_line(summary))
     print(f"results in {Path(args.out).resolve()}")
     return exit_code(summary)

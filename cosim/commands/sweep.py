@@ -14,6 +14,9 @@ def register(sub) -> None:
                    help="also rerun the cases recorded as failed (status error) in --out")
     p.add_argument("--dashboard", metavar="ADDR", default=None,
                    help="serve the local cluster's Dask dashboard at ADDR, e.g. :8787 (default: off)")
+    p.add_argument("--timeout", type=float, default=None, metavar="SECONDS",
+                   help="wall-clock limit of each case (also the scenario key 'timeout'); a case past it is "
+                        "recorded as a fault, even when its FMU is blocked in its C code")
     p.set_defaults(func=run)
     q = sub.add_parser("sweep-plot", help="plot a metric of a sweep table against one or two parameters")
     q.add_argument("table", help="sweep.parquet or sweep.csv")
@@ -35,10 +38,12 @@ def run(args) -> int:
         raise ValueError("give either --workers (local processes) or --scheduler (a Dask cluster), not both")
     if args.dashboard is not None and args.scheduler:
         raise ValueError("--dashboard is for the local cluster; a --scheduler serves its own dashboard")
+    if args.timeout is not None and not (args.timeout > 0 and args.timeout < float("inf")):
+        raise ValueError(f"--timeout {args.timeout:g}: give a positive number of seconds")
     sweep = load_sweep(args.sweep)
     res = run_sweep(sweep, args.out, workers=args.workers or min(os.cpu_count() or 1, MAX_WORKERS),
                     scheduler=args.scheduler, progress=not args.no_progress, retry_failed=args.retry_failed,
-                    dashboard=args.dashboard)
+                    dashboard=args.dashboard, timeout=args.timeout)
     stale = f"; {res['stale']} case files of an earlier configuration moved to cases/stale" if res["stale"] else ""
     print(f"{res['cases']} cases: ran {res['ran']}, skipped {res['skipped']} already done, "
           f"{res['failed']} failed; {res['wall_s']:.1f} s{stale}")

@@ -1,0 +1,352 @@
+"""A run's plant in a child process: a crashing or hanging third-party FMU cannot take the tool with it.
+
+The FMU's C code runs in the same process as whatever calls it. A ``doStep`` that segfaults,
+aborts or calls ``_exit`` ends that process with no Python code running, and one that blocks in C
+never returns to the interpreter, so neither Ctrl-C nor SIGTERM can stop it. :func:`run_master`
+therefore runs the whole master (:class:`~cosim.master.Master`: plant, controller, recording) in a
+fresh interpreter (``python -m cosim.isolation``) when the plant is a third-party FMU or a time
+limit is set (``isolate = "auto"``), and watches it:
+
+* The child records its rows into a file-backed array (``numpy.memmap``) that the parent reads
+  back whatever happens: a killed child loses no recorded row, and nothing is copied while it runs.
+* A child that dies before it reports its result is a ``fault`` with the signal or exit code named,
+  its results kept up to the last recorded controller instant.
+* ``timeout``: past the wall-clock limit the child gets SIGTERM (it ends its run as if
+  interrupted and reports), and SIGKILL :data:`GRACE_S` later if it does not (blocked in C).
+  The run is a ``fault`` "timeout: ...".
+* Ctrl-C / SIGTERM to the parent: the child (in its own session, so the terminal's Ctrl-C reaches
+  the parent only) gets SIGTERM, and SIGKILL on a second signal or after :data:`GRACE_S`.
+* The child's temporary files (the extracted FMU, the row file) live in a private folder that the
+  parent removes on every exit path; the child is killed with the parent (``PR_SET_PDEATHSIG``).
+
+The child starts from a new interpreter rather than a fork, so that it is safe to start from a
+threaded process (a Dask worker) and from a daemonic one (which ``multiprocessing`` refuses).
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import pickle
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from multiprocessing.connection import Connection
+from pathlib import Path
+
+import numpy as np
+
+from common import signals
+
+from .recorder import Recorder
+
+#: seconds a child has to end its run after SIGTERM before it is killed
+GRACE_S = 3.0
+#: poll interval of the parent [s] (how late a timeout or a dead child is noticed)
+POLL_S = 0.05
+ISOLATE_CHOICES = ("auto", "always", "never")
+_HEADER = 8  # int64 words before the rows: n rows filled, columns, capacity
+
+
+def use_child(sc, isolate: str = "auto", timeout: float | None = None) -> bool:
+    """Whether the run of ``sc`` goes to a child process (see the module docstring)."""
+    if isolate not in ISOLATE_CHOICES:
+        raise ValueError(f"--isolate {isolate!r}: give one of {', '.join(ISOLATE_CHOICES)}")
+    if timeout is not None and not (isinstance(timeout, (int, float)) and math.isfinite(timeout) and timeout > 0):
+        raise ValueError(f"--timeout {timeout!r}: give a positive number of seconds")
+    if isolate == "never":
+        if timeout is not None:
+            raise ValueError("--timeout needs the plant in a child process (only a child process can be stopped "
+                             "while an FMU blocks in its C code): drop --isolate never")
+        return False
+    return isolate == "always" or timeout is not None or sc.plant.kind == "fmu"
+
+
+def run_master(sc, fmu_log=None, progress: bool = False, profile: bool = False, isolate: str = "auto",
+               timeout: float | None = None, plant_cache: dict | None = None):
+    """Run ``sc`` in this process or in a child (:func:`use_child`); returns the
+    :class:`~cosim.master.RunResult`. Set-up errors are raised as in-process (ValueError ...)."""
+    timeout = timeout if timeout is not None else getattr(sc, "timeout", None)
+    if not use_child(sc, isolate, timeout):
+        from .master import Master
+
+        return Master(sc, fmu_log=fmu_log, plant_cache=plant_cache).setup().run(progress=progress, profile=profile)
+    return _Child(sc, fmu_log, progress, profile, timeout).run()
+
+
+# ------------------------------------------------------------------------------------------ parent
+def _signal_name(rc: int) -> str:
+    try:
+        return signal.Signals(-rc).name
+    except ValueError:
+        return f"signal {-rc}"
+
+
+def _tail(path, n: int = 20) -> list[str] | None:
+    if path is None:
+        return None
+    try:
+        return Path(path).read_text(errors="replace").splitlines()[-n:]
+    except OSError:
+        return None
+
+
+class _Child:
+    def __init__(self, sc, fmu_log, progress, profile, timeout):
+        self.sc, self.fmu_log, self.progress, self.profile, self.timeout = sc, fmu_log, progress, profile, timeout
+
+    def run(self):
+        tmp = Path(tempfile.mkdtemp(prefix="pneumo_child_"))
+        try:
+            return self._run(tmp)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+    def _start(self, tmp: Path):
+        rows = tmp / "rows.f64"
+        r, w = os.pipe()
+        root = str(Path(__file__).resolve().parents[1])
+        env = dict(os.environ, TMPDIR=str(tmp), PYTHONPATH=os.pathsep.join(
+            [root] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+        try:
+            proc = subprocess.Popen([sys.executable, "-m", "cosim.isolation", str(w)], stdin=subprocess.PIPE,
+                                    pass_fds=(w,), start_new_session=True, env=env, cwd=os.getcwd())
+        except BaseException:
+            os.close(r)
+            raise
+        finally:
+            os.close(w)
+        conn = Connection(r, writable=False)
+        job = {"scenario": self.sc, "fmu_log": str(self.fmu_log) if self.fmu_log else None, "rows": str(rows),
+               "progress": self.progress, "profile": self.profile}
+        try:
+            proc.stdin.write(pickle.dumps(job))
+            proc.stdin.close()
+        except BrokenPipeError:
+            pass  # the child died at once: reported below from its exit code
+        return proc, conn, rows
+
+    def _run(self, tmp: Path):
+        t0 = time.monotonic()
+        proc, conn, rows = self._start(tmp)
+        setup = done = error = None
+        stop = None            # why the parent stopped the child: "timeout" or "interrupt"
+        stop_at = None
+        n_signals = signals.count()
+        try:
+            while True:
+                try:
+                    if conn.poll(POLL_S):
+                        try:
+                            msg = conn.recv()
+                        except (EOFError, OSError):
+                            break  # the child closed its end: it has exited
+                        if msg[0] == "setup":
+                            setup = msg[1]
+                        elif msg[0] == "done":
+                            done = msg[1]
+                            break
+                        elif msg[0] == "error":
+                            error = msg[1:]
+                            break
+                    elif proc.poll() is not None:
+                        if not conn.poll(0):
+                            break
+                    now = time.monotonic()
+                    if stop is None and self.timeout is not None and now - t0 > self.timeout:
+                        stop, stop_at = "timeout", now
+                        _send(proc, signal.SIGTERM)
+                    if stop_at is not None and (now - stop_at > GRACE_S or signals.count() > n_signals + 1):
+                        _send(proc, signal.SIGKILL)
+                except KeyboardInterrupt:
+                    if stop_at is None or stop == "timeout":
+                        stop, stop_at = "interrupt", time.monotonic()
+                        _send(proc, signal.SIGTERM)
+                    else:
+                        _send(proc, signal.SIGKILL)
+        finally:
+            if proc.poll() is None:
+                try:
+                    proc.wait(timeout=GRACE_S if done is not None or error is not None else 0)
+                except subprocess.TimeoutExpired:
+                    _send(proc, signal.SIGKILL)
+            # the second signal during this wait must not leave a live child
+            _wait_uninterrupted(proc)
+            conn.close()
+        wall = time.monotonic() - t0
+        if error is not None:
+            if stop == "interrupt":
+                raise KeyboardInterrupt
+            kind, message = error
+            raise (ValueError if kind == "ValueError" else OSError if kind == "OSError" else RuntimeError)(message)
+        if setup is None and done is None:
+            if stop == "interrupt":
+                raise KeyboardInterrupt
+            if stop == "timeout":
+                raise ValueError(f"plant set-up failed: timeout: the set-up took longer than {self.timeout:g} s")
+            raise ValueError(f"plant set-up failed: {self._death(proc.returncode)}")
+        rec = _read_rows(rows, self.sc)
+        if done is not None:
+            res = done
+            res.recorder = rec
+            if stop == "timeout" and res.status in ("interrupted", "ok"):
+                res.status, res.message, res.fault_time = "fault", self._timeout_message(res.sim_time), res.sim_time
+            return res
+        from .master import RunResult
+
+        t_last = float(rec.data[rec.n - 1, 0]) if rec.n else 0.0
+        if stop == "interrupt":
+            status, message = "interrupted", "interrupted by the user (the plant process was stopped)"
+        elif stop == "timeout":
+            status, message = "fault", self._timeout_message(t_last)
+        else:
+            status, message = "fault", f"{self._death(proc.returncode)} after t = {t_last:.4g} s"
+        res = RunResult(self.sc, rec, status, message, t_last, wall, t_last, {}, {}, setup.get("design", {}),
+                        self.sc.nyquist_warnings())
+        res.plant_info = setup.get("plant_info", {})
+        res.fmu_log = _tail(self.fmu_log)
+        return res
+
+    def _timeout_message(self, t: float) -> str:
+        return (f"timeout: the run took more than {self.timeout:g} s of wall-clock time and was stopped at "
+                f"t = {t:.4g} s of simulated time")
+
+    def _death(self, rc) -> str:
+        log = " (see fmu.log)" if self.fmu_log else ""
+        if rc is not None and rc < 0:
+            return f"the plant process died with {_signal_name(rc)}: the FMU crashed in its own code{log}"
+        return f"the plant process exited with code {rc} without a result: the FMU ended the process{log}"
+
+
+def _send(proc, sig) -> None:
+    try:
+        proc.send_signal(sig)
+    except (ProcessLookupError, OSError):
+        pass
+
+
+def _wait_uninterrupted(proc) -> None:
+    while True:
+        try:
+            proc.wait()
+            return
+        except KeyboardInterrupt:
+            _send(proc, signal.SIGKILL)
+
+
+def _read_rows(path: Path, sc):
+    """The rows the child recorded, as a :class:`~cosim.recorder.Recorder` (empty if none)."""
+    from .run_record import run_columns
+
+    cols, _ = run_columns(sc.controller)
+    rec = Recorder(cols, 1)
+    try:
+        head = np.fromfile(path, dtype=np.int64, count=_HEADER)
+    except (OSError, ValueError):
+        return rec
+    if len(head) < 3 or head[1] != len(cols):
+        return rec
+    n, ncol, cap = (int(x) for x in head[:3])
+    mm = np.memmap(path, dtype=np.float64, mode="r", offset=_HEADER * 8, shape=(cap, ncol))
+    rec.data = np.array(mm[:n]) if n else rec.data
+    rec.n = n
+    del mm
+    return rec
+
+
+# ------------------------------------------------------------------------------------------- child
+class _MappedRecorder(Recorder):
+    """A :class:`~cosim.recorder.Recorder` whose rows live in the file the parent reads back
+    (:attr:`path`, set in the child before the run)."""
+
+    path: str = ""
+
+    def __init__(self, columns, capacity):
+        super().__init__(columns, 1)
+        cap = max(int(capacity), 1)
+        # a sparse file: pages are written only as rows are recorded
+        self._head = np.memmap(self.path, dtype=np.int64, mode="w+", shape=(_HEADER + cap * len(columns),))
+        self._head[:3] = (0, len(columns), cap)
+        self.data = np.memmap(self.path, dtype=np.float64, mode="r+", offset=_HEADER * 8, shape=(cap, len(columns)))
+
+    @property
+    def n(self):
+        return int(self._head[0]) if hasattr(self, "_head") else 0
+
+    @n.setter
+    def n(self, value):
+        if hasattr(self, "_head"):
+            self._head[0] = value
+
+    def add(self, row) -> None:
+        n = int(self._head[0])
+        if n == len(self.data):
+            raise RuntimeError("recorder full")  # its capacity is the run's length: never reached
+        self.data[n] = row
+        self._head[0] = n + 1  # after the row: a killed child never shows a half-written row
+
+
+def _die_with_parent() -> None:
+    """SIGKILL when the parent dies (Linux ``prctl(PR_SET_PDEATHSIG)``); elsewhere nothing."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):
+        pass
+
+
+def _child_main(fd: int) -> int:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides and forwards SIGTERM
+    _die_with_parent()
+    conn = Connection(fd, readable=False)
+    phase = {"stoppable": True}
+
+    def on_term(signum, frame):
+        if phase["stoppable"]:
+            phase["stoppable"] = False
+            raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, on_term)
+    lock = threading.Lock()
+
+    def send(msg):
+        with lock:
+            conn.send(msg)
+
+    try:
+        job = pickle.load(sys.stdin.buffer)
+        from . import run_record
+        from .master import Master
+
+        _MappedRecorder.path = job["rows"]
+        run_record.Recorder = _MappedRecorder  # this process only: the rows go to the parent's file
+        master = Master(job["scenario"], fmu_log=job["fmu_log"])
+        master.setup()
+    except KeyboardInterrupt:
+        return 0
+    except Exception as exc:  # noqa: BLE001 - reported to the parent, which raises it
+        phase["stoppable"] = False
+        kind = "ValueError" if isinstance(exc, ValueError) else "OSError" if isinstance(exc, OSError) else "other"
+        text = str(exc) if kind != "other" else f"{type(exc).__name__}: {exc}"
+        send(("error", kind, text))
+        return 0
+    send(("setup", {"design": master.design, "plant_info": master.plant_info}))
+    try:
+        res = master.run(progress=job["progress"], profile=job["profile"])
+    except KeyboardInterrupt:
+        return 0
+    phase["stoppable"] = False
+    res.recorder = None
+    send(("done", res))
+    return 0
+
+
+if __name__ == "__main__":
+    try:
+        sys.exit(_child_main(int(sys.argv[1])))
+    except (BrokenPipeError, KeyboardInterrupt):
+        sys.exit(1)  # the parent is gone, or stopped us before the run began
