@@ -308,7 +308,7 @@ doc = {"name": "failing", "duration": 1.0,
 other = FmuPlant.open(fmu)   # an instance that stays alive while others come and go
 other.setup()
 for i in range(n):
-    s = run_to_dir(scenario_from_dict(doc), out / f"r{i}")
+    s = run_to_dir(scenario_from_dict(doc), out / f"r{i}", isolate="never")  # the in-process FMU lifetime
     assert s["status"] == "fault", s
     gc.collect()
     if i == n // 2:
@@ -445,3 +445,141 @@ def test_dask_dashboard_is_off_unless_asked():
             urllib.request.urlopen(f"http://127.0.0.1:{addrs[0][1]}/status", timeout=5)
     finally:
         cluster.close()
+
+
+# ------------------------------------------------------------------ plants that crash or hang (issue 21)
+CRASHES = {1: "SIGSEGV", 2: "SIGABRT", 4: "exited with code 3"}
+
+
+def _crashy_doc(fmu, mode, crash_time=0.3, duration=1.0):
+    return {"name": "crashy", "duration": duration,
+            "plant": {"kind": "fmu", "fmu": str(fmu), "parameters": {"crash_mode": mode, "crash_time": crash_time},
+                      "mapping": {"input": "u", "input_kind": "command", "beta": "beta", "dp": "",
+                                  "p_a": "", "p_b": ""}},
+            "reference": {"nominal": 0.0},
+            "controller": {"kind": "lead", "lead": {"K": 0.01, "z0": 0.9, "p0": 0.5}},
+            "rates": {"fine_ratio": 2}, "outputs": {"plots": False}}
+
+
+@pytest.fixture
+def private_tmp(tmp_path, monkeypatch):
+    """TMPDIR of this process (and so of its children) in tmp_path: leftovers are visible."""
+    import tempfile
+
+    d = tmp_path / "tmp"
+    d.mkdir()
+    monkeypatch.setenv("TMPDIR", str(d))
+    monkeypatch.setattr(tempfile, "tempdir", str(d))
+    return d
+
+
+@pytest.mark.parametrize("mode", sorted(CRASHES))
+def test_a_plant_that_kills_its_process_is_a_fault_with_results(crashy2, tmp_path, private_tmp, mode):
+    from cosim.runner import run_to_dir
+
+    out = tmp_path / "o"
+    summary = run_to_dir(scenario_from_dict(_crashy_doc(crashy2, mode)), out)
+    assert summary["status"] == "fault"
+    assert CRASHES[mode] in summary["message"]
+    # the rows up to the crash (controller instants before t = 0.3 s) are kept
+    rows = pd.read_csv(out / "results.csv")
+    assert 0.25 < rows["t_s"].iloc[-1] <= 0.3
+    assert summary["fault_time_s"] == pytest.approx(rows["t_s"].iloc[-1])
+    assert json.loads((out / "summary.json").read_text())["status"] == "fault"
+    assert not list(private_tmp.iterdir())          # no extracted FMU, no row file
+    assert not list(tmp_path.glob(".o.*"))          # no work folder
+
+
+def test_the_healthy_plant_gives_the_same_numbers_in_a_child_and_in_process(crashy2, tmp_path):
+    from cosim.runner import run_to_dir
+
+    doc = _crashy_doc(crashy2, 0)
+    a = run_to_dir(scenario_from_dict(doc), tmp_path / "child", isolate="always")
+    b = run_to_dir(scenario_from_dict(doc), tmp_path / "here", isolate="never")
+    assert a["status"] == b["status"] == "ok"
+    assert (tmp_path / "child" / "results.csv").read_bytes() == (tmp_path / "here" / "results.csv").read_bytes()
+
+
+def test_a_plant_blocked_in_c_is_stopped_by_the_timeout(crashy2, tmp_path, private_tmp, capsys):
+    f = tmp_path / "s.toml"
+    import tomli_w
+
+    f.write_bytes(tomli_w.dumps(_crashy_doc(crashy2, 3)).encode())
+    t0 = time.monotonic()
+    assert main(["run", str(f), "--out", str(tmp_path / "o"), "--timeout", "1", "--no-progress"]) == 1
+    assert time.monotonic() - t0 < 30
+    out = capsys.readouterr().out
+    assert "fault (timeout" in out
+    assert pd.read_csv(tmp_path / "o" / "results.csv")["t_s"].iloc[-1] > 0.25
+    assert not list(private_tmp.iterdir())
+
+
+def test_timeout_in_process_is_refused(crashy2):
+    from cosim.isolation import use_child
+
+    sc = scenario_from_dict(_crashy_doc(crashy2, 0))
+    with pytest.raises(ValueError, match="--isolate never"):
+        use_child(sc, "never", 5.0)
+    assert use_child(sc, "auto", None)                  # a third-party FMU
+    assert not use_child(scenario_from_dict(QUICK), "auto", None)   # the built-in plant
+    assert use_child(scenario_from_dict(QUICK), "auto", 10.0)
+
+
+def _cli(*args):
+    return [sys.executable, "-m", "cosim.cli", *args]
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_two_signals_stop_a_blocked_plant_and_keep_its_results(crashy2, tmp_path, sig, code):
+    import tomli_w
+
+    f = tmp_path / "s.toml"
+    f.write_bytes(tomli_w.dumps(_crashy_doc(crashy2, 3)).encode())
+    env = dict(os.environ, PYTHONPATH=str(ROOT), TMPDIR=str(tmp_path))
+    p = subprocess.Popen(_cli("run", str(f), "--out", str(tmp_path / "o"), "--no-progress"), cwd=tmp_path, env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for_glob(tmp_path, "pneumo_child_*/rows.f64", 60)
+    time.sleep(1.0)
+    p.send_signal(sig)
+    time.sleep(0.2)
+    p.send_signal(sig)
+    try:
+        _, err = p.communicate(timeout=30)
+    finally:
+        p.kill()
+    assert p.returncode == code, err
+    assert _one_line_error(err).startswith("pneumo run: interrupted; partial results in")
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["status"] == "interrupted" and s["samples"] > 20
+    assert not list(tmp_path.glob("pneumo_*"))
+
+
+def _wait_for_glob(folder: Path, pattern: str, timeout: float) -> None:
+    t0 = time.time()
+    while time.time() - t0 < timeout and not list(folder.glob(pattern)):
+        time.sleep(0.05)
+    assert list(folder.glob(pattern)), pattern
+
+
+def test_sweep_records_crashing_and_hanging_cases_once_and_resumes(crashy2, tmp_path):
+    import tomli_w
+
+    sc = tmp_path / "s.toml"
+    sc.write_bytes(tomli_w.dumps(_crashy_doc(crashy2, 0)).encode())
+    sw = _toml(tmp_path / "sw.toml", f"""
+        scenario = "{sc}"
+        [base]
+        timeout = 2
+        [grid]
+        "plant.parameters.crash_mode" = [0, 1, 3]
+    """)
+    from cosim.sweep import load_sweep
+
+    res = run_sweep(load_sweep(sw), tmp_path / "o", workers=2, progress=False)
+    assert res["ran"] == 3 and res["failed"] == 2
+    table = pd.read_csv(tmp_path / "o" / "sweep.csv").set_index("param:plant.parameters.crash_mode")
+    assert table.loc[0, "status"] == "ok"
+    assert table.loc[1, "status"] == "fault" and "SIGSEGV" in table.loc[1, "message"]
+    assert table.loc[3, "status"] == "fault" and "timeout" in table.loc[3, "message"]
+    again = run_sweep(load_sweep(sw), tmp_path / "o", workers=2, progress=False)
+    assert again["ran"] == 0 and again["skipped"] == 3
