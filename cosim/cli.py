@@ -136,10 +136,30 @@ def write_crash_log(command: str, argv, exc: BaseException) -> str:
     return "(no log file could be written)"
 
 
+#: the options that name what a command writes (every other file argument is an input)
+OUTPUT_OPTIONS = ("out", "plot", "history")
+
+
 def _check_out(args) -> None:
+    """``--out ''`` refused; an output that is one of the command's input files refused
+    (``fmu simulate X.fmu --out X.fmu``, ``identify d.csv --plot d.csv`` ...)."""
     out = getattr(args, "out", None)
     if isinstance(out, str) and not out.strip():
         raise ValueError("--out '': give the name of the output file or folder")
+    inputs = {k: v for k, v in vars(args).items()
+              if k not in OUTPUT_OPTIONS and isinstance(v, str) and v and os.path.isfile(v)}
+    for flag in OUTPUT_OPTIONS:
+        target = getattr(args, flag, None)
+        if not (isinstance(target, str) and target and os.path.isfile(target)):
+            continue
+        for name, path in inputs.items():
+            try:
+                same = os.path.samefile(target, path)
+            except OSError:
+                same = False
+            if same:
+                raise ValueError(f"--{flag} '{target}' is the input '{path}' ({name}); writing it would destroy "
+                                 "the input: give another file name")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -326,6 +326,8 @@ def _child_main(fd: int) -> int:
         run_record.Recorder = _MappedRecorder  # this process only: the rows go to the parent's file
         master = Master(job["scenario"], fmu_log=job["fmu_log"])
         master.setup()
+        send(("setup", {"design": master.design, "plant_info": master.plant_info}))
+        res = master.run(progress=job["progress"], profile=job["profile"])
     except KeyboardInterrupt:
         return 0
     except Exception as exc:  # noqa: BLE001 - reported to the parent, which raises it
@@ -333,11 +335,6 @@ def _child_main(fd: int) -> int:
         kind = "ValueError" if isinstance(exc, ValueError) else "OSError" if isinstance(exc, OSError) else "other"
         text = str(exc) if kind != "other" else f"{type(exc).__name__}: {exc}"
         send(("error", kind, text))
-        return 0
-    send(("setup", {"design": master.design, "plant_info": master.plant_info}))
-    try:
-        res = master.run(progress=job["progress"], profile=job["profile"])
-    except KeyboardInterrupt:
         return 0
     phase["stoppable"] = False
     res.recorder = None

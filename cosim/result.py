@@ -117,9 +117,12 @@ class Result:
 
         from .runner import check_run_dir
 
+        from .outdir import mark
+
         out = check_run_dir(out_dir)
         work = new_work_dir(out)
         try:
+            mark(work)
             self.write_into(work, plots)
         except BaseException:
             import shutil

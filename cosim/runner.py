@@ -21,6 +21,7 @@ import numpy as np
 from common.atomic import atomic_write_json, new_work_dir, replace_dir
 
 from .isolation import run_master
+from .outdir import RUN_MARKER, check_run_dir, lock, mark  # noqa: F401 - check_run_dir: its former home
 from .result import Result
 from .scenario import Scenario
 
@@ -31,35 +32,6 @@ class RunInterrupted(KeyboardInterrupt):
     def __init__(self, out):
         super().__init__(f"interrupted; partial results in {out}")
         self.out = str(out)
-
-
-RUN_FILE_SUFFIXES = {".csv", ".json", ".log", ".png", ".svg", ".pdf"}
-
-
-def _is_run_folder(p: Path) -> bool:
-    """Empty, or holding only what runs write (results, summaries, logs, plots, variant folders)."""
-    for e in p.iterdir():
-        if e.is_dir() and not e.is_symlink():
-            if not (e.name.startswith("beta_") or e.name == "lead" or e.name.startswith(".")) or not _is_run_folder(e):
-                return False
-        elif e.suffix.lower() not in RUN_FILE_SUFFIXES and not e.name.startswith("."):
-            return False
-    return True
-
-
-def check_run_dir(out_dir) -> Path:
-    """The absolute output folder of a run, refused when it is a file or a folder of other data."""
-    if not str(out_dir).strip():
-        raise ValueError("--out '': give the name of the output folder")
-    out = Path(out_dir).expanduser().resolve()
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out '{out_dir}' is a file; give a folder for the run's results")
-    if out.is_dir() and not _is_run_folder(out):
-        raise ValueError(f"--out '{out_dir}' exists and holds files that are not run results; a run replaces its "
-                         "folder as a whole: give a new or empty folder (or an earlier run's folder)")
-    if out == Path.cwd() or out in Path.cwd().parents:
-        raise ValueError(f"--out '{out_dir}' is the current folder or one above it; give a new folder for the run")
-    return out
 
 
 # the former private names (cosim/result.py imports them); the implementations are common.atomic's
@@ -75,7 +47,14 @@ def run_to_dir(sc: Scenario, out_dir, progress: bool = False, plots: bool | None
     Raises :class:`RunInterrupted` (a KeyboardInterrupt) after writing the partial results of an
     interrupted run."""
     out = check_run_dir(out_dir)
+    with lock(out):
+        out = check_run_dir(out_dir)  # what the folder holds now that no one else writes it
+        return _run_locked(sc, out, progress, plots, profile, isolate, timeout)
+
+
+def _run_locked(sc, out: Path, progress, plots, profile, isolate, timeout) -> dict:
     work = new_work_dir(out)
+    mark(work)
     keep = False
     try:
         log = None

@@ -187,15 +187,24 @@ def run_sweep(sweep: dict, out_dir, workers: int | None = None, scheduler: str |
 
     ``retry_failed``: also rerun the cases recorded with ``status = "error"``. ``dashboard``: the
     address of the local cluster's Dask dashboard (``None``: no dashboard). ``timeout``: the
-    wall-clock limit of each case [s] (default: the scenario's ``timeout``)."""
-    from dask.distributed import Client, as_completed
+    wall-clock limit of each case [s] (default: the scenario's ``timeout``). One sweep at a time
+    writes a folder (:func:`cosim.outdir.lock`)."""
 
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise SweepError(f"--out '{out}' is a file; give a folder for the sweep")
+    from .outdir import SWEEP_MARKER, check_sweep_dir, lock, mark
+
     if workers is not None and not (1 <= workers <= MAX_WORKERS):
         raise SweepError(f"workers = {workers}: give 1 to {MAX_WORKERS} local worker processes")
-    (out / "cases").mkdir(parents=True, exist_ok=True)
+    check_sweep_dir(out_dir)
+    with lock(out_dir):
+        out = check_sweep_dir(out_dir)
+        (out / "cases").mkdir(parents=True, exist_ok=True)
+        mark(out, SWEEP_MARKER)
+        return _run_sweep(sweep, out, workers, scheduler, progress, retry_failed, dashboard, timeout)
+
+
+def _run_sweep(sweep, out: Path, workers, scheduler, progress, retry_failed, dashboard, timeout) -> dict:
+    from dask.distributed import Client, as_completed
+
     ids = case_ids(sweep)
     atomic_write_json(out / "sweep.json", {"scenario": sweep["scenario"], "cases": sweep["cases"],
                                            "case_ids": ids, "version": project_version()})

@@ -109,9 +109,11 @@ def test_leaving_the_stroke_is_a_fault():
 
 def test_fault_summary_and_results_written(tmp_path, monkeypatch):
     sc = _scenario(duration=1.0)
+    import cosim.master
     import cosim.runner as runner
 
-    monkeypatch.setattr(runner, "Master", lambda s, **kw: Master(s, plant=FakePlant(fail_at=0.4), **kw))
+    # the runner makes its Master in cosim.isolation.run_master (built-in plant: in this process)
+    monkeypatch.setattr(cosim.master, "Master", lambda s, **kw: Master(s, plant=FakePlant(fail_at=0.4), **kw))
     summary = runner.run_to_dir(sc, tmp_path)
     assert summary["status"] == "fault"
     doc = json.loads((tmp_path / "summary.json").read_text())

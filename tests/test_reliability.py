@@ -264,7 +264,7 @@ def test_run_folder_is_replaced_as_a_whole_and_kept_on_a_failed_setup(tmp_path, 
     # a folder of other data is never replaced
     (tmp_path / "data").mkdir()
     (tmp_path / "data" / "notes.txt").write_text("mine")
-    with pytest.raises(ValueError, match="not run results"):
+    with pytest.raises(ValueError, match="was not written by 'pneumo run'"):
         run_to_dir(scenario_from_dict(doc), tmp_path / "data")
     assert (tmp_path / "data" / "notes.txt").read_text() == "mine"
 
@@ -583,3 +583,81 @@ def test_sweep_records_crashing_and_hanging_cases_once_and_resumes(crashy2, tmp_
     assert table.loc[3, "status"] == "fault" and "timeout" in table.loc[3, "message"]
     again = run_sweep(load_sweep(sw), tmp_path / "o", workers=2, progress=False)
     assert again["ran"] == 0 and again["skipped"] == 3
+
+
+# ------------------------------------------------------------------ folders that hold the user's files (issue 21)
+@pytest.mark.parametrize("files", [{"results.csv": "mine"}, {"notes.json": "{}", "a.png": "x", "b.log": ""},
+                                   {".hidden": "x"}, {"sub/results.csv": "x"}])
+def test_a_folder_the_tool_did_not_write_is_never_replaced(tmp_path, files):
+    from cosim.runner import run_to_dir
+
+    d = tmp_path / "data"
+    for name, text in files.items():
+        (d / name).parent.mkdir(parents=True, exist_ok=True)
+        (d / name).write_text(text)
+    with pytest.raises(ValueError, match="was not written by 'pneumo run'"):
+        run_to_dir(scenario_from_dict(QUICK), d)
+    link = tmp_path / "link"
+    link.symlink_to(d)
+    with pytest.raises(ValueError, match="was not written by 'pneumo run'"):
+        run_to_dir(scenario_from_dict(QUICK), link)
+    for name, text in files.items():
+        assert (d / name).read_text() == text
+    # the tool's own folder (marker) is replaced by the next run
+    run_to_dir(scenario_from_dict(QUICK), tmp_path / "o")
+    assert (tmp_path / "o" / ".pneumo-run").is_file()
+    run_to_dir(scenario_from_dict(QUICK), tmp_path / "o")
+
+
+def test_an_output_equal_to_an_input_is_refused(tmp_path, capsys):
+    csv = tmp_path / "d.csv"
+    csv.write_text("u,y\n1,2\n")
+    before = csv.read_bytes()
+    link = tmp_path / "same.csv"
+    link.symlink_to(csv)
+    for argv in (["identify", str(csv), "--input", "u", "--output", "y", "--order", "1", "--plot", str(csv)],
+                 ["sweep-plot", str(csv), "--x", "u", "--metric", "y", "--out", str(link)],
+                 ["fmu", "simulate", str(csv), "--out", str(csv)],
+                 ["export-modelica", "--params", str(csv), "--out", str(csv), "--force"]):
+        assert main(argv) == 2, argv
+        assert "is the input" in _one_line_error(capsys.readouterr().err), argv
+        assert csv.read_bytes() == before
+
+
+def test_build_fmu_overwrites_only_with_force(tmp_path, capsys):
+    f = tmp_path / "existing.fmu"
+    f.write_text("mine")
+    assert main(["build-fmu", "--out", str(f)]) == 2
+    assert "--force" in _one_line_error(capsys.readouterr().err)
+    assert f.read_text() == "mine"
+
+
+# ------------------------------------------------------------------ one writer per output folder (issue 21)
+def test_a_second_writer_is_refused_naming_the_holder_and_a_dead_ones_lock_is_taken_over(tmp_path):
+    from cosim.outdir import FolderBusy, lock, lock_path
+
+    out = tmp_path / "o"
+    code = ("import sys, time; sys.path.insert(0, sys.argv[2]); from cosim.outdir import lock\n"
+            "with lock(sys.argv[1]):\n    print('held', flush=True); time.sleep(60)\n")
+    p = subprocess.Popen([sys.executable, "-c", code, str(out), str(ROOT)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "held"
+        with pytest.raises(FolderBusy, match=f"pid {p.pid} on "):
+            with lock(out):
+                pass
+        from cosim.runner import run_to_dir
+
+        with pytest.raises(ValueError, match="is being written by"):
+            run_to_dir(scenario_from_dict(QUICK), out)
+        sw = _toml(tmp_path / "sw.toml", 'scenario = "paper-fig7"\n[grid]\n"reference.nominal" = [400]\n')
+        from cosim.sweep import load_sweep
+
+        with pytest.raises(ValueError, match="is being written by"):
+            run_sweep(load_sweep(sw), out, workers=1, progress=False)
+    finally:
+        p.kill()
+        p.wait()
+    assert lock_path(out.resolve()).exists()     # the dead holder's file is left: taken over
+    with lock(out):
+        assert str(os.getpid()) in lock_path(out.resolve()).read_text()
+    assert not lock_path(out.resolve()).exists()

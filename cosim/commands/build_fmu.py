@@ -22,13 +22,16 @@ def register(subparsers) -> None:
     p.add_argument("--params", metavar="FILE", default=None,
                    help="TOML parameter file ([parameters], [options]) for the start values")
     p.add_argument("--out", metavar="PATH.fmu", required=True, help="output file")
+    p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    from common.atomic import check_new_file
     from fmu.build import build_fmu
     from models.parameters import ParameterSet
 
+    check_new_file(args.out, args.force)
     if args.fmi == 2 and args.kind == "me":
         raise ValueError("FMI 2.0 Model Exchange is not available; use --fmi 3 --kind me, or --kind cs")
     params = ParameterSet.load(args.params) if args.params else None
