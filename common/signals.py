@@ -53,12 +53,14 @@ def _handler(signum, frame):
 @contextmanager
 def handling():
     """Install the handlers for SIGINT and SIGTERM for the block (main thread only; elsewhere a
-    no-op) and restore the previous ones after it."""
+    no-op) and restore the previous ones after it. A signal the process was started with ignored
+    (``nohup``, a background job of a script) stays ignored."""
     _received.clear()
     old = {}
     for s in (signal.SIGINT, signal.SIGTERM):
         try:
-            old[s] = signal.signal(s, _handler)
+            if signal.getsignal(s) is not signal.SIG_IGN:
+                old[s] = signal.signal(s, _handler)
         except (ValueError, OSError):  # not the main thread
             pass
     try:

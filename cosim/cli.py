@@ -170,10 +170,15 @@ def main(argv: list[str] | None = None) -> int:
         try:
             return _main(argv)
         except KeyboardInterrupt:
-            _interrupted_line("main", None)
+            words = [a for a in (sys.argv[1:] if argv is None else argv) if not a.startswith("-")]
+            _interrupted_line(words[0] if words and words[0] in _command_names() else "main", None)
             return _interrupt_code(None)
         except BrokenPipeError:
             return _broken_pipe()
+
+
+def _command_names() -> set[str]:
+    return {m.replace("_", "-") for m in COMMAND_MODULES} | {"sweep-plot"}
 
 
 def _interrupt_code(exc) -> int:

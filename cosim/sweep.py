@@ -155,29 +155,45 @@ def _plan(out: Path, sweep: dict, retry_failed: bool) -> tuple[list, int, int]:
 
 
 def _start_local_cluster(workers: int, dashboard: str | None):
-    """A LocalCluster whose worker processes ignore SIGINT: Ctrl-C reaches this process only, which
-    stops the sweep cleanly instead of every worker printing a traceback."""
+    """A LocalCluster whose worker processes never see SIGINT: Ctrl-C reaches this process only,
+    which stops the sweep cleanly instead of every worker printing a traceback.
+
+    SIGINT is blocked (not ignored) while the workers start: they inherit the blocked mask, and a
+    Ctrl-C during the start-up is delivered here when it ends, so it stops the sweep (the cluster
+    just started is closed) instead of being lost."""
     from dask.distributed import LocalCluster
 
-    try:
-        old = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    except ValueError:  # not the main thread
-        old = None
     import dask
 
+    from common import signals
+
+    cluster = None
     try:
-        if dashboard is not None:
-            return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                dashboard_address=dashboard, silence_logs=logging.ERROR)
-        # dashboard_address=None still starts the scheduler's HTTP server on port 8787 (all
-        # interfaces); off means off: no dashboard, no HTTP routes, a loopback port of the OS's choice
-        with dask.config.set({"distributed.scheduler.http.routes": []}):
-            return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                dashboard_address=None, silence_logs=logging.ERROR,
-                                scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})
-    finally:
-        if old is not None:
-            signal.signal(signal.SIGINT, old)
+        with signals.blocked(signal.SIGINT):
+            if dashboard is not None:
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=dashboard, silence_logs=logging.ERROR)
+            else:
+                # dashboard_address=None still starts the scheduler's HTTP server on port 8787 (all
+                # interfaces); off means off: no dashboard, no HTTP routes, a loopback port of the OS's choice
+                with dask.config.set({"distributed.scheduler.http.routes": []}):
+                    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                           dashboard_address=None, silence_logs=logging.ERROR,
+                                           scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})
+    except KeyboardInterrupt:
+        if cluster is not None:
+            _quiet_close(cluster)
+        raise
+    return cluster
+
+
+def _quiet_close(obj) -> None:
+    for name in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+    try:
+        obj.close()
+    except Exception:  # noqa: BLE001
+        pass
 
 
 def run_sweep(sweep: dict, out_dir, workers: int | None = None, scheduler: str | None = None,
@@ -214,11 +230,17 @@ def _run_sweep(sweep, out: Path, workers, scheduler, progress, retry_failed, das
     finished = 0
     if todo:
         cluster = None
-        if scheduler:
-            client = Client(scheduler)
-        else:
-            cluster = _start_local_cluster(min(workers or 1, len(todo)), dashboard)
-            client = Client(cluster)
+        try:
+            if scheduler:
+                client = Client(scheduler)
+            else:
+                cluster = _start_local_cluster(min(workers or 1, len(todo)), dashboard)
+                client = Client(cluster)
+        except KeyboardInterrupt:
+            if cluster is not None:
+                _quiet_close(cluster)
+            table = write_table(out, sweep)
+            raise SweepInterrupted(out, len(table), len(ids)) from None
         bar = None
         if progress:
             from tqdm import tqdm

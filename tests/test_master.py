@@ -114,7 +114,7 @@ def test_fault_summary_and_results_written(tmp_path, monkeypatch):
 
     # the runner makes its Master in cosim.isolation.run_master (built-in plant: in this process)
     monkeypatch.setattr(cosim.master, "Master", lambda s, **kw: Master(s, plant=FakePlant(fail_at=0.4), **kw))
-    summary = runner.run_to_dir(sc, tmp_path)
+    summary = runner.run_to_dir(sc, tmp_path, isolate="never")  # the fake plant lives in this process
     assert summary["status"] == "fault"
     doc = json.loads((tmp_path / "summary.json").read_text())
     assert doc["status"] == "fault" and doc["fault_time_s"] == pytest.approx(0.4, abs=0.02)

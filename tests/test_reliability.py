@@ -661,3 +661,64 @@ def test_a_second_writer_is_refused_naming_the_holder_and_a_dead_ones_lock_is_ta
     with lock(out):
         assert str(os.getpid()) in lock_path(out.resolve()).read_text()
     assert not lock_path(out.resolve()).exists()
+
+
+# ------------------------------------------------------------------ signals at the edges (issue 21)
+def test_ctrl_c_during_the_dask_start_up_stops_the_sweep(tmp_path, monkeypatch):
+    """The Ctrl-C arrives while the LocalCluster starts (sent from inside its constructor): it is
+    delivered when the start-up ends, the cluster is closed, and the sweep stops with its table."""
+    import dask.distributed
+
+    real = dask.distributed.LocalCluster
+
+    def cluster_hit_by_ctrl_c(*a, **kw):
+        os.kill(os.getpid(), signal.SIGINT)
+        return real(*a, **kw)
+
+    monkeypatch.setattr(dask.distributed, "LocalCluster", cluster_hit_by_ctrl_c)
+    sw = _toml(tmp_path / "sw.toml", """
+        scenario = "paper-fig7"
+        [base]
+        duration = 1200.0
+        [grid]
+        "reference.nominal" = [400, 500]
+    """)
+    from cosim.sweep import SweepInterrupted, load_sweep
+
+    t0 = time.monotonic()
+    with pytest.raises(SweepInterrupted, match="0 of 2"):
+        run_sweep(load_sweep(sw), tmp_path / "o", workers=1, progress=False)
+    assert time.monotonic() - t0 < 60
+    assert (tmp_path / "o" / "sweep.csv").exists()
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.3, 1.5])
+def test_two_sigterms_at_any_moment_give_one_line_and_keep_what_was_done(tmp_path, delay):
+    """Two SIGTERMs 0.1 s apart, from start-up (imports) to the middle of the run: no traceback,
+    exit 143, one line; once the run has started its partial results are kept."""
+    sc = _toml(tmp_path / "long.toml", """
+        name = "long"
+        duration = 600.0
+        [controller]
+        kind = "lead"
+        [outputs]
+        plots = false
+    """)
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.Popen(_cli("run", str(sc), "--out", str(tmp_path / "o"), "--no-progress"), cwd=tmp_path,
+                         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    p.send_signal(signal.SIGTERM)
+    time.sleep(0.1)
+    p.send_signal(signal.SIGTERM)
+    try:
+        _, err = p.communicate(timeout=60)
+    finally:
+        p.kill()
+    assert "Traceback" not in err, err
+    assert p.returncode in (143, -15), err  # -15: the signal came before Python ran at all
+    if p.returncode == 143:
+        assert _one_line_error(err).startswith("pneumo")
+    if (tmp_path / "o").exists():
+        assert json.loads((tmp_path / "o" / "summary.json").read_text())["status"] == "interrupted"
+    assert not list(tmp_path.glob(".o.*"))
