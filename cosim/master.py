@@ -362,7 +362,10 @@ class Master:
         """The timed events due at instant ``j`` (they may change the analog gains)."""
         schedule = self.schedule
         for ev in schedule.due(j):
-            schedule.apply(ev, t, self.plant, self.controller, lp.mv, lp.yref, j)
+            try:
+                schedule.apply(ev, t, self.plant, self.controller, lp.mv, lp.yref, j)
+            except Exception as exc:  # noqa: BLE001 - a value the plant refuses ends the run, results kept
+                raise _Fault(f"event at t = {ev.time:g} s refused: {exc}", t) from None
             lp.n_events += 1
         lp.kp, lp.G = lp.mv["kp"], lp.mv["G"]
         lp.sched_j = schedule.index[schedule._next] if schedule._next < len(schedule) else None

@@ -333,7 +333,31 @@ class Scenario(_Strict):
                                  f"(duration = {self.duration:g} s)")
         if any(k.startswith("controller.") for ev in self.events for k in ev.set) and self.controller.kind != "adaptive":
             raise ValueError("events: controller.* changes need controller.kind = 'adaptive'")
+        self._event_values()
         return self
+
+    def _event_values(self) -> None:
+        """An event's value is checked now, not when the run reaches it: the ranges of the keys it
+        sets (those of ``[controller]``; for the built-in plant the parameter's own range). A
+        third-party FMU's parameters are checked against its declared range when the plant opens."""
+        ranges = {"controller.forgetting": (0.0, 1.0, "in (0, 1]"), "controller.poles.wn": (0.0, math.inf, "> 0"),
+                  "controller.poles.zeta": (0.0, math.inf, "> 0")}
+        for i, ev in enumerate(self.events):
+            for k, v in ev.set.items():
+                if k in ranges:
+                    lo, hi, text = ranges[k]
+                    if not (lo < v <= hi):
+                        raise ValueError(f"events.{i}.set.{k} = {v:g}: must be {text}")
+                elif k.startswith("plant.parameters.") and self.plant.kind in ("builtin", "casadi"):
+                    from models.parameters import PLANT_PARAMETERS, ParameterSet
+
+                    name = k[len("plant.parameters."):]
+                    if name not in {p.name for p in PLANT_PARAMETERS} and name not in ("kp", "dp_command_gain"):
+                        continue  # the unknown name is reported with the list of names at set-up
+                    try:
+                        ParameterSet.paper().with_overrides({**self.plant.parameters, name: v}, **self.plant.options)
+                    except (ValueError, TypeError) as exc:
+                        raise ValueError(f"events.{i}.set.{k} = {v!r}: {exc}") from None
 
     @model_validator(mode="after")
     def _size(self):

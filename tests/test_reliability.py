@@ -722,3 +722,28 @@ def test_two_sigterms_at_any_moment_give_one_line_and_keep_what_was_done(tmp_pat
     if (tmp_path / "o").exists():
         assert json.loads((tmp_path / "o" / "summary.json").read_text())["status"] == "interrupted"
     assert not list(tmp_path.glob(".o.*"))
+
+
+@pytest.mark.parametrize("key, value, fragment", [
+    ("controller.forgetting", 5.0, "must be in (0, 1]"),
+    ("controller.poles.wn", -1.0, "must be > 0"),
+    ("plant.parameters.p_supply", -5.0, "outside its allowed range"),
+    ("plant.parameters.kp", -1.0, "outside its allowed range"),
+])
+def test_an_events_bad_value_is_refused_before_the_run(key, value, fragment):
+    doc = dict(QUICK, duration=2.0, controller={"kind": "adaptive"},
+               events=[{"time": 1.0, "set": {key: value}}])
+    with pytest.raises(ScenarioError, match=f"events.0.set.{key}") as exc:
+        scenario_from_dict(doc)
+    assert fragment in str(exc.value)
+
+
+def test_an_event_the_fmu_refuses_ends_the_run_as_a_fault_with_its_results(crashy2, tmp_path):
+    from cosim.runner import run_to_dir
+
+    doc = _crashy_doc(crashy2, 0)
+    doc["events"] = [{"time": 0.5, "set": {"plant.parameters.tau": -1.0}}]
+    s = run_to_dir(scenario_from_dict(doc), tmp_path / "o")
+    assert s["status"] == "fault" and "event at t = 0.5 s refused" in s["message"]
+    assert s["fault_time_s"] == pytest.approx(0.5, abs=0.02)
+    assert pd.read_csv(tmp_path / "o" / "results.csv")["t_s"].iloc[-1] == pytest.approx(0.5, abs=0.02)
