@@ -206,6 +206,7 @@ def _main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return EXIT_USAGE
     name = getattr(args, "command", None) or "main"
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # a command that reruns itself in a child
     try:
         _check_out(args)
         return int(args.func(args) or 0)

@@ -25,6 +25,7 @@ threaded process (a Dask worker) and from a daemonic one (which ``multiprocessin
 from __future__ import annotations
 
 import ctypes
+import json
 import math
 import os
 import pickle
@@ -256,6 +257,133 @@ def _read_rows(path: Path, sc):
     rec.n = n
     del mm
     return rec
+
+
+# ----------------------------------------------------------------------- a command in a child process
+#: set in a command run by :func:`run_command_isolated`: the file its rows go to
+ROWS_ENV = "PNEUMO_ISOLATED_ROWS"
+
+
+def rows_buffer(shape: tuple[int, int], header: list[str], t0: float, h: float):
+    """The ``(rows, columns)`` array an open-loop command fills row by row (``Y[k] = ...``).
+
+    In-process a plain ``numpy.empty``; in a child of :func:`run_command_isolated` the rows live in
+    the file the parent reads back after a crash, with the CSV header and the time grid
+    ``t0 + k h`` of row ``k``."""
+    path = os.environ.get(ROWS_ENV)
+    if not path:
+        return np.empty(shape)
+    Path(path + ".json").write_text(json.dumps({"header": header, "t0": t0, "h": h}))
+    return _CountedRows(path, shape)
+
+
+class _CountedRows:
+    """Rows in a file-backed array; the header word counts the rows filled from the top."""
+
+    def __init__(self, path, shape):
+        rows, cols = shape
+        self._head = np.memmap(path, dtype=np.int64, mode="w+", shape=(_HEADER + rows * cols,))
+        self._head[:3] = (0, cols, rows)
+        self.data = np.memmap(path, dtype=np.float64, mode="r+", offset=_HEADER * 8, shape=shape)
+
+    def __setitem__(self, k, row):
+        self.data[k] = row
+        if k + 1 > self._head[0]:
+            self._head[0] = k + 1
+
+    def __getitem__(self, k):
+        return self.data[k]
+
+    def __len__(self):
+        return len(self.data)
+
+
+def _strip_options(argv: list[str]) -> list[str]:
+    out, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a in ("--isolate", "--timeout"):
+            skip = True
+        elif not a.startswith(("--isolate=", "--timeout=")):
+            out.append(a)
+    return out
+
+
+def run_command_isolated(argv: list[str], out, timeout: float | None, name: str) -> int:
+    """Run the command line ``argv`` (``pneumo ARGV --isolate never``) in a child process and watch it.
+
+    The child reports its own results and errors (its exit code is returned); when it dies by a
+    signal, passes ``timeout`` or is stopped by Ctrl-C / SIGTERM, the rows it recorded through
+    :func:`rows_buffer` are written to ``out`` (CSV, atomically) and one line says what happened:
+    exit 1 for a crash or a timeout, 130 / 143 for an interrupt."""
+    from common.atomic import atomic_write_text
+
+    tmp = Path(tempfile.mkdtemp(prefix="pneumo_child_"))
+    rows = tmp / "rows.f64"
+    root = str(Path(__file__).resolve().parents[1])
+    env = dict(os.environ, TMPDIR=str(tmp), **{ROWS_ENV: str(rows)}, PYTHONPATH=os.pathsep.join(
+        [root] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+    t0 = time.monotonic()
+    stop = stop_at = None
+    n_signals = signals.count()
+    try:
+        proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", *_strip_options(argv), "--isolate", "never"],
+                                start_new_session=True, env=env)
+        try:
+            while proc.poll() is None:
+                try:
+                    time.sleep(POLL_S)
+                    now = time.monotonic()
+                    if stop is None and timeout is not None and now - t0 > timeout:
+                        stop, stop_at = "timeout", now
+                        _send(proc, signal.SIGTERM)
+                    if stop_at is not None and (now - stop_at > GRACE_S or signals.count() > n_signals + 1):
+                        _send(proc, signal.SIGKILL)
+                except KeyboardInterrupt:
+                    if stop_at is None or stop == "timeout":
+                        stop, stop_at = "interrupt", time.monotonic()
+                        _send(proc, signal.SIGTERM)
+                    else:
+                        _send(proc, signal.SIGKILL)
+        finally:
+            if proc.poll() is None:
+                _send(proc, signal.SIGKILL)
+            _wait_uninterrupted(proc)
+        rc = proc.returncode
+        if stop is None and rc >= 0:
+            return rc
+        kept = _write_partial(rows, out, atomic_write_text)
+        where = f"; the {kept} rows recorded so far are in {out}" if kept else "; nothing was recorded"
+        if stop == "interrupt":
+            signals.stderr_line(f"pneumo {name}: interrupted{where}")
+            return signals.EXIT_TERMINATED if signals.first() == signal.SIGTERM else signals.EXIT_INTERRUPTED
+        if stop == "timeout":
+            signals.stderr_line(f"pneumo {name}: fault: timeout: stopped after {timeout:g} s of wall-clock time{where}")
+        else:
+            signals.stderr_line(f"pneumo {name}: fault: the FMU's process died with {_signal_name(rc)}: the FMU "
+                                f"crashed in its own code{where}")
+        return 1
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _write_partial(rows: Path, out, write) -> int:
+    try:
+        meta = json.loads(Path(str(rows) + ".json").read_text())
+        head = np.fromfile(rows, dtype=np.int64, count=_HEADER)
+    except (OSError, ValueError):
+        return 0
+    n, ncol, cap = (int(x) for x in head[:3])
+    if n < 1:
+        return 0
+    mm = np.memmap(rows, dtype=np.float64, mode="r", offset=_HEADER * 8, shape=(cap, ncol))
+    lines = [",".join(meta["header"])]
+    for k in range(n):
+        lines.append(repr(float(meta["t0"] + k * meta["h"])) + "," + ",".join(repr(float(y)) for y in mm[k]))
+    del mm
+    write(out, "\n".join(lines) + "\n")
+    return n
 
 
 # ------------------------------------------------------------------------------------------- child

@@ -747,3 +747,18 @@ def test_an_event_the_fmu_refuses_ends_the_run_as_a_fault_with_its_results(crash
     assert s["status"] == "fault" and "event at t = 0.5 s refused" in s["message"]
     assert s["fault_time_s"] == pytest.approx(0.5, abs=0.02)
     assert pd.read_csv(tmp_path / "o" / "results.csv")["t_s"].iloc[-1] == pytest.approx(0.5, abs=0.02)
+
+
+@pytest.mark.parametrize("mode, fragment", [(1, "died with SIGSEGV"), (3, "timeout"), (0, None)])
+def test_fmu_simulate_of_a_crashing_or_hanging_fmu_keeps_the_rows_so_far(crashy2, tmp_path, capfd, mode, fragment):
+    out = tmp_path / "r.csv"
+    rc = main(["fmu", "simulate", str(crashy2), "--set", f"crash_mode={mode}", "--set", "crash_time=0.5",
+               "--stop-time", "1", "--step", "0.01", "--out", str(out), "--timeout", "2"])
+    err = capfd.readouterr().err
+    df = pd.read_csv(out)
+    if fragment is None:
+        assert rc == 0 and len(df) == 101
+        return
+    assert rc == 1
+    assert fragment in _one_line_error(err)
+    assert len(df) == 50 and df["time"].iloc[-1] == pytest.approx(0.49)

@@ -42,6 +42,11 @@ def register(sub) -> None:
     s.add_argument("--hold", action="store_true", help="with --input: zero-order hold instead of linear")
     s.add_argument("--outputs", metavar="NAME,...", help="outputs to record (default: every real output)")
     s.add_argument("--out", required=True, metavar="RESULTS.csv", help="the CSV to write")
+    s.add_argument("--isolate", choices=["always", "never", "auto"], default="auto",
+                   help="run the FMU in a child process (auto, the default: always), so that an FMU that crashes "
+                        "or hangs gives a fault with the rows so far in --out")
+    s.add_argument("--timeout", type=float, default=None, metavar="SECONDS",
+                   help="wall-clock limit; past it the FMU is stopped (even inside its C code), rows so far kept")
     s.set_defaults(func=run_simulate)
     p.set_defaults(func=lambda a: (_ for _ in ()).throw(
         ValueError("give an action: 'pneumo fmu info PATH' or 'pneumo fmu simulate PATH --out FILE.csv'")))
@@ -147,6 +152,20 @@ def _element_names(v) -> list[str]:
 
 
 def run_simulate(args) -> int:
+    if getattr(args, "isolate", "never") != "never":
+        from cosim.isolation import run_command_isolated
+
+        if args.timeout is not None and not (0 < args.timeout < math.inf):
+            raise ValueError(f"--timeout {args.timeout:g}: give a positive number of seconds")
+        return run_command_isolated(args.argv, args.out, args.timeout, "fmu simulate")
+    if getattr(args, "timeout", None) is not None:
+        raise ValueError("--timeout needs the FMU in a child process (only a child process can be stopped while "
+                         "an FMU blocks in its C code): drop --isolate never")
+    return _simulate(args)
+
+
+def _simulate(args) -> int:
+    from cosim.isolation import rows_buffer
     from fmu.describe import describe
     from fmu.loader import FmuPlant
     from common.atomic import atomic_write_text
@@ -229,7 +248,7 @@ def run_simulate(args) -> int:
         except TypeError as exc:  # a loader without array start values
             raise ValueError(f"--set: {exc}") from None
         io_ = plant.bind(inputs=in_names, outputs=out_vars)
-        Y = np.empty((n + 1, len(out_vars)))
+        Y = rows_buffer((n + 1, len(out_vars)), ["time"] + [_csv_name(c) for c in out_vars], t0, h)
         T = t0 + h * np.arange(n + 1)
         Y[0] = io_.read()
         for k in range(n):
