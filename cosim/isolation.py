@@ -328,8 +328,10 @@ def run_command_isolated(argv: list[str], out, timeout: float | None, name: str)
     stop = stop_at = None
     n_signals = signals.count()
     try:
-        proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", *_strip_options(argv), "--isolate", "never"],
-                                start_new_session=True, env=env)
+        # the child's output is passed on through this process's sys.stdout / sys.stderr when it ends
+        with open(tmp / "stdout", "wb") as fo, open(tmp / "stderr", "wb") as fe:
+            proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", *_strip_options(argv), "--isolate", "never"],
+                                    start_new_session=True, env=env, stdout=fo, stderr=fe)
         try:
             while proc.poll() is None:
                 try:
@@ -350,6 +352,9 @@ def run_command_isolated(argv: list[str], out, timeout: float | None, name: str)
             if proc.poll() is None:
                 _send(proc, signal.SIGKILL)
             _wait_uninterrupted(proc)
+            _relay(tmp / "stdout", sys.stdout)
+            # once stopped here, this process says what happened (the child's own "interrupted" is dropped)
+            _relay(tmp / "stderr", sys.stderr, drop="pneumo " if stop else None)
         rc = proc.returncode
         if stop is None and rc >= 0:
             return rc
@@ -366,6 +371,18 @@ def run_command_isolated(argv: list[str], out, timeout: float | None, name: str)
         return 1
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _relay(path: Path, stream, drop: str | None = None) -> None:
+    try:
+        text = path.read_text(errors="replace")
+        if drop:
+            text = "".join(ln for ln in text.splitlines(True) if not ln.startswith(drop))
+        if text:
+            stream.write(text)
+            stream.flush()
+    except (OSError, ValueError):
+        pass
 
 
 def _write_partial(rows: Path, out, write) -> int:
