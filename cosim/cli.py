@@ -158,8 +158,8 @@ def _check_out(args) -> None:
             except OSError:
                 same = False
             if same:
-                raise ValueError(f"--{flag} '{target}' is the input '{path}' ({name}); writing it would destroy "
-                                 "the input: give another file name")
+                raise ValueError(f"--{flag} '{target}' is the input data file '{path}' ({name}); writing it would "
+                                 "destroy the input: give another file name")
 
 
 def main(argv: list[str] | None = None) -> int:

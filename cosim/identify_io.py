@@ -8,39 +8,72 @@ import numpy as np
 from common.atomic import save_figure
 
 
+#: most data rows ``identify`` reads (the size of the longest run a scenario may record)
+MAX_ROWS = 5_000_000
+
+
 def load_columns(csv_path, input_col: str, output_col: str):
     """The input and output columns of a CSV file with a header row, as float arrays.
 
     Raises ``OSError`` when the file cannot be read and ``ValueError`` for an empty file, a
-    missing column (the available ones are listed) or a value that is not a finite number (its
-    row, counting data rows from 1; the file line is row + 1).
+    missing column (the available ones are listed), no data rows, more than :data:`MAX_ROWS` rows
+    or a value that is not a finite number (its row, counting data rows from 1; the file line is
+    row + 1).
+
+    Only the two columns are parsed, by pandas' C parser straight to floats; the slower reading as
+    text, which finds the offending row, runs only when that fails (a bad or missing value).
     """
     import pandas as pd
 
-    try:
-        df = pd.read_csv(csv_path, dtype=str, skip_blank_lines=True, keep_default_na=False)
-    except pd.errors.EmptyDataError:
-        raise ValueError(f"{csv_path}: file is empty (expected a header row)") from None
-    except UnicodeDecodeError:
-        raise ValueError(f"{csv_path}: is not a text (CSV) file") from None
-    df.columns = [str(c).strip() for c in df.columns]
-    out = []
+    def read(**kw):
+        try:
+            return pd.read_csv(csv_path, skip_blank_lines=True, **kw)
+        except pd.errors.EmptyDataError:
+            raise ValueError(f"{csv_path}: file is empty (expected a header row)") from None
+        except UnicodeDecodeError:
+            raise ValueError(f"{csv_path}: is not a text (CSV) file") from None
+
+    header = read(nrows=0, dtype=str).columns
+    names = {str(c).strip(): c for c in header}
     for role, col in (("input", input_col), ("output", output_col)):
-        if col not in df.columns:
+        if col not in names:
             raise ValueError(f"{csv_path}: {role} column {col!r} not found; available columns: "
-                             + ", ".join(repr(h) for h in df.columns))
-    rows = df[[input_col, output_col]]
-    rows = rows[~rows.apply(lambda r: all(not str(c).strip() for c in r), axis=1)]
-    for col in (input_col, output_col):
-        vals = pd.to_numeric(rows[col].str.strip(), errors="coerce").to_numpy(dtype=float)
+                             + ", ".join(repr(h) for h in names))
+    cols = [names[input_col], names[output_col]]
+    try:
+        df = read(usecols=cols, dtype=np.float64, na_filter=False, nrows=MAX_ROWS + 1)
+        vals = [df[c].to_numpy(dtype=float) for c in cols]
+        ok = all(np.isfinite(v).all() for v in vals)
+    except (ValueError, TypeError):
+        ok = False
+    if not ok:
+        vals = _text_columns(read(usecols=cols, dtype=str, keep_default_na=False, nrows=MAX_ROWS + 1), cols, csv_path)
+    if len(vals[0]) > MAX_ROWS:
+        raise ValueError(f"{csv_path}: more than {MAX_ROWS} data rows; the limit is {MAX_ROWS} rows: identify a "
+                         "shorter window of the data (or decimate it)")
+    if not len(vals[0]):
+        raise ValueError(f"{csv_path}: no data rows below the header")
+    return vals[0], vals[1]
+
+
+def _text_columns(df, cols, csv_path):
+    """The columns read as text: rows blank in both skipped, the first bad value reported."""
+    import pandas as pd
+
+    text = {c: df[c].astype(str).str.strip() for c in cols}
+    keep = ~((text[cols[0]] == "") & (text[cols[1]] == ""))
+    out = []
+    for c in cols:
+        t = text[c][keep]
+        vals = pd.to_numeric(t, errors="coerce").to_numpy(dtype=float)
         bad = np.flatnonzero(~np.isfinite(vals))
         if len(bad):
             k = int(bad[0])
-            row_no = int(rows.index[k]) + 1
-            raise ValueError(f"{csv_path}: row {row_no} (line {row_no + 1}): column {col!r} value "
-                             f"{rows[col].iloc[k].strip()!r} is not a finite number")
+            row_no = int(t.index[k]) + 1
+            raise ValueError(f"{csv_path}: row {row_no} (line {row_no + 1}): column {str(c).strip()!r} value "
+                             f"{t.iloc[k]!r} is not a finite number")
         out.append(vals)
-    return out[0], out[1]
+    return out
 
 
 def fig_theta_history(result, Ts: float | None = None):

@@ -762,3 +762,31 @@ def test_fmu_simulate_of_a_crashing_or_hanging_fmu_keeps_the_rows_so_far(crashy2
     assert rc == 1
     assert fragment in _one_line_error(err)
     assert len(df) == 50 and df["time"].iloc[-1] == pytest.approx(0.49)
+
+
+# ------------------------------------------------------------------ bounded inputs (issue 21)
+@pytest.mark.parametrize("body, fragment", [
+    ("", "no data rows"),
+    ("1,2\n" * 11, "more than 10 data rows; the limit is 10"),
+    ("1,2\n,\n3,nan\n", "row 3 (line 4): column 'y' value 'nan' is not a finite number"),
+    ("1,2\n3,\n", "row 2 (line 3): column 'y' value '' is not a finite number"),
+    ("1,2\nx,4\n", "row 2 (line 3): column 'u' value 'x'"),
+])
+def test_identify_reading_is_bounded_and_names_the_bad_row(tmp_path, monkeypatch, body, fragment):
+    import cosim.identify_io as io
+
+    monkeypatch.setattr(io, "MAX_ROWS", 10)
+    f = tmp_path / "d.csv"
+    f.write_text("u, y\n" + body)
+    with pytest.raises(ValueError) as exc:
+        io.load_columns(f, "u", "y")
+    assert fragment in str(exc.value)
+
+
+def test_identify_reading_skips_blank_rows_and_keeps_the_values(tmp_path):
+    from cosim.identify_io import load_columns
+
+    f = tmp_path / "d.csv"
+    f.write_text("t,u,y\n0, 1.5,2\n\n1,,\n2,-3e-3, 4\n")
+    u, y = load_columns(f, "u", "y")
+    assert u.tolist() == [1.5, -3e-3] and y.tolist() == [2.0, 4.0]
