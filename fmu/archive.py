@@ -144,6 +144,23 @@ def check_binary(path, names: list[str], major: int, ident: str) -> str:
 _EXTRACTED: set[str] = set()
 _EXTRACTED_LOCK = threading.Lock()
 
+#: most bytes an FMU may extract to (the sum of its members' declared sizes, which zipfile enforces)
+MAX_EXTRACTED_BYTES = 2 * 1024**3
+#: most members an FMU archive may have
+MAX_MEMBERS = 20_000
+
+
+def check_extract_size(path, zf) -> None:
+    """Refuse, before anything is written, an archive that would extract to more than
+    :data:`MAX_EXTRACTED_BYTES` or has more than :data:`MAX_MEMBERS` members (a zip bomb)."""
+    infos = zf.infolist()
+    if len(infos) > MAX_MEMBERS:
+        raise CorruptFmuError(f"FMU '{path}' has {len(infos)} archive members; the limit is {MAX_MEMBERS}")
+    total = sum(i.file_size for i in infos)
+    if total > MAX_EXTRACTED_BYTES:
+        raise CorruptFmuError(f"FMU '{path}' would extract to {total / 1024**2:.0f} MiB; the limit is "
+                              f"{MAX_EXTRACTED_BYTES / 1024**2:.0f} MiB")
+
 
 def extract(path) -> str:
     """Extract the (checked) archive into a new temporary directory and return it.
@@ -155,6 +172,7 @@ def extract(path) -> str:
         _EXTRACTED.add(d)
     try:
         with zipfile.ZipFile(path) as zf:
+            check_extract_size(path, zf)
             zf.extractall(d)
     except BaseException as exc:
         remove_extracted(d)

@@ -9,6 +9,7 @@ import signal
 import stat
 import subprocess
 import sys
+import tempfile
 import textwrap
 import time
 from pathlib import Path
@@ -790,3 +791,15 @@ def test_identify_reading_skips_blank_rows_and_keeps_the_values(tmp_path):
     f.write_text("t,u,y\n0, 1.5,2\n\n1,,\n2,-3e-3, 4\n")
     u, y = load_columns(f, "u", "y")
     assert u.tolist() == [1.5, -3e-3] and y.tolist() == [2.0, 4.0]
+
+
+@pytest.mark.parametrize("limit, value, fragment", [("MAX_MEMBERS", 1, "has 2 archive members; the limit is 1"),
+                                                    ("MAX_EXTRACTED_BYTES", 1000, "would extract to")])
+def test_fmu_archives_are_checked_for_size_before_extraction(crashy2, tmp_path, monkeypatch, limit, value, fragment):
+    import fmu.archive as archive
+
+    monkeypatch.setattr(archive, limit, value)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    with pytest.raises(archive.CorruptFmuError, match=fragment):
+        archive.extract(crashy2)
+    assert not list(tmp_path.glob("pneumo_fmu_*"))
