@@ -53,7 +53,8 @@ class ScenarioError(ValueError):
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_assignment=True, allow_inf_nan=False)
+    # strict: "600" is not a number and "false" not a boolean (TOML has both types); ints pass as floats
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, allow_inf_nan=False, strict=True)
 
 
 class Mapping(_Strict):
@@ -115,7 +116,7 @@ class PlantSpec(_Strict):
         default_factory=dict, description="further FMU inputs: a value held, or a time table")
     mapping: Mapping = Field(default_factory=Mapping)
     stroke_counts: tuple[float, float] | None = Field(
-        None, description="allowed beta range [counts]; default: the built-in plant's stroke")
+        None, strict=False, description="allowed beta range [counts]; default: the built-in plant's stroke")
     output_limit: float = Field(1e9, gt=0, description="largest magnitude of a mapped output [its unit]")
     fmu_logging: bool = Field(False, description="the FMU's debug logging (loggingOn); messages go to fmu.log")
 
@@ -360,6 +361,18 @@ class Scenario(_Strict):
                         raise ValueError(f"events.{i}.set.{k} = {v!r}: {exc}") from None
 
     @model_validator(mode="after")
+    def _cross_fields(self):
+        """Values that are valid alone but not together (listed in the README's reference)."""
+        Ts = 1.0 / self.rates.control_hz
+        if self.duration < 2 * Ts:
+            raise ValueError(f"duration: {self.duration:g} s is shorter than two controller samples "
+                             f"(2 x 1/{self.rates.control_hz:g} Hz = {2 * Ts:.4g} s): there is nothing to judge")
+        if self.outputs.identify_start >= self.duration:
+            raise ValueError(f"outputs.identify_start: {self.outputs.identify_start:g} s is not before the end of the "
+                             f"run (duration = {self.duration:g} s): the offline fit would have no data")
+        return self
+
+    @model_validator(mode="after")
     def _size(self):
         """The work and memory of the run, estimated before it starts."""
         n = self.duration * self.rates.control_hz
@@ -385,6 +398,18 @@ class Scenario(_Strict):
     def Ts(self) -> float:
         return 1.0 / self.rates.control_hz
 
+    def consistency_warnings(self) -> list[str]:
+        """Settings that make sense only in a smoke test: warned about when the scenario loads.
+
+        A switch at or after the end is not refused: short runs of the paper's adaptive
+        scenarios (sweeps, tests) are common, and their lead-only phase is a valid result."""
+        c = self.controller
+        if c.kind != "lead" and c.switch_time >= self.duration:
+            return [f"controller.switch_time = {c.switch_time:g} s is not before the end of the run (duration = "
+                    f"{self.duration:g} s): the {c.kind} controller never takes over and the run is judged on its "
+                    "lead-only phase"]
+        return []
+
     def nyquist_warnings(self) -> list[str]:
         """Reference components at or above the controller's Nyquist frequency.
 
@@ -402,6 +427,19 @@ class Scenario(_Strict):
                     f"{self.rates.control_hz:g} Hz sampling: the controller sees it as {alias:g} Hz"
                 )
         return out
+
+
+def shortened(sc: Scenario, duration: float) -> Scenario:
+    """A copy of ``sc`` that ends at ``duration`` (a smoke test, ``pneumo demo --quick``): the
+    events after the new end are dropped (and with them the lead comparison of the recovery)."""
+    if sc.duration <= duration:
+        return sc.model_copy(deep=True)
+    doc = sc.model_dump()
+    doc["duration"] = duration
+    doc["events"] = [e for e in doc["events"] if e["time"] <= duration]
+    if not doc["events"]:
+        doc["compare_lead"] = False
+    return Scenario.model_validate(doc)
 
 
 def _format_errors(exc: ValidationError, origin: str) -> str:
@@ -460,6 +498,6 @@ def load_scenario(name_or_path: str) -> Scenario:
                             "(copy one of cosim/scenarios/*.toml)")
     sc = scenario_from_dict(doc, origin=str(path))
     resolve_paths(sc.plant, path.parent)
-    for w in sc.nyquist_warnings():
+    for w in sc.nyquist_warnings() + sc.consistency_warnings():
         warnings.warn(w, stacklevel=2)
     return sc

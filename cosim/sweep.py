@@ -168,6 +168,10 @@ def _start_local_cluster(workers: int, dashboard: str | None):
     from common import signals
 
     cluster = None
+    if dashboard is not None:
+        host, sep, port = dashboard.rpartition(":")
+        if not sep or not port.isdigit() or not (0 <= int(port) < 65536) or any(c.isspace() for c in host):
+            raise SweepError(f"--dashboard {dashboard!r}: give HOST:PORT or :PORT, e.g. :8787 or 127.0.0.1:8787")
     try:
         with signals.blocked(signal.SIGINT):
             if dashboard is not None:
@@ -184,7 +188,22 @@ def _start_local_cluster(workers: int, dashboard: str | None):
         if cluster is not None:
             _quiet_close(cluster)
         raise
+    except Exception as exc:  # noqa: BLE001 - distributed wraps everything in RuntimeError
+        reason = " ".join(str(exc).split())[:200] or type(exc).__name__
+        where = f" with the dashboard at {dashboard!r}" if dashboard is not None else ""
+        raise SweepError(f"the local Dask cluster could not start{where}: {reason}") from None
     return cluster
+
+
+def _connect(Client, scheduler: str):
+    """A client of the scheduler at ``scheduler``; what is not a reachable Dask scheduler is a
+    one-line error (a service that answers with other bytes made distributed allocate at random)."""
+    try:
+        return Client(scheduler, timeout="20s")
+    except (Exception, MemoryError) as exc:  # noqa: BLE001 - OSError, TimeoutError, protocol garbage
+        reason = " ".join(str(exc).split())[:200] or type(exc).__name__
+        raise SweepError(f"--scheduler {scheduler}: no Dask scheduler answers there ({reason}); give the address "
+                         "a 'dask scheduler' prints, e.g. tcp://HOST:8786") from None
 
 
 def _quiet_close(obj) -> None:
@@ -232,7 +251,7 @@ def _run_sweep(sweep, out: Path, workers, scheduler, progress, retry_failed, das
         cluster = None
         try:
             if scheduler:
-                client = Client(scheduler)
+                client = _connect(Client, scheduler)
             else:
                 cluster = _start_local_cluster(min(workers or 1, len(todo)), dashboard)
                 client = Client(cluster)

@@ -146,6 +146,13 @@ class SweepOutputs(_Table):
     not_a_table: ClassVar[str] = "must be a table (case_results = true/false)"
     case_results: Any = False
 
+    @field_validator("case_results", mode="before")
+    @classmethod
+    def _bool(cls, v):
+        if not isinstance(v, bool):
+            raise ValueError(f"must be true or false (a TOML boolean, without quotes), got {v!r}")
+        return v
+
 
 def _table_or_empty(v):
     return v or {}  # an empty (or false) value means the table is not given
@@ -179,6 +186,14 @@ class SweepFile(_Table):
     @classmethod
     def _random(cls, v):
         return None if v == {} else v  # an empty [random] table samples nothing
+
+    @model_validator(mode="before")
+    @classmethod
+    def _empty_grid(cls, v):
+        if isinstance(v, dict) and "grid" in v and isinstance(v["grid"], dict) and not v["grid"]:
+            raise ValueError("grid: the [grid] table is empty: give at least one dotted key = [values], or "
+                             "remove [grid] (with [random] alone)")
+        return v
 
     @property
     def n_grid(self) -> int:

@@ -23,6 +23,8 @@ def read_toml(path, error: type[Exception], what: str) -> dict:
         raise error(f"{what} '{path}' cannot be read: {exc.strerror or exc}") from None
     if len(data) > MAX_TOML_BYTES:
         raise error(f"{what} '{path}' is larger than {MAX_TOML_BYTES // 1_000_000} MB; is it a TOML file?")
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]  # a UTF-8 byte-order mark (Windows editors): not part of the TOML text
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:

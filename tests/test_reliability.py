@@ -803,3 +803,82 @@ def test_fmu_archives_are_checked_for_size_before_extraction(crashy2, tmp_path, 
     with pytest.raises(archive.CorruptFmuError, match=fragment):
         archive.extract(crashy2)
     assert not list(tmp_path.glob("pneumo_fmu_*"))
+
+
+# ------------------------------------------------------------------ cross-field checks and strict types (issue 21)
+@pytest.mark.parametrize("doc, fragment", [
+    ({"duration": 0.005}, "shorter than two controller samples"),
+    ({"plant": {"stroke_counts": [100, 50]}}, "with lowest < highest"),
+    ({"limits": {"p_min": 5e5, "p_max": 2e5}}, "must be above p_min"),
+    ({"duration": 2.0, "outputs": {"identify_order": 2, "identify_start": 3.0}}, "outputs.identify_start"),
+    ({"duration": "600"}, "duration: Input should be a valid number"),
+    ({"outputs": {"plots": "false"}}, "outputs.plots: Input should be a valid boolean"),
+    ({"seed": "3"}, "seed: Input should be a valid integer"),
+    ({"controller": {"order": "2"}}, "controller.order"),
+])
+def test_scenario_values_are_checked_together_and_strictly(doc, fragment):
+    with pytest.raises(ScenarioError) as exc:
+        scenario_from_dict(dict(QUICK, **doc))
+    assert fragment in str(exc.value)
+
+
+def test_a_switch_after_the_end_is_warned_about(tmp_path):
+    import warnings
+
+    from cosim.scenario import load_scenario
+
+    f = _toml(tmp_path / "s.toml", "duration = 2.0\n[controller]\nswitch_time = 5.0\n")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        load_scenario(str(f))
+    assert any("never takes over" in str(w.message) for w in caught)
+
+
+@pytest.mark.parametrize("text, fragment", [
+    ('scenario = "paper-fig7"\n[grid]\n', "the [grid] table is empty"),
+    ('scenario = "paper-fig7"\n[outputs]\ncase_results = "false"\n[grid]\n"reference.nominal" = [400]\n',
+     "outputs.case_results: must be true or false"),
+])
+def test_sweep_files_are_checked_strictly(tmp_path, capsys, text, fragment):
+    f = tmp_path / "sw.toml"
+    f.write_text(text)
+    assert main(["sweep", str(f), "--out", str(tmp_path / "o")]) == 2
+    assert fragment in _one_line_error(capsys.readouterr().err)
+
+
+def test_a_toml_file_with_a_byte_order_mark_is_read(tmp_path):
+    from cosim.scenario import load_scenario
+
+    f = tmp_path / "bom.toml"
+    f.write_bytes(b'\xef\xbb\xbfname = "bom"\nduration = 0.5\n')
+    assert load_scenario(str(f)).name == "bom"
+
+
+def test_fmu_simulate_step_longer_than_the_run_is_refused(crashy2, tmp_path, capfd):
+    assert main(["fmu", "simulate", str(crashy2), "--stop-time", "1", "--step", "2", "--isolate", "never",
+                 "--out", str(tmp_path / "r.csv")]) == 2
+    assert "--step 2 s is longer than the run" in _one_line_error(capfd.readouterr().err)
+
+
+def test_quick_demo_scenarios_drop_the_events_after_their_end():
+    from cosim.scenario import load_scenario, shortened
+
+    sc = shortened(load_scenario("payload-change"), 8.0)
+    assert sc.duration == 8.0 and not sc.events and not sc.compare_lead
+
+
+def test_scenarios_into_a_closed_pipe_is_quiet(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    r = subprocess.run(f"'{sys.executable}' -m cosim.cli scenarios | head -1", shell=True, cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert r.stdout.strip() and r.stderr == ""
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["--dashboard", "nonsense"], "--dashboard 'nonsense': give HOST:PORT"),
+    (["--timeout", "-1"], "--timeout -1"),
+])
+def test_sweep_options_are_one_line_errors(tmp_path, capsys, argv, fragment):
+    sw = _toml(tmp_path / "sw.toml", 'scenario = "paper-fig7"\n[base]\nduration = 0.5\n[grid]\n"reference.nominal" = [400]\n')
+    assert main(["sweep", str(sw), "--out", str(tmp_path / "o"), "--no-progress", *argv]) == 2
+    assert fragment in _one_line_error(capsys.readouterr().err)

@@ -194,6 +194,9 @@ def _simulate(args) -> int:
         raise ValueError(f"--stop-time {stop:g}: must be after the start time {t0:g} s")
     if not (math.isfinite(h) and h > 0):
         raise ValueError(f"--step {h:g}: must be > 0")
+    if h > stop - t0 * (1 + 1e-12):
+        raise ValueError(f"--step {h:g} s is longer than the run ({t0:g} to {stop:g} s): give --step <= "
+                         f"{stop - t0:g} s or a later --stop-time")
     n = int(round((stop - t0) / h))
     if n < 1 or abs(n * h - (stop - t0)) > 1e-9 * max(1.0, stop - t0):
         n = max(1, int(math.ceil((stop - t0) / h - 1e-9)))

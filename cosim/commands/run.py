@@ -57,7 +57,7 @@ def exit_code(summary: dict) -> int:
 def run_builtin_scenarios(out: Path, quick: bool = False) -> int:
     """The README's main job: every paper scenario into ``out/<name>``."""
     from cosim.runner import run_scenario, summary_line
-    from cosim.scenario import load_scenario
+    from cosim.scenario import load_scenario, shortened
 
     worst = 0
     for name in PAPER_SCENARIOS + BEYOND_SCENARIOS:
@@ -65,7 +65,7 @@ def run_builtin_scenarios(out: Path, quick: bool = False) -> int:
             warnings.simplefilter("ignore")
             sc = load_scenario(name)
         if quick:
-            sc.duration = min(sc.duration, 8.0)
+            sc = shortened(sc, 8.0)
         summary = run_scenario(sc, out / name, progress=sys.stderr.isatty())
         print(summary_line(summary))
         worst = max(worst, 0 if summary["status"] == "ok" else 1)
