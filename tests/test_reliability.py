@@ -570,7 +570,7 @@ def test_sweep_records_crashing_and_hanging_cases_once_and_resumes(crashy2, tmp_
     sw = _toml(tmp_path / "sw.toml", f"""
         scenario = "{sc}"
         [base]
-        timeout = 2
+        timeout = 1
         [grid]
         "plant.parameters.crash_mode" = [0, 1, 3]
     """)
@@ -850,7 +850,7 @@ def test_a_toml_file_with_a_byte_order_mark_is_read(tmp_path):
     from cosim.scenario import load_scenario
 
     f = tmp_path / "bom.toml"
-    f.write_bytes(b'\xef\xbb\xbfname = "bom"\nduration = 0.5\n')
+    f.write_bytes(b'\xef\xbb\xbfname = "bom"\nduration = 0.5\n[controller]\nkind = "lead"\n')
     assert load_scenario(str(f)).name == "bom"
 
 
