@@ -194,3 +194,18 @@ def test_fuzz_cli_arguments(argv, tmp_path_factory, capsys, monkeypatch):
     out = tmp / "out"
     argv = [a.replace("{tmp}", str(tmp)).replace("{out}", str(out)) for a in argv]
     _check(argv, tmp, out, capsys)
+
+
+@settings(max_examples=10, **SETTINGS)
+@given(timeout=st.one_of(st.none(), NUM), isolate=st.sampled_from([None, "auto", "always", "never", "x"]))
+def test_fuzz_run_isolation_options(timeout, isolate, tmp_path_factory, capsys):
+    """``--timeout`` / ``--isolate`` (issue 21): a result (0, or 1 for a fault such as a timeout that
+    came first) or a one-line error; no child process or temporary folder left."""
+    tmp = tmp_path_factory.mktemp("fi")
+    f = tmp / "s.toml"
+    f.write_bytes(_toml_bytes({"duration": 0.2, "controller": {"kind": "lead"}, "outputs": {"plots": False}}))
+    out = tmp / "out"
+    argv = ["run", str(f), "--out", str(out), "--no-progress"]
+    argv += ["--timeout", timeout] if timeout is not None else []
+    argv += ["--isolate", isolate] if isolate is not None else []
+    _check(argv, tmp, out, capsys, allow_fault=True)
