@@ -96,6 +96,25 @@ def _tail(path, n: int = 20) -> list[str] | None:
         return None
 
 
+_LIVE: dict[int, tuple] = {}  # pid -> (Popen, its temporary folder): the children of this process
+_LIVE_LOCK = threading.Lock()
+
+
+def stop_all() -> int:
+    """Kill this process's plant children and remove their folders (a sweep worker being shut down
+    after Ctrl-C: its task thread never gets to clean up). Returns how many were running."""
+    with _LIVE_LOCK:
+        live = list(_LIVE.values())
+    for proc, tmp in live:
+        _send(proc, signal.SIGKILL)
+        try:
+            proc.wait(timeout=5)
+        except (subprocess.TimeoutExpired, OSError):
+            pass
+        shutil.rmtree(tmp, ignore_errors=True)
+    return len(live)
+
+
 class _Child:
     def __init__(self, sc, fmu_log, progress, profile, timeout):
         self.sc, self.fmu_log, self.progress, self.profile, self.timeout = sc, fmu_log, progress, profile, timeout
@@ -121,6 +140,8 @@ class _Child:
             raise
         finally:
             os.close(w)
+        with _LIVE_LOCK:
+            _LIVE[proc.pid] = (proc, tmp)
         conn = Connection(r, writable=False)
         job = {"scenario": self.sc, "fmu_log": str(self.fmu_log) if self.fmu_log else None, "rows": str(rows),
                "progress": self.progress, "profile": self.profile}
@@ -177,6 +198,8 @@ class _Child:
                     _send(proc, signal.SIGKILL)
             # the second signal during this wait must not leave a live child
             _wait_uninterrupted(proc)
+            with _LIVE_LOCK:
+                _LIVE.pop(proc.pid, None)
             conn.close()
         wall = time.monotonic() - t0
         if error is not None:

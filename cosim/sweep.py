@@ -295,6 +295,12 @@ def _run_sweep(sweep, out: Path, workers, scheduler, progress, retry_failed, das
                     client.cancel(futs)
                 except Exception:  # noqa: BLE001
                     pass
+                try:
+                    from .isolation import stop_all
+
+                    client.run(stop_all)  # plant children of running cases, and their folders
+                except Exception:  # noqa: BLE001 - a worker already gone took its children with it
+                    pass
             try:
                 client.run(_close_plants)  # extracted FMU folders of the workers' cached plants
             except Exception:  # noqa: BLE001 - a worker already gone has nothing left to close

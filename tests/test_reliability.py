@@ -882,3 +882,37 @@ def test_sweep_options_are_one_line_errors(tmp_path, capsys, argv, fragment):
     sw = _toml(tmp_path / "sw.toml", 'scenario = "paper-fig7"\n[base]\nduration = 0.5\n[grid]\n"reference.nominal" = [400]\n')
     assert main(["sweep", str(sw), "--out", str(tmp_path / "o"), "--no-progress", *argv]) == 2
     assert fragment in _one_line_error(capsys.readouterr().err)
+
+
+def test_ctrl_c_on_a_sweep_with_a_hanging_case_leaves_no_process_or_folder(crashy2, tmp_path):
+    import tomli_w
+
+    sc = tmp_path / "s.toml"
+    sc.write_bytes(tomli_w.dumps(_crashy_doc(crashy2, 3)).encode())
+    sw = _toml(tmp_path / "sw.toml", f"""
+        scenario = "{sc}"
+        [grid]
+        "plant.parameters.crash_time" = [0.2, 0.3]
+    """)
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = dict(os.environ, PYTHONPATH=str(ROOT), TMPDIR=str(tmp))
+    p = subprocess.Popen(_cli("sweep", str(sw), "--out", str(tmp_path / "o"), "--workers", "1", "--no-progress"),
+                         cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for_glob(tmp, "pneumo_child_*/rows.f64", 60)
+    time.sleep(1.0)
+    p.send_signal(signal.SIGINT)
+    try:
+        _, err = p.communicate(timeout=60)
+    finally:
+        p.kill()
+    assert p.returncode == 130, err
+    assert "Traceback" not in err
+    t0 = time.time()
+    while time.time() - t0 < 10 and list(tmp.glob("pneumo_*")):
+        time.sleep(0.2)
+    assert not list(tmp.glob("pneumo_*"))
+    r = subprocess.run(["pgrep", "-f", "cosim.isolation"], capture_output=True, text=True)
+    mine = [pid for pid in r.stdout.split() if Path(f"/proc/{pid}/environ").exists()
+            and str(tmp).encode() in Path(f"/proc/{pid}/environ").read_bytes()]
+    assert not mine
