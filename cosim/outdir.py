@@ -43,11 +43,39 @@ def _has_marker(p: Path, name: str) -> bool:
     return m.is_file() and not m.is_symlink()
 
 
+#: what a run folder written before markers existed holds (beside results.csv and summary.json)
+_LEGACY_SUFFIXES = {".csv", ".json", ".log", ".png"}
+
+
+def _legacy_run_folder(p: Path) -> bool:
+    """A run folder of a version without markers: its own ``summary.json`` and ``results.csv``
+    (checked by content) and nothing but run outputs and variant folders beside them."""
+    try:
+        summary = json.loads((p / "summary.json").read_text())
+        with open(p / "results.csv") as fh:
+            head = fh.readline()
+    except (OSError, ValueError):
+        return False
+    if not (isinstance(summary, dict) and {"scenario", "status", "verdict"} <= set(summary)
+            and head.startswith("t_s,ref_counts,")):
+        return False
+    for e in p.iterdir():
+        if e.is_symlink():
+            return False
+        if e.is_dir():
+            if not ((e.name.startswith("beta_") or e.name == "lead") and _legacy_run_folder(e)):
+                return False
+        elif e.suffix.lower() not in _LEGACY_SUFFIXES:
+            return False
+    return True
+
+
 def check_run_dir(out_dir) -> Path:
     """The absolute output folder of a run: new, empty, or an earlier run's (it holds
-    :data:`RUN_MARKER`); anything else is refused, as a run replaces its folder as a whole."""
+    :data:`RUN_MARKER`, or is a run folder of a version without markers); anything else is
+    refused, as a run replaces its folder as a whole."""
     out = _resolved(out_dir)
-    if out.is_dir() and any(out.iterdir()) and not _has_marker(out, RUN_MARKER):
+    if out.is_dir() and any(out.iterdir()) and not (_has_marker(out, RUN_MARKER) or _legacy_run_folder(out)):
         raise ValueError(f"--out '{out_dir}' exists and was not written by 'pneumo run' (it has no {RUN_MARKER} "
                          "marker); a run replaces its folder as a whole: give a new or empty folder")
     return out

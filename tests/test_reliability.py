@@ -916,3 +916,16 @@ def test_ctrl_c_on_a_sweep_with_a_hanging_case_leaves_no_process_or_folder(crash
     mine = [pid for pid in r.stdout.split() if Path(f"/proc/{pid}/environ").exists()
             and str(tmp).encode() in Path(f"/proc/{pid}/environ").read_bytes()]
     assert not mine
+
+
+def test_a_run_folder_of_a_version_without_markers_is_still_replaced(tmp_path):
+    from cosim.runner import run_to_dir
+
+    out = tmp_path / "o"
+    run_to_dir(scenario_from_dict(QUICK), out)
+    (out / ".pneumo-run").unlink()         # as an earlier version wrote it
+    run_to_dir(scenario_from_dict(QUICK), out)
+    (out / ".pneumo-run").unlink()
+    (out / "mine.txt").write_text("x")     # ... but not once the user put something else there
+    with pytest.raises(ValueError, match="was not written by 'pneumo run'"):
+        run_to_dir(scenario_from_dict(QUICK), out)
