@@ -50,6 +50,24 @@ def _handler(signum, frame):
         os._exit(EXIT_TERMINATED if _received[0] == signal.SIGTERM else EXIT_INTERRUPTED)
 
 
+def _startup_handler(signum, frame):
+    try:
+        os.write(2, b"pneumo: interrupted\n")
+    except OSError:
+        pass
+    os._exit(EXIT_INTERRUPTED)
+
+
+def quiet_startup() -> None:
+    """Ctrl-C while the command line is still importing (before :func:`handling`): one line and
+    exit 130 at once, not a traceback of the import (nothing is written yet, nothing to clean up)."""
+    try:
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            signal.signal(signal.SIGINT, _startup_handler)
+    except (ValueError, OSError):
+        pass
+
+
 @contextmanager
 def handling():
     """Install the handlers for SIGINT and SIGTERM for the block (main thread only; elsewhere a

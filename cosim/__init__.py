@@ -4,6 +4,15 @@ The Python API (see :mod:`cosim.api`): ``cosim.load_scenario``, ``cosim.simulate
 (``.summary``, ``.to_dataframe()``, ``.plot()``, ``.plot_estimates()``, ``.save(dir)``),
 ``cosim.sweep`` -> DataFrame.
 """
-from .api import Result, ScenarioError, load_scenario, simulate, sweep
+import os as _os
+import sys as _sys
+
+if _sys.argv and (_sys.argv[0] == "-m" or _os.path.basename(_sys.argv[0]) == "pneumo"):
+    # the command line (python -m cosim.cli, the pneumo script): Ctrl-C during the imports below
+    from common.signals import quiet_startup
+
+    quiet_startup()
+
+from .api import Result, ScenarioError, load_scenario, simulate, sweep  # noqa: E402
 
 __all__ = ["load_scenario", "simulate", "sweep", "Result", "ScenarioError"]

@@ -929,3 +929,23 @@ def test_a_run_folder_of_a_version_without_markers_is_still_replaced(tmp_path):
     (out / "mine.txt").write_text("x")     # ... but not once the user put something else there
     with pytest.raises(ValueError, match="was not written by 'pneumo run'"):
         run_to_dir(scenario_from_dict(QUICK), out)
+
+
+def test_ctrl_c_while_the_command_line_imports_gives_one_line(tmp_path):
+    """As ``python -m cosim.cli`` (``sys.argv[0] == "-m"`` while the package imports): a Ctrl-C
+    20 ms into the ~0.3 s import of the package is one line and exit 130, not its traceback."""
+    code = ("import sys; sys.argv[0] = '-m'; print('ready', flush=True)\n"
+            "import cosim.cli\n"
+            "sys.exit(cosim.cli.main(['run', 'paper-fig7', '--out', sys.argv[1], '--no-progress']))\n")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "o")], cwd=tmp_path, env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "ready"
+    time.sleep(0.02)
+    p.send_signal(signal.SIGINT)
+    try:
+        _, err = p.communicate(timeout=60)
+    finally:
+        p.kill()
+    assert p.returncode == 130, err
+    assert "Traceback" not in err and _one_line_error(err).startswith("pneumo")
