@@ -46,7 +46,7 @@ from common import signals
 from .recorder import Recorder
 
 #: seconds a child has to end its run after SIGTERM before it is killed
-GRACE_S = 3.0
+GRACE_S = 2.0
 #: poll interval of the parent [s] (how late a timeout or a dead child is noticed)
 POLL_S = 0.05
 ISOLATE_CHOICES = ("auto", "always", "never")
@@ -193,8 +193,9 @@ class _Child:
         finally:
             if proc.poll() is None:
                 try:
-                    proc.wait(timeout=GRACE_S if done is not None or error is not None else 0)
-                except subprocess.TimeoutExpired:
+                    # reported (or closed its end: exiting): let it finish, so that its own exit status is read
+                    proc.wait(timeout=GRACE_S if done is not None or error is not None else 1.0)
+                except (subprocess.TimeoutExpired, KeyboardInterrupt):
                     _send(proc, signal.SIGKILL)
             # the second signal during this wait must not leave a live child
             _wait_uninterrupted(proc)

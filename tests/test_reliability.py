@@ -507,7 +507,8 @@ def test_a_plant_blocked_in_c_is_stopped_by_the_timeout(crashy2, tmp_path, priva
 
     f.write_bytes(tomli_w.dumps(_crashy_doc(crashy2, 3)).encode())
     t0 = time.monotonic()
-    assert main(["run", str(f), "--out", str(tmp_path / "o"), "--timeout", "1", "--no-progress"]) == 1
+    # the limit counts the child's start-up (about 1 s on a loaded machine): 3 s leaves a margin
+    assert main(["run", str(f), "--out", str(tmp_path / "o"), "--timeout", "3", "--no-progress"]) == 1
     assert time.monotonic() - t0 < 30
     out = capsys.readouterr().out
     assert "fault (timeout" in out
@@ -563,6 +564,8 @@ def _wait_for_glob(folder: Path, pattern: str, timeout: float) -> None:
 
 
 def test_sweep_records_crashing_and_hanging_cases_once_and_resumes(crashy2, tmp_path):
+    """The limit (3 s) counts the child's start-up (about 1 s on a loaded 2-core machine): the healthy
+    0.3 s case has a margin."""
     import tomli_w
 
     sc = tmp_path / "s.toml"
@@ -570,7 +573,7 @@ def test_sweep_records_crashing_and_hanging_cases_once_and_resumes(crashy2, tmp_
     sw = _toml(tmp_path / "sw.toml", f"""
         scenario = "{sc}"
         [base]
-        timeout = 1
+        timeout = 3
         [grid]
         "plant.parameters.crash_mode" = [0, 1, 3]
     """)
@@ -754,7 +757,7 @@ def test_an_event_the_fmu_refuses_ends_the_run_as_a_fault_with_its_results(crash
 def test_fmu_simulate_of_a_crashing_or_hanging_fmu_keeps_the_rows_so_far(crashy2, tmp_path, capfd, mode, fragment):
     out = tmp_path / "r.csv"
     rc = main(["fmu", "simulate", str(crashy2), "--set", f"crash_mode={mode}", "--set", "crash_time=0.5",
-               "--stop-time", "1", "--step", "0.01", "--out", str(out), "--timeout", "2"])
+               "--stop-time", "1", "--step", "0.01", "--out", str(out), "--timeout", "3"])
     err = capfd.readouterr().err
     df = pd.read_csv(out)
     if fragment is None:
