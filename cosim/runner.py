@@ -7,7 +7,10 @@ writes all three, with ``summary.json`` saying what happened and when.
 The run is written into a hidden folder beside ``out_dir`` that replaces ``out_dir`` as a whole
 when the run ends: a rerun never leaves the previous run's plots beside the new results, and a run
 that fails before it has results (bad scenario, plant set-up error) leaves the previous folder as
-it was. An existing ``out_dir`` is replaced only when it is empty or holds run outputs alone.
+it was. An existing ``out_dir`` is replaced only when it is empty or an earlier run's (the marker
+file of :mod:`cosim.outdir`), and one process at a time writes it (a lock beside it). Where the
+plant runs (this process or a child, ``isolate``) and the wall-clock limit (``timeout``) are
+:func:`cosim.isolation.run_master`'s.
 An interrupted run (Ctrl-C) keeps its partial results and raises :class:`RunInterrupted`.
 """
 from __future__ import annotations

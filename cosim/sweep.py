@@ -16,7 +16,11 @@ plant: of the sources it is built from) and of its time tables, and the project 
 ``<index>-<hash>`` carries it, so a changed scenario, ``[base]``, FMU or version reruns the case,
 and the files of cases that no longer belong to the sweep are moved to ``cases/stale/`` (kept,
 never mixed into the table). ``retry_failed`` reruns the cases recorded with ``status = "error"``.
-A case that raises is recorded with its error and does not stop the others. The table of all
+A case that raises is recorded with its error and does not stop the others. A case with a
+third-party plant FMU or a time limit runs in a child process of its worker
+(:mod:`cosim.isolation`): a plant that crashes or hangs is that case's ``fault``, recorded once,
+and the worker lives on; a case whose worker died anyway (Dask's ``KilledWorker``) is recorded as
+an error. One sweep at a time writes a folder (:func:`cosim.outdir.lock`). The table of all
 cases is written as ``sweep.csv`` and ``sweep.parquet``.
 
 Sizes are bounded before anything runs: at most :data:`MAX_CASES` cases (grid product times
