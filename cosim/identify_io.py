@@ -10,6 +10,9 @@ from common.atomic import save_figure
 
 #: most data rows ``identify`` reads (the size of the longest run a scenario may record)
 MAX_ROWS = 5_000_000
+#: largest magnitude of a value: the estimator's products of samples (and with its covariance)
+#: must stay inside float64's range (1.8e308), or the estimates come out NaN
+MAX_ABS = 1e100
 
 
 def load_columns(csv_path, input_col: str, output_col: str):
@@ -43,7 +46,7 @@ def load_columns(csv_path, input_col: str, output_col: str):
     try:
         df = read(usecols=cols, dtype=np.float64, na_filter=False, nrows=MAX_ROWS + 1)
         vals = [df[c].to_numpy(dtype=float) for c in cols]
-        ok = all(np.isfinite(v).all() for v in vals)
+        ok = all((np.abs(v) <= MAX_ABS).all() for v in vals)  # False for NaN and inf too
     except (ValueError, TypeError):
         ok = False
     if not ok:
@@ -72,6 +75,13 @@ def _text_columns(df, cols, csv_path):
             row_no = int(t.index[k]) + 1
             raise ValueError(f"{csv_path}: row {row_no} (line {row_no + 1}): column {str(c).strip()!r} value "
                              f"{t.iloc[k]!r} is not a finite number")
+        big = np.flatnonzero(np.abs(vals) > MAX_ABS)
+        if len(big):
+            k = int(big[0])
+            row_no = int(t.index[k]) + 1
+            raise ValueError(f"{csv_path}: row {row_no} (line {row_no + 1}): column {str(c).strip()!r} value "
+                             f"{t.iloc[k]!r} is larger in magnitude than {MAX_ABS:g}: rescale the column (the "
+                             "estimator's products of samples would overflow)")
         out.append(vals)
     return out
 

@@ -775,6 +775,7 @@ def test_fmu_simulate_of_a_crashing_or_hanging_fmu_keeps_the_rows_so_far(crashy2
     ("1,2\n,\n3,nan\n", "row 3 (line 4): column 'y' value 'nan' is not a finite number"),
     ("1,2\n3,\n", "row 2 (line 3): column 'y' value '' is not a finite number"),
     ("1,2\nx,4\n", "row 2 (line 3): column 'u' value 'x'"),
+    ("1,2\n1e200,4\n", "row 2 (line 3): column 'u' value '1e200' is larger in magnitude than 1e+100"),
 ])
 def test_identify_reading_is_bounded_and_names_the_bad_row(tmp_path, monkeypatch, body, fragment):
     import cosim.identify_io as io
