@@ -5,7 +5,16 @@ The Python API (see :mod:`cosim.api`): ``cosim.load_scenario``, ``cosim.simulate
 ``cosim.sweep`` -> DataFrame. The modules (``cosim.master``, ``cosim.scenario`` ...) are imported
 by name; ``dir(cosim)`` lists the API only.
 """
-from .api import Result, Scenario, ScenarioError, load_scenario, simulate, sweep
+import os as _os
+import sys as _sys
+
+if _sys.argv and (_sys.argv[0] == "-m" or _os.path.basename(_sys.argv[0]) == "pneumo"):
+    # the command line (python -m cosim.cli, the pneumo script): Ctrl-C during the imports below
+    from common.signals import quiet_startup
+
+    quiet_startup()
+
+from .api import Result, Scenario, ScenarioError, load_scenario, simulate, sweep  # noqa: E402
 
 __all__ = ["load_scenario", "simulate", "sweep", "Result", "Scenario", "ScenarioError"]
 

@@ -20,6 +20,8 @@ import time
 import traceback
 from pathlib import Path
 
+from common import signals
+
 # Order is the order shown by ``pneumo --help``.
 COMMAND_MODULES = [
     "demo",
@@ -42,8 +44,7 @@ EXIT_INTERRUPTED = 130
 EXIT_TERMINATED = 143
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised like Ctrl-C so that runs keep their partial results and clean up."""
+from common.signals import Terminated  # noqa: E402,F401 - its former home
 
 
 class _Parser(argparse.ArgumentParser):
@@ -159,36 +160,82 @@ def write_crash_log(command: str, argv, exc: BaseException) -> str:
     return "(no log file could be written)"
 
 
+#: the options that name what a command writes (every other file argument is an input)
+OUTPUT_OPTIONS = ("out", "plot", "history")
+
+
 def _check_out(args) -> None:
+    """``--out ''`` refused; an output that is one of the command's input files refused
+    (``fmu simulate X.fmu --out X.fmu``, ``identify d.csv --plot d.csv`` ...)."""
     out = getattr(args, "out", None)
     if isinstance(out, str) and not out.strip():
         raise ValueError("--out '': give the name of the output file or folder")
-
-
-_SIGNALS: list[int] = []
-
-
-def _on_sigterm(signum, frame):
-    _SIGNALS.append(signum)
-    raise Terminated()
+    inputs = {k: v for k, v in vars(args).items()
+              if k not in OUTPUT_OPTIONS and isinstance(v, str) and v and os.path.isfile(v)}
+    for flag in OUTPUT_OPTIONS:
+        target = getattr(args, flag, None)
+        if not (isinstance(target, str) and target and os.path.isfile(target)):
+            continue
+        for name, path in inputs.items():
+            try:
+                same = os.path.samefile(target, path)
+            except OSError:
+                same = False
+            if same:
+                raise ValueError(f"--{flag} '{target}' is the input data file '{path}' ({name}); writing it would "
+                                 "destroy the input: give another file name")
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Signals: the first SIGINT / SIGTERM interrupts, later ones never interrupt the clean-up
+    (:mod:`common.signals`); a signal at any moment, even while the parser imports the commands,
+    gives one line and exit 130 / 143."""
+    with signals.handling():
+        try:
+            return _main(argv)
+        except KeyboardInterrupt:
+            words = [a for a in (sys.argv[1:] if argv is None else argv) if not a.startswith("-")]
+            _interrupted_line(words[0] if words and words[0] in _command_names() else "main", None)
+            return _interrupt_code(None)
+        except BrokenPipeError:
+            return _broken_pipe()
+
+
+def _command_names() -> set[str]:
+    return {m.replace("_", "-") for m in COMMAND_MODULES} | {"sweep-plot"}
+
+
+def _interrupt_code(exc) -> int:
+    return EXIT_TERMINATED if isinstance(exc, Terminated) or signals.first() == signal.SIGTERM else EXIT_INTERRUPTED
+
+
+def _interrupted_line(name: str, where) -> None:
+    signals.stderr_line(f"pneumo {name}: interrupted" + (f"; partial results in {where}" if where else ""))
+
+
+def _broken_pipe() -> int:
+    """The reader of stdout went away (``pneumo scenarios | head -1``): not an error of ours."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes stdout at exit
+    except (OSError, ValueError):
+        pass
+    return 0
+
+
+def _main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return EXIT_USAGE
     name = getattr(args, "command", None) or "main"
-    _SIGNALS.clear()
-    old_term = None
-    try:
-        old_term = signal.signal(signal.SIGTERM, _on_sigterm)
-    except ValueError:  # not the main thread (tests calling main in a thread)
-        pass
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # a command that reruns itself in a child
     try:
         _check_out(args)
         return int(args.func(args) or 0)
+    except BrokenPipeError:
+        return _broken_pipe()
     except UnicodeDecodeError as exc:
         bad = _undecodable_file(args)
         where = f"'{bad}' is not UTF-8 text" if bad else f"an input file is not UTF-8 text ({exc})"
@@ -201,10 +248,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"pneumo {name}: error: {one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt as exc:
-        where = getattr(exc, "out", None)
-        print(f"pneumo {name}: interrupted" + (f"; partial results in {where}" if where else ""),
-              file=sys.stderr)
-        return EXIT_TERMINATED if isinstance(exc, Terminated) or _SIGNALS else EXIT_INTERRUPTED
+        _interrupted_line(name, getattr(exc, "out", None))
+        return _interrupt_code(exc)
     except MemoryError:
         print(f"pneumo {name}: error: out of memory; make the run smaller (duration, sweep size)",
               file=sys.stderr)
@@ -214,12 +259,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"pneumo {name}: internal error: {type(exc).__name__}: {one_line(exc)} "
               f"(traceback in {log}; please report it)", file=sys.stderr)
         return EXIT_BUG
-    finally:
-        if old_term is not None:
-            try:
-                signal.signal(signal.SIGTERM, old_term)
-            except ValueError:
-                pass
 
 
 if __name__ == "__main__":  # pragma: no cover

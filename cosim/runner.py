@@ -7,7 +7,10 @@ writes all three, with ``summary.json`` saying what happened and when.
 The run is written into a hidden folder beside ``out_dir`` that replaces ``out_dir`` as a whole
 when the run ends: a rerun never leaves the previous run's plots beside the new results, and a run
 that fails before it has results (bad scenario, plant set-up error) leaves the previous folder as
-it was. An existing ``out_dir`` is replaced only when it is empty or holds run outputs alone.
+it was. An existing ``out_dir`` is replaced only when it is empty or an earlier run's (the marker
+file of :mod:`cosim.outdir`), and one process at a time writes it (a lock beside it). Where the
+plant runs (this process or a child, ``isolate``) and the wall-clock limit (``timeout``) are
+:func:`cosim.isolation.run_master`'s.
 An interrupted run (Ctrl-C) keeps its partial results and raises :class:`RunInterrupted`.
 """
 from __future__ import annotations
@@ -20,7 +23,8 @@ import numpy as np
 
 from common.atomic import atomic_write_json, new_work_dir, replace_dir
 
-from .master import Master
+from .isolation import run_master
+from .outdir import RUN_MARKER, check_run_dir, lock, mark  # noqa: F401 - check_run_dir: its former home
 from .result import Result
 from .scenario import Scenario
 
@@ -33,53 +37,34 @@ class RunInterrupted(KeyboardInterrupt):
         self.out = str(out)
 
 
-RUN_FILE_SUFFIXES = {".csv", ".json", ".log", ".png", ".svg", ".pdf"}
-
-
-def _is_run_folder(p: Path) -> bool:
-    """Empty, or holding only what runs write (results, summaries, logs, plots, variant folders)."""
-    for e in p.iterdir():
-        if e.is_dir() and not e.is_symlink():
-            if not (e.name.startswith("beta_") or e.name == "lead" or e.name.startswith(".")) or not _is_run_folder(e):
-                return False
-        elif e.suffix.lower() not in RUN_FILE_SUFFIXES and not e.name.startswith("."):
-            return False
-    return True
-
-
-def check_run_dir(out_dir) -> Path:
-    """The absolute output folder of a run, refused when it is a file or a folder of other data."""
-    if not str(out_dir).strip():
-        raise ValueError("--out '': give the name of the output folder")
-    out = Path(out_dir).expanduser().resolve()
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out '{out_dir}' is a file; give a folder for the run's results")
-    if out.is_dir() and not _is_run_folder(out):
-        raise ValueError(f"--out '{out_dir}' exists and holds files that are not run results; a run replaces its "
-                         "folder as a whole: give a new or empty folder (or an earlier run's folder)")
-    if out == Path.cwd() or out in Path.cwd().parents:
-        raise ValueError(f"--out '{out_dir}' is the current folder or one above it; give a new folder for the run")
-    return out
-
-
 # the former private names (cosim/result.py imports them); the implementations are common.atomic's
 
 
 def run_to_dir(sc: Scenario, out_dir, progress: bool = False, plots: bool | None = None,
-               profile: bool = False) -> dict:
+               profile: bool = False, isolate: str = "auto", timeout: float | None = None) -> dict:
     """Run ``sc`` and write its outputs to ``out_dir``; returns the summary dict.
+
+    ``isolate``, ``timeout``: where the plant runs and the wall-clock limit
+    (:func:`cosim.isolation.run_master`; ``timeout`` None: the scenario's ``timeout``).
 
     Raises :class:`RunInterrupted` (a KeyboardInterrupt) after writing the partial results of an
     interrupted run."""
     out = check_run_dir(out_dir)
+    with lock(out):
+        out = check_run_dir(out_dir)  # what the folder holds now that no one else writes it
+        return _run_locked(sc, out, progress, plots, profile, isolate, timeout)
+
+
+def _run_locked(sc, out: Path, progress, plots, profile, isolate, timeout) -> dict:
     work = new_work_dir(out)
+    mark(work)
     keep = False
     try:
         log = None
         if sc.plant.kind in ("builtin", "fmu"):
             log = work / "fmu.log"  # the plant FMU's own messages, appended as they arrive
             log.write_text("")
-        run = Master(sc, fmu_log=log).setup().run(progress=progress, profile=profile)
+        run = run_master(sc, fmu_log=log, progress=progress, profile=profile, isolate=isolate, timeout=timeout)
         result = Result(run, profile=profile)
         result.recorder.write_csv(work / "results.csv")
         keep = True
@@ -168,10 +153,13 @@ def write_plots(result, out: Path) -> list[str]:
     return written
 
 
-def run_scenario(sc: Scenario, out_dir, progress: bool = False) -> dict:
-    """Run ``sc`` and its ``compare_nominal`` variants; Fig. 5 comparison when the lattice is on."""
+def run_scenario(sc: Scenario, out_dir, progress: bool = False, isolate: str = "auto",
+                 timeout: float | None = None) -> dict:
+    """Run ``sc`` and its ``compare_nominal`` variants; Fig. 5 comparison when the lattice is on.
+    ``isolate``, ``timeout``: per run, see :func:`run_to_dir`."""
     out = Path(out_dir)
-    summary = run_to_dir(sc, out, progress=progress)
+    iso = {"isolate": isolate, "timeout": timeout}
+    summary = run_to_dir(sc, out, progress=progress, **iso)
     if sc.compare_nominal:
         curves = {}
         if "lattice_J" in summary.get("offline", {}):
@@ -182,7 +170,7 @@ def run_scenario(sc: Scenario, out_dir, progress: bool = False) -> dict:
             v.reference.nominal = float(beta)
             v.compare_nominal = []
             v.name = f"{sc.name}-beta{beta:g}"
-            sv = run_to_dir(v, out / f"beta_{beta:g}", progress=progress)
+            sv = run_to_dir(v, out / f"beta_{beta:g}", progress=progress, **iso)
             variants[f"{beta:g}"] = {k: sv[k] for k in ("status", "rms_error_before_counts", "verdict", "stable")}
             if "lattice_J" in sv.get("offline", {}):
                 curves[f"beta = {beta:g}"] = sv["offline"]["lattice_J"]
@@ -202,7 +190,7 @@ def run_scenario(sc: Scenario, out_dir, progress: bool = False) -> dict:
         v.compare_lead = False
         v.events = [e for e in v.events if not any(k.startswith("controller.") for k in e.set)]
         v.name = f"{sc.name}-lead"
-        sv = run_to_dir(v, out / "lead", progress=progress)
+        sv = run_to_dir(v, out / "lead", progress=progress, **iso)
         summary["lead_variant"] = {k: sv.get(k) for k in ("status", "verdict", "rms_error_before_counts",
                                                            "event_recovery")}
         if sc.outputs.plots:

@@ -16,7 +16,11 @@ plant: of the sources it is built from) and of its time tables, and the project 
 ``<index>-<hash>`` carries it, so a changed scenario, ``[base]``, FMU or version reruns the case,
 and the files of cases that no longer belong to the sweep are moved to ``cases/stale/`` (kept,
 never mixed into the table). ``retry_failed`` reruns the cases recorded with ``status = "error"``.
-A case that raises is recorded with its error and does not stop the others. The table of all
+A case that raises is recorded with its error and does not stop the others. A case with a
+third-party plant FMU or a time limit runs in a child process of its worker
+(:mod:`cosim.isolation`): a plant that crashes or hangs is that case's ``fault``, recorded once,
+and the worker lives on; a case whose worker died anyway (Dask's ``KilledWorker``) is recorded as
+an error. One sweep at a time writes a folder (:func:`cosim.outdir.lock`). The table of all
 cases is written as ``sweep.csv`` and ``sweep.parquet``.
 
 Sizes are bounded before anything runs: at most :data:`MAX_CASES` cases (grid product times
@@ -58,9 +62,14 @@ class SweepInterrupted(KeyboardInterrupt):
 _PLANTS: dict = {}  # per worker process: FMU path -> opened plant, reused across cases
 
 
-def run_case(scenario_doc: dict, overrides: dict, cid: str, out_dir: str, case_results: bool) -> dict:
-    """Run one case in a worker; never raises: errors become a row with ``status = "error"``."""
-    from .master import Master
+def run_case(scenario_doc: dict, overrides: dict, cid: str, out_dir: str, case_results: bool,
+             timeout: float | None = None) -> dict:
+    """Run one case in a worker; never raises: errors become a row with ``status = "error"``.
+
+    A third-party plant FMU, or a time limit (``timeout``, else the scenario's ``timeout``), runs the
+    case in a child process (:mod:`cosim.isolation`): a plant that kills its process or hangs is this
+    case's ``fault``, recorded once; the worker and the other cases go on."""
+    from .isolation import run_master
     from .runner import offline_analysis
     from .scenario import scenario_from_dict
     from .summary import compute_summary
@@ -71,7 +80,7 @@ def run_case(scenario_doc: dict, overrides: dict, cid: str, out_dir: str, case_r
         doc = apply_overrides(scenario_doc, overrides)
         sc = scenario_from_dict(doc, origin=f"case {cid}")
         sc.name = f"{sc.name}-{cid}"
-        result = Master(sc, plant_cache=_PLANTS).setup().run()
+        result = run_master(sc, timeout=timeout, plant_cache=_PLANTS)
         result.offline = offline_analysis(result)
         summary = compute_summary(result)
         if case_results:
@@ -93,6 +102,15 @@ def run_case(scenario_doc: dict, overrides: dict, cid: str, out_dir: str, case_r
     row["case_wall_s"] = time.perf_counter() - t0
     row["finished_at"] = time.time()
     atomic_write_json(Path(out_dir) / "cases" / f"{cid}.json", row)
+    return row
+
+
+def _lost_case(out: Path, cid: str, overrides: dict, exc: BaseException) -> dict:
+    """The row of a case whose worker process died under it: recorded once, as an error."""
+    row = {"case": cid, **{f"param:{k}": v for k, v in overrides.items()}, "status": "error", "stable": False,
+           "message": f"the worker process running this case died ({type(exc).__name__}: {exc})",
+           "finished_at": time.time()}
+    atomic_write_json(out / "cases" / f"{cid}.json", row)
     return row
 
 
@@ -141,45 +159,91 @@ def _plan(out: Path, sweep: dict, retry_failed: bool) -> tuple[list, int, int]:
 
 
 def _start_local_cluster(workers: int, dashboard: str | None):
-    """A LocalCluster whose worker processes ignore SIGINT: Ctrl-C reaches this process only, which
-    stops the sweep cleanly instead of every worker printing a traceback."""
+    """A LocalCluster whose worker processes never see SIGINT: Ctrl-C reaches this process only,
+    which stops the sweep cleanly instead of every worker printing a traceback.
+
+    SIGINT is blocked (not ignored) while the workers start: they inherit the blocked mask, and a
+    Ctrl-C during the start-up is delivered here when it ends, so it stops the sweep (the cluster
+    just started is closed) instead of being lost."""
     from dask.distributed import LocalCluster
 
-    try:
-        old = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    except ValueError:  # not the main thread
-        old = None
     import dask
 
+    from common import signals
+
+    cluster = None
+    if dashboard is not None:
+        host, sep, port = dashboard.rpartition(":")
+        if not sep or not port.isdigit() or not (0 <= int(port) < 65536) or any(c.isspace() for c in host):
+            raise SweepError(f"--dashboard {dashboard!r}: give HOST:PORT or :PORT, e.g. :8787 or 127.0.0.1:8787")
     try:
-        if dashboard is not None:
-            return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                dashboard_address=dashboard, silence_logs=logging.ERROR)
-        # dashboard_address=None still starts the scheduler's HTTP server on port 8787 (all
-        # interfaces); off means off: no dashboard, no HTTP routes, a loopback port of the OS's choice
-        with dask.config.set({"distributed.scheduler.http.routes": []}):
-            return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                dashboard_address=None, silence_logs=logging.ERROR,
-                                scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})
-    finally:
-        if old is not None:
-            signal.signal(signal.SIGINT, old)
+        with signals.blocked(signal.SIGINT):
+            if dashboard is not None:
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=dashboard, silence_logs=logging.ERROR)
+            else:
+                # dashboard_address=None still starts the scheduler's HTTP server on port 8787 (all
+                # interfaces); off means off: no dashboard, no HTTP routes, a loopback port of the OS's choice
+                with dask.config.set({"distributed.scheduler.http.routes": []}):
+                    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                           dashboard_address=None, silence_logs=logging.ERROR,
+                                           scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})
+    except KeyboardInterrupt:
+        if cluster is not None:
+            _quiet_close(cluster)
+        raise
+    except Exception as exc:  # noqa: BLE001 - distributed wraps everything in RuntimeError
+        reason = " ".join(str(exc).split())[:200] or type(exc).__name__
+        where = f" with the dashboard at {dashboard!r}" if dashboard is not None else ""
+        raise SweepError(f"the local Dask cluster could not start{where}: {reason}") from None
+    return cluster
+
+
+def _connect(Client, scheduler: str):
+    """A client of the scheduler at ``scheduler``; what is not a reachable Dask scheduler is a
+    one-line error (a service that answers with other bytes made distributed allocate at random)."""
+    try:
+        return Client(scheduler, timeout="20s")
+    except (Exception, MemoryError) as exc:  # noqa: BLE001 - OSError, TimeoutError, protocol garbage
+        reason = " ".join(str(exc).split())[:200] or type(exc).__name__
+        raise SweepError(f"--scheduler {scheduler}: no Dask scheduler answers there ({reason}); give the address "
+                         "a 'dask scheduler' prints, e.g. tcp://HOST:8786") from None
+
+
+def _quiet_close(obj) -> None:
+    for name in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+    try:
+        obj.close()
+    except Exception:  # noqa: BLE001
+        pass
 
 
 def run_sweep(sweep: dict, out_dir, workers: int | None = None, scheduler: str | None = None,
-              progress: bool = True, retry_failed: bool = False, dashboard: str | None = None) -> dict:
+              progress: bool = True, retry_failed: bool = False, dashboard: str | None = None,
+              timeout: float | None = None) -> dict:
     """Run every case not already finished in ``out_dir``; returns counts and the table paths.
 
     ``retry_failed``: also rerun the cases recorded with ``status = "error"``. ``dashboard``: the
-    address of the local cluster's Dask dashboard (``None``: no dashboard)."""
-    from dask.distributed import Client, as_completed
+    address of the local cluster's Dask dashboard (``None``: no dashboard). ``timeout``: the
+    wall-clock limit of each case [s] (default: the scenario's ``timeout``). One sweep at a time
+    writes a folder (:func:`cosim.outdir.lock`)."""
 
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise SweepError(f"--out '{out}' is a file; give a folder for the sweep")
+    from .outdir import SWEEP_MARKER, check_sweep_dir, lock, mark
+
     if workers is not None and not (1 <= workers <= MAX_WORKERS):
         raise SweepError(f"workers = {workers}: give 1 to {MAX_WORKERS} local worker processes")
-    (out / "cases").mkdir(parents=True, exist_ok=True)
+    check_sweep_dir(out_dir)
+    with lock(out_dir):
+        out = check_sweep_dir(out_dir)
+        (out / "cases").mkdir(parents=True, exist_ok=True)
+        mark(out, SWEEP_MARKER)
+        return _run_sweep(sweep, out, workers, scheduler, progress, retry_failed, dashboard, timeout)
+
+
+def _run_sweep(sweep, out: Path, workers, scheduler, progress, retry_failed, dashboard, timeout) -> dict:
+    from dask.distributed import Client, as_completed
+
     ids = case_ids(sweep)
     atomic_write_json(out / "sweep.json", {"scenario": sweep["scenario"], "cases": sweep["cases"],
                                            "case_ids": ids, "version": project_version()})
@@ -189,11 +253,17 @@ def run_sweep(sweep: dict, out_dir, workers: int | None = None, scheduler: str |
     finished = 0
     if todo:
         cluster = None
-        if scheduler:
-            client = Client(scheduler)
-        else:
-            cluster = _start_local_cluster(min(workers or 1, len(todo)), dashboard)
-            client = Client(cluster)
+        try:
+            if scheduler:
+                client = _connect(Client, scheduler)
+            else:
+                cluster = _start_local_cluster(min(workers or 1, len(todo)), dashboard)
+                client = Client(cluster)
+        except KeyboardInterrupt:
+            if cluster is not None:
+                _quiet_close(cluster)
+            table = write_table(out, sweep)
+            raise SweepInterrupted(out, len(table), len(ids)) from None
         bar = None
         if progress:
             from tqdm import tqdm
@@ -202,10 +272,14 @@ def run_sweep(sweep: dict, out_dir, workers: int | None = None, scheduler: str |
         futs = []
         interrupted = False
         try:
-            futs = [client.submit(run_case, sweep["scenario"], ov, cid, str(out), sweep["case_results"],
+            futs = [client.submit(run_case, sweep["scenario"], ov, cid, str(out), sweep["case_results"], timeout,
                                   key=f"case-{cid}", pure=False) for cid, ov in todo]
+            overrides = {f"case-{cid}": (cid, ov) for cid, ov in todo}
             for fut in as_completed(futs):
-                row = fut.result()
+                try:
+                    row = fut.result()
+                except Exception as exc:  # noqa: BLE001 - its worker died (KilledWorker) or is gone
+                    row = _lost_case(out, *overrides[fut.key], exc)
                 finished += 1
                 failed += row.get("status") != "ok"
                 if bar is not None:
@@ -224,6 +298,12 @@ def run_sweep(sweep: dict, out_dir, workers: int | None = None, scheduler: str |
                 try:
                     client.cancel(futs)
                 except Exception:  # noqa: BLE001
+                    pass
+                try:
+                    from .isolation import stop_all
+
+                    client.run(stop_all)  # plant children of running cases, and their folders
+                except Exception:  # noqa: BLE001 - a worker already gone took its children with it
                     pass
             try:
                 client.run(_close_plants)  # extracted FMU folders of the workers' cached plants

@@ -9,6 +9,7 @@ import signal
 import stat
 import subprocess
 import sys
+import tempfile
 import textwrap
 import time
 from pathlib import Path
@@ -264,7 +265,7 @@ def test_run_folder_is_replaced_as_a_whole_and_kept_on_a_failed_setup(tmp_path, 
     # a folder of other data is never replaced
     (tmp_path / "data").mkdir()
     (tmp_path / "data" / "notes.txt").write_text("mine")
-    with pytest.raises(ValueError, match="not run results"):
+    with pytest.raises(ValueError, match="was not written by 'pneumo run'"):
         run_to_dir(scenario_from_dict(doc), tmp_path / "data")
     assert (tmp_path / "data" / "notes.txt").read_text() == "mine"
 
@@ -308,7 +309,7 @@ doc = {"name": "failing", "duration": 1.0,
 other = FmuPlant.open(fmu)   # an instance that stays alive while others come and go
 other.setup()
 for i in range(n):
-    s = run_to_dir(scenario_from_dict(doc), out / f"r{i}")
+    s = run_to_dir(scenario_from_dict(doc), out / f"r{i}", isolate="never")  # the in-process FMU lifetime
     assert s["status"] == "fault", s
     gc.collect()
     if i == n // 2:
@@ -445,3 +446,510 @@ def test_dask_dashboard_is_off_unless_asked():
             urllib.request.urlopen(f"http://127.0.0.1:{addrs[0][1]}/status", timeout=5)
     finally:
         cluster.close()
+
+
+# ------------------------------------------------------------------ plants that crash or hang (issue 21)
+CRASHES = {1: "SIGSEGV", 2: "SIGABRT", 4: "exited with code 3"}
+
+
+def _crashy_doc(fmu, mode, crash_time=0.3, duration=1.0):
+    return {"name": "crashy", "duration": duration,
+            "plant": {"kind": "fmu", "fmu": str(fmu), "parameters": {"crash_mode": mode, "crash_time": crash_time},
+                      "mapping": {"input": "u", "input_kind": "command", "beta": "beta", "dp": "",
+                                  "p_a": "", "p_b": ""}},
+            "reference": {"nominal": 0.0},
+            "controller": {"kind": "lead", "lead": {"K": 0.01, "z0": 0.9, "p0": 0.5}},
+            "rates": {"fine_ratio": 2}, "outputs": {"plots": False}}
+
+
+@pytest.fixture
+def private_tmp(tmp_path, monkeypatch):
+    """TMPDIR of this process (and so of its children) in tmp_path: leftovers are visible."""
+    import tempfile
+
+    d = tmp_path / "tmp"
+    d.mkdir()
+    monkeypatch.setenv("TMPDIR", str(d))
+    monkeypatch.setattr(tempfile, "tempdir", str(d))
+    return d
+
+
+@pytest.mark.parametrize("mode", sorted(CRASHES))
+def test_a_plant_that_kills_its_process_is_a_fault_with_results(crashy2, tmp_path, private_tmp, mode):
+    from cosim.runner import run_to_dir
+
+    out = tmp_path / "o"
+    summary = run_to_dir(scenario_from_dict(_crashy_doc(crashy2, mode)), out)
+    assert summary["status"] == "fault"
+    assert CRASHES[mode] in summary["message"]
+    # the rows up to the crash (controller instants before t = 0.3 s) are kept
+    rows = pd.read_csv(out / "results.csv")
+    assert 0.25 < rows["t_s"].iloc[-1] <= 0.3
+    assert summary["fault_time_s"] == pytest.approx(rows["t_s"].iloc[-1])
+    assert json.loads((out / "summary.json").read_text())["status"] == "fault"
+    assert not list(private_tmp.iterdir())          # no extracted FMU, no row file
+    assert not list(tmp_path.glob(".o.*"))          # no work folder
+
+
+def test_the_healthy_plant_gives_the_same_numbers_in_a_child_and_in_process(crashy2, tmp_path):
+    from cosim.runner import run_to_dir
+
+    doc = _crashy_doc(crashy2, 0)
+    a = run_to_dir(scenario_from_dict(doc), tmp_path / "child", isolate="always")
+    b = run_to_dir(scenario_from_dict(doc), tmp_path / "here", isolate="never")
+    assert a["status"] == b["status"] == "ok"
+    assert (tmp_path / "child" / "results.csv").read_bytes() == (tmp_path / "here" / "results.csv").read_bytes()
+
+
+def test_a_plant_blocked_in_c_is_stopped_by_the_timeout(crashy2, tmp_path, private_tmp, capsys):
+    f = tmp_path / "s.toml"
+    import tomli_w
+
+    f.write_bytes(tomli_w.dumps(_crashy_doc(crashy2, 3)).encode())
+    t0 = time.monotonic()
+    # the limit counts the child's start-up (about 1 s on a loaded machine): 3 s leaves a margin
+    assert main(["run", str(f), "--out", str(tmp_path / "o"), "--timeout", "3", "--no-progress"]) == 1
+    assert time.monotonic() - t0 < 30
+    out = capsys.readouterr().out
+    assert "fault (timeout" in out
+    assert pd.read_csv(tmp_path / "o" / "results.csv")["t_s"].iloc[-1] > 0.25
+    assert not list(private_tmp.iterdir())
+
+
+def test_timeout_in_process_is_refused(crashy2):
+    from cosim.isolation import use_child
+
+    sc = scenario_from_dict(_crashy_doc(crashy2, 0))
+    with pytest.raises(ValueError, match="--isolate never"):
+        use_child(sc, "never", 5.0)
+    assert use_child(sc, "auto", None)                  # a third-party FMU
+    assert not use_child(scenario_from_dict(QUICK), "auto", None)   # the built-in plant
+    assert use_child(scenario_from_dict(QUICK), "auto", 10.0)
+
+
+def _cli(*args):
+    return [sys.executable, "-m", "cosim.cli", *args]
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_two_signals_stop_a_blocked_plant_and_keep_its_results(crashy2, tmp_path, sig, code):
+    import tomli_w
+
+    f = tmp_path / "s.toml"
+    f.write_bytes(tomli_w.dumps(_crashy_doc(crashy2, 3)).encode())
+    env = dict(os.environ, PYTHONPATH=str(ROOT), TMPDIR=str(tmp_path))
+    p = subprocess.Popen(_cli("run", str(f), "--out", str(tmp_path / "o"), "--no-progress"), cwd=tmp_path, env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for_glob(tmp_path, "pneumo_child_*/rows.f64", 60)
+    time.sleep(1.0)
+    p.send_signal(sig)
+    time.sleep(0.2)
+    p.send_signal(sig)
+    try:
+        _, err = p.communicate(timeout=30)
+    finally:
+        p.kill()
+    assert p.returncode == code, err
+    assert _one_line_error(err).startswith("pneumo run: interrupted; partial results in")
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["status"] == "interrupted" and s["samples"] > 20
+    assert not list(tmp_path.glob("pneumo_*"))
+
+
+def _wait_for_glob(folder: Path, pattern: str, timeout: float) -> None:
+    t0 = time.time()
+    while time.time() - t0 < timeout and not list(folder.glob(pattern)):
+        time.sleep(0.05)
+    assert list(folder.glob(pattern)), pattern
+
+
+def test_sweep_records_crashing_and_hanging_cases_once_and_resumes(crashy2, tmp_path):
+    """The limit (3 s) counts the child's start-up (about 1 s on a loaded 2-core machine): the healthy
+    0.3 s case has a margin."""
+    import tomli_w
+
+    sc = tmp_path / "s.toml"
+    sc.write_bytes(tomli_w.dumps(_crashy_doc(crashy2, 0)).encode())
+    sw = _toml(tmp_path / "sw.toml", f"""
+        scenario = "{sc}"
+        [base]
+        timeout = 3
+        [grid]
+        "plant.parameters.crash_mode" = [0, 1, 3]
+    """)
+    from cosim.sweep import load_sweep
+
+    res = run_sweep(load_sweep(sw), tmp_path / "o", workers=2, progress=False)
+    assert res["ran"] == 3 and res["failed"] == 2
+    table = pd.read_csv(tmp_path / "o" / "sweep.csv").set_index("param:plant.parameters.crash_mode")
+    assert table.loc[0, "status"] == "ok"
+    assert table.loc[1, "status"] == "fault" and "SIGSEGV" in table.loc[1, "message"]
+    assert table.loc[3, "status"] == "fault" and "timeout" in table.loc[3, "message"]
+    again = run_sweep(load_sweep(sw), tmp_path / "o", workers=2, progress=False)
+    assert again["ran"] == 0 and again["skipped"] == 3
+
+
+# ------------------------------------------------------------------ folders that hold the user's files (issue 21)
+@pytest.mark.parametrize("files", [{"results.csv": "mine"}, {"notes.json": "{}", "a.png": "x", "b.log": ""},
+                                   {".hidden": "x"}, {"sub/results.csv": "x"}])
+def test_a_folder_the_tool_did_not_write_is_never_replaced(tmp_path, files):
+    from cosim.runner import run_to_dir
+
+    d = tmp_path / "data"
+    for name, text in files.items():
+        (d / name).parent.mkdir(parents=True, exist_ok=True)
+        (d / name).write_text(text)
+    with pytest.raises(ValueError, match="was not written by 'pneumo run'"):
+        run_to_dir(scenario_from_dict(QUICK), d)
+    link = tmp_path / "link"
+    link.symlink_to(d)
+    with pytest.raises(ValueError, match="was not written by 'pneumo run'"):
+        run_to_dir(scenario_from_dict(QUICK), link)
+    for name, text in files.items():
+        assert (d / name).read_text() == text
+    # the tool's own folder (marker) is replaced by the next run
+    run_to_dir(scenario_from_dict(QUICK), tmp_path / "o")
+    assert (tmp_path / "o" / ".pneumo-run").is_file()
+    run_to_dir(scenario_from_dict(QUICK), tmp_path / "o")
+
+
+def test_an_output_equal_to_an_input_is_refused(tmp_path, capsys):
+    csv = tmp_path / "d.csv"
+    csv.write_text("u,y\n1,2\n")
+    before = csv.read_bytes()
+    link = tmp_path / "same.csv"
+    link.symlink_to(csv)
+    for argv in (["identify", str(csv), "--input", "u", "--output", "y", "--order", "1", "--plot", str(csv)],
+                 ["sweep-plot", str(csv), "--x", "u", "--metric", "y", "--out", str(link)],
+                 ["fmu", "simulate", str(csv), "--out", str(csv)],
+                 ["export-modelica", "--params", str(csv), "--out", str(csv), "--force"]):
+        assert main(argv) == 2, argv
+        assert "is the input" in _one_line_error(capsys.readouterr().err), argv
+        assert csv.read_bytes() == before
+
+
+def test_build_fmu_overwrites_only_with_force(tmp_path, capsys):
+    f = tmp_path / "existing.fmu"
+    f.write_text("mine")
+    assert main(["build-fmu", "--out", str(f)]) == 2
+    assert "--force" in _one_line_error(capsys.readouterr().err)
+    assert f.read_text() == "mine"
+
+
+# ------------------------------------------------------------------ one writer per output folder (issue 21)
+def test_a_second_writer_is_refused_naming_the_holder_and_a_dead_ones_lock_is_taken_over(tmp_path):
+    from cosim.outdir import FolderBusy, lock, lock_path
+
+    out = tmp_path / "o"
+    code = ("import sys, time; sys.path.insert(0, sys.argv[2]); from cosim.outdir import lock\n"
+            "with lock(sys.argv[1]):\n    print('held', flush=True); time.sleep(60)\n")
+    p = subprocess.Popen([sys.executable, "-c", code, str(out), str(ROOT)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "held"
+        with pytest.raises(FolderBusy, match=f"pid {p.pid} on "):
+            with lock(out):
+                pass
+        from cosim.runner import run_to_dir
+
+        with pytest.raises(ValueError, match="is being written by"):
+            run_to_dir(scenario_from_dict(QUICK), out)
+        sw = _toml(tmp_path / "sw.toml", 'scenario = "paper-fig7"\n[grid]\n"reference.nominal" = [400]\n')
+        from cosim.sweep import load_sweep
+
+        with pytest.raises(ValueError, match="is being written by"):
+            run_sweep(load_sweep(sw), out, workers=1, progress=False)
+    finally:
+        p.kill()
+        p.wait()
+    assert lock_path(out.resolve()).exists()     # the dead holder's file is left: taken over
+    with lock(out):
+        assert str(os.getpid()) in lock_path(out.resolve()).read_text()
+    assert not lock_path(out.resolve()).exists()
+
+
+# ------------------------------------------------------------------ signals at the edges (issue 21)
+def test_ctrl_c_during_the_dask_start_up_stops_the_sweep(tmp_path, monkeypatch):
+    """The Ctrl-C arrives while the LocalCluster starts (sent from inside its constructor): it is
+    delivered when the start-up ends, the cluster is closed, and the sweep stops with its table."""
+    import dask.distributed
+
+    real = dask.distributed.LocalCluster
+
+    def cluster_hit_by_ctrl_c(*a, **kw):
+        os.kill(os.getpid(), signal.SIGINT)
+        return real(*a, **kw)
+
+    monkeypatch.setattr(dask.distributed, "LocalCluster", cluster_hit_by_ctrl_c)
+    sw = _toml(tmp_path / "sw.toml", """
+        scenario = "paper-fig7"
+        [base]
+        duration = 1200.0
+        [grid]
+        "reference.nominal" = [400, 500]
+    """)
+    from cosim.sweep import SweepInterrupted, load_sweep
+
+    t0 = time.monotonic()
+    with pytest.raises(SweepInterrupted, match="0 of 2"):
+        run_sweep(load_sweep(sw), tmp_path / "o", workers=1, progress=False)
+    assert time.monotonic() - t0 < 60
+    assert (tmp_path / "o" / "sweep.csv").exists()
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.3, 1.5])
+def test_two_sigterms_at_any_moment_give_one_line_and_keep_what_was_done(tmp_path, delay):
+    """Two SIGTERMs 0.1 s apart, from start-up (imports) to the middle of the run: no traceback,
+    exit 143, one line; once the run has started its partial results are kept."""
+    sc = _toml(tmp_path / "long.toml", """
+        name = "long"
+        duration = 600.0
+        [controller]
+        kind = "lead"
+        [outputs]
+        plots = false
+    """)
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.Popen(_cli("run", str(sc), "--out", str(tmp_path / "o"), "--no-progress"), cwd=tmp_path,
+                         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    p.send_signal(signal.SIGTERM)
+    time.sleep(0.1)
+    p.send_signal(signal.SIGTERM)
+    try:
+        _, err = p.communicate(timeout=60)
+    finally:
+        p.kill()
+    assert "Traceback" not in err, err
+    assert p.returncode in (143, -15), err  # -15: the signal came before Python ran at all
+    if p.returncode == 143:
+        assert _one_line_error(err).startswith("pneumo")
+    if (tmp_path / "o").exists():
+        assert json.loads((tmp_path / "o" / "summary.json").read_text())["status"] == "interrupted"
+    assert not list(tmp_path.glob(".o.*"))
+
+
+@pytest.mark.parametrize("key, value, fragment", [
+    ("controller.forgetting", 5.0, "must be in (0, 1]"),
+    ("controller.poles.wn", -1.0, "must be > 0"),
+    ("plant.parameters.p_supply", -5.0, "outside its allowed range"),
+    ("plant.parameters.kp", -1.0, "outside its allowed range"),
+])
+def test_an_events_bad_value_is_refused_before_the_run(key, value, fragment):
+    doc = dict(QUICK, duration=2.0, controller={"kind": "adaptive"},
+               events=[{"time": 1.0, "set": {key: value}}])
+    with pytest.raises(ScenarioError, match=f"events.0.set.{key}") as exc:
+        scenario_from_dict(doc)
+    assert fragment in str(exc.value)
+
+
+def test_an_event_the_fmu_refuses_ends_the_run_as_a_fault_with_its_results(crashy2, tmp_path):
+    from cosim.runner import run_to_dir
+
+    doc = _crashy_doc(crashy2, 0)
+    doc["events"] = [{"time": 0.5, "set": {"plant.parameters.tau": -1.0}}]
+    s = run_to_dir(scenario_from_dict(doc), tmp_path / "o")
+    assert s["status"] == "fault" and "event at t = 0.5 s refused" in s["message"]
+    assert s["fault_time_s"] == pytest.approx(0.5, abs=0.02)
+    assert pd.read_csv(tmp_path / "o" / "results.csv")["t_s"].iloc[-1] == pytest.approx(0.5, abs=0.02)
+
+
+@pytest.mark.parametrize("mode, fragment", [(1, "died with SIGSEGV"), (3, "timeout"), (0, None)])
+def test_fmu_simulate_of_a_crashing_or_hanging_fmu_keeps_the_rows_so_far(crashy2, tmp_path, capfd, mode, fragment):
+    out = tmp_path / "r.csv"
+    rc = main(["fmu", "simulate", str(crashy2), "--set", f"crash_mode={mode}", "--set", "crash_time=0.5",
+               "--stop-time", "1", "--step", "0.01", "--out", str(out), "--timeout", "3"])
+    err = capfd.readouterr().err
+    df = pd.read_csv(out)
+    if fragment is None:
+        assert rc == 0 and len(df) == 101
+        return
+    assert rc == 1
+    assert fragment in _one_line_error(err)
+    assert len(df) == 50 and df["time"].iloc[-1] == pytest.approx(0.49)
+
+
+# ------------------------------------------------------------------ bounded inputs (issue 21)
+@pytest.mark.parametrize("body, fragment", [
+    ("", "no data rows"),
+    ("1,2\n" * 11, "more than 10 data rows; the limit is 10"),
+    ("1,2\n,\n3,nan\n", "row 3 (line 4): column 'y' value 'nan' is not a finite number"),
+    ("1,2\n3,\n", "row 2 (line 3): column 'y' value '' is not a finite number"),
+    ("1,2\nx,4\n", "row 2 (line 3): column 'u' value 'x'"),
+    ("1,2\n1e200,4\n", "row 2 (line 3): column 'u' value '1e200' is larger in magnitude than 1e+100"),
+])
+def test_identify_reading_is_bounded_and_names_the_bad_row(tmp_path, monkeypatch, body, fragment):
+    import cosim.identify_io as io
+
+    monkeypatch.setattr(io, "MAX_ROWS", 10)
+    f = tmp_path / "d.csv"
+    f.write_text("u, y\n" + body)
+    with pytest.raises(ValueError) as exc:
+        io.load_columns(f, "u", "y")
+    assert fragment in str(exc.value)
+
+
+def test_identify_reading_skips_blank_rows_and_keeps_the_values(tmp_path):
+    from cosim.identify_io import load_columns
+
+    f = tmp_path / "d.csv"
+    f.write_text("t,u,y\n0, 1.5,2\n\n1,,\n2,-3e-3, 4\n")
+    u, y = load_columns(f, "u", "y")
+    assert u.tolist() == [1.5, -3e-3] and y.tolist() == [2.0, 4.0]
+
+
+@pytest.mark.parametrize("limit, value, fragment", [("MAX_MEMBERS", 1, "has 2 archive members; the limit is 1"),
+                                                    ("MAX_EXTRACTED_BYTES", 1000, "would extract to")])
+def test_fmu_archives_are_checked_for_size_before_extraction(crashy2, tmp_path, monkeypatch, limit, value, fragment):
+    import fmu.archive as archive
+
+    monkeypatch.setattr(archive, limit, value)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    with pytest.raises(archive.CorruptFmuError, match=fragment):
+        archive.extract(crashy2)
+    assert not list(tmp_path.glob("pneumo_fmu_*"))
+
+
+# ------------------------------------------------------------------ cross-field checks and strict types (issue 21)
+@pytest.mark.parametrize("doc, fragment", [
+    ({"duration": 0.005}, "shorter than two controller samples"),
+    ({"plant": {"stroke_counts": [100, 50]}}, "with lowest < highest"),
+    ({"limits": {"p_min": 5e5, "p_max": 2e5}}, "must be above p_min"),
+    ({"duration": 2.0, "outputs": {"identify_order": 2, "identify_start": 3.0}}, "outputs.identify_start"),
+    ({"duration": "600"}, "duration: Input should be a valid number"),
+    ({"outputs": {"plots": "false"}}, "outputs.plots: Input should be a valid boolean"),
+    ({"seed": "3"}, "seed: Input should be a valid integer"),
+    ({"controller": {"order": "2"}}, "controller.order"),
+])
+def test_scenario_values_are_checked_together_and_strictly(doc, fragment):
+    with pytest.raises(ScenarioError) as exc:
+        scenario_from_dict(dict(QUICK, **doc))
+    assert fragment in str(exc.value)
+
+
+def test_a_switch_after_the_end_is_warned_about(tmp_path):
+    import warnings
+
+    from cosim.scenario import load_scenario
+
+    f = _toml(tmp_path / "s.toml", "duration = 2.0\n[controller]\nswitch_time = 5.0\n")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        load_scenario(str(f))
+    assert any("never takes over" in str(w.message) for w in caught)
+
+
+@pytest.mark.parametrize("text, fragment", [
+    ('scenario = "paper-fig7"\n[grid]\n', "the [grid] table is empty"),
+    ('scenario = "paper-fig7"\n[outputs]\ncase_results = "false"\n[grid]\n"reference.nominal" = [400]\n',
+     "outputs.case_results: must be true or false"),
+])
+def test_sweep_files_are_checked_strictly(tmp_path, capsys, text, fragment):
+    f = tmp_path / "sw.toml"
+    f.write_text(text)
+    assert main(["sweep", str(f), "--out", str(tmp_path / "o")]) == 2
+    assert fragment in _one_line_error(capsys.readouterr().err)
+
+
+def test_a_toml_file_with_a_byte_order_mark_is_read(tmp_path):
+    from cosim.scenario import load_scenario
+
+    f = tmp_path / "bom.toml"
+    f.write_bytes(b'\xef\xbb\xbfname = "bom"\nduration = 0.5\n[controller]\nkind = "lead"\n')
+    assert load_scenario(str(f)).name == "bom"
+
+
+def test_fmu_simulate_step_longer_than_the_run_is_refused(crashy2, tmp_path, capfd):
+    assert main(["fmu", "simulate", str(crashy2), "--stop-time", "1", "--step", "2", "--isolate", "never",
+                 "--out", str(tmp_path / "r.csv")]) == 2
+    assert "--step 2 s is longer than the run" in _one_line_error(capfd.readouterr().err)
+
+
+def test_quick_demo_scenarios_drop_the_events_after_their_end():
+    from cosim.scenario import load_scenario, shortened
+
+    sc = shortened(load_scenario("payload-change"), 8.0)
+    assert sc.duration == 8.0 and not sc.events and not sc.compare_lead
+
+
+def test_scenarios_into_a_closed_pipe_is_quiet(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    r = subprocess.run(f"'{sys.executable}' -m cosim.cli scenarios | head -1", shell=True, cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert r.stdout.strip() and r.stderr == ""
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["--dashboard", "nonsense"], "--dashboard 'nonsense': give HOST:PORT"),
+    (["--timeout", "-1"], "--timeout -1"),
+])
+def test_sweep_options_are_one_line_errors(tmp_path, capsys, argv, fragment):
+    sw = _toml(tmp_path / "sw.toml", 'scenario = "paper-fig7"\n[base]\nduration = 0.5\n[grid]\n"reference.nominal" = [400]\n')
+    assert main(["sweep", str(sw), "--out", str(tmp_path / "o"), "--no-progress", *argv]) == 2
+    assert fragment in _one_line_error(capsys.readouterr().err)
+
+
+def test_ctrl_c_on_a_sweep_with_a_hanging_case_leaves_no_process_or_folder(crashy2, tmp_path):
+    import tomli_w
+
+    sc = tmp_path / "s.toml"
+    sc.write_bytes(tomli_w.dumps(_crashy_doc(crashy2, 3)).encode())
+    sw = _toml(tmp_path / "sw.toml", f"""
+        scenario = "{sc}"
+        [grid]
+        "plant.parameters.crash_time" = [0.2, 0.3]
+    """)
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = dict(os.environ, PYTHONPATH=str(ROOT), TMPDIR=str(tmp))
+    p = subprocess.Popen(_cli("sweep", str(sw), "--out", str(tmp_path / "o"), "--workers", "1", "--no-progress"),
+                         cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for_glob(tmp, "pneumo_child_*/rows.f64", 60)
+    time.sleep(1.0)
+    p.send_signal(signal.SIGINT)
+    try:
+        _, err = p.communicate(timeout=60)
+    finally:
+        p.kill()
+    assert p.returncode == 130, err
+    assert "Traceback" not in err
+    t0 = time.time()
+    while time.time() - t0 < 10 and list(tmp.glob("pneumo_*")):
+        time.sleep(0.2)
+    assert not list(tmp.glob("pneumo_*"))
+    r = subprocess.run(["pgrep", "-f", "cosim.isolation"], capture_output=True, text=True)
+    mine = [pid for pid in r.stdout.split() if Path(f"/proc/{pid}/environ").exists()
+            and str(tmp).encode() in Path(f"/proc/{pid}/environ").read_bytes()]
+    assert not mine
+
+
+def test_a_run_folder_of_a_version_without_markers_is_still_replaced(tmp_path):
+    from cosim.runner import run_to_dir
+
+    out = tmp_path / "o"
+    run_to_dir(scenario_from_dict(QUICK), out)
+    (out / ".pneumo-run").unlink()         # as an earlier version wrote it
+    run_to_dir(scenario_from_dict(QUICK), out)
+    (out / ".pneumo-run").unlink()
+    (out / "mine.txt").write_text("x")     # ... but not once the user put something else there
+    with pytest.raises(ValueError, match="was not written by 'pneumo run'"):
+        run_to_dir(scenario_from_dict(QUICK), out)
+
+
+def test_ctrl_c_while_the_command_line_imports_gives_one_line(tmp_path):
+    """As ``python -m cosim.cli`` (``sys.argv[0] == "-m"`` while the package imports): a Ctrl-C
+    20 ms into the ~0.3 s import of the package is one line and exit 130, not its traceback."""
+    code = ("import sys; sys.argv[0] = '-m'; print('ready', flush=True)\n"
+            "import cosim.cli\n"
+            "sys.exit(cosim.cli.main(['run', 'paper-fig7', '--out', sys.argv[1], '--no-progress']))\n")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "o")], cwd=tmp_path, env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "ready"
+    time.sleep(0.02)
+    p.send_signal(signal.SIGINT)
+    try:
+        _, err = p.communicate(timeout=60)
+    finally:
+        p.kill()
+    assert p.returncode == 130, err
+    assert "Traceback" not in err and _one_line_error(err).startswith("pneumo")

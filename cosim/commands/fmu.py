@@ -56,6 +56,11 @@ def register(sub) -> None:
     s.add_argument("--plot", metavar="FILE.png", help="also plot the recorded outputs against time")
     s.add_argument("--outputs", metavar="NAME,...", help="outputs to record (default: every real output)")
     s.add_argument("--out", required=True, metavar="RESULTS.csv", help="the CSV to write")
+    s.add_argument("--isolate", choices=["always", "never", "auto"], default="auto",
+                   help="run the FMU in a child process (auto, the default: always), so that an FMU that crashes "
+                        "or hangs gives a fault with the rows so far in --out")
+    s.add_argument("--timeout", type=float, default=None, metavar="SECONDS",
+                   help="wall-clock limit; past it the FMU is stopped (even inside its C code), rows so far kept")
     s.set_defaults(func=run_simulate)
     p.set_defaults(func=lambda a: (_ for _ in ()).throw(
         ValueError("give an action: 'pneumo fmu info PATH' or 'pneumo fmu simulate PATH --out FILE.csv'")))
@@ -161,6 +166,20 @@ def _open_kwargs(args) -> dict:
 
 
 def run_simulate(args) -> int:
+    if getattr(args, "isolate", "never") != "never":
+        from cosim.isolation import run_command_isolated
+
+        if args.timeout is not None and not (0 < args.timeout < math.inf):
+            raise ValueError(f"--timeout {args.timeout:g}: give a positive number of seconds")
+        return run_command_isolated(args.argv, args.out, args.timeout, "fmu simulate")
+    if getattr(args, "timeout", None) is not None:
+        raise ValueError("--timeout needs the FMU in a child process (only a child process can be stopped while "
+                         "an FMU blocks in its C code): drop --isolate never")
+    return _simulate(args)
+
+
+def _simulate(args) -> int:
+    from cosim.isolation import rows_buffer
     from fmu.describe import describe
     from fmu.errors import FmuCallError
     from fmu.loader import FmuPlant
@@ -190,6 +209,9 @@ def run_simulate(args) -> int:
         raise ValueError(f"--stop-time {stop:g}: must be after the start time {t0:g} s")
     if not (math.isfinite(h) and h > 0):
         raise ValueError(f"--step {h:g}: must be > 0")
+    if h > stop - t0 * (1 + 1e-12):
+        raise ValueError(f"--step {h:g} s is longer than the run ({t0:g} to {stop:g} s): give --step <= "
+                         f"{stop - t0:g} s or a later --stop-time")
     n = int(round((stop - t0) / h))
     if n < 1 or abs(n * h - (stop - t0)) > 1e-9 * max(1.0, stop - t0):
         n = max(1, int(math.ceil((stop - t0) / h - 1e-9)))
@@ -260,7 +282,7 @@ def run_simulate(args) -> int:
         out_vars = [e for name in out_vars for e in
                     ([name] if "[" in name else plant.vars.element_names(plant.vars.by_name[name]))]
         io_ = plant.bind(inputs=in_names, outputs=out_vars)
-        Y = np.empty((n + 1, len(out_vars)))
+        Y = rows_buffer((n + 1, len(out_vars)), ["time"] + [_csv_name(c) for c in out_vars], t0, h)
         T = t0 + h * np.arange(n + 1)
         Y[0] = io_.read()
         done, fault = n, None

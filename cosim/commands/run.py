@@ -21,7 +21,18 @@ def register(sub) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--show", action="store_true",
                    help="also open the tracking figure (and the estimates) in a window when the run is done")
+    add_isolation_options(p)
     p.set_defaults(func=run)
+
+
+def add_isolation_options(p) -> None:
+    """``--isolate`` and ``--timeout`` (see cosim/isolation.py)."""
+    p.add_argument("--isolate", choices=["auto", "always", "never"], default="auto",
+                   help="run the plant in a child process, so that an FMU that crashes or hangs ends the run as "
+                        "a fault with its results kept; auto (default): for a third-party FMU or with a timeout")
+    p.add_argument("--timeout", type=float, default=None, metavar="SECONDS",
+                   help="wall-clock limit of the run (also the scenario key 'timeout'); past it the run ends as "
+                        "a fault with its results kept, even when the FMU is blocked in its C code")
 
 
 def run(args) -> int:
@@ -33,7 +44,8 @@ def run(args) -> int:
         sc = load_scenario(args.scenario)
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
-    summary = run_scenario(sc, args.out, progress=not args.no_progress and sc.duration > 3.0)
+    summary = run_scenario(sc, args.out, progress=not args.no_progress and sc.duration > 3.0,
+                           isolate=args.isolate, timeout=args.timeout)
     print(summary_line(summary))
     print(f"results in {Path(args.out).resolve()}")
     if args.show:
@@ -75,7 +87,7 @@ def exit_code(summary: dict) -> int:
 def run_builtin_scenarios(out: Path, quick: bool = False) -> int:
     """The README's main job: every paper scenario into ``out/<name>``."""
     from cosim.runner import run_scenario, summary_line
-    from cosim.scenario import load_scenario
+    from cosim.scenario import load_scenario, shortened
 
     worst = 0
     for name in PAPER_SCENARIOS + BEYOND_SCENARIOS:
@@ -83,7 +95,7 @@ def run_builtin_scenarios(out: Path, quick: bool = False) -> int:
             warnings.simplefilter("ignore")
             sc = load_scenario(name)
         if quick:
-            sc.duration = min(sc.duration, 8.0)
+            sc = shortened(sc, 8.0)
         summary = run_scenario(sc, out / name, progress=sys.stderr.isatty())
         print(summary_line(summary))
         worst = max(worst, 0 if summary["status"] == "ok" else 1)
