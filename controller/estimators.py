@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from .bcls import BCLS
 from .ivls import RecursiveIV
+from .pem import StructuredPEM
 from .rls import RLS
 from .structured import StructuredEstimator
 
@@ -26,7 +27,7 @@ __all__ = ["ESTIMATORS", "ROBUST", "make_estimator"]
 #: The estimator ``"robust"`` stands for (see the closing note of issue 12 for the study).
 ROBUST = "structured"
 
-ESTIMATORS = ("rls", "robust", "bcls", "iv", "structured", "structured-ls", "structured-iv")
+ESTIMATORS = ("rls", "robust", "bcls", "iv", "structured", "structured-ls", "structured-iv", "pem")
 
 
 def make_estimator(name: str, n: int, Ts: float, forgetting: float = 0.98, P0: float = 1e4,
@@ -44,6 +45,8 @@ def make_estimator(name: str, n: int, Ts: float, forgetting: float = 0.98, P0: f
         return BCLS(n, forgetting, P0, theta0, **options)
     if name == "iv":
         return RecursiveIV(n, forgetting, P0, theta0, **options)
+    if name == "pem":
+        return StructuredPEM(n, Ts, forgetting, **options)
     if name in ("structured", "structured-ls", "structured-iv"):
         method = {"structured": "bcls", "structured-ls": "ls", "structured-iv": "iv"}[name]
         return StructuredEstimator(n, Ts, forgetting, P0, method=method, **options)

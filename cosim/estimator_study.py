@@ -52,7 +52,10 @@ NOMINAL = 600.0
 EXCITATIONS = {
     "sine": [(70.0, 1.0)],                                      # paper-order3 / Fig. 6-7
     "multisine": [(40.0, 1.0), (15.0, 3.1), (5.0, 7.3), (2.0, 13.7)],
+    "sine+square": [(70.0, 1.0)],                               # issue 19's exact-plant test
 }
+#: excitation name -> list of (amplitude [counts], frequency [Hz]) of square waves added
+SQUARES = {"sine+square": [(20.0, 0.3)]}
 
 UNSTRUCTURED = ("rls", "bcls", "iv")
 STRUCTURED = ("structured", "structured-ls", "structured-iv")
@@ -70,6 +73,7 @@ class StudyCase:
     encoder_mode: str = "truncate"
     loop: str = "lead"             # "lead": passive estimation; "adaptive": the estimator in
                                    # the adaptive pole placement (switch at 5 s, paper poles)
+    forgetting: float | None = None  # None: the estimator's scenario default (0.98; pem 0.999)
 
 
 _TRUTH = {}
@@ -111,6 +115,11 @@ def _options(name: str, case: StudyCase) -> dict:
     return {}
 
 
+def default_forgetting(name: str) -> float:
+    """The forgetting factor the estimator is used with in the scenarios."""
+    return 0.999 if name in ("pem", "robust") else 0.98
+
+
 def run_case(case: StudyCase, record_every: int = 5):
     """Simulate one case; returns ``(t, thetas)`` (recorded every ``record_every`` samples)."""
     Ad, Bd, Cd, _, _, J_hat, tau = truth(case.plant)
@@ -120,12 +129,15 @@ def run_case(case: StudyCase, record_every: int = 5):
     enc = Encoder(4000 * case.resolution, case.encoder_mode)
     dac = DAC(12, -10.0, 10.0)
     rng = np.random.default_rng(case.seed)
-    est = make_estimator(case.estimator, case.order, TS, **_options(case.estimator, case))
+    lam = case.forgetting if case.forgetting is not None else default_forgetting(case.estimator)
+    est = make_estimator(case.estimator, case.order, TS, forgetting=lam,
+                         **_options(case.estimator, case))
     ctrl = None
     if case.loop == "adaptive":
         from controller.adaptive import AdaptiveConfig, AdaptivePolePlacement
         ctrl = AdaptivePolePlacement(AdaptiveConfig(
             n=case.order, Ts=TS, wn=12.566, zeta=0.7, lead=lead, estimator=case.estimator,
+            forgetting=lam,
             estimator_options=_options(case.estimator, case))).setup()
         est = ctrl.rls
     elif case.loop != "lead":
@@ -135,6 +147,7 @@ def run_case(case: StudyCase, record_every: int = 5):
     m = getattr(est, "reference_lags", 0)
     zref = [0.0] * m
     comps = EXCITATIONS[case.excitation]
+    squares = SQUARES.get(case.excitation, [])
     phases = rng.uniform(0.0, 2 * math.pi, len(comps)) if len(comps) > 1 else [0.0]
     offset = rng.uniform(0.0, 1.0)               # sub-count start position: seeds the pattern
     x = np.zeros(Ad.shape[0])
@@ -145,6 +158,8 @@ def run_case(case: StudyCase, record_every: int = 5):
     for k in range(N + 1):
         t = k * TS
         yd = NOMINAL + sum(A * math.sin(2 * math.pi * f * t + ph) for (A, f), ph in zip(comps, phases))
+        for A, f in squares:
+            yd += A if math.sin(2 * math.pi * f * t) >= 0 else -A
         y_true = NOMINAL + offset + float(Cdl @ x)
         ym = enc.counts(y_true * q_rad) / case.resolution
         if ctrl is not None:
@@ -172,6 +187,7 @@ def run_case(case: StudyCase, record_every: int = 5):
             zref.pop()
         x = Adl @ x + Bdl * v
     run_case.errors = np.asarray(errors).reshape(-1, 2)
+    run_case.estimator = est
     return np.asarray(ts), np.asarray(thetas)
 
 

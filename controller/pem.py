@@ -1,0 +1,252 @@
+"""Prediction-error estimator of section 5's model (``J_hat``, ``tau``) through a quantising encoder.
+
+The model (eq. 18, :func:`~controller.arma.reduced_arma`) is ``A(q^-1) y = g B1(q^-1; p) u`` with
+``A = (1 - q^-1)^2 (1 - p q^-1)``, ``p = exp(-Ts / tau)``, ``g = 1 / J_hat`` and ``B1`` the
+``b_i`` of eq. 18 for ``J_hat = 1``. The encoder reads ``y_m = y - w`` (truncation: ``w`` uniform
+on ``[0, 1)`` count, mean 1/2, variance 1/12, nearly white while the arm moves).
+
+Why not the equation error of eq. 15: ``A y_m - B u = -A w`` has the variance
+``(1 + a1^2 + a2^2 + a3^2) / 12 ~ 0.9 count^2`` while the second difference of a 70-count, 1 Hz
+position is 0.33 count: the regression is mostly quantisation noise, and in closed loop that
+noise is correlated with ``u`` (issue 19). This estimator minimises instead the prediction error
+of the model with the fixed noise model ``H = F / (1 - q^-1)^2`` (Ljung, *System Identification*,
+2nd ed., 1999, sec. 3.2 and 7.2; a Box-Jenkins structure with ``H`` not estimated)::
+
+    eps(k) = (1 - q^-1)^2 / F(q^-1) y_m(k) - g B1(q^-1; p) / (F(q^-1) (1 - p q^-1)) u(k) - c
+
+with ``F = (1 - f q^-1)^2``, ``f = exp(-2 pi f_c Ts)``. At the true ``(p, g)`` the residual is
+``-(1 - q^-1)^2 / F w``: the quantisation error high-passed at ``f_c``, i.e. nearly the white
+``w`` itself (output-error-like, variance ~1/12), while the plant's response keeps its size above
+``f_c``. The double integrator is cancelled by the differencing of ``y_m`` and never simulated
+open loop (an output-error fit of a double integrator drifts), the truncation mean 1/2 and any
+constant offset of ``y_m`` are removed by it exactly, and a constant input offset (gravity) gives
+the constant ``c``, estimated with ``g``. Since ``w(k)`` is (nearly) white and ``u`` reaches ``y``
+one sample later, the residual is (nearly) uncorrelated with the filtered past inputs, so the
+estimate is consistent in closed loop as well (the direct method, Ljung sec. 13.4), unlike
+equation-error LS.
+
+For each ``p`` the criterion is quadratic in ``(g, c)`` (variable projection, Golub & Pereyra,
+SIAM J. Numer. Anal. 10, 1973): the filtered input is run for a fixed grid of ``tau`` (log-spaced
+over ``tau_bounds``) side by side, vectorised, and the exponentially weighted sums (forgetting
+``lambda`` as in eq. 15) give ``V(tau)`` and ``g(tau)`` on the grid in closed form every sample;
+``tau`` is the parabolic refinement of the grid minimum in ``ln tau``. A minimum on the first or
+last grid point is reported as :attr:`at_bound`.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .arma import reduced_arma
+
+__all__ = ["StructuredPEM"]
+
+
+class StructuredPEM:
+    """Recursive prediction-error estimator of ``(J_hat, tau)``, returning eq. 14's theta.
+
+    Parameters
+    ----------
+    n : int
+        Must be 3 (the structured model is third order).
+    Ts : float
+        Sampling interval [s] (1/91 s).
+    forgetting : float, default 0.999
+        ``lambda`` of eq. 15 in ``(0, 1]``; memory ``1 / (1 - lambda)`` samples (0.999: 11 s).
+    P0 : float, default 1.0
+        Prior relative variance of ``tau`` and of ``J_hat`` (``P`` before data).
+    tau0, J0 : float
+        Prior ``tau0`` [s] and ``J0`` [V s^2 / count], returned until the data determine the
+        estimate.
+    tau_bounds : (float, float), default (0.1 Ts, 30 Ts)
+        Search range of ``tau`` [s] (the grid's ends).
+    grid : int, default 41
+        Number of grid points of ``tau`` (log-spaced).
+    f_c : float, default 0.5
+        Corner frequency [Hz] of the noise model's high pass ``(1 - q^-1)^2 / F``.
+    warmup : int, optional
+        Samples skipped at the start while the filters settle (default ``4 / (1 - f)``).
+    min_samples : float, default 200
+        Effective number of samples (``sum lambda^(N-k)``) before the estimate leaves the prior.
+    theta0, **_ : ignored
+        Accepted for :func:`~controller.estimators.make_estimator`'s common signature.
+    """
+
+    reference_lags = 0
+
+    def __init__(self, n: int = 3, Ts: float = 1.0 / 91.0, forgetting: float = 0.999,
+                 P0: float = 1.0, tau0: float = 0.01, J0: float = 2e-4, tau_bounds=None,
+                 grid: int = 41, f_c: float = 0.5, warmup: int | None = None,
+                 min_samples: float = 200.0):
+        if n != 3:
+            raise ValueError(f"the structured model of section 5 is third order: n must be 3, got {n!r}")
+        lam = float(forgetting)
+        if not (0.0 < lam <= 1.0):
+            raise ValueError(f"forgetting must be in (0, 1], got {forgetting!r}")
+        if not (float(Ts) > 0):
+            raise ValueError(f"Ts must be > 0, got {Ts!r}")
+        if not (float(P0) > 0 and math.isfinite(P0)):
+            raise ValueError(f"P0 must be a finite number > 0, got {P0!r}")
+        if not (int(grid) >= 5):
+            raise ValueError(f"grid must be >= 5 points, got {grid!r}")
+        if not (0.0 < float(f_c) < 0.25 / float(Ts)):
+            raise ValueError(f"f_c must be in (0, {0.25 / float(Ts):.3g}) Hz, got {f_c!r}")
+        self.n, self.Ts, self.forgetting, self.P0 = 3, float(Ts), lam, float(P0)
+        lo, hi = tau_bounds if tau_bounds is not None else (0.1 * self.Ts, 30.0 * self.Ts)
+        if not (0 < lo < hi):
+            raise ValueError(f"tau_bounds must satisfy 0 < lo < hi, got {tau_bounds!r}")
+        self.tau_bounds = (float(lo), float(hi))
+        self._x = np.linspace(math.log(lo), math.log(hi), int(grid))     # x = ln tau
+        taus = np.exp(self._x)
+        self._pg = np.exp(-self.Ts / taus)
+        self._beta = np.array([reduced_arma(1.0, float(t), self.Ts)[1] for t in taus]).T  # (3, G)
+        self.f = f = math.exp(-2.0 * math.pi * float(f_c) * self.Ts)
+        p = self._pg
+        # 1 / (F (1 - p q^-1)): s(k) = c1 s(k-1) + c2 s(k-2) + c3 s(k-3) + u(k)
+        self._c = np.array([2 * f + p, -(f * f + 2 * f * p), f * f * p])
+        self.warmup = int(round(4.0 / (1.0 - f))) if warmup is None else int(warmup)
+        self.min_samples = float(min_samples)
+        self._tau0, self._J0 = float(tau0), float(J0)
+        self.reset()
+
+    # ------------------------------------------------------------------ model
+    def model(self, tau: float, J_hat: float) -> np.ndarray:
+        """``theta = [a1, a2, a3, b1, b2, b3]`` of eq. 18."""
+        a, b = reduced_arma(J_hat, tau, self.Ts)
+        return np.concatenate((a, b))
+
+    def reset(self, theta=None) -> None:
+        """Restart from the prior (``theta`` is accepted for the RLS interface and ignored)."""
+        G = self._x.size
+        self._tau, self._J = self._tau0, self._J0
+        self._theta = self.model(self._tau, self._J)
+        self._s = np.zeros((3, G))          # s(k-1), s(k-2), s(k-3) per grid point
+        self._ym = None                     # [y_m(k), y_m(k-1)] and the filter state of F y
+        self._fy = [0.0, 0.0]
+        # weighted sums: scalars of F y, grid arrays of F u
+        self._Syy = self._Sy = self._S1 = 0.0
+        self._Syu, self._Suu, self._Su = np.zeros(G), np.zeros(G), np.zeros(G)
+        self._P = np.eye(2) * self.P0
+        self._i = 0
+        self.at_bound = False
+        self.prediction_error = 0.0
+        self.n_updates = 0
+        self.V = np.full(G, np.nan)
+
+    # ------------------------------------------------------------------ update
+    def update(self, phi, y_next: float, z=None) -> np.ndarray:
+        """Add the pair ``(phi(k), y(k+1))`` (eq. 14's regressor) and re-estimate.
+
+        Parameters
+        ----------
+        phi : ndarray, shape (6,)
+            ``[-y(k), -y(k-1), -y(k-2), u(k), u(k-1), u(k-2)]``.
+        y_next : float
+            ``y(k+1)`` [counts].
+        z : ignored
+        """
+        y = float(y_next)
+        u = float(phi[3])
+        th = self._theta
+        self.prediction_error = y - float(th @ phi)
+        if self._ym is None:                # no pre-windowing: the past equals the first reading
+            y0 = -float(phi[0])
+            self._ym = [y0, y0]
+        y1, y2 = self._ym
+        f = self.f
+        fy = 2.0 * f * self._fy[0] - f * f * self._fy[1] + y - 2.0 * y1 + y2
+        self._fy = [fy, self._fy[0]]
+        self._ym = [y, y1]
+        s = self._s
+        c = self._c
+        snew = c[0] * s[0] + c[1] * s[1] + c[2] * s[2] + u            # s(k)
+        fu = self._beta[0] * snew + self._beta[1] * s[0] + self._beta[2] * s[1]   # F u(k+1)
+        s[2] = s[1]
+        s[1] = s[0]
+        s[0] = snew
+        self._i += 1
+        self.n_updates += 1
+        if self._i <= self.warmup:
+            return self._theta
+        lam = self.forgetting
+        self._Syy = lam * self._Syy + fy * fy
+        self._Sy = lam * self._Sy + fy
+        self._S1 = lam * self._S1 + 1.0
+        self._Syu *= lam
+        self._Syu += fy * fu
+        self._Suu *= lam
+        self._Suu += fu * fu
+        self._Su *= lam
+        self._Su += fu
+        if self._S1 >= self.min_samples:
+            self._estimate()
+        return self._theta
+
+    def _estimate(self) -> None:
+        S1 = self._S1
+        syy = self._Syy - self._Sy * self._Sy / S1
+        syu = self._Syu - self._Sy * self._Su / S1
+        suu = self._Suu - self._Su * self._Su / S1
+        with np.errstate(divide="ignore", invalid="ignore"):
+            g = syu / suu
+            V = syy - syu * g
+        V = np.where((suu > 0) & (g > 0), V, np.inf)
+        self.V = V
+        i = int(np.argmin(V))
+        if not math.isfinite(V[i]):
+            return
+        x, G = self._x, V.size
+        self.at_bound = i == 0 or i == G - 1
+        xs, gs = x[i], g[i]
+        curv = math.nan
+        if 0 < i < G - 1 and math.isfinite(V[i - 1]) and math.isfinite(V[i + 1]):
+            h = x[1] - x[0]
+            d1 = 0.5 * (V[i + 1] - V[i - 1]) / h
+            d2 = (V[i + 1] - 2.0 * V[i] + V[i - 1]) / (h * h)
+            if d2 > 0:
+                dx = max(-0.5 * h, min(0.5 * h, -d1 / d2))
+                xs = x[i] + dx
+                j = i + 1 if dx > 0 else i - 1
+                gs = g[i] + (g[j] - g[i]) * abs(dx) / h
+                curv = d2
+        tau = math.exp(xs)
+        self._tau, self._J = tau, 1.0 / gs
+        self._theta = self.model(tau, self._J)
+        # relative covariance of (ln tau, ln J_hat): sigma^2 (S^T S)^-1 with the residual variance
+        sig2 = max(V[i], 0.0) / S1
+        var_x = 2.0 * sig2 / curv if curv > 0 else self.P0
+        var_g = sig2 / (suu[i] * gs * gs) if suu[i] > 0 else self.P0
+        self._P = np.diag([var_x, var_g])
+
+    # ------------------------------------------------------------------ results
+    @property
+    def theta(self) -> np.ndarray:
+        """Current ``[a1, a2, a3, b1, b2, b3]`` on the structured model."""
+        return self._theta
+
+    @property
+    def tau(self) -> float:
+        """Estimated pressure-loop time constant [s]."""
+        return self._tau
+
+    @property
+    def J_hat(self) -> float:
+        """Estimated inertia [V s^2 / count]."""
+        return self._J
+
+    @property
+    def P(self) -> np.ndarray:
+        """Approximate covariance of ``(ln tau, ln J_hat)`` (relative variances; ``P0 I`` before
+        data)."""
+        return self._P
+
+    @property
+    def trace(self) -> float:
+        """``trace(P)``: the sum of the squared relative standard errors of ``tau`` and ``J_hat``."""
+        return float(self._P[0, 0] + self._P[1, 1])
+
+    @property
+    def trace_limit(self) -> float:
+        """``trace(P)`` above which the estimate is not determined by the data: the prior's."""
+        return 2.0 * self.P0
