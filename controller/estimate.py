@@ -18,6 +18,14 @@ class EstimateViews:
         in general for IV)."""
         return self._P
 
+    #: no search range: an unbounded estimate is never "at a bound" (controller/health.py)
+    at_bound = False
+
+    @property
+    def trace_limit(self) -> float:
+        """``trace(P(0)) = 2n P0``: above it the covariance has diverged (wound up past the prior)."""
+        return float(self._theta.size * self.P0)
+
     @property
     def trace(self) -> float:
         """``trace(P)``, the quantity the paper monitored in real time (section 4)."""

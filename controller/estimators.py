@@ -11,7 +11,8 @@ All share :class:`~controller.rls.RLS`'s interface: ``update(phi, y_next[, z]) -
 ``structured``     section 5's model (J_hat, tau), bias-compensated LS
 ``structured-ls``  section 5's model, plain LS
 ``structured-iv``  section 5's model, reference instruments (:mod:`controller.structured`)
-``robust``         the recommended one: ``structured`` (bias-compensated, section 5 model)
+``pem``            section 5's model, prediction-error method (:mod:`controller.pem`)
+``robust``         the recommended one: ``pem``
 =================  ====================================================================
 """
 from __future__ import annotations
@@ -25,7 +26,7 @@ from .structured import StructuredEstimator
 __all__ = ["ESTIMATORS", "ROBUST", "make_estimator"]
 
 #: The estimator ``"robust"`` stands for (see the closing note of issue 12 for the study).
-ROBUST = "structured"
+ROBUST = "pem"
 
 ESTIMATORS = ("rls", "robust", "bcls", "iv", "structured", "structured-ls", "structured-iv", "pem")
 

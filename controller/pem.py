@@ -63,7 +63,7 @@ class StructuredPEM:
         Search range of ``tau`` [s] (the grid's ends).
     grid : int, default 41
         Number of grid points of ``tau`` (log-spaced).
-    f_c : float, default 0.5
+    f_c : float, default 4.0
         Corner frequency [Hz] of the noise model's high pass ``(1 - q^-1)^2 / F``.
     warmup : int, optional
         Samples skipped at the start while the filters settle (default ``4 / (1 - f)``).
@@ -77,7 +77,7 @@ class StructuredPEM:
 
     def __init__(self, n: int = 3, Ts: float = 1.0 / 91.0, forgetting: float = 0.999,
                  P0: float = 1.0, tau0: float = 0.01, J0: float = 2e-4, tau_bounds=None,
-                 grid: int = 41, f_c: float = 0.5, warmup: int | None = None,
+                 grid: int = 41, f_c: float = 4.0, warmup: int | None = None,
                  min_samples: float = 200.0):
         if n != 3:
             raise ValueError(f"the structured model of section 5 is third order: n must be 3, got {n!r}")

@@ -286,3 +286,15 @@ class StructuredEstimator:
     def trace(self) -> float:
         """``trace(P)`` of the structured parameters."""
         return float(np.trace(self.P))
+
+    @property
+    def trace_limit(self) -> float:
+        """``trace(P)`` of the prior ``P0 I``: above it the estimate has diverged."""
+        return 2.0 * self.P0
+
+    @property
+    def at_bound(self) -> bool:
+        """``tau`` within 2 % (in ``ln tau``) of a bound of the search range ``tau_bounds``."""
+        lo, hi = -self.Ts / math.log(self._p_lo), -self.Ts / math.log(self._p_hi)
+        t = self.tau
+        return not (math.log(t / lo) > 0.02 and math.log(hi / t) > 0.02)

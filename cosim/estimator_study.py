@@ -38,11 +38,13 @@ from pathlib import Path
 import numpy as np
 
 from controller.arma import ArmaRegressor
+from controller.arma import reduced_arma
 from controller.estimators import make_estimator
+from controller.health import at_bound, trace_limit
 from controller.lead import design_lead, loop_frequency_response
 from controller.quantizers import DAC, Encoder
 
-__all__ = ["StudyCase", "truth", "run_case", "study", "closed_loop", "main"]
+__all__ = ["StudyCase", "truth", "run_case", "study", "closed_loop", "exact_plant", "main"]
 
 TS = 1.0 / 91.0
 FREQS_HZ = (0.5, 1.0, 2.0, 4.0, 8.0)
@@ -153,7 +155,7 @@ def run_case(case: StudyCase, record_every: int = 5):
     x = np.zeros(Ad.shape[0])
     q_rad = 2 * math.pi / 4000.0
     N = int(round(case.duration / TS))
-    ts, thetas = [], []
+    ts, thetas, health = [], [], []
     Adl, Bdl, Cdl = Ad, Bd[:, 0], Cd[0]
     for k in range(N + 1):
         t = k * TS
@@ -168,6 +170,7 @@ def run_case(case: StudyCase, record_every: int = 5):
             if k > 0 and k % record_every == 0:
                 ts.append(t)
                 thetas.append(ctrl.theta)
+                health.append((at_bound(est), est.trace))
             v = dac.quantize(u)
             x = Adl @ x + Bdl * v
             continue
@@ -179,6 +182,7 @@ def run_case(case: StudyCase, record_every: int = 5):
             if k % record_every == 0:
                 ts.append(t)
                 thetas.append(np.array(th, dtype=float))
+                health.append((at_bound(est), est.trace))
         u = comp.step(ym - yd)
         v = dac.quantize(u)
         reg.push(ym, u)
@@ -188,6 +192,7 @@ def run_case(case: StudyCase, record_every: int = 5):
         x = Adl @ x + Bdl * v
     run_case.errors = np.asarray(errors).reshape(-1, 2)
     run_case.estimator = est
+    run_case.health = np.asarray(health, dtype=float).reshape(-1, 2)
     return np.asarray(ts), np.asarray(thetas)
 
 
@@ -304,6 +309,72 @@ def _plot(rows, path):
     fig.savefig(path, dpi=110)
 
 
+def structured_parameters(theta, Ts: float = TS):
+    """``(tau [s], J_hat [V s^2/count])`` of section 5's model read from an order-3 ``theta``:
+    ``p = -a3``, ``J_hat = 1 / g`` with ``g`` the least-squares fit of ``b = g beta(p)``
+    (exact for the structured estimators; a projection for the unstructured ones). ``nan`` when
+    ``-a3`` is not in ``(0, 1)``."""
+    th = np.asarray(theta, dtype=float)
+    p = -th[2]
+    if not (0.0 < p < 1.0) or not np.all(np.isfinite(th)):
+        return math.nan, math.nan
+    tau = -Ts / math.log(p)
+    beta = reduced_arma(1.0, tau, Ts)[1]
+    g = float(th[3:] @ beta) / float(beta @ beta)
+    return tau, (1.0 / g if g > 0 else math.nan)
+
+
+#: estimators of the exact-plant comparison (issue 19)
+EXACT_ESTIMATORS = ("rls", "bcls", "iv", "structured", "structured-ls", "structured-iv", "pem")
+EXACT_FIELDS = ["estimator", "forgetting", "seed", "tau_ms", "tau_err_pct", "J_hat", "J_err_pct",
+                "a_err_pct", "at_bound_pct", "trace_over_limit_pct", "rms_after", "rms_before",
+                "within_5pct", "wall_s"]
+
+
+def exact_plant(estimators=EXACT_ESTIMATORS, duration: float = 30.0, seed: int = 0,
+                forgetting=None, window: float = 10.0) -> list[dict]:
+    """Issue 19's test: each estimator in the adaptive order-3 loop on the exact section-5 plant.
+
+    The plant is :func:`truth` ``("section5")`` (``J_hat`` and ``tau`` of the built-in plant at
+    midstroke: 1.608e-4 V s^2/count, 14.32 ms), simulated by the exact ZOH of its state space
+    (:func:`models.discretize.zoh`, independent of the estimators' eq. 18), behind the 1-count
+    truncating encoder and the 12-bit D/A; reference: sine 70 counts at 1 Hz plus square
+    20 counts at 0.3 Hz about 600; lead until 5 s, then pole placement at wn = 12.566 rad/s,
+    zeta = 0.7. Over the last ``window`` seconds: mean ``tau`` and ``J_hat`` errors
+    (:func:`structured_parameters`), the largest relative error of the mean ``a_i``, the % of
+    time at a bound of the search range and with ``trace P`` above its prior's; RMS tracking
+    error after (and before) the switch. ``forgetting=None``: each estimator's scenario default
+    (:func:`default_forgetting`).
+    """
+    _, _, _, a0, _, J0, tau0 = truth("section5")
+    rows = []
+    for name in estimators:
+        case = StudyCase("section5", name, 3, 1, "sine+square", duration, seed, loop="adaptive",
+                         forgetting=forgetting)
+        t0 = time.perf_counter()
+        with np.errstate(all="ignore"):
+            t, th = run_case(case)
+        wall = time.perf_counter() - t0
+        est, hl, err = run_case.estimator, run_case.health, run_case.errors
+        sel = t >= duration - window
+        tj = np.array([structured_parameters(r) for r in th[sel]]).reshape(-1, 2)
+        tau, J = float(np.nanmean(tj[:, 0])), float(np.nanmean(tj[:, 1]))
+        a_err = float(np.max(np.abs(np.nanmean(th[sel, :3], axis=0) - a0) / np.abs(a0)))
+        after = err[:, 0] >= 5.0
+        before = (err[:, 0] >= 1.0) & ~after
+        te, je = 100 * (tau / tau0 - 1), 100 * (J / J0 - 1)
+        rows.append(dict(
+            estimator=name, forgetting=case.forgetting or default_forgetting(name), seed=seed,
+            tau_ms=1e3 * tau, tau_err_pct=te, J_hat=J, J_err_pct=je, a_err_pct=100 * a_err,
+            at_bound_pct=100 * float(np.mean(hl[sel, 0])),
+            trace_over_limit_pct=100 * float(np.mean(~(hl[sel, 1] <= trace_limit(est)))),
+            rms_after=float(np.sqrt(np.mean(err[after, 1] ** 2))),
+            rms_before=float(np.sqrt(np.mean(err[before, 1] ** 2))),
+            within_5pct=bool(abs(te) < 5 and abs(je) < 5 and 100 * a_err < 5),
+            wall_s=round(wall, 2)))
+    return rows
+
+
 def closed_loop(estimators=("rls", "robust"), duration: float = 60.0, scenario: str = "paper-order3",
                 out_dir=None, **config) -> list[dict]:
     """Run ``scenario`` (built-in plant FMU) with each estimator in the adaptive controller.
@@ -321,7 +392,8 @@ def closed_loop(estimators=("rls", "robust"), duration: float = 60.0, scenario: 
     rows = []
     for name in estimators:
         m = Master(sc).setup()
-        cfg = replace(m.controller.config, estimator=name, **config)
+        cfg = replace(m.controller.config, estimator=name,
+                      **{"forgetting": default_forgetting(name), **config})
         m.controller = AdaptivePolePlacement(cfg).setup()
         res = m.run()
         s = compute_summary(res)
@@ -344,6 +416,30 @@ def closed_loop(estimators=("rls", "robust"), duration: float = 60.0, scenario: 
     return rows
 
 
+def _write_csv(path, rows, fields) -> None:
+    from common.atomic import atomic_write_text
+    import io
+
+    buf = io.StringIO()
+    wr = csv.DictWriter(buf, fieldnames=fields)
+    wr.writeheader()
+    wr.writerows(rows)
+    atomic_write_text(path, buf.getvalue())
+
+
+def format_exact(rows) -> str:
+    """The exact-plant table (:func:`exact_plant`) as text."""
+    lines = ["exact section-5 plant, adaptive order 3, last 10 s (errors against J_hat 1.608e-4, "
+             "tau 14.32 ms):",
+             f"{'estimator':14s} {'lambda':>6s} {'tau ms':>8s} {'tau %':>8s} {'J_hat %':>9s} "
+             f"{'a_i %':>8s} {'bound %':>8s} {'P>lim %':>8s} {'RMS after':>9s}"]
+    for r in rows:
+        lines.append(f"{r['estimator']:14s} {r['forgetting']:6.3f} {r['tau_ms']:8.2f} "
+                     f"{r['tau_err_pct']:+8.1f} {r['J_err_pct']:+9.1f} {r['a_err_pct']:8.1f} "
+                     f"{r['at_bound_pct']:8.1f} {r['trace_over_limit_pct']:8.1f} {r['rms_after']:9.2f}")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m cosim.estimator_study", description=__doc__.split("\n")[0])
     ap.add_argument("--out", required=True, help="output directory")
@@ -358,6 +454,9 @@ def main(argv=None) -> int:
               f"n={r['order']} {r['estimator']:14s} fr_bias={r['fr_bias']:.3g} "
               f"fr_wander={r['fr_wander']:.3g} coef_bias={r['coef_bias']:.3g} "
               f"coef_wander={r['coef_wander']:.3g} rms={r['rms_before']:.3g}->{r['rms_after']:.3g}")
+    ex = exact_plant(seed=args.seed)
+    _write_csv(Path(args.out) / "exact_plant.csv", ex, EXACT_FIELDS)
+    print(format_exact(ex))
     if args.closed_loop > 0:
         names = ("rls", "bcls", "iv", "structured", "structured-ls", "structured-iv")
         for r in closed_loop(names, args.closed_loop, out_dir=args.out):

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import math
 
+from controller.health import at_bound, closed_loop_radius, trace_limit
+
 from .recorder import Recorder
 
 
@@ -22,7 +24,20 @@ def run_columns(controller) -> tuple[list[tuple[str, str, str]], int]:
     cols += [(f"p{i}", "V/count", f"compensator P coefficient {i}") for i in range(max(n, 2))]
     cols += [("P_trace", "1", "trace of the RLS covariance"), ("adapting", "1", "1 after the switch time"),
              ("events", "1", "timed events applied so far")]
+    if n:
+        cols += HEALTH_COLUMNS
     return cols, n
+
+
+#: The estimator's health per recorded instant (controller/health.py; summary.json's
+#: ``identification``).
+HEALTH_COLUMNS = [
+    ("id_at_bound", "1", "1 when the estimate is at (or within 2 % of) a bound of its search range"),
+    ("id_trace_limit", "1", "trace of the estimator's prior covariance: above it the covariance diverged"),
+    ("id_design_radius", "1", "largest |z| of A L + B P: the compensator in use closed around the "
+                              "estimated model (frozen time; nan when not computed)"),
+    ("id_unstable_design", "1", "1 when that frozen-time closed loop is unstable (radius >= 1)"),
+]
 
 
 class RunRecorder:
@@ -38,6 +53,11 @@ class RunRecorder:
         self.ncoef = max(n, 2)
         self.coef = ctrl if hasattr(ctrl, "l") else getattr(ctrl, "lead", None)
         self.has_trace = hasattr(ctrl, "P_trace")
+        est = getattr(ctrl, "rls", None)
+        self.est = est if self.adaptive else None
+        self.trace_limit = trace_limit(est) if self.est is not None else math.nan
+        # the frozen-time loop A L + B P is the pole-placement controller's (MRAC's R, S, T differ)
+        self.design = self.adaptive and hasattr(ctrl, "a_star")
 
     def record(self, t, y_ref, counts, beta, u, u_dac, dp_d, dp, pa, pb, v, n_events) -> None:
         ctrl, coef, ncoef = self.ctrl, self.coef, self.ncoef
@@ -49,4 +69,8 @@ class RunRecorder:
         row += lc + [math.nan] * (ncoef - len(lc)) + pc + [math.nan] * (ncoef - len(pc))
         row += [ctrl.P_trace if self.has_trace else math.nan, float(ctrl.status.get("adapting", False)),
                 float(n_events)]
+        if self.adaptive:
+            r = closed_loop_radius(ctrl.theta, lc, pc) if self.design else math.nan
+            row += [float(at_bound(self.est)) if self.est is not None else math.nan, self.trace_limit,
+                    r, float(r >= 1.0) if r == r else math.nan]
         self.recorder.add(row)

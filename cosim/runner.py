@@ -222,10 +222,18 @@ def summary_line(summary: dict) -> str:
             return "n/a"
         return f"{x:.1f}" if abs(x) < 1e5 else f"{x:.3g}"
 
+    ident = summary.get("identification") or {}
+    kind = ((summary.get("settings") or {}).get("controller") or {}).get("kind")
+    lead_only = kind == "lead" if kind else ident.get("verdict") == "not-estimated"
+    # a lead-only run has no switch: its whole run after start-up is in the "before" RMS
+    rms = (f"RMS error {f(summary['rms_error_before_counts'])} counts" if lead_only else
+           f"RMS error before/after switch {f(summary['rms_error_before_counts'])}/"
+           f"{f(summary['rms_error_after_counts'])} counts")
     return (f"{summary['scenario']}: {summary['status']}"
             f"{' (' + summary['message'] + ')' if summary['message'] else ''}; "
-            f"RMS error before/after switch {f(summary['rms_error_before_counts'])}/"
-            f"{f(summary['rms_error_after_counts'])} counts, offset {f(summary['steady_offset_counts'])} counts, "
+            f"{rms}, offset {f(summary['steady_offset_counts'])} counts, "
             f"verdict {summary['verdict']}"
             f"{' (' + '; '.join(summary['criteria']['reasons']) + ')' if summary['criteria']['reasons'] else ''}, "
+            f"identification {ident.get('verdict', 'n/a')}"
+            f"{' (' + '; '.join(ident['reasons']) + ')' if ident.get('reasons') and not lead_only else ''}, "
             f"{summary['real_time_factor']:.1f}x real time")

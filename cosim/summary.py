@@ -30,6 +30,24 @@ judged on its whole run after start-up against no reference controller):
 ``fault`` (the run ended early: FMU error, pressure or stroke limits) overrides everything;
 ``unstable`` is checked before ``degraded``; otherwise ``tracks``. The thresholds are not tuned to
 any one scenario: measured values of the paper scenarios sit well away from them (README).
+``criteria["judged_against"]`` says what the run was compared with (a lead-only run: envelope and
+saturation only).
+
+``identification`` is the second part of the verdict, about the estimate, not the tracking
+(:data:`IDENTIFICATION_THRESHOLDS`; per-sample columns ``id_*`` of ``results.csv``, from
+:mod:`controller.health`), over the samples from ``min(1 s, switch/2)`` on:
+
+* ``diverged``: ``trace P`` above the trace of the estimator's prior covariance (``2n P0`` for
+  RLS, BCLS, IV; ``2 P0`` for the structured ones) or not finite;
+* ``unstable-design``: the frozen-time closed loop ``A L + B P`` (the compensator in use against
+  the model it was designed from) has a root on or outside the unit circle more than 1 % of the
+  time;
+* ``at-bound``: the estimate is at (within 2 % of) a bound of the estimator's search range more
+  than 5 % of the time, or at the last sample;
+* ``consistent``: none of these (the checks found nothing; not a proof the model is right);
+* ``not-estimated``: no estimator in the loop (lead only).
+
+The first that applies, in this order, is the verdict; ``reasons`` lists all that apply.
 """
 from __future__ import annotations
 
@@ -79,6 +97,8 @@ def verdict(status: str, t, e, u, switch_time: float, u_limit: float) -> tuple[s
     exc = amax(e[after]) / amax(e[before]) if (before.any() and after.any() and not lead_only) \
         else math.nan
     crit = {
+        "judged_against": ("envelope and saturation only (lead-only run)" if lead_only else
+                           "the fixed lead before the switch in the same run, envelope and saturation"),
         "envelope_growth": growth,
         "envelope_counts": {"third_quarter": env3, "last_quarter": env4},
         "saturation_fraction": sat,
@@ -106,6 +126,70 @@ def verdict(status: str, t, e, u, switch_time: float, u_limit: float) -> tuple[s
     if sat > th["saturation_degraded"]:
         why.append(f"controller output at its limit {100 * sat:.1f} % of the time")
     return ("degraded" if why else "tracks"), crit
+
+
+#: Thresholds of the identification verdict (module docstring).
+IDENTIFICATION_THRESHOLDS = {
+    "at_bound_fraction": 0.05,          # at-bound if at a bound more often than this, or at the end
+    "unstable_design_fraction": 0.01,   # unstable-design if the frozen-time loop is unstable more often
+    "start_s": 1.0,                     # samples before min(start_s, switch/2) are start-up
+}
+
+
+def identification(t, at_bound, trace, trace_limit, unstable, switch_time: float) -> dict:
+    """The estimator's health over the run (module docstring): ``{"verdict", "criteria", "reasons"}``.
+
+    ``at_bound``, ``unstable`` are the 0/1 columns ``id_at_bound``, ``id_unstable_design``,
+    ``trace`` and ``trace_limit`` the columns ``P_trace`` and ``id_trace_limit``.
+    """
+    th = IDENTIFICATION_THRESHOLDS
+    t, ab, tr, lim, un = (np.asarray(x, float) for x in (t, at_bound, trace, trace_limit, unstable))
+    start = min(th["start_s"], 0.5 * switch_time) if math.isfinite(switch_time) else th["start_s"]
+    w = t >= start
+    if not w.any():
+        w = np.ones_like(t, dtype=bool)
+
+    def frac(x):
+        x = x[w]
+        x = x[np.isfinite(x)]
+        return float(np.mean(x > 0.5)) if x.size else math.nan
+
+    trw = tr[w]
+    finite = bool(np.all(np.isfinite(trw))) if trw.size else True
+    tmax = float(np.max(trw[np.isfinite(trw)])) if np.isfinite(trw).any() else math.nan
+    limit = float(np.nanmax(lim)) if np.isfinite(lim).any() else math.nan
+    abf, unf = frac(ab), frac(un)
+    end_at_bound = bool(ab[-1] > 0.5) if ab.size and math.isfinite(ab[-1]) else False
+    crit = {
+        "at_bound_fraction": abf,
+        "at_bound_at_end": end_at_bound,
+        "trace_P_max": tmax,
+        "trace_P_limit": limit,
+        "trace_P_final": float(tr[-1]) if tr.size else math.nan,
+        "unstable_design_fraction": unf,
+        "from_s": float(start),
+        "thresholds": {"at_bound_fraction": th["at_bound_fraction"],
+                       "unstable_design_fraction": th["unstable_design_fraction"],
+                       "trace_P": "trace_P_limit (the estimator's prior trace)"},
+    }
+    why = []
+    verdict_ = "consistent"
+    if not finite or (math.isfinite(tmax) and math.isfinite(limit) and tmax > limit):
+        why.append(f"covariance diverged: trace P up to {tmax:.3g} > its prior's {limit:.3g}"
+                   if finite else "covariance not finite")
+        verdict_ = "diverged"
+    if unf > th["unstable_design_fraction"]:
+        why.append(f"frozen-time closed loop (design against the estimate) unstable "
+                   f"{100 * unf:.1f} % of the time")
+        verdict_ = verdict_ if verdict_ != "consistent" else "unstable-design"
+    if abf > th["at_bound_fraction"] or end_at_bound:
+        why.append(f"estimate at a bound of its search range {100 * abf:.1f} % of the time"
+                   + (" and at the end" if end_at_bound else ""))
+        verdict_ = verdict_ if verdict_ != "consistent" else "at-bound"
+    return {"verdict": verdict_, "criteria": crit, "reasons": why}
+
+
+NOT_ESTIMATED = {"verdict": "not-estimated", "criteria": {}, "reasons": ["no estimator in the loop"]}
 
 
 RECOVERY_WINDOW_S = 8.0
@@ -165,6 +249,10 @@ def compute_summary(result) -> dict:
         "steady_offset_counts": float(np.mean(e[q4])) if n else math.nan,
         "peak_dp_Pa": float(np.nanmax(np.abs(dp))) if n and np.isfinite(dp).any() else math.nan,
         "final_theta": theta,
+        "identification": (identification(t, rec.column("id_at_bound"), rec.column("P_trace"),
+                                          rec.column("id_trace_limit"), rec.column("id_unstable_design"),
+                                          sw)
+                           if "id_at_bound" in rec else dict(NOT_ESTIMATED)),
         "verdict": verd,
         "criteria": crit,
         "stable": verd in ("tracks", "degraded"),

@@ -80,7 +80,7 @@ def test_closed_loop_iv_is_consistent_where_least_squares_is_not():
     assert err_iv < err_ls / 2
 
 
-def _section5_lead_loop(est, J, tau, resolution, seconds=20.0):
+def _section5_lead_loop(est, J, tau, resolution=1, seconds=20.0, N=None, offset=0.3):
     """Exact section-5 plant with the lead, encoder 4000*resolution counts/rev (truncation)."""
     from cosim.estimator_study import StudyCase, run_case  # noqa: F401 (same loop as the study)
     from controller.lead import design_lead
@@ -91,10 +91,10 @@ def _section5_lead_loop(est, J, tau, resolution, seconds=20.0):
     reg = ArmaRegressor(3)
     z = [0.0] * getattr(est, "reference_lags", 0)
     x = np.zeros(3)
-    for k in range(int(seconds / TS)):
+    for k in range(N if N is not None else int(seconds / TS)):
         t = k * TS
         yd = 600.0 + 70.0 * math.sin(2 * math.pi * t)
-        ym = math.floor((600.3 + x[0]) * resolution) / resolution
+        ym = math.floor((600.0 + offset + x[0]) * resolution) / resolution
         if k > 0:
             est.update(reg.phi, ym, z) if z else est.update(reg.phi, ym)
         u = lead.step(ym - yd)
@@ -160,3 +160,60 @@ def test_adaptive_controller_passes_the_reference_to_iv_estimators():
     for k in range(5):
         ctrl.step(k * TS, 0.0, float(k))
     assert ctrl._zref[:4] == [4.0, 3.0, 2.0, 1.0]
+
+
+# --------------------------------------------------------------------------- issue 19
+def test_pem_identifies_section5_through_the_1_count_encoder_in_the_lead_loop():
+    """The prediction-error estimator (controller/pem.py) on the exact eq. 18 plant in the lead
+    loop, 1-count truncating encoder, 40 s at forgetting 0.999: tau and J_hat within 5 % (the
+    structured bias-compensated LS is off by > 5 % here, issue 19). Three start offsets (the
+    loop is chaotic at the count level), each must pass; measured errors are ~1-3 %."""
+    J, tau = 1.6e-4, 0.0143
+    for off in (0.1, 0.45, 0.8):
+        est = make_estimator("pem", 3, TS, forgetting=0.999)
+        _section5_lead_loop(est, J, tau, N=int(40 / TS), offset=off)
+        assert est.tau == pytest.approx(tau, rel=0.05)
+        assert est.J_hat == pytest.approx(J, rel=0.05)
+        assert not est.at_bound and est.trace < est.trace_limit
+        a, b = reduced_arma(est.J_hat, est.tau, TS)
+        np.testing.assert_allclose(est.theta, np.r_[a, b], rtol=1e-12)
+
+
+def test_pem_reports_an_estimate_at_its_search_bound():
+    """A search range that excludes the true tau (14.3 ms): the estimate ends on the bound and
+    says so; the structured estimator does the same with its golden-section bound."""
+    J, tau = 1.6e-4, 0.0143
+    est = make_estimator("pem", 3, TS, forgetting=0.999, tau_bounds=(0.1 * TS, 0.5 * TS))
+    _section5_lead_loop(est, J, tau, N=int(20 / TS))
+    assert est.at_bound and est.tau == pytest.approx(0.5 * TS, rel=0.01)
+    st = StructuredEstimator(3, TS, method="ls", tau_bounds=(0.1 * TS, 0.5 * TS))
+    _section5_lead_loop(st, J, tau, N=int(10 / TS), resolution=1000)
+    assert st.at_bound
+    assert not RLS(3).at_bound and RLS(3, P0=10.0).trace == RLS(3, P0=10.0).trace_limit == 60.0
+
+
+def test_pem_bad_settings_are_one_line_errors():
+    with pytest.raises(ValueError, match="third order"):
+        make_estimator("pem", 2, TS)
+    with pytest.raises(ValueError, match="f_c"):
+        make_estimator("pem", 3, TS, f_c=100.0)
+    with pytest.raises(ValueError, match="tau_bounds"):
+        make_estimator("pem", 3, TS, tau_bounds=(0.02, 0.01))
+
+
+def test_frozen_time_closed_loop_radius():
+    """A L + B P: equal to A* for the pole-placement design (radius = the design's), and the
+    fixed lead against a model it destabilises (a gain 20x the plant's) is flagged."""
+    from controller.diophantine import DiophantineSolver, desired_polynomial
+    from controller.health import closed_loop_polynomial, closed_loop_radius
+    from controller.lead import design_lead
+
+    a, b = reduced_arma(1.6e-4, 0.0143, TS)
+    a_star = desired_polynomial(3, TS, 12.566, 0.7)
+    l, p, _ = DiophantineSolver(3).solve_coefficients(np.r_[a, b].tolist(), a_star)
+    np.testing.assert_allclose(closed_loop_polynomial(np.r_[a, b], l, p), a_star, atol=1e-9)
+    assert closed_loop_radius(np.r_[a, b], l, p) == pytest.approx(max(abs(np.roots(a_star))), rel=1e-6)
+    lead = design_lead(1.6e-4, 0.0143, TS)
+    assert closed_loop_radius(np.r_[a, b], lead.l, lead.p) < 1.0
+    assert closed_loop_radius(np.r_[a, 20 * b], lead.l, lead.p) > 1.0
+    assert math.isnan(closed_loop_radius([math.nan] * 6, lead.l, lead.p))

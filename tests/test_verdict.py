@@ -67,3 +67,52 @@ def test_error_spectrum_share_measures_power_above_the_cut():
     share = error_spectrum_share(t, e, t_from=6.0, f_cut=5.0, Ts=T)
     assert abs(share - 9 / 909) < 2e-3          # power ratio 3^2 / (30^2 + 3^2)
     assert error_spectrum_share(t, 30 * np.sin(2 * np.pi * 1.0 * t), Ts=T) < 1e-3
+
+
+# --------------------------------------------------------------------------- identification (issue 19)
+def _ident(**over):
+    from cosim.summary import identification
+
+    cols = dict(at_bound=np.zeros_like(t), trace=np.full_like(t, 10.0), trace_limit=np.full_like(t, 100.0),
+                unstable=np.zeros_like(t))
+    cols.update(over)
+    return identification(t, cols["at_bound"], cols["trace"], cols["trace_limit"], cols["unstable"], 5.0)
+
+
+def test_identification_verdicts():
+    ok = _ident()
+    assert ok["verdict"] == "consistent" and ok["reasons"] == []
+    assert set(ok["criteria"]) >= {"at_bound_fraction", "trace_P_max", "unstable_design_fraction", "thresholds"}
+    bound = _ident(at_bound=(t > 15).astype(float))
+    assert bound["verdict"] == "at-bound" and bound["criteria"]["at_bound_fraction"] > 0.05
+    # a bound only at start-up (before 1 s) does not count; at the last sample it does
+    assert _ident(at_bound=(t < 0.9).astype(float))["verdict"] == "consistent"
+    end = np.zeros_like(t)
+    end[-1] = 1.0
+    assert _ident(at_bound=end)["verdict"] == "at-bound"
+    div = _ident(trace=np.where(t > 10, 1e3, 10.0))
+    assert div["verdict"] == "diverged" and div["criteria"]["trace_P_max"] == 1e3
+    assert _ident(trace=np.where(t > 10, math.nan, 10.0))["verdict"] == "diverged"
+    uns = _ident(unstable=(t > 18).astype(float))
+    assert uns["verdict"] == "unstable-design" and 0.05 < uns["criteria"]["unstable_design_fraction"] < 0.15
+    # several at once: the first in the order diverged, unstable-design, at-bound; all reasons listed
+    both = _ident(unstable=(t > 18).astype(float), at_bound=(t > 15).astype(float))
+    assert both["verdict"] == "unstable-design" and len(both["reasons"]) == 2
+
+
+def test_lead_only_verdict_says_what_it_was_judged_against_and_its_line_prints_one_rms():
+    from cosim.runner import summary_line
+
+    v, c = verdict("ok", t, ref_e, _u(), math.inf, 10.0)
+    assert c["judged_against"] == "envelope and saturation only (lead-only run)"
+    assert "lead" in verdict("ok", t, ref_e, _u(), 5.0, 10.0)[1]["judged_against"]
+    s = {"scenario": "x", "status": "ok", "message": "", "rms_error_before_counts": 55.8,
+         "rms_error_after_counts": math.nan, "steady_offset_counts": -15.3, "verdict": v, "criteria": c,
+         "identification": {"verdict": "not-estimated", "criteria": {}, "reasons": ["no estimator"]},
+         "settings": {"controller": {"kind": "lead"}}, "real_time_factor": 60.0}
+    line = summary_line(s)
+    assert "before/after" not in line and "RMS error 55.8 counts" in line and "identification not-estimated" in line
+    s.update(settings={"controller": {"kind": "adaptive"}}, rms_error_after_counts=20.0,
+             identification={"verdict": "at-bound", "criteria": {}, "reasons": ["estimate at a bound"]})
+    line = summary_line(s)
+    assert "before/after switch 55.8/20.0" in line and "identification at-bound (estimate at a bound)" in line
