@@ -12,7 +12,8 @@ All share :class:`~controller.rls.RLS`'s interface: ``update(phi, y_next[, z]) -
 ``structured-ls``  section 5's model, plain LS
 ``structured-iv``  section 5's model, reference instruments (:mod:`controller.structured`)
 ``pem``            section 5's model, prediction-error method (:mod:`controller.pem`)
-``robust``         the recommended one: ``pem``
+``pem-damped``     section 5's model with a viscous term ``a``, prediction-error method
+``robust``         the recommended one: ``pem-damped``
 =================  ====================================================================
 """
 from __future__ import annotations
@@ -26,9 +27,9 @@ from .structured import StructuredEstimator
 __all__ = ["ESTIMATORS", "ROBUST", "make_estimator"]
 
 #: The estimator ``"robust"`` stands for (see the closing note of issue 12 for the study).
-ROBUST = "pem"
+ROBUST = "pem-damped"
 
-ESTIMATORS = ("rls", "robust", "bcls", "iv", "structured", "structured-ls", "structured-iv", "pem")
+ESTIMATORS = ("rls", "robust", "bcls", "iv", "structured", "structured-ls", "structured-iv", "pem", "pem-damped")
 
 
 def make_estimator(name: str, n: int, Ts: float, forgetting: float = 0.98, P0: float = 1e4,
@@ -46,8 +47,8 @@ def make_estimator(name: str, n: int, Ts: float, forgetting: float = 0.98, P0: f
         return BCLS(n, forgetting, P0, theta0, **options)
     if name == "iv":
         return RecursiveIV(n, forgetting, P0, theta0, **options)
-    if name == "pem":
-        return StructuredPEM(n, Ts, forgetting, **options)
+    if name in ("pem", "pem-damped"):
+        return StructuredPEM(n, Ts, forgetting, damping=name == "pem-damped", **options)
     if name in ("structured", "structured-ls", "structured-iv"):
         method = {"structured": "bcls", "structured-ls": "ls", "structured-iv": "iv"}[name]
         return StructuredEstimator(n, Ts, forgetting, P0, method=method, **options)

@@ -31,6 +31,14 @@ over ``tau_bounds``) side by side, vectorised, and the exponentially weighted su
 ``lambda`` as in eq. 15) give ``V(tau)`` and ``g(tau)`` on the grid in closed form every sample;
 ``tau`` is the parabolic refinement of the grid minimum in ``ln tau``. A minimum on the first or
 last grid point is reported as :attr:`at_bound`.
+
+With ``damping`` (estimator ``"pem-damped"``) the model is section 5's with a viscous term,
+``counts'' = v / J_hat - a counts'`` behind the same lag (``a`` [1/s] = damping / inertia;
+``a = 0`` is eq. 18): ``A = (1 - q^-1)(1 - d q^-1)(1 - p q^-1)``, ``d = exp(-a Ts)``, and ``B``
+the ZOH zeros of ``1 / (s (s + a) (tau s + 1))`` (:func:`damped_arma`). The grid is then over
+``(tau, a)`` and the differencing of ``y_m`` is ``(1 - q^-1)(1 - d q^-1)``. The built-in plant
+linearised at midstroke has such a pole (-8.8 rad/s, beside the pressure loop's -63 rad/s)
+that section 5's model leaves out.
 """
 from __future__ import annotations
 
@@ -40,11 +48,58 @@ import numpy as np
 
 from .arma import reduced_arma
 
-__all__ = ["StructuredPEM"]
+__all__ = ["StructuredPEM", "damped_arma", "DAMPING_GRID"]
+
+#: Grid of the damping rate ``a`` [1/s] of ``"pem-damped"`` (``a = 0``: section 5's model). No
+#: negative values: in the lead loop on the exact section-5 plant a grid down to -1 1/s found
+#: a = -0.5, tau = 1.5 ms instead of a = 0, tau = 14.1 ms (both add phase lag at the one 1 Hz sine).
+DAMPING_GRID = (0.0, 0.5, 1.0, 2.0, 3.0, 4.5, 6.5, 9.0, 12.5, 17.0, 23.0, 30.0)
+
+
+def damped_arma(J_hat: float, tau: float, a: float, Ts: float):
+    """``([a1, a2, a3], [b1, b2, b3])`` of the ZOH of ``1 / (J_hat s (s + a) (tau s + 1))``.
+
+    ``a = 0`` is eq. 18 (:func:`~controller.arma.reduced_arma`). The denominator is
+    ``(1 - q^-1)(1 - exp(-a Ts) q^-1)(1 - exp(-Ts/tau) q^-1)``; ``B`` from the first three Markov
+    parameters ``h_k = C Ad^(k-1) Bd`` of the exact ZOH (matrix exponential): ``b1 = h1``,
+    ``b2 = h2 + a1 h1``, ``b3 = h3 + a1 h2 + a2 h1``.
+    """
+    if a == 0.0:
+        return reduced_arma(J_hat, tau, Ts)
+    M = np.zeros((4, 4))
+    M[0, 1] = 1.0
+    M[1, 1], M[1, 2] = -a, 1.0
+    M[2, 2], M[2, 3] = -1.0 / tau, 1.0 / tau
+    E = _expm(M * Ts)
+    Ad, Bd = E[:3, :3], E[:3, 3]
+    x = Ad @ Bd
+    h1, h2, h3 = Bd[0], x[0], (Ad @ x)[0]
+    d, p = math.exp(-a * Ts), math.exp(-Ts / tau)
+    a1, a2, a3 = -(1.0 + d + p), d + p + d * p, -d * p
+    b = np.array([h1, h2 + a1 * h1, h3 + a1 * h2 + a2 * h1]) / J_hat
+    return np.array([a1, a2, a3]), b
+
+
+def _expm(M):
+    """``exp(M)`` of a small matrix by scaling and squaring of the degree-12 Taylor polynomial
+    (relative error ~1e-14 once ``|M| / 2^s <= 1/2``; Moler & Van Loan, SIAM Rev. 45, 2003,
+    method 3). scipy's expm costs ~100x more on 4 x 4 and is called every sample."""
+    nrm = float(np.abs(M).sum(axis=1).max())
+    s = max(0, int(math.ceil(math.log2(nrm))) + 1) if nrm > 0.5 else 0
+    A = M / (2.0 ** s)
+    E = np.eye(M.shape[0])
+    T = np.eye(M.shape[0])
+    for k in range(1, 13):
+        T = T @ A / k
+        E = E + T
+    for _ in range(s):
+        E = E @ E
+    return E
 
 
 class StructuredPEM:
-    """Recursive prediction-error estimator of ``(J_hat, tau)``, returning eq. 14's theta.
+    """Recursive prediction-error estimator of ``(J_hat, tau)`` (and ``a`` with ``damping``),
+    returning eq. 14's theta.
 
     Parameters
     ----------
@@ -65,20 +120,21 @@ class StructuredPEM:
         Number of grid points of ``tau`` (log-spaced).
     f_c : float, default 4.0
         Corner frequency [Hz] of the noise model's high pass ``(1 - q^-1)^2 / F``.
+    damping : bool, default False
+        Estimate the damping rate ``a`` as well (grid :data:`DAMPING_GRID`, module notes).
     warmup : int, optional
         Samples skipped at the start while the filters settle (default ``4 / (1 - f)``).
-    min_samples : float, default 200
-        Effective number of samples (``sum lambda^(N-k)``) before the estimate leaves the prior.
-    theta0, **_ : ignored
-        Accepted for :func:`~controller.estimators.make_estimator`'s common signature.
+    min_samples : float, optional
+        Effective number of samples (``sum lambda^(N-k)``) before the estimate leaves the prior
+        (default ``min(200, 0.5 / (1 - lambda))``: 200 at 0.999, 25 at 0.98).
     """
 
     reference_lags = 0
 
     def __init__(self, n: int = 3, Ts: float = 1.0 / 91.0, forgetting: float = 0.999,
                  P0: float = 1.0, tau0: float = 0.01, J0: float = 2e-4, tau_bounds=None,
-                 grid: int = 41, f_c: float = 4.0, warmup: int | None = None,
-                 min_samples: float = 200.0):
+                 grid: int = 41, f_c: float = 4.0, damping: bool = False, warmup: int | None = None,
+                 min_samples: float | None = None):
         if n != 3:
             raise ValueError(f"the structured model of section 5 is third order: n must be 3, got {n!r}")
         lam = float(forgetting)
@@ -97,35 +153,43 @@ class StructuredPEM:
         if not (0 < lo < hi):
             raise ValueError(f"tau_bounds must satisfy 0 < lo < hi, got {tau_bounds!r}")
         self.tau_bounds = (float(lo), float(hi))
-        self._x = np.linspace(math.log(lo), math.log(hi), int(grid))     # x = ln tau
+        self.damping = bool(damping)
+        self._xs = np.linspace(math.log(lo), math.log(hi), int(grid))     # x = ln tau
+        self._as = np.array(DAMPING_GRID if self.damping else (0.0,))
+        nx = self._xs.size
+        # flattened grid, index = j * nx + i (i: tau, j: a)
+        self._x = np.tile(self._xs, self._as.size)
+        self._a = np.repeat(self._as, nx)
         taus = np.exp(self._x)
-        self._pg = np.exp(-self.Ts / taus)
-        self._beta = np.array([reduced_arma(1.0, float(t), self.Ts)[1] for t in taus]).T  # (3, G)
+        p = np.exp(-self.Ts / taus)
+        self._dg = np.exp(-self._a * self.Ts)
+        self._beta = np.array([damped_arma(1.0, float(t), float(a), self.Ts)[1]
+                               for t, a in zip(taus, self._a)]).T          # (3, G)
         self.f = f = math.exp(-2.0 * math.pi * float(f_c) * self.Ts)
-        p = self._pg
         # 1 / (F (1 - p q^-1)): s(k) = c1 s(k-1) + c2 s(k-2) + c3 s(k-3) + u(k)
         self._c = np.array([2 * f + p, -(f * f + 2 * f * p), f * f * p])
         self.warmup = int(round(4.0 / (1.0 - f))) if warmup is None else int(warmup)
-        self.min_samples = float(min_samples)
+        self.min_samples = (min(200.0, 0.5 / (1.0 - lam)) if lam < 1.0 else 200.0) \
+            if min_samples is None else float(min_samples)
         self._tau0, self._J0 = float(tau0), float(J0)
         self.reset()
 
     # ------------------------------------------------------------------ model
-    def model(self, tau: float, J_hat: float) -> np.ndarray:
-        """``theta = [a1, a2, a3, b1, b2, b3]`` of eq. 18."""
-        a, b = reduced_arma(J_hat, tau, self.Ts)
-        return np.concatenate((a, b))
+    def model(self, tau: float, J_hat: float, a: float = 0.0) -> np.ndarray:
+        """``theta = [a1, a2, a3, b1, b2, b3]`` (eq. 18 for ``a = 0``, :func:`damped_arma`)."""
+        ac, b = damped_arma(J_hat, tau, a, self.Ts)
+        return np.concatenate((ac, b))
 
     def reset(self, theta=None) -> None:
         """Restart from the prior (``theta`` is accepted for the RLS interface and ignored)."""
         G = self._x.size
-        self._tau, self._J = self._tau0, self._J0
+        self._tau, self._J, self._damp = self._tau0, self._J0, 0.0
         self._theta = self.model(self._tau, self._J)
         self._s = np.zeros((3, G))          # s(k-1), s(k-2), s(k-3) per grid point
-        self._ym = None                     # [y_m(k), y_m(k-1)] and the filter state of F y
-        self._fy = [0.0, 0.0]
-        # weighted sums: scalars of F y, grid arrays of F u
-        self._Syy = self._Sy = self._S1 = 0.0
+        self._ym = None                     # [y_m(k), y_m(k-1)]
+        self._fy = np.zeros((2, G))         # F y(k), F y(k-1) per grid point (d differs)
+        self._Syy, self._Sy = np.zeros(G), np.zeros(G)
+        self._S1 = 0.0
         self._Syu, self._Suu, self._Su = np.zeros(G), np.zeros(G), np.zeros(G)
         self._P = np.eye(2) * self.P0
         self._i = 0
@@ -148,18 +212,19 @@ class StructuredPEM:
         """
         y = float(y_next)
         u = float(phi[3])
-        th = self._theta
-        self.prediction_error = y - float(th @ phi)
+        self.prediction_error = y - float(self._theta @ phi)
         if self._ym is None:                # no pre-windowing: the past equals the first reading
             y0 = -float(phi[0])
             self._ym = [y0, y0]
         y1, y2 = self._ym
-        f = self.f
-        fy = 2.0 * f * self._fy[0] - f * f * self._fy[1] + y - 2.0 * y1 + y2
-        self._fy = [fy, self._fy[0]]
         self._ym = [y, y1]
-        s = self._s
-        c = self._c
+        f = self.f
+        fyp = self._fy
+        # (1 - q^-1)(1 - d q^-1) y_m = (y - y1) - d (y1 - y2), then 1 / F
+        fy = 2.0 * f * fyp[0] - f * f * fyp[1] + ((y - y1) - self._dg * (y1 - y2))
+        fyp[1] = fyp[0]
+        fyp[0] = fy
+        s, c = self._s, self._c
         snew = c[0] * s[0] + c[1] * s[1] + c[2] * s[2] + u            # s(k)
         fu = self._beta[0] * snew + self._beta[1] * s[0] + self._beta[2] * s[1]   # F u(k+1)
         s[2] = s[1]
@@ -170,15 +235,11 @@ class StructuredPEM:
         if self._i <= self.warmup:
             return self._theta
         lam = self.forgetting
-        self._Syy = lam * self._Syy + fy * fy
-        self._Sy = lam * self._Sy + fy
         self._S1 = lam * self._S1 + 1.0
-        self._Syu *= lam
-        self._Syu += fy * fu
-        self._Suu *= lam
-        self._Suu += fu * fu
-        self._Su *= lam
-        self._Su += fu
+        for acc, v in ((self._Syy, fy * fy), (self._Sy, fy), (self._Syu, fy * fu),
+                       (self._Suu, fu * fu), (self._Su, fu)):
+            acc *= lam
+            acc += v
         if self._S1 >= self.min_samples:
             self._estimate()
         return self._theta
@@ -192,31 +253,32 @@ class StructuredPEM:
             g = syu / suu
             V = syy - syu * g
         V = np.where((suu > 0) & (g > 0), V, np.inf)
-        self.V = V
-        i = int(np.argmin(V))
-        if not math.isfinite(V[i]):
+        k = int(np.argmin(V))
+        if not math.isfinite(V[k]):
             return
-        x, G = self._x, V.size
-        self.at_bound = i == 0 or i == G - 1
-        xs, gs = x[i], g[i]
-        curv = math.nan
-        if 0 < i < G - 1 and math.isfinite(V[i - 1]) and math.isfinite(V[i + 1]):
-            h = x[1] - x[0]
-            d1 = 0.5 * (V[i + 1] - V[i - 1]) / h
-            d2 = (V[i + 1] - 2.0 * V[i] + V[i - 1]) / (h * h)
-            if d2 > 0:
-                dx = max(-0.5 * h, min(0.5 * h, -d1 / d2))
-                xs = x[i] + dx
-                j = i + 1 if dx > 0 else i - 1
-                gs = g[i] + (g[j] - g[i]) * abs(dx) / h
-                curv = d2
+        self.V = V
+        nx, na = self._xs.size, self._as.size
+        j, i = divmod(k, nx)
+        # a = 0 (the grid's start) is section 5's model, a physical bound, not a search bound
+        self.at_bound = i == 0 or i == nx - 1 or (na > 1 and j == na - 1)
+        Vm, gm = V.reshape(na, nx), g.reshape(na, nx)
+        xs, dxi, curv = _refine(self._xs, Vm[j], i)
+        as_, dai, _ = _refine(self._as, Vm[:, i], j) if na > 1 else (0.0, 0.0, math.nan)
+        # g at the refined point: linear in each direction from the grid minimum
+        gs = gm[j, i]
+        if dxi:
+            gs += (gm[j, i + (1 if dxi > 0 else -1)] - gm[j, i]) * abs(dxi)
+        if dai:
+            gs += (gm[j + (1 if dai > 0 else -1), i] - gm[j, i]) * abs(dai)
+        if not gs > 0:
+            gs = gm[j, i]
         tau = math.exp(xs)
-        self._tau, self._J = tau, 1.0 / gs
-        self._theta = self.model(tau, self._J)
+        self._tau, self._J, self._damp = tau, 1.0 / gs, float(as_)
+        self._theta = self.model(tau, self._J, self._damp)
         # relative covariance of (ln tau, ln J_hat): sigma^2 (S^T S)^-1 with the residual variance
-        sig2 = max(V[i], 0.0) / S1
+        sig2 = max(V[k], 0.0) / S1
         var_x = 2.0 * sig2 / curv if curv > 0 else self.P0
-        var_g = sig2 / (suu[i] * gs * gs) if suu[i] > 0 else self.P0
+        var_g = sig2 / (suu[k] * gs * gs) if suu[k] > 0 else self.P0
         self._P = np.diag([var_x, var_g])
 
     # ------------------------------------------------------------------ results
@@ -236,6 +298,11 @@ class StructuredPEM:
         return self._J
 
     @property
+    def damping_rate(self) -> float:
+        """Estimated ``a`` [1/s] (0 without ``damping``)."""
+        return self._damp
+
+    @property
     def P(self) -> np.ndarray:
         """Approximate covariance of ``(ln tau, ln J_hat)`` (relative variances; ``P0 I`` before
         data)."""
@@ -250,3 +317,19 @@ class StructuredPEM:
     def trace_limit(self) -> float:
         """``trace(P)`` above which the estimate is not determined by the data: the prior's."""
         return 2.0 * self.P0
+
+
+def _refine(x, V, i):
+    """Parabolic refinement of the grid minimum ``i`` of ``V(x)`` (``x`` possibly non-uniform):
+    ``(x*, signed fraction of the step moved, d2V/dx2)``, the move clipped to half a step."""
+    n = x.size
+    if not (0 < i < n - 1) or not (math.isfinite(V[i - 1]) and math.isfinite(V[i + 1])):
+        return float(x[i]), 0.0, math.nan
+    h0, h1 = x[i] - x[i - 1], x[i + 1] - x[i]
+    d0, d1 = (V[i] - V[i - 1]) / h0, (V[i + 1] - V[i]) / h1
+    d2 = 2.0 * (d1 - d0) / (h0 + h1)
+    if not d2 > 0:
+        return float(x[i]), 0.0, math.nan
+    slope = (d0 * h1 + d1 * h0) / (h0 + h1)      # slope at x[i] of the parabola through the 3
+    dx = max(-0.5 * h0, min(0.5 * h1, -slope / d2))
+    return float(x[i] + dx), dx / (h1 if dx > 0 else h0), float(d2)

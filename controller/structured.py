@@ -148,7 +148,8 @@ class StructuredEstimator:
             self._R[0, 0] = float(th0[3:] @ th0[3:]) / self.P0
             self._R[0, 2:] = self._R[2:, 0] = th0[3:] / self.P0
         self._s = 0.0                 # sum lambda^(N-k): effective number of samples
-        self._P = np.eye(2) * self.P0
+        self._P = np.eye(2)            # relative variances of (ln tau, ln J_hat) before data
+        self._Z = np.zeros((self.m_instr, self.m_instr)) if self.method == "iv" else None
         self.prediction_error = 0.0
         self.n_updates = 0
         self.n_skipped = 0
@@ -234,6 +235,8 @@ class StructuredEstimator:
             zz = np.asarray(z, dtype=float)
             zeta = zz[:self.m_instr] - zz[1:self.m_instr + 1]
             self._R += np.multiply.outer(zeta, x)
+            self._Z *= lam
+            self._Z += np.multiply.outer(zeta, zeta)
         else:
             self._R += np.multiply.outer(x, x)
         self._s = lam * self._s + 1.0
@@ -262,11 +265,15 @@ class StructuredEstimator:
 
     @property
     def P(self) -> np.ndarray:
-        """Approximate covariance of ``(p, g)`` up to the noise variance: ``(S^T R S)^-1`` with
-        ``S = d c / d(p, g)`` (``c`` the coefficient vector of the equation error on ``x``);
-        for IV ``(S^T R^T R S)^-1``."""
+        """Approximate covariance of ``(ln tau, ln J_hat)`` (relative variances, as
+        :class:`~controller.pem.StructuredPEM`'s; the identity before data): ``sigma^2 M^-1``
+        with ``M = S^T R S`` (LS, BCLS; ``S = d c / d(p, g)``, ``c`` the coefficient vector of the
+        equation error on ``x``) and the equation-error variance of the quantisation floor
+        ``sigma^2 = noise_var (1 + a1^2 + a2^2 + a3^2)``; for IV
+        ``sigma^2 (R S)^-1 Z (R S)^-T`` with ``Z = sum lambda^(N-k) zeta zeta^T``, mapped to
+        ``(ln tau, ln g)`` by ``d ln tau / dp = -1 / (p ln p)``, ``d ln g / dg = 1 / g``."""
         if self.n_updates == 0:
-            return self._P                   # the prior, P0 I
+            return self._P                   # the prior: relative variance 1
         p, g = self._p, self._g
         h = 1e-6
         def c(pp):
@@ -275,12 +282,19 @@ class StructuredEstimator:
         S = np.column_stack(((c(min(p + h, 1 - 1e-9))[0] - c(max(p - h, 1e-12))[0]) / (2 * h),
                              c(p)[1]))
         RS = self._R @ S
-        M = RS.T @ RS if self.method == "iv" else S.T @ RS
+        a = (-2.0 - p, 1.0 + 2.0 * p, -p)
+        sig2 = self.noise_var * (1.0 + a[0] ** 2 + a[1] ** 2 + a[2] ** 2)
         try:
-            Pm = np.linalg.inv(M)
+            if self.method == "iv":
+                Mi = np.linalg.pinv(RS)
+                Pm = sig2 * Mi @ self._Z @ Mi.T
+            else:
+                Pm = sig2 * np.linalg.inv(S.T @ RS)
         except np.linalg.LinAlgError:
-            return self._P
-        return Pm if np.all(np.isfinite(Pm)) else self._P
+            return np.full((2, 2), math.inf)
+        Jac = np.diag([-1.0 / (p * math.log(p)), 1.0 / g])
+        Pr = Jac @ Pm @ Jac
+        return Pr if np.all(np.isfinite(Pr)) else np.full((2, 2), math.inf)
 
     @property
     def trace(self) -> float:
@@ -289,8 +303,9 @@ class StructuredEstimator:
 
     @property
     def trace_limit(self) -> float:
-        """``trace(P)`` of the prior ``P0 I``: above it the estimate has diverged."""
-        return 2.0 * self.P0
+        """``trace(P)`` above which the estimate is not determined by the data: 2, relative
+        standard errors of 100 % on ``tau`` and ``J_hat``."""
+        return 2.0
 
     @property
     def at_bound(self) -> bool:

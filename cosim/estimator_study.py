@@ -32,6 +32,7 @@ import argparse
 import csv
 import math
 import time
+import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -117,9 +118,18 @@ def _options(name: str, case: StudyCase) -> dict:
     return {}
 
 
+def _health(est):
+    """``(at bound, trace P, tau [s], J_hat)``: the structured estimators' own parameters, else
+    :func:`structured_parameters` of the estimate."""
+    tau, J = getattr(est, "tau", None), getattr(est, "J_hat", None)
+    if tau is None or J is None:
+        tau, J = structured_parameters(est.theta) if est.theta.size == 6 else (math.nan, math.nan)
+    return (float(at_bound(est)), est.trace, tau, J)
+
+
 def default_forgetting(name: str) -> float:
     """The forgetting factor the estimator is used with in the scenarios."""
-    return 0.999 if name in ("pem", "robust") else 0.98
+    return 0.999 if name in ("pem", "pem-damped", "robust") else 0.98
 
 
 def run_case(case: StudyCase, record_every: int = 5):
@@ -170,7 +180,7 @@ def run_case(case: StudyCase, record_every: int = 5):
             if k > 0 and k % record_every == 0:
                 ts.append(t)
                 thetas.append(ctrl.theta)
-                health.append((at_bound(est), est.trace))
+                health.append(_health(est))
             v = dac.quantize(u)
             x = Adl @ x + Bdl * v
             continue
@@ -182,7 +192,7 @@ def run_case(case: StudyCase, record_every: int = 5):
             if k % record_every == 0:
                 ts.append(t)
                 thetas.append(np.array(th, dtype=float))
-                health.append((at_bound(est), est.trace))
+                health.append(_health(est))
         u = comp.step(ym - yd)
         v = dac.quantize(u)
         reg.push(ym, u)
@@ -192,7 +202,7 @@ def run_case(case: StudyCase, record_every: int = 5):
         x = Adl @ x + Bdl * v
     run_case.errors = np.asarray(errors).reshape(-1, 2)
     run_case.estimator = est
-    run_case.health = np.asarray(health, dtype=float).reshape(-1, 2)
+    run_case.health = np.asarray(health, dtype=float).reshape(-1, 4)
     return np.asarray(ts), np.asarray(thetas)
 
 
@@ -324,48 +334,55 @@ def structured_parameters(theta, Ts: float = TS):
     return tau, (1.0 / g if g > 0 else math.nan)
 
 
-#: estimators of the exact-plant comparison (issue 19)
-EXACT_ESTIMATORS = ("rls", "bcls", "iv", "structured", "structured-ls", "structured-iv", "pem")
-EXACT_FIELDS = ["estimator", "forgetting", "seed", "tau_ms", "tau_err_pct", "J_hat", "J_err_pct",
-                "a_err_pct", "at_bound_pct", "trace_over_limit_pct", "rms_after", "rms_before",
-                "within_5pct", "wall_s"]
+#: cases of the exact-plant comparison (issue 19): (estimator, forgetting or None for its
+#: scenario default, order); the order-2 RLS is paper-fig7's design, for the tracking comparison
+EXACT_ESTIMATORS = (("rls", None, 3), ("bcls", None, 3), ("iv", None, 3), ("structured", None, 3),
+                    ("structured", 0.999, 3), ("structured-ls", None, 3), ("structured-iv", None, 3),
+                    ("structured-iv", 0.999, 3), ("pem", None, 3), ("pem-damped", None, 3),
+                    ("rls", None, 2))
+EXACT_FIELDS = ["estimator", "order", "forgetting", "seed", "tau_ms", "tau_err_pct", "J_hat",
+                "J_err_pct", "a_err_pct", "at_bound_pct", "trace_over_limit_pct", "rms_after",
+                "rms_before", "within_5pct", "wall_s"]
 
 
 def exact_plant(estimators=EXACT_ESTIMATORS, duration: float = 30.0, seed: int = 0,
-                forgetting=None, window: float = 10.0) -> list[dict]:
-    """Issue 19's test: each estimator in the adaptive order-3 loop on the exact section-5 plant.
+                window: float = 10.0) -> list[dict]:
+    """Issue 19's test: each estimator in the adaptive loop on the exact section-5 plant.
 
     The plant is :func:`truth` ``("section5")`` (``J_hat`` and ``tau`` of the built-in plant at
     midstroke: 1.608e-4 V s^2/count, 14.32 ms), simulated by the exact ZOH of its state space
     (:func:`models.discretize.zoh`, independent of the estimators' eq. 18), behind the 1-count
     truncating encoder and the 12-bit D/A; reference: sine 70 counts at 1 Hz plus square
     20 counts at 0.3 Hz about 600; lead until 5 s, then pole placement at wn = 12.566 rad/s,
-    zeta = 0.7. Over the last ``window`` seconds: mean ``tau`` and ``J_hat`` errors
-    (:func:`structured_parameters`), the largest relative error of the mean ``a_i``, the % of
-    time at a bound of the search range and with ``trace P`` above its prior's; RMS tracking
-    error after (and before) the switch. ``forgetting=None``: each estimator's scenario default
-    (:func:`default_forgetting`).
+    zeta = 0.7. Over the last ``window`` seconds: mean ``tau`` and ``J_hat`` errors (the
+    structured estimators' own, else :func:`structured_parameters`), the largest relative error
+    of the mean ``a_i`` (order 3), the % of time at a bound of the search range and with
+    ``trace P`` above its limit (:func:`controller.health.trace_limit`); RMS tracking error after
+    (and before) the switch. ``estimators``: names or ``(name, forgetting, order)`` tuples
+    (``forgetting=None``: the scenario default, :func:`default_forgetting`).
     """
     _, _, _, a0, _, J0, tau0 = truth("section5")
     rows = []
-    for name in estimators:
-        case = StudyCase("section5", name, 3, 1, "sine+square", duration, seed, loop="adaptive",
-                         forgetting=forgetting)
+    for item in estimators:
+        name, lam, order = (item, None, 3) if isinstance(item, str) else item
+        case = StudyCase("section5", name, order, 1, "sine+square", duration, seed, loop="adaptive",
+                         forgetting=lam)
         t0 = time.perf_counter()
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)     # nan means of non-section-5 models
             t, th = run_case(case)
-        wall = time.perf_counter() - t0
-        est, hl, err = run_case.estimator, run_case.health, run_case.errors
-        sel = t >= duration - window
-        tj = np.array([structured_parameters(r) for r in th[sel]]).reshape(-1, 2)
-        tau, J = float(np.nanmean(tj[:, 0])), float(np.nanmean(tj[:, 1]))
-        a_err = float(np.max(np.abs(np.nanmean(th[sel, :3], axis=0) - a0) / np.abs(a0)))
+            wall = time.perf_counter() - t0
+            est, hl, err = run_case.estimator, run_case.health, run_case.errors
+            sel = t >= duration - window
+            tau, J = float(np.nanmean(hl[sel, 2])), float(np.nanmean(hl[sel, 3]))
+            a_err = (float(np.max(np.abs(np.nanmean(th[sel, :3], axis=0) - a0) / np.abs(a0)))
+                     if order == 3 else math.nan)
         after = err[:, 0] >= 5.0
         before = (err[:, 0] >= 1.0) & ~after
         te, je = 100 * (tau / tau0 - 1), 100 * (J / J0 - 1)
         rows.append(dict(
-            estimator=name, forgetting=case.forgetting or default_forgetting(name), seed=seed,
-            tau_ms=1e3 * tau, tau_err_pct=te, J_hat=J, J_err_pct=je, a_err_pct=100 * a_err,
+            estimator=name, order=order, forgetting=lam if lam is not None else default_forgetting(name),
+            seed=seed, tau_ms=1e3 * tau, tau_err_pct=te, J_hat=J, J_err_pct=je, a_err_pct=100 * a_err,
             at_bound_pct=100 * float(np.mean(hl[sel, 0])),
             trace_over_limit_pct=100 * float(np.mean(~(hl[sel, 1] <= trace_limit(est)))),
             rms_after=float(np.sqrt(np.mean(err[after, 1] ** 2))),
@@ -429,12 +446,12 @@ def _write_csv(path, rows, fields) -> None:
 
 def format_exact(rows) -> str:
     """The exact-plant table (:func:`exact_plant`) as text."""
-    lines = ["exact section-5 plant, adaptive order 3, last 10 s (errors against J_hat 1.608e-4, "
+    lines = ["exact section-5 plant, adaptive loop, last 10 s (errors against J_hat 1.608e-4, "
              "tau 14.32 ms):",
-             f"{'estimator':14s} {'lambda':>6s} {'tau ms':>8s} {'tau %':>8s} {'J_hat %':>9s} "
+             f"{'estimator':14s} {'n':>2s} {'lambda':>6s} {'tau ms':>8s} {'tau %':>8s} {'J_hat %':>9s} "
              f"{'a_i %':>8s} {'bound %':>8s} {'P>lim %':>8s} {'RMS after':>9s}"]
     for r in rows:
-        lines.append(f"{r['estimator']:14s} {r['forgetting']:6.3f} {r['tau_ms']:8.2f} "
+        lines.append(f"{r['estimator']:14s} {r['order']:2d} {r['forgetting']:6.3f} {r['tau_ms']:8.2f} "
                      f"{r['tau_err_pct']:+8.1f} {r['J_err_pct']:+9.1f} {r['a_err_pct']:8.1f} "
                      f"{r['at_bound_pct']:8.1f} {r['trace_over_limit_pct']:8.1f} {r['rms_after']:9.2f}")
     return "\n".join(lines)

@@ -227,7 +227,8 @@ class ControllerSpec(_Strict):
     zero_radius: float = Field(0.95, gt=0, lt=1)
     mrac_zeta_min: float = Field(0.5, ge=0, lt=1, description="MRAC: least damping of a zero it may cancel")
     mrac_observer_pole: float = Field(0.7, ge=0, lt=1, description="MRAC: root of the observer polynomial Ao")
-    estimator: Literal["rls", "robust", "bcls", "iv", "structured", "structured-ls", "structured-iv", "pem"] = Field(
+    estimator: Literal["rls", "robust", "bcls", "iv", "structured", "structured-ls", "structured-iv", "pem",
+                       "pem-damped"] = Field(
         "rls", description="parameter estimator: 'rls' the paper's (eq. 16-17); 'robust' the recommended "
                            "quantisation-robust one (controller/estimators.py)")
 

@@ -53,10 +53,11 @@ def test_exact_plant_table_pem_within_5_percent_and_tracks_like_paper_fig7():
 
 
 def test_paper_order3_with_the_robust_estimator_on_the_builtin_plant():
-    """Built-in plant FMU, paper-order3 set-up, 60 s with the recommended estimator: the loop stays
-    bounded and keeps tracking near the lead's error (measured 28.4 against the lead's 29.5 counts).
-    The built-in plant is not section 5's model at 1 Hz (linearised at beta = 600: gain 0.63x, phase
-    +52 deg against the reduced model), so its identification is flagged there (test_events)."""
+    """Built-in plant FMU, paper-order3 set-up, 60 s with the recommended estimator: the loop tracks
+    better than the lead before the switch (measured 25.4 against 29.5 counts). Section 5's model
+    alone (``pem``) is not enough there: the built-in plant linearised at beta = 600 has a pole at
+    -8.8 rad/s that section 5 leaves out (gain 0.63x, phase +52 deg against the reduced model at
+    1 Hz); ``pem`` then wants no lag at all and sits at its lower tau bound (test_events)."""
     (row,) = closed_loop(("robust",), duration=60.0)
     assert row["status"] == "ok" and row["stable"]
-    assert math.isfinite(row["rms_after"]) and row["rms_after"] < 1.5 * row["rms_before"]
+    assert math.isfinite(row["rms_after"]) and row["rms_after"] < row["rms_before"]

@@ -163,20 +163,43 @@ def test_adaptive_controller_passes_the_reference_to_iv_estimators():
 
 
 # --------------------------------------------------------------------------- issue 19
-def test_pem_identifies_section5_through_the_1_count_encoder_in_the_lead_loop():
-    """The prediction-error estimator (controller/pem.py) on the exact eq. 18 plant in the lead
+@pytest.mark.parametrize("name", ["pem", "pem-damped"])
+def test_pem_identifies_section5_through_the_1_count_encoder_in_the_lead_loop(name):
+    """The prediction-error estimators (controller/pem.py) on the exact eq. 18 plant in the lead
     loop, 1-count truncating encoder, 40 s at forgetting 0.999: tau and J_hat within 5 % (the
     structured bias-compensated LS is off by > 5 % here, issue 19). Three start offsets (the
     loop is chaotic at the count level), each must pass; measured errors are ~1-3 %."""
+    from controller.pem import damped_arma
+
     J, tau = 1.6e-4, 0.0143
     for off in (0.1, 0.45, 0.8):
-        est = make_estimator("pem", 3, TS, forgetting=0.999)
+        est = make_estimator(name, 3, TS, forgetting=0.999)
         _section5_lead_loop(est, J, tau, N=int(40 / TS), offset=off)
         assert est.tau == pytest.approx(tau, rel=0.05)
         assert est.J_hat == pytest.approx(J, rel=0.05)
+        assert abs(est.damping_rate) < 1.0            # section 5's model: no damping
         assert not est.at_bound and est.trace < est.trace_limit
-        a, b = reduced_arma(est.J_hat, est.tau, TS)
+        a, b = damped_arma(est.J_hat, est.tau, est.damping_rate, TS)
         np.testing.assert_allclose(est.theta, np.r_[a, b], rtol=1e-12)
+
+
+def test_damped_arma_is_the_zoh_and_eq18_without_damping():
+    """damped_arma against scipy's ZOH of 1 / (J s (s + a) (tau s + 1)) (an independent
+    discretisation), and equal to eq. 18 for a = 0."""
+    from scipy.signal import cont2discrete
+
+    from controller.pem import damped_arma
+
+    for J, tau, a in ((1.6e-4, 0.0143, 8.8), (2e-4, 0.05, -0.5), (1e-4, 0.0011, 30.0)):
+        num, den, _ = cont2discrete(([1.0 / J], np.polymul([1.0, a, 0.0], [tau, 1.0])), TS, "zoh")
+        num, den = np.ravel(num) / den[0], np.ravel(den) / den[0]
+        ad, bd = damped_arma(J, tau, a, TS)
+        np.testing.assert_allclose(ad, den[1:], rtol=1e-9)
+        np.testing.assert_allclose(bd, num[-3:], rtol=1e-6)
+    a3, b3 = reduced_arma(1.6e-4, 0.0143, TS)
+    ad, bd = damped_arma(1.6e-4, 0.0143, 0.0, TS)
+    np.testing.assert_array_equal(ad, a3)
+    np.testing.assert_allclose(damped_arma(1.6e-4, 0.0143, 1e-7, TS)[1], b3, rtol=1e-6)
 
 
 def test_pem_reports_an_estimate_at_its_search_bound():

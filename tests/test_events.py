@@ -125,15 +125,14 @@ def test_supply_drop_adaptive_recovers(tmp_path):
     assert s["status"] == "ok" and s["event_recovery"]["ratio"] <= 1.15
 
 
-def test_paper_order3_robust_runs_and_flags_its_identification(tmp_path):
+def test_paper_order3_robust_tracks_and_its_identification_is_consistent(tmp_path):
     """The paper's open problem on the built-in plant: order 3 with the recommended estimator
-    (prediction-error fit of section 5's model, forgetting 0.999) stays bounded over 60 s. The
-    built-in plant's response at 1 Hz is not section 5's model (linearised at beta = 600: gain
-    0.63x, +52 deg against the reduced model), the fit wants no lag at all and sits at the lower
-    bound of tau: the identification verdict says so (measured at the bound 23.5 % of the time,
-    threshold 5 %)."""
+    (prediction-error fit of section 5's model with a damping term, forgetting 0.999) tracks over
+    60 s better than the lead it replaces (measured RMS 25.4 against 29.5 counts) with no health
+    flag (never at a bound, trace P 2e-3 at the end against its limit 2, frozen-time loop
+    stable)."""
     s = run_to_dir(load_scenario("paper-order3-robust"), tmp_path, plots=False)
     assert s["status"] == "ok"
-    assert s["verdict"] in ("tracks", "degraded"), s.get("criteria")
-    assert s["identification"]["verdict"] == "at-bound", s["identification"]
-    assert s["identification"]["criteria"]["at_bound_fraction"] > 0.1
+    assert s["verdict"] == "tracks", s.get("criteria")
+    assert s["rms_error_after_counts"] < s["rms_error_before_counts"]
+    assert s["identification"]["verdict"] == "consistent", s["identification"]
