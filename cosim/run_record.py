@@ -34,9 +34,12 @@ def run_columns(controller) -> tuple[list[tuple[str, str, str]], int]:
 HEALTH_COLUMNS = [
     ("id_at_bound", "1", "1 when the estimate is at (or within 2 % of) a bound of its search range"),
     ("id_trace_limit", "1", "trace of the estimator's prior covariance: above it the covariance diverged"),
-    ("id_design_radius", "1", "largest |z| of A L + B P: the compensator in use closed around the "
-                              "estimated model (frozen time; nan when not computed)"),
-    ("id_unstable_design", "1", "1 when that frozen-time closed loop is unstable (radius >= 1)"),
+    ("id_design_radius", "1", "largest |z| of A L + B P: the compensator in use (the lead before the "
+                              "switch) closed around the estimated model (frozen time; nan for MRAC)"),
+    ("id_unstable_design", "1", "1 when the pole-placement design is unstable around the model it was "
+                                "designed from (radius >= 1 after the switch)"),
+    ("id_lead_radius", "1", "largest |z| of A L + B P for the fixed lead (which stabilises the plant) "
+                            "closed around the estimated model: >= 1 contradicts the data"),
 ]
 
 
@@ -58,6 +61,8 @@ class RunRecorder:
         self.trace_limit = trace_limit(est) if self.est is not None else math.nan
         # the frozen-time loop A L + B P is the pole-placement controller's (MRAC's R, S, T differ)
         self.design = self.adaptive and hasattr(ctrl, "a_star")
+        lead = getattr(ctrl, "lead", None)
+        self.lead = (list(lead.l), list(lead.p)) if self.adaptive and hasattr(lead, "l") else None
 
     def record(self, t, y_ref, counts, beta, u, u_dac, dp_d, dp, pa, pb, v, n_events) -> None:
         ctrl, coef, ncoef = self.ctrl, self.coef, self.ncoef
@@ -67,10 +72,14 @@ class RunRecorder:
         lc = list(coef.l)[:ncoef] if coef is not None else []
         pc = list(coef.p)[:ncoef] if coef is not None else []
         row += lc + [math.nan] * (ncoef - len(lc)) + pc + [math.nan] * (ncoef - len(pc))
-        row += [ctrl.P_trace if self.has_trace else math.nan, float(ctrl.status.get("adapting", False)),
+        row += [ctrl.P_trace if self.has_trace else (self.est.trace if self.est is not None else math.nan),
+                float(ctrl.status.get("adapting", False)),
                 float(n_events)]
         if self.adaptive:
             r = closed_loop_radius(ctrl.theta, lc, pc) if self.design else math.nan
+            designed = bool(ctrl.status.get("adapting", False))
+            th = ctrl.theta
             row += [float(at_bound(self.est)) if self.est is not None else math.nan, self.trace_limit,
-                    r, float(r >= 1.0) if r == r else math.nan]
+                    r, (float(r >= 1.0) if designed else 0.0) if r == r else math.nan,
+                    closed_loop_radius(th, *self.lead) if self.lead is not None else math.nan]
         self.recorder.add(row)

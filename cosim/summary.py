@@ -39,9 +39,16 @@ saturation only).
 
 * ``diverged``: ``trace P`` above the trace of the estimator's prior covariance (``2n P0`` for
   RLS, BCLS, IV; ``2 P0`` for the structured ones) or not finite;
-* ``unstable-design``: the frozen-time closed loop ``A L + B P`` (the compensator in use against
-  the model it was designed from) has a root on or outside the unit circle more than 1 % of the
-  time;
+* ``unstable-design``: after the switch, the frozen-time closed loop ``A L + B P`` (the
+  pole-placement compensator in use against the model it was designed from) has a root on or
+  outside the unit circle more than 1 % of the time. By construction it is ``A*`` whenever eq. 20
+  was solved, so this catches the fallbacks (the last good compensator kept against a new
+  estimate). Not judged, but in ``criteria["lead_unstable_on_estimate_fraction"]``: the share of
+  the samples before the switch at which the running lead would not stabilise the estimated model
+  (the real loop is stable then, so such an estimate contradicts the data). Judged, from the switch
+  on: the fixed lead (which stabilised the plant in the lead phase) closed around the estimate is
+  unstable more than 5 % of the time (``lead_unstable_on_estimate_after_switch_fraction``, column
+  ``id_lead_radius``): the estimate contradicts the data (the paper's order-3 RLS);
 * ``at-bound``: the estimate is at (within 2 % of) a bound of the estimator's search range more
   than 5 % of the time, or at the last sample;
 * ``consistent``: none of these (the checks found nothing; not a proof the model is right);
@@ -132,18 +139,24 @@ def verdict(status: str, t, e, u, switch_time: float, u_limit: float) -> tuple[s
 IDENTIFICATION_THRESHOLDS = {
     "at_bound_fraction": 0.05,          # at-bound if at a bound more often than this, or at the end
     "unstable_design_fraction": 0.01,   # unstable-design if the frozen-time loop is unstable more often
+    "lead_unstable_fraction": 0.05,     # ... or the lead around the estimate, after the switch
     "start_s": 1.0,                     # samples before min(start_s, switch/2) are start-up
 }
 
 
-def identification(t, at_bound, trace, trace_limit, unstable, switch_time: float) -> dict:
+def identification(t, at_bound, trace, trace_limit, unstable, switch_time: float, radius=None,
+                   lead_radius=None) -> dict:
     """The estimator's health over the run (module docstring): ``{"verdict", "criteria", "reasons"}``.
 
     ``at_bound``, ``unstable`` are the 0/1 columns ``id_at_bound``, ``id_unstable_design``,
-    ``trace`` and ``trace_limit`` the columns ``P_trace`` and ``id_trace_limit``.
+    ``trace`` and ``trace_limit`` the columns ``P_trace`` and ``id_trace_limit``, ``radius`` the
+    column ``id_design_radius`` (for the lead-phase figure, not judged), ``lead_radius`` the
+    column ``id_lead_radius`` (the fixed lead against the estimate).
     """
     th = IDENTIFICATION_THRESHOLDS
     t, ab, tr, lim, un = (np.asarray(x, float) for x in (t, at_bound, trace, trace_limit, unstable))
+    rad = np.full_like(t, np.nan) if radius is None else np.asarray(radius, float)
+    lrad = np.full_like(t, np.nan) if lead_radius is None else np.asarray(lead_radius, float)
     start = min(th["start_s"], 0.5 * switch_time) if math.isfinite(switch_time) else th["start_s"]
     w = t >= start
     if not w.any():
@@ -155,10 +168,18 @@ def identification(t, at_bound, trace, trace_limit, unstable, switch_time: float
         return float(np.mean(x > 0.5)) if x.size else math.nan
 
     trw = tr[w]
-    finite = bool(np.all(np.isfinite(trw))) if trw.size else True
+    # a trace never recorded (all nan) is not judged; one that turns non-finite has diverged
+    finite = bool(np.all(np.isfinite(trw))) if np.isfinite(trw).any() else True
     tmax = float(np.max(trw[np.isfinite(trw)])) if np.isfinite(trw).any() else math.nan
     limit = float(np.nanmax(lim)) if np.isfinite(lim).any() else math.nan
     abf, unf = frac(ab), frac(un)
+    before = np.where(np.isfinite(lrad), lrad, rad)   # before the switch the lead is the design
+    lead = w & (t < switch_time) & np.isfinite(before)
+    lead_frac = float(np.mean(before[lead] >= 1.0)) if lead.any() else math.nan
+    # the lead stabilises the plant (it runs until the switch): an estimate it would not stabilise
+    # contradicts the data; judged from the switch on, once the estimator has learnt in the lead phase
+    judged = w & (t >= switch_time) & np.isfinite(lrad)
+    lead_after = float(np.mean(lrad[judged] >= 1.0)) if judged.any() else math.nan
     end_at_bound = bool(ab[-1] > 0.5) if ab.size and math.isfinite(ab[-1]) else False
     crit = {
         "at_bound_fraction": abf,
@@ -167,9 +188,13 @@ def identification(t, at_bound, trace, trace_limit, unstable, switch_time: float
         "trace_P_limit": limit,
         "trace_P_final": float(tr[-1]) if tr.size else math.nan,
         "unstable_design_fraction": unf,
+        "unstable_design_after_switch_samples": int(np.sum(un[w] > 0.5)),
+        "lead_unstable_on_estimate_fraction": lead_frac,
+        "lead_unstable_on_estimate_after_switch_fraction": lead_after,
         "from_s": float(start),
         "thresholds": {"at_bound_fraction": th["at_bound_fraction"],
                        "unstable_design_fraction": th["unstable_design_fraction"],
+                       "lead_unstable_fraction": th["lead_unstable_fraction"],
                        "trace_P": "trace_P_limit (the estimator's prior trace)"},
     }
     why = []
@@ -181,6 +206,10 @@ def identification(t, at_bound, trace, trace_limit, unstable, switch_time: float
     if unf > th["unstable_design_fraction"]:
         why.append(f"frozen-time closed loop (design against the estimate) unstable "
                    f"{100 * unf:.1f} % of the time")
+        verdict_ = verdict_ if verdict_ != "consistent" else "unstable-design"
+    if lead_after > th["lead_unstable_fraction"]:
+        why.append(f"the lead, which stabilises the plant, would not stabilise the estimated model "
+                   f"{100 * lead_after:.0f} % of the time after the switch")
         verdict_ = verdict_ if verdict_ != "consistent" else "unstable-design"
     if abf > th["at_bound_fraction"] or end_at_bound:
         why.append(f"estimate at a bound of its search range {100 * abf:.1f} % of the time"
@@ -251,7 +280,7 @@ def compute_summary(result) -> dict:
         "final_theta": theta,
         "identification": (identification(t, rec.column("id_at_bound"), rec.column("P_trace"),
                                           rec.column("id_trace_limit"), rec.column("id_unstable_design"),
-                                          sw)
+                                          sw, rec.column("id_design_radius"), rec.column("id_lead_radius"))
                            if "id_at_bound" in rec else dict(NOT_ESTIMATED)),
         "verdict": verd,
         "criteria": crit,

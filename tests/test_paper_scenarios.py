@@ -151,3 +151,23 @@ def test_same_seed_same_numbers():
     a = Master(sc).setup().run().recorder
     b = Master(sc).setup().run().recorder
     assert np.array_equal(a.data[: a.n], b.data[: b.n], equal_nan=True)
+
+
+def test_identification_verdicts_of_the_paper_scenarios(runs):
+    """Issue 19: the estimate's own health beside the tracking verdict. Order-2 RLS at 300 / 600:
+    no flag after the switch (the lead around the estimate is stable from the switch on, measured
+    0 % of the samples). The paper's order-3 RLS: the lead, which does stabilise the plant, would
+    not stabilise its estimate 62 % of the time after the switch (threshold 5 %). MRAC's RLS
+    covariance winds up past its prior's trace (8e9 against 4e4). A lead-only run: not estimated."""
+    for key in ("fig6", "fig7"):
+        idn = runs[key][0]["identification"]
+        assert idn["verdict"] == "consistent", idn
+        assert idn["criteria"]["lead_unstable_on_estimate_after_switch_fraction"] < 0.05
+    o3 = runs["order3"][0]["identification"]
+    assert o3["verdict"] == "unstable-design", o3
+    assert o3["criteria"]["lead_unstable_on_estimate_after_switch_fraction"] > 0.25
+    mrac = runs["mrac"][0]["identification"]
+    assert mrac["verdict"] == "diverged" and mrac["criteria"]["trace_P_max"] > 1e3 * mrac["criteria"]["trace_P_limit"]
+    fig5 = runs["fig5"][0]
+    assert fig5["identification"]["verdict"] == "not-estimated"
+    assert fig5["criteria"]["judged_against"] == "envelope and saturation only (lead-only run)"

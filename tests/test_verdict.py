@@ -98,6 +98,20 @@ def test_identification_verdicts():
     # several at once: the first in the order diverged, unstable-design, at-bound; all reasons listed
     both = _ident(unstable=(t > 18).astype(float), at_bound=(t > 15).astype(float))
     assert both["verdict"] == "unstable-design" and len(both["reasons"]) == 2
+    # the lead against the estimate before the switch is reported, not judged
+    from cosim.summary import identification
+
+    lead = identification(t, 0 * t, 10 + 0 * t, 100 + 0 * t, 0 * t, 5.0, radius=np.where(t < 3, 1.2, 0.9))
+    assert lead["verdict"] == "consistent"
+    assert abs(lead["criteria"]["lead_unstable_on_estimate_fraction"] - 0.5) < 0.01   # 1-3 s of 1-5 s
+    # the lead (which stabilises the plant) unstable around the estimate after the switch: judged
+    bad = identification(t, 0 * t, 10 + 0 * t, 100 + 0 * t, 0 * t, 5.0, lead_radius=np.where(t > 10, 1.1, 0.95))
+    assert bad["verdict"] == "unstable-design" and "lead" in bad["reasons"][0]
+    assert 0.6 < bad["criteria"]["lead_unstable_on_estimate_after_switch_fraction"] < 0.7
+    early = identification(t, 0 * t, 10 + 0 * t, 100 + 0 * t, 0 * t, 5.0, lead_radius=np.where(t < 5, 1.1, 0.95))
+    assert early["verdict"] == "consistent"
+    # a trace never recorded (MRAC before) is not judged
+    assert _ident(trace=np.full_like(t, math.nan))["verdict"] == "consistent"
 
 
 def test_lead_only_verdict_says_what_it_was_judged_against_and_its_line_prints_one_rms():
