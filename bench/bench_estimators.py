@@ -4,7 +4,9 @@ process as the baseline: the ratio column is robust to machine load (issue 24 wa
 recommended one near RLS speed).
 
 Data: 20 s of the exact section-5 plant (J_hat 1.608e-4, tau 14.3 ms) in the lead loop behind the
-1-count encoder (:func:`cosim.estimator_study.run_case` regressors replayed).
+1-count encoder, replayed; then the same plant with a damping rate a = 8.8 1/s (the built-in
+plant's pole at midstroke), where ``pem-damped`` estimates a != 0 and evaluates its model with a
+matrix exponential every sample.
 
 Run: ``.venv/bin/python bench/bench_estimators.py``
 """
@@ -21,10 +23,17 @@ from cosim.estimator_study import default_forgetting
 TS = 1.0 / 91.0
 
 
-def data(seconds=20.0):
+def data(seconds=20.0, damping=0.0):
+    from scipy.linalg import expm
+
     from cosim.estimator_study import truth
 
     Ad, Bd, Cd, _, _, J, tau = truth("section5")
+    if damping:     # counts'' = v / J - a counts' behind the lag: pem-damped's a != 0 branch
+        M = np.zeros((4, 4))
+        M[0, 1], M[1, 1], M[1, 2], M[2, 2], M[2, 3] = 1.0, -damping, 1.0 / J, -1.0 / tau, 1.0 / tau
+        E = expm(M * TS)
+        Ad, Bd, Cd = E[:3, :3], E[:3, 3:], np.array([[1.0, 0.0, 0.0]])
     lead = design_lead(J, tau, TS)
     reg, x, rows = ArmaRegressor(3), np.zeros(3), []
     for k in range(int(seconds / TS)):
@@ -51,7 +60,11 @@ def bench(name, rows, repeat=3):
 if __name__ == "__main__":
     rows = data()
     base = bench("rls", rows)
-    print(f"{'estimator':14s} {'us/update':>10s} {'x RLS':>7s}")
+    print(f"{'estimator':14s} {'us/update':>10s} {'x RLS':>7s}   (section-5 plant)")
     for name in ESTIMATORS:
         t = base if name == "rls" else bench(name, rows)
         print(f"{name:14s} {t:10.1f} {t / base:7.1f}")
+    rows = data(damping=8.8)
+    base = bench("rls", rows)
+    t = bench("pem-damped", rows)
+    print(f"{'pem-damped':14s} {t:10.1f} {t / base:7.1f}   (plant with a = 8.8 1/s: the a != 0 branch)")
