@@ -23,8 +23,14 @@ model and ``G_hat(t)`` the estimate at time ``t``, at the frequencies ``FREQS_HZ
 ``closed_loop()`` runs a scenario (default ``paper-order3``) with each estimator in the adaptive
 controller through :class:`cosim.master.Master` on the built-in plant FMU.
 
+``exact_plant()`` is issue 19's test: each estimator in the adaptive order-3 loop on the exact
+section-5 plant (sine plus square reference), with its errors in ``tau``, ``J_hat`` and ``a_i``,
+the time at a bound of its search range and with ``trace P`` past its limit, and the RMS tracking
+error (``exact_plant.csv``).
+
 Run: ``python -m cosim.estimator_study --out DIR [--duration 40] [--closed-loop 60]``; writes
-``estimator_study.csv``, ``estimator_study.png`` and, with ``--closed-loop``, ``closed_loop.csv``.
+``estimator_study.csv``, ``estimator_study.png``, ``exact_plant.csv`` and, with ``--closed-loop``,
+``closed_loop.csv``.
 """
 from __future__ import annotations
 
@@ -341,7 +347,7 @@ EXACT_ESTIMATORS = (("rls", None, 3), ("bcls", None, 3), ("iv", None, 3), ("stru
                     ("structured-iv", 0.999, 3), ("pem", None, 3), ("pem-damped", None, 3),
                     ("rls", None, 2))
 EXACT_FIELDS = ["estimator", "order", "forgetting", "seed", "tau_ms", "tau_err_pct", "J_hat",
-                "J_err_pct", "a_err_pct", "at_bound_pct", "trace_over_limit_pct", "rms_after",
+                "J_err_pct", "tau_worst_pct", "J_worst_pct", "a_err_pct", "at_bound_pct", "trace_over_limit_pct", "rms_after",
                 "rms_before", "within_5pct", "wall_s"]
 
 
@@ -355,10 +361,11 @@ def exact_plant(estimators=EXACT_ESTIMATORS, duration: float = 30.0, seed: int =
     truncating encoder and the 12-bit D/A; reference: sine 70 counts at 1 Hz plus square
     20 counts at 0.3 Hz about 600; lead until 5 s, then pole placement at wn = 12.566 rad/s,
     zeta = 0.7. Over the last ``window`` seconds: mean ``tau`` and ``J_hat`` errors (the
-    structured estimators' own, else :func:`structured_parameters`), the largest relative error
-    of the mean ``a_i`` (order 3), the % of time at a bound of the search range and with
-    ``trace P`` above its limit (:func:`controller.health.trace_limit`); RMS tracking error after
-    (and before) the switch. ``estimators``: names or ``(name, forgetting, order)`` tuples
+    structured estimators' own, else :func:`structured_parameters`) and their worst recorded
+    sample (every 5th), the largest relative error of the mean ``a_i`` (order 3), the % of time
+    at a bound of the search range and with ``trace P`` above its limit
+    (:func:`controller.health.trace_limit`); RMS tracking error after (and before) the switch.
+    ``estimators``: names or ``(name, forgetting, order)`` tuples
     (``forgetting=None``: the scenario default, :func:`default_forgetting`).
     """
     _, _, _, a0, _, J0, tau0 = truth("section5")
@@ -375,6 +382,10 @@ def exact_plant(estimators=EXACT_ESTIMATORS, duration: float = 30.0, seed: int =
             est, hl, err = run_case.estimator, run_case.health, run_case.errors
             sel = t >= duration - window
             tau, J = float(np.nanmean(hl[sel, 2])), float(np.nanmean(hl[sel, 3]))
+            # the worst recorded sample of the window (nan counts as worst)
+            tw = np.where(np.isfinite(hl[sel, 2]), np.abs(hl[sel, 2] / tau0 - 1), np.inf)
+            jw = np.where(np.isfinite(hl[sel, 3]), np.abs(hl[sel, 3] / J0 - 1), np.inf)
+            tau_worst, J_worst = 100 * float(np.max(tw)), 100 * float(np.max(jw))
             a_err = (float(np.max(np.abs(np.nanmean(th[sel, :3], axis=0) - a0) / np.abs(a0)))
                      if order == 3 else math.nan)
         after = err[:, 0] >= 5.0
@@ -387,7 +398,8 @@ def exact_plant(estimators=EXACT_ESTIMATORS, duration: float = 30.0, seed: int =
             trace_over_limit_pct=100 * float(np.mean(~(hl[sel, 1] <= trace_limit(est)))),
             rms_after=float(np.sqrt(np.mean(err[after, 1] ** 2))),
             rms_before=float(np.sqrt(np.mean(err[before, 1] ** 2))),
-            within_5pct=bool(abs(te) < 5 and abs(je) < 5 and 100 * a_err < 5),
+            tau_worst_pct=tau_worst, J_worst_pct=J_worst,
+            within_5pct=bool(tau_worst < 5 and J_worst < 5 and 100 * a_err < 5),
             wall_s=round(wall, 2)))
     return rows
 
@@ -449,10 +461,11 @@ def format_exact(rows) -> str:
     lines = ["exact section-5 plant, adaptive loop, last 10 s (errors against J_hat 1.608e-4, "
              "tau 14.32 ms):",
              f"{'estimator':14s} {'n':>2s} {'lambda':>6s} {'tau ms':>8s} {'tau %':>8s} {'J_hat %':>9s} "
-             f"{'a_i %':>8s} {'bound %':>8s} {'P>lim %':>8s} {'RMS after':>9s}"]
+             f"{'worst %':>8s} {'a_i %':>8s} {'bound %':>8s} {'P>lim %':>8s} {'RMS after':>9s}"]
     for r in rows:
         lines.append(f"{r['estimator']:14s} {r['order']:2d} {r['forgetting']:6.3f} {r['tau_ms']:8.2f} "
-                     f"{r['tau_err_pct']:+8.1f} {r['J_err_pct']:+9.1f} {r['a_err_pct']:8.1f} "
+                     f"{r['tau_err_pct']:+8.1f} {r['J_err_pct']:+9.1f} "
+                     f"{max(r['tau_worst_pct'], r['J_worst_pct']):8.1f} {r['a_err_pct']:8.1f} "
                      f"{r['at_bound_pct']:8.1f} {r['trace_over_limit_pct']:8.1f} {r['rms_after']:9.2f}")
     return "\n".join(lines)
 
@@ -475,7 +488,7 @@ def main(argv=None) -> int:
     _write_csv(Path(args.out) / "exact_plant.csv", ex, EXACT_FIELDS)
     print(format_exact(ex))
     if args.closed_loop > 0:
-        names = ("rls", "bcls", "iv", "structured", "structured-ls", "structured-iv")
+        names = ("rls", "bcls", "iv", "structured", "structured-ls", "structured-iv", "pem", "pem-damped")
         for r in closed_loop(names, args.closed_loop, out_dir=args.out):
             print(f"closed loop {r['estimator']:14s} rms before {r['rms_before']:.2f} after "
                   f"{r['rms_after']:.2f} stable {r['stable']} ({r['status']})")
