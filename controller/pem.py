@@ -61,40 +61,46 @@ def damped_arma(J_hat: float, tau: float, a: float, Ts: float):
 
     ``a = 0`` is eq. 18 (:func:`~controller.arma.reduced_arma`). The denominator is
     ``(1 - q^-1)(1 - exp(-a Ts) q^-1)(1 - exp(-Ts/tau) q^-1)``; ``B`` from the first three Markov
-    parameters ``h_k = C Ad^(k-1) Bd`` of the exact ZOH (matrix exponential): ``b1 = h1``,
-    ``b2 = h2 + a1 h1``, ``b3 = h3 + a1 h2 + a2 h1``.
+    parameters ``h_k = y(k Ts) - y((k-1) Ts)`` of the ZOH (``y`` the continuous step response,
+    :func:`_step_position`): ``b1 = h1``, ``b2 = h2 + a1 h1``, ``b3 = h3 + a1 h2 + a2 h1``.
     """
     if a == 0.0:
         return reduced_arma(J_hat, tau, Ts)
-    M = np.zeros((4, 4))
-    M[0, 1] = 1.0
-    M[1, 1], M[1, 2] = -a, 1.0
-    M[2, 2], M[2, 3] = -1.0 / tau, 1.0 / tau
-    E = _expm(M * Ts)
-    Ad, Bd = E[:3, :3], E[:3, 3]
-    x = Ad @ Bd
-    h1, h2, h3 = Bd[0], x[0], (Ad @ x)[0]
+    b = 1.0 / tau
+    y = [_step_position(a, b, k * Ts) for k in range(4)]
+    h1, h2, h3 = y[1] - y[0], y[2] - y[1], y[3] - y[2]
     d, p = math.exp(-a * Ts), math.exp(-Ts / tau)
     a1, a2, a3 = -(1.0 + d + p), d + p + d * p, -d * p
-    b = np.array([h1, h2 + a1 * h1, h3 + a1 * h2 + a2 * h1]) / J_hat
-    return np.array([a1, a2, a3]), b
+    return np.array([a1, a2, a3]), np.array([h1, h2 + a1 * h1, h3 + a1 * h2 + a2 * h1]) / J_hat
 
 
-def _expm(M):
-    """``exp(M)`` of a small matrix by scaling and squaring of the degree-12 Taylor polynomial
-    (relative error ~1e-14 once ``|M| / 2^s <= 1/2``; Moler & Van Loan, SIAM Rev. 45, 2003,
-    method 3). scipy's expm costs ~100x more on 4 x 4 and is called every sample."""
-    nrm = float(np.abs(M).sum(axis=1).max())
-    s = max(0, int(math.ceil(math.log2(nrm))) + 1) if nrm > 0.5 else 0
-    A = M / (2.0 ** s)
-    E = np.eye(M.shape[0])
-    T = np.eye(M.shape[0])
-    for k in range(1, 13):
-        T = T @ A / k
-        E = E + T
-    for _ in range(s):
-        E = E @ E
-    return E
+def _phi2(z: float) -> float:
+    """``(e^z - 1 - z) / z^2``, accurate near 0."""
+    if abs(z) < 1e-4:
+        return 0.5 + z / 6.0 + z * z / 24.0
+    return (math.expm1(z) - z) / (z * z)
+
+
+def _psi1(c: float, t: float) -> float:
+    """``int_0^t exp(-c (t - s)) ds = (1 - exp(-c t)) / c``."""
+    return t if c * t == 0.0 else -math.expm1(-c * t) / c
+
+
+def _step_position(a: float, b: float, t: float) -> float:
+    """Unit-step response at ``t`` of ``y'' = f - a y'``, ``f' = b (u - f)`` from rest.
+
+    ``f = 1 - exp(-b t)``, ``y' = psi1(a, t) - exp(-b t) psi1(a - b, t)`` and
+    ``y = t^2 phi2(-a t) - (psi1(b, t) - psi1(a, t)) / (a - b)``, written with ``expm1`` so that
+    small ``a`` and ``a`` near ``b`` keep their digits (an exact ZOH; scipy's expm loses ~1e-6 here
+    for tau near 0.1 Ts)."""
+    p1 = t * t * _phi2(-a * t)
+    d = a - b
+    if abs(d) > 1e-6 * max(abs(a), abs(b)):
+        p2 = (_psi1(b, t) - _psi1(a, t)) / d
+    else:                                   # a -> b: minus the derivative of psi1 in c
+        c = 0.5 * (a + b)
+        p2 = -(t * math.exp(-c * t) - _psi1(c, t)) / c
+    return p1 - p2
 
 
 class StructuredPEM:

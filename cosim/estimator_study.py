@@ -56,6 +56,8 @@ __all__ = ["StudyCase", "truth", "run_case", "study", "closed_loop", "exact_plan
 TS = 1.0 / 91.0
 FREQS_HZ = (0.5, 1.0, 2.0, 4.0, 8.0)
 NOMINAL = 600.0
+#: damping rate a [1/s] of the "section5-damped" plant: the built-in plant's pole at midstroke
+DAMPING = 8.8
 
 #: excitation name -> list of (amplitude [counts], frequency [Hz]) around the nominal 600
 EXCITATIONS = {
@@ -103,11 +105,20 @@ def truth(plant: str):
         Ad, Bd = zoh(A, B, TS)
         a, b = rm.arma()
         out = (Ad, Bd, C, np.asarray(a), np.asarray(b), J_hat, tau)
+    elif plant == "section5-damped":
+        # section 5's model with the built-in plant's damping pole at midstroke (-8.8 rad/s)
+        from controller.pem import damped_arma
+
+        A = np.array([[0.0, 1.0, 0.0], [0.0, -DAMPING, 1.0 / J_hat], [0.0, 0.0, -1.0 / tau]])
+        B = np.array([[0.0], [0.0], [1.0 / tau]])
+        Ad, Bd = zoh(A, B, TS)
+        a, b = damped_arma(J_hat, tau, DAMPING, TS)
+        out = (Ad, Bd, np.array([[1.0, 0.0, 0.0]]), a, b, J_hat, tau)
     elif plant == "builtin":
         out = (np.asarray(d.Ad), np.asarray(d.Bd)[:, :1], np.asarray(d.Cd).reshape(1, -1),
                np.asarray(d.a), np.asarray(d.b), J_hat, tau)
     else:
-        raise ValueError(f"plant must be 'section5' or 'builtin', got {plant!r}")
+        raise ValueError(f"plant must be 'section5', 'section5-damped' or 'builtin', got {plant!r}")
     _TRUTH[plant] = out
     return out
 
@@ -346,13 +357,15 @@ EXACT_ESTIMATORS = (("rls", None, 3), ("bcls", None, 3), ("iv", None, 3), ("stru
                     ("structured", 0.999, 3), ("structured-ls", None, 3), ("structured-iv", None, 3),
                     ("structured-iv", 0.999, 3), ("pem", None, 3), ("pem-damped", None, 3),
                     ("rls", None, 2))
-EXACT_FIELDS = ["estimator", "order", "forgetting", "seed", "tau_ms", "tau_err_pct", "J_hat",
+#: the cases on the damped plant (section 5's model misses the damping: pem sits at its bound)
+DAMPED_ESTIMATORS = (("structured", None, 3), ("pem", None, 3), ("pem-damped", None, 3), ("rls", None, 2))
+EXACT_FIELDS = ["plant", "estimator", "order", "forgetting", "seed", "tau_ms", "tau_err_pct", "J_hat",
                 "J_err_pct", "tau_worst_pct", "J_worst_pct", "a_err_pct", "at_bound_pct", "trace_over_limit_pct", "rms_after",
                 "rms_before", "within_5pct", "wall_s"]
 
 
 def exact_plant(estimators=EXACT_ESTIMATORS, duration: float = 30.0, seed: int = 0,
-                window: float = 10.0) -> list[dict]:
+                window: float = 10.0, plant: str = "section5") -> list[dict]:
     """Issue 19's test: each estimator in the adaptive loop on the exact section-5 plant.
 
     The plant is :func:`truth` ``("section5")`` (``J_hat`` and ``tau`` of the built-in plant at
@@ -366,13 +379,15 @@ def exact_plant(estimators=EXACT_ESTIMATORS, duration: float = 30.0, seed: int =
     at a bound of the search range and with ``trace P`` above its limit
     (:func:`controller.health.trace_limit`); RMS tracking error after (and before) the switch.
     ``estimators``: names or ``(name, forgetting, order)`` tuples
-    (``forgetting=None``: the scenario default, :func:`default_forgetting`).
+    (``forgetting=None``: the scenario default, :func:`default_forgetting`). ``plant =
+    "section5-damped"``: the same with the damping rate :data:`DAMPING` (``a_i`` against its
+    model, ``tau`` and ``J_hat`` against the same truth).
     """
-    _, _, _, a0, _, J0, tau0 = truth("section5")
+    _, _, _, a0, _, J0, tau0 = truth(plant)
     rows = []
     for item in estimators:
         name, lam, order = (item, None, 3) if isinstance(item, str) else item
-        case = StudyCase("section5", name, order, 1, "sine+square", duration, seed, loop="adaptive",
+        case = StudyCase(plant, name, order, 1, "sine+square", duration, seed, loop="adaptive",
                          forgetting=lam)
         t0 = time.perf_counter()
         with np.errstate(all="ignore"), warnings.catch_warnings():
@@ -392,7 +407,7 @@ def exact_plant(estimators=EXACT_ESTIMATORS, duration: float = 30.0, seed: int =
         before = (err[:, 0] >= 1.0) & ~after
         te, je = 100 * (tau / tau0 - 1), 100 * (J / J0 - 1)
         rows.append(dict(
-            estimator=name, order=order, forgetting=lam if lam is not None else default_forgetting(name),
+            plant=plant, estimator=name, order=order, forgetting=lam if lam is not None else default_forgetting(name),
             seed=seed, tau_ms=1e3 * tau, tau_err_pct=te, J_hat=J, J_err_pct=je, a_err_pct=100 * a_err,
             at_bound_pct=100 * float(np.mean(hl[sel, 0])),
             trace_over_limit_pct=100 * float(np.mean(~(hl[sel, 1] <= trace_limit(est)))),
@@ -458,8 +473,9 @@ def _write_csv(path, rows, fields) -> None:
 
 def format_exact(rows) -> str:
     """The exact-plant table (:func:`exact_plant`) as text."""
-    lines = ["exact section-5 plant, adaptive loop, last 10 s (errors against J_hat 1.608e-4, "
-             "tau 14.32 ms):",
+    plant = rows[0]["plant"] if rows else "section5"
+    lines = [f"exact {plant} plant, adaptive loop, last 10 s (errors against J_hat 1.608e-4, "
+             "tau 14.32 ms" + (f", a = {DAMPING} 1/s" if plant != "section5" else "") + "):",
              f"{'estimator':14s} {'n':>2s} {'lambda':>6s} {'tau ms':>8s} {'tau %':>8s} {'J_hat %':>9s} "
              f"{'worst %':>8s} {'a_i %':>8s} {'bound %':>8s} {'P>lim %':>8s} {'RMS after':>9s}"]
     for r in rows:
@@ -485,8 +501,10 @@ def main(argv=None) -> int:
               f"fr_wander={r['fr_wander']:.3g} coef_bias={r['coef_bias']:.3g} "
               f"coef_wander={r['coef_wander']:.3g} rms={r['rms_before']:.3g}->{r['rms_after']:.3g}")
     ex = exact_plant(seed=args.seed)
-    _write_csv(Path(args.out) / "exact_plant.csv", ex, EXACT_FIELDS)
+    exd = exact_plant(DAMPED_ESTIMATORS, seed=args.seed, plant="section5-damped")
+    _write_csv(Path(args.out) / "exact_plant.csv", ex + exd, EXACT_FIELDS)
     print(format_exact(ex))
+    print(format_exact(exd))
     if args.closed_loop > 0:
         names = ("rls", "bcls", "iv", "structured", "structured-ls", "structured-iv", "pem", "pem-damped")
         for r in closed_loop(names, args.closed_loop, out_dir=args.out):

@@ -190,7 +190,7 @@ def test_damped_arma_is_the_zoh_and_eq18_without_damping():
 
     from controller.pem import damped_arma
 
-    for J, tau, a in ((1.6e-4, 0.0143, 8.8), (2e-4, 0.05, -0.5), (1e-4, 0.0011, 30.0)):
+    for J, tau, a in ((1.6e-4, 0.0143, 8.8), (2e-4, 0.05, -0.5), (1e-4, 0.0011, 30.0), (1.6e-4, 0.1, 10.0)):
         num, den, _ = cont2discrete(([1.0 / J], np.polymul([1.0, a, 0.0], [tau, 1.0])), TS, "zoh")
         num, den = np.ravel(num) / den[0], np.ravel(den) / den[0]
         ad, bd = damped_arma(J, tau, a, TS)
