@@ -2,7 +2,9 @@
 
 All share :class:`~controller.rls.RLS`'s interface: ``update(phi, y_next[, z]) -> theta``,
 ``theta``, ``P``, ``trace``, ``prediction_error``, ``reset()``; those with
-``reference_lags > 0`` take ``z = [y_d(k), y_d(k-1), ..]`` aligned with ``phi(k)``.
+``reference_lags > 0`` take ``z = [y_d(k), y_d(k-1), ..]`` aligned with ``phi(k)``. Each reports
+its health (:mod:`controller.health`): ``at_bound`` (at a bound of its search range; always
+``False`` for the unbounded RLS, BCLS, IV) and ``trace_limit`` (the prior's ``trace(P)``).
 
 =================  ====================================================================
 ``rls``            the paper's RLS, eq. 16-17 (:class:`~controller.rls.RLS`)
@@ -37,7 +39,9 @@ def make_estimator(name: str, n: int, Ts: float, forgetting: float = 0.98, P0: f
     """Build the estimator ``name`` for order ``n`` at the sampling interval ``Ts`` [s].
 
     ``options`` go to the estimator's constructor (e.g. ``noise_var``, ``noise_mean``,
-    ``instruments``, ``tau0``, ``J0``).
+    ``instruments``, ``tau0``, ``J0``, ``f_c``). ``P0`` and ``theta0`` are RLS-style settings of
+    the 2n-coefficient estimate; ``pem`` / ``pem-damped`` ignore them (their prior is ``tau0``,
+    ``J0`` with relative variance 1).
     """
     if name == "robust":
         name = ROBUST
