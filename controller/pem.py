@@ -51,8 +51,9 @@ from .arma import reduced_arma
 __all__ = ["StructuredPEM", "damped_arma", "DAMPING_GRID"]
 
 #: Grid of the damping rate ``a`` [1/s] of ``"pem-damped"`` (``a = 0``: section 5's model). No
-#: negative values: in the lead loop on the exact section-5 plant a grid down to -1 1/s found
-#: a = -0.5, tau = 1.5 ms instead of a = 0, tau = 14.1 ms (both add phase lag at the one 1 Hz sine).
+#: negative values: in the lead loop on the exact section-5 plant a grid down to -1 1/s (and 41 tau
+#: points) found a = -0.5, tau = 1.5 ms instead of a = 0, tau = 14.1 ms (both add phase lag at the
+#: one 1 Hz sine).
 DAMPING_GRID = (0.0, 0.5, 1.0, 2.0, 3.0, 4.5, 6.5, 9.0, 12.5, 17.0, 23.0, 30.0)
 
 
@@ -122,7 +123,7 @@ class StructuredPEM:
         estimate.
     tau_bounds : (float, float), default (0.1 Ts, 30 Ts)
         Search range of ``tau`` [s] (the grid's ends).
-    grid : int, default 41
+    grid : int, default 121
         Number of grid points of ``tau`` (log-spaced).
     f_c : float, default 4.0
         Corner frequency [Hz] of the noise model's high pass ``(1 - q^-1)^2 / F``.
@@ -139,7 +140,7 @@ class StructuredPEM:
 
     def __init__(self, n: int = 3, Ts: float = 1.0 / 91.0, forgetting: float = 0.999,
                  P0: float = 1.0, tau0: float = 0.01, J0: float = 2e-4, tau_bounds=None,
-                 grid: int = 41, f_c: float = 4.0, damping: bool = False, warmup: int | None = None,
+                 grid: int = 121, f_c: float = 4.0, damping: bool = False, warmup: int | None = None,
                  min_samples: float | None = None):
         if n != 3:
             raise ValueError(f"the structured model of section 5 is third order: n must be 3, got {n!r}")

@@ -38,7 +38,7 @@ def test_exact_plant_table_pem_within_5_percent_and_tracks_like_paper_fig7():
     1-count truncation, adaptive order 3 from 5 s): the recommended estimator gets tau, J_hat and
     every a_i within 5 % over the last 10 s, never at a bound, and tracks at least as well as
     paper-fig7 (RMS 24.2 counts after the switch on the built-in plant, README). Two sub-count start
-    offsets (seeds), each must pass: measured |tau| error ~2.4 %, J_hat ~0.1 %, RMS ~18.7. The
+    offsets (seeds), each must pass: measured |tau| error 0.1-0.5 %, J_hat < 0.05 %, RMS 18.6. The
     structured bias-compensated LS (the former "robust") fails the 5 % test and its table row shows
     it at the search bound."""
     from cosim.estimator_study import exact_plant, format_exact
@@ -54,7 +54,7 @@ def test_exact_plant_table_pem_within_5_percent_and_tracks_like_paper_fig7():
 
 def test_paper_order3_with_the_robust_estimator_on_the_builtin_plant():
     """Built-in plant FMU, paper-order3 set-up, 60 s with the recommended estimator: the loop tracks
-    better than the lead before the switch (measured 25.4 against 29.5 counts). Section 5's model
+    better than the lead before the switch (measured 25.8 against 29.5 counts). Section 5's model
     alone (``pem``) is not enough there: the built-in plant linearised at beta = 600 has a pole at
     -8.8 rad/s that section 5 leaves out (gain 0.63x, phase +52 deg against the reduced model at
     1 Hz); ``pem`` then wants no lag at all and sits at its lower tau bound (test_events)."""

@@ -168,7 +168,7 @@ def test_pem_identifies_section5_through_the_1_count_encoder_in_the_lead_loop(na
     """The prediction-error estimators (controller/pem.py) on the exact eq. 18 plant in the lead
     loop, 1-count truncating encoder, 40 s at forgetting 0.999: tau and J_hat within 5 % (the
     structured bias-compensated LS is off by > 5 % here, issue 19). Three start offsets (the
-    loop is chaotic at the count level), each must pass; measured errors are ~1-3 %."""
+    loop is chaotic at the count level), each must pass; measured errors: tau -0.4 %, J_hat -0.01 %."""
     from controller.pem import damped_arma
 
     J, tau = 1.6e-4, 0.0143

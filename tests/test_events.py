@@ -128,8 +128,8 @@ def test_supply_drop_adaptive_recovers(tmp_path):
 def test_paper_order3_robust_tracks_and_its_identification_is_consistent(tmp_path):
     """The paper's open problem on the built-in plant: order 3 with the recommended estimator
     (prediction-error fit of section 5's model with a damping term, forgetting 0.999) tracks over
-    60 s better than the lead it replaces (measured RMS 25.4 against 29.5 counts) with no health
-    flag (never at a bound, trace P 2e-3 at the end against its limit 2, frozen-time loop
+    60 s better than the lead it replaces (measured RMS 25.8 against 29.5 counts) with no health
+    flag (never at a bound, trace P 1.7e-3 at the end against its limit 2, frozen-time loop
     stable)."""
     s = run_to_dir(load_scenario("paper-order3-robust"), tmp_path, plots=False)
     assert s["status"] == "ok"
