@@ -69,7 +69,7 @@ EXCITATIONS = {
 SQUARES = {"sine+square": [(20.0, 0.3)]}
 
 UNSTRUCTURED = ("rls", "bcls", "iv")
-STRUCTURED = ("structured", "structured-ls", "structured-iv")
+STRUCTURED = ("structured", "structured-ls", "structured-iv", "pem", "pem-damped")
 
 
 @dataclass(frozen=True)
