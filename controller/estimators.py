@@ -2,7 +2,9 @@
 
 All share :class:`~controller.rls.RLS`'s interface: ``update(phi, y_next[, z]) -> theta``,
 ``theta``, ``P``, ``trace``, ``prediction_error``, ``reset()``; those with
-``reference_lags > 0`` take ``z = [y_d(k), y_d(k-1), ..]`` aligned with ``phi(k)``.
+``reference_lags > 0`` take ``z = [y_d(k), y_d(k-1), ..]`` aligned with ``phi(k)``. Each reports
+its health (:mod:`controller.health`): ``at_bound`` (at a bound of its search range; always
+``False`` for the unbounded RLS, BCLS, IV) and ``trace_limit`` (the prior's ``trace(P)``).
 
 =================  ====================================================================
 ``rls``            the paper's RLS, eq. 16-17 (:class:`~controller.rls.RLS`)
@@ -11,22 +13,25 @@ All share :class:`~controller.rls.RLS`'s interface: ``update(phi, y_next[, z]) -
 ``structured``     section 5's model (J_hat, tau), bias-compensated LS
 ``structured-ls``  section 5's model, plain LS
 ``structured-iv``  section 5's model, reference instruments (:mod:`controller.structured`)
-``robust``         the recommended one: ``structured`` (bias-compensated, section 5 model)
+``pem``            section 5's model, prediction-error method (:mod:`controller.pem`)
+``pem-damped``     section 5's model with a viscous term ``a``, prediction-error method
+``robust``         the recommended one: ``pem-damped``
 =================  ====================================================================
 """
 from __future__ import annotations
 
 from .bcls import BCLS
 from .ivls import RecursiveIV
+from .pem import StructuredPEM
 from .rls import RLS
 from .structured import StructuredEstimator
 
 __all__ = ["ESTIMATORS", "ROBUST", "make_estimator"]
 
 #: The estimator ``"robust"`` stands for (see the closing note of issue 12 for the study).
-ROBUST = "structured"
+ROBUST = "pem-damped"
 
-ESTIMATORS = ("rls", "robust", "bcls", "iv", "structured", "structured-ls", "structured-iv")
+ESTIMATORS = ("rls", "robust", "bcls", "iv", "structured", "structured-ls", "structured-iv", "pem", "pem-damped")
 
 
 def make_estimator(name: str, n: int, Ts: float, forgetting: float = 0.98, P0: float = 1e4,
@@ -34,7 +39,9 @@ def make_estimator(name: str, n: int, Ts: float, forgetting: float = 0.98, P0: f
     """Build the estimator ``name`` for order ``n`` at the sampling interval ``Ts`` [s].
 
     ``options`` go to the estimator's constructor (e.g. ``noise_var``, ``noise_mean``,
-    ``instruments``, ``tau0``, ``J0``).
+    ``instruments``, ``tau0``, ``J0``, ``f_c``). ``P0`` and ``theta0`` are RLS-style settings of
+    the 2n-coefficient estimate; ``pem`` / ``pem-damped`` ignore them (their prior is ``tau0``,
+    ``J0`` with relative variance 1).
     """
     if name == "robust":
         name = ROBUST
@@ -44,6 +51,8 @@ def make_estimator(name: str, n: int, Ts: float, forgetting: float = 0.98, P0: f
         return BCLS(n, forgetting, P0, theta0, **options)
     if name == "iv":
         return RecursiveIV(n, forgetting, P0, theta0, **options)
+    if name in ("pem", "pem-damped"):
+        return StructuredPEM(n, Ts, forgetting, damping=name == "pem-damped", **options)
     if name in ("structured", "structured-ls", "structured-iv"):
         method = {"structured": "bcls", "structured-ls": "ls", "structured-iv": "iv"}[name]
         return StructuredEstimator(n, Ts, forgetting, P0, method=method, **options)

@@ -23,8 +23,14 @@ model and ``G_hat(t)`` the estimate at time ``t``, at the frequencies ``FREQS_HZ
 ``closed_loop()`` runs a scenario (default ``paper-order3``) with each estimator in the adaptive
 controller through :class:`cosim.master.Master` on the built-in plant FMU.
 
+``exact_plant()`` is issue 19's test: each estimator in the adaptive order-3 loop on the exact
+section-5 plant (sine plus square reference), with its errors in ``tau``, ``J_hat`` and ``a_i``,
+the time at a bound of its search range and with ``trace P`` past its limit, and the RMS tracking
+error (``exact_plant.csv``).
+
 Run: ``python -m cosim.estimator_study --out DIR [--duration 40] [--closed-loop 60]``; writes
-``estimator_study.csv``, ``estimator_study.png`` and, with ``--closed-loop``, ``closed_loop.csv``.
+``estimator_study.csv``, ``estimator_study.png``, ``exact_plant.csv`` and, with ``--closed-loop``,
+``closed_loop.csv``.
 """
 from __future__ import annotations
 
@@ -32,30 +38,38 @@ import argparse
 import csv
 import math
 import time
+import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from controller.arma import ArmaRegressor
+from controller.arma import reduced_arma
 from controller.estimators import make_estimator
+from controller.health import at_bound, trace_limit
 from controller.lead import design_lead, loop_frequency_response
 from controller.quantizers import DAC, Encoder
 
-__all__ = ["StudyCase", "truth", "run_case", "study", "closed_loop", "main"]
+__all__ = ["StudyCase", "truth", "run_case", "study", "closed_loop", "exact_plant", "main"]
 
 TS = 1.0 / 91.0
 FREQS_HZ = (0.5, 1.0, 2.0, 4.0, 8.0)
 NOMINAL = 600.0
+#: damping rate a [1/s] of the "section5-damped" plant: the built-in plant's pole at midstroke
+DAMPING = 8.8
 
 #: excitation name -> list of (amplitude [counts], frequency [Hz]) around the nominal 600
 EXCITATIONS = {
     "sine": [(70.0, 1.0)],                                      # paper-order3 / Fig. 6-7
     "multisine": [(40.0, 1.0), (15.0, 3.1), (5.0, 7.3), (2.0, 13.7)],
+    "sine+square": [(70.0, 1.0)],                               # issue 19's exact-plant test
 }
+#: excitation name -> list of (amplitude [counts], frequency [Hz]) of square waves added
+SQUARES = {"sine+square": [(20.0, 0.3)]}
 
 UNSTRUCTURED = ("rls", "bcls", "iv")
-STRUCTURED = ("structured", "structured-ls", "structured-iv")
+STRUCTURED = ("structured", "structured-ls", "structured-iv", "pem", "pem-damped")
 
 
 @dataclass(frozen=True)
@@ -70,6 +84,7 @@ class StudyCase:
     encoder_mode: str = "truncate"
     loop: str = "lead"             # "lead": passive estimation; "adaptive": the estimator in
                                    # the adaptive pole placement (switch at 5 s, paper poles)
+    forgetting: float | None = None  # None: the estimator's scenario default (0.98; pem 0.999)
 
 
 _TRUTH = {}
@@ -90,11 +105,20 @@ def truth(plant: str):
         Ad, Bd = zoh(A, B, TS)
         a, b = rm.arma()
         out = (Ad, Bd, C, np.asarray(a), np.asarray(b), J_hat, tau)
+    elif plant == "section5-damped":
+        # section 5's model with the built-in plant's damping pole at midstroke (-8.8 rad/s)
+        from controller.pem import damped_arma
+
+        A = np.array([[0.0, 1.0, 0.0], [0.0, -DAMPING, 1.0 / J_hat], [0.0, 0.0, -1.0 / tau]])
+        B = np.array([[0.0], [0.0], [1.0 / tau]])
+        Ad, Bd = zoh(A, B, TS)
+        a, b = damped_arma(J_hat, tau, DAMPING, TS)
+        out = (Ad, Bd, np.array([[1.0, 0.0, 0.0]]), a, b, J_hat, tau)
     elif plant == "builtin":
         out = (np.asarray(d.Ad), np.asarray(d.Bd)[:, :1], np.asarray(d.Cd).reshape(1, -1),
                np.asarray(d.a), np.asarray(d.b), J_hat, tau)
     else:
-        raise ValueError(f"plant must be 'section5' or 'builtin', got {plant!r}")
+        raise ValueError(f"plant must be 'section5', 'section5-damped' or 'builtin', got {plant!r}")
     _TRUTH[plant] = out
     return out
 
@@ -111,6 +135,20 @@ def _options(name: str, case: StudyCase) -> dict:
     return {}
 
 
+def _health(est):
+    """``(at bound, trace P, tau [s], J_hat)``: the structured estimators' own parameters, else
+    :func:`structured_parameters` of the estimate."""
+    tau, J = getattr(est, "tau", None), getattr(est, "J_hat", None)
+    if tau is None or J is None:
+        tau, J = structured_parameters(est.theta) if est.theta.size == 6 else (math.nan, math.nan)
+    return (float(at_bound(est)), est.trace, tau, J)
+
+
+def default_forgetting(name: str) -> float:
+    """The forgetting factor the estimator is used with in the scenarios."""
+    return 0.999 if name in ("pem", "pem-damped", "robust") else 0.98
+
+
 def run_case(case: StudyCase, record_every: int = 5):
     """Simulate one case; returns ``(t, thetas)`` (recorded every ``record_every`` samples)."""
     Ad, Bd, Cd, _, _, J_hat, tau = truth(case.plant)
@@ -120,12 +158,15 @@ def run_case(case: StudyCase, record_every: int = 5):
     enc = Encoder(4000 * case.resolution, case.encoder_mode)
     dac = DAC(12, -10.0, 10.0)
     rng = np.random.default_rng(case.seed)
-    est = make_estimator(case.estimator, case.order, TS, **_options(case.estimator, case))
+    lam = case.forgetting if case.forgetting is not None else default_forgetting(case.estimator)
+    est = make_estimator(case.estimator, case.order, TS, forgetting=lam,
+                         **_options(case.estimator, case))
     ctrl = None
     if case.loop == "adaptive":
         from controller.adaptive import AdaptiveConfig, AdaptivePolePlacement
         ctrl = AdaptivePolePlacement(AdaptiveConfig(
             n=case.order, Ts=TS, wn=12.566, zeta=0.7, lead=lead, estimator=case.estimator,
+            forgetting=lam,
             estimator_options=_options(case.estimator, case))).setup()
         est = ctrl.rls
     elif case.loop != "lead":
@@ -135,16 +176,19 @@ def run_case(case: StudyCase, record_every: int = 5):
     m = getattr(est, "reference_lags", 0)
     zref = [0.0] * m
     comps = EXCITATIONS[case.excitation]
+    squares = SQUARES.get(case.excitation, [])
     phases = rng.uniform(0.0, 2 * math.pi, len(comps)) if len(comps) > 1 else [0.0]
     offset = rng.uniform(0.0, 1.0)               # sub-count start position: seeds the pattern
     x = np.zeros(Ad.shape[0])
     q_rad = 2 * math.pi / 4000.0
     N = int(round(case.duration / TS))
-    ts, thetas = [], []
+    ts, thetas, health = [], [], []
     Adl, Bdl, Cdl = Ad, Bd[:, 0], Cd[0]
     for k in range(N + 1):
         t = k * TS
         yd = NOMINAL + sum(A * math.sin(2 * math.pi * f * t + ph) for (A, f), ph in zip(comps, phases))
+        for A, f in squares:
+            yd += A if math.sin(2 * math.pi * f * t) >= 0 else -A
         y_true = NOMINAL + offset + float(Cdl @ x)
         ym = enc.counts(y_true * q_rad) / case.resolution
         if ctrl is not None:
@@ -153,6 +197,7 @@ def run_case(case: StudyCase, record_every: int = 5):
             if k > 0 and k % record_every == 0:
                 ts.append(t)
                 thetas.append(ctrl.theta)
+                health.append(_health(est))
             v = dac.quantize(u)
             x = Adl @ x + Bdl * v
             continue
@@ -164,6 +209,7 @@ def run_case(case: StudyCase, record_every: int = 5):
             if k % record_every == 0:
                 ts.append(t)
                 thetas.append(np.array(th, dtype=float))
+                health.append(_health(est))
         u = comp.step(ym - yd)
         v = dac.quantize(u)
         reg.push(ym, u)
@@ -172,6 +218,8 @@ def run_case(case: StudyCase, record_every: int = 5):
             zref.pop()
         x = Adl @ x + Bdl * v
     run_case.errors = np.asarray(errors).reshape(-1, 2)
+    run_case.estimator = est
+    run_case.health = np.asarray(health, dtype=float).reshape(-1, 4)
     return np.asarray(ts), np.asarray(thetas)
 
 
@@ -288,6 +336,89 @@ def _plot(rows, path):
     fig.savefig(path, dpi=110)
 
 
+def structured_parameters(theta, Ts: float = TS):
+    """``(tau [s], J_hat [V s^2/count])`` of section 5's model read from an order-3 ``theta``:
+    ``p = -a3``, ``J_hat = 1 / g`` with ``g`` the least-squares fit of ``b = g beta(p)``
+    (exact for the structured estimators; a projection for the unstructured ones). ``nan`` when
+    ``-a3`` is not in ``(0, 1)``."""
+    th = np.asarray(theta, dtype=float)
+    p = -th[2]
+    if not (0.0 < p < 1.0) or not np.all(np.isfinite(th)):
+        return math.nan, math.nan
+    tau = -Ts / math.log(p)
+    beta = reduced_arma(1.0, tau, Ts)[1]
+    g = float(th[3:] @ beta) / float(beta @ beta)
+    return tau, (1.0 / g if g > 0 else math.nan)
+
+
+#: cases of the exact-plant comparison (issue 19): (estimator, forgetting or None for its
+#: scenario default, order); the order-2 RLS is paper-fig7's design, for the tracking comparison
+EXACT_ESTIMATORS = (("rls", None, 3), ("bcls", None, 3), ("iv", None, 3), ("structured", None, 3),
+                    ("structured", 0.999, 3), ("structured-ls", None, 3), ("structured-iv", None, 3),
+                    ("structured-iv", 0.999, 3), ("pem", None, 3), ("pem-damped", None, 3),
+                    ("rls", None, 2))
+#: the cases on the damped plant (section 5's model misses the damping: pem sits at its bound)
+DAMPED_ESTIMATORS = (("structured", None, 3), ("pem", None, 3), ("pem-damped", None, 3), ("rls", None, 2))
+EXACT_FIELDS = ["plant", "estimator", "order", "forgetting", "seed", "tau_ms", "tau_err_pct", "J_hat",
+                "J_err_pct", "tau_worst_pct", "J_worst_pct", "a_err_pct", "at_bound_pct", "trace_over_limit_pct", "rms_after",
+                "rms_before", "within_5pct", "wall_s"]
+
+
+def exact_plant(estimators=EXACT_ESTIMATORS, duration: float = 30.0, seed: int = 0,
+                window: float = 10.0, plant: str = "section5") -> list[dict]:
+    """Issue 19's test: each estimator in the adaptive loop on the exact section-5 plant.
+
+    The plant is :func:`truth` ``("section5")`` (``J_hat`` and ``tau`` of the built-in plant at
+    midstroke: 1.608e-4 V s^2/count, 14.32 ms), simulated by the exact ZOH of its state space
+    (:func:`models.discretize.zoh`, independent of the estimators' eq. 18), behind the 1-count
+    truncating encoder and the 12-bit D/A; reference: sine 70 counts at 1 Hz plus square
+    20 counts at 0.3 Hz about 600; lead until 5 s, then pole placement at wn = 12.566 rad/s,
+    zeta = 0.7. Over the last ``window`` seconds: mean ``tau`` and ``J_hat`` errors (the
+    structured estimators' own, else :func:`structured_parameters`) and their worst recorded
+    sample (every 5th), the largest relative error of the mean ``a_i`` (order 3), the % of time
+    at a bound of the search range and with ``trace P`` above its limit
+    (:func:`controller.health.trace_limit`); RMS tracking error after (and before) the switch.
+    ``estimators``: names or ``(name, forgetting, order)`` tuples
+    (``forgetting=None``: the scenario default, :func:`default_forgetting`). ``plant =
+    "section5-damped"``: the same with the damping rate :data:`DAMPING` (``a_i`` against its
+    model, ``tau`` and ``J_hat`` against the same truth).
+    """
+    _, _, _, a0, _, J0, tau0 = truth(plant)
+    rows = []
+    for item in estimators:
+        name, lam, order = (item, None, 3) if isinstance(item, str) else item
+        case = StudyCase(plant, name, order, 1, "sine+square", duration, seed, loop="adaptive",
+                         forgetting=lam)
+        t0 = time.perf_counter()
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)     # nan means of non-section-5 models
+            t, th = run_case(case)
+            wall = time.perf_counter() - t0
+            est, hl, err = run_case.estimator, run_case.health, run_case.errors
+            sel = t >= duration - window
+            tau, J = float(np.nanmean(hl[sel, 2])), float(np.nanmean(hl[sel, 3]))
+            # the worst recorded sample of the window (nan counts as worst)
+            tw = np.where(np.isfinite(hl[sel, 2]), np.abs(hl[sel, 2] / tau0 - 1), np.inf)
+            jw = np.where(np.isfinite(hl[sel, 3]), np.abs(hl[sel, 3] / J0 - 1), np.inf)
+            tau_worst, J_worst = 100 * float(np.max(tw)), 100 * float(np.max(jw))
+            a_err = (float(np.max(np.abs(np.nanmean(th[sel, :3], axis=0) - a0) / np.abs(a0)))
+                     if order == 3 else math.nan)
+        after = err[:, 0] >= 5.0
+        before = (err[:, 0] >= 1.0) & ~after
+        te, je = 100 * (tau / tau0 - 1), 100 * (J / J0 - 1)
+        rows.append(dict(
+            plant=plant, estimator=name, order=order, forgetting=lam if lam is not None else default_forgetting(name),
+            seed=seed, tau_ms=1e3 * tau, tau_err_pct=te, J_hat=J, J_err_pct=je, a_err_pct=100 * a_err,
+            at_bound_pct=100 * float(np.mean(hl[sel, 0])),
+            trace_over_limit_pct=100 * float(np.mean(~(hl[sel, 1] <= trace_limit(est)))),
+            rms_after=float(np.sqrt(np.mean(err[after, 1] ** 2))),
+            rms_before=float(np.sqrt(np.mean(err[before, 1] ** 2))),
+            tau_worst_pct=tau_worst, J_worst_pct=J_worst,
+            within_5pct=bool(tau_worst < 5 and J_worst < 5 and 100 * a_err < 5),
+            wall_s=round(wall, 2)))
+    return rows
+
+
 def closed_loop(estimators=("rls", "robust"), duration: float = 60.0, scenario: str = "paper-order3",
                 out_dir=None, **config) -> list[dict]:
     """Run ``scenario`` (built-in plant FMU) with each estimator in the adaptive controller.
@@ -305,7 +436,8 @@ def closed_loop(estimators=("rls", "robust"), duration: float = 60.0, scenario: 
     rows = []
     for name in estimators:
         m = Master(sc).setup()
-        cfg = replace(m.controller.config, estimator=name, **config)
+        cfg = replace(m.controller.config, estimator=name,
+                      **{"forgetting": default_forgetting(name), **config})
         m.controller = AdaptivePolePlacement(cfg).setup()
         res = m.run()
         s = compute_summary(res)
@@ -328,6 +460,32 @@ def closed_loop(estimators=("rls", "robust"), duration: float = 60.0, scenario: 
     return rows
 
 
+def _write_csv(path, rows, fields) -> None:
+    from common.atomic import atomic_write_text
+    import io
+
+    buf = io.StringIO()
+    wr = csv.DictWriter(buf, fieldnames=fields)
+    wr.writeheader()
+    wr.writerows(rows)
+    atomic_write_text(path, buf.getvalue())
+
+
+def format_exact(rows) -> str:
+    """The exact-plant table (:func:`exact_plant`) as text."""
+    plant = rows[0]["plant"] if rows else "section5"
+    lines = [f"exact {plant} plant, adaptive loop, last 10 s (errors against J_hat 1.608e-4, "
+             "tau 14.32 ms" + (f", a = {DAMPING} 1/s" if plant != "section5" else "") + "):",
+             f"{'estimator':14s} {'n':>2s} {'lambda':>6s} {'tau ms':>8s} {'tau %':>8s} {'J_hat %':>9s} "
+             f"{'worst %':>8s} {'a_i %':>8s} {'bound %':>8s} {'P>lim %':>8s} {'RMS after':>9s}"]
+    for r in rows:
+        lines.append(f"{r['estimator']:14s} {r['order']:2d} {r['forgetting']:6.3f} {r['tau_ms']:8.2f} "
+                     f"{r['tau_err_pct']:+8.1f} {r['J_err_pct']:+9.1f} "
+                     f"{max(r['tau_worst_pct'], r['J_worst_pct']):8.1f} {r['a_err_pct']:8.1f} "
+                     f"{r['at_bound_pct']:8.1f} {r['trace_over_limit_pct']:8.1f} {r['rms_after']:9.2f}")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     from .helpformat import HelpFormatter
 
@@ -346,8 +504,13 @@ def main(argv=None) -> int:
               f"n={r['order']} {r['estimator']:14s} fr_bias={r['fr_bias']:.3g} "
               f"fr_wander={r['fr_wander']:.3g} coef_bias={r['coef_bias']:.3g} "
               f"coef_wander={r['coef_wander']:.3g} rms={r['rms_before']:.3g}->{r['rms_after']:.3g}")
+    ex = exact_plant(seed=args.seed)
+    exd = exact_plant(DAMPED_ESTIMATORS, seed=args.seed, plant="section5-damped")
+    _write_csv(Path(args.out) / "exact_plant.csv", ex + exd, EXACT_FIELDS)
+    print(format_exact(ex))
+    print(format_exact(exd))
     if args.closed_loop > 0:
-        names = ("rls", "bcls", "iv", "structured", "structured-ls", "structured-iv")
+        names = ("rls", "bcls", "iv", "structured", "structured-ls", "structured-iv", "pem", "pem-damped")
         for r in closed_loop(names, args.closed_loop, out_dir=args.out):
             print(f"closed loop {r['estimator']:14s} rms before {r['rms_before']:.2f} after "
                   f"{r['rms_after']:.2f} stable {r['stable']} ({r['status']})")
