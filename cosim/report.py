@@ -514,6 +514,47 @@ def _robust_row(rb, o3, f7, ser) -> tuple:
             "to a wrong lag estimate", "paper-order3-robust/tracking.png")
 
 
+#: the exact-plant cases of the report: the recommended estimator, the former one, paper-fig7's order 2
+EXACT_CASES = (("robust", None, 3), ("structured", None, 3), ("rls", None, 3), ("rls", None, 2))
+
+
+def exact_plant_rows() -> list[dict]:
+    """:func:`cosim.estimator_study.exact_plant` for :data:`EXACT_CASES` (seed 0): the only place
+    where an estimate can be compared with a known truth (section 5's model, exact ZOH)."""
+    from .estimator_study import exact_plant
+
+    return exact_plant(estimators=EXACT_CASES, seed=0)
+
+
+def _exact_row(rows: list[dict]) -> tuple:
+    """Identification judged against the truth: tau, J_hat and every a_i within 5 % over the last
+    10 s (worst recorded sample for tau and J_hat), and tracking against order 2 on the same plant."""
+    def pct(x):
+        return "n/a" if not math.isfinite(x) else f"{x:+.1f} %"
+
+    rec = next(r for r in rows if r["estimator"] == "robust")
+    o2 = next(r for r in rows if r["estimator"] == "rls" and r["order"] == 2)
+    parts = []
+    for r in rows:
+        if r["order"] != 3:
+            continue
+        parts.append(f"{r['estimator']} (forgetting {r['forgetting']:g}): tau {pct(r['tau_err_pct'])}, J_hat "
+                     f"{pct(r['J_err_pct'])}, worst a_i {r['a_err_pct']:.1f} %, at a bound {r['at_bound_pct']:.0f} % "
+                     f"of the time, RMS after the switch {r['rms_after']:.1f} counts")
+    ok = rec["within_5pct"] and rec["at_bound_pct"] == 0
+    status = "solved" if ok else "not"
+    why = (("the recommended estimator's tau, J_hat and a_i stay within 5 % of the truth over the last 10 s "
+            f"(worst sample: tau {rec['tau_worst_pct']:.1f} %, J_hat {rec['J_worst_pct']:.1f} %)") if ok else
+           "the recommended estimator misses the 5 % goal on tau, J_hat or the a_i")
+    why += (f"; its order-3 design tracks {'better than' if rec['rms_after'] <= o2['rms_after'] else 'worse than'} "
+            f"order-2 RLS on the same plant (RMS {rec['rms_after']:.1f} vs {o2['rms_after']:.1f} counts)")
+    return ("Beyond the paper: identification of section 5's model through the 1-count encoder, exact plant",
+            "(the paper's open problem)",
+            "exact ZOH of counts'' = v / J_hat behind 1/(tau s + 1), 1-count truncating encoder, sine + square "
+            "reference, switch at 5 s, 30 s, last 10 s: " + "; ".join(parts), status, why,
+            "(cosim.estimator_study.exact_plant)")
+
+
 def _no_event_error(name: str, kind: str) -> dict:
     """The event scenario ``name`` without its events, controller ``kind``: ``t``, ``e``."""
     from .api import simulate
@@ -630,7 +671,7 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    step = Steps("report", len(REPORT_SCENARIOS) + 4, enabled=steps)
+    step = Steps("report", len(REPORT_SCENARIOS) + 5, enabled=steps)
     S, D = {}, {}
     for name in REPORT_SCENARIOS:
         done = Path(runs_dir) / name if runs_dir is not None else None
@@ -696,6 +737,9 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
     rows = model[:2] + rows[:1] + model[2:] + rows[1:]
     rows.append(_robust_row(S["paper-order3-robust"], o3, f7,
                             {k: ser[k] for k in ("paper-order3-robust", "paper-order3", "paper-fig7")}))
+    step("identification on the exact section-5 plant (the estimators against a known truth)")
+    exact = exact_plant_rows()
+    rows.append(_exact_row(exact))
     events = {}
     for name in ("payload-change", "supply-drop"):
         if S[name].get("events"):
@@ -713,7 +757,7 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
     fig3 = fig3_measures(S["paper-fig3"], ser["paper-fig3"])
     atomic_write_json(out / "report.json", _strict({
         "rows": [dict(zip(("claim", "paper", "measured", "status", "why", "figure"), r)) for r in rows],
-        "gravity_ensemble": ens, "mrac": mr, "events": events, "fig3": fig3, "ripple": rip,
+        "gravity_ensemble": ens, "exact_plant": exact, "mrac": mr, "events": events, "fig3": fig3, "ripple": rip,
         "equal_window_rms": {k: rms_over(ser[k]["t"], ser[k]["e"], 5.0, 20.0) for k in
                              ("paper-order3-robust", "paper-order3", "paper-fig7")}}))
     p = out / "report.md"

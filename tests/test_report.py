@@ -182,3 +182,18 @@ def test_rows_say_what_their_numbers_say():
                 "rms_designed_lag_counts": 50.0, "zero_abs_median": 1.1, "time_zero_outside_unit_circle": 0.9}
     assert _mrac_row([mr(0.5, False, "degraded"), mr(8, True, "degraded")])[3] == "not"
     assert _mrac_row([mr(0.5, True, "tracks"), mr(8, False, "unstable")])[3] == "reproduced"
+
+
+def test_exact_plant_row_is_solved_only_within_5_percent_and_off_bounds():
+    """The exact-plant row says 'solved' only when the recommended estimator's worst tau/J_hat
+    samples and a_i are within 5 % and it never sat at a bound; its numbers are the rows' own."""
+    from cosim.report import _exact_row
+
+    def row(est, order, ok, bound, rms, tau=0.5):
+        return dict(estimator=est, order=order, forgetting=0.999, tau_err_pct=tau, J_err_pct=0.0, a_err_pct=0.4,
+                    at_bound_pct=bound, rms_after=rms, tau_worst_pct=1.6, J_worst_pct=0.1, within_5pct=ok)
+    good = [row("robust", 3, True, 0.0, 18.6), row("rls", 2, True, 0.0, 15.5)]
+    r = _exact_row(good)
+    assert r[3] == "solved" and "tau +0.5 %" in r[2] and "18.6 vs 15.5" in r[4] and "worse than" in r[4]
+    assert _exact_row([row("robust", 3, False, 0.0, 18.6), good[1]])[3] == "not"
+    assert _exact_row([row("robust", 3, True, 2.0, 18.6), good[1]])[3] == "not"
