@@ -10,23 +10,23 @@ Three kinds are produced from the CasADi model in :mod:`models.plant`:
   the method before issue 15: six), or the Rosenbrock-W methods ROS3PW / ROS34PW2 with the
   Jacobian kept over steps (``"ra3pw"``, ``"ra34pw2"``: cheaper, order 3, about 1e-6 relative error
   at the end-stop impacts); see fmu/c/plant_solver.h.
-* FMI 3.0 Model Exchange: CasADi's own exporter (``DaeBuilder.export_fmu``). Its output is
-  post-processed before compiling: variable names like ``__assign__der(x)__`` are renamed so that
-  ``fmpy.validation`` accepts them under the structured naming convention, UnitDefinitions and the
-  FMU-state capability are added, ``fmi3GetEventIndicators`` no longer returns fatal for a model
-  without event indicators, the ``<state>_start`` parameters are applied in
-  ``fmi3ExitInitializationMode``, ``fmi3GetNominalsOfContinuousStates`` returns the declared
-  nominals (not 1.0) and get/set FMU state is implemented.
+* FMI 3.0 Model Exchange: the same sources (one FMI framework, after the Reference FMUs: the
+  shims ``fmu/c/fmi2_functions.c`` / ``fmi3_functions.c`` over the instance module
+  ``fmu/c/fmi_instance.c`` and the model file ``fmu/c/plant_core.c``), built with
+  ``PLANT_INTERFACE_ME``: the importer integrates the states (in SI) from the derivatives of the
+  generated ``f``; directional and adjoint derivatives come from the generated Jacobian
+  ``plant_lin``. Its variables keep the value references of CasADi's exporter, which built it
+  before issue 22 (:func:`fmu.description.me_variables`).
 
 Builds are cached under ``~/.cache/pneumo-cosim/fmu`` (or ``$PNEUMO_CACHE``) by a hash of every
 input: the C sources, the build modules (this one, :mod:`fmu.settings`, :mod:`fmu.ccode`,
-:mod:`fmu.description`, :mod:`fmu.casadi_me`), the model sources, the parameter values and
+:mod:`fmu.description`), the model sources, the parameter values and
 options, the compiler flags and the compiler version. A repeated call returns the cached archive
 without compiling.
 
 The modules: :mod:`fmu.settings` (identifiers, flags, tolerances, solvers: re-exported here),
-:mod:`fmu.description` (the variables and the CS modelDescription.xml), :mod:`fmu.ccode` (CasADi
-code generation and compiling), :mod:`fmu.casadi_me` (the ME export and its post-processing).
+:mod:`fmu.description` (the variables and the modelDescription.xml), :mod:`fmu.ccode` (CasADi
+code generation and compiling).
 """
 from __future__ import annotations
 
@@ -42,10 +42,11 @@ from fmpy.util import create_zip_archive
 
 from models.parameters import ParameterSet
 
-from . import casadi_me, ccode, description
+from . import ccode, description
 from .ccode import compiler_version, config_header, fmi_headers_dir, generate_model_code
-from .description import base_unit, cs_model_description, output_dependencies, plant_variables
-from .settings import (BUILD_FORMAT, C_DIR, CFLAGS, CS_HEADERS, CS_SOURCES, DEFAULT_ATOL, DEFAULT_MAX_STEPS,
+from .description import (base_unit, cs_model_description, me_model_description, me_variables,
+                          output_dependencies, plant_variables)
+from .settings import (BUILD_FORMAT, C_DIR, CFLAGS, HEADERS, SOURCES, DEFAULT_ATOL, DEFAULT_MAX_STEPS,
                        DEFAULT_RTOL, DEFAULT_SOLVER, EXPERIMENT_TOLERANCE, GLIBC_COMPAT, IDENTIFIERS, MODEL_NAME,
                        MODELS_DIR, PLATFORM_DIR, SOLVER_TOL_MAX, SOLVER_TOL_MIN, SOLVERS)
 
@@ -58,7 +59,7 @@ __all__ = ["build_fmu", "default_cache_dir", "fmi_headers_dir", "compiler_versio
 BUILD_COUNT = 0
 
 #: the Python sources whose text goes into the cache key
-_BUILD_MODULES = [Path(m.__file__).resolve() for m in (ccode, description, casadi_me)] + [
+_BUILD_MODULES = [Path(m.__file__).resolve() for m in (ccode, description)] + [
     Path(__file__).resolve(), Path(__file__).resolve().parent / "settings.py"]
 
 
@@ -110,7 +111,7 @@ def build_fmu(fmi_version: int = 2, kind: str = "cs", params: ParameterSet | Non
     ----------
     fmi_version : 2 or 3
     kind : "cs" or "me"
-        Co-Simulation (FMI 2.0 and 3.0) or Model Exchange (FMI 3.0, CasADi exporter).
+        Co-Simulation (FMI 2.0 and 3.0) or Model Exchange (FMI 3.0).
     params : ParameterSet, optional
         Start values of the tunable parameters and the model options (default: the paper set).
         The state start values default to the trim at ``beta_mid_counts``.
@@ -139,10 +140,7 @@ def build_fmu(fmi_version: int = 2, kind: str = "cs", params: ParameterSet | Non
     if not cached.exists():
         guid = "{" + str(uuid.UUID(key[:32])) + "}"
         with tempfile.TemporaryDirectory(prefix="pneumo_fmu_") as tmp:
-            if kind == "cs":
-                root = _build_cs(v, ident, guid, params, Path(tmp), solver)
-            else:
-                root = casadi_me.build_me3(ident, guid, params, Path(tmp))
+            root = _build(v, kind, ident, guid, params, Path(tmp), solver)
             archive = Path(tmp) / f"{ident}.fmu"
             create_zip_archive(archive, root)
             _write_output(cached, archive.read_bytes())
@@ -162,9 +160,9 @@ def _write_output(path: Path, data: bytes) -> Path:
     return atomic_write_bytes(path, data)
 
 
-def _build_cs(v: int, ident: str, guid: str, params: ParameterSet, tmp: Path,
-              solver: str = DEFAULT_SOLVER) -> Path:
-    """Write the files of a Co-Simulation FMU under ``tmp/fmu`` (compiled) and return that root."""
+def _build(v: int, kind: str, ident: str, guid: str, params: ParameterSet, tmp: Path,
+           solver: str = DEFAULT_SOLVER) -> Path:
+    """Write the files of an FMU under ``tmp/fmu`` (compiled) and return that root."""
     model, trim, outputs, pars, starts = plant_variables(params)
     root = tmp / "fmu"
     src = root / "sources"
@@ -172,13 +170,18 @@ def _build_cs(v: int, ident: str, guid: str, params: ParameterSet, tmp: Path,
     src.mkdir(parents=True)
     binp.mkdir(parents=True)
     sizes = generate_model_code(model, src)
-    (src / "plant_config.h").write_text(config_header(model, trim, params, guid, sizes, pars, starts, solver))
-    for name in CS_SOURCES[v] + CS_HEADERS:
+    me_vars = me_variables(model, trim, outputs, pars, starts) if kind == "me" else None
+    (src / "plant_config.h").write_text(config_header(model, trim, params, guid, sizes, pars, starts, solver,
+                                                      me_variables=me_vars))
+    for name in SOURCES[v] + HEADERS:
         if not (src / name).exists():
             shutil.copy2(C_DIR / name, src / name)
-    ccode.compile_shared([src / f for f in CS_SOURCES[v]], [src, fmi_headers_dir()], binp / f"{ident}.so")
-    (root / "modelDescription.xml").write_text(
-        cs_model_description(v, ident, guid, model, trim, outputs, pars, starts, solver))
+    ccode.compile_shared([src / f for f in SOURCES[v]], [src, fmi_headers_dir()], binp / f"{ident}.so")
+    if kind == "me":
+        md = me_model_description(ident, guid, model, trim, outputs, pars, starts)
+    else:
+        md = cs_model_description(v, ident, guid, model, trim, outputs, pars, starts, solver)
+    (root / "modelDescription.xml").write_text(md)
     if v == 3:
-        (src / "buildDescription.xml").write_text(description.build_description(ident, CS_SOURCES[3]))
+        (src / "buildDescription.xml").write_text(description.build_description(ident, SOURCES[3]))
     return root

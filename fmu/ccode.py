@@ -1,5 +1,6 @@
-"""C code of the Co-Simulation FMUs: CasADi code generation of the model functions, the
-generated ``plant_config.h`` and compiling (the C compiler, the FMI headers shipped with FMPy)."""
+"""C code of the plant FMUs (Co-Simulation and Model Exchange): CasADi code generation of the model
+functions, the generated ``plant_config.h`` and compiling (the C compiler, the FMI headers shipped
+with FMPy)."""
 from __future__ import annotations
 
 import os
@@ -165,6 +166,7 @@ def generate_model_code(model, src: Path) -> dict:
              ca.Function("plant_fj", [z, c, u, p], [ef, ej], opts),
              ca.Function("plant_h", [z, u, p], [y], opts)]
     funcs += [ca.Function(f"plant_y{i}", [z, u, p], [y[i]], opts) for i in range(ny)]
+    funcs.append(_linearisation(model, z, u, p, zdot, y, opts))
     cg = ca.CodeGenerator("plant_model.c", {"with_header": True, "casadi_real": "double",
                                             "casadi_int": "long long int"})
     for f in funcs:
@@ -183,7 +185,31 @@ def generate_model_code(model, src: Path) -> dict:
             "sz_arg": max(f.sz_arg() for f in funcs), "sz_res": max(f.sz_res() for f in funcs)}
 
 
-def config_header(model, trim, params, guid, sizes, pars, starts, solver: str = DEFAULT_SOLVER) -> str:
+def _linearisation(model, z, u, p, zdot, y, opts) -> ca.Function:
+    """``plant_lin(x, u, p)``: the Jacobian of (dx/dt, x, y) with respect to (x, u) in SI units, dense
+    and column-major, for the Model Exchange FMU's directional and adjoint derivatives
+    (fmu/c/plant_core.c core_jacobian)."""
+    scale = ca.DM(list(model.scale))
+    x = ca.SX.sym("x", z.numel())
+    rows = ca.substitute(ca.vertcat(zdot * scale, z * scale, y), z, x / scale)
+    return ca.Function("plant_lin", [x, u, p], [ca.densify(ca.jacobian(rows, ca.vertcat(x, u)))], opts)
+
+
+def me_vr_table(variables) -> str:
+    """C lines of plant_config.h that translate the Model Exchange FMU's value references to the
+    internal ones of fmu/c/plant_core.h (``variables``: :func:`fmu.description.me_variables`)."""
+    table = {v.vr: v.internal for v in variables if v.role != "time"}
+    n = max(table) + 1
+    vals = [table.get(i, 0xFFFFFFFF) for i in range(n)]
+    (time,) = [v.vr for v in variables if v.role == "time"]
+    return (f"#define PLANT_ME_VR_TIME {time}u\n#define PLANT_ME_NVR {n}\n"
+            f"static const unsigned PLANT_ME_VR[PLANT_ME_NVR] = {{{', '.join(f'{x}u' for x in vals)}}};\n")
+
+
+def config_header(model, trim, params, guid, sizes, pars, starts, solver: str = DEFAULT_SOLVER,
+                  me_variables=None) -> str:
+    """plant_config.h: sizes, defaults, ranges and names; ``me_variables`` (the Model Exchange FMU's
+    variable table) makes it the configuration of the Model Exchange build."""
     def arr(vals):
         return "{" + ", ".join(num(v) for v in vals) + "}"
 
@@ -209,6 +235,8 @@ def config_header(model, trim, params, guid, sizes, pars, starts, solver: str = 
 #define PLANT_SZ_ARG {sizes['sz_arg']}
 #define PLANT_SZ_RES {sizes['sz_res']}
 #define PLANT_GUID "{guid}"
+#define PLANT_INTERFACE_ME {0 if me_variables is None else 1} /* 1: Model Exchange, 0: Co-Simulation */
+{"" if me_variables is None else me_vr_table(me_variables)}
 #define PLANT_SOLVER {SOLVERS[solver][0]} /* {solver}: see plant_solver.h */
 #ifndef PLANT_BLOCK_LU /* chamber blocks decoupled: plant_solver.c block_factor (-DPLANT_BLOCK_LU=0: pivoted LU) */
 #define PLANT_BLOCK_LU {sizes.get('block_lu', 0)}
@@ -234,6 +262,7 @@ static const double PLANT_X0_DEFAULT[PLANT_NX] = {arr(x0)};
 static const double PLANT_X0_MIN[PLANT_NX] = {arr(xlo)};
 static const double PLANT_X0_MAX[PLANT_NX] = {arr(xhi)};
 static const char *const PLANT_X_NAME[PLANT_NX] = {strs(model.state_names)};
+static const char *const PLANT_Y_NAME[PLANT_NY] = {strs(model.output_names)};
 /* state scaling z = x_SI / scale */
 static const double PLANT_SCALE[PLANT_NX] = {arr(model.scale)};
 #endif

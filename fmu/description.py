@@ -1,8 +1,9 @@
-"""The variables of the plant FMUs and the ``modelDescription.xml`` of the Co-Simulation FMUs.
+"""The variables of the plant FMUs and their ``modelDescription.xml``.
 
-Both FMI versions' descriptions are written from one variable table (:func:`cs_variables`) with
-:mod:`xml.etree.ElementTree`; the unit definitions (with their SI base units) and the output
-dependencies are shared with the Model Exchange FMU (:mod:`fmu.casadi_me`).
+The Co-Simulation descriptions (both FMI versions) are written from one variable table
+(:func:`cs_variables`), the Model Exchange one from :func:`me_variables`, all with
+:mod:`xml.etree.ElementTree`; the unit definitions (with their SI base units) and the dependencies
+come from the model's Jacobian sparsity.
 """
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ import numpy as np
 from models.parameters import PLANT_PARAMETERS, ParameterSet
 
 from .errors import FmuBuildError
-from .settings import (CS_SOURCES, DEFAULT_ATOL, DEFAULT_RTOL, DEFAULT_SOLVER, EXPERIMENT_STEP, EXPERIMENT_TOLERANCE,
+from .settings import (SOURCES, DEFAULT_ATOL, DEFAULT_RTOL, DEFAULT_SOLVER, EXPERIMENT_STEP, EXPERIMENT_TOLERANCE,
                        MODEL_NAME, NUMERIC_CFLAGS, SOLVER_TOL_MAX, SOLVER_TOL_MIN, SOLVERS, num)
 
 
@@ -175,7 +176,10 @@ class Var:
     start: float | None = None
     min: float | None = None
     max: float | None = None
-    role: str = ""  # time, input, output, param, start, solver
+    role: str = ""  # time, input, output, param, start, solver; ME also state, der
+    internal: int | None = None  # ME: the value reference of fmu/c/plant_core.h it stands for
+    nominal: float | None = None
+    derivative: int | None = None  # ME: value reference of the state this is the derivative of
 
 
 def cs_variables(model, trim, outputs, pars, starts, solver: str = DEFAULT_SOLVER) -> list[Var]:
@@ -202,7 +206,7 @@ def cs_variables(model, trim, outputs, pars, starts, solver: str = DEFAULT_SOLVE
 
 def _type_attrs(var: Var) -> dict[str, str]:
     a = {"unit": var.unit}
-    for key in ("start", "min", "max"):
+    for key in ("start", "min", "max", "nominal"):
         if getattr(var, key) is not None:
             a[key] = num(getattr(var, key))
     return a
@@ -210,6 +214,8 @@ def _type_attrs(var: Var) -> dict[str, str]:
 
 def _var_attrs(var: Var) -> dict[str, str]:
     a = {"name": var.name, "valueReference": str(var.vr), "causality": var.causality, "variability": var.variability}
+    if var.derivative is not None:
+        a["derivative"] = str(var.derivative)
     if var.initial:
         a["initial"] = var.initial
     a["description"] = var.description
@@ -243,7 +249,7 @@ def cs_model_description(v: int, ident: str, guid: str, model, trim, outputs, pa
             "canNotUseMemoryManagementFunctions": "true", "canInterpolateInputs": "false",
             "maxOutputDerivativeOrder": "0"})
         files = ET.SubElement(cs, "SourceFiles")
-        for f in CS_SOURCES[2]:
+        for f in SOURCES[2]:
             ET.SubElement(files, "File", name=f)
     else:
         ET.SubElement(root, "CoSimulation", {
@@ -288,4 +294,132 @@ def build_description(ident: str, sources: list[str]) -> str:
                           language="C99", compilerOptions=" ".join(NUMERIC_CFLAGS))
     for f in sources:
         ET.SubElement(files, "SourceFile", name=f)
+    return to_xml(root)
+
+
+#: FMI 3.0's value reference of the independent variable in the Model Exchange FMU (CasADi's
+#: exporter gave it this one; kept so that the FMU's variables did not move, issue 22)
+ME_TIME_VR = 4294967295
+
+
+def me_variables(model, trim, outputs, pars, starts) -> list[Var]:
+    """The variables of the Model Exchange FMU in modelDescription order, with the value references
+    the FMU had when CasADi's exporter wrote it (parameters from 1, the ``<state>_start``
+    parameters, ``u_valve``, the states, then each derivative and each further output followed by
+    the number of CasADi's internal copy, which is no variable any more), and the internal value
+    references of fmu/c/plant_core.h they stand for."""
+    out_desc = {n: (un, d) for n, un, d in outputs}
+    out_index = {n: i for i, (n, _, _) in enumerate(outputs)}
+    rows = [Var("time", ME_TIME_VR, "independent", "continuous", "simulation time", "s", role="time", internal=0)]
+    vr = 1
+    for i, (name, unit, d, val, lo, hi, fixed) in enumerate(pars):
+        rows.append(Var(name, vr, "parameter", "fixed" if fixed else "tunable", d, unit, "exact", val, lo, hi,
+                        "param", 1000 + i))
+        vr += 1
+    for i, (name, unit, d, val, lo, hi) in enumerate(starts):
+        rows.append(Var(name, vr, "parameter", "fixed", d, unit, "exact", val, lo, hi, "start", 2000 + i))
+        vr += 1
+    rows.append(Var("u_valve", vr, "input", "continuous", "servovalve voltage", "V", start=trim.u, role="input",
+                    internal=1))
+    vr += 1
+    state_vr = {}
+    for i, s in enumerate(model.states):
+        un, d = out_desc.get(s.name, (s.unit, s.description))
+        nominal = None if float(s.scale) == 1.0 else float(s.scale)
+        rows.append(Var(s.name, vr, "output", "continuous", d, un, "calculated", role="state", internal=5000 + i,
+                        nominal=nominal))
+        state_vr[s.name] = vr
+        vr += 1
+    for i, s in enumerate(model.states):
+        rows.append(Var(f"der({s.name})", vr, "local", "continuous", f"time derivative of {s.name}",
+                        der_unit(s.unit), "calculated", role="der", internal=4000 + i, derivative=state_vr[s.name]))
+        vr += 2
+    for name, un, d in outputs:
+        if name in state_vr:
+            continue
+        rows.append(Var(name, vr, "output", "continuous", d, un, "calculated", role="output",
+                        internal=100 + out_index[name]))
+        vr += 2
+    return rows
+
+
+def _me_dependencies(model, variables):
+    """(derivative and output value reference -> the state and input value references it depends
+    on in continuous-time mode, value reference -> the knowns it depends on in initialisation
+    mode), from the model's Jacobian sparsity."""
+    z, u, p = model.expr["z"], model.expr["u"], model.expr["p"]
+    from models.parameters import PAPER_PARAMETERS
+
+    by_role = {}
+    for v in variables:
+        by_role.setdefault(v.role, []).append(v)
+    state_vr = [v.vr for v in by_role["state"]]
+    start_vr = [v.vr for v in by_role["start"]]
+    (u_vr,) = [v.vr for v in by_role["input"]]
+    par_vr = {v.name: v.vr for v in by_role["param"]}
+    p_vr = [par_vr.get(q.name) for q in PAPER_PARAMETERS]
+
+    def cols(expr, wrt):
+        sp = ca.jacobian(expr, wrt).sparsity()
+        out = [set() for _ in range(expr.numel())]
+        for r, c in zip(*sp.get_triplet()):
+            out[r].add(c)
+        return out
+
+    def deps(expr, knowns_x):
+        zs, us, ps = cols(expr, z), cols(expr, u), cols(expr, p)
+        run = [sorted(state_vr[j] for j in zs[r]) + ([u_vr] if us[r] else []) for r in range(expr.numel())]
+        init = [sorted([knowns_x[j] for j in zs[r]] + ([u_vr] if us[r] else []) +
+                       [p_vr[j] for j in ps[r] if p_vr[j] is not None]) for r in range(expr.numel())]
+        return run, init
+
+    y_run, y_init = deps(model.expr["y"], start_vr)
+    d_run, d_init = deps(model.expr["zdot"], start_vr)
+    run, init = {}, {}
+    out_row = {n: i for i, n in enumerate(model.output_names)}
+    for v in by_role["state"]:
+        run[v.vr] = [v.vr]
+        init[v.vr] = [start_vr[state_vr.index(v.vr)]]
+    for i, v in enumerate(by_role["der"]):
+        run[v.vr], init[v.vr] = d_run[i], d_init[i]
+    for v in by_role["output"]:
+        run[v.vr], init[v.vr] = y_run[out_row[v.name]], y_init[out_row[v.name]]
+    return run, init
+
+
+def me_model_description(ident: str, guid: str, model, trim, outputs, pars, starts) -> str:
+    """modelDescription.xml of the FMI 3.0 Model Exchange FMU (fmu/c/fmi3_functions.c built with
+    PLANT_INTERFACE_ME)."""
+    table = me_variables(model, trim, outputs, pars, starts)
+    units = units_of([("u", "V")], outputs, pars, starts, [(v.name, v.unit) for v in table if v.role == "der"],
+                     [("t", "s")])
+    head = {"fmiVersion": "3.0", "modelName": ident, "instantiationToken": guid,
+            "description": "Pneumatic servo-actuator arm after Bobrow & Jabbari: CasADi-generated model "
+                           "equations, states in SI",
+            "generationTool": "pneumo-cosim fmu.build",
+            "generationDateAndTime": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "variableNamingConvention": "structured"}
+    root = ET.Element("fmiModelDescription", head)
+    ET.SubElement(root, "ModelExchange", {
+        "modelIdentifier": ident, "canGetAndSetFMUState": "true", "canSerializeFMUState": "true",
+        "providesDirectionalDerivatives": "true", "providesAdjointDerivatives": "true"})
+    root.append(unit_definitions(units))
+    ET.SubElement(ET.SubElement(root, "LogCategories"), "Category", name="logStatusError")
+    root.append(default_experiment())
+    mv = ET.SubElement(root, "ModelVariables")
+    for var in table:
+        a = {**_var_attrs(var), **_type_attrs(var)}
+        if var.role in ("der", "time"):
+            del a["causality"]  # local (the default), independent is set below
+            if var.role == "time":
+                a["causality"] = "independent"
+                a.pop("initial", None)
+        ET.SubElement(mv, "Float64", a)
+    run, init = _me_dependencies(model, table)
+    ms = ET.SubElement(root, "ModelStructure")
+    for kind, role in (("Output", ("state", "output")), ("ContinuousStateDerivative", ("der",))):
+        for var in (v for v in table if v.role in role):
+            ET.SubElement(ms, kind, valueReference=str(var.vr), dependencies=" ".join(map(str, run[var.vr])))
+    for var in sorted((v for v in table if v.role in ("state", "output", "der")), key=lambda v: v.vr):
+        ET.SubElement(ms, "InitialUnknown", valueReference=str(var.vr), dependencies=" ".join(map(str, init[var.vr])))
     return to_xml(root)

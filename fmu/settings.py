@@ -23,7 +23,7 @@ MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 #: a rebuild from the sources with other flags differs in the last bits)
 NUMERIC_CFLAGS = ["-O2", "-fno-math-errno", "-freciprocal-math"]
 CFLAGS = ["-std=c99", *NUMERIC_CFLAGS, "-fPIC", "-shared", "-fvisibility=hidden"]
-BUILD_FORMAT = 5  # bump to invalidate caches when the layout of the archive changes
+BUILD_FORMAT = 6  # bump to invalidate caches when the layout of the archive changes
 
 MODEL_NAME = "pneumo_plant"
 IDENTIFIERS = {(2, "cs"): "pneumo_plant_cs2", (3, "cs"): "pneumo_plant_cs3", (3, "me"): "pneumo_plant_me3"}
@@ -45,9 +45,12 @@ SOLVERS = {"ros4l": (4, "ROS4 L-stable Rosenbrock"), "rodas4": (0, "RODAS4 Rosen
            "ra3pw": (1, "ROS3PW Rosenbrock-W"), "ra34pw2": (2, "ROS34PW2 Rosenbrock-W")}
 DEFAULT_SOLVER = "ros4l"
 
-CS_COMMON = ["cs_instance.c", "plant_core.c", "plant_solver.c", "plant_model.c"]
-CS_SOURCES = {2: ["fmi2_cs.c", *CS_COMMON], 3: ["fmi3_cs.c", *CS_COMMON]}
-CS_HEADERS = ["cs_instance.h", "plant_core.h", "plant_solver.h", "plant_model.h", "plant_config.h",
+#: the C sources of every plant FMU: the FMI shim of its version, the shared instance module, the
+#: model file and its solver, CasADi's generated model functions (the Model Exchange FMU is the FMI
+#: 3.0 set built with PLANT_INTERFACE_ME)
+COMMON_SOURCES = ["fmi_instance.c", "plant_core.c", "plant_solver.c", "plant_model.c"]
+SOURCES = {2: ["fmi2_functions.c", *COMMON_SOURCES], 3: ["fmi3_functions.c", *COMMON_SOURCES]}
+HEADERS = ["fmi_instance.h", "plant_core.h", "plant_solver.h", "plant_model.h", "plant_config.h",
               "glibc_compat.h", "rodas4.h"]
 GLIBC_COMPAT = "glibc_compat.h"
 

@@ -252,9 +252,9 @@ def test_units_of_derivatives_and_time(fmu_me3, tmp_path):
 
 
 def test_cs_wrappers_share_one_core():
-    """The FMI 2 and FMI 3 wrappers are thin shims over cs_instance.c: no state machine of their own."""
-    for shim in ("fmi2_cs.c", "fmi3_cs.c"):
+    """The FMI 2 and FMI 3 wrappers are thin shims over fmi_instance.c: no state machine of their own."""
+    for shim in ("fmi2_functions.c", "fmi3_functions.c"):
         text = (ROOT / "fmu" / "c" / shim).read_text()
-        assert "cs_instance.h" in text
+        assert "fmi_instance.h" in text
         for word in ("PlantCore *s", "core_step(", "core_set(", "M_STEP"):
             assert word not in text, (shim, word)

@@ -43,7 +43,27 @@ int core_valid(const PlantCore *c) {
     return c->magic == CORE_MAGIC && c->size == (unsigned)sizeof(PlantCore);
 }
 
-int core_get(PlantCore *c, PlantSolverWork *w, unsigned vr, double *value) {
+unsigned core_vr(unsigned vr) {
+#if PLANT_INTERFACE_ME
+    if (vr == PLANT_ME_VR_TIME) return VR_TIME;
+    return vr < PLANT_ME_NVR ? PLANT_ME_VR[vr] : VR_NONE;
+#else
+    return vr;
+#endif
+}
+
+int core_get(PlantCore *c, PlantSolverWork *w, unsigned ext, double *value) {
+    unsigned vr = core_vr(ext);
+    if (vr >= VR_DX0 && vr < VR_DX0 + PLANT_NX) {
+        double dx[PLANT_NX];
+        if (core_derivatives(c, w, dx) || !isfinite(dx[vr - VR_DX0])) return CORE_EVAL_ERROR;
+        *value = dx[vr - VR_DX0];
+        return CORE_OK;
+    }
+    if (vr >= VR_XS0 && vr < VR_XS0 + PLANT_NX) {
+        *value = c->sol.z[vr - VR_XS0] * PLANT_SCALE[vr - VR_XS0];
+        return CORE_OK;
+    }
     if (vr == VR_TIME) { *value = c->t; return CORE_OK; }
     if (vr == VR_U) { *value = c->u; return CORE_OK; }
     if (vr >= VR_Y0 && vr < VR_Y0 + PLANT_NY) {
@@ -78,7 +98,8 @@ int core_check(const PlantCore *c, char *msg, size_t n) {
     return 0;
 }
 
-int core_set(PlantCore *c, unsigned vr, double value, char *msg, size_t n) {
+int core_set(PlantCore *c, unsigned ext, double value, char *msg, size_t n) {
+    unsigned vr = core_vr(ext);
     if (vr == VR_U) {
         if (!isfinite(value)) {
             snprintf(msg, n, "input u_valve = %g V: must be a finite number", value);
@@ -131,12 +152,22 @@ int core_set(PlantCore *c, unsigned vr, double value, char *msg, size_t n) {
         if (vr == VR_RTOL) c->sol.rtol = value; else c->sol.atol = value;
         return CORE_OK;
     }
-    if (vr == VR_TIME || (vr >= VR_Y0 && vr < VR_Y0 + PLANT_NY)) {
-        snprintf(msg, n, "value reference %u is %s and cannot be set", vr,
-                 vr == VR_TIME ? "the time" : "an output");
+    if (vr >= VR_XS0 && vr < VR_XS0 + PLANT_NX) {
+        const char *s = PLANT_X_NAME[vr - VR_XS0];
+        snprintf(msg, n, "%s is a state, calculated by the FMU: it cannot be set (set %s_start before "
+                 "ExitInitializationMode, or the states with fmi3SetContinuousStates)", s, s);
         return CORE_NOT_SETTABLE;
     }
-    snprintf(msg, n, "unknown value reference %u", vr);
+    if (vr >= VR_Y0 && vr < VR_Y0 + PLANT_NY) {
+        snprintf(msg, n, "%s (value reference %u) is an output and cannot be set", PLANT_Y_NAME[vr - VR_Y0], ext);
+        return CORE_NOT_SETTABLE;
+    }
+    if (vr == VR_TIME || (vr >= VR_DX0 && vr < VR_DX0 + PLANT_NX)) {
+        snprintf(msg, n, "value reference %u is %s and cannot be set", ext,
+                 vr == VR_TIME ? "the time" : "a state derivative");
+        return CORE_NOT_SETTABLE;
+    }
+    snprintf(msg, n, "unknown value reference %u", ext);
     return CORE_UNKNOWN_VR;
 }
 
@@ -145,4 +176,48 @@ int core_step(PlantCore *c, PlantSolverWork *w, double h) {
     c->y_valid = 0;
     if (rc == PLANT_OK) c->t += h;
     return rc;
+}
+
+/* ---- Model Exchange ------------------------------------------------------------------------ */
+void core_get_x(const PlantCore *c, double x[PLANT_NX]) {
+    int i;
+    for (i = 0; i < PLANT_NX; ++i) x[i] = c->sol.z[i] * PLANT_SCALE[i];
+}
+
+void core_set_x(PlantCore *c, const double x[PLANT_NX]) {
+    int i;
+    for (i = 0; i < PLANT_NX; ++i) c->sol.z[i] = x[i] / PLANT_SCALE[i];
+    c->y_valid = 0;
+}
+
+const double *core_nominals(void) { return PLANT_SCALE; }
+
+int core_derivatives(PlantCore *c, PlantSolverWork *w, double dx[PLANT_NX]) {
+    int i;
+    if (plant_rhs_unchecked(w, c->sol.z, c->u, c->p, dx)) return CORE_EVAL_ERROR;
+    for (i = 0; i < PLANT_NX; ++i) dx[i] *= PLANT_SCALE[i];
+    return CORE_OK;
+}
+
+int core_row(unsigned ext) {
+    unsigned vr = core_vr(ext);
+    if (vr >= VR_DX0 && vr < VR_DX0 + PLANT_NX) return (int)(vr - VR_DX0);
+    if (vr >= VR_XS0 && vr < VR_XS0 + PLANT_NX) return PLANT_NX + (int)(vr - VR_XS0);
+    if (vr >= VR_Y0 && vr < VR_Y0 + PLANT_NY) return 2 * PLANT_NX + (int)(vr - VR_Y0);
+    return -1;
+}
+
+int core_col(unsigned ext) {
+    unsigned vr = core_vr(ext);
+    if (vr >= VR_XS0 && vr < VR_XS0 + PLANT_NX) return (int)(vr - VR_XS0);
+    if (vr == VR_U) return PLANT_NX;
+    return -1;
+}
+
+int core_jacobian(PlantCore *c, PlantSolverWork *w, double J[CORE_NROW * CORE_NCOL]) {
+    double x[PLANT_NX];
+    core_get_x(c, x);
+    w->arg[0] = x; w->arg[1] = &c->u; w->arg[2] = c->p;
+    w->res[0] = J;
+    return plant_lin(w->arg, w->res, w->iw, w->w, 0) ? CORE_EVAL_ERROR : CORE_OK;
 }

@@ -1,10 +1,12 @@
 /*
- * plant_core.h -- the model of the Co-Simulation FMUs, independent of the FMI version: the
- * variable layout (value references), the data that makes up the FMU state, checked get/set and
- * the step. cs_instance.c drives it through the FMI state machine; fmi2_cs.c and fmi3_cs.c are
- * thin shims over cs_instance.c.
+ * plant_core.h -- the model file of the plant FMUs (Co-Simulation and Model Exchange), independent
+ * of the FMI version: the variable layout (value references), the data that makes up the FMU
+ * state, checked get/set, the Co-Simulation step and the Model Exchange states, derivatives and
+ * partial derivatives. fmi_instance.c drives it through the FMI state machine; fmi2_functions.c
+ * and fmi3_functions.c are thin shims over fmi_instance.c.
  *
- * Value references
+ * Value references (the internal ones; the Co-Simulation FMUs use them as they are, the Model
+ * Exchange FMU has its own, translated by core_vr through PLANT_ME_VR of plant_config.h)
  *   0              time (FMI 3.0 independent variable)
  *   1              u_valve  input, V
  *   100 + i        output i of h(z, u, p) (SI), i < PLANT_NY
@@ -12,6 +14,8 @@
  *                  where PLANT_P_FIXED[i] (settable only before initialisation)
  *   2000 + i       start value of state i in SI (<state>_start), fixed
  *   3000, 3001     solver_rtol, solver_atol (tolerances on the scaled states), tunable
+ *   4000 + i       der(<state i>) in SI (Model Exchange only)
+ *   5000 + i       state i in SI (Model Exchange only: its state variables)
  */
 #ifndef PNEUMO_PLANT_CORE_H
 #define PNEUMO_PLANT_CORE_H
@@ -27,6 +31,9 @@
 #define VR_X0 2000u
 #define VR_RTOL 3000u
 #define VR_ATOL 3001u
+#define VR_DX0 4000u
+#define VR_XS0 5000u
+#define VR_NONE 0xffffffffu
 
 #define CORE_OK 0
 #define CORE_UNKNOWN_VR 1
@@ -60,5 +67,25 @@ int core_set(PlantCore *c, unsigned vr, double value, char *msg, size_t n);
 int core_check(const PlantCore *c, char *msg, size_t n);
 int core_step(PlantCore *c, PlantSolverWork *w, double h);
 int core_valid(const PlantCore *c);           /* checks magic and size (for deserialisation) */
+
+/* The internal value reference of the FMU's value reference vr (VR_NONE: no such variable). */
+unsigned core_vr(unsigned vr);
+
+/* Model Exchange: the states in SI (x = z * scale), their nominals (the scales) and derivatives. */
+void core_get_x(const PlantCore *c, double x[PLANT_NX]);
+void core_set_x(PlantCore *c, const double x[PLANT_NX]);
+const double *core_nominals(void);
+/* Non-zero only when the generated code fails; non-finite derivatives are returned as they are
+ * (an importer's error control rejects the step that produced them). */
+int core_derivatives(PlantCore *c, PlantSolverWork *w, double dx[PLANT_NX]);
+/* Partial derivatives in SI: row of an unknown (derivatives 0..NX-1, states NX..2NX-1, outputs
+ * 2NX..2NX+NY-1) and column of a known (states 0..NX-1, the input NX) of the FMU's value
+ * reference, -1 if it is none. */
+#define CORE_NROW (2 * PLANT_NX + PLANT_NY)
+#define CORE_NCOL (PLANT_NX + 1)
+int core_row(unsigned vr);
+int core_col(unsigned vr);
+/* J (column-major, CORE_NROW x CORE_NCOL) at the current state, input and parameters. */
+int core_jacobian(PlantCore *c, PlantSolverWork *w, double J[CORE_NROW * CORE_NCOL]);
 
 #endif

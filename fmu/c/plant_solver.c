@@ -193,6 +193,17 @@ int plant_rhs(PlantSolverWork *w, const double *z, double u, const double *p, do
     return eval_f(w, z, u, p, zdot) ? PLANT_ERR_EVAL : PLANT_OK;
 }
 
+int plant_rhs_unchecked(PlantSolverWork *w, const double *z, double u, const double *p, double *zdot) {
+    int i;
+    if (eval_pre(w, u, p)) {   /* a non-finite (u, p) term: the derivatives are not finite either */
+        for (i = 0; i < NX; ++i) zdot[i] = NAN;
+        return PLANT_OK;
+    }
+    w->arg[0] = z; w->arg[1] = w->c; w->arg[2] = &u; w->arg[3] = p;
+    w->res[0] = zdot;
+    return plant_f(w->arg, w->res, w->iw, w->w, 0) ? PLANT_ERR_EVAL : PLANT_OK;
+}
+
 int plant_outputs(PlantSolverWork *w, const double *z, double u, const double *p, double *y) {
     w->arg[0] = z; w->arg[1] = &u; w->arg[2] = p;
     w->res[0] = y;

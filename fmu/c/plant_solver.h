@@ -126,6 +126,10 @@ int plant_outputs(PlantSolverWork *w, const double *z, double u, const double *p
 /* Scaled derivative dz/dt at state z. */
 int plant_rhs(PlantSolverWork *w, const double *z, double u, const double *p, double *zdot);
 
+/* The same without the finiteness check (the Model Exchange FMU's derivatives): non-zero only
+ * when the generated code fails. */
+int plant_rhs_unchecked(PlantSolverWork *w, const double *z, double u, const double *p, double *zdot);
+
 const char *plant_error_text(int code);
 const char *plant_solver_name(void);
 

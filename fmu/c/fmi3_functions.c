@@ -1,21 +1,22 @@
 /*
- * fmi3_cs.c -- FMI 3.0 Co-Simulation shim of the pneumatic plant: translates the FMI 3.0 calls
- * to cs_instance.c (state machine, checks, FMU state) and plant_core.c (the model), like
- * fmi2_cs.c. Build (see sources/buildDescription.xml):
- *   gcc -std=c99 -O2 -fPIC -shared -fvisibility=hidden -I<fmi3 headers> fmi3_cs.c cs_instance.c \
+ * fmi3_functions.c -- FMI 3.0 shim of the pneumatic plant, Co-Simulation or Model Exchange (as
+ * built: PLANT_INTERFACE_ME): translates the FMI 3.0 calls to fmi_instance.c (state machine,
+ * checks, FMU state) and plant_core.c (the model), like fmi2_functions.c. Build (see
+ * sources/buildDescription.xml):
+ *   gcc -std=c99 -O2 -fPIC -shared -fvisibility=hidden -I<fmi3 headers> fmi3_functions.c fmi_instance.c \
  *       plant_core.c plant_solver.c plant_model.c -lm
  */
 #include <stdio.h>
 #include <string.h>
 
 #include "fmi3Functions.h"
-#include "cs_instance.h"
+#include "fmi_instance.h"
 
-typedef CsInstance Instance;
-#define IN(c) ((CsInstance *)(c))
-#define fail(c, func, ...) ((fmi3Status)cs_fail((c), (func), __VA_ARGS__))
+typedef FmiInstance Instance;
+#define IN(c) ((FmiInstance *)(c))
+#define fail(c, func, ...) ((fmi3Status)fi_fail((c), (func), __VA_ARGS__))
 
-static void forward_log(const CsInstance *in, CsStatus st, const char *cat, const char *msg) {
+static void forward_log(const FmiInstance *in, FiStatus st, const char *cat, const char *msg) {
     fmi3LogMessageCallback logger = (fmi3LogMessageCallback)in->logger;
     char buf[720];
     if (!logger) return;
@@ -35,10 +36,13 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean on, size_t n, const f
 fmi3Instance fmi3InstantiateModelExchange(fmi3String name, fmi3String token, fmi3String res,
                                           fmi3Boolean visible, fmi3Boolean loggingOn,
                                           fmi3InstanceEnvironment env, fmi3LogMessageCallback log) {
-    (void)name; (void)token; (void)res; (void)visible; (void)loggingOn;
-    if (log) log(env, fmi3Error, "logStatusError",
-                 "fmi3InstantiateModelExchange: this FMU supports Co-Simulation only");
-    return NULL;
+    (void)res; (void)visible; (void)loggingOn;
+    if (!fi_is_me()) {
+        if (log) log(env, fmi3Error, "logStatusError",
+                     "fmi3InstantiateModelExchange: this FMU supports Co-Simulation only");
+        return NULL;
+    }
+    return fi_instantiate("fmi3InstantiateModelExchange", name, token, forward_log, (fi_any_fn)log, env);
 }
 
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3String res,
@@ -50,7 +54,12 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
     /* loggingOn: errors only, always logged */
     (void)res; (void)visible; (void)loggingOn; (void)eventModeUsed; (void)earlyReturnAllowed; (void)req;
     (void)nreq; (void)upd;
-    return cs_instantiate("fmi3InstantiateCoSimulation", name, token, forward_log, (cs_any_fn)log, env);
+    if (fi_is_me()) {
+        if (log) log(env, fmi3Error, "logStatusError",
+                     "fmi3InstantiateCoSimulation: this FMU supports Model Exchange only");
+        return NULL;
+    }
+    return fi_instantiate("fmi3InstantiateCoSimulation", name, token, forward_log, (fi_any_fn)log, env);
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String name, fmi3String token, fmi3String res,
@@ -64,25 +73,26 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String name, fmi3String token
     return NULL;
 }
 
-void fmi3FreeInstance(fmi3Instance c) { cs_free(IN(c)); }
+void fmi3FreeInstance(fmi3Instance c) { fi_free(IN(c)); }
 
 fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean tolDef, fmi3Float64 tol,
                                        fmi3Float64 t0, fmi3Boolean stopDef, fmi3Float64 tStop) {
     fmi3Status st;
     (void)stopDef; (void)tStop;
-    st = (fmi3Status)cs_setup(IN(c), "fmi3EnterInitializationMode", tolDef, tol, t0);
-    return st != fmi3OK ? st : (fmi3Status)cs_enter_init(IN(c), "fmi3EnterInitializationMode");
+    st = (fmi3Status)fi_setup(IN(c), "fmi3EnterInitializationMode", tolDef, tol, t0);
+    return st != fmi3OK ? st : (fmi3Status)fi_enter_init(IN(c), "fmi3EnterInitializationMode");
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
-    return (fmi3Status)cs_exit_init(IN(c), "fmi3ExitInitializationMode");
+    return (fmi3Status)fi_exit_init(IN(c), "fmi3ExitInitializationMode");
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance c) {
-    return fail(IN(c), "fmi3EnterEventMode", "no event mode (hasEventMode=false)");
+    if (!fi_is_me()) return fail(IN(c), "fmi3EnterEventMode", "no event mode (hasEventMode=false)");
+    return (fmi3Status)fi_enter_event(IN(c), "fmi3EnterEventMode");
 }
-fmi3Status fmi3Terminate(fmi3Instance c) { return (fmi3Status)cs_terminate(IN(c), "fmi3Terminate"); }
-fmi3Status fmi3Reset(fmi3Instance c) { return (fmi3Status)cs_reset(IN(c), "fmi3Reset"); }
+fmi3Status fmi3Terminate(fmi3Instance c) { return (fmi3Status)fi_terminate(IN(c), "fmi3Terminate"); }
+fmi3Status fmi3Reset(fmi3Instance c) { return (fmi3Status)fi_reset(IN(c), "fmi3Reset"); }
 
 fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                           fmi3Float64 values[], size_t nv) {
@@ -90,7 +100,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t 
     if (nv != nvr)
         return fail(IN(c), "fmi3GetFloat64", "nValues (%lu) != nValueReferences (%lu): this FMU has no arrays",
                     (unsigned long)nv, (unsigned long)nvr);
-    return (fmi3Status)cs_get(IN(c), "fmi3GetFloat64", vr, nvr, values);
+    return (fmi3Status)fi_get(IN(c), "fmi3GetFloat64", vr, nvr, values);
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
@@ -99,14 +109,14 @@ fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t 
     if (nv != nvr)
         return fail(IN(c), "fmi3SetFloat64", "nValues (%lu) != nValueReferences (%lu): this FMU has no arrays",
                     (unsigned long)nv, (unsigned long)nvr);
-    return (fmi3Status)cs_set(IN(c), "fmi3SetFloat64", vr, nvr, values);
+    return (fmi3Status)fi_set(IN(c), "fmi3SetFloat64", vr, nvr, values);
 }
 
 /* ---- types this FMU does not have ---------------------------------------------------------- */
 #define NO_GET(fn, T)                                                                              \
     fmi3Status fn(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, T values[], size_t nv) { \
         (void)vr; (void)values; (void)nv;                                                          \
-        return (fmi3Status)cs_no_type(IN(c), #fn, nvr);                                            \
+        return (fmi3Status)fi_no_type(IN(c), #fn, nvr);                                            \
     }
 #define NO_SET(fn, T) NO_GET(fn, const T)
 NO_GET(fmi3GetFloat32, fmi3Float32)
@@ -164,37 +174,39 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance c, fmi3ValueReference dep, s
 
 /* ---- FMU state ---------------------------------------------------------------------------- */
 fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *state) {
-    return (fmi3Status)cs_get_state(IN(c), "fmi3GetFMUState", state);
+    return (fmi3Status)fi_get_state(IN(c), "fmi3GetFMUState", state);
 }
 fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState state) {
-    return (fmi3Status)cs_set_state(IN(c), "fmi3SetFMUState", state);
+    return (fmi3Status)fi_set_state(IN(c), "fmi3SetFMUState", state);
 }
 fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *state) {
     (void)c;
-    return (fmi3Status)cs_free_state(state);
+    return (fmi3Status)fi_free_state(state);
 }
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState state, size_t *size) {
     (void)c; (void)state;
-    return (fmi3Status)cs_state_size(size);
+    return (fmi3Status)fi_state_size(size);
 }
 fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState state, fmi3Byte bytes[], size_t size) {
-    return (fmi3Status)cs_serialize(IN(c), "fmi3SerializeFMUState", state, bytes, size);
+    return (fmi3Status)fi_serialize(IN(c), "fmi3SerializeFMUState", state, bytes, size);
 }
 fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte bytes[], size_t size, fmi3FMUState *state) {
-    return (fmi3Status)cs_deserialize(IN(c), "fmi3DeserializeFMUState", bytes, size, state);
+    return (fmi3Status)fi_deserialize(IN(c), "fmi3DeserializeFMUState", bytes, size, state);
 }
 
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance c, const fmi3ValueReference u[], size_t nu,
                                         const fmi3ValueReference k[], size_t nk, const fmi3Float64 s[],
                                         size_t ns, fmi3Float64 r[], size_t nr) {
-    (void)u; (void)nu; (void)k; (void)nk; (void)s; (void)ns; (void)r; (void)nr;
-    return fail(IN(c), "fmi3GetDirectionalDerivative", "not provided (providesDirectionalDerivatives=false)");
+    if (!fi_is_me())
+        return fail(IN(c), "fmi3GetDirectionalDerivative", "not provided (providesDirectionalDerivatives=false)");
+    return (fmi3Status)fi_partials(IN(c), "fmi3GetDirectionalDerivative", 0, u, nu, k, nk, s, ns, r, nr);
 }
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance c, const fmi3ValueReference u[], size_t nu,
                                     const fmi3ValueReference k[], size_t nk, const fmi3Float64 s[],
                                     size_t ns, fmi3Float64 r[], size_t nr) {
-    (void)u; (void)nu; (void)k; (void)nk; (void)s; (void)ns; (void)r; (void)nr;
-    return fail(IN(c), "fmi3GetAdjointDerivative", "not provided (providesAdjointDerivatives=false)");
+    if (!fi_is_me())
+        return fail(IN(c), "fmi3GetAdjointDerivative", "not provided (providesAdjointDerivatives=false)");
+    return (fmi3Status)fi_partials(IN(c), "fmi3GetAdjointDerivative", 1, u, nu, k, nk, s, ns, r, nr);
 }
 
 /* ---- clocks / configuration / discrete states: not used by this FMU ---------------------- */
@@ -233,7 +245,7 @@ fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance c) { (void)c; return fmi3OK; 
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean *needUpdate, fmi3Boolean *terminate,
                                     fmi3Boolean *nominalsChanged, fmi3Boolean *valuesChanged,
                                     fmi3Boolean *nextDefined, fmi3Float64 *next) {
-    (void)c;
+    if (fi_is_me() && fi_update_discrete(IN(c), "fmi3UpdateDiscreteStates") != FI_OK) return fmi3Error;
     if (needUpdate) *needUpdate = fmi3False;
     if (terminate) *terminate = fmi3False;
     if (nominalsChanged) *nominalsChanged = fmi3False;
@@ -243,34 +255,41 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean *needUpdate, fmi
     return fmi3OK;
 }
 
-/* ---- Model Exchange functions: not supported by this Co-Simulation FMU --------------------- */
-fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance c) { return fail((Instance *)c, "fmi3EnterContinuousTimeMode", "Co-Simulation only"); }
-fmi3Status fmi3CompletedIntegratorStep(fmi3Instance c, fmi3Boolean nsp, fmi3Boolean *ev, fmi3Boolean *term) {
-    (void)nsp; (void)ev; (void)term; return fail((Instance *)c, "fmi3CompletedIntegratorStep", "Co-Simulation only");
+/* ---- Model Exchange (refused by the Co-Simulation build in fmi_instance.c's mode checks) ------ */
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance c) {
+    return (fmi3Status)fi_enter_cont(IN(c), "fmi3EnterContinuousTimeMode");
 }
-fmi3Status fmi3SetTime(fmi3Instance c, fmi3Float64 t) { (void)t; return fail((Instance *)c, "fmi3SetTime", "Co-Simulation only"); }
+fmi3Status fmi3CompletedIntegratorStep(fmi3Instance c, fmi3Boolean nsp, fmi3Boolean *ev, fmi3Boolean *term) {
+    (void)nsp;
+    if (ev) *ev = fmi3False;
+    if (term) *term = fmi3False;
+    return (fmi3Status)fi_completed_step(IN(c), "fmi3CompletedIntegratorStep");
+}
+fmi3Status fmi3SetTime(fmi3Instance c, fmi3Float64 t) { return (fmi3Status)fi_set_time(IN(c), "fmi3SetTime", t); }
 fmi3Status fmi3SetContinuousStates(fmi3Instance c, const fmi3Float64 x[], size_t n) {
-    (void)x; (void)n; return fail((Instance *)c, "fmi3SetContinuousStates", "Co-Simulation only");
+    return (fmi3Status)fi_set_states(IN(c), "fmi3SetContinuousStates", x, n);
 }
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance c, fmi3Float64 d[], size_t n) {
-    (void)d; (void)n; return fail((Instance *)c, "fmi3GetContinuousStateDerivatives", "Co-Simulation only");
+    return (fmi3Status)fi_get_derivatives(IN(c), "fmi3GetContinuousStateDerivatives", d, n);
 }
 fmi3Status fmi3GetEventIndicators(fmi3Instance c, fmi3Float64 z[], size_t n) {
-    (void)z; (void)n; return fail((Instance *)c, "fmi3GetEventIndicators", "Co-Simulation only");
+    (void)z; return (fmi3Status)fi_get_event_indicators(IN(c), "fmi3GetEventIndicators", n);
 }
 fmi3Status fmi3GetContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t n) {
-    (void)x; (void)n; return fail((Instance *)c, "fmi3GetContinuousStates", "Co-Simulation only");
+    return (fmi3Status)fi_get_states(IN(c), "fmi3GetContinuousStates", x, n);
 }
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t n) {
-    (void)x; (void)n; return fail((Instance *)c, "fmi3GetNominalsOfContinuousStates", "Co-Simulation only");
+    return (fmi3Status)fi_get_nominals(IN(c), "fmi3GetNominalsOfContinuousStates", x, n);
 }
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance c, size_t *n) { (void)c; *n = 0; return fmi3OK; }
-fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t *n) { (void)c; *n = 0; return fmi3OK; }
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t *n) {
+    (void)c; *n = fi_is_me() ? PLANT_NX : 0; return fmi3OK;
+}
 
 /* ---- Co-Simulation ------------------------------------------------------------------------- */
 fmi3Status fmi3EnterStepMode(fmi3Instance c) {
     if (!c) return fmi3Error;
-    return IN(c)->mode == CS_STEP ? fmi3OK
+    return IN(c)->mode == FI_STEP ? fmi3OK
         : fail(IN(c), "fmi3EnterStepMode", "only after fmi3ExitInitializationMode (no event mode)");
 }
 
@@ -289,7 +308,7 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean 
     if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
     if (terminateSimulation) *terminateSimulation = fmi3False;
     if (earlyReturn) *earlyReturn = fmi3False;
-    st = (fmi3Status)cs_do_step(IN(c), "fmi3DoStep", t, h);
+    st = (fmi3Status)fi_do_step(IN(c), "fmi3DoStep", t, h);
     if (lastSuccessfulTime) *lastSuccessfulTime = IN(c)->core.t;
     return st;
 }

@@ -1,9 +1,9 @@
 /*
- * fmi2_cs.c -- FMI 2.0 Co-Simulation shim of the pneumatic plant: translates the FMI 2.0 calls
- * to cs_instance.c (state machine, checks, FMU state) and plant_core.c (the model). The model
+ * fmi2_functions.c -- FMI 2.0 Co-Simulation shim of the pneumatic plant: translates the FMI 2.0 calls
+ * to fmi_instance.c (state machine, checks, FMU state) and plant_core.c (the model). The model
  * equations are CasADi-generated C code (plant_model.c) integrated over each communication step
  * by the RODAS4 solver in plant_solver.c. Build (see modelDescription.xml <SourceFiles>):
- *   gcc -std=c99 -O2 -fPIC -shared -fvisibility=hidden -I<fmi2 headers> fmi2_cs.c cs_instance.c \
+ *   gcc -std=c99 -O2 -fPIC -shared -fvisibility=hidden -I<fmi2 headers> fmi2_functions.c fmi_instance.c \
  *       plant_core.c plant_solver.c plant_model.c -lm
  */
 #include <stdarg.h>
@@ -11,11 +11,11 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "cs_instance.h"
+#include "fmi_instance.h"
 
-#define IN(c) ((CsInstance *)(c))
+#define IN(c) ((FmiInstance *)(c))
 
-static void forward_log(const CsInstance *in, CsStatus st, const char *cat, const char *msg) {
+static void forward_log(const FmiInstance *in, FiStatus st, const char *cat, const char *msg) {
     fmi2CallbackLogger logger = (fmi2CallbackLogger)in->logger;
     if (logger) logger(in->env, in->name, (fmi2Status)st, cat, "%s", msg);
 }
@@ -32,7 +32,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const 
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String resources,
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible,
                               fmi2Boolean loggingOn) {
-    cs_any_fn logger = functions ? (cs_any_fn)functions->logger : NULL;
+    fi_any_fn logger = functions ? (fi_any_fn)functions->logger : NULL;
     void *env = functions ? functions->componentEnvironment : NULL;
     (void)resources; (void)visible; (void)loggingOn;  /* errors only, always logged */
     if (type != fmi2CoSimulation) {
@@ -41,37 +41,37 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
                               "fmi2Instantiate: this FMU supports Co-Simulation only (fmi2CoSimulation)");
         return NULL;
     }
-    return cs_instantiate("fmi2Instantiate", name, guid, forward_log, logger, env);
+    return fi_instantiate("fmi2Instantiate", name, guid, forward_log, logger, env);
 }
 
-void fmi2FreeInstance(fmi2Component c) { cs_free(IN(c)); }
+void fmi2FreeInstance(fmi2Component c) { fi_free(IN(c)); }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real t0,
                                fmi2Boolean stopDef, fmi2Real tStop) {
     (void)stopDef; (void)tStop;
-    return (fmi2Status)cs_setup(IN(c), "fmi2SetupExperiment", tolDef, tol, t0);
+    return (fmi2Status)fi_setup(IN(c), "fmi2SetupExperiment", tolDef, tol, t0);
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    return (fmi2Status)cs_enter_init(IN(c), "fmi2EnterInitializationMode");
+    return (fmi2Status)fi_enter_init(IN(c), "fmi2EnterInitializationMode");
 }
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    return (fmi2Status)cs_exit_init(IN(c), "fmi2ExitInitializationMode");
+    return (fmi2Status)fi_exit_init(IN(c), "fmi2ExitInitializationMode");
 }
-fmi2Status fmi2Terminate(fmi2Component c) { return (fmi2Status)cs_terminate(IN(c), "fmi2Terminate"); }
-fmi2Status fmi2Reset(fmi2Component c) { return (fmi2Status)cs_reset(IN(c), "fmi2Reset"); }
+fmi2Status fmi2Terminate(fmi2Component c) { return (fmi2Status)fi_terminate(IN(c), "fmi2Terminate"); }
+fmi2Status fmi2Reset(fmi2Component c) { return (fmi2Status)fi_reset(IN(c), "fmi2Reset"); }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real value[]) {
-    return (fmi2Status)cs_get(IN(c), "fmi2GetReal", vr, n, value);
+    return (fmi2Status)fi_get(IN(c), "fmi2GetReal", vr, n, value);
 }
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real value[]) {
-    return (fmi2Status)cs_set(IN(c), "fmi2SetReal", vr, n, value);
+    return (fmi2Status)fi_set(IN(c), "fmi2SetReal", vr, n, value);
 }
 
 #define NO_TYPE(fn, T)                                                                             \
     fmi2Status fn(fmi2Component c, const fmi2ValueReference vr[], size_t n, T value[]) {          \
         (void)vr; (void)value;                                                                     \
-        return (fmi2Status)cs_no_type(IN(c), #fn, n);                                              \
+        return (fmi2Status)fi_no_type(IN(c), #fn, n);                                              \
     }
 NO_TYPE(fmi2GetInteger, fmi2Integer)
 NO_TYPE(fmi2GetBoolean, fmi2Boolean)
@@ -82,31 +82,31 @@ NO_TYPE(fmi2SetString, const fmi2String)
 
 /* ---- FMU state ---------------------------------------------------------------------------- */
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    return (fmi2Status)cs_get_state(IN(c), "fmi2GetFMUstate", state);
+    return (fmi2Status)fi_get_state(IN(c), "fmi2GetFMUstate", state);
 }
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
-    return (fmi2Status)cs_set_state(IN(c), "fmi2SetFMUstate", state);
+    return (fmi2Status)fi_set_state(IN(c), "fmi2SetFMUstate", state);
 }
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
     (void)c;
-    return (fmi2Status)cs_free_state(state);
+    return (fmi2Status)fi_free_state(state);
 }
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
     (void)c; (void)state;
-    return (fmi2Status)cs_state_size(size);
+    return (fmi2Status)fi_state_size(size);
 }
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
-    return (fmi2Status)cs_serialize(IN(c), "fmi2SerializeFMUstate", state, (unsigned char *)bytes, size);
+    return (fmi2Status)fi_serialize(IN(c), "fmi2SerializeFMUstate", state, (unsigned char *)bytes, size);
 }
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state) {
-    return (fmi2Status)cs_deserialize(IN(c), "fmi2DeSerializeFMUstate", (const unsigned char *)bytes, size, state);
+    return (fmi2Status)fi_deserialize(IN(c), "fmi2DeSerializeFMUstate", (const unsigned char *)bytes, size, state);
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
                                         const fmi2ValueReference z[], size_t nz, const fmi2Real dv[],
                                         fmi2Real dz[]) {
     (void)u; (void)nu; (void)z; (void)nz; (void)dv; (void)dz;
-    return (fmi2Status)cs_not_provided(IN(c), "fmi2GetDirectionalDerivative",
+    return (fmi2Status)fi_not_provided(IN(c), "fmi2GetDirectionalDerivative",
                                        "not provided (providesDirectionalDerivative=false)");
 }
 
@@ -114,23 +114,23 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                        const fmi2Integer order[], const fmi2Real value[]) {
     (void)vr; (void)n; (void)order; (void)value;
-    return (fmi2Status)cs_not_provided(IN(c), "fmi2SetRealInputDerivatives",
+    return (fmi2Status)fi_not_provided(IN(c), "fmi2SetRealInputDerivatives",
                                        "not supported (canInterpolateInputs=false)");
 }
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                         const fmi2Integer order[], fmi2Real value[]) {
     (void)vr; (void)n; (void)order; (void)value;
-    return (fmi2Status)cs_not_provided(IN(c), "fmi2GetRealOutputDerivatives",
+    return (fmi2Status)fi_not_provided(IN(c), "fmi2GetRealOutputDerivatives",
                                        "not supported (maxOutputDerivativeOrder=0)");
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
     (void)noSetPrior;
-    return (fmi2Status)cs_do_step(IN(c), "fmi2DoStep", t, h);
+    return (fmi2Status)fi_do_step(IN(c), "fmi2DoStep", t, h);
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) {
-    return (fmi2Status)cs_not_provided(IN(c), "fmi2CancelStep", "doStep never returns fmi2Pending");
+    return (fmi2Status)fi_not_provided(IN(c), "fmi2CancelStep", "doStep never returns fmi2Pending");
 }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {

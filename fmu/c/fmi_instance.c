@@ -1,0 +1,353 @@
+/* fmi_instance.c -- see fmi_instance.h */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi_instance.h"
+
+static const char *mode_name(FiMode m) {
+    switch (m) {
+    case FI_INSTANTIATED: return "instantiated";
+    case FI_INIT: return "initialization mode";
+    case FI_STEP: return "step mode";
+    case FI_EVENT: return "event mode";
+    case FI_CONT: return "continuous-time mode";
+    case FI_TERMINATED: return "terminated";
+    default: return "error state";
+    }
+}
+
+/* Errors are always logged (FMI 2.0 sec. 2.1.5, FMI 3.0 sec. 2.3.1); the FMU writes no debug
+ * messages, so loggingOn / SetDebugLogging have nothing to switch. */
+static void emit(const FmiInstance *in, FiStatus st, const char *cat, const char *msg) {
+    if (!in || !in->log) return;
+    in->log(in, st, cat, msg);
+}
+
+FiStatus fi_fail(FmiInstance *in, const char *func, const char *fmt, ...) {
+    char buf[400], msg[560];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    snprintf(msg, sizeof msg, "%s: %s (t = %.17g)", func, buf, in ? in->core.t : 0.0);
+    emit(in, FI_ERROR, "logStatusError", msg);
+    return FI_ERROR;
+}
+
+/* After a failed step only Get*, Get/SetFMUState, Reset and FreeInstance are allowed (FMI 2.0
+ * sec. 4.2.4, FMI 3.0 sec. 4.2.1); every other call repeats what failed. */
+static FiStatus in_error(FmiInstance *in, const char *func) {
+    return fi_fail(in, func, "the FMU is in the error state after: %s; call Reset or SetFMUState "
+                   "to continue", in->error);
+}
+
+static FiStatus wrong_mode(FmiInstance *in, const char *func, const char *allowed) {
+    if (in->mode == FI_ERROR_STATE) return in_error(in, func);
+    return fi_fail(in, func, "not allowed in %s (allowed: %s)", mode_name(in->mode), allowed);
+}
+
+FmiInstance *fi_instantiate(const char *func, const char *name, const char *token, FiLogFn log,
+                           fi_any_fn logger, void *env) {
+    FmiInstance tmp, *in;
+    memset(&tmp, 0, sizeof tmp);
+    tmp.log = log; tmp.logger = logger; tmp.env = env;
+    snprintf(tmp.name, sizeof tmp.name, "%s", name ? name : "plant");
+    if (!token || strcmp(token, PLANT_GUID) != 0) {
+        fi_fail(&tmp, func, "instantiation token (GUID) '%s' does not match this FMU's %s: use the "
+                "modelDescription.xml of the same archive", token ? token : "(null)", PLANT_GUID);
+        return NULL;
+    }
+    in = (FmiInstance *)calloc(1, sizeof *in);
+    if (!in) { fi_fail(&tmp, func, "out of memory"); return NULL; }
+    *in = tmp;
+    core_defaults(&in->core);
+    in->mode = FI_INSTANTIATED;
+    return in;
+}
+
+void fi_free(FmiInstance *in) { free(in); }
+
+int fi_is_me(void) { return PLANT_INTERFACE_ME; }
+
+/* Model Exchange: after initialisation the FMU is in event or continuous-time mode. */
+static int me_running(const FmiInstance *in) { return in->mode == FI_EVENT || in->mode == FI_CONT; }
+
+FiStatus fi_setup(FmiInstance *in, const char *func, int tol_defined, double tol, double t0) {
+    if (!in) return FI_ERROR;
+    if (in->mode != FI_INSTANTIATED) return wrong_mode(in, func, "instantiated");
+    if (!isfinite(t0)) return fi_fail(in, func, "start time %g is not finite", t0);
+    if (tol_defined && !PLANT_INTERFACE_ME) {   /* Model Exchange: the importer's integrator's */
+        if (!(tol >= PLANT_TOL_MIN && tol <= PLANT_TOL_MAX))
+            return fi_fail(in, func, "tolerance %g outside [%g, %g]", tol, PLANT_TOL_MIN, PLANT_TOL_MAX);
+        in->core.sol.rtol = tol;
+    }
+    in->core.t = t0;
+    return FI_OK;
+}
+
+FiStatus fi_enter_init(FmiInstance *in, const char *func) {
+    if (!in) return FI_ERROR;
+    if (in->mode != FI_INSTANTIATED) return wrong_mode(in, func, "instantiated");
+    in->mode = FI_INIT;
+    return FI_OK;
+}
+
+FiStatus fi_exit_init(FmiInstance *in, const char *func) {
+    char msg[300];
+    if (!in) return FI_ERROR;
+    if (in->mode != FI_INIT) return wrong_mode(in, func, "initialization mode");
+    if (core_check(&in->core, msg, sizeof msg)) return fi_fail(in, func, "%s", msg);
+    core_start(&in->core);
+    in->core.initialized = 1;
+    if (core_outputs(&in->core, &in->work) != CORE_OK) {
+        in->core.initialized = 0;
+        return fi_fail(in, func, "the outputs are not finite at the start state: check the "
+                       "<state>_start values and the parameters");
+    }
+    in->mode = PLANT_INTERFACE_ME ? FI_EVENT : FI_STEP;   /* FMI 3.0: ME leaves initialisation in event mode */
+    return FI_OK;
+}
+
+FiStatus fi_terminate(FmiInstance *in, const char *func) {
+    (void)func;
+    if (!in) return FI_ERROR;
+    /* accepted in every mode: masters call it on the way out whatever happened before */
+    in->mode = FI_TERMINATED;
+    return FI_OK;
+}
+
+FiStatus fi_reset(FmiInstance *in, const char *func) {
+    (void)func;
+    if (!in) return FI_ERROR;
+    core_defaults(&in->core);
+    in->error[0] = 0;
+    in->mode = FI_INSTANTIATED;
+    return FI_OK;
+}
+
+FiStatus fi_get(FmiInstance *in, const char *func, const unsigned vr[], size_t n, double value[]) {
+    size_t i;
+    if (!in) return FI_ERROR;
+    for (i = 0; i < n; ++i) {
+        int rc = core_get(&in->core, &in->work, vr[i], &value[i]);
+        if (rc == CORE_UNKNOWN_VR) return fi_fail(in, func, "unknown value reference %u", vr[i]);
+        if (rc != CORE_OK)
+            return fi_fail(in, func, "evaluating the outputs failed (non-finite) at the current "
+                           "state: check the parameters");
+    }
+    return FI_OK;
+}
+
+FiStatus fi_set(FmiInstance *in, const char *func, const unsigned vr[], size_t n, const double value[]) {
+    char msg[300];
+    size_t i;
+    if (!in) return FI_ERROR;
+    if (in->mode == FI_ERROR_STATE) return in_error(in, func);
+    if (in->mode == FI_TERMINATED) return wrong_mode(in, func, "instantiated, initialization or step mode");
+    for (i = 0; i < n; ++i)
+        if (core_set(&in->core, vr[i], value[i], msg, sizeof msg) != CORE_OK) return fi_fail(in, func, "%s", msg);
+    return FI_OK;
+}
+
+FiStatus fi_no_type(FmiInstance *in, const char *func, size_t n) {
+    if (n == 0) return FI_OK;
+    return fi_fail(in, func, "this FMU has no variables of this type (all are Float64/Real)");
+}
+
+FiStatus fi_do_step(FmiInstance *in, const char *func, double t, double h) {
+    int rc;
+    if (!in) return FI_ERROR;
+    if (in->mode != FI_STEP) return wrong_mode(in, func, "step mode (after ExitInitializationMode)");
+    if (!(h >= 0.0) || !isfinite(h)) return fi_fail(in, func, "communication step %g must be finite and >= 0", h);
+    if (fabs(t - in->core.t) > 1e-9 * (1.0 + fabs(t)))
+        return fi_fail(in, func, "communication point %.17g does not match the FMU time", t);
+    in->core.t = t;
+    rc = core_step(&in->core, &in->work, h);
+    if (rc != PLANT_OK) {
+        snprintf(in->error, sizeof in->error, "%s failed in the step from t = %.17g at t = %.17g: %s",
+                 func, t, t + in->work.fail_dt, plant_error_text(rc));
+        in->mode = FI_ERROR_STATE;
+        return fi_fail(in, func, "integration failed at t = %.17g: %s", t + in->work.fail_dt,
+                       plant_error_text(rc));
+    }
+    return FI_OK;
+}
+
+FiStatus fi_get_state(FmiInstance *in, const char *func, void **state) {
+    PlantCore *s;
+    if (!in || !state) return FI_ERROR;
+    s = (PlantCore *)(*state ? *state : malloc(sizeof(PlantCore)));
+    if (!s) return fi_fail(in, func, "out of memory");
+    *s = in->core;
+    *state = s;
+    return FI_OK;
+}
+
+FiStatus fi_set_state(FmiInstance *in, const char *func, const void *state) {
+    if (!in || !state) return FI_ERROR;
+    if (!core_valid((const PlantCore *)state)) return fi_fail(in, func, "not a state of this FMU");
+    in->core = *(const PlantCore *)state;
+    /* a state saved before the failure is a good one: leave the error state */
+    if (!in->core.initialized) in->mode = FI_INSTANTIATED;
+    else if (!PLANT_INTERFACE_ME) in->mode = FI_STEP;
+    else if (!me_running(in)) in->mode = FI_EVENT;
+    in->error[0] = 0;
+    return FI_OK;
+}
+
+FiStatus fi_free_state(void **state) {
+    if (state && *state) { free(*state); *state = NULL; }
+    return FI_OK;
+}
+
+FiStatus fi_state_size(size_t *size) {
+    *size = sizeof(PlantCore);
+    return FI_OK;
+}
+
+FiStatus fi_serialize(FmiInstance *in, const char *func, const void *state, unsigned char *bytes, size_t size) {
+    if (!state) return fi_fail(in, func, "no FMU state given");
+    if (size < sizeof(PlantCore))
+        return fi_fail(in, func, "buffer of %lu bytes is too small (need %lu)", (unsigned long)size,
+                       (unsigned long)sizeof(PlantCore));
+    memcpy(bytes, state, sizeof(PlantCore));
+    return FI_OK;
+}
+
+FiStatus fi_deserialize(FmiInstance *in, const char *func, const unsigned char *bytes, size_t size, void **state) {
+    PlantCore *s;
+    if (size != sizeof(PlantCore))
+        return fi_fail(in, func, "%lu bytes given, a state of this FMU has %lu", (unsigned long)size,
+                       (unsigned long)sizeof(PlantCore));
+    s = (PlantCore *)malloc(sizeof(PlantCore));
+    if (!s) return fi_fail(in, func, "out of memory");
+    memcpy(s, bytes, sizeof(PlantCore));
+    if (!core_valid(s)) { free(s); return fi_fail(in, func, "not a state of this FMU (or of another build)"); }
+    *state = s;
+    return FI_OK;
+}
+
+FiStatus fi_not_provided(FmiInstance *in, const char *func, const char *why) {
+    return fi_fail(in, func, "%s", why);
+}
+
+/* ---- Model Exchange ------------------------------------------------------------------------ */
+FiStatus fi_enter_event(FmiInstance *in, const char *func) {
+    if (!in) return FI_ERROR;
+    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!me_running(in)) return wrong_mode(in, func, "continuous-time or event mode");
+    in->mode = FI_EVENT;
+    return FI_OK;
+}
+
+FiStatus fi_enter_cont(FmiInstance *in, const char *func) {
+    if (!in) return FI_ERROR;
+    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (in->mode != FI_EVENT) return wrong_mode(in, func, "event mode");
+    in->mode = FI_CONT;
+    return FI_OK;
+}
+
+FiStatus fi_update_discrete(FmiInstance *in, const char *func) {
+    if (!in) return FI_ERROR;
+    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (in->mode != FI_EVENT) return wrong_mode(in, func, "event mode");
+    return FI_OK;   /* no discrete states, no time events */
+}
+
+FiStatus fi_completed_step(FmiInstance *in, const char *func) {
+    if (!in) return FI_ERROR;
+    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (in->mode != FI_CONT) return wrong_mode(in, func, "continuous-time mode");
+    return FI_OK;
+}
+
+FiStatus fi_set_time(FmiInstance *in, const char *func, double t) {
+    if (!in) return FI_ERROR;
+    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!me_running(in)) return wrong_mode(in, func, "continuous-time or event mode");
+    if (!isfinite(t)) return fi_fail(in, func, "time %g is not finite", t);
+    in->core.t = t;
+    return FI_OK;
+}
+
+static FiStatus check_nx(FmiInstance *in, const char *func, size_t n) {
+    if (n == PLANT_NX) return FI_OK;
+    return fi_fail(in, func, "%lu states given, the FMU has %d", (unsigned long)n, PLANT_NX);
+}
+
+FiStatus fi_set_states(FmiInstance *in, const char *func, const double x[], size_t n) {
+    if (!in) return FI_ERROR;
+    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!me_running(in)) return wrong_mode(in, func, "continuous-time or event mode");
+    if (check_nx(in, func, n) != FI_OK) return FI_ERROR;
+    core_set_x(&in->core, x);
+    return FI_OK;
+}
+
+FiStatus fi_get_states(FmiInstance *in, const char *func, double x[], size_t n) {
+    if (!in) return FI_ERROR;
+    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (check_nx(in, func, n) != FI_OK) return FI_ERROR;
+    core_get_x(&in->core, x);
+    return FI_OK;
+}
+
+FiStatus fi_get_derivatives(FmiInstance *in, const char *func, double dx[], size_t n) {
+    if (!in) return FI_ERROR;
+    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (check_nx(in, func, n) != FI_OK) return FI_ERROR;
+    if (core_derivatives(&in->core, &in->work, dx) != CORE_OK)
+        return fi_fail(in, func, "model evaluation failed at the current states, inputs and parameters");
+    return FI_OK;
+}
+
+FiStatus fi_get_nominals(FmiInstance *in, const char *func, double nom[], size_t n) {
+    if (!in) return FI_ERROR;
+    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (check_nx(in, func, n) != FI_OK) return FI_ERROR;
+    memcpy(nom, core_nominals(), sizeof(double) * PLANT_NX);
+    return FI_OK;
+}
+
+FiStatus fi_get_event_indicators(FmiInstance *in, const char *func, size_t n) {
+    if (!in) return FI_ERROR;
+    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (n != 0) return fi_fail(in, func, "%lu event indicators asked for, the FMU has none", (unsigned long)n);
+    return FI_OK;
+}
+
+FiStatus fi_partials(FmiInstance *in, const char *func, int adjoint, const unsigned unknowns[], size_t nu,
+                     const unsigned knowns[], size_t nk, const double seed[], size_t ns, double sens[],
+                     size_t nsens) {
+    double J[CORE_NROW * CORE_NCOL];
+    size_t i, j;
+    if (!in) return FI_ERROR;
+    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (ns != (adjoint ? nu : nk) || nsens != (adjoint ? nk : nu))
+        return fi_fail(in, func, "nSeed (%lu) and nSensitivity (%lu) must be the numbers of %s (%lu) and %s (%lu)",
+                       (unsigned long)ns, (unsigned long)nsens, adjoint ? "unknowns" : "knowns",
+                       (unsigned long)(adjoint ? nu : nk), adjoint ? "knowns" : "unknowns",
+                       (unsigned long)(adjoint ? nk : nu));
+    for (i = 0; i < nu; ++i)
+        if (core_row(unknowns[i]) < 0)
+            return fi_fail(in, func, "value reference %u is not an unknown (a state derivative or an output)", unknowns[i]);
+    for (j = 0; j < nk; ++j)
+        if (core_col(knowns[j]) < 0)
+            return fi_fail(in, func, "value reference %u is not a known (a state or the input)", knowns[j]);
+    if (core_jacobian(&in->core, &in->work, J) != CORE_OK)
+        return fi_fail(in, func, "evaluating the partial derivatives failed at the current state");
+    for (i = 0; i < nsens; ++i) sens[i] = 0.0;
+    for (i = 0; i < nu; ++i) {
+        int r = core_row(unknowns[i]);
+        for (j = 0; j < nk; ++j) {
+            double d = J[core_col(knowns[j]) * CORE_NROW + r];
+            if (adjoint) sens[j] += d * seed[i];
+            else sens[i] += d * seed[j];
+        }
+    }
+    return FI_OK;
+}
