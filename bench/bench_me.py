@@ -12,6 +12,7 @@ Each figure includes setting the input and reading two outputs (dp, beta) per st
 Prints microseconds per step and ratios to the CS fine loop, plus the real-time factor.
 
 Run: .venv/bin/python bench/bench_me.py [seconds]
+     .venv/bin/python bench/bench_me.py fig7 BASELINE_ME.fmu [repeats]   (see bench_fig7)
 """
 from __future__ import annotations
 
@@ -220,5 +221,53 @@ def main(seconds: float = 2.0):
     print(f"speed-up of the best compiled ME path over '{rows[5][0]}': {old / best:.1f}x")
 
 
+
+
+def bench_fig7(baseline_fmu: str, repeats: int = 2):
+    """paper-fig7 (20 s) in the master with the built-in plant as FMI 3.0 Model Exchange
+    (``plant.fmi_version = 3``, ``plant.fmu_kind = "me"``): the ME FMU of this tree against
+    ``baseline_fmu`` (e.g. the one of another commit, built there with ``build_fmu(3, "me",
+    out=...)``), which the master gets in place of its own build; alternating, in this process.
+    Prints the best wall time of each, the ratio, and how far the encoder counts differ.
+
+    Run: .venv/bin/python bench/bench_me.py fig7 BASELINE.fmu [repeats]
+    """
+    import tempfile
+
+    import fmu.build
+    from cosim.runner import run_to_dir
+    from cosim.scenario import load_scenario
+
+    base = load_scenario("paper-fig7")
+    doc = base.model_dump()
+    doc["plant"] = {**doc["plant"], "fmi_version": 3, "fmu_kind": "me"}
+    doc["outputs"] = {**doc["outputs"], "plots": False}
+    sc = type(base).model_validate(doc)
+    own = build_fmu(3, "me")
+    paths = {"this tree": own, "baseline": Path(baseline_fmu)}
+    best = {k: float("inf") for k in paths}
+    beta = {}
+    real_build = fmu.build.build_fmu
+    try:
+        for _ in range(repeats):
+            for name, path in paths.items():
+                fmu.build.build_fmu = lambda *a, _p=path, **k: _p
+                with tempfile.TemporaryDirectory() as out:
+                    t0 = time.perf_counter()
+                    s = run_to_dir(sc, Path(out))
+                    best[name] = min(best[name], time.perf_counter() - t0)
+                    assert s["status"] == "ok", s["message"]
+                    beta[name] = np.genfromtxt(Path(out) / "results.csv", delimiter=",", names=True)["beta_counts"]
+    finally:
+        fmu.build.build_fmu = real_build
+    for name in paths:
+        print(f"paper-fig7, ME FMU of {name:10s}: {best[name]:7.2f} s (best of {repeats})")
+    print(f"ratio this tree / baseline: {best['this tree'] / best['baseline']:.3f}")
+    d = np.abs(beta["this tree"] - beta["baseline"])
+    print(f"encoder counts: max |difference| {d.max():.0f}, rows differing {int((d > 0).sum())} of {len(d)}")
+
 if __name__ == "__main__":
-    main(float(sys.argv[1]) if len(sys.argv) > 1 else 2.0)
+    if len(sys.argv) > 2 and sys.argv[1] == "fig7":
+        bench_fig7(sys.argv[2], int(sys.argv[3]) if len(sys.argv) > 3 else 2)
+    else:
+        main(float(sys.argv[1]) if len(sys.argv) > 1 else 2.0)

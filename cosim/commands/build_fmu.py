@@ -2,8 +2,9 @@
 
     pneumo build-fmu --fmi {2,3} --kind {cs,me} [--params FILE.toml] --out PATH.fmu
 
-FMI 2.0 and 3.0 Co-Simulation FMUs carry their own stiff solver (RODAS4); the FMI 3.0 Model
-Exchange FMU comes from CasADi's exporter. Builds are cached (``$PNEUMO_CACHE``, default
+FMI 2.0 and 3.0 Co-Simulation FMUs carry their own stiff solver; the FMI 3.0 Model Exchange FMU
+is built from the same C sources (CasADi generates the model functions, ``fmu/c`` holds the FMI
+framework). Builds are cached (``$PNEUMO_CACHE``, default
 ``~/.cache/pneumo-cosim``). Bad input raises ``ValueError`` (exit code 2 through
 :func:`cosim.cli.main`).
 """
@@ -15,7 +16,7 @@ def register(subparsers) -> None:
         "build-fmu",
         help="build an FMI 2.0/3.0 FMU of the plant (Co-Simulation or Model Exchange)",
         description="Build an FMU of the built-in plant: FMI 2.0 or 3.0 Co-Simulation with its own stiff "
-                    "solver, or FMI 3.0 Model Exchange (CasADi's exporter). Builds are cached "
+                    "solver, or FMI 3.0 Model Exchange. Builds are cached "
                     "(~/.cache/pneumo-cosim, or $PNEUMO_CACHE): the first build compiles C code.",
     )
     p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version")
