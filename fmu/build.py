@@ -5,7 +5,8 @@ Three kinds are produced from the CasADi model in :mod:`models.plant`:
 * FMI 2.0 Co-Simulation and FMI 3.0 Co-Simulation: CasADi generates C code of the right-hand
   side ``f``, its Jacobian ``df/dz`` and the outputs ``h``; the project's FMI framework
   (``fmu/c/fmi2_functions.c`` or ``fmu/c/fmi3_functions.c`` over ``fmu/c/fmi_instance.c``) integrates
-  it over each communication step with the Rosenbrock solver of ``fmu/c/plant_solver.c``: by default the L-stable order-4 method of
+  it over each communication step with the Rosenbrock solver of ``fmu/c/plant_solver.c``:
+  by default the L-stable order-4 method of
   Hairer's ros4.f (``solver="ros4l"``: three evaluations of f per step), or RODAS4 (``"rodas4"``,
   the method before issue 15: six), or the Rosenbrock-W methods ROS3PW / ROS34PW2 with the
   Jacobian kept over steps (``"ra3pw"``, ``"ra34pw2"``: cheaper, order 3, about 1e-6 relative error
