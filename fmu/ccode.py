@@ -52,11 +52,6 @@ def compile_shared(sources: list[Path], include: list[Path], out: Path) -> None:
         raise FmuBuildError(f"compiling the FMU failed ({' '.join(cmd[:4])} ...):\n{res.stderr[-3000:]}")
 
 
-def with_glibc_compat(c_text: str) -> str:
-    """Generated C with the glibc symbol-version bindings (fmu/c/glibc_compat.h) after <math.h>."""
-    return "#include <math.h>\n#include \"" + GLIBC_COMPAT + "\"\n" + c_text
-
-
 _CASADI_MINMAX = """casadi_real casadi_{f}(casadi_real x, casadi_real y) {{
 /* Pre-c99 compatibility */
 #if __STDC_VERSION__ < 199901L
@@ -171,15 +166,10 @@ def generate_model_code(model, src: Path) -> dict:
                                             "casadi_int": "long long int"})
     for f in funcs:
         cg.add(f)
+    cg.add_include(GLIBC_COMPAT, True)   # after <math.h>: see fmu/c/glibc_compat.h
     cg.generate(f"{src}{os.sep}")  # the prefix: the directory to write plant_model.c/.h in
     text = (src / "plant_model.c").read_text()
-    table = ("\n/* pneumo-cosim: the single-output functions by output index (plant_core.c) */\n"
-             "typedef int (*plant_y_fn)(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int);\n"
-             f"const plant_y_fn plant_y_table[{ny}] = {{{', '.join(f'plant_y{i}' for i in range(ny))}}};\n")
-    text = text.replace("#ifdef __cplusplus\n} /* extern \"C\" */", table + "#ifdef __cplusplus\n} /* extern \"C\" */", 1)
-    if "plant_y_table" not in text:
-        raise FmuBuildError("cannot add the output table to CasADi's generated code (its layout changed)")
-    (src / "plant_model.c").write_text(with_glibc_compat(inline_minmax(without_null_checks(text))))
+    (src / "plant_model.c").write_text(inline_minmax(without_null_checks(text)))
     return {"nc": int(c.numel()), "nd": int(d.numel()), "block_lu": int(block_lu),
             "sz_w": max(f.sz_w() for f in funcs), "sz_iw": max(f.sz_iw() for f in funcs),
             "sz_arg": max(f.sz_arg() for f in funcs), "sz_res": max(f.sz_res() for f in funcs)}
@@ -263,6 +253,8 @@ static const double PLANT_X0_MIN[PLANT_NX] = {arr(xlo)};
 static const double PLANT_X0_MAX[PLANT_NX] = {arr(xhi)};
 static const char *const PLANT_X_NAME[PLANT_NX] = {strs(model.state_names)};
 static const char *const PLANT_Y_NAME[PLANT_NY] = {strs(model.output_names)};
+/* the generated single-output functions plant_y<i> (plant_model.c) by output index */
+#define PLANT_Y_FUNCS {', '.join(f'plant_y{i}' for i in range(len(model.output_names)))}
 /* state scaling z = x_SI / scale */
 static const double PLANT_SCALE[PLANT_NX] = {arr(model.scale)};
 #endif
