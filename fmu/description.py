@@ -218,7 +218,8 @@ def _var_attrs(var: Var) -> dict[str, str]:
         a["derivative"] = str(var.derivative)
     if var.initial:
         a["initial"] = var.initial
-    a["description"] = var.description
+    if var.description:
+        a["description"] = var.description
     return a
 
 
@@ -331,7 +332,7 @@ def me_variables(model, trim, outputs, pars, starts) -> list[Var]:
         state_vr[s.name] = vr
         vr += 1
     for i, s in enumerate(model.states):
-        rows.append(Var(f"der({s.name})", vr, "local", "continuous", f"time derivative of {s.name}",
+        rows.append(Var(f"der({s.name})", vr, "local", "continuous", "",
                         der_unit(s.unit), "calculated", role="der", internal=4000 + i, derivative=state_vr[s.name]))
         vr += 2
     for name, un, d in outputs:
