@@ -170,7 +170,7 @@ def _build(v: int, kind: str, ident: str, guid: str, params: ParameterSet, tmp: 
     binp = root / "binaries" / PLATFORM_DIR[v]
     src.mkdir(parents=True)
     binp.mkdir(parents=True)
-    sizes = generate_model_code(model, src)
+    sizes = generate_model_code(model, src, me=kind == "me")
     me_vars = me_variables(model, trim, outputs, pars, starts) if kind == "me" else None
     (src / "plant_config.h").write_text(config_header(model, trim, params, guid, sizes, pars, starts, solver,
                                                       me_variables=me_vars))

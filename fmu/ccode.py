@@ -135,7 +135,9 @@ def block_lu_applies(model, jac_sparsity) -> bool:
     return not any((r in a and c in b) or (r in b and c in a) for r, c in zip(rows, cols))
 
 
-def generate_model_code(model, src: Path) -> dict:
+def generate_model_code(model, src: Path, me: bool = False) -> dict:
+    """CasADi's C code of the model functions in ``src/plant_model.c`` (with ``plant_lin`` for the
+    Model Exchange FMU when ``me``); returns the sizes plant_config.h needs."""
     z, u = model.expr["z"], model.expr["u"]
     jac_structural = ca.jacobian(model.expr["zdot"], z)
     block_lu = block_lu_applies(model, jac_structural.sparsity())
@@ -161,7 +163,8 @@ def generate_model_code(model, src: Path) -> dict:
              ca.Function("plant_fj", [z, c, u, p], [ef, ej], opts),
              ca.Function("plant_h", [z, u, p], [y], opts)]
     funcs += [ca.Function(f"plant_y{i}", [z, u, p], [y[i]], opts) for i in range(ny)]
-    funcs.append(_linearisation(model, z, u, p, zdot, y, opts))
+    if me:
+        funcs.append(_linearisation(model, z, u, p, zdot, y, opts))
     cg = ca.CodeGenerator("plant_model.c", {"with_header": True, "casadi_real": "double",
                                             "casadi_int": "long long int"})
     for f in funcs:

@@ -215,9 +215,14 @@ int core_col(unsigned ext) {
 }
 
 int core_jacobian(PlantCore *c, PlantSolverWork *w, double J[CORE_NROW * CORE_NCOL]) {
+#if PLANT_INTERFACE_ME   /* plant_lin is generated for the Model Exchange build only */
     double x[PLANT_NX];
     core_get_x(c, x);
     w->arg[0] = x; w->arg[1] = &c->u; w->arg[2] = c->p;
     w->res[0] = J;
     return plant_lin(w->arg, w->res, w->iw, w->w, 0) ? CORE_EVAL_ERROR : CORE_OK;
+#else
+    (void)c; (void)w; (void)J;
+    return CORE_EVAL_ERROR;
+#endif
 }
