@@ -1,5 +1,6 @@
-"""C code of the Co-Simulation FMUs: CasADi code generation of the model functions, the
-generated ``plant_config.h`` and compiling (the C compiler, the FMI headers shipped with FMPy)."""
+"""C code of the plant FMUs (Co-Simulation and Model Exchange): CasADi code generation of the model
+functions, the generated ``plant_config.h`` and compiling (the C compiler, the FMI headers shipped
+with FMPy)."""
 from __future__ import annotations
 
 import os
@@ -49,11 +50,6 @@ def compile_shared(sources: list[Path], include: list[Path], out: Path) -> None:
         raise FmuBuildError(f"cannot run the C compiler '{cmd[0]}' ({exc}); install gcc or set CC") from None
     if res.returncode != 0:
         raise FmuBuildError(f"compiling the FMU failed ({' '.join(cmd[:4])} ...):\n{res.stderr[-3000:]}")
-
-
-def with_glibc_compat(c_text: str) -> str:
-    """Generated C with the glibc symbol-version bindings (fmu/c/glibc_compat.h) after <math.h>."""
-    return "#include <math.h>\n#include \"" + GLIBC_COMPAT + "\"\n" + c_text
 
 
 _CASADI_MINMAX = """casadi_real casadi_{f}(casadi_real x, casadi_real y) {{
@@ -139,7 +135,9 @@ def block_lu_applies(model, jac_sparsity) -> bool:
     return not any((r in a and c in b) or (r in b and c in a) for r, c in zip(rows, cols))
 
 
-def generate_model_code(model, src: Path) -> dict:
+def generate_model_code(model, src: Path, me: bool = False) -> dict:
+    """CasADi's C code of the model functions in ``src/plant_model.c`` (with ``plant_lin`` for the
+    Model Exchange FMU when ``me``); returns the sizes plant_config.h needs."""
     z, u = model.expr["z"], model.expr["u"]
     jac_structural = ca.jacobian(model.expr["zdot"], z)
     block_lu = block_lu_applies(model, jac_structural.sparsity())
@@ -165,25 +163,46 @@ def generate_model_code(model, src: Path) -> dict:
              ca.Function("plant_fj", [z, c, u, p], [ef, ej], opts),
              ca.Function("plant_h", [z, u, p], [y], opts)]
     funcs += [ca.Function(f"plant_y{i}", [z, u, p], [y[i]], opts) for i in range(ny)]
+    if me:
+        funcs.append(_linearisation(model, z, u, p, zdot, y, opts))
     cg = ca.CodeGenerator("plant_model.c", {"with_header": True, "casadi_real": "double",
                                             "casadi_int": "long long int"})
     for f in funcs:
         cg.add(f)
+    cg.add_include(GLIBC_COMPAT, True)   # after <math.h>: see fmu/c/glibc_compat.h
     cg.generate(f"{src}{os.sep}")  # the prefix: the directory to write plant_model.c/.h in
     text = (src / "plant_model.c").read_text()
-    table = ("\n/* pneumo-cosim: the single-output functions by output index (plant_core.c) */\n"
-             "typedef int (*plant_y_fn)(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int);\n"
-             f"const plant_y_fn plant_y_table[{ny}] = {{{', '.join(f'plant_y{i}' for i in range(ny))}}};\n")
-    text = text.replace("#ifdef __cplusplus\n} /* extern \"C\" */", table + "#ifdef __cplusplus\n} /* extern \"C\" */", 1)
-    if "plant_y_table" not in text:
-        raise FmuBuildError("cannot add the output table to CasADi's generated code (its layout changed)")
-    (src / "plant_model.c").write_text(with_glibc_compat(inline_minmax(without_null_checks(text))))
+    (src / "plant_model.c").write_text(inline_minmax(without_null_checks(text)))
     return {"nc": int(c.numel()), "nd": int(d.numel()), "block_lu": int(block_lu),
             "sz_w": max(f.sz_w() for f in funcs), "sz_iw": max(f.sz_iw() for f in funcs),
             "sz_arg": max(f.sz_arg() for f in funcs), "sz_res": max(f.sz_res() for f in funcs)}
 
 
-def config_header(model, trim, params, guid, sizes, pars, starts, solver: str = DEFAULT_SOLVER) -> str:
+def _linearisation(model, z, u, p, zdot, y, opts) -> ca.Function:
+    """``plant_lin(x, u, p)``: the Jacobian of (dx/dt, x, y) with respect to (x, u) in SI units, dense
+    and column-major, for the Model Exchange FMU's directional and adjoint derivatives
+    (fmu/c/plant_core.c core_jacobian)."""
+    scale = ca.DM(list(model.scale))
+    x = ca.SX.sym("x", z.numel())
+    rows = ca.substitute(ca.vertcat(zdot * scale, z * scale, y), z, x / scale)
+    return ca.Function("plant_lin", [x, u, p], [ca.densify(ca.jacobian(rows, ca.vertcat(x, u)))], opts)
+
+
+def me_vr_table(variables) -> str:
+    """C lines of plant_config.h that translate the Model Exchange FMU's value references to the
+    internal ones of fmu/c/plant_core.h (``variables``: :func:`fmu.description.me_variables`)."""
+    table = {v.vr: v.internal for v in variables if v.role != "time"}
+    n = max(table) + 1
+    vals = [table.get(i, 0xFFFFFFFF) for i in range(n)]
+    (time,) = [v.vr for v in variables if v.role == "time"]
+    return (f"#define PLANT_ME_VR_TIME {time}u\n#define PLANT_ME_NVR {n}\n"
+            f"static const unsigned PLANT_ME_VR[PLANT_ME_NVR] = {{{', '.join(f'{x}u' for x in vals)}}};\n")
+
+
+def config_header(model, trim, params, guid, sizes, pars, starts, solver: str = DEFAULT_SOLVER,
+                  me_variables=None) -> str:
+    """plant_config.h: sizes, defaults, ranges and names; ``me_variables`` (the Model Exchange FMU's
+    variable table) makes it the configuration of the Model Exchange build."""
     def arr(vals):
         return "{" + ", ".join(num(v) for v in vals) + "}"
 
@@ -209,6 +228,8 @@ def config_header(model, trim, params, guid, sizes, pars, starts, solver: str = 
 #define PLANT_SZ_ARG {sizes['sz_arg']}
 #define PLANT_SZ_RES {sizes['sz_res']}
 #define PLANT_GUID "{guid}"
+#define PLANT_INTERFACE_ME {0 if me_variables is None else 1} /* 1: Model Exchange, 0: Co-Simulation */
+{"" if me_variables is None else me_vr_table(me_variables)}
 #define PLANT_SOLVER {SOLVERS[solver][0]} /* {solver}: see plant_solver.h */
 #ifndef PLANT_BLOCK_LU /* chamber blocks decoupled: plant_solver.c block_factor (-DPLANT_BLOCK_LU=0: pivoted LU) */
 #define PLANT_BLOCK_LU {sizes.get('block_lu', 0)}
@@ -234,6 +255,9 @@ static const double PLANT_X0_DEFAULT[PLANT_NX] = {arr(x0)};
 static const double PLANT_X0_MIN[PLANT_NX] = {arr(xlo)};
 static const double PLANT_X0_MAX[PLANT_NX] = {arr(xhi)};
 static const char *const PLANT_X_NAME[PLANT_NX] = {strs(model.state_names)};
+static const char *const PLANT_Y_NAME[PLANT_NY] = {strs(model.output_names)};
+/* the generated single-output functions plant_y<i> (plant_model.c) by output index */
+#define PLANT_Y_FUNCS {', '.join(f'plant_y{i}' for i in range(len(model.output_names)))}
 /* state scaling z = x_SI / scale */
 static const double PLANT_SCALE[PLANT_NX] = {arr(model.scale)};
 #endif
