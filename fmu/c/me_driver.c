@@ -56,6 +56,10 @@ static const double FAC_MIN = 0.2, FAC_MAX = 6.0, SAFETY = 0.9;
 static const int MAX_EVENT_ITER = 1000;   /* discrete-state updates per event */
 static const int MAX_ROOT_ITER = 200;
 
+/* max(|a|, b) for finite b: what fmax gives (also when a is NaN) without libm's call, which
+ * the compiler cannot inline as fmax must order NaNs */
+static inline double max_abs(double a, double b) { double m = fabs(a); return m > b ? m : b; }
+
 /* ------------------------------------------------------------------------------------------ */
 
 typedef struct {
@@ -91,6 +95,7 @@ typedef struct {
     uint32_t magic, nx, nz, started;
     int32_t terminated, next_defined, jac_age, pad1;
     double t, h, t_next;
+    double lu_key;   /* the factorisation's h * gamma, rebuilt from J on restore */
 } DriverCore;
 
 #define STATE_MAGIC 0x4d454452u  /* "MEDR" */
@@ -106,13 +111,16 @@ struct MeDriver {
     int method;           /* 0 RODAS4, 1 ROS34PW2 (W-method) */
     int jac_reuse;        /* reuse J for up to this many further steps (0: new J every step) */
     int jac_age;          /* steps taken with the current J; -1: no valid J */
+    double lu_key;        /* h * gamma of the factorisation held in M, piv (NAN: none); a W-method
+                           * step with the same J and step size reuses it */
+    int x_synced;         /* the FMU holds the states d->x (cleared whenever d->x changes) */
     unsigned *x_vr, *dx_vr;
     /* state */
     DriverCore c;
     double *x, *z, *nom;
     /* work */
     double *x0, *f0, *ft, *k[6], *y, *f, *xn, *xe, *J, *M, *sc, *zn, *zlo, *zhi, *zm, *xlo, *xhi,
-        *seed, *col;
+        *seed, *col, *dinv;
     int *piv;
     double t_fmu;         /* time last passed to SetTime (NAN: unknown) */
     double t_last_event;  /* time of the last event (NAN: none yet) */
@@ -161,7 +169,9 @@ static int fmi_set_time(MeDriver *d, double t) {
     return d->major == 2 ? (int)d->fn.SetTime2(d->inst, t) : (int)d->fn.SetTime3(d->inst, t);
 }
 static int fmi_set_x(MeDriver *d, const double *x) {
-    return d->major == 2 ? (int)d->fn.SetX2(d->inst, x, d->nx) : (int)d->fn.SetX3(d->inst, x, d->nx);
+    int s = d->major == 2 ? (int)d->fn.SetX2(d->inst, x, d->nx) : (int)d->fn.SetX3(d->inst, x, d->nx);
+    d->x_synced = x == d->x && s <= 1;
+    return s;
 }
 static int fmi_get_x(MeDriver *d, double *x) {
     return d->major == 2 ? (int)d->fn.GetX2(d->inst, x, d->nx) : (int)d->fn.GetX3(d->inst, x, d->nx);
@@ -284,7 +294,7 @@ MeDriver *pneumo_me_create(int major, void *dl_handle, void *instance, int nx, i
         for (i = 0; i < 6; ++i) { d->k[i] = p; p += n; }
         d->f = p; p += n; d->xn = p; p += n; d->xe = p; p += n; d->sc = p; p += n;
         d->xlo = p; p += n; d->xhi = p; p += n; d->seed = p; p += n; d->col = p; p += n;
-        p += n;
+        d->dinv = p; p += n;
         d->J = p; p += n * n; d->M = p; p += n * n;
         d->z = p; p += m; d->zn = p; p += m; d->zlo = p; p += m; d->zhi = p; p += m;
         d->zm = d->zn;  /* alias: trial indicators of the root finder */
@@ -294,6 +304,7 @@ MeDriver *pneumo_me_create(int major, void *dl_handle, void *instance, int nx, i
     d->rtol = 1e-8; d->atol = 1e-8; d->event_tol = 1e-12; d->h_max = INFINITY;
     d->max_steps = 100000; d->autonomous = 0; d->use_dd = 0; d->no_set_prior = 1;
     d->jac_reuse = 0; d->jac_age = -1;
+    d->lu_key = NAN;
     d->c.magic = STATE_MAGIC; d->c.nx = (uint32_t)nx; d->c.nz = (uint32_t)nz;
     d->t_fmu = NAN;
     d->t_last_event = NAN;
@@ -326,6 +337,7 @@ int pneumo_me_set_method(MeDriver *d, int method, int max_age) {
     d->method = method;
     d->jac_reuse = max_age > 0 ? max_age : 0;
     d->jac_age = -1;
+    d->lu_key = NAN;
     return PNEUMO_ME_OK;
 }
 
@@ -357,9 +369,11 @@ static int eval_f(MeDriver *d, double t, const double *x, double *out) {
         s = fmi_set_time(d, t);
         if (s > 1) return fmi_fail(d, "SetTime", s, t);
     }
-    s = fmi_set_x(d, x);
-    if (s == 2) return 1;
-    if (s > 1) return fmi_fail(d, nm_set_x(d), s, t);
+    if (x != d->x || !d->x_synced) {   /* the FMU holds d->x already after a step or an event */
+        s = fmi_set_x(d, x);
+        if (s == 2) return 1;
+        if (s > 1) return fmi_fail(d, nm_set_x(d), s, t);
+    }
     s = fmi_get_dx(d, out);
     d->st[S_F]++;
     if (s == 2) return 1;
@@ -372,8 +386,9 @@ static int eval_f(MeDriver *d, double t, const double *x, double *out) {
     return 0;
 }
 
-/* LU factorisation with partial pivoting, column-major n x n, in place. */
-static int lu_factor(double *M, int *piv, int n) {
+/* LU factorisation with partial pivoting, column-major n x n, in place; dinv = 1 / diag(U), so
+ * that the solves, done 4-6 times per factorisation, multiply instead of divide. */
+static int lu_factor(double *M, int *piv, double *dinv, int n) {
     int i, j, k, p;
     for (k = 0; k < n; ++k) {
         double amax = fabs(M[k + k * n]);
@@ -388,6 +403,7 @@ static int lu_factor(double *M, int *piv, int n) {
             for (j = 0; j < n; ++j) { double t = M[k + j * n]; M[k + j * n] = M[p + j * n]; M[p + j * n] = t; }
         {
             double inv = 1.0 / M[k + k * n];
+            dinv[k] = inv;
             for (i = k + 1; i < n; ++i) M[i + k * n] *= inv;
         }
         for (j = k + 1; j < n; ++j) {
@@ -399,7 +415,7 @@ static int lu_factor(double *M, int *piv, int n) {
     return 0;
 }
 
-static void lu_solve(const double *M, const int *piv, double *b, int n) {
+static void lu_solve(const double *M, const int *piv, const double *dinv, double *b, int n) {
     int i, k;
     for (k = 0; k < n; ++k) {
         int p = piv[k];
@@ -411,8 +427,8 @@ static void lu_solve(const double *M, const int *piv, double *b, int n) {
     }
     for (k = n - 1; k >= 0; --k) {
         double bk;
-        b[k] /= M[k + k * n];
-        bk = b[k];
+        bk = b[k] * dinv[k];
+        b[k] = bk;
         for (i = 0; i < k; ++i) b[i] -= M[i + k * n] * bk;
     }
 }
@@ -426,6 +442,7 @@ static int prepare_step(MeDriver *d, double t0, const double *x0, int need_jac) 
     if (r) return r;
     if (!need_jac) return 0;
     d->jac_age = 0;
+    d->lu_key = NAN;
     d->st[S_JAC]++;
     if (d->use_dd) {
         for (j = 0; j < nx; ++j) d->seed[j] = 0.0;
@@ -450,7 +467,7 @@ static int prepare_step(MeDriver *d, double t0, const double *x0, int need_jac) 
         memcpy(xp, x0, (size_t)nx * sizeof(double));
         for (j = 0; j < nx; ++j) {
             double xj = x0[j];
-            double del = 1.4901161193847656e-08 * fmax(fabs(xj), d->nom[j]);
+            double del = 1.4901161193847656e-08 * max_abs(xj, d->nom[j]);
             double *cj = J + (size_t)j * nx;
             if (xj < 0) del = -del;
             xp[j] = xj + del;
@@ -464,13 +481,35 @@ static int prepare_step(MeDriver *d, double t0, const double *x0, int need_jac) 
     if (d->autonomous) {
         for (i = 0; i < nx; ++i) d->ft[i] = 0.0;
     } else {
-        double dt = 1.4901161193847656e-08 * fmax(1.0, fabs(t0));
+        double dt = 1.4901161193847656e-08 * max_abs(t0, 1.0);
         double t1 = t0 + dt;
         dt = t1 - t0;
         r = eval_f(d, t1, x0, d->ft);
         if (r) return r;
         for (i = 0; i < nx; ++i) d->ft[i] = (d->ft[i] - d->f0[i]) / dt;
     }
+    return 0;
+}
+
+/* M = I/(h gamma) - J, LU-factorised in place (M, piv, dinv). M depends on h and gamma only
+ * through hg = h * gamma, so a step with the same Jacobian and step size (the usual case: one
+ * step per communication interval of constant length) reuses the factorisation. "The same" is to
+ * 1e-8 relative, since t + H - t varies by ulps of t from call to call: the matrix of a step of h'
+ * is I/(h gamma) - A with A = J + (1/(h gamma) - 1/(h' gamma)) I, which a W-method (ROS34PW2) allows
+ * for any A (its order does not depend on A = J), and the shift is far below the size of J;
+ * RODAS4 needs the exact matrix.
+ * Returns 1 if M is singular. */
+static int factor_matrix(MeDriver *d, double hg) {
+    int nx = d->nx, i;
+    double *M = d->M, dg;
+    if (hg == d->lu_key || (d->method == 1 && fabs(hg - d->lu_key) <= 1e-8 * hg))
+        return 0;   /* false for lu_key = NAN */
+    d->lu_key = NAN;
+    dg = 1.0 / hg;
+    for (i = 0; i < nx * nx; ++i) M[i] = -d->J[i];
+    for (i = 0; i < nx; ++i) M[i + i * nx] += dg;
+    if (lu_factor(M, d->piv, d->dinv, nx)) return 1;
+    d->lu_key = hg;
     return 0;
 }
 
@@ -481,42 +520,40 @@ static int rodas_step(MeDriver *d, double t0, const double *x0, double h, double
     int nx = d->nx, i, r;
     double *k1 = d->k[0], *k2 = d->k[1], *k3 = d->k[2], *k4 = d->k[3], *k5 = d->k[4], *k6 = d->k[5];
     double *y = d->y, *f = d->f, *ft = d->ft, *M = d->M;
-    double ih = 1.0 / h, dg = 1.0 / (h * GAMMA), e2 = 0.0;
-    for (i = 0; i < nx * nx; ++i) M[i] = -d->J[i];
-    for (i = 0; i < nx; ++i) M[i + i * nx] += dg;
-    if (lu_factor(M, d->piv, nx)) return 1;
+    double ih = 1.0 / h, e2 = 0.0;
+    if (factor_matrix(d, h * GAMMA)) return 1;
     /* stage 1 */
     for (i = 0; i < nx; ++i) k1[i] = d->f0[i] + h * D1 * ft[i];
-    lu_solve(M, d->piv, k1, nx);
+    lu_solve(M, d->piv, d->dinv, k1, nx);
     /* stage 2 */
     for (i = 0; i < nx; ++i) y[i] = x0[i] + A21 * k1[i];
     if ((r = eval_f(d, t0 + AL2 * h, y, f))) return r;
     for (i = 0; i < nx; ++i) k2[i] = f[i] + ih * (C21 * k1[i]) + h * D2 * ft[i];
-    lu_solve(M, d->piv, k2, nx);
+    lu_solve(M, d->piv, d->dinv, k2, nx);
     /* stage 3 */
     for (i = 0; i < nx; ++i) y[i] = x0[i] + A31 * k1[i] + A32 * k2[i];
     if ((r = eval_f(d, t0 + AL3 * h, y, f))) return r;
     for (i = 0; i < nx; ++i) k3[i] = f[i] + ih * (C31 * k1[i] + C32 * k2[i]) + h * D3 * ft[i];
-    lu_solve(M, d->piv, k3, nx);
+    lu_solve(M, d->piv, d->dinv, k3, nx);
     /* stage 4 */
     for (i = 0; i < nx; ++i) y[i] = x0[i] + A41 * k1[i] + A42 * k2[i] + A43 * k3[i];
     if ((r = eval_f(d, t0 + AL4 * h, y, f))) return r;
     for (i = 0; i < nx; ++i) k4[i] = f[i] + ih * (C41 * k1[i] + C42 * k2[i] + C43 * k3[i]) + h * D4 * ft[i];
-    lu_solve(M, d->piv, k4, nx);
+    lu_solve(M, d->piv, d->dinv, k4, nx);
     /* stage 5 (alpha_5 = 1, gamma_5 = 0) */
     for (i = 0; i < nx; ++i) y[i] = x0[i] + A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i];
     if ((r = eval_f(d, t0 + h, y, f))) return r;
     for (i = 0; i < nx; ++i) k5[i] = f[i] + ih * (C51 * k1[i] + C52 * k2[i] + C53 * k3[i] + C54 * k4[i]);
-    lu_solve(M, d->piv, k5, nx);
+    lu_solve(M, d->piv, d->dinv, k5, nx);
     /* stage 6: y6 = y5 + k5 (the embedded order-3 solution) */
     for (i = 0; i < nx; ++i) y[i] += k5[i];
     if ((r = eval_f(d, t0 + h, y, f))) return r;
     for (i = 0; i < nx; ++i)
         k6[i] = f[i] + ih * (C61 * k1[i] + C62 * k2[i] + C63 * k3[i] + C64 * k4[i] + C65 * k5[i]);
-    lu_solve(M, d->piv, k6, nx);
+    lu_solve(M, d->piv, d->dinv, k6, nx);
     for (i = 0; i < nx; ++i) {
         double x1 = y[i] + k6[i];
-        double sc = d->atol * d->nom[i] + d->rtol * fmax(fabs(x0[i]), fabs(x1));
+        double sc = d->atol * d->nom[i] + d->rtol * max_abs(x1, fabs(x0[i]));
         double q = k6[i] / sc;
         xn[i] = x1;
         e2 += q * q;
@@ -584,11 +621,9 @@ static void w_init(void) {
 /* One ROS34PW2 step (same contract as rodas_step). */
 static int rosw_step(MeDriver *d, double t0, const double *x0, double h, double *xn, double *err) {
     int nx = d->nx, i, j, st, r;
-    double *M = d->M, ih = 1.0 / h, dg = 1.0 / (h * W_G), e2 = 0.0;
+    double *M = d->M, ih = 1.0 / h, e2 = 0.0;
     w_init();
-    for (i = 0; i < nx * nx; ++i) M[i] = -d->J[i];
-    for (i = 0; i < nx; ++i) M[i + i * nx] += dg;
-    if (lu_factor(M, d->piv, nx)) return 1;
+    if (factor_matrix(d, h * W_G)) return 1;
     for (st = 0; st < W_S; ++st) {
         double *ks = d->k[st];
         const double *fs;
@@ -607,12 +642,12 @@ static int rosw_step(MeDriver *d, double t0, const double *x0, double h, double 
             for (j = 0; j < st; ++j) c += W_C[st][j] * d->k[j][i];
             ks[i] = v + ih * c;
         }
-        lu_solve(M, d->piv, ks, nx);
+        lu_solve(M, d->piv, d->dinv, ks, nx);
     }
     for (i = 0; i < nx; ++i) {
         double x1 = x0[i], e = 0.0, sc, q;
         for (j = 0; j < W_S; ++j) { x1 += W_M[j] * d->k[j][i]; e += W_E[j] * d->k[j][i]; }
-        sc = d->atol * d->nom[i] + d->rtol * fmax(fabs(x0[i]), fabs(x1));
+        sc = d->atol * d->nom[i] + d->rtol * max_abs(x1, fabs(x0[i]));
         q = e / sc;
         xn[i] = x1;
         e2 += q * q;
@@ -687,6 +722,7 @@ static int event_iteration(MeDriver *d, double t) {
     if (d->c.next_defined && !isfinite(d->c.t_next)) d->c.next_defined = 0;
     CHECK(fmi_enter_cont(d), "EnterContinuousTimeMode", t);
     if (x_changed || !d->c.started) {
+        d->x_synced = 0;
         CHECK(fmi_get_x(d, d->x), "GetContinuousStates", t);
         if (!finite_vec(d->x, d->nx))
             return fail(d, PNEUMO_ME_E_NONFINITE, PNEUMO_ME_ERROR,
@@ -720,6 +756,7 @@ int pneumo_me_start(MeDriver *d, double t0) {
     d->err_kind = 0;
     strcpy(d->msg, "ok");
     d->t_fmu = NAN;
+    d->x_synced = 0;
     r = event_iteration(d, t0);
     if (r == PNEUMO_ME_OK) d->c.started = 1;
     return r;
@@ -754,7 +791,7 @@ static int after_step(MeDriver *d, double t1, const double *x1, int *step_event,
 static int locate_event(MeDriver *d, double t0, const double *x0, double t1, double *t_ev) {
     int nx = d->nx, nz = d->nz, i, it, side = 0, sideprev = -1, r;
     double tlo = t0, thi = t1, alpha = 1.0, err;
-    double ttol = d->event_tol * fmax(1.0, fabs(t1));
+    double ttol = d->event_tol * max_abs(t1, 1.0);
     memcpy(d->zlo, d->z, (size_t)nz * sizeof(double));
     memcpy(d->zhi, d->zn, (size_t)nz * sizeof(double));
     memcpy(d->xhi, d->xn, (size_t)nx * sizeof(double));
@@ -851,8 +888,8 @@ int pneumo_me_step(void *driver, double t, double H, int unused) {
     d->err_kind = 0;
     d->c.t = t;
     /* the inputs may have changed since the last call: the FMU at (t, x), check the indicators */
-    CHECK(fmi_set_time(d, t), "SetTime", t);
-    CHECK(fmi_set_x(d, d->x), nm_set_x(d), t);
+    if (t != d->t_fmu) CHECK(fmi_set_time(d, t), "SetTime", t);
+    if (!d->x_synced) CHECK(fmi_set_x(d, d->x), nm_set_x(d), t);
     if (d->nz) {
         CHECK(fmi_get_z(d, d->zn), "GetEventIndicators", t);
         if (any_crossing(d, d->z, d->zn)) {
@@ -862,13 +899,14 @@ int pneumo_me_step(void *driver, double t, double H, int unused) {
     }
     h = d->c.h;
     while (1) {
-        double tc = d->c.t, tstop = tend, rest, hs, ttol = 1e-13 * fmax(1.0, fabs(tc));
+        double tc = d->c.t, tstop = tend, rest, hs, ttol = 1e-13 * max_abs(tc, 1.0);
         int clipped = 0, time_ev = 0, ev;
         /* time event now? */
         if (d->c.next_defined && d->c.t_next <= tc + ttol) {
             if (d->c.t_next > tc) {   /* bridge a tiny gap exactly (explicit Euler) */
                 double dt = d->c.t_next - tc;
                 if ((r = eval_f(d, tc, d->x, d->f))) return r == 1 ? PNEUMO_ME_ERROR : r;
+                d->x_synced = 0;
                 for (int i = 0; i < nx; ++i) d->x[i] += dt * d->f[i];
                 tc = d->c.t = d->c.t_next;
                 CHECK(fmi_set_time(d, tc), "SetTime", tc);
@@ -884,6 +922,7 @@ int pneumo_me_step(void *driver, double t, double H, int unused) {
         rest = tstop - tc;
         if (rest <= ttol) {   /* end of the call reached up to rounding: bridge exactly */
             if ((r = eval_f(d, tc, d->x, d->f))) return r == 1 ? PNEUMO_ME_ERROR : r;
+            d->x_synced = 0;
             for (int i = 0; i < nx; ++i) d->x[i] += rest * d->f[i];
             d->c.t = tstop;
             CHECK(fmi_set_time(d, tstop), "SetTime", tstop);
@@ -916,7 +955,7 @@ int pneumo_me_step(void *driver, double t, double H, int unused) {
                 hs = h; clipped = 0;
                 if (hs > 0.5 * rest) hs = 0.5 * rest;   /* avoid a tiny last step */
             }
-            if (hs < 1e-14 * fmax(1.0, fabs(tc)) || hs < 1e-300)
+            if (hs < 1e-14 * max_abs(tc, 1.0) || hs < 1e-300)
                 return fail(d, PNEUMO_ME_E_STEPSIZE, PNEUMO_ME_ERROR,
                             "step size underflow (h = %.3g s) at t = %.17g s%s%s", hs, tc,
                             d->err_kind == PNEUMO_ME_E_NONFINITE ? ": " : "",
@@ -967,6 +1006,7 @@ int pneumo_me_step(void *driver, double t, double H, int unused) {
                 double tev = t1;
                 d->st[S_SEV]++;
                 if ((r = locate_event(d, tc, d->x0, t1, &tev))) return r;
+                d->x_synced = 0;
                 memcpy(d->x, d->xhi, (size_t)nx * sizeof(double));
                 d->c.t = tev;
                 CHECK(fmi_set_time(d, tev), "SetTime", tev);
@@ -977,6 +1017,7 @@ int pneumo_me_step(void *driver, double t, double H, int unused) {
                 break;
             }
             memcpy(d->x, d->xn, (size_t)nx * sizeof(double));
+            d->x_synced = 1;   /* after_step set the FMU to these states */
             memcpy(d->z, d->zn, (size_t)d->nz * sizeof(double));
             d->c.t = t1;
             if ((r = take_step_events(d, t1, &ev))) return r;
@@ -1017,6 +1058,7 @@ int pneumo_me_get_state(const MeDriver *d, void *buf, size_t size) {
     DriverCore c = d->c;
     if (size < pneumo_me_state_size(d)) return PNEUMO_ME_ERROR;
     c.jac_age = d->jac_age;
+    c.lu_key = d->lu_key;
     memcpy(p, &c, sizeof c); p += sizeof c;
     memcpy(p, d->x, (size_t)d->nx * sizeof(double)); p += (size_t)d->nx * sizeof(double);
     memcpy(p, d->nom, (size_t)d->nx * sizeof(double)); p += (size_t)d->nx * sizeof(double);
@@ -1042,6 +1084,11 @@ int pneumo_me_set_state(MeDriver *d, const void *buf, size_t size) {
     memcpy(d->J, p, (size_t)d->nx * (size_t)d->nx * sizeof(double));
     d->jac_age = c.jac_age;
     d->t_fmu = NAN;
+    d->lu_key = NAN;
+    d->x_synced = 0;
+    /* the same factorisation as when the state was saved (it may have been built for a step size
+     * a few ulps from the next one), so that a restored run repeats the original bit for bit */
+    if (d->jac_age >= 0 && isfinite(c.lu_key)) factor_matrix(d, c.lu_key);
     return PNEUMO_ME_OK;
 }
 
