@@ -175,33 +175,48 @@ REPORT_SCENARIOS = ("paper-fig5", "paper-fig6", "paper-fig7", "paper-order3", "p
                     "paper-order3-robust", "payload-change", "supply-drop")
 
 
-def write_report(out_dir, progress: bool = False, runs_dir=None) -> Path:
+def report_jobs(out_dir, progress: bool = False) -> dict:
+    """The report's computations that need no run of the built-in scenarios, as
+    ``{key: (function, args, kwargs)}`` (module-level functions, so that ``pneumo demo`` can run
+    them in worker processes while the scenarios run); :func:`write_report` takes their results."""
+    from .mrac_study import mrac_sweep
+    from .runner import run_scenario
+
+    out = Path(out_dir)
+    sc = _load("paper-fig7")
+    sc.plant.parameters["m_arm"] = 0.0
+    sc.name = "paper-fig7-no-gravity"
+    return {"nog": (run_scenario, (sc, out / "paper-fig7-no-gravity"), {"progress": progress}),
+            "mrac": (mrac_sweep, (), {"out_dir": out}),
+            "ripple": (_ripple, (out,), {})}
+
+
+def write_report(out_dir, progress: bool = False, runs_dir=None, done: dict | None = None) -> Path:
     """Run what the claims need into ``out_dir`` and write ``report.md``; returns its path.
 
     ``runs_dir``: a folder holding runs of the built-in scenarios (``<name>/summary.json``, as
-    ``pneumo demo`` writes them); those are read instead of run again.
+    ``pneumo demo`` writes them); those are read instead of run again. ``done``: results of
+    :func:`report_jobs` computed already (by key), the others are computed here.
     """
     import csv
     import json
 
-    from .mrac_study import mrac_sweep
     from .runner import run_scenario
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     S = {}
     for name in REPORT_SCENARIOS:
-        done = Path(runs_dir) / name / "summary.json" if runs_dir is not None else None
-        if done is not None and done.exists():
-            S[name] = json.loads(done.read_text())
+        done_run = Path(runs_dir) / name / "summary.json" if runs_dir is not None else None
+        if done_run is not None and done_run.exists():
+            S[name] = json.loads(done_run.read_text())
         else:
             S[name] = run_scenario(_load(name), out / name, progress=progress)
-    sc = _load("paper-fig7")
-    sc.plant.parameters["m_arm"] = 0.0
-    sc.name = "paper-fig7-no-gravity"
-    S["nog"] = run_scenario(sc, out / "paper-fig7-no-gravity", progress=progress)
-    mr = mrac_sweep(out_dir=out)
-    rip = _ripple(out)
+    got = dict(done or {})
+    for key, (fn, args, kwargs) in report_jobs(out, progress).items():
+        if key not in got:
+            got[key] = fn(*args, **kwargs)
+    S["nog"], mr, rip = got["nog"], got["mrac"], got["ripple"]
     with open(out / "ripple.csv", "w", newline="") as fh:
         keys = sorted({k for r in rip for k in r})
         w = csv.DictWriter(fh, fieldnames=keys)
