@@ -17,10 +17,12 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadfile
 
+# the goals table last; BENCH_GOALS=--slow also times make demo and make test (minutes)
 bench: $(STAMP)
-	for f in bench/bench_*.py; do $(BIN)/python $$f || exit 1; done
+	for f in bench/bench_*.py; do [ $$f = bench/bench_goals.py ] || $(BIN)/python $$f || exit 1; done
+	$(BIN)/python bench/bench_goals.py $(BENCH_GOALS)
 
 clean:
 	rm -rf $(VENV) results build .pytest_cache

@@ -14,12 +14,15 @@ and ``models.linearize(600).to_control()`` for the linearisation (python-control
 """
 from __future__ import annotations
 
+import importlib
 import tempfile
 from pathlib import Path
 
-from . import sweep as _sweep_module  # loaded first: ``cosim.sweep`` is the function below
 from .result import Result
 from .scenario import Scenario, ScenarioError
+
+# by name: the attribute ``cosim.sweep`` is the function below (see cosim/__init__.py)
+_sweep_module = importlib.import_module("cosim.sweep")
 
 __all__ = ["load_scenario", "simulate", "sweep", "Result", "ScenarioError"]
 

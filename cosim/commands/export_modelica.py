@@ -10,9 +10,7 @@ Bad input raises ``ValueError``/``OSError`` (exit code 2 through :func:`cosim.cl
 """
 from __future__ import annotations
 
-from models.modelica import write_modelica
-from models.parameters import THERMO_MODES, ParameterSet
-from models.plant import state_list
+from models.parameters import THERMO_MODES
 
 
 def register(subparsers) -> None:
@@ -38,6 +36,9 @@ def run(args) -> int:
     import os
 
     from common.atomic import check_new_file
+    from models.modelica import write_modelica
+    from models.parameters import ParameterSet
+    from models.plant import state_list
 
     check_new_file(args.out, args.force)
     if args.params and os.path.exists(args.out) and os.path.samefile(args.params, args.out):

@@ -27,8 +27,6 @@ import os
 
 import numpy as np
 
-from controller.identify import identify
-from cosim.identify_io import load_columns, plot_lattice, plot_theta_history
 
 
 def register(subparsers) -> None:
@@ -91,6 +89,9 @@ def _same_file(a, b) -> bool:
 
 
 def run(args) -> int:
+    from controller.identify import identify
+    from cosim.identify_io import load_columns, plot_lattice, plot_theta_history
+
     if args.order is None or args.order < 1:
         raise ValueError(f"--order must be a positive integer, got {args.order}")
     if args.plot is not None and not args.plot.lower().endswith(".png"):

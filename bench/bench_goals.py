@@ -1,0 +1,207 @@
+"""The speed goals of issue 24 in one run: each ratio measured side by side, its goal, met or not.
+
+Rows (each a ratio of two things timed in the same run, interleaved, best of the repetitions, so
+that a shared, loaded machine moves both sides alike):
+
+1. ``pneumo run paper-fig7`` as a whole process / ``python -c "import numpy"``   goal <= 6
+2. real-time factor of paper-order3-robust (the recommended estimator) / of paper-fig7 (RLS),
+   both in this process                                                         goal >= 0.5
+3. real-time factor of paper-fig7 on the built-in FMI 3 ME FMU / on the CS FMU   goal >= 0.8
+4. paper-fig7 in this process (Master.run) / the loop an FMPy user writes on the same FMU
+   (FMU2Slave setReal/doStep/getReal at 9.1 kHz, a PD at 91 Hz), per simulated second
+                                                                                goal <= 0.15
+5. wall / CPU time of the commands of ``make demo`` and ``make test`` (run with ``--slow``: they
+   take minutes; CPU time of the process and its children)                     goal <= 0.65
+
+Run: .venv/bin/python bench/bench_goals.py [--slow] [--reps N]     (prints a table; asserts nothing)
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+H = 1.0 / 9100.0
+
+
+def _env():
+    env = dict(os.environ)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # a user's interpreter keeps its .pyc caches
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")])
+    return env
+
+
+def _wall(cmd, env) -> float:
+    t = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT, env=env)
+    return time.perf_counter() - t
+
+
+def process_ratio(reps: int):
+    """Row 1: best wall time of the whole command over best of the numpy-import baseline."""
+    env = _env()
+    with tempfile.TemporaryDirectory(prefix="pneumo_goals_") as tmp:
+        cmd = [sys.executable, "-m", "cosim.cli", "run", "paper-fig7", "--out", str(Path(tmp) / "run"),
+               "--no-progress"]
+        _wall(cmd, env)  # warm: compiled kernels, FMU cache, .pyc files
+        base, runs = [], []
+        for _ in range(reps):
+            base.append(_wall([sys.executable, "-c", "import numpy"], env))
+            runs.append(_wall(cmd, env))
+    return min(runs) / min(base), f"{min(runs):.2f} s / {min(base):.2f} s"
+
+
+def _master_wall(sc) -> float:
+    from cosim.master import Master
+
+    m = Master(sc).setup()
+    t = time.perf_counter()
+    m.run()
+    return time.perf_counter() - t
+
+
+def _load(name, overrides=None):
+    from cosim.api import load_scenario
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return load_scenario(name, overrides)
+
+
+def rtf_ratio(reps: int, a, b):
+    """Real-time factor of scenario a over that of b, best run of each, interleaved."""
+    wa, wb = [], []
+    for _ in range(reps):
+        wa.append(_master_wall(a))
+        wb.append(_master_wall(b))
+    ra, rb = a.duration / min(wa), b.duration / min(wb)
+    return ra / rb, f"{ra:.1f}x / {rb:.1f}x real time"
+
+
+def fmpy_user_loop(seconds: float, start: dict, u_trim: float, beta0: float) -> float:
+    """Wall time of ``seconds`` simulated in the loop an FMPy user writes around the built-in CS FMU:
+    setReal/doStep/getReal at every 1/9100 s step, a PD on beta every 100 steps (91 Hz)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from fmu.build import build_fmu
+
+    path = str(build_fmu(2, "cs"))
+    md = read_model_description(path)
+    d = extract(path)
+    try:
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                        instanceName="user")
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.setReal([vr[k] for k in start], list(start.values()))
+        fmu.exitInitializationMode()
+        uvr, yvr = [vr["u_valve"]], [vr["beta"], vr["dp"]]
+        kp, kd = 20.0, 0.5          # V/rad, V s/rad: a gentle PD about the trim
+        n = int(round(seconds / H))
+        t, u, e_old = 0.0, u_trim, 0.0
+        t0 = time.perf_counter()
+        for k in range(n):
+            if k % 100 == 0:
+                beta, _dp = fmu.getReal(yvr)
+                ref = beta0 + 0.05 * ((k // 9100) % 2)
+                e = ref - beta
+                u = min(10.0, max(-10.0, u_trim + kp * e + kd * (e - e_old) * 91.0))
+                e_old = e
+            fmu.setReal(uvr, [u])
+            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=H)
+            t += H
+            fmu.getReal(yvr)
+        wall = time.perf_counter() - t0
+        fmu.terminate()
+        fmu.freeInstance()
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+    return wall
+
+
+def inprocess_vs_fmpy(reps: int):
+    """Row 4: paper-fig7's Master.run wall per simulated second over the FMPy loop's."""
+    from cosim.master import Master
+
+    sc = _load("paper-fig7")
+    m = Master(sc).setup()
+    start, u_trim, beta0 = dict(m.start_values), float(m.trim.u), float(m.trim.x_si["beta"])
+    m.run()  # warm (and closes its plant)
+    user_s = 4.0   # the FMPy loop is slow: 4 s simulated of it against the whole 20 s run
+    wm, wu = [], []
+    for _ in range(reps):
+        wm.append(_master_wall(sc) / sc.duration)
+        wu.append(fmpy_user_loop(user_s, start, u_trim, beta0) / user_s)
+    return min(wm) / min(wu), f"{1e3 * min(wm):.1f} / {1e3 * min(wu):.1f} ms per simulated s"
+
+
+def wall_cpu(cmd) -> tuple[float, float]:
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    subprocess.run(cmd, check=True, cwd=ROOT, env=_env(), stdout=subprocess.DEVNULL)
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu
+
+
+def make_rows():
+    """Row 5: the commands of ``make demo`` and ``make test`` (without the venv step)."""
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="pneumo_goals_demo_") as tmp:
+        w, c = wall_cpu([sys.executable, "-m", "cosim.cli", "demo", "--out", str(Path(tmp) / "results")])
+    rows.append(("make demo: wall / CPU time", w / c, "<=", 0.65, f"{w:.0f} s / {c:.0f} s"))
+    ruff = shutil.which("ruff", path=str(Path(sys.executable).parent)) or "ruff"
+    w1, c1 = wall_cpu([ruff, "check", "."])
+    w2, c2 = wall_cpu([sys.executable, "-m", "pytest", "-q", "-n", "auto", "--dist", "loadfile", "-p",
+                       "no:cacheprovider"])
+    w, c = w1 + w2, c1 + c2
+    rows.append(("make test: wall / CPU time", w / c, "<=", 0.65, f"{w:.0f} s / {c:.0f} s"))
+    return rows
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--slow", action="store_true", help="also time the commands of make demo and make test")
+    ap.add_argument("--reps", type=int, default=3, help="repetitions of each measurement (best taken)")
+    a = ap.parse_args(argv)
+    reps = max(1, a.reps)
+    rows = []
+    r, txt = process_ratio(reps + 2)
+    rows.append(("pneumo run paper-fig7 process / python -c 'import numpy'", r, "<=", 6.0, txt))
+    r, txt = rtf_ratio(max(1, reps - 1), _load("paper-order3-robust"), _load("paper-fig7"))
+    rows.append(("real-time factor paper-order3-robust / paper-fig7", r, ">=", 0.5, txt))
+    r, txt = rtf_ratio(reps, _load("paper-fig7", {"plant.fmi_version": 3, "plant.fmu_kind": "me"}),
+                       _load("paper-fig7"))
+    rows.append(("real-time factor paper-fig7 on the ME FMU / on the CS FMU", r, ">=", 0.8, txt))
+    r, txt = inprocess_vs_fmpy(reps)
+    rows.append(("paper-fig7 in-process / an FMPy user's loop (same FMU)", r, "<=", 0.15, txt))
+    if a.slow:
+        rows += make_rows()
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"\nspeed goals (issue 24): ratios measured side by side in this run; load average {load:.1f} "
+          f"on {os.cpu_count()} cores")
+    print(f"{'measure':60s} {'ratio':>7s} {'goal':>8s}  {'':7s} measured")
+    for name, r, op, goal, txt in rows:
+        met = r <= goal if op == "<=" else r >= goal
+        print(f"{name:60s} {r:7.2f} {op + ' ' + format(goal, 'g'):>8s}  {'met' if met else 'not met':7s} {txt}")
+    if not a.slow:
+        print(f"{'make demo / make test: wall / CPU time':60s} {'-':>7s} {'<= 0.65':>8s}  {'':7s} "
+              "not run (bench/bench_goals.py --slow: takes minutes)")
+
+
+if __name__ == "__main__":
+    main()
