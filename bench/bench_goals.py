@@ -1,7 +1,9 @@
 """The speed goals of issue 24 in one run: each ratio measured side by side, its goal, met or not.
 
-Rows (each a ratio of two things timed in the same run, interleaved, best of the repetitions, so
-that a shared, loaded machine moves both sides alike):
+Rows (each a ratio of two things timed in the same run, interleaved, best of the repetitions).
+The ratio is taken on CPU time (of the thread for in-process runs, of the child for whole
+processes), which a shared, loaded machine disturbs far less than wall time; the wall-time ratio
+is printed next to it (on an idle machine the two agree, these runs being single-threaded).
 
 1. ``pneumo run paper-fig7`` as a whole process / ``python -c "import numpy"``   goal <= 6
 2. real-time factor of paper-order3-robust (the recommended estimator) / of paper-fig7 (RLS),
@@ -41,33 +43,45 @@ def _env():
     return env
 
 
-def _wall(cmd, env) -> float:
+def _child(cmd, env) -> tuple[float, float]:
+    """(wall, CPU) seconds of a child process (CPU: user + system of it and its children)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT, env=env)
-    return time.perf_counter() - t
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def _ratio(a: list, b: list, what: str):
+    """Ratio of the best CPU times of a and b (lists of (wall, cpu)), and a text with the walls."""
+    wa, ca = min(x[0] for x in a), min(x[1] for x in a)
+    wb, cb = min(x[0] for x in b), min(x[1] for x in b)
+    return ca / cb, wa / wb, what.format(wa=wa, wb=wb, ca=ca, cb=cb)
 
 
 def process_ratio(reps: int):
-    """Row 1: best wall time of the whole command over best of the numpy-import baseline."""
+    """Row 1: the whole command against the numpy-import baseline."""
     env = _env()
     with tempfile.TemporaryDirectory(prefix="pneumo_goals_") as tmp:
         cmd = [sys.executable, "-m", "cosim.cli", "run", "paper-fig7", "--out", str(Path(tmp) / "run"),
                "--no-progress"]
-        _wall(cmd, env)  # warm: compiled kernels, FMU cache, .pyc files
+        _child(cmd, env)  # warm: compiled kernels, FMU cache, .pyc files
         base, runs = [], []
         for _ in range(reps):
-            base.append(_wall([sys.executable, "-c", "import numpy"], env))
-            runs.append(_wall(cmd, env))
-    return min(runs) / min(base), f"{min(runs):.2f} s / {min(base):.2f} s"
+            base.append(_child([sys.executable, "-c", "import numpy"], env))
+            runs.append(_child(cmd, env))
+    return _ratio(runs, base, "CPU {ca:.2f} s / {cb:.2f} s, wall {wa:.2f} s / {wb:.2f} s")
 
 
-def _master_wall(sc) -> float:
+def _master_time(sc) -> tuple[float, float]:
+    """(wall, thread CPU) seconds of Master.run of ``sc`` (setup excluded)."""
     from cosim.master import Master
 
     m = Master(sc).setup()
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.thread_time()
     m.run()
-    return time.perf_counter() - t
+    return time.perf_counter() - t, time.thread_time() - c
 
 
 def _load(name, overrides=None):
@@ -80,15 +94,18 @@ def _load(name, overrides=None):
 
 def rtf_ratio(reps: int, a, b):
     """Real-time factor of scenario a over that of b, best run of each, interleaved."""
-    wa, wb = [], []
+    _master_time(a), _master_time(b)  # warm: compiled kernels, FMU builds, first-call caches
+    ta, tb = [], []
     for _ in range(reps):
-        wa.append(_master_wall(a))
-        wb.append(_master_wall(b))
-    ra, rb = a.duration / min(wa), b.duration / min(wb)
-    return ra / rb, f"{ra:.1f}x / {rb:.1f}x real time"
+        ta.append(tuple(x / a.duration for x in _master_time(a)))
+        tb.append(tuple(x / b.duration for x in _master_time(b)))
+    r, rw, txt = _ratio(tb, ta, "{cb:.4f} / {ca:.4f}")   # real-time factors: b's time over a's
+    ca, cb = min(x[1] for x in ta), min(x[1] for x in tb)
+    wa, wb = min(x[0] for x in ta), min(x[0] for x in tb)
+    return r, rw, f"{1 / ca:.1f}x / {1 / cb:.1f}x real time on CPU time ({1 / wa:.1f}x / {1 / wb:.1f}x on wall)"
 
 
-def fmpy_user_loop(seconds: float, start: dict, u_trim: float, beta0: float) -> float:
+def fmpy_user_loop(seconds: float, start: dict, u_trim: float, beta0: float) -> tuple[float, float]:
     """Wall time of ``seconds`` simulated in the loop an FMPy user writes around the built-in CS FMU:
     setReal/doStep/getReal at every 1/9100 s step, a PD on beta every 100 steps (91 Hz)."""
     from fmpy import extract, read_model_description
@@ -112,7 +129,7 @@ def fmpy_user_loop(seconds: float, start: dict, u_trim: float, beta0: float) -> 
         kp, kd = 20.0, 0.5          # V/rad, V s/rad: a gentle PD about the trim
         n = int(round(seconds / H))
         t, u, e_old = 0.0, u_trim, 0.0
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         for k in range(n):
             if k % 100 == 0:
                 beta, _dp = fmu.getReal(yvr)
@@ -124,12 +141,12 @@ def fmpy_user_loop(seconds: float, start: dict, u_trim: float, beta0: float) -> 
             fmu.doStep(currentCommunicationPoint=t, communicationStepSize=H)
             t += H
             fmu.getReal(yvr)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
         fmu.terminate()
         fmu.freeInstance()
     finally:
         shutil.rmtree(d, ignore_errors=True)
-    return wall
+    return wall, cpu
 
 
 def inprocess_vs_fmpy(reps: int):
@@ -141,21 +158,15 @@ def inprocess_vs_fmpy(reps: int):
     start, u_trim, beta0 = dict(m.start_values), float(m.trim.u), float(m.trim.x_si["beta"])
     m.run()  # warm (and closes its plant)
     user_s = 4.0   # the FMPy loop is slow: 4 s simulated of it against the whole 20 s run
-    wm, wu = [], []
+    tm, tu = [], []
     for _ in range(reps):
-        wm.append(_master_wall(sc) / sc.duration)
-        wu.append(fmpy_user_loop(user_s, start, u_trim, beta0) / user_s)
-    return min(wm) / min(wu), f"{1e3 * min(wm):.1f} / {1e3 * min(wu):.1f} ms per simulated s"
+        tm.append(tuple(x / sc.duration for x in _master_time(sc)))
+        tu.append(tuple(x / user_s for x in fmpy_user_loop(user_s, start, u_trim, beta0)))
+    return _ratio(tm, tu, "CPU {ca:.4f} / {cb:.4f} s per simulated s (wall {wa:.4f} / {wb:.4f})")
 
 
 def wall_cpu(cmd) -> tuple[float, float]:
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t = time.perf_counter()
-    subprocess.run(cmd, check=True, cwd=ROOT, env=_env(), stdout=subprocess.DEVNULL)
-    wall = time.perf_counter() - t
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return wall, cpu
+    return _child(cmd, _env())
 
 
 def make_rows():
@@ -163,13 +174,13 @@ def make_rows():
     rows = []
     with tempfile.TemporaryDirectory(prefix="pneumo_goals_demo_") as tmp:
         w, c = wall_cpu([sys.executable, "-m", "cosim.cli", "demo", "--out", str(Path(tmp) / "results")])
-    rows.append(("make demo: wall / CPU time", w / c, "<=", 0.65, f"{w:.0f} s / {c:.0f} s"))
+    rows.append(("make demo: wall / CPU time", w / c, "<=", 0.65, f"{w:.0f} s / {c:.0f} s", None))
     ruff = shutil.which("ruff", path=str(Path(sys.executable).parent)) or "ruff"
     w1, c1 = wall_cpu([ruff, "check", "."])
     w2, c2 = wall_cpu([sys.executable, "-m", "pytest", "-q", "-n", "auto", "--dist", "loadfile", "-p",
                        "no:cacheprovider"])
     w, c = w1 + w2, c1 + c2
-    rows.append(("make test: wall / CPU time", w / c, "<=", 0.65, f"{w:.0f} s / {c:.0f} s"))
+    rows.append(("make test: wall / CPU time", w / c, "<=", 0.65, f"{w:.0f} s / {c:.0f} s", None))
     return rows
 
 
@@ -180,24 +191,26 @@ def main(argv=None):
     a = ap.parse_args(argv)
     reps = max(1, a.reps)
     rows = []
-    r, txt = process_ratio(reps + 2)
-    rows.append(("pneumo run paper-fig7 process / python -c 'import numpy'", r, "<=", 6.0, txt))
-    r, txt = rtf_ratio(max(1, reps - 1), _load("paper-order3-robust"), _load("paper-fig7"))
-    rows.append(("real-time factor paper-order3-robust / paper-fig7", r, ">=", 0.5, txt))
-    r, txt = rtf_ratio(reps, _load("paper-fig7", {"plant.fmi_version": 3, "plant.fmu_kind": "me"}),
-                       _load("paper-fig7"))
-    rows.append(("real-time factor paper-fig7 on the ME FMU / on the CS FMU", r, ">=", 0.8, txt))
-    r, txt = inprocess_vs_fmpy(reps)
-    rows.append(("paper-fig7 in-process / an FMPy user's loop (same FMU)", r, "<=", 0.15, txt))
+    r, rw, txt = process_ratio(reps + 2)
+    rows.append(("pneumo run paper-fig7 process / python -c 'import numpy'", r, "<=", 6.0, txt, rw))
+    r, rw, txt = rtf_ratio(max(1, reps - 1), _load("paper-order3-robust"), _load("paper-fig7"))
+    rows.append(("real-time factor paper-order3-robust / paper-fig7", r, ">=", 0.5, txt, rw))
+    r, rw, txt = rtf_ratio(reps + 2, _load("paper-fig7", {"plant.fmi_version": 3, "plant.fmu_kind": "me"}),
+                           _load("paper-fig7"))
+    rows.append(("real-time factor paper-fig7 on the ME FMU / on the CS FMU", r, ">=", 0.8, txt, rw))
+    r, rw, txt = inprocess_vs_fmpy(reps)
+    rows.append(("paper-fig7 in-process / an FMPy user's loop (same FMU)", r, "<=", 0.15, txt, rw))
     if a.slow:
         rows += make_rows()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"\nspeed goals (issue 24): ratios measured side by side in this run; load average {load:.1f} "
           f"on {os.cpu_count()} cores")
-    print(f"{'measure':60s} {'ratio':>7s} {'goal':>8s}  {'':7s} measured")
-    for name, r, op, goal, txt in rows:
+    print(f"{'measure':60s} {'ratio':>7s} {'goal':>8s}  {'':7s} {'wall':>5s}  measured")
+    for name, r, op, goal, txt, rw in rows:
         met = r <= goal if op == "<=" else r >= goal
-        print(f"{name:60s} {r:7.2f} {op + ' ' + format(goal, 'g'):>8s}  {'met' if met else 'not met':7s} {txt}")
+        wall = "" if rw is None else f"{rw:5.2f}"
+        print(f"{name:60s} {r:7.2f} {op + ' ' + format(goal, 'g'):>8s}  {'met' if met else 'not met':7s} "
+              f"{wall:>5s}  {txt}")
     if not a.slow:
         print(f"{'make demo / make test: wall / CPU time':60s} {'-':>7s} {'<= 0.65':>8s}  {'':7s} "
               "not run (bench/bench_goals.py --slow: takes minutes)")
