@@ -43,13 +43,17 @@ def _env():
     return env
 
 
-def _child(cmd, env) -> tuple[float, float]:
+def _child(cmd, env, check=True) -> tuple[float, float]:
     """(wall, CPU) seconds of a child process (CPU: user + system of it and its children)."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
-    subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT, env=env)
+    res = subprocess.run(cmd, capture_output=True, cwd=ROOT, env=env)
     wall = time.perf_counter() - t
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if check and res.returncode != 0:
+        raise SystemExit(f"bench_goals: '{' '.join(map(str, cmd))}' failed (exit {res.returncode}):\n"
+                         f"{res.stderr.decode(errors='replace')[-2000:]}")
+    _child.returncode = res.returncode
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
@@ -165,8 +169,8 @@ def inprocess_vs_fmpy(reps: int):
     return _ratio(tm, tu, "CPU {ca:.4f} / {cb:.4f} s per simulated s (wall {wa:.4f} / {wb:.4f})")
 
 
-def wall_cpu(cmd) -> tuple[float, float]:
-    return _child(cmd, _env())
+def wall_cpu(cmd, check=True) -> tuple[float, float]:
+    return _child(cmd, _env(), check)
 
 
 def make_rows():
@@ -176,11 +180,12 @@ def make_rows():
         w, c = wall_cpu([sys.executable, "-m", "cosim.cli", "demo", "--out", str(Path(tmp) / "results")])
     rows.append(("make demo: wall / CPU time", w / c, "<=", 0.65, f"{w:.0f} s / {c:.0f} s", None))
     ruff = shutil.which("ruff", path=str(Path(sys.executable).parent)) or "ruff"
-    w1, c1 = wall_cpu([ruff, "check", "."])
+    w1, c1 = wall_cpu([ruff, "check", "."], check=False)
     w2, c2 = wall_cpu([sys.executable, "-m", "pytest", "-q", "-n", "auto", "--dist", "loadfile", "-p",
-                       "no:cacheprovider"])
+                       "no:cacheprovider"], check=False)
+    failed = "" if _child.returncode == 0 else f" (pytest exit {_child.returncode}: failures, see make test)"
     w, c = w1 + w2, c1 + c2
-    rows.append(("make test: wall / CPU time", w / c, "<=", 0.65, f"{w:.0f} s / {c:.0f} s", None))
+    rows.append(("make test: wall / CPU time", w / c, "<=", 0.65, f"{w:.0f} s / {c:.0f} s{failed}", None))
     return rows
 
 
