@@ -651,21 +651,35 @@ def _strict(obj):
     return obj
 
 
-def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = False) -> Path:
+def report_jobs(out_dir, progress: bool = False) -> dict:
+    """The report's computations that need no run of the built-in scenarios, as
+    ``{key: (function, args, kwargs)}`` (module-level functions, so that ``pneumo demo`` can run
+    them in worker processes while the scenarios run); :func:`write_report` takes their results."""
+    from .mrac_study import mrac_sweep
+
+    out = Path(out_dir)
+    return {"gravity": (gravity_ensemble, (), {}),
+            "mrac": (mrac_sweep, (), {"out_dir": out}),
+            "ripple": (_ripple, (out,), {}),
+            "exact": (exact_plant_rows, (), {})}
+
+
+def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = False,
+                 done: dict | None = None) -> Path:
     """Run what the claims need into ``out_dir`` and write ``report.md`` (and ``report.json``, the
     numbers behind it: :mod:`cosim.readme_numbers` reads them); returns the path of ``report.md``.
 
     ``runs_dir``: a folder holding runs of the built-in scenarios (``<name>/summary.json`` and
     ``results.csv``, as ``pneumo demo`` writes them); those are read instead of run again.
     ``progress``: progress bars of the runs; ``steps``: one line per step on stderr
-    (:class:`cosim.steps.Steps`).
+    (:class:`cosim.steps.Steps`); ``done``: results of :func:`report_jobs` computed already (by
+    key), the others are computed here.
     """
     import csv
     import json
 
     from common.atomic import atomic_write_bytes, atomic_write_json
 
-    from .mrac_study import mrac_sweep
     from .runner import run_scenario
     from .steps import Steps
 
@@ -674,22 +688,24 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
     step = Steps("report", len(REPORT_SCENARIOS) + 5, enabled=steps)
     S, D = {}, {}
     for name in REPORT_SCENARIOS:
-        done = Path(runs_dir) / name if runs_dir is not None else None
-        if done is not None and (done / "summary.json").exists() and (done / "results.csv").exists():
-            step(f"{name}: read from {done}")
-            S[name], D[name] = json.loads((done / "summary.json").read_text()), done
+        prev = Path(runs_dir) / name if runs_dir is not None else None
+        if prev is not None and (prev / "summary.json").exists() and (prev / "results.csv").exists():
+            step(f"{name}: read from {prev}")
+            S[name], D[name] = json.loads((prev / "summary.json").read_text()), prev
         else:
             step(f"running {name}")
             S[name], D[name] = run_scenario(_load(name), out / name, progress=progress), out / name
     ser = {k: _series(D[k]) for k in ("paper-fig3", "paper-fig6", "paper-fig7", "paper-order3", "paper-order3-robust")}
-    step(f"gravity ensemble: paper-fig7 with and without m_arm, {len(ENSEMBLE_REL)} runs each")
-    ens = gravity_ensemble(first={"gravity": S["paper-fig7"]["steady_offset_counts"]})
-    step("MRAC sweep over the reference model's wn")
-    mr = mrac_sweep(out_dir=out)
-    from .ripple_study import REPORT_CANDIDATES
-
-    step(f"ripple study: {len(REPORT_CANDIDATES)} rig dynamics x paper-fig6 and paper-fig7")
-    rip = _ripple(out)
+    got = dict(done or {})
+    labels = {"gravity": f"gravity ensemble: paper-fig7 with and without m_arm, {len(ENSEMBLE_REL)} runs each",
+              "mrac": "MRAC sweep over the reference model's wn",
+              "ripple": "ripple study: rig dynamics x paper-fig6 and paper-fig7",
+              "exact": "identification on the exact section-5 plant (the estimators against a known truth)"}
+    for key, (fn, args, kwargs) in report_jobs(out, progress).items():
+        step(labels[key] + (" (computed in a worker)" if key in got else ""))
+        if key not in got:
+            got[key] = fn(*args, **kwargs)
+    ens, mr, rip, exact = got["gravity"], got["mrac"], got["ripple"], got["exact"]
     with open(out / "ripple.csv", "w", newline="") as fh:
         keys = sorted({k for r in rip for k in r})
         w = csv.DictWriter(fh, fieldnames=keys)
@@ -737,8 +753,6 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
     rows = model[:2] + rows[:1] + model[2:] + rows[1:]
     rows.append(_robust_row(S["paper-order3-robust"], o3, f7,
                             {k: ser[k] for k in ("paper-order3-robust", "paper-order3", "paper-fig7")}))
-    step("identification on the exact section-5 plant (the estimators against a known truth)")
-    exact = exact_plant_rows()
     rows.append(_exact_row(exact))
     events = {}
     for name in ("payload-change", "supply-drop"):
