@@ -209,12 +209,12 @@ def _model_rows() -> list[tuple]:
     return rows
 
 
-def _ripple(out: Path, progress=False) -> list[dict]:
-    """The ripple study (:mod:`cosim.ripple_study`) on its report candidates; writes
-    ``ripple_spectra.png`` into ``out`` and returns the rows (``ripple.csv``)."""
+def _ripple(out: Path, progress=False, candidates=None) -> list[dict]:
+    """The ripple study (:mod:`cosim.ripple_study`) on its report candidates (or ``candidates``);
+    writes ``ripple_spectra.png`` into ``out`` and returns the rows (``ripple.csv``)."""
     from .ripple_study import REPORT_CANDIDATES, ripple_study, spectra_figure, telling
 
-    rows, series = ripple_study(REPORT_CANDIDATES, keep_series=True, progress=progress)
+    rows, series = ripple_study(candidates or REPORT_CANDIDATES, keep_series=True, progress=progress)
     spectra_figure(series, telling(rows), Path(out) / "ripple_spectra.png")
     return rows
 
@@ -278,6 +278,10 @@ REPORT_SCENARIOS = ("paper-fig3", "paper-fig5", "paper-fig6", "paper-fig7", "pap
                     "paper-order3-robust", "payload-change", "supply-drop")
 #: relative perturbations of m_arm of the gravity ensemble (tests/test_paper_scenarios.py uses the same)
 ENSEMBLE_REL = (0.0, 1e-9, 1e-6, 1e-4)
+#: the quick mode's (``--quick``) ensemble, MRAC reference models [rad/s] and ripple candidates
+QUICK_RELS = ENSEMBLE_REL[:2]
+QUICK_WNS = (1.0, 8.0)
+QUICK_CANDIDATES = ("paper plant", "pressure loop kp / 4")
 #: MRAC reference models at most this fast [rad/s] are "very slow" (6x below the 1 Hz reference)
 SLOW_WN = 1.0
 #: goal of an adaptive controller after an event: RMS over the last 8 s within 15 % of its own
@@ -353,11 +357,11 @@ def gravity_ensemble(rels=ENSEMBLE_REL, first: dict | None = None) -> dict:
     return out
 
 
-def _gravity_row(ens: dict) -> tuple:
+def _gravity_row(ens: dict, rels=ENSEMBLE_REL) -> tuple:
     g, n = np.array(ens["gravity"]), np.array(ens["none"])
     separated = g.max() < n.min()
     measured = (f"offset over the last quarter, {len(g)} runs each (perturbed by "
-                + ", ".join(f"{r:g}" for r in ENSEMBLE_REL) + " relative: m_arm with gravity, J with m_arm = 0): "
+                + ", ".join(f"{r:g}" for r in rels) + " relative: m_arm with gravity, J with m_arm = 0): "
                 "with gravity mean "
                 f"{g.mean():.1f} counts (range {g.min():.1f} .. {g.max():.1f}); m_arm = 0: mean {n.mean():.1f} "
                 f"(range {n.min():.1f} .. {n.max():.1f})")
@@ -651,14 +655,16 @@ def _strict(obj):
     return obj
 
 
-def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = False) -> Path:
+def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = False, quick: bool = False) -> Path:
     """Run what the claims need into ``out_dir`` and write ``report.md`` (and ``report.json``, the
     numbers behind it: :mod:`cosim.readme_numbers` reads them); returns the path of ``report.md``.
 
     ``runs_dir``: a folder holding runs of the built-in scenarios (``<name>/summary.json`` and
     ``results.csv``, as ``pneumo demo`` writes them); those are read instead of run again.
     ``progress``: progress bars of the runs; ``steps``: one line per step on stderr
-    (:class:`cosim.steps.Steps`).
+    (:class:`cosim.steps.Steps`). ``quick``: a smoke test (``--quick`` / ``PNEUMO_QUICK=1``, used by
+    tests/test_readme.py): ensemble, MRAC sweep and ripple study reduced to :data:`QUICK_RELS`,
+    :data:`QUICK_WNS`, :data:`QUICK_CANDIDATES`; the report says so in its first lines.
     """
     import csv
     import json
@@ -682,14 +688,16 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
             step(f"running {name}")
             S[name], D[name] = run_scenario(_load(name), out / name, progress=progress), out / name
     ser = {k: _series(D[k]) for k in ("paper-fig3", "paper-fig6", "paper-fig7", "paper-order3", "paper-order3-robust")}
-    step(f"gravity ensemble: paper-fig7 with and without m_arm, {len(ENSEMBLE_REL)} runs each")
-    ens = gravity_ensemble(first={"gravity": S["paper-fig7"]["steady_offset_counts"]})
+    rels = QUICK_RELS if quick else ENSEMBLE_REL
+    step(f"gravity ensemble: paper-fig7 with and without m_arm, {len(rels)} runs each")
+    ens = gravity_ensemble(rels, first={"gravity": S["paper-fig7"]["steady_offset_counts"]})
     step("MRAC sweep over the reference model's wn")
-    mr = mrac_sweep(out_dir=out)
+    mr = mrac_sweep(QUICK_WNS, out_dir=out) if quick else mrac_sweep(out_dir=out)
     from .ripple_study import REPORT_CANDIDATES
 
-    step(f"ripple study: {len(REPORT_CANDIDATES)} rig dynamics x paper-fig6 and paper-fig7")
-    rip = _ripple(out)
+    cands = QUICK_CANDIDATES if quick else REPORT_CANDIDATES
+    step(f"ripple study: {len(cands)} rig dynamics x paper-fig6 and paper-fig7")
+    rip = _ripple(out, candidates=cands)
     with open(out / "ripple.csv", "w", newline="") as fh:
         keys = sorted({k for r in rip for k in r})
         w = csv.DictWriter(fh, fieldnames=keys)
@@ -728,7 +736,7 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
                  "summed over measured regressors only; the floor rule picks the smallest order within 1.2 x its "
                  "floor, and the orders listed pass too", "paper-fig5/lattice_orders.png"))
     rows.append(_figs67_row(f6, f7, ser["paper-fig6"], ser["paper-fig7"]))
-    rows.append(_gravity_row(ens))
+    rows.append(_gravity_row(ens, rels))
     rows.append(_order3_row(o3))
     rows.append(_mrac_row(mr))
     rows.append(_ripple_row(rip))
@@ -749,7 +757,9 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
              "", "Generated by `cosim.report.write_report`; every number below was measured by this run. "
              "Status `calibrated`: a model parameter was chosen to give the number, so agreement is by "
              "construction. Where one closed-loop trajectory decides (it moves by a few % with 1e-9 "
-             f"perturbations), a {len(ENSEMBLE_REL)}-run ensemble is used and its mean and range are given.", "",
+             f"perturbations), a {len(rels)}-run ensemble is used and its mean and range are given.", "",
+             *(["**Quick mode** (`--quick` / `PNEUMO_QUICK=1`, a smoke test): the ensemble, the MRAC sweep "
+                "and the ripple study are reduced; the rows on them are not the report's.", ""] if quick else []),
              "| claim | paper | measured | status | why | figure |", "|---|---|---|---|---|---|"]
     for r in rows:
         lines.append("| " + " | ".join(x.replace("|", "/") for x in r) + " |")

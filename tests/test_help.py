@@ -100,3 +100,20 @@ def test_long_commands_announce_their_steps(tmp_path, monkeypatch, capsys):
     assert [c.get("steps") for c in calls] == [True, True]
     err = capsys.readouterr().err.splitlines()
     assert err[0].startswith("report [1/2] running paper-fig5 (") and err[1].startswith("report: done in ")
+
+
+def test_report_quick_mode_is_opt_in(monkeypatch, tmp_path):
+    """``report`` / ``study paper`` run the full report unless ``--quick`` or ``PNEUMO_QUICK=1``
+    (tests/test_readme.py sets it)."""
+    import cosim.report
+    from cosim.cli import main
+
+    calls = []
+    monkeypatch.setattr(cosim.report, "write_report", lambda out, **kw: calls.append(kw.get("quick")) or tmp_path / "r.md")
+    monkeypatch.delenv("PNEUMO_QUICK", raising=False)
+    for argv in (["report", "--out", str(tmp_path)], ["study", "paper", "--out", str(tmp_path)],
+                 ["report", "--out", str(tmp_path), "--quick"], ["study", "paper", "--out", str(tmp_path), "--quick"]):
+        assert main(argv) == 0
+    monkeypatch.setenv("PNEUMO_QUICK", "1")
+    assert main(["report", "--out", str(tmp_path)]) == 0
+    assert calls == [False, False, True, True, True]

@@ -9,12 +9,23 @@ def register(sub) -> None:
                                    "number, reproduced / partly / not, why, figure). Takes minutes; each step is "
                                    "announced on stderr.")
     p.add_argument("--out", required=True, help="output folder (report.md, the runs and figures)")
+    add_quick(p)
     p.set_defaults(func=run)
 
 
+def add_quick(p) -> None:
+    """``--quick`` (also ``PNEUMO_QUICK=1``), shared with ``study paper``."""
+    p.add_argument("--quick", action="store_true",
+                   help="smoke test: smaller ensemble, MRAC sweep and ripple study; the report says so "
+                        "(also PNEUMO_QUICK=1)")
+
+
 def run(args) -> int:
+    import os
+
     from cosim.report import write_report
 
-    p = write_report(args.out, steps=True)
+    quick = getattr(args, "quick", False) or os.environ.get("PNEUMO_QUICK", "") not in ("", "0")
+    p = write_report(args.out, steps=True, quick=quick)
     print(f"report: {p.resolve()}")
     return 0

@@ -53,6 +53,9 @@ def register(sub) -> None:
                                   "claim (cosim/report.py); the same as 'pneumo report'. Takes minutes; each "
                                   "step is announced on stderr.")
     r.add_argument("--out", required=True, help="output folder (report.md, the runs and figures)")
+    from cosim.commands.report import add_quick
+
+    add_quick(r)
     r.set_defaults(func=_run_paper)
     p.set_defaults(func=lambda a: (_ for _ in ()).throw(
         ValueError("give a study: 'pneumo study linearise ...' or 'pneumo study paper --out DIR'")))
