@@ -7,6 +7,7 @@ from __future__ import annotations
 import atexit
 import os
 import shutil
+import stat
 import tempfile
 import threading
 import zipfile
@@ -23,6 +24,22 @@ __all__ = ["check_archive", "read_description", "select_interface", "check_binar
 PLATFORM = {2: fmpy.platform, 3: fmpy.platform_tuple}
 SO = fmpy.sharedLibraryExtension
 KIND_NAME = {"cs": "Co-Simulation", "me": "Model Exchange"}
+
+
+def unsafe_members(infos) -> list[tuple[str, str]]:
+    """``(name, why)`` for every member of a ZIP (``ZipFile.infolist()``) that is unsafe to extract:
+    an absolute path or one with ``..`` (``why`` = ``"traversal"``, it would be written outside the
+    extraction folder; :func:`check_archive` refuses these) or a symbolic link (``"symlink"``;
+    ``zipfile`` extracts it as a plain file holding the link's target, so it is never followed)."""
+    out = []
+    for info in infos:
+        n = info.filename
+        pp = PurePosixPath(n.replace("\\", "/"))
+        if n.startswith(("/", "\\")) or (len(n) > 1 and n[1] == ":") or ".." in pp.parts:
+            out.append((n, "traversal"))
+        elif stat.S_ISLNK(info.external_attr >> 16):
+            out.append((n, "symlink"))
+    return out
 
 
 def check_archive(path: str | os.PathLike) -> list[str]:
@@ -46,16 +63,13 @@ def check_archive(path: str | os.PathLike) -> list[str]:
         raise CorruptFmuError(f"FMU '{p}' is a corrupt ZIP archive ({exc}); rebuild or re-download it") from None
     if bad is not None:
         raise CorruptFmuError(f"FMU '{p}' is corrupt: member '{bad}' fails its CRC check; rebuild or re-download it")
-    names = []
-    for info in infos:
-        n = info.filename
-        pp = PurePosixPath(n.replace("\\", "/"))
-        if n.startswith(("/", "\\")) or (len(n) > 1 and n[1] == ":") or ".." in pp.parts:
+    for n, why in unsafe_members(infos):
+        if why == "traversal":
             raise UnsafeArchiveError(
                 f"FMU '{p}' contains the unsafe entry '{n}' (absolute path or '..'), which would be "
                 "written outside the extraction directory; refusing to extract it. Rebuild the FMU "
                 "with a tool that stores relative paths")
-        names.append(n)
+    names = [info.filename for info in infos]
     if "modelDescription.xml" not in names:
         raise MissingModelDescriptionError(
             f"FMU '{p}' has no modelDescription.xml at the archive root; it is not a valid FMU "

@@ -48,6 +48,35 @@ def test_info_text_and_json(arm3_3, capsys):
     assert spec.mapping.input == "u" and spec.mapping.beta == "beta"
 
 
+@pytest.mark.parametrize("entry, fragment", [("../evil.txt", "has '..'"), ("/abs/evil.txt", "absolute path"),
+                                             ("resources/link", "symbolic link")])
+def test_info_warns_of_traversal_and_symlink_members(arm3_3, tmp_path, capsys, entry, fragment):
+    """``fmu info`` describes a hostile archive (it reads only modelDescription.xml) with a warning line
+    naming the member; a clean FMU has none; ``run`` / ``fmu simulate`` refuse the traversal ones."""
+    import stat
+    import zipfile
+
+    assert main(["fmu", "info", str(arm3_3)]) == 0
+    assert "warning" not in capsys.readouterr().out
+    bad = tmp_path / "bad.fmu"
+    with zipfile.ZipFile(arm3_3) as src, zipfile.ZipFile(bad, "w") as dst:
+        for info in src.infolist():
+            dst.writestr(info, src.read(info))
+        extra = zipfile.ZipInfo(entry)
+        if "link" in entry:
+            extra.external_attr = (stat.S_IFLNK | 0o777) << 16
+        dst.writestr(extra, "/etc/passwd" if "link" in entry else "x")
+    assert main(["fmu", "info", str(bad)]) == 0
+    warn = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("warning")]
+    assert len(warn) == 1 and f"'{entry}'" in warn[0] and fragment in warn[0], warn
+    assert main(["fmu", "info", str(bad), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert len(doc["warnings"]) == 1 and entry in doc["warnings"][0]
+    if "link" not in entry:
+        assert main(["fmu", "simulate", str(bad), "--isolate", "never", "--out", str(tmp_path / "r.csv")]) == 2
+        assert "unsafe entry" in capsys.readouterr().err
+
+
 # ------------------------------------------------------------------------------------ simulate
 
 
@@ -134,7 +163,7 @@ def test_simulate_bad_files(arm3_3_me, fmu_cs2, tmp_path, capsys):
          "no Co-Simulation interface"),
         (["fmu", "simulate", str(arm3_3_me), "--input", str(tmp_path / "none.csv"), "--out", str(tmp_path / "r.csv")],
          "none.csv"),
-        (["fmu", "simulate", str(arm3_3_me), "--out", str(tmp_path)], "is a directory"),
+        (["fmu", "simulate", str(arm3_3_me), "--out", str(tmp_path)], "is a folder; give a file name"),
         (["fmu", "info", str(tmp_path / "none.fmu")], "does not exist"),
         (["fmu"], "give an action"),
     ]

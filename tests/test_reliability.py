@@ -14,6 +14,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -634,6 +635,49 @@ def test_build_fmu_overwrites_only_with_force(tmp_path, capsys):
     assert main(["build-fmu", "--out", str(f)]) == 2
     assert "--force" in _one_line_error(capsys.readouterr().err)
     assert f.read_text() == "mine"
+
+
+def _force_cases(tmp_path, crashy2):
+    """``(argv, the output file that exists)`` for every command that writes a file named by an option."""
+    rng = np.random.default_rng(1)
+    u = rng.standard_normal(300)
+    y = np.convolve(u, [0.0, 0.5, 0.3])[:300]
+    pd.DataFrame({"u": u, "y": y}).to_csv(tmp_path / "d.csv", index=False)
+    pd.DataFrame({"case": ["a", "b"], "param:x": [1.0, 2.0], "status": ["ok", "ok"],
+                  "rms": [1.0, 2.0]}).to_csv(tmp_path / "t.csv", index=False)
+    ident = ["identify", str(tmp_path / "d.csv"), "--input", "u", "--output", "y", "--order", "2"]
+    fmu = ["fmu", "simulate", str(crashy2), "--stop-time", "0.05", "--isolate", "never"]
+    return [
+        (ident + ["--plot", str(tmp_path / "i.png")], tmp_path / "i.png"),
+        (ident + ["--plot", str(tmp_path / "j.png")], tmp_path / "j_lattice.png"),
+        (ident + ["--plot", str(tmp_path / "k.png")], tmp_path / "k_theta_history.csv"),
+        (ident + ["--history", str(tmp_path / "h.csv")], tmp_path / "h.csv"),
+        (["linearize", "--sweep", "300:900:300", "--plot", str(tmp_path / "l.png")], tmp_path / "l.png"),
+        (["sweep-plot", str(tmp_path / "t.csv"), "--x", "x", "--metric", "rms", "--out", str(tmp_path / "s.png")],
+         tmp_path / "s.png"),
+        (fmu + ["--out", str(tmp_path / "r.csv")], tmp_path / "r.csv"),
+        (fmu + ["--out", str(tmp_path / "r2.csv"), "--plot", str(tmp_path / "r2.png")], tmp_path / "r2.png"),
+    ]
+
+
+def test_every_file_output_is_overwritten_only_with_force(tmp_path, capsys, crashy2):
+    """identify --plot/--history, linearize --plot, sweep-plot --out, fmu simulate --out/--plot: an
+    existing file is refused with one line naming it and --force (and left alone); with --force the
+    command writes it; a command whose outputs are new needs no --force."""
+    for argv, existing in _force_cases(tmp_path, crashy2):
+        assert main(argv) == 0, argv
+        capsys.readouterr()
+        for p in tmp_path.iterdir():
+            if p.suffix in (".png", ".csv") and p.name not in ("d.csv", "t.csv") and p != existing:
+                p.unlink()
+        existing.write_text("keep me\n")
+        assert main(argv) == 2, argv
+        line = _one_line_error(capsys.readouterr().err)
+        assert str(existing) in line and "--force" in line, (argv, line)
+        assert existing.read_text() == "keep me\n"
+        assert main(argv + ["--force"]) == 0, argv
+        capsys.readouterr()
+        assert existing.read_bytes() != b"keep me\n"
 
 
 # ------------------------------------------------------------------ one writer per output folder (issue 21)

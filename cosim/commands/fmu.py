@@ -56,6 +56,7 @@ def register(sub) -> None:
     s.add_argument("--plot", metavar="FILE.png", help="also plot the recorded outputs against time")
     s.add_argument("--outputs", metavar="NAME,...", help="outputs to record (default: every real output)")
     s.add_argument("--out", required=True, metavar="RESULTS.csv", help="the CSV to write")
+    s.add_argument("--force", action="store_true", help="overwrite --out and --plot if they exist")
     s.add_argument("--isolate", choices=["always", "never", "auto"], default="auto",
                    help="run the FMU in a child process (auto, the default: always), so that an FMU that crashes "
                         "or hangs gives a fault with the rows so far in --out")
@@ -166,6 +167,12 @@ def _open_kwargs(args) -> dict:
 
 
 def run_simulate(args) -> int:
+    from common.atomic import check_new_file
+
+    # checked here, before a child process starts, so that the refusal is the parent's one line
+    check_new_file(args.out, args.force, "--out")
+    if args.plot:
+        check_new_file(args.plot, args.force, "--plot")
     if getattr(args, "isolate", "never") != "never":
         from cosim.isolation import run_command_isolated
 
@@ -186,9 +193,7 @@ def _simulate(args) -> int:
     from common.atomic import atomic_write_text
 
     desc = describe(args.path)
-    out = Path(args.out)
-    if out.exists() and out.is_dir():
-        raise ValueError(f"--out {args.out}: is a directory; give the CSV file to write")
+    out = Path(args.out)     # checked (a new file or --force) by run_simulate
     if args.fmi is not None and desc["fmi_major"] != args.fmi:
         raise ValueError(f"--fmi {args.fmi}: the FMU is FMI {desc['fmi_version']}")
     if args.kind is not None and args.kind not in desc["interfaces"]:

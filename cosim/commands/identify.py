@@ -85,6 +85,7 @@ def register(subparsers) -> None:
                    help="write Fig. 4-like plot to FILE.png and J_N plot to FILE_lattice.png")
     p.add_argument("--history", metavar="FILE.csv", default=None,
                    help="write the parameter history to this CSV")
+    p.add_argument("--force", action="store_true", help="overwrite --plot's and --history's files if they exist")
     p.set_defaults(func=run)
 
 
@@ -107,6 +108,20 @@ def _same_file(a, b) -> bool:
     return os.path.realpath(a) == os.path.realpath(b)
 
 
+def _check_outputs(args) -> None:
+    """Every file ``--plot`` and ``--history`` would write: an existing one only with ``--force``."""
+    from common.atomic import check_new_file
+
+    if args.history is not None:
+        check_new_file(args.history, args.force, "--history")
+    if args.plot is not None:
+        stem = os.path.splitext(args.plot)[0]
+        check_new_file(args.plot, args.force, "--plot")
+        check_new_file(stem + "_lattice.png", args.force, "--plot (its J_N plot)")
+        if args.history is None:
+            check_new_file(stem + "_theta_history.csv", args.force, "--plot (its parameter history)")
+
+
 def run(args) -> int:
     if args.order is None or args.order < 1:
         raise ValueError(f"--order must be a positive integer, got {args.order}")
@@ -120,6 +135,7 @@ def run(args) -> int:
         if args.history is None and _same_file(implied, args.data):
             raise ValueError(f"--plot {args.plot!r} would write the parameter history to {implied!r}, "
                              "the input data file: give --history or another plot name")
+    _check_outputs(args)
     u, y = load_columns(args.data, args.input, args.output)
     (u, y), trend = detrend((u, y), (args.input, args.output), args.detrend)
     nmax = args.lattice

@@ -22,6 +22,7 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.add_argument("--sweep", metavar="FROM:TO:STEP", help="linearise at every angle of a range [counts], e.g. 100:1100:50")
     p.add_argument("--plot", metavar="FILE.png", help="with --sweep: plot tau and the poles against beta")
+    p.add_argument("--force", action="store_true", help="overwrite --plot if it exists")
     g = p.add_argument_group("plant FMU (any Model Exchange FMU, see cosim/fmu_study.py)")
     g.add_argument("--plant", metavar="FILE.toml",
                    help="TOML file with a [plant] table as in a scenario: linearise that FMU instead")
@@ -93,6 +94,10 @@ def run(args) -> int:
 
     params = ParameterSet.load(args.params) if args.params else ParameterSet.paper()
     if args.sweep:
+        if args.plot:
+            from common.atomic import check_new_file
+
+            check_new_file(args.plot, args.force, "--plot")
         results = sweep(_parse_range(args.sweep), params)
         rows = [
             {"beta_counts": lin.trim.beta_counts, "tau_s": lin.tau, "tau_eq10_s": lin.tau_eq10,

@@ -29,6 +29,7 @@ def register(sub) -> None:
     q.add_argument("--y", default=None, metavar="KEY", help="second swept parameter (colour map)")
     q.add_argument("--metric", required=True, metavar="COLUMN", help="column to plot, e.g. rms_error_after_counts")
     q.add_argument("--out", required=True, metavar="FILE.png", help="PNG file")
+    q.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     q.set_defaults(func=run_plot)
 
 
@@ -57,8 +58,10 @@ def run(args) -> int:
 
 
 def run_plot(args) -> int:
+    from common.atomic import check_new_file
     from cosim.sweep import plot_table
 
+    check_new_file(args.out, args.force, "--out")
     plot_table(args.table, args.x, args.metric, args.out, y=args.y)
     print(f"plot written to {args.out}")
     return 0
