@@ -72,7 +72,7 @@ def test_fmu_simulate_set_initial_state(osc2, tmp_path, kind, capsys):
     df = pd.read_csv(out)
     assert (df.pos[0], df.vel[0]) == (2.0, 0.5)
     np.testing.assert_allclose(df.pos, _osc_exact(df.time.to_numpy(), 2.0, 0.5), atol=1e-6)
-    assert main(["fmu", "simulate", str(osc2), "--set", "der(vel)=1", "--out", str(out)]) == 2
+    assert main(["fmu", "simulate", str(osc2), "--set", "der(vel)=1", "--out", str(out), "--force"]) == 2
     assert 'initial="calculated"' in capsys.readouterr().err
 
 
@@ -133,7 +133,7 @@ def test_fmu_simulate_resized_arrays(ss3, tmp_path):
     assert list(df.columns) == ["time", "y[1]"]
     assert df["y[1]"][0] == 0.1
     assert main(["fmu", "simulate", str(ss3), "--set", "n=3", "--outputs", "x", "--set", "x=1,2,3",
-                 "--set", "A=0,0,0,0,0,0,0,0,0", "--stop-time", "0.02", "--out", str(out)]) == 0
+                 "--set", "A=0,0,0,0,0,0,0,0,0", "--stop-time", "0.02", "--out", str(out), "--force"]) == 0
     assert list(pd.read_csv(out).columns) == ["time", "x[1]", "x[2]", "x[3]"]
 
 
@@ -343,7 +343,7 @@ def test_discrete_input_is_held_between_rows(request, fixture, kind, tmp_path, c
     assert (tmp_path / "r.png").stat().st_size > 1000
     assert "the table ends at t = 0.8 s" in capsys.readouterr().err  # a warning by default
     assert main(["fmu", "simulate", str(fmu), "--kind", kind, "--input", str(tab), "--step", "0.1",
-                 "--out", str(out), "--short-table", "error"]) == 2
+                 "--out", str(out), "--force", "--short-table", "error"]) == 2
     assert "refused; extend the table, or give --short-table warn" in capsys.readouterr().err
 
 
