@@ -58,7 +58,9 @@ def render(record: dict) -> str:
     items = [f"`{k}` {s:.0f} s" + (f" ({n} commands)" if n > 1 else "")
              for k, (s, n) in per_label(record).items() if s >= LIST_FROM]
     text = (f"Measured by `tests/test_readme.py` (it runs every command of this README in order, with "
-            f"`PNEUMO_QUICK=1`) on a {m['cpu_count']}-core {m['platform']} machine shared with other jobs: "
+            f"`PNEUMO_QUICK=1`) on a {m['cpu_count']}-core {m['platform']} machine"
+            + (f" at load average {m['load_average_1min']:.1f}" if m.get("load_average_1min") is not None else "")
+            + ": "
             f"all of them {record['total_seconds']:.0f} s; " + ", ".join(items)
             + f"; each other command under {LIST_FROM:.0f} s.")
     return textwrap.fill(text, 100, break_on_hyphens=False, break_long_words=False)

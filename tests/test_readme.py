@@ -122,6 +122,7 @@ def test_readme_runs_top_to_bottom(tmp_path, tmp_path_factory):
     wrapper.chmod(0o755)
     env = _env(bin_dir)
     log = tmp_path / "readme.log"
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None   # other jobs slow the run down
     times, n_py, t0 = [], 0, time.perf_counter()
     for b in readme_blocks(README.read_text()):
         if b["skip"]:
@@ -134,7 +135,8 @@ def test_readme_runs_top_to_bottom(tmp_path, tmp_path_factory):
             n_py += 1
             times += _run_py(b["code"], work, env, log, n_py)
     record = {"machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(),
-                          "processor": platform.processor() or platform.machine()},
+                          "processor": platform.processor() or platform.machine(),
+                          "load_average_1min": load},
               "total_seconds": time.perf_counter() - t0, "commands": times}
     text = json.dumps(record, indent=1)
     (tmp_path_factory.getbasetemp() / "readme_times.json").write_text(text)
