@@ -63,6 +63,9 @@ def collect(results_dir) -> dict:
         raise ValueError(f"{results_dir}: not a complete 'pneumo demo' folder ({missing[0]} missing); "
                          "run 'pneumo demo --out DIR' or give --run DIR")
     rep = json.loads((r / "report" / "report.json").read_text())
+    if rep.get("quick"):
+        raise ValueError(f"{r / 'report'}: a quick-mode report (--quick / PNEUMO_QUICK=1), not the README's "
+                         "numbers; run the report without it")
     return {"scenarios": {n: _summary_numbers(json.loads((r / n / "summary.json").read_text()))
                           for n in VERDICT_SCENARIOS},
             "study": json.loads((r / "study" / "study.json").read_text()),

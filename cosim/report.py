@@ -767,7 +767,7 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
     fig3 = fig3_measures(S["paper-fig3"], ser["paper-fig3"])
     atomic_write_json(out / "report.json", _strict({
         "rows": [dict(zip(("claim", "paper", "measured", "status", "why", "figure"), r)) for r in rows],
-        "gravity_ensemble": ens, "exact_plant": exact, "mrac": mr, "events": events, "fig3": fig3, "ripple": rip,
+        "quick": quick, "gravity_ensemble": ens, "exact_plant": exact, "mrac": mr, "events": events, "fig3": fig3, "ripple": rip,
         "equal_window_rms": {k: rms_over(ser[k]["t"], ser[k]["e"], 5.0, 20.0) for k in
                              ("paper-order3-robust", "paper-order3", "paper-fig7")}}))
     p = out / "report.md"
