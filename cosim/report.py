@@ -209,12 +209,12 @@ def _model_rows() -> list[tuple]:
     return rows
 
 
-def _ripple(out: Path, progress=False) -> list[dict]:
-    """The ripple study (:mod:`cosim.ripple_study`) on its report candidates; writes
-    ``ripple_spectra.png`` into ``out`` and returns the rows (``ripple.csv``)."""
+def _ripple(out: Path, progress=False, candidates=None) -> list[dict]:
+    """The ripple study (:mod:`cosim.ripple_study`) on its report candidates (or ``candidates``);
+    writes ``ripple_spectra.png`` into ``out`` and returns the rows (``ripple.csv``)."""
     from .ripple_study import REPORT_CANDIDATES, ripple_study, spectra_figure, telling
 
-    rows, series = ripple_study(REPORT_CANDIDATES, keep_series=True, progress=progress)
+    rows, series = ripple_study(candidates or REPORT_CANDIDATES, keep_series=True, progress=progress)
     spectra_figure(series, telling(rows), Path(out) / "ripple_spectra.png")
     return rows
 
@@ -278,6 +278,10 @@ REPORT_SCENARIOS = ("paper-fig3", "paper-fig5", "paper-fig6", "paper-fig7", "pap
                     "paper-order3-robust", "payload-change", "supply-drop")
 #: relative perturbations of m_arm of the gravity ensemble (tests/test_paper_scenarios.py uses the same)
 ENSEMBLE_REL = (0.0, 1e-9, 1e-6, 1e-4)
+#: the quick mode's (``--quick``) ensemble, MRAC reference models [rad/s] and ripple candidates
+QUICK_RELS = ENSEMBLE_REL[:2]
+QUICK_WNS = (1.0, 8.0)
+QUICK_CANDIDATES = ("paper plant", "pressure loop kp / 4")
 #: MRAC reference models at most this fast [rad/s] are "very slow" (6x below the 1 Hz reference)
 SLOW_WN = 1.0
 #: goal of an adaptive controller after an event: RMS over the last 8 s within 15 % of its own
@@ -353,11 +357,11 @@ def gravity_ensemble(rels=ENSEMBLE_REL, first: dict | None = None) -> dict:
     return out
 
 
-def _gravity_row(ens: dict) -> tuple:
+def _gravity_row(ens: dict, rels=ENSEMBLE_REL) -> tuple:
     g, n = np.array(ens["gravity"]), np.array(ens["none"])
     separated = g.max() < n.min()
     measured = (f"offset over the last quarter, {len(g)} runs each (perturbed by "
-                + ", ".join(f"{r:g}" for r in ENSEMBLE_REL) + " relative: m_arm with gravity, J with m_arm = 0): "
+                + ", ".join(f"{r:g}" for r in rels) + " relative: m_arm with gravity, J with m_arm = 0): "
                 "with gravity mean "
                 f"{g.mean():.1f} counts (range {g.min():.1f} .. {g.max():.1f}); m_arm = 0: mean {n.mean():.1f} "
                 f"(range {n.min():.1f} .. {n.max():.1f})")
@@ -651,21 +655,22 @@ def _strict(obj):
     return obj
 
 
-def report_jobs(out_dir, progress: bool = False) -> dict:
+def report_jobs(out_dir, progress: bool = False, quick: bool = False) -> dict:
     """The report's computations that need no run of the built-in scenarios, as
     ``{key: (function, args, kwargs)}`` (module-level functions, so that ``pneumo demo`` can run
     them in worker processes while the scenarios run); :func:`write_report` takes their results."""
     from .mrac_study import mrac_sweep
+    from .ripple_study import REPORT_CANDIDATES
 
     out = Path(out_dir)
-    return {"gravity": (gravity_ensemble, (), {}),
-            "mrac": (mrac_sweep, (), {"out_dir": out}),
-            "ripple": (_ripple, (out,), {}),
+    return {"gravity": (gravity_ensemble, (QUICK_RELS if quick else ENSEMBLE_REL,), {}),
+            "mrac": (mrac_sweep, (QUICK_WNS,) if quick else (), {"out_dir": out}),
+            "ripple": (_ripple, (out,), {"candidates": QUICK_CANDIDATES if quick else REPORT_CANDIDATES}),
             "exact": (exact_plant_rows, (), {})}
 
 
 def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = False,
-                 done: dict | None = None) -> Path:
+                 done: dict | None = None, quick: bool = False) -> Path:
     """Run what the claims need into ``out_dir`` and write ``report.md`` (and ``report.json``, the
     numbers behind it: :mod:`cosim.readme_numbers` reads them); returns the path of ``report.md``.
 
@@ -674,6 +679,9 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
     ``progress``: progress bars of the runs; ``steps``: one line per step on stderr
     (:class:`cosim.steps.Steps`); ``done``: results of :func:`report_jobs` computed already (by
     key), the others are computed here.
+    ``quick``: a smoke test (``--quick`` / ``PNEUMO_QUICK=1``, used by
+    tests/test_readme.py): ensemble, MRAC sweep and ripple study reduced to :data:`QUICK_RELS`,
+    :data:`QUICK_WNS`, :data:`QUICK_CANDIDATES`; the report says so in its first lines.
     """
     import csv
     import json
@@ -697,11 +705,11 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
             S[name], D[name] = run_scenario(_load(name), out / name, progress=progress), out / name
     ser = {k: _series(D[k]) for k in ("paper-fig3", "paper-fig6", "paper-fig7", "paper-order3", "paper-order3-robust")}
     got = dict(done or {})
-    labels = {"gravity": f"gravity ensemble: paper-fig7 with and without m_arm, {len(ENSEMBLE_REL)} runs each",
+    labels = {"gravity": f"gravity ensemble: paper-fig7 with and without m_arm, {len(QUICK_RELS if quick else ENSEMBLE_REL)} runs each",
               "mrac": "MRAC sweep over the reference model's wn",
               "ripple": "ripple study: rig dynamics x paper-fig6 and paper-fig7",
               "exact": "identification on the exact section-5 plant (the estimators against a known truth)"}
-    for key, (fn, args, kwargs) in report_jobs(out, progress).items():
+    for key, (fn, args, kwargs) in report_jobs(out, progress, quick).items():
         step(labels[key] + (" (computed in a worker)" if key in got else ""))
         if key not in got:
             got[key] = fn(*args, **kwargs)
@@ -744,7 +752,7 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
                  "summed over measured regressors only; the floor rule picks the smallest order within 1.2 x its "
                  "floor, and the orders listed pass too", "paper-fig5/lattice_orders.png"))
     rows.append(_figs67_row(f6, f7, ser["paper-fig6"], ser["paper-fig7"]))
-    rows.append(_gravity_row(ens))
+    rows.append(_gravity_row(ens, rels))
     rows.append(_order3_row(o3))
     rows.append(_mrac_row(mr))
     rows.append(_ripple_row(rip))
@@ -763,7 +771,9 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
              "", "Generated by `cosim.report.write_report`; every number below was measured by this run. "
              "Status `calibrated`: a model parameter was chosen to give the number, so agreement is by "
              "construction. Where one closed-loop trajectory decides (it moves by a few % with 1e-9 "
-             f"perturbations), a {len(ENSEMBLE_REL)}-run ensemble is used and its mean and range are given.", "",
+             f"perturbations), a {len(rels)}-run ensemble is used and its mean and range are given.", "",
+             *(["**Quick mode** (`--quick` / `PNEUMO_QUICK=1`, a smoke test): the ensemble, the MRAC sweep "
+                "and the ripple study are reduced; the rows on them are not the report's.", ""] if quick else []),
              "| claim | paper | measured | status | why | figure |", "|---|---|---|---|---|---|"]
     for r in rows:
         lines.append("| " + " | ".join(x.replace("|", "/") for x in r) + " |")
@@ -771,7 +781,7 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
     fig3 = fig3_measures(S["paper-fig3"], ser["paper-fig3"])
     atomic_write_json(out / "report.json", _strict({
         "rows": [dict(zip(("claim", "paper", "measured", "status", "why", "figure"), r)) for r in rows],
-        "gravity_ensemble": ens, "exact_plant": exact, "mrac": mr, "events": events, "fig3": fig3, "ripple": rip,
+        "quick": quick, "gravity_ensemble": ens, "exact_plant": exact, "mrac": mr, "events": events, "fig3": fig3, "ripple": rip,
         "equal_window_rms": {k: rms_over(ser[k]["t"], ser[k]["e"], 5.0, 20.0) for k in
                              ("paper-order3-robust", "paper-order3", "paper-fig7")}}))
     p = out / "report.md"
