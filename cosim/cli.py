@@ -82,10 +82,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def version() -> str:
     """The installed package's version (pyproject.toml's in a source tree)."""
-    try:
-        from importlib.metadata import PackageNotFoundError
-        from importlib.metadata import version as _v
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as _v
 
+    try:
         return _v("pneumo-cosim")
     except PackageNotFoundError:
         import re

@@ -705,7 +705,8 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
             S[name], D[name] = run_scenario(_load(name), out / name, progress=progress), out / name
     ser = {k: _series(D[k]) for k in ("paper-fig3", "paper-fig6", "paper-fig7", "paper-order3", "paper-order3-robust")}
     got = dict(done or {})
-    labels = {"gravity": f"gravity ensemble: paper-fig7 with and without m_arm, {len(QUICK_RELS if quick else ENSEMBLE_REL)} runs each",
+    rels = QUICK_RELS if quick else ENSEMBLE_REL
+    labels = {"gravity": f"gravity ensemble: paper-fig7 with and without m_arm, {len(rels)} runs each",
               "mrac": "MRAC sweep over the reference model's wn",
               "ripple": "ripple study: rig dynamics x paper-fig6 and paper-fig7",
               "exact": "identification on the exact section-5 plant (the estimators against a known truth)"}
