@@ -6,16 +6,20 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo test bench clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
+# the install compiles the kernels and default FMUs into common/_prebuilt (setup.py); after an edit of
+# their sources --if-stale compiles them again (a no-op otherwise)
 demo: $(STAMP)
+	$(BIN)/python -m common.prebuild --if-stale
 	$(BIN)/pneumo demo --out results
 
 test: $(STAMP)
+	$(BIN)/python -m common.prebuild --if-stale
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q
 
@@ -23,4 +27,4 @@ bench: $(STAMP)
 	for f in bench/bench_*.py; do $(BIN)/python $$f || exit 1; done
 
 clean:
-	rm -rf $(VENV) results build .pytest_cache
+	rm -rf $(VENV) results build .pytest_cache common/_prebuilt

@@ -24,6 +24,11 @@ input: the C sources, the build modules (this one, :mod:`fmu.settings`, :mod:`fm
 options, the compiler flags and the compiler version. A repeated call returns the cached archive
 without compiling.
 
+``pip install`` builds the default FMUs (FMI 2 CS, FMI 3 CS, FMI 3 ME with the paper's parameters
+and the default solver) into the package (:mod:`common.prebuild`) under the same key without the
+compiler; :func:`build_fmu` returns that copy when the key matches and the compiler is the one it was
+built with or none is usable (:func:`common.ccache.prebuilt`), so the scenarios need no compiler.
+
 The modules: :mod:`fmu.settings` (identifiers, flags, tolerances, solvers: re-exported here),
 :mod:`fmu.description` (the variables and the CS modelDescription.xml), :mod:`fmu.ccode` (CasADi
 code generation and compiling), :mod:`fmu.casadi_me` (the ME export and its post-processing).
@@ -40,6 +45,7 @@ from pathlib import Path
 import casadi as ca
 from fmpy.util import create_zip_archive
 
+from common import ccache
 from models.parameters import ParameterSet
 
 from . import casadi_me, ccode, description
@@ -47,7 +53,7 @@ from .ccode import compiler_version, config_header, fmi_headers_dir, generate_mo
 from .description import base_unit, cs_model_description, output_dependencies, plant_variables
 from .settings import (BUILD_FORMAT, C_DIR, CFLAGS, CS_HEADERS, CS_SOURCES, DEFAULT_ATOL, DEFAULT_MAX_STEPS,
                        DEFAULT_RTOL, DEFAULT_SOLVER, EXPERIMENT_TOLERANCE, GLIBC_COMPAT, IDENTIFIERS, MODEL_NAME,
-                       MODELS_DIR, PLATFORM_DIR, SOLVER_TOL_MAX, SOLVER_TOL_MIN, SOLVERS)
+                       MODELS_DIR, PLATFORM_DIR, SHARED_LIB_EXT, SOLVER_TOL_MAX, SOLVER_TOL_MIN, SOLVERS)
 
 __all__ = ["build_fmu", "default_cache_dir", "fmi_headers_dir", "compiler_version", "output_dependencies",
            "base_unit", "BUILD_COUNT", "CFLAGS", "BUILD_FORMAT", "MODEL_NAME", "IDENTIFIERS", "PLATFORM_DIR",
@@ -84,11 +90,12 @@ def _check_args(fmi_version, kind) -> tuple[int, str]:
 
 
 def _hash_inputs(v: int, kind: str, params: ParameterSet, solver: str = DEFAULT_SOLVER) -> str:
+    """Hash of everything that goes into the build except the compiler."""
     h = hashlib.sha256()
     h.update(f"format={BUILD_FORMAT};v={v};kind={kind};flags={' '.join(CFLAGS)};".encode())
     if kind == "cs":
         h.update(f"solver={solver};".encode())
-    h.update(f"cc={compiler_version()};casadi={ca.__version__};".encode())
+    h.update(f"casadi={ca.__version__};".encode())  # the compiler: added by _cache_entry
     h.update(f"rtol={DEFAULT_RTOL};atol={DEFAULT_ATOL};".encode())
     for name in sorted(params.values):
         h.update(f"{name}={params.values[name]!r};".encode())
@@ -134,8 +141,7 @@ def build_fmu(fmi_version: int = 2, kind: str = "cs", params: ParameterSet | Non
         raise ValueError(f"solver = {solver!r}: use one of {', '.join(map(repr, SOLVERS))}")
     ident = IDENTIFIERS[(v, kind)]
     key = _hash_inputs(v, kind, params, solver)
-    cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    cached = cache / key[:20] / f"{ident}.fmu"
+    cached = _cache_entry(key, ident, cache_dir)
     if not cached.exists():
         guid = "{" + str(uuid.UUID(key[:32])) + "}"
         with tempfile.TemporaryDirectory(prefix="pneumo_fmu_") as tmp:
@@ -153,6 +159,20 @@ def build_fmu(fmi_version: int = 2, kind: str = "cs", params: ParameterSet | Non
     if out.resolve() != cached.resolve():
         _write_output(out, cached.read_bytes())
     return out
+
+
+def _cache_entry(key: str, ident: str, cache_dir) -> Path:
+    """Where the FMU of ``key`` is (or goes): the prebuilt copy (common.ccache.prebuilt), the
+    install step's folder, or the cache entry of ``key`` and the compiler."""
+    target = ccache.prebuild_target()
+    if target is not None:
+        return target / "fmu" / key[:20] / f"{ident}.fmu"
+    if cache_dir is None:
+        pre = ccache.prebuilt(f"fmu/{key[:20]}/{ident}.fmu")
+        if pre is not None:
+            return pre
+    cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    return cache / ccache.with_compiler(key, compiler_version())[:20] / f"{ident}.fmu"
 
 
 def _write_output(path: Path, data: bytes) -> Path:
@@ -176,7 +196,7 @@ def _build_cs(v: int, ident: str, guid: str, params: ParameterSet, tmp: Path,
     for name in CS_SOURCES[v] + CS_HEADERS:
         if not (src / name).exists():
             shutil.copy2(C_DIR / name, src / name)
-    ccode.compile_shared([src / f for f in CS_SOURCES[v]], [src, fmi_headers_dir()], binp / f"{ident}.so")
+    ccode.compile_shared([src / f for f in CS_SOURCES[v]], [src, fmi_headers_dir()], binp / f"{ident}{SHARED_LIB_EXT}")
     (root / "modelDescription.xml").write_text(
         cs_model_description(v, ident, guid, model, trim, outputs, pars, starts, solver))
     if v == 3:

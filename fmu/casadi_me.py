@@ -28,6 +28,7 @@ from .ccode import compile_shared, fmi_headers_dir, with_glibc_compat
 from .description import der_unit, plant_variables, unit_definitions, units_of
 from .errors import FmuBuildError
 from .settings import BIG, C_DIR, EXPERIMENT_STEP, EXPERIMENT_TOLERANCE, GLIBC_COMPAT, NUMERIC_CFLAGS, PLATFORM_DIR, num
+from .settings import SHARED_LIB_EXT
 
 _ROOT = Path(__file__).resolve().parent.parent
 
@@ -121,7 +122,7 @@ def build_me3(ident: str, guid: str, params: ParameterSet, tmp: Path) -> Path:
     csrc = sorted((root / "sources").glob("*.c"))
     binp = root / "binaries" / PLATFORM_DIR[3]
     binp.mkdir(parents=True, exist_ok=True)
-    compile_shared(csrc, [root / "sources", fmi_headers_dir()], binp / f"{ident}.so")
+    compile_shared(csrc, [root / "sources", fmi_headers_dir()], binp / f"{ident}{SHARED_LIB_EXT}")
     return root
 
 

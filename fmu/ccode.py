@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import os
 import re
-import subprocess
 from pathlib import Path
 
 import casadi as ca
 
+from common import ccache
 from models.parameters import PAPER_PARAMETERS, PLANT_PARAMETERS
 
 from .errors import FmuBuildError
@@ -27,28 +27,25 @@ def fmi_headers_dir() -> Path:
 
 
 def compiler() -> str:
-    return os.environ.get("CC", "gcc")
+    """The C compiler command (``$CC``, else ``gcc``): :func:`common.ccache.compiler_command`."""
+    return ccache.compiler_command()
 
 
 def compiler_version() -> str:
-    cc = compiler()
-    try:
-        out = subprocess.run([cc, "--version"], capture_output=True, text=True, check=True).stdout
-    except (OSError, subprocess.CalledProcessError) as exc:
-        raise FmuBuildError(
-            f"C compiler '{cc}' is not available ({exc}); install gcc or set CC to a C compiler"
-        ) from None
-    return out.splitlines()[0] if out else cc
+    """``'<command> | <first line of --version>'`` of the C compiler; FmuBuildError if it cannot run."""
+    identity = ccache.compiler_identity()
+    if identity is None:
+        raise FmuBuildError(ccache.no_compiler_message(
+            "this FMU (only the built-in plant with its default parameters and solver is prebuilt)"))
+    return identity
 
 
 def compile_shared(sources: list[Path], include: list[Path], out: Path) -> None:
-    cmd = [compiler(), *CFLAGS, *[f"-I{d}" for d in include], *map(str, sources), "-o", str(out), "-lm"]
+    """Compile an FMU's binary (:func:`common.ccache.compile_shared`, the one compile step)."""
     try:
-        res = subprocess.run(cmd, capture_output=True, text=True)
-    except OSError as exc:
-        raise FmuBuildError(f"cannot run the C compiler '{cmd[0]}' ({exc}); install gcc or set CC") from None
-    if res.returncode != 0:
-        raise FmuBuildError(f"compiling the FMU failed ({' '.join(cmd[:4])} ...):\n{res.stderr[-3000:]}")
+        ccache.compile_shared(sources, out, CFLAGS, include, ("-lm",), what="the FMU")
+    except ccache.CBuildError as exc:
+        raise FmuBuildError(str(exc)) from None
 
 
 def with_glibc_compat(c_text: str) -> str:

@@ -29,6 +29,8 @@ MODEL_NAME = "pneumo_plant"
 IDENTIFIERS = {(2, "cs"): "pneumo_plant_cs2", (3, "cs"): "pneumo_plant_cs3", (3, "me"): "pneumo_plant_me3"}
 #: binaries/<platform> folder of this machine: FMPy's FMI 2 platform name and FMI 3 platform tuple
 PLATFORM_DIR = {2: fmpy.platform, 3: fmpy.platform_tuple}
+#: file name suffix of the FMU binaries on this machine (.so, .dylib, .dll): FMPy's
+SHARED_LIB_EXT = fmpy.sharedLibraryExtension
 
 # Default tolerances of the Co-Simulation solver, on the scaled states (pressures in 1e5 Pa,
 # temperatures in 300 K). Chosen so that trajectories match models.simulate to 1e-6 (see
