@@ -4,7 +4,7 @@ A controller period is 100 plant steps with the analog loop between them; in Pyt
 ~4 us of interpreter and ctypes overhead on top of the FMU's own ~4 us. The C loop calls the
 FMU's exported FMI functions directly (and, for Model Exchange FMUs, the compiled integrator of
 :mod:`fmu.me`) and does the same arithmetic in the same order, so its results are bit-identical to
-the Python loop (tested). It is built with gcc on first use and cached; without a compiler, or for
+the Python loop (tested). It is compiled at install (common/prebuild.py) or on first use and cached; without a compiler, or for
 in-process plants and bindings other than one scalar Float64 input, the master uses the Python loop.
 """
 from __future__ import annotations

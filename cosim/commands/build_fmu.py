@@ -4,7 +4,8 @@
 
 FMI 2.0 and 3.0 Co-Simulation FMUs carry their own stiff solver (RODAS4); the FMI 3.0 Model
 Exchange FMU comes from CasADi's exporter. Builds are cached (``$PNEUMO_CACHE``, default
-``~/.cache/pneumo-cosim``). Bad input raises ``ValueError`` (exit code 2 through
+``~/.cache/pneumo-cosim``); the default FMUs are compiled at install (common/prebuild.py), so only
+other parameters need a C compiler. Bad input raises ``ValueError`` (exit code 2 through
 :func:`cosim.cli.main`).
 """
 from __future__ import annotations
@@ -16,7 +17,8 @@ def register(subparsers) -> None:
         help="build an FMI 2.0/3.0 FMU of the plant (Co-Simulation or Model Exchange)",
         description="Build an FMU of the built-in plant: FMI 2.0 or 3.0 Co-Simulation with its own stiff "
                     "solver, or FMI 3.0 Model Exchange (CasADi's exporter). Builds are cached "
-                    "(~/.cache/pneumo-cosim, or $PNEUMO_CACHE): the first build compiles C code.",
+                    "(~/.cache/pneumo-cosim, or $PNEUMO_CACHE); the default ones are compiled at install, "
+                    "others need a C compiler (gcc or $CC) once.",
     )
     p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version")
     p.add_argument("--kind", choices=("cs", "me"), default="cs",
