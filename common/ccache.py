@@ -19,6 +19,7 @@ import hashlib
 import json
 import os
 import subprocess
+import sys
 from pathlib import Path
 
 from .atomic import atomic_output, atomic_write_text
@@ -70,10 +71,12 @@ def no_compiler_message(what: str) -> str:
 
 
 def shared_library_suffix() -> str:
-    """``.so``, ``.dylib`` or ``.dll``: FMPy's name for this platform's shared libraries."""
-    import fmpy
-
-    return fmpy.sharedLibraryExtension
+    """``.so``, ``.dylib`` or ``.dll``, as ``fmpy.sharedLibraryExtension`` (the FMU binaries use
+    FMPy's own, fmu/settings.py; tests/test_prebuilt.py checks they agree). Not imported from FMPy
+    here: that costs 65-200 ms in a process that runs the controller kernels only."""
+    if sys.platform.startswith("win"):
+        return ".dll"
+    return ".dylib" if sys.platform.startswith("darwin") else ".so"
 
 
 def compile_shared(sources, out: Path, flags, include_dirs=(), libs=("-lm",), what: str = "a C library") -> None:

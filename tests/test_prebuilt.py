@@ -66,6 +66,14 @@ def test_source_key_ignores_paths_and_compiler(tmp_path, monkeypatch):
     assert _hash_inputs(2, "cs", p) == key  # and no compiler needed to compute it
 
 
+def test_library_suffix_is_fmpys():
+    import fmpy
+
+    from fmu.settings import SHARED_LIB_EXT
+
+    assert ccache.shared_library_suffix() == fmpy.sharedLibraryExtension == SHARED_LIB_EXT
+
+
 @pytest.mark.skipif(not HAVE_GCC, reason="needs gcc to build the prebuilt copy")
 def test_prebuilt_library_used_without_compiler(tmp_path, monkeypatch, fresh_identity):
     """A library built by prebuild_into is what build_library returns when the compiler cannot
