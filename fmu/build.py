@@ -124,7 +124,8 @@ def build_fmu(fmi_version: int = 2, kind: str = "cs", params: ParameterSet | Non
     out : path, optional
         Where to write the ``.fmu`` (atomically). Default: the cache entry itself.
     cache_dir : path, optional
-        Cache directory (default ``$PNEUMO_CACHE/fmu`` or ``~/.cache/pneumo-cosim/fmu``).
+        Cache directory (default ``$PNEUMO_CACHE/fmu`` or ``~/.cache/pneumo-cosim/fmu``). Given
+        explicitly, the FMU is built there (or found there) and never taken from the prebuilt ones.
     solver : str, optional
         Integration method of the Co-Simulation FMUs, one of :data:`SOLVERS` (default
         :data:`DEFAULT_SOLVER`); ignored for Model Exchange.
