@@ -82,7 +82,21 @@ def shared_library_suffix() -> str:
 def compile_shared(sources, out: Path, flags, include_dirs=(), libs=("-lm",), what: str = "a C library") -> None:
     """Run the C compiler on the ``.c`` files of ``sources`` into the shared library ``out``.
 
-    Raises :class:`CBuildError` (one line plus the compiler's messages) if it cannot run or fails.
+    Parameters
+    ----------
+    sources : iterable of path
+        The C files (compiled) and headers (skipped here; they are in the keys).
+    out : path
+        The library to write (the caller makes it atomic).
+    flags, include_dirs, libs : sequence of str or path
+        Compiler flags, ``-I`` directories and link options (``-lm``).
+    what : str
+        The library's name in error messages.
+
+    Raises
+    ------
+    CBuildError
+        One line if the compiler cannot run; the compiler's messages if it fails.
     """
     cc = compiler_command()
     c_files = [str(f) for f in sources if Path(f).suffix == ".c"]
@@ -174,7 +188,24 @@ def build_library(stem: str, sources, flags=("-O2", "-fPIC", "-shared"), include
 
     The cache key covers the sources' contents, the flags, the headers of the include directories
     and the compiler (command and version); the prebuilt copy of the same sources and flags is
-    used when there is one (:func:`prebuilt`). ``what`` names the library in error messages.
+    used when there is one (:func:`prebuilt`).
+
+    Parameters
+    ----------
+    stem : str
+        File name prefix of the library.
+    sources, flags, include_dirs, libs, what
+        As for :func:`compile_shared`.
+
+    Returns
+    -------
+    Path
+        The prebuilt, cached or just compiled library.
+
+    Raises
+    ------
+    CBuildError
+        No prebuilt copy fits and the compiler cannot run (one line) or fails.
     """
     key = source_key(sources, flags, include_dirs, libs)
     name = f"{stem}_{key[:16]}{shared_library_suffix()}"
