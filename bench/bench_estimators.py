@@ -18,7 +18,7 @@ import numpy as np
 from controller.arma import ArmaRegressor
 from controller.estimators import ESTIMATORS, make_estimator
 from controller.lead import design_lead
-from cosim.estimator_study import default_forgetting
+from studies.estimator_study import default_forgetting
 
 TS = 1.0 / 91.0
 
@@ -26,7 +26,7 @@ TS = 1.0 / 91.0
 def data(seconds=20.0, damping=0.0):
     from scipy.linalg import expm
 
-    from cosim.estimator_study import truth
+    from studies.estimator_study import truth
 
     Ad, Bd, Cd, _, _, J, tau = truth("section5")
     if damping:     # counts'' = v / J - a counts' behind the lag: pem-damped's a != 0 branch

@@ -20,7 +20,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 REPS = 7
-PNEUMO = [sys.executable, "-m", "cosim.cli"]
+PNEUMO = [sys.executable, "-m", "pneumo_cli.cli"]
 
 _PHASES = r"""
 import time

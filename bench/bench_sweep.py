@@ -42,7 +42,7 @@ def hardware_efficiency(n=10):
 
 
 def main(n_cases=40, duration=20.0):
-    from cosim.sweep import parse_sweep, run_sweep
+    from cosim.sweeps import parse_sweep, run_sweep
 
     betas = np.linspace(250, 950, n_cases // 2).round().tolist()
     doc = {"scenario": "paper-fig7", "base": {"duration": duration, "outputs.plots": False},

@@ -1,4 +1,6 @@
-"""Co-simulation master, scenarios, sweeps and the ``pneumo`` command line.
+"""Co-simulation master, scenarios, timed events, sweeps, the Python API and its ``Result``.
+
+The studies and the report are in :mod:`studies`, the ``pneumo`` command line in :mod:`pneumo_cli`.
 
 The Python API (see :mod:`cosim.api`): ``cosim.load_scenario``, ``cosim.simulate`` -> ``Result``
 (``.summary``, ``.to_dataframe()``, ``.plot()``, ``.plot_estimates()``, ``.save(dir)``),
@@ -9,7 +11,7 @@ import os as _os
 import sys as _sys
 
 if _sys.argv and (_sys.argv[0] == "-m" or _os.path.basename(_sys.argv[0]) == "pneumo"):
-    # the command line (python -m cosim.cli, the pneumo script): Ctrl-C during the imports below
+    # python -m cosim.isolation, the pneumo script: Ctrl-C during the imports below
     from common.signals import quiet_startup
 
     quiet_startup()

@@ -17,7 +17,7 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
-from . import sweep as _sweep_module  # loaded first: ``cosim.sweep`` is the function below
+from . import sweeps as _sweep_module
 from .result import Result
 from .scenario import Scenario, ScenarioError
 

@@ -354,7 +354,7 @@ def run_command_isolated(argv: list[str], out, timeout: float | None, name: str)
     try:
         # the child's output is passed on through this process's sys.stdout / sys.stderr when it ends
         with open(tmp / "stdout", "wb") as fo, open(tmp / "stderr", "wb") as fe:
-            proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", *_strip_options(argv), "--isolate", "never"],
+            proc = subprocess.Popen([sys.executable, "-m", "pneumo_cli.cli", *_strip_options(argv), "--isolate", "never"],
                                     start_new_session=True, env=env, stdout=fo, stderr=fe)
         try:
             while proc.poll() is None:

@@ -1,5 +1,5 @@
 """Sweep files: the schema (pydantic models, like :mod:`cosim.scenario`), the cases they expand
-to, and each case's identity. Running the cases is :mod:`cosim.sweep`'s job.
+to, and each case's identity. Running the cases is :mod:`cosim.sweeps`'s job.
 
 A sweep file (TOML)::
 

@@ -91,7 +91,7 @@ def test_pneumo_run_show_opens_the_figures(tmp_path, monkeypatch, capsys):
     through pyplot."""
     import matplotlib.pyplot as plt
 
-    from cosim.cli import main
+    from pneumo_cli.cli import main
     from cosim.scenario import SCENARIO_DIR
 
     text = (SCENARIO_DIR / "paper-fig7.toml").read_text().replace("duration = 20.0", "duration = 6.0")

@@ -1,5 +1,5 @@
 """``pneumo fmu info|simulate``, ``pneumo linearize --plant`` and ``pneumo study linearise --plant``
-(run in-process through cosim.cli.main)."""
+(run in-process through pneumo_cli.cli.main)."""
 from __future__ import annotations
 
 import json
@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.cli import main
+from pneumo_cli.cli import main
 
 
 def _exact(t, u, tau, J, gain=1.0):

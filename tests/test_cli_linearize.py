@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.cli import main
+from pneumo_cli.cli import main
 
 KEYS = {"beta_counts", "operating_point", "A", "B", "C", "D", "Ts", "Ad", "Bd", "poles_continuous",
         "tau_pressure_loop_s", "arma_full", "reduced"}

@@ -2,7 +2,7 @@
 import csv
 import math
 
-from cosim.estimator_study import FIELDS, StudyCase, closed_loop, study
+from studies.estimator_study import FIELDS, StudyCase, closed_loop, study
 
 
 def test_study_writes_csv_and_plot_and_is_deterministic(tmp_path):
@@ -41,7 +41,7 @@ def test_exact_plant_table_pem_within_5_percent_and_tracks_like_paper_fig7():
     offsets (seeds), each must pass: measured |tau| error 0.1-0.5 %, J_hat < 0.05 %, RMS 18.6. The
     structured bias-compensated LS (the former "robust") fails the 5 % test and its table row shows
     it at the search bound."""
-    from cosim.estimator_study import exact_plant, format_exact
+    from studies.estimator_study import exact_plant, format_exact
 
     for seed in (0, 1):
         pem, st = exact_plant(("robust", "structured"), seed=seed)

@@ -82,7 +82,7 @@ def test_closed_loop_iv_is_consistent_where_least_squares_is_not():
 
 def _section5_lead_loop(est, J, tau, resolution=1, seconds=20.0, N=None, offset=0.3):
     """Exact section-5 plant with the lead, encoder 4000*resolution counts/rev (truncation)."""
-    from cosim.estimator_study import StudyCase, run_case  # noqa: F401 (same loop as the study)
+    from studies.estimator_study import StudyCase, run_case  # noqa: F401 (same loop as the study)
     from controller.lead import design_lead
     from models.discretize import ReducedModel, zoh
     rm = ReducedModel(J, tau, TS)

@@ -4,7 +4,7 @@ import sys
 
 import models
 from cosim.plots import fig_lattice_compare
-from cosim.study import _plot_poles_zeros
+from studies.study import _plot_poles_zeros
 from fmu.describe import _fmt_range
 
 
@@ -25,7 +25,7 @@ def test_lattice_orders_has_the_unit_and_a_figure_title():
 
 
 def test_poles_zeros_has_a_colour_bar_for_beta(tmp_path, monkeypatch):
-    import cosim.study as study
+    import studies.study as study
 
     figs = []
     monkeypatch.setattr(study, "save_figure", lambda fig, path, **k: figs.append(fig))

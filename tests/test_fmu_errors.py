@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.cli import main
+from pneumo_cli.cli import main
 from fmu.errors import (CorruptFmuError, FmuCallError, MissingModelDescriptionError, NoBinaryError,
                         NotAnFmuError, UnknownVariableError, UnsafeArchiveError)
 from fmu.loader import FmuPlant
@@ -153,7 +153,7 @@ def test_cli_fmi2_me_exit_code_2(tmp_path, capsys):
 
 def test_cli_subprocess_no_traceback(tmp_path):
     exe = Path(sys.executable).parent / "pneumo"
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "cosim.cli"]
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "pneumo_cli.cli"]
     res = subprocess.run(cmd + ["build-fmu", "--out", str(tmp_path / "plant.zip")], capture_output=True,
                          text=True, cwd=ROOT)
     assert res.returncode == 2

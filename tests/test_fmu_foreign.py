@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.cli import main
+from pneumo_cli.cli import main
 from fmu.errors import FmuUsageError
 from fmu.loader import FmuPlant
 
@@ -190,7 +190,7 @@ def _scenario(tmp_path, fmu, beta="y[1]", start="t_fatal = 1.0", name="sc.toml")
 
 
 def _cli(*argv):
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *argv], capture_output=True, text=True, cwd=ROOT,
+    return subprocess.run([sys.executable, "-m", "pneumo_cli.cli", *argv], capture_output=True, text=True, cwd=ROOT,
                           timeout=300)
 
 
@@ -239,7 +239,7 @@ def test_fatal_case_of_a_sweep_fails_alone(ss3, tmp_path):
     code = f"""
 import json, sys
 from cosim.scenario import load_scenario
-from cosim.sweep import run_case
+from cosim.sweeps import run_case
 doc = load_scenario({str(sc)!r}).model_dump(mode="json")
 rows = [run_case(doc, {{"plant.start.t_fatal": t}}, f"c{{i}}", {str(tmp_path)!r}, False)
         for i, t in enumerate([1.0, 1e300, 0.5])]

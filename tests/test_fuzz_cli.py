@@ -16,8 +16,8 @@ import tomli_w  # noqa: E402
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from cosim.cli import main  # noqa: E402
-from cosim.sweep import SweepError, load_sweep  # noqa: E402
+from pneumo_cli.cli import main  # noqa: E402
+from cosim.sweeps import SweepError, load_sweep  # noqa: E402
 
 SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=list(HealthCheck), database=None)
 

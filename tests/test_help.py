@@ -5,7 +5,7 @@ import re
 
 import pytest
 
-from cosim.cli import build_parser, main
+from pneumo_cli.cli import build_parser, main
 
 _MARKUP = re.compile(r"``|:(func|mod|class|meth|attr|data)`|\bissue \d+", re.I)
 
@@ -50,7 +50,7 @@ PARSERS.update(_python_m_parsers())
 
 def test_every_subcommand_is_walked():
     for name in ("pneumo scenarios", "pneumo params", "pneumo fmu info", "pneumo fmu simulate",
-                 "pneumo study linearise", "pneumo study paper", "cosim.estimator_study"):
+                 "pneumo study linearise", "pneumo study paper", "studies.estimator_study"):
         assert name in PARSERS
 
 
@@ -82,8 +82,8 @@ def test_study_defaults_are_shown(capsys):
 
 def test_long_commands_announce_their_steps(tmp_path, monkeypatch, capsys):
     """'pneumo report' and 'pneumo study paper' ask the report for one line per step on stderr."""
-    import cosim.report
-    from cosim.steps import Steps
+    import studies.report
+    from studies.steps import Steps
 
     calls = []
 
@@ -94,7 +94,7 @@ def test_long_commands_announce_their_steps(tmp_path, monkeypatch, capsys):
         step.done()
         return tmp_path / "report.md"
 
-    monkeypatch.setattr(cosim.report, "write_report", fake)
+    monkeypatch.setattr(studies.report, "write_report", fake)
     for argv in (["report", "--out", str(tmp_path)], ["study", "paper", "--out", str(tmp_path)]):
         assert main(argv) == 0
     assert [c.get("steps") for c in calls] == [True, True]

@@ -8,7 +8,7 @@ import pytest
 
 from controller import identify
 from cosim.identify_io import load_columns
-from cosim.cli import main
+from pneumo_cli.cli import main
 from _ctrl_helpers import closed_loop_lead
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -107,7 +107,7 @@ def test_detrend_mean_removes_the_operating_point(tmp_path, capsys):
 
     import numpy as np
 
-    from cosim.cli import main
+    from pneumo_cli.cli import main
 
     rng = np.random.default_rng(0)
     a, b = [-1.5, 0.7], [0.5, 0.3]

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 import rumoca
 
-from cosim.cli import main
+from pneumo_cli.cli import main
 from models.modelica import modelica_text, write_modelica
 from models.parameters import PAPER_PARAMETERS, PLANT_PARAMETERS, ParameterSet
 from models.plant import OUTPUTS, build_plant

@@ -44,7 +44,7 @@ def test_to_control_matches_the_matrices_and_the_arma_model():
 
 
 def test_linearize_text_gives_each_state_its_unit(capsys):
-    from cosim.cli import main
+    from pneumo_cli.cli import main
 
     assert main(["linearize", "--beta", "600"]) == 0
     lines = {ln.split("=")[0].strip(): ln for ln in capsys.readouterr().out.splitlines() if " = " in ln}

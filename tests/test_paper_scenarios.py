@@ -14,7 +14,7 @@ import pytest
 from cosim.master import Master
 from cosim.runner import run_scenario
 from cosim.scenario import load_scenario
-from cosim.report import gravity_ensemble
+from studies.report import gravity_ensemble
 
 
 def _load(name, **params):
@@ -53,7 +53,7 @@ def test_steady_offset_is_from_gravity():
     """The closed loop through the 1-count encoder is sensitive to round-off: one run's offset moves by
     about 2 counts when m_arm changes by 1e-9 relative or the CPU's libm/BLAS differ (measured -2.3 to
     -5.7 with gravity, -1.9 to +0.9 without). So the claim is checked on the means of the report's
-    small ensembles (cosim.report.gravity_ensemble), not on one trajectory."""
+    small ensembles (studies.report.gravity_ensemble), not on one trajectory."""
     ens = gravity_ensemble()
     with_g, without = np.mean(ens["gravity"]), np.mean(ens["none"])
     assert with_g < -3.0             # the arm sags below the reference (gravity pulls beta down)

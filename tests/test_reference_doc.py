@@ -7,7 +7,7 @@ from cosim.scenario import Scenario
 
 def test_committed_reference_equals_the_generated_one():
     assert reference_doc.DOC_PATH.read_text() == reference_doc.generate(), \
-        "docs/reference.md is out of date: run python -m cosim.reference_doc"
+        "docs/reference.md is out of date: run python -m studies.reference_doc"
 
 
 def test_every_scenario_key_is_listed_with_its_default_and_unit():

@@ -17,9 +17,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from cosim.cli import main
+from pneumo_cli.cli import main
 from cosim.scenario import ScenarioError, scenario_from_dict
-from cosim.sweep import SweepError, parse_sweep, run_sweep
+from cosim.sweeps import SweepError, parse_sweep, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 PNEUMO = Path(sys.executable).with_name("pneumo")
@@ -165,7 +165,7 @@ def test_ctrl_c_ends_a_huge_fine_ratio_run_within_a_second_with_partial_results(
 
 # ------------------------------------------------------------------ tracebacks
 def test_unexpected_error_gives_one_line_and_a_log_file(tmp_path, monkeypatch, capsys):
-    import cosim.commands.scenarios as cmd
+    import pneumo_cli.commands.scenarios as cmd
 
     monkeypatch.setenv("PNEUMO_CACHE", str(tmp_path / "cache"))
 
@@ -173,16 +173,16 @@ def test_unexpected_error_gives_one_line_and_a_log_file(tmp_path, monkeypatch, c
         raise RuntimeError("a bug")
 
     monkeypatch.setattr(cmd, "run", boom)
-    import cosim.cli
+    import pneumo_cli.cli
 
-    parser_build = cosim.cli.build_parser
+    parser_build = pneumo_cli.cli.build_parser
 
     def patched():
         p = parser_build()
         p._subparsers._group_actions[0].choices["scenarios"].set_defaults(func=boom)
         return p
 
-    monkeypatch.setattr(cosim.cli, "build_parser", patched)
+    monkeypatch.setattr(pneumo_cli.cli, "build_parser", patched)
     assert main(["scenarios"]) == 1
     line = _one_line_error(capsys.readouterr().err)
     assert "RuntimeError: a bug" in line
@@ -433,7 +433,7 @@ def test_interrupted_sweep_stops_quietly(tmp_path):
 
 
 def test_dask_dashboard_is_off_unless_asked():
-    from cosim.sweep import _start_local_cluster
+    from cosim.sweeps import _start_local_cluster
 
     cluster = _start_local_cluster(1, None)
     try:
@@ -528,7 +528,7 @@ def test_timeout_in_process_is_refused(crashy2):
 
 
 def _cli(*args):
-    return [sys.executable, "-m", "cosim.cli", *args]
+    return [sys.executable, "-m", "pneumo_cli.cli", *args]
 
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
@@ -577,7 +577,7 @@ def test_sweep_records_crashing_and_hanging_cases_once_and_resumes(crashy2, tmp_
         [grid]
         "plant.parameters.crash_mode" = [0, 1, 3]
     """)
-    from cosim.sweep import load_sweep
+    from cosim.sweeps import load_sweep
 
     res = run_sweep(load_sweep(sw), tmp_path / "o", workers=2, progress=False)
     assert res["ran"] == 3 and res["failed"] == 2
@@ -654,7 +654,7 @@ def test_a_second_writer_is_refused_naming_the_holder_and_a_dead_ones_lock_is_ta
         with pytest.raises(ValueError, match="is being written by"):
             run_to_dir(scenario_from_dict(QUICK), out)
         sw = _toml(tmp_path / "sw.toml", 'scenario = "paper-fig7"\n[grid]\n"reference.nominal" = [400]\n')
-        from cosim.sweep import load_sweep
+        from cosim.sweeps import load_sweep
 
         with pytest.raises(ValueError, match="is being written by"):
             run_sweep(load_sweep(sw), out, workers=1, progress=False)
@@ -687,7 +687,7 @@ def test_ctrl_c_during_the_dask_start_up_stops_the_sweep(tmp_path, monkeypatch):
         [grid]
         "reference.nominal" = [400, 500]
     """)
-    from cosim.sweep import SweepInterrupted, load_sweep
+    from cosim.sweeps import SweepInterrupted, load_sweep
 
     t0 = time.monotonic()
     with pytest.raises(SweepInterrupted, match="0 of 2"):
@@ -873,7 +873,7 @@ def test_quick_demo_scenarios_drop_the_events_after_their_end():
 
 def test_scenarios_into_a_closed_pipe_is_quiet(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    r = subprocess.run(f"'{sys.executable}' -m cosim.cli scenarios | head -1", shell=True, cwd=tmp_path, env=env,
+    r = subprocess.run(f"'{sys.executable}' -m pneumo_cli.cli scenarios | head -1", shell=True, cwd=tmp_path, env=env,
                        capture_output=True, text=True, timeout=60)
     assert r.stdout.strip() and r.stderr == ""
 
@@ -936,11 +936,11 @@ def test_a_run_folder_of_a_version_without_markers_is_still_replaced(tmp_path):
 
 
 def test_ctrl_c_while_the_command_line_imports_gives_one_line(tmp_path):
-    """As ``python -m cosim.cli`` (``sys.argv[0] == "-m"`` while the package imports): a Ctrl-C
+    """As ``python -m pneumo_cli.cli`` (``sys.argv[0] == "-m"`` while the package imports): a Ctrl-C
     20 ms into the ~0.3 s import of the package is one line and exit 130, not its traceback."""
     code = ("import sys; sys.argv[0] = '-m'; print('ready', flush=True)\n"
-            "import cosim.cli\n"
-            "sys.exit(cosim.cli.main(['run', 'paper-fig7', '--out', sys.argv[1], '--no-progress']))\n")
+            "import pneumo_cli.cli\n"
+            "sys.exit(pneumo_cli.cli.main(['run', 'paper-fig7', '--out', sys.argv[1], '--no-progress']))\n")
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     p = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "o")], cwd=tmp_path, env=env,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -3,7 +3,7 @@ import json
 
 import pytest
 
-from cosim.report import _model_rows, fig4_wander, fig4_wanders
+from studies.report import _model_rows, fig4_wander, fig4_wanders
 
 
 def test_model_rows_carry_measured_numbers():
@@ -20,7 +20,7 @@ def test_model_rows_carry_measured_numbers():
 
 
 def test_fig4_wander_is_deterministic_and_shows_the_encoder_with_rich_excitation():
-    from cosim.report import FIG4_RICH, STARTUPS, encoder_label
+    from studies.report import FIG4_RICH, STARTUPS, encoder_label
 
     a = fig4_wander({"duration": 4.0}, 2)
     assert a == fig4_wander({"duration": 4.0}, 2)
@@ -35,7 +35,7 @@ def test_fig4_start_up_conventions_disagree_on_the_paper_excitation():
     """With the paper's 2 + 50 Hz the cause of the wander flips with the start-up convention
     (measured: zero-filled 0.80 vs 1.17 unquantised, measured-regressor start 1.35 vs 0.19), which
     is why the report states no cause there."""
-    from cosim.report import encoder_label
+    from studies.report import encoder_label
 
     W = fig4_wanders({}, (2,))
     assert encoder_label(*W[(2, "zero-filled")]) != encoder_label(*W[(2, "measured")])
@@ -44,7 +44,7 @@ def test_fig4_start_up_conventions_disagree_on_the_paper_excitation():
 def test_rls_history_measured_start_skips_the_zero_filled_regressors():
     import numpy as np
 
-    from cosim.report import rls_history
+    from studies.report import rls_history
 
     rng = np.random.default_rng(1)
     u = rng.standard_normal(200)
@@ -88,7 +88,7 @@ def test_recovery_against_the_no_event_run():
 
 
 def test_readme_comparison_catches_wrong_numbers_and_text():
-    from cosim.readme_numbers import KEYS, compare
+    from studies.readme_numbers import KEYS, compare
 
     fresh = {k: "RMS ratio 0.53 at 21 angles, order 2 at 100-900" for k in KEYS}
     assert compare(dict(fresh), fresh) == []
@@ -108,11 +108,11 @@ def test_readme_numbers_are_what_a_run_gives(tmp_path):
     """Every generated paragraph of the README (Fig. 5, the order rule, the verdicts, the events,
     MRAC) against a fresh run: the same words, whole numbers equal and decimals within 20 % (one
     closed-loop trajectory through the 1-count encoder moves by a few % with 1e-9 perturbations or
-    another CPU's libm; README.md is regenerated with `python -m cosim.readme_numbers RESULTS
+    another CPU's libm; README.md is regenerated with `python -m studies.readme_numbers RESULTS
     --write README.md`)."""
     from pathlib import Path
 
-    from cosim.readme_numbers import compare, measure, readme_paragraphs, render
+    from studies.readme_numbers import compare, measure, readme_paragraphs, render
 
     readme = readme_paragraphs((Path(__file__).resolve().parents[1] / "README.md").read_text())
     bad = compare(readme, render(measure(tmp_path)))
@@ -126,7 +126,7 @@ def test_mrac_model_output_with_a_fixed_estimate_is_the_reference_model():
     from scipy.signal import lfilter
 
     from controller.mrac import MRACConfig, ModelReferenceAdaptive, factor_b
-    from cosim.mrac_study import model_output
+    from studies.mrac_study import model_output
 
     cfg = MRACConfig(n=2, Ts=1 / 91, wn=6.0, zeta=0.8)
     am = ModelReferenceAdaptive(cfg).setup().am
@@ -152,7 +152,7 @@ def test_rows_say_what_their_numbers_say():
     words (the old Figs. 6-7 row said "excursions grow ~1.3x" whatever was measured)."""
     import numpy as np
 
-    from cosim.report import _event_row, _figs67_row, _gravity_row, _mrac_row
+    from studies.report import _event_row, _figs67_row, _gravity_row, _mrac_row
 
     t = np.arange(0, 20, 1 / 91)
     ser = {"t": t, "e": np.where(t < 5, 30.0, 20.0)}
@@ -187,7 +187,7 @@ def test_rows_say_what_their_numbers_say():
 def test_exact_plant_row_is_solved_only_within_5_percent_and_off_bounds():
     """The exact-plant row says 'solved' only when the recommended estimator's worst tau/J_hat
     samples and a_i are within 5 % and it never sat at a bound; its numbers are the rows' own."""
-    from cosim.report import _exact_row
+    from studies.report import _exact_row
 
     def row(est, order, ok, bound, rms, tau=0.5):
         return dict(estimator=est, order=order, forgetting=0.999, tau_err_pct=tau, J_err_pct=0.0, a_err_pct=0.4,

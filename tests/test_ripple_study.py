@@ -1,4 +1,4 @@
-"""The ripple study (cosim/ripple_study.py) and the plant options it adds, all off by default:
+"""The ripple study (studies/ripple_study.py) and the plant options it adds, all off by default:
 valve overlap (negative valve_underlap) with its trim, Stribeck friction, tube dead volume."""
 from __future__ import annotations
 
@@ -143,7 +143,7 @@ def test_rumoca_matches_the_reference_with_overlap_and_stribeck():
 # ---------------------------------------------------------------- the study
 
 def test_ripple_study_on_a_short_run(tmp_path):
-    from cosim.ripple_study import ripple_study, spectra_figure, telling, write_csv
+    from studies.ripple_study import ripple_study, spectra_figure, telling, write_csv
 
     rows, series = ripple_study(["paper plant", "valve overlap 2 %"], overrides={"duration": 9.0},
                                 keep_series=True)
@@ -162,7 +162,7 @@ def test_ripple_study_on_a_short_run(tmp_path):
 
 
 def test_spectrum_measures_find_a_sine():
-    from cosim.ripple_study import spectrum_measures
+    from studies.ripple_study import spectrum_measures
 
     Ts = 1 / 91
     t = np.arange(0, 20, Ts)
@@ -174,7 +174,7 @@ def test_spectrum_measures_find_a_sine():
 
 
 def test_report_row_is_computed_from_the_rows():
-    from cosim.report import _ripple_row
+    from studies.report import _ripple_row
 
     def row(s, c, share, f=5.1):
         return {"scenario": s, "candidate": c, "share_above_5Hz": share, "dominant_hz": f,

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.cli import main
+from pneumo_cli.cli import main
 from cosim.scenario import ScenarioError, builtin_names, load_scenario, scenario_from_dict
 
 PAPER = ["paper-fig3", "paper-fig4", "paper-fig5", "paper-fig6", "paper-fig7", "paper-order3", "paper-mrac"]

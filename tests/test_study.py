@@ -1,7 +1,7 @@
-"""The linearisation study along the stroke (cosim/study.py) without the lattice runs."""
+"""The linearisation study along the stroke (studies/study.py) without the lattice runs."""
 import json
 
-from cosim.study import run_study
+from studies.study import run_study
 
 
 def test_study_writes_its_files_and_the_lead_margins(tmp_path):
@@ -41,7 +41,7 @@ def test_noise_floor_rule_finds_the_true_order_where_the_relative_rule_overshoot
     """With the covariance window every extra order keeps fitting the coloured quantisation
     noise A(q) v; the noise-floor rule stops at the order whose J_N reaches n_eq/12 sum a_i^2."""
     from controller import identify
-    from cosim.study import floor_order, floor_ratios, pick_order
+    from studies.study import floor_order, floor_ratios, pick_order
 
     u, y = _quantised_arx()
     res = identify(u, y, 1, lattice_nmax=6)
@@ -72,7 +72,7 @@ def test_lattice_theta_is_the_batch_least_squares_over_the_window():
 
 
 def test_floor_order_is_none_when_no_order_reaches_the_floor():
-    from cosim.study import floor_order
+    from studies.study import floor_order
 
     J = {1: 1000.0, 2: 500.0}
     theta = {1: [-0.9, 1.0], 2: [-1.9, 0.9, 1.0, 1.0]}
@@ -82,7 +82,7 @@ def test_floor_order_is_none_when_no_order_reaches_the_floor():
 def test_study_cli_prints_each_orders_margin_to_its_noise_floor(tmp_path, capsys):
     """The order rule's margin per order (J_N over its floor) is printed beside the order picked,
     and the order is the smallest whose margin is within the floor ratio."""
-    from cosim.cli import main
+    from pneumo_cli.cli import main
 
     assert main(["study", "linearise", "--from", "600", "--to", "650", "--step", "50", "--out", str(tmp_path)]) == 0
     lines = capsys.readouterr().out.splitlines()

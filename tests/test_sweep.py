@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.sweep import SweepError, parse_sweep, plot_table, run_sweep
+from cosim.sweeps import SweepError, parse_sweep, plot_table, run_sweep
 
 BASE = {"duration": 1.0, "outputs.plots": False, "reference.components": [
     {"kind": "sine", "amplitude": 30.0, "frequency": 1.0}]}

@@ -3,7 +3,7 @@ import math
 
 import numpy as np
 
-from cosim.commands.run import exit_code
+from pneumo_cli.commands.run import exit_code
 from cosim.summary import VERDICT_THRESHOLDS, verdict
 
 T = 1 / 91
@@ -61,7 +61,7 @@ def test_exit_code_follows_the_verdict():
 
 
 def test_error_spectrum_share_measures_power_above_the_cut():
-    from cosim.report import error_spectrum_share
+    from studies.report import error_spectrum_share
 
     e = 30 * np.sin(2 * np.pi * 1.0 * t) + 3 * np.sin(2 * np.pi * 20.0 * t)
     share = error_spectrum_share(t, e, t_from=6.0, f_cut=5.0, Ts=T)

@@ -22,7 +22,7 @@ The controller is the same for every candidate of a scenario: the initial lead i
 on the paper plant (as the authors designed theirs from a model that knew nothing of the rig's
 dead band or friction peak), and pinned (``controller.lead.K, z0, p0``); only the plant changes.
 
-``python -m cosim.ripple_study --out DIR`` writes ``DIR/ripple.csv`` and ``DIR/ripple_spectra.png``.
+``python -m studies.ripple_study --out DIR`` writes ``DIR/ripple.csv`` and ``DIR/ripple_spectra.png``.
 """
 from __future__ import annotations
 
@@ -119,7 +119,7 @@ def spectrum_measures(t, e, Ts, t_from=T_FROM, f_cut=F_CUT) -> dict:
 
 
 def _scenario(name, overrides=None):
-    from .api import load_scenario
+    from cosim.api import load_scenario
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -130,7 +130,7 @@ def _nominal_lead(name, overrides) -> dict:
     """The initial lead of scenario ``name`` designed on the paper plant (K, z0, p0)."""
     from models.parameters import ParameterSet
 
-    from .controllers import make_lead
+    from cosim.controllers import make_lead
 
     sc = _scenario(name, overrides)
     params = ParameterSet.paper().with_overrides(sc.plant.parameters, **sc.plant.options)
@@ -142,8 +142,8 @@ def _nominal_lead(name, overrides) -> dict:
 def run_candidate(name: str, cand: Candidate, lead: dict | None = None, overrides: dict | None = None):
     """One run of scenario ``name`` with the plant of ``cand``; returns ``(row, t, e, Ts)``
     (``t``, ``e`` None when the run could not be set up)."""
-    from .master import Master
-    from .summary import verdict
+    from cosim.master import Master
+    from cosim.summary import verdict
 
     ov = dict(overrides or {})
     ov.update(cand.scenario)
@@ -273,9 +273,9 @@ def format_table(rows) -> str:
 
 
 def main(argv=None) -> int:
-    from .helpformat import HelpFormatter
+    from common.helpformat import HelpFormatter
 
-    ap = argparse.ArgumentParser(prog="python -m cosim.ripple_study", formatter_class=HelpFormatter,
+    ap = argparse.ArgumentParser(prog="python -m studies.ripple_study", formatter_class=HelpFormatter,
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", required=True, help="output folder (ripple.csv, ripple_spectra.png)")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -76,9 +76,9 @@ def mrac_case(wn: float, base: str = "paper-mrac", **overrides) -> dict:
     from controller.mrac import MRACConfig, factor_b
     from scipy.signal import lfilter
 
-    from .master import Master
-    from .scenario import load_scenario
-    from .summary import compute_summary
+    from cosim.master import Master
+    from cosim.scenario import load_scenario
+    from cosim.summary import compute_summary
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

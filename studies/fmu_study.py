@@ -61,7 +61,7 @@ def load_plant_file(path) -> PlantFile:
 
     from models.tomlfile import read_toml
 
-    from .scenario import Analog, PlantSpec, Rates, Sensor
+    from cosim.scenario import Analog, PlantSpec, Rates, Sensor
 
     path = Path(path)
     doc = read_toml(path, PlantFileError, "plant file")
@@ -84,7 +84,7 @@ def load_plant_file(path) -> PlantFile:
                 out.control_hz = val.control_hz
             else:
                 out.counts_per_rev = val.counts_per_rev
-    from .scenario import resolve_paths
+    from cosim.scenario import resolve_paths
 
     resolve_paths(spec, path.parent)
     if spec.kind == "casadi":
@@ -129,8 +129,8 @@ def open_plant(pf: PlantFile, overrides: dict | None = None):
     start = dict(spec.start)
     params = dict(spec.parameters)
     # further inputs: held values as given, time tables at their value at t = 0
-    from .scenario import InputTable
-    from .timetable import TimeTable
+    from cosim.scenario import InputTable
+    from cosim.timetable import TimeTable
 
     for name, val in getattr(spec, "inputs", {}).items():
         if isinstance(val, InputTable):
@@ -167,7 +167,7 @@ def linearise_plant(pf: PlantFile, trim: bool = False, overrides: dict | None = 
     _, defaults = _plant_path_and_defaults(pf)
     plant, desc = open_plant(pf, overrides)
     try:
-        from .plant_mapping import check_signal
+        from cosim.plant_mapping import check_signal
 
         ins = [m.input] if m.input else []
         if m.input:

@@ -6,7 +6,7 @@
 The model has the same equations as the CasADi plant (models/plant.py), every parameter with its
 unit, description and source, and state start values from the trim at ``beta_mid_counts``.
 ``--thermo`` and ``--spool-order`` override the ``[options]`` of the parameter file.
-Bad input raises ``ValueError``/``OSError`` (exit code 2 through :func:`cosim.cli.main`).
+Bad input raises ``ValueError``/``OSError`` (exit code 2 through :func:`pneumo_cli.cli.main`).
 """
 from __future__ import annotations
 

@@ -22,7 +22,7 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.add_argument("--sweep", metavar="FROM:TO:STEP", help="linearise at every angle of a range [counts], e.g. 100:1100:50")
     p.add_argument("--plot", metavar="FILE.png", help="with --sweep: plot tau and the poles against beta")
-    g = p.add_argument_group("plant FMU (any Model Exchange FMU, see cosim/fmu_study.py)")
+    g = p.add_argument_group("plant FMU (any Model Exchange FMU, see studies/fmu_study.py)")
     g.add_argument("--plant", metavar="FILE.toml",
                    help="TOML file with a [plant] table as in a scenario: linearise that FMU instead")
     g.add_argument("--trim", action="store_true",
@@ -63,7 +63,7 @@ def _parse_range(text: str) -> np.ndarray:
 
 
 def _run_plant(args) -> int:
-    from cosim.fmu_study import linearise_plant, load_plant_file, print_report
+    from studies.fmu_study import linearise_plant, load_plant_file, print_report
 
     for flag, val in (("--beta", args.beta), ("--sweep", args.sweep), ("--plot", args.plot), ("--params", args.params)):
         if val is not None:

@@ -7,10 +7,10 @@ generated here and sit in the README between ``<!-- measured:KEY -->`` and ``<!-
 
 ::
 
-    python -m cosim.readme_numbers results              # print the paragraphs of a `pneumo demo` folder
-    python -m cosim.readme_numbers results --write README.md
-    python -m cosim.readme_numbers results --check README.md    # exit 1 if the README disagrees
-    python -m cosim.readme_numbers --run DIR --check README.md  # run what they need into DIR first
+    python -m studies.readme_numbers results              # print the paragraphs of a `pneumo demo` folder
+    python -m studies.readme_numbers results --write README.md
+    python -m studies.readme_numbers results --check README.md    # exit 1 if the README disagrees
+    python -m studies.readme_numbers --run DIR --check README.md  # run what they need into DIR first
 
 :func:`collect` reads a ``pneumo demo`` folder, :func:`measure` runs what the paragraphs need,
 :func:`render` writes the text, :func:`compare` checks a README against fresh paragraphs: the text
@@ -71,10 +71,10 @@ def collect(results_dir) -> dict:
 
 def measure(out_dir, progress: bool = False) -> dict:
     """Run what the paragraphs need into ``out_dir`` (no plots) and return :func:`collect`'s dict."""
-    from .mrac_study import mrac_sweep
-    from .report import _load, event_measures
-    from .runner import run_scenario
-    from .study import lattice_row
+    from studies.mrac_study import mrac_sweep
+    from studies.report import _load, event_measures
+    from cosim.runner import run_scenario
+    from studies.study import lattice_row
 
     out = Path(out_dir)
     scen, events = {}, {}
@@ -86,9 +86,9 @@ def measure(out_dir, progress: bool = False) -> dict:
             events[name] = event_measures(name, s, out / name)
         else:
             scen[name] = _summary_numbers(s)
-    # the study's lattice columns alone (cosim.study.run_study computes them with the same function)
+    # the study's lattice columns alone (studies.study.run_study computes them with the same function)
     study = {"floor_ratio": 1.2, "rows": [{"beta_counts": float(b), **lattice_row(float(b))} for b in STUDY_BETAS]}
-    from .ripple_study import REPORT_CANDIDATES, ripple_study
+    from studies.ripple_study import REPORT_CANDIDATES, ripple_study
 
     return {"scenarios": scen, "study": study, "events": events, "mrac": mrac_sweep(),
             "ripple": ripple_study(REPORT_CANDIDATES)}
@@ -114,7 +114,7 @@ def _ranges(values) -> str:
 
 
 def _fig5(n) -> str:
-    from .study import floor_ratios
+    from studies.study import floor_ratios
 
     s = n["scenarios"]["paper-fig5"]
 
@@ -214,7 +214,7 @@ def _events(n) -> str:
 
 
 def _mrac(n) -> str:
-    from .mrac_study import MODEL_RATIO_MAX
+    from studies.mrac_study import MODEL_RATIO_MAX
 
     mr = n["mrac"]
     fail = [r for r in mr if not r["follows_model"]]
@@ -224,7 +224,7 @@ def _mrac(n) -> str:
     def wns(rs):
         return ", ".join(f"{r['mrac_wn']:g}" for r in rs) or "none"
 
-    txt = ("Measured (`cosim.mrac_study.mrac_sweep`, paper-mrac): against its own reference model's output MRAC "
+    txt = ("Measured (`studies.mrac_study.mrac_sweep`, paper-mrac): against its own reference model's output MRAC "
            f"fails (RMS of y - y_m above {MODEL_RATIO_MAX:g} x the lead's error) at wn = {wns(fail)} rad/s")
     if fail:
         txt += f" ({min(r['model_following_ratio'] for r in fail):.1f}-{max(r['model_following_ratio'] for r in fail):.1f} x)"
@@ -244,7 +244,7 @@ def _mrac(n) -> str:
 
 
 def _ripple(n) -> str:
-    from .ripple_study import CANDIDATES
+    from studies.ripple_study import CANDIDATES
 
     rip = [r for r in n.get("ripple", []) if "share_above_5Hz" in r]
     by = {(r["scenario"], r["candidate"]): r for r in rip}
@@ -261,7 +261,7 @@ def _ripple(n) -> str:
     doms = [by[(s, c)]["dominant_hz"] for c in labels for s in ("paper-fig6", "paper-fig7")]
     psd = [r.get("psd_10_45Hz_counts2_per_Hz") for r in rip if r.get("psd_10_45Hz_counts2_per_Hz") is not None]
     Ts = 1.0 / 91.0
-    txt = (f"Measured (the report's {len(labels)} plants; `python -m cosim.ripple_study` runs all {len(CANDIDATES)}): "
+    txt = (f"Measured (the report's {len(labels)} plants; `python -m studies.ripple_study` runs all {len(CANDIDATES)}): "
            "share of the error power above 5 Hz after 6 s at beta 300 / 600 (RMS error at 600 in counts): "
            f"{parts}. None lifts the share at 600 above {s7[top]:.2f} % ({top}); {len(twice)} of {len(labels)} put "
            f"twice as much at 600 as at 300{' (' + ', '.join(twice) + ')' if twice else ''}; the largest bin above "
@@ -331,7 +331,7 @@ def compare(readme: dict, fresh: dict, rtol: float = RTOL, atol: float = ATOL) -
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m cosim.readme_numbers", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m studies.readme_numbers", description=__doc__.split("\n\n")[0])
     p.add_argument("results", nargs="?", help="a 'pneumo demo' output folder")
     p.add_argument("--run", metavar="DIR", help="run what the paragraphs need into DIR instead")
     g = p.add_mutually_exclusive_group()

@@ -6,7 +6,7 @@ FMI 2.0 and 3.0 Co-Simulation FMUs carry their own stiff solver; the FMI 3.0 Mod
 is built from the same C sources (CasADi generates the model functions, ``fmu/c`` holds the FMI
 framework). Builds are cached (``$PNEUMO_CACHE``, default
 ``~/.cache/pneumo-cosim``). Bad input raises ``ValueError`` (exit code 2 through
-:func:`cosim.cli.main`).
+:func:`pneumo_cli.cli.main`).
 """
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 
 :func:`write_report` runs the scenarios a claim needs and writes ``DIR/report.md`` with one row per
 claim: the paper's statement, the measured number, the status and why, plus ``report.json`` (the
-numbers behind the rows, read by :mod:`cosim.readme_numbers`), ``mrac_sweep.csv``, ``ripple.csv``
+numbers behind the rows, read by :mod:`studies.readme_numbers`), ``mrac_sweep.csv``, ``ripple.csv``
 and the figures of the runs (``DIR/<scenario>/``). Every sentence with a number is built from this
 run's numbers. Statuses: ``reproduced`` / ``partly`` / ``not``; ``calibrated`` where a model
 parameter was chosen to give the number (eq. 10's tau ratio, the size of the gravity offset);
@@ -15,7 +15,7 @@ How the rows judge:
   the wander is stated only where both give the same one;
 * the gravity offset on a small ensemble (:func:`gravity_ensemble`): one closed-loop trajectory
   through the 1-count encoder moves by counts with 1e-9 perturbations;
-* MRAC against its reference model's output as well as the reference (:mod:`cosim.mrac_study`);
+* MRAC against its reference model's output as well as the reference (:mod:`studies.mrac_study`);
 * the events by recovery, each controller against its own no-event run (:mod:`cosim.recovery`);
 * comparisons of runs of different lengths over equal windows.
 """
@@ -29,7 +29,7 @@ import numpy as np
 
 
 def _load(name, **plant_options):
-    from .scenario import load_scenario
+    from cosim.scenario import load_scenario
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -40,8 +40,8 @@ def _load(name, **plant_options):
 
 def error_spectrum_share(t, e, t_from=6.0, f_cut=5.0, Ts=1 / 91) -> float:
     """Share of the error power (mean removed) above ``f_cut`` Hz after ``t_from`` s (periodogram;
-    :func:`cosim.ripple_study.spectrum_measures`)."""
-    from .ripple_study import spectrum_measures
+    :func:`studies.ripple_study.spectrum_measures`)."""
+    from studies.ripple_study import spectrum_measures
 
     return spectrum_measures(t, e, Ts, t_from=t_from, f_cut=f_cut)["share_above_5Hz"]
 
@@ -88,7 +88,7 @@ def fig4_wanders(overrides: dict, orders=(2,)) -> dict:
     (truncated, unquantised)}``, the largest std / |mean| of the b_i over the second half, from the
     truncated encoder reading and from the true angle in counts (no quantisation) of the same run,
     under both start-up conventions (:data:`STARTUPS`)."""
-    from .api import load_scenario, simulate
+    from cosim.api import load_scenario, simulate
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the 50 Hz component's Nyquist warning: known, documented
@@ -210,9 +210,9 @@ def _model_rows() -> list[tuple]:
 
 
 def _ripple(out: Path, progress=False) -> list[dict]:
-    """The ripple study (:mod:`cosim.ripple_study`) on its report candidates; writes
+    """The ripple study (:mod:`studies.ripple_study`) on its report candidates; writes
     ``ripple_spectra.png`` into ``out`` and returns the rows (``ripple.csv``)."""
-    from .ripple_study import REPORT_CANDIDATES, ripple_study, spectra_figure, telling
+    from studies.ripple_study import REPORT_CANDIDATES, ripple_study, spectra_figure, telling
 
     rows, series = ripple_study(REPORT_CANDIDATES, keep_series=True, progress=progress)
     spectra_figure(series, telling(rows), Path(out) / "ripple_spectra.png")
@@ -332,7 +332,7 @@ def gravity_ensemble(rels=ENSEMBLE_REL, first: dict | None = None) -> dict:
     ``first``: offsets already measured for the unperturbed member, ``{"gravity": x, "none": y}``."""
     from models.parameters import describe
 
-    from .api import simulate
+    from cosim.api import simulate
 
     m0, J0 = describe("m_arm").value, describe("J").value
     out = {}
@@ -519,9 +519,9 @@ EXACT_CASES = (("robust", None, 3), ("structured", None, 3), ("rls", None, 3), (
 
 
 def exact_plant_rows() -> list[dict]:
-    """:func:`cosim.estimator_study.exact_plant` for :data:`EXACT_CASES` (seed 0): the only place
+    """:func:`studies.estimator_study.exact_plant` for :data:`EXACT_CASES` (seed 0): the only place
     where an estimate can be compared with a known truth (section 5's model, exact ZOH)."""
-    from .estimator_study import exact_plant
+    from studies.estimator_study import exact_plant
 
     return exact_plant(estimators=EXACT_CASES, seed=0)
 
@@ -552,12 +552,12 @@ def _exact_row(rows: list[dict]) -> tuple:
             "(the paper's open problem)",
             "exact ZOH of counts'' = v / J_hat behind 1/(tau s + 1), 1-count truncating encoder, sine + square "
             "reference, switch at 5 s, 30 s, last 10 s: " + "; ".join(parts), status, why,
-            "(cosim.estimator_study.exact_plant)")
+            "(studies.estimator_study.exact_plant)")
 
 
 def _no_event_error(name: str, kind: str) -> dict:
     """The event scenario ``name`` without its events, controller ``kind``: ``t``, ``e``."""
-    from .api import simulate
+    from cosim.api import simulate
 
     sc = _load(name)
     sc.events = []
@@ -589,7 +589,7 @@ def _event_what(s: dict) -> str:
 def event_measures(name: str, s: dict, folder) -> dict:
     """Recovery (:func:`cosim.recovery.recovery`) of both controllers of an event scenario, each
     against its own no-event run, and the summary's old ratio beside its no-event value."""
-    from .recovery import recovery
+    from cosim.recovery import recovery
 
     t_ev = s["events"][0]["applied_at_s"]
     out = {"event_time_s": t_ev, "what": _event_what(s)}
@@ -609,7 +609,7 @@ def event_measures(name: str, s: dict, folder) -> dict:
 
 
 def _event_row(name: str, m: dict) -> tuple:
-    from .recovery import BAND_TOL
+    from cosim.recovery import BAND_TOL
 
     def txt(r):
         back = "not back by the end" if r["time_back_s"] is None else f"back within it {r['time_back_s']:.2f} s after the event"
@@ -653,21 +653,21 @@ def _strict(obj):
 
 def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = False) -> Path:
     """Run what the claims need into ``out_dir`` and write ``report.md`` (and ``report.json``, the
-    numbers behind it: :mod:`cosim.readme_numbers` reads them); returns the path of ``report.md``.
+    numbers behind it: :mod:`studies.readme_numbers` reads them); returns the path of ``report.md``.
 
     ``runs_dir``: a folder holding runs of the built-in scenarios (``<name>/summary.json`` and
     ``results.csv``, as ``pneumo demo`` writes them); those are read instead of run again.
     ``progress``: progress bars of the runs; ``steps``: one line per step on stderr
-    (:class:`cosim.steps.Steps`).
+    (:class:`studies.steps.Steps`).
     """
     import csv
     import json
 
     from common.atomic import atomic_write_bytes, atomic_write_json
 
-    from .mrac_study import mrac_sweep
-    from .runner import run_scenario
-    from .steps import Steps
+    from studies.mrac_study import mrac_sweep
+    from cosim.runner import run_scenario
+    from studies.steps import Steps
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -686,7 +686,7 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
     ens = gravity_ensemble(first={"gravity": S["paper-fig7"]["steady_offset_counts"]})
     step("MRAC sweep over the reference model's wn")
     mr = mrac_sweep(out_dir=out)
-    from .ripple_study import REPORT_CANDIDATES
+    from studies.ripple_study import REPORT_CANDIDATES
 
     step(f"ripple study: {len(REPORT_CANDIDATES)} rig dynamics x paper-fig6 and paper-fig7")
     rip = _ripple(out)
@@ -703,7 +703,7 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
     r6, r2 = J6[3] / J6[2], J2[3] / J2[2]
     f6, f7, o3 = S["paper-fig6"], S["paper-fig7"], S["paper-order3"]
     fig5_ok = J6[2] < 0.05 * J6[1] and J6[3] - J6[4] < 0.01 * (J6[1] - J6[2]) and r2 > r6
-    from .study import floor_order, floor_ratios
+    from studies.study import floor_order, floor_ratios
 
     def floor_txt(d):
         if "lattice_theta" not in d:
@@ -720,7 +720,7 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
                  "order 2 far better than 1, little from 3 to 4; less gained by order 3 at beta = 200",
                  "covariance window k = 6..299: 600: " + " / ".join(f"{J6[m]:.1f}" for m in range(1, 5))
                  + "; 200: " + " / ".join(f"{J2[m]:.1f}" for m in range(1, 5))
-                 + f"; J3/J2 = {r6:.2f} (600), {r2:.2f} (200); noise-floor rule (cosim/study.py): 600 "
+                 + f"; J3/J2 = {r6:.2f} (600), {r2:.2f} (200); noise-floor rule (studies/study.py): 600 "
                  + floor_txt(S["paper-fig5"]["offline"]) + ", 200 " + floor_txt(S["paper-fig5"]["variants"]["200"]),
                  "reproduced" if fig5_ok else "partly",
                  f"J2 = {J6[2] / J6[1]:.3f} x J1 at 600, J3 - J4 = {(J6[3] - J6[4]) / (J6[1] - J6[2]):.4f} x (J1 - J2), "
@@ -746,7 +746,7 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
             events[name] = event_measures(name, S[name], D[name])
             rows.append(_event_row(name, events[name]))
     lines = ["# Reproduction report: Bobrow & Jabbari, Adaptive Pneumatic Force Actuation and Position Control",
-             "", "Generated by `cosim.report.write_report`; every number below was measured by this run. "
+             "", "Generated by `studies.report.write_report`; every number below was measured by this run. "
              "Status `calibrated`: a model parameter was chosen to give the number, so agreement is by "
              "construction. Where one closed-loop trajectory decides (it moves by a few % with 1e-9 "
              f"perturbations), a {len(ENSEMBLE_REL)}-run ensemble is used and its mean and range are given.", "",

@@ -13,7 +13,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from cosim.report import write_report
+    from studies.report import write_report
 
     p = write_report(args.out, steps=True)
     print(f"report: {p.resolve()}")

@@ -82,9 +82,9 @@ def identification_lattice(beta: float, n_max: int = 6, duration: float = 4.0, p
                            lattice_step: int = 300) -> dict:
     """``{"J": {order: J_N}, "theta": {order: [a.., b..]}, "n_eq": equations}`` from the Fig. 3
     experiment co-simulated at ``beta`` (counts); ``{"error": message}`` if the run failed."""
-    from .master import Master
-    from .runner import offline_analysis
-    from .scenario import load_scenario
+    from cosim.master import Master
+    from cosim.runner import offline_analysis
+    from cosim.scenario import load_scenario
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

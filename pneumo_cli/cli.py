@@ -1,6 +1,6 @@
 """The ``pneumo`` command line.
 
-Every sub-command lives in :mod:`cosim.commands`; this module only dispatches and maps errors to
+Every sub-command lives in :mod:`pneumo_cli.commands`; this module only dispatches and maps errors to
 exit codes, so that no raw traceback reaches the user:
 
 * bad input (``ValueError``, ``OSError``, usage errors): one line naming the problem, exit code 2;
@@ -49,10 +49,10 @@ from common.signals import Terminated  # noqa: E402,F401 - its former home
 
 class _Parser(argparse.ArgumentParser):
     """Usage errors on one line (``pneumo run: error: ... (see 'pneumo run --help')``), exit 2;
-    help in plain words with the defaults (:class:`cosim.helpformat.HelpFormatter`)."""
+    help in plain words with the defaults (:class:`common.helpformat.HelpFormatter`)."""
 
     def __init__(self, *args, **kwargs):
-        from .helpformat import HelpFormatter
+        from common.helpformat import HelpFormatter
 
         kwargs.setdefault("formatter_class", HelpFormatter)
         super().__init__(*args, **kwargs)
@@ -71,9 +71,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
         try:
-            module = importlib.import_module(f"cosim.commands.{name}")
+            module = importlib.import_module(f"pneumo_cli.commands.{name}")
         except ModuleNotFoundError as exc:
-            if exc.name == f"cosim.commands.{name}":
+            if exc.name == f"pneumo_cli.commands.{name}":
                 continue  # command not available in this build
             raise
         module.register(sub)

@@ -28,7 +28,7 @@ section-5 plant (sine plus square reference), with its errors in ``tau``, ``J_ha
 the time at a bound of its search range and with ``trace P`` past its limit, and the RMS tracking
 error (``exact_plant.csv``).
 
-Run: ``python -m cosim.estimator_study --out DIR [--duration 40] [--closed-loop 60]``; writes
+Run: ``python -m studies.estimator_study --out DIR [--duration 40] [--closed-loop 60]``; writes
 ``estimator_study.csv``, ``estimator_study.png``, ``exact_plant.csv`` and, with ``--closed-loop``,
 ``closed_loop.csv``.
 """
@@ -428,9 +428,9 @@ def closed_loop(estimators=("rls", "robust"), duration: float = 60.0, scenario: 
     """
     from controller.adaptive import AdaptivePolePlacement
 
-    from .master import Master
-    from .scenario import load_scenario
-    from .summary import compute_summary
+    from cosim.master import Master
+    from cosim.scenario import load_scenario
+    from cosim.summary import compute_summary
 
     sc = load_scenario(scenario).model_copy(update={"duration": float(duration)})
     rows = []
@@ -487,9 +487,9 @@ def format_exact(rows) -> str:
 
 
 def main(argv=None) -> int:
-    from .helpformat import HelpFormatter
+    from common.helpformat import HelpFormatter
 
-    ap = argparse.ArgumentParser(prog="python -m cosim.estimator_study", formatter_class=HelpFormatter,
+    ap = argparse.ArgumentParser(prog="python -m studies.estimator_study", formatter_class=HelpFormatter,
                                  description=__doc__.split("\n\n")[0] + " Compares the estimators by order, "
                                  "encoder resolution and excitation; writes estimator_study.csv and .png.")
     ap.add_argument("--out", required=True, help="output folder")

@@ -11,7 +11,7 @@ least squares on that window). ``--window prewindowed`` sums over k = 0 .. N-1 w
 before the first sample (then the first samples' jump from zero dominates J_N of higher orders).
 With it each order's J_N is also given over its encoder-noise floor ``n_eq/12 * sum a_i^2`` (the
 1-count quantisation error filtered by the order's own A(q^-1)), with the smallest order within
-1.2 times its floor: the order the data support (:func:`cosim.study.floor_order`).
+1.2 times its floor: the order the data support (:func:`studies.study.floor_order`).
 
 ``--plot FILE.png`` writes the parameter history (Fig. 4) to ``FILE.png`` and the performance index
 against order (Fig. 5) to ``FILE_lattice.png`` (lattice up to ``--lattice`` or ``order + 2``).
@@ -22,8 +22,8 @@ of eq. 13 has no constant term, and a recorded angle sits at its operating point
 which an undetrended fit absorbs into the estimates (paper-fig3's data: a2 = 0.04 undetrended,
 0.88 detrended). The output says what was removed, and notes when the mean was large against
 the signal's spread; ``--detrend none`` keeps the data as they are and notes an offset it left
-in (:func:`cosim.identify_detrend.detrend`).
-Bad input raises ``ValueError`` (exit code 2 through :func:`cosim.cli.main`).
+in (:func:`studies.identify_detrend.detrend`).
+Bad input raises ``ValueError`` (exit code 2 through :func:`pneumo_cli.cli.main`).
 """
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ import os
 import numpy as np
 
 from controller.identify import identify
-from cosim.identify_detrend import detrend
+from studies.identify_detrend import detrend
 from cosim.identify_io import load_columns, plot_lattice, plot_theta_history
 
 
@@ -144,7 +144,7 @@ def run(args) -> int:
     lattice = {str(k): v for k, v in res.lattice_J.items()} if args.lattice else {}
     floor = {}
     if lattice:
-        from cosim.study import floor_order, floor_ratios
+        from studies.study import floor_order, floor_ratios
 
         R = floor_ratios(res.lattice_J, res.lattice_theta, res.lattice_equations)
         floor = {"ratio": {str(m): v for m, v in R.items()},

@@ -22,8 +22,8 @@ def register(sub) -> None:
 def run(args) -> int:
     import numpy as np
 
-    from cosim.commands.run import run_builtin_scenarios
-    from cosim.study import run_study
+    from pneumo_cli.commands.run import run_builtin_scenarios
+    from studies.study import run_study
     from models.parameters import ParameterSet
 
     out = Path(args.out)
@@ -37,7 +37,7 @@ def run(args) -> int:
     orders = ", ".join(f"{r['beta_counts']:.0f}:{r.get('lattice_order', '-')}" for r in study["rows"])
     print(f"linearisation study ({len(study['rows'])} angles; lattice order by beta {orders}) -> {out / 'study'}")
     if not args.quick:
-        from cosim.report import write_report
+        from studies.report import write_report
 
         rep = write_report(out / "report", runs_dir=out, steps=True)
         print(f"reproduction report (one row per claim of the paper) -> {rep}")

@@ -35,7 +35,7 @@ def register(sub) -> None:
 def run(args) -> int:
     import os
 
-    from cosim.sweep import MAX_WORKERS, load_sweep, run_sweep
+    from cosim.sweeps import MAX_WORKERS, load_sweep, run_sweep
 
     if args.workers is not None and not (1 <= args.workers <= MAX_WORKERS):
         raise ValueError(f"--workers {args.workers}: give 1 to {MAX_WORKERS} local worker processes")
@@ -57,7 +57,7 @@ def run(args) -> int:
 
 
 def run_plot(args) -> int:
-    from cosim.sweep import plot_table
+    from cosim.sweeps import plot_table
 
     plot_table(args.table, args.x, args.metric, args.out, y=args.y)
     print(f"plot written to {args.out}")

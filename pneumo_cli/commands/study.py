@@ -50,7 +50,7 @@ def register(sub) -> None:
     q.set_defaults(func=run)
     r = ss.add_parser("paper", help="the reproduction report: one row per claim of the paper (DIR/report.md)",
                       description="Run what the paper's claims need and write DIR/report.md, one row per "
-                                  "claim (cosim/report.py); the same as 'pneumo report'. Takes minutes; each "
+                                  "claim (studies/report.py); the same as 'pneumo report'. Takes minutes; each "
                                   "step is announced on stderr.")
     r.add_argument("--out", required=True, help="output folder (report.md, the runs and figures)")
     r.set_defaults(func=_run_paper)
@@ -59,7 +59,7 @@ def register(sub) -> None:
 
 
 def _run_paper(args) -> int:
-    from cosim.commands.report import run as report
+    from pneumo_cli.commands.report import run as report
 
     return report(args)
 
@@ -76,7 +76,7 @@ def _vary_args(vary) -> tuple[str, str]:
 
 
 def _run_fmu(args) -> int:
-    from cosim.fmu_study import load_plant_file, parse_values, run_fmu_study
+    from studies.fmu_study import load_plant_file, parse_values, run_fmu_study
 
     if not args.vary:
         raise ValueError("--plant FILE.toml needs --vary NAME FROM:TO:STEP (a start value or parameter of the FMU)")
@@ -113,10 +113,10 @@ def run(args) -> int:
     if not args.out:
         raise ValueError("the following argument is required: --out")
 
-    from cosim.study import run_study
+    from studies.study import run_study
     from models.parameters import ParameterSet
 
-    from cosim.commands.linearize import angle_range
+    from pneumo_cli.commands.linearize import angle_range
 
     if not (0 < args.threshold < 1):
         raise ValueError("--threshold must lie in (0, 1)")
