@@ -30,7 +30,8 @@ import cosim
 from cosim.api import load_scenario
 from cosim.master import Master
 from cosim.result import Result
-from cosim.runner import offline_analysis, write_plots
+from cosim.result_files import write_plots
+from cosim.runner import offline_analysis
 t1 = time.perf_counter()
 run = Master(load_scenario("paper-fig7")).setup()
 t2 = time.perf_counter()

@@ -10,7 +10,7 @@ from .arma import ArmaRegressor, arma_simulate, reduced_arma
 from .compensator import PolynomialCompensator
 from .diophantine import (CommonFactorError, DiophantineSolver, desired_polynomial,
                           solve_diophantine, sylvester_matrix)
-from .identify import IdentificationResult, identify
+from .identification import IdentificationResult, identify
 from .lattice import CovarianceLattice, LatticeFilter
 from .lead import LeadCompensator, design_lead
 from .mrac import MRACConfig, ModelReferenceAdaptive

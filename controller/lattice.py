@@ -104,7 +104,7 @@ from .arma import check_order
 __all__ = ["LatticeFilter", "CovarianceLattice", "WINDOWS"]
 
 #: Data windows of the least-squares J_N: ``"covariance"`` (:class:`CovarianceLattice`, the
-#: default of :func:`controller.identify.identify`) and ``"prewindowed"`` (:class:`LatticeFilter`).
+#: default of :func:`controller.identification.identify`) and ``"prewindowed"`` (:class:`LatticeFilter`).
 WINDOWS = ("covariance", "prewindowed")
 
 #: Initial energy ``delta`` of every stage, relative to the squared first non-zero sample of each

@@ -36,7 +36,7 @@ def make_lead(sc: Scenario, params, design: dict) -> LeadCompensator:
                 "J_hat [V s^2/count] and tau [s]")
         from controller.arma import reduced_arma
         from models.discretize import reduced_model
-        from models.linearize import linearize
+        from models.linearization import linearize
 
         p = params.with_overrides({"counts_per_rev": sc.sensor.counts_per_rev, "control_rate": sc.rates.control_hz})
         red = reduced_model(linearize(sc.reference.nominal, p), sc.Ts)

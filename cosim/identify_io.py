@@ -1,6 +1,6 @@
 """Files and figures of the offline identification (``pneumo identify``, Fig. 4-5): reading
 the data columns and drawing the estimates; the numbers themselves are in
-:mod:`controller.identify`, which touches no file."""
+:mod:`controller.identification`, which touches no file."""
 from __future__ import annotations
 
 import numpy as np

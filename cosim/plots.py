@@ -207,3 +207,42 @@ def fig_recovery(results: dict, event_times, title: str, window_s: float = 2.0):
 def plot_recovery(results: dict, event_times, path, title: str) -> None:
     """:func:`fig_recovery` written to ``path``."""
     save_figure(fig_recovery(results, event_times, title), path)
+
+
+def show_figures() -> None:
+    """Put the figures on screen (``matplotlib.pyplot.show()``, blocks until they are closed)."""
+    import matplotlib.pyplot as plt
+
+    plt.show()
+
+
+def _figure_png(fig) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    return buf.getvalue()
+
+
+def enable_inline_display() -> None:
+    """In IPython/Jupyter, let a bare :class:`matplotlib.figure.Figure` display as PNG.
+
+    Our figures are not made through pyplot (no backend is chosen, nothing global kept), so the
+    inline backend, which registers a PNG formatter for Figures only once pyplot is set up for it,
+    would show ``<Figure size ...>``; registering the formatter here needs no ``%matplotlib``.
+    A formatter already registered (matplotlib-inline's) is kept."""
+    import sys
+
+    ipython = sys.modules.get("IPython")
+    shell = ipython.get_ipython() if ipython is not None else None
+    if shell is None or not hasattr(shell, "display_formatter"):
+        return
+    from matplotlib.figure import Figure
+
+    png = shell.display_formatter.formatters.get("image/png")
+    if png is None:
+        return
+    try:
+        png.lookup_by_type(Figure)
+    except KeyError:
+        png.for_type(Figure, _figure_png)

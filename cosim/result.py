@@ -1,14 +1,14 @@
-"""The result of a simulated scenario: data, summary, figures, and writing it to a folder.
+"""The result of a simulated scenario: its data and summary, with thin methods for figures and files.
 
 :func:`cosim.simulate` returns a :class:`Result` without writing anything; :meth:`Result.save`
 writes exactly what ``pneumo run`` writes (``results.csv``, ``summary.json``, the figures,
-``fmu.log``), and ``pneumo run`` itself writes through :meth:`Result.write_into`.
+``fmu.log``), and ``pneumo run`` itself writes through :meth:`Result.write_into`. The figures are
+drawn by :mod:`cosim.plots`, the files written by :mod:`cosim.result_files`: this module imports
+neither the runner nor the writers at import time.
 """
 from __future__ import annotations
 
 from pathlib import Path
-
-from common.atomic import atomic_write_json, atomic_write_text
 
 
 class Result:
@@ -86,12 +86,12 @@ class Result:
         -------
         matplotlib.figure.Figure
         """
-        from .plots import fig_tracking
+        from .plots import enable_inline_display, fig_tracking, show_figures
 
-        _enable_inline_display()
+        enable_inline_display()
         fig = fig_tracking(self.recorder, self._title(), self._switch_time(), axes=ax, pyplot=show and ax is None)
         if show:
-            _show()
+            show_figures()
         return fig
 
     def plot_estimates(self, ax=None, show: bool = False):
@@ -113,91 +113,29 @@ class Result:
         ValueError
             For a lead-only run, which has no estimates.
         """
-        from .plots import fig_estimates
+        from .plots import enable_inline_display, fig_estimates, show_figures
 
         sc = self.scenario
         if sc.controller.kind == "lead":
             raise ValueError("a lead-only run has no estimates; plot() shows its tracking")
-        _enable_inline_display()
+        enable_inline_display()
         fig = fig_estimates(self.recorder, sc.controller.order, f"{sc.name}: online estimates (eq. 16-17)",
                             self._switch_time(), axes=ax, pyplot=show and ax is None)
         if show:
-            _show()
+            show_figures()
         return fig
 
     # -- writing ---------------------------------------------------------------------------------
     def write_into(self, folder: Path, plots: bool | None = None, fmu_log: bool = True) -> dict:
         """Write results.csv, summary.json, the figures (and fmu.log) into the existing ``folder``
-        in that order, so that a failing plot never loses the results; returns the summary."""
-        from .runner import write_plots
+        (:func:`cosim.result_files.write_into`); returns the summary."""
+        from .result_files import write_into
 
-        folder = Path(folder)
-        self.recorder.write_csv(folder / "results.csv")
-        summary = self.summary
-        atomic_write_json(folder / "summary.json", summary)
-        if fmu_log and self.run.fmu_log is not None:
-            atomic_write_text(folder / "fmu.log", "".join(f"{ln}\n" for ln in self.run.fmu_log))
-        if self.status != "interrupted" and (plots if plots is not None else self.scenario.outputs.plots):
-            summary["plots"] = write_plots(self.run, folder)
-            atomic_write_json(folder / "summary.json", summary)
-        return summary
+        return write_into(self, folder, plots, fmu_log)
 
     def save(self, out_dir, plots: bool | None = None) -> Path:
         """Write what ``pneumo run`` writes into ``out_dir`` (replacing an earlier run there as a
-        whole); returns the folder."""
-        from common.atomic import new_work_dir, replace_dir
+        whole); returns the folder (:func:`cosim.result_files.save`)."""
+        from .result_files import save
 
-        from .runner import check_run_dir
-
-        from .outdir import mark
-
-        out = check_run_dir(out_dir)
-        work = new_work_dir(out)
-        try:
-            mark(work)
-            self.write_into(work, plots)
-        except BaseException:
-            import shutil
-
-            shutil.rmtree(work, ignore_errors=True)
-            raise
-        replace_dir(work, out)
-        return out
-
-
-def _show() -> None:
-    import matplotlib.pyplot as plt
-
-    plt.show()
-
-
-def _figure_png(fig) -> bytes:
-    import io
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
-    return buf.getvalue()
-
-
-def _enable_inline_display() -> None:
-    """In IPython/Jupyter, let a bare :class:`matplotlib.figure.Figure` display as PNG.
-
-    Our figures are not made through pyplot (no backend is chosen, nothing global kept), so the
-    inline backend, which registers a PNG formatter for Figures only once pyplot is set up for it,
-    would show ``<Figure size ...>``; registering the formatter here needs no ``%matplotlib``.
-    A formatter already registered (matplotlib-inline's) is kept."""
-    import sys
-
-    ipython = sys.modules.get("IPython")
-    shell = ipython.get_ipython() if ipython is not None else None
-    if shell is None or not hasattr(shell, "display_formatter"):
-        return
-    from matplotlib.figure import Figure
-
-    png = shell.display_formatter.formatters.get("image/png")
-    if png is None:
-        return
-    try:
-        png.lookup_by_type(Figure)
-    except KeyError:
-        png.for_type(Figure, _figure_png)
+        return save(self, out_dir, plots)

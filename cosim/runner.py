@@ -122,37 +122,6 @@ def offline_analysis(result) -> dict:
     return out
 
 
-def write_plots(result, out: Path) -> list[str]:
-    from . import plots
-
-    sc = result.scenario
-    rec = result.recorder
-    written = []
-    if rec.n < 2:
-        return written
-    sw = sc.controller.switch_time if sc.controller.kind != "lead" else None
-    title = f"{sc.name}: nominal beta = {sc.reference.nominal:g} counts"
-    p = out / "tracking.png"
-    plots.plot_tracking(rec, p, title, sw)
-    written.append(p.name)
-    if sc.figure == "fig3" or sc.controller.kind == "lead":
-        p = out / "input_output.png"
-        plots.plot_io(rec, p, f"{sc.name}: input (upper) and output (lower)")
-        written.append(p.name)
-    if sc.controller.kind != "lead":
-        p = out / "estimates.png"
-        plots.plot_estimates(rec, p, sc.controller.order, f"{sc.name}: online estimates (eq. 16-17)", sw)
-        written.append(p.name)
-    ident = result.offline.get("identify")
-    if ident:
-        from .identify_io import plot_theta_history
-
-        p = out / "theta_history.png"
-        plot_theta_history(ident["_result"], p, Ts=sc.Ts)
-        written.append(p.name)
-    return written
-
-
 def run_scenario(sc: Scenario, out_dir, progress: bool = False, isolate: str = "auto",
                  timeout: float | None = None) -> dict:
     """Run ``sc`` and its ``compare_nominal`` variants; Fig. 5 comparison when the lattice is on.

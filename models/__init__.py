@@ -2,11 +2,11 @@
 linearisation, exact discretisation, reference simulation and the Modelica writer.
 
 ``models.linearize(beta_counts, params=None)`` is the linearisation at a trim (a
-:class:`~models.linearize.Linearization`: ``.as_dict()`` is ``pneumo linearize --json``,
+:class:`~models.linearization.Linearization`: ``.as_dict()`` is ``pneumo linearize --json``,
 ``.to_control()`` a python-control ``StateSpace``, ``.discrete().to_control()`` the controller's
 plant at 91 Hz).
 """
-from .linearize import linearize
+from .linearization import linearize
 from .parameters import ParameterSet
 
 __all__ = ["linearize", "ParameterSet"]

@@ -8,9 +8,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from .linearize import Linearization, system_name
+from .signal_names import system_name
+
+if TYPE_CHECKING:  # annotations only: linearize imports this module (Linearization.discrete)
+    from .linearization import Linearization
 
 
 def zoh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:

@@ -95,7 +95,7 @@ def truth(plant: str):
     if plant in _TRUTH:
         return _TRUTH[plant]
     from models.discretize import ReducedModel, discretize, zoh
-    from models.linearize import linearize
+    from models.linearization import linearize
 
     d = discretize(linearize(NOMINAL), TS)
     J_hat, tau = float(d.reduced.J_hat), float(d.reduced.tau)

@@ -3,7 +3,7 @@ import pytest
 from scipy.signal import cont2discrete
 
 from models.discretize import ReducedModel, discretize, zoh
-from models.linearize import linearize
+from models.linearization import linearize
 from models.parameters import ParameterSet
 
 

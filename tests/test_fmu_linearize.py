@@ -36,7 +36,7 @@ def me3_at_600(fmu_me3):
 
 @pytest.mark.parametrize("method", ["auto", "fd"])
 def test_builtin_me3_matches_casadi(me3_at_600, method):
-    from models.linearize import linearize
+    from models.linearization import linearize
 
     ref = linearize(600, params(), model())
     lin = linearize_fmu(me3_at_600, ["u_valve"], ["beta", "dp"], method=method)

@@ -22,8 +22,8 @@ def _walk(parser, path=()):
 
 
 def _python_m_parsers():
-    """The argparse parsers of the ``python -m cosim.<study>`` entry points."""
-    from cosim import estimator_study, reference_doc, ripple_study
+    """The argparse parsers of the ``python -m studies.<study>`` entry points."""
+    from studies import estimator_study, reference_doc, ripple_study
 
     out = {}
     for mod in (estimator_study, ripple_study, reference_doc):

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from models.linearize import linearize
+from models.linearization import linearize
 from models.parameters import ParameterSet
 from models.plant import build_plant
 

@@ -1,7 +1,7 @@
 """docs/reference.md is generated from the scenario and sweep models and cannot drift from them."""
 import pytest
 
-from cosim import reference_doc
+from studies import reference_doc
 from cosim.scenario import Scenario
 
 

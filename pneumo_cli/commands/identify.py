@@ -32,7 +32,7 @@ import os
 
 import numpy as np
 
-from controller.identify import identify
+from controller.identification import identify
 from studies.identify_detrend import detrend
 from cosim.identify_io import load_columns, plot_lattice, plot_theta_history
 

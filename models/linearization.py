@@ -14,6 +14,7 @@ import numpy as np
 
 from .parameters import ParameterSet
 from .plant import PlantModel, build_plant
+from .signal_names import signal_name, system_name
 from .trim import Trim, find_trim
 
 
@@ -72,7 +73,7 @@ class Linearization:
 
     def as_dict(self) -> dict:
         """What ``pneumo linearize --json`` prints (plain Python types)."""
-        from .study import report_dict
+        from .linear_report import report_dict
 
         return report_dict(self, self.discrete(), self.params)
 
@@ -87,21 +88,6 @@ class Linearization:
     def controller_plant(self):
         """``(A, B, C)`` from the D/A voltage ``v`` (V) to ``beta`` in counts, pressure loop closed."""
         return self.A_cl, self.B_cl * self.dp_command_gain, self.C[:1] * self.counts_per_rad
-
-
-def signal_name(name: str, unit: str) -> str:
-    """``name`` with its unit as a suffix, as the columns of results.csv (``p_a_Pa``; ``rad/s`` ->
-    ``rad_per_s``; dimensionless: the bare name): an identifier python-control can address."""
-    if unit in ("", "1"):
-        return name
-    u = unit.replace("^", "").replace(" ", "_")
-    u = "per_" + u[2:] if u.startswith("1/") else u.replace("/", "_per_")
-    return f"{name}_{u}"
-
-
-def system_name(text: str) -> str:
-    """``text`` as a python-control system name (which may not hold a '.')."""
-    return text.replace(".", ",")
 
 
 def linearize(beta_counts: float, params: ParameterSet | None = None, model: PlantModel | None = None) -> Linearization:
