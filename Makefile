@@ -15,11 +15,11 @@ $(STAMP): pyproject.toml setup.py constraints.txt
 # the install compiles the kernels and default FMUs into common/_prebuilt (setup.py); after an edit of
 # their sources --if-stale compiles them again (a no-op otherwise)
 demo: $(STAMP)
-	$(BIN)/python -m common.prebuild --if-stale
+	$(BIN)/python -m pneumo_cli.prebuild --if-stale
 	$(BIN)/pneumo demo --out results
 
 test: $(STAMP)
-	$(BIN)/python -m common.prebuild --if-stale
+	$(BIN)/python -m pneumo_cli.prebuild --if-stale
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q -n auto --dist loadfile
 

@@ -1,7 +1,7 @@
 """Build hook: ``build_py`` also compiles the C kernels and the default built-in FMUs.
 
 The compiled files go into ``common/_prebuilt`` of the wheel (``pip install .``) or of the source
-tree (``pip install -e .``); see common/prebuild.py. Set ``PNEUMO_NO_PREBUILD=1`` to install
+tree (``pip install -e .``); see pneumo_cli/prebuild.py. Set ``PNEUMO_NO_PREBUILD=1`` to install
 without them (the first run then compiles, with gcc or ``$CC``).
 """
 import os
@@ -30,7 +30,7 @@ class build_py_prebuilt(build_py):  # noqa: N801 - setuptools' command naming
         with tempfile.TemporaryDirectory(prefix="pneumo_prebuild_") as cache:
             env = dict(os.environ, PNEUMO_CACHE=cache,
                        PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
-            res = subprocess.run([sys.executable, "-m", "common.prebuild", str(target)], cwd=ROOT, env=env,
+            res = subprocess.run([sys.executable, "-m", "pneumo_cli.prebuild", str(target)], cwd=ROOT, env=env,
                                  capture_output=True, text=True)
         sys.stderr.write(res.stdout + res.stderr)
         if res.returncode != 0:

@@ -68,7 +68,7 @@ def process_ratio(reps: int):
     """Row 1: the whole command against the numpy-import baseline."""
     env = _env()
     with tempfile.TemporaryDirectory(prefix="pneumo_goals_") as tmp:
-        cmd = [sys.executable, "-m", "cosim.cli", "run", "paper-fig7", "--out", str(Path(tmp) / "run"),
+        cmd = [sys.executable, "-m", "pneumo_cli.cli", "run", "paper-fig7", "--out", str(Path(tmp) / "run"),
                "--no-progress"]
         _child(cmd, env)  # warm: compiled kernels, FMU cache, .pyc files
         base, runs = [], []
@@ -177,7 +177,7 @@ def make_rows():
     """Row 5: the commands of ``make demo`` and ``make test`` (without the venv step)."""
     rows = []
     with tempfile.TemporaryDirectory(prefix="pneumo_goals_demo_") as tmp:
-        w, c = wall_cpu([sys.executable, "-m", "cosim.cli", "demo", "--out", str(Path(tmp) / "results")])
+        w, c = wall_cpu([sys.executable, "-m", "pneumo_cli.cli", "demo", "--out", str(Path(tmp) / "results")])
     rows.append(("make demo: wall / CPU time", w / c, "<=", 0.65, f"{w:.0f} s / {c:.0f} s", None))
     ruff = shutil.which("ruff", path=str(Path(sys.executable).parent)) or "ruff"
     w1, c1 = wall_cpu([ruff, "check", "."], check=False)

@@ -6,7 +6,7 @@ master's fine loop, the Model Exchange integrator). The cache lives in ``~/.cach
 (or ``$PNEUMO_CACHE/kernel``); a library is written under a temporary name and renamed, so a killed
 build never leaves a broken file behind.
 
-Prebuilt copies: ``pip install`` runs :mod:`common.prebuild`, which builds the kernels and the
+Prebuilt copies: ``pip install`` runs :mod:`pneumo_cli.prebuild`, which builds the kernels and the
 default built-in FMUs into ``common/_prebuilt`` under a key of the sources and flags only (no
 compiler in it). :func:`prebuilt` returns such a copy when the compiler of this process is the one
 it was built with, or when no C compiler is usable; a run then needs no compiler at all.
@@ -29,7 +29,7 @@ class CBuildError(OSError):
     """The C compiler is missing or failed; the message says which source and why."""
 
 
-#: where ``pip install`` puts the prebuilt libraries and FMUs (common/prebuild.py)
+#: where ``pip install`` puts the prebuilt libraries and FMUs (pneumo_cli/prebuild.py)
 PREBUILT_DIR = Path(__file__).resolve().parent / "_prebuilt"
 MANIFEST = "manifest.json"
 #: set by :func:`prebuild_into` while the install step builds: the folder builds go to

@@ -14,15 +14,11 @@ and ``models.linearize(600).to_control()`` for the linearisation (python-control
 """
 from __future__ import annotations
 
-import importlib
 import tempfile
 from pathlib import Path
 
 from .result import Result
 from .scenario import Scenario, ScenarioError
-
-# by name: the attribute ``cosim.sweep`` is the function below (see cosim/__init__.py)
-_sweep_module = importlib.import_module("cosim.sweep")
 
 __all__ = ["load_scenario", "simulate", "sweep", "Result", "Scenario", "ScenarioError"]
 
@@ -55,6 +51,8 @@ def load_scenario(name_or_path, overrides: dict | None = None) -> Scenario:
     sc = _load(str(name_or_path))
     if not overrides:
         return sc
+    from . import sweeps as _sweep_module
+
     doc = _sweep_module.apply_overrides(sc.model_dump(mode="json", exclude_unset=False), dict(overrides),
                                         origin="overrides")
     out = scenario_from_dict(doc, origin=f"{name_or_path} with overrides")
@@ -135,6 +133,8 @@ def sweep(sweep_or_path, workers: int | None = None, scheduler: str | None = Non
     Worker processes import the calling script: in a script, call this under
     ``if __name__ == "__main__":``.
     """
+    from . import sweeps as _sweep_module
+
     sw = sweep_or_path
     if not isinstance(sw, dict):
         sw = _sweep_module.load_sweep(sw)

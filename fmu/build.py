@@ -26,7 +26,7 @@ options, the compiler flags and the compiler version. A repeated call returns th
 without compiling.
 
 ``pip install`` builds the default FMUs (FMI 2 CS, FMI 3 CS, FMI 3 ME with the paper's parameters
-and the default solver) into the package (:mod:`common.prebuild`) under the same key without the
+and the default solver) into the package (:mod:`pneumo_cli.prebuild`) under the same key without the
 compiler; :func:`build_fmu` returns that copy when the key matches and the compiler is the one it was
 built with or none is usable (:func:`common.ccache.prebuilt`), so the scenarios need no compiler.
 

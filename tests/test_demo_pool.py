@@ -6,8 +6,8 @@ from concurrent.futures import ProcessPoolExecutor
 
 import pytest
 
-from cosim.cli import main
-from cosim.commands.demo import scenario_job, study_job
+from pneumo_cli.cli import main
+from pneumo_cli.commands.demo import scenario_job, study_job
 
 
 def test_scenario_in_a_worker_writes_the_same_results_bit_for_bit(tmp_path):

@@ -5,7 +5,7 @@ import re
 
 import pytest
 
-from cosim.cli import build_parser, main
+from pneumo_cli.cli import build_parser, main
 
 _MARKUP = re.compile(r"``|:(func|mod|class|meth|attr|data)`|\bissue \d+", re.I)
 
@@ -22,8 +22,8 @@ def _walk(parser, path=()):
 
 
 def _python_m_parsers():
-    """The argparse parsers of the ``python -m cosim.<study>`` entry points."""
-    from cosim import estimator_study, reference_doc, ripple_study
+    """The argparse parsers of the ``python -m studies.<study>`` entry points."""
+    from studies import estimator_study, reference_doc, ripple_study
 
     out = {}
     for mod in (estimator_study, ripple_study, reference_doc):
@@ -50,7 +50,7 @@ PARSERS.update(_python_m_parsers())
 
 def test_every_subcommand_is_walked():
     for name in ("pneumo scenarios", "pneumo params", "pneumo fmu info", "pneumo fmu simulate",
-                 "pneumo study linearise", "pneumo study paper", "cosim.estimator_study"):
+                 "pneumo study linearise", "pneumo study paper", "studies.estimator_study"):
         assert name in PARSERS
 
 
@@ -82,8 +82,8 @@ def test_study_defaults_are_shown(capsys):
 
 def test_long_commands_announce_their_steps(tmp_path, monkeypatch, capsys):
     """'pneumo report' and 'pneumo study paper' ask the report for one line per step on stderr."""
-    import cosim.report
-    from cosim.steps import Steps
+    import studies.report
+    from studies.steps import Steps
 
     calls = []
 
@@ -94,7 +94,7 @@ def test_long_commands_announce_their_steps(tmp_path, monkeypatch, capsys):
         step.done()
         return tmp_path / "report.md"
 
-    monkeypatch.setattr(cosim.report, "write_report", fake)
+    monkeypatch.setattr(studies.report, "write_report", fake)
     for argv in (["report", "--out", str(tmp_path)], ["study", "paper", "--out", str(tmp_path)]):
         assert main(argv) == 0
     assert [c.get("steps") for c in calls] == [True, True]
@@ -105,11 +105,11 @@ def test_long_commands_announce_their_steps(tmp_path, monkeypatch, capsys):
 def test_report_quick_mode_is_opt_in(monkeypatch, tmp_path):
     """``report`` / ``study paper`` run the full report unless ``--quick`` or ``PNEUMO_QUICK=1``
     (tests/test_readme.py sets it)."""
-    import cosim.report
-    from cosim.cli import main
+    import studies.report
+    from pneumo_cli.cli import main
 
     calls = []
-    monkeypatch.setattr(cosim.report, "write_report", lambda out, **kw: calls.append(kw.get("quick")) or tmp_path / "r.md")
+    monkeypatch.setattr(studies.report, "write_report", lambda out, **kw: calls.append(kw.get("quick")) or tmp_path / "r.md")
     monkeypatch.delenv("PNEUMO_QUICK", raising=False)
     for argv in (["report", "--out", str(tmp_path)], ["study", "paper", "--out", str(tmp_path)],
                  ["report", "--out", str(tmp_path), "--quick"], ["study", "paper", "--out", str(tmp_path), "--quick"]):

@@ -1,4 +1,4 @@
-"""The kernels and the default built-in FMUs compiled at install (common/ccache.py, common/prebuild.py,
+"""The kernels and the default built-in FMUs compiled at install (common/ccache.py, pneumo_cli/prebuild.py,
 setup.py): a run needs no C compiler, a build of other options says in one line that it needs one."""
 from __future__ import annotations
 
@@ -42,7 +42,7 @@ def _installed_prebuilt():
                     "with `pip install .` / `pip install -e .` (or with PNEUMO_NO_PREBUILD=1)")
     if not prebuild.is_current():
         pytest.skip(f"{ccache.PREBUILT_DIR} was built from other sources than these (edited since the "
-                    "install): run `python -m common.prebuild` (make test does it)")
+                    "install): run `python -m pneumo_cli.prebuild` (make test does it)")
 
 
 def test_source_key_ignores_paths_and_compiler(tmp_path, monkeypatch):
@@ -115,7 +115,7 @@ def test_paper_fig7_runs_without_compiler_and_cache(tmp_path):
                          timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
     out = tmp_path / "out"
-    res = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "paper-fig7", "--out", str(out),
+    res = subprocess.run([sys.executable, "-m", "pneumo_cli.cli", "run", "paper-fig7", "--out", str(out),
                           "--no-progress"], capture_output=True, text=True, cwd=ROOT, env=env, timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
     summary = json.loads((out / "summary.json").read_text())
@@ -128,7 +128,7 @@ def test_build_fmu_needs_compiler_only_for_other_options(tmp_path):
     other parameters it stops with one line saying the compiler is missing (exit 2)."""
     _installed_prebuilt()
     env, _ = _env(tmp_path)
-    cli = [sys.executable, "-m", "cosim.cli", "build-fmu", "--fmi", "2", "--kind", "cs"]
+    cli = [sys.executable, "-m", "pneumo_cli.cli", "build-fmu", "--fmi", "2", "--kind", "cs"]
     res = subprocess.run([*cli, "--out", str(tmp_path / "default.fmu")], capture_output=True, text=True,
                          cwd=ROOT, env=env, timeout=300)
     assert res.returncode == 0, res.stderr

@@ -4,14 +4,14 @@ runs, in order, in one fresh temporary folder, so the README cannot drift from t
 * ```toml blocks are data; a ```toml block after ``<!-- file: NAME -->`` is written to ``NAME`` in
   the folder when it is reached (a scenario a later command reads).
 * A block after ``<!-- not run: WHY -->`` is skipped (the ``make`` commands, which install).
-* ``pneumo`` is a wrapper first on ``PATH`` running ``sys.executable -m cosim.cli`` with this
+* ``pneumo`` is a wrapper first on ``PATH`` running ``sys.executable -m pneumo_cli.cli`` with this
   checkout on ``PYTHONPATH`` (works in a worktree and in CI).
 * ``PNEUMO_QUICK=1`` is set: the README says it shortens ``study paper`` / ``report`` (the only
   command that takes minutes); every other command runs as written.
 
 Each shell command is timed (a bash DEBUG trap); the durations go to ``readme_times.json`` in the
 pytest tmp folder and, with ``PNEUMO_README_TIMES=FILE``, to ``FILE`` too, from which
-``python -m cosim.readme_times FILE --write README.md`` regenerates the README's
+``python -m studies.readme_times FILE --write README.md`` regenerates the README's
 measured command times. The test then checks the README's stated times against this run's within
 0.2x-5x (machines differ by 4-5x: only the order of magnitude is checked).
 """
@@ -118,7 +118,7 @@ def test_readme_runs_top_to_bottom(tmp_path, tmp_path_factory):
     bin_dir = tmp_path / "bin"
     bin_dir.mkdir()
     wrapper = bin_dir / "pneumo"
-    wrapper.write_text(f"#!/bin/sh\nexec {sys.executable} -m cosim.cli \"$@\"\n")
+    wrapper.write_text(f"#!/bin/sh\nexec {sys.executable} -m pneumo_cli.cli \"$@\"\n")
     wrapper.chmod(0o755)
     env = _env(bin_dir)
     log = tmp_path / "readme.log"
@@ -143,7 +143,7 @@ def test_readme_runs_top_to_bottom(tmp_path, tmp_path_factory):
     if os.environ.get("PNEUMO_README_TIMES"):
         Path(os.environ["PNEUMO_README_TIMES"]).write_text(text)
     assert n_py >= 1 and len(times) > 20
-    from cosim.readme_times import check
+    from studies.readme_times import check
 
     problems = check(README.read_text(), record)
     assert not problems, "README times disagree with this run (0.2x-5x): " + "; ".join(problems)

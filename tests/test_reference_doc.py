@@ -1,13 +1,13 @@
 """docs/reference.md is generated from the scenario and sweep models and cannot drift from them."""
 import pytest
 
-from cosim import reference_doc
+from studies import reference_doc
 from cosim.scenario import Scenario
 
 
 def test_committed_reference_equals_the_generated_one():
     assert reference_doc.DOC_PATH.read_text() == reference_doc.generate(), \
-        "docs/reference.md is out of date: run python -m cosim.reference_doc"
+        "docs/reference.md is out of date: run python -m studies.reference_doc"
 
 
 def test_every_scenario_key_is_listed_with_its_default_and_unit():

@@ -7,8 +7,8 @@ writes the README paragraph between ``<!-- measured:times -->`` and ``<!-- /meas
 from such a record and checks a README's stated times against a fresh one::
 
     PNEUMO_README_TIMES=/tmp/t.json python -m pytest -q tests/test_readme.py
-    python -m cosim.readme_times /tmp/t.json --write README.md
-    python -m cosim.readme_times /tmp/t.json --check README.md     # exit 1 outside 0.2x-5x
+    python -m studies.readme_times /tmp/t.json --write README.md
+    python -m studies.readme_times /tmp/t.json --check README.md     # exit 1 outside 0.2x-5x
 
 Machines differ by 4-5x, so the check is of the order of magnitude only (:data:`LOW`,
 :data:`HIGH`); times under :data:`FLOOR` seconds on both sides always agree (start-up noise).
@@ -96,7 +96,7 @@ def check(readme_text: str, record: dict) -> list[str]:
 def main(argv=None) -> int:
     import json
 
-    p = argparse.ArgumentParser(prog="python -m cosim.readme_times", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m studies.readme_times", description=__doc__.split("\n\n")[0])
     p.add_argument("record", help="the JSON record of a tests/test_readme.py run (PNEUMO_README_TIMES=FILE)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--write", metavar="README.md", help="replace the times paragraph of this file")

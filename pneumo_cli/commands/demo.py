@@ -72,7 +72,7 @@ def study_job(out: Path, quick: bool, progress: bool = False) -> dict:
     """The linearisation study along the stroke into ``out/study``; its summary."""
     import numpy as np
 
-    from cosim.study import run_study
+    from studies.study import run_study
     from models.parameters import ParameterSet
 
     step = 250 if quick else 50
@@ -110,7 +110,7 @@ def _executor(jobs: int, n_tasks: int):
 
 
 def run(args) -> int:
-    from cosim.commands.run import BEYOND_SCENARIOS, PAPER_SCENARIOS
+    from pneumo_cli.commands.run import BEYOND_SCENARIOS, PAPER_SCENARIOS
     from cosim.runner import summary_line
 
     out = Path(args.out)
@@ -126,7 +126,7 @@ def run(args) -> int:
     tasks["study"] = (study_job, (out, args.quick), {"progress": serial and not args.quick})
     rep_dir = out / "report"
     if not args.quick:
-        from cosim.report import report_jobs
+        from studies.report import report_jobs
 
         rep_dir.mkdir(parents=True, exist_ok=True)
         tasks.update(report_jobs(rep_dir))
@@ -148,7 +148,7 @@ def run(args) -> int:
         orders = ", ".join(f"{r['beta_counts']:.0f}:{r.get('lattice_order', '-')}" for r in study["rows"])
         print(f"linearisation study ({len(study['rows'])} angles; lattice order by beta {orders}) -> {out / 'study'}")
         if not args.quick:
-            from cosim.report import write_report
+            from studies.report import write_report
 
             done = {k: fut[k].result() for k in report_jobs(rep_dir)}
             rep = write_report(rep_dir, runs_dir=out, done=done, steps=True)

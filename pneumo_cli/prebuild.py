@@ -1,6 +1,6 @@
 """The install step: compile the kernels and the default built-in FMUs into ``common/_prebuilt``.
 
-    python -m common.prebuild [--if-stale] [FOLDER]
+    python -m pneumo_cli.prebuild [--if-stale] [FOLDER]
 
 ``setup.py`` runs it when the package is built or installed (``pip install .`` and
 ``pip install -e .``), so that ``pneumo run`` needs no C compiler afterwards. It calls the same
@@ -23,10 +23,10 @@ import time
 from importlib import metadata
 from pathlib import Path
 
-from . import ccache
+from common import ccache
 
 #: the built-in FMUs the scenarios use: (FMI version, kind), with the paper's parameters and the
-#: default CS solver (cosim/master.py and cosim/fmu_study.py build these)
+#: default CS solver (cosim/master.py and studies/fmu_study.py build these)
 DEFAULT_FMUS = ((2, "cs"), (3, "cs"), (3, "me"))
 
 

@@ -23,7 +23,7 @@ def add_quick(p) -> None:
 def run(args) -> int:
     import os
 
-    from cosim.report import write_report
+    from studies.report import write_report
 
     quick = getattr(args, "quick", False) or os.environ.get("PNEUMO_QUICK", "") not in ("", "0")
     p = write_report(args.out, steps=True, quick=quick)

@@ -5,9 +5,9 @@
 FMI 2.0 and 3.0 Co-Simulation FMUs carry their own stiff solver; the FMI 3.0 Model Exchange FMU
 is built from the same C sources (CasADi generates the model functions, ``fmu/c`` holds the FMI
 framework). Builds are cached (``$PNEUMO_CACHE``, default
-``~/.cache/pneumo-cosim``); the default FMUs are compiled at install (common/prebuild.py), so only
+``~/.cache/pneumo-cosim``); the default FMUs are compiled at install (pneumo_cli/prebuild.py), so only
 other parameters need a C compiler. Bad input raises ``ValueError`` (exit code 2 through
-:func:`cosim.cli.main`).
+:func:`pneumo_cli.cli.main`).
 """
 from __future__ import annotations
 
