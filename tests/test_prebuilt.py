@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from common import ccache, prebuild
+from common import ccache
+from pneumo_cli import prebuild
 
 ROOT = Path(__file__).resolve().parent.parent
 HAVE_GCC = shutil.which("gcc") is not None

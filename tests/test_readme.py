@@ -152,7 +152,7 @@ def test_readme_runs_top_to_bottom(tmp_path, tmp_path_factory):
 def test_times_check_fails_outside_the_factor():
     """The check can fail: a README generated from one record agrees with it, not with one 10x slower
     or 10x faster (the order of magnitude is what is checked)."""
-    from cosim import readme_times as rt
+    from studies import readme_times as rt
 
     rec = {"machine": {"cpu_count": 2, "platform": "Linux"}, "total_seconds": 120.0,
            "commands": [{"command": "pneumo sweep s.toml --out sw", "seconds": 20.0},
