@@ -156,9 +156,7 @@ class _Child:
         t0 = time.monotonic()
         proc, conn, rows = self._start(tmp)
         setup = done = error = None
-        stop = None            # why the parent stopped the child: "timeout" or "interrupt"
-        stop_at = None
-        n_signals = signals.count()
+        esc = _Escalation(self.timeout, t0)
         try:
             while True:
                 try:
@@ -178,18 +176,9 @@ class _Child:
                     elif proc.poll() is not None:
                         if not conn.poll(0):
                             break
-                    now = time.monotonic()
-                    if stop is None and self.timeout is not None and now - t0 > self.timeout:
-                        stop, stop_at = "timeout", now
-                        _send(proc, signal.SIGTERM)
-                    if stop_at is not None and (now - stop_at > GRACE_S or signals.count() > n_signals + 1):
-                        _send(proc, signal.SIGKILL)
+                    esc.tick(proc)
                 except KeyboardInterrupt:
-                    if stop_at is None or stop == "timeout":
-                        stop, stop_at = "interrupt", time.monotonic()
-                        _send(proc, signal.SIGTERM)
-                    else:
-                        _send(proc, signal.SIGKILL)
+                    esc.interrupt(proc)
         finally:
             if proc.poll() is None:
                 try:
@@ -204,29 +193,29 @@ class _Child:
             conn.close()
         wall = time.monotonic() - t0
         if error is not None:
-            if stop == "interrupt":
+            if esc.stop == "interrupt":
                 raise KeyboardInterrupt
             kind, message = error
             raise (ValueError if kind == "ValueError" else OSError if kind == "OSError" else RuntimeError)(message)
         if setup is None and done is None:
-            if stop == "interrupt":
+            if esc.stop == "interrupt":
                 raise KeyboardInterrupt
-            if stop == "timeout":
+            if esc.stop == "timeout":
                 raise ValueError(f"plant set-up failed: timeout: the set-up took longer than {self.timeout:g} s")
             raise ValueError(f"plant set-up failed: {self._death(proc.returncode)}")
         rec = _read_rows(rows, self.sc)
         if done is not None:
             res = done
             res.recorder = rec
-            if stop == "timeout" and res.status in ("interrupted", "ok"):
+            if esc.stop == "timeout" and res.status in ("interrupted", "ok"):
                 res.status, res.message, res.fault_time = "fault", self._timeout_message(res.sim_time), res.sim_time
             return res
         from .master import RunResult
 
         t_last = float(rec.data[rec.n - 1, 0]) if rec.n else 0.0
-        if stop == "interrupt":
+        if esc.stop == "interrupt":
             status, message = "interrupted", "interrupted by the user (the plant process was stopped)"
-        elif stop == "timeout":
+        elif esc.stop == "timeout":
             status, message = "fault", self._timeout_message(t_last)
         else:
             status, message = "fault", f"{self._death(proc.returncode)} after t = {t_last:.4g} s"
@@ -245,6 +234,31 @@ class _Child:
         if rc is not None and rc < 0:
             return f"the plant process died with {_signal_name(rc)}: the FMU crashed in its own code{log}"
         return f"the plant process exited with code {rc} without a result: the FMU ended the process{log}"
+
+
+class _Escalation:
+    """How the parent stops a child: a time limit or the first signal sends SIGTERM; SIGKILL follows
+    after :data:`GRACE_S` or at a further signal. ``stop`` says why: ``"timeout"`` or ``"interrupt"``."""
+
+    def __init__(self, timeout: float | None, t0: float):
+        self.timeout, self.t0, self.n_signals = timeout, t0, signals.count()
+        self.stop: str | None = None
+        self.stop_at: float | None = None
+
+    def tick(self, proc) -> None:
+        now = time.monotonic()
+        if self.stop is None and self.timeout is not None and now - self.t0 > self.timeout:
+            self.stop, self.stop_at = "timeout", now
+            _send(proc, signal.SIGTERM)
+        if self.stop_at is not None and (now - self.stop_at > GRACE_S or signals.count() > self.n_signals + 1):
+            _send(proc, signal.SIGKILL)
+
+    def interrupt(self, proc) -> None:
+        if self.stop_at is None or self.stop == "timeout":
+            self.stop, self.stop_at = "interrupt", time.monotonic()
+            _send(proc, signal.SIGTERM)
+        else:
+            _send(proc, signal.SIGKILL)
 
 
 def _send(proc, sig) -> None:
@@ -349,8 +363,7 @@ def run_command_isolated(argv: list[str], out, timeout: float | None, name: str)
     env = dict(os.environ, TMPDIR=str(tmp), **{ROWS_ENV: str(rows)}, PYTHONPATH=os.pathsep.join(
         [root] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
     t0 = time.monotonic()
-    stop = stop_at = None
-    n_signals = signals.count()
+    esc = _Escalation(timeout, t0)
     try:
         # the child's output is passed on through this process's sys.stdout / sys.stderr when it ends
         with open(tmp / "stdout", "wb") as fo, open(tmp / "stderr", "wb") as fe:
@@ -360,34 +373,25 @@ def run_command_isolated(argv: list[str], out, timeout: float | None, name: str)
             while proc.poll() is None:
                 try:
                     time.sleep(POLL_S)
-                    now = time.monotonic()
-                    if stop is None and timeout is not None and now - t0 > timeout:
-                        stop, stop_at = "timeout", now
-                        _send(proc, signal.SIGTERM)
-                    if stop_at is not None and (now - stop_at > GRACE_S or signals.count() > n_signals + 1):
-                        _send(proc, signal.SIGKILL)
+                    esc.tick(proc)
                 except KeyboardInterrupt:
-                    if stop_at is None or stop == "timeout":
-                        stop, stop_at = "interrupt", time.monotonic()
-                        _send(proc, signal.SIGTERM)
-                    else:
-                        _send(proc, signal.SIGKILL)
+                    esc.interrupt(proc)
         finally:
             if proc.poll() is None:
                 _send(proc, signal.SIGKILL)
             _wait_uninterrupted(proc)
             _relay(tmp / "stdout", sys.stdout)
             # once stopped here, this process says what happened (the child's own "interrupted" is dropped)
-            _relay(tmp / "stderr", sys.stderr, drop="pneumo " if stop else None)
+            _relay(tmp / "stderr", sys.stderr, drop="pneumo " if esc.stop else None)
         rc = proc.returncode
-        if stop is None and rc >= 0:
+        if esc.stop is None and rc >= 0:
             return rc
         kept = _write_partial(rows, out, atomic_write_text)
         where = f"; the {kept} rows recorded so far are in {out}" if kept else "; nothing was recorded"
-        if stop == "interrupt":
+        if esc.stop == "interrupt":
             signals.stderr_line(f"pneumo {name}: interrupted{where}")
             return signals.EXIT_TERMINATED if signals.first() == signal.SIGTERM else signals.EXIT_INTERRUPTED
-        if stop == "timeout":
+        if esc.stop == "timeout":
             signals.stderr_line(f"pneumo {name}: fault: timeout: stopped after {timeout:g} s of wall-clock time{where}")
         else:
             signals.stderr_line(f"pneumo {name}: fault: the FMU's process died with {_signal_name(rc)}: the FMU "
