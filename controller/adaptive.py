@@ -11,11 +11,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from common.constants import TS
+
 from .arma import ArmaRegressor, check_order
 from .compensator import PolynomialCompensator
 from .diophantine import DEFAULT_COND_MAX, CommonFactorError, DiophantineSolver, desired_polynomial
-from .lead import LeadCompensator
 from .estimators import make_estimator
+from .lead import LeadCompensator
 from .rls import RLS
 
 __all__ = ["AdaptiveConfig", "AdaptivePolePlacement"]
@@ -64,7 +66,7 @@ class AdaptiveConfig:
     dead_zone: float = 0.0
     cov_max: float | None = None
     switch_time: float = 5.0
-    Ts: float = 1.0 / 91.0
+    Ts: float = TS
     wn: float = 2.0 * math.pi * 2.0
     zeta: float = 0.7
     fast_pole: object = None

@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from common.constants import TS
+
 from .arma import ArmaRegressor, check_order
 from .lattice import WINDOWS, CovarianceLattice, LatticeFilter
 from .rls import RLS
@@ -84,7 +86,7 @@ def _check_forgetting(forgetting) -> float:
 
 def identify(u, y, order: int, forgetting: float = 1.0, lattice_nmax: int | None = None,
              P0: float = 1e6, theta0=None, window: str = "covariance", estimator: str = "rls",
-             Ts: float = 1.0 / 91.0, reference=None) -> IdentificationResult:
+             Ts: float = TS, reference=None) -> IdentificationResult:
     """Identify ``A(q^-1) y = B(q^-1) u`` (eq. 13) from input ``u`` [V] and output ``y`` [counts].
 
     Parameters

@@ -42,6 +42,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from common.constants import TS
+
 from .arma import ArmaRegressor, check_order
 from .compensator import PolynomialCompensator
 from .lead import LeadCompensator
@@ -80,7 +82,7 @@ class MRACConfig:
     theta0: tuple | None = None
     dead_zone: float = 0.0
     switch_time: float = 5.0
-    Ts: float = 1.0 / 91.0
+    Ts: float = TS
     wn: float = 2.0 * math.pi * 1.0
     zeta: float = 0.8
     u_limit: float = 10.0

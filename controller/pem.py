@@ -46,6 +46,8 @@ import math
 
 import numpy as np
 
+from common.constants import TS
+
 from .arma import reduced_arma
 
 __all__ = ["StructuredPEM", "damped_arma", "DAMPING_GRID"]
@@ -138,7 +140,7 @@ class StructuredPEM:
 
     reference_lags = 0
 
-    def __init__(self, n: int = 3, Ts: float = 1.0 / 91.0, forgetting: float = 0.999,
+    def __init__(self, n: int = 3, Ts: float = TS, forgetting: float = 0.999,
                  P0: float = 1.0, tau0: float = 0.01, J0: float = 2e-4, tau_bounds=None,
                  grid: int = 121, f_c: float = 4.0, damping: bool = False, warmup: int | None = None,
                  min_samples: float | None = None):

@@ -16,6 +16,8 @@ from collections import deque
 
 import numpy as np
 
+from common.constants import COUNTS_PER_REV
+
 __all__ = ["Encoder", "DAC", "Delay"]
 
 
@@ -42,7 +44,7 @@ class Encoder:
     -1
     """
 
-    def __init__(self, counts_per_rev: int = 4000, mode: str = "truncate"):
+    def __init__(self, counts_per_rev: int = COUNTS_PER_REV, mode: str = "truncate"):
         if not isinstance(counts_per_rev, (int, np.integer)) or counts_per_rev < 1:
             raise ValueError(
                 f"counts_per_rev must be a positive integer (e.g. 4000), got {counts_per_rev!r}"

@@ -46,6 +46,8 @@ import math
 
 import numpy as np
 
+from common.constants import TS
+
 from .arma import reduced_arma
 
 __all__ = ["StructuredEstimator"]
@@ -80,7 +82,7 @@ class StructuredEstimator:
         Number ``m`` of differenced-reference instruments (``method="iv"``).
     """
 
-    def __init__(self, n: int = 3, Ts: float = 1.0 / 91.0, forgetting: float = 0.98,
+    def __init__(self, n: int = 3, Ts: float = TS, forgetting: float = 0.98,
                  P0: float = 1e4, method: str = "bcls", noise_var: float = 1.0 / 12.0,
                  tau0: float = 0.01, J0: float = 2e-4, tau_bounds=None, instruments: int = 4):
         if n != 3:

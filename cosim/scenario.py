@@ -32,6 +32,7 @@ from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator, model_validator
 
+from common.constants import CONTROL_RATE_HZ, COUNTS_PER_REV
 from models.tomlfile import read_toml
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
@@ -272,12 +273,12 @@ class ControllerSpec(_Strict):
 
 
 class Rates(_Strict):
-    control_hz: Float = Field(91.0, gt=0, le=MAX_CONTROL_HZ, description="controller sampling rate [Hz]")
+    control_hz: Float = Field(CONTROL_RATE_HZ, gt=0, le=MAX_CONTROL_HZ, description="controller sampling rate [Hz]")
     fine_ratio: Int = Field(100, ge=1, le=MAX_FINE_RATIO, description="fine (analog-loop) steps per controller period")
 
 
 class Sensor(_Strict):
-    counts_per_rev: Int = Field(4000, gt=0, le=2**40, description="encoder resolution [counts/rev]")
+    counts_per_rev: Int = Field(COUNTS_PER_REV, gt=0, le=2**40, description="encoder resolution [counts/rev]")
     encoder_mode: Literal["truncate", "round"] = Field("truncate", description="angle to counts: 'truncate' "
                                                                                "(the paper's encoder) or 'round'")
     dac_bits: Int = Field(12, ge=1, le=24, description="D/A converter resolution [bits]")

@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from common.constants import TS
+
 from .parameters import ParameterSet
 from .plant import PlantModel, build_plant
 from .signal_names import signal_name, system_name
@@ -56,7 +58,7 @@ class Linearization:
         from .discretize import discretize
 
         if Ts is None:
-            Ts = self.params.Ts if self.params is not None else 1.0 / 91.0
+            Ts = self.params.Ts if self.params is not None else TS
         return discretize(self, Ts)
 
     def to_control(self, closed_loop: bool = False):

@@ -30,6 +30,8 @@ from typing import Mapping
 import tomli_w
 
 from common.atomic import atomic_write_bytes
+from common.constants import CONTROL_RATE_HZ, COUNTS_PER_REV
+
 from .errors import ParameterError
 from .tomlfile import read_toml
 
@@ -191,11 +193,11 @@ PAPER_PARAMETERS: tuple[Parameter, ...] = (
     # --- sensor, actuator and control boundary
     # counts_per_rev and beta_mid_counts place the cylinder (cyl_offset = 0 puts midstroke at
     # beta_mid_counts): fixed, because tuning them mid-run would teleport the piston.
-    _p("counts_per_rev", 4000, "1", "encoder counts per revolution", _PAPER + ": 1000 lines, x4 decoding",
+    _p("counts_per_rev", COUNTS_PER_REV, "1", "encoder counts per revolution", _PAPER + ": 1000 lines, x4 decoding",
        **POS, fixed=True),
     _p("beta_mid_counts", 600, "1", "arm angle at cylinder midstroke, in encoder counts", _PAPER, lo=0, hi=4000,
        fixed=True),
-    _p("control_rate", 91.0, "Hz", "digital controller sampling rate", _PAPER, **POS, role="controller"),
+    _p("control_rate", CONTROL_RATE_HZ, "Hz", "digital controller sampling rate", _PAPER, **POS, role="controller"),
     _p("kp", 1.5e-5, "V/Pa", "analog pressure-loop gain (eq. 8)",
        "chosen so that tau(600) ~ 15 ms, slow enough against the 30 Hz valve", **POS, role="controller"),
     _p("dp_command_gain", 4.0e4, "Pa/V", "pressure-difference command per D/A volt",

@@ -44,8 +44,8 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.arma import ArmaRegressor
-from controller.arma import reduced_arma
+from common.constants import TS
+from controller.arma import ArmaRegressor, reduced_arma
 from controller.estimators import make_estimator
 from controller.health import at_bound, trace_limit
 from controller.lead import design_lead, loop_frequency_response
@@ -53,7 +53,6 @@ from controller.quantizers import DAC, Encoder
 
 __all__ = ["StudyCase", "truth", "run_case", "study", "closed_loop", "exact_plant", "main"]
 
-TS = 1.0 / 91.0
 FREQS_HZ = (0.5, 1.0, 2.0, 4.0, 8.0)
 NOMINAL = 600.0
 #: damping rate a [1/s] of the "section5-damped" plant: the built-in plant's pole at midstroke
@@ -427,7 +426,6 @@ def closed_loop(estimators=("rls", "robust"), duration: float = 60.0, scenario: 
     stability flag and the final estimate; ``config`` overrides further ``AdaptiveConfig`` fields.
     """
     from controller.adaptive import AdaptivePolePlacement
-
     from cosim.master import Master
     from cosim.scenario import load_scenario
     from cosim.summary import compute_summary
@@ -461,8 +459,9 @@ def closed_loop(estimators=("rls", "robust"), duration: float = 60.0, scenario: 
 
 
 def _write_csv(path, rows, fields) -> None:
-    from common.atomic import atomic_write_text
     import io
+
+    from common.atomic import atomic_write_text
 
     buf = io.StringIO()
     wr = csv.DictWriter(buf, fieldnames=fields)

@@ -32,7 +32,7 @@ import os
 
 import numpy as np
 
-
+from common.constants import CONTROL_RATE_HZ
 
 _DESCRIPTION = """\
 Identify an ARMA model (eq. 13) of order --order from recorded input/output data (paper section 5):
@@ -76,7 +76,7 @@ def register(subparsers) -> None:
                         "(robust = the recommended, the structured section-5 model; see controller/estimators.py)")
     p.add_argument("--reference", metavar="COL", default=None,
                    help="desired-position column [counts]: the instruments of the iv estimators")
-    p.add_argument("--rate", type=float, default=91.0, metavar="HZ", help="sampling rate of the data [Hz]")
+    p.add_argument("--rate", type=float, default=CONTROL_RATE_HZ, metavar="HZ", help="sampling rate of the data [Hz]")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.add_argument("--plot", metavar="FILE.png", default=None,
                    help="write Fig. 4-like plot to FILE.png and J_N plot to FILE_lattice.png")
