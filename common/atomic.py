@@ -85,6 +85,21 @@ def atomic_write_json(path, obj) -> Path:
     return atomic_write_text(path, json.dumps(obj, indent=2, allow_nan=True) + "\n")
 
 
+def atomic_write_csv(path, rows, fields=None, extrasaction: str = "raise") -> Path:
+    """``rows`` (dicts) as a CSV file with a header, written atomically; ``fields`` default to the
+    first row's keys."""
+    import csv
+    import io
+
+    rows = list(rows)
+    buf = io.StringIO()
+    wr = csv.DictWriter(buf, fieldnames=list(fields) if fields is not None else list(rows[0]),
+                        extrasaction=extrasaction)
+    wr.writeheader()
+    wr.writerows(rows)
+    return atomic_write_text(path, buf.getvalue())
+
+
 @contextmanager
 def atomic_output(path, mode: int = 0o666, prefix: str | None = None, suffix: str = ".tmp"):
     """``with atomic_output(path) as tmp:`` -- ``tmp`` is an empty file beside ``path`` for a tool

@@ -35,7 +35,6 @@ Run: ``python -m studies.estimator_study --out DIR [--duration 40] [--closed-loo
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import time
 import warnings
@@ -44,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
+from common.atomic import atomic_write_csv
 from common.constants import TS
 from controller.arma import ArmaRegressor, reduced_arma
 from controller.estimators import make_estimator
@@ -294,10 +294,7 @@ def study(out_dir, cases=None, plot: bool = True) -> list[dict]:
                    duration=case.duration, seed=case.seed, **mt,
                    wall_s=round(time.perf_counter() - t0, 2))
         rows.append(row)
-    with open(out / "estimator_study.csv", "w", newline="") as fh:
-        wr = csv.DictWriter(fh, fieldnames=FIELDS)
-        wr.writeheader()
-        wr.writerows(rows)
+    atomic_write_csv(out / "estimator_study.csv", rows, FIELDS)
     if plot:
         _plot(rows, out / "estimator_study.png")
     return rows
@@ -451,23 +448,8 @@ def closed_loop(estimators=("rls", "robust"), duration: float = 60.0, scenario: 
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        with open(out / "closed_loop.csv", "w", newline="") as fh:
-            wr = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            wr.writeheader()
-            wr.writerows(rows)
+        atomic_write_csv(out / "closed_loop.csv", rows)
     return rows
-
-
-def _write_csv(path, rows, fields) -> None:
-    import io
-
-    from common.atomic import atomic_write_text
-
-    buf = io.StringIO()
-    wr = csv.DictWriter(buf, fieldnames=fields)
-    wr.writeheader()
-    wr.writerows(rows)
-    atomic_write_text(path, buf.getvalue())
 
 
 def format_exact(rows) -> str:
@@ -505,7 +487,7 @@ def main(argv=None) -> int:
               f"coef_wander={r['coef_wander']:.3g} rms={r['rms_before']:.3g}->{r['rms_after']:.3g}")
     ex = exact_plant(seed=args.seed)
     exd = exact_plant(DAMPED_ESTIMATORS, seed=args.seed, plant="section5-damped")
-    _write_csv(Path(args.out) / "exact_plant.csv", ex + exd, EXACT_FIELDS)
+    atomic_write_csv(Path(args.out) / "exact_plant.csv", ex + exd, EXACT_FIELDS)
     print(format_exact(ex))
     print(format_exact(exd))
     if args.closed_loop > 0:

@@ -26,12 +26,13 @@ estimate's factorisation for the whole run (good when the zeros have settled).
 """
 from __future__ import annotations
 
-import csv
 import math
 import warnings
 from pathlib import Path
 
 import numpy as np
+
+from common.atomic import atomic_write_csv
 
 DEFAULT_WNS = (0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 30.0)
 #: largest model-following RMS error over the lead's RMS error before the switch of a case that
@@ -73,9 +74,9 @@ def _zeros_after(rec, n, after):
 
 def mrac_case(wn: float, base: str = "paper-mrac", **overrides) -> dict:
     """Run ``base`` with ``controller.mrac_wn = wn``; returns the row described in the module doc."""
-    from controller.mrac import MRACConfig, factor_b
     from scipy.signal import lfilter
 
+    from controller.mrac import MRACConfig, factor_b
     from cosim.master import Master
     from cosim.scenario import load_scenario
     from cosim.summary import compute_summary
@@ -154,8 +155,5 @@ def mrac_sweep(wns=DEFAULT_WNS, out_dir=None, **overrides) -> list[dict]:
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        with open(out / "mrac_sweep.csv", "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
+        atomic_write_csv(out / "mrac_sweep.csv", rows)
     return rows

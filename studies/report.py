@@ -683,12 +683,11 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
     tests/test_readme.py): ensemble, MRAC sweep and ripple study reduced to :data:`QUICK_RELS`,
     :data:`QUICK_WNS`, :data:`QUICK_CANDIDATES`; the report says so in its first lines.
     """
-    import csv
     import json
 
-    from common.atomic import atomic_write_bytes, atomic_write_json
-
+    from common.atomic import atomic_write_bytes, atomic_write_csv, atomic_write_json
     from cosim.runner import run_scenario
+
     from .steps import Steps
 
     out = Path(out_dir)
@@ -715,11 +714,7 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
         if key not in got:
             got[key] = fn(*args, **kwargs)
     ens, mr, rip, exact = got["gravity"], got["mrac"], got["ripple"], got["exact"]
-    with open(out / "ripple.csv", "w", newline="") as fh:
-        keys = sorted({k for r in rip for k in r})
-        w = csv.DictWriter(fh, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rip)
+    atomic_write_csv(out / "ripple.csv", rip, sorted({k for r in rip for k in r}))
 
     def J(s):
         return {int(k): v for k, v in s["lattice_J"].items()}

@@ -27,13 +27,14 @@ dead band or friction peak), and pinned (``controller.lead.K, z0, p0``); only th
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from common.atomic import atomic_write_csv
 
 SCENARIOS = ("paper-fig6", "paper-fig7")
 T_FROM = 6.0     # s: after the adaptation has settled (the switch is at 5 s)
@@ -128,9 +129,8 @@ def _scenario(name, overrides=None):
 
 def _nominal_lead(name, overrides) -> dict:
     """The initial lead of scenario ``name`` designed on the paper plant (K, z0, p0)."""
-    from models.parameters import ParameterSet
-
     from cosim.controllers import make_lead
+    from models.parameters import ParameterSet
 
     sc = _scenario(name, overrides)
     params = ParameterSet.paper().with_overrides(sc.plant.parameters, **sc.plant.options)
@@ -242,11 +242,7 @@ def write_csv(rows, path) -> Path:
             "dominant_hz", "dominant_share", "rms_after_counts", "psd_10_45Hz_counts2_per_Hz", "error"]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
-        w.writeheader()
-        w.writerows(rows)
-    return path
+    return atomic_write_csv(path, rows, keys, extrasaction="ignore")
 
 
 def write_study(out_dir, candidates=None, overrides=None, progress=False):
