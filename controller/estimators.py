@@ -13,7 +13,8 @@ its health (:mod:`controller.health`): ``at_bound`` (at a bound of its search ra
 ``structured``     section 5's model (J_hat, tau), bias-compensated LS
 ``structured-ls``  section 5's model, plain LS
 ``structured-iv``  section 5's model, reference instruments (:mod:`controller.structured`)
-``pem``            section 5's model, prediction-error method (:mod:`controller.pem`)
+``pem``            section 5's model, prediction-error method (:mod:`controller.pem`), compiled
+                   (:mod:`controller.pem_kernel`)
 ``pem-damped``     section 5's model with a viscous term ``a``, prediction-error method
 ``robust``         the recommended one: ``pem-damped``
 =================  ====================================================================
@@ -22,7 +23,7 @@ from __future__ import annotations
 
 from .bcls import BCLS
 from .ivls import RecursiveIV
-from .pem import StructuredPEM
+from .pem_kernel import StructuredPEM
 from .rls import RLS
 from .structured import StructuredEstimator
 

@@ -39,10 +39,15 @@ the ZOH zeros of ``1 / (s (s + a) (tau s + 1))`` (:func:`damped_arma`). The grid
 ``(tau, a)`` and the differencing of ``y_m`` is ``(1 - q^-1)(1 - d q^-1)``. The built-in plant
 linearised at midstroke has such a pole (-8.8 rad/s, beside the pressure loop's -63 rad/s)
 that section 5's model leaves out.
+
+Runs use the compiled estimator (:mod:`controller.pem_kernel`, ``controller/c/pem.c``); this
+module keeps the arithmetic in Python (:class:`ReferencePEM`) as the oracle it is tested against,
+with the settings (:func:`settings`) and the model (:func:`damped_arma`) both share.
 """
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -50,7 +55,7 @@ from common.constants import TS
 
 from .arma import reduced_arma
 
-__all__ = ["StructuredPEM", "damped_arma", "DAMPING_GRID"]
+__all__ = ["ReferencePEM", "PEMSettings", "settings", "damped_arma", "DAMPING_GRID"]
 
 #: Grid of the damping rate ``a`` [1/s] of ``"pem-damped"`` (``a = 0``: section 5's model). No
 #: negative values: in the lead loop on the exact section-5 plant a grid down to -1 1/s (and 41 tau
@@ -106,9 +111,72 @@ def _step_position(a: float, b: float, t: float) -> float:
     return p1 - p2
 
 
-class StructuredPEM:
+class PEMSettings(NamedTuple):
+    """The checked settings of a prediction-error estimator (:func:`settings`); SI units."""
+
+    Ts: float
+    forgetting: float
+    P0: float
+    tau0: float
+    J0: float
+    tau_bounds: tuple
+    xs: tuple            # ln tau grid [ln s], log-spaced over tau_bounds
+    f_c: float
+    f: float             # exp(-2 pi f_c Ts): the noise model's pole
+    damping: bool
+    damping_grid: tuple  # a [1/s]: DAMPING_GRID with damping, (0.0,) without
+    warmup: int
+    min_samples: float
+
+
+def settings(n: int = 3, Ts: float = TS, forgetting: float = 0.999, P0: float = 1.0, tau0: float = 0.01,
+             J0: float = 2e-4, tau_bounds=None, grid: int = 121, f_c: float = 4.0, damping: bool = False,
+             warmup: int | None = None, min_samples: float | None = None) -> PEMSettings:
+    """Check the settings of :class:`ReferencePEM` (same parameters) and fill in the defaults.
+
+    Both implementations take their settings from here: the Python oracle and the compiled
+    estimator (:mod:`controller.pem_kernel`).
+
+    Raises
+    ------
+    ValueError
+        One line naming the bad setting and its valid range.
+    """
+    if n != 3:
+        raise ValueError(f"the structured model of section 5 is third order: n must be 3, got {n!r}")
+    lam = float(forgetting)
+    if not (0.0 < lam <= 1.0):
+        raise ValueError(f"forgetting must be in (0, 1], got {forgetting!r}")
+    if not (float(Ts) > 0 and math.isfinite(Ts)):
+        raise ValueError(f"Ts must be a finite number > 0 [s], got {Ts!r}")
+    if not (float(P0) > 0 and math.isfinite(P0)):
+        raise ValueError(f"P0 must be a finite number > 0, got {P0!r}")
+    for name, v in (("tau0", tau0), ("J0", J0)):
+        if not (float(v) > 0 and math.isfinite(v)):
+            raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+    if not (int(grid) >= 5):
+        raise ValueError(f"grid must be >= 5 points, got {grid!r}")
+    Ts = float(Ts)
+    if not (0.0 < float(f_c) < 0.25 / Ts):
+        raise ValueError(f"f_c must be in (0, {0.25 / Ts:.3g}) Hz, got {f_c!r}")
+    lo, hi = tau_bounds if tau_bounds is not None else (0.1 * Ts, 30.0 * Ts)
+    if not (0 < lo < hi and math.isfinite(hi)):
+        raise ValueError(f"tau_bounds must satisfy 0 < lo < hi [s], got {tau_bounds!r}")
+    f = math.exp(-2.0 * math.pi * float(f_c) * Ts)
+    xs = np.linspace(math.log(lo), math.log(hi), int(grid))
+    return PEMSettings(
+        Ts=Ts, forgetting=lam, P0=float(P0), tau0=float(tau0), J0=float(J0), tau_bounds=(float(lo), float(hi)),
+        xs=tuple(xs.tolist()), f_c=float(f_c), f=f, damping=bool(damping),
+        damping_grid=DAMPING_GRID if damping else (0.0,),
+        warmup=int(round(4.0 / (1.0 - f))) if warmup is None else int(warmup),
+        min_samples=(min(200.0, 0.5 / (1.0 - lam)) if lam < 1.0 else 200.0)
+        if min_samples is None else float(min_samples))
+
+
+class ReferencePEM:
     """Recursive prediction-error estimator of ``(J_hat, tau)`` (and ``a`` with ``damping``),
-    returning eq. 14's theta.
+    returning eq. 14's theta: the Python arithmetic, the oracle of the compiled estimator
+    (:class:`controller.pem_kernel.StructuredPEM`, the one runs use; tests/test_pem_kernel.py).
 
     Parameters
     ----------
@@ -144,43 +212,27 @@ class StructuredPEM:
                  P0: float = 1.0, tau0: float = 0.01, J0: float = 2e-4, tau_bounds=None,
                  grid: int = 121, f_c: float = 4.0, damping: bool = False, warmup: int | None = None,
                  min_samples: float | None = None):
-        if n != 3:
-            raise ValueError(f"the structured model of section 5 is third order: n must be 3, got {n!r}")
-        lam = float(forgetting)
-        if not (0.0 < lam <= 1.0):
-            raise ValueError(f"forgetting must be in (0, 1], got {forgetting!r}")
-        if not (float(Ts) > 0):
-            raise ValueError(f"Ts must be > 0, got {Ts!r}")
-        if not (float(P0) > 0 and math.isfinite(P0)):
-            raise ValueError(f"P0 must be a finite number > 0, got {P0!r}")
-        if not (int(grid) >= 5):
-            raise ValueError(f"grid must be >= 5 points, got {grid!r}")
-        if not (0.0 < float(f_c) < 0.25 / float(Ts)):
-            raise ValueError(f"f_c must be in (0, {0.25 / float(Ts):.3g}) Hz, got {f_c!r}")
-        self.n, self.Ts, self.forgetting, self.P0 = 3, float(Ts), lam, float(P0)
-        lo, hi = tau_bounds if tau_bounds is not None else (0.1 * self.Ts, 30.0 * self.Ts)
-        if not (0 < lo < hi):
-            raise ValueError(f"tau_bounds must satisfy 0 < lo < hi, got {tau_bounds!r}")
-        self.tau_bounds = (float(lo), float(hi))
-        self.damping = bool(damping)
-        self._xs = np.linspace(math.log(lo), math.log(hi), int(grid))     # x = ln tau
-        self._as = np.array(DAMPING_GRID if self.damping else (0.0,))
+        cfg = settings(n, Ts, forgetting, P0, tau0, J0, tau_bounds, grid, f_c, damping, warmup, min_samples)
+        self.n, self.Ts, self.forgetting, self.P0 = 3, cfg.Ts, cfg.forgetting, cfg.P0
+        self.tau_bounds, self.damping, self.f = cfg.tau_bounds, cfg.damping, cfg.f
+        self.warmup, self.min_samples = cfg.warmup, cfg.min_samples
+        self._xs = np.array(cfg.xs)                       # x = ln tau
+        self._as = np.array(cfg.damping_grid)
         nx = self._xs.size
         # flattened grid, index = j * nx + i (i: tau, j: a)
         self._x = np.tile(self._xs, self._as.size)
         self._a = np.repeat(self._as, nx)
-        taus = np.exp(self._x)
-        p = np.exp(-self.Ts / taus)
-        self._dg = np.exp(-self._a * self.Ts)
-        self._beta = np.array([damped_arma(1.0, float(t), float(a), self.Ts)[1]
+        # libm's exp (math.exp), not numpy's: numpy's SIMD exp differs in the last bit on some
+        # CPUs, and the compiled estimator (controller/c/pem.c) calls libm
+        taus = [math.exp(x) for x in self._x]
+        p = np.array([math.exp(-self.Ts / t) for t in taus])
+        self._dg = np.array([math.exp(-a * self.Ts) for a in self._a])
+        self._beta = np.array([damped_arma(1.0, t, float(a), self.Ts)[1]
                                for t, a in zip(taus, self._a)]).T          # (3, G)
-        self.f = f = math.exp(-2.0 * math.pi * float(f_c) * self.Ts)
+        f = self.f
         # 1 / (F (1 - p q^-1)): s(k) = c1 s(k-1) + c2 s(k-2) + c3 s(k-3) + u(k)
         self._c = np.array([2 * f + p, -(f * f + 2 * f * p), f * f * p])
-        self.warmup = int(round(4.0 / (1.0 - f))) if warmup is None else int(warmup)
-        self.min_samples = (min(200.0, 0.5 / (1.0 - lam)) if lam < 1.0 else 200.0) \
-            if min_samples is None else float(min_samples)
-        self._tau0, self._J0 = float(tau0), float(J0)
+        self._tau0, self._J0 = cfg.tau0, cfg.J0
         self.reset()
 
     # ------------------------------------------------------------------ model
@@ -203,6 +255,7 @@ class StructuredPEM:
         self._P = np.eye(2) * self.P0
         self._i = 0
         self.at_bound = False
+        self.grid_index = -1                # j * nx + i of the last estimate's grid minimum
         self.prediction_error = 0.0
         self.n_updates = 0
         self.V = np.full(G, np.nan)
@@ -266,6 +319,7 @@ class StructuredPEM:
         if not math.isfinite(V[k]):
             return
         self.V = V
+        self.grid_index = k
         nx, na = self._xs.size, self._as.size
         j, i = divmod(k, nx)
         # a = 0 (the grid's start) is section 5's model, a physical bound, not a search bound

@@ -4,9 +4,10 @@
 
 ``setup.py`` runs it when the package is built or installed (``pip install .`` and
 ``pip install -e .``), so that ``pneumo run`` needs no C compiler afterwards. It calls the same
-functions as a run does (``controller.kernels.load``, ``cosim.fine_loop.load_library``,
-``fmu.me.load_library``, ``fmu.build.build_fmu``) inside :func:`common.ccache.prebuild_into`, so the
-files land under the keys a run looks up. Exit status 1 with one line per failure.
+functions as a run does (``controller.kernels.load``, ``controller.pem_kernel.load``,
+``cosim.fine_loop.load_library``, ``fmu.me.load_library``, ``fmu.build.build_fmu``) inside
+:func:`common.ccache.prebuild_into`, so the files land under the keys a run looks up. Exit status 1
+with one line per failure.
 
 ``--if-stale`` (``make test``) rebuilds only when :func:`inputs_digest` differs from the one in the
 manifest: the sources changed since the last build. The digest is a coarse summary of what the
@@ -55,8 +56,8 @@ def is_current() -> bool:
 
 
 def _kernels() -> list[str]:
-    """Build the three kernel libraries; the names of those that failed."""
-    from controller import kernels
+    """Build the four kernel libraries; the names of those that failed."""
+    from controller import kernels, pem_kernel
     from cosim import fine_loop
     from fmu import me
 
@@ -64,6 +65,10 @@ def _kernels() -> list[str]:
     os.environ.pop("PNEUMO_PY_CONTROLLER", None)  # the switch that skips the controller kernels
     if kernels.load() is None:
         failed.append("the controller kernels (controller/c/kernels.c)")
+    try:
+        pem_kernel.load()
+    except ccache.CBuildError as exc:
+        failed.append(f"the prediction-error estimator (controller/c/pem.c): {exc}")
     if fine_loop.load_library() is None:
         failed.append("the master's fine loop (cosim/c/fine_loop.c)")
     try:

@@ -105,9 +105,10 @@ def test_paper_fig7_runs_without_compiler_and_cache(tmp_path):
     kernels and FMUs (not the Python fallbacks: checked in a child with the same environment)."""
     _installed_prebuilt()
     env, cache = _env(tmp_path)
-    check = ("from controller import kernels; from cosim import fine_loop; from fmu import me\n"
+    check = ("from controller import kernels, pem_kernel; from cosim import fine_loop; from fmu import me\n"
              "from fmu.build import build_fmu; from common import ccache\n"
              "assert kernels.load() is not None, 'controller kernels'\n"
+             "pem_kernel.load()\n"
              "assert fine_loop.load_library() is not None, 'fine loop'\n"
              "me.load_library()\n"
              "for v, k in ((2, 'cs'), (3, 'cs'), (3, 'me')):\n"
