@@ -6,7 +6,8 @@ recommended one near RLS speed).
 Data: 20 s of the exact section-5 plant (J_hat 1.608e-4, tau 14.3 ms) in the lead loop behind the
 1-count encoder, replayed; then the same plant with a damping rate a = 8.8 1/s (the built-in
 plant's pole at midstroke), where ``pem-damped`` estimates a != 0 and evaluates its model with a
-matrix exponential every sample.
+matrix exponential every sample. ``pem`` and ``pem-damped`` are compiled (controller/c/pem.c); the
+last row times the Python oracle they are tested against on the same data.
 
 Run: ``.venv/bin/python bench/bench_estimators.py``
 """
@@ -18,9 +19,15 @@ import numpy as np
 from controller.arma import ArmaRegressor
 from controller.estimators import ESTIMATORS, make_estimator
 from controller.lead import design_lead
+from controller.pem import ReferencePEM
 from studies.estimator_study import default_forgetting
 
 TS = 1.0 / 91.0
+
+
+def python_pem(name, n, Ts, forgetting):
+    """The Python oracle of the compiled ``pem`` / ``pem-damped`` (controller/pem.py)."""
+    return ReferencePEM(n, Ts, forgetting, damping=name == "pem-damped")
 
 
 def data(seconds=20.0, damping=0.0):
@@ -48,9 +55,9 @@ def data(seconds=20.0, damping=0.0):
     return rows
 
 
-def bench(name, rows, repeat=3):
+def bench(name, rows, repeat=3, make=make_estimator):
     def run():
-        est = make_estimator(name, 3, TS, forgetting=default_forgetting(name))
+        est = make(name, 3, TS, forgetting=default_forgetting(name))
         m = getattr(est, "reference_lags", 0)
         for phi, y, z in rows:
             est.update(phi, y, z) if m else est.update(phi, y)
@@ -68,3 +75,5 @@ if __name__ == "__main__":
     base = bench("rls", rows)
     t = bench("pem-damped", rows)
     print(f"{'pem-damped':14s} {t:10.1f} {t / base:7.1f}   (plant with a = 8.8 1/s: the a != 0 branch)")
+    t = bench("pem-damped", rows, make=python_pem)
+    print(f"{'pem-damped':14s} {t:10.1f} {t / base:7.1f}   (the same, the Python oracle controller.pem.ReferencePEM)")
