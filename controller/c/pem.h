@@ -1,7 +1,7 @@
 /* The prediction-error estimator of section 5's model (controller/pem.py has the derivation and
  * the Python oracle this code is tested against): plain C99 + libm, no globals, no allocation.
  *
- * The caller owns one PemState (fixed maximum sizes, about 0.3 MB), fills a PemSettings, calls
+ * The caller owns one PemState (fixed maximum sizes, 249 kB), fills a PemSettings, calls
  * pem_init once and pem_update every sample. The header is also the declaration cffi reads
  * (common/native.py): typedef structs, prototypes and integer #defines only.
  */
@@ -76,8 +76,9 @@ int pem_init(PemState *st, const PemSettings *cfg);
 /* Back to the prior, settings kept. */
 void pem_reset(PemState *st);
 
-/* Add (phi(k), y(k+1)), phi = [-y(k), -y(k-1), -y(k-2), u(k), u(k-1), u(k-2)]; 1 when theta
- * changed (a new estimate), else 0. */
+/* Add (phi(k), y(k+1)), phi = [-y(k), -y(k-1), -y(k-2), u(k), u(k-1), u(k-2)] (eq. 14's
+ * regressor), forget with lambda (eq. 15) and re-estimate; 1 when theta changed (a new
+ * estimate), else 0. */
 int pem_update(PemState *st, const double *phi, double y_next);
 
 /* theta = [a1, a2, a3, b1, b2, b3]: the ZOH of 1 / (J_hat s (s + a) (tau s + 1)) (eq. 18 for a = 0). */
