@@ -1,6 +1,6 @@
 """Microseconds per estimator update (order 3) for every estimator of
 :data:`controller.estimators.ESTIMATORS`, with the paper's RLS (compiled kernel) in the same
-process as the baseline: the ratio column is robust to machine load (issue 24 wants the
+process as the baseline, on CPU time: the ratio column is robust to machine load (issue 24 wants the
 recommended one near RLS speed).
 
 Data: 20 s of the exact section-5 plant (J_hat 1.608e-4, tau 14.3 ms) in the lead loop behind the
@@ -12,6 +12,7 @@ last row times the Python oracle they are tested against on the same data.
 Run: ``.venv/bin/python bench/bench_estimators.py``
 """
 import math
+import time
 import timeit
 
 import numpy as np
@@ -61,7 +62,8 @@ def bench(name, rows, repeat=3, make=make_estimator):
         m = getattr(est, "reference_lags", 0)
         for phi, y, z in rows:
             est.update(phi, y, z) if m else est.update(phi, y)
-    return min(timeit.repeat(run, number=1, repeat=repeat)) / len(rows) * 1e6
+    # the thread's CPU time: on the shared machine wall time counts the other processes' share too
+    return min(timeit.repeat(run, number=1, repeat=repeat, timer=time.thread_time)) / len(rows) * 1e6
 
 
 if __name__ == "__main__":

@@ -2,9 +2,11 @@
  *
  * The same arithmetic as controller/pem.py's Python oracle (ReferencePEM), in the same order of
  * operations (the same libm exp and expm1 for the grid), so that the two agree to the last bit on
- * one machine; the tests allow 1e-9 relative and ask for the same grid point. Two things are
- * computed once per damping value instead of once per grid point, with the same values: the
- * differenced output F y and its sums (they do not depend on tau).
+ * one machine; the tests allow 1e-9 relative and ask for the same grid point. What does not
+ * depend on the whole grid is computed once, with the same values the oracle repeats: the
+ * filtered input s once per tau (not per damping value), the filtered output F y and its sums
+ * once per damping value (not per tau); and the criterion V is formed in the pass that updates
+ * the sums, instead of a second pass over them.
  *
  * Plain C99 + libm, no globals, no allocation: the caller owns the PemState (pem.h).
  */
@@ -112,18 +114,19 @@ int pem_init(PemState *st, const PemSettings *cfg) {
         st->dg[j] = exp(-st->ad[j] * Ts);
     }
     st->f = f = exp(-2.0 * M_PI * cfg->f_c * Ts);
-    for (j = 0; j < na; ++j) {
-        for (i = 0; i < nx; ++i) {
+    for (i = 0; i < nx; ++i) {
+        double tau = exp(st->xs[i]), p = exp(-Ts / tau);
+        /* 1 / (F (1 - p q^-1)): s(k) = c1 s(k-1) + c2 s(k-2) + c3 s(k-3) + u(k) */
+        st->c[0][i] = 2 * f + p;
+        st->c[1][i] = -(f * f + 2 * f * p);
+        st->c[2][i] = f * f * p;
+        for (j = 0; j < na; ++j) {
             int k = j * nx + i;
-            double tau = exp(st->xs[i]), p = exp(-Ts / tau), th[6];
+            double th[6];
             pem_model(Ts, tau, 1.0, st->ad[j], th);
             st->beta[0][k] = th[3];
             st->beta[1][k] = th[4];
             st->beta[2][k] = th[5];
-            /* 1 / (F (1 - p q^-1)): s(k) = c1 s(k-1) + c2 s(k-2) + c3 s(k-3) + u(k) */
-            st->c[0][k] = 2 * f + p;
-            st->c[1][k] = -(f * f + 2 * f * p);
-            st->c[2][k] = f * f * p;
         }
     }
     st->warmup = cfg->warmup >= 0 ? cfg->warmup : (int)nearbyint(4.0 / (1.0 - f));
@@ -147,7 +150,7 @@ void pem_reset(PemState *st) {
     pem_model(st->Ts, st->tau, st->J_hat, 0.0, st->theta);
     for (r = 0; r < 3; ++r) {
         st->rs[r] = r;
-        for (k = 0; k < G; ++k) st->s[r][k] = 0.0;
+        for (k = 0; k < st->nx; ++k) st->s[r][k] = 0.0;
     }
     st->has_ym = 0;
     st->ym[0] = st->ym[1] = 0.0;
@@ -199,31 +202,18 @@ static void refine(const double *x, const double *V, int stride, int n, int i,
     *curv = d2;
 }
 
-/* V(tau, a) and g(tau, a) in closed form, the grid minimum and its refinement: 1 when a new
- * estimate was made (nothing changes when no grid point gives a finite criterion). */
+/* The grid minimum of V (computed by pem_update) and its refinement: 1 when a new estimate was
+ * made (nothing changes when no grid point gives a finite criterion). */
 static int estimate(PemState *st) {
-    int nx = st->nx, na = st->na, G = st->G, j, i, k, kmin = -1, nan_seen = 0;
+    int nx = st->nx, na = st->na, G = st->G, j, i, k, kmin = -1;
     double S1 = st->S1, *V = st->V[1 - st->v_cur], *g = st->g, vmin = INFINITY;
     double xs, dxi, curv, as_, dai, dummy, gs, tau, sig2, Vk, suuk;
-    for (j = 0; j < na; ++j) {
-        double Sy = st->Sy[j], syy = st->Syy[j] - st->Sy[j] * st->Sy[j] / S1;
-        for (i = 0; i < nx; ++i) {
-            k = j * nx + i;
-            {
-                double syu = st->Syu[k] - Sy * st->Su[k] / S1;
-                double suu = st->Suu[k] - st->Su[k] * st->Su[k] / S1;
-                double gk = syu / suu, v = syy - syu * gk;
-                g[k] = gk;
-                V[k] = (suu > 0.0 && gk > 0.0) ? v : INFINITY;
-            }
-        }
-    }
-    /* numpy.argmin: the first minimum, or the first nan */
+    /* numpy.argmin: the first minimum, or the first nan (then no estimate) */
     for (k = 0; k < G; ++k) {
-        if (isnan(V[k])) { nan_seen = 1; kmin = k; break; }
+        if (isnan(V[k])) return 0;
         if (kmin < 0 || V[k] < vmin) { vmin = V[k]; kmin = k; }
     }
-    if (nan_seen || !isfinite(V[kmin])) return 0;
+    if (!isfinite(vmin)) return 0;
     st->v_cur = 1 - st->v_cur;
     j = kmin / nx;
     i = kmin % nx;
@@ -257,9 +247,11 @@ static int estimate(PemState *st) {
 }
 
 int pem_update(PemState *st, const double *phi, double y) {
-    int nx = st->nx, na = st->na, j, i, r0 = st->rs[0], r1 = st->rs[1], r2 = st->rs[2];
-    double u = phi[3], f = st->f, y1, y2, pred = 0.0, lam = st->lam;
-    int warm;
+    int nx = st->nx, na = st->na, j, i, r0 = st->rs[0], r1 = st->rs[1], r2 = st->rs[2], warm, est;
+    double u = phi[3], f = st->f, y1, y2, pred = 0.0, lam = st->lam, S1;
+    const double *c0 = st->c[0], *c1 = st->c[1], *c2 = st->c[2];
+    const double *sa = st->s[r0], *sb = st->s[r1];   /* s(k-1), s(k-2) */
+    double *sn = st->s[r2];                           /* s(k-3), overwritten by s(k) */
     for (i = 0; i < 6; ++i) pred += st->theta[i] * phi[i];
     st->prediction_error = y - pred;
     if (!st->has_ym) {  /* no pre-windowing: the past equals the first reading */
@@ -274,35 +266,47 @@ int pem_update(PemState *st, const double *phi, double y) {
     st->n_updates += 1;
     warm = st->i <= st->warmup;
     if (!warm) st->S1 = lam * st->S1 + 1.0;
+    S1 = st->S1;
+    est = !warm && S1 >= st->min_samples;
+    /* the filtered input: 1 / (F (1 - p q^-1)) u depends on tau only, the same for every a */
+    for (i = 0; i < nx; ++i) sn[i] = c0[i] * sa[i] + c1[i] * sb[i] + c2[i] * sn[i] + u;
+    st->rs[0] = r2;
+    st->rs[1] = r0;
+    st->rs[2] = r1;
     for (j = 0; j < na; ++j) {
         /* (1 - q^-1)(1 - d q^-1) y_m = (y - y1) - d (y1 - y2), then 1 / F */
         double fy = 2.0 * f * st->fy[0][j] - f * f * st->fy[1][j] + ((y - y1) - st->dg[j] * (y1 - y2));
         const int k0 = j * nx;
-        const double *c0 = st->c[0] + k0, *c1 = st->c[1] + k0, *c2 = st->c[2] + k0;
         const double *b0 = st->beta[0] + k0, *b1 = st->beta[1] + k0, *b2 = st->beta[2] + k0;
-        const double *sa = st->s[r0] + k0, *sb = st->s[r1] + k0;
-        double *sc = st->s[r2] + k0;   /* s(k-3), overwritten by s(k) */
+        double *Syu = st->Syu + k0, *Suu = st->Suu + k0, *Su = st->Su + k0;
+        double Sy, syy, *V = st->V[1 - st->v_cur] + k0, *g = st->g + k0;
         st->fy[1][j] = st->fy[0][j];
         st->fy[0][j] = fy;
-        if (warm) {
-            for (i = 0; i < nx; ++i) sc[i] = c0[i] * sa[i] + c1[i] * sb[i] + c2[i] * sc[i] + u;
-        } else {
-            double *Syu = st->Syu + k0, *Suu = st->Suu + k0, *Su = st->Su + k0;
+        if (warm) continue;
+        st->Syy[j] = st->Syy[j] * lam + fy * fy;
+        st->Sy[j] = Sy = st->Sy[j] * lam + fy;
+        if (!est) {
             for (i = 0; i < nx; ++i) {
-                double snew = c0[i] * sa[i] + c1[i] * sb[i] + c2[i] * sc[i] + u;
-                double fu = b0[i] * snew + b1[i] * sa[i] + b2[i] * sb[i];   /* F u(k+1) */
-                sc[i] = snew;
+                double fu = b0[i] * sn[i] + b1[i] * sa[i] + b2[i] * sb[i];   /* F u(k+1) */
                 Syu[i] = Syu[i] * lam + fy * fu;
                 Suu[i] = Suu[i] * lam + fu * fu;
                 Su[i] = Su[i] * lam + fu;
             }
-            st->Syy[j] = st->Syy[j] * lam + fy * fy;
-            st->Sy[j] = st->Sy[j] * lam + fy;
+            continue;
+        }
+        /* the same sums, then V(tau, a) and g(tau, a) in closed form (variable projection) */
+        syy = st->Syy[j] - Sy * Sy / S1;
+        for (i = 0; i < nx; ++i) {
+            double fu = b0[i] * sn[i] + b1[i] * sa[i] + b2[i] * sb[i];
+            double syu, suu, gi, su;
+            Syu[i] = Syu[i] * lam + fy * fu;
+            Suu[i] = Suu[i] * lam + fu * fu;
+            Su[i] = su = Su[i] * lam + fu;
+            syu = Syu[i] - Sy * su / S1;
+            suu = Suu[i] - su * su / S1;
+            g[i] = gi = syu / suu;
+            V[i] = (suu > 0.0 && gi > 0.0) ? syy - syu * gi : INFINITY;
         }
     }
-    st->rs[0] = r2;
-    st->rs[1] = r0;
-    st->rs[2] = r1;
-    if (warm || !(st->S1 >= st->min_samples)) return 0;
-    return estimate(st);
+    return est ? estimate(st) : 0;
 }

@@ -46,10 +46,10 @@ typedef struct {
     double xs[PEM_MAX_TAU]; /* ln tau */
     double ad[PEM_MAX_DAMP];/* damping rates a [1/s] */
     double dg[PEM_MAX_DAMP];/* exp(-a Ts) */
-    double c[3][PEM_MAX_GRID];    /* 1 / (F (1 - p q^-1)) recursion per grid point */
+    double c[3][PEM_MAX_TAU];     /* 1 / (F (1 - p q^-1)) recursion per tau */
     double beta[3][PEM_MAX_GRID]; /* B for J_hat = 1 per grid point */
     /* state */
-    double s[3][PEM_MAX_GRID];    /* filtered input, a ring: s[rs[0]] = s(k-1), s[rs[1]], s[rs[2]] */
+    double s[3][PEM_MAX_TAU];     /* filtered input per tau, a ring: s[rs[0]] = s(k-1), s[rs[1]], s[rs[2]] */
     int rs[3];
     int has_ym;
     double ym[2];                 /* y_m(k), y_m(k-1) */
