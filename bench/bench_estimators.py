@@ -5,8 +5,8 @@ recommended one near RLS speed).
 
 Data: 20 s of the exact section-5 plant (J_hat 1.608e-4, tau 14.3 ms) in the lead loop behind the
 1-count encoder, replayed; then the same plant with a damping rate a = 8.8 1/s (the built-in
-plant's pole at midstroke), where ``pem-damped`` estimates a != 0 and evaluates its model with a
-matrix exponential every sample. ``pem`` and ``pem-damped`` are compiled (controller/c/pem.c); the
+plant's pole at midstroke), where ``pem-damped`` estimates a != 0 and evaluates its damped model
+every sample. ``pem`` and ``pem-damped`` are compiled (controller/c/pem.c); the
 last row times the Python oracle they are tested against on the same data.
 
 Run: ``.venv/bin/python bench/bench_estimators.py``
