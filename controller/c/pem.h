@@ -1,7 +1,7 @@
 /* The prediction-error estimator of section 5's model (controller/pem.py has the derivation and
  * the Python oracle this code is tested against): plain C99 + libm, no globals, no allocation.
  *
- * The caller owns one PemState (fixed maximum sizes, 249 kB), fills a PemSettings, calls
+ * The caller owns one PemState (fixed maximum sizes, 163 kB), fills a PemSettings, calls
  * pem_init once and pem_update every sample. The header is also the declaration cffi reads
  * (common/native.py): typedef structs, prototypes and integer #defines only.
  */
