@@ -21,6 +21,7 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pneumo_cli.prebuild --if-stale
 	$(BIN)/ruff check .
+	$(BIN)/mypy
 	$(BIN)/python -m pytest -q -n auto --dist loadfile
 
 # the goals table last; BENCH_GOALS=--slow also times make demo and make test (minutes)

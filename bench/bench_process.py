@@ -39,7 +39,7 @@ run = run.run()
 t3 = time.perf_counter()
 out = Path(OUT)
 Result(run).recorder.write_csv(out / "results.csv")
-run.offline = offline_analysis(run)
+run = run.replace(offline=offline_analysis(run))
 t4 = time.perf_counter()
 import matplotlib.figure  # noqa: F401
 t5 = time.perf_counter()

@@ -23,6 +23,7 @@ import tempfile
 import threading
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Literal
 
 _UMASK_LOCK = threading.Lock()
 
@@ -85,7 +86,7 @@ def atomic_write_json(path, obj) -> Path:
     return atomic_write_text(path, json.dumps(obj, indent=2, allow_nan=True) + "\n")
 
 
-def atomic_write_csv(path, rows, fields=None, extrasaction: str = "raise") -> Path:
+def atomic_write_csv(path, rows, fields=None, extrasaction: Literal["raise", "ignore"] = "raise") -> Path:
     """``rows`` (dicts) as a CSV file with a header, written atomically; ``fields`` default to the
     first row's keys."""
     import csv

@@ -2,9 +2,10 @@
 
 The one place that runs the C compiler (:func:`compile_shared`; the FMU builds of :mod:`fmu.ccode`
 call it too). Used for the project's compiled kernels (the controller's per-sample kernels, the
-master's fine loop, the Model Exchange integrator). The cache lives in ``~/.cache/pneumo-cosim/kernel``
-(or ``$PNEUMO_CACHE/kernel``); a library is written under a temporary name and renamed, so a killed
-build never leaves a broken file behind.
+master's fine loop, the Model Exchange integrator). The cache lives in ``kernel`` of the cache
+folder (:mod:`common.cachedir`: ``$PNEUMO_CACHE``, else ``~/.cache/pneumo-cosim`` on Linux); a
+library is written under a temporary name and renamed, so a killed build never leaves a broken file
+behind.
 
 Prebuilt copies: ``pip install`` runs :mod:`pneumo_cli.prebuild`, which builds the kernels and the
 default built-in FMUs into ``common/_prebuilt`` under a key of the sources and flags only (no
@@ -23,6 +24,7 @@ import sys
 from pathlib import Path
 
 from .atomic import atomic_output, atomic_write_text
+from .cachedir import cache_subdir
 
 
 class CBuildError(OSError):
@@ -37,9 +39,8 @@ _PREBUILD_TARGET: Path | None = None
 
 
 def cache_dir() -> Path:
-    env = os.environ.get("PNEUMO_CACHE")
-    base = Path(env).expanduser() if env else Path.home() / ".cache" / "pneumo-cosim"
-    return base / "kernel"
+    """The folder of the compiled kernels: ``kernel`` in the cache folder (:mod:`common.cachedir`)."""
+    return cache_subdir("kernel")
 
 
 def compiler_command() -> str:

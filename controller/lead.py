@@ -28,9 +28,14 @@ class LeadCompensator:
         Zero and pole in ``(-1, 1)``; a lead has ``z0 > p0``.
     u_limit : float, optional
         Output clip [V].
+    crossover_hz, phase_margin_deg, lead_phase_deg : float, optional
+        What :func:`design_lead` designed it for: crossover [Hz], phase margin [deg] and the
+        phase the lead supplies there [deg]; None for a lead given by ``K, z0, p0``.
     """
 
-    def __init__(self, K: float, z0: float, p0: float, u_limit: float | None = None):
+    def __init__(self, K: float, z0: float, p0: float, u_limit: float | None = None, *,
+                 crossover_hz: float | None = None, phase_margin_deg: float | None = None,
+                 lead_phase_deg: float | None = None):
         vals = dict(K=K, z0=z0, p0=p0)
         for name, v in vals.items():
             if not math.isfinite(float(v)):
@@ -38,6 +43,7 @@ class LeadCompensator:
         if not (-1.0 < p0 < 1.0):
             raise ValueError(f"p0 must lie in (-1, 1) for a stable compensator, got {p0!r}")
         self.K, self.z0, self.p0 = float(K), float(z0), float(p0)
+        self.crossover_hz, self.phase_margin_deg, self.lead_phase_deg = crossover_hz, phase_margin_deg, lead_phase_deg
         self._comp = PolynomialCompensator(self.l, self.p, u_limit=u_limit)
 
     @property
@@ -107,7 +113,7 @@ def design_lead(J_hat: float, tau: float, Ts: float, crossover_hz: float = 2.0,
     Returns
     -------
     LeadCompensator
-        With extra attributes ``crossover_hz``, ``phase_margin_deg`` and ``lead_phase_deg``.
+        With its design's ``crossover_hz``, ``phase_margin_deg`` and ``lead_phase_deg`` set.
 
     Raises
     ------
@@ -142,8 +148,5 @@ def design_lead(J_hat: float, tau: float, Ts: float, crossover_hz: float = 2.0,
     p0 = (1.0 - wp * Ts / 2.0) / (1.0 + wp * Ts / 2.0)
     zc = complex(math.cos(wc * Ts), math.sin(wc * Ts))
     K = 1.0 / (abs(G) * abs((zc - z0) / (zc - p0)))
-    lead = LeadCompensator(K, z0, p0, u_limit=u_limit)
-    lead.crossover_hz = float(crossover_hz)
-    lead.phase_margin_deg = float(phase_margin_deg)
-    lead.lead_phase_deg = math.degrees(phi)
-    return lead
+    return LeadCompensator(K, z0, p0, u_limit=u_limit, crossover_hz=float(crossover_hz),
+                           phase_margin_deg=float(phase_margin_deg), lead_phase_deg=math.degrees(phi))

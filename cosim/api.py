@@ -99,8 +99,7 @@ def simulate(scenario: Scenario | str, plant=None, progress: bool = False, profi
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     run = Master(scenario, plant=plant).setup().run(progress=progress, profile=profile)
-    run.offline = offline_analysis(run)
-    return Result(run, profile=profile)
+    return Result(run.replace(offline=offline_analysis(run)), profile=profile)
 
 
 def sweep(sweep_or_path, workers: int | None = None, scheduler: str | None = None, out_dir=None,

@@ -1,9 +1,14 @@
 """The digital controller a scenario asks for, built from its ``[controller]`` table."""
 from __future__ import annotations
 
+from typing import Any
+
 from controller import (AdaptiveConfig, AdaptivePolePlacement, LeadCompensator, MRACConfig, ModelReferenceAdaptive,
                         design_lead)
+from models.parameters import ParameterSet
 
+from .protocols import Controller
+from .result import Design
 from .scenario import Scenario
 
 
@@ -12,21 +17,21 @@ class LeadOnly:
 
     def __init__(self, lead: LeadCompensator):
         self.lead = lead
-        self.status = {}
+        self.status: dict[str, Any] = {}
 
-    def setup(self):
+    def setup(self) -> "LeadOnly":
         self.lead.reset()
         return self
 
-    def step(self, t, y, y_ref):
+    def step(self, t: float, y: float, y_ref: float) -> float:
         return self.lead.step(y - y_ref)
 
 
-def make_lead(sc: Scenario, params, design: dict) -> LeadCompensator:
+def make_lead(sc: Scenario, params: ParameterSet | None, design: Design) -> LeadCompensator:
     """The scenario's lead compensator: given (K, z0, p0) or designed from (J_hat, tau), these
     from the linearised built-in plant when not given; the design goes into ``design``."""
     ld = sc.controller.lead
-    if ld.K is not None:
+    if ld.K is not None and ld.z0 is not None and ld.p0 is not None:  # all or none (scenario.Lead)
         return LeadCompensator(ld.K, ld.z0, ld.p0, u_limit=sc.controller.u_limit)
     J_hat, tau = ld.J_hat, ld.tau
     if J_hat is None or tau is None:
@@ -51,7 +56,7 @@ def make_lead(sc: Scenario, params, design: dict) -> LeadCompensator:
     return lead
 
 
-def make_controller(sc: Scenario, params, design: dict):
+def make_controller(sc: Scenario, params: ParameterSet | None, design: Design) -> Controller:
     """The digital controller of ``[controller]`` (lead, adaptive pole placement or MRAC), set up."""
     c = sc.controller
     lead = make_lead(sc, params, design)
@@ -63,8 +68,8 @@ def make_controller(sc: Scenario, params, design: dict):
                              wn=c.poles.wn, zeta=c.poles.zeta, fast_pole=c.poles.fast,
                              u_limit=c.u_limit, lead=lead, estimator=c.estimator)
         return AdaptivePolePlacement(cfg).setup()
-    cfg = MRACConfig(n=c.order, forgetting=c.forgetting, P0=c.P0, dead_zone=c.dead_zone,
-                     switch_time=c.switch_time, Ts=sc.Ts, wn=c.mrac_wn, zeta=c.mrac_zeta,
-                     u_limit=c.u_limit, lead=lead, zero_radius=c.zero_radius, zeta_min=c.mrac_zeta_min,
-                     observer_pole=c.mrac_observer_pole)
-    return ModelReferenceAdaptive(cfg).setup()
+    mcfg = MRACConfig(n=c.order, forgetting=c.forgetting, P0=c.P0, dead_zone=c.dead_zone,
+                      switch_time=c.switch_time, Ts=sc.Ts, wn=c.mrac_wn, zeta=c.mrac_zeta,
+                      u_limit=c.u_limit, lead=lead, zero_radius=c.zero_radius, zeta_min=c.mrac_zeta_min,
+                      observer_pole=c.mrac_observer_pole)
+    return ModelReferenceAdaptive(mcfg).setup()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+from .result import AppliedEvent
 from .scenario import Event, Scenario
 
 #: built-in plant parameters that are controller settings: changed in the master, not the FMU
@@ -24,7 +25,7 @@ class EventSchedule:
         self.events = sorted(sc.events, key=lambda e: e.time)
         self.index = [int(math.ceil(e.time / Ts - 1e-9)) for e in self.events]
         self._next = 0
-        self.applied: list[dict] = []
+        self.applied: list[AppliedEvent] = []
 
     def __len__(self) -> int:
         return len(self.events)
@@ -99,4 +100,4 @@ class EventSchedule:
                 master_values["nominal"] = float(val)
         if fmu_values:
             plant.set_parameters(fmu_values)
-        self.applied.append({"time": float(ev.time), "applied_at_s": float(t), "set": dict(ev.set)})
+        self.applied.append(AppliedEvent(time=float(ev.time), applied_at_s=float(t), set=dict(ev.set)))

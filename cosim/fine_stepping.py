@@ -42,7 +42,7 @@ class FineStepper:
                 self.blk = None  # a Float32 or array table input: the Python loop sets it
             else:
                 self.blk.bind_extra(self.xio.input_value_references())
-        self.ploop = None
+        self.ploop: PressureLoop | None = None
         self.v = 0.0
 
     def start(self, kp) -> "FineStepper":
@@ -67,19 +67,20 @@ class FineStepper:
             return y
         step, xio = self.step, self.xio
         if self.valve_input:
-            if self.ploop.kp != kp:
+            # start() made the loop (valve_input); a timed event may have changed its gain since
+            if self.ploop is None or self.ploop.kp != kp:
                 self.ploop = PressureLoop(kp, self.vs)
             ploop = self.ploop
             for k in range(N):
                 v = ploop.voltage(cmd, y[1])   # eq. 8
-                if extra is not None:
+                if extra is not None and xio is not None:  # tables given: __init__ bound their inputs
                     xio.set_inputs(extra[k])
                 y = step(h, (v,))
             self.v = v
         else:
             self.v = cmd
             for k in range(N):
-                if extra is not None:
+                if extra is not None and xio is not None:  # tables given: __init__ bound their inputs
                     xio.set_inputs(extra[k])
                 y = step(h, (cmd,))
         return y

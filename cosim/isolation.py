@@ -38,12 +38,16 @@ import threading
 import time
 from multiprocessing.connection import Connection
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from common import signals
 
 from .recorder import Recorder
+
+if TYPE_CHECKING:
+    from .result import RunResult
 
 #: seconds a child has to end its run after SIGTERM before it is killed
 GRACE_S = 2.0
@@ -68,7 +72,7 @@ def use_child(sc, isolate: str = "auto", timeout: float | None = None) -> bool:
 
 
 def run_master(sc, fmu_log=None, progress: bool = False, profile: bool = False, isolate: str = "auto",
-               timeout: float | None = None, plant_cache: dict | None = None):
+               timeout: float | None = None, plant_cache: dict | None = None) -> RunResult:
     """Run ``sc`` in this process or in a child (:func:`use_child`); returns the
     :class:`~cosim.master.RunResult`. Set-up errors are raised as in-process (ValueError ...)."""
     timeout = timeout if timeout is not None else getattr(sc, "timeout", None)
@@ -145,6 +149,7 @@ class _Child:
         conn = Connection(r, writable=False)
         job = {"scenario": self.sc, "fmu_log": str(self.fmu_log) if self.fmu_log else None, "rows": str(rows),
                "progress": self.progress, "profile": self.profile}
+        assert proc.stdin is not None  # stdin=PIPE
         try:
             proc.stdin.write(pickle.dumps(job))
             proc.stdin.close()
@@ -205,25 +210,24 @@ class _Child:
             raise ValueError(f"plant set-up failed: {self._death(proc.returncode)}")
         rec = _read_rows(rows, self.sc)
         if done is not None:
-            res = done
-            res.recorder = rec
+            res = done.replace(recorder=rec)
             if esc.stop == "timeout" and res.status in ("interrupted", "ok"):
-                res.status, res.message, res.fault_time = "fault", self._timeout_message(res.sim_time), res.sim_time
+                res = res.replace(status="fault", message=self._timeout_message(res.sim_time), fault_time=res.sim_time)
             return res
-        from .master import RunResult
+        from .result import Design, Offline, PlantInfo, Profile, RunResult, RunStatus
 
         t_last = float(rec.data[rec.n - 1, 0]) if rec.n else 0.0
+        status: RunStatus
         if esc.stop == "interrupt":
             status, message = "interrupted", "interrupted by the user (the plant process was stopped)"
         elif esc.stop == "timeout":
             status, message = "fault", self._timeout_message(t_last)
         else:
             status, message = "fault", f"{self._death(proc.returncode)} after t = {t_last:.4g} s"
-        res = RunResult(self.sc, rec, status, message, t_last, wall, t_last, {}, {}, setup.get("design", {}),
-                        self.sc.nyquist_warnings())
-        res.plant_info = setup.get("plant_info", {})
-        res.fmu_log = _tail(self.fmu_log)
-        return res
+        got = setup or {}   # set up, then died or stopped: what the set-up reported
+        return RunResult(self.sc, rec, status, message, t_last, wall, t_last, Profile(), {},
+                         cast(Design, got.get("design", {})), self.sc.nyquist_warnings(), Offline(),
+                         cast(PlantInfo, got.get("plant_info", {})), [], _tail(self.fmu_log))
 
     def _timeout_message(self, t: float) -> str:
         return (f"timeout: the run took more than {self.timeout:g} s of wall-clock time and was stopped at "
@@ -492,12 +496,11 @@ def _child_main(fd: int) -> int:
 
     try:
         job = pickle.load(sys.stdin.buffer)
-        from . import run_record
         from .master import Master
 
         _MappedRecorder.path = job["rows"]
-        run_record.Recorder = _MappedRecorder  # this process only: the rows go to the parent's file
-        master = Master(job["scenario"], fmu_log=job["fmu_log"])
+        # the rows go to the parent's file
+        master = Master(job["scenario"], fmu_log=job["fmu_log"], recorder_class=_MappedRecorder)
         master.setup()
         send(("setup", {"design": master.design, "plant_info": master.plant_info}))
         res = master.run(progress=job["progress"], profile=job["profile"])
@@ -510,8 +513,8 @@ def _child_main(fd: int) -> int:
         send(("error", kind, text))
         return 0
     phase["stoppable"] = False
-    res.recorder = None
-    send(("done", res))
+    # the rows are in the parent's file; the result travels without them
+    send(("done", res.replace(recorder=Recorder([], 1))))
     return 0
 
 

@@ -26,7 +26,10 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -34,27 +37,15 @@ from controller import DAC, Delay, Encoder
 
 from .controllers import LeadOnly  # noqa: F401 - its former home
 from .fine_stepping import FINE_CHUNK, FineStepper  # noqa: F401 - FINE_CHUNK: its former home
+from .protocols import Controller, Plant
+from .recorder import Recorder
+from .result import Design, Offline, Profile, RunResult, RunStatus
 from .run_record import RunRecorder
 from .scenario import Scenario
 
-
-@dataclass
-class RunResult:
-    scenario: Scenario
-    recorder: object
-    status: str                 # "ok" or "fault"
-    message: str = ""
-    fault_time: float | None = None
-    wall_time: float = 0.0
-    sim_time: float = 0.0
-    profile: dict = field(default_factory=dict)
-    controller_status: dict = field(default_factory=dict)
-    design: dict = field(default_factory=dict)
-    warnings: list = field(default_factory=list)
-    offline: dict = field(default_factory=dict)
-    plant_info: dict = field(default_factory=dict)
-    events: list = field(default_factory=list)
-    fmu_log: list | None = None   # the plant FMU's newest log lines (all of them go to fmu.log)
+if TYPE_CHECKING:
+    from fmu.loader import FmuPlant
+    from models.parameters import ParameterSet
 
 
 @dataclass
@@ -83,19 +74,23 @@ class _Loop:
 class Master:
     """Configure with a :class:`~cosim.scenario.Scenario`, then :meth:`setup`, then :meth:`run`."""
 
-    def __init__(self, scenario: Scenario, plant=None, native: bool = True, plant_cache: dict | None = None,
-                 fmu_log=None):
+    def __init__(self, scenario: Scenario, plant: Plant | None = None, native: bool = True,
+                 plant_cache: dict | None = None, fmu_log=None, recorder_class: type[Recorder] = Recorder):
         """``plant``: an already opened plant object (uniform interface) to use instead of the
         scenario's ``[plant]`` (tests, embedding); its start values come from ``plant.start``.
-        ``fmu_log``: a file that receives the plant FMU's log messages (kept in memory anyway)."""
+        ``fmu_log``: a file that receives the plant FMU's log messages (kept in memory anyway).
+        ``recorder_class``: what holds the recorded rows (the isolation's child: a file the parent
+        reads)."""
         self.sc = scenario
         self.fmu_log = fmu_log
+        self.recorder_class = recorder_class
         self._given_plant = plant
         self.native = native  # compiled fine loop for CS FMUs (bit-identical to the Python loop)
         # FMU path -> [opened FmuPlant, names of parameters set by earlier runs]: a sweep worker
         # extracts and instantiates each FMU once and resets it between cases.
         self.plant_cache = plant_cache
-        self._reused = False
+        # a plant from plant_cache: (it, the values to reset it with)
+        self._reuse: tuple[FmuPlant, dict] | None = None
         self._ready = False
 
     # ------------------------------------------------------------------ setup
@@ -104,11 +99,10 @@ class Master:
 
         sc = self.sc
         spec = sc.plant
-        self.design = {}
+        self.design = Design()
+        self.params: ParameterSet | None = None
         if spec.kind in ("builtin", "casadi"):
             self.params = ParameterSet.paper().with_overrides(spec.parameters, **spec.options)
-        else:
-            self.params = None
         self.plant, self.start_values = self._open_plant()
         try:
             self._setup_rest()
@@ -125,7 +119,7 @@ class Master:
 
         sc = self.sc
         self.plant_info = pm.plant_info(self.plant, sc.plant.kind)
-        self.input_warnings = []
+        self.input_warnings: list[str] = []
         self.tables = pm.further_inputs(self.plant, sc.plant, self.start_values, sc.duration, self.input_warnings)
         self.valve_input = sc.plant.mapping.input_kind == "valve"
         pm.check_mapping(self.plant, sc.plant.mapping, self.valve_input, self.start_values)
@@ -134,26 +128,30 @@ class Master:
         self.schedule = EventSchedule(sc)
         self.schedule.check(self.plant, self.controller, self.params)
 
-    def _open_plant(self):
+    def _open_plant(self) -> tuple[Plant, dict]:
         spec = self.sc.plant
         if self._given_plant is not None:
             return self._given_plant, dict(spec.start)
         if spec.kind == "casadi":
             from .plants import CasadiPlant
 
+            assert self.params is not None  # setup(): the built-in and CasADi plants have them
             return CasadiPlant(self.params), self._trim_start()
         from fmu.loader import FmuPlant
 
+        path: str | Path
+        kind: str | None
+        version: int | None
         if spec.kind == "builtin":
             from fmu.build import build_fmu
             from models.parameters import ParameterSet
 
             # Build with default values (cached per structure); set the overrides at run time.
-            v, kind = spec.builtin_interface
-            path = build_fmu(v, kind, ParameterSet.paper().with_overrides(**spec.options))
+            version, kind = spec.builtin_interface
+            path = build_fmu(version, kind, ParameterSet.paper().with_overrides(None, **spec.options))
             start = {f"{k}_start": v for k, v in self._trim_start().items()}
-            kind, version = kind, v
         else:
+            assert spec.fmu is not None  # PlantSpec: kind = "fmu" needs the path
             path, start = spec.fmu, dict(spec.start)
             kind, version = spec.fmu_kind, spec.fmi_version
         key = f"{path}|{kind}|{version}"
@@ -162,10 +160,10 @@ class Master:
             plant, touched = self.plant_cache[key]
             info = plant.info["parameters"]
             # parameters an earlier case changed go back to their start values first
-            self._reset_values = {n: info[n]["start"] for n in touched if n in info}
-            self._reset_values.update(fmu_params)
+            reset = {n: info[n]["start"] for n in touched if n in info}
+            reset.update(fmu_params)
             touched.update(fmu_params)
-            self._reused = True
+            self._reuse = (plant, reset)
             return plant, start
         plant = FmuPlant.open(path, instance_name="plant", kind=kind, fmi_version=version,
                               log=self.fmu_log if self.plant_cache is None else None, logging_on=spec.fmu_logging)
@@ -199,7 +197,7 @@ class Master:
         self.design["trim_dp_Pa"] = tr.dp
         return dict(tr.x_si)
 
-    def _make_controller(self):
+    def _make_controller(self) -> Controller:
         from .controllers import make_controller
 
         return make_controller(self.sc, self.params, self.design)
@@ -210,11 +208,10 @@ class Master:
         ref = self.sc.reference
         y = np.full_like(t, ref.nominal, dtype=float)
         for c in ref.components:
-            on = t >= c.start if hasattr(c, "start") and c.kind != "ramp" else None
             if c.kind == "sine":
-                y += np.where(on, c.amplitude * np.sin(2 * np.pi * c.frequency * (t - c.start) + c.phase), 0.0)
+                y += np.where(t >= c.start, c.amplitude * np.sin(2 * np.pi * c.frequency * (t - c.start) + c.phase), 0.0)
             elif c.kind == "square":
-                y += np.where(on, c.amplitude * np.sign(np.sin(2 * np.pi * c.frequency * (t - c.start)) + 1e-300), 0.0)
+                y += np.where(t >= c.start, c.amplitude * np.sign(np.sin(2 * np.pi * c.frequency * (t - c.start)) + 1e-300), 0.0)
             elif c.kind == "step":
                 y += np.where(t >= c.time, c.amplitude, 0.0)
             elif c.kind == "ramp":
@@ -237,12 +234,13 @@ class Master:
         sc = self.sc
         Ts = sc.Ts
         n_ctrl = int(round(sc.duration / Ts))
-        rec = RunRecorder(sc.controller, self.controller, n_ctrl // sc.outputs.decimation + 2)
+        rec = RunRecorder(sc.controller, self.controller, n_ctrl // sc.outputs.decimation + 2, self.recorder_class)
         lp = self._loop_settings(n_ctrl)
         plant = self.plant
         y, stepper = self._start_plant(lp)
-        prof = {"plant_s": 0.0, "controller_s": 0.0} if profile else None
-        status, message, fault_t = "ok", "", None
+        prof = Profile(plant_s=0.0, controller_s=0.0) if profile else None
+        status: RunStatus = "ok"
+        message, fault_t = "", None
         bar = None
         if progress:
             from tqdm import tqdm
@@ -268,23 +266,22 @@ class Master:
             if bar is not None:
                 bar.close()
             me_stats = plant.me_stats if hasattr(plant, "me_stats") else {}
-            fmu_log = list(plant.log.lines) if getattr(plant, "log", None) is not None else None
+            log = getattr(plant, "log", None)
+            fmu_log = list(log.lines) if log is not None else None
             self._release(plant, failed=status != "ok")
-        prof = prof or {"plant_s": 0.0, "controller_s": 0.0}
+        prof = prof or Profile(plant_s=0.0, controller_s=0.0)
         prof["total_s"] = wall
         prof["other_s"] = wall - prof["plant_s"] - prof["controller_s"]
-        res = RunResult(sc, rec.recorder, status, message, fault_t, wall, min(j, n_ctrl) * Ts, prof if profile else {},
-                        dict(getattr(self.controller, "status", {})), self.design, sc.nyquist_warnings())
         from .plant_mapping import constant_output_warnings
 
-        res.warnings += getattr(self, "input_warnings", [])
-        res.warnings += constant_output_warnings(rec.recorder, sc.plant.mapping, self.valve_input, self.i_pa, self.i_pb)
-        res.plant_info = dict(self.plant_info)
-        res.events = list(self.schedule.applied)
-        res.fmu_log = fmu_log
+        warnings = sc.nyquist_warnings() + self.input_warnings
+        warnings += constant_output_warnings(rec.recorder, sc.plant.mapping, self.valve_input, self.i_pa, self.i_pb)
+        plant_info = self.plant_info.copy()
         if me_stats:
-            res.plant_info["me_stats"] = me_stats
-        return res
+            plant_info["me_stats"] = me_stats
+        return RunResult(sc, rec.recorder, status, message, fault_t, wall, min(j, n_ctrl) * Ts,
+                         prof if profile else Profile(), dict(self.controller.status), self.design,
+                         warnings, Offline(), plant_info, list(self.schedule.applied), fmu_log)
 
     def _loop_settings(self, n_ctrl: int) -> "_Loop":
         """Sensors, gains and limits of a run (``kp`` and ``G`` change with timed events)."""
@@ -315,8 +312,9 @@ class Master:
         sc = self.sc
         plant = self.plant
         try:
-            if self._reused:
-                plant.reset(start_values={**self._reset_values, **self.start_values})
+            if self._reuse is not None:
+                cached, reset = self._reuse
+                cached.reset(start_values={**reset, **self.start_values})
             else:
                 plant.setup(start_time=0.0, start_values=self.start_values)
             io = plant.bind([sc.plant.mapping.input], self.out_names)
@@ -349,7 +347,7 @@ class Master:
             prof["controller_s"] += time.perf_counter() - c0
         u_out = lp.delay.step(u) if lp.delay else u
         u_dac = lp.dac.quantize(u_out)
-        dp_d = lp.G * u_dac if self.valve_input else 0.0
+        dp_d = lp.G * u_dac if self.valve_input and lp.G is not None else 0.0  # valve input: G set
         i_pa, i_pb = self.i_pa, self.i_pb
         if j % sc.outputs.decimation == 0:
             pa = y[i_pa] if i_pa is not None else math.nan
@@ -390,12 +388,12 @@ class Master:
 
     def _release(self, plant, failed: bool) -> None:
         """Close the plant, unless a plant cache keeps it for the next run (dropped after a failure)."""
-        cached = self.plant_cache is not None and any(p is plant for p, _ in self.plant_cache.values())
-        if cached and not failed:
-            return
-        if cached:
-            for k in [k for k, (p, _) in self.plant_cache.items() if p is plant]:
-                del self.plant_cache[k]
+        cache = self.plant_cache
+        if cache is not None and any(p is plant for p, _ in cache.values()):
+            if not failed:
+                return
+            for k in [k for k, (p, _) in cache.items() if p is plant]:
+                del cache[k]
         try:
             plant.close()
         except Exception:  # noqa: BLE001 - closing a broken FMU must not hide the run's result

@@ -3,10 +3,15 @@ what the plant has: a typo is an error naming the key and the plant's variables,
 missing signal."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
+if TYPE_CHECKING:
+    from .result import PlantInfo
 
-def plant_info(plant, kind: str) -> dict:
+
+def plant_info(plant, kind: str) -> PlantInfo:
     """What actually runs: FMI version, interface and model identifier (summary.json)."""
     if hasattr(plant, "model_identifier"):
         return {"kind": kind, "fmi_version": plant.md.fmiVersion, "interface": plant.kind,

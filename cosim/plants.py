@@ -4,10 +4,13 @@
 * ``fmu``: any FMI 2.0/3.0 FMU, its variables named by the scenario's ``plant.mapping``;
 * ``casadi``: the CasADi reference model stepped in-process by CVODES (slow; the yardstick).
 
-The interface used by the master: ``setup(start_time, start_values)``, ``bind(inputs, outputs)``
-returning an object with ``step(h, u_values) -> outputs`` and ``read() -> outputs``, ``close()``.
+The interface used by the master (:class:`cosim.protocols.Plant`): ``setup(start_time,
+start_values)``, ``bind(inputs, outputs)`` returning an object with ``step(h, u_values) -> outputs``
+and ``read() -> outputs``, ``close()``.
 """
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
@@ -23,15 +26,15 @@ class CasadiPlant:
         self.params = params
         self.model = build_plant(params.options)
         self._pv = np.asarray(params.vector())
-        self._steppers = {}
-        self.z = None
+        self._steppers: dict[float, Any] = {}   # h [s] -> CVODES stepper (casadi.Function)
+        self.z = np.zeros(len(self.model.state_names))  # scaled state; setup() sets the start
         self.time = 0.0
 
     @property
     def output_names(self):
         return self.model.output_names
 
-    def setup(self, start_time: float = 0.0, start_values: dict | None = None):
+    def setup(self, start_time: float = 0.0, start_values: dict | None = None) -> "CasadiPlant":
         x = {}
         for name, val in (start_values or {}).items():
             base = name[:-6] if name.endswith("_start") else name
@@ -45,7 +48,7 @@ class CasadiPlant:
         self.time = start_time
         return self
 
-    def bind(self, inputs, outputs):
+    def bind(self, inputs, outputs) -> "_CasadiBinding":
         if list(inputs) != [self.model.input_name]:
             raise ValueError(f"the CasADi plant has one input '{self.model.input_name}', got {inputs}")
         idx = []
@@ -61,7 +64,7 @@ class CasadiPlant:
             self._steppers[key] = make_stepper(self.model, h, rtol=1e-9, atol=1e-11)
         return self._steppers[key]
 
-    def close(self):
+    def close(self) -> None:
         pass
 
 

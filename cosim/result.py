@@ -8,7 +8,137 @@ neither the runner nor the writers at import time.
 """
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal, TypedDict
+
+if TYPE_CHECKING:  # annotations only: the scenario and recorder modules stay unimported here
+    from .recorder import Recorder
+    from .scenario import Scenario
+    from .summary import Summary
+
+RunStatus = Literal["ok", "fault", "interrupted"]
+
+
+class Profile(TypedDict, total=False):
+    """Wall-clock time of a profiled run [s] (``summary.json["profile"]``)."""
+
+    plant_s: float
+    controller_s: float
+    total_s: float
+    other_s: float
+
+
+class LeadDesign(TypedDict):
+    """The lead compensator ``K (1 - z0 q^-1) / (1 - p0 q^-1)`` (eq. 12 with n = 1)."""
+
+    K: float     # [V/count]
+    z0: float
+    p0: float
+
+
+class Arma(TypedDict):
+    """ARMA coefficients of eq. 13: ``a`` [1], ``b`` [counts/V]."""
+
+    a: list[float]
+    b: list[float]
+
+
+class Design(TypedDict, total=False):
+    """What the set-up designed (``summary.json["design"]``): the trim and the lead's design."""
+
+    trim_u_V: float
+    trim_dp_Pa: float
+    J_hat: float             # design model [V s^2/count]
+    tau: float               # design model [s]
+    lead: LeadDesign
+    reduced_arma: Arma       # eq. 18
+
+
+class PlantInfo(TypedDict, total=False):
+    """What the plant is (``summary.json["plant"]``), for an FMU plant with its interface."""
+
+    kind: str
+    fmi_version: str
+    interface: str
+    model_identifier: str
+    model_name: str
+    path: str
+    me_stats: dict[str, Any]  # Model Exchange integrator counters
+
+
+class AppliedEvent(TypedDict):
+    """A timed event as applied (``summary.json["events"]``)."""
+
+    time: float          # as given [s]
+    applied_at_s: float  # the controller instant it took effect at [s]
+    set: dict[str, Any]
+
+
+class Offline(TypedDict, total=False):
+    """Offline identification over the run's own data (Fig. 4, Fig. 5; ``summary.json["offline"]``)."""
+
+    identify: dict[str, Any]            # order, theta_a, theta_b (and the in-memory "_result")
+    lattice_J: dict[str, float]         # J_N by order N (eq. 15)
+    lattice_theta: dict[str, list[float]]
+    lattice_equations: Any
+    lattice_step: int
+    lattice_window: Any
+    error: str                          # why the analysis failed
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """Everything the master returns for one run (:meth:`cosim.master.Master.run`).
+
+    Frozen: a later step (the offline analysis, the isolation's recorder) makes a new one with
+    :meth:`replace`.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    recorder : Recorder
+        The recorded samples.
+    status : {"ok", "fault", "interrupted"}
+    message : str
+        What ended a faulted or interrupted run.
+    fault_time : float or None
+        When it ended [s].
+    wall_time, sim_time : float
+        Wall-clock time of the run and simulated time [s].
+    profile : Profile
+        Time spent in the plant and the controller [s] (empty unless profiled).
+    controller_status : dict
+        The controller's counters (``n_fallbacks`` ...).
+    design : Design
+    warnings : list of str
+    offline : Offline
+    plant_info : PlantInfo
+    events : list of AppliedEvent
+    fmu_log : list of str or None
+        The plant FMU's newest log lines (all of them go to ``fmu.log``).
+    """
+
+    scenario: Scenario
+    recorder: Recorder
+    status: RunStatus
+    message: str = ""
+    fault_time: float | None = None
+    wall_time: float = 0.0
+    sim_time: float = 0.0
+    profile: Profile = field(default_factory=lambda: Profile())
+    controller_status: dict[str, Any] = field(default_factory=dict)
+    design: Design = field(default_factory=lambda: Design())
+    warnings: list[str] = field(default_factory=list)
+    offline: Offline = field(default_factory=lambda: Offline())
+    plant_info: PlantInfo = field(default_factory=lambda: PlantInfo())
+    events: list[AppliedEvent] = field(default_factory=list)
+    fmu_log: list[str] | None = None
+
+    def replace(self, **changes: Any) -> RunResult:
+        """A copy with ``changes`` (field name -> value), e.g. ``run.replace(offline=...)``."""
+        return dataclasses.replace(self, **changes)
 
 
 class Result:
@@ -27,14 +157,14 @@ class Result:
         Everything the master returned.
     """
 
-    def __init__(self, run, profile: bool = False):
+    def __init__(self, run: RunResult, profile: bool = False):
         self.run = run
         self.scenario = run.scenario
         self.status = run.status
         self.message = run.message
         self.recorder = run.recorder
         self._profile = profile
-        self._summary = None
+        self._summary: Summary | None = None   # computed on first use
 
     def __repr__(self) -> str:
         s = self.summary
@@ -42,16 +172,17 @@ class Result:
                 f"{s.get('rms_error_after_counts')} counts>")
 
     @property
-    def summary(self) -> dict:
+    def summary(self) -> Summary:
         """The content of ``summary.json`` (settings, RMS errors, verdict, theta, timing ...)."""
-        if self._summary is None:
+        s = self._summary
+        if s is None:
             from .summary import compute_summary
 
             s = compute_summary(self.run)
             if self._profile:
                 s["profile"] = self.run.profile
             self._summary = s
-        return self._summary
+        return s
 
     def to_dataframe(self):
         """The samples as a pandas DataFrame: the columns and units (``df.attrs["units"]``) of
@@ -126,7 +257,7 @@ class Result:
         return fig
 
     # -- writing ---------------------------------------------------------------------------------
-    def write_into(self, folder: Path, plots: bool | None = None, fmu_log: bool = True) -> dict:
+    def write_into(self, folder: Path, plots: bool | None = None, fmu_log: bool = True) -> Summary:
         """Write results.csv, summary.json, the figures (and fmu.log) into the existing ``folder``
         (:func:`cosim.result_files.write_into`); returns the summary."""
         from .result_files import write_into

@@ -6,18 +6,22 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from common.atomic import atomic_write_json, atomic_write_text
 
+if TYPE_CHECKING:
+    from .result import Result, RunResult
+    from .summary import Summary
 
-def write_plots(result, out: Path) -> list[str]:
-    """The figures of the run ``result`` (a :class:`~cosim.run_record.RunResult`) written into ``out``;
-    returns their file names."""
+
+def write_plots(result: RunResult, out: Path) -> list[str]:
+    """The figures of the run ``result`` written into ``out``; returns their file names."""
     from . import plots
 
     sc = result.scenario
     rec = result.recorder
-    written = []
+    written: list[str] = []
     if rec.n < 2:
         return written
     sw = sc.controller.switch_time if sc.controller.kind != "lead" else None
@@ -43,7 +47,7 @@ def write_plots(result, out: Path) -> list[str]:
     return written
 
 
-def write_into(result, folder: Path, plots: bool | None = None, fmu_log: bool = True) -> dict:
+def write_into(result: Result, folder: Path, plots: bool | None = None, fmu_log: bool = True) -> Summary:
     """Write results.csv, summary.json, the figures (and fmu.log) into the existing ``folder``
     in that order, so that a failing plot never loses the results; returns the summary."""
     folder = Path(folder)
@@ -58,7 +62,7 @@ def write_into(result, folder: Path, plots: bool | None = None, fmu_log: bool = 
     return summary
 
 
-def save(result, out_dir, plots: bool | None = None) -> Path:
+def save(result: Result, out_dir, plots: bool | None = None) -> Path:
     """Write what ``pneumo run`` writes into ``out_dir`` (replacing an earlier run there as a
     whole); returns the folder."""
     from common.atomic import new_work_dir, replace_dir

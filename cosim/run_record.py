@@ -48,9 +48,9 @@ class RunRecorder:
     controller instant; what the controller exposes (estimates, compensator, covariance) is
     resolved once here, not at every sample. The recorder alone goes into the run's result."""
 
-    def __init__(self, controller_spec, ctrl, capacity: int):
+    def __init__(self, controller_spec, ctrl, capacity: int, recorder_class: type[Recorder] = Recorder):
         cols, n = run_columns(controller_spec)
-        self.recorder = Recorder(cols, capacity)
+        self.recorder = recorder_class(cols, capacity)
         self.ctrl = ctrl
         self.adaptive = n > 0
         self.ncoef = max(n, 2)
@@ -62,7 +62,7 @@ class RunRecorder:
         # the frozen-time loop A L + B P is the pole-placement controller's (MRAC's R, S, T differ)
         self.design = self.adaptive and hasattr(ctrl, "a_star")
         lead = getattr(ctrl, "lead", None)
-        self.lead = (list(lead.l), list(lead.p)) if self.adaptive and hasattr(lead, "l") else None
+        self.lead = (list(lead.l), list(lead.p)) if self.adaptive and lead is not None and hasattr(lead, "l") else None
 
     def record(self, t, y_ref, counts, beta, u, u_dac, dp_d, dp, pa, pb, v, n_events) -> None:
         ctrl, coef, ncoef = self.ctrl, self.coef, self.ncoef

@@ -18,6 +18,8 @@ from __future__ import annotations
 import math
 import shutil
 from pathlib import Path
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -25,8 +27,9 @@ from common.atomic import atomic_write_json, new_work_dir, replace_dir
 
 from .isolation import run_master
 from .outdir import RUN_MARKER, check_run_dir, lock, mark  # noqa: F401 - check_run_dir: its former home
-from .result import Result
+from .result import Offline, Result, RunResult
 from .scenario import Scenario
+from .summary import OfflineSummary, Summary, VariantSummary
 
 
 class RunInterrupted(KeyboardInterrupt):
@@ -41,7 +44,7 @@ class RunInterrupted(KeyboardInterrupt):
 
 
 def run_to_dir(sc: Scenario, out_dir, progress: bool = False, plots: bool | None = None,
-               profile: bool = False, isolate: str = "auto", timeout: float | None = None) -> dict:
+               profile: bool = False, isolate: str = "auto", timeout: float | None = None) -> Summary:
     """Run ``sc`` and write its outputs to ``out_dir``; returns the summary dict.
 
     ``isolate``, ``timeout``: where the plant runs and the wall-clock limit
@@ -55,7 +58,7 @@ def run_to_dir(sc: Scenario, out_dir, progress: bool = False, plots: bool | None
         return _run_locked(sc, out, progress, plots, profile, isolate, timeout)
 
 
-def _run_locked(sc, out: Path, progress, plots, profile, isolate, timeout) -> dict:
+def _run_locked(sc, out: Path, progress, plots, profile, isolate, timeout) -> Summary:
     work = new_work_dir(out)
     mark(work)
     keep = False
@@ -65,10 +68,9 @@ def _run_locked(sc, out: Path, progress, plots, profile, isolate, timeout) -> di
             log = work / "fmu.log"  # the plant FMU's own messages, appended as they arrive
             log.write_text("")
         run = run_master(sc, fmu_log=log, progress=progress, profile=profile, isolate=isolate, timeout=timeout)
-        result = Result(run, profile=profile)
-        result.recorder.write_csv(work / "results.csv")
+        run.recorder.write_csv(work / "results.csv")
         keep = True
-        run.offline = offline_analysis(run)
+        result = Result(run.replace(offline=offline_analysis(run)), profile=profile)
         summary = result.write_into(work, plots, fmu_log=log is None)
     except BaseException:
         log = work / "fmu.log"
@@ -86,7 +88,7 @@ def _run_locked(sc, out: Path, progress, plots, profile, isolate, timeout) -> di
     return summary
 
 
-def offline_analysis(result) -> dict:
+def offline_analysis(result: RunResult) -> Offline:
     """Offline RLS (Fig. 4) and lattice J_N (Fig. 5) over the run's own (u, y) data."""
     sc = result.scenario
     o = sc.outputs
@@ -103,7 +105,7 @@ def offline_analysis(result) -> dict:
     y = rec.column("beta_counts")[keep]
     u = u - np.mean(u)
     y = y - np.mean(y)
-    out = {}
+    out = Offline()
     try:
         if o.identify_order:
             res = identify(u, y, o.identify_order, forgetting=sc.controller.forgetting)
@@ -123,11 +125,11 @@ def offline_analysis(result) -> dict:
 
 
 def run_scenario(sc: Scenario, out_dir, progress: bool = False, isolate: str = "auto",
-                 timeout: float | None = None) -> dict:
+                 timeout: float | None = None) -> Summary:
     """Run ``sc`` and its ``compare_nominal`` variants; Fig. 5 comparison when the lattice is on.
     ``isolate``, ``timeout``: per run, see :func:`run_to_dir`."""
     out = Path(out_dir)
-    iso = {"isolate": isolate, "timeout": timeout}
+    iso: dict[str, Any] = {"isolate": isolate, "timeout": timeout}
     summary = run_to_dir(sc, out, progress=progress, **iso)
     if sc.compare_nominal:
         curves = {}
@@ -140,12 +142,17 @@ def run_scenario(sc: Scenario, out_dir, progress: bool = False, isolate: str = "
             v.compare_nominal = []
             v.name = f"{sc.name}-beta{beta:g}"
             sv = run_to_dir(v, out / f"beta_{beta:g}", progress=progress, **iso)
-            variants[f"{beta:g}"] = {k: sv[k] for k in ("status", "rms_error_before_counts", "verdict", "stable")}
-            if "lattice_J" in sv.get("offline", {}):
-                curves[f"beta = {beta:g}"] = sv["offline"]["lattice_J"]
-                for key in ("lattice_J", "lattice_theta", "lattice_equations"):
-                    if key in sv["offline"]:
-                        variants[f"{beta:g}"][key] = sv["offline"][key]
+            var = VariantSummary(status=sv["status"], rms_error_before_counts=sv["rms_error_before_counts"],
+                                 verdict=sv["verdict"], stable=sv["stable"])
+            off = sv.get("offline", OfflineSummary())
+            if "lattice_J" in off:
+                curves[f"beta = {beta:g}"] = off["lattice_J"]
+                var["lattice_J"] = off["lattice_J"]
+                if "lattice_theta" in off:
+                    var["lattice_theta"] = off["lattice_theta"]
+                if "lattice_equations" in off:
+                    var["lattice_equations"] = off["lattice_equations"]
+            variants[f"{beta:g}"] = var
         summary["variants"] = variants
         if len(curves) > 1 and sc.outputs.plots:
             from .plots import plot_lattice_compare
@@ -173,7 +180,7 @@ def run_scenario(sc: Scenario, out_dir, progress: bool = False, isolate: str = "
     return summary
 
 
-def summary_line(summary: dict) -> str:
+def summary_line(summary: Mapping[str, Any]) -> str:
     def f(x):
         if x is None or (isinstance(x, float) and not math.isfinite(x)):
             return "n/a"

@@ -527,7 +527,7 @@ def builtin_names() -> list[str]:
 
 def resolve_paths(spec: PlantSpec, base: Path) -> None:
     """Make the FMU and time-table paths of ``spec`` absolute, relative to ``base``."""
-    if spec.kind == "fmu" and not Path(spec.fmu).is_absolute():
+    if spec.kind == "fmu" and spec.fmu is not None and not Path(spec.fmu).is_absolute():
         spec.fmu = str((base / spec.fmu).resolve())
     for v in spec.inputs.values():
         if isinstance(v, InputTable) and not Path(v.table).is_absolute():

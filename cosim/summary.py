@@ -59,8 +59,78 @@ The first that applies, in this order, is the verdict; ``reasons`` lists all tha
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Any, TypedDict, cast
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .result import Profile, RunResult
+
+
+class LatticeSummary(TypedDict, total=False):
+    """The lattice's J_N (eq. 15) as ``summary.json`` holds it (keys: the order N as text)."""
+
+    lattice_J: dict[str, float]
+    lattice_theta: dict[str, list[float]]
+    lattice_equations: int
+
+
+class OfflineSummary(LatticeSummary, total=False):
+    """``summary.json["offline"]``: :class:`cosim.result.Offline` as plain JSON."""
+
+    identify: dict[str, Any]
+    lattice_step: int
+    lattice_window: Any
+    error: str
+
+
+class VariantSummary(LatticeSummary, total=False):
+    """A ``compare_nominal`` variant's numbers (``summary.json["variants"][beta]``)."""
+
+    status: str
+    rms_error_before_counts: float | None
+    verdict: str
+    stable: bool
+
+
+class Summary(TypedDict, total=False):
+    """The content of ``summary.json`` (module docstring; NaN and infinities are ``None``):
+    errors in counts, pressures in Pa, times in s."""
+
+    scenario: str
+    description: str
+    status: str
+    message: str
+    fault_time_s: float | None
+    simulated_s: float
+    samples: int
+    rms_error_before_counts: float | None
+    rms_error_after_counts: float | None
+    tracking_ratio_after_before: float | None
+    steady_offset_counts: float | None
+    peak_dp_Pa: float | None
+    final_theta: dict[str, list[float]]
+    identification: dict[str, Any]
+    verdict: str
+    criteria: dict[str, Any]
+    stable: bool
+    error_envelope_counts: dict[str, float | None]
+    controller_status: dict[str, Any]
+    design: dict[str, Any]
+    plant: dict[str, Any]
+    events: list[dict[str, Any]]
+    event_recovery: dict[str, Any]
+    wall_time_s: float
+    real_time_factor: float | None
+    warnings: list[str]
+    offline: OfflineSummary
+    settings: dict[str, Any]
+    columns: dict[str, str]
+    # added by the writers: the figures written, a profiled run's timing, the comparison runs
+    plots: list[str]
+    profile: Profile
+    variants: dict[str, VariantSummary]
+    lead_variant: dict[str, Any]
 
 
 def _rms(x):
@@ -245,7 +315,13 @@ def event_recovery(t, e, sc, events) -> dict:
             "ratio": ra / rb if rb > 0 else math.nan, "window_before_s": [float(start), float(t_ev)]}
 
 
-def compute_summary(result) -> dict:
+def number(x: float | None) -> float:
+    """A number of a :class:`Summary` as a float: ``None`` (not finite when written) is NaN."""
+    return math.nan if x is None else float(x)
+
+
+def compute_summary(result: RunResult) -> Summary:
+    """The :class:`Summary` of a run (``summary.json``)."""
     rec = result.recorder
     sc = result.scenario
     t = rec.column("t_s")
@@ -264,7 +340,7 @@ def compute_summary(result) -> dict:
         k = sc.controller.order
         theta = {"a": [float(rec.column(f"theta_a{i+1}")[-1]) for i in range(k)],
                  "b": [float(rec.column(f"theta_b{i+1}")[-1]) for i in range(k)]}
-    return _plain({
+    return cast(Summary, _plain({
         "scenario": sc.name,
         "description": sc.description,
         "status": result.status,
@@ -289,16 +365,16 @@ def compute_summary(result) -> dict:
         "controller_status": {k: (float(v) if isinstance(v, (int, float)) else v)
                               for k, v in result.controller_status.items()},
         "design": _plain(result.design),
-        "plant": _plain(getattr(result, "plant_info", {}) or {}),
-        "events": _plain(getattr(result, "events", []) or []),
-        "event_recovery": event_recovery(t, e, sc, getattr(result, "events", []) or []),
+        "plant": _plain(result.plant_info),
+        "events": _plain(result.events),
+        "event_recovery": event_recovery(t, e, sc, result.events),
         "wall_time_s": result.wall_time,
         "real_time_factor": (result.sim_time / result.wall_time) if result.wall_time > 0 else math.nan,
         "warnings": list(result.warnings),
         "offline": _plain(result.offline),
         "settings": sc.model_dump(mode="json"),
         "columns": {name: rec.units[name] for name in rec.names},
-    })
+    }))
 
 
 def _plain(obj):

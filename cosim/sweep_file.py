@@ -232,7 +232,8 @@ class SweepFile(_Table):
         return cases or [{}]
 
 
-_TABLES = {(): SweepFile, ("random",): RandomSample, ("outputs",): SweepOutputs}
+_TABLES: dict[tuple[int | str, ...], type[BaseModel]] = {(): SweepFile, ("random",): RandomSample,
+                                                         ("outputs",): SweepOutputs}
 
 
 def _format_errors(exc: ValidationError, origin: str) -> str:
@@ -242,7 +243,8 @@ def _format_errors(exc: ValidationError, origin: str) -> str:
         loc, msg = ".".join(str(p) for p in err["loc"]), err["msg"]
         if err["type"] == "extra_forbidden":
             where = tuple(err["loc"][:-1])
-            table = Distribution if where[:2] == ("random", "params") and len(where) == 3 else _TABLES.get(where)
+            table: type[BaseModel] | None = (Distribution if where[:2] == ("random", "params") and len(where) == 3
+                                             else _TABLES.get(where))
             msg = "unknown key" + (f"; allowed: {', '.join(table.model_fields)}" if table is not None else "")
         elif err["type"] == "missing" and loc == "scenario":
             msg = "give a built-in name or a scenario file"
@@ -379,7 +381,7 @@ def _builtin_plant_digest() -> str:
 def case_identity(scenario_doc: dict, overrides: dict) -> dict:
     """The full resolved configuration of a case: what its result depends on."""
     doc = apply_overrides(scenario_doc, overrides)
-    plant = doc.get("plant") if isinstance(doc.get("plant"), dict) else {}
+    plant: dict = doc["plant"] if isinstance(doc.get("plant"), dict) else {}
     files = {}
     if plant.get("kind") == "fmu" and isinstance(plant.get("fmu"), str):
         files["plant.fmu"] = _file_digest(plant["fmu"])

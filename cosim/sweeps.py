@@ -81,7 +81,7 @@ def run_case(scenario_doc: dict, overrides: dict, cid: str, out_dir: str, case_r
         sc = scenario_from_dict(doc, origin=f"case {cid}")
         sc.name = f"{sc.name}-{cid}"
         result = run_master(sc, timeout=timeout, plant_cache=_PLANTS)
-        result.offline = offline_analysis(result)
+        result = result.replace(offline=offline_analysis(result))
         summary = compute_summary(result)
         if case_results:
             cdir = Path(out_dir) / "cases" / cid

@@ -13,16 +13,16 @@ import threading
 import zipfile
 from pathlib import Path, PurePosixPath
 
-import fmpy
-
 from .errors import CorruptFmuError, FmuUsageError, MissingModelDescriptionError, NoBinaryError, NotAnFmuError, \
     UnsafeArchiveError
+from .settings import PLATFORM_DIR, SHARED_LIB_EXT
 
 __all__ = ["check_archive", "read_description", "select_interface", "check_binary", "extract", "PLATFORM", "SO"]
 
-#: binaries/<platform> folder names of this machine in FMI 2 and FMI 3 (FMPy's names)
-PLATFORM = {2: fmpy.platform, 3: fmpy.platform_tuple}
-SO = fmpy.sharedLibraryExtension
+#: binaries/<platform> folder names of this machine in FMI 2 and FMI 3, and the binaries' suffix
+#: (FMPy's, defined in fmu.settings)
+PLATFORM = PLATFORM_DIR
+SO = SHARED_LIB_EXT
 KIND_NAME = {"cs": "Co-Simulation", "me": "Model Exchange"}
 
 

@@ -19,7 +19,8 @@ Three kinds are produced from the CasADi model in :mod:`models.plant`:
   ``plant_lin``. Its variables keep the value references of CasADi's exporter, which built it
   before issue 22 (:func:`fmu.description.me_variables`).
 
-Builds are cached under ``~/.cache/pneumo-cosim/fmu`` (or ``$PNEUMO_CACHE``) by a hash of every
+Builds are cached under ``fmu`` of the cache folder (:mod:`common.cachedir`: ``$PNEUMO_CACHE``, else
+``~/.cache/pneumo-cosim`` on Linux) by a hash of every
 input: the C sources, the build modules (this one, :mod:`fmu.settings`, :mod:`fmu.ccode`,
 :mod:`fmu.description`), the model sources, the parameter values and
 options, the compiler flags and the compiler version. A repeated call returns the cached archive
@@ -47,6 +48,7 @@ import casadi as ca
 from fmpy.util import create_zip_archive
 
 from common import ccache
+from common.cachedir import cache_subdir
 from models.parameters import ParameterSet
 
 from . import ccode, description
@@ -71,9 +73,8 @@ _BUILD_MODULES = [Path(m.__file__).resolve() for m in (ccode, description)] + [
 
 
 def default_cache_dir() -> Path:
-    env = os.environ.get("PNEUMO_CACHE")
-    base = Path(env).expanduser() if env else Path.home() / ".cache" / "pneumo-cosim"
-    return base / "fmu"
+    """The folder of the built FMUs: ``fmu`` in the cache folder (:mod:`common.cachedir`)."""
+    return cache_subdir("fmu")
 
 
 def _check_args(fmi_version, kind) -> tuple[int, str]:
@@ -126,7 +127,7 @@ def build_fmu(fmi_version: int = 2, kind: str = "cs", params: ParameterSet | Non
     out : path, optional
         Where to write the ``.fmu`` (atomically). Default: the cache entry itself.
     cache_dir : path, optional
-        Cache directory (default ``$PNEUMO_CACHE/fmu`` or ``~/.cache/pneumo-cosim/fmu``). Given
+        Cache directory (default :func:`default_cache_dir`: ``fmu`` in :func:`common.cachedir.cache_root`). Given
         explicitly, the FMU is built there (or found there) and never taken from the prebuilt ones.
     solver : str, optional
         Integration method of the Co-Simulation FMUs, one of :data:`SOLVERS` (default

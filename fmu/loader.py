@@ -69,11 +69,48 @@ class FmuState:
 class FmuPlant:
     """A plant simulated by an FMU; create with :meth:`open`."""
 
-    def __init__(self):  # use FmuPlant.open
+    def __init__(self, path: Path, md, major: int, kind: str, ident: str, extracted: str | os.PathLike,
+                 instance_name: str = "plant", tolerance: float | None = None,
+                 log: FmuLog | str | os.PathLike | None = None, logging_on: bool = False):
+        """The FMU ``path`` checked and extracted into ``extracted`` by :meth:`open` (use that):
+        its description ``md``, FMI version ``major``, interface ``kind`` and model identifier
+        ``ident``; loads the binary (the other arguments: :meth:`open`'s)."""
         self._worst_status = 0
+        self._closed = True   # until every attribute is set: close() then only removes the files
+        self._dir: str | os.PathLike | None = extracted
+        self.path = path
+        self.md = md
+        self.major = major
+        self.kind = kind
+        self.model_identifier = ident
+        self.instance_name = instance_name
+        self.tolerance = tolerance
+        self.logging_on = bool(logging_on)
+        self.log = log if isinstance(log, FmuLog) else FmuLog(log)
+        self.vars = Variables(md, major)
+        self._instantiated = False
+        self._initialized = False
+        self._pending: dict[str, object] = {}
+        self._structural: dict[str, int] = {}
+        self._setup_args: tuple[float, float | None] | None = None
+        self._time = 0.0
+        self._states: list[FmuState] = []
+        self._me = None
+        self._native_step: tuple | None = None
+        self._raw_dostep = None
+        self._step_name = ""
         self._calls = None
-        self._dir = None
-        self._closed = True
+        self._closed = False
+        try:
+            from .fmi2 import Fmi2
+            from .fmi3 import Fmi3
+
+            self._calls = (Fmi2 if major == 2 else Fmi3)(md, extracted, ident, kind, instance_name, self.log)
+        except Exception as exc:
+            self.close()
+            if isinstance(exc, (ValueError, OSError)):
+                raise
+            raise NoBinaryError(f"cannot load the binary of FMU '{path}': {exc}") from None
 
     # -- construction ------------------------------------------------------------------------
     @classmethod
@@ -99,44 +136,12 @@ class FmuPlant:
             The FMU's debug logging (``loggingOn`` at instantiation); errors are logged anyway by
             most FMUs.
         """
-        self = cls()
         path = Path(path)
         names = check_archive(path)
         md = read_description(path, validate)
         major, kind, ident = select_interface(md, path, kind, fmi_version)
         check_binary(path, names, major, ident)
-        self._dir = extract(path)
-        self.path = path
-        self.md = md
-        self.major = major
-        self.kind = kind
-        self.model_identifier = ident
-        self.instance_name = instance_name
-        self.tolerance = tolerance
-        self.logging_on = bool(logging_on)
-        self.log = log if isinstance(log, FmuLog) else FmuLog(log)
-        self.vars = Variables(md, major)
-        self._closed = False
-        self._instantiated = False
-        self._initialized = False
-        self._pending: dict[str, object] = {}
-        self._structural: dict[str, int] = {}
-        self._setup_args = None
-        self._time = 0.0
-        self._states: list[FmuState] = []
-        self._me = None
-        self._native_step = None
-        try:
-            from .fmi2 import Fmi2
-            from .fmi3 import Fmi3
-
-            self._calls = (Fmi2 if major == 2 else Fmi3)(md, self._dir, ident, kind, instance_name, self.log)
-        except Exception as exc:
-            self.close()
-            if isinstance(exc, (ValueError, OSError)):
-                raise
-            raise NoBinaryError(f"cannot load the binary of FMU '{path}': {exc}") from None
-        return self
+        return cls(path, md, major, kind, ident, extract(path), instance_name, tolerance, log, logging_on)
 
     @property
     def fmpy(self):

@@ -11,7 +11,7 @@ if TYPE_CHECKING:  # annotations only: this module sits below linearize and disc
     from .parameters import ParameterSet
 
 
-def report_dict(lin: Linearization, dis: Discretization, params: ParameterSet) -> dict:
+def report_dict(lin: Linearization, dis: Discretization, params: ParameterSet | None) -> dict:
     ra, rb = dis.reduced.arma()
     return {
         "beta_counts": float(lin.trim.beta_counts),

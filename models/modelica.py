@@ -144,7 +144,7 @@ _POLYTROPIC = (("alpha_in", "inflow"), ("alpha_out", "outflow"), ("alpha", "the 
 def _fill(template: str, blocks: dict[str, list[str]], values: dict[str, str]) -> str:
     """``template`` with each line that is only ``${name}`` of ``blocks`` replaced by those lines
     (none for an empty block) and the ``${name}`` of ``values`` substituted in the others."""
-    out = []
+    out: list[str] = []
     for line in template.splitlines(keepends=True):
         key = line.strip()
         if key.startswith("${") and key.endswith("}") and key[2:-1] in blocks:

@@ -57,12 +57,13 @@ def stroke_range_counts(params: ParameterSet) -> tuple[float, float]:
     p, P = parameter_symbols()
     xp = ca.Function("xp", [b, p], [arm.piston_position(b, P)])
     pv = params.vector()
-    out = []
+    out: list[float] = []
     for target in (0.0, params["stroke"]):
         g = ca.Function("g", [b, p], [xp(b, p) - target])
         rf = ca.rootfinder("rf", "newton", g, {"abstol": 1e-14})
         out.append(float(rf(beta_rad(params["beta_mid_counts"], params), pv)) / params.rad_per_count)
-    return tuple(sorted(out))
+    lo, hi = sorted(out)
+    return lo, hi
 
 
 def check_beta(beta_counts: float, params: ParameterSet, margin: float = 0.02) -> None:

@@ -40,6 +40,7 @@ import time
 import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -51,7 +52,7 @@ from controller.health import at_bound, trace_limit
 from controller.lead import design_lead, loop_frequency_response
 from controller.quantizers import DAC, Encoder
 
-__all__ = ["StudyCase", "truth", "run_case", "study", "closed_loop", "exact_plant", "main"]
+__all__ = ["StudyCase", "CaseRun", "truth", "run_case", "simulate_case", "study", "closed_loop", "exact_plant", "main"]
 
 FREQS_HZ = (0.5, 1.0, 2.0, 4.0, 8.0)
 NOMINAL = 600.0
@@ -86,7 +87,7 @@ class StudyCase:
     forgetting: float | None = None  # None: the estimator's scenario default (0.98; pem 0.999)
 
 
-_TRUTH = {}
+_TRUTH: dict[str, tuple] = {}   # plant name -> truth(plant)
 
 
 def truth(plant: str):
@@ -148,8 +149,25 @@ def default_forgetting(name: str) -> float:
     return 0.999 if name in ("pem", "pem-damped", "robust") else 0.98
 
 
+@dataclass(frozen=True)
+class CaseRun:
+    """What :func:`simulate_case` recorded (every ``record_every``-th sample)."""
+
+    t: np.ndarray          # [s]
+    thetas: np.ndarray     # the estimates [a1..an, b1..bn] per recorded sample
+    errors: np.ndarray     # (t [s], y - y_d [counts]) per sample of an adaptive loop; else empty
+    estimator: Any         # the estimator at the end of the run
+    health: np.ndarray     # per recorded sample: the estimator's 4 health numbers (_health)
+
+
 def run_case(case: StudyCase, record_every: int = 5):
     """Simulate one case; returns ``(t, thetas)`` (recorded every ``record_every`` samples)."""
+    run = simulate_case(case, record_every)
+    return run.t, run.thetas
+
+
+def simulate_case(case: StudyCase, record_every: int = 5) -> CaseRun:
+    """Simulate one case: :class:`CaseRun` (recorded every ``record_every`` samples)."""
     Ad, Bd, Cd, _, _, J_hat, tau = truth(case.plant)
     lead = design_lead(J_hat, tau, TS)          # the scenario's default lead (2 Hz, 45 deg)
     comp = lead._comp
@@ -216,14 +234,13 @@ def run_case(case: StudyCase, record_every: int = 5):
             zref.insert(0, yd)
             zref.pop()
         x = Adl @ x + Bdl * v
-    run_case.errors = np.asarray(errors).reshape(-1, 2)
-    run_case.estimator = est
-    run_case.health = np.asarray(health, dtype=float).reshape(-1, 4)
-    return np.asarray(ts), np.asarray(thetas)
+    return CaseRun(np.asarray(ts), np.asarray(thetas), np.asarray(errors).reshape(-1, 2), est,
+                   np.asarray(health, dtype=float).reshape(-1, 4))
 
 
-def metrics(case: StudyCase, t, thetas) -> dict:
-    """Bias and wandering of the estimates over the second half of the run (module notes)."""
+def metrics(case: StudyCase, t, thetas, errors: np.ndarray | None = None) -> dict:
+    """Bias and wandering of the estimates over the second half of the run (module notes);
+    ``errors`` (:attr:`CaseRun.errors`) adds the RMS tracking errors of an adaptive loop."""
     _, _, _, a0, b0, _, _ = truth(case.plant)
     n = case.order
     w = 2 * math.pi * np.asarray(FREQS_HZ)
@@ -243,7 +260,7 @@ def metrics(case: StudyCase, t, thetas) -> dict:
     if n == a0.size:
         out["coef_bias"] = float(np.max(np.abs(th[:, :n].mean(axis=0) - a0)))
         out["coef_wander"] = float(np.max(th[:, :n].std(axis=0)))
-    err = getattr(run_case, "errors", None)
+    err = errors
     if case.loop == "adaptive" and err is not None and err.size:
         after = err[:, 0] >= 5.0
         before = (err[:, 0] >= 1.0) & ~after
@@ -287,8 +304,8 @@ def study(out_dir, cases=None, plot: bool = True) -> list[dict]:
     for case in cases if cases is not None else default_cases():
         t0 = time.perf_counter()
         with np.errstate(all="ignore"):
-            t, th = run_case(case)
-            mt = metrics(case, t, th)
+            run = simulate_case(case)
+            mt = metrics(case, run.t, run.thetas, run.errors)
         row = dict(plant=case.plant, loop=case.loop, estimator=case.estimator, order=case.order,
                    resolution=case.resolution, excitation=case.excitation,
                    duration=case.duration, seed=case.seed, **mt,
@@ -388,9 +405,9 @@ def exact_plant(estimators=EXACT_ESTIMATORS, duration: float = 30.0, seed: int =
         t0 = time.perf_counter()
         with np.errstate(all="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)     # nan means of non-section-5 models
-            t, th = run_case(case)
+            run = simulate_case(case)
             wall = time.perf_counter() - t0
-            est, hl, err = run_case.estimator, run_case.health, run_case.errors
+            t, th, est, hl, err = run.t, run.thetas, run.estimator, run.health, run.errors
             sel = t >= duration - window
             tau, J = float(np.nanmean(hl[sel, 2])), float(np.nanmean(hl[sel, 3]))
             # the worst recorded sample of the window (nan counts as worst)
@@ -431,17 +448,21 @@ def closed_loop(estimators=("rls", "robust"), duration: float = 60.0, scenario: 
     rows = []
     for name in estimators:
         m = Master(sc).setup()
-        cfg = replace(m.controller.config, estimator=name,
-                      **{"forgetting": default_forgetting(name), **config})
-        m.controller = AdaptivePolePlacement(cfg).setup()
+        base = m.controller
+        if not isinstance(base, AdaptivePolePlacement):
+            raise ValueError(f"scenario '{scenario}' has controller.kind = '{sc.controller.kind}': the estimator "
+                             "comparison swaps the estimator of an adaptive one; give such a scenario")
+        cfg = replace(base.config, estimator=name, **{"forgetting": default_forgetting(name), **config})
+        ctrl = AdaptivePolePlacement(cfg).setup()
+        m.controller = ctrl
         res = m.run()
         s = compute_summary(res)
-        est = m.controller.rls
+        est = ctrl.rls
         rows.append(dict(scenario=scenario, estimator=name, duration=duration, seed=sc.seed,
                          status=res.status,
                          rms_before=s["rms_error_before_counts"],
                          rms_after=s["rms_error_after_counts"], stable=s["stable"],
-                         theta=" ".join(f"{v:.4g}" for v in m.controller.theta),
+                         theta=" ".join(f"{v:.4g}" for v in ctrl.theta),
                          tau_ms=getattr(est, "tau", math.nan) * 1e3,
                          J_hat=getattr(est, "J_hat", math.nan),
                          **{k: v for k, v in config.items()}))

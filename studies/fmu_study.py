@@ -25,8 +25,12 @@ import io
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from cosim.scenario import PlantSpec
 
 
 class PlantFileError(ValueError):
@@ -35,7 +39,7 @@ class PlantFileError(ValueError):
 
 @dataclass
 class PlantFile:
-    spec: object                       # cosim.scenario.PlantSpec
+    spec: PlantSpec
     origin: str
     kp: float | None = None
     dp_gain: float | None = None
@@ -72,18 +76,21 @@ def load_plant_file(path) -> PlantFile:
     except ValidationError as exc:
         raise PlantFileError(_format(exc, str(path), "plant")) from None
     out = PlantFile(spec=spec, origin=str(path))
-    for key, model in (("analog", Analog), ("rates", Rates), ("sensor", Sensor)):
-        if key in doc:
-            try:
-                val = model.model_validate(doc[key])
-            except ValidationError as exc:
-                raise PlantFileError(_format(exc, str(path), key)) from None
-            if key == "analog":
-                out.kp, out.dp_gain = val.kp, val.dp_gain
-            elif key == "rates":
-                out.control_hz = val.control_hz
-            else:
-                out.counts_per_rev = val.counts_per_rev
+    def table(key: str, model):
+        try:
+            return model.model_validate(doc[key])
+        except ValidationError as exc:
+            raise PlantFileError(_format(exc, str(path), key)) from None
+
+    if "analog" in doc:
+        analog: Analog = table("analog", Analog)
+        out.kp, out.dp_gain = analog.kp, analog.dp_gain
+    if "rates" in doc:
+        rates: Rates = table("rates", Rates)
+        out.control_hz = rates.control_hz
+    if "sensor" in doc:
+        sensor: Sensor = table("sensor", Sensor)
+        out.counts_per_rev = sensor.counts_per_rev
     from cosim.scenario import resolve_paths
 
     resolve_paths(spec, path.parent)
@@ -104,7 +111,7 @@ def _plant_path_and_defaults(pf: PlantFile):
         from models.parameters import ParameterSet
 
         params = ParameterSet.paper().with_overrides(spec.parameters, **spec.options)
-        path = build_fmu(3, "me", ParameterSet.paper().with_overrides(**spec.options))
+        path = build_fmu(3, "me", ParameterSet.paper().with_overrides(None, **spec.options))
         return path, {"kp": params["kp"], "dp_gain": params["dp_command_gain"]}
     return spec.fmu, {}
 
@@ -124,7 +131,7 @@ def open_plant(pf: PlantFile, overrides: dict | None = None):
     if spec.kind == "fmu" and spec.fmu_kind == "cs":
         raise FmuUsageError("plant.fmu_kind = 'cs': linearisation needs the Model Exchange interface; "
                             "set plant.fmu_kind = 'me' or leave it out")
-    kw = {"kind": "me", "fmi_version": spec.fmi_version if spec.kind == "fmu" else None}
+    kw: dict[str, Any] = {"kind": "me", "fmi_version": spec.fmi_version if spec.kind == "fmu" else None}
     variables = {v["name"]: v for v in desc["variables"]}
     start = dict(spec.start)
     params = dict(spec.parameters)
@@ -173,13 +180,14 @@ def linearise_plant(pf: PlantFile, trim: bool = False, overrides: dict | None = 
         if m.input:
             check_signal(plant, "input", m.input)
         check_signal(plant, "beta", m.beta)
-        use_dp = bool(m.dp) and m.dp.split("[", 1)[0].strip() in plant.vars.by_name
-        if m.input_kind == "valve" and m.dp and not use_dp:
-            raise FmuUsageError(f"plant.mapping.dp = '{m.dp}': the FMU has no such output (the analog pressure "
+        dp = m.dp or ""
+        use_dp = bool(dp) and dp.split("[", 1)[0].strip() in plant.vars.by_name
+        if m.input_kind == "valve" and dp and not use_dp:
+            raise FmuUsageError(f"plant.mapping.dp = '{dp}': the FMU has no such output (the analog pressure "
                                 "loop of a valve-input plant needs it; set input_kind = \"command\" or map dp)")
         if use_dp:
-            check_signal(plant, "dp", m.dp)
-        outs = [m.beta] + ([m.dp] if use_dp else [])
+            check_signal(plant, "dp", dp)
+        outs = [m.beta] + ([dp] if use_dp else [])
         trim_info = None
         if trim:
             if not m.input:

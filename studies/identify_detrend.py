@@ -21,22 +21,25 @@ def detrend(columns, names, mode: str = "mean"):
     """
     if mode not in ("mean", "none"):
         raise ValueError(f"--detrend {mode!r}: give 'mean' or 'none'")
-    info = {"mode": mode, "mean": {}, "std": {}, "notes": []}
+    means: dict[str, float] = {}
+    stds: dict[str, float] = {}
+    notes: list[str] = []
+    info = {"mode": mode, "mean": means, "std": stds, "notes": notes}
     out = []
     for x, name in zip(columns, names):
         x = np.asarray(x, dtype=float)
         m, sd = float(np.mean(x)), float(np.std(x))
-        info["mean"][name], info["std"][name] = m, sd
+        means[name], stds[name] = m, sd
         large = abs(m) > LARGE_MEAN * sd
         if mode == "mean":
             out.append(x - m)
             if large:
-                info["notes"].append(f"column {name!r}: removed its mean {m:.6g}, {abs(m) / sd if sd > 0 else np.inf:.3g} "
+                notes.append(f"column {name!r}: removed its mean {m:.6g}, {abs(m) / sd if sd > 0 else np.inf:.3g} "
                                      "x its standard deviation (an operating point, not part of the ARMA model)")
         else:
             out.append(x)
             if large:
-                info["notes"].append(f"column {name!r} has a mean of {m:.6g}, {abs(m) / sd if sd > 0 else np.inf:.3g} x "
+                notes.append(f"column {name!r} has a mean of {m:.6g}, {abs(m) / sd if sd > 0 else np.inf:.3g} x "
                                      "its standard deviation, left in (--detrend none): the ARMA model (eq. 13) has no "
                                      "constant term, so the estimates absorb the offset; --detrend mean removes it")
     return out, info

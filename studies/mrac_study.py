@@ -79,7 +79,7 @@ def mrac_case(wn: float, base: str = "paper-mrac", **overrides) -> dict:
     from controller.mrac import MRACConfig, factor_b
     from cosim.master import Master
     from cosim.scenario import load_scenario
-    from cosim.summary import compute_summary
+    from cosim.summary import compute_summary, number
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -89,8 +89,7 @@ def mrac_case(wn: float, base: str = "paper-mrac", **overrides) -> dict:
         setattr(sc.controller, k, v)
     sc.name = f"{base}-wn{wn:g}"
     sc.outputs.plots = False
-    res = Master(sc).setup().run()
-    res.offline = {}
+    res = Master(sc).setup().run()   # its offline analysis: not run (empty)
     s = compute_summary(res)
     rec = res.recorder
     n = sc.controller.order
@@ -127,8 +126,8 @@ def mrac_case(wn: float, base: str = "paper-mrac", **overrides) -> dict:
         "rms_error_before_counts": s["rms_error_before_counts"],
         "rms_error_after_counts": s["rms_error_after_counts"],
         "rms_model_error_after_counts": rms_m,
-        "model_following_ratio": rms_m / s["rms_error_before_counts"],
-        "follows_model": bool(rms_m <= MODEL_RATIO_MAX * s["rms_error_before_counts"]),
+        "model_following_ratio": rms_m / number(s["rms_error_before_counts"]),
+        "follows_model": bool(rms_m <= MODEL_RATIO_MAX * number(s["rms_error_before_counts"])),
         "rms_designed_lag_counts": float(np.sqrt(np.mean((ym_k - yd)[judged] ** 2))),
         "rms_model_error_final_counts": float(np.sqrt(np.mean(em_final[judged] ** 2))),
         "tracking_ratio": crit["tracking_ratio"],

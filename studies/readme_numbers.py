@@ -20,6 +20,9 @@ by a few % with 1e-9 perturbations or another CPU's libm).
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import argparse
 import json
 import math
@@ -42,7 +45,7 @@ EVENT_SCENARIOS = ("payload-change", "supply-drop")
 STUDY_BETAS = tuple(range(100, 1101, 50))
 
 
-def _summary_numbers(s: dict) -> dict:
+def _summary_numbers(s: Mapping[str, Any]) -> dict:
     c = s["criteria"]
     keep = ("verdict", "rms_error_before_counts", "rms_error_after_counts")
     out = {k: s.get(k) for k in keep}
@@ -147,7 +150,7 @@ def _order_rule(n) -> str:
     if not rows:
         return "Measured: no lattice runs in this study."
     betas = [r["beta_counts"] for r in rows]
-    picks = {}
+    picks: dict[int | None, list[float]] = {}
     for r in rows:
         picks.setdefault(r.get("lattice_order"), []).append(r["beta_counts"])
     orders = sorted(int(k[1:]) for k in rows[0] if k[:1] == "R" and k[1:].isdigit())
@@ -161,7 +164,7 @@ def _order_rule(n) -> str:
     low = [m for m in orders if m > 4]
     more = [r for r in rows if r.get("lattice_order") == 2 and all(r.get(f"R{m}", math.inf) <= ratio for m in (3, 4))]
     ex = next((r for r in rows if r["beta_counts"] == 200 and r in more), more[0] if more else None)
-    o10 = {}
+    o10: dict[int | None, list[float]] = {}
     for r in rows:
         o10.setdefault(r.get("lattice_order_10pct"), []).append(r["beta_counts"])
     o10_txt = "; ".join(f"{o} at {_ranges(b)}" for o, b in sorted(o10.items(), key=lambda x: -len(x[1])))
@@ -172,7 +175,7 @@ def _order_rule(n) -> str:
         txt += (f"; orders {low[0]}-{low[-1]} fall below their floors ({lo:.3f}-{hi:.2f}: with two sines of "
                 "excitation the extra parameters fit the noise)")
     txt += "."
-    if more:
+    if more and ex is not None:  # ex: one of more
         txt += (f" Where order 2 is picked, orders 3 and 4 pass the {ratio:g} x test too at {len(more)} of "
                 f"{len(picks.get(2, []))} angles (at {ex['beta_counts']:.0f}: {ex['R3']:.2f}, {ex['R4']:.2f}): the "
                 "rule picks the smallest order down to the floor; the data do not single out order 2 against 3 or 4.")
@@ -262,7 +265,7 @@ def _ripple(n) -> str:
     s6 = {c: 100 * by[("paper-fig6", c)]["share_above_5Hz"] for c in labels}
     s7 = {c: 100 * by[("paper-fig7", c)]["share_above_5Hz"] for c in labels}
     parts = "; ".join(f"{c} {s6[c]:.2f} / {s7[c]:.2f} % ({by[('paper-fig7', c)]['rms_after_counts']:.1f})" for c in labels)
-    top = max(s7, key=s7.get)
+    top = max(s7, key=lambda c: s7[c])
     doms = [by[(s, c)]["dominant_hz"] for c in labels for s in ("paper-fig6", "paper-fig7")]
     psd = [r.get("psd_10_45Hz_counts2_per_Hz") for r in rip if r.get("psd_10_45Hz_counts2_per_Hz") is not None]
     Ts = 1.0 / 91.0

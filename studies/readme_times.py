@@ -35,7 +35,7 @@ LIST_FROM = 3.0
 def label(command: str) -> str:
     """``pneumo study linearise`` for ``pneumo study linearise --from 100 ...``: the words before
     the first option, redirection or pipe, at most three."""
-    words = []
+    words: list[str] = []
     for w in command.split():
         if w.startswith(("-", ">", "|", "<")) or len(words) == 3:
             break

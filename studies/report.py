@@ -21,11 +21,18 @@ How the rows judge:
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import math
 import warnings
 from pathlib import Path
 
 import numpy as np
+
+from cosim.summary import Summary
+
+from .report_inputs import ReportJobs, ScenarioRun, Series, lattice_J, read_series
 
 
 def _load(name, **plant_options):
@@ -127,7 +134,7 @@ def encoder_label(trunc: float, unq: float) -> str:
 
 def _fig4_row() -> tuple:
     """Fig. 4 under both start-up conventions; a conclusion only where both give the same one."""
-    cases = (("the paper's 2 + 50 Hz", {}, 2),
+    cases: tuple[tuple[str, dict, int], ...] = (("the paper's 2 + 50 Hz", {}, 2),
              ("a richer reference (+5.3, 11.7, 17.9 Hz)", {"reference.components": FIG4_RICH}, 2),
              ("a richer reference", {"reference.components": FIG4_RICH}, 4))
     paper = fig4_wanders({}, (2,))
@@ -231,7 +238,7 @@ def _ripple_row(rip: list[dict]) -> tuple:
 
     parts = [f"{c}: {pct(c, 'paper-fig6'):.2f} / {pct(c, 'paper-fig7'):.2f} % "
              f"({by[('paper-fig6', c)]['dominant_hz']:.1f} / {by[('paper-fig7', c)]['dominant_hz']:.1f} Hz)"
-             for c in ran] + [f"{c}: not run ({(by.get(('paper-fig7', c)) or by.get(('paper-fig6', c)))['error'][:60]})"
+             for c in ran] + [f"{c}: not run ({(by.get(('paper-fig7', c)) or by.get(('paper-fig6', c)) or {})['error'][:60]})"
                               for c in failed]
     measured = ("share of error power above 5 Hz after 6 s at beta 300 / 600 (dominant frequency above 5 Hz): "
                 + "; ".join(parts))
@@ -243,7 +250,7 @@ def _ripple_row(rip: list[dict]) -> tuple:
     s6 = {c: pct(c, "paper-fig6") for c in ran}
     mid = [c for c in ran if s7[c] >= 1.0 and s7[c] >= 2.0 * s6[c]]
     both = [c for c in ran if s7[c] >= 1.0]
-    top = max(s7, key=s7.get)
+    top = max(s7, key=lambda c: s7[c])
     heavier = [c for c in ran if s7[c] > s6[c]]
     # the largest bin above the cut sitting at the cut: a falling tail, no resonance of its own
     edge = [c for c in ran if max(by[(s, c)]["dominant_hz"] for s in ("paper-fig6", "paper-fig7")) < 6.0]
@@ -289,14 +296,7 @@ SLOW_WN = 1.0
 EVENT_GOAL = 1.15
 
 
-def _series(folder) -> dict:
-    """``t``, ``e = beta - y_d`` [counts], ``u`` [V] of a run folder's ``results.csv``."""
-    import pandas as pd
-
-    df = pd.read_csv(Path(folder) / "results.csv", usecols=["t_s", "beta_counts", "ref_counts", "u_ctrl_V"])
-    t = df.t_s.to_numpy()
-    return {"t": t, "e": df.beta_counts.to_numpy() - df.ref_counts.to_numpy(), "u": df.u_ctrl_V.to_numpy(),
-            "y": df.beta_counts.to_numpy(), "r": df.ref_counts.to_numpy()}
+_series = read_series  # the former name
 
 
 def rms_over(t, e, t0: float, t1: float) -> float:
@@ -337,6 +337,7 @@ def gravity_ensemble(rels=ENSEMBLE_REL, first: dict | None = None) -> dict:
     from models.parameters import describe
 
     from cosim.api import simulate
+    from cosim.summary import number
 
     m0, J0 = describe("m_arm").value, describe("J").value
     out = {}
@@ -352,7 +353,7 @@ def gravity_ensemble(rels=ENSEMBLE_REL, first: dict | None = None) -> dict:
             else:
                 sc.plant.parameters.update({"m_arm": 0.0, "J": J0 * (1 + rel)})
             sc.outputs.plots = False
-            offs.append(float(simulate(sc).summary["steady_offset_counts"]))
+            offs.append(number(simulate(sc).summary["steady_offset_counts"]))
         out[key] = offs
     return out
 
@@ -382,12 +383,12 @@ def _harmonic(t, x, f):
     return float(math.hypot(c[0], c[1])), float(math.degrees(math.atan2(c[1], c[0])))
 
 
-def fig3_measures(s: dict, ser: dict, t_from: float = 1.0) -> dict:
+def fig3_measures(s: Mapping[str, Any], ser: Series, t_from: float = 1.0) -> dict:
     """Fig. 3's closed loop as a filter: output over reference at each reference frequency."""
     m = ser["t"] >= t_from
     t, y, r = ser["t"][m], ser["y"][m], ser["r"][m]
     comps = [c for c in s["settings"]["reference"]["components"] if c.get("kind") == "sine"]
-    out = {"components": []}
+    out: dict = {"components": []}
     for c in comps:
         ay, py = _harmonic(t, y, c["frequency"])
         ar, pr = _harmonic(t, r, c["frequency"])
@@ -397,7 +398,7 @@ def fig3_measures(s: dict, ser: dict, t_from: float = 1.0) -> dict:
     return out
 
 
-def _fig3_row(s: dict, ser: dict) -> tuple:
+def _fig3_row(s: Mapping[str, Any], ser: Series) -> tuple:
     m = fig3_measures(s, ser)
     c = m["components"]
     slow, fast = c[0], c[-1]
@@ -422,7 +423,7 @@ def _fig3_row(s: dict, ser: dict) -> tuple:
             + (", within 15 %)" if near70 else ", more than 15 % off)"), "paper-fig3/input_output.png")
 
 
-def _figs67_row(f6, f7, s6, s7) -> tuple:
+def _figs67_row(f6: Summary, f7: Summary, s6: Series, s7: Series) -> tuple:
     def eq(s, ser):
         sw = s["settings"]["controller"]["switch_time"]
         start = min(1.0, 0.5 * sw)
@@ -444,7 +445,7 @@ def _figs67_row(f6, f7, s6, s7) -> tuple:
             f"{e6:.2f} / {e7:.2f} x the lead's worst (fig6 / fig7)", "paper-fig7/tracking.png")
 
 
-def _order3_row(o3) -> tuple:
+def _order3_row(o3: Summary) -> tuple:
     c = o3["criteria"]
     bounded = o3["verdict"] in ("degraded", "tracks")
     return ("Order-3 model", "at best marginally stable", _cr(o3),
@@ -491,7 +492,7 @@ def _mrac_row(mr: list[dict]) -> tuple:
             "mrac_sweep.csv")
 
 
-def _robust_row(rb, o3, f7, ser) -> tuple:
+def _robust_row(rb: Summary, o3: Summary, f7: Summary, ser: dict[str, Series]) -> tuple:
     sw = rb["settings"]["controller"]["switch_time"]
     t1 = min(s["settings"]["duration"] for s in (rb, o3, f7))
     q = {k: rms_over(ser[k]["t"], ser[k]["e"], sw, t1) for k in ser}
@@ -572,7 +573,7 @@ def _no_event_error(name: str, kind: str) -> dict:
     return {"t": rec.column("t_s"), "e": rec.column("beta_counts") - rec.column("ref_counts")}
 
 
-def _event_what(s: dict) -> str:
+def _event_what(s: Mapping[str, Any]) -> str:
     from models.parameters import describe
 
     ev = (s.get("events") or [{}])[0]
@@ -590,7 +591,7 @@ def _event_what(s: dict) -> str:
     return ", ".join(parts)
 
 
-def event_measures(name: str, s: dict, folder) -> dict:
+def event_measures(name: str, s: Mapping[str, Any], folder) -> dict:
     """Recovery (:func:`cosim.recovery.recovery`) of both controllers of an event scenario, each
     against its own no-event run, and the summary's old ratio beside its no-event value."""
     from cosim.recovery import recovery
@@ -683,7 +684,6 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
     tests/test_readme.py): ensemble, MRAC sweep and ripple study reduced to :data:`QUICK_RELS`,
     :data:`QUICK_WNS`, :data:`QUICK_CANDIDATES`; the report says so in its first lines.
     """
-    import json
 
     from common.atomic import atomic_write_bytes, atomic_write_csv, atomic_write_json
     from cosim.runner import run_scenario
@@ -693,16 +693,18 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     step = Steps("report", len(REPORT_SCENARIOS) + 5, enabled=steps)
-    S, D = {}, {}
+    runs: dict[str, ScenarioRun] = {}
     for name in REPORT_SCENARIOS:
         prev = Path(runs_dir) / name if runs_dir is not None else None
         if prev is not None and (prev / "summary.json").exists() and (prev / "results.csv").exists():
             step(f"{name}: read from {prev}")
-            S[name], D[name] = json.loads((prev / "summary.json").read_text()), prev
+            runs[name] = ScenarioRun.read(name, prev)
         else:
             step(f"running {name}")
-            S[name], D[name] = run_scenario(_load(name), out / name, progress=progress), out / name
-    ser = {k: _series(D[k]) for k in ("paper-fig3", "paper-fig6", "paper-fig7", "paper-order3", "paper-order3-robust")}
+            runs[name] = ScenarioRun(name, run_scenario(_load(name), out / name, progress=progress), out / name)
+    S = {name: run.summary for name, run in runs.items()}
+    ser: dict[str, Series] = {k: runs[k].series() for k in ("paper-fig3", "paper-fig6", "paper-fig7", "paper-order3",
+                                                          "paper-order3-robust")}
     got = dict(done or {})
     rels = QUICK_RELS if quick else ENSEMBLE_REL
     labels = {"gravity": f"gravity ensemble: paper-fig7 with and without m_arm, {len(rels)} runs each",
@@ -713,13 +715,12 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
         step(labels[key] + (" (computed in a worker)" if key in got else ""))
         if key not in got:
             got[key] = fn(*args, **kwargs)
-    ens, mr, rip, exact = got["gravity"], got["mrac"], got["ripple"], got["exact"]
+    jobs = ReportJobs(**got)
+    ens, mr, rip, exact = jobs.gravity, jobs.mrac, jobs.ripple, jobs.exact
     atomic_write_csv(out / "ripple.csv", rip, sorted({k for r in rip for k in r}))
 
-    def J(s):
-        return {int(k): v for k, v in s["lattice_J"].items()}
-
-    J6, J2 = J(S["paper-fig5"]["offline"]), J(S["paper-fig5"]["variants"]["200"])
+    fig5 = runs["paper-fig5"]
+    J6, J2 = lattice_J(fig5.lattice()), lattice_J(fig5.lattice(variant=200))
     r6, r2 = J6[3] / J6[2], J2[3] / J2[2]
     f6, f7, o3 = S["paper-fig6"], S["paper-fig7"], S["paper-order3"]
     fig5_ok = J6[2] < 0.05 * J6[1] and J6[3] - J6[4] < 0.01 * (J6[1] - J6[2]) and r2 > r6
@@ -741,7 +742,7 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
                  "covariance window k = 6..299: 600: " + " / ".join(f"{J6[m]:.1f}" for m in range(1, 5))
                  + "; 200: " + " / ".join(f"{J2[m]:.1f}" for m in range(1, 5))
                  + f"; J3/J2 = {r6:.2f} (600), {r2:.2f} (200); noise-floor rule (studies/study.py): 600 "
-                 + floor_txt(S["paper-fig5"]["offline"]) + ", 200 " + floor_txt(S["paper-fig5"]["variants"]["200"]),
+                 + floor_txt(fig5.lattice()) + ", 200 " + floor_txt(fig5.lattice(variant=200)),
                  "reproduced" if fig5_ok else "partly",
                  f"J2 = {J6[2] / J6[1]:.3f} x J1 at 600, J3 - J4 = {(J6[3] - J6[4]) / (J6[1] - J6[2]):.4f} x (J1 - J2), "
                  f"J3/J2 {'larger' if r2 > r6 else 'not larger'} at 200: the pattern is in the plant model once J_N is "
@@ -761,7 +762,7 @@ def write_report(out_dir, progress: bool = False, runs_dir=None, steps: bool = F
     events = {}
     for name in ("payload-change", "supply-drop"):
         if S[name].get("events"):
-            events[name] = event_measures(name, S[name], D[name])
+            events[name] = event_measures(name, S[name], runs[name].folder)
             rows.append(_event_row(name, events[name]))
     lines = ["# Reproduction report: Bobrow & Jabbari, Adaptive Pneumatic Force Actuation and Position Control",
              "", "Generated by `studies.report.write_report`; every number below was measured by this run. "

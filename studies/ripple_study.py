@@ -130,11 +130,12 @@ def _scenario(name, overrides=None):
 def _nominal_lead(name, overrides) -> dict:
     """The initial lead of scenario ``name`` designed on the paper plant (K, z0, p0)."""
     from cosim.controllers import make_lead
+    from cosim.result import Design
     from models.parameters import ParameterSet
 
     sc = _scenario(name, overrides)
     params = ParameterSet.paper().with_overrides(sc.plant.parameters, **sc.plant.options)
-    design: dict = {}
+    design = Design()
     make_lead(sc, params, design)  # as Master.setup designs it, without opening the plant
     return dict(design["lead"])
 
@@ -198,11 +199,11 @@ def telling(rows) -> list[str]:
         return []
     out = [labels[0]]
     s7 = {c: by[("paper-fig7", c)]["share_above_5Hz"] for c in labels}
-    out.append(max(s7, key=s7.get))
+    out.append(max(s7, key=lambda c: s7[c]))
     ratio = {c: s7[c] / max(by[("paper-fig6", c)]["share_above_5Hz"], 1e-12)
              for c in labels if ("paper-fig6", c) in by}
     if ratio:
-        out.append(max(ratio, key=ratio.get))
+        out.append(max(ratio, key=lambda c: ratio[c]))
     return list(dict.fromkeys(out))
 
 

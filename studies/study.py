@@ -31,11 +31,14 @@ import io
 import math
 import warnings
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
 from common.atomic import atomic_write_bytes, atomic_write_json, save_figure
 
+
+PlantKind = Literal["builtin", "fmu", "casadi"]   # cosim.scenario.PlantSpec.kind
 
 def pick_order(J: dict, threshold: float = 0.1) -> int:
     """Smallest order m whose successor improves ``J_N`` by less than ``threshold`` (relative)."""
@@ -78,7 +81,8 @@ def floor_order(J: dict, theta: dict, n_eq: int, q_var: float = Q_VAR, floor_rat
     return None
 
 
-def identification_lattice(beta: float, n_max: int = 6, duration: float = 4.0, plant: str = "builtin",
+def identification_lattice(beta: float, n_max: int = 6, duration: float = 4.0,
+                           plant: PlantKind = "builtin",
                            lattice_step: int = 300) -> dict:
     """``{"J": {order: J_N}, "theta": {order: [a.., b..]}, "n_eq": equations}`` from the Fig. 3
     experiment co-simulated at ``beta`` (counts); ``{"error": message}`` if the run failed."""
@@ -105,7 +109,7 @@ def identification_lattice(beta: float, n_max: int = 6, duration: float = 4.0, p
             "n_eq": int(off.get("lattice_equations", 0))}
 
 
-def lattice_row(beta: float, n_max: int = 6, plant: str = "builtin", threshold: float = 0.1,
+def lattice_row(beta: float, n_max: int = 6, plant: PlantKind = "builtin", threshold: float = 0.1,
                 floor_ratio: float = 1.2) -> dict:
     """The lattice columns of one angle of the study: ``J1..``, ``R1..`` (J_N over its noise floor,
     :func:`floor_ratios`), ``lattice_order`` (:func:`floor_order`) and ``lattice_order_10pct``
@@ -123,7 +127,7 @@ def lattice_row(beta: float, n_max: int = 6, plant: str = "builtin", threshold: 
 
 
 def run_study(betas, out_dir, params=None, bode_betas=(200, 600, 1000), n_max: int = 6,
-              threshold: float = 0.1, lattice: bool = True, plant: str = "builtin", progress: bool = False,
+              threshold: float = 0.1, lattice: bool = True, plant: PlantKind = "builtin", progress: bool = False,
               floor_ratio: float = 1.2) -> dict:
     import pandas as pd
 

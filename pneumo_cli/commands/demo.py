@@ -15,7 +15,9 @@ from __future__ import annotations
 import os
 import sys
 import warnings
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 #: rough cost order (longest first), so that the longest jobs start first on few cores
 _LONG_FIRST = ("study", "ripple", "paper-order3-robust", "mrac", "payload-change", "supply-drop", "paper-fig5",
@@ -65,7 +67,7 @@ def scenario_job(name: str, out: Path, quick: bool, progress: bool = False) -> d
     if quick:  # 8 s, or up to 4 s past the last event (a run must contain its events)
         last = max((e.time for e in sc.events), default=0.0)
         sc.duration = min(sc.duration, max(8.0, last + 4.0))
-    return run_scenario(sc, Path(out) / name, progress=progress)
+    return dict(run_scenario(sc, Path(out) / name, progress=progress))
 
 
 def study_job(out: Path, quick: bool, progress: bool = False) -> dict:
@@ -122,7 +124,8 @@ def run(args) -> int:
     names = PAPER_SCENARIOS + BEYOND_SCENARIOS
     # serial: progress bars as before; in workers they would interleave, so one line per job instead
     bars = serial and sys.stderr.isatty()
-    tasks = {n: (scenario_job, (n, out, args.quick), {"progress": bars}) for n in names}
+    tasks: dict[str, tuple[Callable[..., dict], tuple, dict[str, Any]]] = {
+        n: (scenario_job, (n, out, args.quick), {"progress": bars}) for n in names}
     tasks["study"] = (study_job, (out, args.quick), {"progress": serial and not args.quick})
     rep_dir = out / "report"
     if not args.quick:

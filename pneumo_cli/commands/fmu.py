@@ -105,7 +105,7 @@ def _parse_set(items, variables: dict) -> dict:
 
     from fmu.variables import SETTABLE_TEXT, settable_before_init, what_it_is
 
-    out = {}
+    out: dict[str, float | list[float]] = {}
     settable = {n for n, v in variables.items()
                 if settable_before_init(v["causality"], v["variability"], v["initial"])}
     for item in items:
@@ -295,7 +295,7 @@ def _simulate(args) -> int:
             # a hold table switches at its row times: look up just after the step start so that a row
             # at t_k is not missed by the rounding of t0 + k h
             u = (table(T[k] + 1e-9 * h) if args.hold else table(T[k])) if table is not None else None
-            if held is not None:
+            if held is not None and u is not None:  # held: made from the table
                 u[disc] = held(T[k] + 1e-9 * h)[disc]
             try:
                 Y[k + 1] = io_.step(h, u)

@@ -1,6 +1,9 @@
 """``pneumo run NAME|FILE --out DIR``: run a scenario (built-in name or TOML file)."""
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import sys
 import warnings
 from pathlib import Path
@@ -79,7 +82,7 @@ def show_run(sc, out: Path) -> None:
     plt.show()
 
 
-def exit_code(summary: dict) -> int:
+def exit_code(summary: Mapping[str, Any]) -> int:
     """0 for a run that ended normally with a verdict other than ``unstable``, else 1."""
     return 0 if summary["status"] == "ok" and summary.get("verdict") != "unstable" else 1
 
