@@ -185,8 +185,15 @@ class Result:
         return s
 
     def to_dataframe(self):
-        """The samples as a pandas DataFrame: the columns and units (``df.attrs["units"]``) of
-        ``results.csv``."""
+        """The recorded samples.
+
+        Returns
+        -------
+        pandas.DataFrame
+            The columns of ``results.csv`` (names end in their unit: ``t_s``, ``beta_counts``,
+            ``u_ctrl_V``, ``p_a_Pa`` ...); ``df.attrs["units"]`` and ``df.attrs["descriptions"]``
+            map each column to its unit and meaning.
+        """
         return self.recorder.to_dataframe()
 
     # -- figures ---------------------------------------------------------------------------------
@@ -259,14 +266,47 @@ class Result:
     # -- writing ---------------------------------------------------------------------------------
     def write_into(self, folder: Path, plots: bool | None = None, fmu_log: bool = True) -> Summary:
         """Write results.csv, summary.json, the figures (and fmu.log) into the existing ``folder``
-        (:func:`cosim.result_files.write_into`); returns the summary."""
+        (:func:`cosim.result_files.write_into`), each file atomically.
+
+        Parameters
+        ----------
+        folder : path
+            An existing folder; files of the same names in it are replaced.
+        plots : bool, optional
+            Draw the figures; default the scenario's ``outputs.plots``.
+        fmu_log : bool
+            Write the FMU's log lines kept in memory to ``fmu.log``.
+
+        Returns
+        -------
+        Summary
+            What ``summary.json`` holds (with ``plots``: the figures' file names).
+        """
         from .result_files import write_into
 
         return write_into(self, folder, plots, fmu_log)
 
     def save(self, out_dir, plots: bool | None = None) -> Path:
-        """Write what ``pneumo run`` writes into ``out_dir`` (replacing an earlier run there as a
-        whole); returns the folder (:func:`cosim.result_files.save`)."""
+        """Write what ``pneumo run`` writes into ``out_dir``, replacing an earlier run there as a
+        whole (:func:`cosim.result_files.save`).
+
+        Parameters
+        ----------
+        out_dir : str or path
+            The run's folder: created, or replaced when it is empty or an earlier run's.
+        plots : bool, optional
+            Draw the figures; default the scenario's ``outputs.plots``.
+
+        Returns
+        -------
+        pathlib.Path
+            The folder written.
+
+        Raises
+        ------
+        ValueError
+            ``out_dir`` is a file, or a folder that holds something other than a run.
+        """
         from .result_files import save
 
         return save(self, out_dir, plots)

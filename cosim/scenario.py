@@ -448,13 +448,20 @@ class Scenario(_Strict):
 
     @property
     def Ts(self) -> float:
+        """The controller's sampling interval [s]: ``1 / rates.control_hz``."""
         return 1.0 / self.rates.control_hz
 
     def consistency_warnings(self) -> list[str]:
         """Settings that make sense only in a smoke test: warned about when the scenario loads.
 
         A switch at or after the end is not refused: short runs of the paper's adaptive
-        scenarios (sweeps, tests) are common, and their lead-only phase is a valid result."""
+        scenarios (sweeps, tests) are common, and their lead-only phase is a valid result.
+
+        Returns
+        -------
+        list of str
+            One sentence per such setting (empty when there is none).
+        """
         c = self.controller
         if c.kind != "lead" and c.switch_time >= self.duration:
             return [f"controller.switch_time = {c.switch_time:g} s is not before the end of the run (duration = "
@@ -467,6 +474,11 @@ class Scenario(_Strict):
 
         The reference is sampled at the controller instants only, so such a component is seen as
         its alias (the paper's 50 Hz at 91 Hz sampling is indistinguishable from -41 Hz).
+
+        Returns
+        -------
+        list of str
+            One warning per such component, naming its frequency and alias [Hz].
         """
         fny = 0.5 * self.rates.control_hz
         out = []

@@ -94,11 +94,18 @@ class Discretization:
 
     @property
     def poles(self) -> np.ndarray:
+        """Roots of ``A(z)`` (eq. 13): the discrete poles."""
         return np.roots(np.concatenate([[1.0], self.a]))
 
     def to_control(self):
-        """A python-control discrete ``StateSpace`` (dt = Ts): D/A volts -> beta [counts], the
-        analog pressure loop closed, zero-order hold."""
+        """The discrete plant as python-control model.
+
+        Returns
+        -------
+        control.StateSpace
+            Discrete (``dt = Ts`` [s]), zero-order hold, the analog pressure loop closed: input the
+            D/A voltage ``v_V`` [V], output ``beta_counts`` [counts].
+        """
         import control
 
         return control.ss(self.Ad, self.Bd, self.Cd, np.zeros((1, 1)), self.Ts, inputs=["v_V"],
@@ -106,6 +113,7 @@ class Discretization:
 
     @property
     def zeros(self) -> np.ndarray:
+        """Roots of ``B(z)`` (eq. 13): the discrete zeros (none for a first-order numerator)."""
         b = np.trim_zeros(self.b, "f")
         return np.roots(b) if len(b) > 1 else np.array([])
 

@@ -8,6 +8,7 @@ becomes the commanded pressure difference ``dp_d`` (Pa) and, through the D/A sca
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -18,6 +19,9 @@ from .parameters import ParameterSet
 from .plant import PlantModel, build_plant
 from .signal_names import signal_name, system_name
 from .trim import Trim, find_trim
+
+if TYPE_CHECKING:  # annotations only: discretize imports this module
+    from .discretize import Discretization
 
 
 @dataclass
@@ -52,9 +56,20 @@ class Linearization:
         units = self.state_units or [""] * len(self.state_names)
         return [signal_name(n, u) for n, u in zip(self.state_names, units)]
 
-    def discrete(self, Ts: float | None = None):
-        """The controller's plant discretised (ZOH) at ``Ts`` (default: 1/control_rate), a
-        :class:`~models.discretize.Discretization`."""
+    def discrete(self, Ts: float | None = None) -> Discretization:
+        """The controller's plant discretised with a zero-order hold (the exact discretisation
+        behind eq. 13 and 18).
+
+        Parameters
+        ----------
+        Ts : float, optional
+            Sampling interval [s]; default ``1 / control_rate`` of the parameters (1/91 s).
+
+        Returns
+        -------
+        Discretization
+            From the D/A voltage [V] to ``beta`` [counts], the pressure loop closed.
+        """
         from .discretize import discretize
 
         if Ts is None:
@@ -62,10 +77,20 @@ class Linearization:
         return discretize(self, Ts)
 
     def to_control(self, closed_loop: bool = False):
-        """A python-control ``StateSpace`` named for its trim, signals named with their units:
-        open loop, input ``u_valve_V``, outputs ``beta_rad`` and ``dp_Pa``, SI states
-        (``beta_rad``, ``omega_rad_per_s``, ``p_a_Pa`` ...); ``closed_loop=True``: the pressure
-        loop closed (eq. 8), input ``dp_d_Pa``."""
+        """The linear model as a python-control ``StateSpace`` named for its trim.
+
+        Parameters
+        ----------
+        closed_loop : bool
+            False: open loop, input ``u_valve_V`` [V]; True: the pressure loop closed (eq. 8),
+            input ``dp_d_Pa`` [Pa].
+
+        Returns
+        -------
+        control.StateSpace
+            Outputs ``beta_rad`` [rad] and ``dp_Pa`` [Pa], SI states named with their units
+            (``beta_rad``, ``omega_rad_per_s``, ``p_a_Pa`` ...), deviations from the trim.
+        """
         import control
 
         A, B = (self.A_cl, self.B_cl) if closed_loop else (self.A, self.B)
@@ -74,26 +99,64 @@ class Linearization:
                           name=self.name + (", pressure loop closed" if closed_loop else ""))
 
     def as_dict(self) -> dict:
-        """What ``pneumo linearize --json`` prints (plain Python types)."""
+        """What ``pneumo linearize --json`` prints.
+
+        Returns
+        -------
+        dict
+            Plain Python types: the trim, A, B, C, D (SI), the discrete model at the controller's
+            rate, poles, zeros, the pressure-loop time constants [s] and the reduced model (eq. 18).
+        """
         from .linear_report import report_dict
 
         return report_dict(self, self.discrete(), self.params)
 
     @property
     def poles_open_loop(self) -> np.ndarray:
+        """Eigenvalues of ``A`` [1/s] (the pressure loop open)."""
         return np.linalg.eigvals(self.A)
 
     @property
     def poles_closed_pressure_loop(self) -> np.ndarray:
+        """Eigenvalues of ``A_cl`` [1/s] (the pressure loop of eq. 8 closed)."""
         return np.linalg.eigvals(self.A_cl)
 
-    def controller_plant(self):
-        """``(A, B, C)`` from the D/A voltage ``v`` (V) to ``beta`` in counts, pressure loop closed."""
+    def controller_plant(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The continuous plant the digital controller sees.
+
+        Returns
+        -------
+        A, B, C : numpy.ndarray
+            From the D/A voltage ``v`` [V] to ``beta`` [counts], the pressure loop closed; SI
+            states.
+        """
         return self.A_cl, self.B_cl * self.dp_command_gain, self.C[:1] * self.counts_per_rad
 
 
 def linearize(beta_counts: float, params: ParameterSet | None = None, model: PlantModel | None = None) -> Linearization:
-    """Linearise at the trim for ``beta_counts`` (eq. 1 and 2 about the operating point)."""
+    """Linearise the plant at the trim for ``beta_counts`` (eq. 1 and 2 about the operating point).
+
+    Parameters
+    ----------
+    beta_counts : float
+        Arm angle of the trim [counts].
+    params : ParameterSet, optional
+        The plant's parameters; default :meth:`ParameterSet.paper`.
+    model : PlantModel, optional
+        The CasADi model to linearise; default the one built for ``params.options``.
+
+    Returns
+    -------
+    Linearization
+        ``A, B, C, D`` about the trim (SI states, valve voltage [V] in, ``beta`` [rad] and ``dp``
+        [Pa] out), the pressure loop closed (``A_cl``, ``B_cl``), its time constants ``tau`` and
+        ``tau_eq10`` [s] (eq. 10).
+
+    Raises
+    ------
+    TrimError
+        No trim at ``beta_counts`` (outside the stroke, or the supply cannot hold the arm there).
+    """
     params = params or ParameterSet.paper()
     model = model or build_plant(params.options)
     trim = find_trim(beta_counts, params, model)

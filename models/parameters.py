@@ -257,11 +257,36 @@ class ParameterSet:
     # -- construction
     @classmethod
     def paper(cls) -> "ParameterSet":
-        """The default set described in the module docstring."""
+        """The default set described in the module docstring.
+
+        Returns
+        -------
+        ParameterSet
+            The paper's rig (section 4) with the model's default options.
+        """
         return cls()
 
     def with_overrides(self, overrides: Mapping[str, object] | None = None, **options) -> "ParameterSet":
-        """Return a copy with some parameter values (and options) replaced, validated."""
+        """A copy with some parameter values (and options) replaced, validated.
+
+        Parameters
+        ----------
+        overrides : mapping of str to float, optional
+            Parameter values by name, in the units of :data:`PAPER_PARAMETERS` (SI: Pa, m, kg, s,
+            except ``*_counts`` in encoder counts); ``pneumo params`` lists them.
+        **options
+            Model options (:class:`ModelOptions`: ``thermo``, ``spool_order`` ...).
+
+        Returns
+        -------
+        ParameterSet
+            The new set (this one is unchanged).
+
+        Raises
+        ------
+        ParameterError
+            An unknown name, a value outside its range or a failed cross-parameter check.
+        """
         values = dict(self.values)
         for name, value in (overrides or {}).items():
             if name not in _BY_NAME:
@@ -274,12 +299,46 @@ class ParameterSet:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "ParameterSet":
-        """Read a TOML file with optional ``[parameters]`` and ``[options]`` tables over the defaults."""
+        """Read a TOML file with optional ``[parameters]`` and ``[options]`` tables over the defaults.
+
+        Parameters
+        ----------
+        path : str or path
+            The TOML file (values in the units of :data:`PAPER_PARAMETERS`).
+
+        Returns
+        -------
+        ParameterSet
+
+        Raises
+        ------
+        ParameterError
+            The file cannot be read or parsed, or a table, name or value is wrong.
+        """
         doc = read_toml(path, ParameterError, "parameter file")
         return cls.from_dict(doc, origin=str(path))
 
     @classmethod
     def from_dict(cls, doc: Mapping[str, object], origin: str = "parameters") -> "ParameterSet":
+        """The set of a parsed parameter file: ``[parameters]`` and ``[options]`` over the defaults.
+
+        Parameters
+        ----------
+        doc : mapping
+            ``{"parameters": {name: value}, "options": {name: value}}``, both optional; values in
+            the units of :data:`PAPER_PARAMETERS`.
+        origin : str
+            Where ``doc`` came from, for the error messages.
+
+        Returns
+        -------
+        ParameterSet
+
+        Raises
+        ------
+        ParameterError
+            An unknown table, option or parameter, or a value outside its range.
+        """
         unknown_tables = set(doc) - {"parameters", "options"}
         if unknown_tables:
             raise ParameterError(
@@ -299,7 +358,13 @@ class ParameterSet:
             raise ParameterError(f"{origin}: {exc}") from None
 
     def save(self, path: str | os.PathLike) -> None:
-        """Write all values and options to ``path`` as TOML, atomically."""
+        """Write all values and options to ``path`` as TOML, atomically.
+
+        Parameters
+        ----------
+        path : str or path
+            The TOML file; :meth:`load` reads it back.
+        """
         doc = {"parameters": dict(self.values), "options": dataclasses.asdict(self.options)}
         atomic_write_bytes(Path(path), tomli_w.dumps(doc).encode())
 
@@ -312,10 +377,17 @@ class ParameterSet:
 
     @property
     def names(self) -> list[str]:
+        """The parameter names in the order of :data:`PAPER_PARAMETERS`."""
         return [p.name for p in PAPER_PARAMETERS]
 
     def vector(self) -> list[float]:
-        """Values in the order of :data:`PAPER_PARAMETERS` (the model's parameter vector)."""
+        """The model's parameter vector.
+
+        Returns
+        -------
+        list of float
+            The values in the order of :data:`PAPER_PARAMETERS`, in their units.
+        """
         return [self.values[n] for n in self.names]
 
     @property
@@ -325,6 +397,7 @@ class ParameterSet:
 
     @property
     def rad_per_count(self) -> float:
+        """The encoder's resolution [rad/count]: ``2 pi / counts_per_rev``."""
         return 2.0 * math.pi / self.values["counts_per_rev"]
 
     def validate(self) -> None:

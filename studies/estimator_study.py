@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from common.atomic import atomic_write_csv
+from common.atomic import atomic_write_csv, save_figure
 from common.constants import TS
 from controller.arma import ArmaRegressor, reduced_arma
 from controller.estimators import make_estimator
@@ -346,7 +346,7 @@ def _plot(rows, path):
                 for r, m in marks.items()]
     axes[0][0].legend(handles=handles, fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110, tight=False)  # laid out by tight_layout, drawn once as before
 
 
 def structured_parameters(theta, Ts: float = TS):
