@@ -7,6 +7,11 @@ import numpy as np
 class EstimateViews:
     """``theta`` = ``[a1..an, b1..bn]`` and the covariance-like ``P`` from ``_theta`` and ``_P``."""
 
+    #: set by the estimator: the estimate, its P and the prior's scale P(0) = P0 I
+    _theta: np.ndarray
+    _P: np.ndarray
+    P0: float
+
     @property
     def theta(self) -> np.ndarray:
         """Current estimate ``[a1..an, b1..bn]`` (internal buffer; copy to keep)."""

@@ -158,7 +158,7 @@ class LatticeFilter:
         self._eb = [(0.0, 0.0)] * N                # a-priori e_b,m(k-1)
         self._gam = [1.0] * (N + 1)                # gamma_m(k-1)
         self._J = [0.0] * (N + 1)
-        self._hist = deque(maxlen=N)               # (K_f, K_b) of the last N samples, newest last
+        self._hist: deque[tuple] = deque(maxlen=N)  # (K_f, K_b) of the last N samples, newest last
         self._scale = [0.0, 0.0]                   # |first non-zero| of y, u (0: not seen yet)
         self.n_samples = 0
 

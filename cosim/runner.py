@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import math
 import shutil
-from pathlib import Path
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np

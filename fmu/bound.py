@@ -22,9 +22,10 @@ def status_text(st: int) -> str:
 
 
 class _Group:
-    """Variables of one type read or written with one call."""
+    """Variables of one type read or written with one call; ``discrete``: inputs of discrete
+    variables (Model Exchange sets them in event mode), :attr:`last` their last values set."""
 
-    def __init__(self, calls, type_, refs):
+    def __init__(self, calls, type_, refs, discrete: bool = False):
         vrs = []
         sizes = {}
         for r in refs:
@@ -32,6 +33,8 @@ class _Group:
                 vrs.append(r.vr)
                 sizes[r.vr] = r.size
         self.type = type_
+        self.discrete = discrete
+        self.last: tuple | None = None
         self.n_vr = len(vrs)
         self.n_values = sum(sizes.values())
         self.vr = (c_uint * max(self.n_vr, 1))(*vrs)
@@ -64,10 +67,7 @@ class BoundIO:
             return (r.type, r.var.variability == "discrete")
 
         keys = list(dict.fromkeys(key(r) for r in ins))
-        self._in = [_Group(calls, t, [r for r in ins if key(r) == (t, d)]) for t, d in keys]
-        for g, (_, d) in zip(self._in, keys):
-            g.discrete = d
-            g.last = None
+        self._in = [_Group(calls, t, [r for r in ins if key(r) == (t, d)], d) for t, d in keys]
         # Model Exchange: a discrete input may change only in event mode (FMI 2.0 section 3.2.3,
         # FMI 3.0 section 3.2.3): a change is set between fmiEnterEventMode and the restart of
         # the integrator (plant.set_in_event_mode)

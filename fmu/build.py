@@ -68,7 +68,7 @@ __all__ = ["build_fmu", "default_cache_dir", "fmi_headers_dir", "compiler_versio
 BUILD_COUNT = 0
 
 #: the Python sources whose text goes into the cache key
-_BUILD_MODULES = [Path(m.__file__).resolve() for m in (ccode, description)] + [
+_BUILD_MODULES = [Path(str(m.__file__)).resolve() for m in (ccode, description)] + [
     Path(__file__).resolve(), Path(__file__).resolve().parent / "settings.py"]
 
 
@@ -98,7 +98,7 @@ def _hash_inputs(v: int, kind: str, params: ParameterSet, solver: str = DEFAULT_
     h.update(f"format={BUILD_FORMAT};v={v};kind={kind};flags={' '.join(CFLAGS)};".encode())
     if kind == "cs":
         h.update(f"solver={solver};".encode())
-    h.update(f"casadi={ca.__version__};".encode())  # the compiler: added by _cache_entry
+    h.update(f"casadi={ca.__version__};".encode())  # type: ignore[attr-defined]  # casadi has no stubs  # the compiler: added by _cache_entry
     h.update(f"rtol={DEFAULT_RTOL};atol={DEFAULT_ATOL};".encode())
     for name in sorted(params.values):
         h.update(f"{name}={params.values[name]!r};".encode())

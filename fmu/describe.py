@@ -19,6 +19,7 @@ import re
 import sys
 import xml.etree.ElementTree as ET
 import zipfile
+from collections.abc import Collection
 from pathlib import Path
 
 from .errors import CorruptFmuError, MissingModelDescriptionError, NotAnFmuError
@@ -138,7 +139,7 @@ def fmu_capabilities(path) -> dict:
         el = root.find(tag)
         if el is None:
             continue
-        d = {"modelIdentifier": el.get("modelIdentifier")}
+        d: dict[str, object] = {"modelIdentifier": el.get("modelIdentifier")}
         for c in _CAPS:
             if (key != "cs" and c in _CS_ONLY) or (key != "me" and c in _ME_ONLY):
                 continue
@@ -216,9 +217,9 @@ def _start(v):
     return text
 
 
-def _variable(v, state_of: dict) -> dict:
+def _variable(v, state_of: Collection[str]) -> dict:
     unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None)
-    shape = []
+    shape: list[int | str] = []   # a size, or the name of the structural parameter giving it
     for d in v.dimensions or []:
         if d.start is not None:
             shape.append(int(d.start))
@@ -293,7 +294,7 @@ def describe(path_or_md, validate: bool = False) -> dict:
         default_experiment = {k: _num_or_none(getattr(de, a)) for k, a in
                               (("start_time", "startTime"), ("stop_time", "stopTime"),
                                ("tolerance", "tolerance"), ("step_size", "stepSize"))}
-    counts = {}
+    counts: dict[str, int] = {}
     for v in variables:
         counts[v["causality"]] = counts.get(v["causality"], 0) + 1
     return {

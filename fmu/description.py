@@ -133,7 +133,7 @@ def output_dependencies(model) -> dict:
 
     def rows(wrt):
         sp = ca.jacobian(y, wrt).sparsity()
-        out = [[] for _ in range(y.numel())]
+        out: list[list[int]] = [[] for _ in range(y.numel())]
         for r, c in zip(*sp.get_triplet()):
             out[r].append(c)
         return [sorted(set(x)) for x in out]
@@ -268,7 +268,7 @@ def cs_model_description(v: int, ident: str, guid: str, model, trim, outputs, pa
             ET.SubElement(mv, "Float64", {**_var_attrs(var), **_type_attrs(var)})
     # FMI 2 refers to variables by their 1-based index in ModelVariables, FMI 3 by value reference
     ref = {r.vr: str(k + 1 if v == 2 else r.vr) for k, r in enumerate(table)}
-    by_role = {}
+    by_role: dict[str, list[int]] = {}
     for r in table:
         by_role.setdefault(r.role, []).append(r.vr)
     u_vr, p_vr, x_vr = by_role["input"][0], by_role["param"], by_role["start"]
@@ -351,7 +351,7 @@ def _me_dependencies(model, variables):
     z, u, p = model.expr["z"], model.expr["u"], model.expr["p"]
     from models.parameters import PAPER_PARAMETERS
 
-    by_role = {}
+    by_role: dict[str, list] = {}
     for v in variables:
         by_role.setdefault(v.role, []).append(v)
     state_vr = [v.vr for v in by_role["state"]]
@@ -362,7 +362,7 @@ def _me_dependencies(model, variables):
 
     def cols(expr, wrt):
         sp = ca.jacobian(expr, wrt).sparsity()
-        out = [set() for _ in range(expr.numel())]
+        out: list[set[int]] = [set() for _ in range(expr.numel())]
         for r, c in zip(*sp.get_triplet()):
             out[r].add(c)
         return out

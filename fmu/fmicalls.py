@@ -6,8 +6,14 @@ initialisation and the FMU-state calls are written once here.
 """
 from __future__ import annotations
 
+from typing import Any
+
 
 class FmiCalls:
+    #: set by the subclass: FMPy's FMU object, the instance, whether the binary is loaded
+    fmu: Any
+    inst: Any
+    _loaded: bool
     major = 0
     #: FMPy's names of the version's discrete-state update and FMU-state calls
     _update_discrete = ""

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import collections
 import os
+from typing import TextIO
 
 STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 
@@ -17,8 +18,8 @@ class FmuLog:
         self.lines: collections.deque[str] = collections.deque(maxlen=keep)
         self.count = 0
         self.last_error: str | None = None
-        self._file = None
-        self.path = None
+        self._file: TextIO | None = None
+        self.path: str | None = None
         if path is not None:
             self.open(path)
 
@@ -26,9 +27,9 @@ class FmuLog:
         """Append every further message to ``path`` (earlier ones in memory are written first)."""
         self.close()
         self.path = str(path)
-        self._file = open(self.path, "a", encoding="utf-8", buffering=1)
+        f = self._file = open(self.path, "a", encoding="utf-8", buffering=1)
         for ln in self.lines:
-            self._file.write(ln + "\n")
+            f.write(ln + "\n")
 
     def add(self, instance: str, status: int, category: str, message: str) -> None:
         label = STATUS[status] if 0 <= status < len(STATUS) else str(status)

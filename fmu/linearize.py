@@ -213,7 +213,7 @@ class _Access:
         return [float(x) for x in fn([r.vr], nValues=r.size)]
 
     def get_values(self, refs) -> np.ndarray:
-        out = []
+        out: list[float] = []
         for r in refs:
             vals = self._whole(r)
             out += [vals[r.offset]] if r.offset is not None else vals
@@ -433,7 +433,7 @@ def linearize_fmu(plant, inputs, outputs, x=None, u=None, method: str = "auto",
                     diff = _disagreement(dd, fd)
                     worst = max(diff.values(), default=0.0)
                     ok = bool(np.all([np.all(np.isfinite(m)) for m in dd])) and worst <= DD_CHECK_RTOL
-                    where = max(diff, key=diff.get) if diff else ""
+                    where = max(diff, key=lambda k: diff[k]) if diff else ""
                     chk = {"directional_derivatives": "checked: they agree with central differences" if ok else
                            f"the FMU's directional derivatives DISAGREE with central differences (relative "
                            f"difference {worst:.3g} in {where}): the differences are used",

@@ -104,7 +104,7 @@ class Variables:
         self.major = major
         self.model_name = model_name or md.modelName
         self.by_name = {v.name: v for v in md.modelVariables}
-        self.by_vr = {}
+        self.by_vr: dict[tuple[str, int], object] = {}   # (type in FMI 3, value reference) -> variable
         for v in md.modelVariables:
             self.by_vr.setdefault((v.type if major == 3 else "", v.valueReference), v)
         self.structural: dict[str, int] = {}

@@ -20,16 +20,15 @@ by a few % with 1e-9 perturbations or another CPU's libm).
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
-
 import argparse
 import json
 import math
 import re
 import sys
 import textwrap
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 KEYS = ("fig5-lattice", "order-rule", "verdict", "events", "mrac", "ripple")
 #: relative tolerance of a decimal number against a fresh run (ulp-chaotic closed loops)

@@ -21,12 +21,11 @@ How the rows judge:
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
-
 import math
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -134,9 +133,10 @@ def encoder_label(trunc: float, unq: float) -> str:
 
 def _fig4_row() -> tuple:
     """Fig. 4 under both start-up conventions; a conclusion only where both give the same one."""
-    cases: tuple[tuple[str, dict, int], ...] = (("the paper's 2 + 50 Hz", {}, 2),
-             ("a richer reference (+5.3, 11.7, 17.9 Hz)", {"reference.components": FIG4_RICH}, 2),
-             ("a richer reference", {"reference.components": FIG4_RICH}, 4))
+    cases: tuple[tuple[str, dict, int], ...] = (
+        ("the paper's 2 + 50 Hz", {}, 2),
+        ("a richer reference (+5.3, 11.7, 17.9 Hz)", {"reference.components": FIG4_RICH}, 2),
+        ("a richer reference", {"reference.components": FIG4_RICH}, 4))
     paper = fig4_wanders({}, (2,))
     rich = fig4_wanders({"reference.components": FIG4_RICH}, (2, 4))
     parts, concl = [], []

@@ -1,12 +1,11 @@
 """``pneumo run NAME|FILE --out DIR``: run a scenario (built-in name or TOML file)."""
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
-
 import sys
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 PAPER_SCENARIOS = ["paper-fig3", "paper-fig4", "paper-fig5", "paper-fig6", "paper-fig7",
                    "paper-order3", "paper-mrac"]
