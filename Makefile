@@ -30,4 +30,4 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_goals.py $(BENCH_GOALS)
 
 clean:
-	rm -rf $(VENV) results build .pytest_cache common/_prebuilt
+	rm -rf $(VENV) results build .pytest_cache .mypy_cache common/_prebuilt
