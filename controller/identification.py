@@ -16,6 +16,7 @@ Numbers only: reading data files and drawing Fig. 4-5 are in :mod:`cosim.identif
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -143,6 +144,7 @@ def identify(u, y, order: int, forgetting: float = 1.0, lattice_nmax: int | None
     if not (np.all(np.isfinite(u)) and np.all(np.isfinite(y))):
         bad = int(np.flatnonzero(~(np.isfinite(u) & np.isfinite(y)))[0])
         raise ValueError(f"u and y must be finite; sample {bad} is not")
+    rls: Any   # RLS or any estimator of make_estimator (IV ones take the reference samples too)
     if estimator == "rls":
         rls = RLS(n, lam, P0, theta0)
     else:
@@ -179,7 +181,7 @@ def identify(u, y, order: int, forgetting: float = 1.0, lattice_nmax: int | None
     lat, lat_theta, n_eq = {}, {}, 0
     if lattice_nmax:
         cov = window == "covariance"
-        lf = (CovarianceLattice if cov else LatticeFilter)(lattice_nmax, lam)
+        lf: CovarianceLattice | LatticeFilter = (CovarianceLattice if cov else LatticeFilter)(lattice_nmax, lam)
         for k in range(N):
             lf.update(u[k], y[k])
         J = lf.J
@@ -189,7 +191,7 @@ def identify(u, y, order: int, forgetting: float = 1.0, lattice_nmax: int | None
                 lat_theta[m] = np.asarray(lf.theta(m), dtype=float)
             except ValueError:   # not enough exciting data for this order
                 pass
-        n_eq = lf.n_equations if cov else N
+        n_eq = lf.n_equations if isinstance(lf, CovarianceLattice) else N
     th = rls.theta
     return IdentificationResult(th[:n].copy(), th[n:].copy(), hist, pe, tr, lat, window, lat_theta, n_eq,
                                 n, lam, N)

@@ -86,7 +86,7 @@ class MRACConfig:
     wn: float = 2.0 * math.pi * 1.0
     zeta: float = 0.8
     u_limit: float = 10.0
-    lead: object = (0.05, 0.96, 0.6)
+    lead: LeadCompensator | tuple[float, float, float] = (0.05, 0.96, 0.6)   # or (K, z0, p0)
     zero_radius: float = 0.95
     zeta_min: float = 0.5
     observer_pole: float = 0.7

@@ -151,7 +151,8 @@ class StructuredEstimator:
             self._R[0, 2:] = self._R[2:, 0] = th0[3:] / self.P0
         self._s = 0.0                 # sum lambda^(N-k): effective number of samples
         self._P = np.eye(2)            # relative variances of (ln tau, ln J_hat) before data
-        self._Z = np.zeros((self.m_instr, self.m_instr)) if self.method == "iv" else None
+        # the instruments' own correlation: for method "iv" only
+        self._Z: np.ndarray | None = np.zeros((self.m_instr, self.m_instr)) if self.method == "iv" else None
         self.prediction_error = 0.0
         self.n_updates = 0
         self.n_skipped = 0
@@ -237,8 +238,10 @@ class StructuredEstimator:
             zz = np.asarray(z, dtype=float)
             zeta = zz[:self.m_instr] - zz[1:self.m_instr + 1]
             self._R += np.multiply.outer(zeta, x)
-            self._Z *= lam
-            self._Z += np.multiply.outer(zeta, zeta)
+            Z = self._Z
+            assert Z is not None  # method "iv"
+            Z *= lam
+            Z += np.multiply.outer(zeta, zeta)
         else:
             self._R += np.multiply.outer(x, x)
         self._s = lam * self._s + 1.0
@@ -288,6 +291,7 @@ class StructuredEstimator:
         sig2 = self.noise_var * (1.0 + a[0] ** 2 + a[1] ** 2 + a[2] ** 2)
         try:
             if self.method == "iv":
+                assert self._Z is not None  # method "iv"
                 Mi = np.linalg.pinv(RS)
                 Pm = sig2 * Mi @ self._Z @ Mi.T
             else:

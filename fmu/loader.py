@@ -23,13 +23,20 @@ Rosenbrock W-method in C calling the FMU's functions directly, with state, time 
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .archive import check_archive, check_binary, extract, offered, read_description, remove_extracted, select_interface
 from .bound import BoundIO, status_text
 from .errors import FmuCallError, FmuUsageError, NoBinaryError
 from .fmulog import FmuLog
 from .variables import Variables, start_values, what_it_is
+
+if TYPE_CHECKING:
+    from .fmi2 import Fmi2
+    from .fmi3 import Fmi3
+    from .me import MeIntegrator
 
 __all__ = ["FmuPlant", "BoundIO", "FmuState", "check_archive"]
 
@@ -69,7 +76,7 @@ class FmuState:
 class FmuPlant:
     """A plant simulated by an FMU; create with :meth:`open`."""
 
-    def __init__(self, path: Path, md, major: int, kind: str, ident: str, extracted: str | os.PathLike,
+    def __init__(self, path: Path, md, major: int, kind: str, ident: str, extracted: str,
                  instance_name: str = "plant", tolerance: float | None = None,
                  log: FmuLog | str | os.PathLike | None = None, logging_on: bool = False):
         """The FMU ``path`` checked and extracted into ``extracted`` by :meth:`open` (use that):
@@ -77,7 +84,7 @@ class FmuPlant:
         ``ident``; loads the binary (the other arguments: :meth:`open`'s)."""
         self._worst_status = 0
         self._closed = True   # until every attribute is set: close() then only removes the files
-        self._dir: str | os.PathLike | None = extracted
+        self._dir: str | None = extracted
         self.path = path
         self.md = md
         self.major = major
@@ -95,11 +102,12 @@ class FmuPlant:
         self._setup_args: tuple[float, float | None] | None = None
         self._time = 0.0
         self._states: list[FmuState] = []
-        self._me = None
+        self._me: MeIntegrator | None = None
         self._native_step: tuple | None = None
-        self._raw_dostep = None
+        # the step of the interface in use (fmiDoStep, or the ME integrator's): (t, h) -> status
+        self._raw_dostep: Callable[[float, float], int] | None = None
         self._step_name = ""
-        self._calls = None
+        self._calls: Fmi2 | Fmi3 | None = None
         self._closed = False
         try:
             from .fmi2 import Fmi2
@@ -274,6 +282,14 @@ class FmuPlant:
         if self._closed:
             raise FmuUsageError("this FmuPlant is closed; open the FMU again")
 
+    @property
+    def _fmi(self) -> Fmi2 | Fmi3:
+        """The FMI call layer of the loaded binary (none once closed)."""
+        calls = self._calls
+        if calls is None:
+            raise FmuUsageError("this FmuPlant is closed; open the FMU again")
+        return calls
+
     # -- calls with error mapping -------------------------------------------------------------
     def note_status(self, st) -> None:
         """Record an FMI status a call returned: after ``error`` (3) the instance may only be freed,
@@ -371,7 +387,7 @@ class FmuPlant:
             r = self.vars.resolve(v.name, element=False)
             refs.append((r, self.vars.values_for(v, self._pending[n], "value")))
         if refs:
-            self._call(self._calls.name("Set"), self._calls.set_values, refs)
+            self._call(self._fmi.name("Set"), self._fmi.set_values, refs)
 
     def get(self, names):
         """Current values: one float (or list for an array) for a name, a list for a list of names."""
@@ -384,7 +400,7 @@ class FmuPlant:
         lst = [names] if single else list(names)
         refs = [self.vars.resolve(n) for n in lst]
         whole = [self.vars.resolve(r.var.name, element=False) for r in refs]
-        vals = self._call(self._calls.name("Get"), self._calls.get_values, whole)
+        vals = self._call(self._fmi.name("Get"), self._fmi.get_values, whole)
         out = []
         for r, vs in zip(refs, vals):
             if r.offset is not None:
@@ -414,7 +430,7 @@ class FmuPlant:
         self.set(sv)
         self._setup_args = (float(start_time), stop_time)
         self._time = float(start_time)
-        self._call(self._calls.name("Instantiate"), self._calls.instantiate, self.logging_on)
+        self._call(self._fmi.name("Instantiate"), self._fmi.instantiate, self.logging_on)
         self._instantiated = True
         self._initialise()
         return self
@@ -430,8 +446,9 @@ class FmuPlant:
         return out
 
     def _initialise(self):
+        assert self._setup_args is not None  # setup() set them
         start_time, stop_time = self._setup_args
-        calls = self._calls
+        calls = self._fmi
         tol = self.tolerance if self.kind == "cs" else None
         if self._structural:
             structural = [(self.vars.by_name[n], x) for n, x in self._structural.items()]
@@ -449,9 +466,9 @@ class FmuPlant:
         self._call(calls.name("EnterInitializationMode"), calls.initialise, start_time, stop_time, tol, push)
         self._initialized = True
         if self.kind == "me":
-            self._me_start(start_time)
-            self._native_step = (self._me.step_address, self._me.context_address, "me")
-            self._raw_dostep = self._me.step
+            me = self._me_start(start_time)
+            self._native_step = (me.step_address, me.context_address, "me")
+            self._raw_dostep = me.step
             self._step_name = "Model Exchange integration"
         else:
             fn, cfn = calls.raw_dostep()
@@ -464,15 +481,16 @@ class FmuPlant:
     def set_in_event_mode(self, setter) -> None:
         """Model Exchange: run ``setter`` (which sets discrete inputs) in event mode, then restart
         the integrator from the event (event iteration, continuous-time mode, states re-read)."""
-        calls = self._calls
+        calls = self._fmi
         self._call(calls.name("EnterEventMode"), calls.fmu.enterEventMode)
         setter()
         self._me_start(self._time)
 
-    def _me_start(self, t0):
+    def _me_start(self, t0) -> MeIntegrator:
+        """Start (or restart after an event) the Model Exchange integrator at ``t0`` [s]."""
         from .me import MeIntegrator
 
-        md, fmu = self.md, self._calls.fmu
+        md, fmu = self.md, self._fmi.fmu
         if self.major == 2:
             nx = md.numberOfContinuousStates
         else:
@@ -486,19 +504,21 @@ class FmuPlant:
                 nz = int(fmu.getNumberOfEventIndicators())
             except Exception:  # noqa: BLE001
                 pass
-        if self._me is None:
+        me = self._me
+        if me is None:
             from .me import is_autonomous
 
             # FMI 2 cannot declare a dependency on time, so only FMI 3 derivatives that declare
             # their dependencies without the independent variable skip the f_t term
-            autonomous = self.major == 3 and is_autonomous(self._dir)
-            self._me = MeIntegrator(fmu, self.major, nx, nz, rtol=self.tolerance or ME_RTOL,
-                                    atol=self.tolerance or ME_RTOL, autonomous=autonomous,
-                                    method=ME_METHOD, jacobian_reuse=ME_JACOBIAN_REUSE)
+            autonomous = self.major == 3 and self._dir is not None and is_autonomous(self._dir)
+            me = self._me = MeIntegrator(fmu, self.major, nx, nz, rtol=self.tolerance or ME_RTOL,
+                                         atol=self.tolerance or ME_RTOL, autonomous=autonomous,
+                                         method=ME_METHOD, jacobian_reuse=ME_JACOBIAN_REUSE)
         try:
-            self._me.start(t0)
+            me.start(t0)
         except FmuCallError as exc:
             raise self._call_error(exc.function, str(exc).split(": ", 1)[-1]) from None
+        return me
 
     def reset(self, start_values: dict | None = None) -> None:
         """Reset the FMU and initialise it again as in the last :meth:`setup` (start values and
@@ -516,10 +536,11 @@ class FmuPlant:
         self._states.clear()
         self._initialized = False
         self.set(dict(start_values or {}))
-        self._call(self._calls.name("Reset"), self._calls.reset)
+        self._call(self._fmi.name("Reset"), self._fmi.reset)
         self._worst_status = 0  # fmiReset after fmiError is allowed and starts afresh
         if self._me is not None:
             self._me.fmi_status = 0
+        assert self._setup_args is not None  # instantiated: setup() set them
         self._time = self._setup_args[0]
         self._initialise()
 
@@ -543,6 +564,7 @@ class FmuPlant:
         self._check_open()
         if not self._initialized:
             raise FmuUsageError("call setup() before step()")
+        assert self._raw_dostep is not None  # initialised: _initialise() set it
         st = self._raw_dostep(self._time, h)
         if st > 1 or (st and self._terminated()):
             raise self._call_error(self._step_name, self._termination_text() if self._terminated()
@@ -558,7 +580,7 @@ class FmuPlant:
         if not self._capability("canGetAndSetFMUstate", "canGetAndSetFMUState"):
             raise FmuUsageError(f"FMU '{self.md.modelName}' cannot save its state "
                                 "(canGetAndSetFMUstate is false); use reset() and re-simulate instead")
-        ptr = self._call(self._calls.name("GetFMUstate"), self._calls.get_state)
+        ptr = self._call(self._fmi.name("GetFMUstate"), self._fmi.get_state)
         s = FmuState(ptr, self._time, self, self._me.get_state() if self._me is not None else None)
         self._states.append(s)
         return s
@@ -568,7 +590,7 @@ class FmuPlant:
         self._check_open()
         if not isinstance(state, FmuState) or state._owner is not self or state._ptr is None:
             raise FmuUsageError("set_state() needs a state saved by get_state() of this plant and not freed")
-        self._call(self._calls.name("SetFMUstate"), self._calls.set_state, state._ptr)
+        self._call(self._fmi.name("SetFMUstate"), self._fmi.set_state, state._ptr)
         if self._me is not None and state._me is not None:
             self._me.set_state(state._me)
         self._time = state.time

@@ -27,6 +27,7 @@ import difflib
 import math
 import re
 from dataclasses import dataclass
+from typing import Any
 
 from .errors import FmuUsageError, UnknownVariableError
 
@@ -41,7 +42,7 @@ class Ref:
     element of an array, the 0-based row-major offset of the element."""
 
     name: str
-    var: object
+    var: Any            # fmpy's ModelVariable (FMPy has no type information)
     vr: int
     type: str
     size: int
@@ -104,7 +105,7 @@ class Variables:
         self.major = major
         self.model_name = model_name or md.modelName
         self.by_name = {v.name: v for v in md.modelVariables}
-        self.by_vr: dict[tuple[str, int], object] = {}   # (type in FMI 3, value reference) -> variable
+        self.by_vr: dict[tuple[str, int], Any] = {}   # (type in FMI 3, value reference) -> variable
         for v in md.modelVariables:
             self.by_vr.setdefault((v.type if major == 3 else "", v.valueReference), v)
         self.structural: dict[str, int] = {}
