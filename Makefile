@@ -21,6 +21,7 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pneumo_cli.prebuild --if-stale
 	$(BIN)/ruff check .
+	$(BIN)/mypy
 	$(BIN)/python -m pytest -q -n auto --dist loadfile
 
 # the goals table last; BENCH_GOALS=--slow also times make demo and make test (minutes)
@@ -29,4 +30,4 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_goals.py $(BENCH_GOALS)
 
 clean:
-	rm -rf $(VENV) results build .pytest_cache common/_prebuilt
+	rm -rf $(VENV) results build .pytest_cache .mypy_cache common/_prebuilt

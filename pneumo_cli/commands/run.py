@@ -3,7 +3,9 @@ from __future__ import annotations
 
 import sys
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 PAPER_SCENARIOS = ["paper-fig3", "paper-fig4", "paper-fig5", "paper-fig6", "paper-fig7",
                    "paper-order3", "paper-mrac"]
@@ -79,7 +81,7 @@ def show_run(sc, out: Path) -> None:
     plt.show()
 
 
-def exit_code(summary: dict) -> int:
+def exit_code(summary: Mapping[str, Any]) -> int:
     """0 for a run that ended normally with a verdict other than ``unstable``, else 1."""
     return 0 if summary["status"] == "ok" and summary.get("verdict") != "unstable" else 1
 
