@@ -1,9 +1,11 @@
 """Compiled Model Exchange integrator (``fmu/c/me_driver.c``) for FMI 2.0 and 3.0 FMUs.
 
-RODAS4 (stiff, L-stable, order 4(3), step-size control) with full event handling (state events
-located by regula falsi to ``event_tol * max(1, |t|)``, time events, step events,
-terminateSimulation), driving the FMU through its own exported functions (``dlsym`` on the
-library handle that FMPy loaded) on the instance FMPy created::
+Stiff Rosenbrock methods of the integrator core ``fmu/c/rosenbrock.h`` (the one of the CS FMUs'
+solver; RODAS4 by default, the W-method ROS34PW2 with Jacobian reuse) with step-size control and
+full event handling (state events located by regula falsi to ``event_tol * max(1, |t|)``, time
+events, step events, terminateSimulation), driving the FMU through its own exported functions
+(their addresses taken from the ctypes library FMPy loaded, ``fmu.dll``) on the instance FMPy
+created::
 
     fmu = FMU3Model(...); fmu.instantiate(); fmu.enterInitializationMode(); fmu.exitInitializationMode()
     me = MeIntegrator(fmu, 3, nx, nz, autonomous=is_autonomous(md))
@@ -31,11 +33,12 @@ __all__ = ["MeIntegrator", "load_library", "is_autonomous", "OK", "TERMINATE", "
            "STAT_NAMES"]
 
 C_DIR = Path(__file__).resolve().parent / "c"
-SOURCES = [C_DIR / "me_driver.c", C_DIR / "me_driver.h", C_DIR / "rodas4.h"]
+SOURCES = [C_DIR / "me_driver.c", C_DIR / "me_driver.h", C_DIR / "rosenbrock.h"]
 CFLAGS = ["-O2", "-fPIC", "-shared"]
 
 OK, TERMINATE, ERROR, FATAL = 0, 2, 3, 4
-METHODS = {"rodas4": 0, "ros34pw2": 1}
+#: the methods of fmu/c/rosenbrock.h the driver offers (pneumo_me_set_method numbers)
+METHODS = {"rodas4": 0, "ros34pw2": 1, "ros4l": 2, "ra3pw": 3}
 ERROR_KINDS = {0: "none", 1: "fmi", 2: "stepsize", 3: "maxsteps", 4: "nonfinite", 5: "usage", 6: "events"}
 STAT_NAMES = ("steps", "rejected", "derivatives", "jacobians", "state_events", "time_events",
               "step_events", "root_iterations", "discrete_updates", "calls", "directional_derivatives")
@@ -60,13 +63,14 @@ def load_library() -> ctypes.CDLL:
     from common.ccache import CBuildError, build_library
 
     try:
-        so = build_library("me_driver", SOURCES, CFLAGS, include_dirs=(_headers_dir(), C_DIR), libs=("-lm", "-ldl"),
+        so = build_library("me_driver", SOURCES, CFLAGS, include_dirs=(_headers_dir(), C_DIR), libs=("-lm",),
                            what="the Model Exchange integrator")
     except CBuildError as exc:
         raise FmuBuildError(str(exc)) from None
     lib = ctypes.CDLL(str(so))
     vp, dp = c_void_p, POINTER(c_double)
     sig = {
+        "pneumo_me_function_name": (c_char_p, [c_int, c_int]),
         "pneumo_me_create": (vp, [c_int, vp, vp, c_int, c_int, c_char_p, c_size_t]),
         "pneumo_me_free": (None, [vp]),
         "pneumo_me_set_options": (c_int, [vp, c_double, c_double, c_double, c_long, c_int, c_double, c_int]),
@@ -88,7 +92,7 @@ def load_library() -> ctypes.CDLL:
         "pneumo_me_state_size": (c_size_t, [vp]),
         "pneumo_me_get_state": (c_int, [vp, c_char_p, c_size_t]),
         "pneumo_me_set_state": (c_int, [vp, c_char_p, c_size_t]),
-        "pneumo_me_run": (c_int, [vp, vp, POINTER(c_uint), c_size_t, dp, POINTER(c_uint), c_size_t, dp,
+        "pneumo_me_run": (c_int, [vp, POINTER(c_uint), c_size_t, dp, POINTER(c_uint), c_size_t, dp,
                                   c_double, c_double, c_long, POINTER(c_long)]),
     }
     for name, (res, args) in sig.items():
@@ -97,6 +101,21 @@ def load_library() -> ctypes.CDLL:
         f.argtypes = args
     _LIB = lib
     return lib
+
+
+def fmu_functions(lib: ctypes.CDLL, dll, major: int):
+    """The table of FMU function addresses ``pneumo_me_create`` takes (a ``void *`` array in the
+    order of ``pneumo_me_function_name``; NULL where the library lacks the function), looked up by
+    name in ``dll``, the FMU's library as ctypes loaded it (FMPy's ``fmu.dll``)."""
+    addrs = []
+    i = 0
+    while (name := lib.pneumo_me_function_name(int(major), i)) is not None:
+        try:
+            addrs.append(ctypes.cast(getattr(dll, name.decode()), c_void_p).value)
+        except AttributeError:  # ctypes: the library does not export it
+            addrs.append(None)
+        i += 1
+    return (c_void_p * max(len(addrs), 1))(*addrs)
 
 
 def is_autonomous(model_description_xml: str | bytes | os.PathLike) -> bool:
@@ -148,7 +167,7 @@ def is_autonomous(model_description_xml: str | bytes | os.PathLike) -> bool:
 
 
 class MeIntegrator:
-    """RODAS4 + event handling for an instantiated FMPy ``FMU2Model`` / ``FMU3Model``.
+    """Rosenbrock integration + event handling for an instantiated FMPy ``FMU2Model`` / ``FMU3Model``.
 
     Parameters
     ----------
@@ -169,6 +188,12 @@ class MeIntegrator:
         Internal steps allowed per :meth:`step` call.
     h_max : float
         Largest internal step.
+    method : str
+        One of :data:`METHODS` (fmu/c/rosenbrock.h): ``"rodas4"`` (order 4(3), exact Jacobian every
+        step), ``"ros4l"`` (ROS4 L-stable, order 4(3), three derivative evaluations per step),
+        ``"ros34pw2"`` / ``"ra3pw"`` (W-methods of order 3(2), any Jacobian approximation).
+    jacobian_reuse : int
+        Steps a Jacobian is kept for (0: a new one at every step); meant for the W-methods.
     """
 
     def __init__(self, fmpy_fmu, major: int, nx: int, nz: int, rtol: float = 1e-8, atol: float = 1e-8,
@@ -179,13 +204,13 @@ class MeIntegrator:
             raise FmuUsageError(f"major = {major!r}: use 2 or 3")
         self._lib = lib = load_library()
         self._fmu = fmpy_fmu  # keeps the library and the instance alive
-        handle = fmpy_fmu.dll._handle
+        self._fns = fmu_functions(lib, fmpy_fmu.dll, major)
         inst = fmpy_fmu.component
         if not inst:
             raise FmuUsageError("the FMU is not instantiated; call instantiate() and initialise it first")
         self.major, self.nx, self.nz = int(major), int(nx), int(nz)
         err = ctypes.create_string_buffer(512)
-        ptr = lib.pneumo_me_create(self.major, handle, inst, self.nx, self.nz, err, len(err))
+        ptr = lib.pneumo_me_create(self.major, self._fns, inst, self.nx, self.nz, err, len(err))
         if not ptr:
             raise FmuUsageError(f"cannot create the Model Exchange integrator: {err.value.decode(errors='replace')}")
         self._d = c_void_p(ptr)
@@ -318,7 +343,7 @@ class MeIntegrator:
         yvr = (c_uint * max(ny, 1))(*y_vrs)
         done = c_long()
         dp = POINTER(c_double)
-        st = self._lib.pneumo_me_run(self._d, self._fmu.dll._handle, uvr, nu, u.ctypes.data_as(dp), yvr, ny,
+        st = self._lib.pneumo_me_run(self._d, uvr, nu, u.ctypes.data_as(dp), yvr, ny,
                                      Y.ctypes.data_as(dp), float(t0), float(h), n, ctypes.byref(done))
         if st == TERMINATE:
             self.terminated = True

@@ -53,7 +53,7 @@ DEFAULT_SOLVER = "ros4l"
 COMMON_SOURCES = ["fmi_instance.c", "plant_core.c", "plant_solver.c", "plant_model.c"]
 SOURCES = {2: ["fmi2_functions.c", *COMMON_SOURCES], 3: ["fmi3_functions.c", *COMMON_SOURCES]}
 HEADERS = ["fmi_instance.h", "plant_core.h", "plant_solver.h", "plant_model.h", "plant_config.h",
-              "glibc_compat.h", "rodas4.h"]
+              "glibc_compat.h", "rosenbrock.h"]
 GLIBC_COMPAT = "glibc_compat.h"
 
 #: Relative tolerance written to the DefaultExperiment: the CS solver's default (so a master that

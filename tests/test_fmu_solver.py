@@ -41,10 +41,11 @@ def test_methods_within_tolerance_with_statistics(fmu_cache, solver):  # noqa: F
     assert 1.0 <= st["accepted"] < 1.2 and st["rejected"] < 0.05, st
     attempts = r.steps + r.rejected
     assert r.factorisations == attempts   # one LU per attempt (each has its own h)
-    if solver == "rodas4":                # df/dz and six f at every attempt
-        assert r.jacobians == attempts and r.f_evals == 6 * attempts
-    else:                                 # df/dz and f(z0) once per start point, two f per attempt
-        assert r.jacobians == r.steps and r.f_evals == r.steps + 2 * attempts
+    # df/dz and f(z0) once per start point (a rejected attempt retries from the same point with
+    # them), then the stages' own evaluations of f at every attempt: RODAS4 five, ROS4 two (its
+    # last two stages share their argument)
+    per_attempt = 5 if solver == "rodas4" else 2
+    assert r.jacobians == r.steps and r.f_evals == r.steps + per_attempt * attempts
 
 def test_w_method_keeps_its_jacobian(fmu_cache):  # noqa: F811
     """ROS3PW evaluates df/dz only every JAC_MAX_AGE (20) steps or after a rejection."""

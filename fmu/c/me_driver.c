@@ -2,12 +2,15 @@
  * me_driver.c -- Model Exchange integrator for FMI 2.0 and FMI 3.0 FMUs, called from Python
  * (fmu/me.py, ctypes) or from compiled code through pneumo_me_step (a doStep look-alike).
  *
- * Method: RODAS4 (Hairer & Wanner, "Solving ODEs II", 2nd ed., 1996, sec. IV.7; coefficients of
- * Hairer's rodas.f, as in fmu/c/plant_solver.c), stiffly accurate, L-stable, order 4 with an
- * embedded order-3 solution for step-size control, in the form
+ * Methods: the Rosenbrock core of rosenbrock.h (shared with the CS FMUs' solver, plant_solver.c):
+ * RODAS4 (Hairer & Wanner, "Solving ODEs II", 2nd ed., 1996, sec. IV.7; stiffly accurate,
+ * L-stable, order 4(3), a new Jacobian at every step), ROS34PW2 (Rang & Angermann 2005; a W-method
+ * of order 3(2) whose order holds for any Jacobian approximation, so df/dx is kept for up to
+ * max_age steps), and the CS solver's ROS4 L-stable (order 4(3), three f per step) and ROS3PW; in
+ * the form
  *     (I/(h gamma) - J) k_i = f(t0 + alpha_i h, x0 + sum_{j<i} a_ij k_j) + sum_{j<i} (c_ij/h) k_j
  *                             + gamma_i h f_t,
- *     x1 = x0 + sum_j m_j k_j (= stage 6 point + k_6),   err = k_6.
+ *     x1 = x0 + sum_j m_j k_j,   err = sum_j e_j k_j.
  * f_t (explicit time dependence) by a forward difference, skipped when the caller declares the
  * FMU autonomous (its derivatives do not depend on time). J = df/dx by forward differences with
  * increments sqrt(eps) * max(|x_j|, nominal_j), or by fmiGetDirectionalDerivative (one call per
@@ -16,10 +19,13 @@
  * fmiGetNominalsOfContinuousStates. The step size is kept across calls: an input change between
  * calls costs nothing beyond the new evaluations (one-step method, no history to restart).
  *
+ * The FMU's functions come as a table of pointers in the order of pneumo_me_function_name (the
+ * caller looks them up in the library it loaded; fmu/me.py takes them from FMPy's ctypes library).
+ *
  * Events (FMI 2.0 sec. 3.1 / FMI 3.0 sec. 3.1):
  *   - state events: domain change of an event indicator, z > 0 versus z <= 0 (either way),
  *     checked at the start of every call (inputs may have changed) and after every accepted step;
- *     located by an Illinois-modified regula falsi on re-taken RODAS steps of reduced size from
+ *     located by the core's Illinois-modified regula falsi on re-taken steps of reduced size from
  *     the saved start of the step (same Jacobian, f(x0), f_t; only the LU is redone) until the
  *     bracket [t_lo, t_hi] is no wider than event_tol * max(1, |t|) (default 1e-12). The driver
  *     then moves to t_hi -- just past the crossing, the indicator is already in its new domain --
@@ -32,7 +38,6 @@
  *   (valuesOfContinuousStatesChanged), nominals (nominalsOfContinuousStatesChanged) and event
  *   indicators; the step size is re-estimated. terminateSimulation -> PNEUMO_ME_TERMINATE.
  */
-#include <dlfcn.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
@@ -43,22 +48,18 @@
 #include "fmi2FunctionTypes.h"
 #include "fmi3FunctionTypes.h"
 #include "me_driver.h"
+#include "rosenbrock.h"
 
-/* ------------------------------------------------------------------------------------------ */
-/* RODAS4 coefficients (rodas.f, METH = 1) */
-#include "rodas4.h"
-/* stage times alpha_i and gamma_i = sum_j gamma_ij (rodas.f C2..C4, D1..D4; alpha_5 = alpha_6 = 1,
- * gamma_5 = gamma_6 = 0) */
-static const double AL2 = 0.386, AL3 = 0.21, AL4 = 0.63;
-static const double D1 = 0.25, D2 = -0.1043, D3 = 0.1035, D4 = -0.3620000000000023e-01;
-
-static const double FAC_MIN = 0.2, FAC_MAX = 6.0, SAFETY = 0.9;
 static const int MAX_EVENT_ITER = 1000;   /* discrete-state updates per event */
 static const int MAX_ROOT_ITER = 200;
 
 /* max(|a|, b) for finite b: what fmax gives (also when a is NaN) without libm's call, which
  * the compiler cannot inline as fmax must order NaNs */
 static inline double max_abs(double a, double b) { double m = fabs(a); return m > b ? m : b; }
+
+/* the methods of pneumo_me_set_method, by number */
+static const RbMethod *const METHODS[] = {&RB_RODAS4, &RB_RA34PW2, &RB_ROS4L, &RB_RA3PW};
+#define N_METHODS ((int)(sizeof METHODS / sizeof METHODS[0]))
 
 /* ------------------------------------------------------------------------------------------ */
 
@@ -75,6 +76,8 @@ typedef struct {
     fmi2NewDiscreteStatesTYPE *NewDiscrete2;
     fmi2EnterContinuousTimeModeTYPE *EnterCont2;
     fmi2GetDirectionalDerivativeTYPE *DirDer2;
+    fmi2SetRealTYPE *SetReal2;
+    fmi2GetRealTYPE *GetReal2;
     /* FMI 3 */
     fmi3SetTimeTYPE *SetTime3;
     fmi3SetContinuousStatesTYPE *SetX3;
@@ -87,6 +90,8 @@ typedef struct {
     fmi3UpdateDiscreteStatesTYPE *Update3;
     fmi3EnterContinuousTimeModeTYPE *EnterCont3;
     fmi3GetDirectionalDerivativeTYPE *DirDer3;
+    fmi3SetFloat64TYPE *SetF3;
+    fmi3GetFloat64TYPE *GetF3;
 } FmiFuncs;
 
 /* the part of the driver that get_state/set_state copy (followed by x, nominal, z and the
@@ -108,7 +113,7 @@ struct MeDriver {
     double rtol, atol, event_tol, h_max;
     long max_steps;
     int autonomous, use_dd, no_set_prior;
-    int method;           /* 0 RODAS4, 1 ROS34PW2 (W-method) */
+    const RbMethod *m;    /* the method (METHODS) */
     int jac_reuse;        /* reuse J for up to this many further steps (0: new J every step) */
     int jac_age;          /* steps taken with the current J; -1: no valid J */
     double lu_key;        /* h * gamma of the factorisation held in M, piv (NAN: none); a W-method
@@ -119,8 +124,8 @@ struct MeDriver {
     DriverCore c;
     double *x, *z, *nom;
     /* work */
-    double *x0, *f0, *ft, *k[6], *y, *f, *xn, *xe, *J, *M, *sc, *zn, *zlo, *zhi, *zm, *xlo, *xhi,
-        *seed, *col, *dinv;
+    double *x0, *f0, *ft, *k[RB_MAX_STAGES], *y, *f, *xn, *xe, *e, *J, *M, *zn, *zlo, *zhi, *xhi, *seed,
+        *lu_tmp;
     int *piv;
     double t_fmu;         /* time last passed to SetTime (NAN: unknown) */
     double t_last_event;  /* time of the last event (NAN: none yet) */
@@ -214,95 +219,111 @@ static const char *nm_get_dx(const MeDriver *d) {
 /* ------------------------------------------------------------------------------------------ */
 /* creation */
 
-/* A function pointer of no particular type: ISO C allows casts between function pointer types
- * but not from dlsym's object pointer, so the address is copied bytewise (POSIX guarantees that
- * both have the same representation) and strict C99 compilers accept the file. */
-typedef void (*me_any_fn)(void);
+/* The FMU functions the driver calls, in the order of the table pneumo_me_create takes; the
+ * last column: required (2: only with event indicators). */
+typedef struct { const char *name2, *name3; int required; } FnName;
+static const FnName FN_NAMES[] = {
+    {"fmi2SetTime", "fmi3SetTime", 1},
+    {"fmi2SetContinuousStates", "fmi3SetContinuousStates", 1},
+    {"fmi2GetContinuousStates", "fmi3GetContinuousStates", 1},
+    {"fmi2GetDerivatives", "fmi3GetContinuousStateDerivatives", 1},
+    {"fmi2GetEventIndicators", "fmi3GetEventIndicators", 2},
+    {"fmi2GetNominalsOfContinuousStates", "fmi3GetNominalsOfContinuousStates", 1},
+    {"fmi2CompletedIntegratorStep", "fmi3CompletedIntegratorStep", 1},
+    {"fmi2EnterEventMode", "fmi3EnterEventMode", 1},
+    {"fmi2NewDiscreteStates", "fmi3UpdateDiscreteStates", 1},
+    {"fmi2EnterContinuousTimeMode", "fmi3EnterContinuousTimeMode", 1},
+    {"fmi2GetDirectionalDerivative", "fmi3GetDirectionalDerivative", 0},
+    {"fmi2SetReal", "fmi3SetFloat64", 0},
+    {"fmi2GetReal", "fmi3GetFloat64", 0},
+};
+#define N_FNS ((int)(sizeof FN_NAMES / sizeof FN_NAMES[0]))
 
-static me_any_fn sym(void *h, const char *name, int required, char *err, size_t errlen, int *ok) {
-    void *p = dlsym(h, name);
-    me_any_fn f = NULL;
-    if (!p && required) {
-        if (*ok) snprintf(err, errlen, "the FMU's library does not export %s", name);
-        *ok = 0;
-    }
-    if (p) memcpy(&f, &p, sizeof f);
-    return f;
+const char *pneumo_me_function_name(int major, int i) {
+    if (i < 0 || i >= N_FNS || (major != 2 && major != 3)) return NULL;
+    return major == 2 ? FN_NAMES[i].name2 : FN_NAMES[i].name3;
 }
 
-MeDriver *pneumo_me_create(int major, void *dl_handle, void *instance, int nx, int nz, char *err,
+/* Function pointer i of the table into *dst (a function pointer of any type): ISO C allows no
+ * cast from an object pointer to a function pointer, so the address is copied bytewise (POSIX
+ * guarantees that both have the same representation) and strict C99 compilers accept the file. */
+static int take_fn(void *dst, const void *const *fns, int i, int major, int nz, char *err, size_t errlen) {
+    const void *p = fns[i];
+    int required = FN_NAMES[i].required == 1 || (FN_NAMES[i].required == 2 && nz > 0);
+    if (!p && required) {
+        if (err) snprintf(err, errlen, "the FMU's library does not export %s", pneumo_me_function_name(major, i));
+        return 0;
+    }
+    memcpy(dst, &p, sizeof p);
+    return 1;
+}
+
+/* the table's pointers into d->fn; 0 (message in err) when a required one is missing */
+static int take_functions(MeDriver *d, const void *const *fns, char *err, size_t errlen) {
+    FmiFuncs *f = &d->fn;
+    int M = d->major, nz = d->nz, ok = 1;
+    if (M == 2) {
+        void *dst[N_FNS] = {&f->SetTime2, &f->SetX2, &f->GetX2, &f->GetDx2, &f->GetZ2, &f->GetNom2, &f->Completed2,
+                            &f->EnterEvent2, &f->NewDiscrete2, &f->EnterCont2, &f->DirDer2, &f->SetReal2, &f->GetReal2};
+        for (int i = 0; i < N_FNS && ok; ++i) ok = take_fn(dst[i], fns, i, M, nz, err, errlen);
+    } else {
+        void *dst[N_FNS] = {&f->SetTime3, &f->SetX3, &f->GetX3, &f->GetDx3, &f->GetZ3, &f->GetNom3, &f->Completed3,
+                            &f->EnterEvent3, &f->Update3, &f->EnterCont3, &f->DirDer3, &f->SetF3, &f->GetF3};
+        for (int i = 0; i < N_FNS && ok; ++i) ok = take_fn(dst[i], fns, i, M, nz, err, errlen);
+    }
+    return ok;
+}
+
+/* the work vectors, in one block */
+static int allocate(MeDriver *d) {
+    size_t n = (size_t)(d->nx > 0 ? d->nx : 1), m = (size_t)(d->nz > 0 ? d->nz : 1);
+    size_t total = n * (14 + RB_MAX_STAGES) + 2 * n * n + 4 * m;
+    double *b = (double *)calloc(total, sizeof(double)), *p = b;
+    int i;
+    d->piv = (int *)calloc(n, sizeof(int));
+    d->x_vr = (unsigned *)calloc(n, sizeof(unsigned));
+    d->dx_vr = (unsigned *)calloc(n, sizeof(unsigned));
+    if (!b || !d->piv || !d->x_vr || !d->dx_vr) {
+        free(b); free(d->piv); free(d->x_vr); free(d->dx_vr);
+        return 0;
+    }
+    d->x = p; p += n; d->nom = p; p += n; d->x0 = p; p += n;
+    d->f0 = p; p += n; d->ft = p; p += n; d->y = p; p += n;
+    for (i = 0; i < RB_MAX_STAGES; ++i) { d->k[i] = p; p += n; }
+    d->f = p; p += n; d->xn = p; p += n; d->xe = p; p += n; d->e = p; p += n;
+    d->xhi = p; p += n; d->seed = p; p += n; d->lu_tmp = p; p += n;
+    d->J = p; p += n * n; d->M = p; p += n * n;
+    d->z = p; p += m; d->zn = p; p += m; d->zlo = p; p += m; d->zhi = p; p += m;
+    return 1;
+}
+
+MeDriver *pneumo_me_create(int major, const void *const *fns, void *instance, int nx, int nz, char *err,
                            size_t errlen) {
     MeDriver *d;
-    int ok = 1, i;
-    size_t n, m;
+    int i;
     if (err && errlen) err[0] = 0;
     if (major != 2 && major != 3) {
         if (err) snprintf(err, errlen, "FMI major version %d: use 2 or 3", major);
         return NULL;
     }
-    if (nx < 0 || nz < 0 || !dl_handle || !instance) {
-        if (err) snprintf(err, errlen, "bad arguments (nx = %d, nz = %d, handle %p, instance %p)", nx, nz,
-                          dl_handle, instance);
+    if (nx < 0 || nz < 0 || !fns || !instance) {
+        if (err) snprintf(err, errlen, "bad arguments (nx = %d, nz = %d, functions %p, instance %p)", nx, nz,
+                          (const void *)fns, instance);
         return NULL;
     }
     d = (MeDriver *)calloc(1, sizeof *d);
     if (!d) { if (err) snprintf(err, errlen, "out of memory"); return NULL; }
     d->major = major; d->nx = nx; d->nz = nz; d->inst = instance;
-    if (major == 2) {
-        d->fn.SetTime2 = (fmi2SetTimeTYPE *)sym(dl_handle, "fmi2SetTime", 1, err, errlen, &ok);
-        d->fn.SetX2 = (fmi2SetContinuousStatesTYPE *)sym(dl_handle, "fmi2SetContinuousStates", 1, err, errlen, &ok);
-        d->fn.GetX2 = (fmi2GetContinuousStatesTYPE *)sym(dl_handle, "fmi2GetContinuousStates", 1, err, errlen, &ok);
-        d->fn.GetDx2 = (fmi2GetDerivativesTYPE *)sym(dl_handle, "fmi2GetDerivatives", 1, err, errlen, &ok);
-        d->fn.GetZ2 = (fmi2GetEventIndicatorsTYPE *)sym(dl_handle, "fmi2GetEventIndicators", nz > 0, err, errlen, &ok);
-        d->fn.GetNom2 = (fmi2GetNominalsOfContinuousStatesTYPE *)sym(dl_handle, "fmi2GetNominalsOfContinuousStates", 1, err, errlen, &ok);
-        d->fn.Completed2 = (fmi2CompletedIntegratorStepTYPE *)sym(dl_handle, "fmi2CompletedIntegratorStep", 1, err, errlen, &ok);
-        d->fn.EnterEvent2 = (fmi2EnterEventModeTYPE *)sym(dl_handle, "fmi2EnterEventMode", 1, err, errlen, &ok);
-        d->fn.NewDiscrete2 = (fmi2NewDiscreteStatesTYPE *)sym(dl_handle, "fmi2NewDiscreteStates", 1, err, errlen, &ok);
-        d->fn.EnterCont2 = (fmi2EnterContinuousTimeModeTYPE *)sym(dl_handle, "fmi2EnterContinuousTimeMode", 1, err, errlen, &ok);
-        d->fn.DirDer2 = (fmi2GetDirectionalDerivativeTYPE *)sym(dl_handle, "fmi2GetDirectionalDerivative", 0, err, errlen, &ok);
-    } else {
-        d->fn.SetTime3 = (fmi3SetTimeTYPE *)sym(dl_handle, "fmi3SetTime", 1, err, errlen, &ok);
-        d->fn.SetX3 = (fmi3SetContinuousStatesTYPE *)sym(dl_handle, "fmi3SetContinuousStates", 1, err, errlen, &ok);
-        d->fn.GetX3 = (fmi3GetContinuousStatesTYPE *)sym(dl_handle, "fmi3GetContinuousStates", 1, err, errlen, &ok);
-        d->fn.GetDx3 = (fmi3GetContinuousStateDerivativesTYPE *)sym(dl_handle, "fmi3GetContinuousStateDerivatives", 1, err, errlen, &ok);
-        d->fn.GetZ3 = (fmi3GetEventIndicatorsTYPE *)sym(dl_handle, "fmi3GetEventIndicators", nz > 0, err, errlen, &ok);
-        d->fn.GetNom3 = (fmi3GetNominalsOfContinuousStatesTYPE *)sym(dl_handle, "fmi3GetNominalsOfContinuousStates", 1, err, errlen, &ok);
-        d->fn.Completed3 = (fmi3CompletedIntegratorStepTYPE *)sym(dl_handle, "fmi3CompletedIntegratorStep", 1, err, errlen, &ok);
-        d->fn.EnterEvent3 = (fmi3EnterEventModeTYPE *)sym(dl_handle, "fmi3EnterEventMode", 1, err, errlen, &ok);
-        d->fn.Update3 = (fmi3UpdateDiscreteStatesTYPE *)sym(dl_handle, "fmi3UpdateDiscreteStates", 1, err, errlen, &ok);
-        d->fn.EnterCont3 = (fmi3EnterContinuousTimeModeTYPE *)sym(dl_handle, "fmi3EnterContinuousTimeMode", 1, err, errlen, &ok);
-        d->fn.DirDer3 = (fmi3GetDirectionalDerivativeTYPE *)sym(dl_handle, "fmi3GetDirectionalDerivative", 0, err, errlen, &ok);
-    }
-    if (!ok) { free(d); return NULL; }
-    /* one block for all vectors */
-    n = (size_t)(nx > 0 ? nx : 1);
-    m = (size_t)(nz > 0 ? nz : 1);
-    {
-        size_t total = n * (3 + 3 + 6 + 9 + 2) + 2 * n * n + 4 * m;
-        double *b = (double *)calloc(total, sizeof(double));
-        double *p = b;
-        d->piv = (int *)calloc(n, sizeof(int));
-        d->x_vr = (unsigned *)calloc(n, sizeof(unsigned));
-        d->dx_vr = (unsigned *)calloc(n, sizeof(unsigned));
-        if (!b || !d->piv || !d->x_vr || !d->dx_vr) {
-            free(b); free(d->piv); free(d->x_vr); free(d->dx_vr); free(d);
-            if (err) snprintf(err, errlen, "out of memory");
-            return NULL;
-        }
-        d->x = p; p += n; d->nom = p; p += n; d->x0 = p; p += n;
-        d->f0 = p; p += n; d->ft = p; p += n; d->y = p; p += n;
-        for (i = 0; i < 6; ++i) { d->k[i] = p; p += n; }
-        d->f = p; p += n; d->xn = p; p += n; d->xe = p; p += n; d->sc = p; p += n;
-        d->xlo = p; p += n; d->xhi = p; p += n; d->seed = p; p += n; d->col = p; p += n;
-        d->dinv = p; p += n;
-        d->J = p; p += n * n; d->M = p; p += n * n;
-        d->z = p; p += m; d->zn = p; p += m; d->zlo = p; p += m; d->zhi = p; p += m;
-        d->zm = d->zn;  /* alias: trial indicators of the root finder */
-        (void)d->zm;
+    if (!take_functions(d, fns, err, errlen)) { free(d); return NULL; }
+    if (!allocate(d)) {
+        free(d);
+        if (err) snprintf(err, errlen, "out of memory");
+        return NULL;
     }
     for (i = 0; i < nx; ++i) d->nom[i] = 1.0;
     d->rtol = 1e-8; d->atol = 1e-8; d->event_tol = 1e-12; d->h_max = INFINITY;
     d->max_steps = 100000; d->autonomous = 0; d->use_dd = 0; d->no_set_prior = 1;
+    d->m = &RB_RODAS4;
     d->jac_reuse = 0; d->jac_age = -1;
     d->lu_key = NAN;
     d->c.magic = STATE_MAGIC; d->c.nx = (uint32_t)nx; d->c.nz = (uint32_t)nz;
@@ -332,9 +353,10 @@ int pneumo_me_set_options(MeDriver *d, double rtol, double atol, double event_to
 }
 
 int pneumo_me_set_method(MeDriver *d, int method, int max_age) {
-    if (method != 0 && method != 1)
-        return fail(d, PNEUMO_ME_E_USAGE, PNEUMO_ME_ERROR, "method %d: use 0 (RODAS4) or 1 (ROS34PW2)", method);
-    d->method = method;
+    if (method < 0 || method >= N_METHODS)
+        return fail(d, PNEUMO_ME_E_USAGE, PNEUMO_ME_ERROR,
+                    "method %d: use 0 (RODAS4), 1 (ROS34PW2), 2 (ROS4 L-stable) or 3 (ROS3PW)", method);
+    d->m = METHODS[method];
     d->jac_reuse = max_age > 0 ? max_age : 0;
     d->jac_age = -1;
     d->lu_key = NAN;
@@ -355,11 +377,7 @@ int pneumo_me_set_directional(MeDriver *d, const unsigned *state_vrs, const unsi
 /* ------------------------------------------------------------------------------------------ */
 /* evaluations */
 
-static int finite_vec(const double *v, int n) {
-    int i;
-    for (i = 0; i < n; ++i) if (!isfinite(v[i])) return 0;
-    return 1;
-}
+#define finite_vec rb_finite
 
 /* f(t, x) -> out. Returns 0 ok, 1 "reject the step" (Discard or non-finite), or an error code
  * (>= PNEUMO_ME_ERROR, message set). */
@@ -384,53 +402,6 @@ static int eval_f(MeDriver *d, double t, const double *x, double *out) {
         return 1;
     }
     return 0;
-}
-
-/* LU factorisation with partial pivoting, column-major n x n, in place; dinv = 1 / diag(U), so
- * that the solves, done 4-6 times per factorisation, multiply instead of divide. */
-static int lu_factor(double *M, int *piv, double *dinv, int n) {
-    int i, j, k, p;
-    for (k = 0; k < n; ++k) {
-        double amax = fabs(M[k + k * n]);
-        p = k;
-        for (i = k + 1; i < n; ++i) {
-            double a = fabs(M[i + k * n]);
-            if (a > amax) { amax = a; p = i; }
-        }
-        piv[k] = p;
-        if (amax == 0.0 || !isfinite(amax)) return 1;
-        if (p != k)
-            for (j = 0; j < n; ++j) { double t = M[k + j * n]; M[k + j * n] = M[p + j * n]; M[p + j * n] = t; }
-        {
-            double inv = 1.0 / M[k + k * n];
-            dinv[k] = inv;
-            for (i = k + 1; i < n; ++i) M[i + k * n] *= inv;
-        }
-        for (j = k + 1; j < n; ++j) {
-            double mkj = M[k + j * n];
-            if (mkj != 0.0)
-                for (i = k + 1; i < n; ++i) M[i + j * n] -= M[i + k * n] * mkj;
-        }
-    }
-    return 0;
-}
-
-static void lu_solve(const double *M, const int *piv, const double *dinv, double *b, int n) {
-    int i, k;
-    for (k = 0; k < n; ++k) {
-        int p = piv[k];
-        if (p != k) { double t = b[k]; b[k] = b[p]; b[p] = t; }
-    }
-    for (k = 0; k < n; ++k) {
-        double bk = b[k];
-        for (i = k + 1; i < n; ++i) b[i] -= M[i + k * n] * bk;
-    }
-    for (k = n - 1; k >= 0; --k) {
-        double bk;
-        bk = b[k] * dinv[k];
-        b[k] = bk;
-        for (i = 0; i < k; ++i) b[i] -= M[i + k * n] * bk;
-    }
 }
 
 /* f0 = f(t0, x0), J = df/dx at (t0, x0), ft = df/dt (0 if autonomous). The FMU is left at
@@ -491,186 +462,52 @@ static int prepare_step(MeDriver *d, double t0, const double *x0, int need_jac) 
     return 0;
 }
 
-/* M = I/(h gamma) - J, LU-factorised in place (M, piv, dinv). M depends on h and gamma only
- * through hg = h * gamma, so a step with the same Jacobian and step size (the usual case: one
- * step per communication interval of constant length) reuses the factorisation. "The same" is to
- * 1e-8 relative, since t + H - t varies by ulps of t from call to call: the matrix of a step of h'
- * is I/(h gamma) - A with A = J + (1/(h gamma) - 1/(h' gamma)) I, which a W-method (ROS34PW2) allows
- * for any A (its order does not depend on A = J), and the shift is far below the size of J;
- * RODAS4 needs the exact matrix.
+/* M = I/(h gamma) - J, LU-factorised in place (M, piv). M depends on h and gamma only through
+ * hg = h * gamma, so a step with the same Jacobian and step size (the usual case: one step per
+ * communication interval of constant length) reuses the factorisation. "The same" is to 1e-8
+ * relative for a W-method, since t + H - t varies by ulps of t from call to call: the matrix of
+ * a step of h' is I/(h gamma) - A with A = J + (1/(h gamma) - 1/(h' gamma)) I, which a W-method
+ * allows for any A (its order does not depend on A = J), and the shift is far below the size of
+ * J; a Rosenbrock method needs the exact matrix.
  * Returns 1 if M is singular. */
 static int factor_matrix(MeDriver *d, double hg) {
-    int nx = d->nx, i;
-    double *M = d->M, dg;
-    if (hg == d->lu_key || (d->method == 1 && fabs(hg - d->lu_key) <= 1e-8 * hg))
+    if (hg == d->lu_key || (d->m->w_method && fabs(hg - d->lu_key) <= 1e-8 * hg))
         return 0;   /* false for lu_key = NAN */
     d->lu_key = NAN;
-    dg = 1.0 / hg;
-    for (i = 0; i < nx * nx; ++i) M[i] = -d->J[i];
-    for (i = 0; i < nx; ++i) M[i + i * nx] += dg;
-    if (lu_factor(M, d->piv, d->dinv, nx)) return 1;
+    rb_newton_matrix(d->nx, d->J, 1.0 / hg, d->M);
+    if (rb_lu_factor(d->nx, d->M, d->piv)) return 1;
     d->lu_key = hg;
     return 0;
 }
 
-/* One RODAS4 step of size h from (t0, x0) using f0, J, ft of prepare_step(). On success xn holds
- * the solution and *err the scaled RMS error estimate. Returns 0, 1 (reject: singular matrix,
- * Discard, non-finite), or an error code. */
-static int rodas_step(MeDriver *d, double t0, const double *x0, double h, double *xn, double *err) {
-    int nx = d->nx, i, r;
-    double *k1 = d->k[0], *k2 = d->k[1], *k3 = d->k[2], *k4 = d->k[3], *k5 = d->k[4], *k6 = d->k[5];
-    double *y = d->y, *f = d->f, *ft = d->ft, *M = d->M;
-    double ih = 1.0 / h, e2 = 0.0;
-    if (factor_matrix(d, h * GAMMA)) return 1;
-    /* stage 1 */
-    for (i = 0; i < nx; ++i) k1[i] = d->f0[i] + h * D1 * ft[i];
-    lu_solve(M, d->piv, d->dinv, k1, nx);
-    /* stage 2 */
-    for (i = 0; i < nx; ++i) y[i] = x0[i] + A21 * k1[i];
-    if ((r = eval_f(d, t0 + AL2 * h, y, f))) return r;
-    for (i = 0; i < nx; ++i) k2[i] = f[i] + ih * (C21 * k1[i]) + h * D2 * ft[i];
-    lu_solve(M, d->piv, d->dinv, k2, nx);
-    /* stage 3 */
-    for (i = 0; i < nx; ++i) y[i] = x0[i] + A31 * k1[i] + A32 * k2[i];
-    if ((r = eval_f(d, t0 + AL3 * h, y, f))) return r;
-    for (i = 0; i < nx; ++i) k3[i] = f[i] + ih * (C31 * k1[i] + C32 * k2[i]) + h * D3 * ft[i];
-    lu_solve(M, d->piv, d->dinv, k3, nx);
-    /* stage 4 */
-    for (i = 0; i < nx; ++i) y[i] = x0[i] + A41 * k1[i] + A42 * k2[i] + A43 * k3[i];
-    if ((r = eval_f(d, t0 + AL4 * h, y, f))) return r;
-    for (i = 0; i < nx; ++i) k4[i] = f[i] + ih * (C41 * k1[i] + C42 * k2[i] + C43 * k3[i]) + h * D4 * ft[i];
-    lu_solve(M, d->piv, d->dinv, k4, nx);
-    /* stage 5 (alpha_5 = 1, gamma_5 = 0) */
-    for (i = 0; i < nx; ++i) y[i] = x0[i] + A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i];
-    if ((r = eval_f(d, t0 + h, y, f))) return r;
-    for (i = 0; i < nx; ++i) k5[i] = f[i] + ih * (C51 * k1[i] + C52 * k2[i] + C53 * k3[i] + C54 * k4[i]);
-    lu_solve(M, d->piv, d->dinv, k5, nx);
-    /* stage 6: y6 = y5 + k5 (the embedded order-3 solution) */
-    for (i = 0; i < nx; ++i) y[i] += k5[i];
-    if ((r = eval_f(d, t0 + h, y, f))) return r;
-    for (i = 0; i < nx; ++i)
-        k6[i] = f[i] + ih * (C61 * k1[i] + C62 * k2[i] + C63 * k3[i] + C64 * k4[i] + C65 * k5[i]);
-    lu_solve(M, d->piv, d->dinv, k6, nx);
-    for (i = 0; i < nx; ++i) {
-        double x1 = y[i] + k6[i];
-        double sc = d->atol * d->nom[i] + d->rtol * max_abs(x1, fabs(x0[i]));
-        double q = k6[i] / sc;
-        xn[i] = x1;
-        e2 += q * q;
-    }
-    *err = nx > 0 ? sqrt(e2 / nx) : 0.0;
-    if (!isfinite(*err) || !finite_vec(xn, nx)) return 1;
-    return 0;
+/* the core's callbacks: f(t, x) (0, 1 reject, or an error code) and the solve with M, piv */
+static int stage_rhs(void *ctx, double t, const double *x, double *out) { return eval_f((MeDriver *)ctx, t, x, out); }
+
+static void stage_solve(void *ctx, double *b) {
+    MeDriver *d = (MeDriver *)ctx;
+    rb_lu_solve(d->nx, d->M, d->piv, b, d->lu_tmp);
 }
 
-
-/* ROS34PW2 (Rang & Angermann, BIT 45:761-787, 2005): 4-stage Rosenbrock-W method of order 3 with
- * an embedded order-2 solution, stiffly accurate, L-stable; order 3 for ANY matrix in place of
- * df/dx, so the Jacobian may be reused over steps. Coefficients in the (alpha, Gamma, b, b_hat)
- * form (as tabulated e.g. in PETSc's TSROSWRA34PW2); transformed at first use to the form of the
- * RODAS4 code above: a~ = alpha Gamma^-1, c~ = diag(1/gamma) - Gamma^-1, m = b Gamma^-1. */
-#define W_S 4
-static const double W_G = 4.3586652150845900e-01;
-static const double W_ALPHA[W_S][W_S] = {{0, 0, 0, 0},
-                                         {8.7173304301691801e-01, 0, 0, 0},
-                                         {8.4457060015369423e-01, -1.1299064236484185e-01, 0, 0},
-                                         {0, 0, 1.0, 0}};
-static const double W_GAMMA[W_S][W_S] = {{4.3586652150845900e-01, 0, 0, 0},
-                                         {-8.7173304301691801e-01, 4.3586652150845900e-01, 0, 0},
-                                         {-9.0338057013044082e-01, 5.4180672388095326e-02, 4.3586652150845900e-01, 0},
-                                         {2.4212380706095346e-01, -1.2232505839045147e+00, 5.4526025533510214e-01,
-                                          4.3586652150845900e-01}};
-static const double W_B[W_S] = {2.4212380706095346e-01, -1.2232505839045147e+00, 1.5452602553351020e+00,
-                                4.3586652150845900e-01};
-static const double W_BH[W_S] = {3.7810903145819369e-01, -9.6042292212423178e-02, 5.0000000000000000e-01,
-                                 2.1793326075422950e-01};
-static double W_A[W_S][W_S], W_C[W_S][W_S], W_M[W_S], W_E[W_S], W_AL[W_S], W_GS[W_S];
-static int w_ready = 0;
-
-static void w_init(void) {
-    double Gi[W_S][W_S];
-    int i, j, k;
-    if (w_ready) return;
-    memset(Gi, 0, sizeof Gi);
-    for (i = 0; i < W_S; ++i) {          /* inverse of the lower-triangular Gamma */
-        Gi[i][i] = 1.0 / W_GAMMA[i][i];
-        for (j = 0; j < i; ++j) {
-            double sum = 0.0;
-            for (k = j; k < i; ++k) sum += W_GAMMA[i][k] * Gi[k][j];
-            Gi[i][j] = -sum / W_GAMMA[i][i];
-        }
-    }
-    for (i = 0; i < W_S; ++i) {
-        W_AL[i] = 0.0; W_GS[i] = 0.0;
-        for (j = 0; j < W_S; ++j) { W_AL[i] += W_ALPHA[i][j]; W_GS[i] += W_GAMMA[i][j]; }
-        for (j = 0; j < W_S; ++j) {
-            double a = 0.0;
-            for (k = 0; k < W_S; ++k) a += W_ALPHA[i][k] * Gi[k][j];
-            W_A[i][j] = j < i ? a : 0.0;
-            W_C[i][j] = j < i ? -Gi[i][j] : 0.0;
-        }
-    }
-    for (j = 0; j < W_S; ++j) {
-        double m = 0.0, mh = 0.0;
-        for (k = 0; k < W_S; ++k) { m += W_B[k] * Gi[k][j]; mh += W_BH[k] * Gi[k][j]; }
-        W_M[j] = m; W_E[j] = m - mh;
-    }
-    w_ready = 1;
-}
-
-/* One ROS34PW2 step (same contract as rodas_step). */
-static int rosw_step(MeDriver *d, double t0, const double *x0, double h, double *xn, double *err) {
-    int nx = d->nx, i, j, st, r;
-    double *M = d->M, ih = 1.0 / h, e2 = 0.0;
-    w_init();
-    if (factor_matrix(d, h * W_G)) return 1;
-    for (st = 0; st < W_S; ++st) {
-        double *ks = d->k[st];
-        const double *fs;
-        if (st == 0) fs = d->f0;
-        else {
-            for (i = 0; i < nx; ++i) {
-                double y = x0[i];
-                for (j = 0; j < st; ++j) y += W_A[st][j] * d->k[j][i];
-                d->y[i] = y;
-            }
-            if ((r = eval_f(d, t0 + W_AL[st] * h, d->y, d->f))) return r;
-            fs = d->f;
-        }
-        for (i = 0; i < nx; ++i) {
-            double v = fs[i] + h * W_GS[st] * d->ft[i], c = 0.0;
-            for (j = 0; j < st; ++j) c += W_C[st][j] * d->k[j][i];
-            ks[i] = v + ih * c;
-        }
-        lu_solve(M, d->piv, d->dinv, ks, nx);
-    }
-    for (i = 0; i < nx; ++i) {
-        double x1 = x0[i], e = 0.0, sc, q;
-        for (j = 0; j < W_S; ++j) { x1 += W_M[j] * d->k[j][i]; e += W_E[j] * d->k[j][i]; }
-        sc = d->atol * d->nom[i] + d->rtol * max_abs(x1, fabs(x0[i]));
-        q = e / sc;
-        xn[i] = x1;
-        e2 += q * q;
-    }
-    *err = nx > 0 ? sqrt(e2 / nx) : 0.0;
-    if (!isfinite(*err) || !finite_vec(xn, nx)) return 1;
-    return 0;
-}
-
+/* One step of the method of size h from (t0, x0) using f0, J, ft of prepare_step(). On success
+ * xn holds the solution and *err the scaled RMS error estimate. Returns 0, 1 (reject: singular
+ * matrix, Discard, non-finite), or an error code. */
 static int method_step(MeDriver *d, double t0, const double *x0, double h, double *xn, double *err) {
-    return d->method == 1 ? rosw_step(d, t0, x0, h, xn, err) : rodas_step(d, t0, x0, h, xn, err);
+    RbStepWork w;
+    int i, r;
+    if (factor_matrix(d, h * d->m->gamma)) return 1;
+    for (i = 0; i < RB_MAX_STAGES; ++i) w.k[i] = d->k[i];
+    w.y = d->y;
+    w.f = d->f;
+    r = rb_step(d->m, d->nx, d, stage_rhs, stage_solve, t0, x0, d->f0, d->autonomous ? NULL : d->ft, h, &w, xn,
+                d->e);
+    if (r) return r;
+    *err = rb_err_norm(d->nx, d->e, x0, xn, d->rtol, d->atol, d->nom);
+    if (!isfinite(*err) || !finite_vec(xn, d->nx)) return 1;
+    return 0;
 }
 
 /* ------------------------------------------------------------------------------------------ */
 /* events */
-
-static int domain_changed(double zold, double znew) { return (zold > 0) != (znew > 0); }
-
-static int any_crossing(const MeDriver *d, const double *za, const double *zb) {
-    int i;
-    for (i = 0; i < d->nz; ++i) if (domain_changed(za[i], zb[i])) return 1;
-    return 0;
-}
 
 static void sanitize_nominals(MeDriver *d) {
     int i;
@@ -765,57 +602,28 @@ int pneumo_me_start(MeDriver *d, double t0) {
 /* ------------------------------------------------------------------------------------------ */
 /* stepping */
 
-static double wnorm(const MeDriver *d, const double *v, const double *x) {
-    int i;
-    double s = 0.0;
-    for (i = 0; i < d->nx; ++i) {
-        double sc = d->atol * d->nom[i] + d->rtol * fabs(x[i]);
-        double q = v[i] / sc;
-        s += q * q;
-    }
-    return d->nx ? sqrt(s / d->nx) : 0.0;
-}
-
-/* after an accepted step to (t1, x1): FMU at (t1, x1); indicators into zn; completed step. */
-static int after_step(MeDriver *d, double t1, const double *x1, int *step_event, int *terminate) {
+/* after an accepted step to (t1, x1): FMU at (t1, x1); indicators into zn */
+static int after_step(MeDriver *d, double t1, const double *x1) {
     CHECK(fmi_set_time(d, t1), "SetTime", t1);
     CHECK(fmi_set_x(d, x1), nm_set_x(d), t1);
     CHECK(fmi_get_z(d, d->zn), "GetEventIndicators", t1);
-    (void)step_event; (void)terminate;
     return 0;
 }
 
 /* State event in (t0, t1]: x0 at t0 (indicators d->z), x1 = d->xn at t1 (indicators d->zn).
- * Illinois regula falsi on re-taken RODAS steps; on return d->xhi, d->zhi hold the point just past
- * the first crossing and *t_ev its time. */
+ * The core's Illinois regula falsi (rb_root_trial) on re-taken steps; on return d->xhi, d->zhi hold
+ * the point just past the first crossing and *t_ev its time. */
 static int locate_event(MeDriver *d, double t0, const double *x0, double t1, double *t_ev) {
-    int nx = d->nx, nz = d->nz, i, it, side = 0, sideprev = -1, r;
+    int nx = d->nx, nz = d->nz, it, sideprev = -1, r;
     double tlo = t0, thi = t1, alpha = 1.0, err;
     double ttol = d->event_tol * max_abs(t1, 1.0);
     memcpy(d->zlo, d->z, (size_t)nz * sizeof(double));
     memcpy(d->zhi, d->zn, (size_t)nz * sizeof(double));
     memcpy(d->xhi, d->xn, (size_t)nx * sizeof(double));
     for (it = 0; it < MAX_ROOT_ITER && thi - tlo > ttol; ++it) {
-        double best = -1.0, tm;
-        int imax = -1;
-        for (i = 0; i < nz; ++i) {
-            if (domain_changed(d->zlo[i], d->zhi[i])) {
-                double den = d->zhi[i] - alpha * d->zlo[i];
-                double fr = den != 0.0 ? fabs(d->zhi[i] / den) : 0.5;
-                if (d->zhi[i] == 0.0) fr = 0.0;   /* crossing reached exactly at thi */
-                if (fr > best) { best = fr; imax = i; }
-            }
-        }
-        if (imax < 0) break;
-        tm = thi - (thi - tlo) * (best > 1.0 ? 0.5 : best);
-        if (!(tm - tlo >= 0.5 * ttol)) {
-            double fi = (thi - tlo) / ttol;
-            tm = tlo + (fi > 5.0 ? 0.1 : 0.5 / fi) * (thi - tlo);
-        }
-        if (!(thi - tm >= 0.5 * ttol)) {
-            double fi = (thi - tlo) / ttol;
-            tm = thi - (fi > 5.0 ? 0.1 : 0.5 / fi) * (thi - tlo);
-        }
+        double tm = rb_root_trial(nz, d->zlo, d->zhi, tlo, thi, alpha, ttol);
+        int side;
+        if (isnan(tm)) break;
         d->st[S_ROOT]++;
         r = method_step(d, t0, x0, tm - t0, d->xe, &err);
         if (r == 1) return fail(d, PNEUMO_ME_E_NONFINITE, PNEUMO_ME_ERROR,
@@ -824,7 +632,7 @@ static int locate_event(MeDriver *d, double t0, const double *x0, double t1, dou
         CHECK(fmi_set_time(d, tm), "SetTime", tm);
         CHECK(fmi_set_x(d, d->xe), nm_set_x(d), tm);
         CHECK(fmi_get_z(d, d->zn), "GetEventIndicators", tm);
-        if (any_crossing(d, d->zlo, d->zn)) {
+        if (rb_any_crossing(nz, d->zlo, d->zn)) {
             thi = tm;
             memcpy(d->zhi, d->zn, (size_t)nz * sizeof(double));
             memcpy(d->xhi, d->xe, (size_t)nx * sizeof(double));
@@ -834,9 +642,7 @@ static int locate_event(MeDriver *d, double t0, const double *x0, double t1, dou
             memcpy(d->zlo, d->zn, (size_t)nz * sizeof(double));
             side = 2;
         }
-        if (side == sideprev) alpha = side == 2 ? 2.0 * alpha : 0.5 * alpha;
-        else alpha = 1.0;
-        sideprev = side;
+        alpha = rb_root_weight(alpha, side, &sideprev);
     }
     *t_ev = thi;
     return 0;
@@ -862,22 +668,26 @@ static int take_step_events(MeDriver *d, double t1, int *had_event) {
     return 0;
 }
 
-/* initial step size (Hairer & Wanner I, sec. II.4, first part of the estimate) */
+/* initial step size (Hairer & Wanner I, sec. II.4, first part of the estimate; the norm is the
+ * error norm's with x1 = x0) */
 static double initial_h(MeDriver *d, const double *x, const double *f, double rest) {
-    double d0 = wnorm(d, x, x), d1 = wnorm(d, f, x), h;
+    double d0 = rb_err_norm(d->nx, x, x, x, d->rtol, d->atol, d->nom);
+    double d1 = rb_err_norm(d->nx, f, x, x, d->rtol, d->atol, d->nom), h;
     h = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
     if (h > rest) h = rest;
     if (h > d->h_max) h = d->h_max;
     return h;
 }
 
-int pneumo_me_step(void *driver, double t, double H, int unused) {
-    MeDriver *d = (MeDriver *)driver;
-    int nx = d->nx, r, failed_last = 0;
-    long steps = 0;
-    double tend = t + H, h, err;
-    (void)unused;
-    d->st[S_CALLS]++;
+/* What one pneumo_me_step call carries from internal step to internal step. */
+typedef struct {
+    double t, H;          /* the call's start and length */
+    double h;             /* proposed internal step size */
+    long steps;           /* internal steps and attempts counted against max_steps */
+    RbControl ctl;
+} MeCall;
+
+static int usage_check(MeDriver *d, double t, double H) {
     if (!d->c.started)
         return fail(d, PNEUMO_ME_E_USAGE, PNEUMO_ME_ERROR, "step() called before start()");
     if (d->c.terminated)
@@ -885,148 +695,181 @@ int pneumo_me_step(void *driver, double t, double H, int unused) {
                     "the FMU requested termination at t = %.17g s; no further steps", d->c.t);
     if (!(H >= 0) || !isfinite(t) || !isfinite(H))
         return fail(d, PNEUMO_ME_E_USAGE, PNEUMO_ME_ERROR, "bad step: t = %g, h = %g", t, H);
+    return 0;
+}
+
+/* The start of a call: the inputs may have changed since the last call, so the FMU is set to
+ * (t, x) and a changed domain of an indicator is a state event at t. */
+static int begin_call(MeDriver *d, double t) {
     d->err_kind = 0;
     d->c.t = t;
-    /* the inputs may have changed since the last call: the FMU at (t, x), check the indicators */
     if (t != d->t_fmu) CHECK(fmi_set_time(d, t), "SetTime", t);
     if (!d->x_synced) CHECK(fmi_set_x(d, d->x), nm_set_x(d), t);
     if (d->nz) {
         CHECK(fmi_get_z(d, d->zn), "GetEventIndicators", t);
-        if (any_crossing(d, d->z, d->zn)) {
+        if (rb_any_crossing(d->nz, d->z, d->zn)) {
             d->st[S_SEV]++;
-            if ((r = handle_event(d, t))) return r;
+            return handle_event(d, t);
         }
     }
-    h = d->c.h;
+    return 0;
+}
+
+/* From (tc, x) to tnew, closer than the time tolerance, by one explicit Euler step, so that the
+ * FMU sees the exact time (a time event, the end of the call); the indicators are read there when
+ * no event follows. */
+static int bridge(MeDriver *d, double tc, double tnew, int read_indicators) {
+    double dt = tnew - tc;
+    int r, i;
+    if ((r = eval_f(d, tc, d->x, d->f))) return r == 1 ? PNEUMO_ME_ERROR : r;
+    d->x_synced = 0;
+    for (i = 0; i < d->nx; ++i) d->x[i] += dt * d->f[i];
+    d->c.t = tnew;
+    CHECK(fmi_set_time(d, tnew), "SetTime", tnew);
+    CHECK(fmi_set_x(d, d->x), nm_set_x(d), tnew);
+    if (read_indicators && d->nz) CHECK(fmi_get_z(d, d->z), "GetEventIndicators", tnew);
+    return 0;
+}
+
+/* The time event due at tc (up to the time tolerance): bridged to its exact time, handled. */
+static int time_event(MeDriver *d, double tc) {
+    int r;
+    if (d->c.t_next > tc) {
+        if ((r = bridge(d, tc, d->c.t_next, 0))) return r;
+        tc = d->c.t;
+    }
+    d->st[S_TEV]++;
+    return handle_event(d, tc);
+}
+
+/* f, J (when due: rb_need_jacobian), f_t at the start (tc, x) of an internal step, x saved in x0;
+ * an old Jacobian that cannot be kept is renewed. */
+static int start_point(MeDriver *d, double tc) {
+    int need = rb_need_jacobian(d->jac_age, d->jac_reuse);
+    int r = prepare_step(d, tc, d->x, need);
+    if (r == 1 && !need) { d->jac_age = -1; r = prepare_step(d, tc, d->x, 1); }
+    if (r > 1) return r;
+    if (r == 1)
+        return fail(d, PNEUMO_ME_E_NONFINITE, PNEUMO_ME_ERROR,
+                    "the FMU cannot evaluate its derivatives (non-finite or Discard) at t = %.17g s", tc);
+    memcpy(d->x0, d->x, (size_t)d->nx * sizeof(double));
+    return 0;
+}
+
+/* one more attempt counted against max_steps */
+static int count_attempt(MeDriver *d, MeCall *c) {
+    if (++c->steps > d->max_steps)
+        return fail(d, PNEUMO_ME_E_MAXSTEPS, PNEUMO_ME_ERROR,
+                    "more than %ld internal steps in one step from t = %.17g s", d->max_steps, c->t);
+    return 0;
+}
+
+/* Attempts from (tc, x0) towards tstop with the step-size control of the core until one is
+ * accepted: its size in *hs, whether it reached tstop in *clipped, the solution in xn. */
+static int attempt_steps(MeDriver *d, MeCall *c, double tc, double tstop, double *hs, int *clipped) {
+    double rest = tstop - tc, err;
+    int r;
     while (1) {
-        double tc = d->c.t, tstop = tend, rest, hs, ttol = 1e-13 * max_abs(tc, 1.0);
-        int clipped = 0, time_ev = 0, ev;
-        /* time event now? */
-        if (d->c.next_defined && d->c.t_next <= tc + ttol) {
-            if (d->c.t_next > tc) {   /* bridge a tiny gap exactly (explicit Euler) */
-                double dt = d->c.t_next - tc;
-                if ((r = eval_f(d, tc, d->x, d->f))) return r == 1 ? PNEUMO_ME_ERROR : r;
-                d->x_synced = 0;
-                for (int i = 0; i < nx; ++i) d->x[i] += dt * d->f[i];
-                tc = d->c.t = d->c.t_next;
-                CHECK(fmi_set_time(d, tc), "SetTime", tc);
-                CHECK(fmi_set_x(d, d->x), nm_set_x(d), tc);
-            }
-            d->st[S_TEV]++;
-            if ((r = handle_event(d, tc))) return r;
-            h = d->c.h;
+        *hs = rb_trial_step(c->h, rest, clipped);
+        if (*hs < 1e-14 * max_abs(tc, 1.0) || *hs < 1e-300)
+            return fail(d, PNEUMO_ME_E_STEPSIZE, PNEUMO_ME_ERROR,
+                        "step size underflow (h = %.3g s) at t = %.17g s%s%s", *hs, tc,
+                        d->err_kind == PNEUMO_ME_E_NONFINITE ? ": " : "",
+                        d->err_kind == PNEUMO_ME_E_NONFINITE ? "non-finite derivatives" : "");
+        r = method_step(d, tc, d->x0, *hs, d->xn, &err);
+        if (r > 1) return r;
+        if (r == 1) {                       /* not evaluable or singular: shrink hard */
+            d->st[S_REJ]++;
+            c->h = rb_failed(&c->ctl, *hs);
+            if ((r = count_attempt(d, c))) return r;
+            continue;
+        }
+        if (err <= 1.0) break;
+        d->st[S_REJ]++;
+        if (rb_renew_after_reject(d->jac_age)) {   /* rejected with an old Jacobian: a fresh one, same h */
+            c->ctl.last_failed = 1;
+            r = prepare_step(d, tc, d->x0, 1);
+            if (r > 1) return r;
+            if (r == 1) return fail(d, PNEUMO_ME_E_NONFINITE, PNEUMO_ME_ERROR,
+                                    "the FMU cannot evaluate its derivatives at t = %.17g s", tc);
+            continue;
+        }
+        c->h = rb_rejected(&c->ctl, d->m, *hs, err);
+        if ((r = count_attempt(d, c))) return r;
+    }
+    d->st[S_ACC]++;
+    d->jac_age++;
+    c->h = rb_accepted(&c->ctl, d->m, c->h, *hs, *clipped, err);
+    return 0;
+}
+
+/* After the accepted step (tc, x0) -> (t1, xn): a state event in between is located and handled,
+ * else the step is taken and the FMU told (step events). An event re-estimates the step size. */
+static int finish_step(MeDriver *d, MeCall *c, double tc, double t1) {
+    int r, ev;
+    if ((r = after_step(d, t1, d->xn))) return r;
+    if (d->nz && rb_any_crossing(d->nz, d->z, d->zn)) {
+        double tev = t1;
+        d->st[S_SEV]++;
+        if ((r = locate_event(d, tc, d->x0, t1, &tev))) return r;
+        d->x_synced = 0;
+        memcpy(d->x, d->xhi, (size_t)d->nx * sizeof(double));
+        d->c.t = tev;
+        CHECK(fmi_set_time(d, tev), "SetTime", tev);
+        CHECK(fmi_set_x(d, d->x), nm_set_x(d), tev);
+        if ((r = take_step_events(d, tev, &ev))) return r;
+        if (!ev && (r = handle_event(d, tev))) return r;
+        c->h = d->c.h;
+        return 0;
+    }
+    memcpy(d->x, d->xn, (size_t)d->nx * sizeof(double));
+    d->x_synced = 1;   /* after_step set the FMU to these states */
+    memcpy(d->z, d->zn, (size_t)d->nz * sizeof(double));
+    d->c.t = t1;
+    if ((r = take_step_events(d, t1, &ev))) return r;
+    if (ev) c->h = d->c.h;
+    return 0;   /* a time event at t1 is handled by the caller's next round */
+}
+
+/* One internal step from (tc, x) towards tstop (the end of the call or the next time event). */
+static int internal_step(MeDriver *d, MeCall *c, double tc, double tstop) {
+    double hs;
+    int r, clipped;
+    if (++c->steps > d->max_steps)
+        return fail(d, PNEUMO_ME_E_MAXSTEPS, PNEUMO_ME_ERROR,
+                    "more than %ld internal steps in one step of %g s from t = %.17g s (now t = %.17g s)",
+                    d->max_steps, c->H, c->t, tc);
+    if ((r = start_point(d, tc))) return r;
+    if (!(c->h > 0)) c->h = initial_h(d, d->x0, d->f0, tstop - tc);
+    if (c->h > d->h_max) c->h = d->h_max;
+    if ((r = attempt_steps(d, c, tc, tstop, &hs, &clipped))) return r;
+    return finish_step(d, c, tc, clipped ? tstop : tc + hs);
+}
+
+int pneumo_me_step(void *driver, double t, double H, int unused) {
+    MeDriver *d = (MeDriver *)driver;
+    MeCall c;
+    double tend = t + H;
+    int r;
+    (void)unused;
+    d->st[S_CALLS]++;
+    if ((r = usage_check(d, t, H)) || (r = begin_call(d, t))) return r;
+    c.t = t; c.H = H; c.h = d->c.h; c.steps = 0;
+    c.ctl.last_failed = 0; c.ctl.keep_after_clip = 1;
+    while (1) {
+        double tc = d->c.t, ttol = 1e-13 * max_abs(tc, 1.0), tstop = tend;
+        if (d->c.next_defined && d->c.t_next <= tc + ttol) {   /* a time event now */
+            if ((r = time_event(d, tc))) return r;
+            c.h = d->c.h;
             continue;
         }
         if (tc >= tend) break;
-        if (d->c.next_defined && d->c.t_next < tend) { tstop = d->c.t_next; time_ev = 1; }
-        rest = tstop - tc;
-        if (rest <= ttol) {   /* end of the call reached up to rounding: bridge exactly */
-            if ((r = eval_f(d, tc, d->x, d->f))) return r == 1 ? PNEUMO_ME_ERROR : r;
-            d->x_synced = 0;
-            for (int i = 0; i < nx; ++i) d->x[i] += rest * d->f[i];
-            d->c.t = tstop;
-            CHECK(fmi_set_time(d, tstop), "SetTime", tstop);
-            CHECK(fmi_set_x(d, d->x), nm_set_x(d), tstop);
-            if (d->nz) CHECK(fmi_get_z(d, d->z), "GetEventIndicators", tstop);
-            continue;
-        }
-        if (++steps > d->max_steps)
-            return fail(d, PNEUMO_ME_E_MAXSTEPS, PNEUMO_ME_ERROR,
-                        "more than %ld internal steps in one step of %g s from t = %.17g s (now t = %.17g s)",
-                        d->max_steps, H, t, tc);
-        /* f, J, f_t at the start of the step */
-        {
-            int need = d->jac_age < 0 || d->jac_age >= d->jac_reuse;
-            r = prepare_step(d, tc, d->x, need);
-            if (r == 1 && !need) { d->jac_age = -1; r = prepare_step(d, tc, d->x, 1); }
-        }
-        if (r > 1) return r;
-        if (r == 1)
-            return fail(d, PNEUMO_ME_E_NONFINITE, PNEUMO_ME_ERROR,
-                        "the FMU cannot evaluate its derivatives (non-finite or Discard) at t = %.17g s", tc);
-        memcpy(d->x0, d->x, (size_t)nx * sizeof(double));
-        if (!(h > 0)) h = initial_h(d, d->x0, d->f0, rest);
-        if (h > d->h_max) h = d->h_max;
-        /* step attempts from (tc, x0) with the same Jacobian */
-        while (1) {
-            double fac, t1;
-            if (h >= rest * (1.0 - 1e-12)) { hs = rest; clipped = 1; }
-            else {
-                hs = h; clipped = 0;
-                if (hs > 0.5 * rest) hs = 0.5 * rest;   /* avoid a tiny last step */
-            }
-            if (hs < 1e-14 * max_abs(tc, 1.0) || hs < 1e-300)
-                return fail(d, PNEUMO_ME_E_STEPSIZE, PNEUMO_ME_ERROR,
-                            "step size underflow (h = %.3g s) at t = %.17g s%s%s", hs, tc,
-                            d->err_kind == PNEUMO_ME_E_NONFINITE ? ": " : "",
-                            d->err_kind == PNEUMO_ME_E_NONFINITE ? "non-finite derivatives" : "");
-            r = method_step(d, tc, d->x0, hs, d->xn, &err);
-            if (r > 1) return r;
-            if (r == 1) {
-                d->st[S_REJ]++;
-                failed_last = 1;
-                h = 0.1 * hs;
-                if (++steps > d->max_steps)
-                    return fail(d, PNEUMO_ME_E_MAXSTEPS, PNEUMO_ME_ERROR,
-                                "more than %ld internal steps in one step from t = %.17g s", d->max_steps, t);
-                continue;
-            }
-            fac = err > 0.0 ? SAFETY * pow(err, d->method == 1 ? -1.0 / 3.0 : -0.25) : FAC_MAX;
-            if (fac > FAC_MAX) fac = FAC_MAX;
-            if (fac < FAC_MIN) fac = FAC_MIN;
-            if (err > 1.0) {
-                d->st[S_REJ]++;
-                failed_last = 1;
-                if (d->jac_age > 0) {   /* rejected with an old Jacobian: a fresh one, same h */
-                    r = prepare_step(d, tc, d->x0, 1);
-                    if (r > 1) return r;
-                    if (r == 1) return fail(d, PNEUMO_ME_E_NONFINITE, PNEUMO_ME_ERROR,
-                                            "the FMU cannot evaluate its derivatives at t = %.17g s", tc);
-                    continue;
-                }
-                h = hs * fac;
-                if (++steps > d->max_steps)
-                    return fail(d, PNEUMO_ME_E_MAXSTEPS, PNEUMO_ME_ERROR,
-                                "more than %ld internal steps in one step from t = %.17g s", d->max_steps, t);
-                continue;
-            }
-            /* accepted */
-            d->st[S_ACC]++;
-            d->jac_age++;
-            if (failed_last && fac > 1.0) fac = 1.0;
-            failed_last = 0;
-            {
-                double hn = hs * fac;
-                if (clipped && hn < h) hn = h;   /* a clipped step says nothing against h */
-                h = hn;
-            }
-            t1 = clipped ? tstop : tc + hs;
-            if ((r = after_step(d, t1, d->xn, NULL, NULL))) return r;
-            if (d->nz && any_crossing(d, d->z, d->zn)) {
-                double tev = t1;
-                d->st[S_SEV]++;
-                if ((r = locate_event(d, tc, d->x0, t1, &tev))) return r;
-                d->x_synced = 0;
-                memcpy(d->x, d->xhi, (size_t)nx * sizeof(double));
-                d->c.t = tev;
-                CHECK(fmi_set_time(d, tev), "SetTime", tev);
-                CHECK(fmi_set_x(d, d->x), nm_set_x(d), tev);
-                if ((r = take_step_events(d, tev, &ev))) return r;
-                if (!ev && (r = handle_event(d, tev))) return r;
-                h = d->c.h;
-                break;
-            }
-            memcpy(d->x, d->xn, (size_t)nx * sizeof(double));
-            d->x_synced = 1;   /* after_step set the FMU to these states */
-            memcpy(d->z, d->zn, (size_t)d->nz * sizeof(double));
-            d->c.t = t1;
-            if ((r = take_step_events(d, t1, &ev))) return r;
-            if (ev) { h = d->c.h; break; }
-            (void)time_ev;   /* a time event at t1 is handled at the top of the loop */
-            break;
-        }
+        if (d->c.next_defined && d->c.t_next < tend) tstop = d->c.t_next;
+        if (tstop - tc <= ttol) r = bridge(d, tc, tstop, 1);   /* the stop reached up to rounding */
+        else r = internal_step(d, &c, tc, tstop);
+        if (r) return r;
     }
-    d->c.h = h;
+    d->c.h = c.h;
     /* the FMU holds (tend, x) unless an event at tend re-set it, which also leaves it there */
     return PNEUMO_ME_OK;
 }
@@ -1098,32 +941,28 @@ int pneumo_me_set_state(MeDriver *d, const void *buf, size_t size) {
  * y[k * ny ...] (y may be NULL when ny = 0): the master's fine loop in its simplest form, for
  * benchmarks, tests and batch runs. Returns the first non-zero code of pneumo_me_step (or
  * PNEUMO_ME_ERROR for a failed Set/Get) with *k_done the completed steps. */
-int pneumo_me_run(MeDriver *d, void *dl_handle, const unsigned *u_vr, size_t nu, const double *u,
-                  const unsigned *y_vr, size_t ny, double *y, double t0, double h, long n, long *k_done) {
+int pneumo_me_run(MeDriver *d, const unsigned *u_vr, size_t nu, const double *u, const unsigned *y_vr, size_t ny,
+                  double *y, double t0, double h, long n, long *k_done) {
     long k;
-    int s;
-    int ok = 1;
-    char err[8];
-    me_any_fn setf = sym(dl_handle, d->major == 2 ? "fmi2SetReal" : "fmi3SetFloat64", 0, err, sizeof err, &ok);
-    me_any_fn getf = sym(dl_handle, d->major == 2 ? "fmi2GetReal" : "fmi3GetFloat64", 0, err, sizeof err, &ok);
+    int s, m2 = d->major == 2;
     *k_done = 0;
-    if (!setf || !getf)
+    if ((nu && (m2 ? !d->fn.SetReal2 : !d->fn.SetF3)) || (ny && (m2 ? !d->fn.GetReal2 : !d->fn.GetF3)))
         return fail(d, PNEUMO_ME_E_USAGE, PNEUMO_ME_ERROR, "the FMU's library does not export %s",
-                    !setf ? (d->major == 2 ? "fmi2SetReal" : "fmi3SetFloat64")
-                          : (d->major == 2 ? "fmi2GetReal" : "fmi3GetFloat64"));
+                    nu && (m2 ? !d->fn.SetReal2 : !d->fn.SetF3) ? (m2 ? "fmi2SetReal" : "fmi3SetFloat64")
+                                                                 : (m2 ? "fmi2GetReal" : "fmi3GetFloat64"));
     for (k = 0; k < n; ++k) {
         double t = t0 + (double)k * h;
         if (nu) {
-            s = d->major == 2 ? (int)((fmi2SetRealTYPE *)setf)(d->inst, u_vr, nu, u + (size_t)k * nu)
-                              : (int)((fmi3SetFloat64TYPE *)setf)(d->inst, u_vr, nu, u + (size_t)k * nu, nu);
-            if (s > 1) return fmi_fail(d, d->major == 2 ? "SetReal" : "SetFloat64", s, t);
+            s = m2 ? (int)d->fn.SetReal2(d->inst, u_vr, nu, u + (size_t)k * nu)
+                   : (int)d->fn.SetF3(d->inst, u_vr, nu, u + (size_t)k * nu, nu);
+            if (s > 1) return fmi_fail(d, m2 ? "SetReal" : "SetFloat64", s, t);
         }
         s = pneumo_me_step(d, t, h, 0);
         if (s) return s;
         if (ny) {
-            s = d->major == 2 ? (int)((fmi2GetRealTYPE *)getf)(d->inst, y_vr, ny, y + (size_t)k * ny)
-                              : (int)((fmi3GetFloat64TYPE *)getf)(d->inst, y_vr, ny, y + (size_t)k * ny, ny);
-            if (s > 1) return fmi_fail(d, d->major == 2 ? "GetReal" : "GetFloat64", s, t + h);
+            s = m2 ? (int)d->fn.GetReal2(d->inst, y_vr, ny, y + (size_t)k * ny)
+                   : (int)d->fn.GetF3(d->inst, y_vr, ny, y + (size_t)k * ny, ny);
+            if (s > 1) return fmi_fail(d, m2 ? "GetReal" : "GetFloat64", s, t + h);
         }
         *k_done = k + 1;
     }

@@ -2,7 +2,9 @@
  * me_driver.h -- generic Model Exchange integrator for FMI 2.0 / 3.0 FMUs (see me_driver.c).
  *
  * Life cycle:
- *   d = pneumo_me_create(major, dl_handle, instance, nx, nz, err, sizeof err);
+ *   fns[i] = the FMU's function pneumo_me_function_name(major, i) (NULL if the library lacks it),
+ *            i = 0, 1, ... until the name is NULL;
+ *   d = pneumo_me_create(major, fns, instance, nx, nz, err, sizeof err);
  *   pneumo_me_set_options(d, rtol, atol, event_tol, max_steps, autonomous, h_max, no_set_prior);
  *   pneumo_me_set_directional(d, state_vrs, derivative_vrs);   (optional)
  *   ... fmiExitInitializationMode (FMU in event mode) ...
@@ -40,13 +42,17 @@
 
 typedef struct MeDriver MeDriver;
 
-MeDriver *pneumo_me_create(int major, void *dl_handle, void *instance, int nx, int nz,
+/* name of the FMU function the driver takes at position i of pneumo_me_create's table; NULL
+ * after the last */
+const char *pneumo_me_function_name(int major, int i);
+MeDriver *pneumo_me_create(int major, const void *const *fns, void *instance, int nx, int nz,
                            char *err, size_t errlen);
 void pneumo_me_free(MeDriver *d);
 int pneumo_me_set_options(MeDriver *d, double rtol, double atol, double event_tol, long max_steps,
                           int autonomous, double h_max, int no_set_prior);
-/* method 0: RODAS4 (exact Jacobian every step; max_age ignored unless > 0), 1: ROS34PW2 W-method
- * (Jacobian reused for up to max_age steps; a fresh one after a rejection or an event) */
+/* method (fmu/c/rosenbrock.h): 0 RODAS4, 2 ROS4 L-stable (Rosenbrock methods: an exact Jacobian
+ * at every step unless max_age > 0), 1 ROS34PW2, 3 ROS3PW (W-methods: the Jacobian reused for up
+ * to max_age steps; a fresh one after a rejection with an old one or an event) */
 int pneumo_me_set_method(MeDriver *d, int method, int max_age);
 int pneumo_me_set_directional(MeDriver *d, const unsigned *state_vrs, const unsigned *derivative_vrs);
 int pneumo_me_start(MeDriver *d, double t0);
@@ -66,9 +72,7 @@ size_t pneumo_me_state_size(const MeDriver *d);
 int pneumo_me_get_state(const MeDriver *d, void *buf, size_t size);
 int pneumo_me_set_state(MeDriver *d, const void *buf, size_t size);
 
-
-
 /* n fine steps with an input sequence, outputs after each step (see me_driver.c) */
-int pneumo_me_run(MeDriver *d, void *dl_handle, const unsigned *u_vr, size_t nu, const double *u,
-                  const unsigned *y_vr, size_t ny, double *y, double t0, double h, long n, long *k_done);
+int pneumo_me_run(MeDriver *d, const unsigned *u_vr, size_t nu, const double *u, const unsigned *y_vr,
+                  size_t ny, double *y, double t0, double h, long n, long *k_done);
 #endif

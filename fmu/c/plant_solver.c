@@ -1,13 +1,8 @@
 /*
- * plant_solver.c -- Rosenbrock integrators with step-size control (see plant_solver.h).
- *
- * All methods are written in the form of Hairer's rodas.f (and of fmu/c/me_driver.c):
- *   (I/(h*gamma) - W) k_i = f(z0 + sum_{j<i} a_ij k_j) + sum_{j<i} (c_ij / h) k_j,
- *   z1 = z0 + sum_j m_j k_j,   err = sum_j e_j k_j,
- * with W = df/dz(z0) for RODAS4 and W = a kept df/dz for the W-methods. The W-methods'
- * coefficients were converted from the (alpha, Gamma, b, b_hat) form of Rang & Angermann / PETSc:
- * a = alpha Gamma^-1, c = diag(1/gamma) - Gamma^-1, m = b Gamma^-1, e = (b - b_hat) Gamma^-1
- * (tests/test_fmu_solver.py repeats the conversion).
+ * plant_solver.c -- the CS FMUs' integrator (see plant_solver.h): the plant's evaluations, its
+ * block factorisation of the Newton matrix and the communication step, on the Rosenbrock core of
+ * rosenbrock.h (tableaus, LU, stages, error norm, step-size control), compiled here with the
+ * plant's state dimension as a compile-time constant.
  */
 #include <float.h>
 #include <math.h>
@@ -18,96 +13,33 @@
 #include "plant_model.h"
 #include "plant_solver.h"
 
+#define RB_FIXED_N PLANT_NX
+#include "rosenbrock.h"
+
 #define NX PLANT_NX
+#define UNROLL RB_UNROLL
 
-/* PLANT_NX and the stage count are compile-time constants: have GCC unroll the small loops of
- * the linear algebra and the stages completely (-O2 does not; measured in issue 15). Other
- * compilers ignore the pragma. */
-#if defined(__GNUC__) && !defined(__clang__) && (__GNUC__ >= 8)
-#define UNROLL _Pragma("GCC unroll 8")
-#else
-#define UNROLL
-#endif
-
-static const double FAC_MIN = 0.2, FAC_MAX = 6.0, SAFETY = 0.9;
-
+/* the method (PLANT_SOLVER) and how long its df/dz is kept: a new one at every step for the
+ * Rosenbrock methods; the W-methods keep it for JAC_MAX_AGE steps (a rejected step with an older
+ * Jacobian also gets a new one) and keep the inverse of the Newton matrix with it */
 #if PLANT_SOLVER == PLANT_SOLVER_RODAS4
-/* ---- RODAS4: Hairer & Wanner (1996), sec. IV.7, as in rodas.f and KPP (Sandu et al.) ---- */
-#include "rodas4.h"
-#define ERR_ORDER 4
-#define METHOD_NAME "rodas4"
-#else
-#if PLANT_SOLVER == PLANT_SOLVER_RA3PW
-/* ---- ROS3PW (Rang & Angermann 2005; PETSc TSROSWRA3PW): 3 stages, order 3(2) ------------ */
-#define W_S 3
-static const double W_G = 7.8867513459481287e-01;          /* (3 + sqrt(3)) / 6 */
-static const double W_A[W_S][W_S] = {{0, 0, 0},
-                                     {2.0, 0, 0},
-                                     {6.3397459621556140e-01, 0, 0}};
-static const double W_C[W_S][W_S] = {{0, 0, 0},
-                                     {-2.5358983848622456e+00, 0, 0},
-                                     {-1.6274047358083552e+00, -2.7451905283832906e-01, 0}};
-static const double W_M[W_S] = {1.6339745962155614e+00, 2.9422863405994787e-01, 1.0717967697244908e+00};
-static const double W_E[W_S] = {-3.6047190431930370e-01, -3.6047190431930370e-01, 0.0};
-#define METHOD_NAME "ra3pw"
+#define METHOD RB_RODAS4
+#define METHOD_W 0
+#elif PLANT_SOLVER == PLANT_SOLVER_RA3PW
+#define METHOD RB_RA3PW
+#define METHOD_W 1
 #elif PLANT_SOLVER == PLANT_SOLVER_LSTAB
-/* ---- ROS4 L-stable (Hairer & Wanner 1996, sec. IV.7, Table 7.2, "L-stable method";
- * coefficients of Hairer's ros4.f, METH = 5): a Rosenbrock method (exact df/dz at every step) of
- * order 4 with an embedded order-3 solution, L-stable, 4 stages of which the last two share their
- * argument (a_4j = a_3j): three evaluations of f per step, four solves ---------------------- */
-#define W_S 4
-#define W_EXACT 1
-static const double W_G = 0.57282;
-static const double W_A[W_S][W_S] = {{0, 0, 0, 0},
-                                     {2.0, 0, 0, 0},
-                                     {1.867943637803922, 0.2344449711399156, 0, 0},
-                                     {1.867943637803922, 0.2344449711399156, 0, 0}};
-static const double W_C[W_S][W_S] = {{0, 0, 0, 0},
-                                     {-7.137615036412310, 0, 0, 0},
-                                     {2.580708087951457, 0.6515950076447975, 0, 0},
-                                     {-2.137148994382534, -0.3214669691237626, -0.6949742501781779, 0}};
-static const double W_M[W_S] = {2.255570073418735, 0.2870493262186792, 0.4353179431840180, 1.093502252409163};
-static const double W_E[W_S] = {-0.2815431932141155, -0.07276199124938920, -0.1082196201495311, -1.093502252409163};
-static const int W_SAME[W_S] = {0, 0, 0, 1};
-#define METHOD_NAME "ros4l"
+#define METHOD RB_ROS4L
+#define METHOD_W 0
 #else
-/* ---- ROS34PW2 (Rang & Angermann 2005; PETSc TSROSWRA34PW2): 4 stages, order 3(2) -------- */
-#define W_S 4
-static const double W_G = 4.3586652150845900e-01;
-static const double W_A[W_S][W_S] = {{0, 0, 0, 0},
-                                     {2.0000000000000004e+00, 0, 0, 0},
-                                     {1.4192173174557652e+00, -2.5923221167296980e-01, 0, 0},
-                                     {4.1847604823191610e+00, -2.8519201735549600e-01, 2.2942803602790423e+00, 0}};
-static const double W_C[W_S][W_S] = {{0, 0, 0, 0},
-                                     {-4.5885607205580840e+00, 0, 0, 0},
-                                     {-4.1847604823191610e+00, 2.8519201735549600e-01, 0, 0},
-                                     {-6.3681792001283600e+00, -6.7956209444668370e+00, 2.8700986043310550e+00, 0}};
-static const double W_M[W_S] = {4.1847604823191630e+00, -2.8519201735549543e-01, 2.2942803602790423e+00, 1.0};
-static const double W_E[W_S] = {2.7774994764796860e-01, -1.4032398951759992e+00, 1.7726301276675510e+00, 0.5};
-#define METHOD_NAME "ra34pw2"
+#define METHOD RB_RA34PW2
+#define METHOD_W 1
 #endif
-#ifndef W_EXACT
-#define W_EXACT 0
-static const int W_SAME[W_S] = {0};
-#endif
-#if W_EXACT
-/* order 4 with an order-3 estimate: err ~ h^4; a new df/dz at every step */
-#define ERR_ORDER 4
 #ifndef JAC_MAX_AGE
-#define JAC_MAX_AGE 1
-#endif
-#else
-/* order 3 with an order-2 estimate: err ~ h^3 */
-#define ERR_ORDER 3
-/* Steps with one Jacobian before a new one is evaluated (a rejected step with an older Jacobian
- * also gets a new one). */
-#ifndef JAC_MAX_AGE
-#define JAC_MAX_AGE 20
-#endif
-#endif
+#define JAC_MAX_AGE (METHOD_W ? 20 : 1)
 #endif
 
-const char *plant_solver_name(void) { return METHOD_NAME; }
+const char *plant_solver_name(void) { return METHOD.name; }
 
 void plant_solver_init(PlantSolverState *s, const double *z0) {
     memcpy(s->z, z0, sizeof(s->z));
@@ -136,26 +68,7 @@ const char *plant_error_text(int code) {
     }
 }
 
-/* 1 if every v[i] is finite: |v| <= DBL_MAX is false for an infinite v and for NaN (branch-free).
- * Not the sum of v * 0.0, which a compiler may fold away under relaxed FP flags (it did with
- * -fno-signed-zeros, issue 15): this one holds under any flags short of -ffinite-math-only. */
-static int finite_vec_exact(const double *v, int n) {
-    int ok = 1, i;
-    for (i = 0; i < n; ++i) ok &= fabs(v[i]) <= DBL_MAX;
-    return ok;
-}
-
-/* The fast test first: a sum with an Inf or NaN term is not finite, so a finite sum (four
- * independent partial sums, no long dependency chain) proves every term finite; only a sum that
- * overflowed is checked term by term. */
-static int finite_vec(const double *v, int n) {
-    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
-    int i;
-    for (i = 0; i + 3 < n; i += 4) { s0 += v[i]; s1 += v[i + 1]; s2 += v[i + 2]; s3 += v[i + 3]; }
-    for (; i < n; ++i) s0 += v[i];
-    if (fabs((s0 + s1) + (s2 + s3)) <= DBL_MAX) return 1;
-    return finite_vec_exact(v, n);
-}
+#define finite_vec rb_finite
 
 /* (u, p)-only terms; the p-only ones are recomputed only when p differs from the last call's. */
 static int eval_pre(PlantSolverWork *w, double u, const double *p) {
@@ -209,57 +122,6 @@ int plant_outputs(PlantSolverWork *w, const double *z, double u, const double *p
     w->res[0] = y;
     if (plant_h(w->arg, w->res, w->iw, w->w, 0)) return PLANT_ERR_EVAL;
     return finite_vec(y, PLANT_NY) ? PLANT_OK : PLANT_ERR_EVAL;
-}
-
-/* LU factorisation with partial pivoting of the column-major NX x NX matrix M, in place, with the
- * reciprocals of the pivots on the diagonal; perm[i] is the row of the original matrix that ends
- * up in row i (the row swaps applied in order). */
-static int lu_factor(double *M, int *perm) {
-    int i, j, k, p;
-    UNROLL for (i = 0; i < NX; ++i) perm[i] = i;
-    UNROLL for (k = 0; k < NX; ++k) {
-        double amax = fabs(M[k + k * NX]);
-        p = k;
-        UNROLL for (i = k + 1; i < NX; ++i) {
-            double a = fabs(M[i + k * NX]);
-            if (a > amax) { amax = a; p = i; }
-        }
-        if (amax == 0.0 || !isfinite(amax)) return 1;
-        if (p != k) {
-            int q = perm[k]; perm[k] = perm[p]; perm[p] = q;
-            UNROLL for (j = 0; j < NX; ++j) {
-                double t = M[k + j * NX]; M[k + j * NX] = M[p + j * NX]; M[p + j * NX] = t;
-            }
-        }
-        {
-            double inv = 1.0 / M[k + k * NX];
-            UNROLL for (i = k + 1; i < NX; ++i) M[i + k * NX] *= inv;
-            M[k + k * NX] = inv;   /* lu_solve multiplies by the reciprocal */
-        }
-        UNROLL for (j = k + 1; j < NX; ++j) {
-            double mkj = M[k + j * NX];
-            UNROLL for (i = k + 1; i < NX; ++i) M[i + j * NX] -= M[i + k * NX] * mkj;
-        }
-    }
-    return 0;
-}
-
-/* b <- M^-1 b with the factorisation of lu_factor; the right-hand side is worked on in a local
- * copy, which the compiler keeps in registers. */
-static void lu_solve(const double *M, const int *perm, double *b) {
-    double x[NX];
-    int i, k;
-    UNROLL for (i = 0; i < NX; ++i) x[i] = b[perm[i]];
-    UNROLL for (k = 0; k < NX; ++k) {            /* L y = P b (unit diagonal) */
-        double bk = x[k];
-        UNROLL for (i = k + 1; i < NX; ++i) x[i] -= M[i + k * NX] * bk;
-    }
-    UNROLL for (k = NX - 1; k >= 0; --k) {       /* U x = y */
-        double bk = x[k] * M[k + k * NX];
-        x[k] = bk;
-        UNROLL for (i = 0; i < k; ++i) x[i] -= M[i + k * NX] * bk;
-    }
-    UNROLL for (i = 0; i < NX; ++i) b[i] = x[i];
 }
 
 /* ---- Block factorisation of M = I/(h gamma) - J for the arm and two chambers ---------------
@@ -330,101 +192,60 @@ static int mat_factor(PlantSolverWork *w) {
     w->blk_ok = !block_factor(w);
     if (w->blk_ok) return 0;
 #endif
-    return lu_factor(w->M, w->piv);
+    return rb_lu_factor(NX, w->M, w->piv);
 }
 
 /* b <- M^-1 b with the factorisation of mat_factor */
 static void mat_solve(const PlantSolverWork *w, double *b) {
+    double x[NX];
 #if PLANT_BLOCK_LU
     if (w->blk_ok) { block_solve(w, b); return; }
 #endif
-    lu_solve(w->M, w->piv, b);
+    rb_lu_solve(NX, w->M, w->piv, b, x);
 }
 
 #define STEP_EVAL 1
 #define STEP_SINGULAR 2
 
-/* scaled RMS norm of the error estimate e against z0 and the new solution zn */
-static double err_norm(const PlantSolverState *s, const double *z0, const double *zn, const double *e) {
-    double e2 = 0.0;
-    int i;
-    UNROLL for (i = 0; i < NX; ++i) {
-        double sc = s->atol + s->rtol * fmax(fabs(z0[i]), fabs(zn[i]));
-        double r = e[i] / sc;
-        e2 += r * r;
-    }
-    return sqrt(e2 / NX);
-}
+/* What the core's callbacks need: the solver, the input and the parameters of this step. */
+typedef struct {
+    PlantSolverState *s;
+    PlantSolverWork *w;
+    double u;
+    const double *p;
+} StepCtx;
 
-#if PLANT_SOLVER == PLANT_SOLVER_RODAS4
-/* One RODAS4 step of size h from s->z; on success w->znew holds the solution and *err the
- * scaled RMS error estimate. Returns STEP_EVAL when the model cannot be evaluated (or the new
- * state is not finite) and STEP_SINGULAR when the matrix is singular; the caller then reduces h
- * and, if that does not help, reports which of the two it was. */
-static int method_step(PlantSolverState *s, PlantSolverWork *w, double u, const double *p, double h,
-                       double *err) {
-    const double *z0 = s->z;
-    double *k1 = w->k[0], *k2 = w->k[1], *k3 = w->k[2], *k4 = w->k[3], *k5 = w->k[4], *k6 = w->k[5];
-    double *y = w->y, *f = w->f;
-    double ih = 1.0 / h, d = 1.0 / (h * GAMMA);
-    int i;
-
-    if (eval_fj(w, z0, u, p, k1, w->J)) return STEP_EVAL;   /* k1 <- f(z0) */
-    s->n_f++; s->n_jac++; s->n_fact++;
-    UNROLL for (i = 0; i < NX * NX; ++i) w->M[i] = -w->J[i];
-    UNROLL for (i = 0; i < NX; ++i) w->M[i + i * NX] += d;
-    if (mat_factor(w)) return STEP_SINGULAR;
-
-    /* stage 1 */
-    mat_solve(w, k1);
-    /* stage 2 */
-    UNROLL for (i = 0; i < NX; ++i) y[i] = z0[i] + A21 * k1[i];
-    if (eval_f(w, y, u, p, f)) return STEP_EVAL;
-    UNROLL for (i = 0; i < NX; ++i) k2[i] = f[i] + ih * (C21 * k1[i]);
-    mat_solve(w, k2);
-    /* stage 3 */
-    UNROLL for (i = 0; i < NX; ++i) y[i] = z0[i] + A31 * k1[i] + A32 * k2[i];
-    if (eval_f(w, y, u, p, f)) return STEP_EVAL;
-    UNROLL for (i = 0; i < NX; ++i) k3[i] = f[i] + ih * (C31 * k1[i] + C32 * k2[i]);
-    mat_solve(w, k3);
-    /* stage 4 */
-    UNROLL for (i = 0; i < NX; ++i) y[i] = z0[i] + A41 * k1[i] + A42 * k2[i] + A43 * k3[i];
-    if (eval_f(w, y, u, p, f)) return STEP_EVAL;
-    UNROLL for (i = 0; i < NX; ++i) k4[i] = f[i] + ih * (C41 * k1[i] + C42 * k2[i] + C43 * k3[i]);
-    mat_solve(w, k4);
-    /* stage 5 */
-    UNROLL for (i = 0; i < NX; ++i) y[i] = z0[i] + A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i];
-    if (eval_f(w, y, u, p, f)) return STEP_EVAL;
-    UNROLL for (i = 0; i < NX; ++i) k5[i] = f[i] + ih * (C51 * k1[i] + C52 * k2[i] + C53 * k3[i] + C54 * k4[i]);
-    mat_solve(w, k5);
-    /* stage 6: y6 = y5 + k5 (= embedded order-3 solution) */
-    UNROLL for (i = 0; i < NX; ++i) y[i] += k5[i];
-    if (eval_f(w, y, u, p, f)) return STEP_EVAL;
-    UNROLL for (i = 0; i < NX; ++i)
-        k6[i] = f[i] + ih * (C61 * k1[i] + C62 * k2[i] + C63 * k3[i] + C64 * k4[i] + C65 * k5[i]);
-    mat_solve(w, k6);
-    s->n_f += 5;
-
-    UNROLL for (i = 0; i < NX; ++i) w->znew[i] = y[i] + k6[i];
-    *err = err_norm(s, z0, w->znew, k6);
-    if (!isfinite(*err) || !finite_vec(w->znew, NX)) return STEP_EVAL;
+/* f at a stage (the input is held over the communication step: f does not depend on t) */
+static int stage_rhs(void *ctx, double t, const double *z, double *out) {
+    StepCtx *c = (StepCtx *)ctx;
+    (void)t;
+    if (eval_f(c->w, z, c->u, c->p, out)) return STEP_EVAL;
+    c->s->n_f++;
     return 0;
 }
 
-static int begin_step(PlantSolverState *s, PlantSolverWork *w, double u, const double *p) {
-    (void)s; (void)w; (void)u; (void)p;
-    return 0;
-}
+/* A Rosenbrock method: the LU (or block) factorisation of this step's Newton matrix. */
+static void stage_solve_lu(void *ctx, double *b) { mat_solve(((StepCtx *)ctx)->w, b); }
 
-static int refresh_after_reject(PlantSolverState *s) { (void)s; return 0; }
-#else
-/* s->Winv <- (I/(h gamma) - s->J)^-1 (through the LU factorisation of w->M); for a method with
- * a new Jacobian at every step only the LU factorisation (w->M, w->piv). */
-static int factor_w(PlantSolverState *s, PlantSolverWork *w, double h) {
-    double d = 1.0 / (h * W_G);
+/* b <- Winv b (column-major): the W-methods' kept inverse of the Newton matrix */
+static void stage_solve_inverse(void *ctx, double *b) {
+    const double *Winv = ((StepCtx *)ctx)->s->Winv;
+    double x[NX];
     int i, j;
-    UNROLL for (i = 0; i < NX * NX; ++i) w->M[i] = -s->J[i];
-    UNROLL for (i = 0; i < NX; ++i) w->M[i + i * NX] += d;
+    UNROLL for (i = 0; i < NX; ++i) x[i] = 0.0;
+    UNROLL for (j = 0; j < NX; ++j) {
+        const double *col = Winv + j * NX;
+        double bj = b[j];
+        UNROLL for (i = 0; i < NX; ++i) x[i] += col[i] * bj;
+    }
+    UNROLL for (i = 0; i < NX; ++i) b[i] = x[i];
+}
+
+/* The Newton matrix I/(h gamma) - s->J factorised (w->M, w->piv); for a W-method also its
+ * inverse s->Winv, kept with J while the step size stays h (s->h_w). 1 if singular. */
+static int factor_w(PlantSolverState *s, PlantSolverWork *w, double h) {
+    int i, j;
+    rb_newton_matrix(NX, s->J, 1.0 / (h * METHOD.gamma), w->M);
     s->h_w = 0.0;
     if (mat_factor(w)) return 1;
     if (JAC_MAX_AGE == 1) { s->n_fact++; return 0; }   /* h_w stays 0: not kept */
@@ -439,23 +260,10 @@ static int factor_w(PlantSolverState *s, PlantSolverWork *w, double h) {
     return 0;
 }
 
-/* b <- Winv b (column-major) */
-static void w_solve(const double *Winv, double *b) {
-    double x[NX];
-    int i, j;
-    UNROLL for (i = 0; i < NX; ++i) x[i] = 0.0;
-    UNROLL for (j = 0; j < NX; ++j) {
-        const double *col = Winv + j * NX;
-        double bj = b[j];
-        UNROLL for (i = 0; i < NX; ++i) x[i] += col[i] * bj;
-    }
-    UNROLL for (i = 0; i < NX; ++i) b[i] = x[i];
-}
-
-/* f(z0) into w->f0 (= w->k[5]), with a new Jacobian when the kept one is too old or missing. */
+/* f(z0) into w->k[5], with a new Jacobian when the kept one is too old or missing. */
 static int begin_step(PlantSolverState *s, PlantSolverWork *w, double u, const double *p) {
     double *f0 = w->k[5];
-    if (s->jac_age < 0 || s->jac_age >= JAC_MAX_AGE) {
+    if (rb_need_jacobian(s->jac_age, JAC_MAX_AGE)) {
         s->h_w = 0.0;
         s->jac_age = -1;
         if (eval_fj(w, s->z, u, p, f0, s->J)) return STEP_EVAL;
@@ -468,69 +276,47 @@ static int begin_step(PlantSolverState *s, PlantSolverWork *w, double u, const d
     return 0;
 }
 
-/* After a rejected step: a new Jacobian at the same z0 if the kept one is an old one (1), else 0. */
-static int refresh_after_reject(PlantSolverState *s) {
-    if (s->jac_age > 0) { s->jac_age = JAC_MAX_AGE; return 1; }
-    return 0;
-}
-
-/* One W-method step of size h from s->z with f(z0) in w->k[5] (same contract as RODAS4's). */
+/* One step of size h from s->z with f(z0) in w->k[5] (the core's rb_step; RODAS4, which needs
+ * all six k, saves f(z0) before its last stage overwrites k[5]). On success w->znew holds the
+ * solution and *err the scaled RMS error estimate. Returns STEP_EVAL when the model cannot be
+ * evaluated (or the new state is not finite) and STEP_SINGULAR when the matrix is singular; the
+ * caller then reduces h and, if that does not help, reports which of the two it was. */
 static int method_step(PlantSolverState *s, PlantSolverWork *w, double u, const double *p, double h,
                        double *err) {
-    const double *z0 = s->z, *f0 = w->k[5];
-    double ih = 1.0 / h, e[NX];
-    int i, j, st;
-
+    StepCtx ctx;
+    RbStepWork sw;
+    const double *f0 = w->k[5];
+    double f0_kept[NX], e[NX];
+    int i, r;
     if (h != s->h_w && factor_w(s, w, h)) return STEP_SINGULAR;
-    UNROLL for (st = 0; st < W_S; ++st) {
-        double *ks = w->k[st];
-        const double *fs = f0;
-        if (st > 0 && W_SAME[st]) fs = w->f;
-        else if (st > 0) {
-            UNROLL for (i = 0; i < NX; ++i) {
-                double y = z0[i];
-                UNROLL for (j = 0; j < st; ++j) y += W_A[st][j] * w->k[j][i];
-                w->y[i] = y;
-            }
-            if (eval_f(w, w->y, u, p, w->f)) return STEP_EVAL;
-            s->n_f++;
-            fs = w->f;
-        }
-        UNROLL for (i = 0; i < NX; ++i) {
-            double c = 0.0;
-            UNROLL for (j = 0; j < st; ++j) c += W_C[st][j] * w->k[j][i];
-            ks[i] = fs[i] + ih * c;
-        }
-        if (JAC_MAX_AGE == 1) mat_solve(w, ks); else w_solve(s->Winv, ks);
-    }
-    UNROLL for (i = 0; i < NX; ++i) {
-        double z1 = z0[i], ei = 0.0;
-        UNROLL for (j = 0; j < W_S; ++j) { z1 += W_M[j] * w->k[j][i]; ei += W_E[j] * w->k[j][i]; }
-        w->znew[i] = z1;
-        e[i] = ei;
-    }
-    *err = err_norm(s, z0, w->znew, e);
+    ctx.s = s; ctx.w = w; ctx.u = u; ctx.p = p;
+    if (METHOD.stages == RB_MAX_STAGES) { memcpy(f0_kept, w->k[5], sizeof f0_kept); f0 = f0_kept; }
+    for (i = 0; i < RB_MAX_STAGES; ++i) sw.k[i] = w->k[i];
+    sw.y = w->y;
+    sw.f = w->f;
+    r = rb_step(&METHOD, NX, &ctx, stage_rhs, JAC_MAX_AGE == 1 ? stage_solve_lu : stage_solve_inverse, 0.0,
+                s->z, f0, NULL, h, &sw, w->znew, e);
+    if (METHOD.stages == RB_MAX_STAGES) memcpy(w->k[5], f0_kept, sizeof f0_kept);
+    if (r) return r;
+    *err = rb_err_norm(NX, e, s->z, w->znew, s->rtol, s->atol, NULL);
     if (!isfinite(*err) || !finite_vec(w->znew, NX)) return STEP_EVAL;
     return 0;
 }
-#endif
 
 int plant_integrate(PlantSolverState *s, PlantSolverWork *w, double u, const double *p, double H) {
     double t = 0.0, h, err;
     long steps = 0;
-    int last_failed = 0, last_bad = 0;   /* last_bad: why the last attempt failed (STEP_*) */
-    int need_begin = 1;                  /* f(z0) (and J) still to be evaluated at this z0 */
+    int last_bad = 0;      /* why the last attempt failed (STEP_*) */
+    int need_begin = 1;    /* f(z0) (and J) still to be evaluated at this z0 */
+    RbControl ctl = {0, 0};
 
     if (!(H > 0.0)) return PLANT_OK;
     w->fail_dt = 0.0;
     if (eval_pre(w, u, p)) return PLANT_ERR_EVAL;
     h = s->h_next > 0.0 ? s->h_next : H;
     while (t < H) {
-        double rest = H - t, hs, fac;
-        int clipped = 0, bad;
-        if (h >= rest * (1.0 - 1e-12)) { hs = rest; clipped = 1; } else hs = h;
-        /* avoid a tiny last step: split the rest evenly instead */
-        if (!clipped && hs > 0.5 * rest) hs = 0.5 * rest;
+        int clipped, bad;
+        double hs = rb_trial_step(h, H - t, &clipped);
         if (hs < 1e-14 * (H > 1.0 ? H : 1.0) || hs < 1e-15) {
             w->fail_dt = t;
             /* report what made the steps shrink, not the underflow it led to */
@@ -546,40 +332,33 @@ int plant_integrate(PlantSolverState *s, PlantSolverWork *w, double u, const dou
         }
         if (bad) {             /* evaluation failed or singular: shrink hard and retry */
             s->n_rejected++;
-            h = 0.1 * hs;
-            last_failed = 1;
+            h = rb_failed(&ctl, hs);
             last_bad = bad;
-            if (refresh_after_reject(s)) need_begin = 1;
+            if (rb_renew_after_reject(s->jac_age)) { s->jac_age = JAC_MAX_AGE; need_begin = 1; }
             if (h < 1e-15) {
                 w->fail_dt = t;
                 return bad == STEP_EVAL ? PLANT_ERR_EVAL : PLANT_ERR_SINGULAR;
             }
             continue;
         }
-#if ERR_ORDER == 4
-        fac = err > 0.0 ? SAFETY / sqrt(sqrt(err)) : FAC_MAX;
-#else
-        fac = err > 0.0 ? SAFETY / cbrt(err) : FAC_MAX;
-#endif
-        if (fac > FAC_MAX) fac = FAC_MAX;
-        if (fac < FAC_MIN) fac = FAC_MIN;
         last_bad = 0;
         if (err <= 1.0) {
             memcpy(s->z, w->znew, sizeof(s->z));
             t = (clipped ? H : t + hs);
             s->n_steps++;
-#if PLANT_SOLVER != PLANT_SOLVER_RODAS4
             s->jac_age++;
-#endif
             need_begin = 1;
-            if (last_failed && fac > 1.0) fac = 1.0;   /* no growth right after a rejection */
-            last_failed = 0;
-            h = hs * fac;
+            h = rb_accepted(&ctl, &METHOD, h, hs, clipped, err);
         } else {
             s->n_rejected++;
-            last_failed = 1;
-            if (refresh_after_reject(s)) { need_begin = 1; h = hs; continue; }  /* same h, new J */
-            h = hs * fac;
+            if (rb_renew_after_reject(s->jac_age)) {   /* same h, new J */
+                ctl.last_failed = 1;
+                s->jac_age = JAC_MAX_AGE;
+                need_begin = 1;
+                h = hs;
+                continue;
+            }
+            h = rb_rejected(&ctl, &METHOD, hs, err);
         }
     }
     s->h_next = h;
