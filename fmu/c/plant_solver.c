@@ -70,10 +70,12 @@ const char *plant_error_text(int code) {
 
 #define finite_vec rb_finite
 
-/* (u, p)-only terms; the p-only ones are recomputed only when p differs from the last call's. */
+/* (u, p)-only terms, recomputed only when u or p differs from the last call's, the p-only ones
+ * only when p does (the values are compared bit for bit: the same inputs give the same terms). */
 static int eval_pre(PlantSolverWork *w, double u, const double *p) {
     if (!w->d_valid || memcmp(w->d_p, p, sizeof w->d_p) != 0) {
         w->d_valid = 0;
+        w->c_valid = 0;
         w->arg[0] = p;
         w->res[0] = w->d;
         if (plant_ppre(w->arg, w->res, w->iw, w->w, 0)) return 1;
@@ -81,10 +83,15 @@ static int eval_pre(PlantSolverWork *w, double u, const double *p) {
         memcpy(w->d_p, p, sizeof w->d_p);
         w->d_valid = 1;
     }
+    if (w->c_valid && memcmp(&w->c_u, &u, sizeof u) == 0) return 0;
+    w->c_valid = 0;
     w->arg[0] = &u; w->arg[1] = w->d; w->arg[2] = p;
     w->res[0] = w->c;
     if (plant_pre(w->arg, w->res, w->iw, w->w, 0)) return 1;
-    return !finite_vec(w->c, PLANT_NC);
+    if (!finite_vec(w->c, PLANT_NC)) return 1;
+    w->c_u = u;
+    w->c_valid = 1;
+    return 0;
 }
 
 static int eval_f(PlantSolverWork *w, const double *z, double u, const double *p, double *out) {
