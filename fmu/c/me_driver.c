@@ -404,62 +404,74 @@ static int eval_f(MeDriver *d, double t, const double *x, double *out) {
     return 0;
 }
 
-/* f0 = f(t0, x0), J = df/dx at (t0, x0), ft = df/dt (0 if autonomous). The FMU is left at
+/* J = df/dx at the FMU's point by fmiGetDirectionalDerivative, one call per column. Returns 0,
+ * 1 (Discard, non-finite) or an error code. */
+static int jacobian_directional(MeDriver *d, double t0) {
+    int nx = d->nx, j, s;
+    double *J = d->J;
+    for (j = 0; j < nx; ++j) d->seed[j] = 0.0;
+    for (j = 0; j < nx; ++j) {
+        d->seed[j] = 1.0;
+        if (d->major == 2)
+            s = d->fn.DirDer2(d->inst, d->dx_vr, nx, d->x_vr, nx, d->seed, J + (size_t)j * nx);
+        else
+            s = d->fn.DirDer3(d->inst, d->dx_vr, nx, d->x_vr, nx, d->seed, nx, J + (size_t)j * nx, nx);
+        d->seed[j] = 0.0;
+        d->st[S_DD]++;
+        if (s == 2) return 1;
+        if (s > 1) return fmi_fail(d, "GetDirectionalDerivative", s, t0);
+    }
+    if (!finite_vec(J, nx * nx)) {
+        fail(d, PNEUMO_ME_E_NONFINITE, PNEUMO_ME_ERROR, "non-finite Jacobian at t = %.17g s", t0);
+        return 1;
+    }
+    return 0;
+}
+
+/* J = df/dx at (t0, x0) by forward differences from f0, increments sqrt(eps) * max(|x_j|, nom_j). */
+static int jacobian_differences(MeDriver *d, double t0, const double *x0) {
+    int nx = d->nx, i, j, r;
+    double *xp = d->y;
+    memcpy(xp, x0, (size_t)nx * sizeof(double));
+    for (j = 0; j < nx; ++j) {
+        double xj = x0[j];
+        double del = 1.4901161193847656e-08 * max_abs(xj, d->nom[j]);
+        double *cj = d->J + (size_t)j * nx;
+        if (xj < 0) del = -del;
+        xp[j] = xj + del;
+        del = xp[j] - xj;   /* exactly representable increment */
+        r = eval_f(d, t0, xp, cj);
+        xp[j] = xj;
+        if (r) return r;
+        for (i = 0; i < nx; ++i) cj[i] = (cj[i] - d->f0[i]) / del;
+    }
+    return 0;
+}
+
+/* ft = df/dt at (t0, x0) by a forward difference from f0; 0 for an autonomous FMU. */
+static int time_derivative(MeDriver *d, double t0, const double *x0) {
+    double dt = 1.4901161193847656e-08 * max_abs(t0, 1.0), t1 = t0 + dt;
+    int i, r;
+    if (d->autonomous) {
+        for (i = 0; i < d->nx; ++i) d->ft[i] = 0.0;
+        return 0;
+    }
+    dt = t1 - t0;
+    if ((r = eval_f(d, t1, x0, d->ft))) return r;
+    for (i = 0; i < d->nx; ++i) d->ft[i] = (d->ft[i] - d->f0[i]) / dt;
+    return 0;
+}
+
+/* f0 = f(t0, x0), and with need_jac J = df/dx and ft = df/dt at (t0, x0). The FMU is left at
  * (t0, x0) with the derivatives evaluated there (except after the f_t difference). */
 static int prepare_step(MeDriver *d, double t0, const double *x0, int need_jac) {
-    int nx = d->nx, i, j, r;
-    double *J = d->J;
-    r = eval_f(d, t0, x0, d->f0);
-    if (r) return r;
-    if (!need_jac) return 0;
+    int r = eval_f(d, t0, x0, d->f0);
+    if (r || !need_jac) return r;
     d->jac_age = 0;
     d->lu_key = NAN;
     d->st[S_JAC]++;
-    if (d->use_dd) {
-        for (j = 0; j < nx; ++j) d->seed[j] = 0.0;
-        for (j = 0; j < nx; ++j) {
-            int s;
-            d->seed[j] = 1.0;
-            if (d->major == 2)
-                s = d->fn.DirDer2(d->inst, d->dx_vr, nx, d->x_vr, nx, d->seed, J + (size_t)j * nx);
-            else
-                s = d->fn.DirDer3(d->inst, d->dx_vr, nx, d->x_vr, nx, d->seed, nx, J + (size_t)j * nx, nx);
-            d->seed[j] = 0.0;
-            d->st[S_DD]++;
-            if (s == 2) return 1;
-            if (s > 1) return fmi_fail(d, "GetDirectionalDerivative", s, t0);
-        }
-        if (!finite_vec(J, nx * nx)) {
-            fail(d, PNEUMO_ME_E_NONFINITE, PNEUMO_ME_ERROR, "non-finite Jacobian at t = %.17g s", t0);
-            return 1;
-        }
-    } else {
-        double *xp = d->y;
-        memcpy(xp, x0, (size_t)nx * sizeof(double));
-        for (j = 0; j < nx; ++j) {
-            double xj = x0[j];
-            double del = 1.4901161193847656e-08 * max_abs(xj, d->nom[j]);
-            double *cj = J + (size_t)j * nx;
-            if (xj < 0) del = -del;
-            xp[j] = xj + del;
-            del = xp[j] - xj;   /* exactly representable increment */
-            r = eval_f(d, t0, xp, cj);
-            xp[j] = xj;
-            if (r) return r;
-            for (i = 0; i < nx; ++i) cj[i] = (cj[i] - d->f0[i]) / del;
-        }
-    }
-    if (d->autonomous) {
-        for (i = 0; i < nx; ++i) d->ft[i] = 0.0;
-    } else {
-        double dt = 1.4901161193847656e-08 * max_abs(t0, 1.0);
-        double t1 = t0 + dt;
-        dt = t1 - t0;
-        r = eval_f(d, t1, x0, d->ft);
-        if (r) return r;
-        for (i = 0; i < nx; ++i) d->ft[i] = (d->ft[i] - d->f0[i]) / dt;
-    }
-    return 0;
+    r = d->use_dd ? jacobian_directional(d, t0) : jacobian_differences(d, t0, x0);
+    return r ? r : time_derivative(d, t0, x0);
 }
 
 /* M = I/(h gamma) - J, LU-factorised in place (M, piv). M depends on h and gamma only through
@@ -941,28 +953,34 @@ int pneumo_me_set_state(MeDriver *d, const void *buf, size_t size) {
  * y[k * ny ...] (y may be NULL when ny = 0): the master's fine loop in its simplest form, for
  * benchmarks, tests and batch runs. Returns the first non-zero code of pneumo_me_step (or
  * PNEUMO_ME_ERROR for a failed Set/Get) with *k_done the completed steps. */
+/* fmi2SetReal / fmi3SetFloat64 and the Get counterparts of n values (-1: not exported) */
+static int fmi_set_values(MeDriver *d, const unsigned *vr, size_t n, const double *v) {
+    if (d->major == 2) return d->fn.SetReal2 ? (int)d->fn.SetReal2(d->inst, vr, n, v) : -1;
+    return d->fn.SetF3 ? (int)d->fn.SetF3(d->inst, vr, n, v, n) : -1;
+}
+static int fmi_get_values(MeDriver *d, const unsigned *vr, size_t n, double *v) {
+    if (d->major == 2) return d->fn.GetReal2 ? (int)d->fn.GetReal2(d->inst, vr, n, v) : -1;
+    return d->fn.GetF3 ? (int)d->fn.GetF3(d->inst, vr, n, v, n) : -1;
+}
+
 int pneumo_me_run(MeDriver *d, const unsigned *u_vr, size_t nu, const double *u, const unsigned *y_vr, size_t ny,
                   double *y, double t0, double h, long n, long *k_done) {
+    const char *set_name = d->major == 2 ? "SetReal" : "SetFloat64", *get_name = d->major == 2 ? "GetReal" : "GetFloat64";
     long k;
-    int s, m2 = d->major == 2;
+    int s;
     *k_done = 0;
-    if ((nu && (m2 ? !d->fn.SetReal2 : !d->fn.SetF3)) || (ny && (m2 ? !d->fn.GetReal2 : !d->fn.GetF3)))
-        return fail(d, PNEUMO_ME_E_USAGE, PNEUMO_ME_ERROR, "the FMU's library does not export %s",
-                    nu && (m2 ? !d->fn.SetReal2 : !d->fn.SetF3) ? (m2 ? "fmi2SetReal" : "fmi3SetFloat64")
-                                                                 : (m2 ? "fmi2GetReal" : "fmi3GetFloat64"));
     for (k = 0; k < n; ++k) {
         double t = t0 + (double)k * h;
-        if (nu) {
-            s = m2 ? (int)d->fn.SetReal2(d->inst, u_vr, nu, u + (size_t)k * nu)
-                   : (int)d->fn.SetF3(d->inst, u_vr, nu, u + (size_t)k * nu, nu);
-            if (s > 1) return fmi_fail(d, m2 ? "SetReal" : "SetFloat64", s, t);
+        if (nu && (s = fmi_set_values(d, u_vr, nu, u + (size_t)k * nu)) != 0 && s != 1) {
+            if (s < 0) return fail(d, PNEUMO_ME_E_USAGE, PNEUMO_ME_ERROR, "the FMU's library does not export fmi%d%s",
+                                   d->major, set_name);
+            return fmi_fail(d, set_name, s, t);
         }
-        s = pneumo_me_step(d, t, h, 0);
-        if (s) return s;
-        if (ny) {
-            s = m2 ? (int)d->fn.GetReal2(d->inst, y_vr, ny, y + (size_t)k * ny)
-                   : (int)d->fn.GetF3(d->inst, y_vr, ny, y + (size_t)k * ny, ny);
-            if (s > 1) return fmi_fail(d, m2 ? "GetReal" : "GetFloat64", s, t + h);
+        if ((s = pneumo_me_step(d, t, h, 0))) return s;
+        if (ny && (s = fmi_get_values(d, y_vr, ny, y + (size_t)k * ny)) != 0 && s != 1) {
+            if (s < 0) return fail(d, PNEUMO_ME_E_USAGE, PNEUMO_ME_ERROR, "the FMU's library does not export fmi%d%s",
+                                   d->major, get_name);
+            return fmi_fail(d, get_name, s, t + h);
         }
         *k_done = k + 1;
     }
