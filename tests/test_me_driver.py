@@ -87,7 +87,8 @@ def test_me3_declares_autonomous_and_nominals(fmu_me3):
         m.close()
 
 
-@pytest.mark.parametrize("opts", [{}, FAST, {"autonomous": False}], ids=["rodas4", "ros34pw2-reuse", "rodas4-ft"])
+@pytest.mark.parametrize("opts", [{}, FAST, {"autonomous": False}, {"method": "ros4l"}],
+                         ids=["rodas4", "ros34pw2-reuse", "rodas4-ft", "ros4l"])
 @pytest.mark.parametrize("case", [(600, "step", 0.25), (1100, "sine", 0.25)], ids=lambda c: f"{c[0]}-{c[1]}")
 def test_me3_matches_reference(fmu_me3, case, opts):
     t, u, Yref = reference(*case)
@@ -170,6 +171,28 @@ def test_errors_are_reported(fmu_me3):
         m.close()
     with pytest.raises(FmuUsageError, match="method"):
         _plant(fmu_me3, 600, method="euler")
+
+
+def test_missing_fmu_function_is_named(fmu_me3):
+    """The integrator takes the FMU's functions from the library FMPy loaded (fmu.dll); one it
+    needs and the library lacks is named in the error."""
+    m = _plant(fmu_me3, 600)
+
+    class Lib:   # the FMU's library without GetNominalsOfContinuousStates
+        def __getattr__(self, name):
+            if name == "fmi3GetNominalsOfContinuousStates":
+                raise AttributeError(name)
+            return getattr(m.fmu.dll, name)
+
+    class Fmu:
+        dll = Lib()
+        component = m.fmu.component
+
+    try:
+        with pytest.raises(FmuUsageError, match="does not export fmi3GetNominalsOfContinuousStates"):
+            MeIntegrator(Fmu(), 3, 6, m.me.nz)
+    finally:
+        m.close()
 
 
 # ------------------------------------------------------------------------------------ events (balls)
