@@ -104,9 +104,24 @@ def load_library() -> ctypes.CDLL:
 
 
 def fmu_functions(lib: ctypes.CDLL, dll, major: int):
-    """The table of FMU function addresses ``pneumo_me_create`` takes (a ``void *`` array in the
-    order of ``pneumo_me_function_name``; NULL where the library lacks the function), looked up by
-    name in ``dll``, the FMU's library as ctypes loaded it (FMPy's ``fmu.dll``)."""
+    """The table of FMU function addresses that ``pneumo_me_create`` takes.
+
+    Parameters
+    ----------
+    lib : ctypes.CDLL
+        The integrator (:func:`load_library`); ``pneumo_me_function_name`` gives the order.
+    dll : ctypes.CDLL
+        The FMU's library as ctypes loaded it (FMPy's public ``fmu.dll``); functions are looked
+        up in it by name.
+    major : 2 or 3
+        FMI major version (the names differ).
+
+    Returns
+    -------
+    ctypes array of c_void_p
+        One address per name, NULL (None) where the library lacks the function (the integrator
+        names a required one that is missing).
+    """
     addrs = []
     i = 0
     while (name := lib.pneumo_me_function_name(int(major), i)) is not None:
