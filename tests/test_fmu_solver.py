@@ -83,3 +83,21 @@ def test_block_factorisation_matches_the_pivoted_lu(fmu_cache, solver):  # noqa:
     scale = np.max(np.abs(lu.Y), axis=0) + 1e-300
     assert np.max(np.abs(blk.Y - lu.Y) / scale) < 1e-9
     assert abs(blk.steps - lu.steps) <= 2 and abs(blk.rejected - lu.rejected) <= 2
+
+
+def test_cached_input_terms_change_nothing(fmu_cache):  # noqa: F811
+    """plant_pre's (u, p) terms are kept while u and p stay the same (plant_solver.c eval_pre): the
+    trajectory is bit for bit the one that evaluates them at every communication step
+    (-DPLANT_PRE_CACHE=0), over an input that changes at the controller samples."""
+    import numpy as np
+
+    path = build_fmu(2, "cs", cache_dir=fmu_cache)
+    t, u, _ = reference(*CASE)
+    assert 1 < len(np.unique(u)) < len(u)   # held over several steps, and changing
+    tr = trim(CASE[0])
+    x0, p = [tr.x_si[s] for s in model().state_names], plant_parameter_vector(params())
+    cached = SolverHarness(path).run(u, x0, p, H)
+    every = SolverHarness(path, defines=["PLANT_PRE_CACHE=0"]).run(u, x0, p, H)
+    assert cached.rc == every.rc == 0
+    np.testing.assert_array_equal(cached.Y, every.Y)
+    assert (cached.steps, cached.f_evals) == (every.steps, every.f_evals)

@@ -19,6 +19,11 @@
 #define NX PLANT_NX
 #define UNROLL RB_UNROLL
 
+/* -DPLANT_PRE_CACHE=0: plant_pre at every eval_pre (tests/test_fmu_solver.py: the same trajectory) */
+#ifndef PLANT_PRE_CACHE
+#define PLANT_PRE_CACHE 1
+#endif
+
 /* the method (PLANT_SOLVER) and how long its df/dz is kept: a new one at every step for the
  * Rosenbrock methods; the W-methods keep it for JAC_MAX_AGE steps (a rejected step with an older
  * Jacobian also gets a new one) and keep the inverse of the Newton matrix with it */
@@ -83,7 +88,9 @@ static int eval_pre(PlantSolverWork *w, double u, const double *p) {
         memcpy(w->d_p, p, sizeof w->d_p);
         w->d_valid = 1;
     }
+#if PLANT_PRE_CACHE
     if (w->c_valid && memcmp(&w->c_u, &u, sizeof u) == 0) return 0;
+#endif
     w->c_valid = 0;
     w->arg[0] = &u; w->arg[1] = w->d; w->arg[2] = p;
     w->res[0] = w->c;
