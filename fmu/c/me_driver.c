@@ -680,17 +680,6 @@ static int take_step_events(MeDriver *d, double t1, int *had_event) {
     return 0;
 }
 
-/* initial step size (Hairer & Wanner I, sec. II.4, first part of the estimate; the norm is the
- * error norm's with x1 = x0) */
-static double initial_h(MeDriver *d, const double *x, const double *f, double rest) {
-    double d0 = rb_err_norm(d->nx, x, x, x, d->rtol, d->atol, d->nom);
-    double d1 = rb_err_norm(d->nx, f, x, x, d->rtol, d->atol, d->nom), h;
-    h = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
-    if (h > rest) h = rest;
-    if (h > d->h_max) h = d->h_max;
-    return h;
-}
-
 /* What one pneumo_me_step call carries from internal step to internal step. */
 typedef struct {
     double t, H;          /* the call's start and length */
@@ -852,7 +841,7 @@ static int internal_step(MeDriver *d, MeCall *c, double tc, double tstop) {
                     "more than %ld internal steps in one step of %g s from t = %.17g s (now t = %.17g s)",
                     d->max_steps, c->H, c->t, tc);
     if ((r = start_point(d, tc))) return r;
-    if (!(c->h > 0)) c->h = initial_h(d, d->x0, d->f0, tstop - tc);
+    if (!(c->h > 0)) c->h = rb_initial_step(d->nx, d->x0, d->f0, d->rtol, d->atol, d->nom, tstop - tc, d->h_max);
     if (c->h > d->h_max) c->h = d->h_max;
     if ((r = attempt_steps(d, c, tc, tstop, &hs, &clipped))) return r;
     return finish_step(d, c, tc, clipped ? tstop : tc + hs);

@@ -311,6 +311,18 @@ static inline double rb_err_norm(int n, const double *e, const double *x0, const
     return sqrt(e2 / N);
 }
 
+/* Initial step size (Hairer, Norsett & Wanner, "Solving ODEs I", sec. II.4, the first part of
+ * the estimate): 0.01 |x0| / |f0| in the error norm (x1 = x0), 1e-6 when either is tiny (below
+ * 1e-5); at most rest and h_max. */
+static inline double rb_initial_step(int n, const double *x0, const double *f0, double rtol, double atol,
+                                     const double *nom, double rest, double h_max) {
+    double d0 = rb_err_norm(n, x0, x0, x0, rtol, atol, nom), d1 = rb_err_norm(n, f0, x0, x0, rtol, atol, nom);
+    double h = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+    if (h > rest) h = rest;
+    if (h > h_max) h = h_max;
+    return h;
+}
+
 /* Work vectors of one step, n values each. */
 typedef struct {
     double *k[RB_MAX_STAGES];
