@@ -2,7 +2,8 @@
 
 Compiles a small C driver against the ``sources/`` of a built CS FMU (plant_solver.c,
 plant_model.c, plant_config.h exactly as shipped) and runs ``plant_integrate`` over a sequence of
-communication steps, returning the outputs after each step, the wall time and the solver's
+communication steps, returning the outputs after each step, the time taken (CPU time of the
+thread, which a loaded, shared machine disturbs far less than wall time) and the solver's
 cumulative statistics (accepted and rejected internal steps, evaluations of f and df/dz,
 factorisations). The FMI interface has no variables for these statistics; this is how
 bench/bench_solver.py and tests/test_fmu_solver.py read them.
@@ -25,7 +26,7 @@ _DRIVER = r"""
 #include "plant_model.h"
 #include "plant_solver.h"
 #define EXPORT __attribute__((visibility("default")))
-static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return t.tv_sec + 1e-9 * t.tv_nsec; }
+static double now(void) { struct timespec t; clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t); return t.tv_sec + 1e-9 * t.tv_nsec; }
 static PlantSolverState s;
 static PlantSolverWork w;
 /* outputs: 0 none, 1 all (plant_h) after every step; stats: steps, rejected, f, jac, fact */
@@ -57,7 +58,7 @@ EXPORT const char *method(void) { return plant_solver_name(); }
 class Run:
     rc: int
     Y: np.ndarray          # outputs after each step (zeros when not asked for)
-    seconds: float
+    seconds: float         # CPU time of the thread
     steps: int
     rejected: int
     f_evals: int
