@@ -31,7 +31,7 @@
 #include <math.h>
 
 #ifdef RB_FIXED_N
-#define RB_N(n) (RB_FIXED_N)
+#define RB_N(n) ((void)(n), RB_FIXED_N)   /* n is then only checked for its type */
 #else
 #define RB_N(n) (n)
 #endif
