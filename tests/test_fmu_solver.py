@@ -41,10 +41,11 @@ def test_methods_within_tolerance_with_statistics(fmu_cache, solver):  # noqa: F
     assert 1.0 <= st["accepted"] < 1.2 and st["rejected"] < 0.05, st
     attempts = r.steps + r.rejected
     assert r.factorisations == attempts   # one LU per attempt (each has its own h)
-    if solver == "rodas4":                # df/dz and six f at every attempt
-        assert r.jacobians == attempts and r.f_evals == 6 * attempts
-    else:                                 # df/dz and f(z0) once per start point, two f per attempt
-        assert r.jacobians == r.steps and r.f_evals == r.steps + 2 * attempts
+    # df/dz and f(z0) once per start point (a rejected attempt retries from the same point with
+    # them), then the stages' own evaluations of f at every attempt: RODAS4 five, ROS4 two (its
+    # last two stages share their argument)
+    per_attempt = 5 if solver == "rodas4" else 2
+    assert r.jacobians == r.steps and r.f_evals == r.steps + per_attempt * attempts
 
 def test_w_method_keeps_its_jacobian(fmu_cache):  # noqa: F811
     """ROS3PW evaluates df/dz only every JAC_MAX_AGE (20) steps or after a rejection."""
@@ -82,3 +83,21 @@ def test_block_factorisation_matches_the_pivoted_lu(fmu_cache, solver):  # noqa:
     scale = np.max(np.abs(lu.Y), axis=0) + 1e-300
     assert np.max(np.abs(blk.Y - lu.Y) / scale) < 1e-9
     assert abs(blk.steps - lu.steps) <= 2 and abs(blk.rejected - lu.rejected) <= 2
+
+
+def test_cached_input_terms_change_nothing(fmu_cache):  # noqa: F811
+    """plant_pre's (u, p) terms are kept while u and p stay the same (plant_solver.c eval_pre): the
+    trajectory is bit for bit the one that evaluates them at every communication step
+    (-DPLANT_PRE_CACHE=0), over an input that changes at the controller samples."""
+    import numpy as np
+
+    path = build_fmu(2, "cs", cache_dir=fmu_cache)
+    t, u, _ = reference(*CASE)
+    assert 1 < len(np.unique(u)) < len(u)   # held over several steps, and changing
+    tr = trim(CASE[0])
+    x0, p = [tr.x_si[s] for s in model().state_names], plant_parameter_vector(params())
+    cached = SolverHarness(path).run(u, x0, p, H)
+    every = SolverHarness(path, defines=["PLANT_PRE_CACHE=0"]).run(u, x0, p, H)
+    assert cached.rc == every.rc == 0
+    np.testing.assert_array_equal(cached.Y, every.Y)
+    assert (cached.steps, cached.f_evals) == (every.steps, every.f_evals)
