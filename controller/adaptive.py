@@ -13,9 +13,8 @@ import numpy as np
 
 from common.constants import TS
 
-from .arma import ArmaRegressor, check_order
-from .compensator import PolynomialCompensator
-from .diophantine import DEFAULT_COND_MAX, CommonFactorError, DiophantineSolver, desired_polynomial
+from .arma import check_order
+from .diophantine import DEFAULT_COND_MAX, desired_polynomial
 from .estimators import make_estimator
 from .lead import LeadCompensator
 from .rls import RLS
@@ -85,6 +84,15 @@ class AdaptivePolePlacement:
 
     Inputs are encoder counts, the output is the D/A voltage [V], clipped to ``u_limit``.
 
+    Parameters
+    ----------
+    config : AdaptiveConfig, optional
+        The settings (default ``AdaptiveConfig()``).
+    estimator : object, optional
+        An estimator object with the interface of :class:`~controller.rls.RLS` (``update``,
+        ``theta``, ``reset``, ...) to use instead of the one ``config.estimator`` names; it runs in
+        Python and hands its estimate to the compiled design every sample.
+
     Notes
     -----
     Safeguards (the controller never emits NaN):
@@ -95,14 +103,19 @@ class AdaptivePolePlacement:
     * non-finite output: reset the compensator to the lead and output 0 V.
     """
 
-    def __init__(self, config: AdaptiveConfig | None = None):
+    def __init__(self, config: AdaptiveConfig | None = None, estimator=None):
         self.config = config or AdaptiveConfig()
+        self._estimator = estimator
         self._ready = False
 
     def setup(self) -> "AdaptivePolePlacement":
-        """Validate the configuration and allocate the estimator, solver and compensator."""
+        """Validate the configuration and set up the compiled context (estimator, solver,
+        compensator) of controller/c/controller_core.c."""
+        from . import kernels
+
         c = self.config
-        n = check_order(c.n, "config.n", 8)
+        ffi, lib = kernels.load()
+        n = check_order(c.n, "config.n", lib.PN_MAXN)
         if n < 2:
             raise ValueError("config.n must be >= 2 so that the dominant pair can be placed")
         if not (c.Ts > 0 and math.isfinite(c.Ts)):
@@ -111,97 +124,74 @@ class AdaptivePolePlacement:
             raise ValueError(f"config.u_limit must be > 0 [V], got {c.u_limit!r}")
         if not (c.switch_time >= 0):
             raise ValueError(f"config.switch_time must be >= 0 [s], got {c.switch_time!r}")
-        if c.estimator == "rls":
-            self.rls = RLS(n, c.forgetting, c.P0, c.theta0, c.dead_zone, c.cov_max)
+        if not (float(c.cond_max) > 1.0):
+            raise ValueError(f"config.cond_max must be > 1, got {c.cond_max!r}")
+        self.lead = self._lead(c.lead)
+        ll, pp = self.lead.l.tolist(), self.lead.p.tolist()
+        history = max(n, len(ll), len(pp))
+        if history > lib.PN_MAXN:
+            raise ValueError(f"config.lead has {max(len(ll), len(pp))} coefficients; at most "
+                             f"{lib.PN_MAXN} (the compiled core's PN_MAXN)")
+        self.a_star = desired_polynomial(n, c.Ts, c.wn, c.zeta, c.fast_pole)
+        ctx = ffi.new("pn_adaptive *")
+        if self._estimator is not None:
+            if getattr(self._estimator, "n", n) != n:
+                raise ValueError(f"the estimator is of order {self._estimator.n}, config.n is {n}")
+            self.rls = self._estimator
+            self._external = True
+        elif c.estimator == "rls":
+            # the paper's RLS runs inside the context's step: the estimator object is a view of it
+            self.rls = RLS(n, c.forgetting, c.P0, c.theta0, c.dead_zone, c.cov_max,
+                           state=ffi.addressof(ctx, "rls"), owner=ctx)
+            self._external = False
         else:
             self.rls = make_estimator(c.estimator, n, c.Ts, forgetting=c.forgetting, P0=c.P0,
                                       theta0=c.theta0, **(c.estimator_options or {}))
+            self._external = True
+        cfg = ffi.new("pn_adaptive_config *")
+        cfg.n, cfg.history = n, history
+        if self._external:  # the context's own RLS stays unused: any valid settings
+            cfg.forgetting, cfg.P0 = 1.0, 1.0
+        else:
+            r = self.rls
+            cfg.forgetting, cfg.P0, cfg.dead_zone = r.forgetting, r.P0, r.dead_zone
+            cfg.cov_max = r.cov_max or 0.0
+        cfg.theta0[0:2 * n] = self.rls.theta.tolist()
+        cfg.a_star[0:2 * n] = self.a_star.tolist()
+        cfg.cond_max, cfg.u_limit = float(c.cond_max), float(c.u_limit)
+        cfg.lead_l[0:len(ll)] = ll
+        cfg.lead_p[0:len(pp)] = pp
+        cfg.lead_nl, cfg.lead_np = len(ll), len(pp)
+        if lib.pn_adaptive_init(ctx, cfg) != 0:
+            raise ValueError(f"the adaptive controller's settings are out of range: {c!r}")
+        self._ffi, self._lib, self._ctx = ffi, lib, ctx
+        self._step_fn, self._control_fn, self._offer_fn = lib.pn_adaptive_step, lib.pn_adaptive_control, lib.pn_adaptive_offer
+        self._phi = kernels.doubles(ffi, ctx.phi, 2 * n)
         m = getattr(self.rls, "reference_lags", 0)
         # reference samples [y_d(k-1), y_d(k-2), ..] aligned with the regressor phi(k-1)
         self._zref = [0.0] * m if m else None
-        self.solver = DiophantineSolver(n, c.cond_max)
-        self.a_star = desired_polynomial(n, c.Ts, c.wn, c.zeta, c.fast_pole)
-        lead = c.lead
-        if isinstance(lead, LeadCompensator):
-            self.lead = lead
-        else:
-            try:
-                K, z0, p0 = lead
-            except (TypeError, ValueError):
-                raise ValueError(
-                    "config.lead must be a LeadCompensator or a tuple (K, z0, p0)"
-                ) from None
-            self.lead = LeadCompensator(K, z0, p0)
-        self.regressor = ArmaRegressor(n)
-        self.comp = PolynomialCompensator(self.lead.l, self.lead.p, history=n,
-                                          u_limit=c.u_limit)
-        self._good_theta = self.rls.theta.tolist()   # last finite estimate
-        self._l = self.lead.l
-        self._p = self.lead.p
-        self._k = 0
-        self.status = dict(n_updates=0, n_fallbacks=0, n_nonfinite=0, last_cond=math.nan,
-                           adapting=False)
+        self._status = dict(adapting=False)
         self.estimating = True
-        self._fused = self._fused_setup()
         self._ready = True
         return self
 
-    def _fused_setup(self):
-        """The compiled step (controller/c/kernels.c ``pneumo_adaptive_step``) for the paper's RLS:
-        one call per sample, the same operations in the same order as :meth:`step`'s Python body
-        (bit-identical, tested); ``None`` (the Python body) for other estimators or without a C
-        compiler."""
-        import ctypes
-
-        from . import kernels
-
-        lib = kernels.load()
-        rls, solver = self.rls, self.solver
-        n = self.config.n
-        if (lib is None or not isinstance(rls, RLS) or rls._kfn is None or solver._kfn is None
-                or n > kernels.PN_MAXN or self.comp._hist > kernels.PN_MAXN):
-            return None
-        ctx = kernels.AdaptCtx()
-        ctx.rls = ctypes.addressof(rls._ctx)
-        ctx.dio = ctypes.addressof(solver._kctx)
-        ctx.n = n
-        ctx.phi = self.regressor._phi.ctypes.data
-        self._k_astar = np.ascontiguousarray(self.a_star, dtype=float)
-        ctx.a_star = self._k_astar.ctypes.data
-        ctx.cond_max = solver.cond_max
-        ctx.u_limit = self.comp.u_limit
-        for i, v in enumerate(self._good_theta):
-            ctx.good[i] = v
-        ll, pp = list(self.lead.l), list(self.lead.p)
-        for i, v in enumerate(ll):
-            ctx.l[i] = ctx.lead_l[i] = v
-        for i, v in enumerate(pp):
-            ctx.p[i] = ctx.lead_p[i] = v
-        ctx.nl = ctx.nl0 = len(ll)
-        ctx.np = ctx.np0 = len(pp)
-        ctx.H = self.comp._hist
-        ctx.last_cond = math.nan
-        self._kctx = ctx
-        self._kaddr = ctypes.addressof(ctx)
-        self._ku = ctypes.c_double()
-        self._kuaddr = ctypes.addressof(self._ku)
-        self._kstep = lib.pneumo_adaptive_step
-        return ctx
+    @staticmethod
+    def _lead(lead) -> LeadCompensator:
+        if isinstance(lead, LeadCompensator):
+            return lead
+        try:
+            K, z0, p0 = lead
+        except (TypeError, ValueError):
+            raise ValueError("config.lead must be a LeadCompensator or a tuple (K, z0, p0)") from None
+        return LeadCompensator(K, z0, p0)
 
     @property
     def status(self) -> dict:
         """Counters: ``n_updates`` (compensator redesigns), ``n_fallbacks``, ``n_nonfinite``,
         ``last_cond``, ``adapting``."""
-        st = self._status
-        f = getattr(self, "_fused", None)
-        if f is not None:
-            st["n_updates"], st["n_fallbacks"], st["n_nonfinite"] = f.n_updates, f.n_fallbacks, f.n_nonfinite
-            st["last_cond"] = f.last_cond
-        return st
-
-    @status.setter
-    def status(self, value: dict) -> None:
-        self._status = value
+        ctx = self._ctx
+        return dict(n_updates=ctx.n_updates, n_fallbacks=ctx.n_fallbacks, n_nonfinite=ctx.n_nonfinite,
+                    last_cond=ctx.last_cond, adapting=self._status["adapting"])
 
     def set_design(self, wn: float | None = None, zeta: float | None = None) -> None:
         """Change the dominant closed-loop pair (a timed event); the next sample solves eq. 20 for it."""
@@ -211,13 +201,16 @@ class AdaptivePolePlacement:
         if zeta is not None:
             c.zeta = float(zeta)
         self.a_star = desired_polynomial(c.n, c.Ts, c.wn, c.zeta, c.fast_pole)
-        if getattr(self, "_fused", None) is not None:
-            self._k_astar = np.ascontiguousarray(self.a_star, dtype=float)
-            self._fused.a_star = self._k_astar.ctypes.data
+        self._lib.pn_adaptive_set_poles(self._ctx, self.a_star.tolist())
 
     # ------------------------------------------------------------------ per-sample work
     def step(self, t: float, y_counts: float, y_ref_counts: float) -> float:
-        """One control period.
+        """One control period (``pn_adaptive_step`` of controller/c/controller_core.c).
+
+        The RLS update (eq. 16-17) of the ARMA model (eq. 13-14) from the second sample on while
+        ``estimating``; from ``switch_time`` on, the Diophantine solve (eq. 19-20) for a new
+        compensator; the compensator's output (eq. 12). Another estimator than ``"rls"`` runs in
+        Python and hands its estimate to the compiled design (``pn_adaptive_offer``).
 
         Parameters
         ----------
@@ -240,54 +233,34 @@ class AdaptivePolePlacement:
         if not math.isfinite(e):
             raise ValueError(f"y_counts and y_ref_counts must be finite, got {y_counts!r}, "
                              f"{y_ref_counts!r}")
-        if self._fused is not None:
-            adapting = t >= self.config.switch_time
-            self._status["adapting"] = adapting
-            self._kstep(self._kaddr, y, e, self._k > 0 and self.estimating, adapting, self._kuaddr)
-            self._k += 1
-            return self._ku.value
-        rls, st = self.rls, self.status
-        if self._k > 0 and self.estimating:
-            # eq. 16-17; a Python sum of the list is non-finite iff some entry is (and cheaper
-            # than numpy's isfinite + all, or even theta.sum(), on 2n <= 16 entries).
-            if self._zref is None:
-                tl = rls.update(self.regressor.phi, y).tolist()
-            else:
-                tl = rls.update(self.regressor.phi, y, self._zref).tolist()
-            if not math.isfinite(sum(tl)):
-                rls.reset(self._good_theta)
-                st["n_nonfinite"] += 1
-            else:
-                self._good_theta = tl
         adapting = t >= self.config.switch_time
-        st["adapting"] = adapting
-        if adapting:
-            try:
-                # eq. 19-20 for x = [l0..l_{n-1}, p0..p_{n-1}] of eq. 12.
-                l, p, _ = self.solver.solve_coefficients(self._good_theta, self.a_star)
-                if math.isfinite(sum(l) + sum(p)):
-                    self.comp.set_coefficients_unchecked(l, p)
-                    self._l, self._p = l, p
-                    st["n_updates"] += 1
-                else:
-                    st["n_fallbacks"] += 1
-            except CommonFactorError:
-                st["n_fallbacks"] += 1
-            st["last_cond"] = self.solver.last_cond
-        u = self.comp.output(e)
-        if not math.isfinite(u):
-            self.comp.reset()
-            self.comp.set_coefficients(self.lead.l, self.lead.p)
-            self._l, self._p = self.lead.l, self.lead.p
-            st["n_nonfinite"] += 1
-            u = 0.0
-        self.comp.commit(e, u)
-        self.regressor.push(y, u)
+        self._status["adapting"] = adapting
+        if not self._external:
+            return self._step_fn(self._ctx, y, e, self.estimating, adapting)
+        est = self.rls
+        if self._ctx.k > 0 and self.estimating:
+            if self._zref is None:
+                th = est.update(self._phi, y)
+            else:
+                th = est.update(self._phi, y, self._zref)
+            th = np.ascontiguousarray(th, dtype=np.float64)
+            if self._offer_fn(self._ctx, self._ffi.from_buffer("double[]", th)):
+                est.reset(self.good_theta)   # a non-finite estimate: restart from the last finite one
+        u = self._control_fn(self._ctx, y, e, adapting)
         if self._zref is not None:
             self._zref.insert(0, float(y_ref_counts))
             self._zref.pop()
-        self._k += 1
         return u
+
+    @property
+    def good_theta(self) -> np.ndarray:
+        """The last finite estimate ``[a1..an, b1..bn]``, the one the design uses (copy)."""
+        return np.array(self._ffi.unpack(self._ctx.good, 2 * self.config.n))
+
+    @property
+    def phi(self) -> np.ndarray:
+        """The regressor ``phi(k)`` of eq. 14 (copy)."""
+        return self._phi.copy()
 
     # ------------------------------------------------------------------ recording
     @property
@@ -298,14 +271,14 @@ class AdaptivePolePlacement:
     @property
     def l(self) -> np.ndarray:
         """Coefficients of ``L(q^-1)`` in use."""
-        f = self._fused
-        return np.array(f.l[:f.nl]) if f is not None else np.array(self._l)
+        ctx = self._ctx
+        return np.array(self._ffi.unpack(ctx.l, ctx.nl))
 
     @property
     def p(self) -> np.ndarray:
         """Coefficients of ``P(q^-1)`` in use [V/count]."""
-        f = self._fused
-        return np.array(f.p[:f.np]) if f is not None else np.array(self._p)
+        ctx = self._ctx
+        return np.array(self._ffi.unpack(ctx.p, ctx.np))
 
     @property
     def P_trace(self) -> float:

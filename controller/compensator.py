@@ -66,11 +66,6 @@ class PolynomialCompensator:
             self._hist = need
         self._l, self._p = l, p
 
-    def set_coefficients_unchecked(self, l: list, p: list) -> None:
-        """Hot-path variant of :meth:`set_coefficients` for finite float lists no longer than
-        ``history`` (the caller guarantees it; the adaptive loop checks finiteness itself)."""
-        self._l, self._p = l, p
-
     def output(self, e: float) -> float:
         """``u(k)`` for the error ``e(k)`` without advancing the state."""
         l, p, eh, uh = self._l, self._p, self._e, self._u

@@ -15,7 +15,6 @@ returns ``l0 = 1``, so L comes out monic without being imposed.
 """
 from __future__ import annotations
 
-import ctypes
 import math
 
 import numpy as np
@@ -28,7 +27,7 @@ __all__ = [
     "DiophantineSolver",
 ]
 
-#: Default bound on the (estimated) 1-norm condition number of the column-equilibrated Sylvester
+#: Default bound on the 1-norm condition number of the column-equilibrated Sylvester
 #: matrix, see :class:`DiophantineSolver`.
 DEFAULT_COND_MAX = 1e8
 
@@ -81,108 +80,53 @@ def sylvester_matrix(a, b) -> np.ndarray:
     return M
 
 
-def _lapack():
-    """``(dgetrf, dgecon, dgetrs)``; scipy.linalg is imported on first use (it costs ~0.3 s)."""
-    global _LAPACK
-    if _LAPACK is None:
-        from scipy.linalg import lapack
-
-        _LAPACK = (lapack.dgetrf, lapack.dgecon, lapack.dgetrs)
-    return _LAPACK
-
-
-_LAPACK = None
-
-
 class DiophantineSolver:
-    """Preallocated solver of eq. 20 for repeated use at every sample (order ``n``).
+    """Preallocated solver of eq. 20 for repeated use (order ``n``), the compiled
+    ``pn_dioph_solve`` of controller/c/controller_core.c.
 
     The ``B`` columns of ``M`` are scaled to the 1-norm of the ``A`` columns before solving:
     with ``y`` in counts the ``b_i`` are ~1e-2 while the ``a_i`` are ~1, and without this
     equilibration the condition number would measure units rather than closeness to a common
     factor. Every column of the equilibrated matrix then has the 1-norm ``1 + sum |a_i|``.
 
-    ``cond`` is the LAPACK estimate of the 1-norm condition number of the equilibrated matrix,
-    ``||M||_1 * est(||M^-1||_1)``, from its LU factors with partial pivoting (``dgetrf``, then
-    ``dgecon``: Hager's method with Higham's refinement, as in LAPACK ``dlacn2``). The estimate
-    never exceeds the exact ``||M||_1 ||M^-1||_1`` (up to round-off), is nearly always equal to
-    it and in practice within a factor of 3, so ``cond_max`` keeps its meaning: a (near) common
-    factor of ``A`` and ``B`` at distance ``delta`` gives ``cond ~ 1/delta``. An exactly zero
-    pivot gives ``cond = inf``.
-
-    The per-sample cost is three LAPACK calls on a matrix filled by one matvec, instead of an
-    explicit inverse (``np.linalg.inv`` plus reductions).
+    The system is solved by an LU factorisation with partial pivoting. ``cond`` is the exact
+    1-norm condition number of the equilibrated matrix, ``||M||_1 ||M^-1||_1``, with ``M^-1``
+    from the same LU (2n <= 16 columns: about the cost of the factorisation). A (near) common
+    factor of ``A`` and ``B`` at distance ``delta`` gives ``cond ~ 1/delta``; an exactly zero
+    pivot gives ``cond = inf``. Its numpy oracle is :func:`controller.reference.diophantine_reference`.
 
     Parameters
     ----------
     n : int
-        Model order.
+        Model order, 1 .. 8 (the compiled core's ``PN_MAXN``).
     cond_max : float, default 1e8
         Above this condition number :class:`CommonFactorError` is raised.
     """
 
     def __init__(self, n: int, cond_max: float = DEFAULT_COND_MAX):
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= 32:
-            raise ValueError(f"n must be an integer in 1..32, got {n!r}")
-        if not (float(cond_max) > 1.0):
-            raise ValueError(f"cond_max must be > 1, got {cond_max!r}")
-        self.n = n = int(n)
-        self.cond_max = float(cond_max)
-        m = 2 * n
-        # Placement matrix T with M.ravel(order="F") = T @ [1, a1..an, s b1..s bn]: one matvec
-        # fills M, directly in the column-major layout LAPACK wants (no copy in dgetrf).
-        T = np.zeros((m * m, 2 * n + 1))
-        for j in range(n):
-            for i in range(n + 1):
-                T[j * m + j + i, i] = 1.0
-            for i in range(1, n + 1):
-                T[(n + j) * m + j + i, n + i] = 1.0
-        self._T = T
-        self._v = np.empty(2 * n + 1)
-        self._v[0] = 1.0
-        self._va = self._v[1:n + 1]
-        self._vb = self._v[n + 1:]
-        self._vab = self._v[1:]
-        self._Mflat = np.empty(m * m)
-        self._M = self._Mflat.reshape((m, m), order="F")
-        self.last_cond = math.nan
-        self._kernel_setup()
-
-    def _kernel_setup(self) -> None:
-        """Bind the compiled solve (controller/c/kernels.c), which calls the same LAPACK routines."""
         from . import kernels
 
-        self._kfn = None
-        lib = kernels.load()
-        if lib is None:
-            return
-        n, m = self.n, 2 * self.n
-        self._kM = np.zeros(m * m)
-        self._kpiv = np.zeros(m, dtype=np.intc)
-        self._kwork = np.zeros(4 * m)
-        self._kiwork = np.zeros(m, dtype=np.intc)
-        self._kx = np.zeros(m)
-        self._ktheta = (ctypes.c_double * m)()
-        getrf, gecon, getrs = kernels.lapack_pointers()
-        ctx = kernels.DiophCtx(n=n, M=self._kM.ctypes.data, ipiv=self._kpiv.ctypes.data, work=self._kwork.ctypes.data,
-                               iwork=self._kiwork.ctypes.data, x=self._kx.ctypes.data, getrf=getrf, gecon=gecon,
-                               getrs=getrs)
-        self._kctx = ctx
-        self._kctx_addr = ctypes.addressof(ctx)
-        self._ktheta_addr = ctypes.addressof(self._ktheta)
-        self._kfn = lib.pneumo_dioph_solve
-        self._kastar = None
-        self._kastar_addr = 0
+        ffi, lib = kernels.load()
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= lib.PN_MAXN:
+            raise ValueError(f"n must be an integer in 1..{lib.PN_MAXN} (the compiled core's PN_MAXN), got {n!r}")
+        if not (float(cond_max) > 1.0):
+            raise ValueError(f"cond_max must be > 1, got {cond_max!r}")
+        self.n = int(n)
+        self.cond_max = float(cond_max)
+        self._ffi, self._solve = ffi, lib.pn_dioph_solve
+        self._state = ffi.new("pn_dioph *")
+        lib.pn_dioph_init(self._state, self.n)
+        self.last_cond = math.nan
 
-    def solve_coefficients(self, theta: list, a_star):
-        """Hot-path form of :meth:`solve`: eq. 20 for ``theta = [a1..an, b1..bn]`` (a list).
+    def solve_coefficients(self, theta, a_star):
+        """Eq. 20 for ``theta = [a1..an, b1..bn]`` (the form the adaptive loop uses).
 
         Parameters
         ----------
-        theta : list of float, length 2n
-            ``[a1..an, b1..bn]``, e.g. ``rls.theta.tolist()``.
-        a_star : ndarray, shape (2n,)
-            ``[1, a*1, .., a*_{2n-1}]`` (float64).
+        theta : sequence of float, length 2n
+            ``[a1..an, b1..bn]``.
+        a_star : sequence of float, length 2n
+            ``[1, a*1, .., a*_{2n-1}]``.
 
         Returns
         -------
@@ -191,29 +135,26 @@ class DiophantineSolver:
         p : list of float
             ``[p0..p_{n-1}]`` [V/count] (new list).
         cond : float
-            Condition-number estimate of the equilibrated ``M`` (see the class notes).
+            Exact 1-norm condition number of the equilibrated ``M`` (see the class notes).
 
         Raises
         ------
         CommonFactorError
             As :meth:`solve`.
+        ValueError
+            If ``theta`` or ``a_star`` does not have ``2n`` entries.
         """
-        kfn = self._kfn
-        if kfn is not None:
-            if a_star is not self._kastar:
-                self._kastar = a_star = np.ascontiguousarray(a_star, dtype=float)
-                self._kastar_addr = a_star.ctypes.data
-            self._ktheta[:] = theta
-            r = kfn(self._kctx_addr, self._ktheta_addr, self._kastar_addr, self.cond_max)
-            ctx = self._kctx
-            cond = ctx.cond
-            self.last_cond = cond
-            if r:
-                raise self._common_factor(r, cond)
-            n, s = self.n, ctx.s
-            x = self._kx.tolist()
-            return x[:n], [s * v for v in x[n:]], cond
-        return self._solve_coefficients_py(theta, a_star)
+        n, m = self.n, 2 * self.n
+        if len(theta) != m or len(a_star) != m:
+            raise ValueError(f"theta and a_star must have 2n = {m} entries, got {len(theta)} and {len(a_star)}")
+        st = self._state
+        r = self._solve(st, [float(v) for v in theta], [float(v) for v in a_star], self.cond_max)
+        cond = st.cond
+        self.last_cond = cond
+        if r:
+            raise self._common_factor(r, cond)
+        x, s = st.x, st.s
+        return [x[i] for i in range(n)], [s * x[i] for i in range(n, m)], cond
 
     def _common_factor(self, r: int, cond: float) -> CommonFactorError:
         if r == 1:
@@ -223,36 +164,6 @@ class DiophantineSolver:
         return CommonFactorError(
             f"A and B (nearly) have a common factor: cond(M) = {cond:.3g} exceeds "
             f"cond_max = {self.cond_max:.3g}; keep the previous compensator or lower the order", cond)
-
-    def _solve_coefficients_py(self, theta: list, a_star):
-        """The solve through scipy's LAPACK wrappers: the reference of the compiled kernel."""
-        n = self.n
-        ta, tb = theta[:n], theta[n:]
-        norm_a = 1.0 + sum(map(abs, ta))
-        norm_b = sum(map(abs, tb))
-        if not (norm_b > 0.0) or not math.isfinite(norm_a + norm_b):
-            self.last_cond = math.inf
-            raise CommonFactorError("B = 0 (or non-finite): the input has no effect on the model")
-        s = norm_a / norm_b
-        # v = [1, a1..an, s b1..s bn]; M (column-major) = T v.
-        self._vab[:] = ta + [s * x for x in tb]
-        np.dot(self._T, self._v, out=self._Mflat)
-        getrf, gecon, getrs = _lapack()  # scipy.linalg only when this path runs
-        lu, piv, info = getrf(self._M, 1)
-        if info != 0:
-            self.last_cond = math.inf
-            raise CommonFactorError("A and B have a common factor: Sylvester matrix is singular")
-        rcond = gecon(lu, norm_a)[0]
-        cond = 1.0 / rcond if rcond > 0.0 else math.inf
-        self.last_cond = cond
-        if not cond <= self.cond_max:
-            raise CommonFactorError(
-                f"A and B (nearly) have a common factor: cond(M) = {cond:.3g} exceeds "
-                f"cond_max = {self.cond_max:.3g}; keep the previous compensator or lower the order",
-                cond,
-            )
-        x = getrs(lu, piv, a_star)[0].tolist()
-        return x[:n], [s * v for v in x[n:]], cond
 
     def solve(self, a, b, a_star):
         """Solve ``L A + B P = A*`` (eq. 20, ``M [l; p] = a*``).
@@ -271,7 +182,7 @@ class DiophantineSolver:
         p : ndarray, shape (n,)
             ``[p0..p_{n-1}]`` [V/count].
         cond : float
-            Estimated 1-norm condition number of the equilibrated ``M`` (see the class notes).
+            Exact 1-norm condition number of the equilibrated ``M`` (see the class notes).
 
         Raises
         ------
@@ -306,7 +217,7 @@ def solve_diophantine(a, b, a_star, cond_max: float = DEFAULT_COND_MAX):
     Returns
     -------
     l, p, cond
-        ``L = [1, l1..l_{n-1}]``, ``P = [p0..p_{n-1}]`` and the estimated 1-norm condition
+        ``L = [1, l1..l_{n-1}]``, ``P = [p0..p_{n-1}]`` and the exact 1-norm condition
         number of the equilibrated Sylvester matrix (see :class:`DiophantineSolver`).
 
     Raises

@@ -5,11 +5,11 @@ Minimises the exponentially weighted cost of eq. 15,
 """
 from __future__ import annotations
 
-import ctypes
 import math
 
 import numpy as np
 
+from . import kernels
 from .arma import check_order
 from .estimate import EstimateViews
 
@@ -41,18 +41,25 @@ class RLS(EstimateViews):
     reset_trace_min : float, optional
         Covariance resetting: when ``trace(P)`` falls below this value, ``P`` is reset to
         ``P0 * I`` so that the estimator stays alert (useful with ``lambda = 1``).
+    state : cffi ``pn_rls *``, optional
+        The C state to estimate in (default: a new one). The adaptive controller passes the one
+        inside its context (``ffi.addressof(ctx, "rls")``) and the context as ``owner``.
+    owner : object, optional
+        Kept alive with the estimator (the struct ``state`` points into).
 
     Notes
     -----
-    ``P`` is kept exactly symmetric (the rank-one term is formed symmetrically), which stops
-    round-off from making it indefinite. The update is written with preallocated buffers and
-    six numpy calls because it runs every 91 Hz sample (per-call overhead dominates at 2n <= 8).
+    The update runs in the compiled core (``pn_rls_update``, controller/c/controller_core.c; its
+    numpy oracle is :func:`controller.reference.rls_update_reference`); ``theta``, ``P`` and the
+    counters are views of the C state. ``P`` is kept exactly symmetric (the rank-one term is formed
+    symmetrically), which stops round-off from making it indefinite. Orders up to ``PN_MAXN = 8``.
     """
 
     def __init__(self, n: int, forgetting: float = 0.98, P0: float = 1e4, theta0=None,
                  dead_zone: float = 0.0, cov_max: float | None = None,
-                 reset_trace_min: float | None = None):
-        self.n = check_order(n)
+                 reset_trace_min: float | None = None, *, state=None, owner=None):
+        ffi, lib = kernels.load()
+        self.n = check_order(n, "n", lib.PN_MAXN)  # the compiled core's fixed maximum order
         lam = float(forgetting)
         if not (0.0 < lam <= 1.0):
             raise ValueError(f"forgetting must be in (0, 1], got {forgetting!r}")
@@ -79,45 +86,27 @@ class RLS(EstimateViews):
             if t0.size != m or not np.all(np.isfinite(t0)):
                 raise ValueError(f"theta0 must have 2n = {m} finite entries, got {t0.size}")
             self._theta0 = t0.copy()
-        # Z = [P; theta^T] (2n+1 x 2n): one matvec Z @ phi gives P phi and theta^T phi, and one
-        # rank-one update of Z gives eq. 17 and eq. 16 together (see update()).
-        self._Z = np.empty((m + 1, m))
+        self._ffi, self._lib, self._update_fn = ffi, lib, lib.pn_rls_update
+        self._owner = owner
+        self._state = ffi.new("pn_rls *") if state is None else state
+        if lib.pn_rls_init(self._state, self.n, lam, P0, ffi.NULL, dz, self.cov_max or 0.0,
+                           self.reset_trace_min or 0.0) != 0:
+            raise ValueError(f"RLS settings out of range: n={n}, forgetting={lam}, P0={P0}, dead_zone={dz}")
+        # Z = [P; theta^T] (2n+1 x 2n) lives in the C state; these are views of it
+        self._Z = kernels.doubles(ffi, self._state.Z, (m + 1) * m).reshape(m + 1, m)
         self._P = self._Z[:m]
         self._theta = self._Z[m]
-        self._g = np.empty(m + 1)           # [P phi; theta^T phi], then [P phi; -e]
-        self._Pphi = self._g[:m]
-        self._outer = np.empty((m + 1, m))
-        self._kernel_setup()
+        self._phi_obj = None
+        self._phi_arg = None
         self.reset()
 
-    def _kernel_setup(self) -> None:
-        """Bind the compiled update (controller/c/kernels.c) to this estimator's buffers."""
-        from . import kernels
-
-        lib = kernels.load()
-        self._kfn = None
-        if lib is None:
-            return
-        ctx = kernels.RlsCtx(m=2 * self.n, Z=self._Z.ctypes.data, g=self._g.ctypes.data, lam=self.forgetting,
-                             dead_zone=self.dead_zone, cov_max=self.cov_max or 0.0,
-                             reset_min=self.reset_trace_min or 0.0, P0=self.P0)
-        self._ctx = ctx
-        self._ctx_addr = ctypes.addressof(ctx)
-        self._kfn = lib.pneumo_rls_update
-        self._phi_obj = None
-        self._phi_addr = 0
-
     def reset(self, theta=None) -> None:
-        """Restart: ``P = P0 I`` and ``theta = theta`` (default ``theta0``)."""
-        self._theta[:] = self._theta0 if theta is None else np.asarray(theta, float).ravel()
-        self._P[...] = 0.0
-        self._P.flat[:: 2 * self.n + 1] = self.P0
-        self.prediction_error = 0.0
-        self.n_updates = 0
-        self.n_skipped = 0
-        self.n_resets = 0
-        if self._kfn is not None:
-            self._ctx.e = 0.0
+        """Restart: ``P = P0 I``, ``theta = theta`` (default ``theta0``), the counters and the
+        prediction error zero."""
+        th = self._theta0 if theta is None else np.asarray(theta, dtype=float).ravel()
+        if th.size != 2 * self.n:
+            raise ValueError(f"theta must have 2n = {2 * self.n} entries, got {th.size}")
+        self._lib.pn_rls_reset(self._state, kernels.array_arg(self._ffi, th))
 
     def update(self, phi, y_next: float) -> np.ndarray:
         """One step of eq. 16-17 with the regressor ``phi(k)`` and the new output ``y(k+1)``.
@@ -128,9 +117,10 @@ class RLS(EstimateViews):
         * eq. 17: ``P <- (P - (P phi)(P phi)^T / d) / lambda``
 
         Both are one rank-one update of ``Z = [P; theta^T]``,
-        ``Z <- D (Z - [P phi; -e] (P phi)^T / d)`` with ``D = diag(1/lambda, .., 1/lambda, 1)``.
-        The outer product ``(P phi)_i (P phi)_j`` is computed before the scaling by ``1/d``, so
-        it is exactly symmetric and ``P`` stays exactly symmetric without a symmetrisation pass.
+        ``Z <- D (Z - [P phi; -e] (P phi)^T / d)`` with ``D = diag(1/lambda, .., 1/lambda, 1)``
+        (``pn_rls_update`` in controller/c/controller_core.c). The outer product
+        ``(P phi)_i (P phi)_j`` is computed before the scaling by ``1/d``, so it is exactly
+        symmetric and ``P`` stays exactly symmetric without a symmetrisation pass.
 
         Parameters
         ----------
@@ -144,70 +134,41 @@ class RLS(EstimateViews):
         theta : ndarray
             Updated estimate (internal buffer; copy to keep).
         """
-        kfn = self._kfn
-        if kfn is not None:
-            if phi is not self._phi_obj:
-                if not (isinstance(phi, np.ndarray) and phi.dtype == np.float64 and phi.flags.c_contiguous
-                        and phi.size == 2 * self.n):
-                    phi = np.ascontiguousarray(phi, dtype=float).reshape(2 * self.n)
-                self._phi_obj = phi
-                self._phi_addr = phi.ctypes.data
-            kfn(self._ctx_addr, self._phi_addr, y_next)
-            return self._theta
-        return self._update_py(phi, y_next)
-
-    def _update_py(self, phi, y_next: float) -> np.ndarray:
-        """The update in numpy: the reference of the compiled kernel (same operations)."""
-        Z, g = self._Z, self._g
-        np.dot(Z, phi, out=g)
-        m = 2 * self.n
-        e = float(y_next) - float(g[m])
-        self.prediction_error = e
-        if abs(e) < self.dead_zone:
-            self.n_skipped += 1
-            return self._theta
-        lam = self.forgetting
-        Pphi = self._Pphi
-        denom = lam + float(phi @ Pphi)
-        g[m] = -e
-        outer = np.multiply.outer(g, Pphi, out=self._outer)
-        outer *= 1.0 / denom
-        Z -= outer
-        if lam != 1.0:
-            self._P *= 1.0 / lam
-        self.n_updates += 1
-        if self.cov_max is not None or self.reset_trace_min is not None:
-            P = self._P
-            tr = float(np.trace(P))
-            if self.cov_max is not None and tr > self.cov_max:
-                P *= self.cov_max / tr
-            elif self.reset_trace_min is not None and tr < self.reset_trace_min:
-                P[...] = 0.0
-                P.flat[:: 2 * self.n + 1] = self.P0
-                self.n_resets += 1
+        if phi is not self._phi_obj:
+            # a float64 array of the right size is passed by reference (and remembered: the
+            # controllers pass the same regressor buffer every sample); anything else is copied
+            ok = (isinstance(phi, np.ndarray) and phi.dtype == np.float64 and phi.flags.c_contiguous
+                  and phi.size == 2 * self.n)
+            arr = phi if ok else np.ascontiguousarray(phi, dtype=np.float64).reshape(-1)
+            if arr.size != 2 * self.n:
+                raise ValueError(f"phi must have 2n = {2 * self.n} entries, got {arr.size}")
+            arg = self._ffi.from_buffer("double[]", arr)
+            if not ok:
+                self._update_fn(self._state, arg, y_next)
+                return self._theta
+            self._phi_obj, self._phi_arg = phi, arg
+        self._update_fn(self._state, self._phi_arg, y_next)
         return self._theta
 
-    # with the compiled kernel the counters and the last prediction error live in its context
-    # (also when the adaptive controller's fused step updates the estimator)
-    def _get(name):
-        def get(self):
-            ctx = self.__dict__.get("_ctx")
-            return getattr(ctx, name) if ctx is not None else self.__dict__.get(f"_{name}", 0)
+    @property
+    def prediction_error(self) -> float:
+        """A-priori prediction error ``e = y(k+1) - theta^T phi(k)`` of the last update [counts]."""
+        return self._state.e
 
-        def set_(self, v):
-            ctx = self.__dict__.get("_ctx")
-            if ctx is not None:
-                setattr(ctx, name, v)
-            else:
-                self.__dict__[f"_{name}"] = v
+    @property
+    def n_updates(self) -> int:
+        """Updates done since the last reset."""
+        return self._state.n_updates
 
-        return property(get, set_)
+    @property
+    def n_skipped(self) -> int:
+        """Updates skipped in the dead zone since the last reset."""
+        return self._state.n_skipped
 
-    n_updates = _get("n_updates")
-    n_skipped = _get("n_skipped")
-    n_resets = _get("n_resets")
-    prediction_error = _get("e")
-    del _get
+    @property
+    def n_resets(self) -> int:
+        """Covariance resets (``reset_trace_min``) since the last reset."""
+        return self._state.n_resets
 
     @property
     def forgetting(self) -> float:
@@ -220,8 +181,7 @@ class RLS(EstimateViews):
         if not (0.0 < lam <= 1.0):
             raise ValueError(f"forgetting must be in (0, 1], got {lam!r}")
         self._lam = lam
-        if self._kfn is not None:
-            self._ctx.lam = lam
+        self._state.lam = lam
 
     @property
     def dead_zone(self) -> float:
@@ -234,5 +194,4 @@ class RLS(EstimateViews):
         if not (math.isfinite(dz) and dz >= 0):
             raise ValueError(f"dead_zone must be >= 0 [counts], got {dz!r}")
         self._dz = dz
-        if self._kfn is not None:
-            self._ctx.dead_zone = dz
+        self._state.dead_zone = dz

@@ -16,7 +16,6 @@ FMI headers); the lookup itself uses each file's own key.
 from __future__ import annotations
 
 import hashlib
-import os
 import shutil
 import sys
 import time
@@ -61,9 +60,10 @@ def _kernels() -> list[str]:
     from fmu import me
 
     failed = []
-    os.environ.pop("PNEUMO_PY_CONTROLLER", None)  # the switch that skips the controller kernels
-    if kernels.load() is None:
-        failed.append("the controller kernels (controller/c/kernels.c)")
+    try:
+        kernels.load()
+    except OSError as exc:
+        failed.append(f"the controller core (controller/c/controller_core.c): {exc}")
     if fine_loop.load_library() is None:
         failed.append("the master's fine loop (cosim/c/fine_loop.c)")
     try:

@@ -31,7 +31,6 @@ def _env(tmp_path, **extra):
     cache = tmp_path / "empty_cache"
     cache.mkdir(exist_ok=True)
     env = dict(os.environ, CC=NO_CC, PNEUMO_CACHE=str(cache), **extra)
-    env.pop("PNEUMO_PY_CONTROLLER", None)
     return env, cache
 
 
@@ -107,7 +106,7 @@ def test_paper_fig7_runs_without_compiler_and_cache(tmp_path):
     env, cache = _env(tmp_path)
     check = ("from controller import kernels; from cosim import fine_loop; from fmu import me\n"
              "from fmu.build import build_fmu; from common import ccache\n"
-             "assert kernels.load() is not None, 'controller kernels'\n"
+             "kernels.load()  # the controller core: raises without a fitting library\n"
              "assert fine_loop.load_library() is not None, 'fine loop'\n"
              "me.load_library()\n"
              "for v, k in ((2, 'cs'), (3, 'cs'), (3, 'me')):\n"
