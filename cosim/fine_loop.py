@@ -1,45 +1,50 @@
-"""The master's fine loop compiled (``cosim/c/fine_loop.c``), for FMU plants.
+"""The master's fine loop compiled (``cosim/c/fine_loop.[ch]``), for FMU plants, through cffi.
 
 A controller period is 100 plant steps with the analog loop between them; in Python each costs
-~4 us of interpreter and ctypes overhead on top of the FMU's own ~4 us. The C loop calls the
-FMU's exported FMI functions directly (and, for Model Exchange FMUs, the compiled integrator of
-:mod:`fmu.me`) and does the same arithmetic in the same order, so its results are bit-identical to
-the Python loop (tested). It is compiled at install (pneumo_cli/prebuild.py) or on first use and
-cached; without a compiler, or for
-in-process plants and bindings other than one scalar Float64 input, the master uses the Python loop.
+~4 us of interpreter overhead on top of the FMU's own ~4 us. The C loop calls the FMU's exported
+FMI functions directly (and, for Model Exchange FMUs, the compiled integrator of :mod:`fmu.me`)
+and does the same arithmetic in the same order as the Python loop of
+:mod:`cosim.fine_stepping` (bit-identical, tested). It is compiled at install
+(pneumo_cli/prebuild.py) or on first use and cached; without either, :func:`load_library` raises
+:class:`common.ccache.CBuildError`. The Python loop runs only where the C loop cannot: in-process
+plants and bindings other than one scalar Float64 input with scalar Float64 outputs.
+
+The header is the one declaration of the loop's struct (``pn_fine_loop``): FMPy's function
+pointers and instance handle cross as cffi ``void *`` made from FMPy's ctypes objects, the output
+buffer as the binding's own ctypes array.
 """
 from __future__ import annotations
 
 import ctypes
-import os
-from ctypes import POINTER, byref, c_double, c_int, c_size_t, c_uint, c_void_p
 from pathlib import Path
 
-SOURCE = Path(__file__).with_name("c") / "fine_loop.c"
-_LIB = None
+import numpy as np
+
+from common import native
+
+FOLDER = Path(__file__).resolve().parent / "c"
+HEADER = FOLDER / "fine_loop.h"
+SOURCES = (FOLDER / "fine_loop.c",)
 
 
 def load_library():
-    """Compile (once, cached by source hash) and load the kernel; ``None`` if no compiler."""
-    global _LIB
-    if _LIB is not None:
-        return _LIB
-    from common.ccache import CBuildError, build_library
+    """``(ffi, lib)`` of the fine loop (built once, cached by source hash).
 
-    try:
-        so = build_library("fine_loop", [SOURCE], ("-O2", "-fPIC", "-shared", "-ffp-contract=off"),
-                           what="the master's fine loop")
-    except CBuildError:
-        return None
-    lib = ctypes.CDLL(str(so))
-    f = lib.pneumo_fine_loop
-    f.argtypes = [c_int, c_void_p, c_void_p, c_void_p, c_void_p, c_void_p, c_int, POINTER(c_uint),
-                  POINTER(c_uint), c_size_t, POINTER(c_double), POINTER(c_double), c_double, c_int, c_int,
-                  c_double, c_double, c_double, c_int, c_size_t, POINTER(c_uint), POINTER(c_double),
-                  POINTER(c_double), POINTER(c_int), POINTER(c_int)]
-    f.restype = c_int
-    _LIB = lib
-    return lib
+    Raises
+    ------
+    common.ccache.CBuildError
+        No prebuilt library fits and no C compiler can build one (the message says what to install).
+    """
+    return native.load("fine_loop", HEADER, SOURCES, what="the master's fine loop")
+
+
+def _pointer(ffi, obj):
+    """A ctypes function, pointer or address (FMPy's handles) as a cffi ``void *``."""
+    if obj is None:
+        return ffi.NULL
+    if not isinstance(obj, int):
+        obj = ctypes.cast(obj, ctypes.c_void_p).value
+    return ffi.cast("void *", obj or 0)
 
 
 class NativeBlock:
@@ -51,63 +56,79 @@ class NativeBlock:
 
     WHERE = {1: "set input", 2: "step", 3: "get output", 4: "non-finite output", 5: "terminate request"}
 
-    def __init__(self, io, lib):
-        (self.major, setf, stepf, getf, inst, ctx, style, self.u_vr, self.y_vr, self.y_buf) = io.native()
+    def __init__(self, io, ffi, lib):
+        (major, setf, stepf, getf, inst, ctx, style, u_vr, y_vr, y_buf) = io.native()
         self.io = io
-        self.ny = len(io.output_names)
-        addr = lambda fn: fn if isinstance(fn, int) else ctypes.cast(fn, c_void_p).value  # noqa: E731
-        self.set, self.step, self.get = addr(setf), addr(stepf), addr(getf)
-        self.inst = inst.value
-        self.me = 1 if style == "me" else 0
-        self.ctx = ctx
-        self.fn = lib.pneumo_fine_loop
-        self.n_extra = 0
-        self.extra_vr = (c_uint * 1)()
-        self.t = c_double(io.plant.time)
-        self.v = c_double(0.0)
-        self.k = c_int(0)
-        self.where = c_int(0)
-        import numpy as np
-
-        self.y = np.ctypeslib.as_array(self.y_buf)[: self.ny]
+        self.ny = ny = len(io.output_names)
+        if ny > lib.PN_FINE_MAXY:
+            raise ValueError(f"the compiled fine loop reads at most {lib.PN_FINE_MAXY} outputs, the plant "
+                             f"binding has {ny}")
+        self._ffi, self._run, self._max_extra = ffi, lib.pn_fine_loop_run, lib.PN_FINE_MAXEXTRA
+        c = self._c = ffi.new("pn_fine_loop *")
+        c.major = major
+        c.me = 1 if style == "me" else 0
+        c.set_fn, c.step_fn, c.get_fn = _pointer(ffi, setf), _pointer(ffi, stepf), _pointer(ffi, getf)
+        c.inst, c.step_ctx = _pointer(ffi, inst), _pointer(ffi, ctx)
+        c.u_vr = u_vr[0]
+        c.y_vr[0:ny] = list(y_vr[:ny])
+        c.ny = ny
+        self._ybuf = ffi.from_buffer("double[]", y_buf)   # keeps the binding's buffer alive
+        c.y = self._ybuf
+        c.t = io.plant.time
+        self.y = np.ctypeslib.as_array(y_buf)[:ny]
 
     def bind_extra(self, vrs) -> None:
         """Value references of further scalar Float64 inputs set at every step from ``extra``."""
-        self.n_extra = len(vrs)
-        self.extra_vr = (c_uint * max(len(vrs), 1))(*vrs)
+        if len(vrs) > self._max_extra:
+            raise ValueError(f"the compiled fine loop drives at most {self._max_extra} time-table inputs, "
+                             f"got {len(vrs)}")
+        self._c.extra_vr[0:len(vrs)] = list(vrs)
+        self._c.n_extra = len(vrs)
 
     def run(self, n, h, analog, cmd, kp, vsat, i_dp, extra=None):
-        ex = extra.ctypes.data_as(POINTER(c_double)) if extra is not None and self.n_extra else None
-        st = self.fn(self.major, self.set, self.step, self.get, self.inst, self.ctx, self.me, self.u_vr,
-                     self.y_vr, self.ny, self.y_buf, byref(self.t), h, n, analog, cmd, kp, vsat, i_dp,
-                     self.n_extra if ex is not None else 0, self.extra_vr, ex, byref(self.v),
-                     byref(self.k), byref(self.where))
-        self.io.advance_time(self.t.value)
+        c = self._c
+        c.h, c.analog, c.kp, c.vsat, c.i_dp = h, bool(analog), kp, vsat, i_dp
+        if c.n_extra:
+            if extra is None or extra.shape != (n, c.n_extra):
+                raise ValueError(f"extra must hold {n} x {c.n_extra} time-table values")
+            ex = self._ffi.from_buffer("double[]", np.ascontiguousarray(extra, dtype=np.float64))
+        else:
+            ex = self._ffi.NULL
+        st = self._run(c, n, cmd, ex)
+        self.io.advance_time(c.t)
         if st != 0:
-            p = self.io.plant
-            if hasattr(p, "note_status") and not self.me:
-                p.note_status(st)  # error/fatal: close() then makes only the calls FMI allows
-            what = self.WHERE.get(self.where.value, "call") if not (self.where.value == 2 and not self.me) \
-                else "doStep"
-            if self.where.value == 5:
-                raise RuntimeError(p._call_error("fmi3DoStep", "the FMU requested termination (terminateSimulation)"))
-            if self.me and self.where.value == 2 and getattr(p, "_me", None) is not None:
-                raise RuntimeError(p._call_error("Model Exchange integration", p._me.message or f"status {st}"))
-            detail = f"FMU {what} failed at t = {self.t.value:.6g} s (status {st}) after {self.k.value} of {n} fine steps"
-            err = p.log.last_error if hasattr(p, "log") else None
-            raise RuntimeError(detail + (f"; FMU log: {err}" if err else ""))
+            self._raise(st, n)
         return self.y
+
+    def _raise(self, st: int, n: int):
+        c, p = self._c, self.io.plant
+        if hasattr(p, "note_status") and not c.me:
+            p.note_status(st)  # error/fatal: close() then makes only the calls FMI allows
+        what = self.WHERE.get(c.where, "call") if not (c.where == 2 and not c.me) else "doStep"
+        if c.where == 5:
+            raise RuntimeError(p._call_error("fmi3DoStep", "the FMU requested termination (terminateSimulation)"))
+        if c.me and c.where == 2 and getattr(p, "_me", None) is not None:
+            raise RuntimeError(p._call_error("Model Exchange integration", p._me.message or f"status {st}"))
+        detail = f"FMU {what} failed at t = {c.t:.6g} s (status {st}) after {c.k_done} of {n} fine steps"
+        err = p.log.last_error if hasattr(p, "log") else None
+        raise RuntimeError(detail + (f"; FMU log: {err}" if err else ""))
 
     @property
     def last_v(self) -> float:
-        return self.v.value
+        return self._c.v
 
 
 def native_block(io):
-    """A :class:`NativeBlock` for ``io`` when possible, else ``None`` (use the Python loop)."""
-    if os.environ.get("PNEUMO_PY_LOOP") or not hasattr(io, "native") or io.native() is None:
+    """A :class:`NativeBlock` for ``io`` when its binding allows the compiled loop (an FMU with one
+    scalar Float64 input and scalar Float64 outputs), else ``None`` (the Python loop of
+    :mod:`cosim.fine_stepping` runs: in-process plants, other bindings).
+
+    Raises
+    ------
+    common.ccache.CBuildError
+        The binding allows it but the loop cannot be built (no prebuilt copy, no C compiler).
+    """
+    if not hasattr(io, "native") or io.native() is None or len(io.input_names) != 1:
         return None
-    if len(io.input_names) != 1:
-        return None
-    lib = load_library()
-    return NativeBlock(io, lib) if lib is not None else None
+    ffi, lib = load_library()
+    return NativeBlock(io, ffi, lib)

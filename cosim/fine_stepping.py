@@ -3,8 +3,9 @@
 At every fine step the analog pressure loop (eq. 8) computes the valve voltage from the pressure
 difference at the start of the step (a plant with ``input_kind = "command"`` gets the D/A voltage
 itself), the time-table inputs of ``plant.inputs`` are set, and the plant does one step. The
-compiled loop of :mod:`cosim.fine_loop` does this for FMU plants when it can (bit-identical to the
-Python loop here, tested); otherwise, or with ``PNEUMO_PY_LOOP`` set, the Python loop runs.
+compiled loop of :mod:`cosim.fine_loop` does this for FMU plants whose binding allows it (one scalar
+Float64 input, scalar Float64 outputs); the Python loop here runs for in-process plants and other
+bindings, and is the compiled loop's oracle (``native=False``; bit-identical, tested).
 """
 from __future__ import annotations
 

@@ -64,8 +64,10 @@ def _kernels() -> list[str]:
         kernels.load()
     except OSError as exc:
         failed.append(f"the controller core (controller/c/controller_core.c): {exc}")
-    if fine_loop.load_library() is None:
-        failed.append("the master's fine loop (cosim/c/fine_loop.c)")
+    try:
+        fine_loop.load_library()
+    except OSError as exc:
+        failed.append(f"the master's fine loop (cosim/c/fine_loop.c): {exc}")
     try:
         me.load_library()
     except OSError as exc:

@@ -72,9 +72,20 @@ def test_time_table_input_native_and_python_loop(loaded_fmu, tmp_path, monkeypat
     ref = _zoh_response(load, 1 / 91, 10, len(t) - 1)
     # the D/A's LSB of the negligible controller output moves beta by < 1e-6 rad
     np.testing.assert_allclose(beta, ref, rtol=2e-3, atol=1e-6)
-    monkeypatch.setenv("PNEUMO_PY_LOOP", "1")
-    run_to_dir(scenario_from_dict(_doc(loaded_fmu, inputs=spec)), tmp_path / "py")
-    assert np.array_equal(_beta(tmp_path / "py")[1], beta)  # same arithmetic in C and Python
+    # the compiled fine loop against its oracle, the Python loop: the same arithmetic
+    from cosim import fine_loop
+    from cosim.master import Master
+
+    calls, run = [], fine_loop.NativeBlock.run
+    monkeypatch.setattr(fine_loop.NativeBlock, "run", lambda self, *a, **k: calls.append(1) or run(self, *a, **k))
+    recs = []
+    for native in (True, False):
+        m = Master(scenario_from_dict(_doc(loaded_fmu, inputs=spec)), native=native).setup()
+        recs.append(m.run().recorder)
+        assert bool(calls) == native   # the first run took the compiled loop, the second did not
+        calls.clear()
+    a, b = recs
+    assert np.array_equal(a.data[: a.n], b.data[: b.n], equal_nan=True)
 
 
 @pytest.mark.parametrize("inputs, match", [

@@ -130,11 +130,18 @@ def test_fig3_warns_and_records_input_output(tmp_path):
     assert s["offline"]["identify"]["order"] == 2
 
 
-def test_compiled_fine_loop_is_bit_identical_to_python_loop():
+def test_compiled_fine_loop_is_bit_identical_to_python_loop(monkeypatch):
+    from cosim import fine_loop
+
     sc = _load("paper-fig7")
     sc.duration = 2.0
+    calls, run = [], fine_loop.NativeBlock.run
+    monkeypatch.setattr(fine_loop.NativeBlock, "run", lambda self, *a, **k: calls.append(1) or run(self, *a, **k))
     a = Master(sc, native=True).setup().run().recorder
+    assert calls, "the built-in FMU's run did not take the compiled fine loop"
+    calls.clear()
     b = Master(sc, native=False).setup().run().recorder
+    assert not calls
     assert np.array_equal(a.data[: a.n], b.data[: b.n], equal_nan=True)
 
 
