@@ -237,3 +237,32 @@ def test_scenario_run_imports_no_scipy_linalg_or_signal(tmp_path):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=tmp_path,
                        env=env)
     assert r.returncode == 0 and r.stdout.strip().endswith("ok"), r.stderr
+
+
+def test_no_compiler_and_no_prebuilt_library_is_a_clear_error(tmp_path):
+    """Without a prebuilt library and a C compiler the controller does not silently run something
+    else: setup() raises CBuildError, one line naming the library and the fix (same for the
+    master's fine loop)."""
+    import sys
+
+    code = ("import sys\n"
+            "from pathlib import Path\n"
+            "from common import ccache\n"
+            "ccache.PREBUILT_DIR = Path(sys.argv[1])\n"
+            "from controller import AdaptivePolePlacement\n"
+            "from cosim import fine_loop\n"
+            "for f in (lambda: AdaptivePolePlacement().setup(), fine_loop.load_library):\n"
+            "    try:\n"
+            "        f()\n"
+            "    except ccache.CBuildError as exc:\n"
+            "        print(exc)\n"
+            "    else:\n"
+            "        print('built')\n")
+    env = dict(os.environ, PYTHONPATH=str(ROOT), CC="/bin/false", PNEUMO_CACHE=str(tmp_path / "cache"))
+    r = subprocess.run([sys.executable, "-c", code, str(tmp_path / "no_prebuilt")], capture_output=True,
+                       text=True, timeout=120, cwd=tmp_path, env=env)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.strip().splitlines()
+    assert len(lines) == 2, lines
+    assert "the controller kernels" in lines[0] and "the master's fine loop" in lines[1]
+    assert all("/bin/false" in ln and "set CC" in ln for ln in lines), lines
