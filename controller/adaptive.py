@@ -3,6 +3,9 @@
 Every sample: RLS update (eq. 16-17) of the ARMA model (eq. 13-14), Diophantine solve
 (eq. 19-20) and a new compensator (eq. 12). A fixed lead runs until ``switch_time`` while the
 estimator already learns from the closed-loop data, as in the paper's experiments (Fig. 6-7).
+
+The sample runs in the compiled core (``pn_adaptive_*`` of controller/c/controller_core.c), whose
+context owns the RLS and Diophantine state; this class sets it up and reads its results.
 """
 from __future__ import annotations
 

@@ -266,3 +266,50 @@ def test_no_compiler_and_no_prebuilt_library_is_a_clear_error(tmp_path):
     assert len(lines) == 2, lines
     assert "the controller kernels" in lines[0] and "the master's fine loop" in lines[1]
     assert all("/bin/false" in ln and "set CC" in ln for ln in lines), lines
+
+
+_MAIN = r"""
+#include <stdio.h>
+#include <math.h>
+#include "controller_core.h"
+int main(void) {
+    pn_adaptive_config cfg = {0};
+    pn_adaptive c;
+    const double a_star[4] = {%(a_star)s};
+    int k, i;
+    cfg.n = 2; cfg.forgetting = 0.98; cfg.P0 = 1e4; cfg.cond_max = 1e8; cfg.u_limit = 10.0;
+    for (i = 0; i < 4; ++i) cfg.a_star[i] = a_star[i];
+    cfg.lead_l[0] = 1.0; cfg.lead_l[1] = -0.6; cfg.lead_p[0] = 0.05; cfg.lead_p[1] = -0.048;
+    cfg.lead_nl = cfg.lead_np = 2;
+    if (pn_adaptive_init(&c, &cfg) != PN_OK) return 1;
+    for (k = 0; k < 600; ++k) {
+        double y = floor(600.0 + 50.0 * sin(0.07 * k)), r = 600.0 + 40.0 * sin(0.05 * k);
+        printf("%%.17g\n", pn_adaptive_step(&c, y, y - r, 1, k >= 200));
+    }
+    return 0;
+}
+"""
+
+
+def test_core_runs_without_python_as_the_binding_does(tmp_path):
+    """A plain C program (as a controller FMU will be) links the core with libm only and gives the
+    same outputs, bit for bit, as the same sequence through the cffi binding."""
+    from controller import AdaptiveConfig, AdaptivePolePlacement
+
+    cc = shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no gcc")
+    a_star = desired_polynomial(2, 1 / 91, 12.566, 0.7)
+    (tmp_path / "main.c").write_text(_MAIN % {"a_star": ", ".join(repr(float(v)) for v in a_star)})
+    exe = tmp_path / "main"
+    subprocess.run([cc, "-std=c99", "-O2", "-ffp-contract=off", f"-I{kernels.FOLDER}", str(tmp_path / "main.c"),
+                    str(kernels.SOURCES[0]), "-lm", "-o", str(exe)], check=True, capture_output=True, text=True)
+    got = [float(v) for v in subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.split()]
+    cfg = AdaptiveConfig(n=2, switch_time=200 / 91, wn=12.566, zeta=0.7, lead=(0.05, 0.96, 0.6))
+    ctrl = AdaptivePolePlacement(cfg).setup()
+    want = []
+    for k in range(600):
+        y, r = math.floor(600.0 + 50.0 * math.sin(0.07 * k)), 600.0 + 40.0 * math.sin(0.05 * k)
+        want.append(ctrl.step(k / 91, y, r))
+    assert ctrl.status["n_updates"] > 300
+    assert got == want
