@@ -52,14 +52,15 @@ class RLS(EstimateViews):
     The update runs in the compiled core (``pn_rls_update``, controller/c/controller_core.c; its
     numpy oracle is :func:`controller.reference.rls_update_reference`); ``theta``, ``P`` and the
     counters are views of the C state. ``P`` is kept exactly symmetric (the rank-one term is formed
-    symmetrically), which stops round-off from making it indefinite. Orders up to ``PN_MAXN = 8``.
+    symmetrically), which stops round-off from making it indefinite. Orders up to
+    ``PN_RLS_MAXN = 16``.
     """
 
     def __init__(self, n: int, forgetting: float = 0.98, P0: float = 1e4, theta0=None,
                  dead_zone: float = 0.0, cov_max: float | None = None,
                  reset_trace_min: float | None = None, *, state=None, owner=None):
         ffi, lib = kernels.load()
-        self.n = check_order(n, "n", lib.PN_MAXN)  # the compiled core's fixed maximum order
+        self.n = check_order(n, "n", lib.PN_RLS_MAXN)  # the compiled core's fixed maximum order
         lam = float(forgetting)
         if not (0.0 < lam <= 1.0):
             raise ValueError(f"forgetting must be in (0, 1], got {forgetting!r}")

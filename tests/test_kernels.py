@@ -17,9 +17,9 @@ from controller.rls import RLS
 ROOT = Path(__file__).resolve().parent.parent
 
 
-@pytest.mark.parametrize("n", [1, 2, 3, 4, 8])
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 8, 16])
 @pytest.mark.parametrize("opts", [{}, {"dead_zone": 0.3}, {"cov_max": 50.0}, {"forgetting": 1.0,
-                                                                               "reset_trace_min": 1e-2}])
+                                                                               "reset_trace_min": 0.1}])
 def test_rls_kernel_matches_numpy(n, opts):
     """One update from the same state agrees with the oracle to 1e-11 relative (only the two dot
     products' summation order differs from numpy's BLAS, times P's conditioning); over 2000 updates
@@ -78,8 +78,8 @@ def test_rls_reset_and_views_are_the_c_state():
     assert (r.n_updates, r.prediction_error) == (0, 0.0)
     with pytest.raises(ValueError, match="phi must have 2n = 4"):
         r.update([1.0, 2.0], 0.0)
-    with pytest.raises(ValueError, match="1..8"):
-        RLS(9)
+    with pytest.raises(ValueError, match="1..16"):
+        RLS(17)
 
 
 def _theta_cases(n, rng, count):

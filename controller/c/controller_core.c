@@ -14,7 +14,7 @@
 
 int pn_rls_init(pn_rls *r, int n, double lam, double P0, const double *theta0, double dead_zone,
                 double cov_max, double reset_min) {
-    if (n < 1 || n > PN_MAXN || !(lam > 0.0 && lam <= 1.0) || !(P0 > 0.0) || !isfinite(P0)
+    if (n < 1 || n > PN_RLS_MAXN || !(lam > 0.0 && lam <= 1.0) || !(P0 > 0.0) || !isfinite(P0)
         || !(dead_zone >= 0.0) || !isfinite(dead_zone))
         return PN_BAD_CONFIG;
     r->m = 2 * n;

@@ -14,8 +14,10 @@
 #ifndef PN_CONTROLLER_CORE_H
 #define PN_CONTROLLER_CORE_H
 
-#define PN_MAXN 8
+#define PN_MAXN 8          /* the adaptive controller's and the Diophantine solve's largest order */
 #define PN_MAXM 16
+#define PN_RLS_MAXN 16     /* the RLS's largest order (the identify command goes to 16) */
+#define PN_RLS_MAXM 32
 
 /* result codes of pn_dioph_solve and pn_adaptive_init */
 #define PN_OK 0
@@ -28,8 +30,8 @@
 
 typedef struct {
     int m;                                  /* 2n */
-    double Z[(PN_MAXM + 1) * PN_MAXM];      /* (m+1) x m row-major, row stride m: [P; theta^T] */
-    double g[PN_MAXM + 1];                  /* scratch: [P phi; theta^T phi], then [P phi; -e] */
+    double Z[(PN_RLS_MAXM + 1) * PN_RLS_MAXM]; /* (m+1) x m row-major, row stride m: [P; theta^T] */
+    double g[PN_RLS_MAXM + 1];              /* scratch: [P phi; theta^T phi], then [P phi; -e] */
     double lam;                             /* forgetting factor in (0, 1] */
     double dead_zone;                       /* [counts]; |e| below it: no update */
     double cov_max;                         /* bound on trace(P); <= 0: none */
@@ -39,7 +41,7 @@ typedef struct {
     long long n_updates, n_skipped, n_resets;
 } pn_rls;
 
-/* Set up for order n (1..PN_MAXN) and restart from theta0 (NULL: zeros). PN_BAD_CONFIG for
+/* Set up for order n (1..PN_RLS_MAXN) and restart from theta0 (NULL: zeros). PN_BAD_CONFIG for
  * parameters out of range (then *r is unusable). */
 int pn_rls_init(pn_rls *r, int n, double lam, double P0, const double *theta0, double dead_zone,
                 double cov_max, double reset_min);
