@@ -247,6 +247,9 @@ class AdaptivePolePlacement:
             else:
                 th = est.update(self._phi, y, self._zref)
             th = np.ascontiguousarray(th, dtype=np.float64)
+            if th.size != self._phi.size:
+                raise ValueError(f"the estimator returned {th.size} coefficients, the design needs 2n = "
+                                 f"{self._phi.size}")
             if self._offer_fn(self._ctx, self._ffi.from_buffer("double[]", th)):
                 est.reset(self.good_theta)   # a non-finite estimate: restart from the last finite one
         u = self._control_fn(self._ctx, y, e, adapting)
