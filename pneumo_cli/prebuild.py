@@ -17,7 +17,6 @@ FMI headers); the lookup itself uses each file's own key.
 from __future__ import annotations
 
 import hashlib
-import os
 import shutil
 import sys
 import time
@@ -62,15 +61,18 @@ def _kernels() -> list[str]:
     from fmu import me
 
     failed = []
-    os.environ.pop("PNEUMO_PY_CONTROLLER", None)  # the switch that skips the controller kernels
-    if kernels.load() is None:
-        failed.append("the controller kernels (controller/c/kernels.c)")
+    try:
+        kernels.load()
+    except OSError as exc:
+        failed.append(f"the controller core (controller/c/controller_core.c): {exc}")
     try:
         pem_kernel.load()
-    except ccache.CBuildError as exc:
+    except OSError as exc:
         failed.append(f"the prediction-error estimator (controller/c/pem.c): {exc}")
-    if fine_loop.load_library() is None:
-        failed.append("the master's fine loop (cosim/c/fine_loop.c)")
+    try:
+        fine_loop.load_library()
+    except OSError as exc:
+        failed.append(f"the master's fine loop (cosim/c/fine_loop.c): {exc}")
     try:
         me.load_library()
     except OSError as exc:
