@@ -52,7 +52,7 @@ DEFAULT_SOLVER = "ros4l"
 #: 3.0 set built with PLANT_INTERFACE_ME)
 COMMON_SOURCES = ["fmi_instance.c", "plant_core.c", "plant_solver.c", "plant_model.c"]
 SOURCES = {2: ["fmi2_functions.c", *COMMON_SOURCES], 3: ["fmi3_functions.c", *COMMON_SOURCES]}
-HEADERS = ["fmi_instance.h", "plant_core.h", "plant_solver.h", "plant_model.h", "plant_config.h",
+HEADERS = ["fmi_instance.h", "fmi_model.h", "plant_core.h", "plant_solver.h", "plant_model.h", "plant_config.h",
               "glibc_compat.h", "rodas4.h"]
 GLIBC_COMPAT = "glibc_compat.h"
 

@@ -283,7 +283,7 @@ fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance c, fmi3Float64 x[], si
 }
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance c, size_t *n) { (void)c; *n = 0; return fmi3OK; }
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t *n) {
-    (void)c; *n = fi_is_me() ? PLANT_NX : 0; return fmi3OK;
+    (void)c; *n = fi_is_me() ? FI_NX : 0; return fmi3OK;
 }
 
 /* ---- Co-Simulation ------------------------------------------------------------------------- */

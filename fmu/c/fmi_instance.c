@@ -54,10 +54,10 @@ FmiInstance *fi_instantiate(const char *func, const char *name, const char *toke
     FmiInstance tmp, *in;
     memset(&tmp, 0, sizeof tmp);
     tmp.log = log; tmp.logger = logger; tmp.env = env;
-    snprintf(tmp.name, sizeof tmp.name, "%s", name ? name : "plant");
-    if (!token || strcmp(token, PLANT_GUID) != 0) {
+    snprintf(tmp.name, sizeof tmp.name, "%s", name ? name : FI_DEFAULT_NAME);
+    if (!token || strcmp(token, FI_GUID) != 0) {
         fi_fail(&tmp, func, "instantiation token (GUID) '%s' does not match this FMU's %s: use the "
-                "modelDescription.xml of the same archive", token ? token : "(null)", PLANT_GUID);
+                "modelDescription.xml of the same archive", token ? token : "(null)", FI_GUID);
         return NULL;
     }
     in = (FmiInstance *)calloc(1, sizeof *in);
@@ -70,7 +70,7 @@ FmiInstance *fi_instantiate(const char *func, const char *name, const char *toke
 
 void fi_free(FmiInstance *in) { free(in); }
 
-int fi_is_me(void) { return PLANT_INTERFACE_ME; }
+int fi_is_me(void) { return FI_INTERFACE_ME; }
 
 /* Model Exchange: after initialisation the FMU is in event or continuous-time mode. */
 static int me_running(const FmiInstance *in) { return in->mode == FI_EVENT || in->mode == FI_CONT; }
@@ -79,10 +79,12 @@ FiStatus fi_setup(FmiInstance *in, const char *func, int tol_defined, double tol
     if (!in) return FI_ERROR;
     if (in->mode != FI_INSTANTIATED) return wrong_mode(in, func, "instantiated");
     if (!isfinite(t0)) return fi_fail(in, func, "start time %g is not finite", t0);
-    if (tol_defined && !PLANT_INTERFACE_ME) {   /* Model Exchange: the importer's integrator's */
-        if (!(tol >= PLANT_TOL_MIN && tol <= PLANT_TOL_MAX))
-            return fi_fail(in, func, "tolerance %g outside [%g, %g]", tol, PLANT_TOL_MIN, PLANT_TOL_MAX);
-        in->core.sol.rtol = tol;
+    /* Model Exchange: the tolerance is the importer's integrator's; a model without a solver
+     * (FI_HAS_TOLERANCE 0) ignores it */
+    if (tol_defined && FI_HAS_TOLERANCE && !FI_INTERFACE_ME) {
+        if (!(tol >= FI_TOL_MIN && tol <= FI_TOL_MAX))
+            return fi_fail(in, func, "tolerance %g outside [%g, %g]", tol, FI_TOL_MIN, FI_TOL_MAX);
+        FI_SET_RTOL(&in->core, tol);
     }
     in->core.t = t0;
     return FI_OK;
@@ -107,7 +109,7 @@ FiStatus fi_exit_init(FmiInstance *in, const char *func) {
         return fi_fail(in, func, "the outputs are not finite at the start state: check the "
                        "<state>_start values and the parameters");
     }
-    in->mode = PLANT_INTERFACE_ME ? FI_EVENT : FI_STEP;   /* FMI 3.0: ME leaves initialisation in event mode */
+    in->mode = FI_INTERFACE_ME ? FI_EVENT : FI_STEP;   /* FMI 3.0: ME leaves initialisation in event mode */
     return FI_OK;
 }
 
@@ -166,20 +168,20 @@ FiStatus fi_do_step(FmiInstance *in, const char *func, double t, double h) {
         return fi_fail(in, func, "communication point %.17g does not match the FMU time", t);
     in->core.t = t;
     rc = core_step(&in->core, &in->work, h);
-    if (rc != PLANT_OK) {
+    if (rc != FI_STEP_OK) {
         snprintf(in->error, sizeof in->error, "%s failed in the step from t = %.17g at t = %.17g: %s",
-                 func, t, t + in->work.fail_dt, plant_error_text(rc));
+                 func, t, t + FI_FAIL_DT(&in->work), FI_STEP_ERROR_TEXT(rc));
         in->mode = FI_ERROR_STATE;
-        return fi_fail(in, func, "integration failed at t = %.17g: %s", t + in->work.fail_dt,
-                       plant_error_text(rc));
+        return fi_fail(in, func, FI_STEP_FAILED " at t = %.17g: %s", t + FI_FAIL_DT(&in->work),
+                       FI_STEP_ERROR_TEXT(rc));
     }
     return FI_OK;
 }
 
 FiStatus fi_get_state(FmiInstance *in, const char *func, void **state) {
-    PlantCore *s;
+    FiCore *s;
     if (!in || !state) return FI_ERROR;
-    s = (PlantCore *)(*state ? *state : malloc(sizeof(PlantCore)));
+    s = (FiCore *)(*state ? *state : malloc(sizeof(FiCore)));
     if (!s) return fi_fail(in, func, "out of memory");
     *s = in->core;
     *state = s;
@@ -188,11 +190,11 @@ FiStatus fi_get_state(FmiInstance *in, const char *func, void **state) {
 
 FiStatus fi_set_state(FmiInstance *in, const char *func, const void *state) {
     if (!in || !state) return FI_ERROR;
-    if (!core_valid((const PlantCore *)state)) return fi_fail(in, func, "not a state of this FMU");
-    in->core = *(const PlantCore *)state;
+    if (!core_valid((const FiCore *)state)) return fi_fail(in, func, "not a state of this FMU");
+    in->core = *(const FiCore *)state;
     /* a state saved before the failure is a good one: leave the error state */
     if (!in->core.initialized) in->mode = FI_INSTANTIATED;
-    else if (!PLANT_INTERFACE_ME) in->mode = FI_STEP;
+    else if (!FI_INTERFACE_ME) in->mode = FI_STEP;
     else if (!me_running(in)) in->mode = FI_EVENT;
     in->error[0] = 0;
     return FI_OK;
@@ -204,27 +206,27 @@ FiStatus fi_free_state(void **state) {
 }
 
 FiStatus fi_state_size(size_t *size) {
-    *size = sizeof(PlantCore);
+    *size = sizeof(FiCore);
     return FI_OK;
 }
 
 FiStatus fi_serialize(FmiInstance *in, const char *func, const void *state, unsigned char *bytes, size_t size) {
     if (!state) return fi_fail(in, func, "no FMU state given");
-    if (size < sizeof(PlantCore))
+    if (size < sizeof(FiCore))
         return fi_fail(in, func, "buffer of %lu bytes is too small (need %lu)", (unsigned long)size,
-                       (unsigned long)sizeof(PlantCore));
-    memcpy(bytes, state, sizeof(PlantCore));
+                       (unsigned long)sizeof(FiCore));
+    memcpy(bytes, state, sizeof(FiCore));
     return FI_OK;
 }
 
 FiStatus fi_deserialize(FmiInstance *in, const char *func, const unsigned char *bytes, size_t size, void **state) {
-    PlantCore *s;
-    if (size != sizeof(PlantCore))
+    FiCore *s;
+    if (size != sizeof(FiCore))
         return fi_fail(in, func, "%lu bytes given, a state of this FMU has %lu", (unsigned long)size,
-                       (unsigned long)sizeof(PlantCore));
-    s = (PlantCore *)malloc(sizeof(PlantCore));
+                       (unsigned long)sizeof(FiCore));
+    s = (FiCore *)malloc(sizeof(FiCore));
     if (!s) return fi_fail(in, func, "out of memory");
-    memcpy(s, bytes, sizeof(PlantCore));
+    memcpy(s, bytes, sizeof(FiCore));
     if (!core_valid(s)) { free(s); return fi_fail(in, func, "not a state of this FMU (or of another build)"); }
     *state = s;
     return FI_OK;
@@ -234,10 +236,11 @@ FiStatus fi_not_provided(FmiInstance *in, const char *func, const char *why) {
     return fi_fail(in, func, "%s", why);
 }
 
+#if FI_HAS_ME
 /* ---- Model Exchange ------------------------------------------------------------------------ */
 FiStatus fi_enter_event(FmiInstance *in, const char *func) {
     if (!in) return FI_ERROR;
-    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
     if (!me_running(in)) return wrong_mode(in, func, "continuous-time or event mode");
     in->mode = FI_EVENT;
     return FI_OK;
@@ -245,7 +248,7 @@ FiStatus fi_enter_event(FmiInstance *in, const char *func) {
 
 FiStatus fi_enter_cont(FmiInstance *in, const char *func) {
     if (!in) return FI_ERROR;
-    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
     if (in->mode != FI_EVENT) return wrong_mode(in, func, "event mode");
     in->mode = FI_CONT;
     return FI_OK;
@@ -253,21 +256,21 @@ FiStatus fi_enter_cont(FmiInstance *in, const char *func) {
 
 FiStatus fi_update_discrete(FmiInstance *in, const char *func) {
     if (!in) return FI_ERROR;
-    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
     if (in->mode != FI_EVENT) return wrong_mode(in, func, "event mode");
     return FI_OK;   /* no discrete states, no time events */
 }
 
 FiStatus fi_completed_step(FmiInstance *in, const char *func) {
     if (!in) return FI_ERROR;
-    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
     if (in->mode != FI_CONT) return wrong_mode(in, func, "continuous-time mode");
     return FI_OK;
 }
 
 FiStatus fi_set_time(FmiInstance *in, const char *func, double t) {
     if (!in) return FI_ERROR;
-    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
     if (!me_running(in)) return wrong_mode(in, func, "continuous-time or event mode");
     if (!isfinite(t)) return fi_fail(in, func, "time %g is not finite", t);
     in->core.t = t;
@@ -275,13 +278,13 @@ FiStatus fi_set_time(FmiInstance *in, const char *func, double t) {
 }
 
 static FiStatus check_nx(FmiInstance *in, const char *func, size_t n) {
-    if (n == PLANT_NX) return FI_OK;
-    return fi_fail(in, func, "%lu states given, the FMU has %d", (unsigned long)n, PLANT_NX);
+    if (n == FI_NX) return FI_OK;
+    return fi_fail(in, func, "%lu states given, the FMU has %d", (unsigned long)n, FI_NX);
 }
 
 FiStatus fi_set_states(FmiInstance *in, const char *func, const double x[], size_t n) {
     if (!in) return FI_ERROR;
-    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
     if (!me_running(in)) return wrong_mode(in, func, "continuous-time or event mode");
     if (check_nx(in, func, n) != FI_OK) return FI_ERROR;
     core_set_x(&in->core, x);
@@ -290,7 +293,7 @@ FiStatus fi_set_states(FmiInstance *in, const char *func, const double x[], size
 
 FiStatus fi_get_states(FmiInstance *in, const char *func, double x[], size_t n) {
     if (!in) return FI_ERROR;
-    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
     if (check_nx(in, func, n) != FI_OK) return FI_ERROR;
     core_get_x(&in->core, x);
     return FI_OK;
@@ -298,7 +301,7 @@ FiStatus fi_get_states(FmiInstance *in, const char *func, double x[], size_t n) 
 
 FiStatus fi_get_derivatives(FmiInstance *in, const char *func, double dx[], size_t n) {
     if (!in) return FI_ERROR;
-    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
     if (check_nx(in, func, n) != FI_OK) return FI_ERROR;
     if (core_derivatives(&in->core, &in->work, dx) != CORE_OK)
         return fi_fail(in, func, "model evaluation failed at the current states, inputs and parameters");
@@ -307,15 +310,15 @@ FiStatus fi_get_derivatives(FmiInstance *in, const char *func, double dx[], size
 
 FiStatus fi_get_nominals(FmiInstance *in, const char *func, double nom[], size_t n) {
     if (!in) return FI_ERROR;
-    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
     if (check_nx(in, func, n) != FI_OK) return FI_ERROR;
-    memcpy(nom, core_nominals(), sizeof(double) * PLANT_NX);
+    memcpy(nom, core_nominals(), sizeof(double) * FI_NX);
     return FI_OK;
 }
 
 FiStatus fi_get_event_indicators(FmiInstance *in, const char *func, size_t n) {
     if (!in) return FI_ERROR;
-    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
     if (n != 0) return fi_fail(in, func, "%lu event indicators asked for, the FMU has none", (unsigned long)n);
     return FI_OK;
 }
@@ -326,7 +329,7 @@ FiStatus fi_partials(FmiInstance *in, const char *func, int adjoint, const unsig
     double J[CORE_NROW * CORE_NCOL];
     size_t i, j;
     if (!in) return FI_ERROR;
-    if (!PLANT_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
     if (ns != (adjoint ? nu : nk) || nsens != (adjoint ? nk : nu))
         return fi_fail(in, func, "nSeed (%lu) and nSensitivity (%lu) must be the numbers of %s (%lu) and %s (%lu)",
                        (unsigned long)ns, (unsigned long)nsens, adjoint ? "unknowns" : "knowns",
@@ -351,3 +354,34 @@ FiStatus fi_partials(FmiInstance *in, const char *func, int adjoint, const unsig
     }
     return FI_OK;
 }
+
+#else /* a model without Model Exchange (the controller FMU): every ME call is refused */
+static FiStatus cs_only(FmiInstance *in, const char *func) {
+    if (!in) return FI_ERROR;
+    return fi_fail(in, func, "this FMU supports Co-Simulation only");
+}
+FiStatus fi_enter_event(FmiInstance *in, const char *func) { return cs_only(in, func); }
+FiStatus fi_enter_cont(FmiInstance *in, const char *func) { return cs_only(in, func); }
+FiStatus fi_update_discrete(FmiInstance *in, const char *func) { return cs_only(in, func); }
+FiStatus fi_completed_step(FmiInstance *in, const char *func) { return cs_only(in, func); }
+FiStatus fi_set_time(FmiInstance *in, const char *func, double t) { (void)t; return cs_only(in, func); }
+FiStatus fi_set_states(FmiInstance *in, const char *func, const double x[], size_t n) {
+    (void)x; (void)n; return cs_only(in, func);
+}
+FiStatus fi_get_states(FmiInstance *in, const char *func, double x[], size_t n) {
+    (void)x; (void)n; return cs_only(in, func);
+}
+FiStatus fi_get_derivatives(FmiInstance *in, const char *func, double dx[], size_t n) {
+    (void)dx; (void)n; return cs_only(in, func);
+}
+FiStatus fi_get_nominals(FmiInstance *in, const char *func, double nom[], size_t n) {
+    (void)nom; (void)n; return cs_only(in, func);
+}
+FiStatus fi_get_event_indicators(FmiInstance *in, const char *func, size_t n) { (void)n; return cs_only(in, func); }
+FiStatus fi_partials(FmiInstance *in, const char *func, int adjoint, const unsigned unknowns[], size_t nu,
+                     const unsigned knowns[], size_t nk, const double seed[], size_t ns, double sens[],
+                     size_t nsens) {
+    (void)adjoint; (void)unknowns; (void)nu; (void)knowns; (void)nk; (void)seed; (void)ns; (void)sens; (void)nsens;
+    return cs_only(in, func);
+}
+#endif

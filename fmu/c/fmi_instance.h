@@ -2,14 +2,18 @@
  * fmi_instance.h -- the Co-Simulation instance and its state machine, shared by the FMI 2.0 and
  * FMI 3.0 shims (fmi2_functions.c, fmi3_functions.c), after the layout of the Modelica Association's Reference
  * FMUs: the shims only translate arguments and status codes; everything that decides (modes,
- * checks, error messages, the error state, FMU state) lives here, the model in plant_core.c.
+ * checks, error messages, the error state, FMU state) lives here, the model in plant_core.c (the
+ * plant FMUs) or controller_model.c (the controller FMU).
  */
 #ifndef PNEUMO_FMI_INSTANCE_H
 #define PNEUMO_FMI_INSTANCE_H
 
 #include <stddef.h>
 
-#include "plant_core.h"
+/* The model file the instance drives (FiCore, FiWork, the core_* functions, the FI_* settings):
+ * fmi_model.h, the plant's (this folder's) or, in the controller FMU's sources, the controller's
+ * (controller_fmi_model.h, shipped under that name). */
+#include "fmi_model.h"
 
 /* Same numbers as fmi2Status and fmi3Status (OK, Warning, Discard, Error, Fatal). */
 typedef enum { FI_OK = 0, FI_WARNING = 1, FI_DISCARD = 2, FI_ERROR = 3, FI_FATAL = 4 } FiStatus;
@@ -27,8 +31,8 @@ typedef void (*FiLogFn)(const struct FmiInstance *in, FiStatus status, const cha
                         const char *message);
 
 typedef struct FmiInstance {
-    PlantCore core;              /* the FMU state (copied by Get/SetFMUState) */
-    PlantSolverWork work;        /* scratch */
+    FiCore core;                 /* the FMU state (copied by Get/SetFMUState) */
+    FiWork work;                 /* scratch */
     FiLogFn log;
     fi_any_fn logger;            /* the FMI callback, for the shim's FiLogFn */
     void *env;                   /* componentEnvironment / instanceEnvironment */

@@ -1,0 +1,89 @@
+"""A scenario's controller as the numbers of a controller FMU (:class:`fmu.controller_spec.ControllerFmuSpec`).
+
+The master's own set-up decides them: the lead design of :func:`cosim.controllers.make_lead`, the
+analog gains (``analog.kp`` / ``analog.dp_gain``, else the built-in plant's ``kp`` /
+``dp_command_gain``), the sensor settings, the reference and the controller's share of the events:
+``reference.nominal`` and, for the built-in plant, ``plant.parameters.kp`` / ``dp_command_gain``
+(which the master keeps, cosim/events.py). The plant's own events stay with the plant.
+"""
+from __future__ import annotations
+
+import math
+
+from fmu.controller_spec import ControllerFmuSpec, RefComponent
+
+from .events import MASTER_PARAMETERS, EventSchedule
+from .scenario import Scenario
+
+
+def _builtin_params(sc: Scenario):
+    from models.parameters import ParameterSet
+
+    if sc.plant.kind not in ("builtin", "casadi"):
+        return None
+    return ParameterSet.paper().with_overrides(sc.plant.parameters, **sc.plant.options)
+
+
+def _reference(sc: Scenario) -> tuple:
+    out = []
+    for c in sc.reference.components:
+        if c.kind == "sine":
+            out.append(RefComponent("sine", c.amplitude, c.frequency, c.phase, c.start))
+        elif c.kind == "square":
+            out.append(RefComponent("square", c.amplitude, c.frequency, 0.0, c.start))
+        elif c.kind == "step":
+            out.append(RefComponent("step", c.amplitude, 0.0, 0.0, c.time))
+        else:
+            out.append(RefComponent("ramp", c.slope, 0.0, 0.0, c.start, c.stop))
+    return tuple(out)
+
+
+def _events(sc: Scenario) -> tuple:
+    """``(j, key, value)`` of the controller's events in the order the master applies them."""
+    sched = EventSchedule(sc)
+    out = []
+    for j, ev in zip(sched.index, sched.events):
+        for key, val in ev.set.items():
+            if key == "reference.nominal":
+                out.append((j, key, float(val)))
+            elif key.startswith("plant.parameters.") and sc.plant.kind == "builtin" \
+                    and key[len("plant.parameters."):] in MASTER_PARAMETERS:
+                name = key[len("plant.parameters."):]
+                out.append((j, "kp" if name == "kp" else "dp_gain", float(val)))
+            elif key.startswith("controller."):
+                raise ValueError(f"events: {key}: the controller FMU does not take controller events yet "
+                                 "(only reference.nominal, plant.parameters.kp and dp_command_gain)")
+    return tuple(out)
+
+
+def controller_spec(sc: Scenario) -> ControllerFmuSpec:
+    """The controller FMU of ``sc``: the same numbers :class:`cosim.master.Master` uses.
+
+    Raises
+    ------
+    ValueError
+        For what the FMU cannot hold (sensor noise, MRAC, controller events), naming the setting.
+    """
+    from .controllers import make_lead
+
+    if sc.noise_counts:
+        raise ValueError(f"noise_counts = {sc.noise_counts:g}: the controller FMU has no sensor noise "
+                         "(the master draws it from numpy's generator); set noise_counts = 0")
+    c = sc.controller
+    if c.kind != "lead":
+        raise ValueError(f"controller.kind = {c.kind!r}: the controller FMU holds the lead controller so far "
+                         "(controller.kind = 'lead')")
+    params = _builtin_params(sc)
+    kp = sc.analog.kp or (params["kp"] if params else None)
+    G = sc.analog.dp_gain or (params["dp_command_gain"] if params else None)
+    if kp is None or G is None:
+        raise ValueError("analog.kp and analog.dp_gain: set both for a third-party plant")
+    lead = make_lead(sc, params, {})
+    q = 2.0 * math.pi / sc.sensor.counts_per_rev
+    return ControllerFmuSpec(
+        name=sc.name, kind=c.kind, control_rate=sc.rates.control_hz, fine_ratio=sc.rates.fine_ratio,
+        counts_per_rev=sc.sensor.counts_per_rev, encoder_round=sc.sensor.encoder_mode == "round",
+        dac_bits=sc.sensor.dac_bits, dac_range=sc.sensor.dac_range, delay=sc.sensor.delay,
+        kp=float(kp), dp_gain=float(G), v_sat=sc.analog.v_sat, u_limit=c.u_limit, switch_time=c.switch_time,
+        lead=(lead.K, lead.z0, lead.p0), nominal=sc.reference.nominal, reference=_reference(sc),
+        events=_events(sc), beta_start=sc.reference.nominal * q, duration=sc.duration).check()

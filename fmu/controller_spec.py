@@ -1,0 +1,142 @@
+"""What a controller FMU holds, as plain numbers: :class:`ControllerFmuSpec`.
+
+:mod:`cosim.controller_fmu` makes one from a scenario (the layering keeps scenario parsing in
+``cosim``); :mod:`fmu.controller_build` compiles it. The value references and their meaning are
+those of ``fmu/c/controller/controller_model.h``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+#: reference component kinds, numbered as controller_model.c's ``reference`` switch
+REFERENCE_KINDS = {"sine": 0, "square": 1, "step": 2, "ramp": 3}
+#: event keys the controller FMU carries out, numbered as controller_model.h's CTRL_EV_*
+EVENT_KEYS = {"kp": 0, "dp_gain": 1, "reference.nominal": 2}
+#: controller kinds the FMU can hold
+KINDS = ("lead",)
+#: largest sensor delay [samples] (controller_model.h CTRL_MAXDELAY)
+MAX_DELAY = 5
+#: the least positive double: the lower bound of the settings that must be > 0
+_POS = 5e-324
+
+
+@dataclass(frozen=True)
+class RefComponent:
+    """One component of ``y_d(t)`` [counts] (cosim.scenario's Sine, Square, Step, Ramp).
+
+    ``amplitude`` is the ramp's slope [counts/s]; ``start`` the step's time [s]; ``stop`` only
+    for the ramp [s]."""
+
+    kind: str
+    amplitude: float
+    frequency: float = 0.0
+    phase: float = 0.0
+    start: float = 0.0
+    stop: float = math.inf
+
+
+@dataclass(frozen=True)
+class ControllerFmuSpec:
+    """The controller FMU of one scenario, in SI units and encoder counts.
+
+    Attributes
+    ----------
+    name : str
+        Scenario name (in the model description).
+    kind : str
+        Controller kind, one of :data:`KINDS`.
+    control_rate : float
+        Controller sampling rate [Hz].
+    fine_ratio : int
+        Communication steps per controller period.
+    counts_per_rev, encoder_round : int, bool
+        Encoder resolution [counts/rev] and rounding (else truncation, the paper's counter).
+    dac_bits, dac_range : int, float
+        D/A converter resolution [bits] and range +/- ``dac_range`` [V].
+    delay : int
+        Computation delay [controller samples], 0..:data:`MAX_DELAY`.
+    kp, dp_gain, v_sat : float
+        Analog pressure loop (eq. 8): gain [V/Pa], pressure command per D/A volt [Pa/V], valve
+        voltage limit [V].
+    u_limit, switch_time : float
+        Controller output limit [V]; time the adaptive design takes over [s].
+    lead : (K, z0, p0)
+        Lead compensator ``K (z - z0) / (z - p0)`` [V/count, 1, 1].
+    nominal : float
+        Reference nominal [counts].
+    reference : tuple of RefComponent
+        Reference components, added to ``nominal`` in order.
+    events : tuple of (j, key, value)
+        Controller events in the order the master applies them: instant index ``j``, a key of
+        :data:`EVENT_KEYS` and the value.
+    beta_start : float
+        Start value of the input ``beta`` [rad].
+    duration : float
+        The scenario's duration [s] (the default experiment's stop time).
+    """
+
+    name: str
+    kind: str
+    control_rate: float
+    fine_ratio: int
+    counts_per_rev: int
+    encoder_round: bool
+    dac_bits: int
+    dac_range: float
+    delay: int
+    kp: float
+    dp_gain: float
+    v_sat: float
+    u_limit: float
+    switch_time: float
+    lead: tuple
+    nominal: float
+    reference: tuple = ()
+    events: tuple = ()
+    beta_start: float = 0.0
+    duration: float = 10.0
+    extra: dict = field(default_factory=dict)
+
+    def check(self) -> "ControllerFmuSpec":
+        """Refuse what the FMU cannot hold, naming the setting."""
+        if self.kind not in KINDS:
+            raise ValueError(f"controller.kind = {self.kind!r}: the controller FMU holds {', '.join(KINDS)} "
+                             "controllers so far")
+        if not (0 <= self.delay <= MAX_DELAY):
+            raise ValueError(f"sensor.delay = {self.delay}: the controller FMU takes 0..{MAX_DELAY} samples")
+        for c in self.reference:
+            if c.kind not in REFERENCE_KINDS:
+                raise ValueError(f"reference component kind {c.kind!r}: use one of {', '.join(REFERENCE_KINDS)}")
+        for j, key, _ in self.events:
+            if key not in EVENT_KEYS or j < 0:
+                raise ValueError(f"controller FMU event {key!r} at instant {j}: keys are {', '.join(EVENT_KEYS)}")
+        return self
+
+    @property
+    def fine_step(self) -> float:
+        """The communication step [s], ``1 / (control_rate x fine_ratio)`` as the FMU computes it."""
+        return 1.0 / self.control_rate / float(self.fine_ratio)
+
+    def parameters(self) -> list[tuple]:
+        """``(name, unit, description, value, min, max, fixed)`` in value-reference order (1000 + i),
+        the order of controller_model.h's CTRL_P_*."""
+        K, z0, p0 = self.lead
+        big = math.inf
+        return [
+            ("kp", "V/Pa", "analog pressure-loop gain (eq. 8)", self.kp, _POS, big, False),
+            ("dp_gain", "Pa/V", "pressure-difference command per D/A volt, dp_d = dp_gain u_dac", self.dp_gain,
+             -big, big, False),
+            ("v_sat", "V", "valve voltage limit of the analog loop", self.v_sat, _POS, big, True),
+            ("u_limit", "V", "limit of the controller output", self.u_limit, _POS, big, True),
+            ("switch_time", "s", "time the adaptive design takes over from the lead", self.switch_time, 0.0, big,
+             True),
+            ("lead_K", "V", "lead gain K [V/count] of K (z - z0) / (z - p0)", K, -big, big, True),
+            ("lead_z0", "1", "lead zero z0", z0, -big, big, True),
+            ("lead_p0", "1", "lead pole p0, in (-1, 1)", p0, -1.0, 1.0, True),
+            ("reference_nominal", "1", "nominal of the reference y_d [counts]", self.nominal, -big, big, True),
+            ("control_rate", "Hz", "controller sampling rate (the communication step is 1/(control_rate x "
+             f"{self.fine_ratio}))", self.control_rate, _POS, big, True),
+            ("dac_range", "V", f"the {self.dac_bits}-bit D/A converter spans +/- dac_range", self.dac_range, _POS, big,
+             True),
+        ]

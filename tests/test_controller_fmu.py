@@ -1,0 +1,153 @@
+"""The controller FMU (issue 25): built from a scenario, driven with the built-in plant FMU by a loop
+that uses FMPy only (tests/fmpy_coupling.py), it gives the encoder counts of ``pneumo run`` at
+every controller sample, bit for bit."""
+from __future__ import annotations
+
+import subprocess
+import zipfile
+
+import numpy as np
+import pytest
+
+from cosim.controller_fmu import controller_spec
+from cosim.master import Master
+from cosim.scenario import load_scenario
+from fmu.build import build_fmu
+from fmu.controller_build import build_controller_fmu
+from fmu.ccode import fmi_headers_dir
+
+from fmpy_coupling import Slave, couple
+
+LEAD = """
+name = "lead-fmu"
+duration = {duration}
+[plant]
+kind = "builtin"
+fmi_version = {v}
+[reference]
+nominal = 560
+[[reference.components]]
+kind = "sine"
+amplitude = 60.0
+frequency = 1.0
+[[reference.components]]
+kind = "step"
+amplitude = 15.0
+time = 0.7
+[controller]
+kind = "lead"
+[[events]]
+time = 1.0
+set = {{ "reference.nominal" = 600.0 }}
+[[events]]
+time = 1.5
+set = {{ "plant.parameters.kp" = 1.5e-4, "plant.parameters.J" = 0.3 }}
+"""
+
+
+def _scenario(tmp_path, text: str):
+    f = tmp_path / "sc.toml"
+    f.write_text(text)
+    return load_scenario(str(f))
+
+
+def _master_and_fmpy(sc, v):
+    """(master's columns, the FMPy loop's) for ``sc`` with FMI ``v`` FMUs on both sides."""
+    res = Master(sc).setup().run()
+    assert res.status == "ok", res.message
+    rec = res.recorder
+    m = Master(sc).setup()
+    start = dict(m.start_values)
+    m._release(m.plant, failed=True)
+    from cosim.events import MASTER_PARAMETERS, EventSchedule
+
+    sched = EventSchedule(sc)
+    plant_events = []
+    for j, ev in zip(sched.index, sched.events):
+        vals = {k[len("plant.parameters."):]: v for k, v in ev.set.items()
+                if k.startswith("plant.parameters.") and k[len("plant.parameters."):] not in MASTER_PARAMETERS}
+        if vals:
+            plant_events.append((j, vals))
+    ctrl = build_controller_fmu(controller_spec(sc), v)
+    out = couple(build_fmu(v, "cs"), ctrl, sc.duration, sc.rates.control_hz, sc.rates.fine_ratio, start,
+                 plant_events)
+    return rec, out
+
+
+@pytest.mark.parametrize("v", [2, 3])
+def test_lead_fmu_in_an_fmpy_loop_gives_the_counts_of_pneumo_run(tmp_path, v):
+    sc = _scenario(tmp_path, LEAD.format(duration=2.0, v=v))
+    rec, out = _master_and_fmpy(sc, v)
+    counts = rec.column("beta_counts")
+    assert len(out["counts"]) == len(counts) == 183
+    np.testing.assert_array_equal(out["counts"], counts)
+    np.testing.assert_array_equal(out["reference_counts"], rec.column("ref_counts"))
+    np.testing.assert_array_equal(out["u_dac"], rec.column("u_dac_V"))
+    assert np.ptp(counts) > 50  # the loop moved: a constant reading would prove nothing
+
+
+@pytest.mark.parametrize("v", [2, 3])
+def test_controller_fmu_description(tmp_path, v):
+    sc = _scenario(tmp_path, LEAD.format(duration=2.0, v=v))
+    spec = controller_spec(sc)
+    path = build_controller_fmu(spec, v, out=tmp_path / "ctrl.fmu")
+    from fmpy import read_model_description
+
+    md = read_model_description(str(path), validate=True)
+    assert float(md.defaultExperiment.stepSize) == 1.0 / 91.0 / 100.0
+    if v == 3:
+        assert float(md.coSimulation.fixedInternalStepSize) == 1.0 / 91.0 / 100.0
+    byname = {x.name: x for x in md.modelVariables}
+    assert byname["beta"].causality == "input" and byname["beta"].unit == "rad"
+    assert byname["dp"].unit == "Pa" and byname["u_valve"].unit == "V"
+    assert byname["kp"].variability == "tunable" and byname["kp"].unit == "V/Pa"
+    assert byname["lead_p0"].variability == "fixed"
+    deps = {o.variable.name: sorted(d.name for d in o.dependencies) for o in md.outputs}
+    assert deps["u_valve"] == ["beta", "dp"]
+    assert deps["counts"] == ["beta"]
+    with zipfile.ZipFile(path) as zf:
+        names = zf.namelist()
+    assert not any(n.endswith(".py") for n in names)
+    assert f"sources/fmi{v}_functions.c" in names and "sources/fmi_model.h" in names
+
+
+def test_controller_fmu_sources_are_strict_c99(tmp_path):
+    sc = _scenario(tmp_path, LEAD.format(duration=2.0, v=2))
+    path = build_controller_fmu(controller_spec(sc), 2, out=tmp_path / "ctrl.fmu")
+    with zipfile.ZipFile(path) as zf:
+        zf.extractall(tmp_path / "x")
+    for src in sorted((tmp_path / "x" / "sources").glob("*.c")):
+        res = subprocess.run(["gcc", "-std=c99", "-pedantic-errors", "-Wall", "-Werror", "-c",
+                              f"-I{tmp_path / 'x' / 'sources'}", f"-I{fmi_headers_dir()}", str(src), "-o",
+                              str(tmp_path / "x.o")], capture_output=True, text=True)
+        assert res.returncode == 0, f"{src.name}:\n{res.stderr[-2000:]}"
+
+
+def test_controller_fmu_refuses_a_step_over_an_instant_and_fixed_sets(tmp_path):
+    sc = _scenario(tmp_path, LEAD.format(duration=2.0, v=2))
+    path = build_controller_fmu(controller_spec(sc), 2, out=tmp_path / "ctrl.fmu")
+    s = Slave(path, "ctrl")
+    try:
+        h = s.default_step
+        s.step(0.0, 50 * h)   # within the first period: allowed
+        with pytest.raises(Exception):
+            s.step(50 * h, 60 * h)   # passes over t_1
+    finally:
+        s.close()
+    s = Slave(path, "ctrl")
+    try:
+        with pytest.raises(Exception):
+            s.set({"lead_K": 1.0})   # fixed after initialisation
+        s.set({"kp": 2e-4})          # tunable
+        assert s.get("kp") == [2e-4]
+    finally:
+        s.close()
+
+
+def test_scenarios_the_fmu_cannot_hold_are_refused_with_the_setting(tmp_path):
+    sc = _scenario(tmp_path, LEAD.format(duration=2.0, v=2).replace('duration = 2.0', 'duration = 2.0\nnoise_counts = 0.5'))
+    with pytest.raises(ValueError, match="noise_counts"):
+        controller_spec(sc)
+    sc = load_scenario("paper-mrac")
+    with pytest.raises(ValueError, match="controller.kind"):
+        controller_spec(sc)
