@@ -9,6 +9,7 @@ analog gains (``analog.kp`` / ``analog.dp_gain``, else the built-in plant's ``kp
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 from fmu.controller_spec import ControllerFmuSpec, RefComponent
 
@@ -50,9 +51,12 @@ def _events(sc: Scenario) -> tuple:
                     and key[len("plant.parameters."):] in MASTER_PARAMETERS:
                 name = key[len("plant.parameters."):]
                 out.append((j, "kp" if name == "kp" else "dp_gain", float(val)))
+            elif key in ("controller.forgetting", "controller.estimation"):
+                out.append((j, key, float(val)))
             elif key.startswith("controller."):
-                raise ValueError(f"events: {key}: the controller FMU does not take controller events yet "
-                                 "(only reference.nominal, plant.parameters.kp and dp_command_gain)")
+                raise ValueError(f"events: {key}: the controller FMU does not take this event yet (it takes "
+                                 "reference.nominal, controller.forgetting, controller.estimation, "
+                                 "plant.parameters.kp and dp_command_gain)")
     return tuple(out)
 
 
@@ -70,9 +74,12 @@ def controller_spec(sc: Scenario) -> ControllerFmuSpec:
         raise ValueError(f"noise_counts = {sc.noise_counts:g}: the controller FMU has no sensor noise "
                          "(the master draws it from numpy's generator); set noise_counts = 0")
     c = sc.controller
-    if c.kind != "lead":
-        raise ValueError(f"controller.kind = {c.kind!r}: the controller FMU holds the lead controller so far "
-                         "(controller.kind = 'lead')")
+    if c.kind not in ("lead", "adaptive"):
+        raise ValueError(f"controller.kind = {c.kind!r}: the controller FMU holds the lead and the adaptive "
+                         "pole-placement controllers ('lead', 'adaptive'), not MRAC yet")
+    if c.kind == "adaptive" and c.estimator != "rls":
+        raise ValueError(f"controller.estimator = {c.estimator!r}: the controller FMU has the paper's RLS "
+                         "(estimator = 'rls') so far")
     params = _builtin_params(sc)
     kp = sc.analog.kp or (params["kp"] if params else None)
     G = sc.analog.dp_gain or (params["dp_command_gain"] if params else None)
@@ -80,10 +87,32 @@ def controller_spec(sc: Scenario) -> ControllerFmuSpec:
         raise ValueError("analog.kp and analog.dp_gain: set both for a third-party plant")
     lead = make_lead(sc, params, {})
     q = 2.0 * math.pi / sc.sensor.counts_per_rev
+    adaptive = {}
+    if c.kind == "adaptive":
+        from controller.diophantine import DEFAULT_COND_MAX, desired_polynomial
+
+        adaptive = dict(order=c.order, forgetting=c.forgetting, P0=c.P0, dead_zone=c.dead_zone,
+                        cov_max=c.cov_max or 0.0, cond_max=DEFAULT_COND_MAX,
+                        a_star=tuple(float(x) for x in desired_polynomial(c.order, sc.Ts, c.poles.wn, c.poles.zeta,
+                                                                          c.poles.fast)))
     return ControllerFmuSpec(
         name=sc.name, kind=c.kind, control_rate=sc.rates.control_hz, fine_ratio=sc.rates.fine_ratio,
         counts_per_rev=sc.sensor.counts_per_rev, encoder_round=sc.sensor.encoder_mode == "round",
         dac_bits=sc.sensor.dac_bits, dac_range=sc.sensor.dac_range, delay=sc.sensor.delay,
         kp=float(kp), dp_gain=float(G), v_sat=sc.analog.v_sat, u_limit=c.u_limit, switch_time=c.switch_time,
         lead=(lead.K, lead.z0, lead.p0), nominal=sc.reference.nominal, reference=_reference(sc),
-        events=_events(sc), beta_start=sc.reference.nominal * q, duration=sc.duration).check()
+        events=_events(sc), beta_start=sc.reference.nominal * q, duration=sc.duration, **adaptive).check()
+
+
+def core_dir() -> Path:
+    """The folder of the controller's compiled core, which the FMU compiles too."""
+    import controller
+
+    return Path(controller.__file__).resolve().parent / "c"
+
+
+def build_controller(sc: Scenario, fmi_version: int = 2, out=None) -> Path:
+    """Build the controller FMU of ``sc`` (:func:`fmu.controller_build.build_controller_fmu`)."""
+    from fmu.controller_build import build_controller_fmu
+
+    return build_controller_fmu(controller_spec(sc), core_dir(), fmi_version, out=out)

@@ -120,10 +120,10 @@ def controller_model_description(v: int, ident: str, guid: str, spec: Controller
     return to_xml(root)
 
 
-#: the C sources of the controller FMU: the FMI shim of its version, the shared instance module and
-#: the controller's model file
-CONTROLLER_SOURCES = {2: ["fmi2_functions.c", "fmi_instance.c", "controller_model.c"],
-                      3: ["fmi3_functions.c", "fmi_instance.c", "controller_model.c"]}
+#: the C sources of the controller FMU: the FMI shim of its version, the shared instance module, the
+#: controller's model file and the controller's compiled core (controller/c/controller_core.c)
+CONTROLLER_SOURCES = {2: ["fmi2_functions.c", "fmi_instance.c", "controller_model.c", "controller_core.c"],
+                      3: ["fmi3_functions.c", "fmi_instance.c", "controller_model.c", "controller_core.c"]}
 
 
 def controller_build_description(ident: str, numeric_flags) -> str:

@@ -7,14 +7,15 @@ those of ``fmu/c/controller/controller_model.h``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 #: reference component kinds, numbered as controller_model.c's ``reference`` switch
 REFERENCE_KINDS = {"sine": 0, "square": 1, "step": 2, "ramp": 3}
 #: event keys the controller FMU carries out, numbered as controller_model.h's CTRL_EV_*
-EVENT_KEYS = {"kp": 0, "dp_gain": 1, "reference.nominal": 2}
+EVENT_KEYS = {"kp": 0, "dp_gain": 1, "reference.nominal": 2, "controller.forgetting": 3,
+              "controller.estimation": 4}
 #: controller kinds the FMU can hold
-KINDS = ("lead",)
+KINDS = ("lead", "adaptive")
 #: largest sensor delay [samples] (controller_model.h CTRL_MAXDELAY)
 MAX_DELAY = 5
 #: the least positive double: the lower bound of the settings that must be > 0
@@ -72,6 +73,13 @@ class ControllerFmuSpec:
         :data:`EVENT_KEYS` and the value.
     beta_start : float
         Start value of the input ``beta`` [rad].
+    order, forgetting, P0, dead_zone, cov_max : int, float
+        The adaptive controller's model order n (eq. 13) and RLS settings (eq. 16-17; ``cov_max``
+        0: no bound), ignored by the lead.
+    a_star : tuple of float
+        Desired closed-loop polynomial ``[1, a*1, .., a*_{2n-1}]`` (eq. 19), the adaptive one's.
+    cond_max : float
+        Condition bound of the Sylvester matrix (eq. 20) above which the last design is kept.
     duration : float
         The scenario's duration [s] (the default experiment's stop time).
     """
@@ -96,7 +104,13 @@ class ControllerFmuSpec:
     events: tuple = ()
     beta_start: float = 0.0
     duration: float = 10.0
-    extra: dict = field(default_factory=dict)
+    order: int = 2
+    forgetting: float = 0.98
+    P0: float = 1e4
+    dead_zone: float = 0.0
+    cov_max: float = 0.0
+    a_star: tuple = ()
+    cond_max: float = 1e8
 
     def check(self) -> "ControllerFmuSpec":
         """Refuse what the FMU cannot hold, naming the setting."""
@@ -105,6 +119,8 @@ class ControllerFmuSpec:
                              "controllers so far")
         if not (0 <= self.delay <= MAX_DELAY):
             raise ValueError(f"sensor.delay = {self.delay}: the controller FMU takes 0..{MAX_DELAY} samples")
+        if self.kind == "adaptive" and len(self.a_star) != 2 * self.order:
+            raise ValueError(f"a_star has {len(self.a_star)} coefficients; the order {self.order} needs {2 * self.order}")
         for c in self.reference:
             if c.kind not in REFERENCE_KINDS:
                 raise ValueError(f"reference component kind {c.kind!r}: use one of {', '.join(REFERENCE_KINDS)}")
@@ -123,7 +139,7 @@ class ControllerFmuSpec:
         the order of controller_model.h's CTRL_P_*."""
         K, z0, p0 = self.lead
         big = math.inf
-        return [
+        rows = [
             ("kp", "V/Pa", "analog pressure-loop gain (eq. 8)", self.kp, _POS, big, False),
             ("dp_gain", "Pa/V", "pressure-difference command per D/A volt, dp_d = dp_gain u_dac", self.dp_gain,
              -big, big, False),
@@ -140,3 +156,11 @@ class ControllerFmuSpec:
             ("dac_range", "V", f"the {self.dac_bits}-bit D/A converter spans +/- dac_range", self.dac_range, _POS, big,
              True),
         ]
+        if self.kind == "adaptive":
+            rows += [
+                ("forgetting", "1", "RLS forgetting factor lambda (eq. 16-17)", self.forgetting, _POS, 1.0, False),
+                ("P0", "1", "initial RLS covariance P(0) = P0 I", self.P0, _POS, big, True),
+                ("dead_zone", "1", "RLS dead zone [counts]", self.dead_zone, 0.0, big, True),
+                ("cov_max", "1", "bound on trace(P); 0: none", self.cov_max, 0.0, big, True),
+            ]
+        return rows

@@ -9,11 +9,10 @@ import zipfile
 import numpy as np
 import pytest
 
-from cosim.controller_fmu import controller_spec
+from cosim.controller_fmu import build_controller, controller_spec
 from cosim.master import Master
 from cosim.scenario import load_scenario
 from fmu.build import build_fmu
-from fmu.controller_build import build_controller_fmu
 from fmu.ccode import fmi_headers_dir
 
 from fmpy_coupling import Slave, couple
@@ -68,7 +67,7 @@ def _master_and_fmpy(sc, v):
                 if k.startswith("plant.parameters.") and k[len("plant.parameters."):] not in MASTER_PARAMETERS}
         if vals:
             plant_events.append((j, vals))
-    ctrl = build_controller_fmu(controller_spec(sc), v)
+    ctrl = build_controller(sc, v)
     out = couple(build_fmu(v, "cs"), ctrl, sc.duration, sc.rates.control_hz, sc.rates.fine_ratio, start,
                  plant_events)
     return rec, out
@@ -89,8 +88,7 @@ def test_lead_fmu_in_an_fmpy_loop_gives_the_counts_of_pneumo_run(tmp_path, v):
 @pytest.mark.parametrize("v", [2, 3])
 def test_controller_fmu_description(tmp_path, v):
     sc = _scenario(tmp_path, LEAD.format(duration=2.0, v=v))
-    spec = controller_spec(sc)
-    path = build_controller_fmu(spec, v, out=tmp_path / "ctrl.fmu")
+    path = build_controller(sc, v, out=tmp_path / "ctrl.fmu")
     from fmpy import read_model_description
 
     md = read_model_description(str(path), validate=True)
@@ -113,7 +111,7 @@ def test_controller_fmu_description(tmp_path, v):
 
 def test_controller_fmu_sources_are_strict_c99(tmp_path):
     sc = _scenario(tmp_path, LEAD.format(duration=2.0, v=2))
-    path = build_controller_fmu(controller_spec(sc), 2, out=tmp_path / "ctrl.fmu")
+    path = build_controller(sc, 2, out=tmp_path / "ctrl.fmu")
     with zipfile.ZipFile(path) as zf:
         zf.extractall(tmp_path / "x")
     for src in sorted((tmp_path / "x" / "sources").glob("*.c")):
@@ -125,7 +123,7 @@ def test_controller_fmu_sources_are_strict_c99(tmp_path):
 
 def test_controller_fmu_refuses_a_step_over_an_instant_and_fixed_sets(tmp_path):
     sc = _scenario(tmp_path, LEAD.format(duration=2.0, v=2))
-    path = build_controller_fmu(controller_spec(sc), 2, out=tmp_path / "ctrl.fmu")
+    path = build_controller(sc, 2, out=tmp_path / "ctrl.fmu")
     s = Slave(path, "ctrl")
     try:
         h = s.default_step
@@ -151,3 +149,17 @@ def test_scenarios_the_fmu_cannot_hold_are_refused_with_the_setting(tmp_path):
     sc = load_scenario("paper-mrac")
     with pytest.raises(ValueError, match="controller.kind"):
         controller_spec(sc)
+
+
+def test_cli_builds_the_controller_fmu(tmp_path, capsys):
+    from fmpy import read_model_description
+
+    from pneumo_cli.cli import main
+
+    f = tmp_path / "sc.toml"
+    f.write_text(LEAD.format(duration=2.0, v=3))
+    out = tmp_path / "ctrl.fmu"
+    assert main(["build-fmu", "--controller", str(f), "--fmi", "3", "--out", str(out)]) == 0
+    assert read_model_description(str(out), validate=True).fmiVersion == "3.0"
+    assert main(["build-fmu", "--controller", str(f), "--kind", "me", "--out", str(tmp_path / "x.fmu")]) == 2
+    assert "Co-Simulation" in capsys.readouterr().err

@@ -27,6 +27,8 @@ const char *ctrl_error_text(int rc) {
                "t_j = j / control_rate and set beta(t_j) first";
     case CTRL_NONFINITE:
         return "the input beta or the controller output is not finite";
+    case CTRL_BAD_CONFIG:
+        return "the adaptive controller's settings are out of range (forgetting in (0, 1], P0 > 0, dead_zone >= 0)";
     default:
         return "unknown error";
     }
@@ -42,10 +44,40 @@ void core_defaults(CtrlCore *c) {
     core_start(c);
 }
 
+/* The adaptive controller from the parameters (controller.adaptive.AdaptivePolePlacement.setup). */
+static int adaptive_init(const CtrlCore *c, pn_adaptive *ad) {
+#if CTRL_KIND == 1
+    pn_adaptive_config cfg;
+    int i;
+    memset(&cfg, 0, sizeof cfg);
+    cfg.n = CTRL_ORDER;
+    cfg.history = CTRL_ORDER;
+    cfg.forgetting = c->p[CTRL_P_FORGETTING];
+    cfg.P0 = c->p[CTRL_P_P0];
+    cfg.dead_zone = c->p[CTRL_P_DEAD_ZONE];
+    cfg.cov_max = c->p[CTRL_P_COV_MAX];
+    cfg.reset_trace_min = 0.0;
+    for (i = 0; i < 2 * CTRL_ORDER; ++i) cfg.a_star[i] = CTRL_A_STAR[i];
+    cfg.cond_max = CTRL_COND_MAX;
+    cfg.u_limit = c->p[CTRL_P_U_LIMIT];
+    cfg.lead_l[0] = 1.0;
+    cfg.lead_l[1] = -c->p[CTRL_P_LEAD_P0];
+    cfg.lead_p[0] = c->p[CTRL_P_LEAD_K];
+    cfg.lead_p[1] = -c->p[CTRL_P_LEAD_K] * c->p[CTRL_P_LEAD_Z0];
+    cfg.lead_nl = cfg.lead_np = 2;
+    return pn_adaptive_init(ad, &cfg) == PN_OK ? CTRL_OK : CTRL_BAD_CONFIG;
+#else
+    (void)c; (void)ad;
+    return CTRL_OK;
+#endif
+}
+
 void core_start(CtrlCore *c) {
     memset(&c->s, 0, sizeof c->s);
     c->s.kp = c->p[CTRL_P_KP];
     c->s.G = c->p[CTRL_P_DP_GAIN];
+    c->s.estimating = 1;
+    (void)adaptive_init(c, &c->s.ad);   /* checked by core_check */
     c->k = 0;
     c->pending = 0;
 }
@@ -142,9 +174,16 @@ static int sample(const CtrlCore *c, const CtrlSample *s, double beta, CtrlSampl
         int i = o->next_event++;
         if (CTRL_EV_KEY[i] == CTRL_EV_KP) o->kp = CTRL_EV_VALUE[i];
         else if (CTRL_EV_KEY[i] == CTRL_EV_DP_GAIN) o->G = CTRL_EV_VALUE[i];
+        else if (CTRL_EV_KEY[i] == CTRL_EV_FORGETTING) o->ad.rls.lam = CTRL_EV_VALUE[i];
+        else if (CTRL_EV_KEY[i] == CTRL_EV_ESTIMATION) o->estimating = CTRL_EV_VALUE[i] != 0.0;
     }
     yref = reference(c, o, t);
+#if CTRL_KIND == 1
+    /* AdaptivePolePlacement.step: the lead until switch_time, the RLS learning from the start */
+    u = pn_adaptive_step(&o->ad, counts, counts - yref, o->estimating, t >= c->p[CTRL_P_SWITCH]);
+#else
     u = lead_step(c, o, counts - yref);
+#endif
     if (!isfinite(u)) return CTRL_NONFINITE;
 #if CTRL_DELAY > 0
     u_out = o->dbuf[o->dpos];
@@ -229,13 +268,21 @@ int core_set(CtrlCore *c, unsigned vr, double value, char *msg, size_t n) {
     if (!c->initialized) core_start(c);
     else if (i == CTRL_P_KP) c->s.kp = c->next.kp = value;   /* tunable: from now on */
     else if (i == CTRL_P_DP_GAIN) { c->s.G = value; c->pending = 0; }
+#if CTRL_KIND == 1
+    else if (i == CTRL_P_FORGETTING) { c->s.ad.rls.lam = value; c->pending = 0; }
+#endif
     return CORE_OK;
 }
 
 int core_check(const CtrlCore *c, char *msg, size_t n) {
     double p0 = c->p[CTRL_P_LEAD_P0];
+    pn_adaptive ad;
     if (!(p0 > -1.0 && p0 < 1.0)) {
         snprintf(msg, n, "lead_p0 = %g must lie in (-1, 1) for a stable compensator", p0);
+        return 1;
+    }
+    if (adaptive_init(c, &ad) != CTRL_OK) {
+        snprintf(msg, n, "%s", ctrl_error_text(CTRL_BAD_CONFIG));
         return 1;
     }
     return 0;

@@ -17,6 +17,10 @@
  *   1, 2       inputs beta [rad], dp [Pa]
  *   100..104   outputs u_valve [V], u_dac [V], counts, reference_counts, u_controller [V]
  *   1000 + i   parameter i (CTRL_P_* below; tunable where CTRL_P_FIXED[i] is 0)
+ *
+ * CTRL_KIND 0 is the fixed lead (cosim.controllers.LeadOnly); 1 the adaptive pole placement of
+ * section 6 (controller.adaptive.AdaptivePolePlacement with the paper's RLS) through the controller's
+ * compiled core controller_core.c, the code `pneumo run` runs.
  */
 #ifndef PNEUMO_CONTROLLER_MODEL_H
 #define PNEUMO_CONTROLLER_MODEL_H
@@ -24,6 +28,7 @@
 #include <stddef.h>
 
 #include "controller_config.h"
+#include "controller_core.h"
 
 #define VR_TIME 0u
 #define VR_BETA 1u
@@ -46,6 +51,7 @@
 #define CTRL_BAD_STEP 1        /* not a whole number of fine steps */
 #define CTRL_CROSSES_INSTANT 2 /* passes over a controller instant */
 #define CTRL_NONFINITE 3       /* beta not finite or the controller output not finite */
+#define CTRL_BAD_CONFIG 4      /* the adaptive controller refused its settings */
 
 /* parameters (order of CTRL_P_NAME in controller_config.h) */
 #define CTRL_P_KP 0
@@ -59,11 +65,18 @@
 #define CTRL_P_NOMINAL 8
 #define CTRL_P_RATE 9
 #define CTRL_P_DAC_RANGE 10
+/* the adaptive controller's (CTRL_KIND 1) */
+#define CTRL_P_FORGETTING 11
+#define CTRL_P_P0 12
+#define CTRL_P_DEAD_ZONE 13
+#define CTRL_P_COV_MAX 14
 
 /* event keys (controller_config.h CTRL_EV_KEY) */
 #define CTRL_EV_KP 0
 #define CTRL_EV_DP_GAIN 1
 #define CTRL_EV_NOMINAL 2
+#define CTRL_EV_FORGETTING 3
+#define CTRL_EV_ESTIMATION 4
 
 #define CTRL_MAXH 8            /* compensator history */
 #define CTRL_MAXDELAY 5        /* sensor.delay <= 5 samples */
@@ -78,6 +91,8 @@ typedef struct {
     int dpos;
     int next_event;                    /* first event of CTRL_EV_* not applied */
     double kp, G;                      /* analog-loop gain and pressure command scale in use */
+    int estimating;                    /* the adaptive controller's estimator runs (an event may stop it) */
+    pn_adaptive ad;                    /* the adaptive controller (CTRL_KIND 1): controller_core.h */
     double counts, yref, u, u_dac, dp_d;
 } CtrlSample;
 
