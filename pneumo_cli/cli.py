@@ -31,6 +31,7 @@ COMMAND_MODULES = [
     "linearize",
     "identify",
     "build_fmu",
+    "export_ssp",
     "export_modelica",
     "sweep",
     "study",

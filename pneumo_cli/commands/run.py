@@ -1,4 +1,5 @@
-"""``pneumo run NAME|FILE --out DIR``: run a scenario (built-in name or TOML file)."""
+"""``pneumo run NAME|FILE --out DIR``: run a scenario (built-in name, TOML file, or an SSP of
+``pneumo export-ssp``)."""
 from __future__ import annotations
 
 import sys
@@ -14,7 +15,8 @@ BEYOND_SCENARIOS = ["paper-order3-robust", "payload-change", "supply-drop"]
 def register(sub) -> None:
     p = sub.add_parser("run", help="run a co-simulation scenario (built-in name or TOML file)",
                        description="Run a scenario; write results.csv, summary.json and plots to --out.")
-    p.add_argument("scenario", help="built-in name (see 'pneumo scenarios') or a scenario TOML file")
+    p.add_argument("scenario", help="built-in name (see 'pneumo scenarios'), a scenario TOML file, or an SSP "
+                                    "(system.ssp of 'pneumo export-ssp')")
     p.add_argument("--out", required=True, help="output folder")
     p.epilog = ("Exit code 0 when the run ends with verdict tracks or degraded, 1 for unstable or a "
                 "fault (see summary.json 'verdict' and 'criteria').")
@@ -39,6 +41,8 @@ def run(args) -> int:
     from cosim.runner import run_scenario, summary_line
     from cosim.scenario import load_scenario
 
+    if Path(args.scenario).suffix == ".ssp":
+        return _run_ssp(args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         sc = load_scenario(args.scenario)
@@ -50,6 +54,28 @@ def run(args) -> int:
     print(f"results in {Path(args.out).resolve()}")
     if args.show:
         show_run(sc, Path(args.out))
+    return exit_code(summary)
+
+
+def _run_ssp(args) -> int:
+    """An SSP of 'pneumo export-ssp': its plant FMU with the controller its ctrl FMU holds (cosim/ssp.py)."""
+    import shutil
+    import tempfile
+
+    from cosim.runner import run_scenario, summary_line
+    from cosim.ssp import scenario_from_ssp
+
+    if args.show:
+        raise ValueError("--show is for scenarios; open the figures of the SSP's run in --out")
+    work = Path(tempfile.mkdtemp(prefix="pneumo_ssp_run_"))
+    try:
+        sc = scenario_from_ssp(args.scenario, work)
+        summary = run_scenario(sc, args.out, progress=not args.no_progress and sc.duration > 3.0,
+                               isolate=args.isolate, timeout=args.timeout)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    print(summary_line(summary))
+    print(f"results in {Path(args.out).resolve()}")
     return exit_code(summary)
 
 
