@@ -163,3 +163,22 @@ def test_cli_builds_the_controller_fmu(tmp_path, capsys):
     assert read_model_description(str(out), validate=True).fmiVersion == "3.0"
     assert main(["build-fmu", "--controller", str(f), "--kind", "me", "--out", str(tmp_path / "x.fmu")]) == 2
     assert "Co-Simulation" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name,v", [("paper-fig7", 2), ("paper-fig7", 3),
+                                    pytest.param("paper-fig6", 2, marks=pytest.mark.slow),
+                                    pytest.param("paper-fig6", 3, marks=pytest.mark.slow),
+                                    pytest.param("payload-change", 2, marks=pytest.mark.slow),
+                                    pytest.param("payload-change", 3, marks=pytest.mark.slow)])
+def test_adaptive_fmu_in_an_fmpy_loop_gives_the_counts_of_pneumo_run(name, v):
+    """The issue's proof: the paper's scenarios, the whole run (the switch to pole placement at 5 s;
+    payload-change's payload doubling at 20 s is set on the plant by the loop)."""
+    sc = load_scenario(name)
+    sc.plant.fmi_version = v
+    rec, out = _master_and_fmpy(sc, v)
+    counts = rec.column("beta_counts")
+    assert len(out["counts"]) == len(counts) == int(round(sc.duration * 91)) + 1
+    np.testing.assert_array_equal(out["counts"], counts)
+    np.testing.assert_array_equal(out["u_dac"], rec.column("u_dac_V"))
+    np.testing.assert_array_equal(out["reference_counts"], rec.column("ref_counts"))
+    assert rec.column("adapting")[-1] == 1
