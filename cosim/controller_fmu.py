@@ -116,3 +116,10 @@ def build_controller(sc: Scenario, fmi_version: int = 2, out=None) -> Path:
     from fmu.controller_build import build_controller_fmu
 
     return build_controller_fmu(controller_spec(sc), core_dir(), fmi_version, out=out)
+
+
+def controller_token(sc: Scenario, fmi_version: int = 2) -> str:
+    """The instantiation token the controller FMU of ``sc`` has (no build needed)."""
+    from fmu.controller_build import controller_token as token
+
+    return token(controller_spec(sc), core_dir(), fmi_version)

@@ -180,7 +180,7 @@ def scenario_from_ssp(path, workdir) -> Scenario:
 
     from models.tomlfile import read_toml
 
-    from .controller_fmu import build_controller
+    from .controller_fmu import controller_token
 
     path = Path(path)
     try:
@@ -214,9 +214,9 @@ def scenario_from_ssp(path, workdir) -> Scenario:
             for p in ps.parameters:
                 values[p.name] = float(p.value)
     ctrl_md = read_model_description(str(workdir / comps["ctrl"].source), validate=False)
-    built = read_model_description(str(build_controller(original, int(ctrl_md.fmiVersion[0]))), validate=False)
-    token = ctrl_md.guid or getattr(ctrl_md, "instantiationToken", None)
-    if token != (built.guid or getattr(built, "instantiationToken", None)):
+    v = int(ctrl_md.fmiVersion[0])
+    token = ctrl_md.instantiationToken if v == 3 else ctrl_md.guid
+    if token != controller_token(original, v):
         raise ValueError(f"'{path}': its ctrl FMU is not the controller FMU of its scenario ({SCENARIO}); "
                          "the master runs that controller itself: export the SSP again with 'pneumo export-ssp'")
     doc = original.model_dump()

@@ -112,6 +112,12 @@ def _hash_inputs(v: int, spec: ControllerFmuSpec, core_dir: Path) -> str:
     return h.hexdigest()
 
 
+def controller_token(spec: ControllerFmuSpec, core_dir: str | os.PathLike, fmi_version: int = 2) -> str:
+    """The instantiation token (FMI 2 GUID) of the FMU of ``spec``: a hash of everything that goes
+    into it but the compiler, so it is known without building."""
+    return "{" + str(uuid.UUID(_hash_inputs(fmi_version, spec, Path(core_dir))[:32])) + "}"
+
+
 def build_controller_fmu(spec: ControllerFmuSpec, core_dir: str | os.PathLike, fmi_version: int = 2,
                          out: str | os.PathLike | None = None, cache_dir: str | os.PathLike | None = None) -> Path:
     """Build (or fetch from the cache) the controller FMU of ``spec`` and return its path.
@@ -149,7 +155,7 @@ def build_controller_fmu(spec: ControllerFmuSpec, core_dir: str | os.PathLike, f
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     cached = cache / ccache.with_compiler(key, compiler_version())[:20] / f"{ident}.fmu"
     if not cached.exists():
-        guid = "{" + str(uuid.UUID(key[:32])) + "}"
+        guid = controller_token(spec, core_dir, fmi_version)
         with tempfile.TemporaryDirectory(prefix="pneumo_ctrl_fmu_") as tmp:
             root = _build(fmi_version, ident, guid, spec, Path(tmp), core_dir)
             archive = Path(tmp) / f"{ident}.fmu"

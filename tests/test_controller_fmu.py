@@ -182,3 +182,22 @@ def test_adaptive_fmu_in_an_fmpy_loop_gives_the_counts_of_pneumo_run(name, v):
     np.testing.assert_array_equal(out["u_dac"], rec.column("u_dac_V"))
     np.testing.assert_array_equal(out["reference_counts"], rec.column("ref_counts"))
     assert rec.column("adapting")[-1] == 1
+
+
+@pytest.mark.parametrize("v", [2, 3])
+def test_controller_fmu_exports_only_fmi_functions(tmp_path, v):
+    """-fvisibility=hidden: the controller's core_* and pn_* stay inside, so a plant FMU and the
+    controller FMU in one process (as in the loop above) cannot bind each other's internals."""
+    import shutil
+
+    if shutil.which("nm") is None:
+        pytest.skip("nm (binutils) is not installed")
+    sc = _scenario(tmp_path, LEAD.format(duration=2.0, v=v))
+    path = build_controller(sc, v, out=tmp_path / "ctrl.fmu")
+    with zipfile.ZipFile(path) as zf:
+        (so,) = [n for n in zf.namelist() if n.startswith("binaries/") and not n.endswith("/")]
+        zf.extract(so, tmp_path)
+    out = subprocess.run(["nm", "-D", "--defined-only", str(tmp_path / so)], capture_output=True, text=True,
+                         check=True).stdout
+    names = [line.split()[-1] for line in out.splitlines() if line.strip()]
+    assert names and all(n.startswith(f"fmi{v}") for n in names), names

@@ -66,12 +66,18 @@ def test_the_ssd_reads_with_fmpy(tmp_path):
     assert names["ctrl.reference_nominal"] == 560.0 and "ctrl.kp" in names and "ctrl.lead_K" in names
 
 
-@pytest.mark.parametrize("adaptive", [False, True])
-def test_the_ssp_runs_to_the_numbers_of_its_scenario(tmp_path, adaptive):
+@pytest.mark.parametrize("adaptive,v", [(False, 2), (True, 3)])
+def test_the_ssp_runs_to_the_numbers_of_its_scenario(tmp_path, adaptive, v):
     sc = shortened(load_scenario("paper-fig7"), 7.0) if adaptive else _lead(tmp_path)
+    sc.plant.fmi_version = v
     ssp = export_ssp(sc, tmp_path / "system.ssp")
     back = scenario_from_ssp(ssp, tmp_path / "work")
     assert back.plant.kind == "fmu"
+    from fmpy import read_model_description
+
+    for name in ("plant", "ctrl"):
+        md = read_model_description(str(tmp_path / "work" / "resources" / f"{name}.fmu"))
+        assert md.fmiVersion.startswith(str(v)), name
     want, got = _counts(sc), _counts(back)
     np.testing.assert_array_equal(got[0], want[0])
     np.testing.assert_array_equal(got[1], want[1])
