@@ -3,8 +3,9 @@
 The master's own set-up decides them: the lead design of :func:`cosim.controllers.make_lead`, the
 analog gains (``analog.kp`` / ``analog.dp_gain``, else the built-in plant's ``kp`` /
 ``dp_command_gain``), the sensor settings, the reference and the controller's share of the events:
-``reference.nominal`` and, for the built-in plant, ``plant.parameters.kp`` / ``dp_command_gain``
-(which the master keeps, cosim/events.py). The plant's own events stay with the plant.
+``reference.nominal``, ``controller.*`` and, for the built-in plant, ``plant.parameters.kp`` /
+``dp_command_gain`` (which the master keeps, cosim/events.py). The plant's own events stay with the
+plant.
 """
 from __future__ import annotations
 
@@ -39,10 +40,14 @@ def _reference(sc: Scenario) -> tuple:
     return tuple(out)
 
 
-def _events(sc: Scenario) -> tuple:
-    """``(j, key, value)`` of the controller's events in the order the master applies them."""
+def _events(sc: Scenario) -> tuple[tuple, tuple]:
+    """``(j, key, value)`` of the controller's events in the order the master applies them, and
+    the desired polynomials its ``controller.poles.*`` events switch to (controller.adaptive's
+    set_design: the pair in use with the one value changed)."""
     sched = EventSchedule(sc)
-    out = []
+    out, polys = [], []
+    c = sc.controller
+    wn, zeta = c.poles.wn, c.poles.zeta
     for j, ev in zip(sched.index, sched.events):
         for key, val in ev.set.items():
             if key == "reference.nominal":
@@ -53,11 +58,16 @@ def _events(sc: Scenario) -> tuple:
                 out.append((j, "kp" if name == "kp" else "dp_gain", float(val)))
             elif key in ("controller.forgetting", "controller.estimation"):
                 out.append((j, key, float(val)))
-            elif key.startswith("controller."):
-                raise ValueError(f"events: {key}: the controller FMU does not take this event yet (it takes "
-                                 "reference.nominal, controller.forgetting, controller.estimation, "
-                                 "plant.parameters.kp and dp_command_gain)")
-    return tuple(out)
+            elif key in ("controller.poles.wn", "controller.poles.zeta"):
+                from controller.diophantine import desired_polynomial
+
+                if key.endswith("wn"):
+                    wn = float(val)
+                else:
+                    zeta = float(val)
+                polys.append(tuple(float(x) for x in desired_polynomial(c.order, sc.Ts, wn, zeta, c.poles.fast)))
+                out.append((j, "controller.poles", float(len(polys) - 1)))
+    return tuple(out), tuple(polys)
 
 
 def controller_spec(sc: Scenario) -> ControllerFmuSpec:
@@ -86,6 +96,7 @@ def controller_spec(sc: Scenario) -> ControllerFmuSpec:
     if kp is None or G is None:
         raise ValueError("analog.kp and analog.dp_gain: set both for a third-party plant")
     lead = make_lead(sc, params, {})
+    events, polys = _events(sc)
     q = 2.0 * math.pi / sc.sensor.counts_per_rev
     adaptive = {}
     if c.kind == "adaptive":
@@ -101,7 +112,7 @@ def controller_spec(sc: Scenario) -> ControllerFmuSpec:
         dac_bits=sc.sensor.dac_bits, dac_range=sc.sensor.dac_range, delay=sc.sensor.delay,
         kp=float(kp), dp_gain=float(G), v_sat=sc.analog.v_sat, u_limit=c.u_limit, switch_time=c.switch_time,
         lead=(lead.K, lead.z0, lead.p0), nominal=sc.reference.nominal, reference=_reference(sc),
-        events=_events(sc), beta_start=sc.reference.nominal * q, duration=sc.duration, **adaptive).check()
+        events=events, event_a_star=polys, beta_start=sc.reference.nominal * q, duration=sc.duration, **adaptive).check()
 
 
 def core_dir() -> Path:

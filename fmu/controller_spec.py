@@ -13,7 +13,7 @@ from dataclasses import dataclass
 REFERENCE_KINDS = {"sine": 0, "square": 1, "step": 2, "ramp": 3}
 #: event keys the controller FMU carries out, numbered as controller_model.h's CTRL_EV_*
 EVENT_KEYS = {"kp": 0, "dp_gain": 1, "reference.nominal": 2, "controller.forgetting": 3,
-              "controller.estimation": 4}
+              "controller.estimation": 4, "controller.poles": 5}
 #: controller kinds the FMU can hold
 KINDS = ("lead", "adaptive")
 #: largest sensor delay [samples] (controller_model.h CTRL_MAXDELAY)
@@ -70,7 +70,8 @@ class ControllerFmuSpec:
         Reference components, added to ``nominal`` in order.
     events : tuple of (j, key, value)
         Controller events in the order the master applies them: instant index ``j``, a key of
-        :data:`EVENT_KEYS` and the value.
+        :data:`EVENT_KEYS` and the value; for ``"controller.poles"`` the value is the row of
+        ``event_a_star`` that becomes the desired polynomial.
     beta_start : float
         Start value of the input ``beta`` [rad].
     order, forgetting, P0, dead_zone, cov_max : int, float
@@ -80,6 +81,9 @@ class ControllerFmuSpec:
         Desired closed-loop polynomial ``[1, a*1, .., a*_{2n-1}]`` (eq. 19), the adaptive one's.
     cond_max : float
         Condition bound of the Sylvester matrix (eq. 20) above which the last design is kept.
+    event_a_star : tuple of tuple of float
+        The desired polynomials the ``controller.poles.*`` events switch to, computed when the FMU
+        is built (for its ``control_rate``).
     duration : float
         The scenario's duration [s] (the default experiment's stop time).
     """
@@ -111,6 +115,7 @@ class ControllerFmuSpec:
     cov_max: float = 0.0
     a_star: tuple = ()
     cond_max: float = 1e8
+    event_a_star: tuple = ()
 
     def check(self) -> "ControllerFmuSpec":
         """Refuse what the FMU cannot hold, naming the setting."""
@@ -124,9 +129,13 @@ class ControllerFmuSpec:
         for c in self.reference:
             if c.kind not in REFERENCE_KINDS:
                 raise ValueError(f"reference component kind {c.kind!r}: use one of {', '.join(REFERENCE_KINDS)}")
-        for j, key, _ in self.events:
+        for j, key, val in self.events:
             if key not in EVENT_KEYS or j < 0:
                 raise ValueError(f"controller FMU event {key!r} at instant {j}: keys are {', '.join(EVENT_KEYS)}")
+            if key == "controller.poles" and not (0 <= val < len(self.event_a_star)):
+                raise ValueError(f"controller FMU event at instant {j}: no desired polynomial number {val}")
+        if any(len(a) != 2 * self.order for a in self.event_a_star):
+            raise ValueError(f"event_a_star: each polynomial needs {2 * self.order} coefficients")
         return self
 
     @property

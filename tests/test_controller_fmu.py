@@ -201,3 +201,76 @@ def test_controller_fmu_exports_only_fmi_functions(tmp_path, v):
                          check=True).stdout
     names = [line.split()[-1] for line in out.splitlines() if line.strip()]
     assert names and all(n.startswith(f"fmi{v}") for n in names), names
+
+
+ADAPTIVE_EVENTS = """
+name = "adaptive-events"
+duration = 9.0
+[plant]
+kind = "builtin"
+fmi_version = {v}
+[reference]
+nominal = 600
+[[reference.components]]
+kind = "sine"
+amplitude = 70.0
+frequency = 1.0
+[controller]
+kind = "adaptive"
+switch_time = 2.0
+dead_zone = 0.2
+cov_max = 1e5
+[controller.poles]
+wn = 12.566
+zeta = 0.7
+[[events]]
+time = 3.0
+set = {{ "controller.poles.wn" = 9.0, "controller.forgetting" = 0.99 }}
+[[events]]
+time = 4.5
+set = {{ "controller.estimation" = false, "controller.poles.zeta" = 0.9 }}
+[[events]]
+time = 6.0
+set = {{ "controller.estimation" = true, "reference.nominal" = 620.0, "plant.parameters.dp_command_gain" = 4.4e4 }}
+"""
+
+
+@pytest.mark.parametrize("v", [2, 3])
+def test_controller_events_in_the_fmu_give_the_counts_of_pneumo_run(tmp_path, v):
+    sc = _scenario(tmp_path, ADAPTIVE_EVENTS.format(v=v))
+    rec, out = _master_and_fmpy(sc, v)
+    np.testing.assert_array_equal(out["counts"], rec.column("beta_counts"))
+    np.testing.assert_array_equal(out["u_dac"], rec.column("u_dac_V"))
+    np.testing.assert_array_equal(out["reference_counts"], rec.column("ref_counts"))
+    assert rec.column("events")[-1] == 3
+
+
+@pytest.mark.parametrize("v", [2, 3])
+def test_controller_fmu_state_can_be_saved_restored_and_serialised(tmp_path, v):
+    """canGetAndSetFMUstate / canSerializeFMUstate are declared: a restored state repeats the run."""
+    sc = _scenario(tmp_path, LEAD.format(duration=2.0, v=v))
+    s = Slave(build_controller(sc, v, out=tmp_path / "ctrl.fmu"), "ctrl")
+    f = s.fmu
+    h = s.default_step
+    q = 2 * np.pi / 4000
+
+    def run(k0, n):
+        out = []
+        for k in range(k0, k0 + n):
+            s.set({"beta": (560 + 40 * np.sin(k / 300)) * q, "dp": 1e4 * np.cos(k / 200)})
+            out.append(s.get("u_valve", "counts", "u_dac"))
+            s.step(k * h, h)
+        return out
+
+    try:
+        run(0, 350)
+        get, put = (f.getFMUState, f.setFMUState) if v == 3 else (f.getFMUstate, f.setFMUstate)
+        ser, de = (f.serializeFMUState, f.deserializeFMUState) if v == 3 else (f.serializeFMUstate, f.deSerializeFMUstate)
+        state = get()
+        first = run(350, 420)
+        put(state)
+        assert run(350, 420) == first
+        put(de(ser(state)))
+        assert run(350, 420) == first
+    finally:
+        s.close()

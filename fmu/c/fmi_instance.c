@@ -106,8 +106,7 @@ FiStatus fi_exit_init(FmiInstance *in, const char *func) {
     in->core.initialized = 1;
     if (core_outputs(&in->core, &in->work) != CORE_OK) {
         in->core.initialized = 0;
-        return fi_fail(in, func, "the outputs are not finite at the start state: check the "
-                       "<state>_start values and the parameters");
+        return fi_fail(in, func, "%s", FI_INIT_FAILED);
     }
     in->mode = FI_INTERFACE_ME ? FI_EVENT : FI_STEP;   /* FMI 3.0: ME leaves initialisation in event mode */
     return FI_OK;

@@ -19,6 +19,7 @@ typedef PlantSolverWork FiWork;
 #define FI_TOL_MIN PLANT_TOL_MIN
 #define FI_TOL_MAX PLANT_TOL_MAX
 #define FI_SET_RTOL(core, tol) ((core)->sol.rtol = (tol))
+#define FI_INIT_FAILED "the outputs are not finite at the start state: check the <state>_start values and the parameters"
 #define FI_STEP_OK PLANT_OK
 #define FI_STEP_FAILED "integration failed"
 #define FI_FAIL_DT(work) ((work)->fail_dt)

@@ -19,6 +19,7 @@ typedef CtrlWork FiWork;
 #define FI_TOL_MIN 0.0
 #define FI_TOL_MAX 0.0
 #define FI_SET_RTOL(core, tol) ((void)(core), (void)(tol))
+#define FI_INIT_FAILED "the controller output is not finite at the start: check the start value of beta and the parameters"
 #define FI_STEP_OK CTRL_OK
 #define FI_STEP_FAILED "the controller step failed"
 #define FI_FAIL_DT(work) ((void)(work), 0.0)

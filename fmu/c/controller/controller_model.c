@@ -176,6 +176,9 @@ static int sample(const CtrlCore *c, const CtrlSample *s, double beta, CtrlSampl
         else if (CTRL_EV_KEY[i] == CTRL_EV_DP_GAIN) o->G = CTRL_EV_VALUE[i];
         else if (CTRL_EV_KEY[i] == CTRL_EV_FORGETTING) o->ad.rls.lam = CTRL_EV_VALUE[i];
         else if (CTRL_EV_KEY[i] == CTRL_EV_ESTIMATION) o->estimating = CTRL_EV_VALUE[i] != 0.0;
+#if CTRL_KIND == 1
+        else if (CTRL_EV_KEY[i] == CTRL_EV_POLES) pn_adaptive_set_poles(&o->ad, CTRL_EV_ASTAR[(int)CTRL_EV_VALUE[i]]);
+#endif
     }
     yref = reference(c, o, t);
 #if CTRL_KIND == 1

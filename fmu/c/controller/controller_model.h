@@ -77,6 +77,7 @@
 #define CTRL_EV_NOMINAL 2
 #define CTRL_EV_FORGETTING 3
 #define CTRL_EV_ESTIMATION 4
+#define CTRL_EV_POLES 5          /* value: the row of CTRL_EV_ASTAR */
 
 #define CTRL_MAXH 8            /* compensator history */
 #define CTRL_MAXDELAY 5        /* sensor.delay <= 5 samples */
