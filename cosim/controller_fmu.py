@@ -70,6 +70,26 @@ def _events(sc: Scenario) -> tuple[tuple, tuple]:
     return tuple(out), tuple(polys)
 
 
+def _estimator(sc: Scenario) -> dict:
+    """The estimator's fields of the spec: the settings controller.estimators.make_estimator gives it."""
+    c = sc.controller
+    if c.estimator == "rls":
+        return {"estimator": "rls"}
+    from controller.estimators import ROBUST
+    from controller.pem import settings
+
+    name = ROBUST if c.estimator == "robust" else c.estimator
+    if name not in ("pem", "pem-damped"):
+        raise ValueError(f"controller.estimator = {c.estimator!r}: the controller FMU has no such estimator")
+    try:
+        cfg = settings(c.order, sc.Ts, c.forgetting, damping=name == "pem-damped")
+    except ValueError as exc:
+        raise ValueError(f"controller.estimator = {c.estimator!r}: {exc}") from None
+    return {"estimator": "pem", "pem_damping": tuple(cfg.damping_grid),
+            "pem_settings": (cfg.P0, cfg.tau0, cfg.J0, cfg.tau_bounds[0], cfg.tau_bounds[1], len(cfg.xs), cfg.f_c,
+                             cfg.warmup, cfg.min_samples)}
+
+
 def controller_spec(sc: Scenario) -> ControllerFmuSpec:
     """The controller FMU of ``sc``: the same numbers :class:`cosim.master.Master` uses.
 
@@ -87,9 +107,9 @@ def controller_spec(sc: Scenario) -> ControllerFmuSpec:
     if c.kind not in ("lead", "adaptive"):
         raise ValueError(f"controller.kind = {c.kind!r}: the controller FMU holds the lead and the adaptive "
                          "pole-placement controllers ('lead', 'adaptive'), not MRAC yet")
-    if c.kind == "adaptive" and c.estimator != "rls":
-        raise ValueError(f"controller.estimator = {c.estimator!r}: the controller FMU has the paper's RLS "
-                         "(estimator = 'rls') so far")
+    if c.kind == "adaptive" and c.estimator not in ("rls", "pem", "pem-damped", "robust"):
+        raise ValueError(f"controller.estimator = {c.estimator!r}: the controller FMU has the paper's RLS and "
+                         "the prediction-error estimators ('rls', 'pem', 'pem-damped', 'robust')")
     params = _builtin_params(sc)
     kp = sc.analog.kp or (params["kp"] if params else None)
     G = sc.analog.dp_gain or (params["dp_command_gain"] if params else None)
@@ -106,6 +126,7 @@ def controller_spec(sc: Scenario) -> ControllerFmuSpec:
                         cov_max=c.cov_max or 0.0, cond_max=DEFAULT_COND_MAX,
                         a_star=tuple(float(x) for x in desired_polynomial(c.order, sc.Ts, c.poles.wn, c.poles.zeta,
                                                                           c.poles.fast)))
+        adaptive.update(_estimator(sc))
     return ControllerFmuSpec(
         name=sc.name, kind=c.kind, control_rate=sc.rates.control_hz, fine_ratio=sc.rates.fine_ratio,
         counts_per_rev=sc.sensor.counts_per_rev, encoder_round=sc.sensor.encoder_mode == "round",

@@ -37,8 +37,9 @@ IDENTIFIERS = {2: "pneumo_controller_cs2", 3: "pneumo_controller_cs3"}
 #: framework files from fmu/c, model files from fmu/c/controller (controller_fmi_model.h goes in as fmi_model.h)
 _FRAMEWORK = ["fmi2_functions.c", "fmi3_functions.c", "fmi_instance.c", "fmi_instance.h"]
 _MODEL = ["controller_model.c", "controller_model.h"]
-#: the controller's compiled core, from the folder the caller names (controller/c: fmu does not import controller)
-CORE_FILES = ["controller_core.c", "controller_core.h"]
+#: the controller's compiled core and its prediction-error estimator, from the folder the caller names
+#: (controller/c: fmu does not import controller)
+CORE_FILES = ["controller_core.c", "controller_core.h", "pem.c", "pem.h"]
 
 #: number of real (non-cached) builds done by this process, for tests
 BUILD_COUNT = 0
@@ -71,6 +72,8 @@ def config_header(spec: ControllerFmuSpec, guid: str) -> str:
         f"#define CTRL_ORDER {int(spec.order)}\n"
         f"#define CTRL_COND_MAX {num(spec.cond_max)}\n"
         + arr("double", "CTRL_A_STAR", spec.a_star, 2 * int(spec.order))
+        + f"#define CTRL_ESTIMATOR {1 if spec.estimator == 'pem' else 0} /* {spec.estimator} */\n"
+        + _pem_config(spec)
         + f"#define CTRL_FINE_RATIO {int(spec.fine_ratio)}\n"
         f"#define CTRL_COUNTS_PER_REV {int(spec.counts_per_rev)}\n"
         f"#define CTRL_ENCODER_ROUND {1 if spec.encoder_round else 0}\n"
@@ -103,6 +106,18 @@ def config_header(spec: ControllerFmuSpec, guid: str) -> str:
         + f"static const double CTRL_EV_ASTAR[{max(len(spec.event_a_star), 1)}][{2 * int(spec.order)}] = "
         + "{" + ", ".join(_cvals(a) for a in spec.event_a_star or [[0.0]]) + "};\n"
         + "#endif\n")
+
+
+def _pem_config(spec: ControllerFmuSpec) -> str:
+    """The prediction-error estimator's settings (controller/c/pem.h PemSettings but Ts, forgetting)."""
+    if spec.estimator != "pem":
+        return ""
+    P0, tau0, J0, lo, hi, grid, f_c, warmup, min_samples = spec.pem_settings
+    return (f"#define CTRL_PEM_P0 {num(P0)}\n#define CTRL_PEM_TAU0 {num(tau0)}\n#define CTRL_PEM_J0 {num(J0)}\n"
+            f"#define CTRL_PEM_TAU_LO {num(lo)}\n#define CTRL_PEM_TAU_HI {num(hi)}\n#define CTRL_PEM_GRID {int(grid)}\n"
+            f"#define CTRL_PEM_F_C {num(f_c)}\n#define CTRL_PEM_WARMUP {int(warmup)}\n"
+            f"#define CTRL_PEM_MIN_SAMPLES {num(min_samples)}\n#define CTRL_PEM_NDAMP {len(spec.pem_damping)}\n"
+            f"#define CTRL_PEM_DAMP {_cvals(spec.pem_damping)}\n")
 
 
 def _hash_inputs(v: int, spec: ControllerFmuSpec, core_dir: Path) -> str:

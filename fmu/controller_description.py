@@ -121,9 +121,10 @@ def controller_model_description(v: int, ident: str, guid: str, spec: Controller
 
 
 #: the C sources of the controller FMU: the FMI shim of its version, the shared instance module, the
-#: controller's model file and the controller's compiled core (controller/c/controller_core.c)
-CONTROLLER_SOURCES = {2: ["fmi2_functions.c", "fmi_instance.c", "controller_model.c", "controller_core.c"],
-                      3: ["fmi3_functions.c", "fmi_instance.c", "controller_model.c", "controller_core.c"]}
+#: controller's model file, the controller's compiled core (controller/c/controller_core.c) and its
+#: prediction-error estimator (controller/c/pem.c)
+CONTROLLER_SOURCES = {v: [f"fmi{v}_functions.c", "fmi_instance.c", "controller_model.c", "controller_core.c", "pem.c"]
+                      for v in (2, 3)}
 
 
 def controller_build_description(ident: str, numeric_flags) -> str:

@@ -84,6 +84,13 @@ class ControllerFmuSpec:
     event_a_star : tuple of tuple of float
         The desired polynomials the ``controller.poles.*`` events switch to, computed when the FMU
         is built (for its ``control_rate``).
+    estimator : str
+        ``"rls"`` (the paper's, eq. 16-17) or ``"pem"`` (controller/c/pem.c; ``pem_settings``).
+    pem_settings : tuple of float
+        ``(P0, tau0, J0, tau_lo, tau_hi, grid, f_c, warmup, min_samples)`` of controller/c/pem.h's
+        PemSettings [1, s, V s^2/count, s, s, points, Hz, samples, samples] (controller.pem.settings).
+    pem_damping : tuple of float
+        The damping grid [1/s] (``(0.0,)``: section 5's model without damping).
     duration : float
         The scenario's duration [s] (the default experiment's stop time).
     """
@@ -116,6 +123,9 @@ class ControllerFmuSpec:
     a_star: tuple = ()
     cond_max: float = 1e8
     event_a_star: tuple = ()
+    estimator: str = "rls"
+    pem_settings: tuple = ()
+    pem_damping: tuple = ()
 
     def check(self) -> "ControllerFmuSpec":
         """Refuse what the FMU cannot hold, naming the setting."""
@@ -134,6 +144,13 @@ class ControllerFmuSpec:
                 raise ValueError(f"controller FMU event {key!r} at instant {j}: keys are {', '.join(EVENT_KEYS)}")
             if key == "controller.poles" and not (0 <= val < len(self.event_a_star)):
                 raise ValueError(f"controller FMU event at instant {j}: no desired polynomial number {val}")
+        if self.estimator not in ("rls", "pem"):
+            raise ValueError(f"estimator {self.estimator!r}: the controller FMU has 'rls' and 'pem'")
+        if self.estimator == "pem" and (self.order != 3 or len(self.pem_settings) != 9 or not self.pem_damping):
+            raise ValueError("the prediction-error estimator needs order 3, its 9 settings and a damping grid")
+        if self.estimator == "pem" and any(k == "controller.forgetting" for _, k, _ in self.events):
+            raise ValueError("events: controller.forgetting does not reach the prediction-error estimator "
+                             "(its memory is fixed at its start); remove the event")
         if any(len(a) != 2 * self.order for a in self.event_a_star):
             raise ValueError(f"event_a_star: each polynomial needs {2 * self.order} coefficients")
         return self
@@ -165,7 +182,10 @@ class ControllerFmuSpec:
             ("dac_range", "V", f"the {self.dac_bits}-bit D/A converter spans +/- dac_range", self.dac_range, _POS, big,
              True),
         ]
-        if self.kind == "adaptive":
+        if self.kind == "adaptive" and self.estimator == "pem":
+            rows += [("forgetting", "1", "forgetting factor lambda of the prediction-error estimator (eq. 15)",
+                      self.forgetting, _POS, 1.0, True)]
+        elif self.kind == "adaptive":
             rows += [
                 ("forgetting", "1", "RLS forgetting factor lambda (eq. 16-17)", self.forgetting, _POS, 1.0, False),
                 ("P0", "1", "initial RLS covariance P(0) = P0 I", self.P0, _POS, big, True),

@@ -169,10 +169,13 @@ def test_cli_builds_the_controller_fmu(tmp_path, capsys):
                                     pytest.param("paper-fig6", 2, marks=pytest.mark.slow),
                                     pytest.param("paper-fig6", 3, marks=pytest.mark.slow),
                                     pytest.param("payload-change", 2, marks=pytest.mark.slow),
-                                    pytest.param("payload-change", 3, marks=pytest.mark.slow)])
+                                    pytest.param("payload-change", 3, marks=pytest.mark.slow),
+                                    pytest.param("paper-order3-robust", 2, marks=pytest.mark.slow),
+                                    pytest.param("paper-order3-robust", 3, marks=pytest.mark.slow)])
 def test_adaptive_fmu_in_an_fmpy_loop_gives_the_counts_of_pneumo_run(name, v):
     """The issue's proof: the paper's scenarios, the whole run (the switch to pole placement at 5 s;
-    payload-change's payload doubling at 20 s is set on the plant by the loop)."""
+    payload-change's payload doubling at 20 s is set on the plant by the loop; paper-order3-robust's
+    order-3 design from the compiled prediction-error estimator)."""
     sc = load_scenario(name)
     sc.plant.fmi_version = v
     rec, out = _master_and_fmpy(sc, v)
@@ -274,3 +277,56 @@ def test_controller_fmu_state_can_be_saved_restored_and_serialised(tmp_path, v):
         assert run(350, 420) == first
     finally:
         s.close()
+
+
+SETTINGS = """
+name = "fmu-settings"
+duration = 2.5
+[plant]
+kind = "builtin"
+[reference]
+nominal = 580
+[[reference.components]]
+kind = "square"
+amplitude = 25.0
+frequency = 0.8
+start = 0.2
+[[reference.components]]
+kind = "ramp"
+slope = 30.0
+start = 0.5
+stop = 1.5
+[[reference.components]]
+kind = "sine"
+amplitude = 10.0
+frequency = 2.0
+phase = 0.4
+start = 0.1
+[controller]
+kind = "lead"
+u_limit = 6.0
+[controller.lead]
+crossover_hz = 2.5
+[rates]
+control_hz = 100.0
+fine_ratio = 50
+[sensor]
+encoder_mode = "round"
+dac_bits = 10
+dac_range = 8.0
+delay = 2
+[analog]
+v_sat = 7.0
+"""
+
+
+def test_the_fmu_follows_the_scenarios_settings(tmp_path):
+    """Other rates, the rounding encoder, a coarser D/A, a computation delay, square, ramp and
+    phased sine references: the FMU's arithmetic is the master's in each."""
+    sc = _scenario(tmp_path, SETTINGS)
+    rec, out = _master_and_fmpy(sc, 2)
+    assert len(out["counts"]) == 251
+    np.testing.assert_array_equal(out["counts"], rec.column("beta_counts"))
+    np.testing.assert_array_equal(out["u_dac"], rec.column("u_dac_V"))
+    np.testing.assert_array_equal(out["reference_counts"], rec.column("ref_counts"))
+    assert np.unique(np.diff(rec.column("ref_counts"))).size > 3

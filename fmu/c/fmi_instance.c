@@ -51,18 +51,18 @@ static FiStatus wrong_mode(FmiInstance *in, const char *func, const char *allowe
 
 FmiInstance *fi_instantiate(const char *func, const char *name, const char *token, FiLogFn log,
                            fi_any_fn logger, void *env) {
-    FmiInstance tmp, *in;
-    memset(&tmp, 0, sizeof tmp);
-    tmp.log = log; tmp.logger = logger; tmp.env = env;
-    snprintf(tmp.name, sizeof tmp.name, "%s", name ? name : FI_DEFAULT_NAME);
+    /* on the heap from the start: a model's state may be too large for a thread's stack (the
+     * controller FMU with the prediction-error estimator: 0.5 MB) */
+    FmiInstance *in = (FmiInstance *)calloc(1, sizeof *in);
+    if (!in) return NULL;   /* out of memory: nothing to log with */
+    in->log = log; in->logger = logger; in->env = env;
+    snprintf(in->name, sizeof in->name, "%s", name ? name : FI_DEFAULT_NAME);
     if (!token || strcmp(token, FI_GUID) != 0) {
-        fi_fail(&tmp, func, "instantiation token (GUID) '%s' does not match this FMU's %s: use the "
+        fi_fail(in, func, "instantiation token (GUID) '%s' does not match this FMU's %s: use the "
                 "modelDescription.xml of the same archive", token ? token : "(null)", FI_GUID);
+        free(in);
         return NULL;
     }
-    in = (FmiInstance *)calloc(1, sizeof *in);
-    if (!in) { fi_fail(&tmp, func, "out of memory"); return NULL; }
-    *in = tmp;
     core_defaults(&in->core);
     in->mode = FI_INSTANTIATED;
     return in;

@@ -4,6 +4,7 @@
  * the project's controller kernels are. */
 #include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "controller_model.h"
@@ -44,18 +45,57 @@ void core_defaults(CtrlCore *c) {
     core_start(c);
 }
 
-/* The adaptive controller from the parameters (controller.adaptive.AdaptivePolePlacement.setup). */
-static int adaptive_init(const CtrlCore *c, pn_adaptive *ad) {
+#if CTRL_ESTIMATOR == 1
+/* The prediction-error estimator's settings (controller.pem.settings, filled in at build time). */
+static int pem_start(const CtrlCore *c, PemState *st) {
+    static const double damp[CTRL_PEM_NDAMP] = CTRL_PEM_DAMP;
+    PemSettings ps;
+    int i;
+    memset(&ps, 0, sizeof ps);
+    ps.Ts = 1.0 / c->p[CTRL_P_RATE];
+    ps.forgetting = c->p[CTRL_P_FORGETTING];
+    ps.P0 = CTRL_PEM_P0;
+    ps.tau0 = CTRL_PEM_TAU0;
+    ps.J0 = CTRL_PEM_J0;
+    ps.tau_lo = CTRL_PEM_TAU_LO;
+    ps.tau_hi = CTRL_PEM_TAU_HI;
+    ps.grid = CTRL_PEM_GRID;
+    ps.f_c = CTRL_PEM_F_C;
+    ps.n_damp = CTRL_PEM_NDAMP;
+    for (i = 0; i < CTRL_PEM_NDAMP; ++i) ps.damp[i] = damp[i];
+    ps.warmup = CTRL_PEM_WARMUP;
+    ps.min_samples = CTRL_PEM_MIN_SAMPLES;
+    return pem_init(st, &ps) == PEM_OK ? CTRL_OK : CTRL_BAD_CONFIG;
+}
+#endif
+
+/* The adaptive controller from the parameters (controller.adaptive.AdaptivePolePlacement.setup);
+ * pem: its estimator, already started (its prior is the first estimate), or NULL for the RLS. */
+static int adaptive_init(const CtrlCore *c, pn_adaptive *ad, const void *pem_state) {
+#if CTRL_ESTIMATOR == 1
+    const PemState *pem = (const PemState *)pem_state;
+#else
+    const void *pem = pem_state;
+#endif
 #if CTRL_KIND == 1
     pn_adaptive_config cfg;
     int i;
     memset(&cfg, 0, sizeof cfg);
     cfg.n = CTRL_ORDER;
     cfg.history = CTRL_ORDER;
+#if CTRL_ESTIMATOR == 1
+    (void)pem;
+    /* the core's own RLS stays unused: any valid settings (controller.adaptive) */
+    cfg.forgetting = 1.0;
+    cfg.P0 = 1.0;
+    for (i = 0; i < 2 * CTRL_ORDER; ++i) cfg.theta0[i] = pem->theta[i];   /* the estimator's prior */
+#else
+    (void)pem;
     cfg.forgetting = c->p[CTRL_P_FORGETTING];
     cfg.P0 = c->p[CTRL_P_P0];
     cfg.dead_zone = c->p[CTRL_P_DEAD_ZONE];
     cfg.cov_max = c->p[CTRL_P_COV_MAX];
+#endif
     cfg.reset_trace_min = 0.0;
     for (i = 0; i < 2 * CTRL_ORDER; ++i) cfg.a_star[i] = CTRL_A_STAR[i];
     cfg.cond_max = CTRL_COND_MAX;
@@ -67,8 +107,18 @@ static int adaptive_init(const CtrlCore *c, pn_adaptive *ad) {
     cfg.lead_nl = cfg.lead_np = 2;
     return pn_adaptive_init(ad, &cfg) == PN_OK ? CTRL_OK : CTRL_BAD_CONFIG;
 #else
-    (void)c; (void)ad;
+    (void)c; (void)ad; (void)pem;
     return CTRL_OK;
+#endif
+}
+
+/* Estimator and controller from the parameters into s. */
+static int controller_start(const CtrlCore *c, CtrlSample *s) {
+#if CTRL_ESTIMATOR == 1
+    if (pem_start(c, &s->pem) != CTRL_OK) return CTRL_BAD_CONFIG;
+    return adaptive_init(c, &s->ad, &s->pem);
+#else
+    return adaptive_init(c, &s->ad, NULL);
 #endif
 }
 
@@ -77,7 +127,7 @@ void core_start(CtrlCore *c) {
     c->s.kp = c->p[CTRL_P_KP];
     c->s.G = c->p[CTRL_P_DP_GAIN];
     c->s.estimating = 1;
-    (void)adaptive_init(c, &c->s.ad);   /* checked by core_check */
+    (void)controller_start(c, &c->s);   /* checked by core_check */
     c->k = 0;
     c->pending = 0;
 }
@@ -174,14 +224,24 @@ static int sample(const CtrlCore *c, const CtrlSample *s, double beta, CtrlSampl
         int i = o->next_event++;
         if (CTRL_EV_KEY[i] == CTRL_EV_KP) o->kp = CTRL_EV_VALUE[i];
         else if (CTRL_EV_KEY[i] == CTRL_EV_DP_GAIN) o->G = CTRL_EV_VALUE[i];
+#if CTRL_ESTIMATOR == 0
         else if (CTRL_EV_KEY[i] == CTRL_EV_FORGETTING) o->ad.rls.lam = CTRL_EV_VALUE[i];
+#endif
         else if (CTRL_EV_KEY[i] == CTRL_EV_ESTIMATION) o->estimating = CTRL_EV_VALUE[i] != 0.0;
 #if CTRL_KIND == 1
         else if (CTRL_EV_KEY[i] == CTRL_EV_POLES) pn_adaptive_set_poles(&o->ad, CTRL_EV_ASTAR[(int)CTRL_EV_VALUE[i]]);
 #endif
     }
     yref = reference(c, o, t);
-#if CTRL_KIND == 1
+#if CTRL_KIND == 1 && CTRL_ESTIMATOR == 1
+    /* AdaptivePolePlacement.step with an external estimator: its update with the core's regressor,
+     * the estimate offered to the design (a non-finite one restarts the estimator), the rest */
+    if (o->ad.k > 0 && o->estimating) {
+        pem_update(&o->pem, o->ad.phi, counts);
+        if (pn_adaptive_offer(&o->ad, o->pem.theta)) pem_reset(&o->pem);
+    }
+    u = pn_adaptive_control(&o->ad, counts, counts - yref, t >= c->p[CTRL_P_SWITCH]);
+#elif CTRL_KIND == 1
     /* AdaptivePolePlacement.step: the lead until switch_time, the RLS learning from the start */
     u = pn_adaptive_step(&o->ad, counts, counts - yref, o->estimating, t >= c->p[CTRL_P_SWITCH]);
 #else
@@ -271,7 +331,7 @@ int core_set(CtrlCore *c, unsigned vr, double value, char *msg, size_t n) {
     if (!c->initialized) core_start(c);
     else if (i == CTRL_P_KP) c->s.kp = c->next.kp = value;   /* tunable: from now on */
     else if (i == CTRL_P_DP_GAIN) { c->s.G = value; c->pending = 0; }
-#if CTRL_KIND == 1
+#if CTRL_KIND == 1 && CTRL_ESTIMATOR == 0
     else if (i == CTRL_P_FORGETTING) { c->s.ad.rls.lam = value; c->pending = 0; }
 #endif
     return CORE_OK;
@@ -279,12 +339,21 @@ int core_set(CtrlCore *c, unsigned vr, double value, char *msg, size_t n) {
 
 int core_check(const CtrlCore *c, char *msg, size_t n) {
     double p0 = c->p[CTRL_P_LEAD_P0];
-    pn_adaptive ad;
+    CtrlSample *scratch;
+    int rc;
     if (!(p0 > -1.0 && p0 < 1.0)) {
         snprintf(msg, n, "lead_p0 = %g must lie in (-1, 1) for a stable compensator", p0);
         return 1;
     }
-    if (adaptive_init(c, &ad) != CTRL_OK) {
+    /* on the heap: with the prediction-error estimator a sample's state is 250 kB */
+    scratch = (CtrlSample *)malloc(sizeof *scratch);
+    if (!scratch) {
+        snprintf(msg, n, "out of memory");
+        return 1;
+    }
+    rc = controller_start(c, scratch);
+    free(scratch);
+    if (rc != CTRL_OK) {
         snprintf(msg, n, "%s", ctrl_error_text(CTRL_BAD_CONFIG));
         return 1;
     }

@@ -20,7 +20,9 @@
  *
  * CTRL_KIND 0 is the fixed lead (cosim.controllers.LeadOnly); 1 the adaptive pole placement of
  * section 6 (controller.adaptive.AdaptivePolePlacement with the paper's RLS) through the controller's
- * compiled core controller_core.c, the code `pneumo run` runs.
+ * compiled core controller_core.c, the code `pneumo run` runs. CTRL_ESTIMATOR 0 is the paper's RLS
+ * (eq. 16-17) inside that core, 1 the prediction-error estimator of controller/c/pem.c ("pem",
+ * "pem-damped", "robust") handing its estimate to the core's design.
  */
 #ifndef PNEUMO_CONTROLLER_MODEL_H
 #define PNEUMO_CONTROLLER_MODEL_H
@@ -29,6 +31,9 @@
 
 #include "controller_config.h"
 #include "controller_core.h"
+#if CTRL_ESTIMATOR == 1
+#include "pem.h"
+#endif
 
 #define VR_TIME 0u
 #define VR_BETA 1u
@@ -94,6 +99,9 @@ typedef struct {
     double kp, G;                      /* analog-loop gain and pressure command scale in use */
     int estimating;                    /* the adaptive controller's estimator runs (an event may stop it) */
     pn_adaptive ad;                    /* the adaptive controller (CTRL_KIND 1): controller_core.h */
+#if CTRL_ESTIMATOR == 1
+    PemState pem;                      /* its estimator, the prediction-error one of controller/c/pem.h */
+#endif
     double counts, yref, u, u_dac, dp_d;
 } CtrlSample;
 
