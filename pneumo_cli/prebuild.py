@@ -69,8 +69,10 @@ def _kernels() -> list[str]:
         pem_kernel.load()
     except ccache.CBuildError as exc:
         failed.append(f"the prediction-error estimator (controller/c/pem.c): {exc}")
-    if fine_loop.load_library() is None:
-        failed.append("the master's fine loop (cosim/c/fine_loop.c)")
+    try:
+        fine_loop.load_library()
+    except OSError as exc:
+        failed.append(f"the master's fine loop (cosim/c/fine_loop.c): {exc}")
     try:
         me.load_library()
     except OSError as exc:
