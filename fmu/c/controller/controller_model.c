@@ -84,7 +84,6 @@ static int adaptive_init(const CtrlCore *c, pn_adaptive *ad, const void *pem_sta
     cfg.n = CTRL_ORDER;
     cfg.history = CTRL_ORDER;
 #if CTRL_ESTIMATOR == 1
-    (void)pem;
     /* the core's own RLS stays unused: any valid settings (controller.adaptive) */
     cfg.forgetting = 1.0;
     cfg.P0 = 1.0;
