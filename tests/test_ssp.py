@@ -66,9 +66,15 @@ def test_the_ssd_reads_with_fmpy(tmp_path):
     assert names["ctrl.reference_nominal"] == 560.0 and "ctrl.kp" in names and "ctrl.lead_K" in names
 
 
-@pytest.mark.parametrize("adaptive,v", [(False, 2), (True, 3)])
-def test_the_ssp_runs_to_the_numbers_of_its_scenario(tmp_path, adaptive, v):
-    sc = shortened(load_scenario("paper-fig7"), 7.0) if adaptive else _lead(tmp_path)
+@pytest.mark.parametrize("which,v", [("lead", 2), ("paper-fig7", 3),
+                                     pytest.param("payload-change", 2, marks=pytest.mark.slow)])
+def test_the_ssp_runs_to_the_numbers_of_its_scenario(tmp_path, which, v):
+    """payload-change (whole): its plant event comes back from the SSP's scenario.toml."""
+    if which == "lead":
+        sc = _lead(tmp_path)
+    else:
+        sc = load_scenario(which)
+        sc = shortened(sc, 7.0) if which == "paper-fig7" else sc
     sc.plant.fmi_version = v
     ssp = export_ssp(sc, tmp_path / "system.ssp")
     back = scenario_from_ssp(ssp, tmp_path / "work")
