@@ -82,9 +82,10 @@ def controller_model_description(v: int, ident: str, guid: str, spec: Controller
         head["numberOfEventIndicators"] = "0"
     root = ET.Element("fmiModelDescription", head)
     hf = num(spec.fine_step)
+    # the step is the fine step (several within one controller period are accepted: controller_model.c)
     if v == 2:
         cs = ET.SubElement(root, "CoSimulation", {
-            "modelIdentifier": ident, "canHandleVariableCommunicationStepSize": "true",
+            "modelIdentifier": ident, "canHandleVariableCommunicationStepSize": "false",
             "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
             "canNotUseMemoryManagementFunctions": "true", "canInterpolateInputs": "false",
             "maxOutputDerivativeOrder": "0"})
@@ -93,7 +94,7 @@ def controller_model_description(v: int, ident: str, guid: str, spec: Controller
             ET.SubElement(files, "File", name=f)
     else:
         ET.SubElement(root, "CoSimulation", {
-            "modelIdentifier": ident, "canHandleVariableCommunicationStepSize": "true",
+            "modelIdentifier": ident, "canHandleVariableCommunicationStepSize": "false",
             "canGetAndSetFMUState": "true", "canSerializeFMUState": "true",
             "canReturnEarlyAfterIntermediateUpdate": "false", "providesIntermediateUpdate": "false",
             "hasEventMode": "false", "maxOutputDerivativeOrder": "0", "fixedInternalStepSize": hf})

@@ -138,3 +138,18 @@ def test_an_ssp_whose_ctrl_fmu_is_not_its_scenarios_is_refused(tmp_path):
     bad = _replace(ssp, "resources/ctrl.fmu", ctrl.read_bytes(), tmp_path / "bad.ssp")
     with pytest.raises(ValueError, match="not the controller FMU of its scenario"):
         scenario_from_ssp(bad, tmp_path / "work")
+
+
+def test_an_ssp_of_other_components_or_connections_is_refused(tmp_path):
+    ssp = export_ssp(_lead(tmp_path), tmp_path / "system.ssp")
+    with zipfile.ZipFile(ssp) as zf:
+        ssd = zf.read("SystemStructure.ssd").decode()
+    swapped = ssd.replace('startElement="plant" startConnector="dp"', 'startElement="plant" startConnector="beta"', 1) \
+                 .replace('endElement="ctrl" endConnector="dp"', 'endElement="ctrl" endConnector="dp"', 1)
+    bad = _replace(ssp, "SystemStructure.ssd", swapped.encode(), tmp_path / "bad.ssp")
+    with pytest.raises(ValueError, match="connections must be exactly"):
+        scenario_from_ssp(bad, tmp_path / "w1")
+    renamed = ssd.replace('name="ctrl"', 'name="controller"').replace('Element="ctrl"', 'Element="controller"')
+    bad = _replace(ssp, "SystemStructure.ssd", renamed.encode(), tmp_path / "bad2.ssp")
+    with pytest.raises(ValueError, match="'plant' and 'ctrl'"):
+        scenario_from_ssp(bad, tmp_path / "w2")
