@@ -171,9 +171,12 @@ def test_cli_builds_the_controller_fmu(tmp_path, capsys):
                                     pytest.param("payload-change", 2, marks=pytest.mark.slow),
                                     pytest.param("payload-change", 3, marks=pytest.mark.slow),
                                     pytest.param("paper-order3-robust", 2, marks=pytest.mark.slow),
-                                    pytest.param("paper-order3-robust", 3, marks=pytest.mark.slow)])
-def test_adaptive_fmu_in_an_fmpy_loop_gives_the_counts_of_pneumo_run(name, v):
-    """The issue's proof: the paper's scenarios, the whole run (the switch to pole placement at 5 s;
+                                    pytest.param("paper-order3-robust", 3, marks=pytest.mark.slow),
+                                    *[pytest.param(n, 2, marks=pytest.mark.slow)
+                                      for n in ("paper-fig3", "paper-fig4", "paper-fig5", "paper-order3", "supply-drop")]])
+@pytest.mark.filterwarnings("ignore:reference component at 50 Hz")
+def test_scenario_fmu_in_an_fmpy_loop_gives_the_counts_of_pneumo_run(name, v):
+    """The issue's proof: the built-in scenarios, the whole run (the switch to pole placement at 5 s;
     payload-change's payload doubling at 20 s is set on the plant by the loop; paper-order3-robust's
     order-3 design from the compiled prediction-error estimator)."""
     sc = load_scenario(name)
@@ -184,7 +187,7 @@ def test_adaptive_fmu_in_an_fmpy_loop_gives_the_counts_of_pneumo_run(name, v):
     np.testing.assert_array_equal(out["counts"], counts)
     np.testing.assert_array_equal(out["u_dac"], rec.column("u_dac_V"))
     np.testing.assert_array_equal(out["reference_counts"], rec.column("ref_counts"))
-    assert rec.column("adapting")[-1] == 1
+    assert rec.column("adapting")[-1] == (sc.controller.kind == "adaptive")
 
 
 @pytest.mark.parametrize("v", [2, 3])
