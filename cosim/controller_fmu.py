@@ -70,6 +70,20 @@ def _events(sc: Scenario) -> tuple[tuple, tuple]:
     return tuple(out), tuple(polys)
 
 
+def _noise(sc: Scenario) -> tuple:
+    """The sensor noise [rad] of every instant of the run, drawn as the master draws it."""
+    if not sc.noise_counts:
+        return ()
+    import numpy as np
+
+    from controller import Encoder
+
+    n_ctrl = int(round(sc.duration / sc.Ts))
+    q = Encoder(sc.sensor.counts_per_rev, sc.sensor.encoder_mode).resolution_rad
+    rng = np.random.default_rng(sc.seed)
+    return tuple((sc.noise_counts * q * rng.standard_normal(n_ctrl + 1)).tolist())
+
+
 def _estimator(sc: Scenario) -> dict:
     """The estimator's fields of the spec: the settings controller.estimators.make_estimator gives it."""
     c = sc.controller
@@ -96,13 +110,10 @@ def controller_spec(sc: Scenario) -> ControllerFmuSpec:
     Raises
     ------
     ValueError
-        For what the FMU cannot hold (sensor noise, MRAC, controller events), naming the setting.
+        For what the FMU cannot hold (MRAC, some estimators), naming the setting.
     """
     from .controllers import make_lead
 
-    if sc.noise_counts:
-        raise ValueError(f"noise_counts = {sc.noise_counts:g}: the controller FMU has no sensor noise "
-                         "(the master draws it from numpy's generator); set noise_counts = 0")
     c = sc.controller
     if c.kind not in ("lead", "adaptive"):
         raise ValueError(f"controller.kind = {c.kind!r}: the controller FMU holds the lead and the adaptive "
@@ -133,7 +144,8 @@ def controller_spec(sc: Scenario) -> ControllerFmuSpec:
         dac_bits=sc.sensor.dac_bits, dac_range=sc.sensor.dac_range, delay=sc.sensor.delay,
         kp=float(kp), dp_gain=float(G), v_sat=sc.analog.v_sat, u_limit=c.u_limit, switch_time=c.switch_time,
         lead=(lead.K, lead.z0, lead.p0), nominal=sc.reference.nominal, reference=_reference(sc),
-        events=events, event_a_star=polys, beta_start=sc.reference.nominal * q, duration=sc.duration, **adaptive).check()
+        events=events, event_a_star=polys, noise=_noise(sc), beta_start=sc.reference.nominal * q,
+        duration=sc.duration, **adaptive).check()
 
 
 def core_dir() -> Path:

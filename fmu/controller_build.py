@@ -101,6 +101,9 @@ def config_header(spec: ControllerFmuSpec, guid: str) -> str:
         + arr("long long", "CTRL_EV_J", [e[0] for e in ev], n_ev)
         + arr("int", "CTRL_EV_KEY", [EVENT_KEYS[e[1]] for e in ev], n_ev)
         + arr("double", "CTRL_EV_VALUE", [e[2] for e in ev], n_ev)
+        + "/* sensor noise [rad] added to beta at instant j (the scenario's seeded draw) */\n"
+        + f"#define CTRL_NNOISE {len(spec.noise)}\n"
+        + arr("double", "CTRL_NOISE", spec.noise, len(spec.noise))
         + "/* the desired polynomials of the controller.poles events (row = the event's value) */\n"
         + f"#define CTRL_NEV_ASTAR {len(spec.event_a_star)}\n"
         + f"static const double CTRL_EV_ASTAR[{max(len(spec.event_a_star), 1)}][{2 * int(spec.order)}] = "

@@ -18,6 +18,8 @@ EVENT_KEYS = {"kp": 0, "dp_gain": 1, "reference.nominal": 2, "controller.forgett
 KINDS = ("lead", "adaptive")
 #: largest sensor delay [samples] (controller_model.h CTRL_MAXDELAY)
 MAX_DELAY = 5
+#: most values of a sensor-noise table (1e6 instants: 3 hours at 91 Hz, some 25 MB of C source)
+MAX_NOISE = 1_000_000
 #: the least positive double: the lower bound of the settings that must be > 0
 _POS = 5e-324
 
@@ -91,6 +93,10 @@ class ControllerFmuSpec:
         PemSettings [1, s, V s^2/count, s, s, points, Hz, samples, samples] (controller.pem.settings).
     pem_damping : tuple of float
         The damping grid [1/s] (``(0.0,)``: section 5's model without damping).
+    noise : tuple of float
+        Sensor noise [rad] added to ``beta`` at instant j before the encoder, one value per
+        instant of the scenario (the master's seeded draw); empty: none. The FMU refuses to sample
+        past its end.
     duration : float
         The scenario's duration [s] (the default experiment's stop time).
     """
@@ -126,6 +132,7 @@ class ControllerFmuSpec:
     estimator: str = "rls"
     pem_settings: tuple = ()
     pem_damping: tuple = ()
+    noise: tuple = ()
 
     def check(self) -> "ControllerFmuSpec":
         """Refuse what the FMU cannot hold, naming the setting."""
@@ -144,6 +151,9 @@ class ControllerFmuSpec:
                 raise ValueError(f"controller FMU event {key!r} at instant {j}: keys are {', '.join(EVENT_KEYS)}")
             if key == "controller.poles" and not (0 <= val < len(self.event_a_star)):
                 raise ValueError(f"controller FMU event at instant {j}: no desired polynomial number {val}")
+        if len(self.noise) > MAX_NOISE:
+            raise ValueError(f"noise_counts: the controller FMU holds the noise of at most {MAX_NOISE} controller "
+                             f"instants, this run has {len(self.noise)}; shorten it or set noise_counts = 0")
         if self.estimator not in ("rls", "pem"):
             raise ValueError(f"estimator {self.estimator!r}: the controller FMU has 'rls' and 'pem'")
         if self.estimator == "pem" and (self.order != 3 or len(self.pem_settings) != 9 or not self.pem_damping):

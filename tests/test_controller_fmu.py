@@ -143,9 +143,6 @@ def test_controller_fmu_refuses_a_step_over_an_instant_and_fixed_sets(tmp_path):
 
 
 def test_scenarios_the_fmu_cannot_hold_are_refused_with_the_setting(tmp_path):
-    sc = _scenario(tmp_path, LEAD.format(duration=2.0, v=2).replace('duration = 2.0', 'duration = 2.0\nnoise_counts = 0.5'))
-    with pytest.raises(ValueError, match="noise_counts"):
-        controller_spec(sc)
     sc = load_scenario("paper-mrac")
     with pytest.raises(ValueError, match="controller.kind"):
         controller_spec(sc)
@@ -285,6 +282,8 @@ def test_controller_fmu_state_can_be_saved_restored_and_serialised(tmp_path, v):
 SETTINGS = """
 name = "fmu-settings"
 duration = 2.5
+noise_counts = 0.7
+seed = 3
 [plant]
 kind = "builtin"
 [reference]
@@ -324,8 +323,8 @@ v_sat = 7.0
 
 
 def test_the_fmu_follows_the_scenarios_settings(tmp_path):
-    """Other rates, the rounding encoder, a coarser D/A, a computation delay, square, ramp and
-    phased sine references: the FMU's arithmetic is the master's in each."""
+    """Other rates, the rounding encoder, a coarser D/A, a computation delay, sensor noise, square,
+    ramp and phased sine references: the FMU's arithmetic is the master's in each."""
     sc = _scenario(tmp_path, SETTINGS)
     rec, out = _master_and_fmpy(sc, 2)
     assert len(out["counts"]) == 251

@@ -28,6 +28,9 @@ const char *ctrl_error_text(int rc) {
                "t_j = j / control_rate and set beta(t_j) first";
     case CTRL_NONFINITE:
         return "the input beta or the controller output is not finite";
+    case CTRL_NOISE_END:
+        return "the sensor-noise table (the scenario's noise_counts, drawn for its duration) has ended: "
+               "rebuild the FMU for a longer run";
     case CTRL_BAD_CONFIG:
         return "the adaptive controller's settings are out of range (forgetting in (0, 1], P0 > 0, dead_zone >= 0)";
     default:
@@ -218,6 +221,10 @@ static int sample(const CtrlCore *c, const CtrlSample *s, double beta, CtrlSampl
     *o = *s;
     t = (double)s->j * Ts;
     if (!isfinite(beta)) return CTRL_NONFINITE;
+#if CTRL_NNOISE > 0
+    if (s->j >= CTRL_NNOISE) return CTRL_NOISE_END;
+    beta = beta + CTRL_NOISE[s->j];
+#endif
     counts = encoder(beta);
     while (o->next_event < CTRL_NEV && CTRL_EV_J[o->next_event] <= s->j) {
         int i = o->next_event++;

@@ -57,6 +57,7 @@
 #define CTRL_CROSSES_INSTANT 2 /* passes over a controller instant */
 #define CTRL_NONFINITE 3       /* beta not finite or the controller output not finite */
 #define CTRL_BAD_CONFIG 4      /* the adaptive controller refused its settings */
+#define CTRL_NOISE_END 5       /* past the end of the sensor-noise table */
 
 /* parameters (order of CTRL_P_NAME in controller_config.h) */
 #define CTRL_P_KP 0
