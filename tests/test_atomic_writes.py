@@ -20,6 +20,8 @@ BUFFERS = {"buf", "pbuf", "tmp"}
 #: (file, function): why it may write directly
 ALLOWED = {
     ("fmu/build.py", "_build"): "the FMU's files in a temporary folder, zipped and written atomically",
+    ("fmu/controller_build.py", "_build"): "the controller FMU's files in a temporary folder, zipped and "
+                                           "written atomically",
     ("fmu/ccode.py", "generate_model_code"): "the generated C source in that temporary folder",
     ("fmu/fmulog.py", "open"): "a log stream, appended line by line as the FMU reports",
     ("cosim/outdir.py", "lock"): "the lock file beside a run folder (flock; it holds no content)",
