@@ -247,7 +247,7 @@ class ReferencePEM:
         self._tau, self._J, self._damp = self._tau0, self._J0, 0.0
         self._theta = self.model(self._tau, self._J)
         self._s = np.zeros((3, G))          # s(k-1), s(k-2), s(k-3) per grid point
-        self._ym = None                     # [y_m(k), y_m(k-1)]
+        self._ym: list[float] | None = None  # [y_m(k), y_m(k-1)]
         self._fy = np.zeros((2, G))         # F y(k), F y(k-1) per grid point (d differs)
         self._Syy, self._Sy = np.zeros(G), np.zeros(G)
         self._S1 = 0.0

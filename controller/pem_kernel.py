@@ -10,6 +10,7 @@ one C call per update instead of some thirty numpy operations on the 1452-point 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -87,7 +88,9 @@ class StructuredPEM:
         self._update = lib.pem_update
         self._theta_c = np.frombuffer(ffi.buffer(st.theta), dtype=np.float64)
         self._V_c = [np.frombuffer(ffi.buffer(st.V[r]), dtype=np.float64) for r in range(2)]
-        self._phi, self._phi_c = None, None
+        # the caller's regressor array and the cffi view of its buffer (cdata, untyped)
+        self._phi: np.ndarray | None = None
+        self._phi_c: Any = None
         self._theta = self._theta_c.copy()
 
     # ------------------------------------------------------------------ model

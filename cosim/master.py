@@ -112,6 +112,12 @@ class Master:
         self._ready = True
         return self
 
+    def close(self) -> None:
+        """Close the plant :meth:`setup` opened, without a run (a plant cache drops it as well):
+        for callers that only want the set-up's values (``start_values``, :meth:`fmu_parameters`).
+        """
+        self._release(self.plant, failed=True)
+
     def _setup_rest(self) -> None:
         from . import plant_mapping as pm
         from .events import EventSchedule
@@ -154,7 +160,7 @@ class Master:
             path, start = spec.fmu, dict(spec.start)
             kind, version = spec.fmu_kind, spec.fmi_version
         key = f"{path}|{kind}|{version}"
-        fmu_params = self._fmu_parameters()
+        fmu_params = self.fmu_parameters()
         if self.plant_cache is not None and key in self.plant_cache:
             plant, touched = self.plant_cache[key]
             info = plant.info["parameters"]
@@ -176,9 +182,15 @@ class Master:
             self.plant_cache[key] = (plant, set(fmu_params))
         return plant, start
 
-    def _fmu_parameters(self) -> dict:
+    def fmu_parameters(self) -> dict:
         """``plant.parameters`` that go to the FMU: for the built-in plant only the plant's own;
-        the controller settings among them (kp, dp_command_gain, control_rate) stay with the master."""
+        the controller settings among them (kp, dp_command_gain, control_rate) stay with the master.
+
+        Returns
+        -------
+        dict
+            Parameter name -> value [SI] (the scenario's, not the FMU's defaults).
+        """
         spec = self.sc.plant
         if spec.kind != "builtin":
             return dict(spec.parameters)

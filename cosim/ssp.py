@@ -66,9 +66,9 @@ def _plant_start(sc: Scenario) -> tuple[Path, dict, dict]:
         else:
             assert sc.plant.fmu is not None  # a plant of kind 'fmu' has its path (scenario checks)
             path = Path(sc.plant.fmu)
-        values = {**m._fmu_parameters(), **m.start_values}
+        values = {**m.fmu_parameters(), **m.start_values}
     finally:
-        m._release(m.plant, failed=True)
+        m.close()
     units = {v.name: v.unit for v in read_model_description(str(path), validate=False).modelVariables}
     return Path(path), values, units
 

@@ -145,7 +145,11 @@ def is_autonomous(model_description_xml: str | bytes | os.PathLike) -> bool:
     import zipfile
 
     src = model_description_xml
-    if isinstance(src, (str, os.PathLike)) and not str(src).lstrip().startswith("<"):
+    if isinstance(src, bytes):
+        text = src
+    elif isinstance(src, str) and src.lstrip().startswith("<"):
+        text = src.encode()
+    else:
         p = Path(src)
         if p.is_dir():
             text = (p / "modelDescription.xml").read_bytes()
@@ -154,8 +158,6 @@ def is_autonomous(model_description_xml: str | bytes | os.PathLike) -> bool:
                 text = zf.read("modelDescription.xml")
         else:
             text = p.read_bytes()
-    else:
-        text = src.encode() if isinstance(src, str) else src
     root = ET.fromstring(text)
     version = root.get("fmiVersion", "")
     mv = root.find("ModelVariables")
@@ -168,7 +170,8 @@ def is_autonomous(model_description_xml: str | bytes | os.PathLike) -> bool:
         ders = ms.find("Derivatives")
         entries = list(ders) if ders is not None else []
     else:
-        indep = {v.get("valueReference") for v in mv if v.get("causality") == "independent"}
+        # "" (a missing reference) is never among the split dependencies, as None was not
+        indep = {v.get("valueReference", "") for v in mv if v.get("causality") == "independent"}
         entries = ms.findall("ContinuousStateDerivative")
     if not entries:
         return False
@@ -228,7 +231,7 @@ class MeIntegrator:
         ptr = lib.pneumo_me_create(self.major, self._fns, inst, self.nx, self.nz, err, len(err))
         if not ptr:
             raise FmuUsageError(f"cannot create the Model Exchange integrator: {err.value.decode(errors='replace')}")
-        self._d = c_void_p(ptr)
+        self._d: c_void_p | None = c_void_p(ptr)  # None once closed
         self._time = float("nan")
         self.terminated = False
         st = lib.pneumo_me_set_options(self._d, rtol, atol, event_tol, int(max_steps), int(bool(autonomous)),

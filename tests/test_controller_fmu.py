@@ -57,7 +57,7 @@ def _master_and_fmpy(sc, v):
     rec = res.recorder
     m = Master(sc).setup()
     start = dict(m.start_values)
-    m._release(m.plant, failed=True)
+    m.close()
     from cosim.events import MASTER_PARAMETERS, EventSchedule
 
     sched = EventSchedule(sc)
