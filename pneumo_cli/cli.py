@@ -17,7 +17,6 @@ import os
 import signal
 import sys
 import time
-import traceback
 from pathlib import Path
 
 from common import signals
@@ -62,13 +61,26 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
+class _VersionAction(argparse.Action):
+    """``--version``, the version looked up only when asked (importlib.metadata costs every other
+    command ~50 ms of start-up)."""
+
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS,
+                         help="show the program's version number and exit")
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        sys.stdout.write(f"pneumo {version()}\n")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="pneumo",
         description="Pneumatic servo-actuator co-simulation and adaptive control (Bobrow & Jabbari). "
                     "'pneumo COMMAND --help' explains a command.",
     )
-    parser.add_argument("--version", action="version", version=f"pneumo {version()}")
+    parser.add_argument("--version", action=_VersionAction)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
         try:
@@ -140,13 +152,17 @@ def _undecodable_file(args) -> str | None:
 
 
 def _log_dir() -> Path:
-    env = os.environ.get("PNEUMO_CACHE")
-    base = Path(env).expanduser() if env else Path.home() / ".cache" / "pneumo-cosim"
-    return base / "logs"
+    from common.cachedir import cache_subdir
+
+    return cache_subdir("logs")
 
 
 def write_crash_log(command: str, argv, exc: BaseException) -> str:
     """Write the traceback of an unexpected error to a log file; returns its path (or a note)."""
+    import traceback
+
+    from common.atomic import atomic_write_text
+
     text = (f"pneumo {command}: unexpected error at {time.strftime('%Y-%m-%d %H:%M:%S')}\n"
             f"argv: {list(argv) if argv is not None else sys.argv[1:]}\n"
             + "".join(traceback.format_exception(type(exc), exc, exc.__traceback__)))
@@ -154,7 +170,7 @@ def write_crash_log(command: str, argv, exc: BaseException) -> str:
         try:
             d.mkdir(parents=True, exist_ok=True)
             p = d / f"pneumo-{command or 'main'}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.log"
-            p.write_text(text)
+            atomic_write_text(p, text)
             return str(p)
         except OSError:
             continue

@@ -28,8 +28,6 @@ ALLOWED = {
     ("cosim/runner.py", "_run_locked"): "the empty fmu.log inside the run's work folder (moved into place)",
     ("cosim/isolation.py", "rows_buffer"): "the header beside the rows file, in the isolated child's temporary folder",
     ("cosim/isolation.py", "run_command_isolated"): "the child's stdout / stderr in its temporary folder",
-    ("pneumo_cli/cli.py", "write_crash_log"): "a crash log written as the process fails; to route through "
-                                              "common.atomic when cli.py is next edited",
 }
 WRITE_METHODS = {"write_text", "write_bytes"}
 TARGET_METHODS = {"savefig", "to_csv", "to_parquet", "savetxt", "dump", "tofile"}
