@@ -261,6 +261,7 @@ class Master:
         except KeyboardInterrupt:
             status, message, fault_t = "interrupted", "interrupted by the user", j * Ts
         finally:
+            rec.finish()  # the radii of the last rows (a fault or an interrupt included)
             wall = time.perf_counter() - wall0
             if bar is not None:
                 bar.close()

@@ -29,6 +29,12 @@ class Recorder:
         self.data[self.n] = row
         self.n += 1
 
+    @property
+    def durable(self) -> bool:
+        """``True`` when the rows outlive this process (a file-backed array: the isolation's
+        child, whose rows the parent reads back even after a crash)."""
+        return isinstance(self.data, np.memmap)
+
     def column(self, name: str) -> np.ndarray:
         return self.data[: self.n, self.names.index(name)]
 

@@ -3,7 +3,9 @@ from __future__ import annotations
 
 import math
 
-from controller.health import at_bound, closed_loop_radius, trace_limit
+import numpy as np
+
+from controller.health import at_bound, closed_loop_radii, trace_limit
 
 from .recorder import Recorder
 
@@ -43,16 +45,34 @@ HEALTH_COLUMNS = [
 ]
 
 
+def _floats(x) -> list:
+    # tolist: Python floats, which the recorder's row assignment converts faster than numpy scalars
+    return x.tolist() if hasattr(x, "tolist") else list(x)
+
+
 class RunRecorder:
     """Fills a :class:`~cosim.recorder.Recorder` (:attr:`recorder`) with one row per recorded
     controller instant; what the controller exposes (estimates, compensator, covariance) is
-    resolved once here, not at every sample. The recorder alone goes into the run's result."""
+    resolved once here, not at every sample. The recorder alone goes into the run's result.
+
+    The frozen-time radii (``id_design_radius``, ``id_unstable_design``, ``id_lead_radius``) are
+    functions of the row's estimate and compensator: they are filled in batches of
+    :attr:`BATCH` rows (:func:`~controller.health.closed_loop_radii`, one LAPACK call for all)
+    and by :meth:`finish` at the end of the run; nothing in the run reads them while it runs.
+    A row shows ``nan`` there until its batch is filled. A :attr:`~cosim.recorder.Recorder.durable`
+    recorder (the isolation's child, which a crashing FMU may kill before :meth:`finish`) gets
+    them at every row.
+    """
+
+    #: rows per batch of radii: the per-call overhead of the batch is negligible from ~100 rows
+    BATCH = 128
 
     def __init__(self, controller_spec, ctrl, capacity: int, recorder_class: type[Recorder] = Recorder):
         cols, n = run_columns(controller_spec)
         self.recorder = recorder_class(cols, capacity)
         self.ctrl = ctrl
         self.adaptive = n > 0
+        self.n = n
         self.ncoef = max(n, 2)
         self.coef = ctrl if hasattr(ctrl, "l") else getattr(ctrl, "lead", None)
         self.has_trace = hasattr(ctrl, "P_trace")
@@ -63,23 +83,84 @@ class RunRecorder:
         self.design = self.adaptive and hasattr(ctrl, "a_star")
         lead = getattr(ctrl, "lead", None)
         self.lead = (list(lead.l), list(lead.p)) if self.adaptive and lead is not None and hasattr(lead, "l") else None
+        names = self.recorder.names
+        if self.adaptive:
+            self._i_theta, self._i_l, self._i_p = names.index("theta_a1"), names.index("l0"), names.index("p0")
+            self._i_adapting, self._i_radius = names.index("adapting"), names.index("id_design_radius")
+        self.batch = 1 if self.recorder.durable else self.BATCH
+        self._first_pending = 0           # first row whose radii are not filled yet
+        self._lengths: list[tuple[int, int]] = []   # (len L, len P) in use at each pending row
 
     def record(self, t, y_ref, counts, beta, u, u_dac, dp_d, dp, pa, pb, v, n_events) -> None:
         ctrl, coef, ncoef = self.ctrl, self.coef, self.ncoef
         row = [t, y_ref, counts, beta, u, u_dac, dp_d, dp, pa, pb, v]
         if self.adaptive:
-            row += list(ctrl.theta)
-        lc = list(coef.l)[:ncoef] if coef is not None else []
-        pc = list(coef.p)[:ncoef] if coef is not None else []
-        row += lc + [math.nan] * (ncoef - len(lc)) + pc + [math.nan] * (ncoef - len(pc))
+            row += _floats(ctrl.theta)
+        lc = _floats(coef.l)[:ncoef] if coef is not None else []
+        pc = _floats(coef.p)[:ncoef] if coef is not None else []
+        nl, np_ = len(lc), len(pc)
+        row += lc + [math.nan] * (ncoef - nl) + pc + [math.nan] * (ncoef - np_)
         row += [ctrl.P_trace if self.has_trace else (self.est.trace if self.est is not None else math.nan),
                 float(ctrl.status.get("adapting", False)),
                 float(n_events)]
         if self.adaptive:
-            r = closed_loop_radius(ctrl.theta, lc, pc) if self.design else math.nan
-            designed = bool(ctrl.status.get("adapting", False))
-            th = ctrl.theta
-            row += [float(at_bound(self.est)) if self.est is not None else math.nan, self.trace_limit,
-                    r, (float(r >= 1.0) if designed else 0.0) if r == r else math.nan,
-                    closed_loop_radius(th, *self.lead) if self.lead is not None else math.nan]
+            row += [float(at_bound(self.est)) if self.est is not None else math.nan, self.trace_limit]
+            if self.batch == 1:   # a durable recorder: a row is complete once it is added
+                row += self._radii(np.array([row]), [(nl, np_)])[0].tolist()
+                self.recorder.add(row)
+                self._first_pending += 1
+                return
+            row += [math.nan] * 3   # until the batch is filled (_fill)
         self.recorder.add(row)
+        if self.adaptive:
+            self._lengths.append((nl, np_))
+            if len(self._lengths) >= self.batch:
+                self._fill()
+
+    def finish(self) -> None:
+        """Fill the radii of the rows recorded since the last batch (the run's end, or a fault)."""
+        if self.adaptive and self._lengths:
+            self._fill()
+
+    def _fill(self) -> None:
+        """The radii of the pending rows, written into the recorder."""
+        data = self.recorder.data
+        i0 = self._first_pending
+        i1 = i0 + len(self._lengths)
+        k = self._i_radius
+        data[i0:i1, k:k + 3] = self._radii(np.asarray(data[i0:i1], dtype=float), self._lengths)
+        self._first_pending = i1
+        self._lengths.clear()
+
+    def _radii(self, rows: np.ndarray, lengths: list[tuple[int, int]]) -> np.ndarray:
+        """``(N, 3)``: design radius, unstable design, lead radius of recorded ``rows`` (their
+        estimate and compensator, ``lengths``: the lengths of L and P in use at each). The design's
+        and the lead's polynomials of equal lengths go into one batch."""
+        theta = rows[:, self._i_theta:self._i_theta + 2 * self.n]
+        out = np.full((len(rows), 2), math.nan)   # design radius, lead radius
+        jobs: dict[tuple[int, int], list] = {}  # (len L, len P) -> [(column of out, rows, L, P)]
+        if self.design:
+            lens = np.asarray(lengths)
+            # rows with the lead and rows with the design have L, P of different lengths
+            for nl, np_ in {tuple(x) for x in lens.tolist()}:
+                g = np.flatnonzero((lens[:, 0] == nl) & (lens[:, 1] == np_))
+                jobs.setdefault((nl, np_), []).append(
+                    (0, g, rows[g, self._i_l:self._i_l + nl], rows[g, self._i_p:self._i_p + np_]))
+        if self.lead is not None:
+            ll, pl = (np.asarray(x, dtype=float) for x in self.lead)
+            g = np.arange(len(rows))
+            jobs.setdefault((ll.size, pl.size), []).append(
+                (1, g, np.broadcast_to(ll, (g.size, ll.size)), np.broadcast_to(pl, (g.size, pl.size))))
+        for parts in jobs.values():
+            r = closed_loop_radii(np.concatenate([theta[g] for _, g, _, _ in parts]),
+                                  np.concatenate([L for _, _, L, _ in parts]),
+                                  np.concatenate([P for _, _, _, P in parts]))
+            i = 0
+            for col, g, _, _ in parts:
+                out[g, col] = r[i:i + g.size]
+                i += g.size
+        r = out[:, 0]
+        designed = rows[:, self._i_adapting] != 0.0
+        with np.errstate(invalid="ignore"):
+            unstable = np.where(np.isnan(r), math.nan, np.where(designed, (r >= 1.0).astype(float), 0.0))
+        return np.column_stack([r, unstable, out[:, 1]])

@@ -1,0 +1,145 @@
+"""The frozen-time radii of results.csv (id_design_radius, id_unstable_design, id_lead_radius):
+computed in batches after the rows are recorded, they equal np.roots applied row by row."""
+import math
+
+import numpy as np
+import pytest
+
+from controller.health import closed_loop_radii, closed_loop_radius
+from cosim.master import Master
+from cosim.run_record import RunRecorder
+from cosim.scenario import scenario_from_dict
+from cosim_fakes import FakePlant
+
+
+def _reference_radius(theta, l, p) -> float:
+    """The radius the recorder computed per row before the batches: np.roots of A L + B P."""
+    th = np.asarray(theta, dtype=float)
+    n = th.size // 2
+    al = np.convolve(np.r_[1.0, th[:n]], np.asarray(l, dtype=float))
+    bp = np.convolve(np.r_[0.0, th[n:]], np.asarray(p, dtype=float))
+    c = np.zeros(max(al.size, bp.size))
+    c[:al.size] += al
+    c[:bp.size] += bp
+    if not np.all(np.isfinite(c)) or c[0] == 0.0:
+        return math.nan
+    r = np.roots(np.trim_zeros(c, "b"))
+    return float(np.max(np.abs(r))) if r.size else 0.0
+
+
+def _same(a, b):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    assert np.array_equal(np.isnan(a), np.isnan(b))
+    np.testing.assert_allclose(a[~np.isnan(a)], b[~np.isnan(b)], rtol=1e-12, atol=0.0)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4])
+@pytest.mark.parametrize("nl, np_", [(1, 1), (2, 2), (2, 3), (3, 3), (4, 2)])
+def test_batched_radii_equal_np_roots_row_by_row(n, nl, np_):
+    rng = np.random.default_rng(100 * n + 10 * nl + np_)
+    N = 200
+    th = rng.standard_normal((N, 2 * n)) * 10.0 ** rng.integers(-3, 2, (N, 2 * n))
+    L = rng.standard_normal((N, nl))
+    P = 0.05 * rng.standard_normal((N, np_))
+    # exact zeros (trailing ones drop the degree, a leading one gives nan) and non-finite estimates
+    L[rng.random((N, nl)) < 0.05] = 0.0
+    P[rng.random((N, np_)) < 0.1] = 0.0
+    th[rng.random((N, 2 * n)) < 0.02] = np.nan
+    th[rng.random((N, 2 * n)) < 0.01] = np.inf
+    got = closed_loop_radii(th, L, P)
+    want = [_reference_radius(th[i], L[i], P[i]) for i in range(N)]
+    _same(got, want)
+    assert np.isnan(got).any() and np.isfinite(got).any()   # both kinds of rows were exercised
+    assert closed_loop_radius(th[3], L[3], P[3]) == got[3] or math.isnan(got[3])
+
+
+def test_shared_compensator_and_degenerate_polynomials():
+    th = np.array([[-1.8, 0.81, 0.02, 0.018], [-1.5, 0.6, 0.0, 0.0]])
+    _same(closed_loop_radii(th, [1.0, -0.6], [0.05, -0.048]),
+          [_reference_radius(t, [1.0, -0.6], [0.05, -0.048]) for t in th])
+    # B = 0, L = 1: A alone; a constant polynomial has no roots
+    assert closed_loop_radii([[0.0, 0.0]], [1.0], [1.0])[0] == 0.0
+    with pytest.raises(ValueError, match="at least one coefficient"):
+        closed_loop_radii(th, [], [1.0])
+    with pytest.raises(ValueError, match=r"shape \(m,\) or \(2, m\)"):
+        closed_loop_radii(th, np.ones((3, 2)), [1.0])
+
+
+LEAD = {"K": 0.05, "z0": 0.96, "p0": 0.6}
+
+
+def _adaptive_scenario(duration, **controller):
+    return scenario_from_dict({
+        "name": "fake-adaptive", "duration": duration,
+        "plant": {"kind": "fmu", "fmu": "unused.fmu", "mapping": {"input_kind": "command"}},
+        "reference": {"nominal": 600, "components": [{"kind": "sine", "amplitude": 20, "frequency": 1.0}]},
+        "controller": {"kind": "adaptive", "order": 2, "switch_time": 0.6, "lead": LEAD, **controller},
+        "analog": {"kp": 1.5e-5, "dp_gain": 4e4}})
+
+
+def _check_radii(res, sc):
+    rec = res.recorder
+    n = sc.controller.order
+    th = np.column_stack([rec.column(f"theta_a{i+1}") for i in range(n)] +
+                         [rec.column(f"theta_b{i+1}") for i in range(n)])
+    L = np.column_stack([rec.column(f"l{i}") for i in range(max(n, 2))])
+    P = np.column_stack([rec.column(f"p{i}") for i in range(max(n, 2))])
+    # NaN in the recorded L, P is the padding of a shorter compensator
+    want = [_reference_radius(th[k], L[k][~np.isnan(L[k])], P[k][~np.isnan(P[k])]) for k in range(rec.n)]
+    got = rec.column("id_design_radius")
+    _same(got, want)
+    assert np.isfinite(got).all()
+    adapting = rec.column("adapting") > 0.5
+    assert adapting.any() and (~adapting).any()
+    np.testing.assert_array_equal(rec.column("id_unstable_design"), np.where(adapting, got >= 1.0, 0.0))
+    lead_r = rec.column("id_lead_radius")
+    ll, pl = [1.0, -LEAD["p0"]], [LEAD["K"], -LEAD["K"] * LEAD["z0"]]
+    _same(lead_r, [_reference_radius(th[k], ll, pl) for k in range(rec.n)])
+    # before the switch the compensator in use is the lead: both radii are the same numbers
+    np.testing.assert_array_equal(lead_r[~adapting], got[~adapting])
+    assert np.isfinite(lead_r).all()
+
+
+@pytest.mark.parametrize("batch", [1, 7, 10_000])
+def test_the_run_fills_every_rows_radii_whatever_the_batch(monkeypatch, batch):
+    monkeypatch.setattr(RunRecorder, "BATCH", batch)
+    sc = _adaptive_scenario(1.5)
+    res = Master(sc, plant=FakePlant()).setup().run()
+    assert res.status == "ok"
+    _check_radii(res, sc)
+
+
+def test_a_fault_keeps_the_radii_of_the_rows_recorded_since_the_last_batch(monkeypatch):
+    monkeypatch.setattr(RunRecorder, "BATCH", 16)
+    sc = _adaptive_scenario(2.0)
+    res = Master(sc, plant=FakePlant(fail_at=1.03)).setup().run()
+    assert res.status == "fault" and res.recorder.n % 16 != 0
+    _check_radii(res, sc)
+
+
+def _crashy_adaptive(fmu, mode, crash_time=0.7):
+    return scenario_from_dict({
+        "name": "crashy-adaptive", "duration": 1.2,
+        "plant": {"kind": "fmu", "fmu": str(fmu), "parameters": {"crash_mode": mode, "crash_time": crash_time},
+                  "mapping": {"input": "u", "input_kind": "command", "beta": "beta", "dp": "", "p_a": "", "p_b": ""}},
+        "reference": {"nominal": 0.0, "components": [{"kind": "sine", "amplitude": 20, "frequency": 2.0}]},
+        "controller": {"kind": "adaptive", "order": 2, "switch_time": 0.4, "lead": LEAD},
+        "rates": {"fine_ratio": 2}, "outputs": {"plots": False}})
+
+
+def test_the_isolations_child_records_complete_rows_even_when_the_fmu_kills_it(crashy2, tmp_path):
+    """The child's recorder outlives it (durable): its rows carry their radii before a crash."""
+    from cosim.runner import run_to_dir
+
+    sc = _crashy_adaptive(crashy2, 1)
+    s = run_to_dir(sc, tmp_path / "crash", isolate="always")
+    assert s["status"] == "fault" and "SIGSEGV" in s["message"]
+    import pandas as pd
+
+    df = pd.read_csv(tmp_path / "crash" / "results.csv")
+    assert len(df) > 40 and df["adapting"].iloc[-1] == 1.0
+    assert np.isfinite(df["id_design_radius"]).all() and np.isfinite(df["id_lead_radius"]).all()
+    healthy = _crashy_adaptive(crashy2, 0)
+    run_to_dir(healthy, tmp_path / "child", isolate="always")
+    run_to_dir(healthy, tmp_path / "here", isolate="never")
+    assert (tmp_path / "child" / "results.csv").read_bytes() == (tmp_path / "here" / "results.csv").read_bytes()
