@@ -17,12 +17,14 @@ import math
 import numpy as np
 
 __all__ = ["closed_loop_polynomial", "closed_loop_polynomials", "closed_loop_radius", "closed_loop_radii",
-           "at_bound", "trace_limit"]
+           "closed_loop_radii_few", "at_bound", "trace_limit"]
 
 
 def _rows(x, n_rows: int) -> np.ndarray:
     """``x`` as ``(n_rows, m)``: one row per polynomial, or one row shared by all."""
     a = np.asarray(x, dtype=float)
+    if a.ndim == 2 and a.shape[0] == n_rows:
+        return a
     if a.ndim == 1:
         a = a[None, :]
     if a.ndim != 2 or a.shape[0] not in (1, n_rows):
@@ -72,6 +74,11 @@ def closed_loop_polynomials(theta, l, p) -> np.ndarray:
     ndarray, shape (N, m)
         ``m = max(n + nl, n + np)`` coefficients per row (dimensionless).
     """
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _polynomials(theta, l, p)
+
+
+def _polynomials(theta, l, p) -> np.ndarray:
     th = np.asarray(theta, dtype=float)
     th = th[None, :] if th.ndim == 1 else th
     if th.ndim != 2 or th.shape[1] % 2:
@@ -79,9 +86,8 @@ def closed_loop_polynomials(theta, l, p) -> np.ndarray:
     n_rows, n = th.shape[0], th.shape[1] // 2
     A = np.concatenate([np.ones((n_rows, 1)), th[:, :n]], axis=1)
     B = np.concatenate([np.zeros((n_rows, 1)), th[:, n:]], axis=1)
-    with np.errstate(over="ignore", invalid="ignore"):
-        al = _convolve_rows(A, _rows(l, n_rows))
-        bp = _convolve_rows(B, _rows(p, n_rows))
+    al = _convolve_rows(A, _rows(l, n_rows))
+    bp = _convolve_rows(B, _rows(p, n_rows))
     out = np.zeros((n_rows, max(al.shape[1], bp.shape[1])))
     out[:, :al.shape[1]] += al
     out[:, :bp.shape[1]] += bp
@@ -112,27 +118,88 @@ def closed_loop_radii(theta, l, p) -> np.ndarray:
     degree share one ``eigvals`` call on their companion matrices, built as ``np.roots`` builds
     them, so each radius is the one ``np.roots`` gives.
     """
-    c = closed_loop_polynomials(theta, l, p)
-    n_rows, m = c.shape
-    r = np.full(n_rows, math.nan)
-    ok = np.isfinite(c).all(axis=1) & (c[:, 0] != 0.0)
-    # length without the trailing zeros (ok rows have c[:, 0] != 0)
-    length = m - np.argmax(c[:, ::-1] != 0.0, axis=1)
-    for k in np.unique(length[ok]):
-        rows = np.flatnonzero(ok & (length == k))
-        if k == 1:
-            r[rows] = 0.0   # a nonzero constant: no roots
-            continue
-        comp = np.zeros((rows.size, k - 1, k - 1))
-        with np.errstate(over="ignore"):
+    with np.errstate(over="ignore", invalid="ignore"):
+        c = _polynomials(theta, l, p)
+        n_rows, m = c.shape
+        r = np.full(n_rows, math.nan)
+        ok = np.isfinite(c).all(axis=1) & (c[:, 0] != 0.0)
+        # length without the trailing zeros (ok rows have c[:, 0] != 0)
+        length = m - np.argmax(c[:, ::-1] != 0.0, axis=1)
+        for k in set(length[ok].tolist()):
+            rows = np.flatnonzero(ok & (length == k))
+            if k == 1:
+                r[rows] = 0.0   # a nonzero constant: no roots
+                continue
+            comp = np.zeros((rows.size, k - 1, k - 1))
             comp[:, 0, :] = -c[rows, 1:k] / c[rows, :1]
-        i = np.arange(k - 2)
-        comp[:, i + 1, i] = 1.0
-        finite = np.isfinite(comp[:, 0, :]).all(axis=1)
-        r[rows[~finite]] = math.inf
-        if finite.any():
-            r[rows[finite]] = np.abs(np.linalg.eigvals(comp[finite])).max(axis=1)
+            i = np.arange(k - 2)
+            comp[:, i + 1, i] = 1.0
+            finite = np.isfinite(comp[:, 0, :]).all(axis=1)
+            if finite.all():
+                r[rows] = np.abs(np.linalg.eigvals(comp)).max(axis=1)
+                continue
+            r[rows[~finite]] = math.inf
+            if finite.any():
+                r[rows[finite]] = np.abs(np.linalg.eigvals(comp[finite])).max(axis=1)
     return r
+
+
+def _convolve_list(a: list, k: list) -> list:
+    """``np.convolve(a, k)`` for one pair, bit-identical to it (see :func:`_convolve_rows`)."""
+    if min(len(a), len(k)) > 2:
+        return np.convolve(a, k).tolist()
+    if len(k) > len(a):
+        a, k = k, a
+    out = [0.0] * (len(a) + len(k) - 1)
+    for j, kj in enumerate(k):
+        for i, ai in enumerate(a):
+            out[i + j] += ai * kj
+    return out
+
+
+def closed_loop_radii_few(pairs) -> list[float]:
+    """:func:`closed_loop_radii` of a few ``(theta, l, p)`` triples (sequences of floats), the same
+    numbers without its array overhead: a run that needs its radii at every row (a recorder whose
+    rows outlive the process) calls this once per row."""
+    out: list[float] = []
+    groups: dict[int, list[int]] = {}   # polynomial length -> positions in out
+    polys = []
+    for theta, l, p in pairs:
+        th = [float(x) for x in theta]
+        n = len(th) // 2
+        al = _convolve_list([1.0] + th[:n], [float(x) for x in l])
+        bp = _convolve_list([0.0] + th[n:], [float(x) for x in p])
+        c = [0.0] * max(len(al), len(bp))
+        for i, x in enumerate(al):
+            c[i] += x
+        for i, x in enumerate(bp):
+            c[i] += x
+        out.append(math.nan)
+        if not all(math.isfinite(x) for x in c) or c[0] == 0.0:
+            polys.append(None)
+            continue
+        while c[-1] == 0.0:
+            c.pop()
+        polys.append(c)
+        groups.setdefault(len(c), []).append(len(out) - 1)
+    for k, idx in groups.items():
+        if k == 1:
+            for i in idx:
+                out[i] = 0.0
+            continue
+        comp = np.zeros((len(idx), k - 1, k - 1))
+        for m, i in enumerate(idx):
+            c = polys[i]
+            comp[m, 0, :] = [-x / c[0] for x in c[1:]]
+        j = np.arange(k - 2)
+        comp[:, j + 1, j] = 1.0
+        finite = np.isfinite(comp[:, 0, :]).all(axis=1)
+        r = np.full(len(idx), math.inf)
+        if finite.any():
+            r[finite] = np.abs(np.linalg.eigvals(comp[finite])).max(axis=1)
+        for m, i in enumerate(idx):
+            out[i] = float(r[m])
+    return out
 
 
 def closed_loop_radius(theta, l, p) -> float:

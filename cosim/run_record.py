@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from controller.health import at_bound, closed_loop_radii, trace_limit
+from controller.health import at_bound, closed_loop_radii, closed_loop_radii_few, trace_limit
 
 from .recorder import Recorder
 
@@ -106,7 +106,7 @@ class RunRecorder:
         if self.adaptive:
             row += [float(at_bound(self.est)) if self.est is not None else math.nan, self.trace_limit]
             if self.batch == 1:   # a durable recorder: a row is complete once it is added
-                row += self._radii(np.array([row]), [(nl, np_)])[0].tolist()
+                row += self._radii_now(row, lc, pc)
                 self.recorder.add(row)
                 self._first_pending += 1
                 return
@@ -132,6 +132,16 @@ class RunRecorder:
         self._first_pending = i1
         self._lengths.clear()
 
+    def _radii_now(self, row: list, lc: list, pc: list) -> list[float]:
+        """The three radius columns of one row being recorded (what :meth:`_radii` gives it)."""
+        theta = row[self._i_theta:self._i_theta + 2 * self.n]
+        pairs = ([(theta, lc, pc)] if self.design else []) + ([(theta, *self.lead)] if self.lead is not None else [])
+        r = closed_loop_radii_few(pairs)
+        rd = r[0] if self.design else math.nan
+        rl = r[-1] if self.lead is not None else math.nan
+        unstable = (float(rd >= 1.0) if row[self._i_adapting] != 0.0 else 0.0) if rd == rd else math.nan
+        return [rd, unstable, rl]
+
     def _radii(self, rows: np.ndarray, lengths: list[tuple[int, int]]) -> np.ndarray:
         """``(N, 3)``: design radius, unstable design, lead radius of recorded ``rows`` (their
         estimate and compensator, ``lengths``: the lengths of L and P in use at each). The design's
@@ -147,14 +157,17 @@ class RunRecorder:
                 jobs.setdefault((nl, np_), []).append(
                     (0, g, rows[g, self._i_l:self._i_l + nl], rows[g, self._i_p:self._i_p + np_]))
         if self.lead is not None:
-            ll, pl = (np.asarray(x, dtype=float) for x in self.lead)
+            ll, pl = self.lead
             g = np.arange(len(rows))
-            jobs.setdefault((ll.size, pl.size), []).append(
-                (1, g, np.broadcast_to(ll, (g.size, ll.size)), np.broadcast_to(pl, (g.size, pl.size))))
+            jobs.setdefault((len(ll), len(pl)), []).append((1, g, np.tile(ll, (g.size, 1)), np.tile(pl, (g.size, 1))))
         for parts in jobs.values():
-            r = closed_loop_radii(np.concatenate([theta[g] for _, g, _, _ in parts]),
-                                  np.concatenate([L for _, _, L, _ in parts]),
-                                  np.concatenate([P for _, _, _, P in parts]))
+            if len(parts) == 1:
+                _, g, L, P = parts[0]
+                r = closed_loop_radii(theta[g], L, P)
+            else:
+                r = closed_loop_radii(np.concatenate([theta[g] for _, g, _, _ in parts]),
+                                      np.concatenate([L for _, _, L, _ in parts]),
+                                      np.concatenate([P for _, _, _, P in parts]))
             i = 0
             for col, g, _, _ in parts:
                 out[g, col] = r[i:i + g.size]

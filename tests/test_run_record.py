@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from controller.health import closed_loop_radii, closed_loop_radius
+from controller.health import closed_loop_radii, closed_loop_radii_few, closed_loop_radius
 from cosim.master import Master
 from cosim.run_record import RunRecorder
 from cosim.scenario import scenario_from_dict
@@ -50,6 +50,8 @@ def test_batched_radii_equal_np_roots_row_by_row(n, nl, np_):
     want = [_reference_radius(th[i], L[i], P[i]) for i in range(N)]
     _same(got, want)
     assert np.isnan(got).any() and np.isfinite(got).any()   # both kinds of rows were exercised
+    # the per-row path of a durable recorder gives the same numbers
+    _same(closed_loop_radii_few([(th[i].tolist(), L[i].tolist(), P[i].tolist()) for i in range(N)]), want)
     assert closed_loop_radius(th[3], L[3], P[3]) == got[3] or math.isnan(got[3])
 
 
