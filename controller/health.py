@@ -158,9 +158,22 @@ def _convolve_list(a: list, k: list) -> list:
 
 
 def closed_loop_radii_few(pairs) -> list[float]:
-    """:func:`closed_loop_radii` of a few ``(theta, l, p)`` triples (sequences of floats), the same
-    numbers without its array overhead: a run that needs its radii at every row (a recorder whose
-    rows outlive the process) calls this once per row."""
+    """:func:`closed_loop_radii` of a few triples, the same numbers without its array overhead: a
+    run that needs its radii at every row (a recorder whose rows outlive the process) calls this
+    once per row.
+
+    Parameters
+    ----------
+    pairs : iterable of (theta, l, p)
+        Each: the estimate ``[a1..an, b1..bn]`` (``a`` dimensionless, ``b`` in counts/V), the
+        coefficients of ``L(q^-1)`` (dimensionless) and of ``P(q^-1)`` [V/count].
+
+    Returns
+    -------
+    list of float
+        The dimensionless radius of ``A L + B P`` per triple (``nan``, ``inf`` as in
+        :func:`closed_loop_radii`).
+    """
     out: list[float] = []
     groups: dict[int, list[int]] = {}   # polynomial length -> positions in out
     polys = []
