@@ -176,7 +176,7 @@ def closed_loop_radii_few(pairs) -> list[float]:
     """
     out: list[float] = []
     groups: dict[int, list[int]] = {}   # polynomial length -> positions in out
-    polys = []
+    polys: list[list[float] | None] = []
     for theta, l, p in pairs:
         th = [float(x) for x in theta]
         n = len(th) // 2
@@ -202,8 +202,9 @@ def closed_loop_radii_few(pairs) -> list[float]:
             continue
         comp = np.zeros((len(idx), k - 1, k - 1))
         for m, i in enumerate(idx):
-            c = polys[i]
-            comp[m, 0, :] = [-x / c[0] for x in c[1:]]
+            ci = polys[i]
+            assert ci is not None  # grouped only when finite
+            comp[m, 0, :] = [-x / ci[0] for x in ci[1:]]
         j = np.arange(k - 2)
         comp[:, j + 1, j] = 1.0
         finite = np.isfinite(comp[:, 0, :]).all(axis=1)
