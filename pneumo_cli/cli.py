@@ -211,11 +211,21 @@ def main(argv: list[str] | None = None) -> int:
         try:
             return _main(argv)
         except KeyboardInterrupt:
-            words = [a for a in (sys.argv[1:] if argv is None else argv) if not a.startswith("-")]
-            _interrupted_line(words[0] if words and words[0] in _command_names() else "main", None)
-            return _interrupt_code(None)
+            return _interrupted_at_start(argv)
         except BrokenPipeError:
             return _broken_pipe()
+        except Exception:
+            # the signal's KeyboardInterrupt can reach us as another error: numpy's C-extension
+            # import turns it into an ImportError while the parser imports the commands
+            if signals.count():
+                return _interrupted_at_start(argv)
+            raise
+
+
+def _interrupted_at_start(argv) -> int:
+    words = [a for a in (sys.argv[1:] if argv is None else argv) if not a.startswith("-")]
+    _interrupted_line(words[0] if words and words[0] in _command_names() else "main", None)
+    return _interrupt_code(None)
 
 
 def _command_names() -> set[str]:
@@ -272,6 +282,9 @@ def _main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return EXIT_USAGE
     except Exception as exc:  # noqa: BLE001 - last resort: never a raw traceback
+        if signals.count():  # an interrupt that surfaced as another error (see main)
+            _interrupted_line(name, None)
+            return _interrupt_code(exc)
         log = write_crash_log(name, argv, exc)
         print(f"pneumo {name}: internal error: {type(exc).__name__}: {one_line(exc)} "
               f"(traceback in {log}; please report it)", file=sys.stderr)

@@ -997,3 +997,27 @@ def test_ctrl_c_while_the_command_line_imports_gives_one_line(tmp_path):
         p.kill()
     assert p.returncode == 130, err
     assert "Traceback" not in err and _one_line_error(err).startswith("pneumo")
+
+
+def test_an_interrupt_that_surfaces_as_an_import_error_is_one_line(monkeypatch, capsys):
+    """numpy's C-extension import turns a KeyboardInterrupt into an ImportError; after a signal such
+    an error is the interrupt (exit 130, one line), without a signal it stays an error."""
+    import pneumo_cli.cli as cli
+    from common import signals
+
+    monkeypatch.setattr(signals, "_received", [])  # this process's record, restored afterwards
+
+    def broken_import():
+        signals._received.append(signal.SIGINT)  # what the handler records as the signal arrives
+        raise ImportError("PyCapsule_Import could not import module \"datetime\"")
+
+    monkeypatch.setattr(cli, "build_parser", broken_import)
+    assert cli.main(["run", "paper-fig7"]) == 130
+    assert capsys.readouterr().err.strip() == "pneumo run: interrupted"
+
+    def plain_broken_import():
+        raise ImportError("no module named x")
+
+    monkeypatch.setattr(cli, "build_parser", plain_broken_import)
+    with pytest.raises(ImportError):
+        cli.main(["run", "paper-fig7"])
