@@ -428,9 +428,20 @@ def _sources(model: str, version: int):
     return [SRC_DIR / f"fmi{version}_framework.c", SRC_DIR / "fmu_common.c", SRC_DIR / f"{model}.c"]
 
 
+def _included(path: pathlib.Path) -> list[pathlib.Path]:
+    """The files of SRC_DIR that ``path`` includes with quotes (crashy.c includes arm3.c), recursively."""
+    out = []
+    for name in re.findall(r'^\s*#\s*include\s+"([^"]+)"', path.read_text(), re.M):
+        f = SRC_DIR / name
+        if f.is_file() and f not in out:
+            out += [f] + [g for g in _included(f) if g not in out]
+    return out
+
+
 def _digest(model: str, version: int) -> str:
     h = hashlib.sha256()
-    for p in _sources(model, version) + [SRC_DIR / "model.h"]:
+    srcs = _sources(model, version)
+    for p in srcs + [f for s in srcs for f in _included(s) if f not in srcs]:
         h.update(p.read_bytes())
     h.update(_header(model).encode())
     h.update(" ".join(CFLAGS).encode())

@@ -3,15 +3,28 @@
  *   tau P' = gain u - P,   J_hat omega' = P,   beta' = omega
  *
  * states (beta, omega, P) start at the fixed parameters beta0, omega0, P0; no direct feedthrough.
- * CS: doStep uses the exact solution for u held over the step. */
+ * CS: doStep uses the exact solution for u held over the step.
+ *
+ * A variant of the plant (crashy.c) includes this file after defining ARM3_NEXTRA extra Float64
+ * parameters (value references ARM3_EXTRA_VR0, ARM3_EXTRA_VR0 + 1, ...; start values
+ * ARM3_EXTRA_START) and ARM3_BEFORE_STEP(extra, t, dt), called first in every doStep: one plant,
+ * so that the variant's numbers are arm3's. */
 #include <math.h>
 
 #include "model.h"
 #include "model_vars.h"
 
+#ifndef ARM3_NEXTRA
+#define ARM3_NEXTRA 0
+#define ARM3_EXTRA_VR0 0u
+#define ARM3_EXTRA_START {0.0}
+#define ARM3_BEFORE_STEP(extra, t, dt) ((void)(extra), (void)(t), (void)(dt))
+#endif
+
 typedef struct {
     double beta, omega, P;
     double u, tau, J_hat, gain, beta0, omega0, P0;
+    double extra[ARM3_NEXTRA + 1];   /* + 1: C99 has no empty arrays */
 } Data;
 
 const size_t MODEL_DATA_SIZE = sizeof(Data);
@@ -26,6 +39,17 @@ void model_reset(Instance *c) {
     d->beta = d->beta0 = START_beta0;
     d->omega = d->omega0 = START_omega0;
     d->P = d->P0 = START_P0;
+    {
+        static const double extra_start[] = ARM3_EXTRA_START;
+        int i;
+        for (i = 0; i < ARM3_NEXTRA; i++) d->extra[i] = extra_start[i];
+    }
+}
+
+/* index of an extra parameter of a variant, -1 for arm3's own variables */
+static int extra_index(unsigned vr) {
+    int i = (int)vr - (int)ARM3_EXTRA_VR0;
+    return i >= 0 && i < ARM3_NEXTRA ? i : -1;
 }
 
 Status model_exit_config(Instance *c) { (void)c; return OK; }
@@ -61,7 +85,9 @@ Status model_get(Instance *c, const VarEntry *e, void *dst) {
     case VR_beta0: *x = d->beta0; break;
     case VR_omega0: *x = d->omega0; break;
     case VR_P0: *x = d->P0; break;
-    default: return Error;
+    default:
+        if (extra_index(e->vr) < 0) return Error;
+        *x = d->extra[extra_index(e->vr)];
     }
     return OK;
 }
@@ -89,7 +115,9 @@ Status model_set(Instance *c, const VarEntry *e, const void *src) {
     case VR_beta0: d->beta0 = d->beta = x; break;
     case VR_omega0: d->omega0 = d->omega = x; break;
     case VR_P0: d->P0 = d->P = x; break;
-    default: return Error;
+    default:
+        if (extra_index(e->vr) < 0) return Error;
+        d->extra[extra_index(e->vr)] = x;
     }
     return OK;
 }
@@ -124,8 +152,8 @@ void model_event_update(Instance *c) {
 }
 
 Status model_do_step(Instance *c, double t, double dt) {
-    (void)t;
     Data *d = D;
+    ARM3_BEFORE_STEP(d->extra, t, dt);
     double p_ss = d->gain * d->u;
     double x = dt / d->tau;
     double ex = exp(-x);
