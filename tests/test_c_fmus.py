@@ -245,6 +245,45 @@ def test_arm3_parameters_and_me_only(arm3_3, arm3_2_me, arm3_3_me):
         assert relerr(me["beta"], cs["beta"]) < 1e-6
 
 
+@pytest.mark.parametrize("version", [2, 3])
+def test_crashy_is_arm3_on_the_project_framework(version, tmp_path, instance):
+    """crashy (healthy, crash_mode 0) is arm3's plant on fmu/c/fmi_instance.c: the same numbers as
+    arm3's CS, the framework's checks and messages, its FMU state; ME is refused at build time."""
+    crashy = build_test_fmu("crashy", version, tmp_path, interfaces=("cs",))
+    arm3 = build_test_fmu("arm3", version, tmp_path)
+    assert validate_fmu(str(crashy)) == []
+    sv = {"u": 1.0, "tau": 0.02, "beta0": 0.1}
+    a = simulate_fmu(arm3, fmi_type="CoSimulation", start_values=sv, output_interval=0.001)
+    c = simulate_fmu(crashy, fmi_type="CoSimulation", start_values=sv, output_interval=0.001)
+    for name in ("beta", "omega", "P"):
+        assert np.array_equal(a[name], c[name]), name
+    with pytest.raises(ValueError, match="subset of \\('cs',\\)"):
+        build_test_fmu("crashy", version, tmp_path, interfaces=("me", "cs"))
+    i = instance(crashy, "CoSimulation")
+    f, vr = i.fmu, i.vr
+    get, set_ = (f.getReal, f.setReal) if version == 2 else (f.getFloat64, f.setFloat64)
+    i.expect_error(set_, [vr["tau"]], [0.0], match="tau must be > 0")
+    i.expect_error(set_, [vr["beta"]], [1.0], match="not settable")
+    i.expect_error(get, [99], match="unknown value reference 99")
+    if version == 2:
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+    else:
+        f.enterInitializationMode(startTime=0.0)
+    f.exitInitializationMode()
+    i.expect_error(set_, [vr["beta0"]], [1.0], match="fixed parameter")
+    set_([vr["u"]], [1.0])
+    f.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.01)
+    state = f.getFMUstate() if version == 2 else f.getFMUState()
+    f.doStep(currentCommunicationPoint=0.01, communicationStepSize=0.01)
+    first = get([vr["beta"], vr["omega"], vr["P"]])
+    (f.setFMUstate if version == 2 else f.setFMUState)(state)
+    f.doStep(currentCommunicationPoint=0.01, communicationStepSize=0.01)
+    assert get([vr["beta"], vr["omega"], vr["P"]]) == first and first[0] > 0
+    (f.freeFMUstate if version == 2 else f.freeFMUState)(state)
+    i.expect_error(f.doStep, 0.5, 0.01, match="does not match the FMU time")
+
+
 # ------------------------------------------------------------------------------------------ linear
 
 def test_linear_default_n2(linear3, linear3_me):
