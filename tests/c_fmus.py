@@ -1,9 +1,9 @@
 """Small test FMUs written in C (sources in tests/fmus/), compiled with gcc and zipped by the tests.
 
 :func:`build_test_fmu` compiles ``<fmiN>_framework.c + fmu_common.c + <model>.c`` (the test FMUs' own
-framework) or, for the models with ``framework="project"`` (crashy), the project's FMI framework
-``fmu/c/fmi<N>_functions.c + fmi_instance.c`` over ``<model>.c`` with ``<model>_fmi_model.h`` as
-``fmi_model.h`` (as the controller FMU is built). It writes an ``.fmu`` archive whose
+framework) or, for the models with ``framework="project"`` (arm3, crashy), the project's FMI
+framework ``fmu/c/fmi<N>_functions.c + fmi_instance.c`` over ``<model>.c`` with ``<model>_fmi_model.h``
+as ``fmi_model.h`` (as the controller FMU is built). It writes an ``.fmu`` archive whose
 modelDescription.xml is generated here from the compact specs in :data:`MODELS`. The same specs
 produce the header ``model_vars.h`` (value references ``VR_<name>``, start values ``START_<name>``
 and, for the own framework, its variable table) that the model sources include, so the XML and the
@@ -13,8 +13,9 @@ Models (value references are identical in FMI 2 and FMI 3; ``vr 0`` is ``time``)
 
 * ``ball`` (FMI 2, 3): bouncing ball with a state event (impact), a time event (kick at
   ``t_kick``) and an input ``a_in``; CS steps are exact (analytic impact times).
-* ``arm3`` (FMI 2, 3): third-order linear plant of tests/resources/third_party/linear_plant.py;
-  CS steps are exact for an input held over the step.
+* ``arm3`` (FMI 2, 3, on the project's framework): third-order linear plant of
+  tests/resources/third_party/linear_plant.py (equations: tests/fmus/arm3_plant.h); CS steps are
+  exact for an input held over the step.
 * ``ss`` (FMI 3): x' = A x + B u, y = C x + D u with u, y, x sized by the structural parameters
   m, n, r (the Reference FMUs' StateSpace); x is a local state with initial="exact"; doStep returns
   fmi3Fatal after ``t_fatal`` (and the FMU aborts on any later call, which FMI forbids).
@@ -22,9 +23,9 @@ Models (value references are identical in FMI 2 and FMI 3; ``vr 0`` is ``time``)
 * ``osc`` (FMI 2, 3): damped oscillator without inputs; outputs pos (initial="exact") and vel
   (initial="approx") are its states; ME directional derivatives, wrong for the outputs with
   ``dd_bug = 1``.
-* ``crashy`` (FMI 2, 3, Co-Simulation only, on the project's framework): ``arm3`` (the equations of
-  tests/fmus/arm3_plant.h) whose doStep segfaults, aborts, blocks in C or calls ``_exit`` at
-  ``crash_time`` (parameter ``crash_mode``): the plant crashes of the isolation tests.
+* ``crashy`` (FMI 2, 3, Co-Simulation only, on the project's framework): ``arm3`` (crashy.c
+  includes arm3.c) with two parameters more, whose doStep segfaults, aborts, blocks in C or calls
+  ``_exit`` at ``crash_time`` (parameter ``crash_mode``): the plant crashes of the isolation tests.
 * ``linear`` (FMI 3): x' = A x + B k32 u, y = C x + D k32 u with arrays sized by the structural
   parameter ``n``; CS steps use RK4 with 20 substeps.
 
@@ -211,7 +212,8 @@ MODELS = {
     "ball": dict(variables=BALL, versions=(2, 3), event_indicators=("z",), stop_time=3.0, step=0.01,
                  tolerance=1e-6, description="bouncing ball with a state event, a time event and an input"),
     "arm3": dict(variables=ARM3, versions=(2, 3), event_indicators=(), stop_time=1.0, step=0.001,
-                 tolerance=1e-6, description="third-order linear plant (pressure-loop lag, double integrator)"),
+                 tolerance=1e-6, description="third-order linear plant (pressure-loop lag, double integrator)",
+                 framework="project"),
     "crashy": dict(variables=CRASHY, versions=(2, 3), event_indicators=(), stop_time=1.0, step=0.001,
                    tolerance=1e-6, description="arm3 that segfaults, aborts, blocks or exits in doStep",
                    framework="project", interfaces=("cs",)),
@@ -447,8 +449,9 @@ def _included(path: pathlib.Path) -> list[pathlib.Path]:
     return out
 
 
-def _files(model: str, version: int) -> dict[str, pathlib.Path]:
-    """The files of a build: name in the build directory -> source file (the .c files are compiled)."""
+def _files(model: str, version: int) -> tuple[dict[str, pathlib.Path], list[str]]:
+    """The files of a build (name in the build directory -> source file) and the names compiled
+    (the framework's and the model file; crashy.c includes arm3.c)."""
     if MODELS[model].get("framework") == "project":
         files = {f"fmi{version}_functions.c": PROJECT_C_DIR / f"fmi{version}_functions.c",
                  "fmi_instance.c": PROJECT_C_DIR / "fmi_instance.c",
@@ -458,15 +461,16 @@ def _files(model: str, version: int) -> dict[str, pathlib.Path]:
         files = {f"fmi{version}_framework.c": SRC_DIR / f"fmi{version}_framework.c",
                  "fmu_common.c": SRC_DIR / "fmu_common.c", "model.h": SRC_DIR / "model.h"}
     files[f"{model}.c"] = SRC_DIR / f"{model}.c"
+    compiled = [n for n in files if n.endswith(".c")]
     for f in list(files.values()):
         for g in _included(f):
             files.setdefault(g.name, g)
-    return files
+    return files, compiled
 
 
 def _digest(model: str, version: int) -> str:
     h = hashlib.sha256()
-    for name, p in sorted(_files(model, version).items()):
+    for name, p in sorted(_files(model, version)[0].items()):
         h.update(name.encode())
         h.update(p.read_bytes())
     h.update(_header(model).encode())
@@ -485,13 +489,13 @@ def _compile(model: str, version: int, guid: str, build_dir: pathlib.Path) -> pa
         tmp = pathlib.Path(tmp)
         # copies in one folder: a quoted #include looks beside the including file first, and fmu/c
         # has the plant's fmi_model.h
-        files = _files(model, version)
+        files, compiled = _files(model, version)
         for name, src in files.items():
             shutil.copyfile(src, tmp / name)
         (tmp / "model_vars.h").write_text(_header(model))
         out = tmp / "model.so"
         cmd = [_gcc(), *CFLAGS, f"-I{tmp}", f"-I{fmpy_include_dir()}", f'-DMODEL_GUID="{guid}"',
-               *(str(tmp / n) for n in files if n.endswith(".c")), "-o", str(out), "-lm"]
+               *(str(tmp / n) for n in compiled), "-o", str(out), "-lm"]
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
             raise RuntimeError(f"compiling the test FMU {model} (FMI {version}) failed:\n{' '.join(cmd)}\n{r.stderr}")

@@ -284,6 +284,43 @@ def test_crashy_is_arm3_on_the_project_framework(version, tmp_path, instance):
     i.expect_error(f.doStep, 0.5, 0.01, match="does not match the FMU time")
 
 
+def _initialized(inst, fmi2):
+    if fmi2:
+        inst.fmu.setupExperiment(startTime=0.0)
+        inst.fmu.enterInitializationMode()
+    else:
+        inst.fmu.enterInitializationMode(startTime=0.0)
+    inst.fmu.exitInitializationMode()
+    return inst
+
+
+def _raw_error(inst, fn, *args, match):
+    """Calls the binary's fn directly (FMPy has no ME calls on a CS instance and vice versa)."""
+    n = len(inst.messages)
+    fn.restype = ctypes.c_int
+    assert fn(ctypes.c_void_p(inst.fmu.component), *args) == 3          # fmi2Error == fmi3Error
+    assert any(match in m for m in inst.messages[n:]), inst.messages[n:]
+
+
+@pytest.mark.parametrize("name", ["arm3_2", "arm3_3"])
+def test_arm3_one_binary_is_me_and_cs_per_instance(name, request, instance):
+    """arm3 on the project's framework (FI_BOTH_INTERFACES): the interface is the instance's, so a
+    Co-Simulation instance refuses the Model Exchange calls and a Model Exchange one doStep."""
+    path = request.getfixturevalue(name)
+    fmi2 = name.endswith("_2")
+    cs = _initialized(instance(path, "CoSimulation"), fmi2)
+    dll = cs.fmu.dll
+    _raw_error(cs, dll.fmi2GetDerivatives if fmi2 else dll.fmi3GetContinuousStateDerivatives,
+               (ctypes.c_double * 3)(), ctypes.c_size_t(3), match="not allowed for an instance of Co-Simulation")
+    me = _initialized(instance(path, "ModelExchange"), fmi2)
+    if fmi2:
+        _raw_error(me, me.fmu.dll.fmi2DoStep, ctypes.c_double(0.0), ctypes.c_double(0.01), ctypes.c_int(1),
+                   match="not allowed in event mode")
+    else:
+        _raw_error(me, me.fmu.dll.fmi3DoStep, ctypes.c_double(0.0), ctypes.c_double(0.01), ctypes.c_bool(True),
+                   None, None, None, None, match="not allowed in event mode")
+
+
 # ------------------------------------------------------------------------------------------ linear
 
 def test_linear_default_n2(linear3, linear3_me):

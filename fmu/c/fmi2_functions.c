@@ -1,6 +1,7 @@
 /*
- * fmi2_functions.c -- FMI 2.0 Co-Simulation shim of the pneumatic plant: translates the FMI 2.0 calls
- * to fmi_instance.c (state machine, checks, FMU state) and plant_core.c (the model). The model
+ * fmi2_functions.c -- FMI 2.0 Co-Simulation shim of the pneumatic plant (and Model Exchange for a
+ * model file that has it: the test FMUs of tests/c_fmus.py): translates the FMI 2.0 calls to
+ * fmi_instance.c (state machine, checks, FMU state) and plant_core.c (the model). The model
  * equations are CasADi-generated C code (plant_model.c) integrated over each communication step
  * by the RODAS4 solver in plant_solver.c. Build (see modelDescription.xml <SourceFiles>):
  *   gcc -std=c99 -O2 -fPIC -shared -fvisibility=hidden -I<fmi2 headers> fmi2_functions.c fmi_instance.c \
@@ -34,14 +35,16 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
                               fmi2Boolean loggingOn) {
     fi_any_fn logger = functions ? (fi_any_fn)functions->logger : NULL;
     void *env = functions ? functions->componentEnvironment : NULL;
+    int me = type == fmi2ModelExchange;
     (void)resources; (void)visible; (void)loggingOn;  /* errors only, always logged */
-    if (type != fmi2CoSimulation) {
+    if (!fi_has_interface(me)) {
         if (functions && functions->logger)
-            functions->logger(env, name, fmi2Error, "logStatusError",
-                              "fmi2Instantiate: this FMU supports Co-Simulation only (fmi2CoSimulation)");
+            functions->logger(env, name, fmi2Error, "logStatusError", me
+                              ? "fmi2Instantiate: this FMU supports Co-Simulation only (fmi2CoSimulation)"
+                              : "fmi2Instantiate: this FMU supports Model Exchange only (fmi2ModelExchange)");
         return NULL;
     }
-    return fi_instantiate("fmi2Instantiate", name, guid, forward_log, logger, env);
+    return fi_instantiate("fmi2Instantiate", name, guid, me, forward_log, logger, env);
 }
 
 void fmi2FreeInstance(fmi2Component c) { fi_free(IN(c)); }
@@ -149,3 +152,47 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
     (void)c; (void)s; (void)value; return fmi2Discard;
 }
+
+#if FI_HAS_ME && (FI_BOTH_INTERFACES || FI_INTERFACE_ME)
+/* ---- Model Exchange (FMI 2.0 sec. 3), for a model file that has it ------------------------- */
+fmi2Status fmi2EnterEventMode(fmi2Component c) { return (fmi2Status)fi_enter_event(IN(c), "fmi2EnterEventMode"); }
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
+    FiStatus st = fi_update_discrete(IN(c), "fmi2NewDiscreteStates");
+    if (st == FI_OK && info) {   /* no discrete states, no time events (fi_update_discrete) */
+        info->newDiscreteStatesNeeded = fmi2False;
+        info->terminateSimulation = fmi2False;
+        info->nominalsOfContinuousStatesChanged = fmi2False;
+        info->valuesOfContinuousStatesChanged = fmi2False;
+        info->nextEventTimeDefined = fmi2False;
+        info->nextEventTime = 0.0;
+    }
+    return (fmi2Status)st;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    return (fmi2Status)fi_enter_cont(IN(c), "fmi2EnterContinuousTimeMode");
+}
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean nsp, fmi2Boolean *ev, fmi2Boolean *term) {
+    (void)nsp;
+    if (ev) *ev = fmi2False;
+    if (term) *term = fmi2False;
+    return (fmi2Status)fi_completed_step(IN(c), "fmi2CompletedIntegratorStep");
+}
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real t) { return (fmi2Status)fi_set_time(IN(c), "fmi2SetTime", t); }
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n) {
+    return (fmi2Status)fi_set_states(IN(c), "fmi2SetContinuousStates", x, n);
+}
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real d[], size_t n) {
+    return (fmi2Status)fi_get_derivatives(IN(c), "fmi2GetDerivatives", d, n);
+}
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t n) {
+    (void)z; return (fmi2Status)fi_get_event_indicators(IN(c), "fmi2GetEventIndicators", n);
+}
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t n) {
+    return (fmi2Status)fi_get_states(IN(c), "fmi2GetContinuousStates", x, n);
+}
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x[], size_t n) {
+    return (fmi2Status)fi_get_nominals(IN(c), "fmi2GetNominalsOfContinuousStates", x, n);
+}
+#endif

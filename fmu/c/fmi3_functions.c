@@ -1,6 +1,6 @@
 /*
  * fmi3_functions.c -- FMI 3.0 shim of the pneumatic plant, Co-Simulation or Model Exchange (as
- * built: PLANT_INTERFACE_ME): translates the FMI 3.0 calls to fmi_instance.c (state machine,
+ * built: PLANT_INTERFACE_ME; both, chosen per instance, with FI_BOTH_INTERFACES): translates the FMI 3.0 calls to fmi_instance.c (state machine,
  * checks, FMU state) and plant_core.c (the model), like fmi2_functions.c. Build (see
  * sources/buildDescription.xml):
  *   gcc -std=c99 -O2 -fPIC -shared -fvisibility=hidden -I<fmi3 headers> fmi3_functions.c fmi_instance.c \
@@ -37,12 +37,12 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String name, fmi3String token, fmi
                                           fmi3Boolean visible, fmi3Boolean loggingOn,
                                           fmi3InstanceEnvironment env, fmi3LogMessageCallback log) {
     (void)res; (void)visible; (void)loggingOn;
-    if (!fi_is_me()) {
+    if (!fi_has_interface(1)) {
         if (log) log(env, fmi3Error, "logStatusError",
                      "fmi3InstantiateModelExchange: this FMU supports Co-Simulation only");
         return NULL;
     }
-    return fi_instantiate("fmi3InstantiateModelExchange", name, token, forward_log, (fi_any_fn)log, env);
+    return fi_instantiate("fmi3InstantiateModelExchange", name, token, 1, forward_log, (fi_any_fn)log, env);
 }
 
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3String res,
@@ -54,12 +54,12 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
     /* loggingOn: errors only, always logged */
     (void)res; (void)visible; (void)loggingOn; (void)eventModeUsed; (void)earlyReturnAllowed; (void)req;
     (void)nreq; (void)upd;
-    if (fi_is_me()) {
+    if (!fi_has_interface(0)) {
         if (log) log(env, fmi3Error, "logStatusError",
                      "fmi3InstantiateCoSimulation: this FMU supports Model Exchange only");
         return NULL;
     }
-    return fi_instantiate("fmi3InstantiateCoSimulation", name, token, forward_log, (fi_any_fn)log, env);
+    return fi_instantiate("fmi3InstantiateCoSimulation", name, token, 0, forward_log, (fi_any_fn)log, env);
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String name, fmi3String token, fmi3String res,
@@ -88,7 +88,8 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance c) {
-    if (!fi_is_me()) return fail(IN(c), "fmi3EnterEventMode", "no event mode (hasEventMode=false)");
+    if (!c) return fmi3Error;
+    if (!IN(c)->me) return fail(IN(c), "fmi3EnterEventMode", "no event mode (hasEventMode=false)");
     return (fmi3Status)fi_enter_event(IN(c), "fmi3EnterEventMode");
 }
 fmi3Status fmi3Terminate(fmi3Instance c) { return (fmi3Status)fi_terminate(IN(c), "fmi3Terminate"); }
@@ -197,14 +198,16 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte bytes[], size_
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance c, const fmi3ValueReference u[], size_t nu,
                                         const fmi3ValueReference k[], size_t nk, const fmi3Float64 s[],
                                         size_t ns, fmi3Float64 r[], size_t nr) {
-    if (!fi_is_me())
+    if (!c) return fmi3Error;
+    if (!IN(c)->me)
         return fail(IN(c), "fmi3GetDirectionalDerivative", "not provided (providesDirectionalDerivatives=false)");
     return (fmi3Status)fi_partials(IN(c), "fmi3GetDirectionalDerivative", 0, u, nu, k, nk, s, ns, r, nr);
 }
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance c, const fmi3ValueReference u[], size_t nu,
                                     const fmi3ValueReference k[], size_t nk, const fmi3Float64 s[],
                                     size_t ns, fmi3Float64 r[], size_t nr) {
-    if (!fi_is_me())
+    if (!c) return fmi3Error;
+    if (!IN(c)->me)
         return fail(IN(c), "fmi3GetAdjointDerivative", "not provided (providesAdjointDerivatives=false)");
     return (fmi3Status)fi_partials(IN(c), "fmi3GetAdjointDerivative", 1, u, nu, k, nk, s, ns, r, nr);
 }
@@ -245,7 +248,8 @@ fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance c) { (void)c; return fmi3OK; 
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean *needUpdate, fmi3Boolean *terminate,
                                     fmi3Boolean *nominalsChanged, fmi3Boolean *valuesChanged,
                                     fmi3Boolean *nextDefined, fmi3Float64 *next) {
-    if (fi_is_me() && fi_update_discrete(IN(c), "fmi3UpdateDiscreteStates") != FI_OK) return fmi3Error;
+    if (!c) return fmi3Error;
+    if (IN(c)->me && fi_update_discrete(IN(c), "fmi3UpdateDiscreteStates") != FI_OK) return fmi3Error;
     if (needUpdate) *needUpdate = fmi3False;
     if (terminate) *terminate = fmi3False;
     if (nominalsChanged) *nominalsChanged = fmi3False;
@@ -283,7 +287,7 @@ fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance c, fmi3Float64 x[], si
 }
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance c, size_t *n) { (void)c; *n = 0; return fmi3OK; }
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t *n) {
-    (void)c; *n = fi_is_me() ? FI_NX : 0; return fmi3OK;
+    *n = c && IN(c)->me ? FI_NX : 0; return fmi3OK;
 }
 
 /* ---- Co-Simulation ------------------------------------------------------------------------- */

@@ -49,13 +49,13 @@ static FiStatus wrong_mode(FmiInstance *in, const char *func, const char *allowe
     return fi_fail(in, func, "not allowed in %s (allowed: %s)", mode_name(in->mode), allowed);
 }
 
-FmiInstance *fi_instantiate(const char *func, const char *name, const char *token, FiLogFn log,
+FmiInstance *fi_instantiate(const char *func, const char *name, const char *token, int me, FiLogFn log,
                            fi_any_fn logger, void *env) {
     /* on the heap from the start: a model's state may be too large for a thread's stack (the
      * controller FMU with the prediction-error estimator: 0.5 MB) */
     FmiInstance *in = (FmiInstance *)calloc(1, sizeof *in);
     if (!in) return NULL;   /* out of memory: nothing to log with */
-    in->log = log; in->logger = logger; in->env = env;
+    in->log = log; in->logger = logger; in->env = env; in->me = me;
     snprintf(in->name, sizeof in->name, "%s", name ? name : FI_DEFAULT_NAME);
     if (!token || strcmp(token, FI_GUID) != 0) {
         fi_fail(in, func, "instantiation token (GUID) '%s' does not match this FMU's %s: use the "
@@ -70,7 +70,7 @@ FmiInstance *fi_instantiate(const char *func, const char *name, const char *toke
 
 void fi_free(FmiInstance *in) { free(in); }
 
-int fi_is_me(void) { return FI_INTERFACE_ME; }
+int fi_has_interface(int me) { return FI_BOTH_INTERFACES || (me ? FI_INTERFACE_ME : !FI_INTERFACE_ME); }
 
 /* Model Exchange: after initialisation the FMU is in event or continuous-time mode. */
 static int me_running(const FmiInstance *in) { return in->mode == FI_EVENT || in->mode == FI_CONT; }
@@ -81,7 +81,7 @@ FiStatus fi_setup(FmiInstance *in, const char *func, int tol_defined, double tol
     if (!isfinite(t0)) return fi_fail(in, func, "start time %g is not finite", t0);
     /* Model Exchange: the tolerance is the importer's integrator's; a model without a solver
      * (FI_HAS_TOLERANCE 0) ignores it */
-    if (tol_defined && FI_HAS_TOLERANCE && !FI_INTERFACE_ME) {
+    if (tol_defined && FI_HAS_TOLERANCE && !in->me) {
         if (!(tol >= FI_TOL_MIN && tol <= FI_TOL_MAX))
             return fi_fail(in, func, "tolerance %g outside [%g, %g]", tol, FI_TOL_MIN, FI_TOL_MAX);
         FI_SET_RTOL(&in->core, tol);
@@ -108,7 +108,7 @@ FiStatus fi_exit_init(FmiInstance *in, const char *func) {
         in->core.initialized = 0;
         return fi_fail(in, func, "%s", FI_INIT_FAILED);
     }
-    in->mode = FI_INTERFACE_ME ? FI_EVENT : FI_STEP;   /* FMI 3.0: ME leaves initialisation in event mode */
+    in->mode = in->me ? FI_EVENT : FI_STEP;   /* FMI 3.0: ME leaves initialisation in event mode */
     return FI_OK;
 }
 
@@ -193,7 +193,7 @@ FiStatus fi_set_state(FmiInstance *in, const char *func, const void *state) {
     in->core = *(const FiCore *)state;
     /* a state saved before the failure is a good one: leave the error state */
     if (!in->core.initialized) in->mode = FI_INSTANTIATED;
-    else if (!FI_INTERFACE_ME) in->mode = FI_STEP;
+    else if (!in->me) in->mode = FI_STEP;
     else if (!me_running(in)) in->mode = FI_EVENT;
     in->error[0] = 0;
     return FI_OK;
@@ -237,9 +237,14 @@ FiStatus fi_not_provided(FmiInstance *in, const char *func, const char *why) {
 
 #if FI_HAS_ME
 /* ---- Model Exchange ------------------------------------------------------------------------ */
+static FiStatus not_me(FmiInstance *in, const char *func) {
+    if (!fi_has_interface(1)) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    return fi_fail(in, func, "not allowed for an instance of Co-Simulation (instantiate for Model Exchange)");
+}
+
 FiStatus fi_enter_event(FmiInstance *in, const char *func) {
     if (!in) return FI_ERROR;
-    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!in->me) return not_me(in, func);
     if (!me_running(in)) return wrong_mode(in, func, "continuous-time or event mode");
     in->mode = FI_EVENT;
     return FI_OK;
@@ -247,7 +252,7 @@ FiStatus fi_enter_event(FmiInstance *in, const char *func) {
 
 FiStatus fi_enter_cont(FmiInstance *in, const char *func) {
     if (!in) return FI_ERROR;
-    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!in->me) return not_me(in, func);
     if (in->mode != FI_EVENT) return wrong_mode(in, func, "event mode");
     in->mode = FI_CONT;
     return FI_OK;
@@ -255,21 +260,21 @@ FiStatus fi_enter_cont(FmiInstance *in, const char *func) {
 
 FiStatus fi_update_discrete(FmiInstance *in, const char *func) {
     if (!in) return FI_ERROR;
-    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!in->me) return not_me(in, func);
     if (in->mode != FI_EVENT) return wrong_mode(in, func, "event mode");
     return FI_OK;   /* no discrete states, no time events */
 }
 
 FiStatus fi_completed_step(FmiInstance *in, const char *func) {
     if (!in) return FI_ERROR;
-    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!in->me) return not_me(in, func);
     if (in->mode != FI_CONT) return wrong_mode(in, func, "continuous-time mode");
     return FI_OK;
 }
 
 FiStatus fi_set_time(FmiInstance *in, const char *func, double t) {
     if (!in) return FI_ERROR;
-    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!in->me) return not_me(in, func);
     if (!me_running(in)) return wrong_mode(in, func, "continuous-time or event mode");
     if (!isfinite(t)) return fi_fail(in, func, "time %g is not finite", t);
     in->core.t = t;
@@ -283,7 +288,7 @@ static FiStatus check_nx(FmiInstance *in, const char *func, size_t n) {
 
 FiStatus fi_set_states(FmiInstance *in, const char *func, const double x[], size_t n) {
     if (!in) return FI_ERROR;
-    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!in->me) return not_me(in, func);
     if (!me_running(in)) return wrong_mode(in, func, "continuous-time or event mode");
     if (check_nx(in, func, n) != FI_OK) return FI_ERROR;
     core_set_x(&in->core, x);
@@ -292,7 +297,7 @@ FiStatus fi_set_states(FmiInstance *in, const char *func, const double x[], size
 
 FiStatus fi_get_states(FmiInstance *in, const char *func, double x[], size_t n) {
     if (!in) return FI_ERROR;
-    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!in->me) return not_me(in, func);
     if (check_nx(in, func, n) != FI_OK) return FI_ERROR;
     core_get_x(&in->core, x);
     return FI_OK;
@@ -300,7 +305,7 @@ FiStatus fi_get_states(FmiInstance *in, const char *func, double x[], size_t n) 
 
 FiStatus fi_get_derivatives(FmiInstance *in, const char *func, double dx[], size_t n) {
     if (!in) return FI_ERROR;
-    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!in->me) return not_me(in, func);
     if (check_nx(in, func, n) != FI_OK) return FI_ERROR;
     if (core_derivatives(&in->core, &in->work, dx) != CORE_OK)
         return fi_fail(in, func, "model evaluation failed at the current states, inputs and parameters");
@@ -309,7 +314,7 @@ FiStatus fi_get_derivatives(FmiInstance *in, const char *func, double dx[], size
 
 FiStatus fi_get_nominals(FmiInstance *in, const char *func, double nom[], size_t n) {
     if (!in) return FI_ERROR;
-    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!in->me) return not_me(in, func);
     if (check_nx(in, func, n) != FI_OK) return FI_ERROR;
     memcpy(nom, core_nominals(), sizeof(double) * FI_NX);
     return FI_OK;
@@ -317,7 +322,7 @@ FiStatus fi_get_nominals(FmiInstance *in, const char *func, double nom[], size_t
 
 FiStatus fi_get_event_indicators(FmiInstance *in, const char *func, size_t n) {
     if (!in) return FI_ERROR;
-    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!in->me) return not_me(in, func);
     if (n != 0) return fi_fail(in, func, "%lu event indicators asked for, the FMU has none", (unsigned long)n);
     return FI_OK;
 }
@@ -328,7 +333,7 @@ FiStatus fi_partials(FmiInstance *in, const char *func, int adjoint, const unsig
     double J[CORE_NROW * CORE_NCOL];
     size_t i, j;
     if (!in) return FI_ERROR;
-    if (!FI_INTERFACE_ME) return fi_fail(in, func, "this FMU supports Co-Simulation only");
+    if (!in->me) return not_me(in, func);
     if (ns != (adjoint ? nu : nk) || nsens != (adjoint ? nk : nu))
         return fi_fail(in, func, "nSeed (%lu) and nSensitivity (%lu) must be the numbers of %s (%lu) and %s (%lu)",
                        (unsigned long)ns, (unsigned long)nsens, adjoint ? "unknowns" : "knowns",

@@ -3,7 +3,7 @@
  * FMI 3.0 shims (fmi2_functions.c, fmi3_functions.c), after the layout of the Modelica Association's Reference
  * FMUs: the shims only translate arguments and status codes; everything that decides (modes,
  * checks, error messages, the error state, FMU state) lives here, the model in plant_core.c (the
- * plant FMUs) or controller_model.c (the controller FMU).
+ * plant FMUs), controller_model.c (the controller FMU) or a test FMU's model file (tests/fmus).
  */
 #ifndef PNEUMO_FMI_INSTANCE_H
 #define PNEUMO_FMI_INSTANCE_H
@@ -14,6 +14,12 @@
  * fmi_model.h, the plant's (this folder's) or, in the controller FMU's sources, the controller's
  * (controller_fmi_model.h, shipped under that name). */
 #include "fmi_model.h"
+
+/* FI_BOTH_INTERFACES 1 in a model file: one binary is Co-Simulation and Model Exchange, chosen per
+ * instance at instantiation (the test FMUs of tests/c_fmus.py); otherwise FI_INTERFACE_ME says which. */
+#ifndef FI_BOTH_INTERFACES
+#define FI_BOTH_INTERFACES 0
+#endif
 
 /* Same numbers as fmi2Status and fmi3Status (OK, Warning, Discard, Error, Fatal). */
 typedef enum { FI_OK = 0, FI_WARNING = 1, FI_DISCARD = 2, FI_ERROR = 3, FI_FATAL = 4 } FiStatus;
@@ -38,15 +44,16 @@ typedef struct FmiInstance {
     void *env;                   /* componentEnvironment / instanceEnvironment */
     char name[128];
     FiMode mode;
+    int me;                      /* instantiated for Model Exchange */
     char error[480];             /* in FI_ERROR_STATE: what failed */
 } FmiInstance;
 
 /* Checks the instantiation token (GUID); NULL (with a logged message) on a mismatch. Only errors
  * are logged, always: there are no debug messages, hence no loggingOn flag. */
-FmiInstance *fi_instantiate(const char *func, const char *name, const char *token, FiLogFn log,
+FmiInstance *fi_instantiate(const char *func, const char *name, const char *token, int me, FiLogFn log,
                            fi_any_fn logger, void *env);
-/* 1 when this build is the Model Exchange FMU, 0 for Co-Simulation */
-int fi_is_me(void);
+/* 1 when this build has the interface: Model Exchange (me = 1) or Co-Simulation (me = 0) */
+int fi_has_interface(int me);
 void fi_free(FmiInstance *in);
 FiStatus fi_fail(FmiInstance *in, const char *func, const char *fmt, ...);
 FiStatus fi_setup(FmiInstance *in, const char *func, int tol_defined, double tol, double t0);
