@@ -321,6 +321,24 @@ def test_arm3_one_binary_is_me_and_cs_per_instance(name, request, instance):
                    None, None, None, None, match="not allowed in event mode")
 
 
+@pytest.mark.parametrize("name", ["static2", "static3"])
+def test_static_refuses_a_discrete_input_in_continuous_time_mode(name, request, instance):
+    """static on the project's framework: FI_DISCRETE_INPUT(ud) is refused in continuous-time mode
+    (FMI), accepted in event mode; the continuous input u in both."""
+    fmi2 = name.endswith("2")
+    me = _initialized(instance(request.getfixturevalue(name), "ModelExchange"), fmi2)
+    f, vr = me.fmu, me.vr
+    set_, get = (f.setReal, f.getReal) if fmi2 else (f.setFloat64, f.getFloat64)
+    set_([vr["ud"]], [2.0])
+    f.enterContinuousTimeMode()
+    set_([vr["u"]], [1.0])
+    me.expect_error(set_, [vr["ud"]], [3.0], match="is a discrete input: set it in event mode")
+    assert get([vr["y"], vr["yd"]]) == [2.5 * 1.0 + 0.5, 2.0]
+    f.enterEventMode()
+    set_([vr["ud"]], [3.0])
+    assert get([vr["yd"]]) == [3.0]
+
+
 # ------------------------------------------------------------------------------------------ linear
 
 def test_linear_default_n2(linear3, linear3_me):

@@ -148,8 +148,12 @@ FiStatus fi_set(FmiInstance *in, const char *func, const unsigned vr[], size_t n
     if (!in) return FI_ERROR;
     if (in->mode == FI_ERROR_STATE) return in_error(in, func);
     if (in->mode == FI_TERMINATED) return wrong_mode(in, func, "instantiated, initialization or step mode");
-    for (i = 0; i < n; ++i)
+    for (i = 0; i < n; ++i) {
+        if (in->mode == FI_CONT && FI_DISCRETE_INPUT(vr[i]))
+            return fi_fail(in, func, "value reference %u is a discrete input: set it in event mode, not in "
+                           "continuous-time mode", vr[i]);
         if (core_set(&in->core, vr[i], value[i], msg, sizeof msg) != CORE_OK) return fi_fail(in, func, "%s", msg);
+    }
     return FI_OK;
 }
 

@@ -20,6 +20,11 @@
 #ifndef FI_BOTH_INTERFACES
 #define FI_BOTH_INTERFACES 0
 #endif
+/* FI_DISCRETE_INPUT(vr) nonzero in a model file: vr is a discrete input, which FMI does not let an
+ * importer set in continuous-time mode (FMI 2.0 sec. 3.2.3, FMI 3.0 sec. 3.2.2) */
+#ifndef FI_DISCRETE_INPUT
+#define FI_DISCRETE_INPUT(vr) ((void)(vr), 0)
+#endif
 
 /* Same numbers as fmi2Status and fmi3Status (OK, Warning, Discard, Error, Fatal). */
 typedef enum { FI_OK = 0, FI_WARNING = 1, FI_DISCARD = 2, FI_ERROR = 3, FI_FATAL = 4 } FiStatus;

@@ -1,63 +1,87 @@
-/* Static plant without states (FMI 2 and 3): direct feedthrough y = k u + c, and a discrete input
- * ud copied to the discrete output yd (FMI: a discrete input may not be set in continuous-time mode;
- * this FMU refuses it there). */
-#include "model.h"
-#include "model_vars.h"
+/* Static plant without states (FMI 2 and 3, ME and CS) on the project's FMI framework
+ * (static_fmi_model.h): direct feedthrough y = k u + c, and a discrete input ud copied to the
+ * discrete output yd (FMI: a discrete input may not be set in continuous-time mode; the framework
+ * refuses it there, FI_DISCRETE_INPUT). */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
 
-typedef struct { double u, ud, k, c; } Data;
+#include "fmi_model.h"
 
-const size_t MODEL_DATA_SIZE = sizeof(Data);
-#define DD ((Data *)c->data)
+#define STATIC_MAGIC 0x53544130u /* "STA0" */
 
-void model_reset(Instance *c) {
-    DD->u = START_u;
-    DD->ud = START_ud;
-    DD->k = START_k;
-    DD->c = START_c;
+void core_defaults(StaticCore *c) {
+    memset(c, 0, sizeof *c);
+    c->magic = STATIC_MAGIC;
+    c->u = START_u;
+    c->ud = START_ud;
+    c->k = START_k;
+    c->c = START_c;
 }
 
-Status model_exit_config(Instance *c) { (void)c; return OK; }
-Status model_exit_init(Instance *c) { (void)c; return OK; }
-size_t model_var_size(Instance *c, const VarEntry *e) { (void)c; (void)e; return 1; }
+void core_start(StaticCore *c) { (void)c; }
+int core_check(const StaticCore *c, char *msg, size_t n) { (void)c; (void)msg; (void)n; return 0; }
+int core_valid(const StaticCore *c) { return c->magic == STATIC_MAGIC; }
 
-Status model_get(Instance *c, const VarEntry *e, void *dst) {
-    Data *d = DD;
-    double *x = dst;
-    switch (e->vr) {
-    case VR_u: *x = d->u; break;
-    case VR_ud: *x = d->ud; break;
-    case VR_k: *x = d->k; break;
-    case VR_c: *x = d->c; break;
-    case VR_y: *x = d->k * d->u + d->c; break;
-    case VR_yd: *x = d->ud; break;
-    default: return Error;
+int core_get(StaticCore *c, StaticWork *w, unsigned vr, double *value) {
+    (void)w;
+    switch (vr) {
+    case VR_time: *value = c->t; break;
+    case VR_u: *value = c->u; break;
+    case VR_ud: *value = c->ud; break;
+    case VR_k: *value = c->k; break;
+    case VR_c: *value = c->c; break;
+    case VR_y: *value = c->k * c->u + c->c; break;
+    case VR_yd: *value = c->ud; break;
+    default: return CORE_UNKNOWN_VR;
     }
-    return OK;
+    return CORE_OK;
 }
 
-Status model_set(Instance *c, const VarEntry *e, const void *src) {
-    Data *d = DD;
-    double x = *(const double *)src;
-    switch (e->vr) {
-    case VR_u: d->u = x; break;
-    case VR_ud: d->ud = x; break;
-    case VR_k: d->k = x; break;
-    case VR_c: d->c = x; break;
-    default: return Error;
+int core_outputs(StaticCore *c, StaticWork *w) {
+    (void)w;
+    return isfinite(c->k * c->u + c->c) ? CORE_OK : CORE_EVAL_ERROR;
+}
+
+int core_set(StaticCore *c, unsigned vr, double value, char *msg, size_t n) {
+    if (!isfinite(value)) {
+        snprintf(msg, n, "value %g for value reference %u is not finite", value, vr);
+        return CORE_NOT_SETTABLE;
     }
-    return OK;
+    switch (vr) {
+    case VR_u: c->u = value; break;
+    case VR_ud: c->ud = value; break;
+    case VR_k: c->k = value; break;
+    case VR_c: c->c = value; break;
+    case VR_time: case VR_y: case VR_yd:
+        snprintf(msg, n, "value reference %u is not settable (time or an output)", vr);
+        return CORE_NOT_SETTABLE;
+    default:
+        snprintf(msg, n, "unknown value reference %u", vr);
+        return CORE_UNKNOWN_VR;
+    }
+    return CORE_OK;
 }
 
-size_t model_n_states(Instance *c) { (void)c; return 0; }
-size_t model_n_events(Instance *c) { (void)c; return 0; }
-void model_get_states(Instance *c, double x[]) { (void)c; (void)x; }
-void model_set_states(Instance *c, const double x[]) { (void)c; (void)x; }
-void model_get_derivatives(Instance *c, double dx[]) { (void)c; (void)dx; }
-void model_get_event_indicators(Instance *c, double z[]) { (void)c; (void)z; }
-
-void model_event_update(Instance *c) {
-    c->d.newDiscreteStatesNeeded = false;
-    c->d.nextEventTimeDefined = false;
+int core_step(StaticCore *c, StaticWork *w, double h) {
+    c->t += h;
+    return core_outputs(c, w);
 }
 
-Status model_do_step(Instance *c, double t, double H) { (void)c; (void)t; (void)H; return OK; }
+/* ---- Model Exchange: no states ------------------------------------------------------------- */
+void core_get_x(const StaticCore *c, double x[]) { (void)c; (void)x; }
+void core_set_x(StaticCore *c, const double x[]) { (void)c; (void)x; }
+const double *core_nominals(void) { static const double none[1] = {1.0}; return none; }
+int core_derivatives(StaticCore *c, StaticWork *w, double dx[]) { (void)dx; return core_outputs(c, w); }
+
+int core_row(unsigned vr) { return vr == VR_y ? 0 : vr == VR_yd ? 1 : -1; }
+int core_col(unsigned vr) { return vr == VR_u ? 0 : vr == VR_ud ? 1 : -1; }
+
+int core_jacobian(StaticCore *c, StaticWork *w, double J[CORE_NROW * CORE_NCOL]) {
+    (void)w;
+    J[0 * CORE_NROW + 0] = c->k;       /* dy/du */
+    J[0 * CORE_NROW + 1] = 0.0;
+    J[1 * CORE_NROW + 0] = 0.0;
+    J[1 * CORE_NROW + 1] = 1.0;        /* dyd/dud */
+    return CORE_OK;
+}
