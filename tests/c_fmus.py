@@ -208,7 +208,7 @@ MODELS = {
                    tolerance=1e-6, description="static plant (no states) with a discrete input",
                    framework="project"),
     "osc": dict(variables=OSC, versions=(2, 3), event_indicators=(), stop_time=5.0, step=0.01, tolerance=1e-6,
-                directional=True,
+                directional=True, framework="project",
                 description="damped oscillator without inputs, settable initial states"),
     "ball": dict(variables=BALL, versions=(2, 3), event_indicators=("z",), stop_time=3.0, step=0.01,
                  tolerance=1e-6, description="bouncing ball with a state event, a time event and an input"),

@@ -339,6 +339,30 @@ def test_static_refuses_a_discrete_input_in_continuous_time_mode(name, request, 
     assert get([vr["yd"]]) == [3.0]
 
 
+@pytest.mark.parametrize("name", ["osc2", "osc3"])
+def test_osc_approx_start_only_before_initialisation(name, request, instance):
+    """osc on the project's framework: vel (initial="approx", FI_APPROX) is settable only before
+    EnterInitializationMode, pos (initial="exact") up to ExitInitializationMode; the ME
+    directional derivatives are the exact ones."""
+    fmi2 = name.endswith("2")
+    i = instance(request.getfixturevalue(name), "ModelExchange")
+    f, vr = i.fmu, i.vr
+    set_ = f.setReal if fmi2 else f.setFloat64
+    set_([vr["vel"]], [0.5])
+    if fmi2:
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+    else:
+        f.enterInitializationMode(startTime=0.0)
+    i.expect_error(set_, [vr["vel"]], [0.25], match='has initial="approx": set it before EnterInitializationMode')
+    set_([vr["pos"]], [2.0])
+    f.exitInitializationMode()
+    i.expect_error(set_, [vr["pos"]], [1.0], match="set before ExitInitializationMode")
+    dd = f.getDirectionalDerivative([vr["der(vel)"], vr["pos"]], [vr["pos"]], [1.0]) if fmi2 else \
+        f.getDirectionalDerivative([vr["der(vel)"], vr["pos"]], [vr["pos"]], [1.0], 2)
+    assert list(dd) == [-4.0, 1.0]                     # -w^2 with w = 2; d pos / d pos
+
+
 # ------------------------------------------------------------------------------------------ linear
 
 def test_linear_default_n2(linear3, linear3_me):

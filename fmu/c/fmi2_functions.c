@@ -108,6 +108,11 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
                                         const fmi2ValueReference z[], size_t nz, const fmi2Real dv[],
                                         fmi2Real dz[]) {
+#if FI_HAS_ME && (FI_BOTH_INTERFACES || FI_INTERFACE_ME)
+    /* u: the unknowns, z: the knowns, dv: the seed, dz: the result (FMI 2.0 sec. 2.1.9) */
+    if (c && IN(c)->me)
+        return (fmi2Status)fi_partials(IN(c), "fmi2GetDirectionalDerivative", 0, u, nu, z, nz, dv, nz, dz, nu);
+#endif
     (void)u; (void)nu; (void)z; (void)nz; (void)dv; (void)dz;
     return (fmi2Status)fi_not_provided(IN(c), "fmi2GetDirectionalDerivative",
                                        "not provided (providesDirectionalDerivative=false)");

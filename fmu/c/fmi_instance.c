@@ -149,6 +149,9 @@ FiStatus fi_set(FmiInstance *in, const char *func, const unsigned vr[], size_t n
     if (in->mode == FI_ERROR_STATE) return in_error(in, func);
     if (in->mode == FI_TERMINATED) return wrong_mode(in, func, "instantiated, initialization or step mode");
     for (i = 0; i < n; ++i) {
+        if (in->mode != FI_INSTANTIATED && FI_APPROX(vr[i]))
+            return fi_fail(in, func, "value reference %u has initial=\"approx\": set it before "
+                           "EnterInitializationMode", vr[i]);
         if (in->mode == FI_CONT && FI_DISCRETE_INPUT(vr[i]))
             return fi_fail(in, func, "value reference %u is a discrete input: set it in event mode, not in "
                            "continuous-time mode", vr[i]);

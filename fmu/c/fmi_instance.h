@@ -25,6 +25,11 @@
 #ifndef FI_DISCRETE_INPUT
 #define FI_DISCRETE_INPUT(vr) ((void)(vr), 0)
 #endif
+/* FI_APPROX(vr) nonzero: vr has initial="approx", an iteration start that FMI lets an importer set
+ * only before EnterInitializationMode (FMI 2.0 sec. 3.2.3, FMI 3.0 sec. 2.4.7.5) */
+#ifndef FI_APPROX
+#define FI_APPROX(vr) ((void)(vr), 0)
+#endif
 
 /* Same numbers as fmi2Status and fmi3Status (OK, Warning, Discard, Error, Fatal). */
 typedef enum { FI_OK = 0, FI_WARNING = 1, FI_DISCARD = 2, FI_ERROR = 3, FI_FATAL = 4 } FiStatus;

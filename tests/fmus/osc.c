@@ -1,115 +1,140 @@
-/* Damped oscillator without inputs (FMI 2 and 3):  pos' = vel,  vel' = -w^2 pos - 2 zeta w vel.
+/* Damped oscillator without inputs (FMI 2 and 3, ME and CS) on the project's FMI framework
+ * (osc_fmi_model.h):  pos' = vel,  vel' = -w^2 pos - 2 zeta w vel.
  * Directional derivatives (ME): exact, unless dd_bug = 1, which returns 0 for the outputs pos and vel
  * (d pos/d pos = 0: the kind of wrong answer the Reference FMUs' VanDerPol gave an importer).
  * pos and vel are outputs and states; pos has initial="exact" (start 1), vel initial="approx"
- * (start 0): both are set before initialisation, as the Reference FMUs' BouncingBall h.
+ * (start 0, FI_APPROX): both are set before initialisation, as the Reference FMUs' BouncingBall h.
  * CS: classical RK4, 20 substeps per communication step. */
+#include <math.h>
+#include <stdio.h>
 #include <string.h>
 
-#include "model.h"
-#include "model_vars.h"
+#include "fmi_model.h"
 
 #define SUBSTEPS 20
+#define OSC_MAGIC 0x4f534330u /* "OSC0" */
 
-typedef struct { double x[2], w, zeta, dd_bug; } Data;
-
-const size_t MODEL_DATA_SIZE = sizeof(Data);
-#define DD ((Data *)c->data)
-
-void model_reset(Instance *c) {
-    DD->x[0] = START_pos;
-    DD->x[1] = START_vel;
-    DD->w = START_w;
-    DD->zeta = START_zeta;
-    DD->dd_bug = START_dd_bug;
+void core_defaults(OscCore *c) {
+    memset(c, 0, sizeof *c);
+    c->magic = OSC_MAGIC;
+    c->x[0] = START_pos;
+    c->x[1] = START_vel;
+    c->w = START_w;
+    c->zeta = START_zeta;
+    c->dd_bug = START_dd_bug;
 }
 
-Status model_exit_config(Instance *c) { (void)c; return OK; }
-Status model_exit_init(Instance *c) { (void)c; return OK; }
-size_t model_var_size(Instance *c, const VarEntry *e) { (void)c; (void)e; return 1; }
+void core_start(OscCore *c) { (void)c; }
+int core_check(const OscCore *c, char *msg, size_t n) { (void)c; (void)msg; (void)n; return 0; }
+int core_valid(const OscCore *c) { return c->magic == OSC_MAGIC; }
 
-static void derivatives(const Data *d, const double x[], double dx[]) {
+static void derivatives(const OscCore *c, const double x[2], double dx[2]) {
     dx[0] = x[1];
-    dx[1] = -d->w * d->w * x[0] - 2 * d->zeta * d->w * x[1];
+    dx[1] = -c->w * c->w * x[0] - 2 * c->zeta * c->w * x[1];
 }
 
-Status model_get(Instance *c, const VarEntry *e, void *dst) {
-    Data *d = DD;
-    double *x = dst, dx[2];
-    derivatives(d, d->x, dx);
-    switch (e->vr) {
-    case VR_pos: *x = d->x[0]; break;
-    case VR_vel: *x = d->x[1]; break;
-    case VR_der_pos: *x = dx[0]; break;
-    case VR_der_vel: *x = dx[1]; break;
-    case VR_w: *x = d->w; break;
-    case VR_zeta: *x = d->zeta; break;
-    case VR_dd_bug: *x = d->dd_bug; break;
-    default: return Error;
+int core_get(OscCore *c, OscWork *w, unsigned vr, double *value) {
+    double dx[2];
+    (void)w;
+    derivatives(c, c->x, dx);
+    switch (vr) {
+    case VR_time: *value = c->t; break;
+    case VR_pos: *value = c->x[0]; break;
+    case VR_vel: *value = c->x[1]; break;
+    case VR_der_pos: *value = dx[0]; break;
+    case VR_der_vel: *value = dx[1]; break;
+    case VR_w: *value = c->w; break;
+    case VR_zeta: *value = c->zeta; break;
+    case VR_dd_bug: *value = c->dd_bug; break;
+    default: return CORE_UNKNOWN_VR;
     }
-    return OK;
+    return CORE_OK;
 }
 
-Status model_set(Instance *c, const VarEntry *e, const void *src) {
-    Data *d = DD;
-    double x = *(const double *)src;
-    switch (e->vr) {
-    case VR_pos: d->x[0] = x; break;
-    case VR_vel: d->x[1] = x; break;
-    case VR_w: d->w = x; break;
-    case VR_zeta: d->zeta = x; break;
-    case VR_dd_bug: d->dd_bug = x; break;
-    default: return Error;
+int core_outputs(OscCore *c, OscWork *w) {
+    double dx[2];
+    return core_derivatives(c, w, dx);
+}
+
+int core_set(OscCore *c, unsigned vr, double value, char *msg, size_t n) {
+    if (!isfinite(value)) {
+        snprintf(msg, n, "value %g for value reference %u is not finite", value, vr);
+        return CORE_NOT_SETTABLE;
     }
-    return OK;
+    /* pos (initial="exact") is a start value: not after initialisation (vel: FI_APPROX) */
+    if (c->initialized && vr == VR_pos) {
+        snprintf(msg, n, "value reference %u (pos, initial=\"exact\") is set before ExitInitializationMode", vr);
+        return CORE_NOT_SETTABLE;
+    }
+    switch (vr) {
+    case VR_pos: c->x[0] = value; break;
+    case VR_vel: c->x[1] = value; break;
+    case VR_w: c->w = value; break;
+    case VR_zeta: c->zeta = value; break;
+    case VR_dd_bug: c->dd_bug = value; break;
+    case VR_time: case VR_der_pos: case VR_der_vel:
+        snprintf(msg, n, "value reference %u is not settable (time or a derivative)", vr);
+        return CORE_NOT_SETTABLE;
+    default:
+        snprintf(msg, n, "unknown value reference %u", vr);
+        return CORE_UNKNOWN_VR;
+    }
+    return CORE_OK;
 }
 
-size_t model_n_states(Instance *c) { (void)c; return 2; }
-size_t model_n_events(Instance *c) { (void)c; return 0; }
-void model_get_states(Instance *c, double x[]) { memcpy(x, DD->x, sizeof DD->x); }
-void model_set_states(Instance *c, const double x[]) { memcpy(DD->x, x, sizeof DD->x); }
-void model_get_derivatives(Instance *c, double dx[]) { derivatives(DD, DD->x, dx); }
-void model_get_event_indicators(Instance *c, double z[]) { (void)c; (void)z; }
-
-void model_event_update(Instance *c) {
-    c->d.newDiscreteStatesNeeded = false;
-    c->d.nextEventTimeDefined = false;
-}
-
-Status model_do_step(Instance *c, double t, double H) {
-    (void)t;
-    Data *d = DD;
+int core_step(OscCore *c, OscWork *w, double H) {
     double h = H / SUBSTEPS, k1[2], k2[2], k3[2], k4[2], xt[2];
-    for (int s = 0; s < SUBSTEPS; s++) {
-        derivatives(d, d->x, k1);
-        for (int i = 0; i < 2; i++) xt[i] = d->x[i] + 0.5 * h * k1[i];
-        derivatives(d, xt, k2);
-        for (int i = 0; i < 2; i++) xt[i] = d->x[i] + 0.5 * h * k2[i];
-        derivatives(d, xt, k3);
-        for (int i = 0; i < 2; i++) xt[i] = d->x[i] + h * k3[i];
-        derivatives(d, xt, k4);
-        for (int i = 0; i < 2; i++) d->x[i] += h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
+    int s, i;
+    for (s = 0; s < SUBSTEPS; s++) {
+        derivatives(c, c->x, k1);
+        for (i = 0; i < 2; i++) xt[i] = c->x[i] + 0.5 * h * k1[i];
+        derivatives(c, xt, k2);
+        for (i = 0; i < 2; i++) xt[i] = c->x[i] + 0.5 * h * k2[i];
+        derivatives(c, xt, k3);
+        for (i = 0; i < 2; i++) xt[i] = c->x[i] + h * k3[i];
+        derivatives(c, xt, k4);
+        for (i = 0; i < 2; i++) c->x[i] += h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
     }
-    return OK;
+    if (core_outputs(c, w) != CORE_OK) return CORE_EVAL_ERROR;
+    c->t += H;
+    return CORE_OK;
 }
 
-/* d(unknown)/d(known) of the scalar variables */
-static double partial(const Data *d, unsigned u, unsigned k) {
-    int kp = k == VR_pos, kv = k == VR_vel;
-    switch (u) {
-    case VR_pos: return d->dd_bug != 0 ? 0.0 : kp;
-    case VR_vel: return d->dd_bug != 0 ? 0.0 : kv;
-    case VR_der_pos: return kv;
-    case VR_der_vel: return kp ? -d->w * d->w : kv ? -2 * d->zeta * d->w : 0.0;
-    default: return 0.0;
+/* ---- Model Exchange ------------------------------------------------------------------------ */
+void core_get_x(const OscCore *c, double x[2]) { memcpy(x, c->x, sizeof c->x); }
+void core_set_x(OscCore *c, const double x[2]) { memcpy(c->x, x, sizeof c->x); }
+
+const double *core_nominals(void) {
+    static const double nominal[2] = {1.0, 1.0};
+    return nominal;
+}
+
+int core_derivatives(OscCore *c, OscWork *w, double dx[2]) {
+    (void)w;
+    derivatives(c, c->x, dx);
+    return isfinite(dx[0]) && isfinite(dx[1]) ? CORE_OK : CORE_EVAL_ERROR;
+}
+
+int core_row(unsigned vr) {
+    switch (vr) {
+    case VR_der_pos: return 0;
+    case VR_der_vel: return 1;
+    case VR_pos: return 2;
+    case VR_vel: return 3;
+    default: return -1;
     }
 }
 
-Status model_directional(Instance *c, const unsigned unknowns[], size_t nU, const unsigned knowns[], size_t nK,
-                         const double seed[], double sens[]) {
-    for (size_t i = 0; i < nU; i++) {
-        sens[i] = 0;
-        for (size_t j = 0; j < nK; j++) sens[i] += partial(DD, unknowns[i], knowns[j]) * seed[j];
-    }
-    return OK;
+int core_col(unsigned vr) { return vr == VR_pos ? 0 : vr == VR_vel ? 1 : -1; }
+
+int core_jacobian(OscCore *c, OscWork *w, double J[CORE_NROW * CORE_NCOL]) {
+    double out = c->dd_bug != 0 ? 0.0 : 1.0;   /* the bug: d pos/d pos = d vel/d vel = 0 */
+    (void)w;
+    memset(J, 0, sizeof(double) * CORE_NROW * CORE_NCOL);
+    J[1 * CORE_NROW + 0] = 1.0;                         /* der(pos) = vel */
+    J[0 * CORE_NROW + 1] = -c->w * c->w;                /* der(vel) */
+    J[1 * CORE_NROW + 1] = -2 * c->zeta * c->w;
+    J[0 * CORE_NROW + 2] = out;
+    J[1 * CORE_NROW + 3] = out;
+    return CORE_OK;
 }
