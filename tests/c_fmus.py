@@ -1,7 +1,7 @@
 """Small test FMUs written in C (sources in tests/fmus/), compiled with gcc and zipped by the tests.
 
 :func:`build_test_fmu` compiles ``<fmiN>_framework.c + fmu_common.c + <model>.c`` (the test FMUs' own
-framework) or, for the models with ``framework="project"`` (arm3, crashy), the project's FMI
+framework) or, for the models with ``framework="project"`` (arm3, crashy, static, osc), the project's FMI
 framework ``fmu/c/fmi<N>_functions.c + fmi_instance.c`` over ``<model>.c`` with ``<model>_fmi_model.h``
 as ``fmi_model.h`` (as the controller FMU is built). It writes an ``.fmu`` archive whose
 modelDescription.xml is generated here from the compact specs in :data:`MODELS`. The same specs
@@ -19,8 +19,8 @@ Models (value references are identical in FMI 2 and FMI 3; ``vr 0`` is ``time``)
 * ``ss`` (FMI 3): x' = A x + B u, y = C x + D u with u, y, x sized by the structural parameters
   m, n, r (the Reference FMUs' StateSpace); x is a local state with initial="exact"; doStep returns
   fmi3Fatal after ``t_fatal`` (and the FMU aborts on any later call, which FMI forbids).
-* ``static`` (FMI 2, 3): no states, y = k u + c (feedthrough) and a discrete input ud -> yd.
-* ``osc`` (FMI 2, 3): damped oscillator without inputs; outputs pos (initial="exact") and vel
+* ``static`` (FMI 2, 3, on the project's framework): no states, y = k u + c (feedthrough) and a discrete input ud -> yd.
+* ``osc`` (FMI 2, 3, on the project's framework): damped oscillator without inputs; outputs pos (initial="exact") and vel
   (initial="approx") are its states; ME directional derivatives, wrong for the outputs with
   ``dd_bug = 1``.
 * ``crashy`` (FMI 2, 3, Co-Simulation only, on the project's framework): ``arm3`` (crashy.c

@@ -178,7 +178,7 @@ def test_diverging_plant_ends_at_the_output_limit_without_warnings(linear3_me, t
 def test_fmu_log_reaches_the_message_and_fmu_log(arm3_3_me, tmp_path):
     doc = _doc(arm3_3_me)
     doc["plant"]["parameters"] = {"tau": 0.0}
-    with pytest.raises(ValueError, match=r"FMU log: tau must be > 0 but was 0"):
+    with pytest.raises(ValueError, match=r"FMU log: .*tau must be > 0 but was 0"):
         run_to_dir(scenario_from_dict(doc), tmp_path)
     assert "tau must be > 0 but was 0" in (tmp_path / "fmu.log").read_text()
 
