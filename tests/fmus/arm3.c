@@ -80,13 +80,13 @@ int core_step(Arm3Core *c, Arm3Work *w, double h) {
 }
 
 /* ---- Model Exchange ------------------------------------------------------------------------ */
-void core_get_x(const Arm3Core *c, double x[3]) {
+void core_get_x(const Arm3Core *c, double x[]) {
     x[0] = c->arm.beta;
     x[1] = c->arm.omega;
     x[2] = c->arm.P;
 }
 
-void core_set_x(Arm3Core *c, const double x[3]) {
+void core_set_x(Arm3Core *c, const double x[]) {
     c->arm.beta = x[0];
     c->arm.omega = x[1];
     c->arm.P = x[2];
@@ -97,7 +97,7 @@ const double *core_nominals(void) {
     return nominal;
 }
 
-int core_derivatives(Arm3Core *c, Arm3Work *w, double dx[3]) {
+int core_derivatives(Arm3Core *c, Arm3Work *w, double dx[]) {
     (void)w;
     arm3_derivatives(&c->arm, dx);
     return isfinite(dx[0]) && isfinite(dx[1]) && isfinite(dx[2]) && isfinite(c->arm.beta) ? CORE_OK
@@ -127,7 +127,7 @@ int core_col(unsigned vr) {
 }
 
 /* the plant is linear: J is constant but for J_hat, tau, gain */
-int core_jacobian(Arm3Core *c, Arm3Work *w, double J[CORE_NROW * CORE_NCOL]) {
+int core_jacobian(Arm3Core *c, Arm3Work *w, double J[]) {
     (void)w;
     memset(J, 0, sizeof(double) * CORE_NROW * CORE_NCOL);
     J[1 * CORE_NROW + 0] = 1.0;                       /* der(beta) = omega */

@@ -19,12 +19,6 @@
 #define ARM3_EXTRA_START {0.0}
 #endif
 
-#define CORE_OK 0
-#define CORE_UNKNOWN_VR 1
-#define CORE_EVAL_ERROR 2
-#define CORE_NOT_SETTABLE 3
-#define CORE_BAD_VALUE 4
-
 typedef struct {
     unsigned magic;
     double t;
@@ -35,28 +29,14 @@ typedef struct {
 
 typedef struct { int unused; } Arm3Work;
 
-void core_defaults(Arm3Core *c);
-void core_start(Arm3Core *c);
-int core_get(Arm3Core *c, Arm3Work *w, unsigned vr, double *value);
-int core_outputs(Arm3Core *c, Arm3Work *w);
-int core_set(Arm3Core *c, unsigned vr, double value, char *msg, size_t n);
-int core_check(const Arm3Core *c, char *msg, size_t n);
-int core_step(Arm3Core *c, Arm3Work *w, double h);
-int core_valid(const Arm3Core *c);
-/* Model Exchange: states (beta, omega, P) */
-void core_get_x(const Arm3Core *c, double x[3]);
-void core_set_x(Arm3Core *c, const double x[3]);
-const double *core_nominals(void);
-int core_derivatives(Arm3Core *c, Arm3Work *w, double dx[3]);
 /* partial derivatives: rows der(beta), der(omega), der(P), beta, omega, P; columns beta, omega, P, u */
 #define CORE_NROW 6
 #define CORE_NCOL 4
-int core_row(unsigned vr);
-int core_col(unsigned vr);
-int core_jacobian(Arm3Core *c, Arm3Work *w, double J[CORE_NROW * CORE_NCOL]);
 
 typedef Arm3Core FiCore;
 typedef Arm3Work FiWork;
+#include "test_core.h"
+
 #define FI_GUID MODEL_GUID
 #define FI_DEFAULT_NAME "arm3"
 #ifndef FI_BOTH_INTERFACES

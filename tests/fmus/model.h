@@ -1,4 +1,6 @@
-/* Minimal model interface shared by the FMI 2 and FMI 3 frameworks of the test FMUs.
+/* Minimal model interface shared by the FMI 2 and FMI 3 frameworks of the test FMUs still on a framework
+ * of their own: ball (events), linear and ss (arrays, structural parameters, several types, Fatal);
+ * arm3, crashy, static and osc are built on the project's (fmu/c/fmi_instance.c, tests/fmus/test_core.h).
  *
  * An FMU binary is  <fmiN>_framework.c + fmu_common.c + <model>.c  compiled together. The model file
  * includes the header "model_vars.h" that tests/c_fmus.py generates from the model spec (value

@@ -101,15 +101,15 @@ int core_step(OscCore *c, OscWork *w, double H) {
 }
 
 /* ---- Model Exchange ------------------------------------------------------------------------ */
-void core_get_x(const OscCore *c, double x[2]) { memcpy(x, c->x, sizeof c->x); }
-void core_set_x(OscCore *c, const double x[2]) { memcpy(c->x, x, sizeof c->x); }
+void core_get_x(const OscCore *c, double x[]) { memcpy(x, c->x, sizeof c->x); }
+void core_set_x(OscCore *c, const double x[]) { memcpy(c->x, x, sizeof c->x); }
 
 const double *core_nominals(void) {
     static const double nominal[2] = {1.0, 1.0};
     return nominal;
 }
 
-int core_derivatives(OscCore *c, OscWork *w, double dx[2]) {
+int core_derivatives(OscCore *c, OscWork *w, double dx[]) {
     (void)w;
     derivatives(c, c->x, dx);
     return isfinite(dx[0]) && isfinite(dx[1]) ? CORE_OK : CORE_EVAL_ERROR;
@@ -127,7 +127,7 @@ int core_row(unsigned vr) {
 
 int core_col(unsigned vr) { return vr == VR_pos ? 0 : vr == VR_vel ? 1 : -1; }
 
-int core_jacobian(OscCore *c, OscWork *w, double J[CORE_NROW * CORE_NCOL]) {
+int core_jacobian(OscCore *c, OscWork *w, double J[]) {
     double out = c->dd_bug != 0 ? 0.0 : 1.0;   /* the bug: d pos/d pos = d vel/d vel = 0 */
     (void)w;
     memset(J, 0, sizeof(double) * CORE_NROW * CORE_NCOL);

@@ -10,11 +10,6 @@
 
 #include "model_vars.h"
 
-#define CORE_OK 0
-#define CORE_UNKNOWN_VR 1
-#define CORE_EVAL_ERROR 2
-#define CORE_NOT_SETTABLE 3
-
 typedef struct {
     unsigned magic;
     double t;
@@ -25,27 +20,14 @@ typedef struct {
 
 typedef struct { int unused; } OscWork;
 
-void core_defaults(OscCore *c);
-void core_start(OscCore *c);
-int core_get(OscCore *c, OscWork *w, unsigned vr, double *value);
-int core_outputs(OscCore *c, OscWork *w);
-int core_set(OscCore *c, unsigned vr, double value, char *msg, size_t n);
-int core_check(const OscCore *c, char *msg, size_t n);
-int core_step(OscCore *c, OscWork *w, double h);
-int core_valid(const OscCore *c);
 /* Model Exchange: states pos, vel; partial derivatives: rows der(pos), der(vel), pos, vel; columns pos, vel */
-void core_get_x(const OscCore *c, double x[2]);
-void core_set_x(OscCore *c, const double x[2]);
-const double *core_nominals(void);
-int core_derivatives(OscCore *c, OscWork *w, double dx[2]);
 #define CORE_NROW 4
 #define CORE_NCOL 2
-int core_row(unsigned vr);
-int core_col(unsigned vr);
-int core_jacobian(OscCore *c, OscWork *w, double J[CORE_NROW * CORE_NCOL]);
 
 typedef OscCore FiCore;
 typedef OscWork FiWork;
+#include "test_core.h"
+
 #define FI_GUID MODEL_GUID
 #define FI_DEFAULT_NAME "osc"
 #define FI_BOTH_INTERFACES 1

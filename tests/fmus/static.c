@@ -77,7 +77,7 @@ int core_derivatives(StaticCore *c, StaticWork *w, double dx[]) { (void)dx; retu
 int core_row(unsigned vr) { return vr == VR_y ? 0 : vr == VR_yd ? 1 : -1; }
 int core_col(unsigned vr) { return vr == VR_u ? 0 : vr == VR_ud ? 1 : -1; }
 
-int core_jacobian(StaticCore *c, StaticWork *w, double J[CORE_NROW * CORE_NCOL]) {
+int core_jacobian(StaticCore *c, StaticWork *w, double J[]) {
     (void)w;
     J[0 * CORE_NROW + 0] = c->k;       /* dy/du */
     J[0 * CORE_NROW + 1] = 0.0;

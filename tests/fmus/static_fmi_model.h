@@ -10,11 +10,6 @@
 
 #include "model_vars.h"
 
-#define CORE_OK 0
-#define CORE_UNKNOWN_VR 1
-#define CORE_EVAL_ERROR 2
-#define CORE_NOT_SETTABLE 3
-
 typedef struct {
     unsigned magic;
     double t;
@@ -24,27 +19,14 @@ typedef struct {
 
 typedef struct { int unused; } StaticWork;
 
-void core_defaults(StaticCore *c);
-void core_start(StaticCore *c);
-int core_get(StaticCore *c, StaticWork *w, unsigned vr, double *value);
-int core_outputs(StaticCore *c, StaticWork *w);
-int core_set(StaticCore *c, unsigned vr, double value, char *msg, size_t n);
-int core_check(const StaticCore *c, char *msg, size_t n);
-int core_step(StaticCore *c, StaticWork *w, double h);
-int core_valid(const StaticCore *c);
 /* Model Exchange without states; partial derivatives: rows y, yd; columns u, ud */
-void core_get_x(const StaticCore *c, double x[]);
-void core_set_x(StaticCore *c, const double x[]);
-const double *core_nominals(void);
-int core_derivatives(StaticCore *c, StaticWork *w, double dx[]);
 #define CORE_NROW 2
 #define CORE_NCOL 2
-int core_row(unsigned vr);
-int core_col(unsigned vr);
-int core_jacobian(StaticCore *c, StaticWork *w, double J[CORE_NROW * CORE_NCOL]);
 
 typedef StaticCore FiCore;
 typedef StaticWork FiWork;
+#include "test_core.h"
+
 #define FI_GUID MODEL_GUID
 #define FI_DEFAULT_NAME "static"
 #define FI_BOTH_INTERFACES 1
