@@ -1,26 +1,31 @@
 """Small test FMUs written in C (sources in tests/fmus/), compiled with gcc and zipped by the tests.
 
-:func:`build_test_fmu` compiles ``<fmiN>_framework.c + fmu_common.c + <model>.c`` and writes an
-``.fmu`` archive whose modelDescription.xml is generated here from the compact specs in
-:data:`MODELS`. The same specs produce the header ``model_vars.h`` (value references ``VR_<name>``,
-start values ``START_<name>`` and the variable table of the framework) that the model sources
-include, so the XML and the binaries cannot disagree.
+:func:`build_test_fmu` compiles ``<fmiN>_framework.c + fmu_common.c + <model>.c`` (the test FMUs' own
+framework) or, for the models with ``framework="project"`` (arm3, crashy, static, osc), the project's FMI
+framework ``fmu/c/fmi<N>_functions.c + fmi_instance.c`` over ``<model>.c`` with ``<model>_fmi_model.h``
+as ``fmi_model.h`` (as the controller FMU is built). It writes an ``.fmu`` archive whose
+modelDescription.xml is generated here from the compact specs in :data:`MODELS`. The same specs
+produce the header ``model_vars.h`` (value references ``VR_<name>``, start values ``START_<name>``
+and, for the own framework, its variable table) that the model sources include, so the XML and the
+binaries cannot disagree.
 
 Models (value references are identical in FMI 2 and FMI 3; ``vr 0`` is ``time``):
 
 * ``ball`` (FMI 2, 3): bouncing ball with a state event (impact), a time event (kick at
   ``t_kick``) and an input ``a_in``; CS steps are exact (analytic impact times).
-* ``arm3`` (FMI 2, 3): third-order linear plant of tests/resources/third_party/linear_plant.py;
-  CS steps are exact for an input held over the step.
+* ``arm3`` (FMI 2, 3, on the project's framework): third-order linear plant of
+  tests/resources/third_party/linear_plant.py (equations: tests/fmus/arm3_plant.h); CS steps are
+  exact for an input held over the step.
 * ``ss`` (FMI 3): x' = A x + B u, y = C x + D u with u, y, x sized by the structural parameters
   m, n, r (the Reference FMUs' StateSpace); x is a local state with initial="exact"; doStep returns
   fmi3Fatal after ``t_fatal`` (and the FMU aborts on any later call, which FMI forbids).
-* ``static`` (FMI 2, 3): no states, y = k u + c (feedthrough) and a discrete input ud -> yd.
-* ``osc`` (FMI 2, 3): damped oscillator without inputs; outputs pos (initial="exact") and vel
+* ``static`` (FMI 2, 3, on the project's framework): no states, y = k u + c (feedthrough) and a discrete input ud -> yd.
+* ``osc`` (FMI 2, 3, on the project's framework): damped oscillator without inputs; outputs pos (initial="exact") and vel
   (initial="approx") are its states; ME directional derivatives, wrong for the outputs with
   ``dd_bug = 1``.
-* ``crashy`` (FMI 2, 3): ``arm3`` whose doStep segfaults, aborts, blocks in C or calls ``_exit``
-  at ``crash_time`` (parameter ``crash_mode``): the plant crashes of the isolation tests.
+* ``crashy`` (FMI 2, 3, Co-Simulation only, on the project's framework): ``arm3`` (crashy.c
+  includes arm3.c) with two parameters more, whose doStep segfaults, aborts, blocks in C or calls
+  ``_exit`` at ``crash_time`` (parameter ``crash_mode``): the plant crashes of the isolation tests.
 * ``linear`` (FMI 3): x' = A x + B k32 u, y = C x + D k32 u with arrays sized by the structural
   parameter ``n``; CS steps use RK4 with 20 substeps.
 
@@ -200,16 +205,19 @@ MODELS = {
     "ss": dict(variables=SS, versions=(3,), event_indicators=(), stop_time=2.0, step=0.01, tolerance=1e-6,
                description="state space with arrays sized by the structural parameters m, n, r"),
     "static": dict(variables=STATIC, versions=(2, 3), event_indicators=(), stop_time=1.0, step=0.01,
-                   tolerance=1e-6, description="static plant (no states) with a discrete input"),
+                   tolerance=1e-6, description="static plant (no states) with a discrete input",
+                   framework="project"),
     "osc": dict(variables=OSC, versions=(2, 3), event_indicators=(), stop_time=5.0, step=0.01, tolerance=1e-6,
-                directional=True,
+                directional=True, framework="project",
                 description="damped oscillator without inputs, settable initial states"),
     "ball": dict(variables=BALL, versions=(2, 3), event_indicators=("z",), stop_time=3.0, step=0.01,
                  tolerance=1e-6, description="bouncing ball with a state event, a time event and an input"),
     "arm3": dict(variables=ARM3, versions=(2, 3), event_indicators=(), stop_time=1.0, step=0.001,
-                 tolerance=1e-6, description="third-order linear plant (pressure-loop lag, double integrator)"),
+                 tolerance=1e-6, description="third-order linear plant (pressure-loop lag, double integrator)",
+                 framework="project"),
     "crashy": dict(variables=CRASHY, versions=(2, 3), event_indicators=(), stop_time=1.0, step=0.001,
-                   tolerance=1e-6, description="arm3 that segfaults, aborts, blocks or exits in doStep"),
+                   tolerance=1e-6, description="arm3 that segfaults, aborts, blocks or exits in doStep",
+                   framework="project", interfaces=("cs",)),
     "linear": dict(variables=LINEAR, versions=(3,), event_indicators=(), stop_time=10.0, step=0.01,
                    tolerance=1e-6, description="linear state space x' = A x + B k32 u with structural size n"),
 }
@@ -268,8 +276,9 @@ def _kind(v: Var) -> str:
 
 
 def _header(model: str) -> str:
+    project = MODELS[model].get("framework") == "project"
     lines = [f'/* generated by tests/c_fmus.py from the spec of model "{model}": do not edit */',
-             "#ifndef MODEL_VARS_H", "#define MODEL_VARS_H", '#include "model.h"', ""]
+             "#ifndef MODEL_VARS_H", "#define MODEL_VARS_H", "" if project else '#include "model.h"', ""]
     variables = MODELS[model]["variables"]
     for v in variables:
         lines.append(f"#define VR_{_c_name(v.name)} {v.vr}u")
@@ -277,6 +286,8 @@ def _header(model: str) -> str:
         if v.start is not None:
             lines.append(f"#define START_{_c_name(v.name)} {_c_value(v.start)}")
     lines.append("")
+    if project:   # the model file dispatches on the value references itself
+        return "\n".join(lines + ["#endif", ""])
     lines.append("const VarEntry MODEL_VARS[] = {")
     for v in variables:
         lines.append(f'    {{{v.vr}u, {C_TYPES[v.type]}, {_kind(v)}, "{v.name}", {len(v.dims)}}},')
@@ -424,13 +435,44 @@ def _gcc() -> str:
     return gcc
 
 
-def _sources(model: str, version: int):
-    return [SRC_DIR / f"fmi{version}_framework.c", SRC_DIR / "fmu_common.c", SRC_DIR / f"{model}.c"]
+#: the project's FMI framework (fmu/c/fmi_instance.[ch] and its fmi2/fmi3 shims), for the models with
+#: framework="project": their model file plus <model>_fmi_model.h, which goes in as fmi_model.h
+PROJECT_C_DIR = SRC_DIR.parents[1] / "fmu" / "c"
+
+
+def _included(path: pathlib.Path) -> list[pathlib.Path]:
+    """The files of SRC_DIR that ``path`` includes with quotes (arm3.c includes arm3_plant.h), recursively."""
+    out = []
+    for name in re.findall(r'^\s*#\s*include\s+"([^"]+)"', path.read_text(), re.M):
+        f = SRC_DIR / name
+        if f.is_file() and f not in out:
+            out += [f] + [g for g in _included(f) if g not in out]
+    return out
+
+
+def _files(model: str, version: int) -> tuple[dict[str, pathlib.Path], list[str]]:
+    """The files of a build (name in the build directory -> source file) and the names compiled
+    (the framework's and the model file; crashy.c includes arm3.c)."""
+    if MODELS[model].get("framework") == "project":
+        files = {f"fmi{version}_functions.c": PROJECT_C_DIR / f"fmi{version}_functions.c",
+                 "fmi_instance.c": PROJECT_C_DIR / "fmi_instance.c",
+                 "fmi_instance.h": PROJECT_C_DIR / "fmi_instance.h",
+                 "fmi_model.h": SRC_DIR / f"{model}_fmi_model.h"}
+    else:
+        files = {f"fmi{version}_framework.c": SRC_DIR / f"fmi{version}_framework.c",
+                 "fmu_common.c": SRC_DIR / "fmu_common.c", "model.h": SRC_DIR / "model.h"}
+    files[f"{model}.c"] = SRC_DIR / f"{model}.c"
+    compiled = [n for n in files if n.endswith(".c")]
+    for f in list(files.values()):
+        for g in _included(f):
+            files.setdefault(g.name, g)
+    return files, compiled
 
 
 def _digest(model: str, version: int) -> str:
     h = hashlib.sha256()
-    for p in _sources(model, version) + [SRC_DIR / "model.h"]:
+    for name, p in sorted(_files(model, version)[0].items()):
+        h.update(name.encode())
         h.update(p.read_bytes())
     h.update(_header(model).encode())
     h.update(" ".join(CFLAGS).encode())
@@ -446,10 +488,15 @@ def _compile(model: str, version: int, guid: str, build_dir: pathlib.Path) -> pa
     build_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=build_dir) as tmp:
         tmp = pathlib.Path(tmp)
+        # copies in one folder: a quoted #include looks beside the including file first, and fmu/c
+        # has the plant's fmi_model.h
+        files, compiled = _files(model, version)
+        for name, src in files.items():
+            shutil.copyfile(src, tmp / name)
         (tmp / "model_vars.h").write_text(_header(model))
         out = tmp / "model.so"
-        cmd = [_gcc(), *CFLAGS, f"-I{tmp}", f"-I{SRC_DIR}", f"-I{fmpy_include_dir()}",
-               f'-DMODEL_GUID="{guid}"', *map(str, _sources(model, version)), "-o", str(out), "-lm"]
+        cmd = [_gcc(), *CFLAGS, f"-I{tmp}", f"-I{fmpy_include_dir()}", f'-DMODEL_GUID="{guid}"',
+               *(str(tmp / n) for n in compiled), "-o", str(out), "-lm"]
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
             raise RuntimeError(f"compiling the test FMU {model} (FMI {version}) failed:\n{' '.join(cmd)}\n{r.stderr}")
@@ -468,8 +515,10 @@ def build_test_fmu(model: str, fmi_version: int, out_dir, interfaces=("me", "cs"
     if fmi_version not in MODELS[model]["versions"]:
         raise ValueError(f"model {model!r} exists for FMI {MODELS[model]['versions']}, not {fmi_version}")
     interfaces = tuple(sorted(set(interfaces)))
-    if not interfaces or not set(interfaces) <= {"me", "cs"}:
-        raise ValueError(f"interfaces must be a non-empty subset of ('me', 'cs'), got {interfaces!r}")
+    allowed = MODELS[model].get("interfaces", ("me", "cs"))
+    if not interfaces or not set(interfaces) <= set(allowed):
+        raise ValueError(f"interfaces of the test model {model!r} must be a non-empty subset of {allowed!r}, "
+                         f"got {interfaces!r}")
     out_dir = pathlib.Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     key = _digest(model, fmi_version)

@@ -245,6 +245,124 @@ def test_arm3_parameters_and_me_only(arm3_3, arm3_2_me, arm3_3_me):
         assert relerr(me["beta"], cs["beta"]) < 1e-6
 
 
+@pytest.mark.parametrize("version", [2, 3])
+def test_crashy_is_arm3_on_the_project_framework(version, tmp_path, instance):
+    """crashy (healthy, crash_mode 0) is arm3's plant on fmu/c/fmi_instance.c: the same numbers as
+    arm3's CS, the framework's checks and messages, its FMU state; ME is refused at build time."""
+    crashy = build_test_fmu("crashy", version, tmp_path, interfaces=("cs",))
+    arm3 = build_test_fmu("arm3", version, tmp_path)
+    assert validate_fmu(str(crashy)) == []
+    sv = {"u": 1.0, "tau": 0.02, "beta0": 0.1}
+    a = simulate_fmu(arm3, fmi_type="CoSimulation", start_values=sv, output_interval=0.001)
+    c = simulate_fmu(crashy, fmi_type="CoSimulation", start_values=sv, output_interval=0.001)
+    for name in ("beta", "omega", "P"):
+        assert np.array_equal(a[name], c[name]), name
+    with pytest.raises(ValueError, match="subset of \\('cs',\\)"):
+        build_test_fmu("crashy", version, tmp_path, interfaces=("me", "cs"))
+    i = instance(crashy, "CoSimulation")
+    f, vr = i.fmu, i.vr
+    get, set_ = (f.getReal, f.setReal) if version == 2 else (f.getFloat64, f.setFloat64)
+    i.expect_error(set_, [vr["tau"]], [0.0], match="tau must be > 0")
+    i.expect_error(set_, [vr["beta"]], [1.0], match="not settable")
+    i.expect_error(get, [99], match="unknown value reference 99")
+    if version == 2:
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+    else:
+        f.enterInitializationMode(startTime=0.0)
+    f.exitInitializationMode()
+    i.expect_error(set_, [vr["beta0"]], [1.0], match="fixed parameter")
+    set_([vr["u"]], [1.0])
+    f.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.01)
+    state = f.getFMUstate() if version == 2 else f.getFMUState()
+    f.doStep(currentCommunicationPoint=0.01, communicationStepSize=0.01)
+    first = get([vr["beta"], vr["omega"], vr["P"]])
+    (f.setFMUstate if version == 2 else f.setFMUState)(state)
+    f.doStep(currentCommunicationPoint=0.01, communicationStepSize=0.01)
+    assert get([vr["beta"], vr["omega"], vr["P"]]) == first and first[0] > 0
+    (f.freeFMUstate if version == 2 else f.freeFMUState)(state)
+    i.expect_error(f.doStep, 0.5, 0.01, match="does not match the FMU time")
+
+
+def _initialized(inst, fmi2):
+    if fmi2:
+        inst.fmu.setupExperiment(startTime=0.0)
+        inst.fmu.enterInitializationMode()
+    else:
+        inst.fmu.enterInitializationMode(startTime=0.0)
+    inst.fmu.exitInitializationMode()
+    return inst
+
+
+def _raw_error(inst, fn, *args, match):
+    """Calls the binary's fn directly (FMPy has no ME calls on a CS instance and vice versa)."""
+    n = len(inst.messages)
+    fn.restype = ctypes.c_int
+    assert fn(ctypes.c_void_p(inst.fmu.component), *args) == 3          # fmi2Error == fmi3Error
+    assert any(match in m for m in inst.messages[n:]), inst.messages[n:]
+
+
+@pytest.mark.parametrize("name", ["arm3_2", "arm3_3"])
+def test_arm3_one_binary_is_me_and_cs_per_instance(name, request, instance):
+    """arm3 on the project's framework (FI_BOTH_INTERFACES): the interface is the instance's, so a
+    Co-Simulation instance refuses the Model Exchange calls and a Model Exchange one doStep."""
+    path = request.getfixturevalue(name)
+    fmi2 = name.endswith("_2")
+    cs = _initialized(instance(path, "CoSimulation"), fmi2)
+    dll = cs.fmu.dll
+    _raw_error(cs, dll.fmi2GetDerivatives if fmi2 else dll.fmi3GetContinuousStateDerivatives,
+               (ctypes.c_double * 3)(), ctypes.c_size_t(3), match="not allowed for an instance of Co-Simulation")
+    me = _initialized(instance(path, "ModelExchange"), fmi2)
+    if fmi2:
+        _raw_error(me, me.fmu.dll.fmi2DoStep, ctypes.c_double(0.0), ctypes.c_double(0.01), ctypes.c_int(1),
+                   match="not allowed in event mode")
+    else:
+        _raw_error(me, me.fmu.dll.fmi3DoStep, ctypes.c_double(0.0), ctypes.c_double(0.01), ctypes.c_bool(True),
+                   None, None, None, None, match="not allowed in event mode")
+
+
+@pytest.mark.parametrize("name", ["static2", "static3"])
+def test_static_refuses_a_discrete_input_in_continuous_time_mode(name, request, instance):
+    """static on the project's framework: FI_DISCRETE_INPUT(ud) is refused in continuous-time mode
+    (FMI), accepted in event mode; the continuous input u in both."""
+    fmi2 = name.endswith("2")
+    me = _initialized(instance(request.getfixturevalue(name), "ModelExchange"), fmi2)
+    f, vr = me.fmu, me.vr
+    set_, get = (f.setReal, f.getReal) if fmi2 else (f.setFloat64, f.getFloat64)
+    set_([vr["ud"]], [2.0])
+    f.enterContinuousTimeMode()
+    set_([vr["u"]], [1.0])
+    me.expect_error(set_, [vr["ud"]], [3.0], match="is a discrete input: set it in event mode")
+    assert get([vr["y"], vr["yd"]]) == [2.5 * 1.0 + 0.5, 2.0]
+    f.enterEventMode()
+    set_([vr["ud"]], [3.0])
+    assert get([vr["yd"]]) == [3.0]
+
+
+@pytest.mark.parametrize("name", ["osc2", "osc3"])
+def test_osc_approx_start_only_before_initialisation(name, request, instance):
+    """osc on the project's framework: vel (initial="approx", FI_APPROX) is settable only before
+    EnterInitializationMode, pos (initial="exact") up to ExitInitializationMode; the ME
+    directional derivatives are the exact ones."""
+    fmi2 = name.endswith("2")
+    i = instance(request.getfixturevalue(name), "ModelExchange")
+    f, vr = i.fmu, i.vr
+    set_ = f.setReal if fmi2 else f.setFloat64
+    set_([vr["vel"]], [0.5])
+    if fmi2:
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+    else:
+        f.enterInitializationMode(startTime=0.0)
+    i.expect_error(set_, [vr["vel"]], [0.25], match='has initial="approx": set it before EnterInitializationMode')
+    set_([vr["pos"]], [2.0])
+    f.exitInitializationMode()
+    i.expect_error(set_, [vr["pos"]], [1.0], match="set before ExitInitializationMode")
+    dd = f.getDirectionalDerivative([vr["der(vel)"], vr["pos"]], [vr["pos"]], [1.0]) if fmi2 else \
+        f.getDirectionalDerivative([vr["der(vel)"], vr["pos"]], [vr["pos"]], [1.0], 2)
+    assert list(dd) == [-4.0, 1.0]                     # -w^2 with w = 2; d pos / d pos
+
+
 # ------------------------------------------------------------------------------------------ linear
 
 def test_linear_default_n2(linear3, linear3_me):
