@@ -154,6 +154,12 @@ def build_fmu(fmi_version: int = 2, kind: str = "cs", params: ParameterSet | Non
             create_zip_archive(archive, root)
             _write_output(cached, archive.read_bytes())
         BUILD_COUNT += 1
+    return deliver(cached, out)
+
+
+def deliver(cached: Path, out) -> Path:
+    """The built FMU: ``cached`` itself when ``out`` is ``None``, else a copy written atomically at
+    ``out`` (the plant and the controller builders)."""
     if out is None:
         return cached
     out = Path(out)

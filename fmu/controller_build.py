@@ -170,7 +170,7 @@ def build_controller_fmu(spec: ControllerFmuSpec, core_dir: str | os.PathLike, f
                             "folder controller/c of the project")
     from fmpy.util import create_zip_archive
 
-    from .build import _write_output, default_cache_dir
+    from .build import _write_output, default_cache_dir, deliver
 
     ident = IDENTIFIERS[fmi_version]
     key = _hash_inputs(fmi_version, spec, core_dir)
@@ -184,12 +184,7 @@ def build_controller_fmu(spec: ControllerFmuSpec, core_dir: str | os.PathLike, f
             create_zip_archive(archive, root)
             _write_output(cached, archive.read_bytes())
         BUILD_COUNT += 1
-    if out is None:
-        return cached
-    out = Path(out)
-    if out.resolve() != cached.resolve():
-        _write_output(out, cached.read_bytes())
-    return out
+    return deliver(cached, out)
 
 
 def _build(v: int, ident: str, guid: str, spec: ControllerFmuSpec, tmp: Path, core_dir: Path) -> Path:
