@@ -10,7 +10,7 @@ import math
 import xml.etree.ElementTree as ET
 
 from .controller_spec import ControllerFmuSpec
-from .description import Var, base_unit, to_xml
+from .description import Var, co_simulation, to_xml, unit_definitions
 from .settings import num
 
 #: units of the controller FMU's variables and their SI base-unit exponents (counts are numbers)
@@ -57,14 +57,6 @@ def _var_attrs(var: Var) -> dict[str, str]:
     return a
 
 
-def _unit_definitions(units) -> ET.Element:
-    ud = ET.Element("UnitDefinitions")
-    for u in units:
-        exps = base_unit(u)
-        ET.SubElement(ET.SubElement(ud, "Unit", name=u), "BaseUnit", {b: str(e) for b, e in exps.items()})
-    return ud
-
-
 def controller_model_description(v: int, ident: str, guid: str, spec: ControllerFmuSpec) -> str:
     """modelDescription.xml of the FMI 2.0 (``v = 2``) or 3.0 Co-Simulation controller FMU."""
     table = controller_variables(spec)
@@ -83,22 +75,8 @@ def controller_model_description(v: int, ident: str, guid: str, spec: Controller
     root = ET.Element("fmiModelDescription", head)
     hf = num(spec.fine_step)
     # the step is the fine step (several within one controller period are accepted: controller_model.c)
-    if v == 2:
-        cs = ET.SubElement(root, "CoSimulation", {
-            "modelIdentifier": ident, "canHandleVariableCommunicationStepSize": "false",
-            "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
-            "canNotUseMemoryManagementFunctions": "true", "canInterpolateInputs": "false",
-            "maxOutputDerivativeOrder": "0"})
-        files = ET.SubElement(cs, "SourceFiles")
-        for f in CONTROLLER_SOURCES[2]:
-            ET.SubElement(files, "File", name=f)
-    else:
-        ET.SubElement(root, "CoSimulation", {
-            "modelIdentifier": ident, "canHandleVariableCommunicationStepSize": "false",
-            "canGetAndSetFMUState": "true", "canSerializeFMUState": "true",
-            "canReturnEarlyAfterIntermediateUpdate": "false", "providesIntermediateUpdate": "false",
-            "hasEventMode": "false", "maxOutputDerivativeOrder": "0", "fixedInternalStepSize": hf})
-    root.append(_unit_definitions(units))
+    co_simulation(root, v, ident, CONTROLLER_SOURCES[2], variable_step=False, fixed_step=hf)
+    root.append(unit_definitions(units))
     ET.SubElement(ET.SubElement(root, "LogCategories"), "Category", name="logStatusError")
     ET.SubElement(root, "DefaultExperiment", startTime="0", stopTime=num(spec.duration), stepSize=hf)
     mv = ET.SubElement(root, "ModelVariables")

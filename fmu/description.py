@@ -142,6 +142,42 @@ def output_dependencies(model) -> dict:
 
 
 
+def co_simulation(root: ET.Element, v: int, ident: str, sources_v2, variable_step: bool,
+                  fixed_step: str | None) -> ET.Element:
+    """The ``<CoSimulation>`` element of a project FMU (the plant's and the controller's).
+
+    Parameters
+    ----------
+    root : xml.etree.ElementTree.Element
+        The ``fmiModelDescription`` element it is appended to.
+    v : int
+        FMI version, 2 or 3.
+    ident : str
+        The model identifier (the binary's name).
+    sources_v2 : sequence of str
+        The C files listed in FMI 2.0's ``SourceFiles`` (FMI 3.0 lists them in buildDescription.xml).
+    variable_step : bool
+        ``canHandleVariableCommunicationStepSize``.
+    fixed_step : str or None
+        FMI 3.0's ``fixedInternalStepSize`` [s] as written, or ``None``: no fixed internal step.
+    """
+    common = {"modelIdentifier": ident, "canHandleVariableCommunicationStepSize": "true" if variable_step else "false"}
+    if v == 2:
+        cs = ET.SubElement(root, "CoSimulation", {
+            **common, "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
+            "canNotUseMemoryManagementFunctions": "true", "canInterpolateInputs": "false",
+            "maxOutputDerivativeOrder": "0"})
+        files = ET.SubElement(cs, "SourceFiles")
+        for f in sources_v2:
+            ET.SubElement(files, "File", name=f)
+        return cs
+    step = {"fixedInternalStep": "false"} if fixed_step is None else {"fixedInternalStepSize": fixed_step}
+    return ET.SubElement(root, "CoSimulation", {
+        **common, "canGetAndSetFMUState": "true", "canSerializeFMUState": "true",
+        "canReturnEarlyAfterIntermediateUpdate": "false", "providesIntermediateUpdate": "false",
+        "hasEventMode": "false", "maxOutputDerivativeOrder": "0", **step})
+
+
 def unit_definitions(units) -> ET.Element:
     """``<UnitDefinitions>`` with the SI base-unit exponents of each unit."""
     ud = ET.Element("UnitDefinitions")
@@ -243,20 +279,7 @@ def cs_model_description(v: int, ident: str, guid: str, model, trim, outputs, pa
     if v == 2:
         head["numberOfEventIndicators"] = "0"
     root = ET.Element("fmiModelDescription", head)
-    common = {"modelIdentifier": ident, "canHandleVariableCommunicationStepSize": "true"}
-    if v == 2:
-        cs = ET.SubElement(root, "CoSimulation", {
-            **common, "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
-            "canNotUseMemoryManagementFunctions": "true", "canInterpolateInputs": "false",
-            "maxOutputDerivativeOrder": "0"})
-        files = ET.SubElement(cs, "SourceFiles")
-        for f in SOURCES[2]:
-            ET.SubElement(files, "File", name=f)
-    else:
-        ET.SubElement(root, "CoSimulation", {
-            **common, "canGetAndSetFMUState": "true", "canSerializeFMUState": "true",
-            "canReturnEarlyAfterIntermediateUpdate": "false", "providesIntermediateUpdate": "false",
-            "hasEventMode": "false", "maxOutputDerivativeOrder": "0", "fixedInternalStep": "false"})
+    co_simulation(root, v, ident, SOURCES[2], variable_step=True, fixed_step=None)
     root.append(unit_definitions(units))
     ET.SubElement(ET.SubElement(root, "LogCategories"), "Category", name="logStatusError")
     root.append(default_experiment())

@@ -61,22 +61,14 @@ def _kernels() -> list[str]:
     from fmu import me
 
     failed = []
-    try:
-        kernels.load()
-    except OSError as exc:
-        failed.append(f"the controller core (controller/c/controller_core.c): {exc}")
-    try:
-        pem_kernel.load()
-    except OSError as exc:
-        failed.append(f"the prediction-error estimator (controller/c/pem.c): {exc}")
-    try:
-        fine_loop.load_library()
-    except OSError as exc:
-        failed.append(f"the master's fine loop (cosim/c/fine_loop.c): {exc}")
-    try:
-        me.load_library()
-    except OSError as exc:
-        failed.append(f"the Model Exchange integrator: {exc}")
+    for what, load in (("the controller core (controller/c/controller_core.c)", kernels.load),
+                       ("the prediction-error estimator (controller/c/pem.c)", pem_kernel.load),
+                       ("the master's fine loop (cosim/c/fine_loop.c)", fine_loop.load_library),
+                       ("the Model Exchange integrator", me.load_library)):
+        try:
+            load()
+        except OSError as exc:  # CBuildError is one
+            failed.append(f"{what}: {exc}")
     return failed
 
 
