@@ -1,33 +1,36 @@
 """Small test FMUs written in C (sources in tests/fmus/), compiled with gcc and zipped by the tests.
 
-:func:`build_test_fmu` compiles ``<fmiN>_framework.c + fmu_common.c + <model>.c`` (the test FMUs' own
-framework) or, for the models with ``framework="project"`` (arm3, crashy, static, osc), the project's FMI
-framework ``fmu/c/fmi<N>_functions.c + fmi_instance.c`` over ``<model>.c`` with ``<model>_fmi_model.h``
-as ``fmi_model.h`` (as the controller FMU is built). It writes an ``.fmu`` archive whose
-modelDescription.xml is generated here from the compact specs in :data:`MODELS`. The same specs
-produce the header ``model_vars.h`` (value references ``VR_<name>``, start values ``START_<name>``
-and, for the own framework, its variable table) that the model sources include, so the XML and the
-binaries cannot disagree.
+:func:`build_test_fmu` compiles every model on the project's FMI framework, as the plant and
+controller FMUs are built: ``fmu/c/fmi<N>_functions.c + fmi_instance.c`` over the model file
+``<model>.c``, with ``<model>_fmi_model.h`` as ``fmi_model.h`` (the model's state, the functions of
+tests/fmus/test_core.h and the framework's FI_* settings: FI_BOTH_INTERFACES, FI_DISCRETE_INPUT,
+FI_APPROX; for ball the event indicators and discrete updates FI_NZ, FI_EVENTS; for linear and ss the
+structural parameters, arrays and types FI_STRUCTURAL, FI_SIZE, FI_TYPED; for ss the failure hooks
+FI_STEP_STATUS, FI_ON_CALL, FI_TERMINATE_AFTER_ERROR; see fmu/c/fmi_instance.h). It writes an ``.fmu``
+archive whose modelDescription.xml is generated here from the compact specs in :data:`MODELS`. The
+same specs produce the header ``model_vars.h`` (value references ``VR_<name>`` and start values
+``START_<name>``) that the model sources include, so the XML and the binaries cannot disagree.
 
 Models (value references are identical in FMI 2 and FMI 3; ``vr 0`` is ``time``):
 
 * ``ball`` (FMI 2, 3): bouncing ball with a state event (impact), a time event (kick at
-  ``t_kick``) and an input ``a_in``; CS steps are exact (analytic impact times).
-* ``arm3`` (FMI 2, 3, on the project's framework): third-order linear plant of
-  tests/resources/third_party/linear_plant.py (equations: tests/fmus/arm3_plant.h); CS steps are
-  exact for an input held over the step.
+  ``t_kick``), a terminate request (ME, at impact ``max_bounces``) and an input ``a_in``; CS steps
+  are exact (analytic impact times).
+* ``arm3`` (FMI 2, 3): third-order linear plant of tests/resources/third_party/linear_plant.py
+  (equations: tests/fmus/arm3_plant.h); CS steps are exact for an input held over the step.
 * ``ss`` (FMI 3): x' = A x + B u, y = C x + D u with u, y, x sized by the structural parameters
   m, n, r (the Reference FMUs' StateSpace); x is a local state with initial="exact"; doStep returns
-  fmi3Fatal after ``t_fatal`` (and the FMU aborts on any later call, which FMI forbids).
-* ``static`` (FMI 2, 3, on the project's framework): no states, y = k u + c (feedthrough) and a discrete input ud -> yd.
-* ``osc`` (FMI 2, 3, on the project's framework): damped oscillator without inputs; outputs pos (initial="exact") and vel
+  fmi3Fatal after ``t_fatal`` (and the FMU aborts on any later call, which FMI forbids) and
+  fmi3Error after ``t_error`` (and then refuses fmi3Terminate).
+* ``static`` (FMI 2, 3): no states, y = k u + c (feedthrough) and a discrete input ud -> yd.
+* ``osc`` (FMI 2, 3): damped oscillator without inputs; outputs pos (initial="exact") and vel
   (initial="approx") are its states; ME directional derivatives, wrong for the outputs with
   ``dd_bug = 1``.
-* ``crashy`` (FMI 2, 3, Co-Simulation only, on the project's framework): ``arm3`` (crashy.c
-  includes arm3.c) with two parameters more, whose doStep segfaults, aborts, blocks in C or calls
-  ``_exit`` at ``crash_time`` (parameter ``crash_mode``): the plant crashes of the isolation tests.
+* ``crashy`` (FMI 2, 3, Co-Simulation only): ``arm3`` (crashy.c includes arm3.c) with two
+  parameters more, whose doStep segfaults, aborts, blocks in C or calls ``_exit`` at
+  ``crash_time`` (parameter ``crash_mode``): the plant crashes of the isolation tests.
 * ``linear`` (FMI 3): x' = A x + B k32 u, y = C x + D k32 u with arrays sized by the structural
-  parameter ``n``; CS steps use RK4 with 20 substeps.
+  parameter ``n``, and Float32, Int32, UInt64, Boolean variables; CS steps use RK4 with 20 substeps.
 
 Session fixtures (import them explicitly: ``from c_fmus import ball2, ...``) build into
 ``tmp_path_factory.getbasetemp() / "c_fmus"``: ``ball2``, ``ball3``, ``arm3_2``, ``arm3_3``,
@@ -205,19 +208,17 @@ MODELS = {
     "ss": dict(variables=SS, versions=(3,), event_indicators=(), stop_time=2.0, step=0.01, tolerance=1e-6,
                description="state space with arrays sized by the structural parameters m, n, r"),
     "static": dict(variables=STATIC, versions=(2, 3), event_indicators=(), stop_time=1.0, step=0.01,
-                   tolerance=1e-6, description="static plant (no states) with a discrete input",
-                   framework="project"),
+                   tolerance=1e-6, description="static plant (no states) with a discrete input"),
     "osc": dict(variables=OSC, versions=(2, 3), event_indicators=(), stop_time=5.0, step=0.01, tolerance=1e-6,
-                directional=True, framework="project",
+                directional=True,
                 description="damped oscillator without inputs, settable initial states"),
     "ball": dict(variables=BALL, versions=(2, 3), event_indicators=("z",), stop_time=3.0, step=0.01,
                  tolerance=1e-6, description="bouncing ball with a state event, a time event and an input"),
     "arm3": dict(variables=ARM3, versions=(2, 3), event_indicators=(), stop_time=1.0, step=0.001,
-                 tolerance=1e-6, description="third-order linear plant (pressure-loop lag, double integrator)",
-                 framework="project"),
+                 tolerance=1e-6, description="third-order linear plant (pressure-loop lag, double integrator)",),
     "crashy": dict(variables=CRASHY, versions=(2, 3), event_indicators=(), stop_time=1.0, step=0.001,
                    tolerance=1e-6, description="arm3 that segfaults, aborts, blocks or exits in doStep",
-                   framework="project", interfaces=("cs",)),
+                   interfaces=("cs",)),
     "linear": dict(variables=LINEAR, versions=(3,), event_indicators=(), stop_time=10.0, step=0.01,
                    tolerance=1e-6, description="linear state space x' = A x + B k32 u with structural size n"),
 }
@@ -230,8 +231,6 @@ UNITS = {
     "N.m": dict(kg=1, m=2, s=-2), "N.m/s": dict(kg=1, m=2, s=-3),
 }
 
-C_TYPES = {"Float64": "T_FLOAT64", "Float32": "T_FLOAT32", "Int32": "T_INT32", "UInt64": "T_UINT64",
-           "Boolean": "T_BOOLEAN"}
 FMI2_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
 
 
@@ -250,8 +249,8 @@ def _fmt(value) -> str:
 
 
 def _c_value(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
+    if isinstance(value, bool):   # the model files keep a Boolean as a double
+        return "1" if value else "0"
     if isinstance(value, (list, tuple)):
         return "{" + ", ".join(_c_value(v) for v in value) + "}"
     if isinstance(value, float):
@@ -259,40 +258,18 @@ def _c_value(value) -> str:
     return str(value)
 
 
-def _kind(v: Var) -> str:
-    if v.causality == "independent":
-        return "K_INDEPENDENT"
-    if v.causality == "input":
-        return "K_DINPUT" if v.variability == "discrete" else "K_INPUT"
-    if v.causality == "structuralParameter":
-        return "K_STRUCTURAL"
-    if v.causality in ("output", "local") and v.initial == "exact":
-        return "K_START"
-    if v.causality in ("output", "local") and v.initial == "approx":
-        return "K_GUESS"
-    if v.causality == "parameter":
-        return "K_FIXED" if v.variability == "fixed" else "K_TUNABLE"
-    return "K_CALCULATED"
-
-
 def _header(model: str) -> str:
-    project = MODELS[model].get("framework") == "project"
+    """model_vars.h: the value references and start values of the spec (the model file dispatches on
+    the value references itself)."""
     lines = [f'/* generated by tests/c_fmus.py from the spec of model "{model}": do not edit */',
-             "#ifndef MODEL_VARS_H", "#define MODEL_VARS_H", "" if project else '#include "model.h"', ""]
+             "#ifndef MODEL_VARS_H", "#define MODEL_VARS_H", ""]
     variables = MODELS[model]["variables"]
     for v in variables:
         lines.append(f"#define VR_{_c_name(v.name)} {v.vr}u")
     for v in variables:
         if v.start is not None:
             lines.append(f"#define START_{_c_name(v.name)} {_c_value(v.start)}")
-    lines.append("")
-    if project:   # the model file dispatches on the value references itself
-        return "\n".join(lines + ["#endif", ""])
-    lines.append("const VarEntry MODEL_VARS[] = {")
-    for v in variables:
-        lines.append(f'    {{{v.vr}u, {C_TYPES[v.type]}, {_kind(v)}, "{v.name}", {len(v.dims)}}},')
-    lines += ["};", "const size_t MODEL_NVARS = sizeof MODEL_VARS / sizeof MODEL_VARS[0];", "", "#endif", ""]
-    return "\n".join(lines)
+    return "\n".join(lines + ["", "#endif", ""])
 
 
 def _initial_unknowns(variables):
@@ -435,8 +412,8 @@ def _gcc() -> str:
     return gcc
 
 
-#: the project's FMI framework (fmu/c/fmi_instance.[ch] and its fmi2/fmi3 shims), for the models with
-#: framework="project": their model file plus <model>_fmi_model.h, which goes in as fmi_model.h
+#: the project's FMI framework (fmu/c/fmi_instance.[ch] and its fmi2/fmi3 shims), under every model:
+#: its model file plus <model>_fmi_model.h, which goes in as fmi_model.h
 PROJECT_C_DIR = SRC_DIR.parents[1] / "fmu" / "c"
 
 
@@ -453,14 +430,10 @@ def _included(path: pathlib.Path) -> list[pathlib.Path]:
 def _files(model: str, version: int) -> tuple[dict[str, pathlib.Path], list[str]]:
     """The files of a build (name in the build directory -> source file) and the names compiled
     (the framework's and the model file; crashy.c includes arm3.c)."""
-    if MODELS[model].get("framework") == "project":
-        files = {f"fmi{version}_functions.c": PROJECT_C_DIR / f"fmi{version}_functions.c",
-                 "fmi_instance.c": PROJECT_C_DIR / "fmi_instance.c",
-                 "fmi_instance.h": PROJECT_C_DIR / "fmi_instance.h",
-                 "fmi_model.h": SRC_DIR / f"{model}_fmi_model.h"}
-    else:
-        files = {f"fmi{version}_framework.c": SRC_DIR / f"fmi{version}_framework.c",
-                 "fmu_common.c": SRC_DIR / "fmu_common.c", "model.h": SRC_DIR / "model.h"}
+    files = {f"fmi{version}_functions.c": PROJECT_C_DIR / f"fmi{version}_functions.c",
+             "fmi_instance.c": PROJECT_C_DIR / "fmi_instance.c",
+             "fmi_instance.h": PROJECT_C_DIR / "fmi_instance.h",
+             "fmi_model.h": SRC_DIR / f"{model}_fmi_model.h"}
     files[f"{model}.c"] = SRC_DIR / f"{model}.c"
     compiled = [n for n in files if n.endswith(".c")]
     for f in list(files.values()):

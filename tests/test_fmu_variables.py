@@ -44,7 +44,7 @@ def test_float32_parameter_and_output(linear3_me):
     ({"A": [1, 2]}, FmuUsageError, r"'A' has 4 element\(s\) \(shape 2x2"),
     ({"D": [1, 2]}, FmuUsageError, r"'D' is a scalar; got 2 value\(s\)"),
     ({"n": -1}, FmuUsageError, "cannot be negative"),
-    ({"n": 9}, FmuCallError, r"FMU log: n must be in 1..8 but was 9"),   # the FMU's own check
+    ({"n": 9}, FmuCallError, r"FMU log: .*n must be in 1..8 but was 9"),   # the FMU's own check
     ({"AA": 1}, UnknownVariableError, "did you mean A"),
 ])
 def test_bad_values_are_refused_with_the_reason(linear3_me, values, err, match):

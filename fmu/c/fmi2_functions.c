@@ -14,7 +14,7 @@
 #include "fmi2Functions.h"
 #include "fmi_instance.h"
 
-#define IN(c) ((FmiInstance *)(c))
+#define IN(c) (FI_ON_CALL(c), (FmiInstance *)(c))
 
 static void forward_log(const FmiInstance *in, FiStatus st, const char *cat, const char *msg) {
     fmi2CallbackLogger logger = (fmi2CallbackLogger)in->logger;
@@ -25,9 +25,11 @@ const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[]) {
-    /* only errors are logged, and always: there is no debug output to switch on or off */
-    (void)on; (void)n; (void)cats;
-    return c ? fmi2OK : fmi2Error;
+    /* errors are logged always; on: also a model's event notes (FiEvents) */
+    (void)n; (void)cats;
+    if (!c) return fmi2Error;
+    IN(c)->logging_on = on != fmi2False;
+    return fmi2OK;
 }
 
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String resources,
@@ -36,7 +38,8 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     fi_any_fn logger = functions ? (fi_any_fn)functions->logger : NULL;
     void *env = functions ? functions->componentEnvironment : NULL;
     int me = type == fmi2ModelExchange;
-    (void)resources; (void)visible; (void)loggingOn;  /* errors only, always logged */
+    FmiInstance *in;
+    (void)resources; (void)visible;
     if (!fi_has_interface(me)) {
         if (functions && functions->logger)
             functions->logger(env, name, fmi2Error, "logStatusError", me
@@ -44,7 +47,9 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
                               : "fmi2Instantiate: this FMU supports Model Exchange only (fmi2ModelExchange)");
         return NULL;
     }
-    return fi_instantiate("fmi2Instantiate", name, guid, me, forward_log, logger, env);
+    in = fi_instantiate("fmi2Instantiate", name, guid, me, forward_log, logger, env);
+    if (in) in->logging_on = loggingOn != fmi2False;
+    return in;
 }
 
 void fmi2FreeInstance(fmi2Component c) { fi_free(IN(c)); }
@@ -65,10 +70,10 @@ fmi2Status fmi2Terminate(fmi2Component c) { return (fmi2Status)fi_terminate(IN(c
 fmi2Status fmi2Reset(fmi2Component c) { return (fmi2Status)fi_reset(IN(c), "fmi2Reset"); }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real value[]) {
-    return (fmi2Status)fi_get(IN(c), "fmi2GetReal", vr, n, value);
+    return (fmi2Status)fi_get(IN(c), "fmi2GetReal", FI_FLOAT64, vr, n, value, n);
 }
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real value[]) {
-    return (fmi2Status)fi_set(IN(c), "fmi2SetReal", vr, n, value);
+    return (fmi2Status)fi_set(IN(c), "fmi2SetReal", FI_FLOAT64, vr, n, value, n);
 }
 
 #define NO_TYPE(fn, T)                                                                             \
@@ -91,11 +96,11 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
     return (fmi2Status)fi_set_state(IN(c), "fmi2SetFMUstate", state);
 }
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    (void)c;
+    (void)IN(c);
     return (fmi2Status)fi_free_state(state);
 }
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
-    (void)c; (void)state;
+    (void)IN(c); (void)state;
     return (fmi2Status)fi_state_size(size);
 }
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
@@ -108,14 +113,14 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
                                         const fmi2ValueReference z[], size_t nz, const fmi2Real dv[],
                                         fmi2Real dz[]) {
-#if FI_HAS_ME && (FI_BOTH_INTERFACES || FI_INTERFACE_ME)
+#if FI_HAS_ME && FI_PARTIALS && (FI_BOTH_INTERFACES || FI_INTERFACE_ME)
     /* u: the unknowns, z: the knowns, dv: the seed, dz: the result (FMI 2.0 sec. 2.1.9) */
     if (c && IN(c)->me)
         return (fmi2Status)fi_partials(IN(c), "fmi2GetDirectionalDerivative", 0, u, nu, z, nz, dv, nz, dz, nu);
 #endif
     (void)u; (void)nu; (void)z; (void)nz; (void)dv; (void)dz;
     return (fmi2Status)fi_not_provided(IN(c), "fmi2GetDirectionalDerivative",
-                                       "not provided (providesDirectionalDerivative=false)");
+                                       "not supported (providesDirectionalDerivative=false)");
 }
 
 /* ---- Co-Simulation ------------------------------------------------------------------------- */
@@ -142,20 +147,20 @@ fmi2Status fmi2CancelStep(fmi2Component c) {
 }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
-    (void)c; (void)s; *value = fmi2OK; return fmi2Discard;
+    (void)IN(c); (void)s; *value = fmi2OK; return fmi2Discard;
 }
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
-    if (c && s == fmi2LastSuccessfulTime) { *value = IN(c)->core.t; return fmi2OK; }
+    if (IN(c) && s == fmi2LastSuccessfulTime) { *value = IN(c)->core.t; return fmi2OK; }
     return fmi2Discard;
 }
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
-    (void)c; (void)s; (void)value; return fmi2Discard;
+    (void)IN(c); (void)s; (void)value; return fmi2Discard;
 }
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
-    (void)c; (void)s; *value = fmi2False; return fmi2Discard;
+    (void)IN(c); (void)s; *value = fmi2False; return fmi2Discard;
 }
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
-    (void)c; (void)s; (void)value; return fmi2Discard;
+    (void)IN(c); (void)s; (void)value; return fmi2Discard;
 }
 
 #if FI_HAS_ME && (FI_BOTH_INTERFACES || FI_INTERFACE_ME)
@@ -163,14 +168,15 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
 fmi2Status fmi2EnterEventMode(fmi2Component c) { return (fmi2Status)fi_enter_event(IN(c), "fmi2EnterEventMode"); }
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
-    FiStatus st = fi_update_discrete(IN(c), "fmi2NewDiscreteStates");
-    if (st == FI_OK && info) {   /* no discrete states, no time events (fi_update_discrete) */
-        info->newDiscreteStatesNeeded = fmi2False;
-        info->terminateSimulation = fmi2False;
+    FiEvents ev;
+    FiStatus st = fi_update_discrete(IN(c), "fmi2NewDiscreteStates", &ev);
+    if (st == FI_OK && info) {
+        info->newDiscreteStatesNeeded = fmi2False;   /* an update finds all at once */
+        info->terminateSimulation = ev.terminate ? fmi2True : fmi2False;
         info->nominalsOfContinuousStatesChanged = fmi2False;
-        info->valuesOfContinuousStatesChanged = fmi2False;
-        info->nextEventTimeDefined = fmi2False;
-        info->nextEventTime = 0.0;
+        info->valuesOfContinuousStatesChanged = ev.values_changed ? fmi2True : fmi2False;
+        info->nextEventTimeDefined = ev.next_defined ? fmi2True : fmi2False;
+        info->nextEventTime = ev.next_time;
     }
     return (fmi2Status)st;
 }
@@ -192,7 +198,7 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real d[], size_t n) {
     return (fmi2Status)fi_get_derivatives(IN(c), "fmi2GetDerivatives", d, n);
 }
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t n) {
-    (void)z; return (fmi2Status)fi_get_event_indicators(IN(c), "fmi2GetEventIndicators", n);
+    return (fmi2Status)fi_get_event_indicators(IN(c), "fmi2GetEventIndicators", z, n);
 }
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t n) {
     return (fmi2Status)fi_get_states(IN(c), "fmi2GetContinuousStates", x, n);

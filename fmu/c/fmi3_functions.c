@@ -12,8 +12,7 @@
 #include "fmi3Functions.h"
 #include "fmi_instance.h"
 
-typedef FmiInstance Instance;
-#define IN(c) ((FmiInstance *)(c))
+#define IN(c) (FI_ON_CALL(c), (FmiInstance *)(c))
 #define fail(c, func, ...) ((fmi3Status)fi_fail((c), (func), __VA_ARGS__))
 
 static void forward_log(const FmiInstance *in, FiStatus st, const char *cat, const char *msg) {
@@ -28,21 +27,29 @@ static void forward_log(const FmiInstance *in, FiStatus st, const char *cat, con
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean on, size_t n, const fmi3String cats[]) {
-    /* only errors are logged, and always: there is no debug output to switch on or off */
-    (void)on; (void)n; (void)cats;
-    return c ? fmi3OK : fmi3Error;
+    /* errors are logged always; on: also a model's event notes (FiEvents) */
+    (void)n; (void)cats;
+    if (!c) return fmi3Error;
+    IN(c)->logging_on = on;
+    return fmi3OK;
+}
+
+static fmi3Instance logging(FmiInstance *in, fmi3Boolean on) {
+    if (in) in->logging_on = on;
+    return in;
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String name, fmi3String token, fmi3String res,
                                           fmi3Boolean visible, fmi3Boolean loggingOn,
                                           fmi3InstanceEnvironment env, fmi3LogMessageCallback log) {
-    (void)res; (void)visible; (void)loggingOn;
+    (void)res; (void)visible;
     if (!fi_has_interface(1)) {
         if (log) log(env, fmi3Error, "logStatusError",
                      "fmi3InstantiateModelExchange: this FMU supports Co-Simulation only");
         return NULL;
     }
-    return fi_instantiate("fmi3InstantiateModelExchange", name, token, 1, forward_log, (fi_any_fn)log, env);
+    return logging(fi_instantiate("fmi3InstantiateModelExchange", name, token, 1, forward_log, (fi_any_fn)log, env),
+                   loggingOn);
 }
 
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3String res,
@@ -51,15 +58,15 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
                                          const fmi3ValueReference req[], size_t nreq,
                                          fmi3InstanceEnvironment env, fmi3LogMessageCallback log,
                                          fmi3IntermediateUpdateCallback upd) {
-    /* loggingOn: errors only, always logged */
-    (void)res; (void)visible; (void)loggingOn; (void)eventModeUsed; (void)earlyReturnAllowed; (void)req;
+    (void)res; (void)visible; (void)eventModeUsed; (void)earlyReturnAllowed; (void)req;
     (void)nreq; (void)upd;
     if (!fi_has_interface(0)) {
         if (log) log(env, fmi3Error, "logStatusError",
                      "fmi3InstantiateCoSimulation: this FMU supports Model Exchange only");
         return NULL;
     }
-    return fi_instantiate("fmi3InstantiateCoSimulation", name, token, 0, forward_log, (fi_any_fn)log, env);
+    return logging(fi_instantiate("fmi3InstantiateCoSimulation", name, token, 0, forward_log, (fi_any_fn)log, env),
+                   loggingOn);
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String name, fmi3String token, fmi3String res,
@@ -97,21 +104,42 @@ fmi3Status fmi3Reset(fmi3Instance c) { return (fmi3Status)fi_reset(IN(c), "fmi3R
 
 fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                           fmi3Float64 values[], size_t nv) {
-    if (!c) return fmi3Error;
-    if (nv != nvr)
-        return fail(IN(c), "fmi3GetFloat64", "nValues (%lu) != nValueReferences (%lu): this FMU has no arrays",
-                    (unsigned long)nv, (unsigned long)nvr);
-    return (fmi3Status)fi_get(IN(c), "fmi3GetFloat64", vr, nvr, values);
+    return (fmi3Status)fi_get(IN(c), "fmi3GetFloat64", FI_FLOAT64, vr, nvr, values, nv);
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                           const fmi3Float64 values[], size_t nv) {
-    if (!c) return fmi3Error;
-    if (nv != nvr)
-        return fail(IN(c), "fmi3SetFloat64", "nValues (%lu) != nValueReferences (%lu): this FMU has no arrays",
-                    (unsigned long)nv, (unsigned long)nvr);
-    return (fmi3Status)fi_set(IN(c), "fmi3SetFloat64", vr, nvr, values);
+    return (fmi3Status)fi_set(IN(c), "fmi3SetFloat64", FI_FLOAT64, vr, nvr, values, nv);
 }
+
+#if FI_TYPED
+/* the other types pass through the model as doubles (exact for these: Float32, Int32, Boolean and
+ * the small UInt64 sizes) */
+#define TYPED(T, CT, TYPE)                                                                           \
+    fmi3Status fmi3Get##T(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, CT values[], size_t nv) { \
+        double buf[FI_MAX_VALUES];                                                                   \
+        size_t i;                                                                                    \
+        FiStatus st;                                                                                 \
+        if (!c) return fmi3Error;                                                                    \
+        if (nv > FI_MAX_VALUES) return fail(IN(c), "fmi3Get" #T, "more than %d values", FI_MAX_VALUES); \
+        st = fi_get(IN(c), "fmi3Get" #T, TYPE, vr, nvr, buf, nv);                                    \
+        for (i = 0; st == FI_OK && i < nv; ++i) values[i] = (CT)buf[i];                              \
+        return (fmi3Status)st;                                                                       \
+    }                                                                                                \
+    fmi3Status fmi3Set##T(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const CT values[], \
+                          size_t nv) {                                                               \
+        double buf[FI_MAX_VALUES];                                                                   \
+        size_t i;                                                                                    \
+        if (!c) return fmi3Error;                                                                    \
+        if (nv > FI_MAX_VALUES) return fail(IN(c), "fmi3Set" #T, "more than %d values", FI_MAX_VALUES); \
+        for (i = 0; i < nv; ++i) buf[i] = (double)values[i];                                         \
+        return (fmi3Status)fi_set(IN(c), "fmi3Set" #T, TYPE, vr, nvr, buf, nv);                      \
+    }
+TYPED(Float32, fmi3Float32, FI_FLOAT32)
+TYPED(Int32, fmi3Int32, FI_INT32)
+TYPED(UInt64, fmi3UInt64, FI_UINT64)
+TYPED(Boolean, fmi3Boolean, FI_BOOLEAN)
+#endif
 
 /* ---- types this FMU does not have ---------------------------------------------------------- */
 #define NO_GET(fn, T)                                                                              \
@@ -120,57 +148,59 @@ fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t 
         return (fmi3Status)fi_no_type(IN(c), #fn, nvr);                                            \
     }
 #define NO_SET(fn, T) NO_GET(fn, const T)
+#if !FI_TYPED
 NO_GET(fmi3GetFloat32, fmi3Float32)
+NO_GET(fmi3GetInt32, fmi3Int32)
+NO_GET(fmi3GetUInt64, fmi3UInt64)
+NO_GET(fmi3GetBoolean, fmi3Boolean)
+NO_SET(fmi3SetFloat32, fmi3Float32)
+NO_SET(fmi3SetInt32, fmi3Int32)
+NO_SET(fmi3SetUInt64, fmi3UInt64)
+NO_SET(fmi3SetBoolean, fmi3Boolean)
+#endif
 NO_GET(fmi3GetInt8, fmi3Int8)
 NO_GET(fmi3GetUInt8, fmi3UInt8)
 NO_GET(fmi3GetInt16, fmi3Int16)
 NO_GET(fmi3GetUInt16, fmi3UInt16)
-NO_GET(fmi3GetInt32, fmi3Int32)
 NO_GET(fmi3GetUInt32, fmi3UInt32)
 NO_GET(fmi3GetInt64, fmi3Int64)
-NO_GET(fmi3GetUInt64, fmi3UInt64)
-NO_GET(fmi3GetBoolean, fmi3Boolean)
 NO_GET(fmi3GetString, fmi3String)
-NO_SET(fmi3SetFloat32, fmi3Float32)
 NO_SET(fmi3SetInt8, fmi3Int8)
 NO_SET(fmi3SetUInt8, fmi3UInt8)
 NO_SET(fmi3SetInt16, fmi3Int16)
 NO_SET(fmi3SetUInt16, fmi3UInt16)
-NO_SET(fmi3SetInt32, fmi3Int32)
 NO_SET(fmi3SetUInt32, fmi3UInt32)
 NO_SET(fmi3SetInt64, fmi3Int64)
-NO_SET(fmi3SetUInt64, fmi3UInt64)
-NO_SET(fmi3SetBoolean, fmi3Boolean)
 NO_SET(fmi3SetString, fmi3String)
 
 fmi3Status fmi3GetBinary(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, size_t sizes[],
                          fmi3Binary values[], size_t nv) {
     (void)vr; (void)sizes; (void)values; (void)nv;
-    return nvr ? fail((Instance *)c, "fmi3GetBinary", "no Binary variables") : fmi3OK;
+    return nvr ? fail(IN(c), "fmi3GetBinary", "no Binary variables") : fmi3OK;
 }
 fmi3Status fmi3SetBinary(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const size_t sizes[],
                          const fmi3Binary values[], size_t nv) {
     (void)vr; (void)sizes; (void)values; (void)nv;
-    return nvr ? fail((Instance *)c, "fmi3SetBinary", "no Binary variables") : fmi3OK;
+    return nvr ? fail(IN(c), "fmi3SetBinary", "no Binary variables") : fmi3OK;
 }
 fmi3Status fmi3GetClock(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3Clock values[]) {
     (void)vr; (void)values;
-    return nvr ? fail((Instance *)c, "fmi3GetClock", "no clocks") : fmi3OK;
+    return nvr ? fail(IN(c), "fmi3GetClock", "no clocks") : fmi3OK;
 }
 fmi3Status fmi3SetClock(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const fmi3Clock values[]) {
     (void)vr; (void)values;
-    return nvr ? fail((Instance *)c, "fmi3SetClock", "no clocks") : fmi3OK;
+    return nvr ? fail(IN(c), "fmi3SetClock", "no clocks") : fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance c, fmi3ValueReference vr, size_t *n) {
     (void)vr; (void)n;
-    return fail((Instance *)c, "fmi3GetNumberOfVariableDependencies", "not provided");
+    return fail(IN(c), "fmi3GetNumberOfVariableDependencies", "not provided");
 }
 fmi3Status fmi3GetVariableDependencies(fmi3Instance c, fmi3ValueReference dep, size_t ed[],
                                        fmi3ValueReference ind[], size_t ei[], fmi3DependencyKind k[],
                                        size_t n) {
     (void)dep; (void)ed; (void)ind; (void)ei; (void)k; (void)n;
-    return fail((Instance *)c, "fmi3GetVariableDependencies", "not provided");
+    return fail(IN(c), "fmi3GetVariableDependencies", "not provided");
 }
 
 /* ---- FMU state ---------------------------------------------------------------------------- */
@@ -181,11 +211,11 @@ fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState state) {
     return (fmi3Status)fi_set_state(IN(c), "fmi3SetFMUState", state);
 }
 fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *state) {
-    (void)c;
+    (void)IN(c);
     return (fmi3Status)fi_free_state(state);
 }
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState state, size_t *size) {
-    (void)c; (void)state;
+    (void)IN(c); (void)state;
     return (fmi3Status)fi_state_size(size);
 }
 fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState state, fmi3Byte bytes[], size_t size) {
@@ -200,7 +230,7 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance c, const fmi3ValueReference
                                         size_t ns, fmi3Float64 r[], size_t nr) {
     if (!c) return fmi3Error;
     if (!IN(c)->me)
-        return fail(IN(c), "fmi3GetDirectionalDerivative", "not provided (providesDirectionalDerivatives=false)");
+        return fail(IN(c), "fmi3GetDirectionalDerivative", "not supported (providesDirectionalDerivatives=false)");
     return (fmi3Status)fi_partials(IN(c), "fmi3GetDirectionalDerivative", 0, u, nu, k, nk, s, ns, r, nr);
 }
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance c, const fmi3ValueReference u[], size_t nu,
@@ -208,54 +238,60 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance c, const fmi3ValueReference u[]
                                     size_t ns, fmi3Float64 r[], size_t nr) {
     if (!c) return fmi3Error;
     if (!IN(c)->me)
-        return fail(IN(c), "fmi3GetAdjointDerivative", "not provided (providesAdjointDerivatives=false)");
+        return fail(IN(c), "fmi3GetAdjointDerivative", "not supported (providesAdjointDerivatives=false)");
     return (fmi3Status)fi_partials(IN(c), "fmi3GetAdjointDerivative", 1, u, nu, k, nk, s, ns, r, nr);
 }
 
-/* ---- clocks / configuration / discrete states: not used by this FMU ---------------------- */
-fmi3Status fmi3EnterConfigurationMode(fmi3Instance c) { return fail((Instance *)c, "fmi3EnterConfigurationMode", "no structural parameters"); }
-fmi3Status fmi3ExitConfigurationMode(fmi3Instance c) { return fail((Instance *)c, "fmi3ExitConfigurationMode", "no structural parameters"); }
+/* ---- configuration (a model with structural parameters); clocks: not used -------------------- */
+fmi3Status fmi3EnterConfigurationMode(fmi3Instance c) {
+    return (fmi3Status)fi_enter_config(IN(c), "fmi3EnterConfigurationMode");
+}
+fmi3Status fmi3ExitConfigurationMode(fmi3Instance c) {
+    return (fmi3Status)fi_exit_config(IN(c), "fmi3ExitConfigurationMode");
+}
 fmi3Status fmi3GetIntervalDecimal(fmi3Instance c, const fmi3ValueReference vr[], size_t n, fmi3Float64 iv[],
                                   fmi3IntervalQualifier q[]) {
-    (void)vr; (void)n; (void)iv; (void)q; return fail((Instance *)c, "fmi3GetIntervalDecimal", "no clocks");
+    (void)vr; (void)n; (void)iv; (void)q; return fail(IN(c), "fmi3GetIntervalDecimal", "no clocks");
 }
 fmi3Status fmi3GetIntervalFraction(fmi3Instance c, const fmi3ValueReference vr[], size_t n, fmi3UInt64 ct[],
                                    fmi3UInt64 rs[], fmi3IntervalQualifier q[]) {
-    (void)vr; (void)n; (void)ct; (void)rs; (void)q; return fail((Instance *)c, "fmi3GetIntervalFraction", "no clocks");
+    (void)vr; (void)n; (void)ct; (void)rs; (void)q; return fail(IN(c), "fmi3GetIntervalFraction", "no clocks");
 }
 fmi3Status fmi3GetShiftDecimal(fmi3Instance c, const fmi3ValueReference vr[], size_t n, fmi3Float64 sh[]) {
-    (void)vr; (void)n; (void)sh; return fail((Instance *)c, "fmi3GetShiftDecimal", "no clocks");
+    (void)vr; (void)n; (void)sh; return fail(IN(c), "fmi3GetShiftDecimal", "no clocks");
 }
 fmi3Status fmi3GetShiftFraction(fmi3Instance c, const fmi3ValueReference vr[], size_t n, fmi3UInt64 ct[],
                                 fmi3UInt64 rs[]) {
-    (void)vr; (void)n; (void)ct; (void)rs; return fail((Instance *)c, "fmi3GetShiftFraction", "no clocks");
+    (void)vr; (void)n; (void)ct; (void)rs; return fail(IN(c), "fmi3GetShiftFraction", "no clocks");
 }
 fmi3Status fmi3SetIntervalDecimal(fmi3Instance c, const fmi3ValueReference vr[], size_t n, const fmi3Float64 iv[]) {
-    (void)vr; (void)n; (void)iv; return fail((Instance *)c, "fmi3SetIntervalDecimal", "no clocks");
+    (void)vr; (void)n; (void)iv; return fail(IN(c), "fmi3SetIntervalDecimal", "no clocks");
 }
 fmi3Status fmi3SetIntervalFraction(fmi3Instance c, const fmi3ValueReference vr[], size_t n, const fmi3UInt64 ct[],
                                    const fmi3UInt64 rs[]) {
-    (void)vr; (void)n; (void)ct; (void)rs; return fail((Instance *)c, "fmi3SetIntervalFraction", "no clocks");
+    (void)vr; (void)n; (void)ct; (void)rs; return fail(IN(c), "fmi3SetIntervalFraction", "no clocks");
 }
 fmi3Status fmi3SetShiftDecimal(fmi3Instance c, const fmi3ValueReference vr[], size_t n, const fmi3Float64 sh[]) {
-    (void)vr; (void)n; (void)sh; return fail((Instance *)c, "fmi3SetShiftDecimal", "no clocks");
+    (void)vr; (void)n; (void)sh; return fail(IN(c), "fmi3SetShiftDecimal", "no clocks");
 }
 fmi3Status fmi3SetShiftFraction(fmi3Instance c, const fmi3ValueReference vr[], size_t n, const fmi3UInt64 ct[],
                                 const fmi3UInt64 rs[]) {
-    (void)vr; (void)n; (void)ct; (void)rs; return fail((Instance *)c, "fmi3SetShiftFraction", "no clocks");
+    (void)vr; (void)n; (void)ct; (void)rs; return fail(IN(c), "fmi3SetShiftFraction", "no clocks");
 }
-fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance c) { (void)c; return fmi3OK; }
+fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance c) { (void)IN(c); return fmi3OK; }
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean *needUpdate, fmi3Boolean *terminate,
                                     fmi3Boolean *nominalsChanged, fmi3Boolean *valuesChanged,
                                     fmi3Boolean *nextDefined, fmi3Float64 *next) {
+    FiEvents ev;
     if (!c) return fmi3Error;
-    if (IN(c)->me && fi_update_discrete(IN(c), "fmi3UpdateDiscreteStates") != FI_OK) return fmi3Error;
-    if (needUpdate) *needUpdate = fmi3False;
-    if (terminate) *terminate = fmi3False;
+    memset(&ev, 0, sizeof ev);
+    if (IN(c)->me && fi_update_discrete(IN(c), "fmi3UpdateDiscreteStates", &ev) != FI_OK) return fmi3Error;
+    if (needUpdate) *needUpdate = fmi3False;   /* an update finds all at once */
+    if (terminate) *terminate = ev.terminate != 0;
     if (nominalsChanged) *nominalsChanged = fmi3False;
-    if (valuesChanged) *valuesChanged = fmi3False;
-    if (nextDefined) *nextDefined = fmi3False;
-    if (next) *next = 0.0;
+    if (valuesChanged) *valuesChanged = ev.values_changed != 0;
+    if (nextDefined) *nextDefined = ev.next_defined != 0;
+    if (next) *next = ev.next_time;
     return fmi3OK;
 }
 
@@ -277,7 +313,7 @@ fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance c, fmi3Float64 d[], si
     return (fmi3Status)fi_get_derivatives(IN(c), "fmi3GetContinuousStateDerivatives", d, n);
 }
 fmi3Status fmi3GetEventIndicators(fmi3Instance c, fmi3Float64 z[], size_t n) {
-    (void)z; return (fmi3Status)fi_get_event_indicators(IN(c), "fmi3GetEventIndicators", n);
+    return (fmi3Status)fi_get_event_indicators(IN(c), "fmi3GetEventIndicators", z, n);
 }
 fmi3Status fmi3GetContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t n) {
     return (fmi3Status)fi_get_states(IN(c), "fmi3GetContinuousStates", x, n);
@@ -285,9 +321,11 @@ fmi3Status fmi3GetContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t n) {
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t n) {
     return (fmi3Status)fi_get_nominals(IN(c), "fmi3GetNominalsOfContinuousStates", x, n);
 }
-fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance c, size_t *n) { (void)c; *n = 0; return fmi3OK; }
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance c, size_t *n) {
+    *n = c && IN(c)->me ? FI_NZ : 0; return fmi3OK;
+}
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t *n) {
-    *n = c && IN(c)->me ? FI_NX : 0; return fmi3OK;
+    *n = c && IN(c)->me ? FI_NSTATES(&IN(c)->core) : 0; return fmi3OK;
 }
 
 /* ---- Co-Simulation ------------------------------------------------------------------------- */
@@ -306,14 +344,15 @@ fmi3Status fmi3GetOutputDerivatives(fmi3Instance c, const fmi3ValueReference vr[
 fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean noSetPrior,
                       fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
+    FmiInstance *in = IN(c);   /* once: a step that fails for good may end the FMU's calls (FI_ON_CALL) */
     fmi3Status st;
     (void)noSetPrior;
-    if (!c) return fmi3Error;
+    if (!in) return fmi3Error;
     if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
     if (terminateSimulation) *terminateSimulation = fmi3False;
     if (earlyReturn) *earlyReturn = fmi3False;
-    st = (fmi3Status)fi_do_step(IN(c), "fmi3DoStep", t, h);
-    if (lastSuccessfulTime) *lastSuccessfulTime = IN(c)->core.t;
+    st = (fmi3Status)fi_do_step(in, "fmi3DoStep", t, h);
+    if (lastSuccessfulTime) *lastSuccessfulTime = in->core.t;
     return st;
 }
 

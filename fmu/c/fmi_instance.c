@@ -10,6 +10,7 @@
 static const char *mode_name(FiMode m) {
     switch (m) {
     case FI_INSTANTIATED: return "instantiated";
+    case FI_CONFIG: return "configuration mode";
     case FI_INIT: return "initialization mode";
     case FI_STEP: return "step mode";
     case FI_EVENT: return "event mode";
@@ -113,9 +114,10 @@ FiStatus fi_exit_init(FmiInstance *in, const char *func) {
 }
 
 FiStatus fi_terminate(FmiInstance *in, const char *func) {
-    (void)func;
     if (!in) return FI_ERROR;
-    /* accepted in every mode: masters call it on the way out whatever happened before */
+    if (!FI_TERMINATE_AFTER_ERROR && in->mode == FI_ERROR_STATE)
+        return fi_fail(in, func, "Terminate called after a failed step (FMI allows only Get*, "
+                       "Get/SetFMUState, Reset and FreeInstance): %s", in->error);
     in->mode = FI_TERMINATED;
     return FI_OK;
 }
@@ -129,11 +131,29 @@ FiStatus fi_reset(FmiInstance *in, const char *func) {
     return FI_OK;
 }
 
-FiStatus fi_get(FmiInstance *in, const char *func, const unsigned vr[], size_t n, double value[]) {
-    size_t i;
+/* the value references are of the type and have nv values together (arrays: FI_SIZE each) */
+static FiStatus check_values(FmiInstance *in, const char *func, FiType type, const unsigned vr[], size_t nvr,
+                             size_t nv) {
+    static const char *names[] = {"Float64", "Float32", "Int32", "UInt64", "Boolean"};
+    size_t i, total = 0;
+    for (i = 0; i < nvr; ++i) {
+        if ((int)FI_TYPE(vr[i]) != (int)type)
+            return fi_fail(in, func, "unknown value reference %u (no %s variable has it)", vr[i], names[type]);
+        total += FI_SIZE(&in->core, vr[i]);
+    }
+    if (nv != total)
+        return fi_fail(in, func, "Expected nValues %s %lu but was %lu (one value per scalar, an array's "
+                       "size per array)", nv < total ? ">=" : "=", (unsigned long)total, (unsigned long)nv);
+    return FI_OK;
+}
+
+FiStatus fi_get(FmiInstance *in, const char *func, FiType type, const unsigned vr[], size_t nvr, double value[],
+                size_t nv) {
+    size_t i, k = 0;
     if (!in) return FI_ERROR;
-    for (i = 0; i < n; ++i) {
-        int rc = core_get(&in->core, &in->work, vr[i], &value[i]);
+    if (check_values(in, func, type, vr, nvr, nv) != FI_OK) return FI_ERROR;
+    for (i = 0; i < nvr; k += FI_SIZE(&in->core, vr[i]), ++i) {
+        int rc = core_get(&in->core, &in->work, vr[i], &value[k]);
         if (rc == CORE_UNKNOWN_VR) return fi_fail(in, func, "unknown value reference %u", vr[i]);
         if (rc != CORE_OK)
             return fi_fail(in, func, "evaluating the outputs failed (non-finite) at the current "
@@ -142,20 +162,30 @@ FiStatus fi_get(FmiInstance *in, const char *func, const unsigned vr[], size_t n
     return FI_OK;
 }
 
-FiStatus fi_set(FmiInstance *in, const char *func, const unsigned vr[], size_t n, const double value[]) {
+FiStatus fi_set(FmiInstance *in, const char *func, FiType type, const unsigned vr[], size_t nvr,
+                const double value[], size_t nv) {
     char msg[300];
-    size_t i;
+    size_t i, k = 0;
     if (!in) return FI_ERROR;
     if (in->mode == FI_ERROR_STATE) return in_error(in, func);
     if (in->mode == FI_TERMINATED) return wrong_mode(in, func, "instantiated, initialization or step mode");
-    for (i = 0; i < n; ++i) {
+    if (check_values(in, func, type, vr, nvr, nv) != FI_OK) return FI_ERROR;
+    for (i = 0; i < nvr; k += FI_SIZE(&in->core, vr[i]), ++i) {
+        if (FI_STRUCTURAL(vr[i]) && in->mode != FI_CONFIG)
+            return fi_fail(in, func, "value reference %u is a structural parameter: it cannot be set in state "
+                           "%s, only in configuration mode", vr[i],
+                           in->mode == FI_INSTANTIATED ? "Instantiated" : mode_name(in->mode));
+        if (in->mode == FI_CONFIG && !FI_STRUCTURAL(vr[i]))
+            return fi_fail(in, func, "value reference %u is not a structural parameter: set it after "
+                           "ExitConfigurationMode", vr[i]);
         if (in->mode != FI_INSTANTIATED && FI_APPROX(vr[i]))
             return fi_fail(in, func, "value reference %u has initial=\"approx\": set it before "
                            "EnterInitializationMode", vr[i]);
         if (in->mode == FI_CONT && FI_DISCRETE_INPUT(vr[i]))
             return fi_fail(in, func, "value reference %u is a discrete input: set it in event mode, not in "
                            "continuous-time mode", vr[i]);
-        if (core_set(&in->core, vr[i], value[i], msg, sizeof msg) != CORE_OK) return fi_fail(in, func, "%s", msg);
+        if (FI_SET_VALUES(&in->core, vr[i], &value[k], msg, sizeof msg) != CORE_OK)
+            return fi_fail(in, func, "%s", msg);
     }
     return FI_OK;
 }
@@ -171,15 +201,17 @@ FiStatus fi_do_step(FmiInstance *in, const char *func, double t, double h) {
     if (in->mode != FI_STEP) return wrong_mode(in, func, "step mode (after ExitInitializationMode)");
     if (!(h >= 0.0) || !isfinite(h)) return fi_fail(in, func, "communication step %g must be finite and >= 0", h);
     if (fabs(t - in->core.t) > 1e-9 * (1.0 + fabs(t)))
-        return fi_fail(in, func, "communication point %.17g does not match the FMU time", t);
+        return fi_fail(in, func, "currentCommunicationPoint = %.17g but the FMU is at %.17g: the communication "
+                       "point does not match the FMU time", t, in->core.t);
     in->core.t = t;
     rc = core_step(&in->core, &in->work, h);
     if (rc != FI_STEP_OK) {
         snprintf(in->error, sizeof in->error, "%s failed in the step from t = %.17g at t = %.17g: %s",
-                 func, t, t + FI_FAIL_DT(&in->work), FI_STEP_ERROR_TEXT(rc));
+                 func, t, t + FI_FAIL_DT(&in->work), FI_STEP_MESSAGE(&in->work, rc));
         in->mode = FI_ERROR_STATE;
-        return fi_fail(in, func, FI_STEP_FAILED " at t = %.17g: %s", t + FI_FAIL_DT(&in->work),
-                       FI_STEP_ERROR_TEXT(rc));
+        fi_fail(in, func, FI_STEP_FAILED " at t = %.17g: %s", t + FI_FAIL_DT(&in->work),
+                FI_STEP_MESSAGE(&in->work, rc));
+        return FI_STEP_STATUS(rc);
     }
     return FI_OK;
 }
@@ -217,6 +249,7 @@ FiStatus fi_state_size(size_t *size) {
 }
 
 FiStatus fi_serialize(FmiInstance *in, const char *func, const void *state, unsigned char *bytes, size_t size) {
+    if (!FI_SERIALIZE) return fi_fail(in, func, "not supported (canSerializeFMUstate=false)");
     if (!state) return fi_fail(in, func, "no FMU state given");
     if (size < sizeof(FiCore))
         return fi_fail(in, func, "buffer of %lu bytes is too small (need %lu)", (unsigned long)size,
@@ -227,6 +260,7 @@ FiStatus fi_serialize(FmiInstance *in, const char *func, const void *state, unsi
 
 FiStatus fi_deserialize(FmiInstance *in, const char *func, const unsigned char *bytes, size_t size, void **state) {
     FiCore *s;
+    if (!FI_SERIALIZE) return fi_fail(in, func, "not supported (canSerializeFMUstate=false)");
     if (size != sizeof(FiCore))
         return fi_fail(in, func, "%lu bytes given, a state of this FMU has %lu", (unsigned long)size,
                        (unsigned long)sizeof(FiCore));
@@ -240,6 +274,26 @@ FiStatus fi_deserialize(FmiInstance *in, const char *func, const unsigned char *
 
 FiStatus fi_not_provided(FmiInstance *in, const char *func, const char *why) {
     return fi_fail(in, func, "%s", why);
+}
+
+/* FMI 3.0 sec. 2.3.3: from Instantiated (configuration) or, for tunable structural parameters, from
+ * event or step mode (reconfiguration) */
+FiStatus fi_enter_config(FmiInstance *in, const char *func) {
+    if (!in) return FI_ERROR;
+    if (!FI_CONFIGURABLE) return fi_fail(in, func, "no structural parameters");
+    if (in->mode != FI_INSTANTIATED && in->mode != FI_EVENT && in->mode != FI_STEP)
+        return wrong_mode(in, func, "instantiated, event or step mode");
+    in->config_from = in->mode;
+    in->mode = FI_CONFIG;
+    return FI_OK;
+}
+
+FiStatus fi_exit_config(FmiInstance *in, const char *func) {
+    if (!in) return FI_ERROR;
+    if (!FI_CONFIGURABLE) return fi_fail(in, func, "no structural parameters");
+    if (in->mode != FI_CONFIG) return wrong_mode(in, func, "configuration mode");
+    in->mode = in->config_from;
+    return FI_OK;
 }
 
 #if FI_HAS_ME
@@ -265,11 +319,16 @@ FiStatus fi_enter_cont(FmiInstance *in, const char *func) {
     return FI_OK;
 }
 
-FiStatus fi_update_discrete(FmiInstance *in, const char *func) {
+FiStatus fi_update_discrete(FmiInstance *in, const char *func, FiEvents *ev) {
     if (!in) return FI_ERROR;
+    memset(ev, 0, sizeof *ev);
     if (!in->me) return not_me(in, func);
     if (in->mode != FI_EVENT) return wrong_mode(in, func, "event mode");
-    return FI_OK;   /* no discrete states, no time events */
+#if FI_EVENTS
+    core_update_discrete(&in->core, &in->work, ev);
+    if (ev->note[0] && in->logging_on) emit(in, FI_OK, "logEvents", ev->note);
+#endif
+    return FI_OK;
 }
 
 FiStatus fi_completed_step(FmiInstance *in, const char *func) {
@@ -289,8 +348,9 @@ FiStatus fi_set_time(FmiInstance *in, const char *func, double t) {
 }
 
 static FiStatus check_nx(FmiInstance *in, const char *func, size_t n) {
-    if (n == FI_NX) return FI_OK;
-    return fi_fail(in, func, "%lu states given, the FMU has %d", (unsigned long)n, FI_NX);
+    if (n == FI_NSTATES(&in->core)) return FI_OK;
+    return fi_fail(in, func, "Expected %lu values but was %lu (the number of continuous states)",
+                   (unsigned long)FI_NSTATES(&in->core), (unsigned long)n);
 }
 
 FiStatus fi_set_states(FmiInstance *in, const char *func, const double x[], size_t n) {
@@ -323,17 +383,32 @@ FiStatus fi_get_nominals(FmiInstance *in, const char *func, double nom[], size_t
     if (!in) return FI_ERROR;
     if (!in->me) return not_me(in, func);
     if (check_nx(in, func, n) != FI_OK) return FI_ERROR;
-    memcpy(nom, core_nominals(), sizeof(double) * FI_NX);
+    memcpy(nom, core_nominals(), sizeof(double) * n);
     return FI_OK;
 }
 
-FiStatus fi_get_event_indicators(FmiInstance *in, const char *func, size_t n) {
+FiStatus fi_get_event_indicators(FmiInstance *in, const char *func, double z[], size_t n) {
     if (!in) return FI_ERROR;
     if (!in->me) return not_me(in, func);
-    if (n != 0) return fi_fail(in, func, "%lu event indicators asked for, the FMU has none", (unsigned long)n);
+    if (n != FI_NZ)
+        return fi_fail(in, func, "Expected %d values but was %lu (the number of event indicators)", FI_NZ,
+                       (unsigned long)n);
+#if FI_NZ > 0
+    if (core_event_indicators(&in->core, &in->work, z) != CORE_OK)
+        return fi_fail(in, func, "evaluating the event indicators failed at the current state");
+#endif
+    (void)z;
     return FI_OK;
 }
 
+#if !FI_PARTIALS
+FiStatus fi_partials(FmiInstance *in, const char *func, int adjoint, const unsigned unknowns[], size_t nu,
+                     const unsigned knowns[], size_t nk, const double seed[], size_t ns, double sens[],
+                     size_t nsens) {
+    (void)adjoint; (void)unknowns; (void)nu; (void)knowns; (void)nk; (void)seed; (void)ns; (void)sens; (void)nsens;
+    return fi_fail(in, func, "not supported (providesDirectionalDerivatives=false)");
+}
+#else
 FiStatus fi_partials(FmiInstance *in, const char *func, int adjoint, const unsigned unknowns[], size_t nu,
                      const unsigned knowns[], size_t nk, const double seed[], size_t ns, double sens[],
                      size_t nsens) {
@@ -365,6 +440,7 @@ FiStatus fi_partials(FmiInstance *in, const char *func, int adjoint, const unsig
     }
     return FI_OK;
 }
+#endif
 
 #else /* a model without Model Exchange (the controller FMU): every ME call is refused */
 static FiStatus cs_only(FmiInstance *in, const char *func) {
@@ -373,7 +449,9 @@ static FiStatus cs_only(FmiInstance *in, const char *func) {
 }
 FiStatus fi_enter_event(FmiInstance *in, const char *func) { return cs_only(in, func); }
 FiStatus fi_enter_cont(FmiInstance *in, const char *func) { return cs_only(in, func); }
-FiStatus fi_update_discrete(FmiInstance *in, const char *func) { return cs_only(in, func); }
+FiStatus fi_update_discrete(FmiInstance *in, const char *func, FiEvents *ev) {
+    memset(ev, 0, sizeof *ev); return cs_only(in, func);
+}
 FiStatus fi_completed_step(FmiInstance *in, const char *func) { return cs_only(in, func); }
 FiStatus fi_set_time(FmiInstance *in, const char *func, double t) { (void)t; return cs_only(in, func); }
 FiStatus fi_set_states(FmiInstance *in, const char *func, const double x[], size_t n) {
@@ -388,7 +466,9 @@ FiStatus fi_get_derivatives(FmiInstance *in, const char *func, double dx[], size
 FiStatus fi_get_nominals(FmiInstance *in, const char *func, double nom[], size_t n) {
     (void)nom; (void)n; return cs_only(in, func);
 }
-FiStatus fi_get_event_indicators(FmiInstance *in, const char *func, size_t n) { (void)n; return cs_only(in, func); }
+FiStatus fi_get_event_indicators(FmiInstance *in, const char *func, double z[], size_t n) {
+    (void)z; (void)n; return cs_only(in, func);
+}
 FiStatus fi_partials(FmiInstance *in, const char *func, int adjoint, const unsigned unknowns[], size_t nu,
                      const unsigned knowns[], size_t nk, const double seed[], size_t ns, double sens[],
                      size_t nsens) {

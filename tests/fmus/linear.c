@@ -1,4 +1,5 @@
-/* Linear state-space model (FMI 3 only): arrays sized by the structural parameter n (1..8).
+/* Linear state-space model (FMI 3 only) on the project's FMI framework (linear_fmi_model.h): arrays
+ * sized by the structural parameter n (1..8).
  *
  *   x' = A x + B (k32 u),   y = C x + D (k32 u),   y32 = (float) y,   x(0) = x0
  *
@@ -8,165 +9,184 @@
  * with the new sizes. mode (Int32) and flag (Boolean) are unused parameters to exercise those types.
  * CS: doStep integrates with classical RK4, 20 substeps per communication step, u held over the step. */
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 
-#include "model.h"
-#include "model_vars.h"
+#include "fmi_instance.h"
 
-#define NMAX 8
 #define SUBSTEPS 20
-
-typedef struct {
-    uint64_t n;
-    double A[NMAX * NMAX], B[NMAX], C[NMAX], D, x0[NMAX], x[NMAX];
-    double u;
-    float k32;
-    int32_t mode;
-    bool flag;
-} Data;
-
-const size_t MODEL_DATA_SIZE = sizeof(Data);
-#define DD ((Data *)c->data)
+#define LINEAR_MAGIC 0x4c494e30u /* "LIN0" */
 
 static const double A_start[] = START_A, B_start[] = START_B, C_start[] = START_C, x0_start[] = START_x0;
 
-static void set_array_defaults(Data *d) {
-    memset(d->A, 0, sizeof d->A);
-    memset(d->B, 0, sizeof d->B);
-    memset(d->C, 0, sizeof d->C);
-    memset(d->x0, 0, sizeof d->x0);
-    if (d->n == START_n) {
-        memcpy(d->A, A_start, sizeof A_start);
-        memcpy(d->B, B_start, sizeof B_start);
-        memcpy(d->C, C_start, sizeof C_start);
-        memcpy(d->x0, x0_start, sizeof x0_start);
+static void set_array_defaults(LinearCore *c) {
+    memset(c->A, 0, sizeof c->A);
+    memset(c->B, 0, sizeof c->B);
+    memset(c->C, 0, sizeof c->C);
+    memset(c->x0, 0, sizeof c->x0);
+    if (c->n == START_n) {
+        memcpy(c->A, A_start, sizeof A_start);
+        memcpy(c->B, B_start, sizeof B_start);
+        memcpy(c->C, C_start, sizeof C_start);
+        memcpy(c->x0, x0_start, sizeof x0_start);
     }
-    memcpy(d->x, d->x0, sizeof d->x);
+    memcpy(c->x, c->x0, sizeof c->x);
 }
 
-void model_reset(Instance *c) {
-    Data *d = DD;
-    d->n = START_n;
-    set_array_defaults(d);
-    d->D = START_D;
-    d->u = START_u;
-    d->k32 = (float)START_k32;
-    d->mode = START_mode;
-    d->flag = START_flag;
+void core_defaults(LinearCore *c) {
+    memset(c, 0, sizeof *c);
+    c->magic = LINEAR_MAGIC;
+    c->n = START_n;
+    set_array_defaults(c);
+    c->D = START_D;
+    c->u = START_u;
+    c->k32 = (float)START_k32;
+    c->mode = START_mode;
+    c->flag = START_flag;
 }
 
-Status model_exit_config(Instance *c) { (void)c; return OK; }
+void core_start(LinearCore *c) { memcpy(c->x, c->x0, sizeof c->x); }
+int core_check(const LinearCore *c, char *msg, size_t n) { (void)c; (void)msg; (void)n; return 0; }
+int core_valid(const LinearCore *c) { return c->magic == LINEAR_MAGIC && c->n >= 1 && c->n <= LINEAR_NMAX; }
 
-Status model_exit_init(Instance *c) {
-    Data *d = DD;
-    memcpy(d->x, d->x0, sizeof d->x);
-    return OK;
+int linear_type(unsigned vr) {
+    switch (vr) {
+    case VR_n: return FI_UINT64;
+    case VR_y32: case VR_k32: return FI_FLOAT32;
+    case VR_mode: return FI_INT32;
+    case VR_flag: return FI_BOOLEAN;
+    default: return vr <= VR_flag ? FI_FLOAT64 : -1;
+    }
 }
 
-size_t model_var_size(Instance *c, const VarEntry *e) {
-    size_t s = 1;
-    for (int i = 0; i < e->ndims; i++) s *= (size_t)DD->n;
-    return s;
+size_t linear_size(const LinearCore *c, unsigned vr) {
+    switch (vr) {
+    case VR_A: return c->n * c->n;
+    case VR_B: case VR_C: case VR_x0: case VR_x: case VR_der_x: return c->n;
+    default: return 1;
+    }
 }
 
-static void derivatives(const Data *d, const double x[], double dx[]) {
-    size_t n = (size_t)d->n;
-    double ue = (double)d->k32 * d->u;
-    for (size_t i = 0; i < n; i++) {
-        double s = d->B[i] * ue;
-        for (size_t j = 0; j < n; j++) s += d->A[i * n + j] * x[j];
+static void derivatives(const LinearCore *c, const double x[], double dx[]) {
+    size_t i, j, n = c->n;
+    double ue = c->k32 * c->u;
+    for (i = 0; i < n; i++) {
+        double s = c->B[i] * ue;
+        for (j = 0; j < n; j++) s += c->A[i * n + j] * x[j];
         dx[i] = s;
     }
 }
 
-static double output(const Data *d) {
-    double y = d->D * (double)d->k32 * d->u;
-    for (size_t i = 0; i < (size_t)d->n; i++) y += d->C[i] * d->x[i];
+static double output(const LinearCore *c) {
+    double y = c->D * c->k32 * c->u;
+    size_t i;
+    for (i = 0; i < c->n; i++) y += c->C[i] * c->x[i];
     return y;
 }
 
-Status model_get(Instance *c, const VarEntry *e, void *dst) {
-    Data *d = DD;
-    size_t n = (size_t)d->n;
-    double *x = dst;
-    switch (e->vr) {
-    case VR_n: *(uint64_t *)dst = d->n; break;
-    case VR_A: memcpy(x, d->A, n * n * sizeof(double)); break;
-    case VR_B: memcpy(x, d->B, n * sizeof(double)); break;
-    case VR_C: memcpy(x, d->C, n * sizeof(double)); break;
-    case VR_D: *x = d->D; break;
-    case VR_x0: memcpy(x, d->x0, n * sizeof(double)); break;
-    case VR_u: *x = d->u; break;
-    case VR_x: memcpy(x, d->x, n * sizeof(double)); break;
-    case VR_der_x: derivatives(d, d->x, x); break;
-    case VR_y: *x = output(d); break;
-    case VR_y32: *(float *)dst = (float)output(d); break;
-    case VR_k32: *(float *)dst = d->k32; break;
-    case VR_mode: *(int32_t *)dst = d->mode; break;
-    case VR_flag: *(bool *)dst = d->flag; break;
-    default: return Error;
+int core_get(LinearCore *c, LinearWork *w, unsigned vr, double *value) {
+    size_t sz = linear_size(c, vr) * sizeof(double);
+    (void)w;
+    switch (vr) {
+    case VR_time: *value = c->t; break;
+    case VR_n: *value = (double)c->n; break;
+    case VR_A: memcpy(value, c->A, sz); break;
+    case VR_B: memcpy(value, c->B, sz); break;
+    case VR_C: memcpy(value, c->C, sz); break;
+    case VR_D: *value = c->D; break;
+    case VR_x0: memcpy(value, c->x0, sz); break;
+    case VR_u: *value = c->u; break;
+    case VR_x: memcpy(value, c->x, sz); break;
+    case VR_der_x: derivatives(c, c->x, value); break;
+    case VR_y: *value = output(c); break;
+    case VR_y32: *value = (float)output(c); break;
+    case VR_k32: *value = c->k32; break;
+    case VR_mode: *value = c->mode; break;
+    case VR_flag: *value = c->flag; break;
+    default: return CORE_UNKNOWN_VR;
     }
-    return OK;
+    return CORE_OK;
 }
 
-Status model_set(Instance *c, const VarEntry *e, const void *src) {
-    Data *d = DD;
-    size_t n = (size_t)d->n;
-    const double *x = src;
-    switch (e->vr) {
-    case VR_n: {
-        uint64_t m = *(const uint64_t *)src;
-        if (m < 1 || m > NMAX) {
-            log_error(c, "n must be in 1..%d but was %llu.", NMAX, (unsigned long long)m);
-            return Error;
+int core_outputs(LinearCore *c, LinearWork *w) {
+    (void)w;
+    return isfinite(output(c)) ? CORE_OK : CORE_EVAL_ERROR;
+}
+
+int linear_set(LinearCore *c, unsigned vr, const double v[], char *msg, size_t n) {
+    size_t k, sz = linear_size(c, vr);
+    for (k = 0; k < sz; k++)
+        if (!isfinite(v[k])) {
+            snprintf(msg, n, "value %lu of value reference %u is not finite", (unsigned long)k, vr);
+            return CORE_BAD_VALUE;
         }
-        if (m != d->n) {
-            d->n = m;
-            set_array_defaults(d);
+    if (c->initialized && (vr == VR_x0 || vr == VR_mode || vr == VR_flag)) {
+        snprintf(msg, n, "value reference %u is a fixed parameter: set it before ExitInitializationMode", vr);
+        return CORE_NOT_SETTABLE;
+    }
+    switch (vr) {
+    case VR_n:
+        if (!(v[0] >= 1 && v[0] <= LINEAR_NMAX)) {
+            snprintf(msg, n, "n must be in 1..%d but was %g", LINEAR_NMAX, v[0]);
+            return CORE_BAD_VALUE;
+        }
+        if ((size_t)v[0] != c->n) {
+            c->n = (size_t)v[0];
+            set_array_defaults(c);
         }
         break;
+    case VR_A: memcpy(c->A, v, sz * sizeof(double)); break;
+    case VR_B: memcpy(c->B, v, sz * sizeof(double)); break;
+    case VR_C: memcpy(c->C, v, sz * sizeof(double)); break;
+    case VR_D: c->D = v[0]; break;
+    case VR_x0: memcpy(c->x0, v, sz * sizeof(double)); memcpy(c->x, v, sz * sizeof(double)); break;
+    case VR_u: c->u = v[0]; break;
+    case VR_k32: c->k32 = (float)v[0]; break;
+    case VR_mode: c->mode = v[0]; break;
+    case VR_flag: c->flag = v[0] != 0; break;
+    case VR_time: case VR_x: case VR_der_x: case VR_y: case VR_y32:
+        snprintf(msg, n, "value reference %u is not settable (time, an output or a derivative)", vr);
+        return CORE_NOT_SETTABLE;
+    default:
+        snprintf(msg, n, "unknown value reference %u", vr);
+        return CORE_UNKNOWN_VR;
     }
-    case VR_A: memcpy(d->A, x, n * n * sizeof(double)); break;
-    case VR_B: memcpy(d->B, x, n * sizeof(double)); break;
-    case VR_C: memcpy(d->C, x, n * sizeof(double)); break;
-    case VR_D: d->D = *x; break;
-    case VR_x0: memcpy(d->x0, x, n * sizeof(double)); memcpy(d->x, x, n * sizeof(double)); break;
-    case VR_u: d->u = *x; break;
-    case VR_k32: d->k32 = *(const float *)src; break;
-    case VR_mode: d->mode = *(const int32_t *)src; break;
-    case VR_flag: d->flag = *(const bool *)src; break;
-    default: return Error;
-    }
-    return OK;
+    return CORE_OK;
 }
 
-size_t model_n_states(Instance *c) { return (size_t)DD->n; }
-size_t model_n_events(Instance *c) { (void)c; return 0; }
-
-void model_get_states(Instance *c, double x[]) { memcpy(x, DD->x, DD->n * sizeof(double)); }
-void model_set_states(Instance *c, const double x[]) { memcpy(DD->x, x, DD->n * sizeof(double)); }
-void model_get_derivatives(Instance *c, double dx[]) { derivatives(DD, DD->x, dx); }
-void model_get_event_indicators(Instance *c, double z[]) { (void)c; (void)z; }
-
-void model_event_update(Instance *c) {
-    c->d.newDiscreteStatesNeeded = false;
-    c->d.nextEventTimeDefined = false;
+int core_step(LinearCore *c, LinearWork *w, double H) {
+    size_t i, n = c->n;
+    double h = H / SUBSTEPS, k1[LINEAR_NMAX], k2[LINEAR_NMAX], k3[LINEAR_NMAX], k4[LINEAR_NMAX], xt[LINEAR_NMAX];
+    int s;
+    for (s = 0; s < SUBSTEPS; s++) {
+        derivatives(c, c->x, k1);
+        for (i = 0; i < n; i++) xt[i] = c->x[i] + 0.5 * h * k1[i];
+        derivatives(c, xt, k2);
+        for (i = 0; i < n; i++) xt[i] = c->x[i] + 0.5 * h * k2[i];
+        derivatives(c, xt, k3);
+        for (i = 0; i < n; i++) xt[i] = c->x[i] + h * k3[i];
+        derivatives(c, xt, k4);
+        for (i = 0; i < n; i++) c->x[i] += h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
+    }
+    if (core_outputs(c, w) != CORE_OK) return CORE_EVAL_ERROR;
+    c->t += H;
+    return CORE_OK;
 }
 
-Status model_do_step(Instance *c, double t, double H) {
-    (void)t;
-    Data *d = DD;
-    size_t n = (size_t)d->n;
-    double h = H / SUBSTEPS, k1[NMAX], k2[NMAX], k3[NMAX], k4[NMAX], xt[NMAX];
-    for (int s = 0; s < SUBSTEPS; s++) {
-        derivatives(d, d->x, k1);
-        for (size_t i = 0; i < n; i++) xt[i] = d->x[i] + 0.5 * h * k1[i];
-        derivatives(d, xt, k2);
-        for (size_t i = 0; i < n; i++) xt[i] = d->x[i] + 0.5 * h * k2[i];
-        derivatives(d, xt, k3);
-        for (size_t i = 0; i < n; i++) xt[i] = d->x[i] + h * k3[i];
-        derivatives(d, xt, k4);
-        for (size_t i = 0; i < n; i++) d->x[i] += h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
-    }
-    return OK;
+/* ---- Model Exchange: n states ---------------------------------------------------------------- */
+void core_get_x(const LinearCore *c, double x[]) { memcpy(x, c->x, c->n * sizeof(double)); }
+void core_set_x(LinearCore *c, const double x[]) { memcpy(c->x, x, c->n * sizeof(double)); }
+
+const double *core_nominals(void) {
+    static const double nominal[LINEAR_NMAX] = {1, 1, 1, 1, 1, 1, 1, 1};
+    return nominal;
+}
+
+int core_derivatives(LinearCore *c, LinearWork *w, double dx[]) {
+    size_t i;
+    (void)w;
+    derivatives(c, c->x, dx);
+    for (i = 0; i < c->n; i++)
+        if (!isfinite(dx[i])) return CORE_EVAL_ERROR;
+    return CORE_OK;
 }

@@ -1,189 +1,223 @@
 /* State-space model with array inputs and outputs sized by three structural parameters (FMI 3 only),
- * after the StateSpace model of the Modelica Reference FMUs:
+ * after the StateSpace model of the Modelica Reference FMUs, on the project's FMI framework
+ * (ss_fmi_model.h):
  *
  *   x' = A x + B u,   y = C x + D u,   A: n x n, B: n x m, C: r x n, D: r x m (row-major)
  *
  * x is a local state with initial="exact" (settable before initialisation). The XML start values
  * are those of the default sizes (n = m = r = 2); a change of a size resets A, B, C, D, x and u to
  * zero, and the importer sets them with the new sizes.
- * t_fatal: doStep returns fmi3Fatal for a step that would end after t_fatal (the framework then
- * aborts the process on any further call, as FMI forbids them); t_error: fmi3Error likewise (the
- * framework then logs an error if fmi3Terminate is called, which FMI does not allow after it).
+ * t_fatal: doStep returns fmi3Fatal for a step that would end after t_fatal (the FMU then aborts the
+ * process on any further call, as FMI forbids them: ss_on_call); t_error: fmi3Error likewise (the
+ * FMU then refuses fmi3Terminate, which FMI does not allow after it).
  * CS: classical RK4, 20 substeps per communication step, u held over the step. */
 #include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
-#include "model.h"
-#include "model_vars.h"
+#include "fmi_instance.h"
 
-#define NMAX 8
 #define SUBSTEPS 20
-
-typedef struct {
-    uint64_t n, m, r;
-    double A[NMAX * NMAX], B[NMAX * NMAX], C[NMAX * NMAX], D[NMAX * NMAX], x[NMAX], u[NMAX];
-    double t_fatal, t_error;
-} Data;
-
-const size_t MODEL_DATA_SIZE = sizeof(Data);
-#define DD ((Data *)c->data)
+#define SS_MAGIC 0x53533030u /* "SS00" */
 
 static const double A_start[] = START_A, B_start[] = START_B, C_start[] = START_C, D_start[] = START_D,
                     x_start[] = START_x, u_start[] = START_u;
 
-static void set_array_defaults(Data *d) {
-    memset(d->A, 0, sizeof d->A);
-    memset(d->B, 0, sizeof d->B);
-    memset(d->C, 0, sizeof d->C);
-    memset(d->D, 0, sizeof d->D);
-    memset(d->x, 0, sizeof d->x);
-    memset(d->u, 0, sizeof d->u);
-    if (d->n == START_n && d->m == START_m && d->r == START_r) {
-        memcpy(d->A, A_start, sizeof A_start);
-        memcpy(d->B, B_start, sizeof B_start);
-        memcpy(d->C, C_start, sizeof C_start);
-        memcpy(d->D, D_start, sizeof D_start);
-        memcpy(d->x, x_start, sizeof x_start);
-        memcpy(d->u, u_start, sizeof u_start);
+void ss_on_call(const void *instance) {
+    const FmiInstance *in = (const FmiInstance *)instance;
+    if (in && in->core.fatal) {
+        fprintf(stderr, "test FMU %s: a function was called after fmiFatal; aborting\n", in->name);
+        abort();
     }
 }
 
-void model_reset(Instance *c) {
-    Data *d = DD;
-    d->n = START_n;
-    d->m = START_m;
-    d->r = START_r;
-    set_array_defaults(d);
-    d->t_fatal = START_t_fatal;
-    d->t_error = START_t_error;
+static void set_array_defaults(SsCore *c) {
+    memset(c->A, 0, sizeof c->A);
+    memset(c->B, 0, sizeof c->B);
+    memset(c->C, 0, sizeof c->C);
+    memset(c->D, 0, sizeof c->D);
+    memset(c->x, 0, sizeof c->x);
+    memset(c->u, 0, sizeof c->u);
+    if (c->n == START_n && c->m == START_m && c->r == START_r) {
+        memcpy(c->A, A_start, sizeof A_start);
+        memcpy(c->B, B_start, sizeof B_start);
+        memcpy(c->C, C_start, sizeof C_start);
+        memcpy(c->D, D_start, sizeof D_start);
+        memcpy(c->x, x_start, sizeof x_start);
+        memcpy(c->u, u_start, sizeof u_start);
+    }
 }
 
-Status model_exit_config(Instance *c) { (void)c; return OK; }
-Status model_exit_init(Instance *c) { (void)c; return OK; }
+void core_defaults(SsCore *c) {
+    memset(c, 0, sizeof *c);
+    c->magic = SS_MAGIC;
+    c->n = START_n;
+    c->m = START_m;
+    c->r = START_r;
+    set_array_defaults(c);
+    c->t_fatal = START_t_fatal;
+    c->t_error = START_t_error;
+}
 
-size_t model_var_size(Instance *c, const VarEntry *e) {
-    Data *d = DD;
-    switch (e->vr) {
-    case VR_A: return d->n * d->n;
-    case VR_B: return d->n * d->m;
-    case VR_C: return d->r * d->n;
-    case VR_D: return d->r * d->m;
-    case VR_x: case VR_der_x: return d->n;
-    case VR_u: return d->m;
-    case VR_y: return d->r;
+void core_start(SsCore *c) { (void)c; }
+int core_check(const SsCore *c, char *msg, size_t n) { (void)c; (void)msg; (void)n; return 0; }
+int core_valid(const SsCore *c) { return c->magic == SS_MAGIC; }
+
+size_t ss_size(const SsCore *c, unsigned vr) {
+    switch (vr) {
+    case VR_A: return c->n * c->n;
+    case VR_B: return c->n * c->m;
+    case VR_C: return c->r * c->n;
+    case VR_D: return c->r * c->m;
+    case VR_x: case VR_der_x: return c->n;
+    case VR_u: return c->m;
+    case VR_y: return c->r;
     default: return 1;
     }
 }
 
-static void derivatives(const Data *d, const double x[], double dx[]) {
-    size_t n = d->n, m = d->m;
-    for (size_t i = 0; i < n; i++) {
+static void derivatives(const SsCore *c, const double x[], double dx[]) {
+    size_t i, j, n = c->n, m = c->m;
+    for (i = 0; i < n; i++) {
         double s = 0;
-        for (size_t j = 0; j < n; j++) s += d->A[i * n + j] * x[j];
-        for (size_t j = 0; j < m; j++) s += d->B[i * m + j] * d->u[j];
+        for (j = 0; j < n; j++) s += c->A[i * n + j] * x[j];
+        for (j = 0; j < m; j++) s += c->B[i * m + j] * c->u[j];
         dx[i] = s;
     }
 }
 
-static void outputs(const Data *d, double y[]) {
-    size_t n = d->n, m = d->m, r = d->r;
-    for (size_t i = 0; i < r; i++) {
+static void outputs(const SsCore *c, double y[]) {
+    size_t i, j, n = c->n, m = c->m;
+    for (i = 0; i < c->r; i++) {
         double s = 0;
-        for (size_t j = 0; j < n; j++) s += d->C[i * n + j] * d->x[j];
-        for (size_t j = 0; j < m; j++) s += d->D[i * m + j] * d->u[j];
+        for (j = 0; j < n; j++) s += c->C[i * n + j] * c->x[j];
+        for (j = 0; j < m; j++) s += c->D[i * m + j] * c->u[j];
         y[i] = s;
     }
 }
 
-static Status set_size(Instance *c, uint64_t *dst, uint64_t v, const char *name) {
-    if (v < 1 || v > NMAX) {
-        log_error(c, "%s must be in 1..%d but was %llu.", name, NMAX, (unsigned long long)v);
-        return Error;
+int core_get(SsCore *c, SsWork *w, unsigned vr, double *value) {
+    size_t sz = ss_size(c, vr) * sizeof(double);
+    (void)w;
+    switch (vr) {
+    case VR_time: *value = c->t; break;
+    case VR_n: *value = (double)c->n; break;
+    case VR_m: *value = (double)c->m; break;
+    case VR_r: *value = (double)c->r; break;
+    case VR_A: memcpy(value, c->A, sz); break;
+    case VR_B: memcpy(value, c->B, sz); break;
+    case VR_C: memcpy(value, c->C, sz); break;
+    case VR_D: memcpy(value, c->D, sz); break;
+    case VR_x: memcpy(value, c->x, sz); break;
+    case VR_u: memcpy(value, c->u, sz); break;
+    case VR_der_x: derivatives(c, c->x, value); break;
+    case VR_y: outputs(c, value); break;
+    case VR_t_fatal: *value = c->t_fatal; break;
+    case VR_t_error: *value = c->t_error; break;
+    default: return CORE_UNKNOWN_VR;
     }
-    if (v != *dst) {
-        *dst = v;
-        set_array_defaults(DD);
-    }
-    return OK;
+    return CORE_OK;
 }
 
-Status model_get(Instance *c, const VarEntry *e, void *dst) {
-    Data *d = DD;
-    double *x = dst;
-    size_t sz = model_var_size(c, e) * sizeof(double);
-    switch (e->vr) {
-    case VR_n: *(uint64_t *)dst = d->n; break;
-    case VR_m: *(uint64_t *)dst = d->m; break;
-    case VR_r: *(uint64_t *)dst = d->r; break;
-    case VR_A: memcpy(x, d->A, sz); break;
-    case VR_B: memcpy(x, d->B, sz); break;
-    case VR_C: memcpy(x, d->C, sz); break;
-    case VR_D: memcpy(x, d->D, sz); break;
-    case VR_x: memcpy(x, d->x, sz); break;
-    case VR_u: memcpy(x, d->u, sz); break;
-    case VR_der_x: derivatives(d, d->x, x); break;
-    case VR_y: outputs(d, x); break;
-    case VR_t_fatal: *x = d->t_fatal; break;
-    case VR_t_error: *x = d->t_error; break;
-    default: return Error;
-    }
-    return OK;
+int core_outputs(SsCore *c, SsWork *w) {
+    double y[SS_NMAX];
+    size_t i;
+    (void)w;
+    outputs(c, y);
+    for (i = 0; i < c->r; i++)
+        if (!isfinite(y[i])) return CORE_EVAL_ERROR;
+    return CORE_OK;
 }
 
-Status model_set(Instance *c, const VarEntry *e, const void *src) {
-    Data *d = DD;
-    const double *x = src;
-    size_t sz = model_var_size(c, e) * sizeof(double);
-    switch (e->vr) {
-    case VR_n: return set_size(c, &d->n, *(const uint64_t *)src, "n");
-    case VR_m: return set_size(c, &d->m, *(const uint64_t *)src, "m");
-    case VR_r: return set_size(c, &d->r, *(const uint64_t *)src, "r");
-    case VR_A: memcpy(d->A, x, sz); break;
-    case VR_B: memcpy(d->B, x, sz); break;
-    case VR_C: memcpy(d->C, x, sz); break;
-    case VR_D: memcpy(d->D, x, sz); break;
-    case VR_x: memcpy(d->x, x, sz); break;
-    case VR_u: memcpy(d->u, x, sz); break;
-    case VR_t_fatal: d->t_fatal = *x; break;
-    case VR_t_error: d->t_error = *x; break;
-    default: return Error;
+static int set_size(SsCore *c, size_t *dst, double v, const char *name, char *msg, size_t n) {
+    if (!(v >= 1 && v <= SS_NMAX)) {
+        snprintf(msg, n, "%s must be in 1..%d but was %g", name, SS_NMAX, v);
+        return CORE_BAD_VALUE;
     }
-    return OK;
+    if ((size_t)v != *dst) {
+        *dst = (size_t)v;
+        set_array_defaults(c);
+    }
+    return CORE_OK;
 }
 
-size_t model_n_states(Instance *c) { return (size_t)DD->n; }
-size_t model_n_events(Instance *c) { (void)c; return 0; }
-void model_get_states(Instance *c, double x[]) { memcpy(x, DD->x, DD->n * sizeof(double)); }
-void model_set_states(Instance *c, const double x[]) { memcpy(DD->x, x, DD->n * sizeof(double)); }
-void model_get_derivatives(Instance *c, double dx[]) { derivatives(DD, DD->x, dx); }
-void model_get_event_indicators(Instance *c, double z[]) { (void)c; (void)z; }
-
-void model_event_update(Instance *c) {
-    c->d.newDiscreteStatesNeeded = false;
-    c->d.nextEventTimeDefined = false;
+int ss_set(SsCore *c, unsigned vr, const double v[], char *msg, size_t n) {
+    size_t k, sz = ss_size(c, vr) * sizeof(double);
+    for (k = 0; k < ss_size(c, vr); k++)
+        if (!isfinite(v[k])) {
+            snprintf(msg, n, "value %lu of value reference %u is not finite", (unsigned long)k, vr);
+            return CORE_BAD_VALUE;
+        }
+    if (c->initialized && vr == VR_x) {
+        snprintf(msg, n, "value reference %u (x, initial=\"exact\") is set before ExitInitializationMode", vr);
+        return CORE_NOT_SETTABLE;
+    }
+    switch (vr) {
+    case VR_n: return set_size(c, &c->n, v[0], "n", msg, n);
+    case VR_m: return set_size(c, &c->m, v[0], "m", msg, n);
+    case VR_r: return set_size(c, &c->r, v[0], "r", msg, n);
+    case VR_A: memcpy(c->A, v, sz); break;
+    case VR_B: memcpy(c->B, v, sz); break;
+    case VR_C: memcpy(c->C, v, sz); break;
+    case VR_D: memcpy(c->D, v, sz); break;
+    case VR_x: memcpy(c->x, v, sz); break;
+    case VR_u: memcpy(c->u, v, sz); break;
+    case VR_t_fatal: c->t_fatal = v[0]; break;
+    case VR_t_error: c->t_error = v[0]; break;
+    case VR_time: case VR_y: case VR_der_x:
+        snprintf(msg, n, "value reference %u is not settable (time, an output or a derivative)", vr);
+        return CORE_NOT_SETTABLE;
+    default:
+        snprintf(msg, n, "unknown value reference %u", vr);
+        return CORE_UNKNOWN_VR;
+    }
+    return CORE_OK;
 }
 
-Status model_do_step(Instance *c, double t, double H) {
-    Data *d = DD;
-    if (t + H > d->t_fatal * (1 + 1e-12)) {
-        log_error(c, "doStep from t = %g s: the model fails irrecoverably after t_fatal = %g s.", t, d->t_fatal);
-        return Fatal;
+int core_step(SsCore *c, SsWork *w, double H) {
+    size_t i, n = c->n;
+    double h = H / SUBSTEPS, k1[SS_NMAX], k2[SS_NMAX], k3[SS_NMAX], k4[SS_NMAX], xt[SS_NMAX];
+    int s;
+    if (c->t + H > c->t_fatal * (1 + 1e-12)) {
+        snprintf(w->msg, sizeof w->msg, "doStep from t = %g s: the model fails irrecoverably after t_fatal = %g s",
+                 c->t, c->t_fatal);
+        c->fatal = 1;
+        return SS_FATAL;
     }
-    if (t + H > d->t_error * (1 + 1e-12)) {
-        log_error(c, "doStep from t = %g s: the model fails after t_error = %g s.", t, d->t_error);
-        return Error;
+    if (c->t + H > c->t_error * (1 + 1e-12)) {
+        snprintf(w->msg, sizeof w->msg, "doStep from t = %g s: the model fails after t_error = %g s", c->t,
+                 c->t_error);
+        return SS_ERROR;
     }
-    size_t n = d->n;
-    double h = H / SUBSTEPS, k1[NMAX], k2[NMAX], k3[NMAX], k4[NMAX], xt[NMAX];
-    for (int s = 0; s < SUBSTEPS; s++) {
-        derivatives(d, d->x, k1);
-        for (size_t i = 0; i < n; i++) xt[i] = d->x[i] + 0.5 * h * k1[i];
-        derivatives(d, xt, k2);
-        for (size_t i = 0; i < n; i++) xt[i] = d->x[i] + 0.5 * h * k2[i];
-        derivatives(d, xt, k3);
-        for (size_t i = 0; i < n; i++) xt[i] = d->x[i] + h * k3[i];
-        derivatives(d, xt, k4);
-        for (size_t i = 0; i < n; i++) d->x[i] += h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
+    for (s = 0; s < SUBSTEPS; s++) {
+        derivatives(c, c->x, k1);
+        for (i = 0; i < n; i++) xt[i] = c->x[i] + 0.5 * h * k1[i];
+        derivatives(c, xt, k2);
+        for (i = 0; i < n; i++) xt[i] = c->x[i] + 0.5 * h * k2[i];
+        derivatives(c, xt, k3);
+        for (i = 0; i < n; i++) xt[i] = c->x[i] + h * k3[i];
+        derivatives(c, xt, k4);
+        for (i = 0; i < n; i++) c->x[i] += h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
     }
-    return OK;
+    c->t += H;
+    return CORE_OK;
+}
+
+/* ---- Model Exchange: n states ---------------------------------------------------------------- */
+void core_get_x(const SsCore *c, double x[]) { memcpy(x, c->x, c->n * sizeof(double)); }
+void core_set_x(SsCore *c, const double x[]) { memcpy(c->x, x, c->n * sizeof(double)); }
+
+const double *core_nominals(void) {
+    static const double nominal[SS_NMAX] = {1, 1, 1, 1, 1, 1, 1, 1};
+    return nominal;
+}
+
+int core_derivatives(SsCore *c, SsWork *w, double dx[]) {
+    size_t i;
+    (void)w;
+    derivatives(c, c->x, dx);
+    for (i = 0; i < c->n; i++)
+        if (!isfinite(dx[i])) return CORE_EVAL_ERROR;
+    return CORE_OK;
 }
