@@ -38,7 +38,6 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     fi_any_fn logger = functions ? (fi_any_fn)functions->logger : NULL;
     void *env = functions ? functions->componentEnvironment : NULL;
     int me = type == fmi2ModelExchange;
-    FmiInstance *in;
     (void)resources; (void)visible;
     if (!fi_has_interface(me)) {
         if (functions && functions->logger)
@@ -47,9 +46,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
                               : "fmi2Instantiate: this FMU supports Model Exchange only (fmi2ModelExchange)");
         return NULL;
     }
-    in = fi_instantiate("fmi2Instantiate", name, guid, me, forward_log, logger, env);
-    if (in) in->logging_on = loggingOn != fmi2False;
-    return in;
+    return fi_instantiate("fmi2Instantiate", name, guid, me, loggingOn != fmi2False, forward_log, logger, env);
 }
 
 void fmi2FreeInstance(fmi2Component c) { fi_free(IN(c)); }

@@ -34,11 +34,6 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean on, size_t n, const f
     return fmi3OK;
 }
 
-static fmi3Instance logging(FmiInstance *in, fmi3Boolean on) {
-    if (in) in->logging_on = on;
-    return in;
-}
-
 fmi3Instance fmi3InstantiateModelExchange(fmi3String name, fmi3String token, fmi3String res,
                                           fmi3Boolean visible, fmi3Boolean loggingOn,
                                           fmi3InstanceEnvironment env, fmi3LogMessageCallback log) {
@@ -48,8 +43,8 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String name, fmi3String token, fmi
                      "fmi3InstantiateModelExchange: this FMU supports Co-Simulation only");
         return NULL;
     }
-    return logging(fi_instantiate("fmi3InstantiateModelExchange", name, token, 1, forward_log, (fi_any_fn)log, env),
-                   loggingOn);
+    return fi_instantiate("fmi3InstantiateModelExchange", name, token, 1, loggingOn, forward_log, (fi_any_fn)log,
+                          env);
 }
 
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3String res,
@@ -65,8 +60,8 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
                      "fmi3InstantiateCoSimulation: this FMU supports Model Exchange only");
         return NULL;
     }
-    return logging(fi_instantiate("fmi3InstantiateCoSimulation", name, token, 0, forward_log, (fi_any_fn)log, env),
-                   loggingOn);
+    return fi_instantiate("fmi3InstantiateCoSimulation", name, token, 0, loggingOn, forward_log, (fi_any_fn)log,
+                          env);
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String name, fmi3String token, fmi3String res,
@@ -121,7 +116,7 @@ fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t 
         size_t i;                                                                                    \
         FiStatus st;                                                                                 \
         if (!c) return fmi3Error;                                                                    \
-        if (nv > FI_MAX_VALUES) return fail(IN(c), "fmi3Get" #T, "more than %d values", FI_MAX_VALUES); \
+        if (nv > FI_MAX_VALUES) return fail(IN(c), "fmi3Get" #T, "more than %d values in one call: split it", FI_MAX_VALUES); \
         st = fi_get(IN(c), "fmi3Get" #T, TYPE, vr, nvr, buf, nv);                                    \
         for (i = 0; st == FI_OK && i < nv; ++i) values[i] = (CT)buf[i];                              \
         return (fmi3Status)st;                                                                       \
@@ -131,7 +126,7 @@ fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t 
         double buf[FI_MAX_VALUES];                                                                   \
         size_t i;                                                                                    \
         if (!c) return fmi3Error;                                                                    \
-        if (nv > FI_MAX_VALUES) return fail(IN(c), "fmi3Set" #T, "more than %d values", FI_MAX_VALUES); \
+        if (nv > FI_MAX_VALUES) return fail(IN(c), "fmi3Set" #T, "more than %d values in one call: split it", FI_MAX_VALUES); \
         for (i = 0; i < nv; ++i) buf[i] = (double)values[i];                                         \
         return (fmi3Status)fi_set(IN(c), "fmi3Set" #T, TYPE, vr, nvr, buf, nv);                      \
     }

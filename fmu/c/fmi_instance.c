@@ -20,8 +20,8 @@ static const char *mode_name(FiMode m) {
     }
 }
 
-/* Errors are always logged (FMI 2.0 sec. 2.1.5, FMI 3.0 sec. 2.3.1); the FMU writes no debug
- * messages, so loggingOn / SetDebugLogging have nothing to switch. */
+/* Errors are always logged (FMI 2.0 sec. 2.1.5, FMI 3.0 sec. 2.3.1); the only other messages are a
+ * model's event notes (FiEvents), logged when loggingOn / SetDebugLogging switched logging on. */
 static void emit(const FmiInstance *in, FiStatus st, const char *cat, const char *msg) {
     if (!in || !in->log) return;
     in->log(in, st, cat, msg);
@@ -50,13 +50,13 @@ static FiStatus wrong_mode(FmiInstance *in, const char *func, const char *allowe
     return fi_fail(in, func, "not allowed in %s (allowed: %s)", mode_name(in->mode), allowed);
 }
 
-FmiInstance *fi_instantiate(const char *func, const char *name, const char *token, int me, FiLogFn log,
-                           fi_any_fn logger, void *env) {
+FmiInstance *fi_instantiate(const char *func, const char *name, const char *token, int me, int logging_on,
+                           FiLogFn log, fi_any_fn logger, void *env) {
     /* on the heap from the start: a model's state may be too large for a thread's stack (the
      * controller FMU with the prediction-error estimator: 0.5 MB) */
     FmiInstance *in = (FmiInstance *)calloc(1, sizeof *in);
     if (!in) return NULL;   /* out of memory: nothing to log with */
-    in->log = log; in->logger = logger; in->env = env; in->me = me;
+    in->log = log; in->logger = logger; in->env = env; in->me = me; in->logging_on = logging_on;
     snprintf(in->name, sizeof in->name, "%s", name ? name : FI_DEFAULT_NAME);
     if (!token || strcmp(token, FI_GUID) != 0) {
         fi_fail(in, func, "instantiation token (GUID) '%s' does not match this FMU's %s: use the "

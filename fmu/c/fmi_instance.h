@@ -31,8 +31,9 @@
 #define FI_APPROX(vr) ((void)(vr), 0)
 #endif
 
-/* The hooks below are for the test FMUs of tests/c_fmus.py (tests/fmus/<model>_fmi_model.h); a model
- * file that leaves them undefined (the plant, the controller) compiles none of their code. */
+/* The settings below serve the test FMUs of tests/c_fmus.py (tests/fmus/<model>_fmi_model.h); a model
+ * file that leaves them undefined (the plant, the controller) gets defaults that change nothing for it:
+ * scalar Float64 variables, a fixed number of states, no events, no configuration mode. */
 /* FI_NSTATES(core): the number of continuous states when it depends on a structural parameter */
 #ifndef FI_NSTATES
 #define FI_NSTATES(core) ((void)(core), (size_t)FI_NX)
@@ -58,8 +59,8 @@
 #define FI_SIZE(core, vr) ((void)(core), (void)(vr), (size_t)1)
 #define FI_SET_VALUES(core, vr, v, msg, n) core_set((core), (vr), *(v), (msg), (n))
 #endif
-/* FI_TYPE(vr): the FMI 3 type of vr (FI_FLOAT64, ...; -1 for none) in a model with other types than
- * Float64 (FI_TYPED 1), whose values pass through the model as doubles, at most FI_MAX_VALUES a call */
+/* FI_TYPE(vr): the FMI 3 type of vr (FI_FLOAT64, ...; -1 for none) in an FMI 3 model with other types
+ * than Float64 (FI_TYPED 1), whose values pass through the model as doubles, FI_MAX_VALUES a call */
 #ifndef FI_TYPED
 #define FI_TYPED 0
 #define FI_TYPE(vr) ((void)(vr), FI_FLOAT64)
@@ -134,10 +135,10 @@ typedef struct FmiInstance {
     char error[480];             /* in FI_ERROR_STATE: what failed */
 } FmiInstance;
 
-/* Checks the instantiation token (GUID); NULL (with a logged message) on a mismatch. Only errors
- * are logged, always: there are no debug messages, hence no loggingOn flag. */
-FmiInstance *fi_instantiate(const char *func, const char *name, const char *token, int me, FiLogFn log,
-                           fi_any_fn logger, void *env);
+/* Checks the instantiation token (GUID); NULL (with a logged message) on a mismatch. Errors are
+ * logged always; logging_on (loggingOn) adds a model's event notes (FiEvents). */
+FmiInstance *fi_instantiate(const char *func, const char *name, const char *token, int me, int logging_on,
+                           FiLogFn log, fi_any_fn logger, void *env);
 /* 1 when this build has the interface: Model Exchange (me = 1) or Co-Simulation (me = 0) */
 int fi_has_interface(int me);
 void fi_free(FmiInstance *in);

@@ -7,14 +7,14 @@
  * of the default n = 2. Setting n to another value (configuration mode) resets A, B, C and x0 to
  * zero (setting it back to 2 restores the XML start values); the importer then sets the arrays
  * with the new sizes. mode (Int32) and flag (Boolean) are unused parameters to exercise those types.
- * CS: doStep integrates with classical RK4, 20 substeps per communication step, u held over the step. */
+ * CS: doStep integrates with classical RK4 (rk4.h), 20 substeps per communication step, u held over the step. */
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
 
 #include "fmi_instance.h"
+#include "rk4.h"
 
-#define SUBSTEPS 20
 #define LINEAR_MAGIC 0x4c494e30u /* "LIN0" */
 
 static const double A_start[] = START_A, B_start[] = START_B, C_start[] = START_C, x0_start[] = START_x0;
@@ -67,7 +67,8 @@ size_t linear_size(const LinearCore *c, unsigned vr) {
     }
 }
 
-static void derivatives(const LinearCore *c, const double x[], double dx[]) {
+static void derivatives(const void *model, const double x[], double dx[]) {
+    const LinearCore *c = (const LinearCore *)model;
     size_t i, j, n = c->n;
     double ue = c->k32 * c->u;
     for (i = 0; i < n; i++) {
@@ -155,19 +156,7 @@ int linear_set(LinearCore *c, unsigned vr, const double v[], char *msg, size_t n
 }
 
 int core_step(LinearCore *c, LinearWork *w, double H) {
-    size_t i, n = c->n;
-    double h = H / SUBSTEPS, k1[LINEAR_NMAX], k2[LINEAR_NMAX], k3[LINEAR_NMAX], k4[LINEAR_NMAX], xt[LINEAR_NMAX];
-    int s;
-    for (s = 0; s < SUBSTEPS; s++) {
-        derivatives(c, c->x, k1);
-        for (i = 0; i < n; i++) xt[i] = c->x[i] + 0.5 * h * k1[i];
-        derivatives(c, xt, k2);
-        for (i = 0; i < n; i++) xt[i] = c->x[i] + 0.5 * h * k2[i];
-        derivatives(c, xt, k3);
-        for (i = 0; i < n; i++) xt[i] = c->x[i] + h * k3[i];
-        derivatives(c, xt, k4);
-        for (i = 0; i < n; i++) c->x[i] += h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
-    }
+    rk4_step(derivatives, c, c->x, c->n, H);
     if (core_outputs(c, w) != CORE_OK) return CORE_EVAL_ERROR;
     c->t += H;
     return CORE_OK;

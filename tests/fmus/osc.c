@@ -4,14 +4,14 @@
  * (d pos/d pos = 0: the kind of wrong answer the Reference FMUs' VanDerPol gave an importer).
  * pos and vel are outputs and states; pos has initial="exact" (start 1), vel initial="approx"
  * (start 0, FI_APPROX): both are set before initialisation, as the Reference FMUs' BouncingBall h.
- * CS: classical RK4, 20 substeps per communication step. */
+ * CS: classical RK4, 20 substeps per communication step (rk4.h). */
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
 
 #include "fmi_model.h"
+#include "rk4.h"
 
-#define SUBSTEPS 20
 #define OSC_MAGIC 0x4f534330u /* "OSC0" */
 
 void core_defaults(OscCore *c) {
@@ -28,7 +28,8 @@ void core_start(OscCore *c) { (void)c; }
 int core_check(const OscCore *c, char *msg, size_t n) { (void)c; (void)msg; (void)n; return 0; }
 int core_valid(const OscCore *c) { return c->magic == OSC_MAGIC; }
 
-static void derivatives(const OscCore *c, const double x[2], double dx[2]) {
+static void derivatives(const void *model, const double x[], double dx[]) {
+    const OscCore *c = (const OscCore *)model;
     dx[0] = x[1];
     dx[1] = -c->w * c->w * x[0] - 2 * c->zeta * c->w * x[1];
 }
@@ -83,18 +84,7 @@ int core_set(OscCore *c, unsigned vr, double value, char *msg, size_t n) {
 }
 
 int core_step(OscCore *c, OscWork *w, double H) {
-    double h = H / SUBSTEPS, k1[2], k2[2], k3[2], k4[2], xt[2];
-    int s, i;
-    for (s = 0; s < SUBSTEPS; s++) {
-        derivatives(c, c->x, k1);
-        for (i = 0; i < 2; i++) xt[i] = c->x[i] + 0.5 * h * k1[i];
-        derivatives(c, xt, k2);
-        for (i = 0; i < 2; i++) xt[i] = c->x[i] + 0.5 * h * k2[i];
-        derivatives(c, xt, k3);
-        for (i = 0; i < 2; i++) xt[i] = c->x[i] + h * k3[i];
-        derivatives(c, xt, k4);
-        for (i = 0; i < 2; i++) c->x[i] += h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
-    }
+    rk4_step(derivatives, c, c->x, 2, H);
     if (core_outputs(c, w) != CORE_OK) return CORE_EVAL_ERROR;
     c->t += H;
     return CORE_OK;

@@ -10,15 +10,15 @@
  * t_fatal: doStep returns fmi3Fatal for a step that would end after t_fatal (the FMU then aborts the
  * process on any further call, as FMI forbids them: ss_on_call); t_error: fmi3Error likewise (the
  * FMU then refuses fmi3Terminate, which FMI does not allow after it).
- * CS: classical RK4, 20 substeps per communication step, u held over the step. */
+ * CS: classical RK4 (rk4.h), 20 substeps per communication step, u held over the step. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi_instance.h"
+#include "rk4.h"
 
-#define SUBSTEPS 20
 #define SS_MAGIC 0x53533030u /* "SS00" */
 
 static const double A_start[] = START_A, B_start[] = START_B, C_start[] = START_C, D_start[] = START_D,
@@ -77,7 +77,8 @@ size_t ss_size(const SsCore *c, unsigned vr) {
     }
 }
 
-static void derivatives(const SsCore *c, const double x[], double dx[]) {
+static void derivatives(const void *model, const double x[], double dx[]) {
+    const SsCore *c = (const SsCore *)model;
     size_t i, j, n = c->n, m = c->m;
     for (i = 0; i < n; i++) {
         double s = 0;
@@ -176,9 +177,6 @@ int ss_set(SsCore *c, unsigned vr, const double v[], char *msg, size_t n) {
 }
 
 int core_step(SsCore *c, SsWork *w, double H) {
-    size_t i, n = c->n;
-    double h = H / SUBSTEPS, k1[SS_NMAX], k2[SS_NMAX], k3[SS_NMAX], k4[SS_NMAX], xt[SS_NMAX];
-    int s;
     if (c->t + H > c->t_fatal * (1 + 1e-12)) {
         snprintf(w->msg, sizeof w->msg, "doStep from t = %g s: the model fails irrecoverably after t_fatal = %g s",
                  c->t, c->t_fatal);
@@ -190,16 +188,7 @@ int core_step(SsCore *c, SsWork *w, double H) {
                  c->t_error);
         return SS_ERROR;
     }
-    for (s = 0; s < SUBSTEPS; s++) {
-        derivatives(c, c->x, k1);
-        for (i = 0; i < n; i++) xt[i] = c->x[i] + 0.5 * h * k1[i];
-        derivatives(c, xt, k2);
-        for (i = 0; i < n; i++) xt[i] = c->x[i] + 0.5 * h * k2[i];
-        derivatives(c, xt, k3);
-        for (i = 0; i < n; i++) xt[i] = c->x[i] + h * k3[i];
-        derivatives(c, xt, k4);
-        for (i = 0; i < n; i++) c->x[i] += h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
-    }
+    rk4_step(derivatives, c, c->x, c->n, H);
     c->t += H;
     return CORE_OK;
 }

@@ -1,8 +1,10 @@
 /*
  * test_core.h -- the model-file functions that fmu/c/fmi_instance.c calls, declared once for the
- * test FMUs on the project's framework (arm3, crashy, static, osc): each <model>_fmi_model.h
- * typedefs FiCore and FiWork, defines CORE_NROW and CORE_NCOL, then includes this header (the
- * plant's plant_core.h and the controller's controller_model.h declare the same functions).
+ * test FMUs: each <model>_fmi_model.h typedefs FiCore and FiWork, defines CORE_NROW and CORE_NCOL,
+ * then includes this header (the plant's plant_core.h and the controller's controller_model.h
+ * declare the same functions). A model with arrays (linear, ss) sets values through its
+ * FI_SET_VALUES instead of core_set, and core_get writes FI_SIZE values; one without directional
+ * derivatives (FI_PARTIALS 0: ball, linear, ss) has no core_row, core_col, core_jacobian.
  */
 #ifndef TEST_CORE_H
 #define TEST_CORE_H
