@@ -115,6 +115,8 @@ FiStatus fi_exit_init(FmiInstance *in, const char *func) {
 
 FiStatus fi_terminate(FmiInstance *in, const char *func) {
     if (!in) return FI_ERROR;
+    /* accepted in every mode but by a strict model (FI_TERMINATE_AFTER_ERROR 0): masters call it on
+     * the way out whatever happened before */
     if (!FI_TERMINATE_AFTER_ERROR && in->mode == FI_ERROR_STATE)
         return fi_fail(in, func, "Terminate called after a failed step (FMI allows only Get*, "
                        "Get/SetFMUState, Reset and FreeInstance): %s", in->error);
@@ -171,7 +173,7 @@ FiStatus fi_set(FmiInstance *in, const char *func, FiType type, const unsigned v
     if (in->mode == FI_TERMINATED) return wrong_mode(in, func, "instantiated, initialization or step mode");
     if (check_values(in, func, type, vr, nvr, nv) != FI_OK) return FI_ERROR;
     for (i = 0; i < nvr; k += FI_SIZE(&in->core, vr[i]), ++i) {
-        if (FI_STRUCTURAL(vr[i]) && in->mode != FI_CONFIG)
+        if (FI_STRUCTURAL(vr[i]) && in->mode != FI_CONFIG)   /* "Instantiated": FMI 3.0's name of the state */
             return fi_fail(in, func, "value reference %u is a structural parameter: it cannot be set in state "
                            "%s, only in configuration mode", vr[i],
                            in->mode == FI_INSTANTIATED ? "Instantiated" : mode_name(in->mode));
