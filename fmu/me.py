@@ -33,8 +33,10 @@ __all__ = ["MeIntegrator", "load_library", "is_autonomous", "OK", "TERMINATE", "
            "STAT_NAMES"]
 
 C_DIR = Path(__file__).resolve().parent / "c"
-SOURCES = [C_DIR / "me_driver.c", C_DIR / "me_driver.h", C_DIR / "rosenbrock.h"]
-CFLAGS = ["-O2", "-fPIC", "-shared"]
+SOURCES = [C_DIR / "me_driver.c", C_DIR / "me_driver.h", C_DIR / "me_kernels.h", C_DIR / "rosenbrock.h"]
+#: -ffp-contract=off: no fused multiply-adds on targets with FMA, so that the fixed-size and the
+#: generic instances of me_kernels.h give the same bits there too (as they do on plain x86-64)
+CFLAGS = ["-O2", "-ffp-contract=off", "-fPIC", "-shared"]
 
 OK, TERMINATE, ERROR, FATAL = 0, 2, 3, 4
 #: the methods of fmu/c/rosenbrock.h the driver offers (pneumo_me_set_method numbers)
@@ -76,6 +78,7 @@ def load_library() -> ctypes.CDLL:
         "pneumo_me_set_options": (c_int, [vp, c_double, c_double, c_double, c_long, c_int, c_double, c_int]),
         "pneumo_me_set_directional": (c_int, [vp, POINTER(c_uint), POINTER(c_uint)]),
         "pneumo_me_set_method": (c_int, [vp, c_int, c_int]),
+        "pneumo_me_set_fixed_kernels": (c_int, [vp, c_int]),
         "pneumo_me_start": (c_int, [vp, c_double]),
         "pneumo_me_step": (c_int, [vp, c_double, c_double, c_int]),
         "pneumo_me_message": (c_char_p, [vp]),
@@ -212,12 +215,16 @@ class MeIntegrator:
         ``"ros34pw2"`` / ``"ra3pw"`` (W-methods of order 3(2), any Jacobian approximation).
     jacobian_reuse : int
         Steps a Jacobian is kept for (0: a new one at every step); meant for the W-methods.
+    fixed_kernels : bool
+        Use the step compiled for this state dimension (``fmu/c/me_kernels.h``, nx <= 8; the
+        default) rather than the one for any dimension; both give the same numbers bit for bit,
+        the fixed-size one faster. :attr:`fixed_kernel` says which one runs.
     """
 
     def __init__(self, fmpy_fmu, major: int, nx: int, nz: int, rtol: float = 1e-8, atol: float = 1e-8,
                  directional=None, autonomous: bool = False, event_tol: float = 1e-12,
                  max_steps: int = 100000, h_max: float = float("inf"), no_set_fmu_state_prior: bool = True,
-                 method: str = "rodas4", jacobian_reuse: int = 0):
+                 method: str = "rodas4", jacobian_reuse: int = 0, fixed_kernels: bool = True):
         if major not in (2, 3):
             raise FmuUsageError(f"major = {major!r}: use 2 or 3")
         self._lib = lib = load_library()
@@ -244,6 +251,8 @@ class MeIntegrator:
             self.close()
             raise FmuUsageError(f"method = {method!r}: use one of {', '.join(METHODS)}")
         lib.pneumo_me_set_method(self._d, METHODS[method], int(jacobian_reuse))
+        #: True when the step compiled for this nx runs (fixed_kernels and nx <= 8)
+        self.fixed_kernel = bool(lib.pneumo_me_set_fixed_kernels(self._d, int(bool(fixed_kernels))))
         if directional is not None:
             svr, dvr = directional
             if len(svr) != self.nx or len(dvr) != self.nx:

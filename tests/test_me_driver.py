@@ -4,6 +4,7 @@
   ROS34PW2 W-method with Jacobian reuse;
 * events on the bouncing balls of tests/c_fmus.py (FMI 2 and 3): bounce time against the analytic
   sqrt(2 h0 / g), trajectories against the exact CS FMU, the floor, the time event (kick), inputs;
+* the step compiled for the state dimension against the generic one (bit for bit);
 * driver state get/set, errors.
 
 Event-location tolerance: a state event is located to event_tol * max(1, |t|) s (default 1e-12)
@@ -124,6 +125,28 @@ def test_python_step_equals_compiled_run(fmu_me3):
     finally:
         a.close()
         b.close()
+
+
+@pytest.mark.parametrize("opts", [{}, FAST, {"autonomous": False}, {"method": "ros4l"},
+                                  {"method": "ra3pw", "jacobian_reuse": 5}],
+                         ids=["rodas4", "ros34pw2-reuse", "rodas4-ft", "ros4l", "ra3pw-reuse"])
+def test_fixed_size_step_repeats_generic(fmu_me3, opts):
+    """The step compiled for nx = 6 (fmu/c/me_kernels.h) and the one for any nx: same bits."""
+    _, u, _ = reference(1100, "sine", 0.25)
+    u = u[:400]
+    names = model().output_names
+    runs = []
+    for fixed in (True, False):
+        m = _plant(fmu_me3, 1100, fixed_kernels=fixed, **opts)
+        try:
+            assert m.me.fixed_kernel is fixed
+            runs.append((m.run(0.0, u, ["u_valve"], names), m.me.states, m.me.stats))
+        finally:
+            m.close()
+    (Ya, xa, sa), (Yb, xb, sb) = runs
+    np.testing.assert_array_equal(Ya, Yb)
+    np.testing.assert_array_equal(xa, xb)
+    assert sa == sb
 
 
 def test_driver_state_roundtrip(fmu_me3):
@@ -268,6 +291,25 @@ def test_ball_single_large_steps(ball):
     Ycs = _cs_run(ball, np.zeros(int(round(2.5 / H))), 2.5)
     assert b_me == Ycs[-1, 2]
     assert abs(h_me - Ycs[-1, 0]) < 1e-8 and abs(v_me - Ycs[-1, 1]) < 1e-8
+
+
+def test_fixed_size_step_repeats_generic_through_events(ball):
+    """nx = 2 with state events (the root finder re-takes steps), a time event and an input."""
+    n = int(round(2.5 / H))
+    u = np.zeros(n)
+    u[int(round(1.0 / H)):int(round(1.2 / H))] = 4.0
+    runs = []
+    for fixed in (True, False):
+        m = _Me(ball, fixed_kernels=fixed, **FAST)
+        try:
+            assert m.me.fixed_kernel is fixed
+            runs.append((m.run(0.0, u, ["a_in"], OUTS), m.me.stats))
+        finally:
+            m.close()
+    (Ya, sa), (Yb, sb) = runs
+    assert sa["state_events"] >= 2 and sa["root_iterations"] > 0
+    np.testing.assert_array_equal(Ya, Yb)
+    assert sa == sb
 
 
 def test_terminate_code_value():

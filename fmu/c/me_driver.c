@@ -15,6 +15,8 @@
  * FMU autonomous (its derivatives do not depend on time). J = df/dx by forward differences with
  * increments sqrt(eps) * max(|x_j|, nominal_j), or by fmiGetDirectionalDerivative (one call per
  * column) when the caller passes the value references of states and derivatives.
+ * The step and the LU come from me_kernels.h: instances for each state dimension up to 8 (loops
+ * unrolled at compile time), the same arithmetic as the run-time-size one for larger systems.
  * Error weights: atol * nominal_i + rtol * max(|x0_i|, |x1_i|) (RMS norm), nominals from
  * fmiGetNominalsOfContinuousStates. The step size is kept across calls: an input change between
  * calls costs nothing beyond the new evaluations (one-step method, no history to restart).
@@ -49,6 +51,7 @@
 #include "fmi3FunctionTypes.h"
 #include "me_driver.h"
 #include "rosenbrock.h"
+#include "me_kernels.h"
 
 static const int MAX_EVENT_ITER = 1000;   /* discrete-state updates per event */
 static const int MAX_ROOT_ITER = 200;
@@ -114,6 +117,9 @@ struct MeDriver {
     long max_steps;
     int autonomous, use_dd, no_set_prior;
     const RbMethod *m;    /* the method (METHODS) */
+    int fixed_kernels;    /* use the fixed-size instances of me_kernels.h where there is one */
+    me_step_fn kstep;     /* the step and the factorisation for nx (choose_kernels) */
+    me_factor_fn kfactor;
     int jac_reuse;        /* reuse J for up to this many further steps (0: new J every step) */
     int jac_age;          /* steps taken with the current J; -1: no valid J */
     double lu_key;        /* h * gamma of the factorisation held in M, piv (NAN: none); a W-method
@@ -297,6 +303,14 @@ static int allocate(MeDriver *d) {
     return 1;
 }
 
+/* the step and factorisation of me_kernels.h for d's size: a fixed-size instance where there is
+ * one (and d->fixed_kernels), else the generic one (the same arithmetic either way) */
+static void choose_kernels(MeDriver *d) {
+    int fixed = d->fixed_kernels && d->nx >= 1 && d->nx <= ME_FIXED_MAX_N;
+    d->kstep = fixed ? ME_FIXED_STEPS[d->nx - 1] : me_step_generic;
+    d->kfactor = fixed ? ME_FIXED_FACTORS[d->nx - 1] : me_factor_generic;
+}
+
 MeDriver *pneumo_me_create(int major, const void *const *fns, void *instance, int nx, int nz, char *err,
                            size_t errlen) {
     MeDriver *d;
@@ -324,6 +338,8 @@ MeDriver *pneumo_me_create(int major, const void *const *fns, void *instance, in
     d->rtol = 1e-8; d->atol = 1e-8; d->event_tol = 1e-12; d->h_max = INFINITY;
     d->max_steps = 100000; d->autonomous = 0; d->use_dd = 0; d->no_set_prior = 1;
     d->m = &RB_RODAS4;
+    d->fixed_kernels = 1;
+    choose_kernels(d);
     d->jac_reuse = 0; d->jac_age = -1;
     d->lu_key = NAN;
     d->c.magic = STATE_MAGIC; d->c.nx = (uint32_t)nx; d->c.nz = (uint32_t)nz;
@@ -357,10 +373,17 @@ int pneumo_me_set_method(MeDriver *d, int method, int max_age) {
         return fail(d, PNEUMO_ME_E_USAGE, PNEUMO_ME_ERROR,
                     "method %d: use 0 (RODAS4), 1 (ROS34PW2), 2 (ROS4 L-stable) or 3 (ROS3PW)", method);
     d->m = METHODS[method];
+    choose_kernels(d);
     d->jac_reuse = max_age > 0 ? max_age : 0;
     d->jac_age = -1;
     d->lu_key = NAN;
     return PNEUMO_ME_OK;
+}
+
+int pneumo_me_set_fixed_kernels(MeDriver *d, int on) {
+    d->fixed_kernels = on != 0;
+    choose_kernels(d);
+    return d->kstep != me_step_generic;
 }
 
 int pneumo_me_set_directional(MeDriver *d, const unsigned *state_vrs, const unsigned *derivative_vrs) {
@@ -486,36 +509,32 @@ static int factor_matrix(MeDriver *d, double hg) {
     if (hg == d->lu_key || (d->m->w_method && fabs(hg - d->lu_key) <= 1e-8 * hg))
         return 0;   /* false for lu_key = NAN */
     d->lu_key = NAN;
-    rb_newton_matrix(d->nx, d->J, 1.0 / hg, d->M);
-    if (rb_lu_factor(d->nx, d->M, d->piv)) return 1;
+    if (d->kfactor(d->nx, d->J, 1.0 / hg, d->M, d->piv)) return 1;
     d->lu_key = hg;
     return 0;
 }
 
-/* the core's callbacks: f(t, x) (0, 1 reject, or an error code) and the solve with M, piv */
+/* the core's callback f(t, x): 0, 1 reject, or an error code */
 static int stage_rhs(void *ctx, double t, const double *x, double *out) { return eval_f((MeDriver *)ctx, t, x, out); }
-
-static void stage_solve(void *ctx, double *b) {
-    MeDriver *d = (MeDriver *)ctx;
-    rb_lu_solve(d->nx, d->M, d->piv, b, d->lu_tmp);
-}
 
 /* One step of the method of size h from (t0, x0) using f0, J, ft of prepare_step(). On success
  * xn holds the solution and *err the scaled RMS error estimate. Returns 0, 1 (reject: singular
  * matrix, Discard, non-finite), or an error code. */
 static int method_step(MeDriver *d, double t0, const double *x0, double h, double *xn, double *err) {
-    RbStepWork w;
-    int i, r;
+    MeStepArgs a;
+    int i;
     if (factor_matrix(d, h * d->m->gamma)) return 1;
-    for (i = 0; i < RB_MAX_STAGES; ++i) w.k[i] = d->k[i];
-    w.y = d->y;
-    w.f = d->f;
-    r = rb_step(d->m, d->nx, d, stage_rhs, stage_solve, t0, x0, d->f0, d->autonomous ? NULL : d->ft, h, &w, xn,
-                d->e);
-    if (r) return r;
-    *err = rb_err_norm(d->nx, d->e, x0, xn, d->rtol, d->atol, d->nom);
-    if (!isfinite(*err) || !finite_vec(xn, d->nx)) return 1;
-    return 0;
+    a.m = d->m; a.n = d->nx;
+    a.ctx = d; a.f = stage_rhs;
+    a.M = d->M; a.piv = d->piv;
+    a.f0 = d->f0; a.ft = d->autonomous ? NULL : d->ft;
+    a.nom = d->nom; a.rtol = d->rtol; a.atol = d->atol;
+    a.lu_tmp = d->lu_tmp;
+    for (i = 0; i < RB_MAX_STAGES; ++i) a.w.k[i] = d->k[i];
+    a.w.y = d->y;
+    a.w.f = d->f;
+    a.e = d->e;
+    return d->kstep(&a, t0, x0, h, xn, err);
 }
 
 /* ------------------------------------------------------------------------------------------ */

@@ -54,6 +54,9 @@ int pneumo_me_set_options(MeDriver *d, double rtol, double atol, double event_to
  * at every step unless max_age > 0), 1 ROS34PW2, 3 ROS3PW (W-methods: the Jacobian reused for up
  * to max_age steps; a fresh one after a rejection with an old one or an event) */
 int pneumo_me_set_method(MeDriver *d, int method, int max_age);
+/* on = 1 (the default): the fixed-size instances of me_kernels.h (nx <= 8); 0: the run-time-size
+ * code (the same arithmetic; for checks that the two agree). Returns 1 if a fixed-size one is used. */
+int pneumo_me_set_fixed_kernels(MeDriver *d, int on);
 int pneumo_me_set_directional(MeDriver *d, const unsigned *state_vrs, const unsigned *derivative_vrs);
 int pneumo_me_start(MeDriver *d, double t0);
 int pneumo_me_step(void *driver, double t, double h, int unused);
