@@ -5,11 +5,14 @@
  *
  * Why: with the dimension a compile-time constant GCC unrolls the loops over the states and the
  * triangular solves completely and keeps the solve's scratch in registers (the CS solver gets the
- * same from RB_FIXED_N, issue 15). Measured on the built-in plant (nx = 6, ROS34PW2, callgrind,
- * bench/bench_me.py's input): the driver's own instructions per fine step 4760 -> 2820, of them
- * the stage solves 2070 -> inlined into the step; the whole pneumo_me_step 11130 -> 9180
- * (the FMU's derivative evaluations, 6370, unchanged). A constant method as well (4 x 8 instances)
- * saved only another 150 and took 2.5 times as long to compile.
+ * same from RB_FIXED_N, issue 15). Measured on the built-in plant (nx = 6, ROS34PW2 with Jacobian
+ * reuse 20, bench/bench_me.py's input held over 100 fine steps; callgrind, instructions per fine
+ * step): the driver's own 4215 -> 2290 (the stage solves, 2070, now inlined into the step), the
+ * whole pneumo_me_step 11120 -> 9180, the FMU's derivative evaluations (6350) unchanged.
+ * Alternatives measured: only the solve of fixed size, the step generic: 9550, compiled in a third
+ * of the time; the method a constant as well (4 x 8 instances): 9030, 2.5 times the compile time.
+ * The price: the library takes about 4.5 s of CPU to compile instead of 1.2 s (once: cached, and
+ * prebuilt at install).
  *
  * Every instance does the operations of the generic one in the same order: the constant changes
  * the loop structure, not the arithmetic (no -ffast-math; fmu/me.py builds with
