@@ -3,7 +3,9 @@ integrator of fmu/me.py, against the old CVODE path and the Co-Simulation FMU.
 
 Each figure includes setting the input and reading two outputs (dp, beta) per step:
 * me/C loop: fmu.me.MeIntegrator.run (SetFloat64 + pneumo_me_step + GetFloat64 in C), the way the
-  master's compiled fine loop would call it; RODAS4 and ROS34PW2 (W-method) with Jacobian reuse;
+  master's compiled fine loop would call it; RODAS4 and ROS34PW2 (W-method) with Jacobian reuse,
+  the latter also with the step compiled for any state dimension instead of the one for nx = 6
+  (``fixed_kernels=False``, fmu/c/me_kernels.h; the same numbers bit for bit);
 * me/Python: the same with one MeIntegrator.step call per fine step from Python (raw ctypes set/get);
 * the loader's ME path: FmuPlant.open(p, kind="me").bind().step (fmu.me.MeIntegrator from Python);
 * the baseline: the integration as it was before the compiled integrator, FMPy's CVODE restarted
@@ -197,6 +199,8 @@ def main(seconds: float = 2.0):
     rows.append(("ME3 + me_driver RODAS4, C loop", us(el), st))
     el, st = bench_me_c(me3, start, u, method="ros34pw2", jacobian_reuse=20)
     rows.append(("ME3 + me_driver ROS34PW2 (J reuse 20), C loop", us(el), st))
+    el, st = bench_me_c(me3, start, u, method="ros34pw2", jacobian_reuse=20, fixed_kernels=False)
+    rows.append(("  the same with the generic-size step", us(el), st))
     rows.append(("ME3 + me_driver RODAS4, Python loop", us(bench_me_py(me3, start, u[: n // 4])), None))
     rows.append(("ME3 + me_driver ROS34PW2, Python loop",
                  us(bench_me_py(me3, start, u[: n // 4], method="ros34pw2", jacobian_reuse=20)), None))
@@ -216,9 +220,9 @@ def main(seconds: float = 2.0):
             print(f"{'':50s} steps/fine step {st['steps'] / n:.2f}, f evals/fine step "
                   f"{st['derivatives'] / n:.1f}, Jacobians/fine step {st['jacobians'] / n:.2f}, "
                   f"rejected {st['rejected']}")
-    old = rows[5][1]
+    base_name, old, _ = next(r for r in rows if r[0].startswith("baseline"))
     best = min(t for name, t, _ in rows if "C loop" in name)
-    print(f"speed-up of the best compiled ME path over '{rows[5][0]}': {old / best:.1f}x")
+    print(f"speed-up of the best compiled ME path over '{base_name}': {old / best:.1f}x")
 
 
 
