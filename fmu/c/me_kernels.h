@@ -42,8 +42,8 @@
 
 /* What one step needs besides the method, the size and the start point. */
 typedef struct {
-    const RbMethod *m;      /* the method and the size (read by the generic instance only) */
-    int n;
+    const RbMethod *m;      /* the method */
+    int n;                  /* the size (read by the generic instance only) */
     void *ctx;              /* the model's context (the driver) */
     rb_rhs_fn f;            /* f(t, x): 0, or a code that ends the step */
     const double *M;        /* LU of the Newton matrix I/(h gamma) - J (rb_lu_factor) */
