@@ -286,6 +286,16 @@ class AdaptivePolePlacement:
         ctx = self._ctx
         return np.array(self._ffi.unpack(ctx.p, ctx.np))
 
+    def recorded(self) -> tuple[list, list, list, float, float]:
+        """What a recorded row holds of the controller, as Python floats: ``(theta, L, P,
+        trace(P), adapting)`` (the values of :attr:`theta`, :attr:`l`, :attr:`p`,
+        :attr:`P_trace` and ``status["adapting"]``, without their copies into numpy arrays and
+        the status dict: the recorder calls it at every recorded sample)."""
+        ctx, unpack = self._ctx, self._ffi.unpack
+        th = self.rls.theta
+        return (th.tolist() if hasattr(th, "tolist") else list(th), unpack(ctx.l, ctx.nl),
+                unpack(ctx.p, ctx.np), self.rls.trace, float(self._status["adapting"]))
+
     @property
     def P_trace(self) -> float:
         """``trace(P)`` of the estimator."""

@@ -76,6 +76,8 @@ class NativeBlock:
         c.y = self._ybuf
         c.t = io.plant.time
         self.y = np.ctypeslib.as_array(y_buf)[:ny]
+        self._advance_time = io.advance_time
+        self._kp = None
 
     def bind_extra(self, vrs) -> None:
         """Value references of further scalar Float64 inputs set at every step from ``extra``."""
@@ -86,8 +88,23 @@ class NativeBlock:
         self._c.n_extra = len(vrs)
 
     def run(self, n, h, analog, cmd, kp, vsat, i_dp, extra=None):
+        self.configure(h, analog, vsat, i_dp)
+        return self.run_period(n, cmd, kp, extra)
+
+    def configure(self, h, analog, vsat, i_dp) -> None:
+        """The settings that stay the same over a run (fine step [s], analog loop or not, valve
+        saturation [V], index of the pressure difference in the outputs): set once, so that
+        :meth:`run_period` sets only what changes from period to period."""
         c = self._c
-        c.h, c.analog, c.kp, c.vsat, c.i_dp = h, bool(analog), kp, vsat, i_dp
+        c.h, c.analog, c.vsat, c.i_dp = h, bool(analog), vsat, i_dp
+        self._kp = None
+
+    def run_period(self, n, cmd, kp, extra=None):
+        """:meth:`run` with the settings of the last :meth:`configure` (``kp`` [V/Pa]: the analog
+        loop's gain, which a timed event may change)."""
+        c = self._c
+        if kp != self._kp:
+            c.kp = self._kp = kp
         if c.n_extra:
             if extra is None or extra.shape != (n, c.n_extra):
                 raise ValueError(f"extra must hold {n} x {c.n_extra} time-table values")
@@ -95,7 +112,7 @@ class NativeBlock:
         else:
             ex = self._ffi.NULL
         st = self._run(c, n, cmd, ex)
-        self.io.advance_time(c.t)
+        self._advance_time(c.t)
         if st != 0:
             self._raise(st, n)
         return self.y

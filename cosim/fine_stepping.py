@@ -43,6 +43,8 @@ class FineStepper:
                 self.blk = None  # a Float32 or array table input: the Python loop sets it
             else:
                 self.blk.bind_extra(self.xio.input_value_references())
+        if self.blk is not None:
+            self.blk.configure(h, valve_input, vs, 1)
         self.ploop: PressureLoop | None = None
         self.v = 0.0
 
@@ -60,10 +62,12 @@ class FineStepper:
         N, h, blk = self.N, self.h, self.blk
         extra = np.ascontiguousarray(np.hstack([tab(t + self.fine_t) for tab in self.tables])) if self.tables else None
         if blk is not None:
-            for k0 in range(0, N, FINE_CHUNK):
-                nk = min(FINE_CHUNK, N - k0)
-                ex = extra if extra is None or nk == N else extra[k0:k0 + nk]
-                y = blk.run(nk, h, self.valve_input, cmd, kp or 0.0, self.vs, 1, ex)
+            if N <= FINE_CHUNK:
+                y = blk.run_period(N, cmd, kp or 0.0, extra)
+            else:
+                for k0 in range(0, N, FINE_CHUNK):
+                    nk = min(FINE_CHUNK, N - k0)
+                    y = blk.run_period(nk, cmd, kp or 0.0, extra if extra is None else extra[k0:k0 + nk])
             self.v = blk.last_v
             return y
         step, xio = self.step, self.xio

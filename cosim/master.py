@@ -259,13 +259,15 @@ class Master:
             bar = tqdm(total=n_ctrl, desc=sc.name, unit="T", leave=False, mininterval=0.5)
         wall0 = time.perf_counter()
         j = 0
+        sample, advance = self._sample, self._advance
         try:
             for j in range(n_ctrl + 1):
                 t = j * Ts
-                cmd = self._sample(lp, j, t, y, stepper.v, rec, prof)
+                # the outputs as Python floats: the sample's scalar reads and tests are cheaper on them
+                cmd = sample(lp, j, t, y.tolist() if hasattr(y, "tolist") else list(y), stepper.v, rec, prof)
                 if j == n_ctrl:
                     break
-                y = self._advance(stepper, y, t, cmd, lp.kp, prof)
+                y = advance(stepper, y, t, cmd, lp.kp, prof)
                 if bar is not None and j % 91 == 0:
                     bar.update(91)
         except _Fault as f:
@@ -338,10 +340,11 @@ class Master:
             raise ValueError(f"plant set-up failed: {exc}") from None
         return y, stepper.start(lp.kp)
 
-    def _sample(self, lp: "_Loop", j: int, t: float, y, v: float, rec: RunRecorder, prof) -> float:
+    def _sample(self, lp: "_Loop", j: int, t: float, y: list, v: float, rec: RunRecorder, prof) -> float:
         """Controller instant ``j``: encoder, due events, controller, delay, D/A; records the row
-        (every ``outputs.decimation``-th instant) and checks the limits. Returns the command held
-        over the period: ``dp_d`` for a valve-input plant, else the D/A voltage."""
+        (every ``outputs.decimation``-th instant) and checks the limits (``y``: the plant outputs
+        at ``t``, a list of floats). Returns the command held over the period: ``dp_d`` for a
+        valve-input plant, else the D/A voltage."""
         sc = self.sc
         ctrl = self.controller
         beta = y[0] * lp.beta_scale
@@ -367,10 +370,12 @@ class Master:
             dp = y[lp.i_dp] if lp.i_dp is not None else pa - pb
             rec.record(t, lp.yref[j], counts, beta, u, u_dac, dp_d, dp, pa, pb, v, lp.n_events)
         self._check_limits(t, counts, lp.lo, lp.hi, y, i_pa, i_pb, lp.p_min, lp.p_max)
-        if not (abs(y).max() <= lp.limit):  # the method: np.max's dispatch costs ~3 us per sample
-            k = int(np.argmax(np.abs(y)))
-            raise _Fault(f"plant output '{self.out_names[k]}' = {y[k]:.4g} exceeds plant.output_limit = "
-                         f"{lp.limit:.4g} (the plant diverges; raise the limit if such values are physical)", t)
+        limit = lp.limit
+        for x in y:
+            if not (abs(x) <= limit):   # NaN included; the message names the largest output
+                k = int(np.argmax(np.abs(y)))
+                raise _Fault(f"plant output '{self.out_names[k]}' = {y[k]:.4g} exceeds plant.output_limit = "
+                             f"{limit:.4g} (the plant diverges; raise the limit if such values are physical)", t)
         return dp_d if self.valve_input else u_dac
 
     def _apply_events(self, lp: "_Loop", j: int, t: float) -> None:

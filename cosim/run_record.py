@@ -87,11 +87,20 @@ class RunRecorder:
         if self.adaptive:
             self._i_theta, self._i_l, self._i_p = names.index("theta_a1"), names.index("l0"), names.index("p0")
             self._i_adapting, self._i_radius = names.index("adapting"), names.index("id_design_radius")
+        # the adaptive pole placement hands its part of the row over as floats in one call
+        self._parts = getattr(ctrl, "recorded", None) if self.adaptive and self.coef is ctrl and self.has_trace else None
+        # an estimator whose at_bound is a class constant (RLS, BCLS, IV: False) is read once
+        const = isinstance(getattr(type(est), "at_bound", None), bool) if est is not None else False
+        self._at_bound = float(at_bound(est)) if const else None
+        self._pads = [[math.nan] * k for k in range(self.ncoef + 1)]
         self.batch = 1 if self.recorder.durable else self.BATCH
         self._first_pending = 0           # first row whose radii are not filled yet
         self._lengths: list[tuple[int, int]] = []   # (len L, len P) in use at each pending row
 
     def record(self, t, y_ref, counts, beta, u, u_dac, dp_d, dp, pa, pb, v, n_events) -> None:
+        if self._parts is not None and self.batch != 1:
+            self._record_parts(t, y_ref, counts, beta, u, u_dac, dp_d, dp, pa, pb, v, n_events)
+            return
         ctrl, coef, ncoef = self.ctrl, self.coef, self.ncoef
         row = [t, y_ref, counts, beta, u, u_dac, dp_d, dp, pa, pb, v]
         if self.adaptive:
@@ -116,6 +125,24 @@ class RunRecorder:
             self._lengths.append((nl, np_))
             if len(self._lengths) >= self.batch:
                 self._fill()
+
+    def _record_parts(self, t, y_ref, counts, beta, u, u_dac, dp_d, dp, pa, pb, v, n_events) -> None:
+        """:meth:`record` of a controller with ``recorded()`` (the same row, built from one call)."""
+        theta, lc, pc, trace, adapting = self._parts()
+        ncoef, pads = self.ncoef, self._pads
+        if len(lc) > ncoef:
+            lc = lc[:ncoef]
+        if len(pc) > ncoef:
+            pc = pc[:ncoef]
+        nl, np_ = len(lc), len(pc)
+        ab = self._at_bound
+        self.recorder.add([t, y_ref, counts, beta, u, u_dac, dp_d, dp, pa, pb, v, *theta, *lc, *pads[ncoef - nl],
+                           *pc, *pads[ncoef - np_], trace, adapting, float(n_events),
+                           float(at_bound(self.est)) if ab is None else ab, self.trace_limit,
+                           math.nan, math.nan, math.nan])
+        self._lengths.append((nl, np_))
+        if len(self._lengths) >= self.batch:
+            self._fill()
 
     def finish(self) -> None:
         """Fill the radii of the rows recorded since the last batch (the run's end, or a fault)."""

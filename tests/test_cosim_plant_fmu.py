@@ -76,8 +76,8 @@ def test_time_table_input_native_and_python_loop(loaded_fmu, tmp_path, monkeypat
     from cosim import fine_loop
     from cosim.master import Master
 
-    calls, run = [], fine_loop.NativeBlock.run
-    monkeypatch.setattr(fine_loop.NativeBlock, "run", lambda self, *a, **k: calls.append(1) or run(self, *a, **k))
+    calls, run = [], fine_loop.NativeBlock.run_period
+    monkeypatch.setattr(fine_loop.NativeBlock, "run_period", lambda self, *a, **k: calls.append(1) or run(self, *a, **k))
     recs = []
     for native in (True, False):
         m = Master(scenario_from_dict(_doc(loaded_fmu, inputs=spec)), native=native).setup()

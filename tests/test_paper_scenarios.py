@@ -135,8 +135,8 @@ def test_compiled_fine_loop_is_bit_identical_to_python_loop(monkeypatch):
 
     sc = _load("paper-fig7")
     sc.duration = 2.0
-    calls, run = [], fine_loop.NativeBlock.run
-    monkeypatch.setattr(fine_loop.NativeBlock, "run", lambda self, *a, **k: calls.append(1) or run(self, *a, **k))
+    calls, run = [], fine_loop.NativeBlock.run_period
+    monkeypatch.setattr(fine_loop.NativeBlock, "run_period", lambda self, *a, **k: calls.append(1) or run(self, *a, **k))
     a = Master(sc, native=True).setup().run().recorder
     assert calls, "the built-in FMU's run did not take the compiled fine loop"
     calls.clear()
