@@ -170,6 +170,8 @@ class AdaptivePolePlacement:
         self._ffi, self._lib, self._ctx = ffi, lib, ctx
         self._step_fn, self._control_fn, self._offer_fn = lib.pn_adaptive_step, lib.pn_adaptive_control, lib.pn_adaptive_offer
         self._phi = kernels.doubles(ffi, ctx.phi, 2 * n)
+        # the paper's RLS: a view of its covariance's diagonal in the context (its trace per row)
+        self._P_diag = None if self._external else self.rls.P.diagonal()
         m = getattr(self.rls, "reference_lags", 0)
         # reference samples [y_d(k-1), y_d(k-2), ..] aligned with the regressor phi(k-1)
         self._zref = [0.0] * m if m else None
@@ -286,15 +288,19 @@ class AdaptivePolePlacement:
         ctx = self._ctx
         return np.array(self._ffi.unpack(ctx.p, ctx.np))
 
-    def recorded(self) -> tuple[list, list, list, float, float]:
+    def recorded(self) -> tuple[list, list, list, list, float]:
         """What a recorded row holds of the controller, as Python floats: ``(theta, L, P,
-        trace(P), adapting)`` (the values of :attr:`theta`, :attr:`l`, :attr:`p`,
-        :attr:`P_trace` and ``status["adapting"]``, without their copies into numpy arrays and
-        the status dict: the recorder calls it at every recorded sample)."""
+        trace_terms, adapting)``: the values of :attr:`theta`, :attr:`l`, :attr:`p` and
+        ``status["adapting"]`` without their copies into numpy arrays and the status dict (the
+        recorder calls it at every recorded sample), and the terms whose ``np.add.reduce`` is
+        :attr:`P_trace` exactly: the diagonal of the paper's RLS covariance (the recorder sums
+        the rows' diagonals in one batch), ``[P_trace]`` for another estimator."""
         ctx, unpack = self._ctx, self._ffi.unpack
         th = self.rls.theta
+        diag = self._P_diag
         return (th.tolist() if hasattr(th, "tolist") else list(th), unpack(ctx.l, ctx.nl),
-                unpack(ctx.p, ctx.np), self.rls.trace, float(self._status["adapting"]))
+                unpack(ctx.p, ctx.np), [self.rls.trace] if diag is None else diag.tolist(),
+                float(self._status["adapting"]))
 
     @property
     def P_trace(self) -> float:

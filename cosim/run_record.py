@@ -96,6 +96,9 @@ class RunRecorder:
         self.batch = 1 if self.recorder.durable else self.BATCH
         self._first_pending = 0           # first row whose radii are not filled yet
         self._lengths: list[tuple[int, int]] = []   # (len L, len P) in use at each pending row
+        # _record_parts: the terms of trace(P) of each pending row (P_trace is filled with the radii)
+        self._trace_terms: list[list[float]] = []
+        self._i_trace = names.index("P_trace")
 
     def record(self, t, y_ref, counts, beta, u, u_dac, dp_d, dp, pa, pb, v, n_events) -> None:
         if self._parts is not None and self.batch != 1:
@@ -128,7 +131,7 @@ class RunRecorder:
 
     def _record_parts(self, t, y_ref, counts, beta, u, u_dac, dp_d, dp, pa, pb, v, n_events) -> None:
         """:meth:`record` of a controller with ``recorded()`` (the same row, built from one call)."""
-        theta, lc, pc, trace, adapting = self._parts()
+        theta, lc, pc, trace_terms, adapting = self._parts()
         ncoef, pads = self.ncoef, self._pads
         if len(lc) > ncoef:
             lc = lc[:ncoef]
@@ -137,10 +140,11 @@ class RunRecorder:
         nl, np_ = len(lc), len(pc)
         ab = self._at_bound
         self.recorder.add([t, y_ref, counts, beta, u, u_dac, dp_d, dp, pa, pb, v, *theta, *lc, *pads[ncoef - nl],
-                           *pc, *pads[ncoef - np_], trace, adapting, float(n_events),
+                           *pc, *pads[ncoef - np_], math.nan, adapting, float(n_events),
                            float(at_bound(self.est)) if ab is None else ab, self.trace_limit,
                            math.nan, math.nan, math.nan])
         self._lengths.append((nl, np_))
+        self._trace_terms.append(trace_terms)
         if len(self._lengths) >= self.batch:
             self._fill()
 
@@ -155,9 +159,24 @@ class RunRecorder:
         i0 = self._first_pending
         i1 = i0 + len(self._lengths)
         k = self._i_radius
+        if self._trace_terms:
+            self._fill_traces(data, i0)
         data[i0:i1, k:k + 3] = self._radii(np.asarray(data[i0:i1], dtype=float), self._lengths)
         self._first_pending = i1
         self._lengths.clear()
+
+    def _fill_traces(self, data, i0: int) -> None:
+        """``P_trace`` of the pending rows from their terms: ``np.add.reduce`` along the rows of
+        equal length sums each row as ``ndarray.trace`` sums the diagonal (the same numbers)."""
+        terms = self._trace_terms
+        k = self._i_trace
+        n = {len(x) for x in terms}
+        if len(n) == 1:
+            data[i0:i0 + len(terms), k] = np.add.reduce(np.array(terms, dtype=float), axis=1)
+        else:
+            for i, x in enumerate(terms):
+                data[i0 + i, k] = np.add.reduce(np.array(x, dtype=float))
+        terms.clear()
 
     def _radii_now(self, row: list, lc: list, pc: list) -> list[float]:
         """The three radius columns of one row being recorded (what :meth:`_radii` gives it)."""
