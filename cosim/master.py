@@ -67,6 +67,7 @@ class _Loop:
     i_dp: int | None
     sched_j: int | None
     mv: dict                    # the master's values timed events change (kp, G, nominal)
+    decimation: int = 1         # outputs.decimation: a row every decimation-th instant
     n_events: int = 0
 
 
@@ -319,7 +320,8 @@ class Master:
             beta_scale=1.0 if sc.plant.mapping.beta_unit == "rad" else q, kp=kp, G=G, lo=lo, hi=hi,
             p_min=sc.limits.p_min, p_max=sc.limits.p_max or (1.2 * params["p_supply"] if params else math.inf),
             limit=sc.plant.output_limit, i_dp=1 if self.valve_input else None,
-            sched_j=schedule.index[0] if len(schedule) else None, mv={"kp": kp, "G": G})
+            sched_j=schedule.index[0] if len(schedule) else None, mv={"kp": kp, "G": G},
+            decimation=sc.outputs.decimation)
 
     def _start_plant(self, lp: "_Loop"):
         """Set the plant up (or reset a cached one) and bind it: ``(y(0), FineStepper)``."""
@@ -345,30 +347,30 @@ class Master:
         (every ``outputs.decimation``-th instant) and checks the limits (``y``: the plant outputs
         at ``t``, a list of floats). Returns the command held over the period: ``dp_d`` for a
         valve-input plant, else the D/A voltage."""
-        sc = self.sc
-        ctrl = self.controller
         beta = y[0] * lp.beta_scale
         if not math.isfinite(beta):
-            raise _Fault(f"plant output '{sc.plant.mapping.beta}' is not finite", t)
+            raise _Fault(f"plant output '{self.sc.plant.mapping.beta}' is not finite", t)
         counts = lp.enc.counts(beta + lp.noise[j] if lp.noise is not None else beta)
         if lp.sched_j is not None and lp.sched_j <= j:
             self._apply_events(lp, j, t)
+        y_ref = lp.yref[j]
         if prof is not None:
             c0 = time.perf_counter()
-        u = ctrl.step(t, counts, lp.yref[j])
+        u = self.controller.step(t, counts, y_ref)
         if not math.isfinite(u):
             raise _Fault(f"the controller output is not finite (u = {u})", t)
         if prof is not None:
             prof["controller_s"] += time.perf_counter() - c0
         u_out = lp.delay.step(u) if lp.delay else u
         u_dac = lp.dac.quantize(u_out)
-        dp_d = lp.G * u_dac if self.valve_input and lp.G is not None else 0.0  # valve input: G set
+        valve_input = self.valve_input
+        dp_d = lp.G * u_dac if valve_input and lp.G is not None else 0.0  # valve input: G set
         i_pa, i_pb = self.i_pa, self.i_pb
-        if j % sc.outputs.decimation == 0:
+        if j % lp.decimation == 0:
             pa = y[i_pa] if i_pa is not None else math.nan
             pb = y[i_pb] if i_pb is not None else math.nan
             dp = y[lp.i_dp] if lp.i_dp is not None else pa - pb
-            rec.record(t, lp.yref[j], counts, beta, u, u_dac, dp_d, dp, pa, pb, v, lp.n_events)
+            rec.record(t, y_ref, counts, beta, u, u_dac, dp_d, dp, pa, pb, v, lp.n_events)
         self._check_limits(t, counts, lp.lo, lp.hi, y, i_pa, i_pb, lp.p_min, lp.p_max)
         limit = lp.limit
         for x in y:
@@ -376,7 +378,7 @@ class Master:
                 k = int(np.argmax(np.abs(y)))
                 raise _Fault(f"plant output '{self.out_names[k]}' = {y[k]:.4g} exceeds plant.output_limit = "
                              f"{limit:.4g} (the plant diverges; raise the limit if such values are physical)", t)
-        return dp_d if self.valve_input else u_dac
+        return dp_d if valve_input else u_dac
 
     def _apply_events(self, lp: "_Loop", j: int, t: float) -> None:
         """The timed events due at instant ``j`` (they may change the analog gains)."""

@@ -29,6 +29,17 @@ class Recorder:
         self.data[self.n] = row
         self.n += 1
 
+    def add_rows(self, rows: list) -> None:
+        """Append several samples at once (``rows``: equal-length lists of floats): one numpy
+        conversion for all instead of one per row."""
+        if not rows:
+            return
+        block = np.array(rows, dtype=float)
+        while self.n + len(block) > len(self.data):
+            self.data = np.vstack([self.data, np.full_like(self.data, np.nan)])
+        self.data[self.n:self.n + len(block)] = block
+        self.n += len(block)
+
     @property
     def durable(self) -> bool:
         """``True`` when the rows outlive this process (a file-backed array: the isolation's

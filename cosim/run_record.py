@@ -98,6 +98,7 @@ class RunRecorder:
         self._lengths: list[tuple[int, int]] = []   # (len L, len P) in use at each pending row
         # _record_parts: the terms of trace(P) of each pending row (P_trace is filled with the radii)
         self._trace_terms: list[list[float]] = []
+        self._rows: list[list[float]] = []   # _record_parts: the rows not added to the recorder yet
         self._i_trace = names.index("P_trace")
 
     def record(self, t, y_ref, counts, beta, u, u_dac, dp_d, dp, pa, pb, v, n_events) -> None:
@@ -139,7 +140,8 @@ class RunRecorder:
             pc = pc[:ncoef]
         nl, np_ = len(lc), len(pc)
         ab = self._at_bound
-        self.recorder.add([t, y_ref, counts, beta, u, u_dac, dp_d, dp, pa, pb, v, *theta, *lc, *pads[ncoef - nl],
+        # the rows wait in _rows until their batch is filled (_fill), then go in at once
+        self._rows.append([t, y_ref, counts, beta, u, u_dac, dp_d, dp, pa, pb, v, *theta, *lc, *pads[ncoef - nl],
                            *pc, *pads[ncoef - np_], math.nan, adapting, float(n_events),
                            float(at_bound(self.est)) if ab is None else ab, self.trace_limit,
                            math.nan, math.nan, math.nan])
@@ -155,6 +157,9 @@ class RunRecorder:
 
     def _fill(self) -> None:
         """The radii of the pending rows, written into the recorder."""
+        if self._rows:
+            self.recorder.add_rows(self._rows)
+            self._rows.clear()
         data = self.recorder.data
         i0 = self._first_pending
         i1 = i0 + len(self._lengths)
