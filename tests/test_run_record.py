@@ -145,3 +145,33 @@ def test_the_isolations_child_records_complete_rows_even_when_the_fmu_kills_it(c
     run_to_dir(healthy, tmp_path / "child", isolate="always")
     run_to_dir(healthy, tmp_path / "here", isolate="never")
     assert (tmp_path / "child" / "results.csv").read_bytes() == (tmp_path / "here" / "results.csv").read_bytes()
+
+
+@pytest.mark.parametrize("estimator", ["rls", "robust"])
+@pytest.mark.parametrize("fail_at", [None, 1.03])
+def test_the_adaptive_controllers_one_call_rows_equal_the_generic_rows(monkeypatch, estimator, fail_at):
+    """The rows of AdaptivePolePlacement.recorded() (P_trace summed per batch, rows added per
+    batch) are the generic path's numbers bit for bit, also when a fault ends the run mid-batch."""
+    from controller.adaptive import AdaptivePolePlacement
+
+    monkeypatch.setattr(RunRecorder, "BATCH", 16)
+    sc = _adaptive_scenario(1.5, estimator=estimator, **({"order": 3} if estimator == "robust" else {}))
+    fast = Master(sc, plant=FakePlant(fail_at=fail_at)).setup().run()
+    monkeypatch.delattr(AdaptivePolePlacement, "recorded")
+    generic = Master(sc, plant=FakePlant(fail_at=fail_at)).setup().run()
+    assert fast.status == generic.status == ("ok" if fail_at is None else "fault")
+    a, b = fast.recorder, generic.recorder
+    assert a.n == b.n and a.n % 16 != 0
+    assert np.isfinite(a.column("P_trace")).all()
+    assert np.array_equal(a.data[:a.n], b.data[:b.n], equal_nan=True)
+
+
+def test_recorder_add_rows_grows_and_appends_in_order():
+    from cosim.recorder import Recorder
+
+    rec = Recorder([("a", "1", ""), ("b", "1", "")], 2)
+    rec.add([0.0, 1.0])
+    rec.add_rows([[2.0, 3.0], [4.0, 5.0], [6.0, 7.0]])
+    rec.add_rows([])
+    assert rec.n == 4 and len(rec.data) >= 4
+    np.testing.assert_array_equal(rec.column("b"), [1.0, 3.0, 5.0, 7.0])
