@@ -423,9 +423,7 @@ class Master:
         if sc.plant.stroke_counts is not None:
             return sc.plant.stroke_counts
         if self.params is not None:
-            from models.trim import stroke_range_counts
-
-            return stroke_range_counts(self.params)
+            return _stroke_range_counts(self.params)
         return (-math.inf, math.inf)
 
     @staticmethod
@@ -437,6 +435,27 @@ class Master:
                 p = y[i]
                 if not (p_min <= p <= p_max):
                     raise _Fault(f"{name} = {p:.4g} Pa is outside the physical limits [{p_min:.3g}, {p_max:.3g}] Pa", t)
+
+
+#: parameters -> stroke limits [counts]: the two CasADi rootfinders of stroke_range_counts cost
+#: ~6 ms, once per parameter set in a process (a sweep's cases, repeated runs) rather than per run
+_STROKE_CACHE: dict = {}
+
+
+def _stroke_range_counts(params) -> tuple[float, float]:
+    """:func:`models.trim.stroke_range_counts` of ``params`` (counts), kept per parameter set."""
+    from models.trim import stroke_range_counts
+
+    try:
+        key = (tuple(params.vector()), params.options)
+        hash(key)
+    except TypeError:   # options that cannot be a key: computed every time
+        return stroke_range_counts(params)
+    if key not in _STROKE_CACHE:
+        if len(_STROKE_CACHE) >= 256:
+            _STROKE_CACHE.clear()
+        _STROKE_CACHE[key] = stroke_range_counts(params)
+    return _STROKE_CACHE[key]
 
 
 class _Fault(Exception):

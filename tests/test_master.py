@@ -132,3 +132,17 @@ def test_seeded_noise_is_deterministic():
     assert np.array_equal(a, b)
     c = Master(_scenario(noise_counts=2.0, seed=12), plant=FakePlant()).setup().run().recorder.column("beta_counts")
     assert not np.array_equal(a, c)
+
+
+def test_stroke_limits_are_kept_per_parameter_set():
+    """The master keeps the stroke limits per parameter set: each set gets its own numbers."""
+    from cosim import master
+    from models.parameters import ParameterSet
+    from models.trim import stroke_range_counts
+
+    a = ParameterSet.paper()
+    b = a.with_overrides({"stroke": 0.9 * a["stroke"]})
+    master._STROKE_CACHE.clear()
+    assert master._stroke_range_counts(a) == stroke_range_counts(a)
+    assert master._stroke_range_counts(b) == stroke_range_counts(b) != stroke_range_counts(a)
+    assert master._stroke_range_counts(a) == stroke_range_counts(a) and len(master._STROKE_CACHE) == 2
