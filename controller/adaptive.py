@@ -172,6 +172,9 @@ class AdaptivePolePlacement:
         self._phi = kernels.doubles(ffi, ctx.phi, 2 * n)
         # the paper's RLS: a view of its covariance's diagonal in the context (its trace per row)
         self._P_diag = None if self._external else self.rls.P.diagonal()
+        # the compensator in use, views of the context (recorded(): no cffi unpack per sample)
+        self._l_view = kernels.doubles(ffi, ctx.l, lib.PN_MAXN)
+        self._p_view = kernels.doubles(ffi, ctx.p, lib.PN_MAXN)
         m = getattr(self.rls, "reference_lags", 0)
         # reference samples [y_d(k-1), y_d(k-2), ..] aligned with the regressor phi(k-1)
         self._zref = [0.0] * m if m else None
@@ -295,11 +298,11 @@ class AdaptivePolePlacement:
         recorder calls it at every recorded sample), and the terms whose ``np.add.reduce`` is
         :attr:`P_trace` exactly: the diagonal of the paper's RLS covariance (the recorder sums
         the rows' diagonals in one batch), ``[P_trace]`` for another estimator."""
-        ctx, unpack = self._ctx, self._ffi.unpack
+        ctx = self._ctx
         th = self.rls.theta
         diag = self._P_diag
-        return (th.tolist() if hasattr(th, "tolist") else list(th), unpack(ctx.l, ctx.nl),
-                unpack(ctx.p, ctx.np), [self.rls.trace] if diag is None else diag.tolist(),
+        return (th.tolist() if hasattr(th, "tolist") else list(th), self._l_view[:ctx.nl].tolist(),
+                self._p_view[:ctx.np].tolist(), [self.rls.trace] if diag is None else diag.tolist(),
                 float(self._status["adapting"]))
 
     @property

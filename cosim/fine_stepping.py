@@ -45,6 +45,8 @@ class FineStepper:
                 self.blk.bind_extra(self.xio.input_value_references())
         if self.blk is not None:
             self.blk.configure(h, valve_input, vs, 1)
+            if not self.tables and fine_ratio <= FINE_CHUNK:
+                self.advance = self._advance_compiled   # the common case without the branches below
         self.ploop: PressureLoop | None = None
         self.v = 0.0
 
@@ -56,6 +58,13 @@ class FineStepper:
     @property
     def compiled(self) -> bool:
         return self.blk is not None
+
+    def _advance_compiled(self, y, t: float, cmd: float, kp):
+        """:meth:`advance` by the compiled loop in one call (no time tables, one chunk)."""
+        blk = self.blk
+        y = blk.run_period(self.N, cmd, kp or 0.0)
+        self.v = blk.last_v
+        return y
 
     def advance(self, y, t: float, cmd: float, kp):
         """Advance from ``t`` with ``y`` the outputs at ``t``; returns the outputs at ``t + T``."""
