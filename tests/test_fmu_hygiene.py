@@ -60,12 +60,10 @@ def test_binaries_load_on_glibc_2_28(all_fmus, kind, tmp_path):
     versions = {tuple(int(x) for x in v.split(".")) for v in re.findall(r"GLIBC_([0-9.]+)", out)}
     assert versions, "no glibc symbols found: objdump output changed?"
     assert max(versions) <= (2, 28), f"needs GLIBC_{'.'.join(map(str, max(versions)))}"
-    # exp and log are bound to __exp_finite/__log_finite (GLIBC_2.15), pow to its 2.2.5 version
-    for fn, want in (("exp", None), ("log", None), ("pow", "GLIBC_2.2.5"),
-                     ("__exp_finite", "GLIBC_2.15"), ("__log_finite", "GLIBC_2.15")):
+    for fn in ("exp", "log", "pow"):
         for line in out.splitlines():
             if line.split()[-1:] == [fn]:
-                assert want is not None and want in line, line
+                assert "GLIBC_2.2.5" in line, line
 
 
 @pytest.mark.parametrize("kind", KINDS)

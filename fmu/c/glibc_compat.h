@@ -7,17 +7,12 @@
  * handling), so binding them keeps the FMUs loadable on those systems. Include this after
  * <math.h> (which defines __GLIBC__) in every translation unit that calls these functions.
  * Other C libraries and platforms are left alone; define PNEUMO_NO_GLIBC_COMPAT to opt out.
- *
- * exp and log, the plant's hot ones (some 20 calls per step), go to __exp_finite and
- * __log_finite (GLIBC_2.15, exported by every later glibc): the very function the 2.2.5 wrapper
- * calls (__ieee754_exp, __ieee754_log), without the wrapper's errno test, which the FMUs do not
- * read (-fno-math-errno). The same values; 5 % fewer instructions in the CS FMU's step.
  */
 #ifndef PNEUMO_GLIBC_COMPAT_H
 #define PNEUMO_GLIBC_COMPAT_H
 #if defined(__GLIBC__) && defined(__x86_64__) && defined(__GNUC__) && !defined(PNEUMO_NO_GLIBC_COMPAT)
-__asm__(".symver exp,__exp_finite@GLIBC_2.15");
-__asm__(".symver log,__log_finite@GLIBC_2.15");
+__asm__(".symver exp,exp@GLIBC_2.2.5");
+__asm__(".symver log,log@GLIBC_2.2.5");
 __asm__(".symver pow,pow@GLIBC_2.2.5");
 __asm__(".symver exp2,exp2@GLIBC_2.2.5");
 __asm__(".symver log2,log2@GLIBC_2.2.5");
