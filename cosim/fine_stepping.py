@@ -43,10 +43,10 @@ class FineStepper:
                 self.blk = None  # a Float32 or array table input: the Python loop sets it
             else:
                 self.blk.bind_extra(self.xio.input_value_references())
+        self._one_call = False   # the common case: the compiled loop, no time tables, one chunk
         if self.blk is not None:
             self.blk.configure(h, valve_input, vs, 1)
-            if not self.tables and fine_ratio <= FINE_CHUNK:
-                self.advance = self._advance_compiled   # the common case without the branches below
+            self._one_call = not self.tables and fine_ratio <= FINE_CHUNK
         self.ploop: PressureLoop | None = None
         self.v = 0.0
 
@@ -59,16 +59,13 @@ class FineStepper:
     def compiled(self) -> bool:
         return self.blk is not None
 
-    def _advance_compiled(self, y, t: float, cmd: float, kp):
-        """:meth:`advance` by the compiled loop in one call (no time tables, one chunk)."""
-        blk = self.blk
-        y = blk.run_period(self.N, cmd, kp or 0.0)
-        self.v = blk.last_v
-        return y
-
     def advance(self, y, t: float, cmd: float, kp):
         """Advance from ``t`` with ``y`` the outputs at ``t``; returns the outputs at ``t + T``."""
         N, h, blk = self.N, self.h, self.blk
+        if self._one_call and blk is not None:
+            y = blk.run_period(N, cmd, kp or 0.0)
+            self.v = blk.last_v
+            return y
         extra = np.ascontiguousarray(np.hstack([tab(t + self.fine_t) for tab in self.tables])) if self.tables else None
         if blk is not None:
             if N <= FINE_CHUNK:

@@ -132,7 +132,9 @@ class RunRecorder:
 
     def _record_parts(self, t, y_ref, counts, beta, u, u_dac, dp_d, dp, pa, pb, v, n_events) -> None:
         """:meth:`record` of a controller with ``recorded()`` (the same row, built from one call)."""
-        theta, lc, pc, trace_terms, adapting = self._parts()
+        parts = self._parts
+        assert parts is not None  # record() calls this only when the controller has recorded()
+        theta, lc, pc, trace_terms, adapting = parts()
         ncoef, pads = self.ncoef, self._pads
         if len(lc) > ncoef:
             lc = lc[:ncoef]
