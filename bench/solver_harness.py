@@ -41,7 +41,7 @@ EXPORT int run(int n, double H, const double *u, const double *x0, const double 
     plant_solver_init(&s, z0);
     t0 = now();
     for (k = 0; k < n; ++k) {
-        rc = plant_integrate(&s, &w, u[k], p, H);
+        rc = plant_integrate(&s, &w, u[k], p, 0, H);   /* p constant: one generation */
         if (rc) break;
         if (outputs) plant_outputs(&w, s.z, u[k], p, Y + (long)k * PLANT_NY);
     }

@@ -101,3 +101,128 @@ def test_cached_input_terms_change_nothing(fmu_cache):  # noqa: F811
     assert cached.rc == every.rc == 0
     np.testing.assert_array_equal(cached.Y, every.Y)
     assert (cached.steps, cached.f_evals) == (every.steps, every.f_evals)
+
+
+def _me_at_trim(path, params_before_init=None, beta=600.0, du=0.3):
+    """An FMI 3 ME instance in continuous-time mode at the trim of ``beta`` (input trim + du)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi3 import FMU3Model
+
+    md = read_model_description(str(path))
+    fmu = FMU3Model(guid=md.instantiationToken, unzipDirectory=extract(str(path)),
+                    modelIdentifier=md.modelExchange.modelIdentifier, instanceName="p")
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu.instantiate()
+    tr = trim(beta)
+    fmu.enterInitializationMode(startTime=0.0)
+    fmu.setFloat64([vr[f"{s}_start"] for s in model().state_names], [tr.x_si[s] for s in model().state_names])
+    fmu.setFloat64([vr["u_valve"]], [tr.u + du])
+    for k, v in (params_before_init or {}).items():
+        fmu.setFloat64([vr[k]], [v])
+    fmu.exitInitializationMode()
+    fmu.updateDiscreteStates()
+    fmu.enterContinuousTimeMode()
+    return fmu, vr
+
+
+def test_parameter_changes_reach_the_kept_terms(fmu_me3):  # noqa: F811
+    """The p-only terms kept between derivative calls (plant_solver.c eval_pre) are keyed on the
+    parameters' generation (PlantCore.p_gen): a parameter set in continuous-time mode, an FMU
+    state restored and a Reset each give the derivatives of a fresh instance with those
+    parameters, bit for bit; among them the case where a restored state's generation repeats the
+    one the kept terms were made for (set, evaluate, restore, set another parameter)."""
+    import ctypes
+
+    import numpy as np
+
+    nx = model().nx
+
+    def derivatives(f):
+        dx = (ctypes.c_double * nx)()
+        f.getContinuousStateDerivatives(dx, nx)
+        return np.array(dx)
+
+    def fresh(changes):
+        f, _ = _me_at_trim(fmu_me3, changes)
+        d = derivatives(f)
+        f.terminate()
+        f.freeInstance()
+        return d
+
+    # kappa enters the p-only terms (plant_ppre), valve_area_max the (u, p) ones (plant_pre)
+    ka, av = {"kappa": 1.3}, {"valve_area_max": 6.0e-6}
+    fmu, vr = _me_at_trim(fmu_me3)
+    dx0 = derivatives(fmu)
+    s0 = fmu.getFMUState()
+    fmu.setFloat64([vr["kappa"]], [ka["kappa"]])
+    dxk = derivatives(fmu)
+    assert not np.array_equal(dxk, dx0)
+    np.testing.assert_array_equal(dxk, fresh(ka))
+    fmu.setFMUState(s0)                          # kappa back to its default, the generation of s0 ...
+    fmu.setFloat64([vr["valve_area_max"]], [av["valve_area_max"]])   # ... the one kappa's terms have
+    dxa = derivatives(fmu)
+    np.testing.assert_array_equal(dxa, fresh(av))
+    assert not np.array_equal(dxa, dx0) and not np.array_equal(dxa, dxk)
+    fmu.setFloat64([vr["valve_area_max"]], [av["valve_area_max"]])   # the same value again
+    np.testing.assert_array_equal(derivatives(fmu), dxa)
+    fmu.setFMUState(s0)
+    np.testing.assert_array_equal(derivatives(fmu), dx0)
+    fmu.setFloat64([vr["valve_area_max"]], [av["valve_area_max"]])
+    np.testing.assert_array_equal(derivatives(fmu), dxa)   # terms kept for the generation after s0's
+    fmu.reset()                                  # defaults, generation 0 again; kappa then takes the next
+    tr = trim(600.0)
+    fmu.enterInitializationMode(startTime=0.0)
+    fmu.setFloat64([vr[f"{s}_start"] for s in model().state_names], [tr.x_si[s] for s in model().state_names])
+    fmu.setFloat64([vr["u_valve"]], [tr.u + 0.3])
+    fmu.setFloat64([vr["kappa"]], [ka["kappa"]])
+    fmu.exitInitializationMode()
+    fmu.updateDiscreteStates()
+    fmu.enterContinuousTimeMode()
+    np.testing.assert_array_equal(derivatives(fmu), dxk)
+    fmu.freeFMUState(s0)
+    fmu.terminate()
+    fmu.freeInstance()
+
+
+def test_parameter_change_mid_run_in_a_cs_step(fmu_cs2):  # noqa: F811
+    """A parameter set between two doStep calls is used by the next step: the run equals the one
+    whose kept terms are dropped on purpose (an FMU state saved and restored right after the
+    change) and differs from the run that keeps the old value."""
+    import numpy as np
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(fmu_cs2))
+    d = extract(str(fmu_cs2))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    tr = trim(600.0)
+    out = [vr["beta"], vr["p_a"], vr["p_b"]]
+
+    def run(change, restore):
+        f = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName="p")
+        f.instantiate()
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+        f.setReal([vr[f"{s}_start"] for s in model().state_names], [tr.x_si[s] for s in model().state_names])
+        f.exitInitializationMode()
+        t, Y = 0.0, []
+        for k in range(200):
+            f.setReal([vr["u_valve"]], [tr.u + 0.3])
+            if k == 100 and change:
+                f.setReal([vr["kappa"]], [1.3])   # a parameter of the p-only terms (plant_ppre)
+                if restore:
+                    s = f.getFMUstate()
+                    f.setFMUstate(s)
+                    f.freeFMUstate(s)
+            f.doStep(currentCommunicationPoint=t, communicationStepSize=H)
+            t += H
+            Y.append(f.getReal(out))
+        f.terminate()
+        f.freeInstance()
+        return np.array(Y)
+
+    same, changed, restored = run(False, False), run(True, False), run(True, True)
+    np.testing.assert_array_equal(changed, restored)
+    np.testing.assert_array_equal(changed[:100], same[:100])
+    assert not np.array_equal(changed[100:], same[100:])

@@ -128,6 +128,7 @@ FiStatus fi_reset(FmiInstance *in, const char *func) {
     (void)func;
     if (!in) return FI_ERROR;
     core_defaults(&in->core);
+    FI_CORE_REPLACED(&in->core, &in->work);
     in->error[0] = 0;
     in->mode = FI_INSTANTIATED;
     return FI_OK;
@@ -232,6 +233,7 @@ FiStatus fi_set_state(FmiInstance *in, const char *func, const void *state) {
     if (!in || !state) return FI_ERROR;
     if (!core_valid((const FiCore *)state)) return fi_fail(in, func, "not a state of this FMU");
     in->core = *(const FiCore *)state;
+    FI_CORE_REPLACED(&in->core, &in->work);
     /* a state saved before the failure is a good one: leave the error state */
     if (!in->core.initialized) in->mode = FI_INSTANTIATED;
     else if (!in->me) in->mode = FI_STEP;

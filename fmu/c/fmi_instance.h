@@ -82,6 +82,11 @@
 #ifndef FI_TERMINATE_AFTER_ERROR
 #define FI_TERMINATE_AFTER_ERROR 1
 #endif
+/* FI_CORE_REPLACED(core, work): called after the core was replaced as a whole (SetFMUState, Reset),
+ * for a model whose work keeps values derived from the core */
+#ifndef FI_CORE_REPLACED
+#define FI_CORE_REPLACED(core, work) ((void)(core), (void)(work))
+#endif
 #ifndef FI_SERIALIZE              /* 0: no serialised FMU states (canSerializeFMUstate=false) */
 #define FI_SERIALIZE 1
 #endif

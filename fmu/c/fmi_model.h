@@ -24,5 +24,7 @@ typedef PlantSolverWork FiWork;
 #define FI_STEP_FAILED "integration failed"
 #define FI_FAIL_DT(work) ((work)->fail_dt)
 #define FI_STEP_ERROR_TEXT(rc) plant_error_text(rc)
+/* a restored FMU state or a reset: the terms kept in the work may be of other parameters */
+#define FI_CORE_REPLACED(core, work) ((void)(core), plant_work_forget(work))
 
 #endif

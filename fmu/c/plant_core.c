@@ -109,6 +109,7 @@ int core_set(PlantCore *c, unsigned ext, double value, char *msg, size_t n) {
     }
     if (vr >= VR_P0 && vr < VR_P0 + PLANT_NP) {
         unsigned i = vr - VR_P0;
+        int changed;
         if (PLANT_P_FIXED[i] && c->initialized) {
             snprintf(msg, n, "parameter %s is fixed (it places the cylinder); set it before "
                      "ExitInitializationMode or Reset the FMU", PLANT_P_NAME[i]);
@@ -119,12 +120,17 @@ int core_set(PlantCore *c, unsigned ext, double value, char *msg, size_t n) {
                      PLANT_P_NAME[i], value, PLANT_P_UNIT[i], PLANT_P_MIN[i], PLANT_P_MAX[i]);
             return CORE_BAD_VALUE;
         }
+        /* the bits, not ==: -0.0 and 0.0 may give different terms */
+        changed = memcmp(&c->p[i], &value, sizeof value) != 0;
         if (c->initialized) {   /* after initialisation every change must leave a valid set */
             double old = c->p[i];
             c->p[i] = value;
             if (core_check(c, msg, n)) { c->p[i] = old; return CORE_BAD_VALUE; }
         }
-        if (c->p[i] != value) plant_solver_invalidate(&c->sol);   /* the kept df/dz is stale */
+        if (changed) {
+            plant_solver_invalidate(&c->sol);   /* the kept df/dz is stale */
+            c->p_gen++;
+        }
         c->p[i] = value; c->y_valid = 0; return CORE_OK;
     }
     if (vr >= VR_X0 && vr < VR_X0 + PLANT_NX) {
@@ -172,7 +178,7 @@ int core_set(PlantCore *c, unsigned ext, double value, char *msg, size_t n) {
 }
 
 int core_step(PlantCore *c, PlantSolverWork *w, double h) {
-    int rc = plant_integrate(&c->sol, w, c->u, c->p, h);
+    int rc = plant_integrate(&c->sol, w, c->u, c->p, c->p_gen, h);
     c->y_valid = 0;
     if (rc == PLANT_OK) c->t += h;
     return rc;
@@ -194,7 +200,7 @@ const double *core_nominals(void) { return PLANT_SCALE; }
 
 int core_derivatives(PlantCore *c, PlantSolverWork *w, double dx[PLANT_NX]) {
     int i;
-    if (plant_rhs_unchecked(w, c->sol.z, c->u, c->p, dx)) return CORE_EVAL_ERROR;
+    if (plant_rhs_unchecked(w, c->sol.z, c->u, c->p, c->p_gen, dx)) return CORE_EVAL_ERROR;
     for (i = 0; i < PLANT_NX; ++i) dx[i] *= PLANT_SCALE[i];
     return CORE_OK;
 }

@@ -41,7 +41,7 @@
 #define CORE_NOT_SETTABLE 3
 #define CORE_BAD_VALUE 4
 
-#define CORE_MAGIC 0x504e4d33u /* "PNM3": bump when the layout changes */
+#define CORE_MAGIC 0x504e4d34u /* "PNM4": bump when the layout changes */
 
 typedef struct {
     unsigned magic;
@@ -49,6 +49,10 @@ typedef struct {
     double t;
     double u;
     double p[PLANT_NP];
+    /* changed by every write that changes a value of p (core_set): the key of the p-only terms
+     * the work keeps (plant_solver.h); a restored state or a reset makes the instance forget
+     * them (FI_CORE_REPLACED), since its generation may repeat one the work has seen */
+    unsigned long p_gen;
     double x0[PLANT_NX];        /* SI start values */
     PlantSolverState sol;
     double y[PLANT_NY];

@@ -75,17 +75,22 @@ const char *plant_error_text(int code) {
 
 #define finite_vec rb_finite
 
-/* (u, p)-only terms, recomputed only when u or p differs from the last call's, the p-only ones
- * only when p does (the values are compared bit for bit: the same inputs give the same terms). */
-static int eval_pre(PlantSolverWork *w, double u, const double *p) {
-    if (!w->d_valid || memcmp(w->d_p, p, sizeof w->d_p) != 0) {
-        w->d_valid = 0;
-        w->c_valid = 0;
+void plant_work_forget(PlantSolverWork *w) {
+    w->d_valid = 0;
+    w->c_valid = 0;
+}
+
+/* (u, p)-only terms, recomputed only when u or the parameters' generation differs from the last
+ * call's, the p-only ones only when the generation does (u is compared bit for bit: the same
+ * inputs give the same terms). */
+static int eval_pre(PlantSolverWork *w, double u, const double *p, unsigned long p_gen) {
+    if (!w->d_valid || w->d_gen != p_gen) {
+        plant_work_forget(w);
         w->arg[0] = p;
         w->res[0] = w->d;
         if (plant_ppre(w->arg, w->res, w->iw, w->w, 0)) return 1;
         if (!finite_vec(w->d, PLANT_ND)) return 1;
-        memcpy(w->d_p, p, sizeof w->d_p);
+        w->d_gen = p_gen;
         w->d_valid = 1;
     }
 #if PLANT_PRE_CACHE
@@ -115,14 +120,15 @@ static int eval_fj(PlantSolverWork *w, const double *z, double u, const double *
     return !(finite_vec(f, NX) && finite_vec(J, NX * NX));
 }
 
-int plant_rhs(PlantSolverWork *w, const double *z, double u, const double *p, double *zdot) {
-    if (eval_pre(w, u, p)) return PLANT_ERR_EVAL;
+int plant_rhs(PlantSolverWork *w, const double *z, double u, const double *p, unsigned long p_gen, double *zdot) {
+    if (eval_pre(w, u, p, p_gen)) return PLANT_ERR_EVAL;
     return eval_f(w, z, u, p, zdot) ? PLANT_ERR_EVAL : PLANT_OK;
 }
 
-int plant_rhs_unchecked(PlantSolverWork *w, const double *z, double u, const double *p, double *zdot) {
+int plant_rhs_unchecked(PlantSolverWork *w, const double *z, double u, const double *p, unsigned long p_gen,
+                        double *zdot) {
     int i;
-    if (eval_pre(w, u, p)) {   /* a non-finite (u, p) term: the derivatives are not finite either */
+    if (eval_pre(w, u, p, p_gen)) {   /* a non-finite (u, p) term: the derivatives are not finite either */
         for (i = 0; i < NX; ++i) zdot[i] = NAN;
         return PLANT_OK;
     }
@@ -317,7 +323,8 @@ static int method_step(PlantSolverState *s, PlantSolverWork *w, double u, const 
     return 0;
 }
 
-int plant_integrate(PlantSolverState *s, PlantSolverWork *w, double u, const double *p, double H) {
+int plant_integrate(PlantSolverState *s, PlantSolverWork *w, double u, const double *p, unsigned long p_gen,
+                    double H) {
     double t = 0.0, h, err;
     long steps = 0;
     int last_bad = 0;      /* why the last attempt failed (STEP_*) */
@@ -326,7 +333,7 @@ int plant_integrate(PlantSolverState *s, PlantSolverWork *w, double u, const dou
 
     if (!(H > 0.0)) return PLANT_OK;
     w->fail_dt = 0.0;
-    if (eval_pre(w, u, p)) return PLANT_ERR_EVAL;
+    if (eval_pre(w, u, p, p_gen)) return PLANT_ERR_EVAL;
     h = s->h_next > 0.0 ? s->h_next : H;
     while (t < H) {
         int clipped, bad;

@@ -101,7 +101,7 @@ typedef struct {
     double c_u;                  /* ... for this input (and d's parameters) */
     int c_valid;
     double d[PLANT_ND + 1];      /* p-only subexpressions from plant_ppre ... */
-    double d_p[PLANT_NP];        /* ... for these parameters */
+    unsigned long d_gen;         /* ... for the parameters of this generation (p_gen) */
     int d_valid;
     double w[PLANT_SZ_W + 1];
     long long iw[PLANT_SZ_IW + 1];
@@ -126,18 +126,29 @@ void plant_solver_init(PlantSolverState *s, const double *z0);
 /* Forget the kept Jacobian (the parameters changed: the next step evaluates a new one). */
 void plant_solver_invalidate(PlantSolverState *s);
 
-/* Advance s->z by H seconds with input u and parameters p (length PLANT_NP). */
-int plant_integrate(PlantSolverState *s, PlantSolverWork *w, double u, const double *p, double H);
+/* The parameters p (length PLANT_NP) come with their generation p_gen, a number the caller
+ * changes whenever it changes a value of p (PlantCore.p_gen): the p-only terms kept in w are
+ * re-evaluated when p_gen differs from theirs, at the cost of one integer compare otherwise. A
+ * caller that changes p without changing p_gen, or that hands w parameters of another origin
+ * (an FMU state restored, a reset), calls plant_work_forget(w) first. */
+
+/* Forget the (u, p) terms kept in w (the next evaluation recomputes them). */
+void plant_work_forget(PlantSolverWork *w);
+
+/* Advance s->z by H seconds with input u and parameters p of generation p_gen. */
+int plant_integrate(PlantSolverState *s, PlantSolverWork *w, double u, const double *p, unsigned long p_gen,
+                    double H);
 
 /* Outputs y (length PLANT_NY) at state z. */
 int plant_outputs(PlantSolverWork *w, const double *z, double u, const double *p, double *y);
 
 /* Scaled derivative dz/dt at state z. */
-int plant_rhs(PlantSolverWork *w, const double *z, double u, const double *p, double *zdot);
+int plant_rhs(PlantSolverWork *w, const double *z, double u, const double *p, unsigned long p_gen, double *zdot);
 
 /* The same without the finiteness check (the Model Exchange FMU's derivatives): non-zero only
  * when the generated code fails. */
-int plant_rhs_unchecked(PlantSolverWork *w, const double *z, double u, const double *p, double *zdot);
+int plant_rhs_unchecked(PlantSolverWork *w, const double *z, double u, const double *p, unsigned long p_gen,
+                        double *zdot);
 
 const char *plant_error_text(int code);
 const char *plant_solver_name(void);
