@@ -82,8 +82,9 @@ void plant_work_forget(PlantSolverWork *w) {
 
 /* (u, p)-only terms, recomputed only when u or the parameters' generation differs from the last
  * call's, the p-only ones only when the generation does (u is compared bit for bit: the same
- * inputs give the same terms). */
-static int eval_pre(PlantSolverWork *w, double u, const double *p, unsigned long p_gen) {
+ * inputs give the same terms). eval_pre is the test, inlined into each caller (one to four
+ * derivative calls per internal step in the Model Exchange FMU); eval_pre_new the work. */
+static int eval_pre_new(PlantSolverWork *w, double u, const double *p, unsigned long p_gen) {
     if (!w->d_valid || w->d_gen != p_gen) {
         plant_work_forget(w);
         w->arg[0] = p;
@@ -93,9 +94,6 @@ static int eval_pre(PlantSolverWork *w, double u, const double *p, unsigned long
         w->d_gen = p_gen;
         w->d_valid = 1;
     }
-#if PLANT_PRE_CACHE
-    if (w->c_valid && memcmp(&w->c_u, &u, sizeof u) == 0) return 0;
-#endif
     w->c_valid = 0;
     w->arg[0] = &u; w->arg[1] = w->d; w->arg[2] = p;
     w->res[0] = w->c;
@@ -104,6 +102,14 @@ static int eval_pre(PlantSolverWork *w, double u, const double *p, unsigned long
     w->c_u = u;
     w->c_valid = 1;
     return 0;
+}
+
+static inline int eval_pre(PlantSolverWork *w, double u, const double *p, unsigned long p_gen) {
+#if PLANT_PRE_CACHE
+    /* c_valid implies d_valid (d's recomputation clears c_valid) */
+    if (w->c_valid && w->d_gen == p_gen && memcmp(&w->c_u, &u, sizeof u) == 0) return 0;
+#endif
+    return eval_pre_new(w, u, p, p_gen);
 }
 
 static int eval_f(PlantSolverWork *w, const double *z, double u, const double *p, double *out) {
