@@ -75,22 +75,25 @@ const char *plant_error_text(int code) {
 
 #define finite_vec rb_finite
 
-/* (u, p)-only terms, recomputed only when u or p differs from the last call's, the p-only ones
- * only when p does (the values are compared bit for bit: the same inputs give the same terms). */
-static int eval_pre(PlantSolverWork *w, double u, const double *p) {
-    if (!w->d_valid || memcmp(w->d_p, p, sizeof w->d_p) != 0) {
-        w->d_valid = 0;
-        w->c_valid = 0;
+void plant_work_forget(PlantSolverWork *w) {
+    w->d_valid = 0;
+    w->c_valid = 0;
+}
+
+/* (u, p)-only terms, recomputed only when u or the parameters' generation differs from the last
+ * call's, the p-only ones only when the generation does (u is compared bit for bit: the same
+ * inputs give the same terms). eval_pre is the test, inlined into each caller (one to four
+ * derivative calls per internal step in the Model Exchange FMU); eval_pre_new the work. */
+static int eval_pre_new(PlantSolverWork *w, double u, const double *p, unsigned long p_gen) {
+    if (!w->d_valid || w->d_gen != p_gen) {
+        plant_work_forget(w);
         w->arg[0] = p;
         w->res[0] = w->d;
         if (plant_ppre(w->arg, w->res, w->iw, w->w, 0)) return 1;
         if (!finite_vec(w->d, PLANT_ND)) return 1;
-        memcpy(w->d_p, p, sizeof w->d_p);
+        w->d_gen = p_gen;
         w->d_valid = 1;
     }
-#if PLANT_PRE_CACHE
-    if (w->c_valid && memcmp(&w->c_u, &u, sizeof u) == 0) return 0;
-#endif
     w->c_valid = 0;
     w->arg[0] = &u; w->arg[1] = w->d; w->arg[2] = p;
     w->res[0] = w->c;
@@ -99,6 +102,14 @@ static int eval_pre(PlantSolverWork *w, double u, const double *p) {
     w->c_u = u;
     w->c_valid = 1;
     return 0;
+}
+
+static inline int eval_pre(PlantSolverWork *w, double u, const double *p, unsigned long p_gen) {
+#if PLANT_PRE_CACHE
+    /* c_valid implies d_valid (d's recomputation clears c_valid) */
+    if (w->c_valid && w->d_gen == p_gen && memcmp(&w->c_u, &u, sizeof u) == 0) return 0;
+#endif
+    return eval_pre_new(w, u, p, p_gen);
 }
 
 static int eval_f(PlantSolverWork *w, const double *z, double u, const double *p, double *out) {
@@ -115,14 +126,15 @@ static int eval_fj(PlantSolverWork *w, const double *z, double u, const double *
     return !(finite_vec(f, NX) && finite_vec(J, NX * NX));
 }
 
-int plant_rhs(PlantSolverWork *w, const double *z, double u, const double *p, double *zdot) {
-    if (eval_pre(w, u, p)) return PLANT_ERR_EVAL;
+int plant_rhs(PlantSolverWork *w, const double *z, double u, const double *p, unsigned long p_gen, double *zdot) {
+    if (eval_pre(w, u, p, p_gen)) return PLANT_ERR_EVAL;
     return eval_f(w, z, u, p, zdot) ? PLANT_ERR_EVAL : PLANT_OK;
 }
 
-int plant_rhs_unchecked(PlantSolverWork *w, const double *z, double u, const double *p, double *zdot) {
+int plant_rhs_unchecked(PlantSolverWork *w, const double *z, double u, const double *p, unsigned long p_gen,
+                        double *zdot) {
     int i;
-    if (eval_pre(w, u, p)) {   /* a non-finite (u, p) term: the derivatives are not finite either */
+    if (eval_pre(w, u, p, p_gen)) {   /* a non-finite (u, p) term: the derivatives are not finite either */
         for (i = 0; i < NX; ++i) zdot[i] = NAN;
         return PLANT_OK;
     }
@@ -317,7 +329,8 @@ static int method_step(PlantSolverState *s, PlantSolverWork *w, double u, const 
     return 0;
 }
 
-int plant_integrate(PlantSolverState *s, PlantSolverWork *w, double u, const double *p, double H) {
+int plant_integrate(PlantSolverState *s, PlantSolverWork *w, double u, const double *p, unsigned long p_gen,
+                    double H) {
     double t = 0.0, h, err;
     long steps = 0;
     int last_bad = 0;      /* why the last attempt failed (STEP_*) */
@@ -326,7 +339,7 @@ int plant_integrate(PlantSolverState *s, PlantSolverWork *w, double u, const dou
 
     if (!(H > 0.0)) return PLANT_OK;
     w->fail_dt = 0.0;
-    if (eval_pre(w, u, p)) return PLANT_ERR_EVAL;
+    if (eval_pre(w, u, p, p_gen)) return PLANT_ERR_EVAL;
     h = s->h_next > 0.0 ? s->h_next : H;
     while (t < H) {
         int clipped, bad;
