@@ -1,6 +1,4 @@
 """``python -m pneumo_cli``: the ``pneumo`` command line."""
-import sys
+from pneumo_cli.cli import script
 
-from pneumo_cli.cli import main
-
-sys.exit(main())
+script()

@@ -291,5 +291,34 @@ def _main(argv: list[str] | None = None) -> int:
         return EXIT_BUG
 
 
+def exit_now(code: int):
+    """End the process with ``code`` without the interpreter's tear-down of every module.
+
+    The exit handlers (``atexit``: the extracted FMUs' folders, logging) run and stdout/stderr are
+    flushed as at a normal exit; what is skipped is the freeing of every module's objects one by
+    one, about 0.1 s of CPU after a run (as long as numpy's import) spent on memory the OS frees
+    anyway. The commands close every file they write, so nothing else is lost. With other threads
+    still running, the normal exit (which waits for them)."""
+    import atexit
+    import threading
+
+    run_exitfuncs = getattr(atexit, "_run_exitfuncs", None)  # CPython's; elsewhere the normal exit
+    if run_exitfuncs is None or threading.active_count() > 1:
+        sys.exit(code)
+    run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a reader that went away, a closed stream
+            pass
+    os._exit(code)
+
+
+def script() -> None:
+    """The ``pneumo`` console script and ``python -m pneumo_cli(.cli)``: :func:`main`, then
+    :func:`exit_now`."""
+    exit_now(main())
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    script()
