@@ -153,13 +153,16 @@ def check_new_file(path, force: bool, flag: str = "--out") -> Path:
     return p
 
 
-def save_figure(fig, path, dpi: int = 120, tight: bool = True) -> Path:
+def save_figure(fig, path, dpi: int = 120, tight: bool = True, fast_png: bool = False) -> Path:
     """Render a matplotlib figure to PNG (format from the suffix) and write it atomically.
 
     ``tight``: crop to the drawn content (``bbox_inches="tight"``), which draws the figure twice;
-    figures laid out with fixed margins pass ``False`` and are drawn once."""
+    figures laid out with fixed margins pass ``False`` and are drawn once. ``fast_png``: a PNG
+    compressed at zlib level 1 (the same pixels, a file ~15 % larger, a tenth of the figure's
+    time less than Pillow's default level 6)."""
     path = Path(path)
     buf = io.BytesIO()
     fmt = path.suffix.lstrip(".").lower() or "png"
-    fig.savefig(buf, format=fmt, dpi=dpi, bbox_inches="tight" if tight else None)
+    extra = {"pil_kwargs": {"compress_level": 1}} if fast_png and fmt == "png" else {}
+    fig.savefig(buf, format=fmt, dpi=dpi, bbox_inches="tight" if tight else None, **extra)
     return atomic_write_bytes(path, buf.getvalue())

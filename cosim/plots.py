@@ -8,6 +8,8 @@ it to a file.
 """
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from common.atomic import save_figure
@@ -28,6 +30,32 @@ def _figure(margins: dict | None = None, pyplot: bool = False, **kw):
     if margins is not None:
         fig.subplots_adjust(**margins)  # Figure(subplotpars=...) is reset by the rc defaults
     return fig
+
+
+_SUPERSCRIPT = str.maketrans("0123456789-", "\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079\u207b")
+_MINUS, _TIMES = "\u2212", "\u00d7"
+_POWER = re.compile(r"\$\\mathdefault\{(-?)(?:([0-9.]+)\\times)?([0-9]+)\^\{(-?[0-9]+)\}\}\$")
+
+
+def _plain_log_labels(ax) -> None:
+    """The labels of ``ax``'s log y axis as matplotlib writes them
+    (:class:`~matplotlib.ticker.LogFormatterSciNotation`: which ticks get a label, 10^n, 2x10^n),
+    with Unicode superscripts instead of mathtext: the same labels, without the set-up of the
+    mathtext parser and its fonts (a tenth of a run's figure time)."""
+    from matplotlib.ticker import LogFormatterSciNotation
+
+    class PlainLogFormatter(LogFormatterSciNotation):
+        def __call__(self, x, pos=None):
+            s = super().__call__(x, pos)
+            m = _POWER.fullmatch(s)
+            if m is None:
+                return s  # another form (a plain number in mathtext): as matplotlib draws it
+            sign, coeff, base, exp = m.groups()
+            return (_MINUS if sign else "") + (coeff + _TIMES if coeff else "") + base + exp.translate(_SUPERSCRIPT)
+
+    # the formatters matplotlib's log scale sets (base 10; the minor ticks labelled when few decades show)
+    ax.yaxis.set_major_formatter(PlainLogFormatter(10.0))
+    ax.yaxis.set_minor_formatter(PlainLogFormatter(10.0, labelOnlyBase=False))
 
 
 def _axes_list(axes, n: int, what: str) -> list:
@@ -66,7 +94,7 @@ def fig_tracking(rec, title: str, switch_time: float | None = None, axes=None, p
     ax.plot(t, rec.column("beta_counts"), "C0", lw=1.0, label="output")
     mark_switch(ax, switch_time, t[-1])
     ax.set_ylabel("beta [counts]")
-    ax.set_title(title)
+    ax.set_title(title, y=1.0)
     ax.legend(loc="upper right")
     ax.grid(True, alpha=0.4)
     if len(axes) == 1:
@@ -87,7 +115,7 @@ def fig_tracking(rec, title: str, switch_time: float | None = None, axes=None, p
 
 def plot_tracking(rec, path, title: str, switch_time: float | None = None) -> None:
     """:func:`fig_tracking` written to ``path``."""
-    save_figure(fig_tracking(rec, title, switch_time), path, tight=False)
+    save_figure(fig_tracking(rec, title, switch_time), path, tight=False, fast_png=True)
 
 
 def fig_io(rec, title: str, n_samples: int | None = None):
@@ -112,7 +140,7 @@ def fig_io(rec, title: str, n_samples: int | None = None):
 
 def plot_io(rec, path, title: str, n_samples: int | None = None) -> None:
     """:func:`fig_io` written to ``path``."""
-    save_figure(fig_io(rec, title, n_samples), path, tight=False)
+    save_figure(fig_io(rec, title, n_samples), path, tight=False, fast_png=True)
 
 
 def fig_estimates(rec, order: int, title: str, switch_time: float | None = None, axes=None,
@@ -131,9 +159,10 @@ def fig_estimates(rec, order: int, title: str, switch_time: float | None = None,
         axes[0].plot(t, rec.column(f"theta_a{i+1}"), label=f"a{i+1}")
         axes[1].plot(t, rec.column(f"theta_b{i+1}"), label=f"b{i+1}")
     axes[2].semilogy(t, np.abs(rec.column("P_trace")) + 1e-300)
+    _plain_log_labels(axes[2])
     for k, a in enumerate(axes):
         mark_switch(a, switch_time, t[-1], label=k == 0)
-    axes[0].set_title(title)
+    axes[0].set_title(title, y=1.0)
     axes[0].set_ylabel("a_i")
     axes[1].set_ylabel("b_i [counts/V]")
     axes[2].set_ylabel("trace P")
@@ -147,7 +176,7 @@ def fig_estimates(rec, order: int, title: str, switch_time: float | None = None,
 
 def plot_estimates(rec, path, order: int, title: str, switch_time: float | None = None) -> None:
     """:func:`fig_estimates` written to ``path``."""
-    save_figure(fig_estimates(rec, order, title, switch_time), path, tight=False)
+    save_figure(fig_estimates(rec, order, title, switch_time), path, tight=False, fast_png=True)
 
 
 def fig_lattice_compare(curves: dict, title: str):
@@ -161,6 +190,7 @@ def fig_lattice_compare(curves: dict, title: str):
         orders = sorted(int(k) for k in J)
         ax.plot(orders, [J[str(m)] if str(m) in J else J[m] for m in orders], "ko-")
         ax.set_yscale("log")
+        _plain_log_labels(ax)
         ax.set_ylabel("J_N [counts^2]")
         ax.set_title(label, fontsize="medium")
         ax.set_xticks(orders)
@@ -171,7 +201,7 @@ def fig_lattice_compare(curves: dict, title: str):
 
 def plot_lattice_compare(curves: dict, path, title: str) -> None:
     """:func:`fig_lattice_compare` written to ``path``."""
-    save_figure(fig_lattice_compare(curves, title), path)
+    save_figure(fig_lattice_compare(curves, title), path, fast_png=True)
 
 
 def fig_recovery(results: dict, event_times, title: str, window_s: float = 2.0):
@@ -206,7 +236,7 @@ def fig_recovery(results: dict, event_times, title: str, window_s: float = 2.0):
 
 def plot_recovery(results: dict, event_times, path, title: str) -> None:
     """:func:`fig_recovery` written to ``path``."""
-    save_figure(fig_recovery(results, event_times, title), path)
+    save_figure(fig_recovery(results, event_times, title), path, fast_png=True)
 
 
 def show_figures() -> None:

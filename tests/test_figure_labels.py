@@ -33,3 +33,35 @@ def test_poles_zeros_has_a_colour_bar_for_beta(tmp_path, monkeypatch):
     _plot_poles_zeros(lins, tmp_path / "pz.png")
     labels = [a.get_ylabel() for a in figs[0].axes]
     assert "beta [counts]" in labels and len(figs[0].axes) == 3     # two panels and the colour bar
+
+
+def test_log_axis_labels_are_matplotlibs_written_with_superscripts():
+    """The per-run figures label a log axis as matplotlib does (same ticks labelled, 10^n, c x 10^n),
+    in Unicode instead of mathtext."""
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import LogFormatterSciNotation
+
+    from cosim.plots import _plain_log_labels
+
+    fig = Figure()
+    ax = fig.subplots()
+    ax.semilogy([0.0, 1.0], [1e-3, 3e4])
+    _plain_log_labels(ax)
+    plain = {"\u2070": "0", "\u00b9": "1", "\u00b2": "2", "\u00b3": "3", "\u2074": "4", "\u2075": "5",
+             "\u2076": "6", "\u2077": "7", "\u2078": "8", "\u2079": "9", "\u207b": "-"}
+    for ours, ref in ((ax.yaxis.get_major_formatter(), LogFormatterSciNotation(10.0)),
+                      (ax.yaxis.get_minor_formatter(), LogFormatterSciNotation(10.0, labelOnlyBase=False))):
+        ref.set_axis(ax.yaxis)
+        for v in (1e-3, 1e-2, 1.0, 10.0, 2e3, 5e-2, 3e4, 1e4):
+            want = ref(v)
+            got = ours(v)
+            assert "$" not in got
+            if not want:
+                assert got == ""
+                continue
+            # $\mathdefault{10^{-3}}$ -> 10⁻³, $\mathdefault{2\times10^{3}}$ -> 2×10³: the same text
+            expected = (want.removeprefix("$\\mathdefault{").removesuffix("}$").replace("\\times", "\u00d7")
+                        .replace("^{", "").replace("}", ""))
+            assert "".join(plain.get(c, c) for c in got) == expected, (v, want, got)
+    assert ax.yaxis.get_major_formatter()(1e-3) == "10\u207b\u00b3"
+    assert ax.yaxis.get_minor_formatter()(2e3) == "2\u00d710\u00b3"
