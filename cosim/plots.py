@@ -58,6 +58,13 @@ def _plain_log_labels(ax) -> None:
     ax.yaxis.set_minor_formatter(PlainLogFormatter(10.0, labelOnlyBase=False))
 
 
+def _few_time_ticks(ax) -> None:
+    """At most 5 intervals on the (shared) time axis of a new per-run figure (0, 5, ... 20 s for
+    a 20 s run instead of every 2.5 s): every tick of every panel is an object matplotlib builds
+    and lays out, the bulk of a figure's drawing time."""
+    ax.locator_params(axis="x", nbins=5)
+
+
 def _axes_list(axes, n: int, what: str) -> list:
     """``axes`` (one Axes or a sequence of them) as a list of 1 or ``n`` Axes."""
     seq = list(np.ravel(np.asarray(axes, dtype=object))) if not hasattr(axes, "plot") else [axes]
@@ -87,6 +94,7 @@ def fig_tracking(rec, title: str, switch_time: float | None = None, axes=None, p
     if axes is None:
         fig = _figure(_RUN_MARGINS, pyplot=pyplot, figsize=(8, 8))
         axes = list(fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1, 1]}))
+        _few_time_ticks(axes[-1])
     else:
         axes = _axes_list(axes, 3, "position")
     ax = axes[0]
@@ -151,7 +159,9 @@ def fig_estimates(rec, order: int, title: str, switch_time: float | None = None,
     if axes is None:
         fig = _figure(dict(_RUN_MARGINS, left=0.11, bottom=0.08), pyplot=pyplot, figsize=(8, 7))
         axes = list(fig.subplots(3, 1, sharex=True))
+        _few_time_ticks(axes[-1])
     else:
+        fig = None
         axes = _axes_list(axes, 3, "")
         if len(axes) != 3:
             raise ValueError("ax: give a sequence of 3 Axes (a_i, b_i, trace P)")
@@ -160,6 +170,11 @@ def fig_estimates(rec, order: int, title: str, switch_time: float | None = None,
         axes[1].plot(t, rec.column(f"theta_b{i+1}"), label=f"b{i+1}")
     axes[2].semilogy(t, np.abs(rec.column("P_trace")) + 1e-300)
     _plain_log_labels(axes[2])
+    if fig is not None:
+        # the decades alone: the eight minor ticks a decade cost a tenth of the figure's time
+        from matplotlib.ticker import NullLocator
+
+        axes[2].yaxis.set_minor_locator(NullLocator())
     for k, a in enumerate(axes):
         mark_switch(a, switch_time, t[-1], label=k == 0)
     axes[0].set_title(title, y=1.0)
