@@ -11,8 +11,9 @@ with one line per failure.
 
 ``--if-stale`` (``make test``) rebuilds only when :func:`inputs_digest` differs from the one in the
 manifest: the sources changed since the last build. The digest is a coarse summary of what the
-keys cover (every C source and header, the FMU build and model modules, casadi's version, FMPy's
-FMI headers); the lookup itself uses each file's own key.
+keys cover (every C source and header, the FMU build and model modules, the kernels' loader with the
+form of their parsed declarations, casadi's version, FMPy's FMI headers); the lookup itself uses each
+file's own key.
 """
 from __future__ import annotations
 
@@ -39,7 +40,7 @@ def inputs_digest() -> str:
 
     files = [f for pkg in ("controller", "cosim", "fmu") for f in sorted((ROOT / pkg / "c").glob("*.[ch]"))]
     files += sorted((ROOT / "fmu").glob("*.py")) + sorted((ROOT / "models").rglob("*.py"))
-    files += sorted((ROOT / "models" / "data").glob("*")) + [ROOT / "common" / "ccache.py"]
+    files += sorted((ROOT / "models" / "data").glob("*")) + [ROOT / "common" / "ccache.py", ROOT / "common" / "native.py"]
     files += sorted((Path(fmpy.__file__).resolve().parent / "c-code").glob("*.h"))
     h = hashlib.sha256(f"casadi={metadata.version('casadi')};fmpy={metadata.version('fmpy')};".encode())
     for f in files:

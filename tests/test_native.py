@@ -32,3 +32,72 @@ def test_typed_call_and_struct(tmp_path, monkeypatch):
     assert c.s == 6.5 and lib.TN == 4
     with pytest.raises(TypeError):
         lib.t_sum(c, 3.0)  # cffi checks the argument types against the header
+
+
+def test_declarations_parsed_once_then_loaded_without_cffis_parser(tmp_path, monkeypatch):
+    """The first load parses the header and keeps cffi's out-of-line module in the cache; a new
+    process loads that module (no pycparser) and calls the library the same; an edited header is
+    parsed again."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    monkeypatch.setenv("PNEUMO_CACHE", str(tmp_path / "cache"))
+    _lib(tmp_path)
+    modules = sorted((tmp_path / "cache").rglob("_t_native_test_ffi_*.py"))
+    assert len(modules) == 1
+    child = ("import sys, numpy as np\n"
+             "from pathlib import Path\n"
+             "from common import native\n"
+             f"d = Path({str(tmp_path)!r})\n"
+             "ffi, lib = native.load('t_native_test', d / 't.h', [d / 't.c'], what='a test library', "
+             "include_dirs=(d,))\n"
+             "c = ffi.new('TCtx *'); c.n = 2\n"
+             "print(lib.t_sum(c, ffi.from_buffer('double[]', np.array([1.5, 2.0]))), lib.TN, "
+             "'pycparser' in sys.modules)\n")
+    env = dict(os.environ, PYTHONPATH=str(root), PNEUMO_CACHE=str(tmp_path / "cache"))
+    res = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, cwd=root, env=env)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.split() == ["3.5", "4", "False"]
+    h = tmp_path / "t.h"
+    h.write_text(h.read_text().replace("#define TN 4", "#define TN 5"))
+    res = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, cwd=root, env=env)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.split() == ["3.5", "5", "True"]  # parsed again (and kept beside the first)
+    assert len(sorted((tmp_path / "cache").rglob("_t_native_test_ffi_*.py"))) == 2
+
+
+def test_a_damaged_declarations_module_is_parsed_again(tmp_path, monkeypatch):
+    monkeypatch.setenv("PNEUMO_CACHE", str(tmp_path / "cache"))
+    _lib(tmp_path)
+    (module,) = (tmp_path / "cache").rglob("_t_native_test_ffi_*.py")
+    module.write_text("this is not python\n")
+    native._LOADED.clear()
+    ffi, lib = _lib(tmp_path)
+    c = ffi.new("TCtx *")
+    c.n = 1
+    assert lib.t_sum(c, ffi.from_buffer("double[]", np.array([2.5]))) == 2.5
+    assert "ffi = _cffi_backend.FFI(" in module.read_text()  # written again
+
+
+def test_the_install_step_writes_the_declarations_module_into_the_prebuilt_folder(tmp_path, monkeypatch):
+    import shutil
+
+    from common import ccache
+
+    if shutil.which("gcc") is None:
+        pytest.skip("needs gcc to build the prebuilt copy")
+    pre = tmp_path / "prebuilt"
+    monkeypatch.setattr(ccache, "PREBUILT_DIR", pre)
+    monkeypatch.setenv("PNEUMO_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("CC", "gcc")
+    native._LOADED.clear()
+    with ccache.prebuild_into(pre):
+        _lib(tmp_path)
+    assert len(list((pre / "kernel").glob("_t_native_test_ffi_*.py"))) == 1
+    native._LOADED.clear()
+    ffi, lib = _lib(tmp_path)  # found in the prebuilt folder: nothing parsed into the user's cache
+    assert not list((tmp_path / "cache").rglob("_t_native_test_ffi_*.py"))
+    assert lib.TN == 4
