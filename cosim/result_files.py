@@ -47,11 +47,14 @@ def write_plots(result: RunResult, out: Path) -> list[str]:
     return written
 
 
-def write_into(result: Result, folder: Path, plots: bool | None = None, fmu_log: bool = True) -> Summary:
+def write_into(result: Result, folder: Path, plots: bool | None = None, fmu_log: bool = True,
+               csv: bool = True) -> Summary:
     """Write results.csv, summary.json, the figures (and fmu.log) into the existing ``folder``
-    in that order, so that a failing plot never loses the results; returns the summary."""
+    in that order, so that a failing plot never loses the results; returns the summary.
+    ``csv=False``: results.csv is there already (:func:`cosim.runner.run_to_dir` writes it first)."""
     folder = Path(folder)
-    result.recorder.write_csv(folder / "results.csv")
+    if csv:
+        result.recorder.write_csv(folder / "results.csv")
     summary = result.summary
     atomic_write_json(folder / "summary.json", summary)
     if fmu_log and result.run.fmu_log is not None:

@@ -28,6 +28,7 @@ from common.atomic import atomic_write_json, new_work_dir, replace_dir
 from .isolation import run_master
 from .outdir import RUN_MARKER, check_run_dir, lock, mark  # noqa: F401 - check_run_dir: its former home
 from .result import Offline, Result, RunResult
+from .result_files import write_into
 from .scenario import Scenario
 from .summary import OfflineSummary, Summary, VariantSummary
 
@@ -71,7 +72,8 @@ def _run_locked(sc, out: Path, progress, plots, profile, isolate, timeout) -> Su
         run.recorder.write_csv(work / "results.csv")
         keep = True
         result = Result(run.replace(offline=offline_analysis(run)), profile=profile)
-        summary = result.write_into(work, plots, fmu_log=log is None)
+        # results.csv is written above, before the offline analysis that could fail: not twice
+        summary = write_into(result, work, plots, fmu_log=log is None, csv=False)
     except BaseException:
         log = work / "fmu.log"
         fresh = not out.exists() or not any(out.iterdir())
