@@ -171,7 +171,10 @@ class Master:
             touched.update(fmu_params)
             self._reuse = (plant, reset)
             return plant, start
+        # the built-in FMU's modelDescription.xml is ours, checked against the FMI schema by
+        # tests/test_fmu_build.py: not again at every run (loading the schema: ~20 ms CPU)
         plant = FmuPlant.open(path, instance_name="plant", kind=kind, fmi_version=version,
+                              validate=spec.kind != "builtin",
                               log=self.fmu_log if self.plant_cache is None else None, logging_on=spec.fmu_logging)
         if fmu_params:
             try:
