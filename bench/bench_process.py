@@ -1,16 +1,19 @@
 """`pneumo run paper-fig7` as a whole process (issue 15's goal: at most 2.0 s with its plots).
 
 Prints, from the same session:
-* the wall time of the whole command (a fresh interpreter each time, `.pyc` caches warm), best and
-  median of REPS runs, against the baseline of a bare interpreter that imports numpy;
-* where the time of one run goes, measured inside one process: imports, scenario and plant setup,
-  the simulation, results.csv and the offline analysis, the matplotlib import, the two figures.
+* the CPU time (user + system, of the child and its children: what bench/bench_goals.py's row 1
+  takes, less disturbed by a loaded machine than wall time) and the wall time of the whole command
+  (a fresh interpreter each time, `.pyc` caches warm), best and median of REPS runs, against the
+  baseline of a bare interpreter that imports numpy;
+* where the CPU time of one run goes, measured inside one process: imports, scenario and plant
+  setup, the simulation, results.csv and the offline analysis, the matplotlib import, the two figures.
 
 Run: .venv/bin/python bench/bench_process.py     (prints figures; asserts nothing)
 """
 from __future__ import annotations
 
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -23,8 +26,11 @@ REPS = 7
 PNEUMO = [sys.executable, "-m", "pneumo_cli.cli"]
 
 _PHASES = r"""
+import gc
 import time
-t0 = time.perf_counter()
+from pneumo_cli import GC_THRESHOLD
+gc.set_threshold(*GC_THRESHOLD)  # as in the command
+t0 = time.process_time()
 from pathlib import Path
 import cosim
 from cosim.api import load_scenario
@@ -32,27 +38,31 @@ from cosim.master import Master
 from cosim.result import Result
 from cosim.result_files import write_plots
 from cosim.runner import offline_analysis
-t1 = time.perf_counter()
+t1 = time.process_time()
 run = Master(load_scenario("paper-fig7")).setup()
-t2 = time.perf_counter()
+t2 = time.process_time()
 run = run.run()
-t3 = time.perf_counter()
+t3 = time.process_time()
 out = Path(OUT)
 Result(run).recorder.write_csv(out / "results.csv")
 run = run.replace(offline=offline_analysis(run))
-t4 = time.perf_counter()
+t4 = time.process_time()
 import matplotlib.figure  # noqa: F401
-t5 = time.perf_counter()
+t5 = time.process_time()
 write_plots(run, out)
-t6 = time.perf_counter()
+t6 = time.process_time()
 print(t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5)
 """
 
 
-def _wall(cmd, env) -> float:
+def _wall(cmd, env) -> tuple[float, float]:
+    """(wall, CPU) seconds of the command (CPU: user + system of it and its children)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT, env=env)
-    return time.perf_counter() - t
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def main():
@@ -71,16 +81,19 @@ def main():
             r = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, cwd=ROOT,
                                env=env)
             phases.append([float(x) for x in r.stdout.split()[-6:]])
-    b, w = min(base), min(runs)
-    print(f"pneumo run paper-fig7 (whole process, {REPS} runs): best {w:.2f} s, median "
-          f"{statistics.median(runs):.2f} s (goal <= 2.0 s: {'met' if w <= 2.0 else 'not met'} at best, "
-          f"{'met' if statistics.median(runs) <= 2.0 else 'not met'} at median)")
-    print(f"  baseline: interpreter + numpy import {b:.2f} s -> the command costs {w / b:.1f}x the baseline, "
-          f"{w - b:.2f} s above it")
+    b, w = min(x[0] for x in base), min(x[0] for x in runs)
+    bc, wc = min(x[1] for x in base), min(x[1] for x in runs)
+    med = statistics.median(x[0] for x in runs)
+    print(f"pneumo run paper-fig7 (whole process, {REPS} runs): CPU best {wc:.2f} s, median "
+          f"{statistics.median(x[1] for x in runs):.2f} s; wall best {w:.2f} s, median {med:.2f} s "
+          f"(issue 15's goal wall <= 2.0 s: {'met' if w <= 2.0 else 'not met'} at best, "
+          f"{'met' if med <= 2.0 else 'not met'} at median)")
+    print(f"  baseline: interpreter + numpy import CPU {bc:.2f} s, wall {b:.2f} s -> the command costs "
+          f"{wc / bc:.1f}x the baseline in CPU (issue 24's goal: <= 6), {w / b:.1f}x in wall time")
     best = [min(p[i] for p in phases) for i in range(6)]
     names = ["imports", "setup (scenario, FMU, controller)", "simulation (20 s simulated)",
              "results.csv + offline analysis", "matplotlib import", "two figures"]
-    print("  one run inside a process (best of 3):")
+    print("  one run inside a process, CPU time (best of 3):")
     for n, v in zip(names, best):
         print(f"    {n:36s} {v:6.3f} s")
     print(f"    {'sum':36s} {sum(best):6.3f} s; simulation {20.0 / best[2]:.0f}x real time")
