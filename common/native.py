@@ -22,7 +22,7 @@ import re
 from pathlib import Path
 
 from common import ccache
-from common.atomic import atomic_output
+from common.atomic import atomic_write_text
 from common.ccache import build_library
 
 #: the flags every project kernel is compiled with: no fused multiply-add, so that results do not
@@ -110,8 +110,7 @@ def _write_module(ffi, name: str, out: Path) -> None:
     buf = io.StringIO()
     with contextlib.redirect_stdout(io.StringIO()):  # emit_python_code reports "generating ..."
         ffi.emit_python_code(buf)
-    with atomic_output(out, mode=0o644, prefix=f".{name}.", suffix=".py") as tmp:
-        tmp.write_text(buf.getvalue())
+    atomic_write_text(out, buf.getvalue())
 
 
 def _from_module(path: Path, name: str):
