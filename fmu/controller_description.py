@@ -10,7 +10,7 @@ import math
 import xml.etree.ElementTree as ET
 
 from .controller_spec import ControllerFmuSpec
-from .description import Var, co_simulation, to_xml, unit_definitions
+from .description import Var, co_simulation, model_variables, to_xml, unit_definitions
 from .settings import num
 
 #: units of the controller FMU's variables and their SI base-unit exponents (counts are numbers)
@@ -41,22 +41,6 @@ def controller_variables(spec: ControllerFmuSpec) -> list[Var]:
     return rows
 
 
-def _type_attrs(var: Var) -> dict[str, str]:
-    a = {"unit": var.unit}
-    for key in ("start", "min", "max"):
-        if getattr(var, key) is not None:
-            a[key] = num(getattr(var, key))
-    return a
-
-
-def _var_attrs(var: Var) -> dict[str, str]:
-    a = {"name": var.name, "valueReference": str(var.vr), "causality": var.causality, "variability": var.variability}
-    if var.initial:
-        a["initial"] = var.initial
-    a["description"] = var.description
-    return a
-
-
 def controller_model_description(v: int, ident: str, guid: str, spec: ControllerFmuSpec) -> str:
     """modelDescription.xml of the FMI 2.0 (``v = 2``) or 3.0 Co-Simulation controller FMU."""
     table = controller_variables(spec)
@@ -79,12 +63,7 @@ def controller_model_description(v: int, ident: str, guid: str, spec: Controller
     root.append(unit_definitions(units))
     ET.SubElement(ET.SubElement(root, "LogCategories"), "Category", name="logStatusError")
     ET.SubElement(root, "DefaultExperiment", startTime="0", stopTime=num(spec.duration), stepSize=hf)
-    mv = ET.SubElement(root, "ModelVariables")
-    for var in table:
-        if v == 2:
-            ET.SubElement(ET.SubElement(mv, "ScalarVariable", _var_attrs(var)), "Real", _type_attrs(var))
-        else:
-            ET.SubElement(mv, "Float64", {**_var_attrs(var), **_type_attrs(var)})
+    model_variables(root, v, table)
     ref = {r.vr: str(k + 1 if v == 2 else r.vr) for k, r in enumerate(table)}
     key = "index" if v == 2 else "valueReference"
     ms = ET.SubElement(root, "ModelStructure")

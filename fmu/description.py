@@ -240,6 +240,19 @@ def cs_variables(model, trim, outputs, pars, starts, solver: str = DEFAULT_SOLVE
     return rows
 
 
+def model_variables(root: ET.Element, v: int, table) -> ET.Element:
+    """The ``<ModelVariables>`` of ``table`` (Float64 variables) appended to ``root``: FMI 2.0
+    ``ScalarVariable`` + ``Real`` for ``v = 2``, FMI 3.0 ``Float64`` elements otherwise (the plant's
+    and the controller's FMUs)."""
+    mv = ET.SubElement(root, "ModelVariables")
+    for var in table:
+        if v == 2:
+            ET.SubElement(ET.SubElement(mv, "ScalarVariable", _var_attrs(var)), "Real", _type_attrs(var))
+        else:
+            ET.SubElement(mv, "Float64", {**_var_attrs(var), **_type_attrs(var)})
+    return mv
+
+
 def _type_attrs(var: Var) -> dict[str, str]:
     a = {"unit": var.unit}
     for key in ("start", "min", "max", "nominal"):
@@ -283,12 +296,7 @@ def cs_model_description(v: int, ident: str, guid: str, model, trim, outputs, pa
     root.append(unit_definitions(units))
     ET.SubElement(ET.SubElement(root, "LogCategories"), "Category", name="logStatusError")
     root.append(default_experiment())
-    mv = ET.SubElement(root, "ModelVariables")
-    for var in table:
-        if v == 2:
-            ET.SubElement(ET.SubElement(mv, "ScalarVariable", _var_attrs(var)), "Real", _type_attrs(var))
-        else:
-            ET.SubElement(mv, "Float64", {**_var_attrs(var), **_type_attrs(var)})
+    model_variables(root, v, table)
     # FMI 2 refers to variables by their 1-based index in ModelVariables, FMI 3 by value reference
     ref = {r.vr: str(k + 1 if v == 2 else r.vr) for k, r in enumerate(table)}
     by_role: dict[str, list[int]] = {}
