@@ -163,19 +163,4 @@ int core_step(LinearCore *c, LinearWork *w, double H) {
 }
 
 /* ---- Model Exchange: n states ---------------------------------------------------------------- */
-void core_get_x(const LinearCore *c, double x[]) { memcpy(x, c->x, c->n * sizeof(double)); }
-void core_set_x(LinearCore *c, const double x[]) { memcpy(c->x, x, c->n * sizeof(double)); }
-
-const double *core_nominals(void) {
-    static const double nominal[LINEAR_NMAX] = {1, 1, 1, 1, 1, 1, 1, 1};
-    return nominal;
-}
-
-int core_derivatives(LinearCore *c, LinearWork *w, double dx[]) {
-    size_t i;
-    (void)w;
-    derivatives(c, c->x, dx);
-    for (i = 0; i < c->n; i++)
-        if (!isfinite(dx[i])) return CORE_EVAL_ERROR;
-    return CORE_OK;
-}
+RK4_ME_STATES(LinearCore, LinearWork)

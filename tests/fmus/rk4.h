@@ -5,7 +5,9 @@
 #ifndef TEST_RK4_H
 #define TEST_RK4_H
 
+#include <math.h>
 #include <stddef.h>
+#include <string.h>
 
 #define RK4_SUBSTEPS 20
 #define RK4_NMAX 8                     /* the most states of the models (linear, ss: n <= 8) */
@@ -27,5 +29,24 @@ static void rk4_step(Rk4Fn f, const void *model, double x[], size_t n, double H)
         for (i = 0; i < n; i++) x[i] += h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
     }
 }
+
+/* The Model Exchange state functions of a model whose n states are c->x[0..n), x' = derivatives(c, x)
+ * (linear, ss): the framework's core_get_x, core_set_x, core_nominals (all 1) and core_derivatives
+ * for the core type Core and its work type Work. */
+#define RK4_ME_STATES(Core, Work)                                                                  \
+    void core_get_x(const Core *c, double x[]) { memcpy(x, c->x, c->n * sizeof(double)); }        \
+    void core_set_x(Core *c, const double x[]) { memcpy(c->x, x, c->n * sizeof(double)); }        \
+    const double *core_nominals(void) {                                                           \
+        static const double nominal[RK4_NMAX] = {1, 1, 1, 1, 1, 1, 1, 1};                          \
+        return nominal;                                                                           \
+    }                                                                                             \
+    int core_derivatives(Core *c, Work *w, double dx[]) {                                         \
+        size_t i;                                                                                 \
+        (void)w;                                                                                  \
+        derivatives(c, c->x, dx);                                                                 \
+        for (i = 0; i < c->n; i++)                                                                \
+            if (!isfinite(dx[i])) return CORE_EVAL_ERROR;                                         \
+        return CORE_OK;                                                                           \
+    }
 
 #endif

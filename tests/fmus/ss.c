@@ -194,19 +194,4 @@ int core_step(SsCore *c, SsWork *w, double H) {
 }
 
 /* ---- Model Exchange: n states ---------------------------------------------------------------- */
-void core_get_x(const SsCore *c, double x[]) { memcpy(x, c->x, c->n * sizeof(double)); }
-void core_set_x(SsCore *c, const double x[]) { memcpy(c->x, x, c->n * sizeof(double)); }
-
-const double *core_nominals(void) {
-    static const double nominal[SS_NMAX] = {1, 1, 1, 1, 1, 1, 1, 1};
-    return nominal;
-}
-
-int core_derivatives(SsCore *c, SsWork *w, double dx[]) {
-    size_t i;
-    (void)w;
-    derivatives(c, c->x, dx);
-    for (i = 0; i < c->n; i++)
-        if (!isfinite(dx[i])) return CORE_EVAL_ERROR;
-    return CORE_OK;
-}
+RK4_ME_STATES(SsCore, SsWork)
