@@ -117,6 +117,16 @@ class NativeBlock:
             self._raise(st, n)
         return self.y
 
+    def set_gain(self, kp: float) -> None:
+        """The analog loop's gain [V/Pa] for the next periods (:meth:`run_period` sets it itself;
+        a caller that calls ``pn_fine_loop_run`` from C sets it here)."""
+        if kp != self._kp:
+            self._c.kp = self._kp = kp
+
+    def sync_time(self) -> None:
+        """The plant's time after periods run from C (:meth:`run_period` does it itself)."""
+        self._advance_time(self._c.t)
+
     def _raise(self, st: int, n: int):
         c, p = self._c, self.io.plant
         if hasattr(p, "note_status") and not c.me:

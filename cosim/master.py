@@ -36,6 +36,7 @@ from controller import DAC, Delay, Encoder
 
 from .controllers import LeadOnly  # noqa: F401 - its former home
 from .fine_stepping import FINE_CHUNK, FineStepper  # noqa: F401 - FINE_CHUNK: its former home
+from .period_loop import CHUNK, PN_PERIOD_AT_CHECK, PN_PERIOD_DONE, PN_PERIOD_NONFINITE_U, PeriodLoop, period_loop
 from .protocols import Controller, Plant
 from .recorder import Recorder
 from .result import Design, Offline, Profile, RunResult, RunStatus
@@ -73,6 +74,10 @@ class _Loop:
 
 class Master:
     """Configure with a :class:`~cosim.scenario.Scenario`, then :meth:`setup`, then :meth:`run`."""
+
+    #: the compiled controller instants (:mod:`cosim.period_loop`) where a run allows them;
+    #: ``False``: the Python loop (the oracle of tests/test_period_loop.py)
+    period_loop = True
 
     def __init__(self, scenario: Scenario, plant: Plant | None = None, native: bool = True,
                  plant_cache: dict | None = None, fmu_log=None, recorder_class: type[Recorder] = Recorder):
@@ -265,15 +270,39 @@ class Master:
         j = 0
         sample, advance = self._sample, self._advance
         try:
-            for j in range(n_ctrl + 1):
-                t = j * Ts
-                # the outputs as Python floats: the sample's scalar reads and tests are cheaper on them
-                cmd = sample(lp, j, t, y.tolist() if hasattr(y, "tolist") else list(y), stepper.v, rec, prof)
-                if j == n_ctrl:
-                    break
-                y = advance(stepper, y, t, cmd, lp.kp, prof)
-                if bar is not None and j % 91 == 0:
-                    bar.update(91)
+            fast = period_loop(self, lp, stepper, rec, prof, n_ctrl) if self.period_loop else None
+            if fast is None:
+                for j in range(n_ctrl + 1):
+                    t = j * Ts
+                    # the outputs as Python floats: the sample's scalar reads and tests are cheaper on them
+                    cmd = sample(lp, j, t, y.tolist() if hasattr(y, "tolist") else list(y), stepper.v, rec, prof)
+                    if j == n_ctrl:
+                        break
+                    y = advance(stepper, y, t, cmd, lp.kp, prof)
+                    if bar is not None and j % 91 == 0:
+                        bar.update(91)
+            else:
+                while True:
+                    j_end = min(j + CHUNK, n_ctrl + 1, n_ctrl + 1 if lp.sched_j is None else lp.sched_j)
+                    if j < j_end:
+                        j0 = j
+                        j, stop = fast.run(j, j_end)
+                        y = stepper.blk.y
+                        if stop != PN_PERIOD_DONE and stop != PN_PERIOD_AT_CHECK:
+                            self._compiled_fault(fast, stop, j * Ts)
+                        if bar is not None:
+                            bar.update(j - j0)
+                        if j > n_ctrl:
+                            break
+                        if stop == PN_PERIOD_DONE and (lp.sched_j is None or lp.sched_j > j):
+                            continue
+                    # sample j in Python: a timed event is due, or one of its checks ends the run
+                    t = j * Ts
+                    cmd = sample(lp, j, t, y.tolist(), stepper.v, rec, prof)
+                    if j == n_ctrl:
+                        break
+                    y = advance(stepper, y, t, cmd, lp.kp, prof)
+                    j += 1
         except _Fault as f:
             status, message, fault_t = "fault", f.message, f.t
         except KeyboardInterrupt:
@@ -300,6 +329,18 @@ class Master:
         return RunResult(sc, rec.recorder, status, message, fault_t, wall, min(j, n_ctrl) * Ts,
                          prof if profile else Profile(), dict(self.controller.status), self.design,
                          warnings, Offline(), plant_info, list(self.schedule.applied), fmu_log)
+
+    @staticmethod
+    def _compiled_fault(fast: PeriodLoop, stop: int, t: float):
+        """The fault of a sample the compiled loop ended, raised as :meth:`_sample` and
+        :meth:`_advance` raise it."""
+        if stop == PN_PERIOD_NONFINITE_U:
+            raise _Fault(f"the controller output is not finite (u = {fast.u})", t)
+        try:
+            fast.raise_plant_error()
+        except Exception as exc:  # noqa: BLE001 - as _advance: the FMU's error ends the run
+            raise _Fault(f"plant step failed: {exc}", t) from None
+        raise AssertionError(f"period loop stop code {stop}")  # raise_plant_error always raises
 
     def _loop_settings(self, n_ctrl: int) -> "_Loop":
         """Sensors, gains and limits of a run (``kp`` and ``G`` change with timed events)."""

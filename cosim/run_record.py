@@ -152,6 +152,25 @@ class RunRecorder:
         if len(self._lengths) >= self.batch:
             self._fill()
 
+    def add_block(self, rows: np.ndarray, aux: np.ndarray) -> None:
+        """Rows recorded by the compiled period loop (:mod:`cosim.period_loop`): ``rows`` as
+        :meth:`_record_parts` builds them (``nan`` in ``P_trace`` and the radii), ``aux`` their
+        ``[len L, len P, trace terms...]``. The batches of radii fall on the same rows as when
+        the rows come one by one."""
+        n, i = len(rows), 0
+        while i < n:
+            k = min(n - i, self.batch - len(self._lengths))
+            if self._rows:   # rows of samples the Python loop ran go in first
+                self.recorder.add_rows(self._rows)
+                self._rows.clear()
+            self.recorder.add_rows(list(rows[i:i + k]))   # add_rows takes a list of rows
+            part = aux[i:i + k]
+            self._lengths += [(int(a), int(b)) for a, b in part[:, :2].tolist()]
+            self._trace_terms += part[:, 2:].tolist()
+            i += k
+            if len(self._lengths) >= self.batch:
+                self._fill()
+
     def finish(self) -> None:
         """Fill the radii of the rows recorded since the last batch (the run's end, or a fault)."""
         if self.adaptive and self._lengths:

@@ -5,9 +5,9 @@
 ``setup.py`` runs it when the package is built or installed (``pip install .`` and
 ``pip install -e .``), so that ``pneumo run`` needs no C compiler afterwards. It calls the same
 functions as a run does (``controller.kernels.load``, ``controller.pem_kernel.load``,
-``cosim.fine_loop.load_library``, ``fmu.me.load_library``, ``fmu.build.build_fmu``) inside
-:func:`common.ccache.prebuild_into`, so the files land under the keys a run looks up. Exit status 1
-with one line per failure.
+``cosim.fine_loop.load_library``, ``cosim.period_loop.load_library``, ``fmu.me.load_library``,
+``fmu.build.build_fmu``) inside :func:`common.ccache.prebuild_into`, so the files land under the
+keys a run looks up. Exit status 1 with one line per failure.
 
 ``--if-stale`` (``make test``) rebuilds only when :func:`inputs_digest` differs from the one in the
 manifest: the sources changed since the last build. The digest is a coarse summary of what the
@@ -56,15 +56,16 @@ def is_current() -> bool:
 
 
 def _kernels() -> list[str]:
-    """Build the four kernel libraries; the names of those that failed."""
+    """Build the five kernel libraries; the names of those that failed."""
     from controller import kernels, pem_kernel
-    from cosim import fine_loop
+    from cosim import fine_loop, period_loop
     from fmu import me
 
     failed = []
     for what, load in (("the controller core (controller/c/controller_core.c)", kernels.load),
                        ("the prediction-error estimator (controller/c/pem.c)", pem_kernel.load),
                        ("the master's fine loop (cosim/c/fine_loop.c)", fine_loop.load_library),
+                       ("the master's period loop (cosim/c/period_loop.c)", period_loop.load_library),
                        ("the Model Exchange integrator", me.load_library)):
         try:
             load()
