@@ -130,15 +130,22 @@ def test_fig3_warns_and_records_input_output(tmp_path):
     assert s["offline"]["identify"]["order"] == 2
 
 
-def test_compiled_fine_loop_is_bit_identical_to_python_loop(monkeypatch):
+@pytest.mark.parametrize("period_loop", [False, True])
+def test_compiled_fine_loop_is_bit_identical_to_python_loop(monkeypatch, period_loop):
+    """The compiled fine loop, called period by period from Python or from the compiled period
+    loop (cosim/period_loop.py, tests/test_period_loop.py), against the Python fine loop."""
     from cosim import fine_loop
+    from cosim import period_loop as pl
 
     sc = _load("paper-fig7")
     sc.duration = 2.0
-    calls, run = [], fine_loop.NativeBlock.run_period
+    calls, run, run_c = [], fine_loop.NativeBlock.run_period, pl.PeriodLoop.run
     monkeypatch.setattr(fine_loop.NativeBlock, "run_period", lambda self, *a, **k: calls.append(1) or run(self, *a, **k))
-    a = Master(sc, native=True).setup().run().recorder
-    assert calls, "the built-in FMU's run did not take the compiled fine loop"
+    monkeypatch.setattr(pl.PeriodLoop, "run", lambda self, *a: calls.append(2) or run_c(self, *a))
+    m = Master(sc, native=True)
+    m.period_loop = period_loop
+    a = m.setup().run().recorder
+    assert calls and set(calls) == {2 if period_loop else 1}, "the built-in FMU's run did not take the compiled loop"
     calls.clear()
     b = Master(sc, native=False).setup().run().recorder
     assert not calls
