@@ -64,8 +64,9 @@ class RunRecorder:
     them at every row.
     """
 
-    #: rows per batch of radii: the per-call overhead of the batch is negligible from ~100 rows
-    BATCH = 128
+    #: rows per batch of radii: 2048 rows (a 20 s run's) cost ~0.3 ms of CPU per simulated second
+    #: less than batches of 128 (paper-fig7, 1821 rows); the radii of a row do not depend on the batch
+    BATCH = 2048
 
     def __init__(self, controller_spec, ctrl, capacity: int, recorder_class: type[Recorder] = Recorder):
         cols, n = run_columns(controller_spec)
@@ -155,21 +156,20 @@ class RunRecorder:
     def add_block(self, rows: np.ndarray, aux: np.ndarray) -> None:
         """Rows recorded by the compiled period loop (:mod:`cosim.period_loop`): ``rows`` as
         :meth:`_record_parts` builds them (``nan`` in ``P_trace`` and the radii), ``aux`` their
-        ``[len L, len P, trace terms...]``. The batches of radii fall on the same rows as when
-        the rows come one by one."""
-        n, i = len(rows), 0
-        while i < n:
-            k = min(n - i, self.batch - len(self._lengths))
-            if self._rows:   # rows of samples the Python loop ran go in first
-                self.recorder.add_rows(self._rows)
-                self._rows.clear()
-            self.recorder.add_rows(list(rows[i:i + k]))   # add_rows takes a list of rows
-            part = aux[i:i + k]
-            self._lengths += [(int(a), int(b)) for a, b in part[:, :2].tolist()]
-            self._trace_terms += part[:, 2:].tolist()
-            i += k
-            if len(self._lengths) >= self.batch:
-                self._fill()
+        ``[len L, len P, trace terms...]``, one row each."""
+        if self._rows:   # rows of samples the Python loop ran go in first
+            self.recorder.add_rows(self._rows)
+            self._rows.clear()
+        rec, n = self.recorder, len(rows)
+        if rec.n + n <= len(rec.data):
+            rec.data[rec.n:rec.n + n] = rows
+            rec.n += n
+        else:
+            rec.add_rows(list(rows))
+        self._lengths += map(tuple, aux[:, :2].astype(int).tolist())
+        self._trace_terms += aux[:, 2:].tolist()
+        if len(self._lengths) >= self.batch:
+            self._fill()
 
     def finish(self) -> None:
         """Fill the radii of the rows recorded since the last batch (the run's end, or a fault)."""
@@ -221,13 +221,19 @@ class RunRecorder:
         theta = rows[:, self._i_theta:self._i_theta + 2 * self.n]
         out = np.full((len(rows), 2), math.nan)   # design radius, lead radius
         jobs: dict[tuple[int, int], list] = {}  # (len L, len P) -> [(column of out, rows, L, P)]
+        as_lead = np.zeros(0, dtype=int)   # rows whose compensator is the lead: design radius = lead radius
         if self.design:
             lens = np.asarray(lengths)
             # rows with the lead and rows with the design have L, P of different lengths
             for nl, np_ in {tuple(x) for x in lens.tolist()}:
                 g = np.flatnonzero((lens[:, 0] == nl) & (lens[:, 1] == np_))
-                jobs.setdefault((nl, np_), []).append(
-                    (0, g, rows[g, self._i_l:self._i_l + nl], rows[g, self._i_p:self._i_p + np_]))
+                L, P = rows[g, self._i_l:self._i_l + nl], rows[g, self._i_p:self._i_p + np_]
+                if self.lead is not None and (nl, np_) == (len(self.lead[0]), len(self.lead[1])):
+                    # the same polynomial as the lead's row: the same radius, computed once
+                    same = (L == self.lead[0]).all(axis=1) & (P == self.lead[1]).all(axis=1)
+                    as_lead, g, L, P = g[same], g[~same], L[~same], P[~same]
+                if g.size:
+                    jobs.setdefault((nl, np_), []).append((0, g, L, P))
         if self.lead is not None:
             ll, pl = self.lead
             g = np.arange(len(rows))
@@ -244,6 +250,7 @@ class RunRecorder:
             for col, g, _, _ in parts:
                 out[g, col] = r[i:i + g.size]
                 i += g.size
+        out[as_lead, 0] = out[as_lead, 1]
         r = out[:, 0]
         designed = rows[:, self._i_adapting] != 0.0
         with np.errstate(invalid="ignore"):
