@@ -263,6 +263,41 @@ class AdaptivePolePlacement:
             self._zref.pop()
         return u
 
+    def native(self) -> dict | None:
+        """Addresses for a compiled caller that steps the controller itself (the master's period
+        loop, cosim/period_loop.py), or ``None`` with another estimator than the compiled RLS.
+
+        Returns
+        -------
+        dict
+            ``step``: ``pn_adaptive_step``; ``ctx``: its context (``pn_adaptive *``); ``theta``:
+            the RLS estimate (2n doubles); ``P``: its covariance (2n x 2n, row-major); ``l``,
+            ``p``: the compensator in use (doubles); ``nl``, ``np``: their lengths (ints). All
+            are integer addresses, valid while this controller lives. A caller keeps
+            :attr:`status` up to date through :meth:`set_adapting`.
+        """
+        if not self._ready or self._external:
+            return None
+        ffi, ctx = self._ffi, self._ctx
+        m = 2 * self.config.n
+
+        def address(x) -> int:
+            return int(ffi.cast("uintptr_t", x))
+
+        z = address(ffi.addressof(ctx, "rls")) + ffi.offsetof("pn_rls", "Z")
+        return dict(step=address(self._lib.pn_adaptive_step), ctx=address(ctx), P=z, theta=z + 8 * m * m,
+                    l=address(ctx.l), p=address(ctx.p), nl=address(ffi.addressof(ctx, "nl")),
+                    np=address(ffi.addressof(ctx, "np")))
+
+    @property
+    def adapting(self) -> bool:
+        """Whether the last :meth:`step` was at or after ``switch_time`` (``status["adapting"]``)."""
+        return self._status["adapting"]
+
+    def set_adapting(self, adapting: bool) -> None:
+        """``status["adapting"]`` after steps made by a compiled caller (see :meth:`native`)."""
+        self._status["adapting"] = bool(adapting)
+
     @property
     def good_theta(self) -> np.ndarray:
         """The last finite estimate ``[a1..an, b1..bn]``, the one the design uses (copy)."""

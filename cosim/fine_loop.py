@@ -114,8 +114,14 @@ class NativeBlock:
         st = self._run(c, n, cmd, ex)
         self._advance_time(c.t)
         if st != 0:
-            self._raise(st, n)
+            self.raise_status(st, n)
         return self.y
+
+    def native(self) -> tuple[int, int]:
+        """``(pn_fine_loop_run, its pn_fine_loop struct)`` as integer addresses, for a compiled
+        caller that runs the periods itself (the master's period loop, cosim/period_loop.py)."""
+        ffi = self._ffi
+        return int(ffi.cast("uintptr_t", self._run)), int(ffi.cast("uintptr_t", self._c))
 
     def set_gain(self, kp: float) -> None:
         """The analog loop's gain [V/Pa] for the next periods (:meth:`run_period` sets it itself;
@@ -127,7 +133,8 @@ class NativeBlock:
         """The plant's time after periods run from C (:meth:`run_period` does it itself)."""
         self._advance_time(self._c.t)
 
-    def _raise(self, st: int, n: int):
+    def raise_status(self, st: int, n: int):
+        """Raise the failure of a run of ``n`` steps that returned ``st`` (``RuntimeError``)."""
         c, p = self._c, self.io.plant
         if hasattr(p, "note_status") and not c.me:
             p.note_status(st)  # error/fatal: close() then makes only the calls FMI allows

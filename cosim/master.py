@@ -18,6 +18,10 @@ Timing (``T`` = controller period, ``h = T / fine_ratio``; controller instant ``
    from ``y(t_{j-1}), ...`` and the controller's own outputs ``u_{j-1}, ...`` (eq. 14): the
    one-sample delay of the ARMA model ``b_0 = 0`` (eq. 13) is the ZOH of step 3.
 
+The compiled period loop (:mod:`cosim.period_loop`) does steps 1-4 for the common case (the
+adaptive controller with the paper's RLS on an FMU plant) in the same floating-point order; the
+Python code here is its oracle and runs everything else.
+
 Faults end the run with a message: an FMU call that fails or returns NaN, ``beta`` leaving the
 stroke, pressures outside ``[limits.p_min, limits.p_max]``. Everything recorded up to the fault is
 kept and written.
@@ -248,7 +252,10 @@ class Master:
 
     def _run(self, progress: bool, profile: bool) -> RunResult:
         """Per controller instant: :meth:`_sample` (encoder, events, controller, D/A, recording,
-        limits), then :meth:`_advance` (the plant over the period, :class:`FineStepper`)."""
+        limits), then :meth:`_advance` (the plant over the period, :class:`FineStepper`). Where
+        the run allows it (:func:`cosim.period_loop.period_loop`) the compiled period loop does
+        both for up to ``CHUNK`` instants per call, the same numbers; the instants it does not
+        start (a timed event due, a check that faults) run here."""
         if not self._ready:
             self.setup()
         sc = self.sc

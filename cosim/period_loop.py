@@ -1,7 +1,7 @@
 """The master's controller instants compiled (``cosim/c/period_loop.[ch]``), for the common case.
 
-In Python a controller instant costs ~22 us of interpreter work (encoder, controller call, D/A,
-the recorded row, the checks) around the ~5 us of the fine loop's C per period. The compiled loop
+In Python a controller instant costs ~20 us of interpreter work (encoder, controller call, D/A,
+the recorded row, the checks) beside the ~110 us of the fine loop's C per period (100 plant steps). The compiled loop
 runs up to :data:`CHUNK` consecutive samples and periods in one call: for each, the encoder, the
 controller's compiled step (``pn_adaptive_step`` of controller/c/controller_core.c, called through
 a function pointer on the controller's own context), the delay, the D/A, the recorded row (into a
@@ -51,10 +51,6 @@ def load_library():
     return ffi, lib
 
 
-def _address(ffi, cdata) -> int:
-    return int(ffi.cast("uintptr_t", cdata))
-
-
 class PeriodLoop:
     """The compiled samples of one run, bound to its controller, fine loop, recorder and settings.
 
@@ -64,29 +60,20 @@ class PeriodLoop:
 
     def __init__(self, ctrl, stepper, rec, lp, Ts: float, n_ctrl: int, valve_input: bool, out_indices,
                  ncols: int):
-        from controller import kernels
-
         ffi, lib = load_library()
-        cffi_c, clib = kernels.load()
         blk = stepper.blk
         self._ffi, self._run = ffi, lib.pn_period_loop_run
         self.ctrl, self.stepper, self.blk, self.rec, self.lp = ctrl, stepper, blk, rec, lp
         c = self._c = ffi.new("pn_period_loop *")
-        fffi = blk._ffi
-        c.fine_fn = ffi.cast("void *", _address(fffi, blk._run))
-        c.fine = ffi.cast("void *", _address(fffi, blk._c))
-        ctx = ctrl._ctx
+        fine_fn, fine = blk.native()
+        c.fine_fn, c.fine = ffi.cast("void *", fine_fn), ffi.cast("void *", fine)
+        a = ctrl.native()
         n = ctrl.config.n
         m = 2 * n
-        c.ctrl_fn = ffi.cast("void *", _address(cffi_c, clib.pn_adaptive_step))
-        c.ctrl = ffi.cast("void *", _address(cffi_c, ctx))
-        z = _address(cffi_c, cffi_c.addressof(ctx, "rls")) + cffi_c.offsetof("pn_rls", "Z")
-        c.P = ffi.cast("double *", z)
-        c.theta = ffi.cast("double *", z + 8 * m * m)
-        c.l = ffi.cast("double *", _address(cffi_c, ctx.l))
-        c.p = ffi.cast("double *", _address(cffi_c, ctx.p))
-        c.nl = ffi.cast("int *", _address(cffi_c, cffi_c.addressof(ctx, "nl")))
-        c.np = ffi.cast("int *", _address(cffi_c, cffi_c.addressof(ctx, "np")))
+        c.ctrl_fn, c.ctrl = ffi.cast("void *", a["step"]), ffi.cast("void *", a["ctx"])
+        c.theta, c.P = ffi.cast("double *", a["theta"]), ffi.cast("double *", a["P"])
+        c.l, c.p = ffi.cast("double *", a["l"]), ffi.cast("double *", a["p"])
+        c.nl, c.np = ffi.cast("int *", a["nl"]), ffi.cast("int *", a["np"])
         c.n = n
         c.switch_time = ctrl.config.switch_time
         c.Ts = Ts   # t_j = j Ts, as the master computes it
@@ -122,22 +109,20 @@ class PeriodLoop:
         c.G = lp.G if lp.G is not None else 0.0
         c.n_events = float(lp.n_events)
         c.estimating = bool(ctrl.estimating)
-        c.adapting = ctrl._status["adapting"]
-        fine = blk._c
-        fine.v = self.stepper.v
+        c.adapting = ctrl.adapting
         delay = self.delay
         if delay is not None:
             c.delay_buf[0:delay.n_samples] = list(delay._buf)
             c.delay_head = 0
         c.j = j
         stop = self._run(c, j_end)
-        ctrl._status["adapting"] = bool(c.adapting)
+        ctrl.set_adapting(c.adapting)
         if delay is not None:
             h, k = c.delay_head, delay.n_samples
             line = self._ffi.unpack(c.delay_buf, k)
             delay._buf = deque(line[h:] + line[:h])
         blk.sync_time()
-        self.stepper.v = fine.v
+        self.stepper.v = blk.last_v
         if c.n_rows:
             self.rec.add_block(self._rows[:c.n_rows], self._aux[:c.n_rows])
         return c.j, stop
@@ -150,7 +135,7 @@ class PeriodLoop:
     def raise_plant_error(self) -> None:
         """The fine loop's failure of a ``PN_PERIOD_PLANT`` stop, as :meth:`NativeBlock.run_period`
         raises it."""
-        self.blk._raise(self._c.fine_status, self.stepper.N)
+        self.blk.raise_status(self._c.fine_status, self.stepper.N)
 
 
 def period_loop(master, lp, stepper, rec, prof, n_ctrl: int) -> PeriodLoop | None:
@@ -167,7 +152,7 @@ def period_loop(master, lp, stepper, rec, prof, n_ctrl: int) -> PeriodLoop | Non
     ctrl = master.controller
     if prof is not None:
         return None
-    if not isinstance(ctrl, AdaptivePolePlacement) or ctrl._external or stepper.blk is None:
+    if not isinstance(ctrl, AdaptivePolePlacement) or ctrl.native() is None or stepper.blk is None:
         return None
     if not stepper._one_call or rec._parts is None or rec.batch == 1 or rec._at_bound is None:
         return None
