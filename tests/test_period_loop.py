@@ -101,16 +101,20 @@ def test_a_fault_mid_run_is_the_same(case, chunks):
     assert 0.5 < res.fault_time < 7.9
 
 
-def test_events_on_the_controller_are_the_same(chunks):
-    sc = _load("paper-fig7", {"duration": 9.0})
+@pytest.mark.parametrize("overrides", [{}, {"sensor.delay": 2, "outputs.decimation": 2}])
+def test_events_on_the_controller_are_the_same(chunks, overrides):
+    """Timed events at the first sample and mid-run (the delay's line and the decimation carry
+    over between the compiled and the Python samples)."""
+    sc = _load("paper-fig7", {"duration": 9.0, **overrides})
     from cosim.scenario import Event
 
-    sc.events = [Event(time=3.0, set={"controller.estimation": False}),
+    sc.events = [Event(time=0.0, set={"controller.forgetting": 0.985}),
+                 Event(time=3.0, set={"controller.estimation": False}),
                  Event(time=6.0, set={"controller.poles.wn": 15.0, "controller.forgetting": 0.99}),
                  Event(time=7.0, set={"reference.nominal": 620.0, "controller.estimation": True})]
     res = _compare(sc, chunks)
     due = [round(ev["applied_at_s"] / sc.Ts) for ev in res.events]
-    assert len(due) == 3
+    assert len(due) == 4
     # the compiled loop stops before each event's sample: the master runs it in Python
     assert not [(j, j_end, k) for j, j_end in chunks for k in due if j <= k < j_end]
 
