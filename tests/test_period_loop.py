@@ -199,3 +199,30 @@ def test_what_the_compiled_loop_does_not_cover_runs_in_python(what, chunks):
         m.period_loop = False
     res = m.setup().run(profile=what == "profile")
     assert res.status == "ok" and not chunks
+
+
+def _arm3(fmu, kind):
+    """A third-party plant driven by the D/A voltage (no analog loop, no pressures: NaN columns)."""
+    from cosim.scenario import scenario_from_dict
+
+    cpr, J, tau = 4_000_000, 0.15, 0.015
+    return scenario_from_dict({
+        "name": "arm3", "duration": 7.0, "seed": 1,
+        "plant": {"kind": "fmu", "fmu": str(fmu), "fmu_kind": kind,
+                  "mapping": {"input": "u", "input_kind": "command", "beta": "beta", "dp": None,
+                              "p_a": None, "p_b": None}},
+        "reference": {"nominal": 0.0, "components": [{"kind": "sine", "amplitude": 20000.0, "frequency": 0.5},
+                                                     {"kind": "sine", "amplitude": 3000.0, "frequency": 2.0},
+                                                     {"kind": "sine", "amplitude": 1000.0, "frequency": 7.0}]},
+        "controller": {"kind": "adaptive", "order": 3, "forgetting": 0.995, "switch_time": 4.0,
+                       "lead": {"J_hat": J * (2 * math.pi / cpr), "tau": tau, "crossover_hz": 2.0},
+                       "poles": {"wn": 12.0, "zeta": 0.8}},
+        "sensor": {"counts_per_rev": cpr, "dac_bits": 24},
+        "rates": {"fine_ratio": 3},
+        "outputs": {"plots": False}})
+
+
+@pytest.mark.parametrize("fixture, kind", [("arm3_2", "cs"), ("arm3_3", "me")])
+def test_a_command_input_plant_is_the_same(fixture, kind, request, chunks):
+    res = _compare(_arm3(request.getfixturevalue(fixture), kind), chunks)
+    assert res.status == "ok" and np.isnan(res.recorder.column("p_a_Pa")).all()
