@@ -104,11 +104,12 @@ def test_paper_fig7_runs_without_compiler_and_cache(tmp_path):
     kernels and FMUs (not the Python fallbacks: checked in a child with the same environment)."""
     _installed_prebuilt()
     env, cache = _env(tmp_path)
-    check = ("from controller import kernels, pem_kernel; from cosim import fine_loop; from fmu import me\n"
+    check = ("from controller import kernels, pem_kernel; from cosim import fine_loop, period_loop; from fmu import me\n"
              "from fmu.build import build_fmu; from common import ccache\n"
              "kernels.load()  # the controller core: raises without a fitting library\n"
              "pem_kernel.load()\n"
              "fine_loop.load_library()\n"
+             "period_loop.load_library()\n"
              "me.load_library()\n"
              "for v, k in ((2, 'cs'), (3, 'cs'), (3, 'me')):\n"
              "    assert ccache.PREBUILT_DIR in build_fmu(v, k).parents, (v, k)\n")
