@@ -45,6 +45,11 @@ HEALTH_COLUMNS = [
 ]
 
 
+def _bits(x) -> np.ndarray:
+    """The float64 values ``x`` as their bit patterns (equal only when identical, -0.0 != 0.0)."""
+    return np.ascontiguousarray(x, dtype=np.float64).view(np.uint64)
+
+
 def _floats(x) -> list:
     # tolist: Python floats, which the recorder's row assignment converts faster than numpy scalars
     return x.tolist() if hasattr(x, "tolist") else list(x)
@@ -229,8 +234,9 @@ class RunRecorder:
                 g = np.flatnonzero((lens[:, 0] == nl) & (lens[:, 1] == np_))
                 L, P = rows[g, self._i_l:self._i_l + nl], rows[g, self._i_p:self._i_p + np_]
                 if self.lead is not None and (nl, np_) == (len(self.lead[0]), len(self.lead[1])):
-                    # the same polynomial as the lead's row: the same radius, computed once
-                    same = (L == self.lead[0]).all(axis=1) & (P == self.lead[1]).all(axis=1)
+                    # the lead's L and P bit for bit (the lead's polynomial on that row's estimate):
+                    # the lead's radius, computed once
+                    same = (_bits(L) == _bits(self.lead[0])).all(axis=1) & (_bits(P) == _bits(self.lead[1])).all(axis=1)
                     as_lead, g, L, P = g[same], g[~same], L[~same], P[~same]
                 if g.size:
                     jobs.setdefault((nl, np_), []).append((0, g, L, P))
