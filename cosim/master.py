@@ -40,7 +40,7 @@ from controller import DAC, Delay, Encoder
 
 from .controllers import LeadOnly  # noqa: F401 - its former home
 from .fine_stepping import FINE_CHUNK, FineStepper  # noqa: F401 - FINE_CHUNK: its former home
-from .period_loop import CHUNK, PN_PERIOD_AT_CHECK, PN_PERIOD_DONE, PN_PERIOD_NONFINITE_U, PeriodLoop, period_loop
+from .period_loop import CHUNK, PN_PERIOD_AT_CHECK, PN_PERIOD_DONE, PN_PERIOD_NONFINITE_U, PeriodLoop, period_loop_for
 from .protocols import Controller, Plant
 from .recorder import Recorder
 from .result import Design, Offline, Profile, RunResult, RunStatus
@@ -253,7 +253,7 @@ class Master:
     def _run(self, progress: bool, profile: bool) -> RunResult:
         """Per controller instant: :meth:`_sample` (encoder, events, controller, D/A, recording,
         limits), then :meth:`_advance` (the plant over the period, :class:`FineStepper`). Where
-        the run allows it (:func:`cosim.period_loop.period_loop`) the compiled period loop does
+        the run allows it (:func:`cosim.period_loop.period_loop_for`) the compiled period loop does
         both for up to ``CHUNK`` instants per call, the same numbers; the instants it does not
         start (a timed event due, a check that faults) run here."""
         if not self._ready:
@@ -277,7 +277,7 @@ class Master:
         j = 0
         sample, advance = self._sample, self._advance
         try:
-            fast = period_loop(self, lp, stepper, rec, prof, n_ctrl) if self.period_loop else None
+            fast = period_loop_for(self, lp, stepper, rec, prof, n_ctrl) if self.period_loop else None
             if fast is None:
                 for j in range(n_ctrl + 1):
                     t = j * Ts

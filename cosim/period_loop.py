@@ -7,13 +7,14 @@ controller's compiled step (``pn_adaptive_step`` of controller/c/controller_core
 a function pointer on the controller's own context), the delay, the D/A, the recorded row (into a
 buffer this module owns) and the period (``pn_fine_loop_run`` of cosim/c/fine_loop.c, called on
 the fine loop's own struct), in the floating-point order of :meth:`cosim.master.Master._sample`,
-which stays the oracle (tests/test_period_loop.py: every column of results.csv equal).
+which stays the oracle (tests/test_period_loop.py: every recorded column equal, the summary too).
 
-:func:`period_loop` decides whether a run can take it: the built-in adaptive controller with the
-compiled RLS, the compiled fine loop in its one-call form (no time tables), no profile, the
+:func:`period_loop_for` decides whether a run can take it: the built-in adaptive controller with
+the compiled RLS, the compiled fine loop in its one-call form (no time tables), no profile, the
 recorder's batched mode, a delay of at most ``PN_PERIOD_MAXDELAY`` samples. Everything else runs
-the Python loop of the master, unchanged. The master runs in Python every sample the compiled loop
-does not start (a timed event due, a check that will fault) and raises the faults it reports.
+the Python loop of the master, unchanged (``Master.period_loop = False``: always). The master
+runs in Python every sample the compiled loop does not start (a timed event due, a check that
+will fault) and raises the faults it reports.
 """
 from __future__ import annotations
 
@@ -138,7 +139,7 @@ class PeriodLoop:
         self.blk.raise_status(self._c.fine_status, self.stepper.N)
 
 
-def period_loop(master, lp, stepper, rec, prof, n_ctrl: int) -> PeriodLoop | None:
+def period_loop_for(master, lp, stepper, rec, prof, n_ctrl: int) -> PeriodLoop | None:
     """The :class:`PeriodLoop` of a run when everything on its path is supported, else ``None``
     (the master's Python loop runs).
 
