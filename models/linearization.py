@@ -15,10 +15,11 @@ import numpy as np
 
 from common.constants import TS
 
+from . import memo
 from .parameters import ParameterSet
 from .plant import PlantModel, build_plant
 from .signal_names import signal_name, system_name
-from .trim import Trim, find_trim
+from .trim import Trim, find_trim, trim_fields
 
 if TYPE_CHECKING:  # annotations only: discretize imports this module
     from .discretize import Discretization
@@ -156,9 +157,32 @@ def linearize(beta_counts: float, params: ParameterSet | None = None, model: Pla
     ------
     TrimError
         No trim at ``beta_counts`` (outside the stroke, or the supply cannot hold the arm there).
+
+    Notes
+    -----
+    With the model of ``params.options`` (``model`` not given) the result is kept on disk per
+    angle and parameter set (:mod:`models.memo`): a repeated call reads it back, bit for bit.
     """
     params = params or ParameterSet.paper()
-    model = model or build_plant(params.options)
+    if model is None:
+        key = f"beta={beta_counts!r}:{type(beta_counts).__name__};{memo.params_key(params)}"
+        return memo.memoized("linearization", key, lambda: _linearize(beta_counts, params, build_plant(params.options)),
+                             _fields, lambda d: _from_fields(d, params))
+    return _linearize(beta_counts, params, model)
+
+
+def _fields(lin: Linearization) -> dict:
+    """What :mod:`models.memo` keeps of ``lin``: every field but the parameter set (the caller's)."""
+    d = {k: v for k, v in vars(lin).items() if k != "params"}
+    d["trim"] = trim_fields(lin.trim)
+    return d
+
+
+def _from_fields(d: dict, params: ParameterSet) -> Linearization:
+    return Linearization(**{**d, "trim": Trim(**d["trim"]), "params": params})
+
+
+def _linearize(beta_counts: float, params: ParameterSet, model: PlantModel) -> Linearization:
     trim = find_trim(beta_counts, params, model)
     z, u, p = model.expr["z"], model.expr["u"], model.expr["p"]
     jac = ca.Function("plant_jacobians", [z, u, p], [ca.jacobian(model.expr["zdot"], z), ca.jacobian(model.expr["zdot"], u),

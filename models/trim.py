@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from . import arm
+from . import arm, memo
 from .errors import TrimError
 from .parameters import ParameterSet
 from .plant import PlantModel, build_plant, parameter_symbols
@@ -52,7 +52,12 @@ def beta_rad(beta_counts: float, params: ParameterSet) -> float:
 
 
 def stroke_range_counts(params: ParameterSet) -> tuple[float, float]:
-    """Arm angles (counts) at which the piston reaches 0 and ``stroke``."""
+    """Arm angles (counts) at which the piston reaches 0 and ``stroke`` (two Newton rootfinders,
+    kept on disk per parameter set: :mod:`models.memo`)."""
+    return memo.memoized("stroke", memo.params_key(params), lambda: _stroke_range_counts(params), tuple, tuple)
+
+
+def _stroke_range_counts(params: ParameterSet) -> tuple[float, float]:
     b = ca.SX.sym("b")
     p, P = parameter_symbols()
     xp = ca.Function("xp", [b, p], [arm.piston_position(b, P)])
@@ -83,13 +88,28 @@ def find_trim(beta_counts: float, params: ParameterSet | None = None, model: Pla
     """Solve for the steady state at ``beta_counts`` with a CasADi Newton rootfinder (for an
     overlapped valve: the dead-band equilibrium or a continuation, see the module docstring).
 
+    With the model of ``params.options`` (``model`` not given) the trim is kept on disk per angle,
+    tolerance and parameter set (:mod:`models.memo`): a repeated call reads it back, bit for bit.
+
     Raises
     ------
     TrimError
         if ``beta_counts`` is outside the stroke or Newton does not converge to a physical point.
     """
     params = params or ParameterSet.paper()
-    model = model or build_plant(params.options)
+    if model is None:
+        key = f"beta={beta_counts!r}:{type(beta_counts).__name__};tol={tol!r};{memo.params_key(params)}"
+        return memo.memoized("trim", key, lambda: _find_trim(beta_counts, params, build_plant(params.options), tol),
+                             trim_fields, lambda d: Trim(**d))
+    return _find_trim(beta_counts, params, model, tol)
+
+
+def trim_fields(tr: Trim) -> dict:
+    """The fields of ``tr`` by name (what :mod:`models.memo` keeps; ``Trim(**fields)`` again)."""
+    return dict(vars(tr))
+
+
+def _find_trim(beta_counts: float, params: ParameterSet, model: PlantModel, tol: float) -> Trim:
     check_beta(beta_counts, params)
     lap = params["valve_underlap"]
     if lap > 0.0:
