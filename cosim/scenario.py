@@ -60,6 +60,18 @@ Int = Annotated[int, Strict()]
 Bool = Annotated[bool, Strict()]
 
 
+def _made(kind):
+    """``kind()`` as a default factory that is a plain Python function. Building a model class,
+    pydantic reads each factory's signature (does it take the validated data?): for ``dict``,
+    ``list`` (the tokenizer's regular expressions of ``inspect``) or a model class (its generated
+    signature) that costs ~1 ms each, ~20 ms of every import of this module."""
+    def factory():
+        return kind()
+
+    factory.__qualname__ = factory.__name__ = f"new_{kind.__name__}"
+    return factory
+
+
 class _Strict(BaseModel):
     # strict: "600" is not a number and "false" not a boolean (TOML has both types); ints pass as floats
     model_config = ConfigDict(extra="forbid", validate_assignment=True, allow_inf_nan=False, strict=True)
@@ -127,15 +139,15 @@ class PlantSpec(_Strict):
                                                                 "plant's 2, or what the FMU offers")
     fmu_kind: Literal["cs", "me"] | None = Field(None, description="interface: 'cs' Co-Simulation, 'me' Model "
                                                                    "Exchange; default: CS when offered")
-    parameters: dict[str, Number] = Field(default_factory=dict, description="parameter values by name "
+    parameters: dict[str, Number] = Field(default_factory=_made(dict), description="parameter values by name "
                                           "(models/parameters.py units for the built-in plant; 'pneumo params')")
-    options: dict[str, Union[str, int, float]] = Field(default_factory=dict, description="model options of the "
+    options: dict[str, Union[str, int, float]] = Field(default_factory=_made(dict), description="model options of the "
                                                        "built-in plant: thermo, spool_order ('pneumo params')")
-    start: dict[str, Number] = Field(default_factory=dict,
+    start: dict[str, Number] = Field(default_factory=_made(dict),
                                      description="start values by FMU variable name (third-party FMUs)")
     inputs: dict[str, Union[float, list[float], InputTable]] = Field(
-        default_factory=dict, description="further FMU inputs: a value held, or a time table")
-    mapping: Mapping = Field(default_factory=Mapping, description="the FMU's variables the master uses (below)")
+        default_factory=_made(dict), description="further FMU inputs: a value held, or a time table")
+    mapping: Mapping = Field(default_factory=_made(Mapping), description="the FMU's variables the master uses (below)")
     stroke_counts: tuple[Float, Float] | None = Field(
         None, strict=False, description="allowed beta range [counts]; default: the built-in plant's stroke")
     output_limit: Float = Field(1e9, gt=0, description="largest magnitude of a mapped output [its unit]")
@@ -215,7 +227,7 @@ class Reference(_Strict):
     """Desired position ``y_d(t)`` in counts: ``nominal`` plus a sum of components."""
 
     nominal: Float = Field(600.0, description="nominal angle beta [counts] (midstroke: 600)")
-    components: list[Component] = Field(default_factory=list, max_length=100,
+    components: list[Component] = Field(default_factory=_made(list), max_length=100,
                                         description="added to nominal: sine, step, ramp, square (below)")
 
 
@@ -259,8 +271,8 @@ class ControllerSpec(_Strict):
     cov_max: Float | None = Field(None, gt=0, description="bound on trace(P); default: none")
     switch_time: Float = Field(5.0, ge=0, description="time the adaptive controller takes over from the lead [s]")
     u_limit: Float = Field(10.0, gt=0, description="limit of the controller output [V]")
-    poles: Poles = Field(default_factory=Poles, description="desired closed-loop poles (below)")
-    lead: Lead = Field(default_factory=Lead, description="the lead used before the switch (below)")
+    poles: Poles = Field(default_factory=_made(Poles), description="desired closed-loop poles (below)")
+    lead: Lead = Field(default_factory=_made(Lead), description="the lead used before the switch (below)")
     mrac_wn: Float = Field(2 * math.pi * 1.0, gt=0, description="MRAC: reference model natural frequency [rad/s]")
     mrac_zeta: Float = Field(0.8, gt=0, description="MRAC: reference model damping ratio")
     zero_radius: Float = Field(0.95, gt=0, lt=1, description="MRAC: largest |z| of a zero it may cancel")
@@ -361,17 +373,17 @@ class Scenario(_Strict):
     figure: Literal["none", "fig3", "fig5", "fig6"] = Field("none", description="the paper figure whose layout "
                                                                                "the plots follow")
     compare_nominal: list[Float] = Field(
-        default_factory=list, max_length=20,
+        default_factory=_made(list), max_length=20,
         description="also run at these nominal angles [counts] (Fig. 5 compares two)")
-    plant: PlantSpec = Field(default_factory=PlantSpec, description="the plant")
-    reference: Reference = Field(default_factory=Reference, description="the desired position")
-    controller: ControllerSpec = Field(default_factory=ControllerSpec, description="the digital controller")
-    rates: Rates = Field(default_factory=Rates, description="sampling rates")
-    sensor: Sensor = Field(default_factory=Sensor, description="encoder and D/A converter")
-    analog: Analog = Field(default_factory=Analog, description="the analog pressure loop (eq. 8)")
-    limits: Limits = Field(default_factory=Limits, description="pressures that end a run as a fault")
-    outputs: Outputs = Field(default_factory=Outputs, description="what is recorded and written")
-    events: list[Event] = Field(default_factory=list, max_length=1000,
+    plant: PlantSpec = Field(default_factory=_made(PlantSpec), description="the plant")
+    reference: Reference = Field(default_factory=_made(Reference), description="the desired position")
+    controller: ControllerSpec = Field(default_factory=_made(ControllerSpec), description="the digital controller")
+    rates: Rates = Field(default_factory=_made(Rates), description="sampling rates")
+    sensor: Sensor = Field(default_factory=_made(Sensor), description="encoder and D/A converter")
+    analog: Analog = Field(default_factory=_made(Analog), description="the analog pressure loop (eq. 8)")
+    limits: Limits = Field(default_factory=_made(Limits), description="pressures that end a run as a fault")
+    outputs: Outputs = Field(default_factory=_made(Outputs), description="what is recorded and written")
+    events: list[Event] = Field(default_factory=_made(list), max_length=1000,
                                 description="timed changes of the plant, controller or reference")
     compare_lead: Bool = Field(False, description="also run with the fixed lead only and plot how each "
                                                   "recovers from the events (recovery.png)")

@@ -27,8 +27,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
-import tomli_w
-
 from common.atomic import atomic_write_bytes
 from common.constants import CONTROL_RATE_HZ, COUNTS_PER_REV
 
@@ -366,6 +364,8 @@ class ParameterSet:
             The TOML file; :meth:`load` reads it back.
         """
         doc = {"parameters": dict(self.values), "options": dataclasses.asdict(self.options)}
+        import tomli_w  # only for writing: not imported by every run
+
         atomic_write_bytes(Path(path), tomli_w.dumps(doc).encode())
 
     # -- access
