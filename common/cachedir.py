@@ -3,7 +3,8 @@ of the platform (platformdirs: ``~/.cache/pneumo-cosim`` on Linux, or ``$XDG_CAC
 ``~/Library/Caches/pneumo-cosim`` on macOS; ``%LOCALAPPDATA%\\pneumo-cosim\\Cache`` on Windows).
 
 Its subfolders: ``kernel`` (compiled C kernels, :mod:`common.ccache`), ``fmu`` (built FMUs,
-:mod:`fmu.build`), ``logs`` (crash logs of the command line).
+:mod:`fmu.build`), ``fmu-descriptions`` (parsed model descriptions, :mod:`fmu.mdcache`), ``models``
+(trims, linearisations, :mod:`models.memo`), ``logs`` (crash logs of the command line).
 """
 from __future__ import annotations
 

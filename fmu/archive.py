@@ -78,7 +78,16 @@ def check_archive(path: str | os.PathLike) -> list[str]:
 
 
 def read_description(path: Path, validate: bool = True):
-    """The fmpy ``ModelDescription`` of ``path``; schema and parse errors as CorruptFmuError."""
+    """The fmpy ``ModelDescription`` of ``path``; schema and parse errors as CorruptFmuError.
+
+    A description read before from the same ``modelDescription.xml`` is taken from the cache
+    (:mod:`fmu.mdcache`)."""
+    from .mdcache import read
+
+    return read(Path(path), validate, lambda: _parse_description(path, validate))
+
+
+def _parse_description(path, validate: bool):
     from fmpy import read_model_description
 
     try:
