@@ -10,8 +10,8 @@ JSON file per result, found by a hash of everything the numbers depend on, as th
 * the computation's name and arguments (the angle, the tolerance ...),
 * the parameter vector (each value's ``repr``, names and order) and the model options,
 * the text of the model's sources (``models/*.py``, ``common/constants.py``),
-* the numerical libraries: numpy's version and the installed CasADi (found without importing it:
-  the path, size and modification time of its package files).
+* the numerical libraries: numpy's version, and where CasADi and numpy are installed with the
+  sizes and modification times of their package files (CasADi's found without importing it).
 
 Floats are written with ``repr`` (the shortest text that reads back as the same double), arrays as
 their shape and values, so that a result read back is bit for bit the one computed; the Python type
@@ -51,16 +51,19 @@ def cache_dir() -> Path:
 
 
 def _library_identity(name: str) -> str:
-    """Where package ``name`` is installed and its files' sizes and times, without importing it
-    (CasADi's import alone costs ~20 ms): a reinstall or an upgrade changes it."""
+    """Where package ``name`` is installed and the sizes and times of its own files (``__init__.py``,
+    ``version.py``, ``NAME.py``, ``_NAME*``, ``libNAME.*``: its Python wrapper and compiled core, not
+    the many plugin libraries CasADi bundles), without importing it (CasADi's import alone costs ~15 ms):
+    a reinstall or an upgrade changes it."""
     spec = importlib.util.find_spec(name)
     if spec is None or spec.origin is None:
         return f"{name}=missing"
     folder = Path(spec.origin).parent
+    own = (f"{name}.py", f"_{name}", f"lib{name}.", "__init__.py", "version.py")
     parts = [str(folder)]
     try:
         for entry in sorted(os.scandir(folder), key=lambda e: e.name):
-            if entry.is_file():
+            if entry.name.startswith(own) and entry.is_file():
                 st = entry.stat()
                 parts.append(f"{entry.name}:{st.st_size}:{st.st_mtime_ns}")
     except OSError:
@@ -73,7 +76,8 @@ def _environment_digest() -> str:
     does not depend on the computation)."""
     if not _ENV_DIGEST:
         h = hashlib.sha256(f"memo={FORMAT};numpy={np.__version__};".encode())
-        h.update(_library_identity("casadi").encode())
+        for lib in ("casadi", "numpy"):
+            h.update(_library_identity(lib).encode())
         for f in sorted(_MODELS_DIR.glob("*.py")) + [_CONSTANTS]:
             h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
         _ENV_DIGEST.append(h.hexdigest())
