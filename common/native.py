@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import importlib.util
 import io
 import re
 from pathlib import Path
@@ -115,14 +116,19 @@ def _write_module(ffi, name: str, out: Path) -> None:
 
 def _from_module(path: Path, name: str):
     """The ``ffi`` of the out-of-line module at ``path``, or None when there is none or it does
-    not load (cffi refuses another version's module; a damaged file): then the header is parsed."""
-    try:
-        code = path.read_text()
-    except OSError:
+    not load (cffi refuses another version's module; a damaged file): then the header is parsed.
+
+    Loaded by importlib's source loader, which keeps the module's byte code in ``__pycache__``
+    beside it (when that folder can be written): compiling the controller core's module costs
+    ~6 ms, every run when it was ``exec``-ed from its text."""
+    if not path.is_file():
         return None
-    namespace: dict = {"__name__": name}
     try:
-        exec(compile(code, str(path), "exec"), namespace)
+        spec = importlib.util.spec_from_file_location(name, path)
+        if spec is None or spec.loader is None:
+            return None
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
     except Exception:  # noqa: BLE001 - any failure only costs the parse
         return None
-    return namespace.get("ffi")
+    return getattr(module, "ffi", None)

@@ -101,3 +101,35 @@ def test_the_install_step_writes_the_declarations_module_into_the_prebuilt_folde
     ffi, lib = _lib(tmp_path)  # found in the prebuilt folder: nothing parsed into the user's cache
     assert not list((tmp_path / "cache").rglob("_t_native_test_ffi_*.py"))
     assert lib.TN == 4
+
+
+def test_the_declarations_module_is_loaded_from_its_byte_code(tmp_path, monkeypatch):
+    """The out-of-line module is imported by importlib's source loader: its byte code is kept in
+    ``__pycache__`` beside it, and a later process loads that without compiling the text."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    monkeypatch.setenv("PNEUMO_CACHE", str(tmp_path / "cache"))
+    _lib(tmp_path)   # parses the header, writes the module
+    child = ("import importlib.machinery, sys\n"
+             "from pathlib import Path\n"
+             "from common import native\n"
+             "if sys.argv[1] == 'no-compile':\n"
+             "    def refuse(*a, **k): raise AssertionError('compiled')\n"
+             "    importlib.machinery.SourceFileLoader.source_to_code = refuse\n"
+             f"d = Path({str(tmp_path)!r})\n"
+             "ffi, lib = native.load('t_native_test', d / 't.h', [d / 't.c'], what='a test library', "
+             "include_dirs=(d,))\n"
+             "print(lib.TN, 'pycparser' in sys.modules)\n")
+    env = dict(os.environ, PYTHONPATH=str(root), PNEUMO_CACHE=str(tmp_path / "cache"))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    res = subprocess.run([sys.executable, "-c", child, "first"], capture_output=True, text=True, cwd=root, env=env)
+    assert res.returncode == 0 and res.stdout.split() == ["4", "False"], res.stderr[-2000:]
+    (module,) = (tmp_path / "cache").rglob("_t_native_test_ffi_*.py")
+    assert list((module.parent / "__pycache__").glob(f"{module.stem}.*.pyc"))
+    res = subprocess.run([sys.executable, "-c", child, "no-compile"], capture_output=True, text=True, cwd=root,
+                         env=env)
+    assert res.returncode == 0 and res.stdout.split() == ["4", "False"], res.stderr[-2000:]
