@@ -23,7 +23,6 @@ Example::
     kind = "adaptive"           # "lead", "adaptive" (pole placement) or "mrac"
     order = 2
 """
-from __future__ import annotations
 
 import math
 import warnings
