@@ -10,19 +10,18 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-import casadi as ca
 import numpy as np
 
 from common.constants import TS
 
 from . import memo
 from .parameters import ParameterSet
-from .plant import PlantModel, build_plant
 from .signal_names import signal_name, system_name
-from .trim import Trim, find_trim, trim_fields
+from .trim import Trim, default_model, find_trim, trim_fields
 
 if TYPE_CHECKING:  # annotations only: discretize imports this module
     from .discretize import Discretization
+    from .plant import PlantModel
 
 
 @dataclass
@@ -166,7 +165,7 @@ def linearize(beta_counts: float, params: ParameterSet | None = None, model: Pla
     params = params or ParameterSet.paper()
     if model is None:
         key = f"beta={beta_counts!r}:{type(beta_counts).__name__};{memo.params_key(params)}"
-        return memo.memoized("linearization", key, lambda: _linearize(beta_counts, params, build_plant(params.options)),
+        return memo.memoized("linearization", key, lambda: _linearize(beta_counts, params, default_model(params)),
                              _fields, lambda d: _from_fields(d, params))
     return _linearize(beta_counts, params, model)
 
@@ -183,6 +182,8 @@ def _from_fields(d: dict, params: ParameterSet) -> Linearization:
 
 
 def _linearize(beta_counts: float, params: ParameterSet, model: PlantModel) -> Linearization:
+    import casadi as ca  # here: a linearisation read from the memo needs no CasADi
+
     trim = find_trim(beta_counts, params, model)
     z, u, p = model.expr["z"], model.expr["u"], model.expr["p"]
     jac = ca.Function("plant_jacobians", [z, u, p], [ca.jacobian(model.expr["zdot"], z), ca.jacobian(model.expr["zdot"], u),

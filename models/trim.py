@@ -21,14 +21,19 @@ null) the flow gain at null is zero and Newton on ``u0`` has nothing to work wit
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import casadi as ca
 import numpy as np
 
-from . import arm, memo
+from . import memo
 from .errors import TrimError
 from .parameters import ParameterSet
-from .plant import PlantModel, build_plant, parameter_symbols
+
+if TYPE_CHECKING:
+    from .plant import PlantModel
+
+# CasADi and the model (models.plant, models.arm) are imported where a trim is solved: a run whose
+# trim and stroke come from the memo needs neither.
 
 
 @dataclass
@@ -58,6 +63,11 @@ def stroke_range_counts(params: ParameterSet) -> tuple[float, float]:
 
 
 def _stroke_range_counts(params: ParameterSet) -> tuple[float, float]:
+    import casadi as ca
+
+    from . import arm
+    from .plant import parameter_symbols
+
     b = ca.SX.sym("b")
     p, P = parameter_symbols()
     xp = ca.Function("xp", [b, p], [arm.piston_position(b, P)])
@@ -99,9 +109,16 @@ def find_trim(beta_counts: float, params: ParameterSet | None = None, model: Pla
     params = params or ParameterSet.paper()
     if model is None:
         key = f"beta={beta_counts!r}:{type(beta_counts).__name__};tol={tol!r};{memo.params_key(params)}"
-        return memo.memoized("trim", key, lambda: _find_trim(beta_counts, params, build_plant(params.options), tol),
+        return memo.memoized("trim", key, lambda: _find_trim(beta_counts, params, default_model(params), tol),
                              trim_fields, lambda d: Trim(**d))
     return _find_trim(beta_counts, params, model, tol)
+
+
+def default_model(params: ParameterSet) -> PlantModel:
+    """The CasADi plant of ``params.options`` (:func:`models.plant.build_plant`, built once per options)."""
+    from .plant import build_plant
+
+    return build_plant(params.options)
 
 
 def trim_fields(tr: Trim) -> dict:
@@ -126,6 +143,8 @@ _LAP_STEP = 0.0025
 
 def _problem(beta_counts, params, model):
     """The residual ``g(w, p)`` of the steady state, ``w = [z[2:], u/u_max]``."""
+    import casadi as ca
+
     nx = model.nx
     beta = beta_rad(beta_counts, params)
     w = ca.SX.sym("w", nx - 1)
@@ -137,6 +156,10 @@ def _problem(beta_counts, params, model):
 
 def _guess(beta_counts, params, model):
     """Mean pressure halfway, difference from the static force balance, spool at null."""
+    import casadi as ca
+
+    from . import arm
+
     nx = model.nx
     beta = beta_rad(beta_counts, params)
     p = ca.SX.sym("p", len(params.vector()))
@@ -156,6 +179,8 @@ def _guess(beta_counts, params, model):
 
 
 def _newton(beta_counts, params, model, tol, guess):
+    import casadi as ca
+
     g = _problem(beta_counts, params, model)
     try:
         rf = ca.rootfinder("trim", "newton", g, {"abstol": tol, "max_iter": 100, "error_on_fail": True})

@@ -15,6 +15,7 @@ import models.linearization as lz
 import models.trim as tm
 from models import memo
 from models.parameters import ParameterSet
+from models.plant import build_plant
 
 
 @pytest.fixture
@@ -64,8 +65,8 @@ def test_a_hit_is_bit_identical_to_the_computation(cache):
     assert type(again[0].x_si["p_a"]) is np.float64 and type(again[1].domega_ddp) is np.float64
     assert again[1].params is ps   # the caller's parameter set, not a copy
     # and what the uncached computation gives in this process
-    fresh = (tm._find_trim(600.0, ps, tm.build_plant(ps.options), 1e-10),
-             lz._linearize(600.0, ps, tm.build_plant(ps.options)))
+    fresh = (tm._find_trim(600.0, ps, build_plant(ps.options), 1e-10),
+             lz._linearize(600.0, ps, build_plant(ps.options)))
     assert _bits(again[:2]) == _bits(fresh)
 
 
@@ -104,7 +105,7 @@ def test_other_options_angle_and_tolerance_miss(cache):
 def test_an_explicit_model_is_never_cached(cache):
     folder, ran = cache
     ps = ParameterSet.paper()
-    model = tm.build_plant(ps.options)
+    model = build_plant(ps.options)
     tm.find_trim(600.0, ps, model)
     tm.find_trim(600.0, ps, model)
     assert ran.count("_find_trim") == 2
