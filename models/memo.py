@@ -84,6 +84,24 @@ def _environment_digest() -> str:
     return _ENV_DIGEST[0]
 
 
+def casadi_version() -> str:
+    """CasADi's ``__version__``, kept in the memo (keyed by its installed files, see the module
+    docstring), so that a caller that needs only the version, such as a cache key, does not import
+    CasADi (~15 ms CPU).
+
+    Returns
+    -------
+    str
+        ``casadi.__version__`` as importing it gives.
+    """
+    def version() -> str:
+        import casadi
+
+        return str(casadi.__version__)
+
+    return memoized("casadi-version", "", version, str, str)
+
+
 def params_key(params) -> str:
     """A :class:`~models.parameters.ParameterSet` as key text: every value's ``repr`` by name and
     the options' ``repr``."""

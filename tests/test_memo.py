@@ -166,3 +166,21 @@ def test_the_key_follows_the_model_sources(cache, monkeypatch):
     ran.clear()
     tm.find_trim(600.0)
     assert ran == ["_find_trim", "_stroke_range_counts"]   # the stroke too: its key has the sources as well
+
+
+def test_casadi_version_is_casadis_own_and_read_back_without_importing_it(cache):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import casadi
+
+    folder, _ = cache
+    assert memo.casadi_version() == casadi.__version__
+    assert any(p.name.startswith("casadi-version-") for p in folder.iterdir())
+    root = Path(__file__).resolve().parents[1]
+    child = "import sys; from models import memo; v = memo.casadi_version(); print(v, 'casadi' in sys.modules)"
+    res = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, cwd=root,
+                         env={**__import__("os").environ, "PYTHONPATH": str(root)})
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.split() == [casadi.__version__, "False"]
