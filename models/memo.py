@@ -14,7 +14,7 @@ JSON file per result, found by a hash of everything the numbers depend on, as th
   sizes and modification times of their package files (CasADi's found without importing it).
 
 Floats are written with ``repr`` (the shortest text that reads back as the same double), arrays as
-their shape and values, so that a result read back is bit for bit the one computed; the Python type
+their shape, memory order (C or Fortran) and values, so that a result read back is bit for bit the one computed; the Python type
 of every value is kept too (``float`` or ``numpy.float64``). A file that cannot be read or does not
 decode is a miss; a cache folder that cannot be written only costs the computation again.
 """
@@ -172,7 +172,9 @@ def dump(value) -> Any:
     if isinstance(value, np.ndarray):
         if value.dtype != np.float64:
             raise TypeError(f"memo: arrays of {value.dtype} are not kept")
-        return {"t": "array", "shape": list(value.shape), "v": [float(x) for x in value.ravel()]}
+        order = "F" if value.flags.f_contiguous and not value.flags.c_contiguous else "C"
+        return {"t": "array", "shape": list(value.shape), "order": order,
+                "v": [float(x) for x in value.ravel(order=order)]}
     if isinstance(value, np.float64):
         return {"t": "f64", "v": float(value)}
     if type(value) is float:
@@ -192,7 +194,10 @@ def load(doc) -> Any:
         return doc
     t, v = doc["t"], doc["v"]
     if t == "array":
-        return np.array(v, dtype=np.float64).reshape(doc["shape"])
+        order = doc.get("order", "C")
+        if order not in ("C", "F"):
+            raise ValueError(f"memo: unknown array order {order!r}")
+        return np.array(np.array(v, dtype=np.float64).reshape(doc["shape"], order=order), order=order)
     if t == "f64":
         return np.float64(v)
     if t == "float":

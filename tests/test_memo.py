@@ -152,6 +152,10 @@ def test_dump_and_load_keep_values_and_types():
               {"a": np.arange(6.0).reshape(2, 3), "b": np.zeros((0, 4))}, [np.float64(1e-300)]]
     back = memo.load(memo.dump(values))
     assert _bits(back) == _bits(values)
+    f = np.asfortranarray(np.arange(6.0).reshape(2, 3))
+    g = memo.load(memo.dump(f))
+    assert g.flags.f_contiguous and not g.flags.c_contiguous and np.array_equal(g, f)
+    assert memo.load(memo.dump(values[9]["a"])).flags.c_contiguous
     with pytest.raises(TypeError):
         memo.dump(np.arange(3))    # an int array: not kept (its computation runs every time)
     with pytest.raises(TypeError):
