@@ -26,7 +26,7 @@ import json
 import os
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 
@@ -97,7 +97,7 @@ def casadi_version() -> str:
     def version() -> str:
         import casadi
 
-        return str(casadi.__version__)
+        return str(casadi.__version__)  # type: ignore[attr-defined]  # casadi has no stubs
 
     return memoized("casadi-version", "", version, str, str)
 
@@ -172,7 +172,7 @@ def dump(value) -> Any:
     if isinstance(value, np.ndarray):
         if value.dtype != np.float64:
             raise TypeError(f"memo: arrays of {value.dtype} are not kept")
-        order = "F" if value.flags.f_contiguous and not value.flags.c_contiguous else "C"
+        order: Literal["C", "F"] = "F" if value.flags.f_contiguous and not value.flags.c_contiguous else "C"
         return {"t": "array", "shape": list(value.shape), "order": order,
                 "v": [float(x) for x in value.ravel(order=order)]}
     if isinstance(value, np.float64):
