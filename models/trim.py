@@ -21,14 +21,19 @@ null) the flow gain at null is zero and Newton on ``u0`` has nothing to work wit
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import casadi as ca
 import numpy as np
 
-from . import arm
+from . import memo
 from .errors import TrimError
 from .parameters import ParameterSet
-from .plant import PlantModel, build_plant, parameter_symbols
+
+if TYPE_CHECKING:
+    from .plant import PlantModel
+
+# CasADi and the model (models.plant, models.arm) are imported where a trim is solved: a run whose
+# trim and stroke come from the memo needs neither.
 
 
 @dataclass
@@ -52,7 +57,17 @@ def beta_rad(beta_counts: float, params: ParameterSet) -> float:
 
 
 def stroke_range_counts(params: ParameterSet) -> tuple[float, float]:
-    """Arm angles (counts) at which the piston reaches 0 and ``stroke``."""
+    """Arm angles (counts) at which the piston reaches 0 and ``stroke`` (two Newton rootfinders,
+    kept on disk per parameter set: :mod:`models.memo`)."""
+    return memo.memoized("stroke", memo.params_key(params), lambda: _stroke_range_counts(params), tuple, tuple)
+
+
+def _stroke_range_counts(params: ParameterSet) -> tuple[float, float]:
+    import casadi as ca
+
+    from . import arm
+    from .plant import parameter_symbols
+
     b = ca.SX.sym("b")
     p, P = parameter_symbols()
     xp = ca.Function("xp", [b, p], [arm.piston_position(b, P)])
@@ -83,13 +98,35 @@ def find_trim(beta_counts: float, params: ParameterSet | None = None, model: Pla
     """Solve for the steady state at ``beta_counts`` with a CasADi Newton rootfinder (for an
     overlapped valve: the dead-band equilibrium or a continuation, see the module docstring).
 
+    With the model of ``params.options`` (``model`` not given) the trim is kept on disk per angle,
+    tolerance and parameter set (:mod:`models.memo`): a repeated call reads it back, bit for bit.
+
     Raises
     ------
     TrimError
         if ``beta_counts`` is outside the stroke or Newton does not converge to a physical point.
     """
     params = params or ParameterSet.paper()
-    model = model or build_plant(params.options)
+    if model is None:
+        key = f"beta={beta_counts!r}:{type(beta_counts).__name__};tol={tol!r};{memo.params_key(params)}"
+        return memo.memoized("trim", key, lambda: _find_trim(beta_counts, params, default_model(params), tol),
+                             trim_fields, lambda d: Trim(**d))
+    return _find_trim(beta_counts, params, model, tol)
+
+
+def default_model(params: ParameterSet) -> PlantModel:
+    """The CasADi plant of ``params.options`` (:func:`models.plant.build_plant`, built once per options)."""
+    from .plant import build_plant
+
+    return build_plant(params.options)
+
+
+def trim_fields(tr: Trim) -> dict:
+    """The fields of ``tr`` by name (what :mod:`models.memo` keeps; ``Trim(**fields)`` again)."""
+    return dict(vars(tr))
+
+
+def _find_trim(beta_counts: float, params: ParameterSet, model: PlantModel, tol: float) -> Trim:
     check_beta(beta_counts, params)
     lap = params["valve_underlap"]
     if lap > 0.0:
@@ -106,6 +143,8 @@ _LAP_STEP = 0.0025
 
 def _problem(beta_counts, params, model):
     """The residual ``g(w, p)`` of the steady state, ``w = [z[2:], u/u_max]``."""
+    import casadi as ca
+
     nx = model.nx
     beta = beta_rad(beta_counts, params)
     w = ca.SX.sym("w", nx - 1)
@@ -117,6 +156,10 @@ def _problem(beta_counts, params, model):
 
 def _guess(beta_counts, params, model):
     """Mean pressure halfway, difference from the static force balance, spool at null."""
+    import casadi as ca
+
+    from . import arm
+
     nx = model.nx
     beta = beta_rad(beta_counts, params)
     p = ca.SX.sym("p", len(params.vector()))
@@ -136,6 +179,8 @@ def _guess(beta_counts, params, model):
 
 
 def _newton(beta_counts, params, model, tol, guess):
+    import casadi as ca
+
     g = _problem(beta_counts, params, model)
     try:
         rf = ca.rootfinder("trim", "newton", g, {"abstol": tol, "max_iter": 100, "error_on_fail": True})
