@@ -29,8 +29,8 @@ from pathlib import Path
 
 from .errors import FmuBuildError, FmuCallError, FmuUsageError
 
-__all__ = ["MeIntegrator", "load_library", "is_autonomous", "OK", "TERMINATE", "ERROR", "FATAL",
-           "STAT_NAMES"]
+__all__ = ["MeIntegrator", "load_library", "is_autonomous", "needs_completed_integrator_step", "OK", "TERMINATE",
+           "ERROR", "FATAL", "STAT_NAMES"]
 
 C_DIR = Path(__file__).resolve().parent / "c"
 SOURCES = [C_DIR / "me_driver.c", C_DIR / "me_driver.h", C_DIR / "me_kernels.h", C_DIR / "rosenbrock.h"]
@@ -79,6 +79,7 @@ def load_library() -> ctypes.CDLL:
         "pneumo_me_set_directional": (c_int, [vp, POINTER(c_uint), POINTER(c_uint)]),
         "pneumo_me_set_method": (c_int, [vp, c_int, c_int]),
         "pneumo_me_set_fixed_kernels": (c_int, [vp, c_int]),
+        "pneumo_me_set_completed_step": (c_int, [vp, c_int]),
         "pneumo_me_start": (c_int, [vp, c_double]),
         "pneumo_me_step": (c_int, [vp, c_double, c_double, c_int]),
         "pneumo_me_message": (c_char_p, [vp]),
@@ -136,14 +137,8 @@ def fmu_functions(lib: ctypes.CDLL, dll, major: int):
     return (c_void_p * max(len(addrs), 1))(*addrs)
 
 
-def is_autonomous(model_description_xml: str | bytes | os.PathLike) -> bool:
-    """True if the FMU declares that no state derivative depends on time.
-
-    ``model_description_xml`` is the text of modelDescription.xml, or the path of an .fmu or of
-    an extracted FMU directory / XML file. Every derivative must carry a ``dependencies``
-    attribute (absent means "depends on everything known", which includes the independent
-    variable) that does not name the independent variable.
-    """
+def _description_root(model_description_xml: str | bytes | os.PathLike):
+    """The parsed modelDescription.xml of text, an .fmu, an extracted FMU directory or an XML file."""
     import xml.etree.ElementTree as ET
     import zipfile
 
@@ -161,7 +156,35 @@ def is_autonomous(model_description_xml: str | bytes | os.PathLike) -> bool:
                 text = zf.read("modelDescription.xml")
         else:
             text = p.read_bytes()
-    root = ET.fromstring(text)
+    return ET.fromstring(text)
+
+
+def needs_completed_integrator_step(model_description_xml: str | bytes | os.PathLike) -> bool:
+    """True unless the FMU declares that fmiCompletedIntegratorStep need not be called.
+
+    FMI 3.0: ``<ModelExchange needsCompletedIntegratorStep>`` (default ``false``: not needed);
+    FMI 2.0: ``<ModelExchange completedIntegratorStepNotNeeded>`` (default ``false``: needed).
+    An FMU that needs no call has no step events (FMI 2.0 sec. 3.2.2, FMI 3.0 sec. 3.2.1).
+    ``model_description_xml`` as for :func:`is_autonomous`.
+    """
+    root = _description_root(model_description_xml)
+    me = root.find("ModelExchange")
+    if me is None:
+        return True
+    if root.get("fmiVersion", "").startswith("2."):
+        return me.get("completedIntegratorStepNotNeeded", "false") not in ("true", "1")
+    return me.get("needsCompletedIntegratorStep", "false") in ("true", "1")
+
+
+def is_autonomous(model_description_xml: str | bytes | os.PathLike) -> bool:
+    """True if the FMU declares that no state derivative depends on time.
+
+    ``model_description_xml`` is the text of modelDescription.xml, or the path of an .fmu or of
+    an extracted FMU directory / XML file. Every derivative must carry a ``dependencies``
+    attribute (absent means "depends on everything known", which includes the independent
+    variable) that does not name the independent variable.
+    """
+    root = _description_root(model_description_xml)
     version = root.get("fmiVersion", "")
     mv = root.find("ModelVariables")
     ms = root.find("ModelStructure")
@@ -187,6 +210,20 @@ def is_autonomous(model_description_xml: str | bytes | os.PathLike) -> bool:
     return True
 
 
+def _declared_completed_step(fmpy_fmu) -> bool:
+    """:func:`needs_completed_integrator_step` of the FMU FMPy extracted (True without a readable
+    modelDescription.xml: the call is always allowed)."""
+    d = getattr(fmpy_fmu, "unzipDirectory", None)
+    if not d or not (Path(d) / "modelDescription.xml").is_file():
+        return True
+    import xml.etree.ElementTree as ET
+
+    try:
+        return needs_completed_integrator_step(d)
+    except (OSError, ET.ParseError):  # an unreadable description: make the call, as FMI allows
+        return True
+
+
 class MeIntegrator:
     """Rosenbrock integration + event handling for an instantiated FMPy ``FMU2Model`` / ``FMU3Model``.
 
@@ -202,7 +239,8 @@ class MeIntegrator:
     directional : None or (state_vrs, derivative_vrs)
         Jacobian by fmiGetDirectionalDerivative instead of forward differences.
     autonomous : bool
-        The derivatives do not depend on time explicitly (see :func:`is_autonomous`): skip f_t.
+        The derivatives do not depend on time explicitly (see :func:`is_autonomous`): skip f_t,
+        and leave the FMU at the step's start time for the stage evaluations (no SetTime each).
     event_tol : float
         State events are located to ``event_tol * max(1, |t|)`` seconds.
     max_steps : int
@@ -219,12 +257,17 @@ class MeIntegrator:
         Use the step compiled for this state dimension (``fmu/c/me_kernels.h``, nx <= 8; the
         default) rather than the one for any dimension; both give the same numbers bit for bit,
         the fixed-size one faster. :attr:`fixed_kernel` says which one runs.
+    completed_step : bool or None
+        Call fmiCompletedIntegratorStep after every accepted step (step events). ``None`` (the
+        default): as the FMU's modelDescription.xml in FMPy's ``unzipDirectory`` declares
+        (:func:`needs_completed_integrator_step`), and always when there is none to read.
     """
 
     def __init__(self, fmpy_fmu, major: int, nx: int, nz: int, rtol: float = 1e-8, atol: float = 1e-8,
                  directional=None, autonomous: bool = False, event_tol: float = 1e-12,
                  max_steps: int = 100000, h_max: float = float("inf"), no_set_fmu_state_prior: bool = True,
-                 method: str = "rodas4", jacobian_reuse: int = 0, fixed_kernels: bool = True):
+                 method: str = "rodas4", jacobian_reuse: int = 0, fixed_kernels: bool = True,
+                 completed_step: bool | None = None):
         if major not in (2, 3):
             raise FmuUsageError(f"major = {major!r}: use 2 or 3")
         self._lib = lib = load_library()
@@ -253,6 +296,11 @@ class MeIntegrator:
         lib.pneumo_me_set_method(self._d, METHODS[method], int(jacobian_reuse))
         #: True when the step compiled for this nx runs (fixed_kernels and nx <= 8)
         self.fixed_kernel = bool(lib.pneumo_me_set_fixed_kernels(self._d, int(bool(fixed_kernels))))
+        if completed_step is None:
+            completed_step = _declared_completed_step(fmpy_fmu)
+        #: fmiCompletedIntegratorStep is called after every accepted step
+        self.completed_step = bool(completed_step)
+        lib.pneumo_me_set_completed_step(self._d, int(self.completed_step))
         if directional is not None:
             svr, dvr = directional
             if len(svr) != self.nx or len(dvr) != self.nx:

@@ -12,7 +12,8 @@
  *                             + gamma_i h f_t,
  *     x1 = x0 + sum_j m_j k_j,   err = sum_j e_j k_j.
  * f_t (explicit time dependence) by a forward difference, skipped when the caller declares the
- * FMU autonomous (its derivatives do not depend on time). J = df/dx by forward differences with
+ * FMU autonomous (its derivatives do not depend on time); such an FMU is also left at the time
+ * of the step's start for the stage evaluations (no SetTime per stage, the same derivatives). J = df/dx by forward differences with
  * increments sqrt(eps) * max(|x_j|, nominal_j), or by fmiGetDirectionalDerivative (one call per
  * column) when the caller passes the value references of states and derivatives.
  * The step and the LU come from me_kernels.h: instances for each state dimension up to 8 (loops
@@ -34,7 +35,8 @@
  *     and enters event mode there;
  *   - time events: internal steps are clipped at nextEventTime; a remaining distance below the
  *     time tolerance is bridged by an explicit Euler step so that the FMU sees the exact time;
- *   - step events: fmiCompletedIntegratorStep asking for event mode.
+ *   - step events: fmiCompletedIntegratorStep asking for event mode (called after every accepted
+ *     step unless the FMU declares that it needs no call: pneumo_me_set_completed_step).
  *   Event mode: fmi2EnterEventMode / fmi3EnterEventMode, then NewDiscreteStates /
  *   UpdateDiscreteStates until no further update, then EnterContinuousTimeMode, re-read states
  *   (valuesOfContinuousStatesChanged), nominals (nominalsOfContinuousStatesChanged) and event
@@ -116,10 +118,12 @@ struct MeDriver {
     double rtol, atol, event_tol, h_max;
     long max_steps;
     int autonomous, use_dd, no_set_prior;
+    int completed_step;   /* call fmiCompletedIntegratorStep after each accepted step (the FMU needs it) */
     const RbMethod *m;    /* the method (METHODS) */
     int fixed_kernels;    /* use the fixed-size instances of me_kernels.h where there is one */
     me_step_fn kstep;     /* the step and the factorisation for nx (choose_kernels) */
     me_factor_fn kfactor;
+    me_finite_fn kfinite; /* the finiteness check of nx values (one per derivative evaluation) */
     int jac_reuse;        /* reuse J for up to this many further steps (0: new J every step) */
     int jac_age;          /* steps taken with the current J; -1: no valid J */
     double lu_key;        /* h * gamma of the factorisation held in M, piv (NAN: none); a W-method
@@ -307,8 +311,10 @@ static int allocate(MeDriver *d) {
  * one (and d->fixed_kernels), else the generic one (the same arithmetic either way) */
 static void choose_kernels(MeDriver *d) {
     int fixed = d->fixed_kernels && d->nx >= 1 && d->nx <= ME_FIXED_MAX_N;
-    d->kstep = fixed ? ME_FIXED_STEPS[d->nx - 1] : me_step_generic;
+    d->kstep = !fixed ? me_step_generic : d->m == &ME_W_METHOD ? ME_FIXED_W_STEPS[d->nx - 1]
+                                                               : ME_FIXED_STEPS[d->nx - 1];
     d->kfactor = fixed ? ME_FIXED_FACTORS[d->nx - 1] : me_factor_generic;
+    d->kfinite = fixed ? ME_FIXED_FINITE[d->nx - 1] : me_finite_generic;
 }
 
 MeDriver *pneumo_me_create(int major, const void *const *fns, void *instance, int nx, int nz, char *err,
@@ -337,6 +343,7 @@ MeDriver *pneumo_me_create(int major, const void *const *fns, void *instance, in
     for (i = 0; i < nx; ++i) d->nom[i] = 1.0;
     d->rtol = 1e-8; d->atol = 1e-8; d->event_tol = 1e-12; d->h_max = INFINITY;
     d->max_steps = 100000; d->autonomous = 0; d->use_dd = 0; d->no_set_prior = 1;
+    d->completed_step = 1;
     d->m = &RB_RODAS4;
     d->fixed_kernels = 1;
     choose_kernels(d);
@@ -380,6 +387,11 @@ int pneumo_me_set_method(MeDriver *d, int method, int max_age) {
     return PNEUMO_ME_OK;
 }
 
+int pneumo_me_set_completed_step(MeDriver *d, int on) {
+    d->completed_step = on != 0;
+    return PNEUMO_ME_OK;
+}
+
 int pneumo_me_set_fixed_kernels(MeDriver *d, int on) {
     d->fixed_kernels = on != 0;
     choose_kernels(d);
@@ -406,7 +418,10 @@ int pneumo_me_set_directional(MeDriver *d, const unsigned *state_vrs, const unsi
  * (>= PNEUMO_ME_ERROR, message set). */
 static int eval_f(MeDriver *d, double t, const double *x, double *out) {
     int s;
-    if (t != d->t_fmu) {
+    /* An autonomous FMU (declared: no derivative depends on time) is left at the time it holds for
+     * the stages of a step, which gives the same derivatives without a SetTime per stage; the
+     * FMU's time is set where it is seen: at the ends of steps, events and calls. */
+    if (t != d->t_fmu && !d->autonomous) {
         s = fmi_set_time(d, t);
         if (s > 1) return fmi_fail(d, "SetTime", s, t);
     }
@@ -419,7 +434,7 @@ static int eval_f(MeDriver *d, double t, const double *x, double *out) {
     d->st[S_F]++;
     if (s == 2) return 1;
     if (s > 1) return fmi_fail(d, nm_get_dx(d), s, t);
-    if (!finite_vec(out, d->nx)) {
+    if (!d->kfinite(out, d->nx)) {
         fail(d, PNEUMO_ME_E_NONFINITE, PNEUMO_ME_ERROR,
              "non-finite derivatives at t = %.17g s", t);
         return 1;
@@ -680,8 +695,10 @@ static int locate_event(MeDriver *d, double t0, const double *x0, double t1, dou
 }
 
 static int take_step_events(MeDriver *d, double t1, int *had_event) {
-    int ev = 0, term = 0, s = fmi_completed(d, &ev, &term);
+    int ev = 0, term = 0, s;
     *had_event = 0;
+    if (!d->completed_step) return 0;   /* the FMU declares that it needs no call: no step events */
+    s = fmi_completed(d, &ev, &term);
     if (s > 1) return fmi_fail(d, "CompletedIntegratorStep", s, t1);
     if (term) {
         d->c.terminated = 1;

@@ -57,6 +57,10 @@ int pneumo_me_set_method(MeDriver *d, int method, int max_age);
 /* on = 1 (the default): the fixed-size instances of me_kernels.h (nx <= 8); 0: the run-time-size
  * code (the same arithmetic; for checks that the two agree). Returns 1 if a fixed-size one is used. */
 int pneumo_me_set_fixed_kernels(MeDriver *d, int on);
+/* on = 1 (the default): fmiCompletedIntegratorStep after every accepted step; 0: never (an FMU
+ * that declares needsCompletedIntegratorStep = false, FMI 3.0, or completedIntegratorStepNotNeeded
+ * = true, FMI 2.0, has no step events) */
+int pneumo_me_set_completed_step(MeDriver *d, int on);
 int pneumo_me_set_directional(MeDriver *d, const unsigned *state_vrs, const unsigned *derivative_vrs);
 int pneumo_me_start(MeDriver *d, double t0);
 int pneumo_me_step(void *driver, double t, double h, int unused);

@@ -61,6 +61,8 @@ typedef struct {
 typedef int (*me_step_fn)(MeStepArgs *a, double t0, const double *x0, double h, double *x1, double *err);
 /* M = I * dg - J and its LU factorisation (rb_lu_factor) in place; 1 if singular. */
 typedef int (*me_factor_fn)(int n, const double *J, double dg, double *M, int *piv);
+/* 1 if the n values are all finite (rb_finite; a yes/no answer, so every instance agrees) */
+typedef int (*me_finite_fn)(const double *v, int n);
 
 static int me_rhs(void *ctx, double t, const double *x, double *out) {
     const MeStepArgs *a = (const MeStepArgs *)ctx;
@@ -96,7 +98,17 @@ static int me_factor_generic(int n, const double *J, double dg, double *M, int *
     return me_factor_body(n, J, dg, M, piv);
 }
 
+static int me_finite_generic(const double *v, int n) { return rb_finite(v, n); }
+
 /* ---- the fixed-size instances ------------------------------------------------------------------ */
+
+/* The method of the Model Exchange importer (fmu/loader.py ME_METHOD) also has instances with its
+ * tableau a compile-time constant (me_step_w_N): the stage loop unrolled with the coefficients
+ * and the stage flags known. Same arithmetic, the coefficients taken from the constant instead
+ * of memory (callgrind on the built-in plant's fine step, ROS34PW2 with Jacobian reuse 20, the
+ * master's compiled fine loop: 8920 -> see bench/bench_me.py); the other methods keep the
+ * instances above (4 x 8 constant-method instances compile in 2.5 times the time). */
+#define ME_W_METHOD RB_RA34PW2
 
 /* the solve's scratch is a local array (it stays in registers); flatten: rb_step, the solve, the
  * error norm inlined into one function per size */
@@ -113,6 +125,14 @@ static int me_factor_generic(int n, const double *J, double dg, double *M, int *
     static ME_FLATTEN int me_step_##N(MeStepArgs *a, double t0, const double *x0, double h, double *x1,   \
                                       double *err) {                                                      \
         return me_step_body(a->m, N, me_solve_##N, a, t0, x0, h, x1, err);                                \
+    }                                                                                                     \
+    static int me_finite_##N(const double *v, int n) {                                                    \
+        (void)n;                                                                                          \
+        return rb_finite(v, N);                                                                           \
+    }                                                                                                     \
+    static ME_FLATTEN int me_step_w_##N(MeStepArgs *a, double t0, const double *x0, double h, double *x1, \
+                                        double *err) {                                                    \
+        return me_step_body(&ME_W_METHOD, N, me_solve_##N, a, t0, x0, h, x1, err);                        \
     }
 
 ME_DEF_SIZE(1)
@@ -129,5 +149,9 @@ static const me_step_fn ME_FIXED_STEPS[ME_FIXED_MAX_N] = {me_step_1, me_step_2, 
                                                           me_step_5, me_step_6, me_step_7, me_step_8};
 static const me_factor_fn ME_FIXED_FACTORS[ME_FIXED_MAX_N] = {me_factor_1, me_factor_2, me_factor_3, me_factor_4,
                                                               me_factor_5, me_factor_6, me_factor_7, me_factor_8};
+static const me_step_fn ME_FIXED_W_STEPS[ME_FIXED_MAX_N] = {me_step_w_1, me_step_w_2, me_step_w_3, me_step_w_4,
+                                                            me_step_w_5, me_step_w_6, me_step_w_7, me_step_w_8};
+static const me_finite_fn ME_FIXED_FINITE[ME_FIXED_MAX_N] = {me_finite_1, me_finite_2, me_finite_3, me_finite_4,
+                                                              me_finite_5, me_finite_6, me_finite_7, me_finite_8};
 
 #endif

@@ -220,13 +220,33 @@ int core_col(unsigned ext) {
     return -1;
 }
 
+#if PLANT_INTERFACE_ME
+/* the kept Jacobian (plant_solver.h) has the size of core_jacobian's J (a negative array size otherwise) */
+typedef char core_lin_size_check[sizeof(((PlantSolverWork *)0)->lin) == CORE_NROW * CORE_NCOL * sizeof(double)
+                                 ? 1 : -1];
+#endif
+
 int core_jacobian(PlantCore *c, PlantSolverWork *w, double J[CORE_NROW * CORE_NCOL]) {
 #if PLANT_INTERFACE_ME   /* plant_lin is generated for the Model Exchange build only */
-    double x[PLANT_NX];
-    core_get_x(c, x);
-    w->arg[0] = x; w->arg[1] = &c->u; w->arg[2] = c->p;
-    w->res[0] = J;
-    return plant_lin(w->arg, w->res, w->iw, w->w, 0) ? CORE_EVAL_ERROR : CORE_OK;
+    /* An importer asks for the columns of one Jacobian in as many calls (a seed each): plant_lin
+     * is evaluated once per point and kept until the state, the input (both bit for bit) or the
+     * parameters' generation change; a restored FMU state or a reset forgets it
+     * (plant_work_forget). The same numbers as an evaluation per call. */
+    if (!(w->lin_valid && w->lin_gen == c->p_gen && memcmp(w->lin_z, c->sol.z, sizeof w->lin_z) == 0 &&
+          memcmp(&w->lin_u, &c->u, sizeof c->u) == 0)) {
+        double x[PLANT_NX];
+        w->lin_valid = 0;
+        core_get_x(c, x);
+        w->arg[0] = x; w->arg[1] = &c->u; w->arg[2] = c->p;
+        w->res[0] = w->lin;
+        if (plant_lin(w->arg, w->res, w->iw, w->w, 0)) return CORE_EVAL_ERROR;
+        memcpy(w->lin_z, c->sol.z, sizeof w->lin_z);
+        w->lin_u = c->u;
+        w->lin_gen = c->p_gen;
+        w->lin_valid = 1;
+    }
+    memcpy(J, w->lin, sizeof w->lin);
+    return CORE_OK;
 #else
     (void)c; (void)w; (void)J;
     return CORE_EVAL_ERROR;

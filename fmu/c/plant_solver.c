@@ -78,6 +78,9 @@ const char *plant_error_text(int code) {
 void plant_work_forget(PlantSolverWork *w) {
     w->d_valid = 0;
     w->c_valid = 0;
+#if PLANT_INTERFACE_ME
+    w->lin_valid = 0;
+#endif
 }
 
 /* (u, p)-only terms, recomputed only when u or the parameters' generation differs from the last

@@ -112,6 +112,14 @@ typedef struct {
      * row-major; blk_ok = 0 when the last factorisation fell back to the pivoted LU */
     double bia[4], bib[4], bga[4], bgb[4], bma[4], bmb[4], bsi[4];
     int blk_ok;
+#if PLANT_INTERFACE_ME
+    /* the Model Exchange FMU's partial derivatives (plant_core.c core_jacobian): the dense Jacobian
+     * of plant_lin, kept for the scaled state, input and parameter generation it was evaluated at */
+    double lin[(2 * PLANT_NX + PLANT_NY) * (PLANT_NX + 1)];
+    double lin_z[PLANT_NX], lin_u;
+    unsigned long lin_gen;
+    int lin_valid;
+#endif
 } PlantSolverWork;
 
 /* Return codes of plant_integrate. */
@@ -132,7 +140,8 @@ void plant_solver_invalidate(PlantSolverState *s);
  * caller that changes p without changing p_gen, or that hands w parameters of another origin
  * (an FMU state restored, a reset), calls plant_work_forget(w) first. */
 
-/* Forget the (u, p) terms kept in w (the next evaluation recomputes them). */
+/* Forget the (u, p) terms kept in w (the next evaluation recomputes them), and the Model Exchange
+ * FMU's kept Jacobian. */
 void plant_work_forget(PlantSolverWork *w);
 
 /* Advance s->z by H seconds with input u and parameters p of generation p_gen. */
