@@ -13,6 +13,13 @@ Each figure includes setting the input and reading two outputs (dp, beta) per st
 * CS FMU (FMI 2): the master's compiled fine loop (cosim/c/fine_loop.c) and FmuPlant.bind().step.
 Prints microseconds per step and ratios to the CS fine loop, plus the real-time factor.
 
+The ME / CS ratio of issue 24 (row 3: the ME step within 1.25 times the CS step) is the last
+block: both FMUs opened as the master opens them (FmuPlant: the ME one with the loader's method,
+ROS34PW2 with Jacobian reuse 20) and driven by the master's compiled fine loop with the same
+input, held over 100 fine steps as the controller holds it (91 Hz), alternating, best of the
+repetitions. (The rows above give the ME runs an input that changes at every fine step and the CS
+loop a constant one, which costs ME the (u, p) terms at every step: not the master's case.)
+
 Run: .venv/bin/python bench/bench_me.py [seconds]
      .venv/bin/python bench/bench_me.py fig7 BASELINE_ME.fmu [repeats]   (see bench_fig7)
 """
@@ -183,6 +190,40 @@ def bench_cs(path, start, u):
     return res
 
 
+def bench_master_loop(path, kind, start, cmds, per=100):
+    """Seconds per fine step of the FMU driven as the master drives it: FmuPlant.open(path, kind)
+    bound to u_valve -> dp, beta and the compiled fine loop (cosim.fine_loop), ``per`` fine steps
+    per value of ``cmds``; also the last beta [rad] (the two kinds agree to the solvers' error)."""
+    from cosim.fine_loop import native_block
+
+    with FmuPlant.open(path, kind=kind) as plant:
+        plant.setup(start_values=start)
+        io = plant.bind(inputs=["u_valve"], outputs=OUTS)
+        blk = native_block(io)
+        if blk is None:
+            raise SystemExit(f"bench_me: no compiled fine loop for the {kind} FMU {path}")
+        blk.configure(H, False, 10.0, 0)
+        t0 = time.perf_counter()
+        for c in cmds:
+            y = blk.run_period(per, float(c), 0.0)
+        el = (time.perf_counter() - t0) / (len(cmds) * per)
+        return el, float(y[1])
+
+
+def master_ratio(me3, cs2, start, u0, seconds, reps=5):
+    """Best-of-``reps`` seconds per fine step of ME and CS in the master's fine loop, alternating."""
+    per = 100
+    t = np.arange(max(1, int(round(seconds / H / per)))) * per * H
+    cmds = u0 + 0.5 * np.sin(2 * np.pi * 2.0 * t) + np.where(t > 0.01, 0.2, 0.0)
+    best = {"me": float("inf"), "cs": float("inf")}
+    beta = {}
+    for _ in range(reps):
+        for kind, path in (("me", me3), ("cs", cs2)):
+            el, beta[kind] = bench_master_loop(path, kind, start, cmds, per)
+            best[kind] = min(best[kind], el)
+    return best, beta, len(cmds) * per
+
+
 def main(seconds: float = 2.0):
     params = ParameterSet.paper()
     model = build_plant(params.options)
@@ -223,6 +264,13 @@ def main(seconds: float = 2.0):
     base_name, old, _ = next(r for r in rows if r[0].startswith("baseline"))
     best = min(t for name, t, _ in rows if "C loop" in name)
     print(f"speed-up of the best compiled ME path over '{base_name}': {old / best:.1f}x")
+
+    mb, beta, nm = master_ratio(me3, cs2, start, tr.u, seconds)
+    print(f"\nthe master's compiled fine loop, the same input held over 100 fine steps ({nm} steps, best of 5):")
+    for kind, name in (("me", "ME3 FMU (loader: ROS34PW2, J reuse 20)"), ("cs", "CS2 FMU (ROS4 L-stable)")):
+        print(f"{name:50s} {us(mb[kind]):9.2f} {mb[kind] / mb['cs']:8.2f} {H / mb[kind]:9.1f}x")
+    print(f"ME / CS per fine step: {mb['me'] / mb['cs']:.3f} (goal <= 1.25, issue 24 row 3); "
+          f"final beta ME - CS: {beta['me'] - beta['cs']:.2e} rad")
 
 
 

@@ -183,7 +183,7 @@ static int fmi_set_time(MeDriver *d, double t) {
     d->t_fmu = t;
     return d->major == 2 ? (int)d->fn.SetTime2(d->inst, t) : (int)d->fn.SetTime3(d->inst, t);
 }
-static int fmi_set_x(MeDriver *d, const double *x) {
+static ME_ALWAYS_INLINE int fmi_set_x(MeDriver *d, const double *x) {
     int s = d->major == 2 ? (int)d->fn.SetX2(d->inst, x, d->nx) : (int)d->fn.SetX3(d->inst, x, d->nx);
     d->x_synced = x == d->x && s <= 1;
     return s;
@@ -191,7 +191,7 @@ static int fmi_set_x(MeDriver *d, const double *x) {
 static int fmi_get_x(MeDriver *d, double *x) {
     return d->major == 2 ? (int)d->fn.GetX2(d->inst, x, d->nx) : (int)d->fn.GetX3(d->inst, x, d->nx);
 }
-static int fmi_get_dx(MeDriver *d, double *dx) {
+static ME_ALWAYS_INLINE int fmi_get_dx(MeDriver *d, double *dx) {
     return d->major == 2 ? (int)d->fn.GetDx2(d->inst, dx, d->nx) : (int)d->fn.GetDx3(d->inst, dx, d->nx);
 }
 static int fmi_get_z(MeDriver *d, double *z) {

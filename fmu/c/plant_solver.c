@@ -107,12 +107,19 @@ static int eval_pre_new(PlantSolverWork *w, double u, const double *p, unsigned 
     return 0;
 }
 
-static inline int eval_pre(PlantSolverWork *w, double u, const double *p, unsigned long p_gen) {
+/* the (u, p) terms kept in w are those of u and p_gen */
+static inline int pre_kept(const PlantSolverWork *w, double u, unsigned long p_gen) {
 #if PLANT_PRE_CACHE
     /* c_valid implies d_valid (d's recomputation clears c_valid) */
-    if (w->c_valid && w->d_gen == p_gen && memcmp(&w->c_u, &u, sizeof u) == 0) return 0;
+    return w->c_valid && w->d_gen == p_gen && memcmp(&w->c_u, &u, sizeof u) == 0;
+#else
+    (void)w; (void)u; (void)p_gen;
+    return 0;
 #endif
-    return eval_pre_new(w, u, p, p_gen);
+}
+
+static inline int eval_pre(PlantSolverWork *w, double u, const double *p, unsigned long p_gen) {
+    return pre_kept(w, u, p_gen) ? 0 : eval_pre_new(w, u, p, p_gen);
 }
 
 static int eval_f(PlantSolverWork *w, const double *z, double u, const double *p, double *out) {
@@ -134,16 +141,36 @@ int plant_rhs(PlantSolverWork *w, const double *z, double u, const double *p, un
     return eval_f(w, z, u, p, zdot) ? PLANT_ERR_EVAL : PLANT_OK;
 }
 
-int plant_rhs_unchecked(PlantSolverWork *w, const double *z, double u, const double *p, unsigned long p_gen,
-                        double *zdot) {
+/* plant_f with the kept (u, p) terms; the input through the kept copy (w->c_u: u bit for bit
+ * after eval_pre), so that nothing of the caller's frame is needed after the call */
+static int rhs_kept_pre(PlantSolverWork *w, const double *z, const double *p, double *zdot) {
+    w->arg[0] = z; w->arg[1] = w->c; w->arg[2] = &w->c_u; w->arg[3] = p;
+    w->res[0] = zdot;
+    return plant_f(w->arg, w->res, w->iw, w->w, 0);
+}
+
+#if defined(__GNUC__)
+#define PLANT_NOINLINE __attribute__((noinline))
+#else
+#define PLANT_NOINLINE
+#endif
+
+/* plant_rhs_unchecked when the (u, p) terms are to be evaluated first (once per input change) */
+static PLANT_NOINLINE int rhs_new_pre(PlantSolverWork *w, const double *z, double u, const double *p,
+                                      unsigned long p_gen, double *zdot) {
     int i;
-    if (eval_pre(w, u, p, p_gen)) {   /* a non-finite (u, p) term: the derivatives are not finite either */
+    if (eval_pre_new(w, u, p, p_gen)) {   /* a non-finite (u, p) term: the derivatives are not finite either */
         for (i = 0; i < NX; ++i) zdot[i] = NAN;
         return PLANT_OK;
     }
-    w->arg[0] = z; w->arg[1] = w->c; w->arg[2] = &u; w->arg[3] = p;
-    w->res[0] = zdot;
-    return plant_f(w->arg, w->res, w->iw, w->w, 0) ? PLANT_ERR_EVAL : PLANT_OK;
+    return rhs_kept_pre(w, z, p, zdot);
+}
+
+int plant_rhs_unchecked(PlantSolverWork *w, const double *z, double u, const double *p, unsigned long p_gen,
+                        double *zdot) {
+    /* once per derivative call of the Model Exchange FMU: the usual case (the terms kept) in a
+     * frame of its own that ends in plant_f (a tail call), the rest out of line */
+    return pre_kept(w, u, p_gen) ? rhs_kept_pre(w, z, p, zdot) : rhs_new_pre(w, z, u, p, p_gen, zdot);
 }
 
 int plant_outputs(PlantSolverWork *w, const double *z, double u, const double *p, double *y) {

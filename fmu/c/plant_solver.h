@@ -154,8 +154,8 @@ int plant_outputs(PlantSolverWork *w, const double *z, double u, const double *p
 /* Scaled derivative dz/dt at state z. */
 int plant_rhs(PlantSolverWork *w, const double *z, double u, const double *p, unsigned long p_gen, double *zdot);
 
-/* The same without the finiteness check (the Model Exchange FMU's derivatives): non-zero only
- * when the generated code fails. */
+/* The same without the finiteness check (the Model Exchange FMU's derivatives): non-zero (the
+ * generated code's status) only when the generated code fails. */
 int plant_rhs_unchecked(PlantSolverWork *w, const double *z, double u, const double *p, unsigned long p_gen,
                         double *zdot);
 
