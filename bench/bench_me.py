@@ -191,9 +191,11 @@ def bench_cs(path, start, u):
 
 
 def bench_master_loop(path, kind, start, cmds, per=100):
-    """Seconds per fine step of the FMU driven as the master drives it: FmuPlant.open(path, kind)
-    bound to u_valve -> dp, beta and the compiled fine loop (cosim.fine_loop), ``per`` fine steps
-    per value of ``cmds``; also the last beta [rad] (the two kinds agree to the solvers' error)."""
+    """CPU seconds of this thread per fine step of the FMU driven as the master drives it:
+    FmuPlant.open(path, kind) bound to u_valve -> dp, beta and the compiled fine loop
+    (cosim.fine_loop), ``per`` fine steps per value of ``cmds``; also the last beta [rad] (the two
+    kinds agree to the solvers' error). CPU time, as bench_goals.py takes it: a shared, loaded
+    machine disturbs it far less than wall time."""
     from cosim.fine_loop import native_block
 
     with FmuPlant.open(path, kind=kind) as plant:
@@ -203,15 +205,15 @@ def bench_master_loop(path, kind, start, cmds, per=100):
         if blk is None:
             raise SystemExit(f"bench_me: no compiled fine loop for the {kind} FMU {path}")
         blk.configure(H, False, 10.0, 0)
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         for c in cmds:
             y = blk.run_period(per, float(c), 0.0)
-        el = (time.perf_counter() - t0) / (len(cmds) * per)
+        el = (time.thread_time() - t0) / (len(cmds) * per)
         return el, float(y[1])
 
 
-def master_ratio(me3, cs2, start, u0, seconds, reps=5):
-    """Best-of-``reps`` seconds per fine step of ME and CS in the master's fine loop, alternating."""
+def master_ratio(me3, cs2, start, u0, seconds, reps=9):
+    """Best-of-``reps`` CPU seconds per fine step of ME and CS in the master's fine loop, alternating."""
     per = 100
     t = np.arange(max(1, int(round(seconds / H / per)))) * per * H
     cmds = u0 + 0.5 * np.sin(2 * np.pi * 2.0 * t) + np.where(t > 0.01, 0.2, 0.0)
@@ -266,7 +268,8 @@ def main(seconds: float = 2.0):
     print(f"speed-up of the best compiled ME path over '{base_name}': {old / best:.1f}x")
 
     mb, beta, nm = master_ratio(me3, cs2, start, tr.u, seconds)
-    print(f"\nthe master's compiled fine loop, the same input held over 100 fine steps ({nm} steps, best of 5):")
+    print(f"\nthe master's compiled fine loop, the same input held over 100 fine steps ({nm} steps, "
+          f"CPU time, best of 9):")
     for kind, name in (("me", "ME3 FMU (loader: ROS34PW2, J reuse 20)"), ("cs", "CS2 FMU (ROS4 L-stable)")):
         print(f"{name:50s} {us(mb[kind]):9.2f} {mb[kind] / mb['cs']:8.2f} {H / mb[kind]:9.1f}x")
     print(f"ME / CS per fine step: {mb['me'] / mb['cs']:.3f} (goal <= 1.25, issue 24 row 3); "

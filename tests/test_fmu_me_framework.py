@@ -118,6 +118,56 @@ def test_directional_and_adjoint_derivatives_match_casadi(fmu_me3):
     fmu.freeInstance()
 
 
+def test_kept_jacobian_follows_every_change(fmu_me3):
+    """The FMU evaluates its Jacobian once per point for the columns asked one call each
+    (plant_core.c core_jacobian): after a change of the states, the input, a parameter or an FMU
+    state restored, the directional derivatives are those of a fresh instance at that point, bit
+    for bit, and not the kept ones."""
+    m = model()
+    nx = m.nx
+    vec = ctypes.c_double * nx
+
+    def jacobian(fmu, vr):
+        unknowns = [vr[f"der({s})"] for s in m.state_names] + [vr[n] for n in m.output_names]
+        knowns = [vr[s] for s in m.state_names] + [vr["u_valve"]]
+        return np.column_stack([fmu.getDirectionalDerivative(unknowns, knowns, list(np.eye(len(knowns))[j]))
+                                for j in range(len(knowns))])
+
+    def fresh(x, u, p_supply):
+        f2, vr2 = _initialised(fmu_me3)
+        f2.setContinuousStates(vec(*x), nx)
+        f2.setFloat64([vr2["u_valve"], vr2["p_supply"]], [u, p_supply])
+        J = jacobian(f2, vr2)
+        f2.terminate()
+        f2.freeInstance()
+        return J
+
+    fmu, vr = _initialised(fmu_me3)
+    x0 = vec()
+    fmu.getContinuousStates(x0, nx)
+    x0 = np.array(x0)
+    u0, ps0 = fmu.getFloat64([vr["u_valve"], vr["p_supply"]])
+    J0 = jacobian(fmu, vr)
+    np.testing.assert_array_equal(jacobian(fmu, vr), J0)   # kept: the same numbers
+    blob = fmu.serializeFMUState(fmu.getFMUState())
+    x1 = x0 * (1 + 1e-3 * np.arange(1, nx + 1))
+    fmu.setContinuousStates(vec(*x1), nx)
+    J1 = jacobian(fmu, vr)
+    fmu.setFloat64([vr["u_valve"]], [u0 + 0.2])
+    J2 = jacobian(fmu, vr)
+    fmu.setFloat64([vr["p_supply"]], [ps0 * 1.05])
+    J3 = jacobian(fmu, vr)
+    for a, b in ((J0, J1), (J1, J2), (J2, J3)):
+        assert not np.array_equal(a, b)
+    np.testing.assert_array_equal(J1, fresh(x1, u0, ps0))
+    np.testing.assert_array_equal(J2, fresh(x1, u0 + 0.2, ps0))
+    np.testing.assert_array_equal(J3, fresh(x1, u0 + 0.2, ps0 * 1.05))
+    fmu.setFMUState(fmu.deserializeFMUState(blob))
+    np.testing.assert_array_equal(jacobian(fmu, vr), J0)
+    fmu.terminate()
+    fmu.freeInstance()
+
+
 def test_fmu_state_restores_derivatives_bit_for_bit(fmu_me3):
     fmu, vr = _initialised(fmu_me3)
     nx = model().nx

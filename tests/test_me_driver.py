@@ -21,7 +21,7 @@ from fmpy.fmi2 import FMU2Model
 from fmpy.fmi3 import FMU3Model
 
 from fmu.errors import FmuCallError, FmuUsageError
-from fmu.me import TERMINATE, MeIntegrator, is_autonomous
+from fmu.me import TERMINATE, MeIntegrator, is_autonomous, needs_completed_integrator_step
 from fmu_fixtures import H, TOL, model, reference, relative_errors, trim
 
 FAST = {"method": "ros34pw2", "jacobian_reuse": 20}
@@ -105,6 +105,35 @@ def test_me3_matches_reference(fmu_me3, case, opts):
     assert err[worst] <= TOL, f"{worst}: {err[worst]:.2e} ({err})"
     assert st["steps"] < 1.6 * len(u)   # about one internal step per fine step
     assert st["state_events"] == st["time_events"] == 0
+
+
+def test_completed_step_called_as_declared(fmu_me3, ball2):  # noqa: F811
+    """fmiCompletedIntegratorStep is left out for an FMU that declares it needs none (FMI 3.0:
+    needsCompletedIntegratorStep, default false; FMI 2.0: completedIntegratorStepNotNeeded, default
+    false), which has no step events: the same trajectory bit for bit as with the call."""
+    def xml(version, attrs):
+        return f'<fmiModelDescription fmiVersion="{version}"><ModelExchange modelIdentifier="m" {attrs}/>' \
+               '</fmiModelDescription>'
+    assert needs_completed_integrator_step(xml("2.0", ""))
+    assert not needs_completed_integrator_step(xml("2.0", 'completedIntegratorStepNotNeeded="true"'))
+    assert not needs_completed_integrator_step(xml("3.0", ""))
+    assert needs_completed_integrator_step(xml("3.0", 'needsCompletedIntegratorStep="true"'))
+    assert not needs_completed_integrator_step(fmu_me3) and not needs_completed_integrator_step(ball2)
+    _, u, _ = reference(1100, "sine", 0.25)
+    u = u[:300]
+    names = model().output_names
+    runs = []
+    for completed in (None, True):
+        m = _plant(fmu_me3, 1100, completed_step=completed, **FAST)
+        try:
+            assert m.me.completed_step is (completed is True)
+            runs.append((m.run(0.0, u, ["u_valve"], names), m.me.states, m.me.stats))
+        finally:
+            m.close()
+    (Ya, xa, sa), (Yb, xb, sb) = runs
+    np.testing.assert_array_equal(Ya, Yb)
+    np.testing.assert_array_equal(xa, xb)
+    assert sa == sb
 
 
 def test_python_step_equals_compiled_run(fmu_me3):

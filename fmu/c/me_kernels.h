@@ -105,9 +105,10 @@ static int me_finite_generic(const double *v, int n) { return rb_finite(v, n); }
 /* The method of the Model Exchange importer (fmu/loader.py ME_METHOD) also has instances with its
  * tableau a compile-time constant (me_step_w_N): the stage loop unrolled with the coefficients
  * and the stage flags known. Same arithmetic, the coefficients taken from the constant instead
- * of memory (callgrind on the built-in plant's fine step, ROS34PW2 with Jacobian reuse 20, the
- * master's compiled fine loop: 8920 -> see bench/bench_me.py); the other methods keep the
- * instances above (4 x 8 constant-method instances compile in 2.5 times the time). */
+ * of memory. Callgrind, the built-in plant in the master's compiled fine loop (ROS34PW2, Jacobian
+ * reuse 20, input held over 100 fine steps): 8921 -> 8752 instructions per fine step; the
+ * library compiles in 5.3 s of CPU instead of 3.5 s (once: cached, and prebuilt at install). The
+ * other methods keep the instances above (a constant tableau for all four: 2.5 times the time). */
 #define ME_W_METHOD RB_RA34PW2
 
 /* the solve's scratch is a local array (it stays in registers); flatten: rb_step, the solve, the
