@@ -16,9 +16,10 @@ Prints microseconds per step and ratios to the CS fine loop, plus the real-time 
 The ME / CS ratio of issue 24 (row 3: the ME step within 1.25 times the CS step) is the last
 block: both FMUs opened as the master opens them (FmuPlant: the ME one with the loader's method,
 ROS34PW2 with Jacobian reuse 20) and driven by the master's compiled fine loop with the same
-input, held over 100 fine steps as the controller holds it (91 Hz), alternating, best of the
-repetitions. (The rows above give the ME runs an input that changes at every fine step and the CS
-loop a constant one, which costs ME the (u, p) terms at every step: not the master's case.)
+input, held over 100 fine steps as the controller holds it (91 Hz), in alternating blocks of 1000
+fine steps, the least CPU time per block of each. (The rows above give the ME runs an input that
+changes at every fine step and the CS loop a constant one, which costs ME the (u, p) terms at
+every step: not the master's case.)
 
 Run: .venv/bin/python bench/bench_me.py [seconds]
      .venv/bin/python bench/bench_me.py fig7 BASELINE_ME.fmu [repeats]   (see bench_fig7)
@@ -190,40 +191,43 @@ def bench_cs(path, start, u):
     return res
 
 
-def bench_master_loop(path, kind, start, cmds, per=100):
-    """CPU seconds of this thread per fine step of the FMU driven as the master drives it:
-    FmuPlant.open(path, kind) bound to u_valve -> dp, beta and the compiled fine loop
-    (cosim.fine_loop), ``per`` fine steps per value of ``cmds``; also the last beta [rad] (the two
-    kinds agree to the solvers' error). CPU time, as bench_goals.py takes it: a shared, loaded
-    machine disturbs it far less than wall time."""
+def _master_block(path, kind, start, stack):
+    """The FMU opened as the master opens it (FmuPlant, u_valve -> dp, beta) and its compiled fine
+    loop (cosim.fine_loop), kept open on ``stack`` (contextlib.ExitStack)."""
     from cosim.fine_loop import native_block
 
-    with FmuPlant.open(path, kind=kind) as plant:
-        plant.setup(start_values=start)
-        io = plant.bind(inputs=["u_valve"], outputs=OUTS)
-        blk = native_block(io)
-        if blk is None:
-            raise SystemExit(f"bench_me: no compiled fine loop for the {kind} FMU {path}")
-        blk.configure(H, False, 10.0, 0)
-        t0 = time.thread_time()
-        for c in cmds:
-            y = blk.run_period(per, float(c), 0.0)
-        el = (time.thread_time() - t0) / (len(cmds) * per)
-        return el, float(y[1])
+    plant = stack.enter_context(FmuPlant.open(path, kind=kind))
+    plant.setup(start_values=start)
+    blk = native_block(plant.bind(inputs=["u_valve"], outputs=OUTS))
+    if blk is None:
+        raise SystemExit(f"bench_me: no compiled fine loop for the {kind} FMU {path}")
+    blk.configure(H, False, 10.0, 0)
+    return blk
 
 
-def master_ratio(me3, cs2, start, u0, seconds, reps=9):
-    """Best-of-``reps`` CPU seconds per fine step of ME and CS in the master's fine loop, alternating."""
-    per = 100
-    t = np.arange(max(1, int(round(seconds / H / per)))) * per * H
+def master_ratio(me3, cs2, start, u0, seconds, per=100, block=10):
+    """CPU seconds of this thread per fine step of ME and CS in the master's compiled fine loop:
+    both FMUs driven side by side with the same input sequence, held over ``per`` fine steps (a
+    controller sample), timed in blocks of ``block`` samples, alternating; the least time per
+    block of each (CPU time, as bench_goals.py takes it, and short blocks: on a shared, loaded
+    machine some blocks of each run undisturbed). Also the final beta [rad] of each."""
+    import contextlib
+
+    n = max(block, int(round(seconds / H / per)) // block * block)
+    t = np.arange(n) * per * H
     cmds = u0 + 0.5 * np.sin(2 * np.pi * 2.0 * t) + np.where(t > 0.01, 0.2, 0.0)
     best = {"me": float("inf"), "cs": float("inf")}
-    beta = {}
-    for _ in range(reps):
-        for kind, path in (("me", me3), ("cs", cs2)):
-            el, beta[kind] = bench_master_loop(path, kind, start, cmds, per)
-            best[kind] = min(best[kind], el)
-    return best, beta, len(cmds) * per
+    with contextlib.ExitStack() as stack:
+        blks = {"me": _master_block(me3, "me", start, stack), "cs": _master_block(cs2, "cs", start, stack)}
+        for k0 in range(0, n, block):
+            for kind, blk in blks.items():
+                t0 = time.thread_time()
+                for c in cmds[k0:k0 + block]:
+                    y = blk.run_period(per, float(c), 0.0)
+                best[kind] = min(best[kind], (time.thread_time() - t0) / (block * per))
+                if k0 + block >= n:
+                    best[kind + "_beta"] = float(y[1])
+    return best, {k: best.pop(k + "_beta") for k in ("me", "cs")}, n * per
 
 
 def main(seconds: float = 2.0):
@@ -267,9 +271,9 @@ def main(seconds: float = 2.0):
     best = min(t for name, t, _ in rows if "C loop" in name)
     print(f"speed-up of the best compiled ME path over '{base_name}': {old / best:.1f}x")
 
-    mb, beta, nm = master_ratio(me3, cs2, start, tr.u, seconds)
+    mb, beta, nm = master_ratio(me3, cs2, start, tr.u, 10 * seconds)   # short blocks: cheap, many
     print(f"\nthe master's compiled fine loop, the same input held over 100 fine steps ({nm} steps, "
-          f"CPU time, best of 9):")
+          f"CPU time, the least of blocks of 1000 steps, alternating):")
     for kind, name in (("me", "ME3 FMU (loader: ROS34PW2, J reuse 20)"), ("cs", "CS2 FMU (ROS4 L-stable)")):
         print(f"{name:50s} {us(mb[kind]):9.2f} {mb[kind] / mb['cs']:8.2f} {H / mb[kind]:9.1f}x")
     print(f"ME / CS per fine step: {mb['me'] / mb['cs']:.3f} (goal <= 1.25, issue 24 row 3); "
