@@ -13,6 +13,14 @@ Each figure includes setting the input and reading two outputs (dp, beta) per st
 * CS FMU (FMI 2): the master's compiled fine loop (cosim/c/fine_loop.c) and FmuPlant.bind().step.
 Prints microseconds per step and ratios to the CS fine loop, plus the real-time factor.
 
+The ME / CS ratio of issue 24 (row 3: the ME step within 1.25 times the CS step) is the last
+block: both FMUs opened as the master opens them (FmuPlant: the ME one with the loader's method,
+ROS34PW2 with Jacobian reuse 20) and driven by the master's compiled fine loop with the same
+input, held over 100 fine steps as the controller holds it (91 Hz), in alternating blocks of 1000
+fine steps, the least CPU time per block of each. (The rows above give the ME runs an input that
+changes at every fine step and the CS loop a constant one, which costs ME the (u, p) terms at
+every step: not the master's case.)
+
 Run: .venv/bin/python bench/bench_me.py [seconds]
      .venv/bin/python bench/bench_me.py fig7 BASELINE_ME.fmu [repeats]   (see bench_fig7)
 """
@@ -183,6 +191,45 @@ def bench_cs(path, start, u):
     return res
 
 
+def _master_block(path, kind, start, stack):
+    """The FMU opened as the master opens it (FmuPlant, u_valve -> dp, beta) and its compiled fine
+    loop (cosim.fine_loop), kept open on ``stack`` (contextlib.ExitStack)."""
+    from cosim.fine_loop import native_block
+
+    plant = stack.enter_context(FmuPlant.open(path, kind=kind))
+    plant.setup(start_values=start)
+    blk = native_block(plant.bind(inputs=["u_valve"], outputs=OUTS))
+    if blk is None:
+        raise SystemExit(f"bench_me: no compiled fine loop for the {kind} FMU {path}")
+    blk.configure(H, False, 10.0, 0)
+    return blk
+
+
+def master_ratio(me3, cs2, start, u0, seconds, per=100, block=10):
+    """CPU seconds of this thread per fine step of ME and CS in the master's compiled fine loop:
+    both FMUs driven side by side with the same input sequence, held over ``per`` fine steps (a
+    controller sample), timed in blocks of ``block`` samples, alternating; the least time per
+    block of each (CPU time, as bench_goals.py takes it, and short blocks: on a shared, loaded
+    machine some blocks of each run undisturbed). Also the final beta [rad] of each."""
+    import contextlib
+
+    n = max(block, int(round(seconds / H / per)) // block * block)
+    t = np.arange(n) * per * H
+    cmds = u0 + 0.5 * np.sin(2 * np.pi * 2.0 * t) + np.where(t > 0.01, 0.2, 0.0)
+    best = {"me": float("inf"), "cs": float("inf")}
+    with contextlib.ExitStack() as stack:
+        blks = {"me": _master_block(me3, "me", start, stack), "cs": _master_block(cs2, "cs", start, stack)}
+        for k0 in range(0, n, block):
+            for kind, blk in blks.items():
+                t0 = time.thread_time()
+                for c in cmds[k0:k0 + block]:
+                    y = blk.run_period(per, float(c), 0.0)
+                best[kind] = min(best[kind], (time.thread_time() - t0) / (block * per))
+                if k0 + block >= n:
+                    best[kind + "_beta"] = float(y[1])
+    return best, {k: best.pop(k + "_beta") for k in ("me", "cs")}, n * per
+
+
 def main(seconds: float = 2.0):
     params = ParameterSet.paper()
     model = build_plant(params.options)
@@ -223,6 +270,14 @@ def main(seconds: float = 2.0):
     base_name, old, _ = next(r for r in rows if r[0].startswith("baseline"))
     best = min(t for name, t, _ in rows if "C loop" in name)
     print(f"speed-up of the best compiled ME path over '{base_name}': {old / best:.1f}x")
+
+    mb, beta, nm = master_ratio(me3, cs2, start, tr.u, 10 * seconds)   # short blocks: cheap, many
+    print(f"\nthe master's compiled fine loop, the same input held over 100 fine steps ({nm} steps, "
+          f"CPU time, the least of blocks of 1000 steps, alternating):")
+    for kind, name in (("me", "ME3 FMU (loader: ROS34PW2, J reuse 20)"), ("cs", "CS2 FMU (ROS4 L-stable)")):
+        print(f"{name:50s} {us(mb[kind]):9.2f} {mb[kind] / mb['cs']:8.2f} {H / mb[kind]:9.1f}x")
+    print(f"ME / CS per fine step: {mb['me'] / mb['cs']:.3f} (goal <= 1.25, issue 24 row 3); "
+          f"final beta ME - CS: {beta['me'] - beta['cs']:.2e} rad")
 
 
 
