@@ -159,10 +159,18 @@ def save_figure(fig, path, dpi: int = 120, tight: bool = True, fast_png: bool = 
     ``tight``: crop to the drawn content (``bbox_inches="tight"``), which draws the figure twice;
     figures laid out with fixed margins pass ``False`` and are drawn once. ``fast_png``: a PNG
     compressed at zlib level 1 (the same pixels, a file ~15 % larger, a tenth of the figure's
-    time less than Pillow's default level 6)."""
+    time less than Pillow's default level 6). An SVG is written without its date and with fixed
+    element ids, so that the same figure gives the same file."""
     path = Path(path)
     buf = io.BytesIO()
     fmt = path.suffix.lstrip(".").lower() or "png"
-    extra = {"pil_kwargs": {"compress_level": 1}} if fast_png and fmt == "png" else {}
-    fig.savefig(buf, format=fmt, dpi=dpi, bbox_inches="tight" if tight else None, **extra)
+    extra: dict = {"pil_kwargs": {"compress_level": 1}} if fast_png and fmt == "png" else {}
+    if fmt == "svg":
+        import matplotlib
+
+        extra["metadata"] = {"Date": None}
+        with matplotlib.rc_context({"svg.hashsalt": "pneumo"}):  # else a random salt per file
+            fig.savefig(buf, format=fmt, dpi=dpi, bbox_inches="tight" if tight else None, **extra)
+    else:
+        fig.savefig(buf, format=fmt, dpi=dpi, bbox_inches="tight" if tight else None, **extra)
     return atomic_write_bytes(path, buf.getvalue())

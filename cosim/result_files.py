@@ -11,47 +11,79 @@ from typing import TYPE_CHECKING
 from common.atomic import atomic_write_json, atomic_write_text
 
 if TYPE_CHECKING:
+    from .figure_jobs import FigureJob
     from .result import Result, RunResult
     from .summary import Summary
 
 
-def write_plots(result: RunResult, out: Path) -> list[str]:
-    """The figures of the run ``result`` written into ``out``; returns their file names."""
-    from . import plots
+#: the figure formats: the file suffix, matplotlib's backend chosen by it (``save_figure``)
+PLOT_FORMATS = ("png", "svg")
 
+
+def draws_figures(result: RunResult, plots: bool | None) -> bool:
+    """Whether the run ``result`` gets its figures: ``plots`` (default the scenario's
+    ``outputs.plots``), never for an interrupted run."""
+    return result.status != "interrupted" and bool(plots if plots is not None else result.scenario.outputs.plots)
+
+
+def run_figures(result: RunResult, out: Path, fmt: str = "png") -> list[FigureJob]:
+    """The figures drawn from the recorded columns alone (tracking, input/output, estimates), to be
+    written into ``out`` as ``fmt`` (:data:`PLOT_FORMATS`)."""
+    from .figure_jobs import FigureJob
+
+    if fmt not in PLOT_FORMATS:
+        raise ValueError(f"plot format '{fmt}': give one of {', '.join(PLOT_FORMATS)}")
     sc = result.scenario
     rec = result.recorder
-    written: list[str] = []
     if rec.n < 2:
-        return written
+        return []
     sw = sc.controller.switch_time if sc.controller.kind != "lead" else None
-    title = f"{sc.name}: nominal beta = {sc.reference.nominal:g} counts"
-    p = out / "tracking.png"
-    plots.plot_tracking(rec, p, title, sw)
-    written.append(p.name)
+    jobs = [FigureJob("cosim.plots:plot_tracking",
+                      (rec, out / f"tracking.{fmt}", f"{sc.name}: nominal beta = {sc.reference.nominal:g} counts", sw),
+                      out / f"tracking.{fmt}")]
     if sc.figure == "fig3" or sc.controller.kind == "lead":
-        p = out / "input_output.png"
-        plots.plot_io(rec, p, f"{sc.name}: input (upper) and output (lower)")
-        written.append(p.name)
+        p = out / f"input_output.{fmt}"
+        jobs.append(FigureJob("cosim.plots:plot_io", (rec, p, f"{sc.name}: input (upper) and output (lower)"), p))
     if sc.controller.kind != "lead":
-        p = out / "estimates.png"
-        plots.plot_estimates(rec, p, sc.controller.order, f"{sc.name}: online estimates (eq. 16-17)", sw)
-        written.append(p.name)
-    ident = result.offline.get("identify")
-    if ident:
-        from .identify_io import plot_theta_history
+        p = out / f"estimates.{fmt}"
+        jobs.append(FigureJob("cosim.plots:plot_estimates",
+                              (rec, p, sc.controller.order, f"{sc.name}: online estimates (eq. 16-17)", sw), p))
+    return jobs
 
-        p = out / "theta_history.png"
-        plot_theta_history(ident["_result"], p, Ts=sc.Ts)
-        written.append(p.name)
-    return written
+
+def offline_figures(result: RunResult, out: Path, fmt: str = "png") -> list[FigureJob]:
+    """The figures of the offline analysis (the estimates of the offline RLS against time)."""
+    from .figure_jobs import FigureJob
+
+    ident = result.offline.get("identify")
+    if not ident or result.recorder.n < 2:
+        return []
+    p = out / f"theta_history.{fmt}"
+    return [FigureJob("cosim.identify_io:plot_theta_history", (ident["_result"], p), p, {"Ts": result.scenario.Ts})]
+
+
+def write_plots(result: RunResult, out: Path, fmt: str = "png", plotter=None, pending=None) -> list[str]:
+    """The figures of the run ``result`` written into ``out``; returns their file names.
+
+    ``plotter``: what draws them (:class:`cosim.plot_worker.PlotWorker`; default this process);
+    ``pending``: the :func:`run_figures` already submitted to it (:func:`cosim.runner.run_to_dir`
+    submits them as soon as the simulation ends)."""
+    from .figure_jobs import IN_PROCESS
+
+    plotter = plotter or IN_PROCESS
+    if pending is None:
+        pending = plotter.submit(run_figures(result, out, fmt))
+    offline = offline_figures(result, out, fmt)
+    later = plotter.submit(offline) if offline else None
+    return pending.result() + (later.result() if later else [])
 
 
 def write_into(result: Result, folder: Path, plots: bool | None = None, fmu_log: bool = True,
-               csv: bool = True) -> Summary:
+               csv: bool = True, fmt: str = "png", plotter=None, pending=None) -> Summary:
     """Write results.csv, summary.json, the figures (and fmu.log) into the existing ``folder``
     in that order, so that a failing plot never loses the results; returns the summary.
-    ``csv=False``: results.csv is there already (:func:`cosim.runner.run_to_dir` writes it first)."""
+    ``csv=False``: results.csv is there already (:func:`cosim.runner.run_to_dir` writes it first).
+    ``fmt``, ``plotter``, ``pending``: see :func:`write_plots`."""
     folder = Path(folder)
     if csv:
         result.recorder.write_csv(folder / "results.csv")
@@ -59,8 +91,8 @@ def write_into(result: Result, folder: Path, plots: bool | None = None, fmu_log:
     atomic_write_json(folder / "summary.json", summary)
     if fmu_log and result.run.fmu_log is not None:
         atomic_write_text(folder / "fmu.log", "".join(f"{ln}\n" for ln in result.run.fmu_log))
-    if result.status != "interrupted" and (plots if plots is not None else result.scenario.outputs.plots):
-        summary["plots"] = write_plots(result.run, folder)
+    if draws_figures(result.run, plots):
+        summary["plots"] = write_plots(result.run, folder, fmt, plotter, pending)
         atomic_write_json(folder / "summary.json", summary)
     return summary
 

@@ -28,7 +28,8 @@ from common.atomic import atomic_write_json, new_work_dir, replace_dir
 from .isolation import run_master
 from .outdir import RUN_MARKER, check_run_dir, lock, mark  # noqa: F401 - check_run_dir: its former home
 from .result import Offline, Result, RunResult
-from .result_files import write_into
+from .figure_jobs import IN_PROCESS, FigureJob
+from .result_files import draws_figures, run_figures, write_into
 from .scenario import Scenario
 from .summary import OfflineSummary, Summary, VariantSummary
 
@@ -45,36 +46,45 @@ class RunInterrupted(KeyboardInterrupt):
 
 
 def run_to_dir(sc: Scenario, out_dir, progress: bool = False, plots: bool | None = None,
-               profile: bool = False, isolate: str = "auto", timeout: float | None = None) -> Summary:
+               profile: bool = False, isolate: str = "auto", timeout: float | None = None,
+               fmt: str = "png", plotter=None) -> Summary:
     """Run ``sc`` and write its outputs to ``out_dir``; returns the summary dict.
 
     ``isolate``, ``timeout``: where the plant runs and the wall-clock limit
     (:func:`cosim.isolation.run_master`; ``timeout`` None: the scenario's ``timeout``).
+    ``plots``: draw the figures (default the scenario's ``outputs.plots``), as ``fmt`` (png, svg);
+    ``plotter``: what draws them (a :class:`cosim.plot_worker.PlotWorker`, which gets the figures
+    of the recorded columns as soon as the simulation ends and draws them while this process
+    writes results.csv; default: this process, after the results).
 
     Raises :class:`RunInterrupted` (a KeyboardInterrupt) after writing the partial results of an
     interrupted run."""
     out = check_run_dir(out_dir)
     with lock(out):
         out = check_run_dir(out_dir)  # what the folder holds now that no one else writes it
-        return _run_locked(sc, out, progress, plots, profile, isolate, timeout)
+        return _run_locked(sc, out, progress, plots, profile, isolate, timeout, fmt, plotter)
 
 
-def _run_locked(sc, out: Path, progress, plots, profile, isolate, timeout) -> Summary:
+def _run_locked(sc, out: Path, progress, plots, profile, isolate, timeout, fmt, plotter) -> Summary:
     work = new_work_dir(out)
     mark(work)
     keep = False
+    plotter = plotter or IN_PROCESS
     try:
         log = None
         if sc.plant.kind in ("builtin", "fmu"):
             log = work / "fmu.log"  # the plant FMU's own messages, appended as they arrive
             log.write_text("")
         run = run_master(sc, fmu_log=log, progress=progress, profile=profile, isolate=isolate, timeout=timeout)
+        pending = plotter.submit(run_figures(run, work, fmt)) if draws_figures(run, plots) else None
         run.recorder.write_csv(work / "results.csv")
         keep = True
         result = Result(run.replace(offline=offline_analysis(run)), profile=profile)
         # results.csv is written above, before the offline analysis that could fail: not twice
-        summary = write_into(result, work, plots, fmu_log=log is None, csv=False)
+        summary = write_into(result, work, plots, fmu_log=log is None, csv=False, fmt=fmt, plotter=plotter,
+                             pending=pending)
     except BaseException:
+        plotter.abort()  # nothing more is written into the folder once it is moved
         log = work / "fmu.log"
         fresh = not out.exists() or not any(out.iterdir())
         if keep or (fresh and log.exists() and log.stat().st_size):
@@ -127,11 +137,13 @@ def offline_analysis(result: RunResult) -> Offline:
 
 
 def run_scenario(sc: Scenario, out_dir, progress: bool = False, isolate: str = "auto",
-                 timeout: float | None = None) -> Summary:
+                 timeout: float | None = None, plots: bool | None = None, fmt: str = "png",
+                 plotter=None) -> Summary:
     """Run ``sc`` and its ``compare_nominal`` variants; Fig. 5 comparison when the lattice is on.
-    ``isolate``, ``timeout``: per run, see :func:`run_to_dir`."""
+    ``isolate``, ``timeout``, ``plots``, ``fmt``, ``plotter``: per run, see :func:`run_to_dir`."""
     out = Path(out_dir)
-    iso: dict[str, Any] = {"isolate": isolate, "timeout": timeout}
+    iso: dict[str, Any] = {"isolate": isolate, "timeout": timeout, "plots": plots, "fmt": fmt, "plotter": plotter}
+    drawn = plots if plots is not None else sc.outputs.plots
     summary = run_to_dir(sc, out, progress=progress, **iso)
     if sc.compare_nominal:
         curves = {}
@@ -156,11 +168,11 @@ def run_scenario(sc: Scenario, out_dir, progress: bool = False, isolate: str = "
                     var["lattice_equations"] = off["lattice_equations"]
             variants[f"{beta:g}"] = var
         summary["variants"] = variants
-        if len(curves) > 1 and sc.outputs.plots:
-            from .plots import plot_lattice_compare
-
-            plot_lattice_compare(curves, out / "lattice_orders.png", f"{sc.name}: J_N against model order (eq. 15)")
-            summary.setdefault("plots", []).append("lattice_orders.png")
+        if len(curves) > 1 and drawn:
+            p = out / f"lattice_orders.{fmt}"
+            job = FigureJob("cosim.plots:plot_lattice_compare",
+                            (curves, p, f"{sc.name}: J_N against model order (eq. 15)"), p)
+            summary.setdefault("plots", []).extend(_draw([job], plotter))
         atomic_write_json(out / "summary.json", summary)
     if sc.compare_lead and sc.controller.kind != "lead":
         v = sc.model_copy(deep=True)
@@ -171,15 +183,19 @@ def run_scenario(sc: Scenario, out_dir, progress: bool = False, isolate: str = "
         sv = run_to_dir(v, out / "lead", progress=progress, **iso)
         summary["lead_variant"] = {k: sv.get(k) for k in ("status", "verdict", "rms_error_before_counts",
                                                            "event_recovery")}
-        if sc.outputs.plots:
-            from .plots import plot_recovery
-
-            plot_recovery({sc.controller.kind: out / "results.csv", "lead": out / "lead" / "results.csv"},
-                          [e["applied_at_s"] for e in summary.get("events", [])], out / "recovery.png",
-                          f"{sc.name}: tracking error through the events")
-            summary.setdefault("plots", []).append("recovery.png")
+        if drawn:
+            p = out / f"recovery.{fmt}"
+            job = FigureJob("cosim.plots:plot_recovery",
+                            ({sc.controller.kind: out / "results.csv", "lead": out / "lead" / "results.csv"},
+                             [e["applied_at_s"] for e in summary.get("events", [])], p,
+                             f"{sc.name}: tracking error through the events"), p)
+            summary.setdefault("plots", []).extend(_draw([job], plotter))
         atomic_write_json(out / "summary.json", summary)
     return summary
+
+
+def _draw(jobs: list[FigureJob], plotter) -> list[str]:
+    return (plotter or IN_PROCESS).submit(jobs).result()
 
 
 def summary_line(summary: Mapping[str, Any]) -> str:

@@ -25,6 +25,9 @@ def register(sub) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--show", action="store_true",
                    help="also open the tracking figure (and the estimates) in a window when the run is done")
+    p.add_argument("--plots", choices=["png", "svg", "none"], default="png",
+                   help="the figures as PNG, as SVG, or none (the scenario's outputs.plots = false: none); "
+                        "drawn in a second process while the run writes its results")
     add_isolation_options(p)
     p.set_defaults(func=run)
 
@@ -40,18 +43,49 @@ def add_isolation_options(p) -> None:
 
 
 def run(args) -> int:
+    # first, before the heavy imports: the plot process imports matplotlib while this one simulates
+    plotter = _plot_worker(args)
+    try:
+        code = _run(args, plotter)
+    except BaseException:
+        if plotter is not None:
+            plotter.abort()
+        raise
+    if plotter is not None:
+        plotter.close()  # the command's files are complete when it returns
+    return code
+
+
+def _plot_worker(args):
+    """The plot process (cosim/plot_worker.py) when figures are to be drawn, else None."""
+    if args.plots == "none":
+        return None
+    from cosim.plot_worker import PlotWorker
+
+    return PlotWorker.start()
+
+
+def _plot_options(args, sc, plotter) -> dict[str, Any]:
+    """run_scenario's plots, fmt and plotter for ``--plots`` and the scenario's outputs.plots."""
+    drawn = args.plots != "none" and sc.outputs.plots
+    if not drawn and plotter is not None:
+        plotter.close()  # not needed after all: stopped now rather than left importing
+    return {"plots": drawn, "fmt": args.plots if drawn else "png", "plotter": plotter if drawn else None}
+
+
+def _run(args, plotter) -> int:
     from cosim.runner import run_scenario, summary_line
     from cosim.scenario import load_scenario
 
     if Path(args.scenario).suffix == ".ssp":
-        return _run_ssp(args)
+        return _run_ssp(args, plotter)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         sc = load_scenario(args.scenario)
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
     summary = run_scenario(sc, args.out, progress=not args.no_progress and sc.duration > 3.0,
-                           isolate=args.isolate, timeout=args.timeout)
+                           isolate=args.isolate, timeout=args.timeout, **_plot_options(args, sc, plotter))
     print(summary_line(summary))
     print(f"results in {Path(args.out).resolve()}")
     if args.show:
@@ -59,7 +93,7 @@ def run(args) -> int:
     return exit_code(summary)
 
 
-def _run_ssp(args) -> int:
+def _run_ssp(args, plotter) -> int:
     """An SSP of 'pneumo export-ssp': its plant FMU with the controller its ctrl FMU holds (cosim/ssp.py)."""
     import shutil
     import tempfile
@@ -73,7 +107,7 @@ def _run_ssp(args) -> int:
     try:
         sc = scenario_from_ssp(args.scenario, work)
         summary = run_scenario(sc, args.out, progress=not args.no_progress and sc.duration > 3.0,
-                               isolate=args.isolate, timeout=args.timeout)
+                               isolate=args.isolate, timeout=args.timeout, **_plot_options(args, sc, plotter))
     finally:
         shutil.rmtree(work, ignore_errors=True)
     print(summary_line(summary))

@@ -1,0 +1,377 @@
+"""The plot process of ``pneumo run``: the figures drawn in a second process, beside the run.
+
+Importing matplotlib and drawing two figures is half the time a user waits for ``pneumo run
+paper-fig7``, all of it after the simulation. :meth:`PlotWorker.start` starts a child interpreter
+(``python -m cosim.plot_worker``; a fresh process, not a fork of the command) right after the
+command line is parsed. While the command sets up and simulates, the child imports numpy,
+matplotlib and :mod:`cosim.plots` and draws a throw-away figure (the fonts and the first-draw
+caches); the run then hands it the figures of its recorded columns (:class:`FigureJob`) as soon as
+the simulation ends, and the child draws them, on the second core, while the command writes
+results.csv and summary.json. With more than one figure and more than one core the child forks
+itself (it is single-threaded, and its fork inherits the warm imports) so that the figures are
+drawn side by side. The same functions draw the same numbers: the files are the same byte for
+byte as those drawn in the command's own process (tests/test_plot_worker.py).
+
+Protocol: the command writes the pickled jobs to a file in a private temporary folder and sends
+``(seq, path)`` pickled on the child's stdin (a file, so that the command never waits for a child
+still importing to read a pipe); the child answers ``(seq, [(name, error or None), ...])`` on
+its stdout. EOF on stdin ends the child; SIGTERM stops it with its temporary files removed.
+
+Failures never lose a figure that can be drawn: a child that cannot start, dies, or fails on a
+figure has that figure drawn in the command's process (:func:`cosim.figure_jobs.draw_here`, with
+a warning line naming the cause), whose error, if it fails too, is the run's error as before.
+"""
+from __future__ import annotations
+
+import os
+import pickle
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from .figure_jobs import Columns, FigureJob, Pending, _Later, draw_here
+
+#: the numerical libraries' thread pools off in the child: its numpy does no matrix work, and a
+#: pool's spinning threads would compete with the command for the two cores
+ONE_THREAD = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+#: the cyclic collector's threshold of the command line (pneumo_cli.GC_THRESHOLD): the child's
+#: imports allocate objects that all survive
+_GC_THRESHOLD = (200_000, 30, 30)
+
+
+def _warn(text: str) -> None:
+    try:
+        sys.stderr.write(f"warning: {text}\n")
+    except (OSError, ValueError):
+        pass
+
+
+class _FromWorker(Pending):
+    def __init__(self, worker: PlotWorker, seq: int, jobs: list[FigureJob]):
+        self._worker, self._seq, self._jobs = worker, seq, jobs
+
+    def result(self) -> list[str]:
+        replies = self._worker._reply(self._seq)
+        n = len(self._jobs)
+        if replies is None:
+            errors = [self._worker.failure or "no answer"] * n
+        elif isinstance(replies, str):  # the whole submission failed in the child
+            errors = [replies] * n
+        else:
+            errors = [r[1] for r in replies[:n]] + ["no answer"] * (n - len(replies))
+        names = []
+        for job, error in zip(self._jobs, errors):
+            if error is None:
+                names.append(job.name)
+                continue
+            _warn(f"the plot process did not draw {job.name} ({error}); drawing it in this process")
+            names.append(draw_here(job))
+        return names
+
+
+class PlotWorker:
+    """The command's side of the plot process (see the module docstring): :meth:`submit` figures,
+    :meth:`Pending.result` their file names; :meth:`close` when done (waits for the child),
+    :meth:`abort` on an error or Ctrl-C (stops it). Also a context manager doing one or the other."""
+
+    def __init__(self, proc: subprocess.Popen, stderr, folder: Path):
+        self._proc = proc
+        self._stderr = stderr          # the child's stderr, an anonymous temporary file
+        self._folder = folder          # the job files
+        self._seq = 0
+        self._replies: dict[int, list] = {}
+        self._jobs: dict[int, list[FigureJob]] = {}
+        self._stopped = False
+        #: why the child draws no more (None while it does)
+        self.failure: str | None = None
+
+    @classmethod
+    def start(cls) -> PlotWorker | None:
+        """Start the child; None when it cannot be started (the figures are then drawn in this
+        process)."""
+        env = dict(os.environ)
+        for name in ONE_THREAD:
+            env.setdefault(name, "1")
+        # the child imports the cosim this process runs, wherever it was started from
+        root = str(Path(__file__).resolve().parents[1])
+        env["PYTHONPATH"] = os.pathsep.join([root] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+        folder = Path(tempfile.mkdtemp(prefix="pneumo-plots-"))
+        err = tempfile.TemporaryFile()
+        try:
+            proc = subprocess.Popen([sys.executable, "-m", "cosim.plot_worker", str(folder)],
+                                    stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err, env=env,
+                                    close_fds=True, start_new_session=True)  # Ctrl-C reaches the command only
+        except (OSError, ValueError):
+            err.close()
+            shutil.rmtree(folder, ignore_errors=True)
+            return None
+        return cls(proc, err, folder)
+
+    def submit(self, jobs: list[FigureJob]) -> Pending:
+        """Hand ``jobs`` to the child (the recorded columns copied, see :class:`Columns`)."""
+        jobs = list(jobs)
+        if not jobs or self.failure is not None:
+            return _Later(jobs)
+        from common.atomic import atomic_write_bytes
+
+        self._seq += 1
+        seq = self._seq
+        portable = [FigureJob(j.func, tuple(_portable(a) for a in j.args), j.path, j.kwargs) for j in jobs]
+        path = self._folder / f"{seq}.pickle"
+        try:
+            atomic_write_bytes(path, pickle.dumps(portable, protocol=pickle.HIGHEST_PROTOCOL))
+            pickle.dump((seq, str(path)), self._proc.stdin)
+            self._proc.stdin.flush()
+        except (OSError, ValueError, pickle.PicklingError) as exc:
+            self._failed(f"{type(exc).__name__}: {exc}")
+            return _Later(jobs)
+        self._jobs[seq] = jobs
+        return _FromWorker(self, seq, jobs)
+
+    def _reply(self, seq: int) -> list | None:
+        """The child's answer to submission ``seq`` (None if it died first)."""
+        while seq not in self._replies and self.failure is None:
+            try:
+                got, replies = pickle.load(self._proc.stdout)
+            except (EOFError, OSError, ValueError, pickle.UnpicklingError, TypeError):
+                self._failed(self._death())
+                break
+            self._replies[got] = replies
+        self._jobs.pop(seq, None)
+        return self._replies.pop(seq, None)
+
+    def _death(self) -> str:
+        """What the child said before it ended (the last line of its stderr), and how it ended."""
+        try:
+            code = self._proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            code = None
+        try:
+            self._stderr.seek(0)
+            lines = self._stderr.read().decode(errors="replace").strip().splitlines()
+        except (OSError, ValueError):
+            lines = []
+        how = ("it is not answering" if code is None else
+               f"it was killed by signal {-code}" if code < 0 else f"it ended with exit code {code}")
+        return how + (f": {lines[-1].strip()}" if lines else "")
+
+    def _failed(self, why: str) -> None:
+        if self.failure is None:
+            self.failure = f"the plot process failed: {why}"
+        self._stop()
+
+    def close(self) -> None:
+        """No more figures: the child ends (EOF on its stdin) and is waited for; a child never
+        used is stopped at once (it may still be importing)."""
+        if self.failure is None and self._seq and not self._jobs:
+            try:
+                self._proc.stdin.close()
+                self._proc.wait(timeout=30)
+            except (OSError, ValueError, subprocess.TimeoutExpired):
+                pass
+        self._stop()
+
+    def abort(self) -> None:
+        """Stop the child now (an error or Ctrl-C in the run): nothing more is written, its
+        temporary files are removed."""
+        if self.failure is None:
+            self.failure = "the plot process was stopped"
+        self._stop()
+
+    def _stop(self) -> None:
+        if self._stopped:
+            return
+        self._stopped = True
+        proc = self._proc
+        if proc.poll() is None:
+            proc.terminate()  # its handler ends the drawing: atomic writes remove their temporary files
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                pass
+        if proc.returncode != 0:  # not its own clean end (which stops its forks): they may be left
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except (OSError, AttributeError):
+                pass
+        proc.wait()
+        for jobs in self._jobs.values():  # the temporary files of a killed write, if any
+            for job in jobs:
+                for stray in Path(job.path).parent.glob(f".{job.name}.*.tmp"):
+                    stray.unlink(missing_ok=True)
+        self._jobs.clear()
+        for stream in (proc.stdin, proc.stdout, self._stderr):
+            try:
+                stream.close()
+            except (OSError, ValueError):
+                pass
+        shutil.rmtree(self._folder, ignore_errors=True)
+
+    def __enter__(self) -> PlotWorker:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+def _portable(arg):
+    """A recorder as plain columns (what pickles compactly and without its file mapping)."""
+    if hasattr(arg, "names") and hasattr(arg, "column") and not isinstance(arg, Columns):
+        return Columns.of(arg)
+    return arg
+
+
+# --- the child --------------------------------------------------------------------------------
+
+
+def _stop_drawing(signum, frame):
+    raise SystemExit(0)
+
+
+def _warm_up() -> None:
+    """Draw a throw-away tracking and estimates figure into memory: the fonts, the text layout
+    and the PNG writer set up before the data arrives (a third of the first figure's time)."""
+    import io
+
+    import numpy as np
+
+    from . import plots
+
+    t = np.linspace(0.0, 1.0, 8)
+    cols = {"t_s": t, "ref_counts": t, "beta_counts": t, "u_dac_V": t, "dp_Pa": t, "dp_cmd_Pa": t,
+            "theta_a1": t, "theta_b1": t, "P_trace": 1.0 + t}
+    rec = Columns(cols)
+    for fig in (plots.fig_tracking(rec, "warm-up", 0.5), plots.fig_estimates(rec, 1, "warm-up", 0.5)):
+        buf = io.BytesIO()  # as common.atomic.save_figure renders, into memory only
+        fig.savefig(buf, format="png", dpi=120, pil_kwargs={"compress_level": 1})
+
+
+def _draw_each(jobs: list[FigureJob]) -> list:
+    out = []
+    for job in jobs:
+        try:
+            job.draw()
+            out.append((job.name, None))
+        except Exception as exc:  # noqa: BLE001 - reported; the command draws it again itself
+            out.append((job.name, f"{type(exc).__name__}: {exc}"))
+    return out
+
+
+def _cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def _fork_drawing(jobs: list[FigureJob]):
+    """A fork of this process drawing ``jobs``: (pid, read end of the pipe of its answers)."""
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the fork: draw, answer, end without this process's clean-up
+        code = 1
+        try:
+            os.close(r)
+            data = pickle.dumps(_draw_each(jobs))
+            view = memoryview(data)
+            while view:
+                view = view[os.write(w, view):]
+            code = 0
+        finally:
+            os._exit(code)
+    os.close(w)
+    return pid, r
+
+
+def _collect(pid: int, r: int, jobs: list[FigureJob]) -> list:
+    chunks = []
+    try:
+        while True:
+            chunk = os.read(r, 1 << 16)
+            if not chunk:
+                break
+            chunks.append(chunk)
+    finally:
+        os.close(r)
+    _, status = os.waitpid(pid, 0)
+    try:
+        return pickle.loads(b"".join(chunks))
+    except Exception:  # noqa: BLE001 - the fork died before it answered
+        how = (f"killed by signal {os.WTERMSIG(status)}" if os.WIFSIGNALED(status)
+               else f"exit code {os.WEXITSTATUS(status)}")
+        return [(job.name, f"its drawing process ended ({how})") for job in jobs]
+
+
+def _draw_all(jobs: list[FigureJob]) -> list:
+    """Every job drawn, in groups side by side (one per core, forks of this process), answers
+    in the order of ``jobs``."""
+    import threading
+
+    k = min(len(jobs), _cores()) if hasattr(os, "fork") and threading.active_count() == 1 else 1
+    groups = [jobs[i::k] for i in range(k)]
+    forks = []
+    try:
+        for group in groups[1:]:
+            forks.append((*_fork_drawing(group), group))
+        answers = [_draw_each(groups[0])]
+        while forks:
+            pid, r, group = forks[0]
+            answers.append(_collect(pid, r, group))
+            forks.pop(0)
+    finally:
+        for pid, r, _group in forks:  # stopped (SIGTERM): the forks stop too
+            try:
+                os.kill(pid, signal.SIGTERM)
+                os.waitpid(pid, 0)
+                os.close(r)
+            except OSError:
+                pass
+    out = [None] * len(jobs)
+    for i, group_answers in enumerate(answers):
+        for j, answer in enumerate(group_answers):
+            out[i + j * k] = answer
+    return out
+
+
+def serve(folder: Path) -> int:
+    """The child's main loop (see the module docstring); returns its exit code."""
+    import gc
+
+    signal.signal(signal.SIGTERM, _stop_drawing)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the command decides when the drawing stops
+    gc.set_threshold(*_GC_THRESHOLD)
+    inp = sys.stdin.buffer
+    answers = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)  # a library's print goes to stderr, never into the answers
+    try:
+        try:
+            _warm_up()
+        except Exception:  # noqa: BLE001 - only a head start: the figures are drawn all the same
+            pass
+        while True:
+            try:
+                seq, path = pickle.load(inp)
+            except EOFError:
+                return 0
+            try:
+                with open(path, "rb") as fh:
+                    jobs = pickle.load(fh)
+                os.unlink(path)
+                replies = _draw_all(jobs)
+            except Exception as exc:  # noqa: BLE001 - answered; the command draws them itself
+                replies = f"{type(exc).__name__}: {exc}"
+            pickle.dump((seq, replies), answers)
+            answers.flush()
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    sys.exit(serve(Path(sys.argv[1])))
