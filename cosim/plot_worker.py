@@ -56,20 +56,20 @@ class _FromWorker(Pending):
 
     def result(self) -> list[str]:
         replies = self._worker._reply(self._seq)
+        if self._worker.aborted:
+            raise RuntimeError("the plot process was stopped (abort): its figures are not drawn")
         n = len(self._jobs)
-        if replies is None:
-            errors = [self._worker.failure or "no answer"] * n
-        elif isinstance(replies, str):  # the whole submission failed in the child
-            errors = [replies] * n
-        else:
-            errors = [r[1] for r in replies[:n]] + ["no answer"] * (n - len(replies))
+        if replies is None:  # it died: said once, by PlotWorker._failed
+            return [draw_here(job) for job in self._jobs]
+        if isinstance(replies, str):  # the whole submission failed in the child
+            replies = [(job.name, replies) for job in self._jobs]
+        errors = [r[1] for r in replies[:n]] + ["no answer"] * (n - len(replies))
         names = []
         for job, error in zip(self._jobs, errors):
-            if error is None:
-                names.append(job.name)
-                continue
-            _warn(f"the plot process did not draw {job.name} ({error}); drawing it in this process")
-            names.append(draw_here(job))
+            if error is not None:
+                _warn(f"the plot process did not draw {job.name} ({error}); drawing it in this process")
+                draw_here(job)
+            names.append(job.name)
         return names
 
 
@@ -86,6 +86,8 @@ class PlotWorker:
         self._replies: dict[int, list] = {}
         self._jobs: dict[int, list[FigureJob]] = {}
         self._stopped = False
+        #: :meth:`abort` was called: the figures submitted are not drawn
+        self.aborted = False
         #: why the child draws no more (None while it does)
         self.failure: str | None = None
 
@@ -162,6 +164,7 @@ class PlotWorker:
     def _failed(self, why: str) -> None:
         if self.failure is None:
             self.failure = f"the plot process failed: {why}"
+            _warn(f"{self.failure}; drawing the figures in this process")
         self._stop()
 
     def close(self) -> None:
@@ -180,6 +183,7 @@ class PlotWorker:
         temporary files are removed."""
         if self.failure is None:
             self.failure = "the plot process was stopped"
+        self.aborted = True
         self._stop()
 
     def _stop(self) -> None:

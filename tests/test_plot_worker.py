@@ -1,0 +1,272 @@
+"""The plot process of ``pneumo run`` (cosim/plot_worker.py): the same files as drawn in this
+process, every failure of the child ending with the figures drawn here (or the run's error as
+before), nothing left behind when a run is stopped; ``--plots png|svg|none``."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from cosim.figure_jobs import FigureError, FigureJob
+from cosim.plot_worker import PlotWorker
+from cosim.runner import run_to_dir
+from cosim.scenario import SCENARIO_DIR, load_scenario, shortened
+
+TESTS = Path(__file__).resolve().parent
+ROOT = TESTS.parent
+
+
+@pytest.fixture
+def child_env(monkeypatch, tmp_path):
+    """The child finds tests/_plot_helpers.py; its temporary folder is under tmp_path."""
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]))
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    return tmp
+
+
+def _short_toml(tmp_path, extra: str = "") -> Path:
+    text = (SCENARIO_DIR / "paper-fig7.toml").read_text().replace("duration = 20.0", "duration = 4.0")
+    p = tmp_path / "short.toml"
+    p.write_text(text + extra)
+    return p
+
+
+def _processes_naming(text: str) -> list[int]:
+    """The live (not zombie) processes whose command line contains ``text``."""
+    found = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            state = (d / "stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if text in cmd and state != "Z":
+            found.append(int(d.name))
+    return found
+
+
+def _job(func: str, folder: Path, name: str) -> FigureJob:
+    return FigureJob(f"_plot_helpers:{func}", (folder / name, os.getpid()), folder / name)
+
+
+@pytest.mark.parametrize("name", ["paper-fig7", "paper-fig3"])
+def test_the_plot_process_writes_the_same_files_as_this_process(tmp_path, child_env, capsys, name):
+    """paper-fig7: tracking and estimates; paper-fig3 (lead, offline RLS): tracking, input/output
+    and theta_history (the second submission, after the offline analysis)."""
+    sc = shortened(load_scenario(name), 4.0)
+    here = run_to_dir(sc, tmp_path / "here")
+    worker = PlotWorker.start()
+    assert worker is not None
+    there = run_to_dir(sc, tmp_path / "there", plotter=worker)
+    worker.close()
+    assert worker._proc.returncode == 0
+    assert "warning" not in capsys.readouterr().err  # drawn by the child, not by the fallback
+    assert here["plots"] == there["plots"] and len(here["plots"]) >= 2
+    for f in here["plots"] + ["results.csv"]:
+        assert (tmp_path / "here" / f).read_bytes() == (tmp_path / "there" / f).read_bytes(), f
+    assert (tmp_path / "there" / "tracking.png").read_bytes().startswith(b"\x89PNG")
+    assert not list(child_env.iterdir())  # the job folder is gone
+
+
+def test_a_plot_process_that_cannot_start_leaves_the_drawing_here(tmp_path, child_env, monkeypatch):
+    from pneumo_cli.cli import main
+
+    def refuse(*a, **k):
+        raise OSError(11, "Resource temporarily unavailable")
+
+    monkeypatch.setattr("cosim.plot_worker.subprocess.Popen", refuse)
+    assert PlotWorker.start() is None
+    assert not list(child_env.iterdir())
+    assert main(["run", str(_short_toml(tmp_path)), "--out", str(tmp_path / "o"), "--no-progress"]) == 0
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["plots"] == ["tracking.png", "estimates.png"]
+    assert all((tmp_path / "o" / f).stat().st_size > 1000 for f in summary["plots"])
+
+
+def test_a_plot_process_that_died_has_the_figures_drawn_here(tmp_path, child_env, capsys):
+    sc = shortened(load_scenario("paper-fig7"), 4.0)
+    worker = PlotWorker.start()
+    worker._proc.kill()
+    worker._proc.wait()
+    summary = run_to_dir(sc, tmp_path / "o", plotter=worker)
+    worker.close()
+    assert summary["plots"] == ["tracking.png", "estimates.png"]
+    assert (tmp_path / "o" / "tracking.png").stat().st_size > 1000
+    err = capsys.readouterr().err
+    assert "the plot process failed" in err and "drawing the figures in this process" in err
+    assert not list(child_env.iterdir())
+
+
+@pytest.mark.parametrize("n_jobs", [1, 2])
+def test_a_figure_that_ends_its_drawing_process_is_drawn_here(tmp_path, child_env, capsys, n_jobs):
+    """One job: the child itself ends; two: (on two cores) the fork drawing the second one ends,
+    the child answers for the first."""
+    worker = PlotWorker.start()
+    jobs = [_job("write", tmp_path, "a.txt"), _job("die_in_child", tmp_path, "b.txt")][-n_jobs:]
+    assert worker.submit(jobs).result() == [j.name for j in jobs]
+    worker.close()
+    assert (tmp_path / "b.txt").read_text() == "drawn by the test\n"
+    if n_jobs == 2:
+        assert (tmp_path / "a.txt").read_text() == "drawn by a child\n"
+    assert "exit code 7" in capsys.readouterr().err
+    assert not _processes_naming(str(child_env))
+
+
+def test_a_figure_that_fails_in_the_child_is_drawn_here(tmp_path, child_env, capsys):
+    worker = PlotWorker.start()
+    jobs = [_job("fail_in_child", tmp_path, "a.txt"), _job("write", tmp_path, "b.txt")]
+    assert worker.submit(jobs).result() == ["a.txt", "b.txt"]
+    # the child goes on drawing after a failed figure
+    assert worker.submit([_job("write", tmp_path, "c.txt")]).result() == ["c.txt"]
+    worker.close()
+    assert worker._proc.returncode == 0
+    assert (tmp_path / "a.txt").read_text() == "drawn by the test\n"
+    assert (tmp_path / "b.txt").read_text() == (tmp_path / "c.txt").read_text() == "drawn by a child\n"
+    err = capsys.readouterr().err
+    assert "did not draw a.txt (RuntimeError: no ink in the child)" in err and "b.txt" not in err
+
+
+def test_a_figure_that_fails_everywhere_is_the_run_s_error_with_the_results_kept(tmp_path, child_env, monkeypatch,
+                                                                                  capsys):
+    import cosim.runner
+    from pneumo_cli.cli import main
+
+    monkeypatch.setenv("PNEUMO_CACHE", str(tmp_path / "cache"))  # the crash log
+    monkeypatch.setattr(cosim.runner, "run_figures", lambda run, out, fmt: [_job("always_fail", out, "tracking.png")])
+    out = tmp_path / "o"
+    assert main(["run", str(_short_toml(tmp_path)), "--out", str(out), "--no-progress"]) == 1
+    line = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("pneumo run:")]
+    assert len(line) == 1 and "the figure tracking.png could not be drawn: RuntimeError: no ink anywhere" in line[0]
+    assert json.loads((out / "summary.json").read_text())["status"] == "ok"
+    assert len((out / "results.csv").read_text().splitlines()) > 100
+    assert not [p for p in out.iterdir() if p.suffix == ".tmp"]
+    assert not _processes_naming(str(child_env)) and not list(child_env.iterdir())
+
+
+def test_the_api_draws_here_and_names_a_failed_figure(tmp_path, monkeypatch):
+    import cosim.runner
+
+    monkeypatch.setattr(cosim.runner, "run_figures", lambda run, out, fmt: [_job("always_fail", out, "tracking.png")])
+    with pytest.raises(FigureError, match="tracking.png could not be drawn: RuntimeError: no ink anywhere"):
+        run_to_dir(shortened(load_scenario("paper-fig7"), 2.0), tmp_path / "o")
+    assert (tmp_path / "o" / "results.csv").exists()
+
+
+def test_abort_stops_the_drawing_and_leaves_nothing(tmp_path, child_env):
+    worker = PlotWorker.start()
+    pending = worker.submit([_job("slow", tmp_path, "a.txt"), _job("slow", tmp_path, "b.txt")])
+    t0 = time.time()
+    while list(child_env.glob("pneumo-plots-*/*.pickle")) and time.time() - t0 < 60:
+        time.sleep(0.05)  # the child has taken the job once its file is gone
+    time.sleep(0.3)
+    pid = worker._proc.pid
+    worker.abort()
+    assert worker._proc.returncode is not None  # waited for: no zombie
+    assert not _processes_naming(str(child_env))  # nor its fork
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)
+    assert not list(child_env.iterdir()) and not list(tmp_path.glob("*.txt*")) and not list(tmp_path.glob(".*"))
+    with pytest.raises(RuntimeError, match="stopped"):
+        pending.result()
+
+
+def test_an_error_in_the_run_stops_the_plot_process_with_the_results_kept(tmp_path, child_env, monkeypatch):
+    import cosim.runner
+
+    def interrupted(run):
+        time.sleep(0.5)  # the child is drawing
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cosim.runner, "offline_analysis", interrupted)
+    worker = PlotWorker.start()
+    with pytest.raises(KeyboardInterrupt):
+        run_to_dir(shortened(load_scenario("paper-fig7"), 4.0), tmp_path / "o", plotter=worker)
+    assert worker.aborted and worker._proc.returncode is not None
+    assert (tmp_path / "o" / "results.csv").exists()
+    assert not [p.name for p in (tmp_path / "o").iterdir() if p.name.endswith(".tmp")]
+    assert not _processes_naming(str(child_env)) and not list(child_env.iterdir())
+
+
+def test_ctrl_c_in_pneumo_run_stops_the_plot_process(tmp_path):
+    sc = tmp_path / "long.toml"
+    sc.write_text('name = "long"\nduration = 2000.0\n[rates]\nfine_ratio = 10000\n[controller]\nkind = "lead"\n')
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = dict(os.environ, TMPDIR=str(tmp), PYTHONPATH=str(ROOT))
+    p = subprocess.Popen([sys.executable, "-m", "pneumo_cli.cli", "run", str(sc), "--out", str(tmp_path / "out"),
+                          "--no-progress"], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    try:
+        t0 = time.time()
+        while time.time() - t0 < 60 and not (list(tmp_path.glob(".out.partial-*/fmu.log"))
+                                             and _processes_naming(str(tmp))):
+            time.sleep(0.1)
+        assert _processes_naming(str(tmp)), "the plot process did not start"
+        time.sleep(1.0)
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=30)
+    finally:
+        p.kill()
+    assert p.returncode == 130, err
+    assert not _processes_naming(str(tmp)) and not list(tmp.iterdir())
+    assert json.loads((tmp_path / "out" / "summary.json").read_text())["status"] == "interrupted"
+
+
+def test_pneumo_run_waits_for_its_plot_process(tmp_path, child_env, monkeypatch):
+    from pneumo_cli.cli import main
+
+    started = []
+    start = PlotWorker.start.__func__
+
+    def recording(cls):
+        started.append(start(cls))
+        return started[-1]
+
+    monkeypatch.setattr(PlotWorker, "start", classmethod(recording))
+    assert main(["run", str(_short_toml(tmp_path)), "--out", str(tmp_path / "o"), "--no-progress"]) == 0
+    assert len(started) == 1 and started[0]._proc.returncode == 0 and not started[0].aborted
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["plots"] == ["tracking.png", "estimates.png"]
+
+
+def test_plots_svg_writes_svg_files_the_same_each_time(tmp_path):
+    from pneumo_cli.cli import main
+
+    sc = _short_toml(tmp_path)
+    for out in ("a", "b"):
+        assert main(["run", str(sc), "--out", str(tmp_path / out), "--no-progress", "--plots", "svg"]) == 0
+    summary = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert summary["plots"] == ["tracking.svg", "estimates.svg"]
+    assert not list((tmp_path / "a").glob("*.png"))
+    for f in summary["plots"]:
+        text = (tmp_path / "a" / f).read_bytes()
+        assert text.startswith(b"<?xml") and b"<svg" in text
+        assert text == (tmp_path / "b" / f).read_bytes()  # no date, no random ids
+
+
+@pytest.mark.parametrize("how", ["--plots none", "outputs.plots = false"])
+def test_no_figures(tmp_path, monkeypatch, how):
+    from pneumo_cli.cli import main
+
+    started = []
+    monkeypatch.setattr(PlotWorker, "start", classmethod(lambda cls: started.append(1)))
+    if how == "--plots none":
+        argv = [str(_short_toml(tmp_path)), "--plots", "none"]
+    else:
+        argv = [str(_short_toml(tmp_path, "\n[outputs]\nplots = false\n")), "--plots", "svg"]
+    assert main(["run", *argv, "--out", str(tmp_path / "o"), "--no-progress"]) == 0
+    files = {p.name for p in (tmp_path / "o").iterdir()}
+    assert not {f for f in files if f.endswith((".png", ".svg"))}
+    assert "plots" not in json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert started == ([] if how == "--plots none" else [1])
