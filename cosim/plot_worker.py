@@ -4,13 +4,13 @@ Importing matplotlib and drawing two figures is half the time a user waits for `
 paper-fig7``, all of it after the simulation. :meth:`PlotWorker.start` starts a child interpreter
 (``python -m cosim.plot_worker``; a fresh process, not a fork of the command) right after the
 command line is parsed. While the command sets up and simulates, the child imports numpy,
-matplotlib and :mod:`cosim.plots` and draws a throw-away figure (the fonts and the first-draw
-caches); the run then hands it the figures of its recorded columns (:class:`FigureJob`) as soon as
-the simulation ends, and the child draws them, on the second core, while the command writes
+matplotlib, :mod:`cosim.plots` and what the first figure would import lazily; the run hands it
+the figures of its recorded columns (:class:`~cosim.figure_jobs.FigureJob`) as soon as the
+simulation ends, and the child draws them, on the second core, while the command writes
 results.csv and summary.json. With more than one figure and more than one core the child forks
-itself (it is single-threaded, and its fork inherits the warm imports) so that the figures are
-drawn side by side. The same functions draw the same numbers: the files are the same byte for
-byte as those drawn in the command's own process (tests/test_plot_worker.py).
+itself (it is single-threaded, and its fork inherits the imports) so that the figures are drawn
+side by side. The same functions draw the same numbers: the files are the same byte for byte as
+those drawn in the command's own process (tests/test_plot_worker.py).
 
 Protocol: the command writes the pickled jobs to a file in a private temporary folder and sends
 ``(seq, path)`` pickled on the child's stdin (a file, so that the command never waits for a child
@@ -240,21 +240,13 @@ def _stop_drawing(signum, frame):
 
 
 def _warm_up() -> None:
-    """Draw a throw-away tracking and estimates figure into memory: the fonts, the text layout
-    and the PNG writer set up before the data arrives (a third of the first figure's time)."""
-    import io
+    """What the first figure would import (the Agg canvas, Pillow's file formats) imported before
+    the data arrives. (A throw-away figure, fonts and all, was measured: it saved the real
+    figures ~0.01 s for 0.3 s of CPU.)"""
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import PIL.Image
 
-    import numpy as np
-
-    from . import plots
-
-    t = np.linspace(0.0, 1.0, 8)
-    cols = {"t_s": t, "ref_counts": t, "beta_counts": t, "u_dac_V": t, "dp_Pa": t, "dp_cmd_Pa": t,
-            "theta_a1": t, "theta_b1": t, "P_trace": 1.0 + t}
-    rec = Columns(cols)
-    for fig in (plots.fig_tracking(rec, "warm-up", 0.5), plots.fig_estimates(rec, 1, "warm-up", 0.5)):
-        buf = io.BytesIO()  # as common.atomic.save_figure renders, into memory only
-        fig.savefig(buf, format="png", dpi=120, pil_kwargs={"compress_level": 1})
+    PIL.Image.preinit()
 
 
 def _draw_each(jobs: list[FigureJob]) -> list:

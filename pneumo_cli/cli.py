@@ -74,7 +74,10 @@ class _VersionAction(argparse.Action):
         parser.exit()
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The ``pneumo`` parser with every command, or with the command module ``only`` alone (what
+    :func:`main` parses ``pneumo run ...`` with: the other command modules, some of which import
+    numpy at their top, are not imported)."""
     parser = _Parser(
         prog="pneumo",
         description="Pneumatic servo-actuator co-simulation and adaptive control (Bobrow & Jabbari). "
@@ -82,7 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action=_VersionAction)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for name in COMMAND_MODULES:
+    for name in COMMAND_MODULES if only is None else [only]:
         try:
             module = importlib.import_module(f"pneumo_cli.commands.{name}")
         except ModuleNotFoundError as exc:
@@ -250,8 +253,18 @@ def _broken_pipe() -> int:
     return 0
 
 
+def _single_command(argv) -> str | None:
+    """The command module of ``pneumo NAME ...`` when NAME is the first word and names a command
+    of its own module (``sweep-plot``, ``--help``, a typo: None, the whole parser)."""
+    words = sys.argv[1:] if argv is None else argv
+    name = words[0].replace("-", "_") if words else ""
+    return name if name in COMMAND_MODULES else None
+
+
 def _main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    only = _single_command(argv)
+    # only the command given is imported: ``pneumo run`` starts its plot process ~0.1 s sooner
+    parser = build_parser(only=only) if only else build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

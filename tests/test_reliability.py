@@ -178,8 +178,8 @@ def test_unexpected_error_gives_one_line_and_a_log_file(tmp_path, monkeypatch, c
 
     parser_build = pneumo_cli.cli.build_parser
 
-    def patched():
-        p = parser_build()
+    def patched(**kw):
+        p = parser_build(**kw)
         p._subparsers._group_actions[0].choices["scenarios"].set_defaults(func=boom)
         return p
 
@@ -1007,7 +1007,7 @@ def test_an_interrupt_that_surfaces_as_an_import_error_is_one_line(monkeypatch, 
 
     monkeypatch.setattr(signals, "_received", [])  # this process's record, restored afterwards
 
-    def broken_import():
+    def broken_import(**kw):
         signals._received.append(signal.SIGINT)  # what the handler records as the signal arrives
         raise ImportError("PyCapsule_Import could not import module \"datetime\"")
 
@@ -1015,7 +1015,7 @@ def test_an_interrupt_that_surfaces_as_an_import_error_is_one_line(monkeypatch, 
     assert cli.main(["run", "paper-fig7"]) == 130
     assert capsys.readouterr().err.strip() == "pneumo run: interrupted"
 
-    def plain_broken_import():
+    def plain_broken_import(**kw):
         raise ImportError("no module named x")
 
     monkeypatch.setattr(cli, "build_parser", plain_broken_import)
