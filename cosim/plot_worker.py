@@ -4,7 +4,7 @@ Importing matplotlib and drawing two figures is half the time a user waits for `
 paper-fig7``, all of it after the simulation. :meth:`PlotWorker.start` starts a child interpreter
 (``python -m cosim.plot_worker``; a fresh process, not a fork of the command) right after the
 command line is parsed. While the command sets up and simulates, the child imports numpy,
-matplotlib, :mod:`cosim.plots` and what the first figure would import lazily; the run hands it
+matplotlib and :mod:`cosim.plots` and draws a throw-away figure (:func:`_warm_up`); the run hands it
 the figures of its recorded columns (:class:`~cosim.figure_jobs.FigureJob`) as soon as the
 simulation ends, and the child draws them, on the second core, while the command writes
 results.csv and summary.json. With more than one figure and more than one core the child forks
@@ -14,8 +14,9 @@ those drawn in the command's own process (tests/test_plot_worker.py).
 
 Protocol: the command writes the pickled jobs to a file in a private temporary folder and sends
 ``(seq, path)`` pickled on the child's stdin (a file, so that the command never waits for a child
-still importing to read a pipe); the child answers ``(seq, [(name, error or None), ...])`` on
-its stdout. EOF on stdin ends the child; SIGTERM stops it with its temporary files removed.
+still importing to read a pipe); the child answers ``(seq, [(name, error or None), ...], times)``
+on its stdout (``times``: see :attr:`PlotWorker.times`). EOF on stdin ends the child; SIGTERM
+stops it with its temporary files removed.
 
 Failures never lose a figure that can be drawn: a child that cannot start, dies, or fails on a
 figure has that figure drawn in the command's process (:func:`cosim.figure_jobs.draw_here`, with
@@ -88,6 +89,9 @@ class PlotWorker:
         self._stopped = False
         #: :meth:`abort` was called: the figures submitted are not drawn
         self.aborted = False
+        #: the child's clock (``time.time()``) when it started, was ready (imports done), received
+        #: and answered each submission: the timeline of bench/bench_process.py
+        self.times: list[dict] = []
         #: why the child draws no more (None while it does)
         self.failure: str | None = None
 
@@ -138,11 +142,12 @@ class PlotWorker:
         """The child's answer to submission ``seq`` (None if it died first)."""
         while seq not in self._replies and self.failure is None:
             try:
-                got, replies = pickle.load(self._proc.stdout)
+                got, replies, times = pickle.load(self._proc.stdout)
             except (EOFError, OSError, ValueError, pickle.UnpicklingError, TypeError):
                 self._failed(self._death())
                 break
             self._replies[got] = replies
+            self.times.append(dict(times, seq=got))
         self._jobs.pop(seq, None)
         return self._replies.pop(seq, None)
 
@@ -239,14 +244,46 @@ def _stop_drawing(signum, frame):
     raise SystemExit(0)
 
 
-def _warm_up() -> None:
-    """What the first figure would import (the Agg canvas, Pillow's file formats) imported before
-    the data arrives. (A throw-away figure, fonts and all, was measured: it saved the real
-    figures ~0.01 s for 0.3 s of CPU.)"""
+def _job_waiting(fd: int) -> bool:
+    """Whether the command has sent something (a job, or EOF) on ``fd``."""
+    import select
+
+    try:
+        return bool(select.select([fd], [], [], 0)[0])
+    except (OSError, ValueError):  # no select on this pipe: no warm-up beyond the imports
+        return True
+
+
+def _warm_up(waiting) -> None:
+    """Before the data arrives: numpy, matplotlib, :mod:`cosim.plots` and what a first figure
+    imports lazily (the Agg canvas, Pillow's formats); then, step by step until ``waiting()``
+    says a job has come, a throw-away tracking and estimates figure of eight samples built and
+    drawn at 10 dpi into memory. A first figure costs ~0.2 s more than the next one (matplotlib
+    sets up each artist class's property table, fonts and text layout on first use): paid here,
+    while the command still simulates. (Drawn at the real 120 dpi the warm-up cost 0.3 s more for
+    no gain.) The real figures are the same byte for byte (tests/test_plot_worker.py)."""
+    import io
+
     import matplotlib.backends.backend_agg  # noqa: F401
+    import numpy as np
     import PIL.Image
 
+    from . import plots
+
     PIL.Image.preinit()
+    t = np.linspace(0.0, 1.0, 8)
+    rec = Columns({"t_s": t, "ref_counts": t, "beta_counts": t, "u_dac_V": t, "dp_Pa": t, "dp_cmd_Pa": t,
+                   "theta_a1": t, "theta_b1": t, "P_trace": 1.0 + t})
+    figures = []
+    for build in (lambda: plots.fig_tracking(rec, "warm-up", 0.5), lambda: plots.fig_estimates(rec, 1, "warm-up", 0.5)):
+        if waiting():
+            return
+        figures.append(build())
+    for fig in figures:
+        if waiting():
+            return
+        buf = io.BytesIO()  # as common.atomic.save_figure renders, into memory only
+        fig.savefig(buf, format="png", dpi=10, pil_kwargs={"compress_level": 1})
 
 
 def _draw_each(jobs: list[FigureJob]) -> list:
@@ -339,7 +376,9 @@ def _draw_all(jobs: list[FigureJob]) -> list:
 def serve(folder: Path) -> int:
     """The child's main loop (see the module docstring); returns its exit code."""
     import gc
+    import time
 
+    times = {"started": time.time()}
     signal.signal(signal.SIGTERM, _stop_drawing)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the command decides when the drawing stops
     gc.set_threshold(*_GC_THRESHOLD)
@@ -348,14 +387,16 @@ def serve(folder: Path) -> int:
     os.dup2(2, 1)  # a library's print goes to stderr, never into the answers
     try:
         try:
-            _warm_up()
+            _warm_up(lambda: _job_waiting(inp.fileno()))
         except Exception:  # noqa: BLE001 - only a head start: the figures are drawn all the same
             pass
+        times["ready"] = time.time()
         while True:
             try:
                 seq, path = pickle.load(inp)
             except EOFError:
                 return 0
+            times["received"] = time.time()
             try:
                 with open(path, "rb") as fh:
                     jobs = pickle.load(fh)
@@ -363,11 +404,25 @@ def serve(folder: Path) -> int:
                 replies = _draw_all(jobs)
             except Exception as exc:  # noqa: BLE001 - answered; the command draws them itself
                 replies = f"{type(exc).__name__}: {exc}"
-            pickle.dump((seq, replies), answers)
+            times["answered"] = time.time()
+            pickle.dump((seq, replies, times), answers)
             answers.flush()
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 
 
+def main() -> None:
+    """``python -m cosim.plot_worker FOLDER``: :func:`serve`, then the end of the process without
+    the interpreter's tear-down of matplotlib's modules (0.1-0.2 s the command would wait for;
+    nothing is left unwritten: every answer is flushed, every figure written and closed)."""
+    code = serve(Path(sys.argv[1]))
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(serve(Path(sys.argv[1])))
+    main()
