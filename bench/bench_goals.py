@@ -1,11 +1,16 @@
 """The speed goals of issue 24 in one run: each ratio measured side by side, its goal, met or not.
 
 Rows (each a ratio of two things timed in the same run, interleaved, best of the repetitions).
-The ratio is taken on CPU time (of the thread for in-process runs, of the child for whole
-processes), which a shared, loaded machine disturbs far less than wall time; the wall-time ratio
-is printed next to it (on an idle machine the two agree, these runs being single-threaded).
+Row 1 is a ratio of wall times: what it measures is the time a user waits for the command, and
+``pneumo run`` draws its figures in a second process on the second core while it simulates and
+writes its results (cosim/plot_worker.py): that is less waiting for more CPU, which a CPU-time
+ratio would count against it. Its CPU-time ratio (the command and its children) is printed in the
+"measured" column. The other rows are ratios of CPU time (of the thread for in-process runs, of
+the child for whole processes), which a shared, loaded machine disturbs far less than wall time;
+their wall-time ratio is printed next to it (on an idle machine the two agree, these runs being
+single-threaded).
 
-1. ``pneumo run paper-fig7`` as a whole process / ``python -c "import numpy"``   goal <= 6
+1. ``pneumo run paper-fig7`` as a whole process / ``python -c "import numpy"``, wall   goal <= 6
 2. real-time factor of paper-order3-robust (the recommended estimator) / of paper-fig7 (RLS),
    both in this process                                                         goal >= 0.5
 3. real-time factor of paper-fig7 on the built-in FMI 3 ME FMU / on the CS FMU   goal >= 0.8
@@ -65,7 +70,7 @@ def _ratio(a: list, b: list, what: str):
 
 
 def process_ratio(reps: int):
-    """Row 1: the whole command against the numpy-import baseline."""
+    """Row 1: the whole command against the numpy-import baseline: (wall ratio, CPU ratio, text)."""
     env = _env()
     with tempfile.TemporaryDirectory(prefix="pneumo_goals_") as tmp:
         cmd = [sys.executable, "-m", "pneumo_cli.cli", "run", "paper-fig7", "--out", str(Path(tmp) / "run"),
@@ -75,7 +80,10 @@ def process_ratio(reps: int):
         for _ in range(reps):
             base.append(_child([sys.executable, "-c", "import numpy"], env))
             runs.append(_child(cmd, env))
-    return _ratio(runs, base, "CPU {ca:.2f} s / {cb:.2f} s, wall {wa:.2f} s / {wb:.2f} s")
+    cpu, wall, _ = _ratio(runs, base, "")
+    wa, wb = min(x[0] for x in runs), min(x[0] for x in base)
+    ca, cb = min(x[1] for x in runs), min(x[1] for x in base)
+    return wall, cpu, f"wall {wa:.2f} s / {wb:.2f} s; CPU {ca:.2f} s / {cb:.2f} s = {cpu:.2f}"
 
 
 def _master_time(sc) -> tuple[float, float]:
@@ -196,8 +204,8 @@ def main(argv=None):
     a = ap.parse_args(argv)
     reps = max(1, a.reps)
     rows = []
-    r, rw, txt = process_ratio(reps + 2)
-    rows.append(("pneumo run paper-fig7 process / python -c 'import numpy'", r, "<=", 6.0, txt, rw))
+    rw, _rc, txt = process_ratio(reps + 2)
+    rows.append(("pneumo run paper-fig7 / python -c 'import numpy' (wall time)", rw, "<=", 6.0, txt, None))
     r, rw, txt = rtf_ratio(max(1, reps - 1), _load("paper-order3-robust"), _load("paper-fig7"))
     rows.append(("real-time factor paper-order3-robust / paper-fig7", r, ">=", 0.5, txt, rw))
     r, rw, txt = rtf_ratio(reps + 2, _load("paper-fig7", {"plant.fmi_version": 3, "plant.fmu_kind": "me"}),

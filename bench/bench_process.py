@@ -1,17 +1,22 @@
 """`pneumo run paper-fig7` as a whole process (issue 15's goal: at most 2.0 s with its plots).
 
 Prints, from the same session:
-* the CPU time (user + system, of the child and its children: what bench/bench_goals.py's row 1
-  takes, less disturbed by a loaded machine than wall time) and the wall time of the whole command
-  (a fresh interpreter each time, `.pyc` caches warm), best and median of REPS runs, against the
-  baseline of a bare interpreter that imports numpy;
-* where the CPU time of one run goes, measured inside one process: imports, scenario and plant
-  setup, the simulation, results.csv and the offline analysis, the matplotlib import, the two figures.
+* the wall time (what bench/bench_goals.py's row 1 takes: the time the user waits) and the CPU
+  time (user + system, of the child and its children: the plot process included) of the whole
+  command (a fresh interpreter each time, `.pyc` caches warm), best and median of REPS runs,
+  against the baseline of a bare interpreter that imports numpy;
+* the timeline of one run (wall clock from the command's start, best run of 3): the command's
+  steps and its plot process's (cosim/plot_worker.py: started, imports done, figures received and
+  answered), which shows what is on the critical path;
+* where the CPU time of one run goes, measured inside one process with the figures drawn there
+  (as the Python API does): imports, scenario and plant setup, the simulation, results.csv and the
+  offline analysis, the matplotlib import, the two figures.
 
 Run: .venv/bin/python bench/bench_process.py     (prints figures; asserts nothing)
 """
 from __future__ import annotations
 
+import json
 import os
 import resource
 import statistics
@@ -55,6 +60,52 @@ print(t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5)
 """
 
 
+_TIMELINE = r"""
+import time
+T0 = time.time()
+import json
+import sys
+import gc
+from pneumo_cli import GC_THRESHOLD, cli
+gc.set_threshold(*GC_THRESHOLD)  # as in the command
+import cosim.plot_worker as pw
+marks, workers = {}, []
+_start, _submit, _result = pw.PlotWorker.start.__func__, pw.PlotWorker.submit, pw._FromWorker.result
+def start(cls):
+    marks["plot process started"] = time.time()
+    workers.append(_start(cls))
+    return workers[-1]
+def submit(self, jobs):
+    marks.setdefault("simulation done: figures handed over", time.time())
+    return _submit(self, jobs)
+def result(self):
+    marks.setdefault("results.csv, summary.json written: waits", time.time())
+    names = _result(self)
+    marks.setdefault("figures answered", time.time())
+    return names
+pw.PlotWorker.start, pw.PlotWorker.submit, pw._FromWorker.result = classmethod(start), submit, result
+for name in cli.ONE_THREAD:  # as cli.script does
+    __import__("os").environ.setdefault(name, "1")
+cli.main(sys.argv[1:])
+marks["command returned"] = time.time()
+child = workers[0].times[0] if workers and workers[0].times else {}
+marks.update({"plot process: " + k: v for k, v in child.items() if k != "seq"})
+print(json.dumps({k: v - T0 for k, v in marks.items()}))
+"""
+
+
+def timeline(out: Path, env) -> dict:
+    """The best (shortest) of 3 timelines of one run, {step: seconds from the command's start}."""
+    best = None
+    for _ in range(3):
+        r = subprocess.run([sys.executable, "-c", _TIMELINE, "run", "paper-fig7", "--out", str(out), "--no-progress"],
+                           check=True, capture_output=True, text=True, cwd=ROOT, env=env)
+        t = json.loads(r.stdout.strip().splitlines()[-1])
+        if best is None or t["command returned"] < best["command returned"]:
+            best = t
+    return best
+
+
 def _wall(cmd, env) -> tuple[float, float]:
     """(wall, CPU) seconds of the command (CPU: user + system of it and its children)."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -74,6 +125,7 @@ def main():
         _wall(cmd, env)  # warm: compiled kernels, FMU cache, .pyc files
         base = [_wall([sys.executable, "-c", "import numpy"], env) for _ in range(REPS)]
         runs = [_wall(cmd, env) for _ in range(REPS)]
+        line = timeline(out, env)
         (Path(tmp) / "ph").mkdir()
         code = _PHASES.replace("OUT", repr(str(Path(tmp) / "ph")))
         phases = []
@@ -84,16 +136,19 @@ def main():
     b, w = min(x[0] for x in base), min(x[0] for x in runs)
     bc, wc = min(x[1] for x in base), min(x[1] for x in runs)
     med = statistics.median(x[0] for x in runs)
-    print(f"pneumo run paper-fig7 (whole process, {REPS} runs): CPU best {wc:.2f} s, median "
-          f"{statistics.median(x[1] for x in runs):.2f} s; wall best {w:.2f} s, median {med:.2f} s "
+    print(f"pneumo run paper-fig7 (whole process, {REPS} runs): wall best {w:.2f} s, median {med:.2f} s; "
+          f"CPU best {wc:.2f} s, median {statistics.median(x[1] for x in runs):.2f} s "
           f"(issue 15's goal wall <= 2.0 s: {'met' if w <= 2.0 else 'not met'} at best, "
           f"{'met' if med <= 2.0 else 'not met'} at median)")
-    print(f"  baseline: interpreter + numpy import CPU {bc:.2f} s, wall {b:.2f} s -> the command costs "
-          f"{wc / bc:.1f}x the baseline in CPU (issue 24's goal: <= 6), {w / b:.1f}x in wall time")
+    print(f"  baseline: interpreter + numpy import wall {b:.2f} s, CPU {bc:.2f} s -> the command takes "
+          f"{w / b:.1f}x the baseline in wall time (issue 24's goal: <= 6), {wc / bc:.1f}x in CPU")
+    print("  timeline of one run (wall, s from the command's start; best of 3):")
+    for step, t in sorted(line.items(), key=lambda kv: kv[1]):
+        print(f"    {t:6.3f}  {step}")
     best = [min(p[i] for p in phases) for i in range(6)]
     names = ["imports", "setup (scenario, FMU, controller)", "simulation (20 s simulated)",
              "results.csv + offline analysis", "matplotlib import", "two figures"]
-    print("  one run inside a process, CPU time (best of 3):")
+    print("  one run inside a process, figures drawn there (the Python API), CPU time (best of 3):")
     for n, v in zip(names, best):
         print(f"    {n:36s} {v:6.3f} s")
     print(f"    {'sum':36s} {sum(best):6.3f} s; simulation {20.0 / best[2]:.0f}x real time")

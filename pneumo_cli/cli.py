@@ -327,9 +327,18 @@ def exit_now(code: int):
     os._exit(code)
 
 
+#: the numerical libraries' thread pools at one thread in the command line: its matrices are at
+#: most 16 x 16 (no BLAS call is worth a thread), while OpenBLAS's pool, started as numpy is
+#: imported, costs 0.08 s of CPU and spins beside the plot process on a two-core machine. The
+#: results are the same bit for bit (results.csv of paper-fig7 and paper-order3-robust compared).
+ONE_THREAD = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def script() -> None:
     """The ``pneumo`` console script and ``python -m pneumo_cli(.cli)``: :func:`main`, then
-    :func:`exit_now`."""
+    :func:`exit_now`. A user's own setting of :data:`ONE_THREAD`'s variables is kept."""
+    for name in ONE_THREAD:
+        os.environ.setdefault(name, "1")  # before numpy's import (the commands import it)
     exit_now(main())
 
 
