@@ -99,9 +99,7 @@ class PlotWorker:
     def start(cls) -> PlotWorker | None:
         """Start the child; None when it cannot be started (the figures are then drawn in this
         process)."""
-        env = dict(os.environ)
-        for name in ONE_THREAD:
-            env.setdefault(name, "1")
+        env = dict(os.environ, **{name: "1" for name in ONE_THREAD})
         # the child imports the cosim this process runs, wherever it was started from
         root = str(Path(__file__).resolve().parents[1])
         env["PYTHONPATH"] = os.pathsep.join([root] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))

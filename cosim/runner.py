@@ -1,8 +1,11 @@
 """Run a scenario into a folder: ``results.csv``, ``summary.json`` and the figures.
 
 Everything is written atomically and in this order: results first (so a failing plot never loses
-them), then the summary, then the plots. A fault inside the run (FMU error, instability) still
-writes all three, with ``summary.json`` saying what happened and when.
+them), then the summary, then the plots. With a plot process (``plotter``, what ``pneumo run``
+passes: :mod:`cosim.plot_worker`) the figures are handed to it as the simulation ends and drawn
+while this process writes the results; the summary lists them once they are written. A fault
+inside the run (FMU error, instability) still writes all three, with ``summary.json`` saying what
+happened and when.
 
 The run is written into a hidden folder beside ``out_dir`` that replaces ``out_dir`` as a whole
 when the run ends: a rerun never leaves the previous run's plots beside the new results, and a run
