@@ -4,7 +4,7 @@ Importing matplotlib and drawing two figures is half the time a user waits for `
 paper-fig7``, all of it after the simulation. :meth:`PlotWorker.start` starts a child interpreter
 (``python -m cosim.plot_worker``; a fresh process, not a fork of the command) right after the
 command line is parsed. While the command sets up and simulates, the child imports numpy,
-matplotlib and :mod:`cosim.plots` and draws a throw-away figure (:func:`_warm_up`); the run hands it
+matplotlib and :mod:`cosim.plots` and builds throw-away figures (:func:`_warm_up`); the run hands it
 the figures of its recorded columns (:class:`~cosim.figure_jobs.FigureJob`) as soon as the
 simulation ends, and the child draws them, on the second core, while the command writes
 results.csv and summary.json. With more than one figure and more than one core the child forks
@@ -254,14 +254,13 @@ def _job_waiting(fd: int) -> bool:
 
 def _warm_up(waiting) -> None:
     """Before the data arrives: numpy, matplotlib, :mod:`cosim.plots` and what a first figure
-    imports lazily (the Agg canvas, Pillow's formats); then, step by step until ``waiting()``
-    says a job has come, a throw-away tracking and estimates figure of eight samples built and
-    drawn at 10 dpi into memory. A first figure costs ~0.2 s more than the next one (matplotlib
-    sets up each artist class's property table, fonts and text layout on first use): paid here,
-    while the command still simulates. (Drawn at the real 120 dpi the warm-up cost 0.3 s more for
-    no gain.) The real figures are the same byte for byte (tests/test_plot_worker.py)."""
-    import io
-
+    imports lazily (the Agg canvas, Pillow's formats); then, one after the other until
+    ``waiting()`` says a job has come, a throw-away tracking and estimates figure of eight samples
+    built (not drawn). A first figure costs twice the next one, most of it matplotlib setting up
+    each artist class's property table on first use: paid here, while the command still
+    simulates. Measured (CPU, best of 7): the tracking figure 0.31 s without, 0.15 s after this
+    warm-up of 0.18 s; also drawing the throw-away figures (at 10 dpi) cost 0.22 s more and saved
+    nothing. The real figures are the same byte for byte (tests/test_plot_worker.py)."""
     import matplotlib.backends.backend_agg  # noqa: F401
     import numpy as np
     import PIL.Image
@@ -272,16 +271,10 @@ def _warm_up(waiting) -> None:
     t = np.linspace(0.0, 1.0, 8)
     rec = Columns({"t_s": t, "ref_counts": t, "beta_counts": t, "u_dac_V": t, "dp_Pa": t, "dp_cmd_Pa": t,
                    "theta_a1": t, "theta_b1": t, "P_trace": 1.0 + t})
-    figures = []
     for build in (lambda: plots.fig_tracking(rec, "warm-up", 0.5), lambda: plots.fig_estimates(rec, 1, "warm-up", 0.5)):
         if waiting():
             return
-        figures.append(build())
-    for fig in figures:
-        if waiting():
-            return
-        buf = io.BytesIO()  # as common.atomic.save_figure renders, into memory only
-        fig.savefig(buf, format="png", dpi=10, pil_kwargs={"compress_level": 1})
+        build()
 
 
 def _draw_each(jobs: list[FigureJob]) -> list:
