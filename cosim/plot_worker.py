@@ -13,10 +13,10 @@ side by side. The same functions draw the same numbers: the files are the same b
 those drawn in the command's own process (tests/test_plot_worker.py).
 
 Protocol: the command writes the pickled jobs to a file in a private temporary folder and sends
-``(seq, path)`` pickled on the child's stdin (a file, so that the command never waits for a child
-still importing to read a pipe); the child answers ``(seq, [(name, error or None), ...], times)``
-on its stdout (``times``: see :attr:`PlotWorker.times`). EOF on stdin ends the child; SIGTERM
-stops it with its temporary files removed.
+``(seq, path, side_by_side)`` pickled on the child's stdin (a file, so that the command never
+waits for a child still importing to read a pipe); the child answers ``(seq, [(name, error or
+None), ...], times)`` on its stdout (``times``: see :attr:`PlotWorker.times`). EOF on stdin
+ends the child; SIGTERM stops it with its temporary files removed.
 
 Failures never lose a figure that can be drawn: a child that cannot start, dies, or fails on a
 figure has that figure drawn in the command's process (:func:`cosim.figure_jobs.draw_here`, with
@@ -94,6 +94,9 @@ class PlotWorker:
         self.times: list[dict] = []
         #: why the child draws no more (None while it does)
         self.failure: str | None = None
+        #: the figures of a submission drawn side by side in forks of the child: True, False, or
+        #: None (default): when a core is free (:func:`_core_free`) as they are handed over
+        self.side_by_side: bool | None = None
 
     @classmethod
     def start(cls) -> PlotWorker | None:
@@ -128,7 +131,8 @@ class PlotWorker:
         path = self._folder / f"{seq}.pickle"
         try:
             atomic_write_bytes(path, pickle.dumps(portable, protocol=pickle.HIGHEST_PROTOCOL))
-            pickle.dump((seq, str(path)), self._proc.stdin)
+            side = self.side_by_side if self.side_by_side is not None else _core_free()
+            pickle.dump((seq, str(path), side), self._proc.stdin)
             self._proc.stdin.flush()
         except (OSError, ValueError, pickle.PicklingError) as exc:
             self._failed(f"{type(exc).__name__}: {exc}")
@@ -288,6 +292,21 @@ def _draw_each(jobs: list[FigureJob]) -> list:
     return out
 
 
+def _core_free() -> bool:
+    """Whether a core is free for a second drawing process besides the child: no process but this
+    one runnable right now (``/proc/loadavg``; elsewhere: assumed). Measured on 2 cores, the two
+    figures of paper-fig7: side by side the child's CPU 0.17 s and its fork's 0.16 s (so ~0.17 s
+    of wall time with a core free), one after the other 0.29 s; with other work filling the cores
+    (load 3.4) side by side took 0.26-0.46 s of wall time against 0.29-0.31 s (the fork's copied
+    pages cost 0.03 s of CPU, and the second process waits for a core)."""
+    try:
+        with open("/proc/loadavg") as fh:
+            running = int(fh.read().split()[3].split("/")[0])
+    except (OSError, ValueError, IndexError):
+        return True
+    return running - 1 <= _cores() - 2
+
+
 def _cores() -> int:
     try:
         return max(1, len(os.sched_getaffinity(0)))
@@ -333,12 +352,13 @@ def _collect(pid: int, r: int, jobs: list[FigureJob]) -> list:
         return [(job.name, f"its drawing process ended ({how})") for job in jobs]
 
 
-def _draw_all(jobs: list[FigureJob]) -> list:
-    """Every job drawn, in groups side by side (one per core, forks of this process), answers
-    in the order of ``jobs``."""
+def _draw_all(jobs: list[FigureJob], side_by_side: bool = True) -> list:
+    """Every job drawn, with ``side_by_side`` in groups side by side (one per core, forks of this
+    process), answers in the order of ``jobs``."""
     import threading
 
-    k = min(len(jobs), _cores()) if hasattr(os, "fork") and threading.active_count() == 1 else 1
+    forkable = side_by_side and hasattr(os, "fork") and threading.active_count() == 1
+    k = min(len(jobs), _cores()) if forkable else 1
     groups = [jobs[i::k] for i in range(k)]
     forks = []
     try:
@@ -384,7 +404,7 @@ def serve(folder: Path) -> int:
         times["ready"] = time.time()
         while True:
             try:
-                seq, path = pickle.load(inp)
+                seq, path, side_by_side = pickle.load(inp)
             except EOFError:
                 return 0
             times["received"] = time.time()
@@ -392,7 +412,7 @@ def serve(folder: Path) -> int:
                 with open(path, "rb") as fh:
                     jobs = pickle.load(fh)
                 os.unlink(path)
-                replies = _draw_all(jobs)
+                replies = _draw_all(jobs, side_by_side)
             except Exception as exc:  # noqa: BLE001 - answered; the command draws them itself
                 replies = f"{type(exc).__name__}: {exc}"
             times["answered"] = time.time()

@@ -61,14 +61,16 @@ def _job(func: str, folder: Path, name: str) -> FigureJob:
     return FigureJob(f"_plot_helpers:{func}", (folder / name, os.getpid()), folder / name)
 
 
-@pytest.mark.parametrize("name", ["paper-fig7", "paper-fig3"])
-def test_the_plot_process_writes_the_same_files_as_this_process(tmp_path, child_env, capsys, name):
-    """paper-fig7: tracking and estimates; paper-fig3 (lead, offline RLS): tracking, input/output
-    and theta_history (the second submission, after the offline analysis)."""
+@pytest.mark.parametrize("name, side_by_side", [("paper-fig7", True), ("paper-fig7", False), ("paper-fig3", None)])
+def test_the_plot_process_writes_the_same_files_as_this_process(tmp_path, child_env, capsys, name, side_by_side):
+    """paper-fig7: tracking and estimates, drawn side by side (forks of the child) or one after
+    the other; paper-fig3 (lead, offline RLS): tracking, input/output and theta_history (the
+    second submission, after the offline analysis)."""
     sc = shortened(load_scenario(name), 4.0)
     here = run_to_dir(sc, tmp_path / "here")
     worker = PlotWorker.start()
     assert worker is not None
+    worker.side_by_side = side_by_side
     there = run_to_dir(sc, tmp_path / "there", plotter=worker)
     worker.close()
     assert worker._proc.returncode == 0
@@ -114,11 +116,12 @@ def test_a_figure_that_ends_its_drawing_process_is_drawn_here(tmp_path, child_en
     """One job: the child itself ends; two: (on two cores) the fork drawing the second one ends,
     the child answers for the first."""
     worker = PlotWorker.start()
+    worker.side_by_side = True
     jobs = [_job("write", tmp_path, "a.txt"), _job("die_in_child", tmp_path, "b.txt")][-n_jobs:]
     assert worker.submit(jobs).result() == [j.name for j in jobs]
     worker.close()
     assert (tmp_path / "b.txt").read_text() == "drawn by the test\n"
-    if n_jobs == 2:
+    if n_jobs == 2 and len(os.sched_getaffinity(0)) >= 2:
         assert (tmp_path / "a.txt").read_text() == "drawn by a child\n"
     assert "exit code 7" in capsys.readouterr().err
     assert not _processes_naming(str(child_env))
