@@ -103,6 +103,7 @@ class PlotWorker:
         """Start the child; None when it cannot be started (the figures are then drawn in this
         process)."""
         env = dict(os.environ, **{name: "1" for name in ONE_THREAD})
+        env["PYTHONSAFEPATH"] = "1"  # not the current folder first on its path (a user's cosim/ or numpy/)
         # the child imports the cosim this process runs, wherever it was started from
         root = str(Path(__file__).resolve().parents[1])
         env["PYTHONPATH"] = os.pathsep.join([root] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
@@ -135,7 +136,8 @@ class PlotWorker:
             pickle.dump((seq, str(path), side), self._proc.stdin)
             self._proc.stdin.flush()
         except (OSError, ValueError, pickle.PicklingError) as exc:
-            self._failed(f"{type(exc).__name__}: {exc}")
+            gone = isinstance(exc, BrokenPipeError) or self._proc.poll() is not None
+            self._failed(self._death() if gone else f"{type(exc).__name__}: {exc}")
             return _Later(jobs)
         self._jobs[seq] = jobs
         return _FromWorker(self, seq, jobs)

@@ -74,7 +74,7 @@ def test_the_plot_process_writes_the_same_files_as_this_process(tmp_path, child_
     there = run_to_dir(sc, tmp_path / "there", plotter=worker)
     worker.close()
     assert worker._proc.returncode == 0
-    assert "warning" not in capsys.readouterr().err  # drawn by the child, not by the fallback
+    assert "plot process" not in capsys.readouterr().err  # drawn by the child, not by the fallback
     assert here["plots"] == there["plots"] and len(here["plots"]) >= 2
     for f in here["plots"] + ["results.csv"]:
         assert (tmp_path / "here" / f).read_bytes() == (tmp_path / "there" / f).read_bytes(), f
@@ -107,7 +107,7 @@ def test_a_plot_process_that_died_has_the_figures_drawn_here(tmp_path, child_env
     assert summary["plots"] == ["tracking.png", "estimates.png"]
     assert (tmp_path / "o" / "tracking.png").stat().st_size > 1000
     err = capsys.readouterr().err
-    assert "the plot process failed" in err and "drawing the figures in this process" in err
+    assert "the plot process failed: it was killed by signal 9; drawing the figures in this process" in err
     assert not list(child_env.iterdir())
 
 
@@ -273,3 +273,17 @@ def test_no_figures(tmp_path, monkeypatch, how):
     assert not {f for f in files if f.endswith((".png", ".svg"))}
     assert "plots" not in json.loads((tmp_path / "o" / "summary.json").read_text())
     assert started == ([] if how == "--plots none" else [1])
+
+
+def test_a_cosim_folder_in_the_current_folder_does_not_break_the_plot_process(tmp_path):
+    """The child runs ``python -m`` with PYTHONSAFEPATH: the user's folder is not first on its path
+    (the command itself, the ``pneumo`` script, never has it there; ``-P`` here does the same)."""
+    (tmp_path / "cosim").mkdir()
+    (tmp_path / "cosim" / "__init__.py").write_text("raise ImportError('a user folder named cosim')\n")
+    sc = _short_toml(tmp_path)
+    r = subprocess.run([sys.executable, "-P", "-m", "pneumo_cli.cli", "run", str(sc), "--out", "o", "--no-progress"],
+                       cwd=tmp_path, env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "plot process" not in r.stderr
+    assert (tmp_path / "o" / "tracking.png").stat().st_size > 1000
