@@ -329,8 +329,9 @@ def exit_now(code: int):
 
 #: the numerical libraries' thread pools at one thread in the command line: its matrices are at
 #: most 16 x 16 (no BLAS call is worth a thread), while OpenBLAS's pool, started as numpy is
-#: imported, costs 0.08 s of CPU and spins beside the plot process on a two-core machine. The
-#: results are the same bit for bit (results.csv of paper-fig7 and paper-order3-robust compared).
+#: imported, costs CPU beside the plot process on a two-core machine (``python -c "import
+#: numpy"``: 0.155 s of CPU with the pool, 0.109 s without, best of 12). The results are the same
+#: bit for bit (results.csv of paper-fig7 and paper-order3-robust compared).
 ONE_THREAD = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
