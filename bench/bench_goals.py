@@ -80,10 +80,8 @@ def process_ratio(reps: int):
         for _ in range(reps):
             base.append(_child([sys.executable, "-c", "import numpy"], env))
             runs.append(_child(cmd, env))
-    cpu, wall, _ = _ratio(runs, base, "")
-    wa, wb = min(x[0] for x in runs), min(x[0] for x in base)
-    ca, cb = min(x[1] for x in runs), min(x[1] for x in base)
-    return wall, cpu, f"wall {wa:.2f} s / {wb:.2f} s; CPU {ca:.2f} s / {cb:.2f} s = {cpu:.2f}"
+    cpu, wall, txt = _ratio(runs, base, "wall {wa:.2f} s / {wb:.2f} s; CPU {ca:.2f} s / {cb:.2f} s")
+    return wall, cpu, f"{txt} = {cpu:.2f}"
 
 
 def _master_time(sc) -> tuple[float, float]:
