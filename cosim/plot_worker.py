@@ -129,7 +129,7 @@ class PlotWorker:
         path = self._folder / f"{seq}.pickle"
         try:
             atomic_write_bytes(path, pickle.dumps(portable, protocol=pickle.HIGHEST_PROTOCOL))
-            side = self.side_by_side if self.side_by_side is not None else _core_free()
+            side = self.side_by_side if self.side_by_side is not None else _core_free(self._proc.pid)
             pickle.dump((seq, str(path), side), self._proc.stdin)
             self._proc.stdin.flush()
         except (OSError, ValueError, pickle.PicklingError) as exc:
@@ -238,16 +238,22 @@ def _portable(arg):
     return arg
 
 
-def _core_free() -> bool:
-    """Whether a core is free for a second drawing process besides the child: no process but this
-    one runnable right now (``/proc/loadavg``; elsewhere: assumed). Measured on 2 cores, the two
-    figures of paper-fig7: side by side the child's CPU 0.17 s and its fork's 0.16 s (so ~0.17 s
-    of wall time with a core free), one after the other 0.29 s; with other work filling the cores
-    (load 3.4) side by side took 0.26-0.46 s of wall time against 0.29-0.31 s (the fork's copied
-    pages cost 0.03 s of CPU, and the second process waits for a core)."""
+def _core_free(child: int) -> bool:
+    """Whether a core is free for a second drawing process besides the child (pid ``child``): no
+    process runnable right now but this one and the child (``/proc/loadavg``, ``/proc/PID/stat``;
+    elsewhere: assumed). Measured on 2 cores, the two figures of paper-fig7: side by side the
+    child's CPU 0.17 s and its fork's 0.16 s (so ~0.17 s of wall time with a core free), one after
+    the other 0.29 s; with other work filling the cores (load 3.4) side by side took 0.26-0.46 s
+    of wall time against 0.29-0.31 s (the fork's copied pages cost 0.03 s of CPU, and the second
+    process waits for a core)."""
     try:
         with open("/proc/loadavg") as fh:
             running = int(fh.read().split()[3].split("/")[0])
     except (OSError, ValueError, IndexError):
         return True
+    try:
+        with open(f"/proc/{child}/stat") as fh:
+            running -= fh.read().rsplit(")", 1)[1].split()[0] == "R"  # still warming up: ours
+    except (OSError, IndexError):
+        pass
     return running - 1 <= cores() - 2
