@@ -1,0 +1,259 @@
+"""The plot process of ``pneumo run``: the figures drawn in a second process, beside the run.
+
+Importing matplotlib and drawing two figures is half the time a user waits for ``pneumo run
+paper-fig7``, all of it after the simulation. :meth:`PlotWorker.start` starts a child interpreter
+(``python -m cosim.plot_child``; a fresh process, not a fork of the command) right after the
+command line is parsed. While the command sets up and simulates, the child imports numpy,
+matplotlib and :mod:`cosim.plots` and builds throw-away figures
+(:func:`cosim.plot_child.warm_up`); the run hands it the figures of its recorded columns
+(:class:`~cosim.figure_jobs.FigureJob`) as soon as the simulation ends, and the child draws them,
+on the second core, while the command writes results.csv and summary.json. With more than one
+figure and a core free the child forks itself (it is single-threaded, and its fork inherits the
+imports) so that the figures are drawn side by side. The same functions draw the same numbers:
+the files are the same byte for byte as those drawn in the command's own process
+(tests/test_plot_worker.py).
+
+Protocol: the command writes the pickled jobs to a file in a private temporary folder and sends
+``(seq, path, side_by_side)`` pickled on the child's stdin (a file, so that the command never
+waits for a child still importing to read a pipe); the child answers ``(seq, [(name, error or
+None), ...], times)`` on its stdout (``times``: see :attr:`PlotWorker.times`). EOF on stdin
+ends the child; SIGTERM stops it with its temporary files removed.
+
+Failures never lose a figure that can be drawn: a child that cannot start, dies, or fails on a
+figure has that figure drawn in the command's process (:func:`cosim.figure_jobs.draw_here`, with
+a warning line naming the cause), whose error, if it fails too, is the run's error as before.
+"""
+from __future__ import annotations
+
+import os
+import pickle
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from .figure_jobs import Columns, FigureJob, Pending, _Later, draw_here
+from .plot_child import cores
+
+#: the numerical libraries' thread pools off in the child: its numpy does no matrix work, and a
+#: pool's spinning threads would compete with the command for the two cores
+ONE_THREAD = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+def _warn(text: str) -> None:
+    try:
+        sys.stderr.write(f"warning: {text}\n")
+    except (OSError, ValueError):
+        pass
+
+
+class _FromWorker(Pending):
+    def __init__(self, worker: PlotWorker, seq: int, jobs: list[FigureJob]):
+        self._worker, self._seq, self._jobs = worker, seq, jobs
+
+    def result(self) -> list[str]:
+        replies = self._worker._reply(self._seq)
+        if self._worker.aborted:
+            raise RuntimeError("the plot process was stopped (abort): its figures are not drawn")
+        n = len(self._jobs)
+        if replies is None:  # it died: said once, by PlotWorker._failed
+            return [draw_here(job) for job in self._jobs]
+        if isinstance(replies, str):  # the whole submission failed in the child
+            replies = [(job.name, replies) for job in self._jobs]
+        errors = [r[1] for r in replies[:n]] + ["no answer"] * (n - len(replies))
+        names = []
+        for job, error in zip(self._jobs, errors):
+            if error is not None:
+                _warn(f"the plot process did not draw {job.name} ({error}); drawing it in this process")
+                draw_here(job)
+            names.append(job.name)
+        return names
+
+
+class PlotWorker:
+    """The command's side of the plot process (see the module docstring): :meth:`submit` figures,
+    :meth:`Pending.result` their file names; :meth:`close` when done (waits for the child),
+    :meth:`abort` on an error or Ctrl-C (stops it). Also a context manager doing one or the other."""
+
+    def __init__(self, proc: subprocess.Popen, stderr, folder: Path):
+        self._proc = proc
+        self._stderr = stderr          # the child's stderr, an anonymous temporary file
+        self._folder = folder          # the job files
+        self._seq = 0
+        self._replies: dict[int, list] = {}
+        self._jobs: dict[int, list[FigureJob]] = {}
+        self._stopped = False
+        #: :meth:`abort` was called: the figures submitted are not drawn
+        self.aborted = False
+        #: the child's clock (``time.time()``) when it started, was ready (imports done), received
+        #: and answered each submission: the timeline of bench/bench_process.py
+        self.times: list[dict] = []
+        #: why the child draws no more (None while it does)
+        self.failure: str | None = None
+        #: the figures of a submission drawn side by side in forks of the child: True, False, or
+        #: None (default): when a core is free (:func:`_core_free`) as they are handed over
+        self.side_by_side: bool | None = None
+
+    @classmethod
+    def start(cls) -> PlotWorker | None:
+        """Start the child; None when it cannot be started (the figures are then drawn in this
+        process)."""
+        env = dict(os.environ, **{name: "1" for name in ONE_THREAD})
+        env["PYTHONSAFEPATH"] = "1"  # not the current folder first on its path (a user's cosim/ or numpy/)
+        # the child imports the cosim this process runs, wherever it was started from
+        root = str(Path(__file__).resolve().parents[1])
+        env["PYTHONPATH"] = os.pathsep.join([root] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+        folder = Path(tempfile.mkdtemp(prefix="pneumo-plots-"))
+        err = tempfile.TemporaryFile()
+        try:
+            proc = subprocess.Popen([sys.executable, "-m", "cosim.plot_child", str(folder)],
+                                    stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err, env=env,
+                                    close_fds=True, start_new_session=True)  # Ctrl-C reaches the command only
+        except (OSError, ValueError):
+            err.close()
+            shutil.rmtree(folder, ignore_errors=True)
+            return None
+        return cls(proc, err, folder)
+
+    def submit(self, jobs: list[FigureJob]) -> Pending:
+        """Hand ``jobs`` to the child (the recorded columns copied, see :class:`Columns`)."""
+        jobs = list(jobs)
+        if not jobs or self.failure is not None:
+            return _Later(jobs)
+        from common.atomic import atomic_write_bytes
+
+        self._seq += 1
+        seq = self._seq
+        portable = [FigureJob(j.func, tuple(_portable(a) for a in j.args), j.path, j.kwargs) for j in jobs]
+        path = self._folder / f"{seq}.pickle"
+        try:
+            atomic_write_bytes(path, pickle.dumps(portable, protocol=pickle.HIGHEST_PROTOCOL))
+            side = self.side_by_side if self.side_by_side is not None else _core_free(self._proc.pid)
+            pickle.dump((seq, str(path), side), self._proc.stdin)
+            self._proc.stdin.flush()
+        except (OSError, ValueError, pickle.PicklingError) as exc:
+            gone = isinstance(exc, BrokenPipeError) or self._proc.poll() is not None
+            self._failed(self._death() if gone else f"{type(exc).__name__}: {exc}")
+            return _Later(jobs)
+        self._jobs[seq] = jobs
+        return _FromWorker(self, seq, jobs)
+
+    def _reply(self, seq: int) -> list | None:
+        """The child's answer to submission ``seq`` (None if it died first)."""
+        while seq not in self._replies and self.failure is None:
+            try:
+                got, replies, times = pickle.load(self._proc.stdout)
+            except (EOFError, OSError, ValueError, pickle.UnpicklingError, TypeError):
+                self._failed(self._death())
+                break
+            self._replies[got] = replies
+            self.times.append(dict(times, seq=got))
+        self._jobs.pop(seq, None)
+        return self._replies.pop(seq, None)
+
+    def _death(self) -> str:
+        """What the child said before it ended (the last line of its stderr), and how it ended."""
+        try:
+            code = self._proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            code = None
+        try:
+            self._stderr.seek(0)
+            lines = self._stderr.read().decode(errors="replace").strip().splitlines()
+        except (OSError, ValueError):
+            lines = []
+        how = ("it is not answering" if code is None else
+               f"it was killed by signal {-code}" if code < 0 else f"it ended with exit code {code}")
+        return how + (f": {lines[-1].strip()}" if lines else "")
+
+    def _failed(self, why: str) -> None:
+        if self.failure is None:
+            self.failure = f"the plot process failed: {why}"
+            _warn(f"{self.failure}; drawing the figures in this process")
+        self._stop()
+
+    def close(self) -> None:
+        """No more figures: the child ends (EOF on its stdin) and is waited for; a child never
+        used is stopped at once (it may still be importing)."""
+        if self.failure is None and self._seq and not self._jobs:
+            try:
+                self._proc.stdin.close()
+                self._proc.wait(timeout=30)
+            except (OSError, ValueError, subprocess.TimeoutExpired):
+                pass
+        self._stop()
+
+    def abort(self) -> None:
+        """Stop the child now (an error or Ctrl-C in the run): nothing more is written, its
+        temporary files are removed."""
+        if self.failure is None:
+            self.failure = "the plot process was stopped"
+        self.aborted = True
+        self._stop()
+
+    def _stop(self) -> None:
+        if self._stopped:
+            return
+        self._stopped = True
+        proc = self._proc
+        if proc.poll() is None:
+            proc.terminate()  # its handler ends the drawing: atomic writes remove their temporary files
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                pass
+        if proc.returncode != 0:  # not its own clean end (which stops its forks): they may be left
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except (OSError, AttributeError):
+                pass
+        proc.wait()
+        for jobs in self._jobs.values():  # the temporary files of a killed write, if any
+            for job in jobs:
+                for stray in Path(job.path).parent.glob(f".{job.name}.*.tmp"):
+                    stray.unlink(missing_ok=True)
+        self._jobs.clear()
+        for stream in (proc.stdin, proc.stdout, self._stderr):
+            try:
+                stream.close()
+            except (OSError, ValueError):
+                pass
+        shutil.rmtree(self._folder, ignore_errors=True)
+
+    def __enter__(self) -> PlotWorker:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+def _portable(arg):
+    """A recorder as plain columns (what pickles compactly and without its file mapping)."""
+    if hasattr(arg, "names") and hasattr(arg, "column") and not isinstance(arg, Columns):
+        return Columns.of(arg)
+    return arg
+
+
+def _core_free(child: int) -> bool:
+    """Whether a core is free for a second drawing process besides the child (pid ``child``): no
+    process runnable right now but this one and the child (``/proc/loadavg``, ``/proc/PID/stat``;
+    elsewhere: assumed). Measured on 2 cores, the two figures of paper-fig7: side by side the
+    child's CPU 0.17 s and its fork's 0.16 s (so ~0.17 s of wall time with a core free), one after
+    the other 0.29 s; with other work filling the cores (load 3.4) side by side took 0.26-0.46 s
+    of wall time against 0.29-0.31 s (the fork's copied pages cost 0.03 s of CPU, and the second
+    process waits for a core)."""
+    try:
+        with open("/proc/loadavg") as fh:
+            running = int(fh.read().split()[3].split("/")[0])
+    except (OSError, ValueError, IndexError):
+        return True
+    try:
+        with open(f"/proc/{child}/stat") as fh:
+            running -= fh.read().rsplit(")", 1)[1].split()[0] == "R"  # still warming up: ours
+    except (OSError, IndexError):
+        pass
+    return running - 1 <= cores() - 2
