@@ -61,7 +61,7 @@ def warm_up(waiting) -> None:
 
 
 def _draw_each(jobs: list[FigureJob]) -> list:
-    out = []
+    out: list[tuple[str, str | None]] = []
     for job in jobs:
         try:
             job.draw()
@@ -79,7 +79,7 @@ def cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _fork_drawing(jobs: list[FigureJob]):
+def _fork_drawing(jobs: list[FigureJob]) -> tuple[int, int]:
     """A fork of this process drawing ``jobs``: (pid, read end of the pipe of its answers)."""
     r, w = os.pipe()
     pid = os.fork()
@@ -125,7 +125,7 @@ def draw_all(jobs: list[FigureJob], side_by_side: bool = True) -> list:
     forkable = side_by_side and hasattr(os, "fork") and threading.active_count() == 1
     k = min(len(jobs), cores()) if forkable else 1
     groups = [jobs[i::k] for i in range(k)]
-    forks = []
+    forks: list[tuple[int, int, list[FigureJob]]] = []
     try:
         for group in groups[1:]:
             forks.append((*_fork_drawing(group), group))
@@ -177,7 +177,7 @@ def serve(folder: Path) -> int:
                 with open(path, "rb") as fh:
                     jobs = pickle.load(fh)
                 os.unlink(path)
-                replies = draw_all(jobs, side_by_side)
+                replies: list | str = draw_all(jobs, side_by_side)
             except Exception as exc:  # noqa: BLE001 - answered; the command draws them itself
                 replies = f"{type(exc).__name__}: {exc}"
             times["answered"] = time.time()

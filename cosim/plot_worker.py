@@ -130,8 +130,10 @@ class PlotWorker:
         try:
             atomic_write_bytes(path, pickle.dumps(portable, protocol=pickle.HIGHEST_PROTOCOL))
             side = self.side_by_side if self.side_by_side is not None else _core_free(self._proc.pid)
-            pickle.dump((seq, str(path), side), self._proc.stdin)
-            self._proc.stdin.flush()
+            stdin = self._proc.stdin
+            assert stdin is not None  # Popen(stdin=PIPE)
+            pickle.dump((seq, str(path), side), stdin)
+            stdin.flush()
         except (OSError, ValueError, pickle.PicklingError) as exc:
             gone = isinstance(exc, BrokenPipeError) or self._proc.poll() is not None
             self._failed(self._death() if gone else f"{type(exc).__name__}: {exc}")
@@ -143,7 +145,7 @@ class PlotWorker:
         """The child's answer to submission ``seq`` (None if it died first)."""
         while seq not in self._replies and self.failure is None:
             try:
-                got, replies, times = pickle.load(self._proc.stdout)
+                got, replies, times = pickle.load(self._proc.stdout)  # type: ignore[arg-type]  # PIPE
             except (EOFError, OSError, ValueError, pickle.UnpicklingError, TypeError):
                 self._failed(self._death())
                 break
@@ -178,7 +180,7 @@ class PlotWorker:
         used is stopped at once (it may still be importing)."""
         if self.failure is None and self._seq and not self._jobs:
             try:
-                self._proc.stdin.close()
+                self._proc.stdin.close()  # type: ignore[union-attr]  # Popen(stdin=PIPE)
                 self._proc.wait(timeout=30)
             except (OSError, ValueError, subprocess.TimeoutExpired):
                 pass
@@ -216,7 +218,8 @@ class PlotWorker:
         self._jobs.clear()
         for stream in (proc.stdin, proc.stdout, self._stderr):
             try:
-                stream.close()
+                if stream is not None:
+                    stream.close()
             except (OSError, ValueError):
                 pass
         shutil.rmtree(self._folder, ignore_errors=True)
