@@ -44,11 +44,11 @@ import tempfile
 import uuid
 from pathlib import Path
 
-import casadi as ca
 from fmpy.util import create_zip_archive
 
 from common import ccache
 from common.cachedir import cache_subdir
+from models.memo import casadi_version
 from models.parameters import ParameterSet
 
 from . import ccode, description
@@ -98,7 +98,7 @@ def _hash_inputs(v: int, kind: str, params: ParameterSet, solver: str = DEFAULT_
     h.update(f"format={BUILD_FORMAT};v={v};kind={kind};flags={' '.join(CFLAGS)};".encode())
     if kind == "cs":
         h.update(f"solver={solver};".encode())
-    h.update(f"casadi={ca.__version__};".encode())  # type: ignore[attr-defined]  # casadi has no stubs  # the compiler: added by _cache_entry
+    h.update(f"casadi={casadi_version()};".encode())  # no CasADi import (models.memo); the compiler: _cache_entry
     h.update(f"rtol={DEFAULT_RTOL};atol={DEFAULT_ATOL};".encode())
     for name in sorted(params.values):
         h.update(f"{name}={params.values[name]!r};".encode())

@@ -6,8 +6,7 @@ from __future__ import annotations
 import os
 import re
 from pathlib import Path
-
-import casadi as ca
+from typing import TYPE_CHECKING
 
 from common import ccache
 from models.parameters import PAPER_PARAMETERS, PLANT_PARAMETERS
@@ -15,6 +14,11 @@ from models.parameters import PAPER_PARAMETERS, PLANT_PARAMETERS
 from .errors import FmuBuildError
 from .settings import (BIG, CFLAGS, DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, DEFAULT_SOLVER, GLIBC_COMPAT,
                        SOLVER_TOL_MAX, SOLVER_TOL_MIN, SOLVERS, num)
+
+if TYPE_CHECKING:
+    import casadi as ca
+
+# CasADi is imported by the functions that generate code: a run on a built FMU needs none.
 
 
 def fmi_headers_dir() -> Path:
@@ -101,6 +105,8 @@ def _plant_only(model, exprs):
 
     The controller settings (kp, dp_command_gain, control_rate) are not FMU variables; if an
     equation ever used one, the FMU would silently freeze it, so that is refused."""
+    import casadi as ca
+
     p = model.expr["p"]
     idx = plant_p_index()
     pp = ca.SX.sym("p", len(idx))
@@ -135,6 +141,8 @@ def block_lu_applies(model, jac_sparsity) -> bool:
 def generate_model_code(model, src: Path, me: bool = False) -> dict:
     """CasADi's C code of the model functions in ``src/plant_model.c`` (with ``plant_lin`` for the
     Model Exchange FMU when ``me``); returns the sizes plant_config.h needs."""
+    import casadi as ca
+
     z, u = model.expr["z"], model.expr["u"]
     jac_structural = ca.jacobian(model.expr["zdot"], z)
     block_lu = block_lu_applies(model, jac_structural.sparsity())
@@ -179,6 +187,8 @@ def _linearisation(model, z, u, p, zdot, y, opts) -> ca.Function:
     """``plant_lin(x, u, p)``: the Jacobian of (dx/dt, x, y) with respect to (x, u) in SI units, dense
     and column-major, for the Model Exchange FMU's directional and adjoint derivatives
     (fmu/c/plant_core.c core_jacobian)."""
+    import casadi as ca
+
     scale = ca.DM(list(model.scale))
     x = ca.SX.sym("x", z.numel())
     rows = ca.substitute(ca.vertcat(zdot * scale, z * scale, y), z, x / scale)

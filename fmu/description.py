@@ -12,7 +12,6 @@ import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from models.parameters import PLANT_PARAMETERS, ParameterSet
@@ -129,6 +128,8 @@ def output_dependencies(model) -> dict:
     Returns ``{"u": [bool per output], "z": [[state indices] per output], "p": [[parameter
     indices] per output]}``: ``u`` says which outputs have direct feedthrough from the valve input.
     """
+    import casadi as ca  # here: a run on a built FMU imports no CasADi
+
     z, u, p, y = model.expr["z"], model.expr["u"], model.expr["p"], model.expr["y"]
 
     def rows(wrt):
@@ -390,6 +391,8 @@ def _me_dependencies(model, variables):
     (u_vr,) = [v.vr for v in by_role["input"]]
     par_vr = {v.name: v.vr for v in by_role["param"]}
     p_vr = [par_vr.get(q.name) for q in PAPER_PARAMETERS]
+
+    import casadi as ca  # here: a run on a built FMU imports no CasADi
 
     def cols(expr, wrt):
         sp = ca.jacobian(expr, wrt).sparsity()
