@@ -36,3 +36,21 @@ def cache_root() -> Path:
 def cache_subdir(name: str) -> Path:
     """``cache_root() / name``: the cache of one kind of artefact (``"kernel"``, ``"fmu"``, ``"logs"``)."""
     return cache_root() / name
+
+
+def prune(folder: Path, suffix: str, max_entries: int) -> None:
+    """With ``max_entries`` or more ``*suffix`` files in ``folder``, the older half deleted (by
+    modification time): a value cache that keeps growing stays bounded. Errors are ignored (another
+    process may prune at the same time; an unreadable folder only costs the computation)."""
+    try:
+        files = [e for e in os.scandir(folder) if e.name.endswith(suffix)]
+    except OSError:
+        return
+    if len(files) < max_entries:
+        return
+    files.sort(key=lambda e: e.stat().st_mtime_ns)
+    for e in files[: len(files) // 2]:
+        try:
+            os.unlink(e.path)
+        except OSError:
+            pass

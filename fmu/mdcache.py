@@ -12,7 +12,6 @@ process loads and runs): a pickle is read only from there. A file that does not 
 from __future__ import annotations
 
 import hashlib
-import os
 import pickle
 import sys
 import zipfile
@@ -20,7 +19,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from common.atomic import atomic_write_bytes
-from common.cachedir import cache_subdir
+from common.cachedir import cache_subdir, prune
 
 #: bump when what is kept changes
 FORMAT = 1
@@ -68,23 +67,8 @@ def read(path: Path, validate: bool, parse: Callable[[], object]):
     md = parse()
     try:
         blob = pickle.dumps(md, protocol=pickle.HIGHEST_PROTOCOL)
-        _prune(file.parent)
+        prune(file.parent, ".pickle", MAX_ENTRIES)
         atomic_write_bytes(file, blob)
     except (OSError, pickle.PicklingError, TypeError, AttributeError):
         pass   # a read-only cache folder only costs the parse again
     return md
-
-
-def _prune(folder: Path) -> None:
-    try:
-        files = [e for e in os.scandir(folder) if e.name.endswith(".pickle")]
-    except OSError:
-        return
-    if len(files) < MAX_ENTRIES:
-        return
-    files.sort(key=lambda e: e.stat().st_mtime_ns)
-    for e in files[: len(files) // 2]:
-        try:
-            os.unlink(e.path)
-        except OSError:
-            pass

@@ -31,7 +31,7 @@ from typing import Any, Literal, TypeVar
 import numpy as np
 
 from common.atomic import atomic_write_text
-from common.cachedir import cache_subdir
+from common.cachedir import cache_subdir, prune
 
 T = TypeVar("T")
 
@@ -141,26 +141,11 @@ def memoized(what: str, key: str, compute: Callable[[], T], encode: Callable[[T]
     result = compute()
     try:
         text = json.dumps({"what": what, "key": key, "value": dump(encode(result))}, allow_nan=True)
-        _prune(path.parent)
+        prune(path.parent, ".json", MAX_ENTRIES)
         atomic_write_text(path, text)
     except (OSError, TypeError, ValueError):
         pass   # unwritable folder, or a value the encoding does not take: computed again next time
     return result
-
-
-def _prune(folder: Path) -> None:
-    try:
-        files = [e for e in os.scandir(folder) if e.name.endswith(".json")]
-    except OSError:
-        return
-    if len(files) < MAX_ENTRIES:
-        return
-    files.sort(key=lambda e: e.stat().st_mtime_ns)
-    for e in files[: len(files) // 2]:
-        try:
-            os.unlink(e.path)
-        except OSError:
-            pass
 
 
 def dump(value) -> Any:

@@ -23,3 +23,21 @@ def test_home_is_expanded_and_unset_means_the_platform_folder(monkeypatch):
         unset("PNEUMO_CACHE")
         assert cache_root() == Path(user_cache_dir("pneumo-cosim", appauthor=False))
         assert ccache.cache_dir().parent == cache_root()
+
+
+def test_prune_keeps_the_newer_half_of_a_full_value_cache(tmp_path):
+    import os
+
+    from common.cachedir import prune
+
+    for i in range(6):
+        f = tmp_path / f"{i}.json"
+        f.write_text("{}")
+        os.utime(f, ns=(i * 10**9, i * 10**9))
+    (tmp_path / "other.txt").write_text("kept: another suffix")
+    prune(tmp_path, ".json", 7)          # below the bound: nothing goes
+    assert len(list(tmp_path.glob("*.json"))) == 6
+    prune(tmp_path, ".json", 6)          # at the bound: the older half goes
+    assert sorted(p.name for p in tmp_path.glob("*.json")) == ["3.json", "4.json", "5.json"]
+    assert (tmp_path / "other.txt").exists()
+    prune(tmp_path / "missing", ".json", 1)   # no folder: no error
