@@ -119,14 +119,22 @@ def test_completed_step_called_as_declared(fmu_me3, ball2):  # noqa: F811
     assert not needs_completed_integrator_step(xml("3.0", ""))
     assert needs_completed_integrator_step(xml("3.0", 'needsCompletedIntegratorStep="true"'))
     assert not needs_completed_integrator_step(fmu_me3) and not needs_completed_integrator_step(ball2)
+    _same_runs(fmu_me3, 300, [dict(completed_step=None, **FAST), dict(completed_step=True, **FAST)],
+               lambda m, kw: m.me.completed_step is (kw["completed_step"] is True))
+
+
+def _same_runs(fmu, n: int, variants: list, check) -> None:
+    """``n`` fine steps of the 1100-count sine from a plant built with each of ``variants`` (keyword
+    arguments of _plant; ``check(plant, kw)`` says the variant took effect): the same outputs,
+    states and statistics bit for bit."""
     _, u, _ = reference(1100, "sine", 0.25)
-    u = u[:300]
+    u = u[:n]
     names = model().output_names
     runs = []
-    for completed in (None, True):
-        m = _plant(fmu_me3, 1100, completed_step=completed, **FAST)
+    for kw in variants:
+        m = _plant(fmu, 1100, **kw)
         try:
-            assert m.me.completed_step is (completed is True)
+            assert check(m, kw)
             runs.append((m.run(0.0, u, ["u_valve"], names), m.me.states, m.me.stats))
         finally:
             m.close()
@@ -161,21 +169,8 @@ def test_python_step_equals_compiled_run(fmu_me3):
                          ids=["rodas4", "ros34pw2-reuse", "rodas4-ft", "ros4l", "ra3pw-reuse"])
 def test_fixed_size_step_repeats_generic(fmu_me3, opts):
     """The step compiled for nx = 6 (fmu/c/me_kernels.h) and the one for any nx: same bits."""
-    _, u, _ = reference(1100, "sine", 0.25)
-    u = u[:400]
-    names = model().output_names
-    runs = []
-    for fixed in (True, False):
-        m = _plant(fmu_me3, 1100, fixed_kernels=fixed, **opts)
-        try:
-            assert m.me.fixed_kernel is fixed
-            runs.append((m.run(0.0, u, ["u_valve"], names), m.me.states, m.me.stats))
-        finally:
-            m.close()
-    (Ya, xa, sa), (Yb, xb, sb) = runs
-    np.testing.assert_array_equal(Ya, Yb)
-    np.testing.assert_array_equal(xa, xb)
-    assert sa == sb
+    _same_runs(fmu_me3, 400, [dict(fixed_kernels=True, **opts), dict(fixed_kernels=False, **opts)],
+               lambda m, kw: m.me.fixed_kernel is kw["fixed_kernels"])
 
 
 def test_driver_state_roundtrip(fmu_me3):
