@@ -4,9 +4,11 @@ the model, and the ME FMU refusing misuse with an Error status and a logged mess
 from __future__ import annotations
 
 import ctypes
+import platform
 import re
 import shutil
 import subprocess
+import sys
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
@@ -60,10 +62,51 @@ def test_binaries_load_on_glibc_2_28(all_fmus, kind, tmp_path):
     versions = {tuple(int(x) for x in v.split(".")) for v in re.findall(r"GLIBC_([0-9.]+)", out)}
     assert versions, "no glibc symbols found: objdump output changed?"
     assert max(versions) <= (2, 28), f"needs GLIBC_{'.'.join(map(str, max(versions)))}"
-    for fn in ("exp", "log", "pow"):
+    for fn in ("exp", "log", "pow"):   # fmu/c/glibc_compat.h: the SVID-free entry points of 2.15
         for line in out.splitlines():
             if line.split()[-1:] == [fn]:
                 assert "GLIBC_2.2.5" in line, line
+            if line.split()[-1:] == [f"__{fn}_finite"]:
+                assert "GLIBC_2.15" in line, line
+    names = {line.split()[-1] for line in out.splitlines() if line.split()}
+    assert {"__exp_finite", "__log_finite"} <= names and not {"exp", "log"} & names, sorted(names)
+
+
+def _libm_pair(name, finite_name, nargs):
+    """exp@GLIBC_2.2.5 (the old binding) and __exp_finite@GLIBC_2.15 (glibc_compat.h's) of this libm."""
+    libc = ctypes.CDLL(None)
+    libc.dlvsym.restype = ctypes.c_void_p
+    libc.dlvsym.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_char_p]
+    libm = ctypes.CDLL("libm.so.6")
+    proto = ctypes.CFUNCTYPE(ctypes.c_double, *([ctypes.c_double] * nargs))
+    fns = []
+    for sym, ver in ((name, b"GLIBC_2.2.5"), (finite_name, b"GLIBC_2.15")):
+        addr = libc.dlvsym(libm._handle, sym, ver)
+        if not addr:
+            pytest.skip(f"{sym.decode()}@{ver.decode()} not in this C library")
+        fns.append(proto(addr))
+    return fns
+
+
+@pytest.mark.skipif(not (sys.platform.startswith("linux") and platform.machine() == "x86_64"),
+                    reason="glibc x86_64 only (glibc_compat.h binds nothing elsewhere)")
+@pytest.mark.parametrize("fn", ["exp", "log", "pow"])
+def test_bound_libm_functions_give_the_old_bindings_bits(fn):
+    """glibc_compat.h's __<fn>_finite gives the bits of <fn>@GLIBC_2.2.5 (NaN aside: the old wrapper
+    makes the NaN of a log of a negative number positive; NaN is NaN to every check of the FMU)."""
+    nargs = 2 if fn == "pow" else 1
+    old, new = _libm_pair(fn.encode(), f"__{fn}_finite".encode(), nargs)
+    rng = np.random.default_rng(24)
+    x = np.concatenate([rng.uniform(-750.0, 750.0, 3000), rng.uniform(-5.0, 5.0, 3000),
+                        np.exp(rng.uniform(-700.0, 700.0, 3000)),
+                        [0.0, -0.0, 1.0, -1.0, np.inf, -np.inf, np.nan, 5e-324, 709.78, -745.13, 1e308]])
+    y = rng.uniform(-3.0, 3.0, x.size)
+    if fn == "log":
+        x = np.abs(x)
+    for i in range(x.size):
+        args = (float(x[i]), float(y[i])) if nargs == 2 else (float(x[i]),)
+        a, b = old(*args), new(*args)
+        assert (np.isnan(a) and np.isnan(b)) or np.float64(a).tobytes() == np.float64(b).tobytes(), (fn, args, a, b)
 
 
 @pytest.mark.parametrize("kind", KINDS)
