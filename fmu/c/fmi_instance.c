@@ -139,6 +139,9 @@ static FiStatus check_values(FmiInstance *in, const char *func, FiType type, con
                              size_t nv) {
     static const char *names[] = {"Float64", "Float32", "Int32", "UInt64", "Boolean"};
     size_t i, total = 0;
+    /* scalar Float64 variables only (the plant, the controller): the loop below adds up nvr ones;
+     * GetReal/SetReal are called at every fine step, this test saves the loop */
+    if (!FI_TYPED && FI_SCALAR_VRS && type == FI_FLOAT64 && nv == nvr) return FI_OK;
     for (i = 0; i < nvr; ++i) {
         if ((int)FI_TYPE(vr[i]) != (int)type)
             return fi_fail(in, func, "unknown value reference %u (no %s variable has it)", vr[i], names[type]);
@@ -150,19 +153,31 @@ static FiStatus check_values(FmiInstance *in, const char *func, FiType type, con
     return FI_OK;
 }
 
+/* why core_get failed for vr */
+static FiStatus get_failed(FmiInstance *in, const char *func, int rc, unsigned vr) {
+    if (rc == CORE_UNKNOWN_VR) return fi_fail(in, func, "unknown value reference %u", vr);
+    return fi_fail(in, func, "evaluating the outputs failed (non-finite) at the current state: check "
+                   "the parameters");
+}
+
 FiStatus fi_get(FmiInstance *in, const char *func, FiType type, const unsigned vr[], size_t nvr, double value[],
                 size_t nv) {
-    size_t i, k = 0;
+    size_t i;
     if (!in) return FI_ERROR;
     if (check_values(in, func, type, vr, nvr, nv) != FI_OK) return FI_ERROR;
+#ifdef FI_GET_SCALARS
+    {
+        int rc = FI_GET_SCALARS(&in->core, &in->work, vr, nvr, value, &i);
+        return rc == CORE_OK ? FI_OK : get_failed(in, func, rc, vr[i]);
+    }
+#else
+    size_t k = 0;
     for (i = 0; i < nvr; k += FI_SIZE(&in->core, vr[i]), ++i) {
         int rc = core_get(&in->core, &in->work, vr[i], &value[k]);
-        if (rc == CORE_UNKNOWN_VR) return fi_fail(in, func, "unknown value reference %u", vr[i]);
-        if (rc != CORE_OK)
-            return fi_fail(in, func, "evaluating the outputs failed (non-finite) at the current "
-                           "state: check the parameters");
+        if (rc != CORE_OK) return get_failed(in, func, rc, vr[i]);
     }
     return FI_OK;
+#endif
 }
 
 FiStatus fi_set(FmiInstance *in, const char *func, FiType type, const unsigned vr[], size_t nvr,

@@ -58,12 +58,22 @@
 #ifndef FI_SIZE
 #define FI_SIZE(core, vr) ((void)(core), (void)(vr), (size_t)1)
 #define FI_SET_VALUES(core, vr, v, msg, n) core_set((core), (vr), *(v), (msg), (n))
+#define FI_SCALAR_VRS 1           /* every value reference has one value */
+#else
+#define FI_SCALAR_VRS 0
 #endif
 /* FI_TYPE(vr): the FMI 3 type of vr (FI_FLOAT64, ...; -1 for none) in an FMI 3 model with other types
  * than Float64 (FI_TYPED 1), whose values pass through the model as doubles, FI_MAX_VALUES a call */
 #ifndef FI_TYPED
 #define FI_TYPED 0
 #define FI_TYPE(vr) ((void)(vr), FI_FLOAT64)
+#endif
+/* FI_GET_SCALARS(core, work, vr, nvr, value, bad) defined: the model's own Get of nvr scalar Float64
+ * values in one call (a model without FI_TYPED and FI_SIZE), which returns CORE_OK or the code of
+ * core_get for vr[*bad]; fi_get then calls it once per GetReal instead of core_get per value
+ * reference (the plant: its outputs kept from the last evaluation served without a call each) */
+#if defined(FI_GET_SCALARS) && (FI_TYPED || !FI_SCALAR_VRS)
+#error "FI_GET_SCALARS is for a model of scalar Float64 variables only (no FI_TYPED, no FI_SIZE)"
 #endif
 /* FI_STEP_STATUS(rc): the status of a failed step (FI_FATAL for a model that cannot go on);
  * FI_STEP_MESSAGE(work, rc): why it failed */

@@ -52,6 +52,41 @@ unsigned core_vr(unsigned vr) {
 #endif
 }
 
+/* Outputs are evaluated one by one, when read, and kept until the state, the input or a parameter
+ * changes (every write of those clears y_valid): a master that reads two outputs pays for those
+ * two. Output i into c->y[i]. */
+#if defined(__GNUC__)
+#define CORE_INLINE inline __attribute__((always_inline))   /* in the loop of core_get_scalars */
+#else
+#define CORE_INLINE inline
+#endif
+static CORE_INLINE int eval_output(PlantCore *c, PlantSolverWork *w, unsigned i) {
+    w->arg[0] = c->sol.z; w->arg[1] = &c->u; w->arg[2] = c->p;
+    w->res[0] = &c->y[i];
+    if (plant_y_table[i](w->arg, w->res, w->iw, w->w, 0) || !isfinite(c->y[i])) return CORE_EVAL_ERROR;
+    c->y_valid |= 1u << i;
+    return CORE_OK;
+}
+
+/* A master's GetReal of its outputs at every fine step: the outputs straight from the kept values
+ * (or eval_output), the other variables through core_get. */
+int core_get_scalars(PlantCore *c, PlantSolverWork *w, const unsigned vr[], size_t n, double value[],
+                     size_t *bad) {
+    size_t k;
+    for (k = 0; k < n; ++k) {
+        unsigned i = core_vr(vr[k]) - VR_Y0;   /* wraps around below VR_Y0: not an output */
+        int rc;
+        if (i < PLANT_NY) {
+            if (!(c->y_valid & (1u << i)) && (rc = eval_output(c, w, i)) != CORE_OK) { *bad = k; return rc; }
+            value[k] = c->y[i];
+        } else if ((rc = core_get(c, w, vr[k], &value[k])) != CORE_OK) {
+            *bad = k;
+            return rc;
+        }
+    }
+    return CORE_OK;
+}
+
 int core_get(PlantCore *c, PlantSolverWork *w, unsigned ext, double *value) {
     unsigned vr = core_vr(ext);
     if (vr >= VR_DX0 && vr < VR_DX0 + PLANT_NX) {
@@ -67,15 +102,8 @@ int core_get(PlantCore *c, PlantSolverWork *w, unsigned ext, double *value) {
     if (vr == VR_TIME) { *value = c->t; return CORE_OK; }
     if (vr == VR_U) { *value = c->u; return CORE_OK; }
     if (vr >= VR_Y0 && vr < VR_Y0 + PLANT_NY) {
-        /* outputs are evaluated one by one, when read, and kept until the state, the input or a
-         * parameter changes: a master that reads two outputs pays for those two */
         unsigned i = vr - VR_Y0;
-        if (!(c->y_valid & (1u << i))) {
-            w->arg[0] = c->sol.z; w->arg[1] = &c->u; w->arg[2] = c->p;
-            w->res[0] = &c->y[i];
-            if (plant_y_table[i](w->arg, w->res, w->iw, w->w, 0) || !isfinite(c->y[i])) return CORE_EVAL_ERROR;
-            c->y_valid |= 1u << i;
-        }
+        if (!(c->y_valid & (1u << i)) && eval_output(c, w, i) != CORE_OK) return CORE_EVAL_ERROR;
         *value = c->y[i];
         return CORE_OK;
     }

@@ -63,6 +63,10 @@ typedef struct {
 void core_defaults(PlantCore *c);
 void core_start(PlantCore *c);                 /* z <- x0 / scale, reset the solver */
 int core_get(PlantCore *c, PlantSolverWork *w, unsigned vr, double *value);
+/* core_get of the n scalar values of vr[] into value[]; CORE_OK, or the code of vr[*bad] (the values
+ * before it written). */
+int core_get_scalars(PlantCore *c, PlantSolverWork *w, const unsigned vr[], size_t n, double value[],
+                     size_t *bad);
 /* All outputs at once (CORE_EVAL_ERROR if one is not finite). */
 int core_outputs(PlantCore *c, PlantSolverWork *w);
 /* On failure msg (size n) says what is wrong and what is allowed. */
