@@ -57,10 +57,12 @@
 #endif
 #ifndef FI_SIZE
 #define FI_SIZE(core, vr) ((void)(core), (void)(vr), (size_t)1)
-#define FI_SET_VALUES(core, vr, v, msg, n) core_set((core), (vr), *(v), (msg), (n))
 #define FI_SCALAR_VRS 1           /* every value reference has one value */
 #else
 #define FI_SCALAR_VRS 0
+#endif
+#ifndef FI_SET_VALUES             /* a scalar model's (its own: the plant's inlined input) */
+#define FI_SET_VALUES(core, vr, v, msg, n) core_set((core), (vr), *(v), (msg), (n))
 #endif
 /* FI_TYPE(vr): the FMI 3 type of vr (FI_FLOAT64, ...; -1 for none) in an FMI 3 model with other types
  * than Float64 (FI_TYPED 1), whose values pass through the model as doubles, FI_MAX_VALUES a call */

@@ -26,6 +26,7 @@ typedef PlantSolverWork FiWork;
 #define FI_STEP_ERROR_TEXT(rc) plant_error_text(rc)
 /* a restored FMU state or a reset: the terms kept in the work may be of other parameters */
 #define FI_CORE_REPLACED(core, work) ((void)(core), plant_work_forget(work))
+#define FI_SET_VALUES(core, vr, v, msg, n) core_set_value((core), (vr), *(v), (msg), (n))
 #define FI_GET_SCALARS(core, work, vr, n, value, bad) core_get_scalars((core), (work), (vr), (n), (value), (bad))
 
 #endif

@@ -20,6 +20,7 @@
 #ifndef PNEUMO_PLANT_CORE_H
 #define PNEUMO_PLANT_CORE_H
 
+#include <math.h>
 #include <stddef.h>
 
 #include "plant_solver.h"
@@ -71,6 +72,14 @@ int core_get_scalars(PlantCore *c, PlantSolverWork *w, const unsigned vr[], size
 int core_outputs(PlantCore *c, PlantSolverWork *w);
 /* On failure msg (size n) says what is wrong and what is allowed. */
 int core_set(PlantCore *c, unsigned vr, double value, char *msg, size_t n);
+/* core_set with the input of the Co-Simulation FMUs inlined (a master sets it at every fine step):
+ * the same checks and effects */
+static inline int core_set_value(PlantCore *c, unsigned vr, double value, char *msg, size_t n) {
+#if !PLANT_INTERFACE_ME   /* the ME FMU's value references are translated first (core_vr) */
+    if (vr == VR_U && isfinite(value)) { c->u = value; c->y_valid = 0; return CORE_OK; }
+#endif
+    return core_set(c, vr, value, msg, n);
+}
 /* Cross-parameter constraints (p_supply > p_atm); 0 when they hold, else a message in msg. */
 int core_check(const PlantCore *c, char *msg, size_t n);
 int core_step(PlantCore *c, PlantSolverWork *w, double h);
