@@ -128,3 +128,23 @@ def test_a_failed_output_names_the_value_reference(cs):
         np.testing.assert_array_equal(f.get(outs), _fresh(cs, outs))
     finally:
         f.close()
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
+def test_a_non_finite_input_is_refused_and_changes_nothing(cs, bad):
+    """SetReal of u_valve (inlined in fi_set: plant_core.h core_set_value) refuses a non-finite value
+    with status Error; the held input and the kept outputs stay as they were."""
+    from fmpy.fmi1 import FMICallException
+
+    outs = list(model().output_names)
+    f = _Cs(*cs)
+    try:
+        f.step(2)
+        y = f.get(["u_valve", *outs])
+        with pytest.raises(FMICallException):
+            f.set({"u_valve": bad})
+        np.testing.assert_array_equal(f.get(["u_valve", *outs]), y)
+        f.step(1)
+        np.testing.assert_array_equal(f.get(outs), _fresh(cs, outs, steps=3))
+    finally:
+        f.close()
