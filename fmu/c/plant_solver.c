@@ -17,6 +17,14 @@
 #include "rosenbrock.h"
 
 #define NX PLANT_NX
+
+#if defined(__GNUC__)
+#define PLANT_NOINLINE __attribute__((noinline))
+#define PLANT_ALWAYS_INLINE __attribute__((always_inline))
+#else
+#define PLANT_NOINLINE
+#define PLANT_ALWAYS_INLINE
+#endif
 #define UNROLL RB_UNROLL
 
 /* -DPLANT_PRE_CACHE=0: plant_pre at every eval_pre (tests/test_fmu_solver.py: the same trajectory) */
@@ -73,7 +81,18 @@ const char *plant_error_text(int code) {
     }
 }
 
-#define finite_vec rb_finite
+/* rb_finite's test with its loop unrolled for the compile-time sizes here (the 42 (u, p) terms of
+ * every fine step, the 36 of df/dz): which entries are finite does not depend on the order of the
+ * partial sums, so the answer is rb_finite's */
+static inline int finite_vec(const double *v, int n) {
+    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+    int i, ok = 1;
+    UNROLL for (i = 0; i + 3 < n; i += 4) { s0 += v[i]; s1 += v[i + 1]; s2 += v[i + 2]; s3 += v[i + 3]; }
+    for (; i < n; ++i) s0 += v[i];
+    if (fabs((s0 + s1) + (s2 + s3)) <= DBL_MAX) return 1;
+    for (i = 0; i < n; ++i) ok &= fabs(v[i]) <= DBL_MAX;
+    return ok;
+}
 
 void plant_work_forget(PlantSolverWork *w) {
     w->d_valid = 0;
@@ -149,11 +168,6 @@ static int rhs_kept_pre(PlantSolverWork *w, const double *z, const double *p, do
     return plant_f(w->arg, w->res, w->iw, w->w, 0);
 }
 
-#if defined(__GNUC__)
-#define PLANT_NOINLINE __attribute__((noinline))
-#else
-#define PLANT_NOINLINE
-#endif
 
 /* plant_rhs_unchecked when the (u, p) terms are to be evaluated first (once per input change) */
 static PLANT_NOINLINE int rhs_new_pre(PlantSolverWork *w, const double *z, double u, const double *p,
@@ -224,7 +238,8 @@ static int block_factor(PlantSolverWork *w) {
     return inv2(s00, s01, s10, s11, w->bsi);
 }
 
-static void block_solve(const PlantSolverWork *w, double *b) {
+/* inlined into the stages' solve (four a step): the call cost a tenth of the solve */
+static inline PLANT_ALWAYS_INLINE void block_solve(const PlantSolverWork *w, double *b) {
     const double *ia = w->bia, *ib = w->bib, *ga = w->bga, *gb = w->bgb, *ma = w->bma, *mb = w->bmb,
                  *si = w->bsi;
     double ya0 = ia[0] * b[2] + ia[1] * b[4], ya1 = ia[2] * b[2] + ia[3] * b[4];
@@ -272,7 +287,7 @@ typedef struct {
 } StepCtx;
 
 /* f at a stage (the input is held over the communication step: f does not depend on t) */
-static int stage_rhs(void *ctx, double t, const double *z, double *out) {
+static inline PLANT_ALWAYS_INLINE int stage_rhs(void *ctx, double t, const double *z, double *out) {
     StepCtx *c = (StepCtx *)ctx;
     (void)t;
     if (eval_f(c->w, z, c->u, c->p, out)) return STEP_EVAL;
