@@ -105,8 +105,10 @@ void plant_work_forget(PlantSolverWork *w) {
 /* (u, p)-only terms, recomputed only when u or the parameters' generation differs from the last
  * call's, the p-only ones only when the generation does (u is compared bit for bit: the same
  * inputs give the same terms). eval_pre is the test, inlined into each caller (one to four
- * derivative calls per internal step in the Model Exchange FMU); eval_pre_new the work. */
-static int eval_pre_new(PlantSolverWork *w, double u, const double *p, unsigned long p_gen) {
+ * derivative calls per internal step in the Model Exchange FMU); eval_pre_new the work (inlined as
+ * well: in a co-simulation the input changes at every fine step). */
+static inline PLANT_ALWAYS_INLINE int eval_pre_new(PlantSolverWork *w, double u, const double *p,
+                                                    unsigned long p_gen) {
     if (!w->d_valid || w->d_gen != p_gen) {
         plant_work_forget(w);
         w->arg[0] = p;
