@@ -276,16 +276,24 @@ class Master:
         wall0 = time.perf_counter()
         j = 0
         sample, advance = self._sample, self._advance
+
+        def instant(j: int, y):
+            """Controller instant ``j`` in Python, then the plant over its period: the outputs at
+            the next instant (None after the last instant)."""
+            t = j * Ts
+            # the outputs as Python floats: the sample's scalar reads and tests are cheaper on them
+            cmd = sample(lp, j, t, y.tolist() if hasattr(y, "tolist") else list(y), stepper.v, rec, prof)
+            if j == n_ctrl:
+                return None
+            return advance(stepper, y, t, cmd, lp.kp, prof)
+
         try:
             fast = period_loop_for(self, lp, stepper, rec, prof, n_ctrl) if self.period_loop else None
             if fast is None:
                 for j in range(n_ctrl + 1):
-                    t = j * Ts
-                    # the outputs as Python floats: the sample's scalar reads and tests are cheaper on them
-                    cmd = sample(lp, j, t, y.tolist() if hasattr(y, "tolist") else list(y), stepper.v, rec, prof)
-                    if j == n_ctrl:
+                    y = instant(j, y)
+                    if y is None:
                         break
-                    y = advance(stepper, y, t, cmd, lp.kp, prof)
                     if bar is not None and j % 91 == 0:
                         bar.update(91)
             else:
@@ -304,11 +312,9 @@ class Master:
                         if stop == PN_PERIOD_DONE and (lp.sched_j is None or lp.sched_j > j):
                             continue
                     # sample j in Python: a timed event is due, or one of its checks ends the run
-                    t = j * Ts
-                    cmd = sample(lp, j, t, y.tolist(), stepper.v, rec, prof)
-                    if j == n_ctrl:
+                    y = instant(j, y)
+                    if y is None:
                         break
-                    y = advance(stepper, y, t, cmd, lp.kp, prof)
                     j += 1
         except _Fault as f:
             status, message, fault_t = "fault", f.message, f.t
