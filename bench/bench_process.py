@@ -88,7 +88,7 @@ for name in cli.ONE_THREAD:  # as cli.script does
     __import__("os").environ.setdefault(name, "1")
 cli.main(sys.argv[1:])
 marks["command returned"] = time.time()
-child = workers[0].times[0] if workers and workers[0].times else {}
+child = workers[0].times[-1] if workers and workers[0].times else {}  # the last answer's: every mark
 marks.update({"plot process: " + k: v for k, v in child.items() if k != "seq"})
 print(json.dumps({k: v - T0 for k, v in marks.items()}))
 """

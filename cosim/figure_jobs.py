@@ -32,11 +32,27 @@ class FigureJob:
         """The file name (what ``summary.json``'s ``plots`` lists)."""
         return Path(self.path).name
 
-    def draw(self) -> str:
-        """Draw and write the figure; returns :attr:`name`."""
+    def draw(self, frame=None) -> str:
+        """Draw and write the figure (into ``frame``, its :meth:`build_frame`, when given and the
+        data fit it); returns :attr:`name`."""
         module, _, fn = self.func.partition(":")
-        getattr(importlib.import_module(module), fn)(*self.args, **self.kwargs)
+        kwargs = self.kwargs if frame is None else dict(self.kwargs, frame=frame)
+        getattr(importlib.import_module(module), fn)(*self.args, **kwargs)
         return self.name
+
+    def build_frame(self):
+        """The figure of this job built ahead of its data (:class:`cosim.plots.Frame`; the first
+        argument holds placeholder columns, :class:`Expected`), or None for a figure without a
+        frame (the module's ``FRAMES`` has none for ``func``)."""
+        module, _, fn = self.func.partition(":")
+        build = getattr(importlib.import_module(module), "FRAMES", {}).get(fn)
+        return None if build is None else build(*self.args, **self.kwargs)
+
+    def same_figure(self, other: FigureJob) -> bool:
+        """Whether ``other`` is this figure but for its data (the first argument): what lets a
+        frame built from one be filled with the data of the other."""
+        return (self.func, self.path, self.args[1:], self.kwargs) == (other.func, other.path, other.args[1:],
+                                                                     other.kwargs)
 
 
 class Columns:
@@ -61,6 +77,21 @@ class Columns:
 
     def __contains__(self, name: str) -> bool:
         return name in self._columns
+
+
+class Expected:
+    """Placeholder columns of the expected shape of a run's records (``n`` rows over ``t_end``
+    seconds; every column but time is ones): the data a figure's frame is built with before the
+    run has its own (:meth:`FigureJob.build_frame`)."""
+
+    def __init__(self, n: int, t_end: float):
+        self.n = max(int(n), 2)
+        self.t_end = float(t_end)
+
+    def column(self, name: str):
+        import numpy as np
+
+        return np.linspace(0.0, self.t_end, self.n) if name == "t_s" else np.ones(self.n)
 
 
 def draw_here(job: FigureJob) -> str:
@@ -99,6 +130,9 @@ class InProcess:
 
     def submit(self, jobs: list[FigureJob]) -> Pending:
         return _Later(jobs)
+
+    def prepare(self, frames: list[FigureJob]) -> None:
+        """Nothing built ahead: each figure is drawn from scratch (the same files)."""
 
     def abort(self) -> None:
         """Nothing runs in the background."""

@@ -1,9 +1,11 @@
 """The plot process itself: ``python -m cosim.plot_child FOLDER``, started by
 :class:`cosim.plot_worker.PlotWorker` (whose docstring describes the protocol).
 
-It imports what drawing needs while the command simulates (:func:`warm_up`), then draws each
-submission of :class:`~cosim.figure_jobs.FigureJob` objects it is sent, side by side in forks of
-itself when asked (:func:`draw_all`), and answers with the file names or the errors.
+It imports what drawing needs while the command sets up (:func:`warm_up`), builds and draws the
+frames of the run's figures it is sent while the command simulates (:class:`Frames`), then draws
+each submission of :class:`~cosim.figure_jobs.FigureJob` objects it is sent, into their frames,
+side by side in forks of itself when asked (:func:`draw_all`), and answers with the file names or
+the errors.
 """
 from __future__ import annotations
 
@@ -14,7 +16,7 @@ import signal
 import sys
 from pathlib import Path
 
-from .figure_jobs import Columns, FigureJob
+from .figure_jobs import FigureJob
 
 #: the cyclic collector's threshold of the command line (pneumo_cli.GC_THRESHOLD): the imports
 #: allocate objects that all survive
@@ -25,46 +27,123 @@ def _stop_drawing(signum, frame):
     raise SystemExit(0)
 
 
-def _job_waiting(fd: int) -> bool:
-    """Whether the command has sent something (a job, or EOF) on ``fd``."""
-    import select
+class _Inbox:
+    """The command's messages on ``fd`` (a pipe): each a pickle after its length (8 bytes, little
+    endian), read with ``os.read`` into a buffer of this process's own, so that :meth:`waiting`
+    also sees a message already read from the pipe (a buffered file's ``select`` would not)."""
 
-    try:
-        return bool(select.select([fd], [], [], 0)[0])
-    except (OSError, ValueError):  # no select on this pipe: no warm-up beyond the imports
-        return True
+    def __init__(self, fd: int):
+        self._fd = fd
+        self._buf = b""
+
+    def waiting(self) -> bool:
+        """Whether the command has sent something (a message, or EOF) not yet taken."""
+        import select
+
+        if self._buf:
+            return True
+        try:
+            return bool(select.select([self._fd], [], [], 0)[0])
+        except (OSError, ValueError):  # no select on this pipe: nothing done ahead of the jobs
+            return True
+
+    def _read(self, n: int) -> bytes | None:
+        while len(self._buf) < n:
+            chunk = os.read(self._fd, 1 << 16)
+            if not chunk:
+                return None
+            self._buf += chunk
+        out, self._buf = self._buf[:n], self._buf[n:]
+        return out
+
+    def get(self):
+        """The next message (waits for it); None at EOF."""
+        head = self._read(8)
+        data = None if head is None else self._read(int.from_bytes(head, "little"))
+        return None if data is None else pickle.loads(data)
 
 
-def warm_up(waiting) -> None:
-    """Before the data arrives: numpy, matplotlib, :mod:`cosim.plots` and what a first figure
-    imports lazily (the Agg canvas, Pillow's formats); then, one after the other until
-    ``waiting()`` says a job has come, a throw-away tracking and estimates figure of eight samples
-    built (not drawn). A first figure costs twice the next one, most of it matplotlib setting up
-    each artist class's property table on first use: paid here, while the command still
-    simulates. Measured (CPU, best of 7): the tracking figure 0.31 s without, 0.15 s after this
-    warm-up of 0.18 s; also drawing the throw-away figures (at 10 dpi) cost 0.22 s more and saved
-    nothing. The real figures are the same byte for byte (tests/test_plot_worker.py)."""
+def warm_up() -> None:
+    """Before any figure: numpy, matplotlib, :mod:`cosim.plots` and what a first figure imports
+    lazily (the Agg canvas, Pillow's formats), while the command still sets up. The rest of the
+    head start is the frames (:class:`Frames`): a first figure costs twice the next one, most of
+    it matplotlib setting up each artist class's property table on first use, paid by the first
+    frame. (The throw-away figures this warm-up built before there were frames are not needed:
+    every run of ``pneumo run`` that uses the plot process sends its frames.)"""
     import matplotlib.backends.backend_agg  # noqa: F401
-    import numpy as np
+    import numpy  # noqa: F401
     import PIL.Image
 
-    from . import plots
+    from . import plots  # noqa: F401
 
     PIL.Image.preinit()
-    t = np.linspace(0.0, 1.0, 8)
-    rec = Columns({"t_s": t, "ref_counts": t, "beta_counts": t, "u_dac_V": t, "dp_Pa": t, "dp_cmd_Pa": t,
-                   "theta_a1": t, "theta_b1": t, "P_trace": 1.0 + t})
-    for build in (lambda: plots.fig_tracking(rec, "warm-up", 0.5), lambda: plots.fig_estimates(rec, 1, "warm-up", 0.5)):
-        if waiting():
+
+
+class Frames:
+    """The frames of the figures to come (:class:`cosim.plots.Frame`), built and then drawn one
+    step at a time (:meth:`step`) while no job is waiting; :meth:`take` gives a job its frame."""
+
+    def __init__(self):
+        self._built: dict[str, tuple[FigureJob, object]] = {}
+        self._to_build: list[FigureJob] = []
+        self._to_draw: list = []
+        #: the submission number of the frames being made (their answer is due), or None
+        self.seq: int | None = None
+        #: (file name, "built" or "drawn") of each frame made ahead
+        self.made: list[tuple[str, str]] = []
+
+    def expect(self, seq: int, specs: list[FigureJob]) -> None:
+        """The frames of a new run: those of an earlier run are dropped."""
+        self._built.clear()
+        self._to_build, self._to_draw = list(specs), []
+        self.seq, self.made = seq, []
+
+    def pending(self) -> bool:
+        return bool(self._to_build or self._to_draw)
+
+    def stop(self) -> None:
+        """The data have come: nothing more built or drawn ahead (what is built is used)."""
+        self._to_build, self._to_draw = [], []
+
+    def step(self, times: dict) -> None:
+        """Build the next frame, or (all built) draw the next PNG one; ``times``: when, by file."""
+        import time
+
+        if self._to_build:
+            spec = self._to_build.pop(0)
+            try:
+                frame = spec.build_frame()
+            except Exception:  # noqa: BLE001 - only a head start: that figure is drawn from scratch
+                return
+            if frame is not None:
+                self._built[str(spec.path)] = (spec, frame)
+                self.made.append((spec.name, "built"))
+                times[f"frame built: {spec.name}"] = time.time()
+                if Path(spec.path).suffix == ".png":  # an SVG is not drawn by Agg: nothing to pre-draw
+                    self._to_draw.append((spec, frame))
             return
-        build()
-
-
-def _draw_each(jobs: list[FigureJob]) -> list:
-    out: list[tuple[str, str | None]] = []
-    for job in jobs:
+        spec, frame = self._to_draw.pop(0)
         try:
-            job.draw()
+            frame.draw()
+        except Exception:  # noqa: BLE001 - a frame that cannot be drawn is not used
+            self._built.pop(str(spec.path), None)
+            self.made.remove((spec.name, "built"))
+            return
+        self.made[self.made.index((spec.name, "built"))] = (spec.name, "drawn")
+        times[f"frame drawn: {spec.name}"] = time.time()
+
+    def take(self, job: FigureJob):
+        """The frame built for ``job``'s figure (used once), or None."""
+        spec, frame = self._built.pop(str(job.path), (None, None))
+        return frame if spec is not None and spec.same_figure(job) else None
+
+
+def _draw_each(jobs: list[tuple[FigureJob, object]]) -> list:
+    """Each job drawn (into its frame, if not None)."""
+    out: list[tuple[str, str | None]] = []
+    for job, frame in jobs:
+        try:
+            job.draw(frame)
             out.append((job.name, None))
         except Exception as exc:  # noqa: BLE001 - reported; the command draws it again itself
             out.append((job.name, f"{type(exc).__name__}: {exc}"))
@@ -79,7 +158,7 @@ def cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _fork_drawing(jobs: list[FigureJob]) -> tuple[int, int]:
+def _fork_drawing(jobs: list[tuple[FigureJob, object]]) -> tuple[int, int]:
     """A fork of this process drawing ``jobs``: (pid, read end of the pipe of its answers)."""
     r, w = os.pipe()
     pid = os.fork()
@@ -98,7 +177,7 @@ def _fork_drawing(jobs: list[FigureJob]) -> tuple[int, int]:
     return pid, r
 
 
-def _collect(pid: int, r: int, jobs: list[FigureJob]) -> list:
+def _collect(pid: int, r: int, jobs: list[tuple[FigureJob, object]]) -> list:
     chunks = []
     try:
         while True:
@@ -114,18 +193,25 @@ def _collect(pid: int, r: int, jobs: list[FigureJob]) -> list:
     except Exception:  # noqa: BLE001 - the fork died before it answered
         how = (f"killed by signal {os.WTERMSIG(status)}" if os.WIFSIGNALED(status)
                else f"exit code {os.WEXITSTATUS(status)}")
-        return [(job.name, f"its drawing process ended ({how})") for job in jobs]
+        return [(job.name, f"its drawing process ended ({how})") for job, _frame in jobs]
 
 
-def draw_all(jobs: list[FigureJob], side_by_side: bool = True) -> list:
-    """Every job drawn, with ``side_by_side`` in groups side by side (one per core, forks of this
-    process), answers in the order of ``jobs``."""
+def draw_all(jobs: list[FigureJob], side_by_side: bool = True, frames: Frames | None = None,
+             times: dict | None = None) -> list:
+    """Every job drawn (into its frame of ``frames`` when there is one), with ``side_by_side`` in
+    groups side by side (one per core, forks of this process, which inherit the frames), answers
+    in the order of ``jobs``; ``times``: "frame taken: NAME" marked there for each frame given."""
     import threading
+    import time
 
+    framed = [(job, frames.take(job) if frames is not None else None) for job in jobs]
+    for job, frame in framed:
+        if frame is not None and times is not None:
+            times[f"frame taken: {job.name}"] = time.time()
     forkable = side_by_side and hasattr(os, "fork") and threading.active_count() == 1
     k = min(len(jobs), cores()) if forkable else 1
-    groups = [jobs[i::k] for i in range(k)]
-    forks: list[tuple[int, int, list[FigureJob]]] = []
+    groups = [framed[i::k] for i in range(k)]
+    forks: list[tuple[int, int, list[tuple[FigureJob, object]]]] = []
     try:
         for group in groups[1:]:
             forks.append((*_fork_drawing(group), group))
@@ -150,7 +236,7 @@ def draw_all(jobs: list[FigureJob], side_by_side: bool = True) -> list:
 
 
 def serve(folder: Path) -> int:
-    """The child's main loop (see the module docstring); returns its exit code."""
+    """The child's main loop (see cosim/plot_worker.py's docstring); returns its exit code."""
     import gc
     import time
 
@@ -158,26 +244,39 @@ def serve(folder: Path) -> int:
     signal.signal(signal.SIGTERM, _stop_drawing)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the command decides when the drawing stops
     gc.set_threshold(*_GC_THRESHOLD)
-    inp = sys.stdin.buffer
+    inbox = _Inbox(0)
     answers = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # a library's print goes to stderr, never into the answers
+    frames = Frames()
     try:
         try:
-            warm_up(lambda: _job_waiting(inp.fileno()))
+            warm_up()
         except Exception:  # noqa: BLE001 - only a head start: the figures are drawn all the same
             pass
         times["ready"] = time.time()
         while True:
-            try:
-                seq, path, side_by_side = pickle.load(inp)
-            except EOFError:
+            if frames.pending() and not inbox.waiting():
+                frames.step(times)
+                continue
+            if frames.seq is not None:  # the frames made ahead, answered before what comes next
+                frames.stop()
+                pickle.dump((frames.seq, frames.made, times), answers)
+                answers.flush()
+                frames.seq = None
+            message = inbox.get()
+            if message is None:
                 return 0
+            if message[0] == "frames":
+                times["frames received"] = time.time()
+                frames.expect(message[1], message[2])
+                continue
+            _kind, seq, path, side_by_side = message
             times["received"] = time.time()
             try:
                 with open(path, "rb") as fh:
                     jobs = pickle.load(fh)
                 os.unlink(path)
-                replies: list | str = draw_all(jobs, side_by_side)
+                replies: list | str = draw_all(jobs, side_by_side, frames, times)
             except Exception as exc:  # noqa: BLE001 - answered; the command draws them itself
                 replies = f"{type(exc).__name__}: {exc}"
             times["answered"] = time.time()

@@ -81,6 +81,7 @@ class PlotWorker:
         self._stderr = stderr          # the child's stderr, an anonymous temporary file
         self._folder = folder          # the job files
         self._seq = 0
+        self._submitted = False        # figures handed over (not only frames)
         self._replies: dict[int, list] = {}
         self._jobs: dict[int, list[FigureJob]] = {}
         self._stopped = False
@@ -125,21 +126,50 @@ class PlotWorker:
 
         self._seq += 1
         seq = self._seq
+        self._submitted = True
         portable = [FigureJob(j.func, tuple(_portable(a) for a in j.args), j.path, j.kwargs) for j in jobs]
         path = self._folder / f"{seq}.pickle"
         try:
             atomic_write_bytes(path, pickle.dumps(portable, protocol=pickle.HIGHEST_PROTOCOL))
             side = self.side_by_side if self.side_by_side is not None else _core_free(self._proc.pid)
-            stdin = self._proc.stdin
-            assert stdin is not None  # Popen(stdin=PIPE)
-            pickle.dump((seq, str(path), side), stdin)
-            stdin.flush()
+            self._send(("figures", seq, str(path), side))
         except (OSError, ValueError, pickle.PicklingError) as exc:
             gone = isinstance(exc, BrokenPipeError) or self._proc.poll() is not None
             self._failed(self._death() if gone else f"{type(exc).__name__}: {exc}")
             return _Later(jobs)
         self._jobs[seq] = jobs
         return _FromWorker(self, seq, jobs)
+
+    def prepare(self, frames: list[FigureJob]) -> int | None:
+        """Hand the child the figures to come without their data (``frames``: jobs whose first
+        argument is :class:`~cosim.figure_jobs.Expected`, :func:`cosim.result_files.planned_figures`),
+        so that it builds and draws them while this process simulates; a later :meth:`submit` of
+        the same figures fills them. Only a head start: nothing is lost when it fails. Returns
+        the number to ask :meth:`frames_made` with (None: nothing sent)."""
+        if not frames or self.failure is not None:
+            return None
+        self._seq += 1
+        try:
+            self._send(("frames", self._seq, list(frames)))
+        except (OSError, ValueError, pickle.PicklingError) as exc:
+            gone = isinstance(exc, BrokenPipeError) or self._proc.poll() is not None
+            self._failed(self._death() if gone else f"{type(exc).__name__}: {exc}")
+            return None
+        return self._seq
+
+    def frames_made(self, seq: int) -> list[tuple[str, str]] | None:
+        """Waits until the child has made the frames of :meth:`prepare` ``seq`` (all of them, or
+        as many as it could before figures came): (file name, "built" or "drawn") of each; None
+        if the child died first. The run itself never waits for them (tests and benchmarks do)."""
+        return self._reply(seq)
+
+    def _send(self, message: tuple) -> None:
+        """``message`` on the child's stdin: its pickle after its length (cosim.plot_child._Inbox)."""
+        data = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
+        stdin = self._proc.stdin
+        assert stdin is not None  # Popen(stdin=PIPE)
+        stdin.write(len(data).to_bytes(8, "little") + data)
+        stdin.flush()
 
     def _reply(self, seq: int) -> list | None:
         """The child's answer to submission ``seq`` (None if it died first)."""
@@ -178,7 +208,7 @@ class PlotWorker:
     def close(self) -> None:
         """No more figures: the child ends (EOF on its stdin) and is waited for; a child never
         used is stopped at once (it may still be importing)."""
-        if self.failure is None and self._seq and not self._jobs:
+        if self.failure is None and self._submitted and not self._jobs:
             try:
                 self._proc.stdin.close()  # type: ignore[union-attr]  # Popen(stdin=PIPE)
                 self._proc.wait(timeout=30)

@@ -74,23 +74,81 @@ def _axes_list(axes, n: int, what: str) -> list:
     return seq
 
 
-def mark_switch(ax, switch_time: float | None, t_end: float, label: bool = True) -> None:
-    """The switch to adaptive control as a dashed vertical line (labelled in the legend)."""
-    if switch_time is not None and switch_time <= t_end:
-        ax.axvline(switch_time, color="0.35", ls="--", lw=0.9,
-                   label=f"adaptation on ({switch_time:g} s)" if label else None)
-
+#: the resolution of the per-run figures' PNG files (dots per inch)
+SAVE_DPI = 120
 
 # fixed margins of the per-run figures (8 in wide): room for the tick labels and axis labels
 _RUN_MARGINS = {"left": 0.1, "right": 0.97, "bottom": 0.07, "top": 0.95, "hspace": 0.12}
 
 
-def fig_tracking(rec, title: str, switch_time: float | None = None, axes=None, pyplot: bool = False):
-    """Fig. 6/7 layout: desired position (bold) and output; below, controller output and pressures.
+def _switch_shown(switch_time: float | None, t_end: float) -> bool:
+    """Whether :func:`mark_switch` draws the switch line of a run ending at ``t_end``."""
+    return switch_time is not None and switch_time <= t_end
 
-    ``axes``: one Axes (the position panel only) or a sequence of three (position, controller
-    output, pressures) to draw into; default: a new Figure. Returns the Figure."""
+
+def mark_switch(ax, switch_time: float | None, t_end: float, label: bool = True) -> None:
+    """The switch to adaptive control as a dashed vertical line (labelled in the legend)."""
+    if _switch_shown(switch_time, t_end):
+        ax.axvline(switch_time, color="0.35", ls="--", lw=0.9,
+                   label=f"adaptation on ({switch_time:g} s)" if label else None)
+
+
+class Frame:
+    """A per-run figure built before its data (:func:`frame_tracking`, :func:`frame_estimates`,
+    :func:`frame_io`): the Figure with every artist of the figure, its lines holding placeholder
+    data (:class:`cosim.figure_jobs.Expected`). :meth:`fill` gives the lines the recorded data; the
+    figure saved is then the same byte for byte as the one drawn from scratch with that data
+    (tests/test_plot_frames.py). What the plot process (cosim/plot_child.py) builds, and draws
+    once, while the command still simulates."""
+
+    def __init__(self, fig, lines: list, series, shape, built_for):
+        self.fig = fig
+        self._lines = lines
+        self._series = series        # rec -> the (x, y) of each line, in the order of ``lines``
+        self._shape = shape          # series -> what else the data decide (whether the switch line shows)
+        self._built_for = built_for  # the shape of the placeholder series the frame was built with
+        #: drawn once ahead of the data (:meth:`draw`)
+        self.drawn = False
+
+    def draw(self) -> None:
+        """Draw the frame once with Agg at the PNG's dpi (:data:`SAVE_DPI`): the text, ticks and
+        layout that do not depend on the data are then made before the data come."""
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+        FigureCanvasAgg(self.fig)
+        self.fig.set_dpi(SAVE_DPI)
+        self.fig.canvas.draw()
+        self.drawn = True
+
+    def fill(self, rec):
+        """The Figure with ``rec``'s data in its lines, autoscaled; None when the data need another
+        figure than the frame (the run ended before the switch time: no switch line, another
+        legend): draw that one from scratch."""
+        data = self._series(rec)
+        if len(data) != len(self._lines) or self._shape(data) != self._built_for:
+            return None
+        for line, (x, y) in zip(self._lines, data):
+            line.set_data(x, y)
+        axes = self.fig.axes
+        for ax in axes:  # every data limit first: the shared time axis is scaled over all panels
+            ax.relim()
+        for ax in axes:
+            ax.autoscale_view()
+        return self.fig
+
+
+def _tracking_series(rec, panels: int = 3) -> list:
+    """The (x, y) of each line of :func:`fig_tracking`, in the order they are drawn."""
     t = rec.column("t_s")
+    out = [(t, rec.column("ref_counts")), (t, rec.column("beta_counts"))]
+    if panels > 1:
+        out += [(t, rec.column("u_dac_V")), (t, rec.column("dp_Pa") / 1e5), (t, rec.column("dp_cmd_Pa") / 1e5)]
+    return out
+
+
+def _tracking(series: list, title: str, switch_time: float | None, axes=None, pyplot: bool = False):
+    """:func:`fig_tracking` drawn from its ``series`` (:func:`_tracking_series`): (Figure, lines)."""
+    t_end = series[0][0][-1]
     if axes is None:
         fig = _figure(_RUN_MARGINS, pyplot=pyplot, figsize=(8, 8))
         axes = list(fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1, 1]}))
@@ -98,64 +156,117 @@ def fig_tracking(rec, title: str, switch_time: float | None = None, axes=None, p
     else:
         axes = _axes_list(axes, 3, "position")
     ax = axes[0]
-    ax.plot(t, rec.column("ref_counts"), "k", lw=2.2, label="desired")
-    ax.plot(t, rec.column("beta_counts"), "C0", lw=1.0, label="output")
-    mark_switch(ax, switch_time, t[-1])
+    lines = [*ax.plot(*series[0], "k", lw=2.2, label="desired"), *ax.plot(*series[1], "C0", lw=1.0, label="output")]
+    mark_switch(ax, switch_time, t_end)
     ax.set_ylabel("beta [counts]")
     ax.set_title(title, y=1.0)
     ax.legend(loc="upper right")
     ax.grid(True, alpha=0.4)
     if len(axes) == 1:
         ax.set_xlabel("time [s]")
-        return ax.figure
-    axes[1].plot(t, rec.column("u_dac_V"), "C1", lw=0.8)
+        return ax.figure, lines
+    lines += axes[1].plot(*series[2], "C1", lw=0.8)
     axes[1].set_ylabel("u [V]")
-    axes[2].plot(t, rec.column("dp_Pa") / 1e5, "C2", lw=0.8, label="p_a - p_b")
-    axes[2].plot(t, rec.column("dp_cmd_Pa") / 1e5, "C3", lw=0.6, alpha=0.7, label="command")
+    lines += axes[2].plot(*series[3], "C2", lw=0.8, label="p_a - p_b")
+    lines += axes[2].plot(*series[4], "C3", lw=0.6, alpha=0.7, label="command")
     axes[2].set_ylabel("dp [bar]")
     axes[2].set_xlabel("time [s]")
     axes[2].legend(loc="upper right")
     for a in axes[1:]:
         a.grid(True, alpha=0.4)
-        mark_switch(a, switch_time, t[-1], label=False)
-    return axes[0].figure
+        mark_switch(a, switch_time, t_end, label=False)
+    return axes[0].figure, lines
 
 
-def plot_tracking(rec, path, title: str, switch_time: float | None = None) -> None:
-    """:func:`fig_tracking` written to ``path``."""
-    save_figure(fig_tracking(rec, title, switch_time), path, tight=False, fast_png=True)
+def _switch_shape(switch_time: float | None):
+    return lambda series: _switch_shown(switch_time, series[0][0][-1])
 
 
-def fig_io(rec, title: str, n_samples: int | None = None):
-    """Fig. 3 layout: input (compensator output, upper) and output (lower) against time step."""
+def fig_tracking(rec, title: str, switch_time: float | None = None, axes=None, pyplot: bool = False):
+    """Fig. 6/7 layout: desired position (bold) and output; below, controller output and pressures.
+
+    ``axes``: one Axes (the position panel only) or a sequence of three (position, controller
+    output, pressures) to draw into; default: a new Figure. Returns the Figure."""
+    panels = 3 if axes is None else len(_axes_list(axes, 3, "position"))
+    return _tracking(_tracking_series(rec, panels), title, switch_time, axes, pyplot)[0]
+
+
+def frame_tracking(rec, path, title: str, switch_time: float | None = None) -> Frame:
+    """The :class:`Frame` of :func:`plot_tracking` (same arguments; ``rec`` placeholder columns)."""
+    series = _tracking_series(rec)
+    fig, lines = _tracking(series, title, switch_time)
+    shape = _switch_shape(switch_time)
+    return Frame(fig, lines, _tracking_series, shape, shape(series))
+
+
+def _save(fig, path) -> None:
+    save_figure(fig, path, dpi=SAVE_DPI, tight=False, fast_png=True)
+
+
+def _filled(frame: Frame | None, rec, draw):
+    """``frame`` filled with ``rec``'s data, or (no frame, or data it does not fit) ``draw()``."""
+    fig = frame.fill(rec) if frame is not None else None
+    return draw() if fig is None else fig
+
+
+def plot_tracking(rec, path, title: str, switch_time: float | None = None, frame: Frame | None = None) -> None:
+    """:func:`fig_tracking` written to ``path``; ``frame``: its :func:`frame_tracking`, used when
+    the data fit it."""
+    _save(_filled(frame, rec, lambda: fig_tracking(rec, title, switch_time)), path)
+
+
+def _io_series(rec, n_samples: int | None = None) -> list:
+    """The (x, y) of the two lines of :func:`fig_io`."""
     u = rec.column("u_ctrl_V")
     y = rec.column("beta_counts")
     k = np.arange(len(u))
     if n_samples:
         u, y, k = u[:n_samples], y[:n_samples], k[:n_samples]
+    return [(k, u), (k, y)]
+
+
+def _io(series: list, title: str):
     fig = _figure(dict(_RUN_MARGINS, bottom=0.1, top=0.93), figsize=(8, 5))
     a1, a2 = fig.subplots(2, 1, sharex=True)
-    a1.plot(k, u, "k", lw=0.8)
+    lines = a1.plot(*series[0], "k", lw=0.8)
     a1.set_ylabel("input u [V]")
     a1.set_title(title)
-    a2.plot(k, y, "k", lw=0.8)
+    lines += a2.plot(*series[1], "k", lw=0.8)
     a2.set_ylabel("output [counts]")
     a2.set_xlabel("time step")
     for a in (a1, a2):
         a.grid(True, alpha=0.4)
-    return fig
+    return fig, lines
 
 
-def plot_io(rec, path, title: str, n_samples: int | None = None) -> None:
-    """:func:`fig_io` written to ``path``."""
-    save_figure(fig_io(rec, title, n_samples), path, tight=False, fast_png=True)
+def fig_io(rec, title: str, n_samples: int | None = None):
+    """Fig. 3 layout: input (compensator output, upper) and output (lower) against time step."""
+    return _io(_io_series(rec, n_samples), title)[0]
 
 
-def fig_estimates(rec, order: int, title: str, switch_time: float | None = None, axes=None,
-                  pyplot: bool = False):
-    """Online estimates a_i, b_i and the covariance trace (eq. 16-17) against time, the switch to
-    adaptive control marked. ``axes``: a sequence of three Axes to draw into; default: a new Figure."""
+def frame_io(rec, path, title: str, n_samples: int | None = None) -> Frame:
+    """The :class:`Frame` of :func:`plot_io` (same arguments; ``rec`` placeholder columns)."""
+    fig, lines = _io(_io_series(rec, n_samples), title)
+    return Frame(fig, lines, lambda r: _io_series(r, n_samples), lambda series: None, None)
+
+
+def plot_io(rec, path, title: str, n_samples: int | None = None, frame: Frame | None = None) -> None:
+    """:func:`fig_io` written to ``path``; ``frame``: its :func:`frame_io`, used when the data fit it."""
+    _save(_filled(frame, rec, lambda: fig_io(rec, title, n_samples)), path)
+
+
+def _estimates_series(rec, order: int) -> list:
+    """The (x, y) of each line of :func:`fig_estimates`, in the order they are drawn."""
     t = rec.column("t_s")
+    out = []
+    for i in range(order):
+        out += [(t, rec.column(f"theta_a{i+1}")), (t, rec.column(f"theta_b{i+1}"))]
+    return out + [(t, np.abs(rec.column("P_trace")) + 1e-300)]
+
+
+def _estimates(series: list, order: int, title: str, switch_time: float | None, axes=None, pyplot: bool = False):
+    """:func:`fig_estimates` drawn from its ``series`` (:func:`_estimates_series`): (Figure, lines)."""
+    t_end = series[0][0][-1]
     if axes is None:
         fig = _figure(dict(_RUN_MARGINS, left=0.11, bottom=0.08), pyplot=pyplot, figsize=(8, 7))
         axes = list(fig.subplots(3, 1, sharex=True))
@@ -165,10 +276,11 @@ def fig_estimates(rec, order: int, title: str, switch_time: float | None = None,
         axes = _axes_list(axes, 3, "")
         if len(axes) != 3:
             raise ValueError("ax: give a sequence of 3 Axes (a_i, b_i, trace P)")
+    lines = []
     for i in range(order):
-        axes[0].plot(t, rec.column(f"theta_a{i+1}"), label=f"a{i+1}")
-        axes[1].plot(t, rec.column(f"theta_b{i+1}"), label=f"b{i+1}")
-    axes[2].semilogy(t, np.abs(rec.column("P_trace")) + 1e-300)
+        lines += axes[0].plot(*series[2 * i], label=f"a{i+1}")
+        lines += axes[1].plot(*series[2 * i + 1], label=f"b{i+1}")
+    lines += axes[2].semilogy(*series[-1])
     _plain_log_labels(axes[2])
     if fig is not None:
         # the decades alone: the eight minor ticks a decade cost a tenth of the figure's time
@@ -176,7 +288,7 @@ def fig_estimates(rec, order: int, title: str, switch_time: float | None = None,
 
         axes[2].yaxis.set_minor_locator(NullLocator())
     for k, a in enumerate(axes):
-        mark_switch(a, switch_time, t[-1], label=k == 0)
+        mark_switch(a, switch_time, t_end, label=k == 0)
     axes[0].set_title(title, y=1.0)
     axes[0].set_ylabel("a_i")
     axes[1].set_ylabel("b_i [counts/V]")
@@ -186,12 +298,33 @@ def fig_estimates(rec, order: int, title: str, switch_time: float | None = None,
     axes[1].legend(loc="upper right", ncol=order)
     for a in axes:
         a.grid(True, alpha=0.4)
-    return axes[0].figure
+    return axes[0].figure, lines
 
 
-def plot_estimates(rec, path, order: int, title: str, switch_time: float | None = None) -> None:
-    """:func:`fig_estimates` written to ``path``."""
-    save_figure(fig_estimates(rec, order, title, switch_time), path, tight=False, fast_png=True)
+def fig_estimates(rec, order: int, title: str, switch_time: float | None = None, axes=None,
+                  pyplot: bool = False):
+    """Online estimates a_i, b_i and the covariance trace (eq. 16-17) against time, the switch to
+    adaptive control marked. ``axes``: a sequence of three Axes to draw into; default: a new Figure."""
+    return _estimates(_estimates_series(rec, order), order, title, switch_time, axes, pyplot)[0]
+
+
+def frame_estimates(rec, path, order: int, title: str, switch_time: float | None = None) -> Frame:
+    """The :class:`Frame` of :func:`plot_estimates` (same arguments; ``rec`` placeholder columns)."""
+    series = _estimates_series(rec, order)
+    fig, lines = _estimates(series, order, title, switch_time)
+    shape = _switch_shape(switch_time)
+    return Frame(fig, lines, lambda r: _estimates_series(r, order), shape, shape(series))
+
+
+def plot_estimates(rec, path, order: int, title: str, switch_time: float | None = None,
+                   frame: Frame | None = None) -> None:
+    """:func:`fig_estimates` written to ``path``; ``frame``: its :func:`frame_estimates`, used when
+    the data fit it."""
+    _save(_filled(frame, rec, lambda: fig_estimates(rec, order, title, switch_time)), path)
+
+
+#: the frame of each per-run figure, by the name of the function that writes it
+FRAMES = {"plot_tracking": frame_tracking, "plot_io": frame_io, "plot_estimates": frame_estimates}
 
 
 def fig_lattice_compare(curves: dict, title: str):

@@ -13,6 +13,7 @@ from common.atomic import atomic_write_json, atomic_write_text
 if TYPE_CHECKING:
     from .figure_jobs import FigureJob
     from .result import Result, RunResult
+    from .scenario import Scenario
     from .summary import Summary
 
 
@@ -29,14 +30,32 @@ def draws_figures(result: RunResult, plots: bool | None) -> bool:
 def run_figures(result: RunResult, out: Path, fmt: str = "png") -> list[FigureJob]:
     """The figures drawn from the recorded columns alone (tracking, input/output, estimates), to be
     written into ``out`` as ``fmt`` (:data:`PLOT_FORMATS`)."""
-    from .figure_jobs import FigureJob
+    _check_format(fmt)
+    if result.recorder.n < 2:
+        return []
+    return _figures(result.scenario, result.recorder, out, fmt)
 
+
+def planned_figures(sc: Scenario, out: Path, fmt: str = "png") -> list[FigureJob]:
+    """The :func:`run_figures` the run of ``sc`` will have, known before it runs: the recorded
+    columns replaced by placeholders of the expected length
+    (:class:`~cosim.figure_jobs.Expected`), to build the figures' frames ahead of the data
+    (:meth:`cosim.plot_worker.PlotWorker.prepare`)."""
+    from .figure_jobs import Expected
+
+    _check_format(fmt)
+    rows = int(round(sc.duration / sc.Ts)) // sc.outputs.decimation + 1
+    return _figures(sc, Expected(rows, sc.duration), out, fmt)
+
+
+def _check_format(fmt: str) -> None:
     if fmt not in PLOT_FORMATS:
         raise ValueError(f"plot format '{fmt}': give one of {', '.join(PLOT_FORMATS)}")
-    sc = result.scenario
-    rec = result.recorder
-    if rec.n < 2:
-        return []
+
+
+def _figures(sc: Scenario, rec, out: Path, fmt: str) -> list[FigureJob]:
+    from .figure_jobs import FigureJob
+
     sw = sc.controller.switch_time if sc.controller.kind != "lead" else None
     jobs = [FigureJob("cosim.plots:plot_tracking",
                       (rec, out / f"tracking.{fmt}", f"{sc.name}: nominal beta = {sc.reference.nominal:g} counts", sw),
