@@ -1,4 +1,5 @@
-"""The plot process itself: ``python -m cosim.plot_child FOLDER``, started by
+"""The plot process itself: :func:`serve`, in a fork of the command (cosim/plot_fork.py) or a
+fresh interpreter (``python -m cosim.plot_child FOLDER``), started by
 :class:`cosim.plot_worker.PlotWorker` (whose docstring describes the protocol).
 
 It imports what drawing needs while the command sets up (:func:`warm_up`), builds and draws the

@@ -1,23 +1,33 @@
 """The plot process of ``pneumo run``: the figures drawn in a second process, beside the run.
 
 Importing matplotlib and drawing two figures is half the time a user waits for ``pneumo run
-paper-fig7``, all of it after the simulation. :meth:`PlotWorker.start` starts a child interpreter
-(``python -m cosim.plot_child``; a fresh process, not a fork of the command) right after the
-command line is parsed. While the command sets up and simulates, the child imports numpy,
-matplotlib and :mod:`cosim.plots` and builds throw-away figures
-(:func:`cosim.plot_child.warm_up`); the run hands it the figures of its recorded columns
-(:class:`~cosim.figure_jobs.FigureJob`) as soon as the simulation ends, and the child draws them,
-on the second core, while the command writes results.csv and summary.json. With more than one
-figure and a core free the child forks itself (it is single-threaded, and its fork inherits the
-imports) so that the figures are drawn side by side. The same functions draw the same numbers:
-the files are the same byte for byte as those drawn in the command's own process
-(tests/test_plot_worker.py).
+paper-fig7``, all of it after the simulation. :meth:`PlotWorker.start` starts the child right
+after the command line is parsed: where it is safe (Linux, this process single-threaded:
+:mod:`cosim.plot_fork`) as a fork of the command, made right after numpy's import, which it
+inherits with the interpreter's start-up; else (or with ``PNEUMO_PLOT_FORK=0``) a fresh
+interpreter (``python -m cosim.plot_child``). While the command sets up, the child imports
+matplotlib and :mod:`cosim.plots` (:func:`cosim.plot_child.warm_up`). As soon as the scenario is
+loaded and the run's folder exists, before the simulation, the run sends the figures it will draw
+without their data (:meth:`PlotWorker.prepare`, :func:`cosim.result_files.planned_figures`); the
+child builds their frames (:class:`cosim.plots.Frame`: every artist, the lines holding
+placeholders) and draws each PNG frame once, one step at a time while nothing else has come.
+The run hands it the figures of its recorded columns (:class:`~cosim.figure_jobs.FigureJob`) as
+soon as the simulation ends; the child fills each frame with its data (a frame the data do not
+fit, such as a run that ended before the switch time, or one not built yet: the figure drawn from
+scratch) and writes it, on the second core, while the command writes results.csv and
+summary.json. With more than one figure and a core free the child forks itself (it is
+single-threaded, and its fork inherits the imports and the frames) so that the figures are drawn
+side by side. The files are the same byte for byte as those drawn from scratch in the command's
+own process (tests/test_plot_worker.py, tests/test_plot_frames.py).
 
-Protocol: the command writes the pickled jobs to a file in a private temporary folder and sends
-``(seq, path, side_by_side)`` pickled on the child's stdin (a file, so that the command never
-waits for a child still importing to read a pipe); the child answers ``(seq, [(name, error or
-None), ...], times)`` on its stdout (``times``: see :attr:`PlotWorker.times`). EOF on stdin
-ends the child; SIGTERM stops it with its temporary files removed.
+Protocol: on the child's stdin, messages each pickled after its length (8 bytes, little endian):
+``("frames", seq, jobs)``, the figures without their data; ``("figures", seq, path,
+side_by_side)``, the pickled jobs in a file of a private temporary folder (a file, so that the
+command never waits for a child still importing to read a pipe). The child answers on its stdout
+``(seq, [(name, error or None), ...], times)`` for figures and ``(seq, [(name, "built" or
+"drawn"), ...], times)`` for frames once it has made them (read only when asked,
+:meth:`PlotWorker.frames_made`; ``times``: see :attr:`PlotWorker.times`). EOF on stdin ends the
+child; SIGTERM stops it with its temporary files removed.
 
 Failures never lose a figure that can be drawn: a child that cannot start, dies, or fails on a
 figure has that figure drawn in the command's process (:func:`cosim.figure_jobs.draw_here`, with
@@ -88,7 +98,8 @@ class PlotWorker:
         #: :meth:`abort` was called: the figures submitted are not drawn
         self.aborted = False
         #: the child's clock (``time.time()``) when it started, was ready (imports done), received
-        #: and answered each submission: the timeline of bench/bench_process.py
+        #: the frames, built, drew and gave out each frame, received and answered the figures: the
+        #: timeline of bench/bench_process.py (one dict per answer, each holding every mark so far)
         self.times: list[dict] = []
         #: why the child draws no more (None while it does)
         self.failure: str | None = None
@@ -97,9 +108,28 @@ class PlotWorker:
         self.side_by_side: bool | None = None
 
     @classmethod
-    def start(cls) -> PlotWorker | None:
+    def start(cls, fork: bool | None = None) -> PlotWorker | None:
         """Start the child; None when it cannot be started (the figures are then drawn in this
-        process)."""
+        process). ``fork``: as a fork of this process (:mod:`cosim.plot_fork`), or a fresh
+        interpreter; default: a fork where it is safe (:func:`cosim.plot_fork.can_fork`)."""
+        from .plot_fork import can_fork, fork_plot_process
+
+        if fork is None:
+            fork = os.environ.get("PNEUMO_PLOT_FORK", "1") != "0" and can_fork()
+            if fork:
+                # the fork inherits numpy's import (which this process makes anyway); unless it
+                # started a thread pool (a user's OPENBLAS_NUM_THREADS), then: a fresh interpreter
+                import numpy  # noqa: F401
+
+                fork = can_fork()
+        if fork:
+            folder = Path(tempfile.mkdtemp(prefix="pneumo-plots-"))
+            err = tempfile.TemporaryFile()
+            try:
+                return cls(fork_plot_process(folder, err, ONE_THREAD), err, folder)  # type: ignore[arg-type]
+            except OSError:  # no fork now (a process limit): a fresh interpreter may still start
+                err.close()
+                shutil.rmtree(folder, ignore_errors=True)
         env = dict(os.environ, **{name: "1" for name in ONE_THREAD})
         env["PYTHONSAFEPATH"] = "1"  # not the current folder first on its path (a user's cosim/ or numpy/)
         # the child imports the cosim this process runs, wherever it was started from

@@ -42,7 +42,9 @@ def _short_toml(tmp_path, extra: str = "") -> Path:
 
 
 def _processes_naming(text: str) -> list[int]:
-    """The live (not zombie) processes whose command line contains ``text``."""
+    """The live (not zombie) processes whose command line contains ``text``, or that hold a file
+    open whose path does (a plot process forked from the command holds its folder open:
+    cosim/plot_fork.py)."""
     found = []
     for d in Path("/proc").iterdir():
         if not d.name.isdigit():
@@ -52,24 +54,46 @@ def _processes_naming(text: str) -> list[int]:
             state = (d / "stat").read_text().rsplit(")", 1)[1].split()[0]
         except OSError:
             continue
-        if text in cmd and state != "Z":
+        if state == "Z":
+            continue
+        if text in cmd or any(text in link for link in _open_files(d)):
             found.append(int(d.name))
     return found
+
+
+def _open_files(proc: Path) -> list[str]:
+    try:
+        fds = list((proc / "fd").iterdir())
+    except OSError:
+        return []
+    links = []
+    for fd in fds:
+        try:
+            links.append(os.readlink(fd))
+        except OSError:
+            pass
+    return links
 
 
 def _job(func: str, folder: Path, name: str) -> FigureJob:
     return FigureJob(f"_plot_helpers:{func}", (folder / name, os.getpid()), folder / name)
 
 
-@pytest.mark.parametrize("name, side_by_side", [("paper-fig7", True), ("paper-fig7", False), ("paper-fig3", None)])
-def test_the_plot_process_writes_the_same_files_as_this_process(tmp_path, child_env, capsys, name, side_by_side):
+@pytest.mark.parametrize("name, side_by_side, fork", [("paper-fig7", True, True), ("paper-fig7", False, False),
+                                                     ("paper-fig7", True, False), ("paper-fig3", None, True)])
+def test_the_plot_process_writes_the_same_files_as_this_process(tmp_path, child_env, capsys, name, side_by_side,
+                                                                 fork):
     """paper-fig7: tracking and estimates, drawn side by side (forks of the child) or one after
     the other; paper-fig3 (lead, offline RLS): tracking, input/output and theta_history (the
-    second submission, after the offline analysis)."""
+    second submission, after the offline analysis). The child a fork of this process or a fresh
+    interpreter."""
+    from cosim.plot_fork import Forked
+
     sc = shortened(load_scenario(name), 4.0)
     here = run_to_dir(sc, tmp_path / "here")
-    worker = PlotWorker.start()
+    worker = PlotWorker.start(fork=fork)
     assert worker is not None
+    assert isinstance(worker._proc, Forked) == fork
     worker.side_by_side = side_by_side
     there = run_to_dir(sc, tmp_path / "there", plotter=worker)
     worker.close()
@@ -82,6 +106,29 @@ def test_the_plot_process_writes_the_same_files_as_this_process(tmp_path, child_
     assert not list(child_env.iterdir())  # the job folder is gone
 
 
+def test_the_plot_process_is_a_fresh_interpreter_when_a_thread_runs(tmp_path, child_env):
+    """A fork copies no thread but this one (and the locks the others held): with a thread
+    running, the child is started as a fresh interpreter."""
+    import threading
+
+    from cosim.plot_fork import can_fork
+
+    assert can_fork()  # pytest runs the tests in its main thread alone
+    stop = threading.Event()
+    thread = threading.Thread(target=stop.wait)
+    thread.start()
+    try:
+        assert not can_fork()
+        worker = PlotWorker.start()
+    finally:
+        stop.set()
+        thread.join()
+    assert isinstance(worker._proc, subprocess.Popen)
+    assert worker.submit([_job("write", tmp_path, "a.txt")]).result() == ["a.txt"]
+    worker.close()
+    assert worker._proc.returncode == 0 and (tmp_path / "a.txt").read_text() == "drawn by a child\n"
+
+
 def test_a_plot_process_that_cannot_start_leaves_the_drawing_here(tmp_path, child_env, monkeypatch):
     from pneumo_cli.cli import main
 
@@ -89,6 +136,7 @@ def test_a_plot_process_that_cannot_start_leaves_the_drawing_here(tmp_path, chil
         raise OSError(11, "Resource temporarily unavailable")
 
     monkeypatch.setattr("cosim.plot_worker.subprocess.Popen", refuse)
+    monkeypatch.setattr("cosim.plot_fork.os.fork", refuse)
     assert PlotWorker.start() is None
     assert not list(child_env.iterdir())
     assert main(["run", str(_short_toml(tmp_path)), "--out", str(tmp_path / "o"), "--no-progress"]) == 0
