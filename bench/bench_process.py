@@ -6,8 +6,10 @@ Prints, from the same session:
   command (a fresh interpreter each time, `.pyc` caches warm), best and median of REPS runs,
   against the baseline of a bare interpreter that imports numpy;
 * the timeline of one run (wall clock from the command's start, best run of 3): the command's
-  steps and its plot process's (cosim/plot_worker.py: started, imports done, figures received and
-  answered), which shows what is on the critical path;
+  steps and its plot process's (cosim/plot_worker.py: started, imports done, frames received,
+  built and drawn, figures received, each written, answered), which shows what is on the
+  critical path; and the end of the best of 3 with the plot process a fresh interpreter instead
+  of a fork of the command (PNEUMO_PLOT_FORK=0);
 * where the CPU time of one run goes, measured inside one process with the figures drawn there
   (as the Python API does): imports, scenario and plant setup, the simulation, results.csv and the
   offline analysis, the matplotlib import, the two figures.
@@ -126,6 +128,7 @@ def main():
         base = [_wall([sys.executable, "-c", "import numpy"], env) for _ in range(REPS)]
         runs = [_wall(cmd, env) for _ in range(REPS)]
         line = timeline(out, env)
+        fresh = timeline(out, dict(env, PNEUMO_PLOT_FORK="0"))
         (Path(tmp) / "ph").mkdir()
         code = _PHASES.replace("OUT", repr(str(Path(tmp) / "ph")))
         phases = []
@@ -145,6 +148,9 @@ def main():
     print("  timeline of one run (wall, s from the command's start; best of 3):")
     for step, t in sorted(line.items(), key=lambda kv: kv[1]):
         print(f"    {t:6.3f}  {step}")
+    print(f"  the same with the plot process a fresh interpreter, not a fork (PNEUMO_PLOT_FORK=0): command returned "
+          f"{fresh['command returned']:.3f} s (fork: {line['command returned']:.3f} s); plot process ready "
+          f"{fresh.get('plot process: ready', float('nan')):.3f} s (fork: {line.get('plot process: ready', float('nan')):.3f} s)")
     best = [min(p[i] for p in phases) for i in range(6)]
     names = ["imports", "setup (scenario, FMU, controller)", "simulation (20 s simulated)",
              "results.csv + offline analysis", "matplotlib import", "two figures"]

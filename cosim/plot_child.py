@@ -81,7 +81,7 @@ def warm_up() -> None:
 
 
 class Frames:
-    """The frames of the figures to come (:class:`cosim.plots.Frame`), built and then drawn one
+    """The frames of the figures to come (:class:`cosim.plots.Frame`), built and then laid out one
     step at a time (:meth:`step`) while no job is waiting; :meth:`take` gives a job its frame."""
 
     def __init__(self):
@@ -90,7 +90,7 @@ class Frames:
         self._to_draw: list = []
         #: the submission number of the frames being made (their answer is due), or None
         self.seq: int | None = None
-        #: (file name, "built" or "drawn") of each frame made ahead
+        #: (file name, "built" or "laid out") of each frame made ahead
         self.made: list[tuple[str, str]] = []
 
     def expect(self, seq: int, specs: list[FigureJob]) -> None:
@@ -103,11 +103,12 @@ class Frames:
         return bool(self._to_build or self._to_draw)
 
     def stop(self) -> None:
-        """The data have come: nothing more built or drawn ahead (what is built is used)."""
+        """The data have come: nothing more built or laid out ahead (what is built is used)."""
         self._to_build, self._to_draw = [], []
 
     def step(self, times: dict) -> None:
-        """Build the next frame, or (all built) draw the next PNG one; ``times``: when, by file."""
+        """Build the next frame, or (all built) lay out the next Axes of a PNG frame
+        (:meth:`cosim.plots.Frame.layout_steps`); ``times``: when each frame was built and laid out."""
         import time
 
         if self._to_build:
@@ -120,18 +121,24 @@ class Frames:
                 self._built[str(spec.path)] = (spec, frame)
                 self.made.append((spec.name, "built"))
                 times[f"frame built: {spec.name}"] = time.time()
-                if Path(spec.path).suffix == ".png":  # an SVG is not drawn by Agg: nothing to pre-draw
-                    self._to_draw.append((spec, frame))
+                if Path(spec.path).suffix == ".png":  # an SVG is not drawn by Agg: nothing to lay out ahead
+                    self._to_draw.append((spec, frame, None))
             return
-        spec, frame = self._to_draw.pop(0)
+        spec, frame, steps = self._to_draw[0]
         try:
-            frame.draw()
-        except Exception:  # noqa: BLE001 - a frame that cannot be drawn is not used
+            if steps is None:
+                steps = frame.layout_steps()
+                self._to_draw[0] = (spec, frame, steps)
+            steps.pop(0)()
+        except Exception:  # noqa: BLE001 - a frame that cannot be laid out is not used
             self._built.pop(str(spec.path), None)
             self.made.remove((spec.name, "built"))
+            self._to_draw.pop(0)
             return
-        self.made[self.made.index((spec.name, "built"))] = (spec.name, "drawn")
-        times[f"frame drawn: {spec.name}"] = time.time()
+        if not steps:
+            self._to_draw.pop(0)
+            self.made[self.made.index((spec.name, "built"))] = (spec.name, "laid out")
+            times[f"frame laid out: {spec.name}"] = time.time()
 
     def take(self, job: FigureJob):
         """The frame built for ``job``'s figure (used once), or None."""
@@ -140,14 +147,16 @@ class Frames:
 
 
 def _draw_each(jobs: list[tuple[FigureJob, object]]) -> list:
-    """Each job drawn (into its frame, if not None)."""
-    out: list[tuple[str, str | None]] = []
+    """Each job drawn (into its frame, if not None): (name, error or None, clock when done)."""
+    import time
+
+    out: list[tuple[str, str | None, float]] = []
     for job, frame in jobs:
         try:
             job.draw(frame)
-            out.append((job.name, None))
+            out.append((job.name, None, time.time()))
         except Exception as exc:  # noqa: BLE001 - reported; the command draws it again itself
-            out.append((job.name, f"{type(exc).__name__}: {exc}"))
+            out.append((job.name, f"{type(exc).__name__}: {exc}", time.time()))
     return out
 
 
@@ -232,7 +241,9 @@ def draw_all(jobs: list[FigureJob], side_by_side: bool = True, frames: Frames | 
     out = [None] * len(jobs)
     for i, group_answers in enumerate(answers):
         for j, answer in enumerate(group_answers):
-            out[i + j * k] = answer
+            out[i + j * k] = answer[:2]
+            if times is not None and len(answer) > 2:
+                times[f"written: {answer[0]}"] = answer[2]
     return out
 
 

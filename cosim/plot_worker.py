@@ -10,7 +10,8 @@ matplotlib and :mod:`cosim.plots` (:func:`cosim.plot_child.warm_up`). As soon as
 loaded and the run's folder exists, before the simulation, the run sends the figures it will draw
 without their data (:meth:`PlotWorker.prepare`, :func:`cosim.result_files.planned_figures`); the
 child builds their frames (:class:`cosim.plots.Frame`: every artist, the lines holding
-placeholders) and draws each PNG frame once, one step at a time while nothing else has come.
+placeholders) and lays out each PNG frame (:meth:`cosim.plots.Frame.layout_steps`), one step at
+a time while nothing else has come.
 The run hands it the figures of its recorded columns (:class:`~cosim.figure_jobs.FigureJob`) as
 soon as the simulation ends; the child fills each frame with its data (a frame the data do not
 fit, such as a run that ended before the switch time, or one not built yet: the figure drawn from
@@ -25,7 +26,7 @@ Protocol: on the child's stdin, messages each pickled after its length (8 bytes,
 side_by_side)``, the pickled jobs in a file of a private temporary folder (a file, so that the
 command never waits for a child still importing to read a pipe). The child answers on its stdout
 ``(seq, [(name, error or None), ...], times)`` for figures and ``(seq, [(name, "built" or
-"drawn"), ...], times)`` for frames once it has made them (read only when asked,
+"laid out"), ...], times)`` for frames once it has made them (read only when asked,
 :meth:`PlotWorker.frames_made`; ``times``: see :attr:`PlotWorker.times`). EOF on stdin ends the
 child; SIGTERM stops it with its temporary files removed.
 
@@ -98,7 +99,8 @@ class PlotWorker:
         #: :meth:`abort` was called: the figures submitted are not drawn
         self.aborted = False
         #: the child's clock (``time.time()``) when it started, was ready (imports done), received
-        #: the frames, built, drew and gave out each frame, received and answered the figures: the
+        #: the frames, built, laid out and gave out each frame, received the figures, wrote each and
+        #: answered: the
         #: timeline of bench/bench_process.py (one dict per answer, each holding every mark so far)
         self.times: list[dict] = []
         #: why the child draws no more (None while it does)
@@ -189,7 +191,7 @@ class PlotWorker:
 
     def frames_made(self, seq: int) -> list[tuple[str, str]] | None:
         """Waits until the child has made the frames of :meth:`prepare` ``seq`` (all of them, or
-        as many as it could before figures came): (file name, "built" or "drawn") of each; None
+        as many as it could before figures came): (file name, "built" or "laid out") of each; None
         if the child died first. The run itself never waits for them (tests and benchmarks do)."""
         return self._reply(seq)
 

@@ -107,17 +107,21 @@ class Frame:
         self._series = series        # rec -> the (x, y) of each line, in the order of ``lines``
         self._shape = shape          # series -> what else the data decide (whether the switch line shows)
         self._built_for = built_for  # the shape of the placeholder series the frame was built with
-        #: drawn once ahead of the data (:meth:`draw`)
-        self.drawn = False
+
+    def layout_steps(self) -> list:
+        """The frame laid out ahead of its data at the PNG's dpi (:data:`SAVE_DPI`), one step (a
+        callable) per Axes: its ticks made and its text measured (its tight bounding box), what
+        a draw makes first and the data do not change. Measured on paper-fig7's figures (CPU,
+        after the data): tracking 0.155 s from a built frame, 0.130 s after its layout (0.070 s),
+        the same as after a whole draw without rendering; estimates 0.142 -> 0.115 s. In steps,
+        so that the plot process stops between two when the data come."""
+        self.fig.set_dpi(SAVE_DPI)
+        return [ax.get_tightbbox for ax in self.fig.axes]
 
     def draw(self) -> None:
-        """Draw the frame once, without rendering pixels, at the PNG's dpi (:data:`SAVE_DPI`): the
-        text, ticks and layout that do not depend on the data are then made before the data come.
-        Measured on paper-fig7's tracking figure (CPU, after the data): 0.142 s from a built
-        frame, 0.114 s after this draw (0.09 s), 0.113 s after a full Agg draw (0.125 s)."""
-        self.fig.set_dpi(SAVE_DPI)
-        self.fig.draw_without_rendering()
-        self.drawn = True
+        """Every step of :meth:`layout_steps` at once."""
+        for step in self.layout_steps():
+            step()
 
     def fill(self, rec):
         """The Figure with ``rec``'s data in its lines, autoscaled; None when the data need another

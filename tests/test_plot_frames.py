@@ -116,7 +116,7 @@ def test_a_frame_of_another_figure_is_not_taken(tmp_path, runs):
     frames.expect(1, specs)
     while frames.pending():
         frames.step({})
-    assert frames.made == [("tracking.png", "drawn"), ("estimates.png", "drawn")]
+    assert frames.made == [("tracking.png", "laid out"), ("estimates.png", "laid out")]
     other = FigureJob(jobs[1].func, (jobs[1].args[0], jobs[1].args[1], 3) + jobs[1].args[3:], jobs[1].path)
     assert frames.take(other) is None  # order 3, not 2
     assert frames.take(jobs[0]) is not None and frames.take(jobs[0]) is None  # used once
@@ -152,7 +152,7 @@ def test_the_plot_process_fills_its_frames_and_writes_the_same_files(tmp_path, c
     assert worker._proc.returncode == 0
     assert "plot process" not in capsys.readouterr().err
     figures = [f for f in here["plots"] if not f.startswith("theta_history")]
-    state = "drawn" if fmt == "png" else "built"
+    state = "laid out" if fmt == "png" else "built"
     assert made == [[(f, state) for f in figures]]
     marks = worker.times[-1]
     assert all(f"frame taken: {f}" in marks for f in figures)
@@ -160,3 +160,28 @@ def test_the_plot_process_fills_its_frames_and_writes_the_same_files(tmp_path, c
     for f in here["plots"]:
         assert (tmp_path / "here" / f).read_bytes() == (tmp_path / "there" / f).read_bytes(), f
     assert not list(child_env.iterdir())
+
+
+def test_a_frame_stopped_part_way_through_its_layout_is_used_and_gives_the_same_file(tmp_path, runs):
+    """The data came after the frames were built and one Axes of the first laid out: every frame
+    is used as it is, and the files are those drawn from scratch."""
+    from cosim.plot_child import Frames
+
+    sc, run = runs["paper-fig7"]
+    jobs = run_figures(run, tmp_path, "png")
+    fresh = []
+    for job in jobs:
+        job.draw()
+        fresh.append(Path(job.path).read_bytes())
+    frames = Frames()
+    frames.expect(1, planned_figures(sc, tmp_path, "png"))
+    for _ in range(3):  # two frames built, one Axes of the first laid out
+        frames.step({})
+    assert frames.made == [("tracking.png", "built"), ("estimates.png", "built")] and frames.pending()
+    frames.stop()
+    assert not frames.pending()
+    for job, before in zip(jobs, fresh):
+        frame = frames.take(job)
+        assert frame is not None
+        job.draw(frame)
+        assert Path(job.path).read_bytes() == before, job.name
