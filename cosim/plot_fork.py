@@ -114,6 +114,8 @@ def fork_plot_process(folder: Path, stderr, one_thread: tuple[str, ...]) -> Fork
             from .plot_child import serve
 
             code = serve(folder)
+        except SystemExit as stop:  # SIGTERM (plot_child._stop_drawing): its clean end
+            code = stop.code if isinstance(stop.code, int) else 0
         except BaseException:  # noqa: BLE001 - said on its stderr; the command draws the figures
             try:
                 import traceback
