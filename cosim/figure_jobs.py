@@ -4,6 +4,8 @@
 here, in this process (:class:`InProcess`, what the Python API does), or by the plot process of
 :mod:`cosim.plot_worker` (what ``pneumo run`` does), which gets them pickled. Either way the same
 function draws the same figure from the same numbers, so the files are the same byte for byte.
+A job whose first argument is :class:`Expected` (placeholder columns) describes a figure before
+its data, from which the plot process builds the figure's frame (:meth:`FigureJob.build_frame`).
 """
 from __future__ import annotations
 

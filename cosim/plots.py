@@ -4,7 +4,11 @@ The figures are built on :class:`matplotlib.figure.Figure` directly, without pyp
 selected (a notebook keeps its inline backend), nothing global is touched, and pyplot's import
 (~0.3 s of every run) is saved. ``fig_*`` return the Figure (drawn into ``axes`` when given; with
 ``pyplot=True`` a pyplot-managed figure that ``pyplot.show()`` puts on screen); ``plot_*`` write
-it to a file.
+it to a file. The per-run figures (tracking, input/output, estimates) are each defined once, as
+the series of their lines (``_*_series``: what the data decide) and the figure drawn from them
+(``_tracking``, ``_io``, ``_estimates``); ``frame_*`` build the same figure from placeholder data
+before the run has its own (:class:`Frame`, what the plot process of ``pneumo run`` does while
+the command simulates), and ``plot_*(..., frame=)`` fill it with the data.
 """
 from __future__ import annotations
 

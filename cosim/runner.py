@@ -2,7 +2,8 @@
 
 Everything is written atomically and in this order: results first (so a failing plot never loses
 them), then the summary, then the plots. With a plot process (``plotter``, what ``pneumo run``
-passes: :mod:`cosim.plot_worker`) the figures are handed to it as the simulation ends and drawn
+passes: :mod:`cosim.plot_worker`) the figures are sent to it without their data before the
+simulation (their frames, built meanwhile), handed to it as the simulation ends and drawn
 while this process writes the results; the summary lists them once they are written. A fault
 inside the run (FMU error, instability) still writes all three, with ``summary.json`` saying what
 happened and when.
