@@ -72,6 +72,7 @@ def warm_up() -> None:
     frame. (The throw-away figures this warm-up built before there were frames are not needed:
     every run of ``pneumo run`` that uses the plot process sends its frames.)"""
     import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401 - with the Axes classes: most of matplotlib's import
     import numpy  # noqa: F401
     import PIL.Image
 
