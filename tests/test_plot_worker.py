@@ -129,6 +129,19 @@ def test_the_plot_process_is_a_fresh_interpreter_when_a_thread_runs(tmp_path, ch
     assert worker._proc.returncode == 0 and (tmp_path / "a.txt").read_text() == "drawn by a child\n"
 
 
+def test_a_fork_that_fails_starts_a_fresh_interpreter(tmp_path, child_env, monkeypatch):
+    def refuse():
+        raise OSError(11, "Resource temporarily unavailable")
+
+    monkeypatch.setattr("cosim.plot_fork.os.fork", refuse)
+    worker = PlotWorker.start()
+    assert isinstance(worker._proc, subprocess.Popen)
+    assert worker.submit([_job("write", tmp_path, "a.txt")]).result() == ["a.txt"]
+    worker.close()
+    assert worker._proc.returncode == 0 and (tmp_path / "a.txt").read_text() == "drawn by a child\n"
+    assert not list(child_env.iterdir())
+
+
 def test_a_plot_process_that_cannot_start_leaves_the_drawing_here(tmp_path, child_env, monkeypatch):
     from pneumo_cli.cli import main
 
