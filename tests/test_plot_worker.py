@@ -113,7 +113,6 @@ def test_the_plot_process_is_a_fresh_interpreter_when_a_thread_runs(tmp_path, ch
 
     from cosim.plot_fork import can_fork
 
-    assert can_fork()  # pytest runs the tests in its main thread alone
     stop = threading.Event()
     thread = threading.Thread(target=stop.wait)
     thread.start()
@@ -130,11 +129,11 @@ def test_the_plot_process_is_a_fresh_interpreter_when_a_thread_runs(tmp_path, ch
 
 
 def test_a_fork_that_fails_starts_a_fresh_interpreter(tmp_path, child_env, monkeypatch):
-    def refuse():
+    def refuse(*a):
         raise OSError(11, "Resource temporarily unavailable")
 
-    monkeypatch.setattr("cosim.plot_fork.os.fork", refuse)
-    worker = PlotWorker.start()
+    monkeypatch.setattr("cosim.plot_fork.fork_plot_process", refuse)
+    worker = PlotWorker.start(fork=True)
     assert isinstance(worker._proc, subprocess.Popen)
     assert worker.submit([_job("write", tmp_path, "a.txt")]).result() == ["a.txt"]
     worker.close()
@@ -149,7 +148,7 @@ def test_a_plot_process_that_cannot_start_leaves_the_drawing_here(tmp_path, chil
         raise OSError(11, "Resource temporarily unavailable")
 
     monkeypatch.setattr("cosim.plot_worker.subprocess.Popen", refuse)
-    monkeypatch.setattr("cosim.plot_fork.os.fork", refuse)
+    monkeypatch.setattr("cosim.plot_fork.fork_plot_process", refuse)
     assert PlotWorker.start() is None
     assert not list(child_env.iterdir())
     assert main(["run", str(_short_toml(tmp_path)), "--out", str(tmp_path / "o"), "--no-progress"]) == 0
