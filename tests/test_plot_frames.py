@@ -31,6 +31,12 @@ def runs():
             warnings.simplefilter("ignore")  # paper-fig3's 50 Hz reference component
             sc = shortened(load_scenario(name), 4.0)
         out[name] = (sc, Master(sc).setup().run())
+    # a run that faults early: paper-fig7 (20 s planned, switch at 5 s) ended at its 6th row by a
+    # plant output past its limit (the chamber pressure passes 4.95 bar at once)
+    fig7 = load_scenario("paper-fig7")
+    sc = fig7.model_copy(update={"plant": fig7.plant.model_copy(update={"output_limit": 4.95e5})})
+    out["fault-early"] = (sc, Master(sc).setup().run())
+    assert out["fault-early"][1].status == "fault" and 2 <= out["fault-early"][1].recorder.n < 100
     return out
 
 
@@ -104,6 +110,14 @@ def test_a_run_that_ends_before_the_switch_draws_its_figures_from_scratch(tmp_pa
         assert framed == Path(job.path).read_bytes() and len(framed) > 1000
 
 
+def test_a_run_that_faults_early_refuses_its_frames(tmp_path, runs):
+    sc, run = runs["fault-early"]
+    figures = _fresh_and_framed(sc, run, tmp_path, "png", True)
+    assert [f[0] for f in figures] == ["tracking.png", "estimates.png"]
+    for fig_name, fresh, framed, used in figures:
+        assert not used and framed == fresh and len(fresh) > 1000, fig_name
+
+
 def test_a_frame_of_another_figure_is_not_taken(tmp_path, runs):
     """A job whose figure differs from its frame but for the data (another title, another
     estimator order) is drawn from scratch: the plot process gives it no frame."""
@@ -134,7 +148,8 @@ def child_env(monkeypatch, tmp_path):
 
 
 @pytest.mark.parametrize("name, fmt, side_by_side", [("paper-fig7", "png", True), ("paper-fig7", "svg", False),
-                                                     ("paper-order3", "png", False), ("paper-fig3", "png", True)])
+                                                     ("paper-order3", "png", False), ("paper-fig3", "png", True),
+                                                     ("fault-early", "png", True)])
 def test_the_plot_process_fills_its_frames_and_writes_the_same_files(tmp_path, child_env, capsys, runs, name, fmt,
                                                                       side_by_side):
     """The run's frames made (the run waits for them here, so that they are all made), taken by
@@ -155,8 +170,8 @@ def test_the_plot_process_fills_its_frames_and_writes_the_same_files(tmp_path, c
     state = "laid out" if fmt == "png" else "built"
     assert made == [[(f, state) for f in figures]]
     marks = worker.times[-1]
-    assert all(f"frame taken: {f}" in marks for f in figures)
-    assert here["plots"] == there["plots"]
+    assert all(f"frame taken: {f}" in marks for f in figures)  # a fault's frames are taken, then refused
+    assert here["plots"] == there["plots"] and here["status"] == there["status"]
     for f in here["plots"]:
         assert (tmp_path / "here" / f).read_bytes() == (tmp_path / "there" / f).read_bytes(), f
     assert not list(child_env.iterdir())
