@@ -102,8 +102,8 @@ class Frame:
     :func:`frame_io`): the Figure with every artist of the figure, its lines holding placeholder
     data (:class:`cosim.figure_jobs.Expected`). :meth:`fill` gives the lines the recorded data; the
     figure saved is then the same byte for byte as the one drawn from scratch with that data
-    (tests/test_plot_frames.py). What the plot process (cosim/plot_child.py) builds, and draws
-    once, while the command still simulates."""
+    (tests/test_plot_frames.py). What the plot process (cosim/plot_child.py) builds, and lays
+    out (:meth:`layout_steps`), while the command still simulates."""
 
     def __init__(self, fig, lines: list, series, shape, built_for):
         self.fig = fig
@@ -122,7 +122,7 @@ class Frame:
         self.fig.set_dpi(SAVE_DPI)
         return [ax.get_tightbbox for ax in self.fig.axes]
 
-    def draw(self) -> None:
+    def lay_out(self) -> None:
         """Every step of :meth:`layout_steps` at once."""
         for step in self.layout_steps():
             step()

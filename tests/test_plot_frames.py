@@ -55,7 +55,7 @@ def _fresh_and_framed(sc, run, folder: Path, fmt: str, predraw: bool, planned=No
         Path(job.path).unlink()
         frame = spec.build_frame()
         if predraw:
-            frame.draw()
+            frame.lay_out()
         used = []
         fill = frame.fill
         frame.fill = lambda rec: used.append(fill(rec)) or used[-1]  # noqa: B023 - called at once
@@ -101,7 +101,7 @@ def test_a_run_that_ends_before_the_switch_draws_its_figures_from_scratch(tmp_pa
     planned = planned_figures(load_scenario("paper-fig7"), tmp_path, "png")
     for spec in planned:
         frame = spec.build_frame()
-        frame.draw()
+        frame.lay_out()
         assert frame.fill(short) is None
         job = FigureJob(spec.func, (short,) + spec.args[1:], spec.path, spec.kwargs)
         job.draw(frame)  # the frame is refused: drawn from scratch
