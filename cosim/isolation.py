@@ -21,6 +21,9 @@ limit is set (``isolate = "auto"``), and watches it:
 
 The child starts from a new interpreter rather than a fork, so that it is safe to start from a
 threaded process (a Dask worker) and from a daemonic one (which ``multiprocessing`` refuses).
+
+``subprocess`` and ``multiprocessing.connection`` are imported when a child is started: a run
+whose plant stays in this process (``pneumo run paper-fig7``) does not pay their ~7 ms of import.
 """
 from __future__ import annotations
 
@@ -31,12 +34,10 @@ import os
 import pickle
 import shutil
 import signal
-import subprocess
 import sys
 import tempfile
 import threading
 import time
-from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import TYPE_CHECKING, cast
 
@@ -107,6 +108,7 @@ _LIVE_LOCK = threading.Lock()
 def stop_all() -> int:
     """Kill this process's plant children and remove their folders (a sweep worker being shut down
     after Ctrl-C: its task thread never gets to clean up). Returns how many were running."""
+    import subprocess
     with _LIVE_LOCK:
         live = list(_LIVE.values())
     for proc, tmp in live:
@@ -131,6 +133,9 @@ class _Child:
             shutil.rmtree(tmp, ignore_errors=True)
 
     def _start(self, tmp: Path):
+        import subprocess
+        from multiprocessing.connection import Connection
+
         rows = tmp / "rows.f64"
         r, w = os.pipe()
         root = str(Path(__file__).resolve().parents[1])
@@ -158,6 +163,8 @@ class _Child:
         return proc, conn, rows
 
     def _run(self, tmp: Path):
+        import subprocess
+
         t0 = time.monotonic()
         proc, conn, rows = self._start(tmp)
         setup = done = error = None
@@ -359,6 +366,8 @@ def run_command_isolated(argv: list[str], out, timeout: float | None, name: str)
     signal, passes ``timeout`` or is stopped by Ctrl-C / SIGTERM, the rows it recorded through
     :func:`rows_buffer` are written to ``out`` (CSV, atomically) and one line says what happened:
     exit 1 for a crash or a timeout, 130 / 143 for an interrupt."""
+    import subprocess
+
     from common.atomic import atomic_write_text
 
     tmp = Path(tempfile.mkdtemp(prefix="pneumo_child_"))
@@ -477,6 +486,8 @@ def _die_with_parent() -> None:
 
 
 def _child_main(fd: int) -> int:
+    from multiprocessing.connection import Connection
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides and forwards SIGTERM
     _die_with_parent()
     conn = Connection(fd, readable=False)

@@ -361,7 +361,6 @@ class Master:
         sensor = sc.sensor
         enc = Encoder(sensor.counts_per_rev, sensor.encoder_mode)
         q = enc.resolution_rad
-        rng = np.random.default_rng(sc.seed)
         params = self.params
         kp = sc.analog.kp or (params["kp"] if params else None)
         G = sc.analog.dp_gain or (params["dp_command_gain"] if params else None)
@@ -373,7 +372,9 @@ class Master:
             yref=self.reference(np.arange(n_ctrl + 1) * sc.Ts), enc=enc,
             dac=DAC(sensor.dac_bits, -sensor.dac_range, sensor.dac_range),
             delay=Delay(sensor.delay) if sensor.delay else None,
-            noise=sc.noise_counts * q * rng.standard_normal(n_ctrl + 1) if sc.noise_counts else None,
+            # the generator only with noise: numpy.random's import (~7 ms) is not on a noiseless run's path
+            noise=sc.noise_counts * q * np.random.default_rng(sc.seed).standard_normal(n_ctrl + 1)
+            if sc.noise_counts else None,
             beta_scale=1.0 if sc.plant.mapping.beta_unit == "rad" else q, kp=kp, G=G, lo=lo, hi=hi,
             p_min=sc.limits.p_min, p_max=sc.limits.p_max or (1.2 * params["p_supply"] if params else math.inf),
             limit=sc.plant.output_limit, i_dp=1 if self.valve_input else None,

@@ -24,7 +24,8 @@ Builds are cached under ``fmu`` of the cache folder (:mod:`common.cachedir`: ``$
 input: the C sources, the build modules (this one, :mod:`fmu.settings`, :mod:`fmu.ccode`,
 :mod:`fmu.description`), the model sources, the parameter values and
 options, the compiler flags and the compiler version. A repeated call returns the cached archive
-without compiling.
+without compiling; the key itself is kept while the sources are unchanged (:mod:`common.statmemo`:
+their paths, sizes and modification times), so that a run does not read and hash them again.
 
 ``pip install`` builds the default FMUs (FMI 2 CS, FMI 3 CS, FMI 3 ME with the paper's parameters
 and the default solver) into the package (:mod:`pneumo_cli.prebuild`) under the same key without the
@@ -43,21 +44,22 @@ import shutil
 import tempfile
 import uuid
 from pathlib import Path
-
-from fmpy.util import create_zip_archive
+from typing import TYPE_CHECKING
 
 from common import ccache
 from common.cachedir import cache_subdir
+from common.statmemo import by_stat
 from models.memo import casadi_version
 from models.parameters import ParameterSet
 
-from . import ccode, description
+from . import ccode
 from .ccode import compiler_version, config_header, fmi_headers_dir, generate_model_code
-from .description import (base_unit, cs_model_description, me_model_description, me_variables,
-                          output_dependencies, plant_variables)
 from .settings import (BUILD_FORMAT, C_DIR, CFLAGS, HEADERS, SOURCES, DEFAULT_ATOL, DEFAULT_MAX_STEPS,
                        DEFAULT_RTOL, DEFAULT_SOLVER, EXPERIMENT_TOLERANCE, GLIBC_COMPAT, IDENTIFIERS, MODEL_NAME,
                        MODELS_DIR, PLATFORM_DIR, SHARED_LIB_EXT, SOLVER_TOL_MAX, SOLVER_TOL_MIN, SOLVERS)
+
+if TYPE_CHECKING:  # at run time through __getattr__ below
+    from .description import base_unit, output_dependencies
 
 __all__ = ["build_fmu", "default_cache_dir", "fmi_headers_dir", "compiler_version", "output_dependencies",
            "base_unit", "BUILD_COUNT", "CFLAGS", "BUILD_FORMAT", "MODEL_NAME", "IDENTIFIERS", "PLATFORM_DIR",
@@ -67,9 +69,21 @@ __all__ = ["build_fmu", "default_cache_dir", "fmi_headers_dir", "compiler_versio
 #: Number of real (non-cached) builds done by this process, for tests and diagnostics.
 BUILD_COUNT = 0
 
-#: the Python sources whose text goes into the cache key
-_BUILD_MODULES = [Path(str(m.__file__)).resolve() for m in (ccode, description)] + [
-    Path(__file__).resolve(), Path(__file__).resolve().parent / "settings.py"]
+#: the Python sources whose text goes into the cache key (fmu.description by its path: a run that
+#: finds its FMU built does not import it, nor its XML writer)
+_BUILD_MODULES = [Path(str(ccode.__file__)).resolve()] + [
+    Path(__file__).resolve().parent / name for name in ("description.py", "build.py", "settings.py")]
+
+#: the names of fmu.description re-exported here, imported when first asked for
+_FROM_DESCRIPTION = ("base_unit", "output_dependencies")
+
+
+def __getattr__(name: str):
+    if name in _FROM_DESCRIPTION:
+        from . import description
+
+        return getattr(description, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def default_cache_dir() -> Path:
@@ -93,21 +107,25 @@ def _check_args(fmi_version, kind) -> tuple[int, str]:
 
 
 def _hash_inputs(v: int, kind: str, params: ParameterSet, solver: str = DEFAULT_SOLVER) -> str:
-    """Hash of everything that goes into the build except the compiler."""
-    h = hashlib.sha256()
-    h.update(f"format={BUILD_FORMAT};v={v};kind={kind};flags={' '.join(CFLAGS)};".encode())
+    """Hash of everything that goes into the build except the compiler; read back while the
+    sources keep their paths, sizes and modification times (:func:`common.statmemo.by_stat`)."""
+    head = f"format={BUILD_FORMAT};v={v};kind={kind};flags={' '.join(CFLAGS)};"
     if kind == "cs":
-        h.update(f"solver={solver};".encode())
-    h.update(f"casadi={casadi_version()};".encode())  # no CasADi import (models.memo); the compiler: _cache_entry
-    h.update(f"rtol={DEFAULT_RTOL};atol={DEFAULT_ATOL};".encode())
-    for name in sorted(params.values):
-        h.update(f"{name}={params.values[name]!r};".encode())
-    h.update(repr(params.options).encode())
+        head += f"solver={solver};"
+    head += f"casadi={casadi_version()};"  # no CasADi import (models.memo); the compiler: _cache_entry
+    head += f"rtol={DEFAULT_RTOL};atol={DEFAULT_ATOL};"
+    head += "".join(f"{name}={params.values[name]!r};" for name in sorted(params.values))
+    head += repr(params.options)
     files = sorted(C_DIR.glob("*.[ch]")) + sorted(_BUILD_MODULES) + sorted(MODELS_DIR.glob("*.py"))
-    for f in files:
-        h.update(f.name.encode())
-        h.update(f.read_bytes())
-    return h.hexdigest()
+
+    def digest() -> str:
+        h = hashlib.sha256(head.encode())
+        for f in files:
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+        return h.hexdigest()
+
+    return by_stat("fmu-key", head, files, digest)
 
 
 
@@ -151,6 +169,8 @@ def build_fmu(fmi_version: int = 2, kind: str = "cs", params: ParameterSet | Non
         with tempfile.TemporaryDirectory(prefix="pneumo_fmu_") as tmp:
             root = _build(v, kind, ident, guid, params, Path(tmp), solver)
             archive = Path(tmp) / f"{ident}.fmu"
+            from fmpy.util import create_zip_archive
+
             create_zip_archive(archive, root)
             _write_output(cached, archive.read_bytes())
         BUILD_COUNT += 1
@@ -192,6 +212,9 @@ def _write_output(path: Path, data: bytes) -> Path:
 def _build(v: int, kind: str, ident: str, guid: str, params: ParameterSet, tmp: Path,
            solver: str = DEFAULT_SOLVER) -> Path:
     """Write the files of an FMU under ``tmp/fmu`` (compiled) and return that root."""
+    from . import description
+    from .description import cs_model_description, me_model_description, me_variables, plant_variables
+
     model, trim, outputs, pars, starts = plant_variables(params)
     root = tmp / "fmu"
     src = root / "sources"

@@ -1,0 +1,109 @@
+"""common.statmemo: a value of files' contents read back while the files keep their size and
+modification time, computed again when one changes; fmu.build's key through it (issue 24)."""
+from __future__ import annotations
+
+import os
+import shutil
+
+import pytest
+
+from common import statmemo
+from common.statmemo import by_stat
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("PNEUMO_CACHE", str(tmp_path / "cache"))
+    return tmp_path / "cache" / "stat"
+
+
+def _old(path, seconds=60):
+    """``path``'s modification time moved ``seconds`` into the past (out of the racy window)."""
+    st = path.stat()
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns - int(seconds * 1e9)))
+
+
+def _counting(files):
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return "|".join(f.read_text() for f in files)
+
+    return compute, calls
+
+
+def test_unchanged_files_are_not_read_again_and_an_edit_is(tmp_path, cache):
+    a, b = tmp_path / "a.c", tmp_path / "b.c"
+    a.write_text("one")
+    b.write_text("two")
+    _old(a), _old(b)
+    compute, calls = _counting([a, b])
+    assert by_stat("t", "ctx", [a, b], compute) == "one|two" and len(calls) == 1
+    assert by_stat("t", "ctx", [a, b], compute) == "one|two" and len(calls) == 1  # read back
+    assert len(list(cache.glob("t-*.json"))) == 1
+    b.write_text("three")  # new size and time
+    _old(b)
+    assert by_stat("t", "ctx", [a, b], compute) == "one|three" and len(calls) == 2
+    st = b.stat()
+    b.write_text("four!")  # same size as "three": the modification time alone tells
+    os.utime(b, ns=(st.st_atime_ns, st.st_mtime_ns + 1))
+    assert by_stat("t", "ctx", [a, b], compute) == "one|four!" and len(calls) == 3
+    assert by_stat("t", "other ctx", [a, b], compute) == "one|four!" and len(calls) == 4  # the context is in the key
+
+
+def test_a_file_just_written_is_hashed_every_time(tmp_path, cache):
+    a = tmp_path / "a.c"
+    a.write_text("fresh")  # within statmemo.RACY_S of now
+    compute, calls = _counting([a])
+    assert by_stat("t", "", [a], compute) == "fresh"
+    assert by_stat("t", "", [a], compute) == "fresh"
+    assert len(calls) == 2 and not cache.exists()
+    assert statmemo.RACY_S > 0
+
+
+def test_missing_file_and_unwritable_cache(tmp_path, monkeypatch):
+    a = tmp_path / "a.c"
+    a.write_text("x")
+    _old(a)
+    blocker = tmp_path / "not-a-folder"
+    blocker.write_text("")
+    monkeypatch.setenv("PNEUMO_CACHE", str(blocker))  # the cache cannot be created: only costs the computation
+    compute, calls = _counting([a])
+    assert by_stat("t", "", [a], compute) == "x" and by_stat("t", "", [a], compute) == "x" and len(calls) == 2
+
+    def fails():
+        raise FileNotFoundError("gone.c")
+
+    with pytest.raises(FileNotFoundError):  # a file that is gone: the computation reports it
+        by_stat("t", "", [tmp_path / "gone.c"], fails)
+
+
+def test_fmu_key_is_kept_and_an_edited_source_is_hashed_again_and_rebuilt(tmp_path, cache, monkeypatch):
+    from fmu import build
+    from models.parameters import ParameterSet
+
+    src = tmp_path / "c"
+    shutil.copytree(build.C_DIR, src)
+    for f in src.iterdir():
+        _old(f)
+    monkeypatch.setattr(build, "C_DIR", src)
+    p = ParameterSet.paper()
+    key = build._hash_inputs(2, "cs", p)
+    assert len(list(cache.glob("fmu-key-*.json"))) == 1
+    reads = []
+    real_read = type(src).read_bytes
+    monkeypatch.setattr(type(src), "read_bytes", lambda self: reads.append(self) or real_read(self))
+    assert build._hash_inputs(2, "cs", p) == key and not reads  # kept: no source read
+    count = build.BUILD_COUNT
+    first = build.build_fmu(2, "cs", p, cache_dir=tmp_path / "fmus")
+    assert build.BUILD_COUNT == count + 1
+    assert build.build_fmu(2, "cs", p, cache_dir=tmp_path / "fmus") == first and build.BUILD_COUNT == count + 1
+    model = src / "plant_core.c"
+    model.write_text(real_read(model).decode() + "\n/* edited */\n")
+    _old(model, 30)
+    reads.clear()
+    edited = build._hash_inputs(2, "cs", p)
+    assert edited != key and reads  # hashed again
+    second = build.build_fmu(2, "cs", p, cache_dir=tmp_path / "fmus")
+    assert second != first and build.BUILD_COUNT == count + 2 and second.exists()
