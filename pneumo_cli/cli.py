@@ -8,6 +8,16 @@ exit codes, so that no raw traceback reaches the user:
   (143 for SIGTERM); clean-up code (``finally``, context managers) runs as for Ctrl-C;
 * anything else (a bug): one line with the error and the path of a log file holding the
   traceback, exit code 1.
+
+The console script (``pneumo``, ``python -m pneumo_cli(.cli)``: :func:`script`) then ends the process
+with :func:`exit_now`: the exit handlers run and the output is flushed, the interpreter's tear-down
+of every module is skipped. It also sets, unless the user has set them:
+
+* :data:`ONE_THREAD`: the numerical libraries' thread pools at one thread;
+* ``PYDANTIC_DISABLE_PLUGINS=__all__``: pydantic does not scan every installed package's entry
+  points for its plugins when the scenario model is built (~5 ms of each command, with ~90
+  packages installed); the project uses no pydantic plugin. A user who wants one sets the
+  variable (to ``""`` for all plugins, or to the names of those to leave out).
 """
 from __future__ import annotations
 
@@ -335,11 +345,17 @@ def exit_now(code: int):
 ONE_THREAD = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
+#: pydantic's switch of its plugin scan, and the value that skips it (module docstring)
+NO_PYDANTIC_PLUGINS = ("PYDANTIC_DISABLE_PLUGINS", "__all__")
+
+
 def script() -> None:
     """The ``pneumo`` console script and ``python -m pneumo_cli(.cli)``: :func:`main`, then
-    :func:`exit_now`. A user's own setting of :data:`ONE_THREAD`'s variables is kept."""
+    :func:`exit_now`. A user's own setting of :data:`ONE_THREAD`'s variables and of
+    :data:`NO_PYDANTIC_PLUGINS`'s is kept."""
     for name in ONE_THREAD:
         os.environ.setdefault(name, "1")  # before numpy's import (the commands import it)
+    os.environ.setdefault(*NO_PYDANTIC_PLUGINS)
     exit_now(main())
 
 

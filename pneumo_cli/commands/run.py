@@ -22,7 +22,8 @@ def register(sub) -> None:
     p.add_argument("--out", required=True, help="output folder")
     p.epilog = ("Exit code 0 when the run ends with verdict tracks or degraded, 1 for unstable or a "
                 "fault (see summary.json 'verdict' and 'criteria').")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (there is one only when stderr is a terminal)")
     p.add_argument("--show", action="store_true",
                    help="also open the tracking figure (and the estimates) in a window when the run is done")
     p.add_argument("--plots", choices=["png", "svg", "none"], default="png",
@@ -84,13 +85,19 @@ def _run(args, plotter) -> int:
         sc = load_scenario(args.scenario)
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
-    summary = run_scenario(sc, args.out, progress=not args.no_progress and sc.duration > 3.0,
+    summary = run_scenario(sc, args.out, progress=show_progress(args, sc),
                            isolate=args.isolate, timeout=args.timeout, **_plot_options(args, sc, plotter))
     print(summary_line(summary))
     print(f"results in {Path(args.out).resolve()}")
     if args.show:
         show_run(sc, Path(args.out))
     return exit_code(summary)
+
+
+def show_progress(args, sc) -> bool:
+    """The progress bar (tqdm) for a run longer than 3 s simulated, on a terminal only: a bar
+    written into a log file or a pipe is noise, and without it tqdm is not imported."""
+    return not args.no_progress and sc.duration > 3.0 and sys.stderr.isatty()
 
 
 def _run_ssp(args, plotter) -> int:
@@ -106,7 +113,7 @@ def _run_ssp(args, plotter) -> int:
     work = Path(tempfile.mkdtemp(prefix="pneumo_ssp_run_"))
     try:
         sc = scenario_from_ssp(args.scenario, work)
-        summary = run_scenario(sc, args.out, progress=not args.no_progress and sc.duration > 3.0,
+        summary = run_scenario(sc, args.out, progress=show_progress(args, sc),
                                isolate=args.isolate, timeout=args.timeout, **_plot_options(args, sc, plotter))
     finally:
         shutil.rmtree(work, ignore_errors=True)
