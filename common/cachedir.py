@@ -4,7 +4,9 @@ of the platform (platformdirs: ``~/.cache/pneumo-cosim`` on Linux, or ``$XDG_CAC
 
 Its subfolders: ``kernel`` (compiled C kernels, :mod:`common.ccache`), ``fmu`` (built FMUs,
 :mod:`fmu.build`), ``fmu-descriptions`` (parsed model descriptions, :mod:`fmu.mdcache`), ``models``
-(trims, linearisations, :mod:`models.memo`), ``logs`` (crash logs of the command line).
+(trims, linearisations, :mod:`models.memo`), ``stat`` (values of files kept while the files are
+unchanged: the FMU key, the compiler's identity, the C library's name, :mod:`common.statmemo`),
+``logs`` (crash logs of the command line).
 """
 from __future__ import annotations
 

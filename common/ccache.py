@@ -19,12 +19,14 @@ import functools
 import hashlib
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 from .atomic import atomic_output, atomic_write_text
 from .cachedir import cache_subdir
+from .statmemo import by_stat
 
 
 class CBuildError(OSError):
@@ -48,16 +50,33 @@ def compiler_command() -> str:
     return os.environ.get("CC") or "gcc"
 
 
-@functools.lru_cache(maxsize=8)
-def _identity(cc: str) -> str | None:
+class _NoCompiler(Exception):
+    """``CC --version`` did not run or failed."""
+
+
+def _run_version(cc: str) -> str:
     try:
         res = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=60)
     except (OSError, subprocess.SubprocessError):
-        return None
+        raise _NoCompiler from None
     if res.returncode != 0:
-        return None
+        raise _NoCompiler
     lines = res.stdout.strip().splitlines()
     return f"{cc} | {lines[0] if lines else ''}"
+
+
+@functools.lru_cache(maxsize=8)
+def _identity(cc: str) -> str | None:
+    """``CC --version``'s first line, kept by the compiler program's path, size and modification
+    time (:func:`common.statmemo.by_stat`): every run's FMU cache key asks for it, and starting
+    the compiler costs ~3 ms. A compiler that is not found or fails is asked again each time."""
+    program = shutil.which(cc)
+    try:
+        if program is None:
+            return _run_version(cc)
+        return by_stat("cc-identity", cc, [Path(program)], lambda: _run_version(cc))
+    except _NoCompiler:
+        return None
 
 
 def compiler_identity() -> str | None:

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import fmpy
+from .fmpy_import import import_fmpy
+
+fmpy = import_fmpy()  # without its ldconfig run (fmu/fmpy_import.py)
 
 C_DIR = Path(__file__).resolve().parent / "c"
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"

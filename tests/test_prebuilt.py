@@ -91,7 +91,8 @@ def test_prebuilt_library_used_without_compiler(tmp_path, monkeypatch, fresh_ide
     ccache._identity.cache_clear()
     monkeypatch.setenv("CC", NO_CC)
     assert ccache.build_library("twice", [src], what="the test library") == built
-    assert not (tmp_path / "cache").exists(), "nothing compiled into the user's cache"
+    # the cache holds at most the compiler's identity (common.statmemo), no compiled library
+    assert not (tmp_path / "cache" / "kernel").exists(), "nothing compiled into the user's cache"
     src.write_text("double twice(double x) { return x + x; }\n")  # other sources: not prebuilt
     with pytest.raises(ccache.CBuildError) as err:
         ccache.build_library("twice", [src], what="the test library")

@@ -107,3 +107,50 @@ def test_fmu_key_is_kept_and_an_edited_source_is_hashed_again_and_rebuilt(tmp_pa
     assert edited != key and reads  # hashed again
     second = build.build_fmu(2, "cs", p, cache_dir=tmp_path / "fmus")
     assert second != first and build.BUILD_COUNT == count + 2 and second.exists()
+
+
+def test_compiler_identity_is_kept_until_the_compiler_changes(tmp_path, cache, monkeypatch):
+    from common import ccache
+
+    runs = tmp_path / "runs"
+    cc = tmp_path / "fakecc"
+    cc.write_text(f"#!/bin/sh\necho x >> {runs}\necho 'fakecc 1.0'\n")
+    cc.chmod(0o755)
+    _old(cc)
+    monkeypatch.setenv("CC", str(cc))
+
+    def identity():
+        ccache._identity.cache_clear()  # a new process
+        return ccache.compiler_identity()
+
+    try:
+        assert identity() == f"{cc} | fakecc 1.0" and identity() == f"{cc} | fakecc 1.0"
+        assert runs.read_text().count("x") == 1
+        cc.write_text(f"#!/bin/sh\necho x >> {runs}\necho 'fakecc 2.0 (upgraded)'\n")  # a new compiler
+        _old(cc, 30)
+        assert identity() == f"{cc} | fakecc 2.0 (upgraded)" and runs.read_text().count("x") == 2
+        cc.write_text("#!/bin/sh\nexit 1\n")  # a broken compiler is asked again each time, never kept
+        _old(cc, 20)
+        assert identity() is None and identity() is None
+        monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+        assert identity() is None
+    finally:
+        ccache._identity.cache_clear()
+
+
+def test_libc_name_is_find_library_s_and_kept(cache, monkeypatch):
+    import ctypes.util
+
+    from fmu import fmpy_import
+
+    if not fmpy_import.LD_CACHE.exists():
+        pytest.skip("no linker cache on this system: the lookup is not kept")
+    expected = ctypes.util.find_library("c")
+    calls = []
+    real = ctypes.util.find_library
+    monkeypatch.setattr(ctypes.util, "find_library", lambda name: calls.append(name) or real(name))
+    assert fmpy_import.libc_name() == expected and calls == ["c"]
+    assert fmpy_import.libc_name() == expected and calls == ["c"]  # read back: no ldconfig run
+    import fmpy
+
+    assert fmpy.libc._name == expected  # what FMPy's own lookup gives
