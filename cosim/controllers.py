@@ -3,8 +3,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from controller import (AdaptiveConfig, AdaptivePolePlacement, LeadCompensator, MRACConfig, ModelReferenceAdaptive,
-                        design_lead)
+from controller.lead import LeadCompensator, design_lead
 from models.parameters import ParameterSet
 
 from .protocols import Controller
@@ -57,17 +56,22 @@ def make_lead(sc: Scenario, params: ParameterSet | None, design: Design) -> Lead
 
 
 def make_controller(sc: Scenario, params: ParameterSet | None, design: Design) -> Controller:
-    """The digital controller of ``[controller]`` (lead, adaptive pole placement or MRAC), set up."""
+    """The digital controller of ``[controller]`` (lead, adaptive pole placement or MRAC), set up.
+    Each kind's module is imported for that kind only (a run imports one of them)."""
     c = sc.controller
     lead = make_lead(sc, params, design)
     if c.kind == "lead":
         return LeadOnly(lead).setup()
     if c.kind == "adaptive":
+        from controller.adaptive import AdaptiveConfig, AdaptivePolePlacement
+
         cfg = AdaptiveConfig(n=c.order, forgetting=c.forgetting, P0=c.P0, dead_zone=c.dead_zone,
                              cov_max=c.cov_max, switch_time=c.switch_time, Ts=sc.Ts,
                              wn=c.poles.wn, zeta=c.poles.zeta, fast_pole=c.poles.fast,
                              u_limit=c.u_limit, lead=lead, estimator=c.estimator)
         return AdaptivePolePlacement(cfg).setup()
+    from controller.mrac import MRACConfig, ModelReferenceAdaptive
+
     mcfg = MRACConfig(n=c.order, forgetting=c.forgetting, P0=c.P0, dead_zone=c.dead_zone,
                       switch_time=c.switch_time, Ts=sc.Ts, wn=c.mrac_wn, zeta=c.mrac_zeta,
                       u_limit=c.u_limit, lead=lead, zero_radius=c.zero_radius, zeta_min=c.mrac_zeta_min,
