@@ -22,7 +22,7 @@ import math
 import shutil
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -34,7 +34,9 @@ from .result import Offline, Result, RunResult
 from .figure_jobs import IN_PROCESS, FigureJob
 from .result_files import draws_figures, run_figures, write_into
 from .scenario import Scenario
-from .summary import OfflineSummary, Summary, VariantSummary
+
+if TYPE_CHECKING:  # the summary module is imported after the simulation (cosim.result, the variants below)
+    from .summary import Summary
 
 
 class RunInterrupted(KeyboardInterrupt):
@@ -149,6 +151,8 @@ def run_scenario(sc: Scenario, out_dir, progress: bool = False, isolate: str = "
     drawn = plots if plots is not None else sc.outputs.plots
     summary = run_to_dir(sc, out, progress=progress, **iso)
     if sc.compare_nominal:
+        from .summary import OfflineSummary, VariantSummary
+
         curves = {}
         if "lattice_J" in summary.get("offline", {}):
             curves[f"beta = {sc.reference.nominal:g}"] = summary["offline"]["lattice_J"]

@@ -23,7 +23,6 @@ nature and set in configuration mode.
 """
 from __future__ import annotations
 
-import difflib
 import math
 import re
 from dataclasses import dataclass
@@ -164,6 +163,8 @@ class Variables:
             err = self._unknown(name, "settable", "settable variable")
             raise type(err)(f"{origin} '{name}': {err}")
         if not self.settable(v):
+            import difflib  # for the error's hint only: not on a run's path
+
             close = difflib.get_close_matches(name, self.settable_names(), n=3)
             hint = f"; did you mean {', '.join(close)}?" if close else ""
             raise FmuUsageError(f"{origin} '{name}': '{name}' is {what_it_is(v.causality, v.variability, v.initial)} "
@@ -176,6 +177,8 @@ class Variables:
             pool = self.settable_names()
         else:
             pool = sorted(n for n, x in self.by_name.items() if allowed is None or x.causality in allowed)
+        import difflib  # for the error's hint only
+
         close = difflib.get_close_matches(name, pool, n=3)
         hint = f"; did you mean {', '.join(close)}?" if close else ""
         listing = ", ".join(pool[:40]) + (f", ... ({len(pool)} in all)" if len(pool) > 40 else "")
