@@ -1,6 +1,10 @@
 """FMU archives: safety checks, the model description, the interface to use, extraction.
 
-Everything here looks at files only; nothing loads a binary.
+Everything here looks at files only; nothing loads a binary. Two things spare a run work it did
+before (``pneumo run`` opens its plant FMU each time): an archive whose members all passed their
+CRC check is not decompressed again for it while it keeps its path, size and modification time
+(:func:`common.statmemo.by_stat`), and extraction leaves out ``sources/`` and ``documentation/``,
+which the FMI standard provides for building and reading, not for the binary at run time.
 """
 from __future__ import annotations
 
@@ -12,6 +16,8 @@ import tempfile
 import threading
 import zipfile
 from pathlib import Path, PurePosixPath
+
+from common.statmemo import by_stat
 
 from .errors import CorruptFmuError, FmuUsageError, MissingModelDescriptionError, NoBinaryError, NotAnFmuError, \
     UnsafeArchiveError
@@ -58,7 +64,7 @@ def check_archive(path: str | os.PathLike) -> list[str]:
     try:
         with zipfile.ZipFile(p) as zf:
             infos = zf.infolist()
-            bad = zf.testzip()
+            bad = _bad_member(p, zf)
     except Exception as exc:  # BadZipFile, zlib.error, EOFError, OSError, ...
         raise CorruptFmuError(f"FMU '{p}' is a corrupt ZIP archive ({exc}); rebuild or re-download it") from None
     if bad is not None:
@@ -75,6 +81,30 @@ def check_archive(path: str | os.PathLike) -> list[str]:
             f"FMU '{p}' has no modelDescription.xml at the archive root; it is not a valid FMU "
             "(rebuild it, and zip the contents of the FMU directory, not the directory itself)")
     return names
+
+
+class _FailsCrc(Exception):
+    """A member of the archive fails its CRC check (its name in ``args[0]``)."""
+
+
+def _bad_member(path: Path, zf: zipfile.ZipFile) -> str | None:
+    """The first member of ``zf`` failing its CRC check (``ZipFile.testzip``), or None; a pass is
+    kept while the archive keeps its path, size and modification time (module docstring)."""
+    def check() -> str:
+        bad = zf.testzip()
+        if bad is not None:
+            raise _FailsCrc(bad)
+        return "ok"
+
+    try:
+        by_stat("fmu-crc", "testzip", [Path(os.path.abspath(path))], check)
+    except _FailsCrc as exc:
+        return str(exc.args[0])
+    return None
+
+
+#: the top folders of an FMU that :func:`extract` leaves out (FMI: for building and for people)
+NOT_EXTRACTED = ("sources/", "documentation/")
 
 
 def read_description(path: Path, validate: bool = True):
@@ -186,7 +216,8 @@ def check_extract_size(path, zf) -> None:
 
 
 def extract(path) -> str:
-    """Extract the (checked) archive into a new temporary directory and return it.
+    """Extract the (checked) archive, but for :data:`NOT_EXTRACTED`, into a new temporary
+    directory and return it.
 
     The directory is removed by :func:`remove_extracted` (``FmuPlant.close``) and, for whatever is
     left (an exception, Ctrl-C, SIGTERM through the CLI), when the interpreter exits."""
@@ -196,7 +227,7 @@ def extract(path) -> str:
     try:
         with zipfile.ZipFile(path) as zf:
             check_extract_size(path, zf)
-            zf.extractall(d)
+            zf.extractall(d, [i for i in zf.infolist() if not i.filename.startswith(NOT_EXTRACTED)])
     except BaseException as exc:
         remove_extracted(d)
         if isinstance(exc, (OSError, zipfile.BadZipFile)):

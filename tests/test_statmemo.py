@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import shutil
+from pathlib import Path
 
 import pytest
 
@@ -154,3 +155,49 @@ def test_libc_name_is_find_library_s_and_kept(cache, monkeypatch):
     import fmpy
 
     assert fmpy.libc._name == expected  # what FMPy's own lookup gives
+
+
+def _corrupt_member(fmu, member: str):
+    """One byte of ``member``'s compressed data flipped in place (same size)."""
+    import zipfile
+
+    with zipfile.ZipFile(fmu) as zf:
+        info = zf.getinfo(member)
+    data = bytearray(fmu.read_bytes())
+    # the local header: 30 bytes, then the name and the extra field, then the data
+    n, e = int.from_bytes(data[info.header_offset + 26:info.header_offset + 28], "little"), \
+        int.from_bytes(data[info.header_offset + 28:info.header_offset + 30], "little")
+    at = info.header_offset + 30 + n + e + info.compress_size // 2
+    data[at] ^= 0xFF
+    fmu.write_bytes(bytes(data))
+
+
+def test_fmu_crc_pass_is_kept_until_the_archive_changes_and_sources_are_not_extracted(tmp_path, cache,
+                                                                                       monkeypatch):
+    import zipfile
+
+    from fmu import archive
+    from fmu.build import build_fmu
+    from fmu.errors import CorruptFmuError
+
+    fmu = tmp_path / "plant.fmu"
+    fmu.write_bytes(build_fmu(2, "cs").read_bytes())
+    _old(fmu)
+    tests = []
+    real = zipfile.ZipFile.testzip
+    monkeypatch.setattr(zipfile.ZipFile, "testzip", lambda self: tests.append(1) or real(self))
+    names = archive.check_archive(fmu)
+    assert archive.check_archive(fmu) == names and len(tests) == 1  # the pass is kept
+    d = Path(archive.extract(fmu))
+    try:
+        assert (d / "modelDescription.xml").is_file() and (d / "binaries").is_dir()
+        assert any(n.startswith("sources/") for n in names) and not (d / "sources").exists()
+    finally:
+        archive.remove_extracted(d)
+    _corrupt_member(fmu, "sources/plant_core.c")  # a member that is not extracted: still checked
+    _old(fmu, 30)
+    with pytest.raises(CorruptFmuError, match="corrupt"):
+        archive.check_archive(fmu)
+    with pytest.raises(CorruptFmuError, match="corrupt"):  # a failure is never kept
+        archive.check_archive(fmu)
+    assert len(tests) == 3
