@@ -15,9 +15,16 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _buffered(env: dict) -> dict:
+    """``env`` without PYTHONUNBUFFERED: stdout to a pipe is then block-buffered, as a user's is, so
+    that output lost by an exit without a flush would show."""
+    env.pop("PYTHONUNBUFFERED", None)
+    return env
+
+
 def _run(code: str):
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
-                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+                          env=_buffered(dict(os.environ, PYTHONPATH=str(ROOT))))
 
 
 def test_exit_now_keeps_the_code_the_buffered_output_and_the_exit_handlers():
@@ -73,7 +80,8 @@ def _command(*args):
 
 
 def _env(tmp_path):
-    return dict(os.environ, PYTHONPATH=str(ROOT), PNEUMO_CACHE=os.environ.get("PNEUMO_CACHE", str(tmp_path / "c")))
+    return _buffered(dict(os.environ, PYTHONPATH=str(ROOT),
+                          PNEUMO_CACHE=os.environ.get("PNEUMO_CACHE", str(tmp_path / "c"))))
 
 
 def _complete_csv(path: Path) -> int:
@@ -134,7 +142,7 @@ def test_interrupt_exits_130_or_143_with_the_partial_results(tmp_path, sig, code
         while (time.monotonic() - t0 < 120 and p.poll() is None
                and not list(tmp_path.glob(".o.partial-*/fmu.log"))):
             time.sleep(0.05)
-        time.sleep(0.5)
+        time.sleep(1.5)  # past the set-up: the simulation is recording
         p.send_signal(sig)
         stdout, stderr = p.communicate(timeout=60)
     finally:
