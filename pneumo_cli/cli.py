@@ -356,7 +356,22 @@ def script() -> None:
     for name in ONE_THREAD:
         os.environ.setdefault(name, "1")  # before numpy's import (the commands import it)
     os.environ.setdefault(*NO_PYDANTIC_PLUGINS)
-    exit_now(main())
+    try:
+        code = main()
+    except SystemExit as exc:  # argparse's --help, --version and usage errors: their code, as sys.exit gives it
+        code = _exit_code(exc.code)
+    exit_now(code)
+
+
+def _exit_code(code) -> int:
+    """The process's exit status for ``sys.exit(code)``: None 0, an int itself, anything else
+    printed on stderr and 1 (what the interpreter does)."""
+    if code is None:
+        return 0
+    if isinstance(code, int):
+        return code
+    signals.stderr_line(str(code))
+    return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

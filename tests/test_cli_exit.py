@@ -198,3 +198,19 @@ def test_run_on_a_terminal_shows_the_bar_unless_told_not_to(tmp_path, flags, bar
     assert p.returncode == 0, err
     assert stdout.splitlines()[-1] == ("tqdm imported" if bar else "no tqdm")
     assert (b"long:" in err and b"%|" in err) == bar, err
+
+
+def test_help_and_sys_exit_keep_their_code_and_output(tmp_path):
+    r = subprocess.run(_command("--help"), capture_output=True, text=True, cwd=tmp_path, env=_env(tmp_path))
+    assert r.returncode == 0 and r.stdout.startswith("usage: pneumo") and "report" in r.stdout and r.stderr == ""
+    code = ("import sys\n"
+            "from pneumo_cli import cli\n"
+            "def main():\n"
+            "    print('out')\n"
+            "    sys.exit(ARG)\n"
+            "cli.main = main\n"
+            "cli.script()\n")
+    for arg, rc, err in (("'a message'", 1, "a message\n"), ("None", 0, ""), ("7", 7, "")):
+        r = subprocess.run([sys.executable, "-c", code.replace("ARG", arg)], capture_output=True, text=True,
+                           cwd=tmp_path, env=_env(tmp_path))
+        assert (r.returncode, r.stdout, r.stderr) == (rc, "out\n", err), arg
