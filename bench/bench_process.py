@@ -86,6 +86,7 @@ def result(self):
 pw.PlotWorker.start, pw.PlotWorker.submit, pw._FromWorker.result = classmethod(start), submit, result
 for name in cli.ONE_THREAD:  # as cli.script does
     __import__("os").environ.setdefault(name, "1")
+__import__("os").environ.setdefault(*cli.NO_PYDANTIC_PLUGINS)
 cli.main(sys.argv[1:])
 marks["command returned"] = time.time()
 child = workers[0].times[0] if workers and workers[0].times else {}
