@@ -123,9 +123,9 @@ def test_paper_fig7_runs_without_compiler_and_cache(tmp_path):
     assert res.returncode == 0, res.stderr[-2000:]
     summary = json.loads((out / "summary.json").read_text())
     assert summary, "summary.json is empty"
-    # the value caches (models/: trims and linearisations, fmu-descriptions/: parsed XML) may fill;
-    # nothing compiled may land there
-    value_caches = {"models", "fmu-descriptions"}
+    # the value caches (models/: trims and linearisations, fmu-descriptions/: parsed XML, stat/: values
+    # kept by their files' size and mtime, common.statmemo) may fill; nothing compiled may land there
+    value_caches = {"models", "fmu-descriptions", "stat"}
     compiled = [f for f in cache.rglob("*") if f.is_file() and f.relative_to(cache).parts[0] not in value_caches]
     assert not compiled, f"nothing may be compiled into the cache: {compiled}"
 
