@@ -138,21 +138,30 @@ def block_lu_applies(model, jac_sparsity) -> bool:
     return not any((r in a and c in b) or (r in b and c in a) for r, c in zip(rows, cols))
 
 
-def generate_model_code(model, src: Path, me: bool = False) -> dict:
+def generate_model_code(model, src: Path, me: bool = False, compiled: bool = True) -> dict:
     """CasADi's C code of the model functions in ``src/plant_model.c`` (with ``plant_lin`` for the
-    Model Exchange FMU when ``me``); returns the sizes plant_config.h needs."""
+    Model Exchange FMU when ``me``); returns the sizes plant_config.h needs. ``compiled=False``:
+    plant_f from the model's own expressions as well (tests/test_fmu_compiled_form.py compares
+    the two)."""
     import casadi as ca
+
+    from models.plant import compiled_rhs
 
     z, u = model.expr["z"], model.expr["u"]
     jac_structural = ca.jacobian(model.expr["zdot"], z)
     block_lu = block_lu_applies(model, jac_structural.sparsity())
     jac = ca.densify(jac_structural)
-    p, (zdot, jac, y) = _plant_only(model, [model.expr["zdot"], jac, model.expr["y"]])
+    # plant_f (two of the three evaluations of a step) from the compiled form of the orifice flows
+    # (models/valve.py: the choked flow a (u, p) term, 5 % of a fine step); plant_fj, the outputs
+    # and plant_lin from the model's own expressions: df/dz of the compiled form differs from
+    # this one's in the last bits, through GCC's -freciprocal-math choices (issue 24)
+    zdot_f = compiled_rhs(model) if compiled else model.expr["zdot"]
+    p, (zdot_c, zdot, jac, y) = _plant_only(model, [zdot_f, model.expr["zdot"], jac, model.expr["y"]])
     # Everything that depends only on (u, p) -- constant over a communication step -- is computed
     # once per step by plant_pre; plant_f / plant_fj then evaluate only the state-dependent part.
     # Of those (u, p) terms, the ones that depend on p only are computed by plant_ppre, once per
     # parameter change (the solver keeps them with the parameters they belong to).
-    (ef, ej), syms, pars = ca.extract_parametric([zdot, jac], ca.vertcat(u, p))
+    (ef, efj, ej), syms, pars = ca.extract_parametric([zdot_c, zdot, jac], ca.vertcat(u, p))
     c = ca.vertcat(*syms) if syms else ca.SX.sym("c0", 0)
     cexpr = ca.vertcat(*pars) if pars else ca.SX(0, 1)
     (cexpr,), dsyms, dpars = ca.extract_parametric([cexpr], p)
@@ -165,7 +174,7 @@ def generate_model_code(model, src: Path, me: bool = False) -> dict:
     funcs = [ca.Function("plant_ppre", [p], [dexpr], opts),
              ca.Function("plant_pre", [u, d, p], [cexpr], opts),
              ca.Function("plant_f", [z, c, u, p], [ef], opts),
-             ca.Function("plant_fj", [z, c, u, p], [ef, ej], opts),
+             ca.Function("plant_fj", [z, c, u, p], [efj, ej], opts),
              ca.Function("plant_h", [z, u, p], [y], opts)]
     funcs += [ca.Function(f"plant_y{i}", [z, u, p], [y[i]], opts) for i in range(ny)]
     if me:

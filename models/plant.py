@@ -131,10 +131,12 @@ def state_list(options: ModelOptions) -> list[StateInfo]:
     return s
 
 
-def plant_equations(x: dict, u, P: dict, options: ModelOptions):
+def plant_equations(x: dict, u, P: dict, options: ModelOptions, compiled: bool = False):
     """SI state derivatives and outputs as casadi expressions.
 
     ``x`` maps state names to expressions (SI); returns ``(xdot: dict, outputs: dict)``.
+    ``compiled``: the orifice flows in the form the FMUs' C code is generated from
+    (:func:`models.valve.flow_function`).
     """
     beta, omega, pa, pb = x["beta"], x["omega"], x["p_a"], x["p_b"]
     thermal = options.thermo in ("full", "adiabatic")
@@ -156,10 +158,10 @@ def plant_equations(x: dict, u, P: dict, options: ModelOptions):
             xdot["spool_rate"] = wn**2 * (xi_cmd - xi) - 2.0 * P["spool_damping"] * wn * x["spool_rate"]
     a_sa, a_ae, a_sb, a_be = valve.port_areas(xi, P)
     ps, patm, Ts, Tatm = P["p_supply"], P["p_atm"], P["T_supply"], P["T_atm"]
-    q_sa = valve.orifice_flow(ps, pa, Ts, Ta, a_sa, P)
-    q_ae = valve.orifice_flow(pa, patm, Ta, Tatm, a_ae, P)
-    q_sb = valve.orifice_flow(ps, pb, Ts, Tb, a_sb, P)
-    q_be = valve.orifice_flow(pb, patm, Tb, Tatm, a_be, P)
+    q_sa = valve.orifice_flow(ps, pa, Ts, Ta, a_sa, P, compiled)
+    q_ae = valve.orifice_flow(pa, patm, Ta, Tatm, a_ae, P, compiled)
+    q_sb = valve.orifice_flow(ps, pb, Ts, Tb, a_sb, P, compiled)
+    q_be = valve.orifice_flow(pb, patm, Tb, Tatm, a_be, P, compiled)
 
     # Kinematics: x_p = c - y(beta), so v_p = r(beta)*omega.
     r = arm.moment_arm(beta, P)
@@ -196,6 +198,17 @@ def build_plant(options: ModelOptions | None = None, sym=ca.SX) -> PlantModel:
     parameter values, which enter as the symbolic vector ``p``.
     """
     return _build_plant(options or ModelOptions(), sym)
+
+
+def compiled_rhs(model: PlantModel):
+    """The scaled state derivatives of ``model`` (``expr["zdot"]``, in its symbols) with the orifice
+    flows in the form the FMUs' C code is generated from (:func:`models.valve.flow_function`:
+    the same values under the FMUs' compiler flags, the choked flow a parameter term)."""
+    z, u, p = model.expr["z"], model.expr["u"], model.expr["p"]
+    P = {par.name: p[i] for i, par in enumerate(PAPER_PARAMETERS)}
+    x = {s.name: z[i] * s.scale for i, s in enumerate(model.states)}
+    xdot, _ = plant_equations(x, u, P, model.options, compiled=True)
+    return ca.vertcat(*[xdot[s.name] / s.scale for s in model.states])
 
 
 @functools.lru_cache(maxsize=16)

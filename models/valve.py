@@ -37,36 +37,56 @@ def reg_root(s, delta):
     return s / ca.sqrt(ca.sqrt(s * s + delta * delta))
 
 
-def flow_function(ratio, P):
+def flow_function(ratio, P, compiled=False):
     """Dimensionless flow function ``psi(r)`` so that ``mdot = Cf*A*pu/sqrt(Tu)*psi(r)``.
 
     ``psi`` is constant (choked) for ``r <= 0.528`` and falls to 0 at ``r = 1``.
+
+    ``compiled``: the form the FMUs' C code is generated from (fmu/ccode.py), the same values as
+    the plain form, written so that the choked value ``psi(Pcr)`` is a term of the parameters
+    alone: evaluated once per parameter change instead of the log, exp, two square roots and two
+    divisions of each choked orifice at every stage (the exhaust edges at the paper's pressures;
+    issue 24).
     """
     k = P["kappa"]
     _, c2 = flow_constants(P["R_gas"], k)
     pcr = critical_ratio(k)
-    r = ca.fmax(ratio, pcr)
     e = (k - 1.0) / k
     # The regularisation width is the value of 1 - r**e where the laminar band starts.
     delta = 1.0 - P["flow_reg_ratio"] ** e
-    # r**e = r / r**(1/k) since e = 1 - 1/k: one log and one exp per orifice instead of a log and
-    # two exps (this runs inside the FMU's solver at every stage; measured in issue 15).
-    s = ca.exp(ca.log(r) / k)
-    return c2 * s * reg_root(1.0 - r / s, delta)
+    # compiled: log(r) / k as GCC's -freciprocal-math computes it in the FMU (the four divisions
+    # by kappa become products with one 1/kappa), explicitly, so that the value does not depend on
+    # how many divisions by kappa are left in the generated function; 2/(2k) is 1/k to the bit
+    # (CasADi would turn a product with 1/k back into a division)
+    inv_k = 2.0 / (2.0 * k)
+
+    def psi(r):
+        # r**e = r / r**(1/k) since e = 1 - 1/k: one log and one exp per orifice instead of a log
+        # and two exps (this runs inside the FMU's solver at every stage; measured in issue 15).
+        s = ca.exp(ca.log(r) * inv_k) if compiled else ca.exp(ca.log(r) / k)
+        return c2 * s * reg_root(1.0 - r / s, delta)
+
+    r = ca.fmax(ratio, pcr)
+    if compiled:
+        # the same value on either side (max gives Pcr for a NaN ratio, as the test does); r, not
+        # ratio, in the subsonic branch keeps the expressions GCC sees there, and so its
+        # -freciprocal-math rewrites (ratio is a quotient: r / s would become pd / (pu * s))
+        return ca.if_else(ratio > pcr, psi(r), psi(pcr))
+    return psi(r)
 
 
-def orifice_flow(p1, p2, T1, T2, area, P):
+def orifice_flow(p1, p2, T1, T2, area, P, compiled=False):
     """Mass flow from port 1 to port 2 through ``area`` (negative when it runs 2 -> 1), kg/s.
 
     The upstream side is the higher pressure; the flow function is evaluated once, on the
-    ratio of the lower to the higher pressure, and signed.
+    ratio of the lower to the higher pressure, and signed. ``compiled``: see :func:`flow_function`.
     """
     fwd = p1 >= p2
     pu = ca.fmax(p1, p2)
     pd = ca.fmin(p1, p2)
     Tu = ca.if_else(fwd, T1, T2)
     sign = ca.if_else(fwd, 1.0, -1.0)
-    return sign * P["Cf"] * area * pu / ca.sqrt(Tu) * flow_function(pd / pu, P)
+    return sign * P["Cf"] * area * pu / ca.sqrt(Tu) * flow_function(pd / pu, P, compiled)
 
 
 def spool_fraction(u, P):

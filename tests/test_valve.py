@@ -77,3 +77,27 @@ def test_port_areas_underlap_at_null():
     assert np.allclose(a0, ps["valve_area_max"] * ps["valve_underlap"])
     a1 = np.asarray(f(1.0, ps.vector())).ravel()
     assert a1[0] > 0 and a1[3] > 0 and a1[1] == 0 and a1[2] == 0
+
+
+
+def test_compiled_form_has_the_same_values():
+    """flow_function(compiled=True), the form the FMUs' plant_f is generated from
+    (tests/test_fmu_compiled_form.py compares the bits there): the plain form's values (to the
+    last bits that the product with 1/kappa for /kappa may change) and slopes on both sides of
+    Pcr, and the choked value the same for every ratio below it."""
+    p, P = parameter_symbols()
+    r = ca.SX.sym("r")
+    pv = ParameterSet.paper().vector()
+    pcr = float(valve.critical_ratio(1.4))
+    ratios = (0.0, 0.1, 0.3, pcr * (1 - 1e-12), pcr, pcr * (1 + 1e-12), 0.7, 0.999, 1.0)
+    outs = []
+    for compiled in (False, True):
+        f = valve.flow_function(r, P, compiled=compiled)
+        fun = ca.Function("psi", [r, p], [f, ca.jacobian(f, r)])
+        outs.append(np.array([[float(v) for v in fun(x, pv)] for x in ratios]))
+    np.testing.assert_allclose(outs[1][:, 0], outs[0][:, 0], rtol=1e-15, atol=0.0)
+    # the slopes too but at r == Pcr exactly, where max's derivative splits the two branches'
+    # (the FMUs' df/dz comes from the plain form: fmu/ccode.py)
+    tie = ratios.index(pcr)
+    np.testing.assert_allclose(np.delete(outs[1][:, 1], tie), np.delete(outs[0][:, 1], tie), rtol=1e-15, atol=0.0)
+    assert outs[1][0, 0] == outs[1][1, 0] == outs[1][2, 0] and outs[1][0, 1] == 0.0
