@@ -204,7 +204,10 @@ int plant_outputs(PlantSolverWork *w, const double *z, double u, const double *p
  * operations of the pivoted 6x6 LU (issue 15). A 2x2 block whose determinant cancels (more than 8
  * digits) sends the factorisation to lu_factor, so nothing is lost in accuracy or robustness. */
 #if PLANT_BLOCK_LU
-#define MM(i, j) M[(i) + (j) * NX]
+/* entry (i, j) of M = I dg - J as rb_newton_matrix forms it ((-J) + dg on the diagonal): the
+ * blocks are read from J itself, so that M is formed (36 negations and stores a step) only for
+ * the pivoted LU */
+#define MM(i, j) ((i) == (j) ? -J[(i) + (j) * NX] + dg : -J[(i) + (j) * NX])
 
 /* [[a, b], [c, d]]^-1 into o (row-major); 1 if the determinant cancels or is not finite */
 static int inv2(double a, double b, double c, double d, double *o) {
@@ -221,8 +224,7 @@ static void mul2(const double *P, double q00, double q01, double q10, double q11
     o[2] = P[2] * q00 + P[3] * q10; o[3] = P[2] * q01 + P[3] * q11;
 }
 
-static int block_factor(PlantSolverWork *w) {
-    const double *M = w->M;
+static int block_factor(PlantSolverWork *w, const double *J, double dg) {
     double s00, s01, s10, s11;
     if (inv2(MM(2, 2), MM(2, 4), MM(4, 2), MM(4, 4), w->bia)) return 1;
     if (inv2(MM(3, 3), MM(3, 5), MM(5, 3), MM(5, 5), w->bib)) return 1;
@@ -258,13 +260,14 @@ static inline PLANT_ALWAYS_INLINE void block_solve(const PlantSolverWork *w, dou
 }
 #endif
 
-/* Factorise w->M (block-wise when the structure allows and the blocks are sound, else the
- * pivoted LU in place); 1 if singular. */
-static int mat_factor(PlantSolverWork *w) {
+/* Factorise M = I dg - J (block-wise when the structure allows and the blocks are sound, else
+ * the pivoted LU of M formed in w->M); 1 if singular. */
+static int mat_factor(PlantSolverWork *w, const double *J, double dg) {
 #if PLANT_BLOCK_LU
-    w->blk_ok = !block_factor(w);
+    w->blk_ok = !block_factor(w, J, dg);
     if (w->blk_ok) return 0;
 #endif
+    rb_newton_matrix(NX, J, dg, w->M);
     return rb_lu_factor(NX, w->M, w->piv);
 }
 
@@ -314,13 +317,12 @@ static void stage_solve_inverse(void *ctx, double *b) {
     UNROLL for (i = 0; i < NX; ++i) b[i] = x[i];
 }
 
-/* The Newton matrix I/(h gamma) - s->J factorised (w->M, w->piv); for a W-method also its
+/* The Newton matrix I/(h gamma) - s->J factorised (mat_factor); for a W-method also its
  * inverse s->Winv, kept with J while the step size stays h (s->h_w). 1 if singular. */
 static int factor_w(PlantSolverState *s, PlantSolverWork *w, double h) {
     int i, j;
-    rb_newton_matrix(NX, s->J, 1.0 / (h * METHOD.gamma), w->M);
     s->h_w = 0.0;
-    if (mat_factor(w)) return 1;
+    if (mat_factor(w, s->J, 1.0 / (h * METHOD.gamma))) return 1;
     if (JAC_MAX_AGE == 1) { s->n_fact++; return 0; }   /* h_w stays 0: not kept */
     for (j = 0; j < NX; ++j) {
         double *col = s->Winv + j * NX;
