@@ -152,11 +152,16 @@ def generate_model_code(model, src: Path, me: bool = False, compiled: bool = Tru
     block_lu = block_lu_applies(model, jac_structural.sparsity())
     jac = ca.densify(jac_structural)
     # plant_f (two of the three evaluations of a step) from the compiled form of the orifice flows
-    # (models/valve.py: the choked flow a (u, p) term, 5 % of a fine step); plant_fj, the outputs
-    # and plant_lin from the model's own expressions: df/dz of the compiled form differs from
-    # this one's in the last bits, through GCC's -freciprocal-math choices (issue 24)
+    # (models/valve.py: the choked flow a (u, p) term); plant_fj, the outputs and plant_lin from
+    # the model's own expressions: df/dz of the compiled form differs from this one's in the last
+    # bits, through GCC's -freciprocal-math choices (issue 24)
     zdot_f = compiled_rhs(model) if compiled else model.expr["zdot"]
     p, (zdot_c, zdot, jac, y) = _plant_only(model, [zdot_f, model.expr["zdot"], jac, model.expr["y"]])
+    if compiled:
+        # the compiled form's terms that are also the plain form's, as the plain form's nodes
+        # (built apart, they are nodes of their own): the (u, p) terms the two share are then
+        # computed once (cse keeps the first expressions' nodes as they are)
+        zdot_c = ca.cse([zdot, jac, zdot_c])[2]
     # Everything that depends only on (u, p) -- constant over a communication step -- is computed
     # once per step by plant_pre; plant_f / plant_fj then evaluate only the state-dependent part.
     # Of those (u, p) terms, the ones that depend on p only are computed by plant_ppre, once per

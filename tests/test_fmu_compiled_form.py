@@ -83,7 +83,9 @@ def test_compiled_form_gives_the_bits_of_the_plain_one(tmp_path):
     p = np.array([params()[q.name] for q in PLANT_PARAMETERS])
     (lc, sc), (lp, sp) = _library(tmp_path, True), _library(tmp_path, False)
     comp, plain = _Model(lc, sc, p), _Model(lp, sp, p)
-    assert sc["nd"] > sp["nd"]   # the choked flow and 1/kappa are parameter terms in the compiled form
+    # the choked flow and 1/kappa are parameter terms of the compiled form; the (u, p) terms the
+    # two forms share are computed once (fmu/ccode.py: cse), so plant_pre grows by a few only
+    assert sc["nd"] > sp["nd"] and sp["nc"] <= sc["nc"] <= sp["nc"] + 8, (sc, sp)
     rng = np.random.default_rng(7)
     zs, us = _states(4000, x0, rng), rng.uniform(-3.0, 3.0, 4000)
     for z, u in zip(zs, us):
