@@ -6,7 +6,7 @@
  * (which defines __GLIBC__) in every translation unit that calls these functions. Other C
  * libraries and platforms are left alone; define PNEUMO_NO_GLIBC_COMPAT to opt out.
  *
- * exp, log and pow (the ones the plant model calls, 18 exp and 2 log per fine step of paper-fig7)
+ * exp, log and pow (the ones the plant model calls, 14 exp and 8 log per fine step of paper-fig7)
  * go to __exp_finite, __log_finite and __pow_finite (GLIBC_2.15, still exported by every newer
  * glibc for old binaries): the same implementation the versioned exp@GLIBC_2.2.5 calls (glibc's
  * __ieee754_exp, chosen for the CPU by the same ifunc), without the SVID wrapper around it, which

@@ -81,7 +81,7 @@ const char *plant_error_text(int code) {
     }
 }
 
-/* rb_finite's test with its loop unrolled for the compile-time sizes here (the 42 (u, p) terms of
+/* rb_finite's test with its loop unrolled for the compile-time sizes here (the 49 (u, p) terms of
  * every fine step, the 36 of df/dz): which entries are finite does not depend on the order of the
  * partial sums, so the answer is rb_finite's */
 static inline int finite_vec(const double *v, int n) {
