@@ -91,7 +91,8 @@ def test_prebuilt_library_used_without_compiler(tmp_path, monkeypatch, fresh_ide
     ccache._identity.cache_clear()
     monkeypatch.setenv("CC", NO_CC)
     assert ccache.build_library("twice", [src], what="the test library") == built
-    assert not (tmp_path / "cache").exists(), "nothing compiled into the user's cache"
+    # the cache holds at most the compiler's identity (common.statmemo), no compiled library
+    assert not (tmp_path / "cache" / "kernel").exists(), "nothing compiled into the user's cache"
     src.write_text("double twice(double x) { return x + x; }\n")  # other sources: not prebuilt
     with pytest.raises(ccache.CBuildError) as err:
         ccache.build_library("twice", [src], what="the test library")
@@ -122,9 +123,9 @@ def test_paper_fig7_runs_without_compiler_and_cache(tmp_path):
     assert res.returncode == 0, res.stderr[-2000:]
     summary = json.loads((out / "summary.json").read_text())
     assert summary, "summary.json is empty"
-    # the value caches (models/: trims and linearisations, fmu-descriptions/: parsed XML) may fill;
-    # nothing compiled may land there
-    value_caches = {"models", "fmu-descriptions"}
+    # the value caches (models/: trims and linearisations, fmu-descriptions/: parsed XML, stat/: values
+    # kept by their files' size and mtime, common.statmemo) may fill; nothing compiled may land there
+    value_caches = {"models", "fmu-descriptions", "stat"}
     compiled = [f for f in cache.rglob("*") if f.is_file() and f.relative_to(cache).parts[0] not in value_caches]
     assert not compiled, f"nothing may be compiled into the cache: {compiled}"
 
