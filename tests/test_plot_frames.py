@@ -4,7 +4,6 @@ the same file, byte for byte, as the one drawn from scratch in one process (the 
 path); a frame the data do not fit (the run ended before the switch time) is not used."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
@@ -134,17 +133,6 @@ def test_a_frame_of_another_figure_is_not_taken(tmp_path, runs):
     other = FigureJob(jobs[1].func, (jobs[1].args[0], jobs[1].args[1], 3) + jobs[1].args[3:], jobs[1].path)
     assert frames.take(other) is None  # order 3, not 2
     assert frames.take(jobs[0]) is not None and frames.take(jobs[0]) is None  # used once
-
-
-@pytest.fixture
-def child_env(monkeypatch, tmp_path):
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]))
-    tmp = tmp_path / "tmp"
-    tmp.mkdir()
-    import tempfile
-
-    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
-    return tmp
 
 
 @pytest.mark.parametrize("name, fmt, side_by_side", [("paper-fig7", "png", True), ("paper-fig7", "svg", False),

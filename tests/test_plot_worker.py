@@ -22,18 +22,6 @@ TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
 
 
-@pytest.fixture
-def child_env(monkeypatch, tmp_path):
-    """The child finds tests/_plot_helpers.py; its temporary folder is under tmp_path."""
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]))
-    tmp = tmp_path / "tmp"
-    tmp.mkdir()
-    import tempfile
-
-    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
-    return tmp
-
-
 def _short_toml(tmp_path, extra: str = "") -> Path:
     text = (SCENARIO_DIR / "paper-fig7.toml").read_text().replace("duration = 20.0", "duration = 4.0")
     p = tmp_path / "short.toml"
