@@ -71,6 +71,7 @@ def warm_up() -> None:
     it matplotlib setting up each artist class's property table on first use, paid by the first
     frame. (The throw-away figures this warm-up built before there were frames are not needed:
     every run of ``pneumo run`` that uses the plot process sends its frames.)"""
+    no_property_tables()
     import matplotlib.backends.backend_agg  # noqa: F401
     import matplotlib.figure  # noqa: F401 - with the Axes classes: most of matplotlib's import
     import numpy  # noqa: F401
@@ -79,6 +80,30 @@ def warm_up() -> None:
     from . import plots  # noqa: F401
 
     PIL.Image.preinit()
+
+
+def _empty_table(artist) -> str:
+    return ""
+
+
+def no_property_tables() -> bool:
+    """As matplotlib defines each Artist class at import, it writes the table of the class's
+    settable properties into the docstring of its ``set()`` (``matplotlib.artist.kwdoc``, which
+    parses every setter's docstring): about a third of its import (measured 0.64-0.68 s -> 0.36-0.47
+    s of CPU for ``import matplotlib.backends.backend_agg, matplotlib.figure`` on a slow moment of
+    the 2-core VM), for help text this process, which only draws, never shows. Here that table is
+    empty. Drawing never reads it: the files are the same byte for byte as those the command draws
+    itself (tests/test_plot_worker.py, test_plot_frames.py). Only in the plot process, before
+    matplotlib's artist classes exist; nothing is changed when they exist already or matplotlib has
+    no ``kwdoc`` (then it imports as usual). Returns whether the table is empty."""
+    if "matplotlib.lines" in sys.modules:  # the artist classes are defined: too late, and not ours
+        return False
+    import matplotlib.artist
+
+    if not callable(getattr(matplotlib.artist, "kwdoc", None)):
+        return False
+    matplotlib.artist.kwdoc = _empty_table
+    return True
 
 
 class Frames:

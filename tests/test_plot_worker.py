@@ -335,3 +335,23 @@ def test_a_cosim_folder_in_the_current_folder_does_not_break_the_plot_process(tm
     assert r.returncode == 0, r.stderr
     assert "plot process" not in r.stderr
     assert (tmp_path / "o" / "tracking.png").stat().st_size > 1000
+
+
+def test_plot_process_skips_matplotlib_property_tables():
+    """In a process that only draws (the plot process's warm-up), the Artist classes' ``set()``
+    property tables are empty; where matplotlib's artists exist already nothing is changed."""
+    code = ("import sys\n"
+            "from cosim.plot_child import no_property_tables, warm_up\n"
+            "warm_up()\n"
+            "import matplotlib.lines, matplotlib.artist\n"
+            "assert matplotlib.artist.kwdoc(matplotlib.lines.Line2D) == ''\n"
+            "assert 'Properties:' not in (matplotlib.lines.Line2D.set.__doc__ or '')\n"
+            "assert no_property_tables() is False  # the artists exist now: left as they are\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    import matplotlib.lines
+
+    from cosim.plot_child import no_property_tables
+
+    assert no_property_tables() is False  # this test process has its artists: untouched
+    assert "Properties:" in matplotlib.lines.Line2D.set.__doc__
