@@ -65,7 +65,8 @@ class _Inbox:
 
 
 def warm_up() -> None:
-    """Before any figure: numpy, matplotlib, :mod:`cosim.plots` and what a first figure imports
+    """Before any figure: numpy, matplotlib (without its property tables of ``set()``'s
+    docstrings: :func:`no_property_tables`), :mod:`cosim.plots` and what a first figure imports
     lazily (the Agg canvas, Pillow's formats), while the command still sets up. The rest of the
     head start is the frames (:class:`Frames`): a first figure costs twice the next one, most of
     it matplotlib setting up each artist class's property table on first use, paid by the first

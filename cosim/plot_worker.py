@@ -6,7 +6,8 @@ after the command line is parsed: where it is safe (Linux, this process single-t
 :mod:`cosim.plot_fork`) as a fork of the command, made right after numpy's import, which it
 inherits with the interpreter's start-up; else (or with ``PNEUMO_PLOT_FORK=0``) a fresh
 interpreter (``python -m cosim.plot_child``). While the command sets up, the child imports
-matplotlib and :mod:`cosim.plots` (:func:`cosim.plot_child.warm_up`). As soon as the scenario is
+matplotlib and :mod:`cosim.plots` (:func:`cosim.plot_child.warm_up`; without the help text
+matplotlib would build for every artist class, :func:`cosim.plot_child.no_property_tables`). As soon as the scenario is
 loaded and the run's folder exists, before the simulation, the run sends the figures it will draw
 without their data (:meth:`PlotWorker.prepare`, :func:`cosim.result_files.planned_figures`); the
 child builds their frames (:class:`cosim.plots.Frame`: every artist, the lines holding
