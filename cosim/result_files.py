@@ -21,10 +21,15 @@ if TYPE_CHECKING:
 PLOT_FORMATS = ("png", "svg")
 
 
+def wants_figures(sc: Scenario, plots: bool | None) -> bool:
+    """Whether a run of ``sc`` is to get its figures: ``plots``, default the scenario's ``outputs.plots``."""
+    return bool(plots if plots is not None else sc.outputs.plots)
+
+
 def draws_figures(result: RunResult, plots: bool | None) -> bool:
-    """Whether the run ``result`` gets its figures: ``plots`` (default the scenario's
-    ``outputs.plots``), never for an interrupted run."""
-    return result.status != "interrupted" and bool(plots if plots is not None else result.scenario.outputs.plots)
+    """Whether the run ``result`` gets its figures: :func:`wants_figures`, never for an
+    interrupted run."""
+    return result.status != "interrupted" and wants_figures(result.scenario, plots)
 
 
 def run_figures(result: RunResult, out: Path, fmt: str = "png") -> list[FigureJob]:

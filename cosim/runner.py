@@ -33,7 +33,7 @@ from .isolation import run_master
 from .outdir import RUN_MARKER, check_run_dir, lock, mark  # noqa: F401 - check_run_dir: its former home
 from .result import Offline, Result, RunResult
 from .figure_jobs import IN_PROCESS, FigureJob
-from .result_files import draws_figures, planned_figures, run_figures, write_into
+from .result_files import draws_figures, planned_figures, run_figures, wants_figures, write_into
 from .scenario import Scenario
 
 if TYPE_CHECKING:  # the summary module is imported after the simulation (cosim.result, the variants below)
@@ -81,9 +81,8 @@ def _run_locked(sc, out: Path, progress, plots, profile, isolate, timeout, fmt, 
         if sc.plant.kind in ("builtin", "fmu"):
             log = work / "fmu.log"  # the plant FMU's own messages, appended as they arrive
             log.write_text("")
-        if plots if plots is not None else sc.outputs.plots:
-            # the figures' frames, built by the plot process while this one simulates
-            getattr(plotter, "prepare", _no_frames)(planned_figures(sc, work, fmt))
+        if wants_figures(sc, plots):
+            plotter.prepare(planned_figures(sc, work, fmt))  # frames, built by the plot process while this one simulates
         run = run_master(sc, fmu_log=log, progress=progress, profile=profile, isolate=isolate, timeout=timeout)
         pending = plotter.submit(run_figures(run, work, fmt)) if draws_figures(run, plots) else None
         run.recorder.write_csv(work / "results.csv")
@@ -107,10 +106,6 @@ def _run_locked(sc, out: Path, progress, plots, profile, isolate, timeout, fmt, 
     if result.status == "interrupted":
         raise RunInterrupted(out)
     return summary
-
-
-def _no_frames(frames) -> None:
-    """A plotter without ``prepare``: its figures are drawn from scratch."""
 
 
 def offline_analysis(result: RunResult) -> Offline:
@@ -156,7 +151,7 @@ def run_scenario(sc: Scenario, out_dir, progress: bool = False, isolate: str = "
     ``isolate``, ``timeout``, ``plots``, ``fmt``, ``plotter``: per run, see :func:`run_to_dir`."""
     out = Path(out_dir)
     iso: dict[str, Any] = {"isolate": isolate, "timeout": timeout, "plots": plots, "fmt": fmt, "plotter": plotter}
-    drawn = plots if plots is not None else sc.outputs.plots
+    drawn = wants_figures(sc, plots)
     summary = run_to_dir(sc, out, progress=progress, **iso)
     if sc.compare_nominal:
         from .summary import OfflineSummary, VariantSummary
