@@ -73,14 +73,18 @@ def use_child(sc, isolate: str = "auto", timeout: float | None = None) -> bool:
 
 
 def run_master(sc, fmu_log=None, progress: bool = False, profile: bool = False, isolate: str = "auto",
-               timeout: float | None = None, plant_cache: dict | None = None) -> RunResult:
+               timeout: float | None = None, plant_cache: dict | None = None,
+               radii_later: bool = False) -> RunResult:
     """Run ``sc`` in this process or in a child (:func:`use_child`); returns the
-    :class:`~cosim.master.RunResult`. Set-up errors are raised as in-process (ValueError ...)."""
+    :class:`~cosim.master.RunResult`. Set-up errors are raised as in-process (ValueError ...).
+    ``radii_later``: :meth:`cosim.master.Master.run`'s, in this process (a child's recorder has
+    every row's radii as it records it)."""
     timeout = timeout if timeout is not None else getattr(sc, "timeout", None)
     if not use_child(sc, isolate, timeout):
         from .master import Master
 
-        return Master(sc, fmu_log=fmu_log, plant_cache=plant_cache).setup().run(progress=progress, profile=profile)
+        return Master(sc, fmu_log=fmu_log, plant_cache=plant_cache).setup().run(progress=progress, profile=profile,
+                                                                                radii_later=radii_later)
     return _Child(sc, fmu_log, progress, profile, timeout).run()
 
 

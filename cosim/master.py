@@ -243,14 +243,19 @@ class Master:
         return y
 
     # ------------------------------------------------------------------ run
-    def run(self, progress: bool = False, profile: bool = False) -> RunResult:
-        """Run the scenario; faults end it with everything recorded so far kept."""
+    def run(self, progress: bool = False, profile: bool = False, radii_later: bool = False) -> RunResult:
+        """Run the scenario; faults end it with everything recorded so far kept.
+
+        ``radii_later``: the frozen-time radii of the last rows (the ``id_*radius`` columns) are
+        left to the recorder's :meth:`~cosim.recorder.Recorder.complete`
+        (:meth:`cosim.run_record.RunRecorder.finish`): for a caller that has something to do with
+        the other columns first (``pneumo run``: hand the figures to its plot process)."""
         # A diverging third-party plant is ended by plant.output_limit; overflow on the way there
         # must not print numpy warnings over the progress bar.
         with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
-            return self._run(progress, profile)
+            return self._run(progress, profile, radii_later)
 
-    def _run(self, progress: bool, profile: bool) -> RunResult:
+    def _run(self, progress: bool, profile: bool, radii_later: bool = False) -> RunResult:
         """Per controller instant: :meth:`_sample` (encoder, events, controller, D/A, recording,
         limits), then :meth:`_advance` (the plant over the period, :class:`FineStepper`). Where
         the run allows it (:func:`cosim.period_loop.period_loop_for`) the compiled period loop does
@@ -321,7 +326,7 @@ class Master:
         except KeyboardInterrupt:
             status, message, fault_t = "interrupted", "interrupted by the user", j * Ts
         finally:
-            rec.finish()  # the radii of the last rows (a fault or an interrupt included)
+            rec.finish(radii=not radii_later)  # the radii of the last rows (a fault or an interrupt included)
             wall = time.perf_counter() - wall0
             if bar is not None:
                 bar.close()

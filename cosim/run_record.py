@@ -176,22 +176,40 @@ class RunRecorder:
         if len(self._lengths) >= self.batch:
             self._fill()
 
-    def finish(self) -> None:
-        """Fill the radii of the rows recorded since the last batch (the run's end, or a fault)."""
-        if self.adaptive and self._lengths:
+    def finish(self, radii: bool = True) -> None:
+        """Fill the radii of the rows recorded since the last batch (the run's end, or a fault).
+
+        ``radii=False``: the rows and ``P_trace`` now, the radii left to the recorder's
+        :meth:`~cosim.recorder.Recorder.complete` (6-10 ms of CPU for paper-fig7's 1821 rows,
+        which ``pneumo run`` does after handing the figures' columns to its plot process:
+        no figure shows the radii)."""
+        if not (self.adaptive and self._lengths):
+            return
+        if radii:
             self._fill()
+        else:
+            self._flush()
+            self.recorder.defer(self._fill_radii)
 
     def _fill(self) -> None:
         """The radii of the pending rows, written into the recorder."""
+        self._flush()
+        self._fill_radii()
+
+    def _flush(self) -> None:
+        """The pending rows into the recorder, with their ``P_trace``."""
         if self._rows:
             self.recorder.add_rows(self._rows)
             self._rows.clear()
+        if self._trace_terms:
+            self._fill_traces(self.recorder.data, self._first_pending)
+
+    def _fill_radii(self) -> None:
+        """The radii of the pending rows (in the recorder already: :meth:`_flush`)."""
         data = self.recorder.data
         i0 = self._first_pending
         i1 = i0 + len(self._lengths)
         k = self._i_radius
-        if self._trace_terms:
-            self._fill_traces(data, i0)
         data[i0:i1, k:k + 3] = self._radii(np.asarray(data[i0:i1], dtype=float), self._lengths)
         self._first_pending = i1
         self._lengths.clear()

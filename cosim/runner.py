@@ -83,8 +83,12 @@ def _run_locked(sc, out: Path, progress, plots, profile, isolate, timeout, fmt, 
             log.write_text("")
         if wants_figures(sc, plots):
             plotter.prepare(planned_figures(sc, work, fmt))  # frames, built by the plot process while this one simulates
-        run = run_master(sc, fmu_log=log, progress=progress, profile=profile, isolate=isolate, timeout=timeout)
+        # the radii (no figure shows them) after the figures are handed over: the plot process's
+        # wait is the command's
+        run = run_master(sc, fmu_log=log, progress=progress, profile=profile, isolate=isolate, timeout=timeout,
+                         radii_later=True)
         pending = plotter.submit(run_figures(run, work, fmt)) if draws_figures(run, plots) else None
+        run.recorder.complete()
         run.recorder.write_csv(work / "results.csv")
         keep = True
         result = Result(run.replace(offline=offline_analysis(run)), profile=profile)

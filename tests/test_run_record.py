@@ -175,3 +175,84 @@ def test_recorder_add_rows_grows_and_appends_in_order():
     rec.add_rows([])
     assert rec.n == 4 and len(rec.data) >= 4
     np.testing.assert_array_equal(rec.column("b"), [1.0, 3.0, 5.0, 7.0])
+
+
+RADII = ["id_design_radius", "id_unstable_design", "id_lead_radius"]
+
+
+@pytest.mark.parametrize("fail_at", [None, 1.03])
+def test_radii_later_leaves_only_the_radii_to_complete_and_then_equals_a_run_that_filled_them(monkeypatch, fail_at):
+    """Master.run(radii_later=True), what pneumo run uses to hand its figures over sooner: the rows
+    and P_trace are there at once, the last batch's radii nan until complete(); then the same
+    numbers bit for bit as a run that filled them (also after a fault)."""
+    monkeypatch.setattr(RunRecorder, "BATCH", 16)
+    sc = _adaptive_scenario(1.5)
+    now = Master(sc, plant=FakePlant(fail_at=fail_at)).setup().run()
+    later = Master(sc, plant=FakePlant(fail_at=fail_at)).setup().run(radii_later=True)
+    a, b = now.recorder, later.recorder
+    assert a.n == b.n and a.n % 16 != 0 and not a.pending and b.pending
+    radii = [b.names.index(c) for c in RADII]
+    others = [i for i in range(len(b.names)) if i not in radii]
+    assert np.array_equal(a.data[:a.n, others], b.data[:b.n, others], equal_nan=True)
+    tail = b.data[(b.n // 16) * 16:b.n, radii]
+    assert tail.size and np.isnan(tail).all()          # the last batch's radii: not yet
+    assert np.isfinite(b.data[:(b.n // 16) * 16, radii[0]]).all()   # the full batches': filled as they ended
+    b.complete()
+    assert not b.pending
+    assert np.array_equal(a.data[:a.n], b.data[:b.n], equal_nan=True)
+    b.complete()   # once: a second call does nothing
+    assert np.array_equal(a.data[:a.n], b.data[:b.n], equal_nan=True)
+
+
+def test_a_recorder_with_deferred_columns_completes_them_before_it_writes_them(tmp_path):
+    from cosim.recorder import Recorder
+
+    rec = Recorder([("a", "1", ""), ("twice_a", "1", "")], 4)
+    rec.add_rows([[1.0, math.nan], [2.0, math.nan]])
+
+    def fill():
+        rec.data[:rec.n, 1] = 2.0 * rec.data[:rec.n, 0]
+
+    rec.defer(fill)
+    with pytest.raises(RuntimeError, match="complete"):
+        rec.defer(fill)
+    assert np.isnan(rec.column("twice_a")).all()    # column() reads what is there
+    rec.write_csv(tmp_path / "r.csv")
+    assert (tmp_path / "r.csv").read_text() == "a,twice_a\n1,2\n2,4\n"
+    assert not rec.pending
+    rec.defer(fill)
+    assert rec.to_dataframe()["twice_a"].tolist() == [2.0, 4.0]
+
+
+def test_pneumo_runs_figures_are_handed_over_before_the_radii_and_its_results_have_them(monkeypatch, tmp_path):
+    """run_to_dir (pneumo run's path) submits the figures while the radii are still to be
+    computed, and writes results.csv with every row's radii."""
+    import pandas as pd
+
+    from cosim.figure_jobs import IN_PROCESS
+    from cosim.runner import run_to_dir
+
+    def run_master(sc, fmu_log=None, progress=False, profile=False, isolate="auto", timeout=None,
+                   plant_cache=None, radii_later=False):
+        return Master(sc, plant=FakePlant()).setup().run(radii_later=radii_later)
+
+    seen = []
+
+    class Plotter:
+        def prepare(self, frames):
+            return None
+
+        def submit(self, jobs):
+            seen.extend(job.args[0].pending for job in jobs)
+            return IN_PROCESS.submit([])
+
+        def abort(self):
+            pass
+
+    monkeypatch.setattr(RunRecorder, "BATCH", 16)
+    monkeypatch.setattr("cosim.runner.run_master", run_master)
+    sc = _adaptive_scenario(1.5)
+    s = run_to_dir(sc, tmp_path / "out", plots=True, plotter=Plotter())
+    assert s["status"] == "ok" and seen and all(seen)
+    df = pd.read_csv(tmp_path / "out" / "results.csv")
+    assert len(df) % 16 != 0 and df[RADII].notna().all().all()
