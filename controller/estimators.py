@@ -21,11 +21,10 @@ its health (:mod:`controller.health`): ``at_bound`` (at a bound of its search ra
 """
 from __future__ import annotations
 
-from .bcls import BCLS
-from .ivls import RecursiveIV
-from .pem_kernel import StructuredPEM
 from .rls import RLS
-from .structured import StructuredEstimator
+
+# the other estimators are imported by make_estimator when asked for: a run of the paper's RLS
+# does not import them (~1.5 ms of the command's start-up, issue 24)
 
 __all__ = ["ESTIMATORS", "ROBUST", "make_estimator"]
 
@@ -49,12 +48,20 @@ def make_estimator(name: str, n: int, Ts: float, forgetting: float = 0.98, P0: f
     if name == "rls":
         return RLS(n, forgetting, P0, theta0, **options)
     if name == "bcls":
+        from .bcls import BCLS
+
         return BCLS(n, forgetting, P0, theta0, **options)
     if name == "iv":
+        from .ivls import RecursiveIV
+
         return RecursiveIV(n, forgetting, P0, theta0, **options)
     if name in ("pem", "pem-damped"):
+        from .pem_kernel import StructuredPEM
+
         return StructuredPEM(n, Ts, forgetting, damping=name == "pem-damped", **options)
     if name in ("structured", "structured-ls", "structured-iv"):
+        from .structured import StructuredEstimator
+
         method = {"structured": "bcls", "structured-ls": "ls", "structured-iv": "iv"}[name]
         return StructuredEstimator(n, Ts, forgetting, P0, method=method, **options)
     raise ValueError(f"unknown estimator {name!r}; choose one of {', '.join(ESTIMATORS)}")

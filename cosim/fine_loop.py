@@ -75,7 +75,7 @@ class NativeBlock:
         self._ybuf = ffi.from_buffer("double[]", y_buf)   # keeps the binding's buffer alive
         c.y = self._ybuf
         c.t = io.plant.time
-        self.y = np.ctypeslib.as_array(y_buf)[:ny]
+        self.y = np.frombuffer(y_buf, dtype=np.float64)[:ny]   # a view, as np.ctypeslib.as_array's
         self._advance_time = io.advance_time
         self._kp = None
 

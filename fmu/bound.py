@@ -38,9 +38,10 @@ class _Group:
         self.n_vr = len(vrs)
         self.n_values = sum(sizes.values())
         self.vr = (c_uint * max(self.n_vr, 1))(*vrs)
-        ct = c_double if type_ == "Float64" else c_float
+        ct, dtype = (c_double, "f8") if type_ == "Float64" else (c_float, "f4")
         self.buf = (ct * max(self.n_values, 1))()
-        self.np = np.ctypeslib.as_array(self.buf)[: self.n_values]
+        # a view of the buffer (np.ctypeslib.as_array's, without importing numpy.ctypeslib: 0.6 ms)
+        self.np = np.frombuffer(memoryview(self.buf), dtype=dtype)[: self.n_values]
         start, off = {}, 0
         for vr in vrs:
             start[vr] = off
