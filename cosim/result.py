@@ -9,6 +9,7 @@ neither the runner nor the writers at import time.
 from __future__ import annotations
 
 import dataclasses
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, TypedDict
@@ -139,6 +140,22 @@ class RunResult:
     def replace(self, **changes: Any) -> RunResult:
         """A copy with ``changes`` (field name -> value), e.g. ``run.replace(offline=...)``."""
         return dataclasses.replace(self, **changes)
+
+    def completed(self) -> RunResult:
+        """This run with the columns its recorder left for later filled
+        (:meth:`cosim.master.Master.run`'s ``radii_later``), their time counted in ``wall_time``
+        (and a profile's ``total_s``, ``other_s``) as when the run fills them itself; ``self``
+        when nothing was left."""
+        if not self.recorder.pending:
+            return self
+        t0 = time.perf_counter()
+        self.recorder.complete()
+        dt = time.perf_counter() - t0
+        prof = Profile(**self.profile)
+        if "total_s" in prof:  # a profiled run's (Master.run: both or neither)
+            prof["total_s"] += dt
+            prof["other_s"] = prof.get("other_s", 0.0) + dt
+        return self.replace(wall_time=self.wall_time + dt, profile=prof)
 
 
 class Result:

@@ -88,7 +88,7 @@ def _run_locked(sc, out: Path, progress, plots, profile, isolate, timeout, fmt, 
         run = run_master(sc, fmu_log=log, progress=progress, profile=profile, isolate=isolate, timeout=timeout,
                          radii_later=True)
         pending = plotter.submit(run_figures(run, work, fmt)) if draws_figures(run, plots) else None
-        run.recorder.complete()
+        run = run.completed()
         run.recorder.write_csv(work / "results.csv")
         keep = True
         result = Result(run.replace(offline=offline_analysis(run)), profile=profile)

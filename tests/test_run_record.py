@@ -256,3 +256,23 @@ def test_pneumo_runs_figures_are_handed_over_before_the_radii_and_its_results_ha
     assert s["status"] == "ok" and seen and all(seen)
     df = pd.read_csv(tmp_path / "out" / "results.csv")
     assert len(df) % 16 != 0 and df[RADII].notna().all().all()
+
+
+@pytest.mark.parametrize("profile", [False, True])
+def test_a_completed_run_counts_the_radii_in_its_wall_time_as_a_run_that_filled_them(monkeypatch, profile):
+    """RunResult.completed(): the deferred radii filled, their time added to wall_time (and to a
+    profiled run's total_s and other_s): real_time_factor means what it meant."""
+    sc = _adaptive_scenario(1.5)
+    later = Master(sc, plant=FakePlant()).setup().run(profile=profile, radii_later=True)
+    done = later.completed()
+    assert done is not later and not done.recorder.pending and done.recorder is later.recorder
+    dt = done.wall_time - later.wall_time
+    assert dt > 0.0
+    if profile:
+        assert done.profile["total_s"] == pytest.approx(later.profile["total_s"] + dt)
+        assert done.profile["other_s"] == pytest.approx(later.profile["other_s"] + dt)
+        assert done.profile["plant_s"] == later.profile["plant_s"]
+    else:
+        assert done.profile == later.profile == {}
+    assert done.completed() is done
+    _check_radii(done, sc)
