@@ -17,9 +17,7 @@ of every module is skipped. It also sets, unless the user has set them:
 * ``PYDANTIC_DISABLE_PLUGINS=__all__``: pydantic does not scan every installed package's entry
   points for its plugins when the scenario model is built (~5 ms of each command, with ~90
   packages installed); the project uses no pydantic plugin. A user who wants one sets the
-  variable (to ``""`` for all plugins, or to the names of those to leave out). While it says
-  "no plugins", pydantic's plugin loader (and ``importlib.metadata``) is not even imported
-  (:mod:`pneumo_cli.plugin_scan`).
+  variable (to ``""`` for all plugins, or to the names of those to leave out).
 """
 from __future__ import annotations
 
@@ -358,9 +356,6 @@ def script() -> None:
     for name in ONE_THREAD:
         os.environ.setdefault(name, "1")  # before numpy's import (the commands import it)
     os.environ.setdefault(*NO_PYDANTIC_PLUGINS)
-    from pneumo_cli import plugin_scan
-
-    plugin_scan.install()  # before pydantic's import: its loader only once a plugin may be loaded
     try:
         code = main()
     except SystemExit as exc:  # argparse's --help, --version and usage errors: their code, as sys.exit gives it
