@@ -11,7 +11,6 @@ unchanged: the FMU key, the compiler's identity, the C library's name, :mod:`com
 from __future__ import annotations
 
 import os
-import sys
 from pathlib import Path
 
 APP_NAME = "pneumo-cosim"
@@ -31,26 +30,9 @@ def cache_root() -> Path:
     env = os.environ.get(CACHE_ENV)
     if env:
         return Path(env).expanduser()
-    linux = _linux_cache_dir()
-    if linux is not None:
-        return Path(linux)
     from platformdirs import user_cache_dir
 
     return Path(user_cache_dir(APP_NAME, appauthor=False))
-
-
-def _linux_cache_dir() -> str | None:
-    """platformdirs' ``user_cache_dir`` on Linux in the cases where every platformdirs version
-    gives the same folder: ``$XDG_CACHE_HOME`` absolute, or unset (or empty) with an absolute
-    ``$HOME``; None elsewhere (platformdirs decides). Importing platformdirs costs each command
-    ~2.6 ms of CPU (issue 24)."""
-    if sys.platform != "linux" or "ANDROID_DATA" in os.environ:
-        return None
-    xdg = os.environ.get("XDG_CACHE_HOME", "")
-    if xdg:
-        return os.path.join(xdg, APP_NAME) if os.path.isabs(xdg) else None
-    home = os.environ.get("HOME", "")
-    return os.path.join(os.path.expanduser("~/.cache"), APP_NAME) if os.path.isabs(home) else None
 
 
 def cache_subdir(name: str) -> Path:
