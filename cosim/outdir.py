@@ -15,6 +15,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import socket
 import sys
 import time
 from contextlib import contextmanager
@@ -141,9 +142,7 @@ def lock(out_dir):
     try:
         fh.seek(0)
         fh.truncate()
-        # the host name socket.gethostname() gives (uname's node name) without importing socket:
-        # ~3 ms of the start-up of each run (fcntl above: POSIX only, as os.uname)
-        fh.write(json.dumps({"pid": os.getpid(), "host": os.uname().nodename,
+        fh.write(json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
                              "since": time.strftime("%Y-%m-%d %H:%M:%S"),
                              "command": " ".join(["pneumo", *sys.argv[1:]])[:300]}))
         fh.flush()

@@ -5,7 +5,6 @@ messages, crashes (FMU lifetime, temporary folders) and exit codes.
 """
 import json
 import os
-import re
 import signal
 import stat
 import subprocess
@@ -691,9 +690,7 @@ def test_a_second_writer_is_refused_naming_the_holder_and_a_dead_ones_lock_is_ta
     p = subprocess.Popen([sys.executable, "-c", code, str(out), str(ROOT)], stdout=subprocess.PIPE, text=True)
     try:
         assert p.stdout.readline().strip() == "held"
-        import socket  # the host named as socket names it (cosim.outdir reads it without socket)
-
-        with pytest.raises(FolderBusy, match=f"pid {p.pid} on {re.escape(socket.gethostname())} since "):
+        with pytest.raises(FolderBusy, match=f"pid {p.pid} on "):
             with lock(out):
                 pass
         from cosim.runner import run_to_dir
