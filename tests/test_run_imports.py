@@ -9,9 +9,6 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: each: why the run does without it
 NOT_IMPORTED = {
-    "importlib.metadata": "pydantic's plugin loader, while plugins are off (pneumo_cli.plugin_scan)",
-    "email": "importlib.metadata's",
-    "socket": "the lock's host name from os.uname() (cosim.outdir)",
     "numpy.ctypeslib": "the FMU's buffers viewed with np.frombuffer (fmu.bound, cosim.fine_loop)",
     "controller.pem": "the estimators the run does not use (controller.estimators)",
     "controller.bcls": "the same",
