@@ -73,6 +73,7 @@ gc.set_threshold(*GC_THRESHOLD)  # as in the command
 import cosim.plot_worker as pw
 marks, workers = {}, []
 _start, _submit, _result = pw.PlotWorker.start.__func__, pw.PlotWorker.submit, pw._FromWorker.result
+_close = pw.PlotWorker.close
 def start(cls):
     marks["plot process started"] = time.time()
     workers.append(_start(cls))
@@ -85,7 +86,12 @@ def result(self):
     names = _result(self)
     marks.setdefault("figures answered", time.time())
     return names
+def close(self):
+    marks.setdefault("plot process closed: waits for its end", time.time())
+    _close(self)
+    marks.setdefault("plot process ended", time.time())
 pw.PlotWorker.start, pw.PlotWorker.submit, pw._FromWorker.result = classmethod(start), submit, result
+pw.PlotWorker.close = close
 for name in cli.ONE_THREAD:  # as cli.script does
     __import__("os").environ.setdefault(name, "1")
 __import__("os").environ.setdefault(*cli.NO_PYDANTIC_PLUGINS)

@@ -207,6 +207,9 @@ def _fork_drawing(jobs: list[tuple[FigureJob, object]]) -> tuple[int, int]:
             view = memoryview(data)
             while view:
                 view = view[os.write(w, view):]
+            # the answer's end now: at os._exit the pipe would close only after the kernel has
+            # freed this process's memory, which the answer need not wait for
+            os.close(w)
             code = 0
         finally:
             os._exit(code)
@@ -214,7 +217,22 @@ def _fork_drawing(jobs: list[tuple[FigureJob, object]]) -> tuple[int, int]:
     return pid, r
 
 
+#: the drawing forks that answered and are ending, waited for (:func:`reap`) once the command has
+#: its answer: a fork's end (the kernel freeing its memory, 2-4 ms) is not the command's to wait for
+_ending: list[int] = []
+
+
+def reap() -> None:
+    """Wait for the drawing forks that answered (:data:`_ending`)."""
+    while _ending:
+        try:
+            os.waitpid(_ending.pop(), 0)
+        except ChildProcessError:
+            pass
+
+
 def _collect(pid: int, r: int, jobs: list[tuple[FigureJob, object]]) -> list:
+    """The answer of the fork ``pid`` drawing ``jobs`` (read end ``r`` of its pipe)."""
     chunks = []
     try:
         while True:
@@ -224,13 +242,15 @@ def _collect(pid: int, r: int, jobs: list[tuple[FigureJob, object]]) -> list:
             chunks.append(chunk)
     finally:
         os.close(r)
-    _, status = os.waitpid(pid, 0)
     try:
-        return pickle.loads(b"".join(chunks))
+        answer = pickle.loads(b"".join(chunks))
     except Exception:  # noqa: BLE001 - the fork died before it answered
+        _, status = os.waitpid(pid, 0)
         how = (f"killed by signal {os.WTERMSIG(status)}" if os.WIFSIGNALED(status)
                else f"exit code {os.WEXITSTATUS(status)}")
         return [(job.name, f"its drawing process ended ({how})") for job, _frame in jobs]
+    _ending.append(pid)
+    return answer
 
 
 def draw_all(jobs: list[FigureJob], side_by_side: bool = True, frames: Frames | None = None,
@@ -321,7 +341,9 @@ def serve(folder: Path) -> int:
             times["answered"] = time.time()
             pickle.dump((seq, replies, times), answers)
             answers.flush()
+            reap()
     finally:
+        reap()
         shutil.rmtree(folder, ignore_errors=True)
 
 

@@ -56,6 +56,8 @@ class Forked:
         return self.returncode
 
     def wait(self, timeout: float | None = None) -> int:
+        if self.poll() is None:
+            await_end(self.pid, timeout)
         end = None if timeout is None else time.monotonic() + timeout
         delay = 0.0005
         while self.poll() is None:
@@ -78,6 +80,26 @@ class Forked:
 
     def kill(self) -> None:
         self._signal(signal.SIGKILL)
+
+
+def await_end(pid: int, timeout: float | None) -> None:
+    """Block until the child ``pid`` (of this process, not yet waited for) ends or ``timeout``
+    seconds pass, woken by its end itself (a pidfd, Linux 5.3+), where the polls of a ``wait``
+    (sleeps doubling from 0.5 ms) come up to twice as late as the end: the command waits for the
+    plot process's end after its last answer. Returns at once where there is no pidfd; the
+    caller's own wait then does it."""
+    import select
+
+    try:
+        fd = os.pidfd_open(pid)  # Linux only: AttributeError elsewhere
+    except (AttributeError, OSError):
+        return
+    try:
+        select.select([fd], [], [], timeout)
+    except (OSError, ValueError):
+        pass
+    finally:
+        os.close(fd)
 
 
 def fork_plot_process(folder: Path, stderr, one_thread: tuple[str, ...]) -> Forked:

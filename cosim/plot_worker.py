@@ -48,6 +48,7 @@ from pathlib import Path
 
 from .figure_jobs import Columns, FigureJob, Pending, _Later, draw_here
 from .plot_child import cores
+from .plot_fork import await_end
 
 #: the numerical libraries' thread pools off in the child: its numpy does no matrix work, and a
 #: pool's spinning threads would compete with the command for the two cores
@@ -244,6 +245,8 @@ class PlotWorker:
         if self.failure is None and self._submitted and not self._jobs:
             try:
                 self._proc.stdin.close()  # type: ignore[union-attr]  # Popen(stdin=PIPE)
+                if self._proc.poll() is None:
+                    await_end(self._proc.pid, 30)
                 self._proc.wait(timeout=30)
             except (OSError, ValueError, subprocess.TimeoutExpired):
                 pass

@@ -355,3 +355,58 @@ def test_plot_process_skips_matplotlib_property_tables():
 
     assert no_property_tables() is False  # this test process has its artists: untouched
     assert "Properties:" in matplotlib.lines.Line2D.set.__doc__
+
+
+def test_a_drawing_fork_s_answer_is_taken_before_its_end(tmp_path):
+    """The answer of a fork that draws side by side is read at the end of its pipe, which it
+    closes itself once it has written: the answer does not wait for the fork's end (the kernel
+    freeing its memory), which plot_child.reap waits for once the command has its answer. Here
+    the fork, having answered, waits for the test before it ends."""
+    import pickle
+    import select
+
+    import cosim.plot_child as plot_child
+
+    hold_r, hold_w = os.pipe()
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # stands for _fork_drawing's fork: answers, closes its pipe, ends later
+        try:
+            os.close(r)
+            os.write(w, pickle.dumps([("a.png", None, 1.0)]))
+            os.close(w)
+            select.select([hold_r], [], [], 10)  # ends at last by itself: a wait for its end fails, not hangs
+        finally:
+            os._exit(0)
+    os.close(w)
+    try:
+        assert plot_child._collect(pid, r, []) == [("a.png", None, 1.0)]
+        assert os.waitpid(pid, os.WNOHANG) == (0, 0)  # answered, not ended
+        assert plot_child._ending == [pid]
+    finally:
+        os.write(hold_w, b"x")
+        plot_child.reap()
+    assert plot_child._ending == []
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pid, os.WNOHANG)  # reaped
+
+
+def test_await_end_wakes_at_the_child_s_end_and_not_before(tmp_path):
+    from cosim.plot_fork import await_end
+
+    hold_r, hold_w = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        try:
+            os.read(hold_r, 1)
+        finally:
+            os._exit(3)
+    try:
+        await_end(pid, 0.01)  # its timeout passes: the child still runs
+        assert os.waitpid(pid, os.WNOHANG) == (0, 0)
+        os.write(hold_w, b"x")
+        await_end(pid, 60)
+        got, status = os.waitpid(pid, os.WNOHANG)  # ended: no wait left
+    finally:
+        os.close(hold_w)
+    assert got == pid and os.waitstatus_to_exitcode(status) == 3
