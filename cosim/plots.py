@@ -113,14 +113,61 @@ class Frame:
         self._built_for = built_for  # the shape of the placeholder series the frame was built with
 
     def layout_steps(self) -> list:
-        """The frame laid out ahead of its data at the PNG's dpi (:data:`SAVE_DPI`), one step (a
-        callable) per Axes: its ticks made and its text measured (its tight bounding box), what
-        a draw makes first and the data do not change. Measured on paper-fig7's figures (CPU,
-        after the data): tracking 0.155 s from a built frame, 0.130 s after its layout (0.070 s),
-        the same as after a whole draw without rendering; estimates 0.142 -> 0.115 s. In steps,
-        so that the plot process stops between two when the data come."""
-        self.fig.set_dpi(SAVE_DPI)
-        return [ax.get_tightbbox for ax in self.fig.axes]
+        """The frame laid out ahead of its data at the PNG's dpi (:data:`SAVE_DPI`), in steps (each
+        a callable) between which the plot process looks for the data: what a draw makes first and
+        the data do not change, each Axes' tight bounding box (``Axes.get_tightbbox``) in three
+        pieces: its x axis (its ticks made, their labels measured), its y axis, then the rest (the
+        titles placed and measured, the legend, the spines), all measured with one renderer.
+        Measured on paper-fig7's figures (CPU, after the data): tracking 0.155 s from a built
+        frame, 0.130 s after its layout (0.070 s), the same as after a whole draw without
+        rendering; estimates 0.142 -> 0.115 s. The two frames' layout: 18 steps of at most 9-12 ms,
+        107-121 ms in all, where one whole ``get_tightbbox`` per Axes (a renderer each) was 6 steps
+        of up to 23-24 ms, 118-126 ms: data that arrive during the layout wait 3.4-3.9 ms for the
+        step to end on average, not 10-11 ms; the draws after either layout take the same time
+        (200-220 ms for both figures). An Axes placed by a locator, or a matplotlib without
+        ``Axes._update_title_position``, is laid out in one step. Stopped after any step, the frame
+        gives the same file (tests/test_plot_frames.py)."""
+        fig = self.fig
+        fig.set_dpi(SAVE_DPI)
+        # the renderer the bounding boxes are measured with, made once for all the steps: this
+        # figure has no Agg canvas until it is saved, so each get_tightbbox(None) makes one
+        # (a throw-away draw start, ~2 ms)
+        made: list = []
+
+        def renderer():
+            if not made:
+                made.append(fig._get_renderer())
+            return made[0]
+
+        def x_axis(ax):
+            ax.apply_aspect()  # first, as in get_tightbbox (an Axes without a locator)
+            if ax.axison and ax.xaxis.get_visible():
+                ax.xaxis.get_tightbbox(renderer())
+
+        def y_axis(ax):
+            if ax.axison and ax.yaxis.get_visible():
+                ax.yaxis.get_tightbbox(renderer())
+
+        def rest(ax):
+            # get_tightbbox after its axes (matplotlib 3.11's order): the titles placed, then
+            # measured, then every other artist that counts for the bounding box
+            r = renderer()
+            ax._update_title_position(r)
+            for title in (ax.title, ax._left_title, ax._right_title):
+                if title.get_visible():
+                    title.get_window_extent(r)
+            for artist in ax.get_default_bbox_extra_artists():
+                artist.get_tightbbox(r)
+
+        steps: list = []
+        for ax in fig.axes:
+            if not ax.get_visible():
+                continue
+            if ax.get_axes_locator() is not None or not callable(getattr(ax, "_update_title_position", None)):
+                steps.append(lambda ax=ax: ax.get_tightbbox(renderer()))
+            else:
+                steps += [lambda ax=ax: x_axis(ax), lambda ax=ax: y_axis(ax), lambda ax=ax: rest(ax)]
+        return steps
 
     def lay_out(self) -> None:
         """Every step of :meth:`layout_steps` at once."""

@@ -188,3 +188,39 @@ def test_a_frame_stopped_part_way_through_its_layout_is_used_and_gives_the_same_
         assert frame is not None
         job.draw(frame)
         assert Path(job.path).read_bytes() == before, job.name
+
+
+def test_a_frame_stopped_after_any_step_of_its_layout_gives_the_same_file(tmp_path, runs):
+    """Frame.layout_steps cuts each Axes' tight bounding box into pieces (x axis, y axis, the
+    rest), so that the plot process takes the data sooner: stopped after any piece, or laid out
+    whole as ``Axes.get_tightbbox`` does it, the frame gives the file drawn from scratch."""
+    from cosim.plots import SAVE_DPI
+
+    sc, run = runs["paper-fig7"]
+    jobs = run_figures(run, tmp_path, "png")
+    specs = planned_figures(sc, tmp_path, "png")
+    for spec, job in zip(specs, jobs):
+        job.draw()
+        fresh = Path(job.path).read_bytes()
+        n_axes = len(spec.build_frame().fig.axes)
+        n = len(spec.build_frame().layout_steps())
+        assert n == 3 * n_axes, job.name  # finer than one step per Axes
+        whole = spec.build_frame()
+        whole.fig.set_dpi(SAVE_DPI)
+        for ax in whole.fig.axes:  # the layout as it was, one step per Axes
+            ax.get_tightbbox()
+        stopped = []
+        for k in range(n + 1):
+            frame = spec.build_frame()
+            for step in frame.layout_steps()[:k]:
+                step()
+            stopped.append(frame)
+        for i, frame in enumerate([whole, *stopped]):
+            Path(job.path).unlink()
+            used = []
+            fill = frame.fill
+            frame.fill = lambda rec: used.append(fill(rec)) or used[-1]  # noqa: B023 - called at once
+            job.draw(frame)
+            what = (job.name, "whole" if i == 0 else f"after {i - 1} steps")
+            assert used and used[0] is not None, what  # the frame, not a figure from scratch
+            assert Path(job.path).read_bytes() == fresh, what
