@@ -8,7 +8,8 @@ Prints, from the same session:
 * the timeline of one run (wall clock from the command's start, best run of 3): the command's
   steps and its plot process's (cosim/plot_worker.py: started, imports done, frames received,
   built and drawn, figures received, each written, answered), which shows what is on the
-  critical path; and the end of the best of 3 with the plot process a fresh interpreter instead
+  critical path, to the command's wait for its plot process's end (``PlotWorker.close``); and
+  the end of the best of 3 with the plot process a fresh interpreter instead
   of a fork of the command (PNEUMO_PLOT_FORK=0);
 * where the CPU time of one run goes, measured inside one process with the figures drawn there
   (as the Python API does): imports, scenario and plant setup, the simulation, results.csv and the
