@@ -134,8 +134,9 @@ class Frames:
         self._to_build, self._to_draw = [], []
 
     def step(self, times: dict) -> None:
-        """Build the next frame, or (all built) lay out the next Axes of a PNG frame
-        (:meth:`cosim.plots.Frame.layout_steps`); ``times``: when each frame was built and laid out."""
+        """Build the next frame, or (all built) take the next step of a PNG frame's layout (a piece
+        of an Axes, :meth:`cosim.plots.Frame.layout_steps`); ``times``: when each frame was built
+        and laid out."""
         import time
 
         if self._to_build:

@@ -166,7 +166,7 @@ def test_the_plot_process_fills_its_frames_and_writes_the_same_files(tmp_path, c
 
 
 def test_a_frame_stopped_part_way_through_its_layout_is_used_and_gives_the_same_file(tmp_path, runs):
-    """The data came after the frames were built and one Axes of the first laid out: every frame
+    """The data came after the frames were built and one step of the first's layout: every frame
     is used as it is, and the files are those drawn from scratch."""
     from cosim.plot_child import Frames
 
@@ -178,7 +178,7 @@ def test_a_frame_stopped_part_way_through_its_layout_is_used_and_gives_the_same_
         fresh.append(Path(job.path).read_bytes())
     frames = Frames()
     frames.expect(1, planned_figures(sc, tmp_path, "png"))
-    for _ in range(3):  # two frames built, one Axes of the first laid out
+    for _ in range(3):  # two frames built, one step of the first's layout
         frames.step({})
     assert frames.made == [("tracking.png", "built"), ("estimates.png", "built")] and frames.pending()
     frames.stop()

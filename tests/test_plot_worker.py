@@ -410,3 +410,29 @@ def test_await_end_wakes_at_the_child_s_end_and_not_before(tmp_path):
     finally:
         os.close(hold_w)
     assert got == pid and os.waitstatus_to_exitcode(status) == 3
+
+
+def test_the_figures_of_one_run_carry_its_columns_once():
+    """Handed to the plot process, the figures drawn from one recorder hold one copy of its
+    columns, which their pickle holds once (half the bytes of a copy each)."""
+    import pickle
+
+    import numpy as np
+
+    from cosim.figure_jobs import Columns
+    from cosim.master import Master
+    from cosim.plot_worker import _portable, _portable_jobs
+    from cosim.result_files import run_figures
+
+    run = Master(shortened(load_scenario("paper-fig7"), 2.0)).setup().run()
+    jobs = run_figures(run, Path("unused"), "png")
+    assert len(jobs) == 2 and jobs[0].args[0] is jobs[1].args[0]
+    portable = _portable_jobs(jobs)
+    back = pickle.loads(pickle.dumps(portable, protocol=pickle.HIGHEST_PROTOCOL))
+    assert isinstance(back[0].args[0], Columns) and back[0].args[0] is back[1].args[0]
+    for name in run.recorder.names:
+        assert np.array_equal(back[1].args[0].column(name), run.recorder.column(name)), name
+    assert [j.args[1:] for j in back] == [j.args[1:] for j in jobs] and [j.path for j in back] == [j.path for j in jobs]
+    each = [FigureJob(j.func, tuple(_portable(a) for a in j.args), j.path, j.kwargs) for j in jobs]
+    assert len(pickle.dumps(portable, protocol=pickle.HIGHEST_PROTOCOL)) < 0.6 * len(
+        pickle.dumps(each, protocol=pickle.HIGHEST_PROTOCOL))
