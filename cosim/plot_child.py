@@ -5,8 +5,9 @@ fresh interpreter (``python -m cosim.plot_child FOLDER``), started by
 It imports what drawing needs while the command sets up (:func:`warm_up`), builds and draws the
 frames of the run's figures it is sent while the command simulates (:class:`Frames`), then draws
 each submission of :class:`~cosim.figure_jobs.FigureJob` objects it is sent, into their frames,
-side by side in forks of itself when asked (:func:`draw_all`), and answers with the file names or
-the errors.
+side by side in forks of itself when asked (:func:`draw_all`; on two cores the fork made ahead,
+once the frames are built, which lays out the second group's frames in turns with this process:
+:class:`_Drawer`), and answers with the file names or the errors.
 """
 from __future__ import annotations
 
@@ -47,6 +48,16 @@ class _Inbox:
             return bool(select.select([self._fd], [], [], 0)[0])
         except (OSError, ValueError):  # no select on this pipe: nothing done ahead of the jobs
             return True
+
+    def wait_with(self, fd: int) -> None:
+        """Until the command sends something or ``fd`` is readable."""
+        import select
+
+        if not self._buf:
+            try:
+                select.select([self._fd, fd], [], [])
+            except (OSError, ValueError):
+                pass
 
     def _read(self, n: int) -> bytes | None:
         while len(self._buf) < n:
@@ -107,14 +118,98 @@ def no_property_tables() -> bool:
     return True
 
 
+class _Drawer:
+    """The second drawing process made ahead (:meth:`Frames.step` with ``prefork``): a fork of the
+    plot process once the frames are built, holding them, which lays out the frames of the second
+    group (the figures at odd places, :func:`draw_all`'s groups on two cores) in its turn, while
+    the plot process waits, and draws them when it is sent their jobs. Why ahead: the pages the
+    two processes share after a fork are copied as either writes to them (copy on write); made
+    at the data, paper-fig7's side-by-side draw took ~4300 page faults in the plot process (1300
+    drawing alone), ~17 ms of CPU after the data; made before the layout, the layouts take most
+    of them (1650 left after the data, 1750 in the fork), and the fork itself (2.3-2.6 ms) is
+    made before the data too. Never a third busy process beside the command: each lays out
+    while the other waits.
+
+    Messages on ``ctl``: ``b"L"`` lay out (answered ``b"d"`` on ``done`` when done or stopped),
+    ``b"G"`` + length (8 bytes, little endian) + the pickled jobs: draw them (answered as a fork
+    of :func:`_fork_drawing`, on ``answer``); EOF: end."""
+
+    def __init__(self, pid: int, ctl: int, done: int, answer: int, paths: set[str]):
+        self.pid, self.ctl, self.done, self.answer, self.paths = pid, ctl, done, answer, paths
+        #: "waits" (for its turn), "lays out", "laid out"
+        self.state = "waits"
+
+    def send(self, data: bytes) -> bool:
+        """``data`` written on its control pipe; False if it is gone."""
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(self.ctl, view):]
+            return True
+        except OSError:
+            return False
+
+    def end(self, kill: bool = False) -> None:
+        """No jobs for it: it ends (EOF on its control pipe; ``kill``: SIGTERM, when it may be
+        drawing); waited for later (:func:`reap`)."""
+        if kill:
+            try:
+                os.kill(self.pid, signal.SIGTERM)
+            except OSError:
+                pass
+        for fd in (self.ctl, self.done, self.answer):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        _ending.append(self.pid)
+
+
+def _read_exact(fd: int, n: int) -> bytes:
+    out = b""
+    while len(out) < n:
+        chunk = os.read(fd, n - len(out))
+        if not chunk:
+            break
+        out += chunk
+    return out
+
+
+def _drawer_main(frames: Frames, ctl: int, done: int, answer: int) -> None:
+    """The drawer's life (:class:`_Drawer`): its turns of the layout, then its jobs."""
+    kind = _read_exact(ctl, 1)
+    while kind == b"L":  # one step of its frames' layout, answered: more to do ("d") or done ("e")
+        if frames._to_draw:
+            frames.step({})
+        os.write(done, b"d" if frames._to_draw else b"e")
+        kind = _read_exact(ctl, 1)
+    if kind != b"G":
+        return
+    jobs = pickle.loads(_read_exact(ctl, int.from_bytes(_read_exact(ctl, 8), "little")))
+    data = pickle.dumps(_draw_each([(job, frames.take(job)) for job in jobs]))
+    view = memoryview(data)
+    while view:
+        view = view[os.write(answer, view):]
+    os.close(answer)  # the answer's end now, not at the end of this process (see _fork_drawing)
+
+
 class Frames:
     """The frames of the figures to come (:class:`cosim.plots.Frame`), built and then laid out one
-    step at a time (:meth:`step`) while no job is waiting; :meth:`take` gives a job its frame."""
+    step at a time (:meth:`step`) while no job is waiting; :meth:`take` gives a job its frame.
+    ``prefork``: the second group's frames laid out and then drawn by a fork made once all are
+    built (:class:`_Drawer`, where there are two groups); ``private``: the file descriptors such a
+    fork points at /dev/null (the command's pipes: it never reads nor answers the command)."""
 
-    def __init__(self):
+    def __init__(self, prefork: bool = False, private: tuple[int, ...] = ()):
         self._built: dict[str, tuple[FigureJob, object]] = {}
         self._to_build: list[FigureJob] = []
         self._to_draw: list = []
+        self._specs: list[FigureJob] = []
+        self._prefork, self._private = prefork, private
+        self._ahead = False  # the frames of a run are being made (until the data come)
+        self._drawers_turn = False  # the drawer's step of the layout next, then this process's
+        #: the drawer made ahead (:class:`_Drawer`), or None
+        self.drawer: _Drawer | None = None
         #: the submission number of the frames being made (their answer is due), or None
         self.seq: int | None = None
         #: (file name, "built" or "laid out") of each frame made ahead
@@ -122,16 +217,104 @@ class Frames:
 
     def expect(self, seq: int, specs: list[FigureJob]) -> None:
         """The frames of a new run: those of an earlier run are dropped."""
+        self.drop_drawer()
         self._built.clear()
-        self._to_build, self._to_draw = list(specs), []
-        self.seq, self.made = seq, []
+        self._to_build, self._to_draw, self._specs = list(specs), [], list(specs)
+        self.seq, self.made, self._ahead = seq, [], True
 
     def pending(self) -> bool:
-        return bool(self._to_build or self._to_draw)
+        drawing = self._ahead and self.drawer is not None and self.drawer.state != "laid out"
+        return bool(self._to_build or self._to_draw or drawing)
+
+    def wait_fd(self) -> int | None:
+        """The pipe to wait on (with the command's) while the drawer takes a step of its layout,
+        else None."""
+        if self.drawer is None or self.drawer.state != "lays out":
+            return None
+        return self.drawer.done
 
     def stop(self) -> None:
         """The data have come: nothing more built or laid out ahead (what is built is used)."""
         self._to_build, self._to_draw = [], []
+        self._ahead = False
+
+    def claim_drawer(self) -> _Drawer | None:
+        """The drawer for the jobs that came (used once), or None."""
+        drawer, self.drawer = self.drawer, None
+        return drawer
+
+    def drop_drawer(self, kill: bool = False) -> None:
+        if self.drawer is not None:
+            self.drawer.end(kill)
+            self.drawer = None
+
+    def _drawer_step(self, times: dict) -> None:
+        """The drawer's turn: a step of its layout asked for, or (it takes one) its answer taken
+        when it came."""
+        import select
+        import time
+
+        drawer = self.drawer
+        if drawer is None:
+            return
+        if drawer.state == "waits":
+            drawer.state = "lays out" if drawer.send(b"L") else "laid out"
+            return
+        if not select.select([drawer.done], [], [], 0)[0]:
+            return
+        try:
+            more = os.read(drawer.done, 1) == b"d"
+        except OSError:
+            more = False
+        drawer.state = "waits" if more else "laid out"
+        if not more:
+            for i, (name, state) in enumerate(self.made):
+                if any(Path(p).name == name for p in drawer.paths) and state == "built":
+                    self.made[i] = (name, "laid out")
+                    times[f"frame laid out: {name}"] = time.time()
+
+    def _fork_drawer(self, times: dict) -> None:
+        """The drawer (:class:`_Drawer`) made, if there are two groups with a PNG frame to lay
+        out each; this process keeps the layout of the first group's."""
+        import threading
+        import time
+
+        specs = self._specs
+        if not (hasattr(os, "fork") and threading.active_count() == 1 and min(len(specs), cores()) == 2):
+            return
+        theirs = {str(spec.path) for spec in specs[1::2]}
+        mine = [entry for entry in self._to_draw if str(entry[0].path) not in theirs]
+        others = [entry for entry in self._to_draw if str(entry[0].path) in theirs]
+        if not mine or not others:
+            return
+        pipes: list[tuple[int, int]] = []
+        try:
+            while len(pipes) < 3:  # control, done, answer
+                pipes.append(os.pipe())
+            pid = os.fork()
+        except OSError:  # no drawer ahead: the figures are drawn as before
+            for fd in (fd for pair in pipes for fd in pair):
+                os.close(fd)
+            return
+        (ctl_r, ctl_w), (done_r, done_w), (ans_r, ans_w) = pipes
+        if pid == 0:  # the drawer: never returns
+            code = 1
+            try:
+                for fd in (ctl_w, done_r, ans_r):
+                    os.close(fd)
+                null = os.open(os.devnull, os.O_RDWR)
+                for fd in self._private:
+                    os.dup2(null, fd)
+                self._prefork, self._to_draw, self.drawer = False, others, None
+                _drawer_main(self, ctl_r, done_w, ans_w)
+                code = 0
+            finally:
+                os._exit(code)
+        for fd in (ctl_r, done_w, ans_w):
+            os.close(fd)
+        self._to_draw = mine
+        self.drawer = _Drawer(pid, ctl_w, done_r, ans_r, theirs)
+        times["drawer forked"] = time.time()
 
     def step(self, times: dict) -> None:
         """Build the next frame, or (all built) take the next step of a PNG frame's layout (a piece
@@ -144,14 +327,27 @@ class Frames:
             try:
                 frame = spec.build_frame()
             except Exception:  # noqa: BLE001 - only a head start: that figure is drawn from scratch
-                return
+                frame = None
             if frame is not None:
                 self._built[str(spec.path)] = (spec, frame)
                 self.made.append((spec.name, "built"))
                 times[f"frame built: {spec.name}"] = time.time()
                 if Path(spec.path).suffix == ".png":  # an SVG is not drawn by Agg: nothing to lay out ahead
                     self._to_draw.append((spec, frame, None))
+            if not self._to_build and self._prefork:
+                self._fork_drawer(times)
             return
+        drawer = self.drawer
+        if drawer is not None and drawer.state == "lays out":  # its answer, if it came
+            self._drawer_step(times)
+            return
+        if drawer is not None and drawer.state == "waits" and (self._drawers_turn or not self._to_draw):
+            self._drawers_turn = False  # a step each in turn: the two frames laid out alike
+            self._drawer_step(times)
+            return
+        if not self._to_draw:
+            return
+        self._drawers_turn = True
         spec, frame, steps = self._to_draw[0]
         try:
             if steps is None:
@@ -262,10 +458,16 @@ def draw_all(jobs: list[FigureJob], side_by_side: bool = True, frames: Frames | 
     import threading
     import time
 
+    drawer = frames.claim_drawer() if frames is not None else None
     framed = [(job, frames.take(job) if frames is not None else None) for job in jobs]
     for job, frame in framed:
         if frame is not None and times is not None:
             times[f"frame taken: {job.name}"] = time.time()
+    if drawer is not None:
+        if min(len(jobs), cores()) == 2:
+            answers = _draw_with(drawer, framed, side_by_side)
+            return _in_order(answers, 2, len(jobs), times)
+        drawer.end()
     forkable = side_by_side and hasattr(os, "fork") and threading.active_count() == 1
     k = min(len(jobs), cores()) if forkable else 1
     groups = [framed[i::k] for i in range(k)]
@@ -286,13 +488,42 @@ def draw_all(jobs: list[FigureJob], side_by_side: bool = True, frames: Frames | 
                 os.close(r)
             except OSError:
                 pass
-    out = [None] * len(jobs)
+    return _in_order(answers, k, len(jobs), times)
+
+
+def _in_order(answers: list, k: int, n: int, times: dict | None) -> list:
+    """The answers of the ``k`` groups (``framed[i::k]``) in the order of the ``n`` jobs."""
+    out: list = [None] * n
     for i, group_answers in enumerate(answers):
         for j, answer in enumerate(group_answers):
             out[i + j * k] = answer[:2]
             if times is not None and len(answer) > 2:
                 times[f"written: {answer[0]}"] = answer[2]
     return out
+
+
+def _draw_with(drawer: _Drawer, framed: list[tuple[FigureJob, object]], side_by_side: bool) -> list:
+    """The two groups' answers: the first group drawn here, the second by ``drawer`` (into its
+    frames), side by side or (``side_by_side`` False: no core free) after the first; by this
+    process too if the drawer is gone."""
+    import pickle as _pickle
+
+    mine, theirs = framed[0::2], framed[1::2]
+    payload = _pickle.dumps([job for job, _frame in theirs], protocol=_pickle.HIGHEST_PROTOCOL)
+    message = b"G" + len(payload).to_bytes(8, "little") + payload
+    sent = side_by_side and drawer.send(message)
+    try:
+        answers = [_draw_each(mine)]
+        sent = sent or (not side_by_side and drawer.send(message))
+        answers.append(_collect(drawer.pid, drawer.answer, theirs) if sent else _draw_each(theirs))
+    except BaseException:  # stopped (SIGTERM): the drawer stops too
+        drawer.end(kill=True)
+        raise
+    for fd in (drawer.ctl, drawer.done) + (() if sent else (drawer.answer,)):
+        os.close(fd)
+    if not sent:
+        _ending.append(drawer.pid)  # it ends at the EOF on its control pipe
+    return answers
 
 
 def serve(folder: Path) -> int:
@@ -307,7 +538,7 @@ def serve(folder: Path) -> int:
     inbox = _Inbox(0)
     answers = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # a library's print goes to stderr, never into the answers
-    frames = Frames()
+    frames = Frames(prefork=True, private=(0, answers.fileno()))
     try:
         try:
             warm_up()
@@ -316,6 +547,9 @@ def serve(folder: Path) -> int:
         times["ready"] = time.time()
         while True:
             if frames.pending() and not inbox.waiting():
+                fd = frames.wait_fd()
+                if fd is not None:  # the drawer's turn: this process waits for its end or the data
+                    inbox.wait_with(fd)
                 frames.step(times)
                 continue
             if frames.seq is not None:  # the frames made ahead, answered before what comes next
@@ -344,6 +578,7 @@ def serve(folder: Path) -> int:
             answers.flush()
             reap()
     finally:
+        frames.drop_drawer(kill=True)
         reap()
         shutil.rmtree(folder, ignore_errors=True)
 

@@ -19,8 +19,11 @@ fit, such as a run that ended before the switch time, or one not built yet: the 
 scratch) and writes it, on the second core, while the command writes results.csv and
 summary.json. With more than one figure and a core free the child forks itself (it is
 single-threaded, and its fork inherits the imports and the frames) so that the figures are drawn
-side by side. The files are the same byte for byte as those drawn from scratch in the command's
-own process (tests/test_plot_worker.py, tests/test_plot_frames.py).
+side by side; on two cores that fork is made as soon as the frames are built and lays out the
+second figure's frame in turns with the child (:class:`cosim.plot_child._Drawer`: the pages they
+share are copied during the layout rather than after the data). The files are the same byte
+for byte as those drawn from scratch in the command's own process (tests/test_plot_worker.py,
+tests/test_plot_frames.py).
 
 Protocol: on the child's stdin, messages each pickled after its length (8 bytes, little endian):
 ``("frames", seq, jobs)``, the figures without their data; ``("figures", seq, path,

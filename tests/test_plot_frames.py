@@ -4,6 +4,7 @@ the same file, byte for byte, as the one drawn from scratch in one process (the 
 path); a frame the data do not fit (the run ended before the switch time) is not used."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -224,3 +225,57 @@ def test_a_frame_stopped_after_any_step_of_its_layout_gives_the_same_file(tmp_pa
             what = (job.name, "whole" if i == 0 else f"after {i - 1} steps")
             assert used and used[0] is not None, what  # the frame, not a figure from scratch
             assert Path(job.path).read_bytes() == fresh, what
+
+
+def _made_with_a_drawer(sc, folder: Path):
+    """The frames of ``sc``'s figures made as the plot process makes them (cosim.plot_child.serve's
+    loop): a drawer forked once they are built, the layout in turns."""
+    import select
+
+    from cosim.plot_child import Frames
+
+    frames = Frames(prefork=True)
+    frames.expect(1, planned_figures(sc, folder, "png"))
+    while frames.pending():
+        fd = frames.wait_fd()
+        if fd is not None:
+            select.select([fd], [], [], 60)
+        frames.step({})
+    return frames
+
+
+@pytest.mark.parametrize("how", ["side by side", "one after the other", "drawer gone"])
+def test_a_drawer_made_ahead_lays_out_and_draws_its_frames_into_the_same_files(tmp_path, runs, how):
+    """The second figure's frame laid out and drawn by the drawer forked ahead (plot_child._Drawer),
+    the first's by this process: the same files as drawn from scratch; with no core free (one
+    after the other), and with the drawer gone before the data (drawn here), too."""
+    import signal
+
+    from cosim.plot_child import draw_all, reap
+
+    sc, run = runs["paper-fig7"]
+    jobs = run_figures(run, tmp_path, "png")
+    fresh = []
+    for job in jobs:
+        job.draw()
+        fresh.append(Path(job.path).read_bytes())
+        Path(job.path).unlink()
+    frames = _made_with_a_drawer(sc, tmp_path)
+    try:
+        drawer = frames.drawer
+        assert drawer is not None and drawer.state == "laid out"
+        assert frames.made == [("tracking.png", "laid out"), ("estimates.png", "laid out")]
+        if how == "drawer gone":
+            os.kill(drawer.pid, signal.SIGKILL)
+            os.waitpid(drawer.pid, 0)
+        times: dict = {}
+        portable = [FigureJob(j.func, (Columns.of(j.args[0]),) + j.args[1:], j.path, j.kwargs) for j in jobs]
+        assert draw_all(portable, how == "side by side", frames, times) == [(j.name, None) for j in jobs]
+    finally:
+        frames.drop_drawer(kill=True)
+        reap()
+    for job, before in zip(jobs, fresh):
+        assert Path(job.path).read_bytes() == before, job.name
+    assert {"written: tracking.png", "written: estimates.png"} <= set(times)
+    with pytest.raises(ChildProcessError):
+        os.waitpid(drawer.pid, os.WNOHANG)  # the drawer ended and was waited for
