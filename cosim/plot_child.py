@@ -121,18 +121,20 @@ def no_property_tables() -> bool:
 class _Drawer:
     """The second drawing process made ahead (:meth:`Frames.step` with ``prefork``): a fork of the
     plot process once the frames are built, holding them, which lays out the frames of the second
-    group (the figures at odd places, :func:`draw_all`'s groups on two cores) in its turn, while
-    the plot process waits, and draws them when it is sent their jobs. Why ahead: the pages the
-    two processes share after a fork are copied as either writes to them (copy on write); made
-    at the data, paper-fig7's side-by-side draw took ~4300 page faults in the plot process (1300
-    drawing alone), ~17 ms of CPU after the data; made before the layout, the layouts take most
-    of them (1650 left after the data, 1750 in the fork), and the fork itself (2.3-2.6 ms) is
-    made before the data too. Never a third busy process beside the command: each lays out
-    while the other waits.
+    group (the figures at odd places, :func:`draw_all`'s groups on two cores), a step at a time
+    in turns with the plot process (each waits while the other takes its step: never a third busy
+    process beside the command), and draws them when it is sent their jobs. Why ahead: the pages
+    the two processes share after a fork are copied as either writes to them (copy on write);
+    forked at the data, paper-fig7's side-by-side draw took ~4300 page faults in the plot process
+    (1300 drawing alone, ~5.7 us each); forked before the layout, the layout takes about half of
+    them (2200-2600 left after the data): the plot process's CPU after the data, its figure drawn
+    beside the drawer's, 127-140 -> 119-131 ms (both laid out ahead), 135-142 -> 121-134 ms (the
+    data 0.1 s after the frames were built, neither laid out by then); and the fork itself
+    (2.3-2.6 ms) is made before the data.
 
-    Messages on ``ctl``: ``b"L"`` lay out (answered ``b"d"`` on ``done`` when done or stopped),
-    ``b"G"`` + length (8 bytes, little endian) + the pickled jobs: draw them (answered as a fork
-    of :func:`_fork_drawing`, on ``answer``); EOF: end."""
+    Messages on ``ctl``: ``b"L"``: one step of the layout (answered on ``done``: ``b"d"``, more
+    to do, or ``b"e"``, laid out); ``b"G"`` + length (8 bytes, little endian) + the pickled jobs:
+    draw them (answered as a fork of :func:`_fork_drawing` answers, on ``answer``); EOF: end."""
 
     def __init__(self, pid: int, ctl: int, done: int, answer: int, paths: set[str]):
         self.pid, self.ctl, self.done, self.answer, self.paths = pid, ctl, done, answer, paths
