@@ -20,7 +20,7 @@ scratch) and writes it, on the second core, while the command writes results.csv
 summary.json. With more than one figure and a core free the child forks itself (it is
 single-threaded, and its fork inherits the imports and the frames) so that the figures are drawn
 side by side; on two cores that fork is made as soon as the frames are built and lays out the
-second figure's frame in turns with the child (:class:`cosim.plot_child._Drawer`: the pages they
+second figure's frame in turns with the child (:class:`cosim.plot_drawing._Drawer`: the pages they
 share are copied during the layout rather than after the data). The files are the same byte
 for byte as those drawn from scratch in the command's own process (tests/test_plot_worker.py,
 tests/test_plot_frames.py).
@@ -50,7 +50,7 @@ import tempfile
 from pathlib import Path
 
 from .figure_jobs import Columns, FigureJob, Pending, _Later, draw_here
-from .plot_child import cores
+from .plot_drawing import cores
 from .plot_fork import await_end
 
 #: the numerical libraries' thread pools off in the child: its numpy does no matrix work, and a

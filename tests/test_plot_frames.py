@@ -246,12 +246,12 @@ def _made_with_a_drawer(sc, folder: Path):
 
 @pytest.mark.parametrize("how", ["side by side", "one after the other", "drawer gone"])
 def test_a_drawer_made_ahead_lays_out_and_draws_its_frames_into_the_same_files(tmp_path, runs, how):
-    """The second figure's frame laid out and drawn by the drawer forked ahead (plot_child._Drawer),
+    """The second figure's frame laid out and drawn by the drawer forked ahead (plot_drawing._Drawer),
     the first's by this process: the same files as drawn from scratch; with no core free (one
     after the other), and with the drawer gone before the data (drawn here), too."""
     import signal
 
-    from cosim.plot_child import draw_all, reap
+    from cosim.plot_drawing import draw_all, reap
 
     sc, run = runs["paper-fig7"]
     jobs = run_figures(run, tmp_path, "png")

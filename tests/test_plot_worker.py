@@ -360,12 +360,12 @@ def test_plot_process_skips_matplotlib_property_tables():
 def test_a_drawing_fork_s_answer_is_taken_before_its_end(tmp_path):
     """The answer of a fork that draws side by side is read at the end of its pipe, which it
     closes itself once it has written: the answer does not wait for the fork's end (the kernel
-    freeing its memory), which plot_child.reap waits for once the command has its answer. Here
+    freeing its memory), which plot_drawing.reap waits for once the command has its answer. Here
     the fork, having answered, waits for the test before it ends."""
     import pickle
     import select
 
-    import cosim.plot_child as plot_child
+    import cosim.plot_drawing as plot_drawing
 
     hold_r, hold_w = os.pipe()
     r, w = os.pipe()
@@ -380,13 +380,13 @@ def test_a_drawing_fork_s_answer_is_taken_before_its_end(tmp_path):
             os._exit(0)
     os.close(w)
     try:
-        assert plot_child._collect(pid, r, []) == [("a.png", None, 1.0)]
+        assert plot_drawing._collect(pid, r, []) == [("a.png", None, 1.0)]
         assert os.waitpid(pid, os.WNOHANG) == (0, 0)  # answered, not ended
-        assert plot_child._ending == [pid]
+        assert plot_drawing._ending == [pid]
     finally:
         os.write(hold_w, b"x")
-        plot_child.reap()
-    assert plot_child._ending == []
+        plot_drawing.reap()
+    assert plot_drawing._ending == []
     with pytest.raises(ChildProcessError):
         os.waitpid(pid, os.WNOHANG)  # reaped
 
