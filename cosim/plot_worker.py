@@ -328,8 +328,11 @@ def _portable(arg):
 
 def _core_free(child: int) -> bool:
     """Whether a core is free for a second drawing process besides the child (pid ``child``): no
-    process runnable right now but this one and the child (``/proc/loadavg``, ``/proc/PID/stat``;
-    elsewhere: assumed). Measured on 2 cores, the two figures of paper-fig7: side by side the
+    process runnable right now but this one, the child and its own children, such as the drawer
+    it made ahead, which may be taking its step of the layout as the data come
+    (:class:`cosim.plot_drawing._Drawer`; counted, it made the two figures be drawn one after the
+    other in most runs: ~0.1 s more) (``/proc/loadavg``, ``/proc/PID/stat``,
+    ``/proc/PID/task/PID/children``; elsewhere: assumed). Measured on 2 cores, the two figures of paper-fig7: side by side the
     child's CPU 0.17 s and its fork's 0.16 s (so ~0.17 s of wall time with a core free), one after
     the other 0.29 s; with other work filling the cores (load 3.4) side by side took 0.26-0.46 s
     of wall time against 0.29-0.31 s (the fork's copied pages cost 0.03 s of CPU, and the second
@@ -339,9 +342,16 @@ def _core_free(child: int) -> bool:
             running = int(fh.read().split()[3].split("/")[0])
     except (OSError, ValueError, IndexError):
         return True
+    ours = [child]
     try:
-        with open(f"/proc/{child}/stat") as fh:
-            running -= fh.read().rsplit(")", 1)[1].split()[0] == "R"  # still warming up: ours
-    except (OSError, IndexError):
+        with open(f"/proc/{child}/task/{child}/children") as fh:
+            ours += [int(pid) for pid in fh.read().split()]
+    except (OSError, ValueError):
         pass
+    for pid in ours:
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                running -= fh.read().rsplit(")", 1)[1].split()[0] == "R"  # warming up, laying out: ours
+        except (OSError, IndexError):
+            pass
     return running - 1 <= cores() - 2
