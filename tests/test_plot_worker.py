@@ -436,3 +436,31 @@ def test_the_figures_of_one_run_carry_its_columns_once():
     each = [FigureJob(j.func, tuple(_portable(a) for a in j.args), j.path, j.kwargs) for j in jobs]
     assert len(pickle.dumps(portable, protocol=pickle.HIGHEST_PROTOCOL)) < 0.6 * len(
         pickle.dumps(each, protocol=pickle.HIGHEST_PROTOCOL))
+
+
+@pytest.mark.parametrize("drawer_state, free", [("R", True), ("S", False), (None, False)])
+def test_a_core_is_free_when_only_the_plot_process_s_own_drawer_runs(monkeypatch, drawer_state, free):
+    """Two cores, two processes runnable (this one and another): the other is the plot process's
+    drawer taking its step of the layout (its child: ours), or (the drawer waits, or there is
+    none) some other work."""
+    import builtins
+    import io
+
+    import cosim.plot_worker as plot_worker
+
+    files = {"/proc/loadavg": "1.00 1.00 1.00 2/300 4242\n", "/proc/10/stat": "10 (python) S 1 10 10\n",
+             "/proc/10/task/10/children": "11 " if drawer_state else ""}
+    if drawer_state:
+        files["/proc/11/stat"] = f"11 (python) {drawer_state} 10 10 10\n"
+    real_open = builtins.open
+
+    def fake_open(path, *args, **kwargs):
+        if str(path).startswith("/proc/"):
+            if str(path) not in files:
+                raise FileNotFoundError(path)
+            return io.StringIO(files[str(path)])
+        return real_open(path, *args, **kwargs)
+
+    monkeypatch.setattr(plot_worker, "cores", lambda: 2)
+    monkeypatch.setattr(builtins, "open", fake_open)
+    assert plot_worker._core_free(10) is free
