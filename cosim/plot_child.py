@@ -189,11 +189,11 @@ class Frames:
         if not select.select([drawer.done], [], [], 0)[0]:
             return
         try:
-            more = os.read(drawer.done, 1) == b"d"
+            answer = os.read(drawer.done, 1)
         except OSError:
-            more = False
-        drawer.state = "waits" if more else "laid out"
-        if not more:
+            answer = b""  # it is gone: asked no more, its jobs drawn here (plot_drawing._draw_with)
+        drawer.state = "waits" if answer == b"d" else "laid out"
+        if answer == b"e":
             for i, (name, state) in enumerate(self.made):
                 if any(Path(p).name == name for p in drawer.paths) and state == "built":
                     self.made[i] = (name, "laid out")
