@@ -8,7 +8,8 @@ Prints, from the same session:
 * the timeline of one run (wall clock from the command's start, best run of 3): the command's
   steps and its plot process's (cosim/plot_worker.py: started, imports done, frames received,
   built and drawn, figures received, each written, answered), which shows what is on the
-  critical path; and the end of the best of 3 with the plot process a fresh interpreter instead
+  critical path, to the command's wait for its plot process's end (``PlotWorker.close``); and
+  the end of the best of 3 with the plot process a fresh interpreter instead
   of a fork of the command (PNEUMO_PLOT_FORK=0);
 * where the CPU time of one run goes, measured inside one process with the figures drawn there
   (as the Python API does): imports, scenario and plant setup, the simulation, results.csv and the
@@ -73,6 +74,7 @@ gc.set_threshold(*GC_THRESHOLD)  # as in the command
 import cosim.plot_worker as pw
 marks, workers = {}, []
 _start, _submit, _result = pw.PlotWorker.start.__func__, pw.PlotWorker.submit, pw._FromWorker.result
+_close = pw.PlotWorker.close
 def start(cls):
     marks["plot process started"] = time.time()
     workers.append(_start(cls))
@@ -85,7 +87,12 @@ def result(self):
     names = _result(self)
     marks.setdefault("figures answered", time.time())
     return names
+def close(self):
+    marks.setdefault("plot process closed: waits for its end", time.time())
+    _close(self)
+    marks.setdefault("plot process ended", time.time())
 pw.PlotWorker.start, pw.PlotWorker.submit, pw._FromWorker.result = classmethod(start), submit, result
+pw.PlotWorker.close = close
 for name in cli.ONE_THREAD:  # as cli.script does
     __import__("os").environ.setdefault(name, "1")
 __import__("os").environ.setdefault(*cli.NO_PYDANTIC_PLUGINS)

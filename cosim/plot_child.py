@@ -5,8 +5,9 @@ fresh interpreter (``python -m cosim.plot_child FOLDER``), started by
 It imports what drawing needs while the command sets up (:func:`warm_up`), builds and draws the
 frames of the run's figures it is sent while the command simulates (:class:`Frames`), then draws
 each submission of :class:`~cosim.figure_jobs.FigureJob` objects it is sent, into their frames,
-side by side in forks of itself when asked (:func:`draw_all`), and answers with the file names or
-the errors.
+side by side in forks of itself when asked (:func:`draw_all`; on two cores the fork made ahead,
+once the frames are built, which lays out the second group's frames in turns with this process:
+:class:`cosim.plot_drawing._Drawer`), and answers with the file names or the errors.
 """
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ import sys
 from pathlib import Path
 
 from .figure_jobs import FigureJob
+from .plot_drawing import _Drawer, _drawer_main, cores, draw_all, reap
 
 #: the cyclic collector's threshold of the command line (pneumo_cli.GC_THRESHOLD): the imports
 #: allocate objects that all survive
@@ -47,6 +49,16 @@ class _Inbox:
             return bool(select.select([self._fd], [], [], 0)[0])
         except (OSError, ValueError):  # no select on this pipe: nothing done ahead of the jobs
             return True
+
+    def wait_with(self, fd: int) -> None:
+        """Until the command sends something or ``fd`` is readable."""
+        import select
+
+        if not self._buf:
+            try:
+                select.select([self._fd, fd], [], [])
+            except (OSError, ValueError):
+                pass
 
     def _read(self, n: int) -> bytes | None:
         while len(self._buf) < n:
@@ -109,12 +121,21 @@ def no_property_tables() -> bool:
 
 class Frames:
     """The frames of the figures to come (:class:`cosim.plots.Frame`), built and then laid out one
-    step at a time (:meth:`step`) while no job is waiting; :meth:`take` gives a job its frame."""
+    step at a time (:meth:`step`) while no job is waiting; :meth:`take` gives a job its frame.
+    ``prefork``: the second group's frames laid out and then drawn by a fork made once all are
+    built (:class:`_Drawer`, where there are two groups); ``private``: the file descriptors such a
+    fork points at /dev/null (the command's pipes: it never reads nor answers the command)."""
 
-    def __init__(self):
+    def __init__(self, prefork: bool = False, private: tuple[int, ...] = ()):
         self._built: dict[str, tuple[FigureJob, object]] = {}
         self._to_build: list[FigureJob] = []
         self._to_draw: list = []
+        self._specs: list[FigureJob] = []
+        self._prefork, self._private = prefork, private
+        self._ahead = False  # the frames of a run are being made (until the data come)
+        self._drawers_turn = False  # the drawer's step of the layout next, then this process's
+        #: the drawer made ahead (:class:`_Drawer`), or None
+        self.drawer: _Drawer | None = None
         #: the submission number of the frames being made (their answer is due), or None
         self.seq: int | None = None
         #: (file name, "built" or "laid out") of each frame made ahead
@@ -122,20 +143,109 @@ class Frames:
 
     def expect(self, seq: int, specs: list[FigureJob]) -> None:
         """The frames of a new run: those of an earlier run are dropped."""
+        self.drop_drawer()
         self._built.clear()
-        self._to_build, self._to_draw = list(specs), []
-        self.seq, self.made = seq, []
+        self._to_build, self._to_draw, self._specs = list(specs), [], list(specs)
+        self.seq, self.made, self._ahead = seq, [], True
 
     def pending(self) -> bool:
-        return bool(self._to_build or self._to_draw)
+        drawing = self._ahead and self.drawer is not None and self.drawer.state != "laid out"
+        return bool(self._to_build or self._to_draw or drawing)
+
+    def wait_fd(self) -> int | None:
+        """The pipe to wait on (with the command's) while the drawer takes a step of its layout,
+        else None."""
+        if self.drawer is None or self.drawer.state != "lays out":
+            return None
+        return self.drawer.done
 
     def stop(self) -> None:
         """The data have come: nothing more built or laid out ahead (what is built is used)."""
         self._to_build, self._to_draw = [], []
+        self._ahead = False
+
+    def claim_drawer(self) -> _Drawer | None:
+        """The drawer for the jobs that came (used once), or None."""
+        drawer, self.drawer = self.drawer, None
+        return drawer
+
+    def drop_drawer(self, kill: bool = False) -> None:
+        if self.drawer is not None:
+            self.drawer.end(kill)
+            self.drawer = None
+
+    def _drawer_step(self, times: dict) -> None:
+        """The drawer's turn: a step of its layout asked for, or (it takes one) its answer taken
+        when it came."""
+        import select
+        import time
+
+        drawer = self.drawer
+        if drawer is None:
+            return
+        if drawer.state == "waits":
+            drawer.state = "lays out" if drawer.send(b"L") else "laid out"
+            return
+        if not select.select([drawer.done], [], [], 0)[0]:
+            return
+        try:
+            answer = os.read(drawer.done, 1)
+        except OSError:
+            answer = b""  # it is gone: asked no more, its jobs drawn here (plot_drawing._draw_with)
+        drawer.state = "waits" if answer == b"d" else "laid out"
+        if answer == b"e":
+            for i, (name, state) in enumerate(self.made):
+                if any(Path(p).name == name for p in drawer.paths) and state == "built":
+                    self.made[i] = (name, "laid out")
+                    times[f"frame laid out: {name}"] = time.time()
+
+    def _fork_drawer(self, times: dict) -> None:
+        """The drawer (:class:`_Drawer`) made, if there are two groups with a PNG frame to lay
+        out each; this process keeps the layout of the first group's."""
+        import threading
+        import time
+
+        specs = self._specs
+        if not (hasattr(os, "fork") and threading.active_count() == 1 and min(len(specs), cores()) == 2):
+            return
+        theirs = {str(spec.path) for spec in specs[1::2]}
+        mine = [entry for entry in self._to_draw if str(entry[0].path) not in theirs]
+        others = [entry for entry in self._to_draw if str(entry[0].path) in theirs]
+        if not mine or not others:
+            return
+        pipes: list[tuple[int, int]] = []
+        try:
+            while len(pipes) < 3:  # control, done, answer
+                pipes.append(os.pipe())
+            pid = os.fork()
+        except OSError:  # no drawer ahead: the figures are drawn as before
+            for fd in (fd for pair in pipes for fd in pair):
+                os.close(fd)
+            return
+        (ctl_r, ctl_w), (done_r, done_w), (ans_r, ans_w) = pipes
+        if pid == 0:  # the drawer: never returns
+            code = 1
+            try:
+                for fd in (ctl_w, done_r, ans_r):
+                    os.close(fd)
+                null = os.open(os.devnull, os.O_RDWR)
+                for fd in self._private:
+                    os.dup2(null, fd)
+                self._prefork, self._to_draw, self.drawer = False, others, None
+                _drawer_main(self, ctl_r, done_w, ans_w)
+                code = 0
+            finally:
+                os._exit(code)
+        for fd in (ctl_r, done_w, ans_w):
+            os.close(fd)
+        self._to_draw = mine
+        self.drawer = _Drawer(pid, ctl_w, done_r, ans_r, theirs)
+        times["drawer forked"] = time.time()
 
     def step(self, times: dict) -> None:
-        """Build the next frame, or (all built) lay out the next Axes of a PNG frame
-        (:meth:`cosim.plots.Frame.layout_steps`); ``times``: when each frame was built and laid out."""
+        """Build the next frame, or (all built) take the next step of a PNG frame's layout (a piece
+        of an Axes, :meth:`cosim.plots.Frame.layout_steps`); ``times``: when each frame was built
+        and laid out."""
         import time
 
         if self._to_build:
@@ -143,14 +253,27 @@ class Frames:
             try:
                 frame = spec.build_frame()
             except Exception:  # noqa: BLE001 - only a head start: that figure is drawn from scratch
-                return
+                frame = None
             if frame is not None:
                 self._built[str(spec.path)] = (spec, frame)
                 self.made.append((spec.name, "built"))
                 times[f"frame built: {spec.name}"] = time.time()
                 if Path(spec.path).suffix == ".png":  # an SVG is not drawn by Agg: nothing to lay out ahead
                     self._to_draw.append((spec, frame, None))
+            if not self._to_build and self._prefork:
+                self._fork_drawer(times)
             return
+        drawer = self.drawer
+        if drawer is not None and drawer.state == "lays out":  # its answer, if it came
+            self._drawer_step(times)
+            return
+        if drawer is not None and drawer.state == "waits" and (self._drawers_turn or not self._to_draw):
+            self._drawers_turn = False  # a step each in turn: the two frames laid out alike
+            self._drawer_step(times)
+            return
+        if not self._to_draw:
+            return
+        self._drawers_turn = True
         spec, frame, steps = self._to_draw[0]
         try:
             if steps is None:
@@ -173,107 +296,6 @@ class Frames:
         return frame if spec is not None and spec.same_figure(job) else None
 
 
-def _draw_each(jobs: list[tuple[FigureJob, object]]) -> list:
-    """Each job drawn (into its frame, if not None): (name, error or None, clock when done)."""
-    import time
-
-    out: list[tuple[str, str | None, float]] = []
-    for job, frame in jobs:
-        try:
-            job.draw(frame)
-            out.append((job.name, None, time.time()))
-        except Exception as exc:  # noqa: BLE001 - reported; the command draws it again itself
-            out.append((job.name, f"{type(exc).__name__}: {exc}", time.time()))
-    return out
-
-
-def cores() -> int:
-    """Cores this process may run on (its CPU affinity), at least 1."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return max(1, os.cpu_count() or 1)
-
-
-def _fork_drawing(jobs: list[tuple[FigureJob, object]]) -> tuple[int, int]:
-    """A fork of this process drawing ``jobs``: (pid, read end of the pipe of its answers)."""
-    r, w = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # the fork: draw, answer, end without this process's clean-up
-        code = 1
-        try:
-            os.close(r)
-            data = pickle.dumps(_draw_each(jobs))
-            view = memoryview(data)
-            while view:
-                view = view[os.write(w, view):]
-            code = 0
-        finally:
-            os._exit(code)
-    os.close(w)
-    return pid, r
-
-
-def _collect(pid: int, r: int, jobs: list[tuple[FigureJob, object]]) -> list:
-    chunks = []
-    try:
-        while True:
-            chunk = os.read(r, 1 << 16)
-            if not chunk:
-                break
-            chunks.append(chunk)
-    finally:
-        os.close(r)
-    _, status = os.waitpid(pid, 0)
-    try:
-        return pickle.loads(b"".join(chunks))
-    except Exception:  # noqa: BLE001 - the fork died before it answered
-        how = (f"killed by signal {os.WTERMSIG(status)}" if os.WIFSIGNALED(status)
-               else f"exit code {os.WEXITSTATUS(status)}")
-        return [(job.name, f"its drawing process ended ({how})") for job, _frame in jobs]
-
-
-def draw_all(jobs: list[FigureJob], side_by_side: bool = True, frames: Frames | None = None,
-             times: dict | None = None) -> list:
-    """Every job drawn (into its frame of ``frames`` when there is one), with ``side_by_side`` in
-    groups side by side (one per core, forks of this process, which inherit the frames), answers
-    in the order of ``jobs``; ``times``: "frame taken: NAME" marked there for each frame given."""
-    import threading
-    import time
-
-    framed = [(job, frames.take(job) if frames is not None else None) for job in jobs]
-    for job, frame in framed:
-        if frame is not None and times is not None:
-            times[f"frame taken: {job.name}"] = time.time()
-    forkable = side_by_side and hasattr(os, "fork") and threading.active_count() == 1
-    k = min(len(jobs), cores()) if forkable else 1
-    groups = [framed[i::k] for i in range(k)]
-    forks: list[tuple[int, int, list[tuple[FigureJob, object]]]] = []
-    try:
-        for group in groups[1:]:
-            forks.append((*_fork_drawing(group), group))
-        answers = [_draw_each(groups[0])]
-        while forks:
-            pid, r, group = forks[0]
-            answers.append(_collect(pid, r, group))
-            forks.pop(0)
-    finally:
-        for pid, r, _group in forks:  # stopped (SIGTERM): the forks stop too
-            try:
-                os.kill(pid, signal.SIGTERM)
-                os.waitpid(pid, 0)
-                os.close(r)
-            except OSError:
-                pass
-    out = [None] * len(jobs)
-    for i, group_answers in enumerate(answers):
-        for j, answer in enumerate(group_answers):
-            out[i + j * k] = answer[:2]
-            if times is not None and len(answer) > 2:
-                times[f"written: {answer[0]}"] = answer[2]
-    return out
-
-
 def serve(folder: Path) -> int:
     """The child's main loop (see cosim/plot_worker.py's docstring); returns its exit code."""
     import gc
@@ -286,7 +308,7 @@ def serve(folder: Path) -> int:
     inbox = _Inbox(0)
     answers = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # a library's print goes to stderr, never into the answers
-    frames = Frames()
+    frames = Frames(prefork=True, private=(0, answers.fileno()))
     try:
         try:
             warm_up()
@@ -295,6 +317,9 @@ def serve(folder: Path) -> int:
         times["ready"] = time.time()
         while True:
             if frames.pending() and not inbox.waiting():
+                fd = frames.wait_fd()
+                if fd is not None:  # the drawer's turn: this process waits for its end or the data
+                    inbox.wait_with(fd)
                 frames.step(times)
                 continue
             if frames.seq is not None:  # the frames made ahead, answered before what comes next
@@ -321,7 +346,10 @@ def serve(folder: Path) -> int:
             times["answered"] = time.time()
             pickle.dump((seq, replies, times), answers)
             answers.flush()
+            reap()
     finally:
+        frames.drop_drawer(kill=True)
+        reap()
         shutil.rmtree(folder, ignore_errors=True)
 
 

@@ -19,8 +19,11 @@ fit, such as a run that ended before the switch time, or one not built yet: the 
 scratch) and writes it, on the second core, while the command writes results.csv and
 summary.json. With more than one figure and a core free the child forks itself (it is
 single-threaded, and its fork inherits the imports and the frames) so that the figures are drawn
-side by side. The files are the same byte for byte as those drawn from scratch in the command's
-own process (tests/test_plot_worker.py, tests/test_plot_frames.py).
+side by side; on two cores that fork is made as soon as the frames are built and lays out the
+second figure's frame in turns with the child (:class:`cosim.plot_drawing._Drawer`: the pages they
+share are copied during the layout rather than after the data). The files are the same byte
+for byte as those drawn from scratch in the command's own process (tests/test_plot_worker.py,
+tests/test_plot_frames.py).
 
 Protocol: on the child's stdin, messages each pickled after its length (8 bytes, little endian):
 ``("frames", seq, jobs)``, the figures without their data; ``("figures", seq, path,
@@ -47,7 +50,8 @@ import tempfile
 from pathlib import Path
 
 from .figure_jobs import Columns, FigureJob, Pending, _Later, draw_here
-from .plot_child import cores
+from .plot_drawing import cores
+from .plot_fork import await_end
 
 #: the numerical libraries' thread pools off in the child: its numpy does no matrix work, and a
 #: pool's spinning threads would compete with the command for the two cores
@@ -160,7 +164,7 @@ class PlotWorker:
         self._seq += 1
         seq = self._seq
         self._submitted = True
-        portable = [FigureJob(j.func, tuple(_portable(a) for a in j.args), j.path, j.kwargs) for j in jobs]
+        portable = _portable_jobs(jobs)
         path = self._folder / f"{seq}.pickle"
         try:
             atomic_write_bytes(path, pickle.dumps(portable, protocol=pickle.HIGHEST_PROTOCOL))
@@ -239,11 +243,15 @@ class PlotWorker:
         self._stop()
 
     def close(self) -> None:
-        """No more figures: the child ends (EOF on its stdin) and is waited for; a child never
-        used is stopped at once (it may still be importing)."""
+        """No more figures: the child ends (EOF on its stdin) and is waited for, woken by its end
+        (:func:`cosim.plot_fork.await_end`: measured 4.1-5.6 ms from EOF, most of it the kernel
+        freeing the child's memory, where the polls of ``wait`` took 8.1 ms); a child never used
+        is stopped at once (it may still be importing)."""
         if self.failure is None and self._submitted and not self._jobs:
             try:
                 self._proc.stdin.close()  # type: ignore[union-attr]  # Popen(stdin=PIPE)
+                if self._proc.poll() is None:
+                    await_end(self._proc.pid, 30)
                 self._proc.wait(timeout=30)
             except (OSError, ValueError, subprocess.TimeoutExpired):
                 pass
@@ -297,6 +305,20 @@ class PlotWorker:
             self.abort()
 
 
+def _portable_jobs(jobs: list[FigureJob]) -> list[FigureJob]:
+    """``jobs`` with each recorder as plain columns (:func:`_portable`), one copy of a recorder
+    that several jobs draw from, which the pickle then holds once: paper-fig7's two figures of
+    one run, 789 kB pickled with a copy each (copied and pickled in 0.6-1.5 ms), half that."""
+    copies: dict[int, object] = {}
+
+    def portable(arg):
+        if id(arg) not in copies:  # the jobs hold every arg: no id is reused meanwhile
+            copies[id(arg)] = _portable(arg)
+        return copies[id(arg)]
+
+    return [FigureJob(j.func, tuple(portable(a) for a in j.args), j.path, j.kwargs) for j in jobs]
+
+
 def _portable(arg):
     """A recorder as plain columns (what pickles compactly and without its file mapping)."""
     if hasattr(arg, "names") and hasattr(arg, "column") and not isinstance(arg, Columns):
@@ -306,8 +328,11 @@ def _portable(arg):
 
 def _core_free(child: int) -> bool:
     """Whether a core is free for a second drawing process besides the child (pid ``child``): no
-    process runnable right now but this one and the child (``/proc/loadavg``, ``/proc/PID/stat``;
-    elsewhere: assumed). Measured on 2 cores, the two figures of paper-fig7: side by side the
+    process runnable right now but this one, the child and its own children, such as the drawer
+    it made ahead, which may be taking its step of the layout as the data come
+    (:class:`cosim.plot_drawing._Drawer`; counted, it made the two figures be drawn one after the
+    other in most runs: ~0.1 s more) (``/proc/loadavg``, ``/proc/PID/stat``,
+    ``/proc/PID/task/PID/children``; elsewhere: assumed). Measured on 2 cores, the two figures of paper-fig7: side by side the
     child's CPU 0.17 s and its fork's 0.16 s (so ~0.17 s of wall time with a core free), one after
     the other 0.29 s; with other work filling the cores (load 3.4) side by side took 0.26-0.46 s
     of wall time against 0.29-0.31 s (the fork's copied pages cost 0.03 s of CPU, and the second
@@ -317,9 +342,16 @@ def _core_free(child: int) -> bool:
             running = int(fh.read().split()[3].split("/")[0])
     except (OSError, ValueError, IndexError):
         return True
+    ours = [child]
     try:
-        with open(f"/proc/{child}/stat") as fh:
-            running -= fh.read().rsplit(")", 1)[1].split()[0] == "R"  # still warming up: ours
-    except (OSError, IndexError):
+        with open(f"/proc/{child}/task/{child}/children") as fh:
+            ours += [int(pid) for pid in fh.read().split()]
+    except (OSError, ValueError):
         pass
+    for pid in ours:
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                running -= fh.read().rsplit(")", 1)[1].split()[0] == "R"  # warming up, laying out: ours
+        except (OSError, IndexError):
+            pass
     return running - 1 <= cores() - 2

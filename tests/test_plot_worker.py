@@ -355,3 +355,112 @@ def test_plot_process_skips_matplotlib_property_tables():
 
     assert no_property_tables() is False  # this test process has its artists: untouched
     assert "Properties:" in matplotlib.lines.Line2D.set.__doc__
+
+
+def test_a_drawing_fork_s_answer_is_taken_before_its_end(tmp_path):
+    """The answer of a fork that draws side by side is read at the end of its pipe, which it
+    closes itself once it has written: the answer does not wait for the fork's end (the kernel
+    freeing its memory), which plot_drawing.reap waits for once the command has its answer. Here
+    the fork, having answered, waits for the test before it ends."""
+    import pickle
+    import select
+
+    import cosim.plot_drawing as plot_drawing
+
+    hold_r, hold_w = os.pipe()
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # stands for _fork_drawing's fork: answers, closes its pipe, ends later
+        try:
+            os.close(r)
+            os.write(w, pickle.dumps([("a.png", None, 1.0)]))
+            os.close(w)
+            select.select([hold_r], [], [], 10)  # ends at last by itself: a wait for its end fails, not hangs
+        finally:
+            os._exit(0)
+    os.close(w)
+    try:
+        assert plot_drawing._collect(pid, r, []) == [("a.png", None, 1.0)]
+        assert os.waitpid(pid, os.WNOHANG) == (0, 0)  # answered, not ended
+        assert plot_drawing._ending == [pid]
+    finally:
+        os.write(hold_w, b"x")
+        plot_drawing.reap()
+    assert plot_drawing._ending == []
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pid, os.WNOHANG)  # reaped
+
+
+def test_await_end_wakes_at_the_child_s_end_and_not_before(tmp_path):
+    from cosim.plot_fork import await_end
+
+    hold_r, hold_w = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        try:
+            os.read(hold_r, 1)
+        finally:
+            os._exit(3)
+    try:
+        await_end(pid, 0.01)  # its timeout passes: the child still runs
+        assert os.waitpid(pid, os.WNOHANG) == (0, 0)
+        os.write(hold_w, b"x")
+        await_end(pid, 60)
+        got, status = os.waitpid(pid, os.WNOHANG)  # ended: no wait left
+    finally:
+        os.close(hold_w)
+    assert got == pid and os.waitstatus_to_exitcode(status) == 3
+
+
+def test_the_figures_of_one_run_carry_its_columns_once():
+    """Handed to the plot process, the figures drawn from one recorder hold one copy of its
+    columns, which their pickle holds once (half the bytes of a copy each)."""
+    import pickle
+
+    import numpy as np
+
+    from cosim.figure_jobs import Columns
+    from cosim.master import Master
+    from cosim.plot_worker import _portable, _portable_jobs
+    from cosim.result_files import run_figures
+
+    run = Master(shortened(load_scenario("paper-fig7"), 2.0)).setup().run()
+    jobs = run_figures(run, Path("unused"), "png")
+    assert len(jobs) == 2 and jobs[0].args[0] is jobs[1].args[0]
+    portable = _portable_jobs(jobs)
+    back = pickle.loads(pickle.dumps(portable, protocol=pickle.HIGHEST_PROTOCOL))
+    assert isinstance(back[0].args[0], Columns) and back[0].args[0] is back[1].args[0]
+    for name in run.recorder.names:
+        assert np.array_equal(back[1].args[0].column(name), run.recorder.column(name)), name
+    assert [j.args[1:] for j in back] == [j.args[1:] for j in jobs] and [j.path for j in back] == [j.path for j in jobs]
+    each = [FigureJob(j.func, tuple(_portable(a) for a in j.args), j.path, j.kwargs) for j in jobs]
+    assert len(pickle.dumps(portable, protocol=pickle.HIGHEST_PROTOCOL)) < 0.6 * len(
+        pickle.dumps(each, protocol=pickle.HIGHEST_PROTOCOL))
+
+
+@pytest.mark.parametrize("drawer_state, free", [("R", True), ("S", False), (None, False)])
+def test_a_core_is_free_when_only_the_plot_process_s_own_drawer_runs(monkeypatch, drawer_state, free):
+    """Two cores, two processes runnable (this one and another): the other is the plot process's
+    drawer taking its step of the layout (its child: ours), or (the drawer waits, or there is
+    none) some other work."""
+    import builtins
+    import io
+
+    import cosim.plot_worker as plot_worker
+
+    files = {"/proc/loadavg": "1.00 1.00 1.00 2/300 4242\n", "/proc/10/stat": "10 (python) S 1 10 10\n",
+             "/proc/10/task/10/children": "11 " if drawer_state else ""}
+    if drawer_state:
+        files["/proc/11/stat"] = f"11 (python) {drawer_state} 10 10 10\n"
+    real_open = builtins.open
+
+    def fake_open(path, *args, **kwargs):
+        if str(path).startswith("/proc/"):
+            if str(path) not in files:
+                raise FileNotFoundError(path)
+            return io.StringIO(files[str(path)])
+        return real_open(path, *args, **kwargs)
+
+    monkeypatch.setattr(plot_worker, "cores", lambda: 2)
+    monkeypatch.setattr(builtins, "open", fake_open)
+    assert plot_worker._core_free(10) is free
