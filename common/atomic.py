@@ -159,11 +159,15 @@ def save_figure(fig, path, dpi: int = 120, tight: bool = True, fast_png: bool = 
     ``tight``: crop to the drawn content (``bbox_inches="tight"``), which draws the figure twice;
     figures laid out with fixed margins pass ``False`` and are drawn once. ``fast_png``: a PNG
     compressed at zlib level 1 (the same pixels, a file ~15 % larger, a tenth of the figure's
-    time less than Pillow's default level 6). An SVG is written without its date and with fixed
-    element ids, so that the same figure gives the same file."""
+    time less than Pillow's default level 6); with ``tight=False`` also encoded by
+    :func:`common.png.encode_rgba` (the same pixels and chunks as matplotlib's PNG, a seventh of a
+    figure's time less). An SVG is written without its date and with fixed element ids, so that
+    the same figure gives the same file."""
     path = Path(path)
     buf = io.BytesIO()
     fmt = path.suffix.lstrip(".").lower() or "png"
+    if fast_png and fmt == "png" and not tight:
+        return atomic_write_bytes(path, _fast_png(fig, dpi))
     extra: dict = {"pil_kwargs": {"compress_level": 1}} if fast_png and fmt == "png" else {}
     if fmt == "svg":
         import matplotlib
@@ -174,3 +178,25 @@ def save_figure(fig, path, dpi: int = 120, tight: bool = True, fast_png: bool = 
     else:
         fig.savefig(buf, format=fmt, dpi=dpi, bbox_inches="tight" if tight else None, **extra)
     return atomic_write_bytes(path, buf.getvalue())
+
+
+def _fast_png(fig, dpi: float) -> bytes:
+    """``fig`` as the PNG file ``savefig(format="png", pil_kwargs={"compress_level": 1})`` writes
+    (same pixels, same chunks but the pixel data's), drawn by savefig (facecolor, dpi, canvas as
+    for a PNG) into raw RGBA and encoded by :func:`common.png.encode_rgba`."""
+    import matplotlib
+    import numpy as np
+
+    from .png import encode_rgba
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="rgba", dpi=dpi)
+    # the size of the canvas Agg drew: the figure's size in inches at ``dpi``, truncated as Agg does
+    w, h = int(fig.get_figwidth() * dpi), int(fig.get_figheight() * dpi)
+    raw = buf.getbuffer()
+    if len(raw) != w * h * 4:
+        raise RuntimeError(f"save_figure: matplotlib drew {len(raw)} bytes of RGBA, not the {w}x{h} "
+                           f"pixels of a {fig.get_figwidth()}x{fig.get_figheight()} in figure at {dpi} dpi; "
+                           "save it with fast_png=False")
+    software = f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/"  # as matplotlib writes it
+    return encode_rgba(np.frombuffer(raw, np.uint8).reshape(h, w, 4), dpi, {"Software": software})
