@@ -18,6 +18,8 @@ import numpy as np
 
 from common.atomic import save_figure
 
+from .draw_once import once_per_draw
+
 
 def _figure(margins: dict | None = None, pyplot: bool = False, **kw):
     """A bare Figure (or, with ``pyplot``, one managed by pyplot so that it can be shown on screen);
@@ -160,6 +162,7 @@ def _tracking(series: list, title: str, switch_time: float | None, axes=None, py
         fig = _figure(_RUN_MARGINS, pyplot=pyplot, figsize=(8, 8))
         axes = list(fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1, 1]}))
         _few_time_ticks(axes[-1])
+        once_per_draw(fig)
     else:
         axes = _axes_list(axes, 3, "position")
     ax = axes[0]
@@ -235,6 +238,7 @@ def _io_series(rec, n_samples: int | None = None) -> list:
 def _io(series: list, title: str):
     fig = _figure(dict(_RUN_MARGINS, bottom=0.1, top=0.93), figsize=(8, 5))
     a1, a2 = fig.subplots(2, 1, sharex=True)
+    once_per_draw(fig)
     lines = a1.plot(*series[0], "k", lw=0.8)
     a1.set_ylabel("input u [V]")
     a1.set_title(title)
@@ -278,6 +282,7 @@ def _estimates(series: list, order: int, title: str, switch_time: float | None, 
         fig = _figure(dict(_RUN_MARGINS, left=0.11, bottom=0.08), pyplot=pyplot, figsize=(8, 7))
         axes = list(fig.subplots(3, 1, sharex=True))
         _few_time_ticks(axes[-1])
+        once_per_draw(fig)
     else:
         fig = None
         axes = _axes_list(axes, 3, "")

@@ -1,0 +1,101 @@
+"""cosim.draw_once: the per-run figures measure each axis's ticks once a draw, and give the same
+file, byte for byte, as matplotlib's own axes (the classes put back) drawing the same figure."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from matplotlib.axis import Axis, XAxis, YAxis
+
+from common.atomic import save_figure
+from cosim import plots
+from cosim.draw_once import _TickBoxesOnce
+from cosim.figure_jobs import Columns
+
+
+def _columns(seed: int, t_end: float = 6.0) -> Columns:
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, t_end, 0.01)
+    cols = {"t_s": t, "ref_counts": 800 + 300 * np.sign(np.sin(2 * t)), "u_dac_V": 3 * rng.normal(size=t.size),
+            "u_ctrl_V": rng.normal(size=t.size), "dp_Pa": 2e5 * np.sin(t), "dp_cmd_Pa": 2e5 * np.cos(t),
+            "P_trace": 1e4 * np.exp(-2 * t)}
+    cols["beta_counts"] = cols["ref_counts"] + rng.normal(0, 30, t.size)
+    for i in (1, 2):
+        cols[f"theta_a{i}"] = 0.3 * i + 0.02 * rng.normal(size=t.size)
+        cols[f"theta_b{i}"] = -2.0 * i + 0.2 * rng.normal(size=t.size)
+    return Columns(cols)
+
+
+FIGURES = {"tracking": lambda rec: plots.fig_tracking(rec, "tracking", 3.0),
+           "estimates": lambda rec: plots.fig_estimates(rec, 2, "estimates", 3.0),
+           "io": lambda rec: plots.fig_io(rec, "input/output")}
+
+
+def _plain(fig):
+    """``fig`` with matplotlib's own axis classes back."""
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            if isinstance(axis, _TickBoxesOnce):
+                axis.__class__ = XAxis if isinstance(axis, XAxis) else YAxis
+    return fig
+
+
+def _png(fig, path) -> bytes:
+    return save_figure(fig, path, dpi=plots.SAVE_DPI, tight=False, fast_png=True).read_bytes()
+
+
+def _in_draw(axis) -> bool:
+    import inspect
+
+    return any(f.function == "draw" and f.frame.f_locals.get("self") is axis for f in inspect.stack()[1:12])
+
+
+@pytest.fixture
+def sibling_calls(monkeypatch):
+    """The axes whose draw ran matplotlib's own ``_get_tick_boxes_siblings`` (the second
+    measurement; outside a draw, e.g. in the title's placement, it always runs)."""
+    calls = []
+    own = Axis._get_tick_boxes_siblings
+
+    def counted(self, renderer):
+        if _in_draw(self):
+            calls.append(self)
+        return own(self, renderer)
+
+    monkeypatch.setattr(Axis, "_get_tick_boxes_siblings", counted)
+    return calls
+
+
+@pytest.mark.parametrize("name", sorted(FIGURES))
+def test_a_per_run_figure_is_the_same_file_as_with_matplotlibs_axes(tmp_path, name, sibling_calls):
+    fig = FIGURES[name](_columns(1))
+    assert all(isinstance(a, _TickBoxesOnce) for ax in fig.axes for a in (ax.xaxis, ax.yaxis))
+    once = _png(fig, tmp_path / "once.png")
+    assert sibling_calls == []  # every label placed beside the boxes its draw measured
+    plain = _png(_plain(FIGURES[name](_columns(1))), tmp_path / "plain.png")
+    assert len(sibling_calls) == 2 * len(fig.axes)  # matplotlib's code measures again, every axis
+    assert once == plain
+
+
+FRAMES = {"tracking": lambda rec, path: plots.frame_tracking(rec, path, "tracking", 3.0),
+          "estimates": lambda rec, path: plots.frame_estimates(rec, path, 2, "estimates", 3.0)}
+
+
+@pytest.mark.parametrize("name", sorted(FRAMES))
+def test_a_frame_drawn_with_one_run_then_filled_with_another_is_the_file_drawn_from_scratch(tmp_path, name):
+    """What the plot process does: the frame drawn (here: saved) with placeholder data, then
+    filled with the run's."""
+    frame = FRAMES[name](_columns(2), tmp_path / "f.png")
+    _png(frame.fig, tmp_path / "first.png")
+    other = _columns(5)
+    fig = frame.fill(other)
+    assert fig is not None
+    assert _png(fig, tmp_path / "again.png") == _png(_plain(FIGURES[name](other)), tmp_path / "plain.png")
+
+
+def test_labels_aligned_across_axes_are_placed_by_matplotlib(tmp_path, sibling_calls):
+    figs = [FIGURES["tracking"](_columns(3)) for _ in range(2)]
+    for fig in figs:
+        fig.align_ylabels(fig.axes)
+    once = _png(figs[0], tmp_path / "once.png")
+    assert len(sibling_calls) >= len(figs[0].axes)  # the y labels: matplotlib's own code
+    assert once == _png(_plain(figs[1]), tmp_path / "plain.png")
