@@ -4,21 +4,31 @@ An axis (:meth:`matplotlib.axis.Axis.draw`) updates its ticks and measures its t
 them, then places its label beside them (``_update_label_position``), which updates the same
 ticks and measures the same labels again (``_get_tick_boxes_siblings``: the labels of every axis
 aligned with this one, by default this one alone) and asks its spine for its extent, which
-updates the ticks a third time; nothing between the three changes a tick. :func:`once_per_draw`
-gives a figure's axes a class that, during their own draw only, updates the ticks once and hands
-the label's placement the boxes the draw measured (anywhere else, and for labels aligned across
+updates the ticks a third time; nothing between the three changes a tick. A legend
+(:meth:`matplotlib.legend.Legend.draw`) asks its box for its extent, then draws it, and every box
+of it asks each of its children for its bounding box, again for each of its own ancestors: the
+same layout three or four times; nothing in a legend's draw changes a box's size.
+
+:func:`once_per_draw` gives a figure's axes, legends and legend boxes classes that, during their
+own draw only, update an axis's ticks once, hand the label's placement the tick-label boxes the
+draw measured, and lay out a legend's boxes once (anywhere else, and for labels aligned across
 axes with ``Figure.align_xlabels``, matplotlib's own code runs). paper-fig7's figures filled into
-their laid-out frames and saved, CPU, best of 9: tracking 0.098 -> 0.092 s, estimates 0.077 ->
-0.072 s (tests/test_plots_draw_once.py: the same files as with matplotlib's own axes).
+their laid-out frames and saved (with :func:`common.png.encode_rgba`), CPU, best of 9: tracking
+0.083 -> 0.074 s, estimates 0.072 -> 0.062 s (tests/test_plots_draw_once.py: the same files as
+with matplotlib's own classes).
 """
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
 from matplotlib.axis import Axis, XAxis, YAxis
+from matplotlib.legend import Legend
+from matplotlib.offsetbox import HPacker, OffsetBox, TextArea, VPacker
 
 # matplotlib's type stubs leave out the private methods overridden here
 _AxisBase: Any = Any if TYPE_CHECKING else Axis
+_OffsetBoxBase: Any = Any if TYPE_CHECKING else OffsetBox
+_LegendBase: Any = Any if TYPE_CHECKING else Legend
 
 
 class _TickBoxesOnce(_AxisBase):
@@ -72,19 +82,88 @@ class _YAxis(_TickBoxesOnce, YAxis):
     pass
 
 
-_ONCE = {XAxis: _XAxis, YAxis: _YAxis}
+class _LayoutOnce(_OffsetBoxBase):
+    """A box of a legend whose layout (its children's offsets and its own bounding box) is
+    computed once a draw of the legend (see :class:`_LegendOnce`), not once per asking parent."""
+
+    _layouts: dict | None = None  # during the legend's draw: {method name: (renderer, result)}
+
+    def _once(self, name: str, compute, renderer):
+        memo = self._layouts
+        if memo is None:
+            return compute(renderer)
+        got = memo.get(name)
+        if got is None or got[0] is not renderer:
+            got = memo[name] = (renderer, compute(renderer))
+        return got[1]
+
+
+class _PackerOnce(_LayoutOnce):
+    def _get_bbox_and_child_offsets(self, renderer):
+        return self._once("layout", super()._get_bbox_and_child_offsets, renderer)
+
+
+class _VPacker(_PackerOnce, VPacker):
+    pass
+
+
+class _HPacker(_PackerOnce, HPacker):
+    pass
+
+
+class _TextArea(_LayoutOnce, TextArea):
+    def get_bbox(self, renderer):
+        return self._once("bbox", super().get_bbox, renderer)
+
+
+class _LegendOnce(_LegendBase):
+    """A legend whose boxes lay themselves out once a draw: :meth:`Legend.draw` asks its box
+    for its extent, then draws it, and every box asks each child for its bounding box, again
+    for each ancestor; nothing in a legend's draw changes a box's size."""
+
+    def draw(self, renderer):
+        boxes = [b for b in _tree(self._legend_box) if isinstance(b, _LayoutOnce)]
+        for b in boxes:
+            b._layouts = {}
+        try:
+            super().draw(renderer)
+        finally:
+            for b in boxes:
+                b._layouts = None
+
+
+def _tree(box) -> list:
+    out = [box]
+    for c in box.get_children() if isinstance(box, OffsetBox) else ():
+        out += _tree(c)
+    return out
+
+
+_ONCE = {XAxis: _XAxis, YAxis: _YAxis, Legend: _LegendOnce, VPacker: _VPacker, HPacker: _HPacker,
+         TextArea: _TextArea}
 #: the private methods the classes above override: matplotlib's own code (slower, the same
 #: figure) where a version of matplotlib does not have all of them
-_HOOKS = ("_update_ticks", "_get_ticklabel_bboxes", "_get_tick_boxes_siblings", "_get_axis_name", "_update_label_position")
+_HOOKS = {Axis: ("_update_ticks", "_get_ticklabel_bboxes", "_get_tick_boxes_siblings", "_get_axis_name",
+                 "_update_label_position"),
+          OffsetBox: ("_get_bbox_and_child_offsets",), Legend: ()}
+
+
+def _hooked(cls) -> bool:
+    base = next(b for b in _HOOKS if issubclass(cls, b))
+    return all(hasattr(cls, h) for h in _HOOKS[base])
 
 
 def once_per_draw(fig):
-    """``fig`` (returned) with the axes of its Axes measuring their tick labels once a draw."""
-    if not all(hasattr(Axis, h) for h in _HOOKS):
-        return fig
+    """``fig`` (returned) with its axes measuring their tick labels once a draw and its legends
+    laying out their boxes once a draw."""
+    artists = []
     for ax in fig.axes:
-        for axis in (ax.xaxis, ax.yaxis):
-            once = _ONCE.get(type(axis))
-            if once is not None:
-                axis.__class__ = once
+        artists += [ax.xaxis, ax.yaxis]
+        legend = ax.get_legend()
+        if legend is not None and hasattr(legend, "_legend_box"):
+            artists += [legend, *_tree(legend._legend_box)]
+    for artist in artists:
+        once = _ONCE.get(type(artist))
+        if once is not None and _hooked(type(artist)):
+            artist.__class__ = once
     return fig

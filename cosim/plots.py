@@ -162,8 +162,8 @@ def _tracking(series: list, title: str, switch_time: float | None, axes=None, py
         fig = _figure(_RUN_MARGINS, pyplot=pyplot, figsize=(8, 8))
         axes = list(fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1, 1]}))
         _few_time_ticks(axes[-1])
-        once_per_draw(fig)
     else:
+        fig = None
         axes = _axes_list(axes, 3, "position")
     ax = axes[0]
     lines = [*ax.plot(*series[0], "k", lw=2.2, label="desired"), *ax.plot(*series[1], "C0", lw=1.0, label="output")]
@@ -185,6 +185,8 @@ def _tracking(series: list, title: str, switch_time: float | None, axes=None, py
     for a in axes[1:]:
         a.grid(True, alpha=0.4)
         mark_switch(a, switch_time, t_end, label=False)
+    if fig is not None:
+        once_per_draw(fig)
     return axes[0].figure, lines
 
 
@@ -238,7 +240,6 @@ def _io_series(rec, n_samples: int | None = None) -> list:
 def _io(series: list, title: str):
     fig = _figure(dict(_RUN_MARGINS, bottom=0.1, top=0.93), figsize=(8, 5))
     a1, a2 = fig.subplots(2, 1, sharex=True)
-    once_per_draw(fig)
     lines = a1.plot(*series[0], "k", lw=0.8)
     a1.set_ylabel("input u [V]")
     a1.set_title(title)
@@ -247,7 +248,7 @@ def _io(series: list, title: str):
     a2.set_xlabel("time step")
     for a in (a1, a2):
         a.grid(True, alpha=0.4)
-    return fig, lines
+    return once_per_draw(fig), lines
 
 
 def fig_io(rec, title: str, n_samples: int | None = None):
@@ -282,7 +283,6 @@ def _estimates(series: list, order: int, title: str, switch_time: float | None, 
         fig = _figure(dict(_RUN_MARGINS, left=0.11, bottom=0.08), pyplot=pyplot, figsize=(8, 7))
         axes = list(fig.subplots(3, 1, sharex=True))
         _few_time_ticks(axes[-1])
-        once_per_draw(fig)
     else:
         fig = None
         axes = _axes_list(axes, 3, "")
@@ -310,6 +310,8 @@ def _estimates(series: list, order: int, title: str, switch_time: float | None, 
     axes[1].legend(loc="upper right", ncol=order)
     for a in axes:
         a.grid(True, alpha=0.4)
+    if fig is not None:
+        once_per_draw(fig)
     return axes[0].figure, lines
 
 

@@ -1,14 +1,15 @@
-"""cosim.draw_once: the per-run figures measure each axis's ticks once a draw, and give the same
-file, byte for byte, as matplotlib's own axes (the classes put back) drawing the same figure."""
+"""cosim.draw_once: the per-run figures measure each axis's ticks and lay out each legend once a
+draw, and give the same file, byte for byte, as matplotlib's own axes and legends (the classes put
+back) drawing the same figure."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from matplotlib.axis import Axis, XAxis, YAxis
+from matplotlib.axis import Axis
 
 from common.atomic import save_figure
 from cosim import plots
-from cosim.draw_once import _TickBoxesOnce
+from cosim.draw_once import _ONCE, _LayoutOnce, _LegendOnce, _TickBoxesOnce, _tree
 from cosim.figure_jobs import Columns
 
 
@@ -30,12 +31,21 @@ FIGURES = {"tracking": lambda rec: plots.fig_tracking(rec, "tracking", 3.0),
            "io": lambda rec: plots.fig_io(rec, "input/output")}
 
 
-def _plain(fig):
-    """``fig`` with matplotlib's own axis classes back."""
+def _swapped(fig) -> list:
+    """The artists of ``fig`` that :func:`cosim.draw_once.once_per_draw` handles."""
+    out = []
     for ax in fig.axes:
-        for axis in (ax.xaxis, ax.yaxis):
-            if isinstance(axis, _TickBoxesOnce):
-                axis.__class__ = XAxis if isinstance(axis, XAxis) else YAxis
+        out += [ax.xaxis, ax.yaxis]
+        if ax.get_legend() is not None:
+            out += [ax.get_legend(), *_tree(ax.get_legend()._legend_box)]
+    return out
+
+
+def _plain(fig):
+    """``fig`` with matplotlib's own axis, legend and box classes back."""
+    mpl = {once: own for own, once in _ONCE.items()}
+    for artist in _swapped(fig):
+        artist.__class__ = mpl.get(type(artist), type(artist))
     return fig
 
 
@@ -69,6 +79,10 @@ def sibling_calls(monkeypatch):
 def test_a_per_run_figure_is_the_same_file_as_with_matplotlibs_axes(tmp_path, name, sibling_calls):
     fig = FIGURES[name](_columns(1))
     assert all(isinstance(a, _TickBoxesOnce) for ax in fig.axes for a in (ax.xaxis, ax.yaxis))
+    legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+    assert all(isinstance(g, _LegendOnce) for g in legends) and len(legends) == {"io": 0}.get(name, 2)
+    assert all(isinstance(b, _LayoutOnce) for g in legends for b in _tree(g._legend_box)
+               if type(b).__name__ in ("VPacker", "HPacker", "TextArea"))
     once = _png(fig, tmp_path / "once.png")
     assert sibling_calls == []  # every label placed beside the boxes its draw measured
     plain = _png(_plain(FIGURES[name](_columns(1))), tmp_path / "plain.png")
@@ -99,3 +113,34 @@ def test_labels_aligned_across_axes_are_placed_by_matplotlib(tmp_path, sibling_c
     once = _png(figs[0], tmp_path / "once.png")
     assert len(sibling_calls) >= len(figs[0].axes)  # the y labels: matplotlib's own code
     assert once == _png(_plain(figs[1]), tmp_path / "plain.png")
+
+
+def test_a_legend_lays_out_each_box_once_a_draw(tmp_path, monkeypatch):
+    from matplotlib.offsetbox import HPacker, VPacker
+
+    counts: dict = {}
+    for cls in (HPacker, VPacker):
+        own = cls._get_bbox_and_child_offsets
+
+        def counted(self, renderer, own=own):
+            counts[id(self)] = counts.get(id(self), 0) + 1
+            return own(self, renderer)
+
+        monkeypatch.setattr(cls, "_get_bbox_and_child_offsets", counted)
+    fig = FIGURES["estimates"](_columns(4))
+    packers = [b for g in (ax.get_legend() for ax in fig.axes) if g is not None
+               for b in _tree(g._legend_box) if isinstance(b, (HPacker, VPacker))]
+    _png(fig, tmp_path / "once.png")
+    assert len(packers) >= 8 and sorted(counts.get(id(b), 0) for b in packers) == [1] * len(packers)
+    counts.clear()
+    _png(_plain(fig), tmp_path / "plain.png")
+    assert max(counts.get(id(b), 0) for b in packers) >= 3  # matplotlib: once per asking ancestor
+
+
+def test_a_figure_pickled_and_loaded_is_drawn_the_same(tmp_path):
+    import pickle
+
+    fig = FIGURES["tracking"](_columns(6))
+    loaded = pickle.loads(pickle.dumps(fig))
+    assert isinstance(loaded.axes[0].get_legend(), _LegendOnce)
+    assert _png(loaded, tmp_path / "loaded.png") == _png(fig, tmp_path / "fig.png")
