@@ -24,15 +24,23 @@ from .draw_once import once_per_draw
 def _figure(margins: dict | None = None, pyplot: bool = False, **kw):
     """A bare Figure (or, with ``pyplot``, one managed by pyplot so that it can be shown on screen);
     with ``margins`` (subplot parameters in figure fractions) it is laid out once, here, and saved
-    without the second draw that ``bbox_inches="tight"`` costs."""
+    without the second draw that ``bbox_inches="tight"`` costs.
+
+    A bare Figure gets an Agg canvas of its own (no backend chosen: nothing global changes), so
+    that every measurement and draw of the figure at one dpi uses one renderer, and with it one
+    cache of text sizes: without it matplotlib makes a renderer per measurement
+    (``Figure._get_renderer``) and per save, and measures every text again for each; a frame's
+    texts measured ahead of its data (:meth:`Frame.layout_steps`) are then measured once."""
     if pyplot:
         import matplotlib.pyplot as plt
 
         fig = plt.figure(**kw)
     else:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
         fig = Figure(**kw)
+        FigureCanvasAgg(fig)
     if margins is not None:
         fig.subplots_adjust(**margins)  # Figure(subplotpars=...) is reset by the rc defaults
     return fig

@@ -144,3 +144,23 @@ def test_a_figure_pickled_and_loaded_is_drawn_the_same(tmp_path):
     loaded = pickle.loads(pickle.dumps(fig))
     assert isinstance(loaded.axes[0].get_legend(), _LegendOnce)
     assert _png(loaded, tmp_path / "loaded.png") == _png(fig, tmp_path / "fig.png")
+
+
+def test_a_laid_out_frame_is_saved_with_the_renderer_of_its_layout(tmp_path, monkeypatch):
+    """The per-run figures have an Agg canvas of their own: the save draws with the renderer
+    (and its cache of text sizes) the layout measured with, it makes none."""
+    from matplotlib.backends import backend_agg
+
+    made = []
+    own = backend_agg.RendererAgg.__init__
+
+    def counted(self, *args, **kwargs):
+        made.append(self)
+        own(self, *args, **kwargs)
+
+    monkeypatch.setattr(backend_agg.RendererAgg, "__init__", counted)
+    frame = FRAMES["tracking"](_columns(2), tmp_path / "f.png")
+    frame.lay_out()
+    assert len(made) == 1
+    _png(frame.fill(_columns(7)), tmp_path / "f.png")
+    assert len(made) == 1
