@@ -153,17 +153,31 @@ def _hooked(cls) -> bool:
     return all(hasattr(cls, h) for h in _HOOKS[base])
 
 
-def once_per_draw(fig):
-    """``fig`` (returned) with its axes measuring their tick labels once a draw and its legends
-    laying out their boxes once a draw."""
+def _handled(fig) -> list:
+    """The artists of ``fig`` whose class :func:`once_per_draw` may change."""
     artists = []
     for ax in fig.axes:
         artists += [ax.xaxis, ax.yaxis]
         legend = ax.get_legend()
         if legend is not None and hasattr(legend, "_legend_box"):
             artists += [legend, *_tree(legend._legend_box)]
-    for artist in artists:
+    return artists
+
+
+def once_per_draw(fig):
+    """``fig`` (returned) with its axes measuring their tick labels once a draw and its legends
+    laying out their boxes once a draw."""
+    for artist in _handled(fig):
         once = _ONCE.get(type(artist))
         if once is not None and _hooked(type(artist)):
             artist.__class__ = once
+    return fig
+
+
+def matplotlib_classes(fig):
+    """``fig`` (returned) drawn by matplotlib's own code again (the classes :func:`once_per_draw`
+    changed put back): what the tests and bench/bench_figure.py compare with."""
+    own = {once: mpl for mpl, once in _ONCE.items()}
+    for artist in _handled(fig):
+        artist.__class__ = own.get(type(artist), type(artist))
     return fig

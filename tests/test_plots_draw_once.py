@@ -9,7 +9,8 @@ from matplotlib.axis import Axis
 
 from common.atomic import save_figure
 from cosim import plots
-from cosim.draw_once import _ONCE, _LayoutOnce, _LegendOnce, _TickBoxesOnce, _tree
+from cosim.draw_once import _LayoutOnce, _LegendOnce, _TickBoxesOnce, _tree
+from cosim.draw_once import matplotlib_classes as _plain
 from cosim.figure_jobs import Columns
 
 
@@ -29,24 +30,6 @@ def _columns(seed: int, t_end: float = 6.0) -> Columns:
 FIGURES = {"tracking": lambda rec: plots.fig_tracking(rec, "tracking", 3.0),
            "estimates": lambda rec: plots.fig_estimates(rec, 2, "estimates", 3.0),
            "io": lambda rec: plots.fig_io(rec, "input/output")}
-
-
-def _swapped(fig) -> list:
-    """The artists of ``fig`` that :func:`cosim.draw_once.once_per_draw` handles."""
-    out = []
-    for ax in fig.axes:
-        out += [ax.xaxis, ax.yaxis]
-        if ax.get_legend() is not None:
-            out += [ax.get_legend(), *_tree(ax.get_legend()._legend_box)]
-    return out
-
-
-def _plain(fig):
-    """``fig`` with matplotlib's own axis, legend and box classes back."""
-    mpl = {once: own for own, once in _ONCE.items()}
-    for artist in _swapped(fig):
-        artist.__class__ = mpl.get(type(artist), type(artist))
-    return fig
 
 
 def _png(fig, path) -> bytes:
@@ -164,3 +147,24 @@ def test_a_laid_out_frame_is_saved_with_the_renderer_of_its_layout(tmp_path, mon
     assert len(made) == 1
     _png(frame.fill(_columns(7)), tmp_path / "f.png")
     assert len(made) == 1
+
+
+@pytest.mark.parametrize("name", sorted(FRAMES))
+def test_a_filled_frame_has_the_pixels_of_the_figure_as_matplotlib_alone_saved_it(tmp_path, name):
+    """End to end: the frame path (own canvas, laid out, these classes, encode_rgba) against the
+    figure drawn from scratch with matplotlib's classes, a bare canvas and savefig's PNG."""
+    import io
+
+    from matplotlib.backend_bases import FigureCanvasBase
+    from PIL import Image
+
+    frame = FRAMES[name](_columns(2), tmp_path / "f.png")
+    frame.lay_out()
+    ours = _png(frame.fill(_columns(8)), tmp_path / "f.png")
+    fig = _plain(FIGURES[name](_columns(8)))
+    FigureCanvasBase(fig)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=plots.SAVE_DPI, pil_kwargs={"compress_level": 1})
+    with Image.open(io.BytesIO(ours)) as a, Image.open(buf) as b:
+        assert a.mode == b.mode == "RGBA" and a.info == b.info
+        assert np.array_equal(np.asarray(a), np.asarray(b))
