@@ -160,9 +160,10 @@ def save_figure(fig, path, dpi: int = 120, tight: bool = True, fast_png: bool = 
     figures laid out with fixed margins pass ``False`` and are drawn once. ``fast_png``: a PNG
     compressed at zlib level 1 (the same pixels, a file ~15 % larger, a tenth of the figure's
     time less than Pillow's default level 6); with ``tight=False`` also encoded by
-    :func:`common.png.encode_rgba` (the same pixels and chunks as matplotlib's PNG, a seventh of a
-    figure's time less). An SVG is written without its date and with fixed element ids, so that
-    the same figure gives the same file."""
+    :func:`common.png.encode_rgba` (the same pixels and chunks as matplotlib's PNG; the encoding
+    in 0.36-0.42 of Pillow's time, a per-run figure after its data in 0.83: bench/bench_figure.py).
+    An SVG is written without its date and with fixed element ids, so that the same figure gives
+    the same file."""
     path = Path(path)
     buf = io.BytesIO()
     fmt = path.suffix.lstrip(".").lower() or "png"

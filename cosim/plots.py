@@ -18,8 +18,6 @@ import numpy as np
 
 from common.atomic import save_figure
 
-from .draw_once import once_per_draw
-
 
 def _figure(margins: dict | None = None, pyplot: bool = False, **kw):
     """A bare Figure (or, with ``pyplot``, one managed by pyplot so that it can be shown on screen);
@@ -44,6 +42,13 @@ def _figure(margins: dict | None = None, pyplot: bool = False, **kw):
     if margins is not None:
         fig.subplots_adjust(**margins)  # Figure(subplotpars=...) is reset by the rc defaults
     return fig
+
+
+def _once_per_draw(fig):
+    """:func:`cosim.draw_once.once_per_draw` (imported here: it imports matplotlib's artists)."""
+    from .draw_once import once_per_draw
+
+    return once_per_draw(fig)
 
 
 _SUPERSCRIPT = str.maketrans("0123456789-", "\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079\u207b")
@@ -194,7 +199,7 @@ def _tracking(series: list, title: str, switch_time: float | None, axes=None, py
         a.grid(True, alpha=0.4)
         mark_switch(a, switch_time, t_end, label=False)
     if fig is not None:
-        once_per_draw(fig)
+        _once_per_draw(fig)
     return axes[0].figure, lines
 
 
@@ -256,7 +261,7 @@ def _io(series: list, title: str):
     a2.set_xlabel("time step")
     for a in (a1, a2):
         a.grid(True, alpha=0.4)
-    return once_per_draw(fig), lines
+    return _once_per_draw(fig), lines
 
 
 def fig_io(rec, title: str, n_samples: int | None = None):
@@ -319,7 +324,7 @@ def _estimates(series: list, order: int, title: str, switch_time: float | None, 
     for a in axes:
         a.grid(True, alpha=0.4)
     if fig is not None:
-        once_per_draw(fig)
+        _once_per_draw(fig)
     return axes[0].figure, lines
 
 

@@ -168,3 +168,15 @@ def test_a_filled_frame_has_the_pixels_of_the_figure_as_matplotlib_alone_saved_i
     with Image.open(io.BytesIO(ours)) as a, Image.open(buf) as b:
         assert a.mode == b.mode == "RGBA" and a.info == b.info
         assert np.array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_importing_the_plots_does_not_import_matplotlib():
+    """cosim.plots imports matplotlib (and cosim.draw_once) when it draws, not when imported."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = "import sys, cosim.plots; assert 'matplotlib' not in sys.modules, sorted(sys.modules)"
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=Path(__file__).resolve().parents[1])
+    assert res.returncode == 0, res.stderr[-2000:]
