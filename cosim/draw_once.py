@@ -13,9 +13,9 @@ same layout three or four times; nothing in a legend's draw changes a box's size
 own draw only, update an axis's ticks once, hand the label's placement the tick-label boxes the
 draw measured, and lay out a legend's boxes once (anywhere else, and for labels aligned across
 axes with ``Figure.align_xlabels``, matplotlib's own code runs). paper-fig7's figures filled into
-their laid-out frames and saved (with :func:`common.png.encode_rgba`), CPU, best of 9: tracking
-0.083 -> 0.074 s, estimates 0.072 -> 0.062 s (tests/test_plots_draw_once.py: the same files as
-with matplotlib's own classes).
+their laid-out frames and saved, CPU, best of 9 (bench/bench_figure.py): tracking 0.108 -> 0.095 s,
+estimates 0.083 -> 0.071 s; the same files as with matplotlib's own classes
+(tests/test_plots_draw_once.py, :func:`matplotlib_classes`).
 """
 from __future__ import annotations
 

@@ -28,7 +28,9 @@ def _figure(margins: dict | None = None, pyplot: bool = False, **kw):
     that every measurement and draw of the figure at one dpi uses one renderer, and with it one
     cache of text sizes: without it matplotlib makes a renderer per measurement
     (``Figure._get_renderer``) and per save, and measures every text again for each; a frame's
-    texts measured ahead of its data (:meth:`Frame.layout_steps`) are then measured once."""
+    texts measured ahead of its data (:meth:`Frame.layout_steps`) are then measured once (paper-fig7's
+    figures after their data, CPU: tracking 0.095 -> 0.083 s, estimates 0.071 -> 0.064 s,
+    bench/bench_figure.py)."""
     if pyplot:
         import matplotlib.pyplot as plt
 
