@@ -35,9 +35,8 @@ class _TickBoxesOnce(_AxisBase):
     """An axis whose draw measures its tick labels once (see the module's docstring)."""
 
     _drawing_with = None  # the renderer of the draw under way, else None
-    _drawn_boxes = None   # the tick-label boxes that draw measured, for its label's placement
-
     _drawn_ticks = None   # the ticks that draw updated, for the spine's extent and the label's placement
+    _drawn_boxes = None   # the tick-label boxes that draw measured, for its label's placement
 
     def draw(self, renderer):
         self._drawing_with, self._drawn_boxes, self._drawn_ticks = renderer, None, None
@@ -165,8 +164,20 @@ def _handled(fig) -> list:
 
 
 def once_per_draw(fig):
-    """``fig`` (returned) with its axes measuring their tick labels once a draw and its legends
-    laying out their boxes once a draw."""
+    """``fig`` with its axes measuring their tick labels once a draw and its legends laying out
+    their boxes once a draw (the same pixels).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        A figure with its axes and legends made (a legend made later keeps matplotlib's class).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        ``fig`` itself; its axis, legend and legend-box objects have the classes of this module
+        where matplotlib's version has the methods they override (:data:`_HOOKS`).
+    """
     for artist in _handled(fig):
         once = _ONCE.get(type(artist))
         if once is not None and _hooked(type(artist)):
@@ -175,8 +186,19 @@ def once_per_draw(fig):
 
 
 def matplotlib_classes(fig):
-    """``fig`` (returned) drawn by matplotlib's own code again (the classes :func:`once_per_draw`
-    changed put back): what the tests and bench/bench_figure.py compare with."""
+    """``fig`` drawn by matplotlib's own code again: what the tests and bench/bench_figure.py
+    compare :func:`once_per_draw` with.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        A figure, :func:`once_per_draw` applied or not.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        ``fig`` itself, with the classes :func:`once_per_draw` gave put back to matplotlib's.
+    """
     own = {once: mpl for mpl, once in _ONCE.items()}
     for artist in _handled(fig):
         artist.__class__ = own.get(type(artist), type(artist))
