@@ -22,18 +22,35 @@ from common.atomic import save_figure
 def _figure(margins: dict | None = None, pyplot: bool = False, **kw):
     """A bare Figure (or, with ``pyplot``, one managed by pyplot so that it can be shown on screen);
     with ``margins`` (subplot parameters in figure fractions) it is laid out once, here, and saved
-    without the second draw that ``bbox_inches="tight"`` costs."""
+    without the second draw that ``bbox_inches="tight"`` costs.
+
+    A bare Figure gets an Agg canvas of its own (no backend chosen: nothing global changes), so
+    that every measurement and draw of the figure at one dpi uses one renderer, and with it one
+    cache of text sizes: without it matplotlib makes a renderer per measurement
+    (``Figure._get_renderer``) and per save, and measures every text again for each; a frame's
+    texts measured ahead of its data (:meth:`Frame.layout_steps`) are then measured once (paper-fig7's
+    figures after their data, CPU: tracking 0.095 -> 0.083 s, estimates 0.071 -> 0.064 s,
+    bench/bench_figure.py)."""
     if pyplot:
         import matplotlib.pyplot as plt
 
         fig = plt.figure(**kw)
     else:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
         fig = Figure(**kw)
+        FigureCanvasAgg(fig)
     if margins is not None:
         fig.subplots_adjust(**margins)  # Figure(subplotpars=...) is reset by the rc defaults
     return fig
+
+
+def _once_per_draw(fig):
+    """:func:`cosim.draw_once.once_per_draw` (imported here: it imports matplotlib's artists)."""
+    from .draw_once import once_per_draw
+
+    return once_per_draw(fig)
 
 
 _SUPERSCRIPT = str.maketrans("0123456789-", "\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079\u207b")
@@ -208,6 +225,7 @@ def _tracking(series: list, title: str, switch_time: float | None, axes=None, py
         axes = list(fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1, 1]}))
         _few_time_ticks(axes[-1])
     else:
+        fig = None
         axes = _axes_list(axes, 3, "position")
     ax = axes[0]
     lines = [*ax.plot(*series[0], "k", lw=2.2, label="desired"), *ax.plot(*series[1], "C0", lw=1.0, label="output")]
@@ -229,6 +247,8 @@ def _tracking(series: list, title: str, switch_time: float | None, axes=None, py
     for a in axes[1:]:
         a.grid(True, alpha=0.4)
         mark_switch(a, switch_time, t_end, label=False)
+    if fig is not None:
+        _once_per_draw(fig)
     return axes[0].figure, lines
 
 
@@ -290,7 +310,7 @@ def _io(series: list, title: str):
     a2.set_xlabel("time step")
     for a in (a1, a2):
         a.grid(True, alpha=0.4)
-    return fig, lines
+    return _once_per_draw(fig), lines
 
 
 def fig_io(rec, title: str, n_samples: int | None = None):
@@ -352,6 +372,8 @@ def _estimates(series: list, order: int, title: str, switch_time: float | None, 
     axes[1].legend(loc="upper right", ncol=order)
     for a in axes:
         a.grid(True, alpha=0.4)
+    if fig is not None:
+        _once_per_draw(fig)
     return axes[0].figure, lines
 
 
