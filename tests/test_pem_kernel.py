@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from common import ccache, native
-from controller import estimators, pem_kernel
+from controller import pem_kernel
 from controller.adaptive import AdaptiveConfig, AdaptivePolePlacement
 from controller.arma import ArmaRegressor
 from controller.estimators import make_estimator
@@ -177,7 +177,7 @@ def test_the_run_path_uses_the_compiled_estimator_and_the_closed_loop_is_unchang
         return np.array(out), ctrl
 
     u_fast, c_fast = run()
-    monkeypatch.setattr(estimators, "StructuredPEM", ReferencePEM)
+    monkeypatch.setattr(pem_kernel, "StructuredPEM", ReferencePEM)  # make_estimator imports it when asked
     u_ref, c_ref = run()
     assert type(c_ref.rls) is ReferencePEM and type(c_fast.rls) is StructuredPEM
     assert c_fast.status["n_updates"] > 300

@@ -244,11 +244,45 @@ def _made_with_a_drawer(sc, folder: Path):
     return frames
 
 
+def _in_fork(test, *args) -> None:
+    """``test(*args)`` in a fork of this process, its failure (traceback) this test's: the plot
+    process forks its drawer only while it is single-threaded, which a pytest-xdist worker (its
+    execnet threads) is not; a fork has the forking thread alone."""
+    import traceback
+
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        code = 1
+        try:
+            os.close(r)
+            test(*args)
+            code = 0
+        except BaseException:  # noqa: BLE001 - reported to the parent, whatever it is
+            os.write(w, traceback.format_exc().encode()[-20000:])
+        finally:
+            os._exit(code)
+    os.close(w)
+    with os.fdopen(r, "rb") as f:
+        report = f.read().decode(errors="replace")
+    _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0, report or f"the fork ended with status {status}"
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="the drawer made ahead is a fork")
 @pytest.mark.parametrize("how", ["side by side", "one after the other", "drawer gone"])
 def test_a_drawer_made_ahead_lays_out_and_draws_its_frames_into_the_same_files(tmp_path, runs, how):
     """The second figure's frame laid out and drawn by the drawer forked ahead (plot_drawing._Drawer),
     the first's by this process: the same files as drawn from scratch; with no core free (one
     after the other), and with the drawer gone before the data (drawn here), too."""
+    from cosim.plot_drawing import cores
+
+    if cores() < 2:
+        pytest.skip("the drawer is made ahead on two cores or more")
+    _in_fork(_drawer_case, tmp_path, runs, how)
+
+
+def _drawer_case(tmp_path, runs, how):
     import signal
 
     from cosim.plot_drawing import draw_all, reap
