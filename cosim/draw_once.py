@@ -147,6 +147,19 @@ _HOOKS = {Axis: ("_update_ticks", "_get_ticklabel_bboxes", "_get_tick_boxes_sibl
           OffsetBox: ("_get_bbox_and_child_offsets",), Legend: ()}
 
 
+#: the matplotlib versions (major, minor) whose draw code the classes above were checked against
+#: (tests/test_plots_draw_once.py, with constraints.txt's matplotlib): under any other, what the
+#: private methods mean may have changed, and matplotlib's own code draws
+VERIFIED = ((3, 11),)
+
+
+def _verified(version: str) -> bool:
+    try:
+        return tuple(int(p) for p in version.split(".")[:2]) in VERIFIED
+    except ValueError:  # a version string of another form: not one of those checked
+        return False
+
+
 def _hooked(cls) -> bool:
     base = next(b for b in _HOOKS if issubclass(cls, b))
     return all(hasattr(cls, h) for h in _HOOKS[base])
@@ -176,8 +189,13 @@ def once_per_draw(fig):
     -------
     matplotlib.figure.Figure
         ``fig`` itself; its axis, legend and legend-box objects have the classes of this module
-        where matplotlib's version has the methods they override (:data:`_HOOKS`).
+        where matplotlib's version is one they were checked against (:data:`VERIFIED`) and has
+        the methods they override (:data:`_HOOKS`); else unchanged.
     """
+    import matplotlib
+
+    if not _verified(matplotlib.__version__):
+        return fig
     for artist in _handled(fig):
         once = _ONCE.get(type(artist))
         if once is not None and _hooked(type(artist)):

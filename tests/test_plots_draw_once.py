@@ -180,3 +180,21 @@ def test_importing_the_plots_does_not_import_matplotlib():
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=Path(__file__).resolve().parents[1])
     assert res.returncode == 0, res.stderr[-2000:]
+
+
+@pytest.mark.parametrize("version", ["3.12.0", "4.0", "3.11.dev0+g123", "unknown"])
+def test_a_matplotlib_not_checked_draws_with_its_own_classes(monkeypatch, version):
+    import matplotlib
+
+    from cosim import draw_once
+    from cosim.plots import _figure
+
+    monkeypatch.setattr(matplotlib, "__version__", version)
+    fig = _figure(figsize=(4, 3))
+    ax = fig.subplots()
+    ax.plot([0, 1], label="a")
+    ax.legend()
+    draw_once.once_per_draw(fig)
+    own = (version.startswith("3.11."))
+    assert (type(ax.xaxis) is draw_once._XAxis) == own
+    assert (type(ax.get_legend()) is draw_once._LegendOnce) == own
