@@ -166,17 +166,26 @@ def test_the_plot_process_fills_its_frames_and_writes_the_same_files(tmp_path, c
     assert not list(child_env.iterdir())
 
 
+def _drawn_from_scratch(run, folder: Path, keep: bool = True):
+    """``run``'s PNG figures as jobs, and the bytes of each drawn from scratch here (the files
+    removed again unless ``keep``)."""
+    jobs = run_figures(run, folder, "png")
+    fresh = []
+    for job in jobs:
+        job.draw()
+        fresh.append(Path(job.path).read_bytes())
+        if not keep:
+            Path(job.path).unlink()
+    return jobs, fresh
+
+
 def test_a_frame_stopped_part_way_through_its_layout_is_used_and_gives_the_same_file(tmp_path, runs):
     """The data came after the frames were built and one step of the first's layout: every frame
     is used as it is, and the files are those drawn from scratch."""
     from cosim.plot_child import Frames
 
     sc, run = runs["paper-fig7"]
-    jobs = run_figures(run, tmp_path, "png")
-    fresh = []
-    for job in jobs:
-        job.draw()
-        fresh.append(Path(job.path).read_bytes())
+    jobs, fresh = _drawn_from_scratch(run, tmp_path)
     frames = Frames()
     frames.expect(1, planned_figures(sc, tmp_path, "png"))
     for _ in range(3):  # two frames built, one step of the first's layout
@@ -288,12 +297,7 @@ def _drawer_case(tmp_path, runs, how):
     from cosim.plot_drawing import draw_all, reap
 
     sc, run = runs["paper-fig7"]
-    jobs = run_figures(run, tmp_path, "png")
-    fresh = []
-    for job in jobs:
-        job.draw()
-        fresh.append(Path(job.path).read_bytes())
-        Path(job.path).unlink()
+    jobs, fresh = _drawn_from_scratch(run, tmp_path, keep=False)
     frames = _made_with_a_drawer(sc, tmp_path)
     try:
         drawer = frames.drawer
