@@ -346,6 +346,11 @@ def test_plot_process_skips_matplotlib_property_tables():
             "import matplotlib.lines, matplotlib.artist\n"
             "assert matplotlib.artist.kwdoc(matplotlib.lines.Line2D) == ''\n"
             "assert 'Properties:' not in (matplotlib.lines.Line2D.set.__doc__ or '')\n"
+            "import inspect\n"
+            "assert 'linewidth' not in inspect.signature(matplotlib.lines.Line2D.set).parameters\n"
+            "line = matplotlib.lines.Line2D([0, 1], [0, 1])\n"
+            "line.set(linewidth=3.5, color='r', ls='--')  # set() takes every keyword, aliases too\n"
+            "assert line.get_linewidth() == 3.5 and line.get_linestyle() == '--'\n"
             "assert no_property_tables() is False  # the artists exist now: left as they are\n")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert res.returncode == 0, res.stderr[-2000:]
@@ -355,6 +360,9 @@ def test_plot_process_skips_matplotlib_property_tables():
 
     assert no_property_tables() is False  # this test process has its artists: untouched
     assert "Properties:" in matplotlib.lines.Line2D.set.__doc__
+    import inspect
+
+    assert "linewidth" in inspect.signature(matplotlib.lines.Line2D.set).parameters
 
 
 def test_a_drawing_fork_s_answer_is_taken_before_its_end(tmp_path):
