@@ -146,15 +146,9 @@ class Frame:
         gives the same file (tests/test_plot_frames.py)."""
         fig = self.fig
         fig.set_dpi(SAVE_DPI)
-        # the renderer the bounding boxes are measured with, made once for all the steps: this
-        # figure has no Agg canvas until it is saved, so each get_tightbbox(None) makes one
-        # (a throw-away draw start, ~2 ms)
-        made: list = []
-
-        def renderer():
-            if not made:
-                made.append(fig._get_renderer())
-            return made[0]
+        # every step measures with the renderer of the figure's own Agg canvas (:func:`_figure`),
+        # which the canvas keeps while size and dpi stay: the one the save draws with
+        renderer = fig._get_renderer
 
         def x_axis(ax):
             ax.apply_aspect()  # first, as in get_tightbbox (an Axes without a locator)
